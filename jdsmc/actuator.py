@@ -1,0 +1,111 @@
+r"""Non-idealities beyond the paper, each optional and off by default (SPEC §5).
+
+* elevator saturation ``|u| <= limit`` (deg), rate limit ``|du/dt| <= rate_limit`` (deg/s);
+* first-order actuator lag ``delta' = (u - delta) / lag_tau``, discretised exactly (ZOH of the
+  augmented state ``[alpha, omega, delta]``); the disturbance still adds to the deflection:
+  ``xdot = A x + B (delta + d)``;
+* sensor noise on the measured ``alpha`` and ``omega`` (deg, deg/s).
+
+A feature is off when its field is ``None``. Presence changes the graph (static); the numbers are
+traced leaves.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError, concrete
+from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
+
+__all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate"]
+
+
+def _positive(owner: str, **values):
+    for name, v in values.items():
+        if v is None:
+            continue
+        vals = concrete(v)
+        if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+            raise ConfigError(f"{owner}.{name} = {vals[0]}: must be finite and > 0 (or omitted to switch it off)")
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Actuator:
+    """``limit`` [deg], ``rate_limit`` [deg/s], ``lag_tau`` [s]; ``None`` switches a feature off."""
+
+    limit: jax.Array | None = None
+    rate_limit: jax.Array | None = None
+    lag_tau: jax.Array | None = None
+
+    def __post_init__(self):
+        _positive("actuator", limit=self.limit, rate_limit=self.rate_limit, lag_tau=self.lag_tau)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class SensorNoise:
+    """Gaussian measurement noise: ``alpha_sigma`` [deg], ``omega_sigma`` [deg/s]."""
+
+    alpha_sigma: jax.Array | None = None
+    omega_sigma: jax.Array | None = None
+
+    def __post_init__(self):
+        _positive("sensor", alpha_sigma=self.alpha_sigma, omega_sigma=self.omega_sigma)
+
+    @property
+    def enabled(self) -> bool:
+        return self.alpha_sigma is not None or self.omega_sigma is not None
+
+    def sample(self, key: jax.Array, N: int, dtype=None) -> jax.Array:
+        """Noise of shape (N, 2) added to the measured ``[alpha, omega]``."""
+        dtype = dtype or jnp.result_type(float)
+        sa = 0.0 if self.alpha_sigma is None else self.alpha_sigma
+        so = 0.0 if self.omega_sigma is None else self.omega_sigma
+        return jax.random.normal(key, (N, 2), dtype) * jnp.stack([jnp.asarray(sa), jnp.asarray(so)]).astype(dtype)
+
+
+class TruePlant(NamedTuple):
+    """What the simulator integrates: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``x = z[:2]``.
+
+    ``z`` is ``x`` (n = 2) or ``[x, delta]`` with actuator lag (n = 3).
+    """
+
+    G: jax.Array  # (n, n)
+    Fu: jax.Array  # (n,)
+    Fd: jax.Array  # (n,)
+
+
+def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None) -> TruePlant:
+    """The simulated plant, from a discrete one (no lag) or a continuous one (ZOH at ``T``)."""
+    if isinstance(plant, DiscretePlant):
+        if lag_tau is not None:
+            raise ConfigError(
+                "actuator lag needs the continuous true plant: pass plant=PitchPlant(...) or LinearPlant(...),"
+                " not a DiscretePlant"
+            )
+        return TruePlant(G=plant.G, Fu=plant.F, Fd=plant.F)
+    A, B = jnp.asarray(plant.A), jnp.asarray(plant.B)
+    if lag_tau is None:
+        G, F = zoh(A, B[:, None], T)
+        return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
+    inv_tau = 1.0 / jnp.asarray(lag_tau, dtype=A.dtype)
+    Aa = jnp.zeros((3, 3), A.dtype).at[:2, :2].set(A).at[:2, 2].set(B).at[2, 2].set(-inv_tau)
+    Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
+    G, F = zoh(Aa, Ba, T)
+    return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
+
+
+def actuate(act: Actuator, u: jax.Array, u_prev: jax.Array, T) -> jax.Array:
+    """Commanded ``u(k)`` -> deflection command reaching the plant: rate limit, then saturation."""
+    if act.rate_limit is not None:
+        du = act.rate_limit * T
+        u = u_prev + jnp.clip(u - u_prev, -du, du)
+    if act.limit is not None:
+        u = jnp.clip(u, -act.limit, act.limit)
+    return u

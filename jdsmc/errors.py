@@ -1,0 +1,53 @@
+"""One error type for bad input, and the helpers that raise it.
+
+Every check in the project raises :class:`ConfigError` with a message that names the field, the
+value and the allowed range or the fix, so that the CLI can print it as one line. Checks run on
+concrete values only: inside ``jit``/``grad``/``vmap`` the leaves are tracers and validation is
+skipped (it already happened at the boundary where the user handed the values in).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+import jax
+import numpy as np
+
+__all__ = ["ConfigError", "concrete", "suggest"]
+
+
+class ConfigError(ValueError):
+    """Bad input: the message names the field and the fix."""
+
+
+def concrete(*values) -> list[np.ndarray] | None:
+    """Return the values as NumPy arrays if all are concrete numbers, else ``None``.
+
+    ``None`` means "being traced (or a pytree placeholder): do not validate here".
+    """
+    out = []
+    for v in values:
+        if isinstance(v, jax.core.Tracer):
+            return None
+        if isinstance(v, (bool, np.bool_)):
+            return None
+        if isinstance(v, (int, float, np.ndarray, np.generic, jax.Array)):
+            try:
+                out.append(np.asarray(v, dtype=float))
+            except (TypeError, ValueError):
+                return None
+        elif isinstance(v, (list, tuple)):
+            try:
+                out.append(np.asarray(v, dtype=float))
+            except (TypeError, ValueError):
+                return None
+        else:
+            return None
+    return out
+
+
+def suggest(name: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest known name, or an empty string."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -1,0 +1,150 @@
+r"""Metrics of SPEC §7, per trajectory (jittable, vmappable) and over a batch (NumPy).
+
+Per trajectory, with ``e = r - alpha`` (deg), ``u`` the commanded elevator (deg), the steady window
+``k >= k0`` (``t >= steady_start``, default 5 s) and horizon ``N T``:
+
+* tracking: ``iae = sum |e| T``, ``ise = sum e^2 T``, ``itae = sum kT |e| T`` (whole horizon),
+  ``rms_e_steady``, ``max_e_steady``;
+* speed: ``t_reach`` first time ``|e| <= 10 %`` of ``|e(0)|``, ``t_settle`` the time after which
+  ``|e|`` stays within ``2 %`` of ``|e(0)|`` (the horizon if it never does);
+* chattering: ``tv_u = sum |u(k+1) - u(k)|``, ``tv_u_per_s`` (over the horizon),
+  ``tv_u_per_s_steady`` (steady window), ``rms_du_dt``, ``switch_rate_s`` (sign changes of ``s``
+  per second, steady window), ``rms_s_steady`` and ``max_s_steady`` (the measured quasi-sliding band);
+* effort: ``effort = sum u^2 T``, ``max_u``, ``frac_saturated`` (``|u| > u_limit``);
+* observer: ``rms_obs_err`` = rms of ``dhat(k) - d(k-1)`` over the steady window.
+
+Batched statistics exclude divergent runs (counted and reported, never silently averaged).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.simulate import Trajectory
+
+__all__ = ["trajectory_metrics", "batch_metrics", "summarize", "cvar", "METRICS"]
+
+METRICS = (
+    "iae",
+    "ise",
+    "itae",
+    "rms_e_steady",
+    "max_e_steady",
+    "t_reach",
+    "t_settle",
+    "tv_u",
+    "tv_u_per_s",
+    "tv_u_per_s_steady",
+    "rms_du_dt",
+    "switch_rate_s",
+    "rms_s_steady",
+    "max_s_steady",
+    "effort",
+    "max_u",
+    "frac_saturated",
+    "rms_obs_err",
+)
+
+
+def _steady_mask(N: int, T, steady_start) -> jax.Array:
+    t = jnp.arange(N) * T
+    return t >= steady_start - 0.5 * T
+
+
+def _mean_over(x, m):
+    return jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+
+
+def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
+    """Every SPEC §7 metric of one trajectory (signals of shape (N,)); returns scalars."""
+    e, u, s = traj.e, traj.u, traj.s
+    N = e.shape[0]
+    t = jnp.arange(N, dtype=e.dtype) * T
+    horizon = N * T
+    m = _steady_mask(N, T, steady_start)
+    ae = jnp.abs(e)
+    du = jnp.diff(u)
+    m_du = m[1:]
+    tv_steady = jnp.sum(jnp.where(m_du, jnp.abs(du), 0.0))
+    steady_seconds = jnp.maximum(jnp.sum(m_du), 1) * T
+    flips = (jnp.sign(s[1:]) * jnp.sign(s[:-1])) < 0
+    e0 = ae[0]
+    # reach: first sample inside 10 % of the initial error; settle: after the last sample outside 2 %.
+    inside10 = ae <= 0.1 * e0
+    t_reach = jnp.where(jnp.any(inside10), t[jnp.argmax(inside10)], horizon)
+    outside2 = ae > 0.02 * e0
+    last_out = N - 1 - jnp.argmax(outside2[::-1])
+    t_settle = jnp.where(jnp.any(outside2), jnp.minimum((last_out + 1) * T, horizon), 0.0)
+    obs_err = traj.dhat[1:] - traj.d[:-1]
+    return {
+        "iae": jnp.sum(ae) * T,
+        "ise": jnp.sum(e**2) * T,
+        "itae": jnp.sum(t * ae) * T,
+        "rms_e_steady": jnp.sqrt(_mean_over(e**2, m)),
+        "max_e_steady": jnp.max(jnp.where(m, ae, 0.0)),
+        "t_reach": t_reach,
+        "t_settle": t_settle,
+        "tv_u": jnp.sum(jnp.abs(du)),
+        "tv_u_per_s": jnp.sum(jnp.abs(du)) / horizon,
+        "tv_u_per_s_steady": tv_steady / steady_seconds,
+        "rms_du_dt": jnp.sqrt(jnp.mean((du / T) ** 2)),
+        "switch_rate_s": jnp.sum(jnp.where(m_du, flips, False)) / steady_seconds,
+        "rms_s_steady": jnp.sqrt(_mean_over(s**2, m)),
+        "max_s_steady": jnp.max(jnp.where(m, jnp.abs(s), 0.0)),
+        "effort": jnp.sum(u**2) * T,
+        "max_u": jnp.max(jnp.abs(u)),
+        "frac_saturated": jnp.mean(jnp.abs(u) > u_limit),
+        "rms_obs_err": jnp.sqrt(_mean_over(obs_err**2, m[1:])),
+    }
+
+
+def batch_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
+    """:func:`trajectory_metrics` over any leading batch axes of ``traj``."""
+    f = lambda tr: trajectory_metrics(tr, T, steady_start=steady_start, u_limit=u_limit)  # noqa: E731
+    for _ in range(traj.e.ndim - 1):
+        f = jax.vmap(f)
+    return f(traj)
+
+
+def cvar(x: np.ndarray, alpha: float = 0.9) -> float:
+    """Conditional value at risk: the mean of the worst ``1 - alpha`` fraction (upper tail)."""
+    x = np.sort(np.asarray(x, dtype=float))
+    if x.size == 0:
+        return float("nan")
+    k = max(1, int(np.ceil((1.0 - alpha) * x.size)))
+    return float(np.mean(x[-k:]))
+
+
+def summarize(per_run: dict[str, np.ndarray], diverged: np.ndarray) -> dict:
+    """Batch statistics over runs (axis 0), divergent runs excluded and counted.
+
+    Returns ``{"n": ..., "n_diverged": ..., "metrics": {name: {mean, std, q05, q50, q95, cvar90,
+    min, max}}}``; a metric with no finite value left has ``None`` statistics.
+    """
+    diverged = np.asarray(diverged, dtype=bool).reshape(-1)
+    ok = ~diverged
+    out = {"n": int(diverged.size), "n_diverged": int(diverged.sum()), "metrics": {}}
+    for name, values in per_run.items():
+        v = np.asarray(values, dtype=float).reshape(-1)[ok]
+        n_nonfinite = int(np.sum(~np.isfinite(v)))
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            stats = dict.fromkeys(("mean", "std", "q05", "q50", "q95", "cvar90", "min", "max"))
+        else:
+            q05, q50, q95 = np.quantile(v, [0.05, 0.5, 0.95])
+            stats = {
+                "mean": float(v.mean()),
+                "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+                "q05": float(q05),
+                "q50": float(q50),
+                "q95": float(q95),
+                "cvar90": cvar(v, 0.9),
+                "min": float(v.min()),
+                "max": float(v.max()),
+            }
+        if n_nonfinite:
+            stats["n_nonfinite"] = n_nonfinite
+        out["metrics"][name] = stats
+    return out

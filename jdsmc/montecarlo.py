@@ -1,0 +1,166 @@
+"""Batched robustness Monte Carlo: one scenario, many seeds, ``vmap`` over seeds and commands.
+
+Seed ``i`` of base key ``key`` draws everything it needs from ``fold_in(key, i)``: its disturbance
+(sub-stream 0), its true plant (1) and its sensor noise (2). Results therefore do not depend on
+the batch size, the chunk size or the device count. Large batches run in fixed-size chunks (one
+compilation, bounded memory); the last chunk is padded and the padding dropped.
+
+This module sits after :mod:`jdsmc.metrics` in the data flow (it returns metrics), which is why
+it is not part of :mod:`jdsmc.simulate`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.actuator import Actuator, SensorNoise
+from jdsmc.control import SWITCHING, Gains, check_feasible
+from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant
+from jdsmc.errors import ConfigError
+from jdsmc.metrics import batch_metrics, summarize
+from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
+from jdsmc.scenario import Scenario
+from jdsmc.simulate import Trajectory, loop_params, rollout
+
+__all__ = ["World", "world", "seed_keys", "rollout_seed", "monte_carlo", "MonteCarloResult"]
+
+DISTURBANCE, PLANT, SENSOR = 0, 1, 2
+
+
+class World(NamedTuple):
+    """The traced numbers of a scenario (changing them never recompiles)."""
+
+    model: DiscretePlant
+    plant: PitchPlant | LinearPlant  # nominal true plant (continuous)
+    disturbance: Disturbance
+    uncertainty: Uncertainty
+    actuator: Actuator
+    sensor: SensorNoise
+    r: jax.Array  # (C, N)
+    rd: jax.Array  # (C, N)
+    x0: jax.Array  # (2,)
+    div_limit: jax.Array
+
+
+def world(scn: Scenario) -> World:
+    ref = scn.references()
+    return World(
+        model=scn.model(),
+        plant=scn.plant,
+        disturbance=scn.disturbance,
+        uncertainty=scn.uncertainty,
+        actuator=scn.actuator,
+        sensor=scn.sensor,
+        r=ref.r,
+        rd=ref.rd,
+        x0=jnp.asarray(scn.x0, ref.r.dtype),
+        div_limit=jnp.asarray(scn.div_limit, ref.r.dtype),
+    )
+
+
+def seed_keys(key: jax.Array, seeds: jax.Array) -> jax.Array:
+    """Per-seed keys ``fold_in(key, i)``: independent of how seeds are batched."""
+    return jax.vmap(jax.random.fold_in, (None, 0))(key, seeds)
+
+
+def rollout_seed(
+    w: World, gains: Gains, key: jax.Array, width, *, switching: str, uncertain: bool
+) -> Trajectory:
+    """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,)."""
+    N = w.r.shape[-1]
+    T = w.model.T
+    dtype = w.r.dtype
+    d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), w.disturbance, N, T, dtype)
+    truth = sample_plant(jax.random.fold_in(key, PLANT), w.plant, w.uncertainty) if uncertain else w.plant
+    if w.sensor.enabled:
+        noise = w.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype)
+    else:
+        noise = jnp.zeros((N, 2), dtype)
+    params = loop_params(w.model, gains, truth, width=width, actuator=w.actuator, div_limit=w.div_limit)
+    run = lambda r, rd: rollout(params, w.x0, r, rd, d, noise, switching=switching)  # noqa: E731
+    return jax.vmap(run)(w.r, w.rd)
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloResult:
+    """Per-seed metrics ``{name: (n_seeds, n_commands)}``, divergence flags, and statistics.
+
+    ``summary`` maps each command label (and ``"all"``) to :func:`jdsmc.metrics.summarize`.
+    """
+
+    seeds: np.ndarray
+    commands: tuple[str, ...]
+    per_seed: dict[str, np.ndarray]
+    diverged: np.ndarray
+    summary: dict
+
+
+@functools.partial(jax.jit, static_argnames=("switching", "uncertain"))
+def _batch(w: World, gains: Gains, key, seeds, width, steady_start, u_limit, *, switching: str, uncertain: bool):
+    keys = seed_keys(key, seeds)
+    traj = jax.vmap(lambda k: rollout_seed(w, gains, k, width, switching=switching, uncertain=uncertain))(keys)
+    m = batch_metrics(traj, w.model.T, steady_start=steady_start, u_limit=u_limit)
+    return m, traj.diverged
+
+
+def monte_carlo(
+    key: jax.Array,
+    scenario: Scenario,
+    gains: Gains | None = None,
+    n_seeds: int | None = None,
+    *,
+    start: int = 0,
+    chunk: int | None = None,
+    switching: str | None = None,
+    width=None,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Run seeds ``start .. start + n_seeds - 1`` of ``scenario`` with ``gains``.
+
+    Defaults come from the scenario (its gains, ``[montecarlo] seeds``/``chunk``, switching and
+    width). ``progress(done, total)`` is called after each chunk.
+    """
+    gains = scenario.gains if gains is None else gains
+    n_seeds = scenario.seeds if n_seeds is None else n_seeds
+    chunk = scenario.chunk if chunk is None else chunk
+    switching = scenario.switching if switching is None else switching
+    width = scenario.width if width is None else width
+    if not isinstance(n_seeds, int) or isinstance(n_seeds, bool) or n_seeds < 1:
+        raise ConfigError(f"seeds = {n_seeds!r}: must be an integer >= 1")
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ConfigError(f"chunk = {chunk!r}: must be an integer >= 1")
+    if switching not in SWITCHING:
+        raise ConfigError(f"switching = {switching!r}: must be one of {', '.join(SWITCHING)}")
+    w = world(scenario)
+    check_feasible(w.model, gains)
+    chunk = min(chunk, n_seeds)
+    width = jnp.asarray(width, w.r.dtype)
+    parts, divs = [], []
+    for lo in range(0, n_seeds, chunk):
+        n = min(chunk, n_seeds - lo)
+        idx = start + lo + np.arange(chunk)
+        idx[n:] = idx[0]  # padding, dropped below
+        m, dv = _batch(
+            w, gains, key, jnp.asarray(idx, jnp.uint32), width, scenario.steady_start, scenario.u_limit,
+            switching=switching, uncertain=scenario.has_uncertainty,
+        )
+        m, dv = jax.device_get((m, dv))
+        parts.append({k: v[:n] for k, v in m.items()})
+        divs.append(dv[:n])
+        if progress is not None:
+            progress(lo + n, n_seeds)
+    per_seed = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    diverged = np.concatenate(divs)
+    labels = scenario.command_labels
+    summary = {lab: summarize({k: v[:, c] for k, v in per_seed.items()}, diverged[:, c]) for c, lab in enumerate(labels)}
+    summary["all"] = summarize(per_seed, diverged)
+    return MonteCarloResult(
+        seeds=start + np.arange(n_seeds), commands=labels, per_seed=per_seed, diverged=diverged, summary=summary
+    )

@@ -1,0 +1,180 @@
+r"""The pitch-channel plant and its exact zero-order-hold discretisation (SPEC §2).
+
+Continuous model (paper eq. 1-2), state ``x = [alpha, omega]`` in deg and deg/s:
+
+.. math::
+
+    \dot x = A x + B (u + d), \quad
+    A = \begin{bmatrix} 0 & 1 \\ C_{m\alpha} Q S l / J_z & C_{m\omega} Q S l^2 / (2 V J_z)\end{bmatrix},\quad
+    B = \begin{bmatrix} 0 \\ C_{m\delta} Q S l / J_z \end{bmatrix},\quad Q = \rho V^2 / 2.
+
+The linear plant maps degrees to degrees, so it is unit-agnostic. All numbers are pytree leaves so
+that one can ``vmap`` over plant samples and differentiate with respect to aerodynamic coefficients.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError, concrete
+
+__all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "perturb"]
+
+
+def _register(cls):
+    return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls))
+
+
+def _as_float(v):
+    # Python ints become floats so that integer literals never start integer arithmetic; arrays
+    # and tracers are left alone (their dtype is the caller's choice, float32 by default).
+    return float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+
+
+@_register
+class PitchPlant:
+    """Lift-type aircraft pitch channel with the SPEC §2 defaults (35 km, 1950 m/s).
+
+    ``cma`` [1/rad] static stability, ``cmw`` [-] pitch damping (normalised by ``l / 2V``),
+    ``cmd`` [1/rad] elevator effectiveness, ``V`` [m/s], ``rho`` [kg/m^3], ``S`` [m^2], ``l`` [m],
+    ``Jz`` [kg m^2]. The aero coefficients are assumptions of SPEC §2 (the paper gives none).
+    """
+
+    cma: jax.Array = -0.20
+    cmw: jax.Array = -2.0
+    cmd: jax.Array = -0.15
+    V: jax.Array = 1950.0
+    rho: jax.Array = 8.4634e-3
+    S: jax.Array = 0.4
+    l: jax.Array = 5.0  # noqa: E741 -- the paper's symbol for the reference length
+    Jz: jax.Array = 1200.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _as_float(getattr(self, f.name)))
+        for name in ("V", "rho", "S", "l", "Jz"):
+            vals = concrete(getattr(self, name))
+            if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+                raise ConfigError(f"PitchPlant.{name} = {vals[0]}: must be finite and > 0")
+        for name in ("cma", "cmw", "cmd"):
+            vals = concrete(getattr(self, name))
+            if vals is not None and not np.all(np.isfinite(vals[0])):
+                raise ConfigError(f"PitchPlant.{name} = {vals[0]}: must be finite")
+
+    @property
+    def Q(self) -> jax.Array:
+        """Dynamic pressure [Pa]."""
+        return 0.5 * self.rho * self.V**2
+
+    @property
+    def A(self) -> jax.Array:
+        """State matrix, shape (2, 2) (or (..., 2, 2) for batched coefficients)."""
+        qsl = self.Q * self.S * self.l / self.Jz
+        a21 = self.cma * qsl
+        a22 = self.cmw * qsl * self.l / (2.0 * self.V)
+        zero, one = jnp.zeros_like(a21), jnp.ones_like(a21)
+        return jnp.stack([jnp.stack([zero, one], -1), jnp.stack([a21, a22], -1)], -2)
+
+    @property
+    def B(self) -> jax.Array:
+        """Input matrix, shape (2,)."""
+        b2 = self.cmd * self.Q * self.S * self.l / self.Jz
+        return jnp.stack([jnp.zeros_like(b2), b2], -1)
+
+
+@_register
+class LinearPlant:
+    """Any continuous 2-state plant ``xdot = A x + B (u + d)`` with ``x = [angle, rate]``.
+
+    ``A`` has shape (2, 2); ``B`` shape (2,) or (2, 1) (stored as (2,)). Example, the textbook
+    DC-motor-like plant ``133 / (s (s + 25))``: ``LinearPlant([[0, 1], [0, -25]], [0, 133])``.
+    """
+
+    A: jax.Array
+    B: jax.Array
+
+    def __post_init__(self):
+        A, B = self.A, self.B
+        if isinstance(A, (list, tuple)):
+            A = np.asarray(A, dtype=float)
+        if isinstance(B, (list, tuple)):
+            B = np.asarray(B, dtype=float)
+        if getattr(B, "shape", None) == (2, 1):
+            B = B.reshape(2)
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        vals = concrete(A, B)
+        if vals is None:
+            return
+        a, b = vals
+        if a.shape != (2, 2):
+            raise ConfigError(f"LinearPlant.A has shape {a.shape}: must be (2, 2) for x = [angle, rate]")
+        if b.shape != (2,):
+            raise ConfigError(f"LinearPlant.B has shape {b.shape}: must be (2,) or (2, 1)")
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise ConfigError("LinearPlant.A and .B must be finite (found NaN or inf)")
+
+
+@_register
+class DiscretePlant:
+    """``x(k+1) = G x(k) + F (u(k) + d(k))`` with sampling time ``T`` [s].
+
+    ``G`` has shape (n, n), ``F`` shape (n,); n = 2 for the plant of SPEC §2.
+    """
+
+    G: jax.Array
+    F: jax.Array
+    T: jax.Array
+
+    def __post_init__(self):
+        object.__setattr__(self, "T", _as_float(self.T))
+        vals = concrete(self.G, self.F, self.T)
+        if vals is None:
+            return
+        G, F, T = vals
+        n = G.shape[0] if G.ndim == 2 else -1
+        if G.ndim != 2 or G.shape != (n, n) or F.shape != (n,):
+            raise ConfigError(f"DiscretePlant: G {G.shape} and F {F.shape} must be (n, n) and (n,)")
+        if not (np.all(np.isfinite(G)) and np.all(np.isfinite(F))):
+            raise ConfigError("DiscretePlant.G and .F must be finite (found NaN or inf)")
+        if T.shape != () or not (np.isfinite(T) and T > 0):
+            raise ConfigError(f"DiscretePlant.T = {T}: the sampling time must be a finite scalar > 0 s")
+
+
+def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
+    r"""Exact ZOH of ``xdot = A x + Bs w``: ``expm([[A, Bs], [0, 0]] T) = [[G, Fs], [0, I]]``.
+
+    ``A`` (n, n), ``Bs`` (n, m); returns ``G`` (n, n) and ``Fs`` (n, m). Differentiable in ``A``,
+    ``Bs`` and ``T`` (``jax.scipy.linalg.expm``), so gradients reach plant parameters.
+    """
+    n, m = Bs.shape
+    M = jnp.zeros((n + m, n + m), dtype=jnp.result_type(A, Bs, T))
+    M = M.at[:n, :n].set(A).at[:n, n:].set(Bs)
+    E = jax.scipy.linalg.expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
+    """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (SPEC §2)."""
+    vals = concrete(T)
+    if vals is not None and not (vals[0].shape == () and np.isfinite(vals[0]) and vals[0] > 0):
+        raise ConfigError(f"discretize: T = {vals[0]}: the sampling time must be a finite scalar > 0 s")
+    G, F = zoh(jnp.asarray(plant.A), jnp.asarray(plant.B)[:, None], T)
+    return DiscretePlant(G=G, F=F[:, 0], T=T)
+
+
+def perturb(plant: PitchPlant | LinearPlant, a21=1.0, a22=1.0, b2=1.0) -> LinearPlant:
+    """Scale the stiffness ``A[1,0]``, damping ``A[1,1]`` and control ``B[1]`` entries.
+
+    For a :class:`PitchPlant` these are exactly the factors on ``cma``, ``cmw`` and ``cmd``
+    (each entry is linear in its coefficient), so one mechanism serves every 2-state plant.
+    """
+    A = jnp.asarray(plant.A)
+    B = jnp.asarray(plant.B)
+    A = A.at[1, 0].multiply(a21).at[1, 1].multiply(a22)
+    B = B.at[1].multiply(b2)
+    return LinearPlant(A=A, B=B)

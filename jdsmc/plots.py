@@ -1,0 +1,95 @@
+"""Matplotlib figures. Every function returns the Figure; library code never calls ``plt.show``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jdsmc.simulate import Trajectory  # noqa: E402
+
+__all__ = ["response_figure", "histogram_figure", "save"]
+
+
+def response_figure(
+    trajs: Sequence[Trajectory] | Trajectory,
+    labels: Sequence[str] | None = None,
+    *,
+    title: str = "",
+    observer: bool | None = None,
+):
+    """Angle of attack against the command, elevator, sliding variable and (if the observer is
+    on) ``dhat`` against the true disturbance, for one or several overlaid trajectories.
+    """
+    if isinstance(trajs, Trajectory):
+        trajs = [trajs]
+    trajs = [Trajectory(*(np.asarray(f) for f in tr)) for tr in trajs]
+    labels = list(labels) if labels is not None else [None] * len(trajs)
+    if observer is None:
+        observer = any(np.any(tr.dhat != 0) for tr in trajs)
+    n = 4 if observer else 3
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n + 0.6), sharex=True, constrained_layout=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (tr, lab) in enumerate(zip(trajs, labels, strict=True)):
+        c = colors[i % len(colors)]
+        axes[0].plot(tr.t, tr.alpha, color=c, lw=1.2, label=lab)
+        axes[1].plot(tr.t, tr.u, color=c, lw=0.8)
+        axes[2].plot(tr.t, tr.s, color=c, lw=0.8)
+        if observer:
+            axes[3].plot(tr.t, tr.dhat, color=c, lw=0.9, label=None if lab is None else f"dhat, {lab}")
+    axes[0].plot(trajs[0].t, trajs[0].r, "k--", lw=1.0, label="command r")
+    axes[0].set_ylabel("alpha [deg]")
+    axes[1].set_ylabel("elevator u [deg]")
+    axes[2].set_ylabel("sliding variable s")
+    axes[2].axhline(0.0, color="0.6", lw=0.6)
+    if observer:
+        axes[3].plot(trajs[0].t, trajs[0].d, color="0.3", lw=0.6, alpha=0.6, label="true d")
+        axes[3].set_ylabel("disturbance [deg]")
+        axes[3].legend(loc="upper right", fontsize=7, ncol=2)
+    axes[0].legend(loc="lower right", fontsize=8, ncol=min(5, len(trajs) + 1))
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def histogram_figure(per_seed: dict[str, np.ndarray], names: Sequence[str], *, labels=None, diverged=None, title=""):
+    """Histograms of per-seed metrics (columns: commands), divergent seeds excluded and counted."""
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.0), constrained_layout=True)
+    axes = np.atleast_1d(axes)
+    for ax, name in zip(axes, names, strict=True):
+        v = np.asarray(per_seed[name], dtype=float)
+        v = v.reshape(v.shape[0], -1)
+        ok = np.ones_like(v, dtype=bool) if diverged is None else ~np.asarray(diverged).reshape(v.shape)
+        for c in range(v.shape[1]):
+            x = v[ok[:, c], c]
+            x = x[np.isfinite(x)]
+            lab = labels[c] if labels is not None else None
+            ax.hist(x, bins=30, alpha=0.6, label=lab)
+        ax.set_xlabel(name)
+        ax.set_ylabel("seeds")
+        ax.grid(alpha=0.3)
+    if labels is not None:
+        axes[0].legend(fontsize=8)
+    if title:
+        n_div = 0 if diverged is None else int(np.sum(diverged))
+        fig.suptitle(f"{title} (divergent runs excluded: {n_div})", fontsize=10)
+    return fig
+
+
+def save(fig, path, *, svg: bool = False) -> None:
+    """Write ``fig`` to ``path`` (PNG), and an SVG beside it if asked; then close it."""
+    from jdsmc.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    if svg:
+        with atomic_path(str(path)[: -len(".png")] + ".svg") as tmp:
+            fig.savefig(tmp, format="svg")
+    plt.close(fig)

@@ -1,0 +1,111 @@
+"""Commands ``(r, rd)`` in deg and deg/s, sampled at ``t_k = k T`` for ``k = 0 .. N-1`` (SPEC §4).
+
+The law extrapolates the command one step ahead (``R1 = 2 R(k) - R(k-1)``), so a raw step inside
+the horizon makes it ask for hundreds of degrees of elevator in one step; :func:`prefilter` (a
+critically damped second-order filter, ``w = 4 rad/s`` by default) is the remedy a control
+engineer would reach for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError, concrete
+from jdsmc.plant import zoh
+
+__all__ = ["Reference", "CommandSpec", "sine", "step", "prefilter", "from_arrays", "make_command", "COMMANDS"]
+
+COMMANDS = ("sine", "step")
+
+
+class Reference(NamedTuple):
+    r: jax.Array  # (N,) deg
+    rd: jax.Array  # (N,) deg/s
+
+
+def _times(N: int, T) -> jax.Array:
+    return jnp.arange(N, dtype=jnp.result_type(float)) * T
+
+
+def sine(N: int, T, *, amplitude=0.5, frequency_hz=0.5) -> Reference:
+    """``r = amplitude sin(2 pi f t)`` with the analytic rate. Default: ``0.5 sin(pi t)`` deg."""
+    w = 2.0 * jnp.pi * frequency_hz
+    t = _times(N, T)
+    return Reference(amplitude * jnp.sin(w * t), amplitude * w * jnp.cos(w * t))
+
+
+def prefilter(r: jax.Array, T, *, omega_n=4.0, r0=0.0) -> Reference:
+    r"""Critically damped second-order prefilter ``rf'' = w^2 (r - rf) - 2 w rf'``, exact ZOH.
+
+    Starts at rest at ``r0`` (deg); returns ``(rf, rf')`` at each sample, shapes (N,).
+    """
+    r = jnp.asarray(r)
+    w = jnp.asarray(omega_n, dtype=r.dtype)
+    A = jnp.array([[0.0, 1.0], [-(w**2), -2.0 * w]], dtype=r.dtype)
+    B = jnp.stack([jnp.zeros_like(w), w**2])[:, None]
+    G, F = zoh(A, B, T)
+
+    def body(z, rk):
+        return G @ z + F[:, 0] * rk, z
+
+    z0 = jnp.stack([jnp.asarray(r0, dtype=r.dtype), jnp.zeros((), dtype=r.dtype)])
+    _, z = jax.lax.scan(body, z0, r)
+    return Reference(z[:, 0], z[:, 1])
+
+
+def step(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -> Reference:
+    """``r = amplitude`` for ``t >= t_step`` (0 before), ``rd = 0``; optionally prefiltered."""
+    t = _times(N, T)
+    # Half a sample of slack so that t_step = k T lands on sample k despite rounding.
+    r = jnp.where(t >= t_step - 0.5 * T, amplitude, 0.0).astype(t.dtype)
+    if filtered:
+        return prefilter(r, T, omega_n=omega_n)
+    return Reference(r, jnp.zeros_like(r))
+
+
+def from_arrays(r, rd=None, *, T=None) -> Reference:
+    """A user command. Without ``rd`` the rate is the backward difference ``(r(k) - r(k-1)) / T``."""
+    r = jnp.asarray(r, dtype=jnp.result_type(float))
+    vals = concrete(r)
+    if vals is not None:
+        if vals[0].ndim != 1 or vals[0].shape[0] < 2:
+            raise ConfigError(f"command r has shape {vals[0].shape}: must be (N,) with N >= 2 samples")
+        if not np.all(np.isfinite(vals[0])):
+            raise ConfigError("command r contains NaN or inf: give finite samples in deg")
+    if rd is None:
+        if T is None:
+            raise ConfigError("from_arrays: give rd, or T to differentiate r")
+        rd = jnp.concatenate([jnp.zeros(1, r.dtype), jnp.diff(r) / T])
+    rd = jnp.asarray(rd, dtype=r.dtype)
+    if rd.shape != r.shape:
+        raise ConfigError(f"command rd has shape {rd.shape}: must match r {r.shape}")
+    return Reference(r, rd)
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandSpec:
+    """A command as a scenario names it: ``kind`` ``"sine"`` or ``"step"`` and its numbers."""
+
+    kind: str = "sine"
+    amplitude: float = 0.5
+    frequency_hz: float = 0.5  # sine only
+    t_step: float = 0.0  # step only
+    prefilter: bool = False  # step only
+    omega_n: float = 4.0  # prefilter natural frequency, rad/s
+
+    @property
+    def label(self) -> str:
+        return self.kind
+
+
+def make_command(spec: CommandSpec, N: int, T) -> Reference:
+    if spec.kind == "sine":
+        return sine(N, T, amplitude=spec.amplitude, frequency_hz=spec.frequency_hz)
+    if spec.kind == "step":
+        return step(N, T, amplitude=spec.amplitude, t_step=spec.t_step, filtered=spec.prefilter, omega_n=spec.omega_n)
+    raise ConfigError(f"command kind = {spec.kind!r}: must be one of {', '.join(COMMANDS)}")

@@ -1,0 +1,232 @@
+"""The closed loop: plant + disturbance observer + law as one pure ``lax.scan`` step.
+
+``closed_loop_step(params, carry, inputs) -> (carry, outputs)`` is scan-shaped: per-step inputs
+(``R = [r, rd]``, ``d``, sensor noise) are ``xs`` with a leading time axis, everything that does
+not change from step to step (``Ce G``, ``1/CeF``, ``1-qT``, the true plant's ZOH matrices) is
+hoisted into ``params`` before the scan. Nothing here prints, mutates or samples.
+
+Divergence (a non-finite state or ``|alpha| > div_limit`` deg, default 90) is flagged, never
+raised: from the step that would cross the limit on, the true state is frozen at its last good
+value. That keeps every number finite, so a diverged seed inside a batch or a tuning objective
+cannot poison the others or a gradient with NaN (the "double where" idea applied to the state).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.actuator import Actuator, TruePlant, actuate, true_plant
+from jdsmc.control import (
+    SWITCHING,
+    ControllerState,
+    Gains,
+    LawCoefficients,
+    check_feasible,
+    control_step,
+    init_controller,
+    law_coefficients,
+)
+from jdsmc.errors import ConfigError, concrete
+from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
+
+__all__ = ["Trajectory", "LoopParams", "Carry", "StepInputs", "closed_loop_step", "rollout", "simulate"]
+
+DIV_LIMIT = 90.0
+
+
+class LoopParams(NamedTuple):
+    coef: LawCoefficients
+    plant: TruePlant
+    actuator: Actuator
+    T: jax.Array
+    div_limit: jax.Array
+
+
+class Carry(NamedTuple):
+    z: jax.Array  # (n,) true state, [alpha, omega] or [alpha, omega, delta]
+    ctrl: ControllerState
+    u_prev: jax.Array  # deflection command of the previous step (for the rate limit)
+    diverged: jax.Array  # bool, sticky
+
+
+class StepInputs(NamedTuple):
+    R: jax.Array  # (2,) [r, rd] deg, deg/s
+    d: jax.Array  # () deg
+    noise: jax.Array  # (2,) sensor noise on [alpha, omega]
+
+
+class StepOutput(NamedTuple):
+    alpha: jax.Array
+    omega: jax.Array
+    u: jax.Array  # commanded by the law
+    u_applied: jax.Array  # after rate limit and saturation
+    s: jax.Array
+    dhat: jax.Array
+    theta: jax.Array
+    e: jax.Array  # r - alpha (true, not measured)
+    diverged: jax.Array
+
+
+def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, switching: str):
+    """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
+    x = carry.z[:2]
+    ctrl, law = control_step(params.coef, carry.ctrl, x + inputs.noise, inputs.R, switching=switching)
+    u_app = actuate(params.actuator, law.u, carry.u_prev, params.T)
+    p = params.plant
+    z_next = p.G @ carry.z + p.Fu * u_app + p.Fd * inputs.d
+    bad = ~jnp.all(jnp.isfinite(z_next)) | (jnp.abs(z_next[0]) > params.div_limit)
+    diverged = carry.diverged | bad
+    z_next = jnp.where(diverged, carry.z, z_next)
+    out = StepOutput(
+        alpha=x[0],
+        omega=x[1],
+        u=law.u,
+        u_applied=u_app,
+        s=law.s,
+        dhat=law.dhat,
+        theta=law.theta,
+        e=inputs.R[0] - x[0],
+        diverged=diverged,
+    )
+    return Carry(z=z_next, ctrl=ctrl, u_prev=u_app, diverged=diverged), out
+
+
+class Trajectory(NamedTuple):
+    """Per-step signals, each of shape (N,) (or (..., N) when batched); ``diverged`` per run."""
+
+    t: jax.Array
+    r: jax.Array
+    rd: jax.Array
+    d: jax.Array
+    alpha: jax.Array
+    omega: jax.Array
+    u: jax.Array
+    u_applied: jax.Array
+    s: jax.Array
+    dhat: jax.Array
+    theta: jax.Array
+    e: jax.Array
+    diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
+
+
+def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: str) -> Trajectory:
+    """Scan :func:`closed_loop_step` over the horizon (the pure core of :func:`simulate`)."""
+    R = jnp.stack([r, rd], axis=-1)
+    n = params.plant.G.shape[0]
+    z0 = jnp.zeros(n, x0.dtype).at[:2].set(x0)
+    carry0 = Carry(
+        z=z0,
+        ctrl=init_controller(R[0]),
+        u_prev=jnp.zeros((), x0.dtype),
+        diverged=jnp.zeros((), bool),
+    )
+    step = lambda c, i: closed_loop_step(params, c, i, switching=switching)  # noqa: E731
+    last, out = jax.lax.scan(step, carry0, StepInputs(R=R, d=d, noise=noise))
+    t = jnp.arange(r.shape[0], dtype=r.dtype) * params.T
+    return Trajectory(
+        t=t,
+        r=r,
+        rd=rd,
+        d=d,
+        alpha=out.alpha,
+        omega=out.omega,
+        u=out.u,
+        u_applied=out.u_applied,
+        s=out.s,
+        dhat=out.dhat,
+        theta=out.theta,
+        e=out.e,
+        diverged=last.diverged,
+    )
+
+
+def loop_params(
+    model: DiscretePlant,
+    gains: Gains,
+    plant=None,
+    *,
+    width=0.05,
+    actuator: Actuator | None = None,
+    div_limit=DIV_LIMIT,
+) -> LoopParams:
+    """Everything the scan needs that does not change per step. ``plant`` is the true plant:
+    ``None`` (= the model), a :class:`DiscretePlant`, or a continuous plant discretised at ``model.T``.
+    """
+    actuator = actuator or Actuator()
+    truth = true_plant(model if plant is None else plant, model.T, actuator.lag_tau)
+    dtype = jnp.asarray(model.G).dtype
+    return LoopParams(
+        coef=law_coefficients(model, gains, width),
+        plant=truth,
+        actuator=actuator,
+        T=jnp.asarray(model.T, dtype),
+        div_limit=jnp.asarray(div_limit, dtype),
+    )
+
+
+_rollout_jit = jax.jit(rollout, static_argnames=("switching",))
+
+
+def _check_signal(name: str, v, N: int | None, shape_hint: str) -> None:
+    vals = concrete(v)
+    if vals is None:
+        return
+    a = vals[0]
+    if a.ndim != len(shape_hint.split(",")) or (N is not None and a.shape[0] != N):
+        raise ConfigError(f"{name} has shape {a.shape}: must be ({shape_hint}) with N = {N} (the length of r)")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} contains NaN or inf: give finite samples")
+
+
+def simulate(
+    dp: DiscretePlant,
+    gains: Gains,
+    *,
+    r,
+    rd,
+    d=None,
+    x0=(0.0, 0.0),
+    plant: PitchPlant | LinearPlant | DiscretePlant | None = None,
+    switching: str = "sign",
+    width=0.05,
+    actuator: Actuator | None = None,
+    noise=None,
+    div_limit=DIV_LIMIT,
+) -> Trajectory:
+    """Simulate the closed loop of SPEC §3 over ``N = len(r)`` samples.
+
+    ``dp`` is the controller's model; ``plant`` the true plant (default: the model). ``r``, ``rd``,
+    ``d`` (deg, deg/s, deg; ``d`` defaults to 0) have shape (N,); ``x0 = [alpha0, omega0]``;
+    ``noise`` (N, 2) is added to the measured state. ``switching`` is one of ``sign``, ``sat``,
+    ``tanh``, ``frac`` (smooth ones use ``width``, in units of ``s``). jit/vmap/grad-compatible;
+    input checks apply to concrete values only.
+    """
+    if switching not in SWITCHING:
+        raise ConfigError(f"switching = {switching!r}: must be one of {', '.join(SWITCHING)}")
+    dtype = jnp.asarray(dp.G).dtype
+    N = np.shape(r)[0] if np.ndim(r) >= 1 else None
+    _check_signal("r", r, None, "N")
+    if N is None or N < 2:
+        raise ConfigError(f"r has {N} samples: the horizon needs N >= 2")
+    _check_signal("rd", rd, N, "N")
+    if d is not None:
+        _check_signal("d", d, N, "N")
+    if noise is not None:
+        _check_signal("noise", noise, N, "N, 2")
+        if np.shape(noise)[1:] != (2,):
+            raise ConfigError(f"noise has shape {np.shape(noise)}: must be (N, 2)")
+    _check_signal("x0", x0, 2, "2")
+    check_feasible(dp, gains)
+    vals = concrete(width)
+    if vals is not None and switching != "sign" and not (np.isfinite(vals[0]) and vals[0] > 0):
+        raise ConfigError(f"width = {vals[0]}: the switching width must be > 0 for {switching!r}")
+    params = loop_params(dp, gains, plant, width=width, actuator=actuator, div_limit=div_limit)
+    r = jnp.asarray(r, dtype)
+    rd = jnp.asarray(rd, dtype)
+    d = jnp.zeros(N, dtype) if d is None else jnp.asarray(d, dtype)
+    noise = jnp.zeros((N, 2), dtype) if noise is None else jnp.asarray(noise, dtype)
+    return _rollout_jit(params, jnp.asarray(x0, dtype), r, rd, d, noise, switching=switching)
