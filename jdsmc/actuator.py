@@ -67,7 +67,8 @@ class SensorNoise:
         dtype = dtype or jnp.result_type(float)
         sa = 0.0 if self.alpha_sigma is None else self.alpha_sigma
         so = 0.0 if self.omega_sigma is None else self.omega_sigma
-        return jax.random.normal(key, (N, 2), dtype) * jnp.stack([jnp.asarray(sa), jnp.asarray(so)]).astype(dtype)
+        scale = jnp.stack([jnp.asarray(sa), jnp.asarray(so)]).astype(dtype)
+        return jax.random.normal(key, (N, 2), dtype) * scale[None, :]
 
 
 class TruePlant(NamedTuple):

@@ -48,13 +48,12 @@ METRICS = (
 )
 
 
-def _steady_mask(N: int, T, steady_start) -> jax.Array:
-    t = jnp.arange(N) * T
-    return t >= steady_start - 0.5 * T
+def _count(m, dtype) -> jax.Array:
+    return jnp.maximum(jnp.sum(m), 1).astype(dtype)
 
 
 def _mean_over(x, m):
-    return jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    return jnp.sum(jnp.where(m, x, 0.0)) / _count(m, x.dtype)
 
 
 def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
@@ -63,12 +62,12 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     N = e.shape[0]
     t = jnp.arange(N, dtype=e.dtype) * T
     horizon = N * T
-    m = _steady_mask(N, T, steady_start)
+    m = t >= steady_start - 0.5 * T
     ae = jnp.abs(e)
     du = jnp.diff(u)
     m_du = m[1:]
     tv_steady = jnp.sum(jnp.where(m_du, jnp.abs(du), 0.0))
-    steady_seconds = jnp.maximum(jnp.sum(m_du), 1) * T
+    steady_seconds = _count(m_du, e.dtype) * T
     flips = (jnp.sign(s[1:]) * jnp.sign(s[:-1])) < 0
     e0 = ae[0]
     # reach: first sample inside 10 % of the initial error; settle: after the last sample outside 2 %.
@@ -76,7 +75,7 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     t_reach = jnp.where(jnp.any(inside10), t[jnp.argmax(inside10)], horizon)
     outside2 = ae > 0.02 * e0
     last_out = N - 1 - jnp.argmax(outside2[::-1])
-    t_settle = jnp.where(jnp.any(outside2), jnp.minimum((last_out + 1) * T, horizon), 0.0)
+    t_settle = jnp.where(jnp.any(outside2), jnp.minimum((last_out + 1).astype(e.dtype) * T, horizon), 0.0)
     obs_err = traj.dhat[1:] - traj.d[:-1]
     return {
         "iae": jnp.sum(ae) * T,
@@ -90,12 +89,12 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
         "tv_u_per_s": jnp.sum(jnp.abs(du)) / horizon,
         "tv_u_per_s_steady": tv_steady / steady_seconds,
         "rms_du_dt": jnp.sqrt(jnp.mean((du / T) ** 2)),
-        "switch_rate_s": jnp.sum(jnp.where(m_du, flips, False)) / steady_seconds,
+        "switch_rate_s": jnp.sum(jnp.where(m_du, flips, False)).astype(e.dtype) / steady_seconds,
         "rms_s_steady": jnp.sqrt(_mean_over(s**2, m)),
         "max_s_steady": jnp.max(jnp.where(m, jnp.abs(s), 0.0)),
         "effort": jnp.sum(u**2) * T,
         "max_u": jnp.max(jnp.abs(u)),
-        "frac_saturated": jnp.mean(jnp.abs(u) > u_limit),
+        "frac_saturated": jnp.mean((jnp.abs(u) > u_limit).astype(e.dtype)),
         "rms_obs_err": jnp.sqrt(_mean_over(obs_err**2, m[1:])),
     }
 

@@ -103,17 +103,19 @@ class LinearPlant:
             A = np.asarray(A, dtype=float)
         if isinstance(B, (list, tuple)):
             B = np.asarray(B, dtype=float)
-        if getattr(B, "shape", None) == (2, 1):
-            B = B.reshape(2)
+        shape = getattr(B, "shape", None)
+        if shape is not None and len(shape) >= 2 and shape[-2:] == (2, 1):
+            B = B.reshape(shape[:-1])
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "B", B)
         vals = concrete(A, B)
         if vals is None:
             return
         a, b = vals
-        if a.shape != (2, 2):
+        # Leading axes are batch axes (vmap re-builds the dataclass with batched leaves).
+        if a.shape[-2:] != (2, 2):
             raise ConfigError(f"LinearPlant.A has shape {a.shape}: must be (2, 2) for x = [angle, rate]")
-        if b.shape != (2,):
+        if b.shape[-1:] != (2,):
             raise ConfigError(f"LinearPlant.B has shape {b.shape}: must be (2,) or (2, 1)")
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
             raise ConfigError("LinearPlant.A and .B must be finite (found NaN or inf)")
@@ -136,12 +138,12 @@ class DiscretePlant:
         if vals is None:
             return
         G, F, T = vals
-        n = G.shape[0] if G.ndim == 2 else -1
-        if G.ndim != 2 or G.shape != (n, n) or F.shape != (n,):
+        n = G.shape[-1] if G.ndim >= 2 else -1
+        if G.ndim < 2 or G.shape[-2] != n or F.shape[-1:] != (n,):
             raise ConfigError(f"DiscretePlant: G {G.shape} and F {F.shape} must be (n, n) and (n,)")
         if not (np.all(np.isfinite(G)) and np.all(np.isfinite(F))):
             raise ConfigError("DiscretePlant.G and .F must be finite (found NaN or inf)")
-        if T.shape != () or not (np.isfinite(T) and T > 0):
+        if not np.all(np.isfinite(T) & (T > 0)):
             raise ConfigError(f"DiscretePlant.T = {T}: the sampling time must be a finite scalar > 0 s")
 
 
@@ -161,7 +163,7 @@ def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
 def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
     """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (SPEC §2)."""
     vals = concrete(T)
-    if vals is not None and not (vals[0].shape == () and np.isfinite(vals[0]) and vals[0] > 0):
+    if vals is not None and not np.all(np.isfinite(vals[0]) & (vals[0] > 0)):
         raise ConfigError(f"discretize: T = {vals[0]}: the sampling time must be a finite scalar > 0 s")
     G, F = zoh(jnp.asarray(plant.A), jnp.asarray(plant.B)[:, None], T)
     return DiscretePlant(G=G, F=F[:, 0], T=T)

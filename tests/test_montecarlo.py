@@ -1,0 +1,111 @@
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jdsmc import ConfigError, Gains
+from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, world
+from jdsmc.scenario import parse_scenario
+
+SMALL = """
+T = 0.005
+horizon = 0.5
+steady_start = 0.25
+x0 = [-3.0, 0.0]
+[[command]]
+kind = "sine"
+[[command]]
+kind = "step"
+[disturbance.white]
+sigma = 0.1
+[disturbance.gauss_markov]
+sigma = 0.2
+tau = 0.1
+[uncertainty]
+cma = 0.3
+cmd = 0.2
+cmw = 0.5
+[sensor]
+alpha_sigma = 0.05
+omega_sigma = 0.02
+[gains]
+c1 = 5.0
+c2 = 1.0
+q = 2.0
+eps = 1.0
+g = 0.95
+[montecarlo]
+chunk = 64
+"""
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return parse_scenario(tomllib.loads(SMALL), name="small")
+
+
+def test_seed_trajectory_is_bitwise_independent_of_batch_size(scn):
+    w = world(scn)
+    key = jax.random.key(7)
+    f = jax.jit(jax.vmap(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True)))
+    ref = f(seed_keys(key, jnp.arange(1)))
+    for B in (7, 4096):
+        tr = f(seed_keys(key, jnp.arange(B)))
+        for a, b in zip(tr, ref, strict=True):
+            np.testing.assert_array_equal(np.asarray(a)[:1], np.asarray(b))
+
+
+def test_seed_metrics_independent_of_batch_and_chunk_size(scn):
+    # Trajectories are bit-identical (above); metric sums may differ in the last ulp because XLA
+    # vectorises a reduction differently for different batch shapes.
+    key = jax.random.key(7)
+    big = monte_carlo(key, scn, n_seeds=1024, chunk=1024)
+    one = monte_carlo(key, scn, n_seeds=1, start=5)
+    seven = monte_carlo(key, scn, n_seeds=7, chunk=3)
+    chunked = monte_carlo(key, scn, n_seeds=300, chunk=128)
+    for name in big.per_seed:
+        np.testing.assert_allclose(one.per_seed[name][0], big.per_seed[name][5], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(seven.per_seed[name], big.per_seed[name][:7], rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(chunked.per_seed[name], big.per_seed[name][:300], rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(chunked.diverged, big.diverged[:300])
+    assert big.per_seed["iae"].shape == (1024, 2)
+    assert big.summary["sine"]["n"] == 1024 and "all" in big.summary
+
+
+def test_vmap_consistency_of_rollout_seed(scn):
+    w = world(scn)
+    keys = seed_keys(jax.random.key(3), jnp.arange(5))
+    f = jax.jit(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True))
+    batched = jax.vmap(f)(keys)
+    for i in range(5):
+        single = f(keys[i])
+        np.testing.assert_array_equal(batched.alpha[i], single.alpha)
+        np.testing.assert_array_equal(batched.u[i], single.u)
+
+
+def test_seeds_differ_and_plants_differ(scn):
+    res = monte_carlo(jax.random.key(0), scn, n_seeds=16)
+    assert np.unique(res.per_seed["iae"][:, 0]).size == 16
+
+
+def test_divergent_seeds_are_counted_not_averaged():
+    # unmodelled actuator lag + a large observer gain: some plant samples lose stability
+    text = SMALL.replace("[uncertainty]\ncma = 0.3", "[actuator]\nlag_tau = 0.01\n[uncertainty]\ncma = 0.3")
+    scn = parse_scenario(tomllib.loads(text.replace("horizon = 0.5", "horizon = 2.0")), name="fragile")
+    res = monte_carlo(jax.random.key(0), scn, Gains(10.0, 1.0, 20.0, 1.0, 1.5), n_seeds=16)
+    div = res.diverged[:, 0]
+    assert 0 < div.sum() < 16
+    s = res.summary["sine"]
+    assert s["n_diverged"] == int(div.sum()) and s["n"] == 16
+    iae = res.per_seed["iae"][:, 0]
+    assert np.all(np.isfinite(iae))
+    np.testing.assert_allclose(s["metrics"]["iae"]["mean"], iae[~div].mean(), rtol=1e-12)
+
+
+def test_bad_arguments(scn):
+    with pytest.raises(ConfigError, match="seeds = 0: must be an integer >= 1"):
+        monte_carlo(jax.random.key(0), scn, n_seeds=0)
+    with pytest.raises(ConfigError, match="qT"):
+        monte_carlo(jax.random.key(0), scn, Gains(5.0, 1.0, 500.0, 1.0, 0.5), n_seeds=2)

@@ -1,0 +1,86 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete
+
+import jdsmc
+from jdsmc import ConfigError, DiscretePlant, LinearPlant, PitchPlant, discretize
+
+
+def test_spec_numbers():
+    p = PitchPlant()
+    np.testing.assert_allclose(p.A, [[0, 1], [-5.36368, -0.0687651]], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(p.B, [0, -4.02276], rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(float(p.Q), 16091, rtol=1e-4)
+    poles = np.linalg.eigvals(np.asarray(p.A))
+    poles = poles[np.argsort(poles.imag)]
+    np.testing.assert_allclose(poles, [-0.03438 - 2.31571j, -0.03438 + 2.31571j], rtol=1e-4)
+    dp = discretize(p, 0.005)
+    np.testing.assert_allclose(dp.G, [[0.99993296, 0.00499903], [-0.02681319, 0.99958920]], rtol=1e-6)
+    np.testing.assert_allclose(dp.F, [-5.02782e-5, -2.010989e-2], rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "A,B,T",
+    [
+        (PitchPlant().A, PitchPlant().B, 0.005),
+        ([[0.0, 1.0], [0.0, -25.0]], [0.0, 133.0], 0.001),
+        ([[0.0, 1.0], [3.0, -0.5]], [0.2, 1.5], 0.05),
+    ],
+)
+def test_zoh_matches_scipy(A, B, T):
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    Gs, Fs, *_ = cont2discrete((A, B[:, None], np.eye(2), np.zeros((2, 1))), T, method="zoh")
+    dp = discretize(LinearPlant(A, B), T)
+    np.testing.assert_allclose(dp.G, Gs, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(dp.F, Fs[:, 0], rtol=1e-12, atol=1e-14)
+
+
+def test_linear_plant_accepts_column_B():
+    p = LinearPlant([[0.0, 1.0], [0.0, -25.0]], [[0.0], [133.0]])
+    assert p.B.shape == (2,)
+
+
+def test_discretize_is_differentiable_in_plant_parameters():
+    def f(cma):
+        return discretize(PitchPlant(cma=cma), 0.005).G[1, 0]
+
+    g = jax.grad(f)(-0.2)
+    h = 1e-6
+    fd = (f(-0.2 + h) - f(-0.2 - h)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-7)
+
+
+def test_pitch_plant_under_vmap_and_jit():
+    cma = jnp.linspace(-0.3, -0.1, 5)
+    G = jax.jit(jax.vmap(lambda c: discretize(PitchPlant(cma=c), 0.005).G))(cma)
+    assert G.shape == (5, 2, 2)
+    np.testing.assert_allclose(G[2], discretize(PitchPlant(cma=-0.2), 0.005).G, rtol=1e-12)
+
+
+def test_perturb_scales_the_three_entries():
+    p = PitchPlant()
+    q = jdsmc.perturb(p, a21=1.3, a22=0.5, b2=0.8)
+    ref = PitchPlant(cma=-0.2 * 1.3, cmw=-2.0 * 0.5, cmd=-0.15 * 0.8)
+    np.testing.assert_allclose(q.A, ref.A, rtol=1e-12)
+    np.testing.assert_allclose(q.B, ref.B, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "make,match",
+    [
+        (lambda: LinearPlant(np.eye(3), [0.0, 1.0]), r"LinearPlant.A has shape \(3, 3\): must be \(2, 2\)"),
+        (lambda: LinearPlant(np.eye(2), [0.0, 1.0, 2.0]), r"LinearPlant.B has shape \(3,\): must be \(2,\) or \(2, 1\)"),
+        (lambda: LinearPlant([[0.0, np.nan], [0.0, 1.0]], [0.0, 1.0]), "must be finite"),
+        (lambda: PitchPlant(V=-1.0), r"PitchPlant.V = -1.0: must be finite and > 0"),
+        (lambda: PitchPlant(cma=float("nan")), r"PitchPlant.cma = nan: must be finite"),
+        (lambda: discretize(PitchPlant(), 0.0), r"T = 0.0: the sampling time must be a finite scalar > 0 s"),
+        (lambda: DiscretePlant(np.eye(2), np.ones(3), 0.01), "must be \\(n, n\\) and \\(n,\\)"),
+        (lambda: DiscretePlant(np.eye(2), np.ones(2), -0.01), r"DiscretePlant.T = -0.01"),
+    ],
+)
+def test_plant_validation_messages(make, match):
+    with pytest.raises(ConfigError, match=match):
+        make()
