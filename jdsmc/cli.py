@@ -63,16 +63,21 @@ def _positive_int(name):
 
 
 def _progress(label: str):
-    """A one-line progress bar on stderr (only when stderr is a terminal or for >1 update)."""
+    """Progress on stderr: a redrawn bar on a terminal, otherwise a line every 10 %."""
     start = time.perf_counter()
+    tty = sys.stderr.isatty()
+    shown = {"decile": -1}
 
     def show(done: int, total: int, extra: str = ""):
         frac = done / max(total, 1)
-        bar = "#" * int(30 * frac)
         el = time.perf_counter() - start
-        sys.stderr.write(f"\r{label} [{bar:<30}] {done}/{total} {el:5.1f}s {extra}")
-        if done >= total:
-            sys.stderr.write("\n")
+        if tty:
+            sys.stderr.write(f"\r{label} [{'#' * int(30 * frac):<30}] {done}/{total} {el:5.1f}s {extra}\033[K")
+            if done >= total:
+                sys.stderr.write("\n")
+        elif int(10 * frac) > shown["decile"]:
+            shown["decile"] = int(10 * frac)
+            sys.stderr.write(f"{label} {done}/{total} {el:5.1f}s {extra}\n")
         sys.stderr.flush()
 
     return show

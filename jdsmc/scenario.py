@@ -119,7 +119,7 @@ SCHEMA: dict[str, Any] = {
         "train_seeds": Key("int", ">= 1", lambda v: v >= 1, 32),
         "heldout_seeds": Key("int", ">= 1", lambda v: v >= 1, 256),
         "seed": Key("int", ">= 0", lambda v: v >= 0, 0),
-        "heldout_seed": Key("int", ">= 0", lambda v: v >= 0, 1),
+        "heldout_start": Key("int", ">= train_seeds (held-out seed indices never overlap training ones)", lambda v: v >= 0, 1_000_000),
         "tracking": Key("str", "", None, "ise", ("ise", "iae")),
         "w_track": _nonneg(1.0),
         "w_chat": _nonneg(1.0),
@@ -129,9 +129,10 @@ SCHEMA: dict[str, Any] = {
         "cvar_alpha": Key("float", "in [0, 1)", lambda v: 0 <= v < 1, 0.9),
         "switching": Key("str", "", None, "tanh", ("sat", "tanh", "frac")),
         "width_start": _pos(1.0),
-        "width_final": _pos(0.05),
+        "width_final": _pos(1e-3, " (below eps T, so the smooth law approaches sign)"),
         "g_max": Key("float", "1 or 2 (upper end of the observer gain)", lambda v: v in (1.0, 2.0), 1.0),
         "checkpoint_every": Key("int", ">= 1", lambda v: v >= 1, 10),
+        "chat_ref": _pos(100.0, " deg/s (TV(u)/s that costs as much as w_track * 1)"),
         "clip_norm": _pos(1.0),
     },
 }
@@ -206,7 +207,8 @@ class TuningSpec:
     train_seeds: int = 32
     heldout_seeds: int = 256
     seed: int = 0
-    heldout_seed: int = 1
+    heldout_start: int = 1_000_000
+    chat_ref: float = 100.0
     tracking: str = "ise"
     w_track: float = 1.0
     w_chat: float = 1.0
@@ -216,7 +218,7 @@ class TuningSpec:
     cvar_alpha: float = 0.9
     switching: str = "tanh"
     width_start: float = 1.0
-    width_final: float = 0.05
+    width_final: float = 1e-3
     g_max: float = 1.0
     checkpoint_every: int = 10
     clip_norm: float = 1.0
@@ -347,6 +349,11 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     msch = SCHEMA["montecarlo"]
     tun = d.get("tuning", {})
     tuning = TuningSpec(**tun)
+    if tuning.heldout_start < tuning.train_seeds:
+        raise ConfigError(
+            f"tuning.heldout_start = {tuning.heldout_start}: must be >= tuning.train_seeds = {tuning.train_seeds}"
+            " so that held-out seeds never overlap the training seeds"
+        )
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     return Scenario(

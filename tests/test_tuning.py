@@ -1,0 +1,180 @@
+import dataclasses
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from jdsmc import Gains
+from jdsmc.cli import main
+from jdsmc.montecarlo import world
+from jdsmc.scenario import parse_scenario
+from tuning import from_unconstrained, to_unconstrained, tune
+from tuning.objective import batch_cost, cost_config, cvar_count
+from tuning.optimize import make_step
+
+SMALL = """
+name = "tiny"
+T = 0.005
+horizon = 0.6
+steady_start = 0.3
+[[command]]
+kind = "sine"
+[[command]]
+kind = "step"
+[disturbance.slow]
+bias = 0.5
+[disturbance.white]
+sigma = 0.1
+[uncertainty]
+cma = 0.3
+cmd = 0.2
+[actuator]
+limit = 20.0
+[gains]
+c1 = 5.0
+c2 = 1.0
+q = 2.0
+eps = 1.0
+g = 0.9
+[tuning]
+steps = 12
+train_seeds = 4
+heldout_seeds = 8
+checkpoint_every = 4
+width_start = 0.5
+width_final = 0.01
+"""
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return parse_scenario(tomllib.loads(SMALL), name="tiny")
+
+
+@settings(max_examples=50, deadline=None)
+@given(c1=st.floats(0.01, 100), c2=st.floats(0.01, 50), qT=st.floats(0.001, 0.999), eps=st.floats(0.01, 20),
+       g=st.floats(0.001, 0.999), g_max=st.sampled_from([1.0, 2.0]))
+def test_bijection_round_trip(c1, c2, qT, eps, g, g_max):
+    T = 0.005
+    gains = Gains(c1, c2, qT / T, eps, g * g_max)
+    back = from_unconstrained(to_unconstrained(gains, T, g_max), T, g_max)
+    for k in ("c1", "c2", "q", "eps", "g"):
+        np.testing.assert_allclose(float(getattr(back, k)), float(getattr(gains, k)), rtol=1e-9)
+
+
+def test_bijection_maps_everything_into_the_feasible_set():
+    T = 0.005
+    for z in (jnp.full(5, -40.0), jnp.full(5, 40.0), jnp.zeros(5)):
+        g = from_unconstrained(z, T, 1.0)
+        assert float(g.c1) > 0 and float(g.q) * T < 1 and 0 < float(g.g) < 1 and float(g.eps) >= 0
+        Gains(**g.as_dict())  # passes validation
+
+
+def _loss(scn, how):
+    w, cfg = world(scn), cost_config(scn)
+    key = jax.random.key(0)
+    seeds = jnp.arange(4, dtype=jnp.uint32)
+
+    def f(z):
+        gains = from_unconstrained(z, scn.T, 1.0)
+        return batch_cost(w, cfg, gains, key, seeds, 0.1, switching="tanh", uncertain=True, tracking="ise",
+                          how=how, tail=cvar_count(4, 0.5))[0]
+
+    return f
+
+
+@pytest.mark.parametrize("how", ["mean", "cvar"])
+def test_objective_gradient_matches_finite_differences(scn, how):
+    f = _loss(scn, how)
+    z = to_unconstrained(Gains(5.0, 1.0, 2.0, 1.0, 0.9), scn.T, 1.0)
+    g = np.asarray(jax.grad(f)(z))
+    for i in range(5):
+        e = np.zeros(5)
+        e[i] = 1e-5
+        fd = (float(f(z + e)) - float(f(z - e))) / 2e-5
+        assert abs(g[i] - fd) <= 1e-5 * max(abs(fd), 1e-3), (i, g[i], fd)
+    assert np.isfinite(float(f(z)))
+
+
+def test_diverged_seed_gives_bounded_cost_and_finite_gradient(scn):
+    lagged = scn.replace(actuator=dataclasses.replace(scn.actuator, lag_tau=0.05), horizon=2.0)
+    f = _loss(lagged, "mean")
+    z = to_unconstrained(Gains(10.0, 1.0, 20.0, 1.0, 0.99), scn.T, 1.0)
+    v, g = jax.value_and_grad(f)(z)
+    assert np.isfinite(float(v)) and np.all(np.isfinite(np.asarray(g)))
+
+
+def test_short_run_decreases_training_cost(scn):
+    res = tune(scn, steps=12)
+    costs = [h["cost"] for h in res.history]
+    assert costs[-1] < costs[0]
+    assert all(h["finite"] for h in res.history)
+
+
+def test_no_recompilation_after_first_step(scn):
+    opt_init, step = make_step(scn, np.arange(4), jax.random.key(0), 10)
+    z = to_unconstrained(scn.gains, scn.T, 1.0)
+    s = opt_init(z)
+    z, s, _ = step(z, s, jnp.asarray(0.5))
+    n = step.jitted._cache_size()
+    for width in (0.3, 0.1, 0.01):
+        z, s, _ = step(z, s, jnp.asarray(width))
+    assert step.jitted._cache_size() == n == 1
+
+
+def test_resume_equals_uninterrupted(scn, tmp_path):
+    full = tune(scn, steps=12, out=tmp_path / "a")
+    part = tune(scn, steps=12, out=tmp_path / "b", stop_after=5)
+    assert part.steps == 5
+    rest = tune(scn, steps=12, out=tmp_path / "b", resume=True)
+    assert rest.steps == 12
+    np.testing.assert_array_equal(rest.z, full.z)
+    assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
+
+
+def test_resume_with_other_settings_is_refused(scn, tmp_path):
+    from jdsmc import ConfigError
+
+    tune(scn, steps=12, out=tmp_path, stop_after=4)
+    with pytest.raises(ConfigError, match="other settings"):
+        tune(scn, steps=20, out=tmp_path, resume=True)
+
+
+def test_cli_tune_end_to_end(tmp_path, capsys):
+    import json
+
+    p = tmp_path / "tiny.toml"
+    p.write_text(SMALL)
+    out = tmp_path / "run"
+    assert main(["tune", "--scenario", str(p), "--out", str(out)]) == 0
+    g = json.loads((out / "gains.json").read_text())
+    assert set(g["tuned"]) == {"c1", "c2", "q", "eps", "g"}
+    assert set(g["baselines"]) == {"random_search", "cma_es"}
+    cands = g["report"]["candidates"]
+    assert {"tuned", "paper", "traditional"} <= set(cands)
+    assert "holds" in cands["paper"]["robustness_condition"]
+    for f in ("history.csv", "checkpoint.npz", "cost.png", "responses.png", "heldout_hist.png"):
+        assert (out / f).stat().st_size > 0
+    assert "tuned / paper" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv,match",
+    [
+        (["tune", "--scenario", "nope", "--out", "x"], "unknown scenario 'nope'"),
+        (["tune", "--init", "q=500", "--out", "x"], "qT = 2.5 must be < 1"),
+        (["tune", "--init", "g=1.5", "--out", "x"], r"g = 1.5: must be < tuning.g_max = 1.0"),
+        (["tune", "--steps", "-4", "--out", "x"], "--steps: -4 must be >= 1"),
+        (["tune", "--resume", "--out", "/nonexistent/dir"], "no checkpoint"),
+    ],
+)
+def test_cli_tune_bad_input(argv, match, capsys):
+    import re
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err

@@ -1,0 +1,52 @@
+"""Figures of a tuning run: cost history, before/after responses, held-out cost histograms."""
+
+from __future__ import annotations
+
+import jax
+import matplotlib.pyplot as plt
+import numpy as np
+
+from jdsmc.control import Gains
+from jdsmc.montecarlo import rollout_seed, world
+from jdsmc.plots import response_figure
+from jdsmc.scenario import Scenario
+
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram"]
+
+
+def cost_figure(history: list[dict]):
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.2), constrained_layout=True)
+    k = [h["step"] for h in history]
+    ax[0].plot(k, [h["cost"] for h in history], label="training cost")
+    ax[0].plot(k, [h["tracking"] for h in history], label="tracking term (mean)", lw=0.8)
+    ax[0].plot(k, [h["chattering"] for h in history], label="chattering term (mean)", lw=0.8)
+    ax[0].set_xlabel("iteration")
+    ax[0].set_ylabel("cost")
+    ax[0].legend(fontsize=8)
+    ax[1].semilogy(k, [h["width"] for h in history])
+    ax[1].set_xlabel("iteration")
+    ax[1].set_ylabel("switching width")
+    for a in ax:
+        a.grid(alpha=0.3)
+    return fig
+
+
+def responses_figure(scn: Scenario, gains: dict[str, Gains]):
+    """First held-out seed, nominal plant, ``sign`` switching, first command, each candidate."""
+    w = world(scn)
+    key = jax.random.fold_in(jax.random.key(scn.tuning.seed), scn.tuning.heldout_start)
+    trajs = [jax.device_get(jax.tree_util.tree_map(lambda a: a[0], rollout_seed(w, g, key, scn.width, switching="sign", uncertain=False))) for g in gains.values()]
+    return response_figure(trajs, list(gains), title=f"{scn.name}: {scn.command_labels[0]} command, held-out seed, sign switching")
+
+
+def heldout_histogram(report: dict, names: list[str]):
+    fig, ax = plt.subplots(figsize=(7, 3.2), constrained_layout=True)
+    allv = np.concatenate([report["candidates"][n]["heldout/sign"]["per_seed_cost"] for n in names])
+    bins = np.linspace(np.min(allv), np.quantile(allv, 0.995), 40)
+    for n in names:
+        ax.hist(report["candidates"][n]["heldout/sign"]["per_seed_cost"], bins=bins, alpha=0.5, label=n)
+    ax.set_xlabel("per-seed cost, held-out seeds, sign switching")
+    ax.set_ylabel("seeds")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig

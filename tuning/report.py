@@ -1,0 +1,66 @@
+"""Honest evaluation: train and held-out seeds, smoothed and ``sign`` switching, side by side.
+
+Held-out seeds are the indices ``heldout_start .. heldout_start + heldout_seeds - 1`` of the same
+root key as the training seeds ``0 .. train_seeds - 1``: disjoint disturbance paths and disjoint
+plant samples. Each candidate is scored with the tuning cost and the SPEC §7 metrics, and checked
+against the paper's robustness condition ``|CeF| m / g < eps T`` with ``m = max |d(k+1) - d(k)|``
+measured on the held-out disturbances.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
+from jdsmc.disturbance import sample_disturbance
+from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
+from jdsmc.scenario import Scenario
+from tuning.objective import aggregate_np, evaluate_cost
+
+__all__ = ["heldout_report", "robustness_condition", "REPORT_METRICS", "reference_candidates"]
+
+REPORT_METRICS = ("iae", "ise", "rms_e_steady", "tv_u_per_s", "max_u", "rms_s_steady", "rms_obs_err", "t_settle")
+
+
+def reference_candidates() -> dict[str, Gains]:
+    return {"paper": Gains(**PAPER_IMPROVED), "traditional": Gains(**PAPER_TRADITIONAL)}
+
+
+def robustness_condition(scn: Scenario, gains: Gains, key, seeds: np.ndarray) -> dict:
+    """The paper's condition (§4, (3)): ``|CeF| m / g < eps T`` with ``m`` measured."""
+    keys = seed_keys(key, jnp.asarray(seeds, jnp.uint32))
+    d = jax.vmap(lambda k: sample_disturbance(jax.random.fold_in(k, DISTURBANCE), scn.disturbance, scn.N, scn.T))(keys)
+    m = float(np.max(np.abs(np.diff(np.asarray(d), axis=-1)))) if scn.N > 1 else 0.0
+    F = np.asarray(scn.model().F)
+    cef = abs(float(gains.c1) * F[0] + F[1])
+    g = float(gains.g)
+    lhs = cef * m / g if g > 0 else float("inf")
+    rhs = float(gains.eps) * scn.T
+    return {"m": m, "lhs_CeF_m_over_g": lhs, "rhs_eps_T": rhs, "holds": bool(lhs < rhs)}
+
+
+def heldout_report(scn: Scenario, candidates: dict[str, Gains], *, heldout_seeds: int | None = None) -> dict:
+    """For each candidate: cost and metrics on train and held-out seeds, smoothed and ``sign``."""
+    t = scn.tuning
+    n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
+    key = jax.random.key(t.seed)
+    banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
+    switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
+    report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
+    for name, gains in candidates.items():
+        entry = {"gains": gains.as_dict(), "robustness_condition": robustness_condition(scn, gains, key, banks["heldout"])}
+        for bank, seeds in banks.items():
+            for sw_name, (sw, width) in switchings.items():
+                cost, per_seed = evaluate_cost(scn, gains, key, seeds, switching=sw, width=width)
+                cell = {"cost": cost, "cost_mean": aggregate_np(per_seed, "mean", 0.0), "per_seed_cost": per_seed.tolist()}
+                if bank == "heldout":
+                    mc = monte_carlo(key, scn, gains, len(seeds), start=int(seeds[0]), switching=sw, width=width)
+                    cell["n_diverged"] = mc.summary["all"]["n_diverged"]
+                    cell["metrics"] = {
+                        lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in REPORT_METRICS} for lab in mc.commands
+                    }
+                entry[f"{bank}/{sw_name}"] = cell
+        report["candidates"][name] = entry
+    return report
