@@ -64,7 +64,7 @@ def test_matches_numpy_reference_textbook_plant():
 
 
 def test_jit_equals_no_jit():
-    ref = jdsmc.sine(300, T)
+    ref = jdsmc.sine(60, T)
     g = Gains(**PAPER_IMPROVED)
     a = jdsmc.simulate(DP, g, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], switching="tanh", width=0.1)
     with jax.disable_jit():

@@ -1,0 +1,15 @@
+"""Example gain-optimisation script: tune on `robust`, compare with the paper on held-out seeds.
+
+    python tuning/example_tune.py
+"""
+
+import tuning
+from jdsmc.scenario import load_scenario
+
+scn = load_scenario("robust")
+result = tuning.tune(scn, steps=100)
+report = tuning.heldout_report(scn, {"tuned": result.gains, **tuning.reference_candidates()}, heldout_seeds=128)
+for name, entry in report["candidates"].items():
+    held = entry["heldout/sign"]
+    gains = ", ".join(f"{k}={v:.3f}" for k, v in entry["gains"].items())
+    print(f"{name:12s} {gains}  held-out cost (sign) {held['cost']:.4f}  diverged {held['n_diverged']}")
