@@ -1,4 +1,4 @@
-"""The ``jdsmc`` command: simulate, montecarlo, tune.
+"""The ``jdsmc`` command: simulate, montecarlo, tune, reproduce.
 
 Each subcommand writes into ``--out DIR``, prints a short human summary, and on bad input exits
 with status 2 and one line (no traceback).
@@ -202,7 +202,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--chunk", type=_positive_int("chunk"), help="seeds per compiled batch (memory bound)")
     m.set_defaults(func=cmd_montecarlo)
 
-    for name, module, helptext in (("tune", "tuning.cli", "tune the gains on a scenario (robust by default)"),):
+    for name, module, helptext in (
+        ("tune", "tuning.cli", "tune the gains on a scenario (robust by default)"),
+        ("reproduce", "jdsmc.reproduce", "paper figures 1-7 and the claims table"),
+    ):
         sp = sub.add_parser(name, help=helptext, add_help=False)
         sp.set_defaults(func=None, module=module)
     return p

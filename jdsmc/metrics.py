@@ -6,7 +6,8 @@ Per trajectory, with ``e = r - alpha`` (deg), ``u`` the commanded elevator (deg)
 * tracking: ``iae = sum |e| T``, ``ise = sum e^2 T``, ``itae = sum kT |e| T`` (whole horizon),
   ``rms_e_steady``, ``max_e_steady``;
 * speed: ``t_reach`` first time ``|e| <= 10 %`` of ``|e(0)|``, ``t_settle`` the time after which
-  ``|e|`` stays within ``2 %`` of ``|e(0)|`` (the horizon if it never does);
+  ``|e|`` stays within ``2 %`` of ``|e(0)|`` (the horizon if it never does), ``t_s_settle`` the
+  same for the sliding variable ``s`` (convergence of the surface);
 * chattering: ``tv_u = sum |u(k+1) - u(k)|``, ``tv_u_per_s`` (over the horizon),
   ``tv_u_per_s_steady`` (steady window), ``rms_du_dt``, ``switch_rate_s`` (sign changes of ``s``
   per second, steady window), ``rms_s_steady`` and ``max_s_steady`` (the measured quasi-sliding band);
@@ -34,6 +35,7 @@ METRICS = (
     "max_e_steady",
     "t_reach",
     "t_settle",
+    "t_s_settle",
     "tv_u",
     "tv_u_per_s",
     "tv_u_per_s_steady",
@@ -56,6 +58,14 @@ def _mean_over(x, m):
     return jnp.sum(jnp.where(m, x, 0.0)) / _count(m, x.dtype)
 
 
+def _settle_time(a: jax.Array, frac: float, T) -> jax.Array:
+    """Time after which ``a`` stays within ``frac * a[0]`` (the horizon if it never does)."""
+    N = a.shape[0]
+    outside = a > frac * a[0]
+    last_out = N - 1 - jnp.argmax(outside[::-1])
+    return jnp.where(jnp.any(outside), (last_out + 1).astype(a.dtype) * T, 0.0)
+
+
 def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
     """Every SPEC §7 metric of one trajectory (signals of shape (N,)); returns scalars."""
     e, u, s = traj.e, traj.u, traj.s
@@ -73,9 +83,8 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     # reach: first sample inside 10 % of the initial error; settle: after the last sample outside 2 %.
     inside10 = ae <= 0.1 * e0
     t_reach = jnp.where(jnp.any(inside10), t[jnp.argmax(inside10)], horizon)
-    outside2 = ae > 0.02 * e0
-    last_out = N - 1 - jnp.argmax(outside2[::-1])
-    t_settle = jnp.where(jnp.any(outside2), jnp.minimum((last_out + 1).astype(e.dtype) * T, horizon), 0.0)
+    t_settle = _settle_time(ae, 0.02, T)
+    t_s_settle = _settle_time(jnp.abs(s), 0.02, T)
     obs_err = traj.dhat[1:] - traj.d[:-1]
     return {
         "iae": jnp.sum(ae) * T,
@@ -85,6 +94,7 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
         "max_e_steady": jnp.max(jnp.where(m, ae, 0.0)),
         "t_reach": t_reach,
         "t_settle": t_settle,
+        "t_s_settle": t_s_settle,
         "tv_u": jnp.sum(jnp.abs(du)),
         "tv_u_per_s": jnp.sum(jnp.abs(du)) / horizon,
         "tv_u_per_s_steady": tv_steady / steady_seconds,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg", force=False)
@@ -44,7 +46,9 @@ def response_figure(
     axes[0].plot(trajs[0].t, trajs[0].r, "k--", lw=1.0, label="command r")
     axes[0].set_ylabel("alpha [deg]")
     axes[1].set_ylabel("elevator u [deg]")
-    axes[2].set_ylabel("sliding variable s")
+    axes[2].set_ylabel("sliding variable s\n(symlog, linear below 0.01)")
+    # symlog shows both the reaching phase and the quasi-sliding band |s| <= eps T (~0.005)
+    axes[2].set_yscale("symlog", linthresh=1e-2)
     axes[2].axhline(0.0, color="0.6", lw=0.6)
     if observer:
         axes[3].plot(trajs[0].t, trajs[0].d, color="0.3", lw=0.6, alpha=0.6, label="true d")
@@ -55,7 +59,7 @@ def response_figure(
     for ax in axes:
         ax.grid(alpha=0.3)
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(textwrap.fill(title, 95), fontsize=10)
     return fig
 
 

@@ -1,0 +1,296 @@
+"""``jdsmc reproduce``: the paper's figures 1-7 (SPEC §8) and an honest claims table.
+
+Every verdict is computed from metrics of the reproduction; the explanation column is filled only
+where a claim does not hold. The scenarios are the built-ins ``paper-fig1`` ... ``paper-fig7`` as
+written; none is adjusted to make a claim hold.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
+from jdsmc.errors import ConfigError
+from jdsmc.metrics import trajectory_metrics
+from jdsmc.montecarlo import monte_carlo, rollout_seed, world
+from jdsmc.scenario import Scenario, load_scenario
+
+__all__ = ["figure_runs", "claims", "main"]
+
+FIGURES = tuple(range(1, 8))
+SYMBOL = {"c1": "c1", "c2": "c2", "q": "q", "eps": "eps", "g": "g"}
+
+
+def _run(scn: Scenario, gains: Gains):
+    """Seed 0 of the scenario (nominal plant), all commands: trajectories and metrics per command."""
+    w = world(scn)
+    key = jax.random.fold_in(jax.random.key(scn.seed), 0)
+    traj = jax.device_get(rollout_seed(w, gains, key, scn.width, switching=scn.switching, uncertain=False))
+    out = {}
+    for c, lab in enumerate(scn.command_labels):
+        tr = jax.tree_util.tree_map(lambda a: a[c], traj)
+        m = jax.device_get(trajectory_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=scn.u_limit))
+        out[lab] = (tr, {k: float(v) for k, v in m.items()})
+    return out
+
+
+def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:
+    """The runs of one paper figure: ``(label, gains, {command: (trajectory, metrics)})`` each."""
+    scn = load_scenario(f"paper-fig{fig}")
+    if scn.sweep is None:
+        return scn, [("", scn.gains, _run(scn, scn.gains))]
+    name, values = scn.sweep
+    runs = []
+    for v in values:
+        g = scn.gains.replace(**{name: v})
+        runs.append((f"{SYMBOL[name]} = {v:g}", g, _run(scn, g)))
+    return scn, runs
+
+
+def surface_roots(c1: float, c2: float) -> np.ndarray:
+    """Roots of ``lambda^2 + c1 lambda + c2``: on ``s = 0`` the error obeys ``e'' + c1 e' + c2 e = 0``."""
+    return np.roots([1.0, c1, c2])
+
+
+def _slowest(c1: float, c2: float) -> str:
+    r = surface_roots(c1, c2)
+    return f"{max(r.real):.3g}"
+
+
+def _trend_holds(values: list[float], decreasing: bool) -> bool:
+    """Monotone in the claimed direction, changes below 1 % of the largest |value| counting as flat,
+    and a net change in that direction from the first to the last value."""
+    v = np.asarray(values, dtype=float)
+    if not decreasing:
+        v = -v
+    tol = 0.01 * np.max(np.abs(v))
+    return bool(np.all(np.diff(v) <= tol) and v[-1] < v[0])
+
+
+def _sweep_claim(cid, text, fig, runs, scn, metric, decreasing, why):
+    rows = []
+    name = scn.sweep[0]
+    for lab in scn.command_labels:
+        vals = [r[2][lab][1][metric] for r in runs]
+        holds = _trend_holds(vals, decreasing)
+        roots = ", ".join(f"{r[0]}: {_slowest(float(r[1].c1), float(r[1].c2))}" for r in runs)
+        rows.append(
+            {
+                "id": f"{cid}-{lab}",
+                "claim": text,
+                "figure": fig,
+                "disturbance": _disturbance_label(scn),
+                "command": lab,
+                "metric": metric + (" (should decrease)" if decreasing else " (should increase)"),
+                "values": {r[0]: v for r, v in zip(runs, vals, strict=True)},
+                "holds": holds,
+                "why_not": "" if holds else why.format(roots=roots, name=name),
+            }
+        )
+    return rows
+
+
+def _disturbance_label(scn: Scenario) -> str:
+    d = scn.disturbance
+    parts = []
+    if d.slow_bias is not None or d.slow_amplitude is not None:
+        parts.append(f"slow {d.slow_bias:g} + {d.slow_amplitude:g} sin")
+    if d.white_sigma is not None:
+        parts.append(f"white sigma {d.white_sigma:g}")
+    if d.gm_sigma is not None:
+        parts.append("Gauss-Markov")
+    if scn.has_uncertainty:
+        u = scn.uncertainty
+        parts.append(f"plant Cma ±{u.cma:g} Cmd ±{u.cmd:g} Cmw ±{u.cmw:g}")
+    return ", ".join(parts) or "none"
+
+
+COMPARISONS = (
+    ("accuracy", "rms_e_steady", "steady rms tracking error"),
+    ("robustness", "max_e_steady", "worst steady tracking error"),
+    ("convergence", "t_s_settle", "time for s to settle within 2 % of s(0)"),
+    ("chattering", "tv_u_per_s_steady", "steady TV(u) per second"),
+    ("chattering-s", "rms_s_steady", "steady rms of s"),
+)
+
+
+def _why_comparison(aspect: str, white_only: bool) -> str:
+    imp, trad = PAPER_IMPROVED, PAPER_TRADITIONAL
+    if aspect in ("accuracy", "robustness"):
+        return (
+            f"the integral surface adds a slow mode: on s = 0, e'' + c1 e' + c2 e = 0 has its slowest root at"
+            f" {_slowest(imp['c1'], imp['c2'])} /s for the improved gains (c1 = {imp['c1']:g}, c2 = {imp['c2']:g})"
+            f" against {_slowest(trad['c1'], trad['c2'])} /s without the integral, so the initial error is still"
+            " decaying in the steady window"
+        )
+    if aspect == "chattering":
+        if white_only:
+            return (
+                "the observer is a one-step-delayed low-pass of d (SPEC §3): it cannot cancel white noise, and with"
+                " g = 0.95 it copies the previous sample's noise into u"
+            )
+        return (
+            "the improved law reaches the quasi-sliding band |s| <= eps T, where sign(s) flips every step and u jumps"
+            " by 2 eps T / |CeF| (about 0.5 deg) per step, while the traditional law's s is held off the surface by the"
+            " uncompensated disturbance, so its sign rarely flips"
+        )
+    return "not isolated here"
+
+
+def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
+    imp, trad = Gains(**PAPER_IMPROVED), Gains(**PAPER_TRADITIONAL)
+    key = jax.random.key(scn.seed)
+    res = {n: monte_carlo(key, scn, g, seeds) for n, g in (("improved", imp), ("traditional", trad))}
+    white_only = scn.disturbance.white_sigma is not None and scn.disturbance.slow_bias is None
+    rows = []
+    for aspect, metric, desc in COMPARISONS:
+        for lab in scn.command_labels:
+            vi = res["improved"].summary[lab]["metrics"][metric]["mean"]
+            vt = res["traditional"].summary[lab]["metrics"][metric]["mean"]
+            holds = bool(vi < vt)
+            rows.append(
+                {
+                    "id": f"improved-vs-traditional-{aspect}-{condition.split()[0]}-{lab}",
+                    "claim": f"the improved law beats the traditional one in {aspect} ({desc}) (§5.2, §6 (4))",
+                    "figure": "6 vs 7",
+                    "disturbance": f"{condition}: {_disturbance_label(scn)}",
+                    "command": lab,
+                    "metric": f"{metric} (mean over {seeds} seeds, lower is better)",
+                    "values": {"improved": vi, "traditional": vt},
+                    "holds": holds,
+                    "why_not": "" if holds else _why_comparison(aspect, white_only),
+                    "diverged": {n: r.summary[lab]["n_diverged"] for n, r in res.items()},
+                }
+            )
+    return rows
+
+
+def claims(runs_by_fig: dict, seeds: int = 64) -> list[dict]:
+    """Every claim of the paper's §5 and §6 as rows with computed verdicts."""
+    rows = []
+    slow_mode = "slowest surface root per {name} (1/s): {roots}"
+    s1, r1 = runs_by_fig[1]
+    for metric in ("t_reach", "t_settle"):
+        rows += _sweep_claim(f"c1-speed-{metric}", "increasing c1 speeds up the response (§5.1 (1))", 1, r1, s1, metric, True,
+                             "with c2 = 5 a larger c1 moves one surface root toward 0 (about -c2/c1), which slows the final"
+                             " convergence; " + slow_mode)
+    s2, r2 = runs_by_fig[2]
+    for metric in ("t_reach", "t_settle"):
+        rows += _sweep_claim(f"q-speed-{metric}", "increasing q speeds up the response (§5.1 (1))", 2, r2, s2, metric, True,
+                             "q only shapes the reaching phase; on the surface the error decays with the surface roots; " + slow_mode)
+    s3, r3 = runs_by_fig[3]
+    rows += _sweep_claim("c2-steady-error", "increasing c2 lowers the steady error (§5.1 (2))", 3, r3, s3, "rms_e_steady", True,
+                         "a small c2 adds a slow surface mode that is still decaying in the steady window; " + slow_mode)
+    s4, r4 = runs_by_fig[4]
+    rows += _sweep_claim("g-tracking", "increasing g improves tracking under disturbance (§5.1 (3))", 4, r4, s4, "rms_e_steady", True,
+                         "not isolated here; " + slow_mode)
+    rows += _sweep_claim("g-s-converges", "with larger g the sliding variable converges to zero (§5.1 (3))", 4, r4, s4, "rms_s_steady", True,
+                         "not isolated here; " + slow_mode)
+    s5, r5 = runs_by_fig[5]
+    rows += _sweep_claim("eps-robustness", "increasing eps reduces the effect of the disturbance (§5.1 (4))", 5, r5, s5, "rms_e_steady", True,
+                         "with the observer off (g = 0, our reading of the caption) the paper's robustness condition"
+                         " |CeF| m / g < eps T does not apply, and the measured steady error grows with eps up to eps = 2;"
+                         " the mechanism is not isolated here")
+    rows += _sweep_claim("eps-chattering", "increasing eps increases chattering (§5.1 (4))", 5, r5, s5, "tv_u_per_s_steady", False,
+                         "not isolated here")
+    base7 = load_scenario("paper-fig7")
+    rows += _comparison_rows("paper white noise", base7, seeds)
+    slow = base7.replace(disturbance=load_scenario("paper-fig4").disturbance, name="slow")
+    rows += _comparison_rows("slow disturbance", slow, seeds)
+    robust = load_scenario("robust")
+    rows += _comparison_rows("robust (plant uncertainty)", robust, seeds)
+    return rows
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{v:.4g}"
+
+
+def claims_markdown(rows: list[dict]) -> str:
+    lines = [
+        "Verdicts are computed from the reproduction's metrics. A sweep claim holds when the metric moves"
+        " monotonically in the claimed direction (changes below 1 % of its largest value count as flat) with a"
+        " net change from the first to the last value; a comparison holds when the improved law's mean over"
+        " seeds is lower. Disturbances and gains are the paper's (SPEC §8).",
+        "",
+        "| claim | fig | disturbance | command | metric | measured | holds | why not |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        vals = "; ".join(f"{k}: {_fmt(v)}" for k, v in r["values"].items())
+        lines.append(
+            f"| {r['claim']} | {r['figure']} | {r['disturbance']} | {r['command']} | {r['metric']} | {vals} |"
+            f" {'yes' if r['holds'] else '**no**'} | {r['why_not']} |"
+        )
+    n = sum(r["holds"] for r in rows)
+    lines.append("")
+    lines.append(f"{n} of {len(rows)} rows hold.")
+    return "\n".join(lines) + "\n"
+
+
+def claims_summary_markdown(rows: list[dict]) -> str:
+    """One line per claim and condition: the verdict for each command (for the README)."""
+    groups: dict[tuple, dict] = {}
+    for r in rows:
+        cond = r["disturbance"].split(":")[0] if ":" in r["disturbance"] else r["disturbance"]
+        key = (r["claim"], r["metric"].split(" (")[0], cond)
+        groups.setdefault(key, {})[r["command"]] = r["holds"]
+    lines = ["| claim | metric | disturbance | sine | step |", "| --- | --- | --- | --- | --- |"]
+    for (claim, metric, cond), v in groups.items():
+        cell = lambda c: "-" if c not in v else ("holds" if v[c] else "**does not hold**")  # noqa: E731
+        lines.append(f"| {claim} | {metric} | {cond} | {cell('sine')} | {cell('step')} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str]) -> int:
+    from jdsmc.cli import _Parser, _positive_int
+    from jdsmc.io import atomic_path, write_json
+    from jdsmc.plots import response_figure, save
+
+    p = _Parser(prog="jdsmc reproduce", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/reproduce", help="output directory (default %(default)s)")
+    p.add_argument("--seeds", type=_positive_int("seeds"), default=64, help="Monte Carlo seeds per comparison (default 64)")
+    p.add_argument("--no-svg", action="store_true", help="write PNG only")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    runs_by_fig = {}
+    for fig in FIGURES:
+        scn, runs = figure_runs(fig)
+        runs_by_fig[fig] = (scn, runs)
+        for lab in scn.command_labels:
+            trajs = [r[2][lab][0] for r in runs]
+            labels = [r[0] or f"{lab}" for r in runs]
+            observer = any(float(r[1].g) > 0 for r in runs) or scn.disturbance.slow_bias is not None
+            title = f"Fig. {fig}: {scn.description} ({lab} command)"
+            save(response_figure(trajs, labels, title=title, observer=observer), out / f"fig{fig}_{lab}.png", svg=not args.no_svg)
+    rows = claims(runs_by_fig, seeds=args.seeds)
+    write_json(out / "claims.json", rows)
+    with atomic_path(out / "claims.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
+        f.write(claims_markdown(rows))
+    with atomic_path(out / "claims_summary.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
+        f.write(claims_summary_markdown(rows))
+    n = sum(r["holds"] for r in rows)
+    print(f"reproduced figures 1-7 ({len(FIGURES)} x {len(runs_by_fig[1][0].commands)} commands) and {len(rows)} claim rows"
+          f" in {time.perf_counter() - t0:.1f} s: {n} hold, {len(rows) - n} do not")
+    for r in rows:
+        if not r["holds"]:
+            print(f"  does not hold: {r['id']}")
+    print(f"wrote {out}/: fig*_*.png{'' if args.no_svg else ', .svg'}, claims.md, claims_summary.md, claims.json")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    try:
+        sys.exit(main(sys.argv[1:]))
+    except ConfigError as err:
+        print(f"jdsmc: error: {err}", file=sys.stderr)
+        sys.exit(2)
+
