@@ -183,6 +183,24 @@ def law_coefficients(model: DiscretePlant, gains: Gains, width=1.0) -> LawCoeffi
     )
 
 
+def dot(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``a @ b`` for short vectors, written as a sum of products.
+
+    Why: under ``vmap`` over seeds a per-seed ``@`` becomes a batched dot of 2-vectors, which XLA
+    on CPU runs as many tiny matrix products; the unrolled sum stays elementwise over the seed axis
+    and fuses with the rest of the step.
+    """
+    out = a[..., 0] * b[..., 0]
+    for j in range(1, a.shape[-1]):
+        out = out + a[..., j] * b[..., j]
+    return out
+
+
+def matvec(G: jax.Array, z: jax.Array) -> jax.Array:
+    """``G @ z`` for a small square ``G`` (n, n), elementwise like :func:`dot`."""
+    return jnp.stack([dot(G[i], z) for i in range(G.shape[0])])
+
+
 class ControllerState(NamedTuple):
     """What the law remembers from step k-1."""
 
@@ -214,10 +232,10 @@ def control_step(
     R1 = 2.0 * R - state.R_prev
     e = R[0] - x[0]
     theta = state.theta + coef.c2T * state.e_prev
-    s = coef.Ce @ (R - x) + theta
+    s = dot(coef.Ce, R - x) + theta
     dhat = state.dhat + state.armed * coef.g_over_CeF * (state.s_pred - s)
     sw = switch(s, switching, coef.width)
-    u = -dhat + (coef.Ce @ R1 - coef.CeG @ x - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
+    u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
     new = ControllerState(
         theta=theta,
         e_prev=e,

@@ -115,7 +115,7 @@ SCHEMA: dict[str, Any] = {
     },
     "tuning": {
         "steps": Key("int", ">= 1", lambda v: v >= 1, 150),
-        "lr": _pos(0.05),
+        "lr": _pos(0.2),
         "train_seeds": Key("int", ">= 1", lambda v: v >= 1, 32),
         "heldout_seeds": Key("int", ">= 1", lambda v: v >= 1, 256),
         "seed": Key("int", ">= 0", lambda v: v >= 0, 0),
@@ -203,7 +203,7 @@ class TuningSpec:
     """The ``[tuning]`` section with its defaults (see ``SCHEMA["tuning"]`` for ranges)."""
 
     steps: int = 150
-    lr: float = 0.05
+    lr: float = 0.2
     train_seeds: int = 32
     heldout_seeds: int = 256
     seed: int = 0

@@ -29,6 +29,7 @@ from jdsmc.control import (
     control_step,
     init_controller,
     law_coefficients,
+    matvec,
 )
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
@@ -77,7 +78,7 @@ def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, sw
     ctrl, law = control_step(params.coef, carry.ctrl, x + inputs.noise, inputs.R, switching=switching)
     u_app = actuate(params.actuator, law.u, carry.u_prev, params.T)
     p = params.plant
-    z_next = p.G @ carry.z + p.Fu * u_app + p.Fd * inputs.d
+    z_next = matvec(p.G, carry.z) + p.Fu * u_app + p.Fd * inputs.d
     bad = ~jnp.all(jnp.isfinite(z_next)) | (jnp.abs(z_next[0]) > params.div_limit)
     diverged = carry.diverged | bad
     z_next = jnp.where(diverged, carry.z, z_next)

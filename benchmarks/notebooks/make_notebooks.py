@@ -1,0 +1,88 @@
+"""Write the benchmark notebooks (stored without outputs). Run: python benchmarks/notebooks/make_notebooks.py
+
+Each notebook reads JDSMC_NB_SMALL=1 (set by the test that executes them in CI) to run at a small size.
+"""
+
+from pathlib import Path
+
+import nbformat as nbf
+
+HERE = Path(__file__).parent
+SIZE = '''import os
+SMALL = os.environ.get("JDSMC_NB_SMALL") == "1"   # CI executes every notebook at a small size
+'''
+
+
+def nb(cells):
+    book = nbf.v4.new_notebook()
+    book.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    book.cells = [nbf.v4.new_markdown_cell(c[1]) if c[0] == "md" else nbf.v4.new_code_cell(c[1]) for c in cells]
+    return book
+
+
+NOTEBOOKS = {
+    "paper_reproduction.ipynb": [
+        ("md", "# Paper reproduction\nFigures 1-7 of the paper (SPEC §8) and the claims table, computed from metrics. "
+               "`jdsmc reproduce --out DIR` writes the same as files."),
+        ("code", SIZE + "import matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
+                 "from jdsmc.reproduce import figure_runs, claims, claims_summary_markdown\nfrom jdsmc.plots import response_figure"),
+        ("code", "runs_by_fig = {fig: figure_runs(fig) for fig in range(1, 8)}\n"
+                 "scn, runs = runs_by_fig[4]\n"
+                 "fig = response_figure([r[2]['sine'][0] for r in runs], [r[0] for r in runs], title='Fig. 4: observer gain g, slow disturbance')\nfig"),
+        ("code", "rows = claims(runs_by_fig, seeds=4 if SMALL else 64)\n"
+                 "print(sum(r['holds'] for r in rows), 'of', len(rows), 'rows hold')\n"
+                 "display(Markdown(claims_summary_markdown(rows)))"),
+        ("code", "for r in rows:\n    if not r['holds']:\n        print(f\"{r['id']}: {r['values']}\\n   why: {r['why_not']}\")"),
+    ],
+    "gain_tuning.ipynb": [
+        ("md", "# Gain tuning\nTune c1, c2, q, eps, g on the `robust` scenario with optax, then compare with the paper's gains "
+               "on held-out seeds with the deployed `sign` switching."),
+        ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nimport tuning\n"
+                 "from jdsmc.scenario import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
+        ("code", "scn = load_scenario('robust')\nif SMALL:\n"
+                 "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8))\n"
+                 "result = tuning.tune(scn)\nprint(result.gains.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
+        ("code", "report = tuning.heldout_report(scn, {'tuned': result.gains, **tuning.reference_candidates()})\n"
+                 "for name, c in report['candidates'].items():\n"
+                 "    print(f\"{name:12s} held-out cost sign {c['heldout/sign']['cost']:.4f}  smooth {c['heldout/smooth']['cost']:.4f}"
+                 "  robustness condition holds: {c['robustness_condition']['holds']}\")"),
+        ("code", "responses_figure(scn, {'paper': tuning.reference_candidates()['paper'], 'tuned': result.gains})"),
+    ],
+    "robustness_montecarlo.ipynb": [
+        ("md", "# Robustness Monte Carlo\nDistributions of metrics over seeds and plant samples, and the failure (divergence) rate "
+               "against the size of the plant uncertainty, with an unmodelled actuator lag (20 ms) and rate limit (150 deg/s): "
+               "the combination SPEC §5 calls fragile for this one-step-inverting law."),
+        ("code", SIZE + "import dataclasses\nimport jax\nimport matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+                 "from jdsmc import Actuator, Gains, Uncertainty\nfrom jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL\n"
+                 "from jdsmc.montecarlo import monte_carlo\nfrom jdsmc.plots import histogram_figure\nfrom jdsmc.scenario import load_scenario\n"
+                 "N = 16 if SMALL else 1024"),
+        ("code", "scn = load_scenario('robust')\nif SMALL:\n    scn = scn.replace(horizon=2.0, steady_start=1.0)\n"
+                 "res = monte_carlo(jax.random.key(0), scn, Gains(**PAPER_IMPROVED), N)\n"
+                 "histogram_figure(res.per_seed, ['iae', 'rms_e_steady', 'tv_u_per_s', 'max_u'], labels=res.commands, diverged=res.diverged, title='robust, paper gains')"),
+        ("code", "fragile = scn.replace(actuator=Actuator(limit=20.0, rate_limit=150.0, lag_tau=0.02))\n"
+                 "scales = [0.0, 0.5, 1.0, 1.5, 1.9]\nrates = {}\n"
+                 "for name, g in (('improved', PAPER_IMPROVED), ('traditional', PAPER_TRADITIONAL)):\n"
+                 "    rates[name] = []\n"
+                 "    for k in scales:\n"
+                 "        u = Uncertainty(cma=0.3 * k, cmd=0.2 * k, cmw=0.5 * k)\n"
+                 "        r = monte_carlo(jax.random.key(1), fragile.replace(uncertainty=u), Gains(**g), N)\n"
+                 "        rates[name].append(r.diverged.any(axis=1).mean())\n"
+                 "fig, ax = plt.subplots(figsize=(6, 3))\n"
+                 "for name, v in rates.items():\n    ax.plot(scales, v, 'o-', label=name)\n"
+                 "ax.set_xlabel('uncertainty scale (1 = Cma ±30 %, Cmd ±20 %, Cmw ±50 %)'); ax.set_ylabel('fraction of seeds diverged'); ax.legend(); ax.grid(alpha=0.3)\n"
+                 "print(rates)\nfig"),
+    ],
+    "performance.ipynb": [
+        ("md", "# Performance\nMonte Carlo throughput of the JAX simulator against the NumPy and Numba baselines of "
+               "`benchmarks/throughput.py` (same process). Full-size numbers: `python benchmarks/throughput.py`."),
+        ("code", SIZE + "import sys, pathlib\nsys.path.insert(0, str(pathlib.Path.cwd().parent))\n"
+                 "import throughput\n"
+                 "table = throughput.run(batch=256 if SMALL else 16384, horizon=200 if SMALL else 2000, repeats=2 if SMALL else 5)\n"
+                 "throughput.print_table(table)"),
+    ],
+}
+
+if __name__ == "__main__":
+    for name, cells in NOTEBOOKS.items():
+        nbf.write(nb(cells), HERE / name)
+        print("wrote", HERE / name)
