@@ -18,16 +18,23 @@ import os
 import platform
 import time
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+# Layout choice: on a CPU, XLA runs one device's loop on one thread, so the seed axis is split over
+# one host device per core (jdsmc.sharding). This must be set before JAX initialises its backend;
+# it does not affect GPUs. Set JDSMC_BENCH_DEVICES=1 to measure a single device.
+_n = os.environ.get("JDSMC_BENCH_DEVICES", str(os.cpu_count() or 1))
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}").strip()
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
 from jdsmc.control import PAPER_IMPROVED, Gains, law_coefficients
 from jdsmc.disturbance import sample_plant
 from jdsmc.montecarlo import PLANT, seed_keys, world
 from jdsmc.plant import discretize
 from jdsmc.scenario import load_scenario
-from jdsmc.simulate import loop_params, rollout
+from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.simulate import loop_params, rollout  # noqa: E402
 
 try:
     import numba
@@ -203,7 +210,7 @@ def jax_fns(p, impl: str = "threefry2x32"):
 
     def one(plant, d):
         params = loop_params(w.model, gains, plant, actuator=w.actuator)
-        tr = rollout(params, w.x0, r, rd, d, jnp.zeros((N, 2), r.dtype), switching="sign")
+        tr = rollout(params, w.x0, r, rd, d, None, switching="sign")
         return jnp.stack([jnp.sum(jnp.abs(tr.e)) * scn.T, jnp.sum(jnp.abs(jnp.diff(tr.u)))])
 
     plants = jax.tree_util.tree_map(jnp.asarray, (p["Gt"], p["Ft"]))
@@ -268,13 +275,19 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
         rows["numba_predrawn"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
         t, first = _time(lambda: numba_run(kernel, p, noise, True), repeats)
         rows["numba_fresh"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
-    nz = jnp.asarray(noise)
+    mesh = seed_mesh()
+    G, F = shard_seeds(G, mesh), shard_seeds(F, mesh)
+    nz = shard_seeds(jnp.asarray(noise), mesh)
     t, first = _time(lambda: predrawn(G, F, nz), repeats)
     rows["jax_predrawn"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
-    seeds = jnp.arange(batch, dtype=jnp.uint32)
+    seeds = shard_seeds(jnp.arange(batch, dtype=jnp.uint32), mesh)
     for impl in ("threefry2x32", "philox4x32", "rbg", "unsafe_rbg"):
         _, _, fr = jax_fns(p, impl)
-        t, first = _time(lambda fr=fr: fr(G, F, seeds), repeats)
+        try:
+            t, first = _time(lambda fr=fr: fr(G, F, seeds), repeats)
+        except Exception as err:  # noqa: BLE001 -- an XLA lowering failure is a result to report
+            rows[f"jax_fresh_{impl}"] = {"seed_steps_per_s": float("nan"), "note": f"failed: {str(err).splitlines()[0][:80]}"}
+            continue
         rows[f"jax_fresh_{impl}"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
     return {
         "batch": batch,
@@ -287,6 +300,7 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
         "numpy": np.__version__,
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
+        "devices": jax.local_device_count(),
         "rows": rows,
     }
 
@@ -294,7 +308,7 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
 def print_table(table: dict) -> None:
     rows = table["rows"]
     print(f"B = {table['batch']} seeds, N = {table['horizon']} steps, float32; {table['platform']} ({table['device']}), "
-          f"{table['cores']} cores, jax {table['jax']}, numba {table['numba']}, numpy {table['numpy']}; median of {table['repeats']}")
+          f"{table['cores']} cores, {table['devices']} JAX device(s), jax {table['jax']}, numba {table['numba']}, numpy {table['numpy']}; median of {table['repeats']}")
     base = {k: rows[k]["seed_steps_per_s"] for k in ("numpy_loop", "numpy_vectorised", "numba_predrawn", "numba_fresh") if k in rows}
     print(f"{'implementation':22s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
     for name, r in rows.items():
@@ -302,7 +316,7 @@ def print_table(table: dict) -> None:
         comp = f"{r['compile_s']:10.2f}" if "compile_s" in r else f"{'':10s}"
         print(f"{name:22s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
     if "numba_fresh" in rows:
-        best_fresh = max(v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_fresh"))
+        best_fresh = np.nanmax([v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_fresh")])
         print(f"target fresh noise >= 4x Numba (fresh): {best_fresh / rows['numba_fresh']['seed_steps_per_s']:.2f}x")
         print(f"target pre-drawn >= 8x Numba (pre-drawn): {rows['jax_predrawn']['seed_steps_per_s'] / rows['numba_predrawn']['seed_steps_per_s']:.2f}x")
     else:

@@ -3,7 +3,8 @@
 Seed ``i`` of base key ``key`` draws everything it needs from ``fold_in(key, i)``: its disturbance
 (sub-stream 0), its true plant (1) and its sensor noise (2). Results therefore do not depend on
 the batch size, the chunk size or the device count. Large batches run in fixed-size chunks (one
-compilation, bounded memory); the last chunk is padded and the padding dropped.
+compilation, bounded memory); the last chunk is padded and the padding dropped. With several
+local devices each chunk's seed axis is split over them (:mod:`jdsmc.sharding`).
 
 This module sits after :mod:`jdsmc.metrics` in the data flow (it returns metrics), which is why
 it is not part of :mod:`jdsmc.simulate`.
@@ -27,9 +28,19 @@ from jdsmc.errors import ConfigError
 from jdsmc.metrics import batch_metrics, summarize
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
-from jdsmc.simulate import Trajectory, loop_params, rollout
+from jdsmc.sharding import round_up, seed_mesh, shard_seeds
+from jdsmc.simulate import RunningSums, Trajectory, loop_params, rollout, rollout_sums
 
-__all__ = ["World", "world", "seed_keys", "rollout_seed", "monte_carlo", "MonteCarloResult"]
+__all__ = [
+    "World",
+    "world",
+    "seed_keys",
+    "seed_setup",
+    "rollout_seed",
+    "rollout_seed_sums",
+    "monte_carlo",
+    "MonteCarloResult",
+]
 
 DISTURBANCE, PLANT, SENSOR = 0, 1, 2
 
@@ -70,21 +81,33 @@ def seed_keys(key: jax.Array, seeds: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, (None, 0))(key, seeds)
 
 
-def rollout_seed(
-    w: World, gains: Gains, key: jax.Array, width, *, switching: str, uncertain: bool
-) -> Trajectory:
-    """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,)."""
+def seed_setup(w: World, gains: Gains, key: jax.Array, width, *, uncertain: bool):
+    """One seed's loop parameters, disturbance (N,) and sensor noise (N, 2) or ``None`` (ideal sensor)."""
     N = w.r.shape[-1]
     T = w.model.T
     dtype = w.r.dtype
     d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), w.disturbance, N, T, dtype)
     truth = sample_plant(jax.random.fold_in(key, PLANT), w.plant, w.uncertainty) if uncertain else w.plant
-    if w.sensor.enabled:
-        noise = w.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype)
-    else:
-        noise = jnp.zeros((N, 2), dtype)
+    noise = w.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype) if w.sensor.enabled else None
     params = loop_params(w.model, gains, truth, width=width, actuator=w.actuator, div_limit=w.div_limit)
+    return params, d, noise
+
+
+def rollout_seed(
+    w: World, gains: Gains, key: jax.Array, width, *, switching: str, uncertain: bool
+) -> Trajectory:
+    """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,)."""
+    params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
     run = lambda r, rd: rollout(params, w.x0, r, rd, d, noise, switching=switching)  # noqa: E731
+    return jax.vmap(run)(w.r, w.rd)
+
+
+def rollout_seed_sums(
+    w: World, gains: Gains, key: jax.Array, width, u_limit, *, switching: str, uncertain: bool
+) -> RunningSums:
+    """All commands of one seed as running sums (each of shape (C,)): horizon-independent memory."""
+    params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
+    run = lambda r, rd: rollout_sums(params, w.x0, r, rd, d, noise, u_limit, switching=switching)  # noqa: E731
     return jax.vmap(run)(w.r, w.rd)
 
 
@@ -140,7 +163,8 @@ def monte_carlo(
         raise ConfigError(f"switching = {switching!r}: must be one of {', '.join(SWITCHING)}")
     w = world(scenario)
     check_feasible(w.model, gains)
-    chunk = min(chunk, n_seeds)
+    mesh = seed_mesh()
+    chunk = round_up(min(chunk, n_seeds), mesh)
     width = jnp.asarray(width, w.r.dtype)
     parts, divs = [], []
     for lo in range(0, n_seeds, chunk):
@@ -148,7 +172,7 @@ def monte_carlo(
         idx = start + lo + np.arange(chunk)
         idx[n:] = idx[0]  # padding, dropped below
         m, dv = _batch(
-            w, gains, key, jnp.asarray(idx, jnp.uint32), width, scenario.steady_start, scenario.u_limit,
+            w, gains, key, shard_seeds(jnp.asarray(idx, jnp.uint32), mesh), width, scenario.steady_start, scenario.u_limit,
             switching=switching, uncertain=scenario.has_uncertainty,
         )
         m, dv = jax.device_get((m, dv))

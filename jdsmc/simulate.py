@@ -34,7 +34,18 @@ from jdsmc.control import (
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 
-__all__ = ["Trajectory", "LoopParams", "Carry", "StepInputs", "closed_loop_step", "rollout", "simulate"]
+__all__ = [
+    "Trajectory",
+    "LoopParams",
+    "Carry",
+    "StepInputs",
+    "RunningSums",
+    "closed_loop_step",
+    "rollout",
+    "rollout_sums",
+    "loop_params",
+    "simulate",
+]
 
 DIV_LIMIT = 90.0
 
@@ -57,7 +68,7 @@ class Carry(NamedTuple):
 class StepInputs(NamedTuple):
     R: jax.Array  # (2,) [r, rd] deg, deg/s
     d: jax.Array  # () deg
-    noise: jax.Array  # (2,) sensor noise on [alpha, omega]
+    noise: jax.Array | None  # (2,) sensor noise on [alpha, omega]; None when the sensor is ideal
 
 
 class StepOutput(NamedTuple):
@@ -75,7 +86,8 @@ class StepOutput(NamedTuple):
 def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, switching: str):
     """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
     x = carry.z[:2]
-    ctrl, law = control_step(params.coef, carry.ctrl, x + inputs.noise, inputs.R, switching=switching)
+    measured = x if inputs.noise is None else x + inputs.noise
+    ctrl, law = control_step(params.coef, carry.ctrl, measured, inputs.R, switching=switching)
     u_app = actuate(params.actuator, law.u, carry.u_prev, params.T)
     p = params.plant
     z_next = matvec(p.G, carry.z) + p.Fu * u_app + p.Fd * inputs.d
@@ -143,6 +155,54 @@ def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: st
         e=out.e,
         diverged=last.diverged,
     )
+
+
+class RunningSums(NamedTuple):
+    """Sums over the horizon accumulated in the scan carry (no per-step outputs are stored)."""
+
+    iae: jax.Array  # sum |e| T
+    ise: jax.Array  # sum e^2 T
+    tv_u: jax.Array  # sum |u(k+1) - u(k)|
+    effort: jax.Array  # sum u^2 T
+    over2: jax.Array  # sum max(|u| - u_limit, 0)^2
+    u_last: jax.Array
+    steps: jax.Array  # samples seen (float)
+    diverged: jax.Array
+
+
+def rollout_sums(params: LoopParams, x0, r, rd, d, noise, u_limit, *, switching: str) -> RunningSums:
+    """:func:`rollout`, but returning only running sums: memory independent of the horizon.
+
+    This is what the tuning objective differentiates; with forward-mode sensitivities its memory
+    does not grow with N (the reverse mode still stores one residual set per step).
+    """
+    R = jnp.stack([r, rd], axis=-1)
+    n = params.plant.G.shape[0]
+    z0 = jnp.zeros(n, x0.dtype).at[:2].set(x0)
+    zero = jnp.zeros((), x0.dtype)
+    carry0 = Carry(z=z0, ctrl=init_controller(R[0]), u_prev=zero, diverged=jnp.zeros((), bool))
+    T = params.T
+
+    def step(c, i):
+        carry, acc = c
+        carry, out = closed_loop_step(params, carry, i, switching=switching)
+        e, u = out.e, out.u
+        du = jnp.where(acc.steps > 0, jnp.abs(u - acc.u_last), 0.0)
+        acc = RunningSums(
+            iae=acc.iae + jnp.abs(e) * T,
+            ise=acc.ise + e**2 * T,
+            tv_u=acc.tv_u + du,
+            effort=acc.effort + u**2 * T,
+            over2=acc.over2 + jnp.maximum(jnp.abs(u) - u_limit, 0.0) ** 2,
+            u_last=u,
+            steps=acc.steps + 1.0,
+            diverged=carry.diverged,
+        )
+        return (carry, acc), None
+
+    acc0 = RunningSums(zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), bool))
+    (_, acc), _ = jax.lax.scan(step, (carry0, acc0), StepInputs(R=R, d=d, noise=noise))
+    return acc
 
 
 def loop_params(
@@ -229,5 +289,5 @@ def simulate(
     r = jnp.asarray(r, dtype)
     rd = jnp.asarray(rd, dtype)
     d = jnp.zeros(N, dtype) if d is None else jnp.asarray(d, dtype)
-    noise = jnp.zeros((N, 2), dtype) if noise is None else jnp.asarray(noise, dtype)
+    noise = None if noise is None else jnp.asarray(noise, dtype)
     return _rollout_jit(params, jnp.asarray(x0, dtype), r, rd, d, noise, switching=switching)

@@ -178,3 +178,27 @@ def test_cli_tune_bad_input(argv, match, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
+
+
+def test_running_sums_equal_trajectory_metrics(scn):
+    from jdsmc.metrics import batch_metrics
+    from jdsmc.montecarlo import rollout_seed, rollout_seed_sums
+
+    w = world(scn)
+    key = jax.random.key(5)
+    tr = rollout_seed(w, scn.gains, key, 0.05, switching="sign", uncertain=True)
+    acc = rollout_seed_sums(w, scn.gains, key, 0.05, 20.0, switching="sign", uncertain=True)
+    m = batch_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=20.0)
+    for a, b in ((acc.iae, m["iae"]), (acc.ise, m["ise"]), (acc.tv_u, m["tv_u"]), (acc.effort, m["effort"])):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
+    over = np.sum(np.maximum(np.abs(np.asarray(tr.u)) - 20.0, 0.0) ** 2, axis=-1)
+    np.testing.assert_allclose(acc.over2, over, rtol=1e-12, atol=1e-300)
+    np.testing.assert_array_equal(acc.diverged, tr.diverged)
+
+
+def test_forward_mode_gradient_equals_reverse(scn):
+    fwd = scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="fwd"))
+    a = tune(scn, steps=3)
+    b = tune(fwd, steps=3)
+    np.testing.assert_allclose([h["grad_norm"] for h in a.history], [h["grad_norm"] for h in b.history], rtol=1e-9)
+    np.testing.assert_allclose(a.z, b.z, rtol=1e-9)

@@ -27,8 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.control import Gains
-from jdsmc.metrics import batch_metrics
-from jdsmc.montecarlo import World, rollout_seed, seed_keys, world
+from jdsmc.montecarlo import World, rollout_seed_sums, seed_keys, world
 from jdsmc.scenario import Scenario, TuningSpec
 
 __all__ = [
@@ -51,7 +50,6 @@ class CostConfig(NamedTuple):
 
     amplitude: jax.Array  # (C,) command amplitudes, deg
     u_limit: jax.Array
-    steady_start: jax.Array
     w_track: jax.Array
     w_chat: jax.Array
     w_effort: jax.Array
@@ -66,7 +64,6 @@ def cost_config(scn: Scenario) -> CostConfig:
     return CostConfig(
         amplitude=f(amps),
         u_limit=f(scn.u_limit),
-        steady_start=f(scn.steady_start),
         w_track=f(t.w_track),
         w_chat=f(t.w_chat),
         w_effort=f(t.w_effort),
@@ -79,19 +76,18 @@ def seed_costs(
     w: World, cfg: CostConfig, gains: Gains, keys: jax.Array, width, *, switching: str, uncertain: bool, tracking: str
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Cost per seed, shape (B,), and the mean cost terms (for logging)."""
-    traj = jax.vmap(lambda k: rollout_seed(w, gains, k, width, switching=switching, uncertain=uncertain))(keys)
-    T = w.model.T
-    m = batch_metrics(traj, T, steady_start=cfg.steady_start, u_limit=cfg.u_limit)  # each (B, C)
-    H = traj.u.shape[-1] * T
-    A = cfg.amplitude[None, :]  # (1, C) against metrics of shape (B, C)
+    acc = jax.vmap(
+        lambda k: rollout_seed_sums(w, gains, k, width, cfg.u_limit, switching=switching, uncertain=uncertain)
+    )(keys)  # each (B, C)
+    H = acc.steps * w.model.T
+    A = cfg.amplitude[None, :]  # (1, C) against sums of shape (B, C)
     L = cfg.u_limit
-    trk = m["ise"] / (A**2 * H) if tracking == "ise" else m["iae"] / (A * H)
-    chat = m["tv_u_per_s"] / cfg.chat_ref
-    effort = m["effort"] / (L**2 * H)
-    over = jnp.maximum(jnp.abs(traj.u) - L, 0.0)
-    limit = jnp.mean(over**2, axis=-1) / L**2
+    trk = acc.ise / (A**2 * H) if tracking == "ise" else acc.iae / (A * H)
+    chat = acc.tv_u / H / cfg.chat_ref
+    effort = acc.effort / (L**2 * H)
+    limit = acc.over2 / acc.steps / L**2
     run = cfg.w_track * trk + cfg.w_chat * chat + cfg.w_effort * effort + cfg.w_limit * limit
-    div = traj.diverged
+    div = acc.diverged
     run = jnp.where(div, DIVERGED_COST, run)
     terms = {
         "tracking": jnp.mean(jnp.where(div, 0.0, trk)),

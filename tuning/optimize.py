@@ -33,6 +33,7 @@ from jdsmc.errors import ConfigError
 from jdsmc.io import atomic_path
 from jdsmc.montecarlo import world
 from jdsmc.scenario import Scenario
+from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, cost_config, cvar_count
 from tuning.params import from_unconstrained, to_unconstrained
 
@@ -65,7 +66,10 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
     w, cfg = world(scn), cost_config(scn)
     T = scn.T
     opt = _optimizer(spec, steps)
+    mesh = seed_mesh()
     seeds = jnp.asarray(train_seeds, jnp.uint32)
+    if round_up(len(train_seeds), mesh) == len(train_seeds):  # split the bank over devices when it divides evenly
+        seeds = shard_seeds(seeds, mesh)
     tail = cvar_count(len(train_seeds), spec.cvar_alpha)
     static = dict(
         switching=spec.switching, uncertain=scn.has_uncertainty, tracking=spec.tracking, how=spec.aggregate, tail=tail
@@ -76,9 +80,16 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
         cost, (_, terms) = batch_cost(w, cfg, gains, key, seeds, width, **static)
         return cost, terms
 
+    def value_and_grad(z, *args):
+        if spec.grad_mode == "fwd":
+            # 5 tangents pushed through the scan: no per-step residuals, memory flat in N
+            grad, (cost, terms) = jax.jacfwd(lambda z: (lambda c, t: (c, (c, t)))(*loss(z, *args)), has_aux=True)(z)
+            return (cost, terms), grad
+        return jax.value_and_grad(loss, has_aux=True)(z, *args)
+
     @jax.jit
     def step(z, opt_state, width, w, cfg, key, seeds):
-        (cost, terms), grad = jax.value_and_grad(loss, has_aux=True)(z, width, w, cfg, key, seeds)
+        (cost, terms), grad = value_and_grad(z, width, w, cfg, key, seeds)
         # optax mixes int step counts with floats internally; our own code runs (and is tested)
         # under strict promotion, optax's update under the standard rules.
         with jax.numpy_dtype_promotion("standard"):
@@ -90,7 +101,8 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
     def bound(z, opt_state, width):
         return step(z, opt_state, width, w, cfg, key, seeds)
 
-    bound.jitted = step  # exposed for the no-recompilation test
+    bound.jitted = step  # exposed for the no-recompilation test and the benchmarks
+    bound.extra = (w, cfg, key, seeds)
     return opt.init, bound
 
 
