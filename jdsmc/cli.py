@@ -62,6 +62,16 @@ def _positive_int(name):
     return conv
 
 
+def _nonneg_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer (must be >= 0)") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
+    return v
+
+
 def _progress(label: str):
     """Progress on stderr: a redrawn bar on a terminal, otherwise a line every 10 %."""
     start = time.perf_counter()
@@ -193,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate one seed of a scenario")
     common(s, "paper-fig7")
-    s.add_argument("--seed", type=int, default=0, help="Monte Carlo seed index for the random draws (default 0)")
+    s.add_argument("--seed", type=_nonneg_int, default=0, help="Monte Carlo seed index for the random draws (default 0)")
     s.set_defaults(func=cmd_simulate)
 
     m = sub.add_parser("montecarlo", help="batched Monte Carlo over seeds (and plant samples)")

@@ -1,0 +1,78 @@
+"""1 vs 4 forced CPU devices agree (the seed axis is sharded with jax.sharding).
+
+Known: the programs XLA compiles for 1 and for 4 devices round the law's u(k) differently in the
+last bit from about step 3 on (float64: differences ~1e-16 relative), so the agreement is to
+rounding, not bitwise. Across batch sizes on one device trajectories are bitwise equal
+(test_montecarlo.py).
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+    import tomllib
+    from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, world
+    from jdsmc.scenario import parse_scenario
+    from jdsmc.sharding import seed_mesh, shard_seeds
+    import tuning
+    scn = parse_scenario(tomllib.loads(sys.argv[1]), name="md")
+    res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
+    w = world(scn)
+    keys = shard_seeds(seed_keys(jax.random.key(3), jnp.arange(8)), seed_mesh())
+    tr = jax.jit(jax.vmap(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True)))(keys)
+    t = tuning.tune(scn, steps=3)
+    print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
+                      "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist()}))
+    """
+)
+
+SCN = """
+T = 0.005
+horizon = 0.4
+steady_start = 0.2
+[[command]]
+kind = "sine"
+[[command]]
+kind = "step"
+[disturbance.white]
+sigma = 0.1
+[uncertainty]
+cma = 0.3
+cmd = 0.2
+[gains]
+c1 = 5.0
+c2 = 1.0
+q = 2.0
+eps = 1.0
+g = 0.95
+[tuning]
+train_seeds = 8
+"""
+
+
+def _run(devices: int) -> dict:
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    p = subprocess.run([sys.executable, "-c", SCRIPT, SCN], capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_one_and_four_devices_agree():
+    one, four = _run(1), _run(4)
+    assert one["devices"] == 1 and four["devices"] == 4
+    np.testing.assert_allclose(np.asarray(four["alpha"]), np.asarray(one["alpha"]), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(np.asarray(four["u"]), np.asarray(one["u"]), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(four["iae"]), np.asarray(one["iae"]), rtol=1e-13)
+    np.testing.assert_allclose(np.asarray(four["z"]), np.asarray(one["z"]), rtol=1e-12)

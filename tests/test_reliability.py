@@ -1,0 +1,176 @@
+"""Reliability: interrupted runs lose nothing, bad input never gives a traceback, no silent NaN."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from jdsmc.cli import main
+
+TINY = """
+name = "tiny"
+T = 0.005
+horizon = 0.3
+steady_start = 0.15
+[[command]]
+kind = "sine"
+[disturbance.white]
+sigma = 0.1
+[uncertainty]
+cma = 0.3
+[gains]
+c1 = 5.0
+c2 = 1.0
+q = 2.0
+eps = 1.0
+g = 0.9
+[tuning]
+steps = 300
+train_seeds = 4
+heldout_seeds = 4
+checkpoint_every = 5
+"""
+
+
+def _tune_cmd(scn, out, *extra):
+    return [sys.executable, "-m", "jdsmc.cli", "tune", "--scenario", str(scn), "--out", str(out), "--no-baselines", *extra]
+
+
+def _wait_for_checkpoint(proc, ckpt, min_step=10, timeout=240):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if ckpt.exists():
+            with np.load(ckpt) as f:
+                if int(f["step"]) >= min_step:
+                    return int(f["step"])
+        if proc.poll() is not None:
+            raise AssertionError(f"finished before a checkpoint: {proc.stderr.read()}")
+        time.sleep(0.05)
+    raise AssertionError("no checkpoint in time")
+
+
+@pytest.fixture()
+def tiny(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
+    full = tmp_path / "full"
+    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    step = _wait_for_checkpoint(proc, killed / "checkpoint.npz")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert step < 300
+    assert not (killed / "gains.json").exists()
+    assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind
+    subprocess.run(_tune_cmd(tiny, killed, "--resume"), check=True, capture_output=True, timeout=600)
+    a = json.loads((full / "gains.json").read_text())["tuned"]
+    b = json.loads((killed / "gains.json").read_text())["tuned"]
+    assert a == b
+
+
+def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
+    out = tmp_path / "int"
+    proc = subprocess.Popen(_tune_cmd(tiny, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_checkpoint(proc, out / "checkpoint.npz", min_step=5)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "--resume" in stdout and "checkpoint saved" in stdout
+    assert "Traceback" not in stderr
+    with np.load(out / "checkpoint.npz") as f:
+        assert int(f["step"]) >= 5
+
+
+def test_same_seed_same_bits_across_runs(tiny, tmp_path):
+    outs = []
+    for i in range(2):
+        d = tmp_path / f"r{i}"
+        assert main(["montecarlo", "--scenario", str(tiny), "--seeds", "6", "--out", str(d)]) == 0
+        outs.append((d / "per_seed.csv").read_text())
+    assert outs[0] == outs[1]
+
+
+# --- fuzzing -------------------------------------------------------------------------------------
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def _toml(doc: dict) -> str:
+    top = [f"{k} = {_toml_value(v)}" for k, v in doc.items() if not isinstance(v, dict)]
+    tables = [f"[{k}]\n" + "\n".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()) for k, v in doc.items() if isinstance(v, dict)]
+    return "\n".join(top) + "\n\n" + "\n\n".join(tables) + "\n"
+
+
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32), st.integers(-5, 400), st.just(0.0))
+values = st.one_of(numbers, st.booleans(), st.sampled_from(["sign", "tanh", "x", ""]), st.lists(numbers, max_size=3))
+gains = st.fixed_dictionaries({k: numbers for k in ("c1", "c2", "q", "eps", "g")})
+top_keys = st.sampled_from(["T", "horizon", "x0", "steady_start", "switching", "width", "u_limit", "horizn", "div_limit"])
+scenario_docs = st.fixed_dictionaries(
+    {"horizon": st.just(0.1), "steady_start": st.just(0.05), "gains": gains},
+    optional={
+        "extra": st.dictionaries(top_keys, values, max_size=2),
+        "disturbance": st.fixed_dictionaries({"white": st.fixed_dictionaries({"sigma": numbers})}),
+        "uncertainty": st.dictionaries(st.sampled_from(["cma", "cmd", "cmw", "cmx"]), numbers, max_size=2),
+        "actuator": st.dictionaries(st.sampled_from(["limit", "rate_limit", "lag_tau"]), numbers, max_size=2),
+    },
+)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(doc=scenario_docs)
+def test_cli_on_random_scenarios_gives_results_or_one_clear_error(doc, tmp_path, capsys):
+    extra = doc.pop("extra", {})
+    doc = {**extra, **{k: v for k, v in doc.items()}}
+    p = tmp_path / "fuzz.toml"
+    p.write_text(_toml(doc))
+    try:
+        rc = main(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o")])
+    except Exception as err:  # noqa: BLE001 -- exactly what must never happen
+        pytest.fail(f"traceback-worthy exception {type(err).__name__}: {err}\n{_toml(doc)}")
+    err = capsys.readouterr().err.strip()
+    assert rc in (0, 2)
+    if rc == 2:
+        assert len(err.splitlines()) == 1 and err.startswith("jdsmc: error:"), err
+    else:
+        m = json.loads((tmp_path / "o" / "metrics.json").read_text())
+        for cmd in m["metrics"].values():
+            # metrics are finite, or the run is flagged divergent (JSON writes non-finite as null)
+            assert cmd["diverged"] or all(v is not None for v in cmd.values()), cmd
+
+
+@settings(max_examples=30, deadline=None)
+@given(c1=st.floats(0.01, 100), c2=st.floats(0, 100), qT=st.floats(0.001, 0.999), eps=st.floats(0, 50),
+       g=st.floats(0, 1.999), cma=st.floats(-5, 5), cmd=st.sampled_from([-0.15, -0.01, 0.15]))
+def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd):
+    import jdsmc
+    from jdsmc.metrics import trajectory_metrics
+
+    dp = jdsmc.discretize(jdsmc.PitchPlant(), 0.005)
+    true = jdsmc.PitchPlant(cma=cma, cmd=cmd)
+    ref = jdsmc.sine(300, 0.005)
+    tr = jdsmc.simulate(dp, jdsmc.Gains(c1, c2, qT / 0.005, eps, g), r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], plant=true)
+    m = trajectory_metrics(tr, 0.005, steady_start=0.75)
+    finite = all(np.isfinite(float(v)) for v in m.values())
+    assert finite, (bool(tr.diverged), m)
