@@ -323,18 +323,19 @@ def print_table(table: dict) -> None:
         print("Numba not installed (pip install -e '.[bench]'): Numba baselines skipped")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="jdsmc bench", description=__doc__.splitlines()[0])
     ap.add_argument("--batch", type=int, default=16384)
     ap.add_argument("--horizon", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--json")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     table = run(a.batch, a.horizon, a.repeats)
     print_table(table)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(table, f, indent=2)
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The ``jdsmc`` command: simulate, montecarlo, tune, reproduce.
+"""The ``jdsmc`` command: simulate, montecarlo, tune, reproduce, bench.
 
 Each subcommand writes into ``--out DIR``, prints a short human summary, and on bad input exits
 with status 2 and one line (no traceback).
@@ -215,10 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module, helptext in (
         ("tune", "tuning.cli", "tune the gains on a scenario (robust by default)"),
         ("reproduce", "jdsmc.reproduce", "paper figures 1-7 and the claims table"),
+        ("bench", None, "throughput vs NumPy / Numba baselines (benchmarks/throughput.py of a checkout)"),
     ):
         sp = sub.add_parser(name, help=helptext, add_help=False)
         sp.set_defaults(func=None, module=module)
     return p
+
+
+def _bench(argv: list[str]) -> int:
+    """Run benchmarks/throughput.py of the repository checkout this package was installed from."""
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    if not (root / "throughput.py").exists():
+        raise ConfigError("jdsmc bench runs benchmarks/throughput.py of a repository checkout; install with pip install -e . from one")
+    sys.path.insert(0, str(root))
+    import throughput
+
+    return throughput.main(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -229,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.func is None:
             import importlib
 
+            if args.module is None:
+                return _bench(rest)
             return importlib.import_module(args.module).main(rest)
         if rest:
             raise ConfigError(f"jdsmc {args.command}: unrecognized arguments: {' '.join(rest)}")

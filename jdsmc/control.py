@@ -183,22 +183,23 @@ def law_coefficients(model: DiscretePlant, gains: Gains, width=1.0) -> LawCoeffi
     )
 
 
-def dot(a: jax.Array, b: jax.Array) -> jax.Array:
-    """``a @ b`` for short vectors, written as a sum of products.
+def dot(a, b):
+    """``sum_j a[j] b[j]`` for short vectors given as arrays or tuples of scalars.
 
-    Why: under ``vmap`` over seeds a per-seed ``@`` becomes a batched dot of 2-vectors, which XLA
-    on CPU runs as many tiny matrix products; the unrolled sum stays elementwise over the seed axis
-    and fuses with the rest of the step.
+    Why: the simulator keeps each state component as its own scalar (a tuple, not a (2,) array),
+    so that under ``vmap`` every component is a contiguous (B,) array; a per-seed ``@`` on a (2,)
+    array would become strided access and tiny batched matrix products on CPU. The unrolled sum
+    stays elementwise over the seed axis and fuses with the rest of the step.
     """
-    out = a[..., 0] * b[..., 0]
-    for j in range(1, a.shape[-1]):
-        out = out + a[..., j] * b[..., j]
+    out = a[0] * b[0]
+    for j in range(1, len(b)):
+        out = out + a[j] * b[j]
     return out
 
 
-def matvec(G: jax.Array, z: jax.Array) -> jax.Array:
-    """``G @ z`` for a small square ``G`` (n, n), elementwise like :func:`dot`."""
-    return jnp.stack([dot(G[i], z) for i in range(G.shape[0])])
+def matvec(G, z) -> tuple:
+    """``G @ z`` for a small square ``G`` ((n, n) array or nested tuple) and a tuple ``z``."""
+    return tuple(dot(G[i], z) for i in range(len(z)))
 
 
 class ControllerState(NamedTuple):
@@ -209,13 +210,16 @@ class ControllerState(NamedTuple):
     dhat: jax.Array  # dhat(k-1)
     s_pred: jax.Array  # (1-qT) s(k-1) - eps T sw(s(k-1)): the reaching law's prediction of s(k)
     armed: jax.Array  # 0 at k = 0 (no observer update yet), 1 afterwards
-    R_prev: jax.Array  # (2,) R(k-1)
+    R_prev: tuple  # (r(k-1), rd(k-1))
 
 
-def init_controller(R0: jax.Array) -> ControllerState:
-    """State before step 0: ``theta = dhat = 0``, ``R(-1) := R(0)``, no observer update at k = 0."""
-    z = jnp.zeros((), dtype=R0.dtype)
-    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, R_prev=R0)
+def init_controller(R0: tuple) -> ControllerState:
+    """State before step 0: ``theta = dhat = 0``, ``R(-1) := R(0)``, no observer update at k = 0.
+
+    ``R0 = (r(0), rd(0))``.
+    """
+    z = jnp.zeros_like(R0[0])
+    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, R_prev=tuple(R0))
 
 
 class LawOutput(NamedTuple):
@@ -226,13 +230,14 @@ class LawOutput(NamedTuple):
 
 
 def control_step(
-    coef: LawCoefficients, state: ControllerState, x: jax.Array, R: jax.Array, *, switching: str
+    coef: LawCoefficients, state: ControllerState, x: tuple, R: tuple, *, switching: str
 ) -> tuple[ControllerState, LawOutput]:
-    """One step of the law of SPEC §3 from the measured state ``x`` (2,) and command ``R = [r, rd]``."""
-    R1 = 2.0 * R - state.R_prev
+    """One step of the law of SPEC §3 from the measured state ``x = (alpha, omega)`` and the
+    command ``R = (r, rd)`` (tuples of scalars, see :func:`dot`)."""
+    R1 = (2.0 * R[0] - state.R_prev[0], 2.0 * R[1] - state.R_prev[1])
     e = R[0] - x[0]
     theta = state.theta + coef.c2T * state.e_prev
-    s = dot(coef.Ce, R - x) + theta
+    s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
     dhat = state.dhat + state.armed * coef.g_over_CeF * (state.s_pred - s)
     sw = switch(s, switching, coef.width)
     u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
@@ -242,6 +247,6 @@ def control_step(
         dhat=dhat,
         s_pred=coef.a * s - coef.b * sw,
         armed=jnp.ones_like(state.armed),
-        R_prev=R,
+        R_prev=tuple(R),
     )
     return new, LawOutput(u=u, s=s, dhat=dhat, theta=theta)

@@ -38,6 +38,7 @@ __all__ = [
     "seed_setup",
     "rollout_seed",
     "rollout_seed_sums",
+    "seed_trajectories",
     "monte_carlo",
     "MonteCarloResult",
 ]
@@ -109,6 +110,38 @@ def rollout_seed_sums(
     params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
     run = lambda r, rd: rollout_sums(params, w.x0, r, rd, d, noise, u_limit, switching=switching)  # noqa: E731
     return jax.vmap(run)(w.r, w.rd)
+
+
+@functools.partial(jax.jit, static_argnames=("switching", "uncertain"))
+def _trajectories(w: World, gains: Gains, key, seeds, width, *, switching: str, uncertain: bool):
+    keys = seed_keys(key, seeds)
+    return jax.vmap(lambda k: rollout_seed(w, gains, k, width, switching=switching, uncertain=uncertain))(keys)
+
+
+def seed_trajectories(
+    key: jax.Array, scenario: Scenario, gains: Gains | None = None, seeds=(0,), *, switching=None, width=None
+) -> Trajectory:
+    """Full trajectories of the given seed indices: signals (S, C, N), ``diverged`` (S, C).
+
+    The batch is padded (:data:`jdsmc.sharding.LANES`) so a seed's trajectory is bit-identical
+    whatever other seeds are asked for with it.
+    """
+    gains = scenario.gains if gains is None else gains
+    switching = scenario.switching if switching is None else switching
+    width = scenario.width if width is None else width
+    seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
+    if seeds.size == 0 or np.any(seeds < 0):
+        raise ConfigError(f"seeds = {seeds.tolist()}: give one or more seed indices >= 0")
+    w = world(scenario)
+    check_feasible(w.model, gains)
+    mesh = seed_mesh()
+    n = round_up(seeds.size, mesh)
+    idx = np.concatenate([seeds, np.full(n - seeds.size, seeds[0])]).astype(np.uint32)
+    tr = _trajectories(
+        w, gains, key, shard_seeds(jnp.asarray(idx), mesh), jnp.asarray(width, w.r.dtype),
+        switching=switching, uncertain=scenario.has_uncertainty,
+    )
+    return jax.tree_util.tree_map(lambda a: a[: seeds.size], tr)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -384,6 +384,38 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     )
 
 
+def schema_markdown() -> str:
+    """docs/scenarios.md, generated from :data:`SCHEMA` (a test keeps the file in step)."""
+    lines = [
+        "# Scenario files",
+        "",
+        "A scenario is a TOML file (or a built-in name: " + ", ".join(f"`{n}`" for n in builtin_scenarios()) + ").",
+        "Every key below is optional unless said; an unknown key, a wrong type or an infeasible value is one",
+        "error naming the key. `[gains]` must give all five gains. `[[command]]` may repeat (default: one sine).",
+        "A `[disturbance.*]` table switches its component on. Generated from `jdsmc.scenario.SCHEMA`.",
+        "",
+        "| key | type | allowed | default |",
+        "| --- | --- | --- | --- |",
+    ]
+
+    def walk(table, prefix):
+        for k, v in table.items():
+            name = f"{prefix}{k}"
+            if isinstance(v, dict):
+                walk(v, f"{name}.")
+            elif isinstance(v, list):
+                walk(v[0], f"{name}[].")
+            else:
+                allowed = v.allowed
+                if v.choices and not allowed:
+                    allowed = "one of " + ", ".join(f"`{c}`" for c in v.choices)
+                default = "" if v.default is None else f"`{v.default}`"
+                lines.append(f"| `{name}` | {v.kind} | {allowed} | {default} |")
+
+    walk(SCHEMA, "")
+    return "\n".join(lines) + "\n"
+
+
 _PACKAGE_DIR = "scenarios"
 
 

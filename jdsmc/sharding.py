@@ -18,9 +18,13 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["seed_mesh", "shard_seeds", "round_up"]
+__all__ = ["seed_mesh", "shard_seeds", "round_up", "LANES"]
 
 AXIS = "seed"
+#: Batches are padded to a multiple of this many seeds per device, so that every seed runs in a
+#: full SIMD lane of the same compiled loop: XLA's vector body and its scalar remainder may round
+#: differently (FMA contraction), and padding keeps a seed's bits independent of the batch size.
+LANES = 16
 
 
 def seed_mesh() -> Mesh | None:
@@ -31,9 +35,9 @@ def seed_mesh() -> Mesh | None:
     return Mesh(np.asarray(devices), (AXIS,))
 
 
-def round_up(n: int, mesh: Mesh | None) -> int:
-    """``n`` rounded up to a multiple of the device count (the seed axis must split evenly)."""
-    k = 1 if mesh is None else mesh.size
+def round_up(n: int, mesh: Mesh | None, lanes: int = LANES) -> int:
+    """``n`` rounded up to a multiple of ``lanes`` x the device count (see :data:`LANES`)."""
+    k = lanes * (1 if mesh is None else mesh.size)
     return -(-n // k) * k
 
 

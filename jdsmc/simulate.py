@@ -13,6 +13,7 @@ cannot poison the others or a gradient with NaN (the "double where" idea applied
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -59,16 +60,16 @@ class LoopParams(NamedTuple):
 
 
 class Carry(NamedTuple):
-    z: jax.Array  # (n,) true state, [alpha, omega] or [alpha, omega, delta]
+    z: tuple  # true state, (alpha, omega) or (alpha, omega, delta), one scalar per component
     ctrl: ControllerState
     u_prev: jax.Array  # deflection command of the previous step (for the rate limit)
     diverged: jax.Array  # bool, sticky
 
 
 class StepInputs(NamedTuple):
-    R: jax.Array  # (2,) [r, rd] deg, deg/s
+    R: tuple  # (r, rd) deg, deg/s
     d: jax.Array  # () deg
-    noise: jax.Array | None  # (2,) sensor noise on [alpha, omega]; None when the sensor is ideal
+    noise: tuple | None  # sensor noise on (alpha, omega); None when the sensor is ideal
 
 
 class StepOutput(NamedTuple):
@@ -86,14 +87,15 @@ class StepOutput(NamedTuple):
 def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, switching: str):
     """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
     x = carry.z[:2]
-    measured = x if inputs.noise is None else x + inputs.noise
+    measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
     ctrl, law = control_step(params.coef, carry.ctrl, measured, inputs.R, switching=switching)
     u_app = actuate(params.actuator, law.u, carry.u_prev, params.T)
     p = params.plant
-    z_next = matvec(p.G, carry.z) + p.Fu * u_app + p.Fd * inputs.d
-    bad = ~jnp.all(jnp.isfinite(z_next)) | (jnp.abs(z_next[0]) > params.div_limit)
-    diverged = carry.diverged | bad
-    z_next = jnp.where(diverged, carry.z, z_next)
+    Gz = matvec(p.G, carry.z)
+    z_next = tuple(gz + fu * u_app + fd * inputs.d for gz, fu, fd in zip(Gz, p.Fu, p.Fd, strict=True))
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(v) for v in z_next])
+    diverged = carry.diverged | ~finite | (jnp.abs(z_next[0]) > params.div_limit)
+    z_next = tuple(jnp.where(diverged, zc, zn) for zc, zn in zip(carry.z, z_next, strict=True))
     out = StepOutput(
         alpha=x[0],
         omega=x[1],
@@ -126,19 +128,30 @@ class Trajectory(NamedTuple):
     diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
 
 
-def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: str) -> Trajectory:
-    """Scan :func:`closed_loop_step` over the horizon (the pure core of :func:`simulate`)."""
-    R = jnp.stack([r, rd], axis=-1)
-    n = params.plant.G.shape[0]
-    z0 = jnp.zeros(n, x0.dtype).at[:2].set(x0)
-    carry0 = Carry(
-        z=z0,
-        ctrl=init_controller(R[0]),
-        u_prev=jnp.zeros((), x0.dtype),
-        diverged=jnp.zeros((), bool),
+def _scan_layout(params: LoopParams, x0, r, rd, d, noise):
+    """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why)."""
+    G, Fu, Fd = params.plant
+    n = G.shape[-1]
+    plant = TruePlant(
+        G=tuple(tuple(G[i, j] for j in range(n)) for i in range(n)),
+        Fu=tuple(Fu[i] for i in range(n)),
+        Fd=tuple(Fd[i] for i in range(n)),
     )
+    zero = jnp.zeros((), x0.dtype)
+    z0 = (x0[0], x0[1]) + (zero,) * (n - 2)
+    carry0 = Carry(z=z0, ctrl=init_controller((r[0], rd[0])), u_prev=zero, diverged=jnp.zeros((), bool))
+    xs = StepInputs(R=(r, rd), d=d, noise=None if noise is None else (noise[:, 0], noise[:, 1]))
+    return params._replace(plant=plant), carry0, xs
+
+
+def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: str) -> Trajectory:
+    """Scan :func:`closed_loop_step` over the horizon (the pure core of :func:`simulate`).
+
+    ``r, rd, d`` (N,), ``noise`` (N, 2) or ``None``, ``x0`` (2,).
+    """
+    params, carry0, xs = _scan_layout(params, x0, r, rd, d, noise)
     step = lambda c, i: closed_loop_step(params, c, i, switching=switching)  # noqa: E731
-    last, out = jax.lax.scan(step, carry0, StepInputs(R=R, d=d, noise=noise))
+    last, out = jax.lax.scan(step, carry0, xs)
     t = jnp.arange(r.shape[0], dtype=r.dtype) * params.T
     return Trajectory(
         t=t,
@@ -176,11 +189,8 @@ def rollout_sums(params: LoopParams, x0, r, rd, d, noise, u_limit, *, switching:
     This is what the tuning objective differentiates; with forward-mode sensitivities its memory
     does not grow with N (the reverse mode still stores one residual set per step).
     """
-    R = jnp.stack([r, rd], axis=-1)
-    n = params.plant.G.shape[0]
-    z0 = jnp.zeros(n, x0.dtype).at[:2].set(x0)
+    params, carry0, xs = _scan_layout(params, x0, r, rd, d, noise)
     zero = jnp.zeros((), x0.dtype)
-    carry0 = Carry(z=z0, ctrl=init_controller(R[0]), u_prev=zero, diverged=jnp.zeros((), bool))
     T = params.T
 
     def step(c, i):
@@ -201,7 +211,7 @@ def rollout_sums(params: LoopParams, x0, r, rd, d, noise, u_limit, *, switching:
         return (carry, acc), None
 
     acc0 = RunningSums(zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), bool))
-    (_, acc), _ = jax.lax.scan(step, (carry0, acc0), StepInputs(R=R, d=d, noise=noise))
+    (_, acc), _ = jax.lax.scan(step, (carry0, acc0), xs)
     return acc
 
 

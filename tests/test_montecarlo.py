@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jdsmc import ConfigError, Gains
-from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, world
+from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, seed_trajectories, world
 from jdsmc.scenario import parse_scenario
 
 SMALL = """
@@ -47,14 +47,15 @@ def scn():
 
 
 def test_seed_trajectory_is_bitwise_independent_of_batch_size(scn):
-    w = world(scn)
     key = jax.random.key(7)
-    f = jax.jit(jax.vmap(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True)))
-    ref = f(seed_keys(key, jnp.arange(1)))
+    ref = seed_trajectories(key, scn, seeds=[0])
     for B in (7, 4096):
-        tr = f(seed_keys(key, jnp.arange(B)))
+        tr = seed_trajectories(key, scn, seeds=np.arange(B))
         for a, b in zip(tr, ref, strict=True):
             np.testing.assert_array_equal(np.asarray(a)[:1], np.asarray(b))
+    # and in the middle of another batch
+    mid = seed_trajectories(key, scn, seeds=[3, 0, 9])
+    np.testing.assert_array_equal(np.asarray(mid.u)[1], np.asarray(ref.u)[0])
 
 
 def test_seed_metrics_independent_of_batch_and_chunk_size(scn):
@@ -80,9 +81,10 @@ def test_vmap_consistency_of_rollout_seed(scn):
     f = jax.jit(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True))
     batched = jax.vmap(f)(keys)
     for i in range(5):
+        # an unbatched call is a different XLA program (no SIMD lanes): equal to rounding
         single = f(keys[i])
-        np.testing.assert_array_equal(batched.alpha[i], single.alpha)
-        np.testing.assert_array_equal(batched.u[i], single.u)
+        np.testing.assert_allclose(batched.alpha[i], single.alpha, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(batched.u[i], single.u, rtol=1e-13, atol=1e-12)
 
 
 def test_seeds_differ_and_plants_differ(scn):

@@ -1,9 +1,7 @@
 """1 vs 4 forced CPU devices agree (the seed axis is sharded with jax.sharding).
 
-Known: the programs XLA compiles for 1 and for 4 devices round the law's u(k) differently in the
-last bit from about step 3 on (float64: differences ~1e-16 relative), so the agreement is to
-rounding, not bitwise. Across batch sizes on one device trajectories are bitwise equal
-(test_montecarlo.py).
+Trajectories are bit-identical because every device's share of the batch is padded to whole SIMD
+lanes (jdsmc.sharding.LANES); metric sums and the tuner agree to rounding (reduction order).
 """
 
 import json
@@ -22,15 +20,12 @@ SCRIPT = textwrap.dedent(
     import jax.numpy as jnp
     import numpy as np
     import tomllib
-    from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, world
+    from jdsmc.montecarlo import monte_carlo, seed_trajectories
     from jdsmc.scenario import parse_scenario
-    from jdsmc.sharding import seed_mesh, shard_seeds
     import tuning
     scn = parse_scenario(tomllib.loads(sys.argv[1]), name="md")
     res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
-    w = world(scn)
-    keys = shard_seeds(seed_keys(jax.random.key(3), jnp.arange(8)), seed_mesh())
-    tr = jax.jit(jax.vmap(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True)))(keys)
+    tr = seed_trajectories(jax.random.key(3), scn, seeds=range(8))
     t = tuning.tune(scn, steps=3)
     print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
                       "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist()}))
@@ -69,10 +64,10 @@ def _run(devices: int) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def test_one_and_four_devices_agree():
+def test_one_and_four_devices_agree_bitwise():
     one, four = _run(1), _run(4)
     assert one["devices"] == 1 and four["devices"] == 4
-    np.testing.assert_allclose(np.asarray(four["alpha"]), np.asarray(one["alpha"]), rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(np.asarray(four["u"]), np.asarray(one["u"]), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(four["alpha"]), np.asarray(one["alpha"]))
+    np.testing.assert_array_equal(np.asarray(four["u"]), np.asarray(one["u"]))
     np.testing.assert_allclose(np.asarray(four["iae"]), np.asarray(one["iae"]), rtol=1e-13)
     np.testing.assert_allclose(np.asarray(four["z"]), np.asarray(one["z"]), rtol=1e-12)

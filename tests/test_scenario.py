@@ -96,3 +96,12 @@ def test_unknown_and_bad_files(tmp_path):
     bad.write_text("T = = 1")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_scenario(bad)
+
+
+def test_docs_scenarios_md_is_up_to_date():
+    from pathlib import Path
+
+    from jdsmc.scenario import schema_markdown
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+    assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.scenario import schema_markdown; ...'"

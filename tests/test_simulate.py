@@ -82,7 +82,8 @@ def test_vmap_over_gains_matches_loop():
 
     batched = jax.vmap(run)(c1s)
     for i, c1 in enumerate(c1s):
-        np.testing.assert_array_equal(batched[i], run(c1))
+        # batched gains compile to a different program; agreement is to rounding (FMA contraction)
+        np.testing.assert_allclose(batched[i], run(c1), rtol=1e-12, atol=1e-13)
 
 
 def test_traditional_is_the_special_case():

@@ -68,7 +68,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
     opt = _optimizer(spec, steps)
     mesh = seed_mesh()
     seeds = jnp.asarray(train_seeds, jnp.uint32)
-    if round_up(len(train_seeds), mesh) == len(train_seeds):  # split the bank over devices when it divides evenly
+    if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
         seeds = shard_seeds(seeds, mesh)
     tail = cvar_count(len(train_seeds), spec.cvar_alpha)
     static = dict(
