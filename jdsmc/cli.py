@@ -48,28 +48,24 @@ def parse_gains(text: str | None, base):
     return Gains(**values)
 
 
-def _positive_int(name):
+def _int_at_least(lo: int, name: str):
+    """An argparse type: an integer >= ``lo`` (its message becomes the one error line)."""
+
     def conv(text):
         try:
             v = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (must be >= 1)") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{v} must be >= 1")
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (must be >= {lo})") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{v} must be >= {lo}")
         return v
 
     conv.__name__ = name
     return conv
 
 
-def _nonneg_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer (must be >= 0)") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
-    return v
+def _positive_int(name):
+    return _int_at_least(1, name)
 
 
 def _progress(label: str):
@@ -203,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="simulate one seed of a scenario")
     common(s, "paper-fig7")
-    s.add_argument("--seed", type=_nonneg_int, default=0, help="Monte Carlo seed index for the random draws (default 0)")
+    s.add_argument("--seed", type=_int_at_least(0, "seed"), default=0, help="Monte Carlo seed index for the random draws (default 0)")
     s.set_defaults(func=cmd_simulate)
 
     m = sub.add_parser("montecarlo", help="batched Monte Carlo over seeds (and plant samples)")
