@@ -7,6 +7,7 @@ with status 2 and one line (no traceback).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -249,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("jdsmc: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `jdsmc reproduce | head`: the outputs are written, stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

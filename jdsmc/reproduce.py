@@ -267,7 +267,7 @@ def main(argv: list[str]) -> int:
             trajs = [r[2][lab][0] for r in runs]
             labels = [r[0] or f"{lab}" for r in runs]
             observer = any(float(r[1].g) > 0 for r in runs) or scn.disturbance.slow_bias is not None
-            title = f"Fig. {fig}: {scn.description} ({lab} command)"
+            title = f"{scn.description} ({lab} command)"
             save(response_figure(trajs, labels, title=title, observer=observer), out / f"fig{fig}_{lab}.png", svg=not args.no_svg)
     rows = claims(runs_by_fig, seeds=args.seeds)
     write_json(out / "claims.json", rows)
