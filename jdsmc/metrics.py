@@ -25,7 +25,7 @@ import numpy as np
 
 from jdsmc.simulate import Trajectory
 
-__all__ = ["trajectory_metrics", "batch_metrics", "summarize", "cvar", "METRICS"]
+__all__ = ["trajectory_metrics", "batch_metrics", "summarize", "cvar", "tail_count", "METRICS"]
 
 METRICS = (
     "iae",
@@ -117,13 +117,17 @@ def batch_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dic
     return f(traj)
 
 
+def tail_count(n: int, alpha: float) -> int:
+    """Number of runs in the CVaR_alpha tail of ``n`` runs: ``ceil((1 - alpha) n)``, at least 1."""
+    return max(1, int(np.ceil((1.0 - alpha) * n - 1e-9)))
+
+
 def cvar(x: np.ndarray, alpha: float = 0.9) -> float:
     """Conditional value at risk: the mean of the worst ``1 - alpha`` fraction (upper tail)."""
     x = np.sort(np.asarray(x, dtype=float))
     if x.size == 0:
         return float("nan")
-    k = max(1, int(np.ceil((1.0 - alpha) * x.size)))
-    return float(np.mean(x[-k:]))
+    return float(np.mean(x[-tail_count(x.size, alpha) :]))
 
 
 def summarize(per_run: dict[str, np.ndarray], diverged: np.ndarray) -> dict:

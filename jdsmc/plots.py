@@ -12,6 +12,7 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jdsmc.io import atomic_path  # noqa: E402
 from jdsmc.simulate import Trajectory  # noqa: E402
 
 __all__ = ["response_figure", "histogram_figure", "save"]
@@ -89,8 +90,6 @@ def histogram_figure(per_seed: dict[str, np.ndarray], names: Sequence[str], *, l
 
 def save(fig, path, *, svg: bool = False) -> None:
     """Write ``fig`` to ``path`` (PNG), and an SVG beside it if asked; then close it."""
-    from jdsmc.io import atomic_path
-
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     if svg:

@@ -3,28 +3,11 @@ import subprocess
 import sys
 
 import pytest
+from scenarios import scenario_toml
 
 from jdsmc.cli import main
 
-SMALL = """
-T = 0.005
-horizon = 0.5
-steady_start = 0.25
-[[command]]
-kind = "sine"
-[[command]]
-kind = "step"
-[disturbance.white]
-sigma = 0.1
-[uncertainty]
-cma = 0.3
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.95
-"""
+SMALL = scenario_toml(tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3}})
 
 
 @pytest.fixture()

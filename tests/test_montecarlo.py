@@ -1,49 +1,24 @@
-import tomllib
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scenarios import scenario
 
 from jdsmc import ConfigError, Gains
 from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, seed_trajectories, world
-from jdsmc.scenario import parse_scenario
 
-SMALL = """
-T = 0.005
-horizon = 0.5
-steady_start = 0.25
-x0 = [-3.0, 0.0]
-[[command]]
-kind = "sine"
-[[command]]
-kind = "step"
-[disturbance.white]
-sigma = 0.1
-[disturbance.gauss_markov]
-sigma = 0.2
-tau = 0.1
-[uncertainty]
-cma = 0.3
-cmd = 0.2
-cmw = 0.5
-[sensor]
-alpha_sigma = 0.05
-omega_sigma = 0.02
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.95
-[montecarlo]
-chunk = 64
-"""
+SMALL_TABLES = {
+    "disturbance.white": {"sigma": 0.1},
+    "disturbance.gauss_markov": {"sigma": 0.2, "tau": 0.1},
+    "uncertainty": {"cma": 0.3, "cmd": 0.2, "cmw": 0.5},
+    "sensor": {"alpha_sigma": 0.05, "omega_sigma": 0.02},
+    "montecarlo": {"chunk": 64},
+}
 
 
 @pytest.fixture(scope="module")
 def scn():
-    return parse_scenario(tomllib.loads(SMALL), name="small")
+    return scenario("small", tables=SMALL_TABLES)
 
 
 def test_seed_trajectory_is_bitwise_independent_of_batch_size(scn):
@@ -94,8 +69,7 @@ def test_seeds_differ_and_plants_differ(scn):
 
 def test_divergent_seeds_are_counted_not_averaged():
     # unmodelled actuator lag + a large observer gain: some plant samples lose stability
-    text = SMALL.replace("[uncertainty]\ncma = 0.3", "[actuator]\nlag_tau = 0.01\n[uncertainty]\ncma = 0.3")
-    scn = parse_scenario(tomllib.loads(text.replace("horizon = 0.5", "horizon = 2.0")), name="fragile")
+    scn = scenario("fragile", horizon=2.0, steady_start=0.25, tables={"actuator": {"lag_tau": 0.01}, **SMALL_TABLES})
     res = monte_carlo(jax.random.key(0), scn, Gains(10.0, 1.0, 20.0, 1.0, 1.5), n_seeds=16)
     div = res.diverged[:, 0]
     assert 0 < div.sum() < 16

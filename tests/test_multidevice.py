@@ -11,6 +11,7 @@ import sys
 import textwrap
 
 import numpy as np
+from scenarios import scenario_toml
 
 SCRIPT = textwrap.dedent(
     """
@@ -32,28 +33,10 @@ SCRIPT = textwrap.dedent(
     """
 )
 
-SCN = """
-T = 0.005
-horizon = 0.4
-steady_start = 0.2
-[[command]]
-kind = "sine"
-[[command]]
-kind = "step"
-[disturbance.white]
-sigma = 0.1
-[uncertainty]
-cma = 0.3
-cmd = 0.2
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.95
-[tuning]
-train_seeds = 8
-"""
+SCN = scenario_toml(
+    horizon=0.4,
+    tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "tuning": {"train_seeds": 8}},
+)
 
 
 def _run(devices: int) -> dict:

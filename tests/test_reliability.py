@@ -12,32 +12,21 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scenarios import PAPER, scenario_toml
 
 from jdsmc.cli import main
 
-TINY = """
-name = "tiny"
-T = 0.005
-horizon = 0.3
-steady_start = 0.15
-[[command]]
-kind = "sine"
-[disturbance.white]
-sigma = 0.1
-[uncertainty]
-cma = 0.3
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.9
-[tuning]
-steps = 300
-train_seeds = 4
-heldout_seeds = 4
-checkpoint_every = 5
-"""
+TINY = scenario_toml(
+    name="tiny",
+    horizon=0.3,
+    commands=("sine",),
+    tables={
+        "disturbance.white": {"sigma": 0.1},
+        "uncertainty": {"cma": 0.3},
+        "tuning": {"steps": 300, "train_seeds": 4, "heldout_seeds": 4, "checkpoint_every": 5},
+    },
+    gains={**PAPER, "g": 0.9},
+)
 
 
 def _tune_cmd(scn, out, *extra):

@@ -1,23 +1,12 @@
 import tomllib
 
 import pytest
+from scenarios import scenario_toml
 
 from jdsmc import ConfigError
 from jdsmc.scenario import builtin_scenarios, load_scenario, parse_scenario
 
-BASE = """
-T = 0.005
-horizon = 1.0
-steady_start = 0.5
-[[command]]
-kind = "sine"
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.95
-"""
+BASE = scenario_toml(horizon=1.0, commands=("sine",))
 
 
 def parse(extra: str = "", base: str = BASE):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scenarios import PAPER, scenario_toml
 
 from jdsmc import Gains
 from jdsmc.cli import main
@@ -16,38 +17,18 @@ from tuning import from_unconstrained, to_unconstrained, tune
 from tuning.objective import batch_cost, cost_config, cvar_count
 from tuning.optimize import make_step
 
-SMALL = """
-name = "tiny"
-T = 0.005
-horizon = 0.6
-steady_start = 0.3
-[[command]]
-kind = "sine"
-[[command]]
-kind = "step"
-[disturbance.slow]
-bias = 0.5
-[disturbance.white]
-sigma = 0.1
-[uncertainty]
-cma = 0.3
-cmd = 0.2
-[actuator]
-limit = 20.0
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.9
-[tuning]
-steps = 12
-train_seeds = 4
-heldout_seeds = 8
-checkpoint_every = 4
-width_start = 0.5
-width_final = 0.01
-"""
+SMALL = scenario_toml(
+    name="tiny",
+    horizon=0.6,
+    tables={
+        "disturbance.slow": {"bias": 0.5},
+        "disturbance.white": {"sigma": 0.1},
+        "uncertainty": {"cma": 0.3, "cmd": 0.2},
+        "actuator": {"limit": 20.0},
+        "tuning": {"steps": 12, "train_seeds": 4, "heldout_seeds": 8, "checkpoint_every": 4, "width_start": 0.5, "width_final": 0.01},
+    },
+    gains={**PAPER, "g": 0.9},
+)
 
 
 @pytest.fixture(scope="module")

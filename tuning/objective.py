@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.control import Gains
+from jdsmc.metrics import cvar, tail_count
 from jdsmc.montecarlo import World, rollout_seed_sums, seed_keys, world
 from jdsmc.scenario import Scenario, TuningSpec
 
@@ -99,9 +100,8 @@ def seed_costs(
     return jnp.mean(run, axis=-1), terms
 
 
-def cvar_count(B: int, alpha: float) -> int:
-    """Number of tail seeds of CVaR_alpha over ``B`` seeds: ``ceil((1 - alpha) B)``, at least 1."""
-    return max(1, int(np.ceil((1.0 - alpha) * B - 1e-9)))
+#: Number of tail seeds of CVaR_alpha over ``B`` seeds (the same rule as the batch statistics).
+cvar_count = tail_count
 
 
 def aggregate(per_seed: jax.Array, how: str, tail: int | None = None) -> jax.Array:
@@ -142,7 +142,5 @@ def evaluate_cost(scn: Scenario, gains: Gains, key, seeds: np.ndarray, *, switch
 
 
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
-    if how == "mean":
-        return float(np.mean(per_seed))
-    k = cvar_count(per_seed.size, alpha)
-    return float(np.mean(np.sort(per_seed)[-k:]))
+    """:func:`aggregate` for concrete per-seed costs (NumPy)."""
+    return float(np.mean(per_seed)) if how == "mean" else cvar(per_seed, alpha)
