@@ -28,12 +28,12 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jdsmc.montecarlo import world  # noqa: E402
 from jdsmc.scenario import load_scenario  # noqa: E402
 from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
 from tuning.objective import batch_cost, cost_config, cvar_count  # noqa: E402
 from tuning.optimize import make_step  # noqa: E402
 from tuning.params import from_unconstrained, to_unconstrained  # noqa: E402
-from jdsmc.montecarlo import world  # noqa: E402
 
 
 def _median_time(fn, repeats=3):
@@ -105,14 +105,13 @@ def main() -> None:
     out["tuning_step_compile"] = comp
     print("tuning step (32 seeds): " + ", ".join(f"{m} trace+lower {c['trace_lower_s']:.2f} s + compile {c['compile_s']:.2f} s = {c['total_s']:.2f} s" for m, c in comp.items()) + "   [target < 2 s]")
 
-    seeds_t = {}
-    for B in (256, 1024, 4096):
-        fB, zB = objective(base, B)
-        seeds_t[B] = _median_time(lambda fB=jax.jit(fB), zB=zB: fB(zB))
-    hor_t = {}
-    for N in (500, 2000, 8000):
-        fN, zN = objective(with_horizon(base, N), 1024)
-        hor_t[N] = _median_time(lambda fN=jax.jit(fN), zN=zN: fN(zN))
+    def forward_time(scn, B):
+        fn, z0 = objective(scn, B)
+        fn = jax.jit(fn)
+        return _median_time(lambda: fn(z0))
+
+    seeds_t = {B: forward_time(base, B) for B in (256, 1024, 4096)}
+    hor_t = {N: forward_time(with_horizon(base, N), 1024) for N in (500, 2000, 8000)}
     es = np.polyfit(np.log(list(seeds_t)), np.log(list(seeds_t.values())), 1)[0]
     eh = np.polyfit(np.log(list(hor_t)), np.log(list(hor_t.values())), 1)[0]
     out["scaling"] = {"seeds_s": seeds_t, "horizon_s": hor_t, "exponent_seeds": es, "exponent_horizon": eh}

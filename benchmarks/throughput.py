@@ -74,7 +74,7 @@ def numpy_loop(p, noise):
     """Plain NumPy, one seed at a time, one step at a time (the MATLAB-style script)."""
     B, N = noise.shape
     out = np.zeros((B, 2), np.float32)
-    Ce, G, CeG = p["Ce"], p["G"], p["CeG"]
+    Ce, CeG = p["Ce"], p["CeG"]
     for i in range(B):
         x = p["x0"].copy()
         theta = e_prev = dhat = s_pred = np.float32(0)

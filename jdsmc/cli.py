@@ -112,8 +112,7 @@ def cmd_simulate(args) -> int:
     import numpy as np
 
     from jdsmc.io import write_csv, write_json
-    from jdsmc.metrics import trajectory_metrics
-    from jdsmc.montecarlo import rollout_seed, world
+    from jdsmc.montecarlo import per_command, rollout_seed, world
     from jdsmc.plots import response_figure, save
 
     scn, gains = _scenario_and_gains(args)
@@ -125,9 +124,7 @@ def cmd_simulate(args) -> int:
     metrics = {}
     print(f"scenario {scn.name}: {scn.description}")
     print(f"gains {gains.as_dict()}  switching {scn.switching}")
-    for c, label in enumerate(scn.command_labels):
-        tr = jax.tree_util.tree_map(lambda a: a[c], traj)
-        m = jax.device_get(trajectory_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=scn.u_limit))
+    for label, tr, m in per_command(traj, scn):
         m["diverged"] = bool(tr.diverged)
         metrics[label] = m
         cols = {f: np.asarray(getattr(tr, f)) for f in ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e")}

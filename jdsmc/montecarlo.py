@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import operator
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -25,7 +26,7 @@ from jdsmc.actuator import Actuator, SensorNoise
 from jdsmc.control import SWITCHING, Gains, check_feasible
 from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
-from jdsmc.metrics import batch_metrics, summarize
+from jdsmc.metrics import batch_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
@@ -39,6 +40,7 @@ __all__ = [
     "rollout_seed",
     "rollout_seed_sums",
     "seed_trajectories",
+    "per_command",
     "monte_carlo",
     "MonteCarloResult",
 ]
@@ -110,6 +112,17 @@ def rollout_seed_sums(
     params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
     run = lambda r, rd: rollout_sums(params, w.x0, r, rd, d, noise, u_limit, switching=switching)  # noqa: E731
     return jax.vmap(run)(w.r, w.rd)
+
+
+def per_command(traj: Trajectory, scenario: Scenario):
+    """Split one seed's trajectories (C, N) by command: ``[(label, trajectory (N,), metrics)]``
+    with the metrics as Python floats."""
+    out = []
+    for c, label in enumerate(scenario.command_labels):
+        tr = jax.tree_util.tree_map(operator.itemgetter(c), traj)
+        m = trajectory_metrics(tr, scenario.T, steady_start=scenario.steady_start, u_limit=scenario.u_limit)
+        out.append((label, tr, {k: float(v) for k, v in jax.device_get(m).items()}))
+    return out
 
 
 @functools.partial(jax.jit, static_argnames=("switching", "uncertain"))

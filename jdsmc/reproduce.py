@@ -7,7 +7,6 @@ written; none is adjusted to make a claim hold.
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
 
@@ -16,8 +15,7 @@ import numpy as np
 
 from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
 from jdsmc.errors import ConfigError
-from jdsmc.metrics import trajectory_metrics
-from jdsmc.montecarlo import monte_carlo, rollout_seed, world
+from jdsmc.montecarlo import monte_carlo, per_command, rollout_seed, world
 from jdsmc.scenario import Scenario, load_scenario
 
 __all__ = ["figure_runs", "claims", "main"]
@@ -31,12 +29,7 @@ def _run(scn: Scenario, gains: Gains):
     w = world(scn)
     key = jax.random.fold_in(jax.random.key(scn.seed), 0)
     traj = jax.device_get(rollout_seed(w, gains, key, scn.width, switching=scn.switching, uncertain=False))
-    out = {}
-    for c, lab in enumerate(scn.command_labels):
-        tr = jax.tree_util.tree_map(lambda a: a[c], traj)
-        m = jax.device_get(trajectory_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=scn.u_limit))
-        out[lab] = (tr, {k: float(v) for k, v in m.items()})
-    return out
+    return {label: (tr, m) for label, tr, m in per_command(traj, scn)}
 
 
 def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:
@@ -241,9 +234,13 @@ def claims_summary_markdown(rows: list[dict]) -> str:
         key = (r["claim"], r["metric"].split(" (")[0], cond)
         groups.setdefault(key, {})[r["command"]] = r["holds"]
     lines = ["| claim | metric | disturbance | sine | step |", "| --- | --- | --- | --- | --- |"]
+    def cell(verdicts: dict, command: str) -> str:
+        if command not in verdicts:
+            return "-"
+        return "holds" if verdicts[command] else "**does not hold**"
+
     for (claim, metric, cond), v in groups.items():
-        cell = lambda c: "-" if c not in v else ("holds" if v[c] else "**does not hold**")  # noqa: E731
-        lines.append(f"| {claim} | {metric} | {cond} | {cell('sine')} | {cell('step')} |")
+        lines.append(f"| {claim} | {metric} | {cond} | {cell(v, 'sine')} | {cell(v, 'step')} |")
     return "\n".join(lines) + "\n"
 
 

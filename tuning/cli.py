@@ -7,8 +7,6 @@ import dataclasses
 import time
 from pathlib import Path
 
-import numpy as np
-
 from jdsmc.cli import _Parser, _positive_int, _progress, parse_gains
 from jdsmc.errors import ConfigError
 
@@ -65,8 +63,8 @@ def main(argv: list[str]) -> int:
 
     import tuning
     from jdsmc.io import write_csv, write_json
-    from tuning.plots import cost_figure, heldout_histogram, responses_figure
     from jdsmc.plots import save
+    from tuning.plots import cost_figure, heldout_histogram, responses_figure
 
     t0 = time.perf_counter()
     bar = _progress("tune")
