@@ -64,23 +64,25 @@ def response_figure(
 
 
 def histogram_figure(per_seed: dict[str, np.ndarray], names: Sequence[str], *, labels=None, diverged=None, title=""):
-    """Histograms of per-seed metrics (columns: commands), divergent seeds excluded and counted."""
-    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.0), constrained_layout=True)
-    axes = np.atleast_1d(axes)
-    for ax, name in zip(axes, names, strict=True):
+    """Histograms of per-seed metrics: one row per command (each with its own x range), one
+    column per metric; divergent seeds are excluded and counted in the title."""
+    first = np.asarray(per_seed[names[0]], dtype=float)
+    n_cmd = first.reshape(first.shape[0], -1).shape[1]
+    fig, axes = plt.subplots(n_cmd, len(names), figsize=(3.2 * len(names), 2.6 * n_cmd + 0.5), constrained_layout=True, squeeze=False)
+    for j, name in enumerate(names):
         v = np.asarray(per_seed[name], dtype=float)
         v = v.reshape(v.shape[0], -1)
         ok = np.ones_like(v, dtype=bool) if diverged is None else ~np.asarray(diverged).reshape(v.shape)
-        for c in range(v.shape[1]):
+        for c in range(n_cmd):
+            ax = axes[c, j]
             x = v[ok[:, c], c]
             x = x[np.isfinite(x)]
-            lab = labels[c] if labels is not None else None
-            ax.hist(x, bins=30, alpha=0.6, label=lab)
-        ax.set_xlabel(name)
-        ax.set_ylabel("seeds")
-        ax.grid(alpha=0.3)
-    if labels is not None:
-        axes[0].legend(fontsize=8)
+            ax.hist(x, bins=30, color=f"C{c}", alpha=0.8)
+            ax.ticklabel_format(axis="x", useOffset=False)
+            ax.locator_params(axis="x", nbins=4)
+            ax.set_xlabel(name if labels is None else f"{name} ({labels[c]})")
+            ax.set_ylabel("seeds")
+            ax.grid(alpha=0.3)
     if title:
         n_div = 0 if diverged is None else int(np.sum(diverged))
         fig.suptitle(f"{title} (divergent runs excluded: {n_div})", fontsize=10)
