@@ -46,7 +46,7 @@ def response_figure(
     axes[0].plot(trajs[0].t, trajs[0].r, "k--", lw=1.0, label="command r")
     axes[0].set_ylabel("alpha [deg]")
     axes[1].set_ylabel("elevator u [deg]")
-    axes[2].set_ylabel("sliding variable s\n(symlog, linear below 0.01)")
+    axes[2].set_ylabel("sliding variable s [deg/s]\n(symlog, linear below 0.01)")
     # symlog shows both the reaching phase and the quasi-sliding band |s| <= eps T (~0.005)
     axes[2].set_yscale("symlog", linthresh=1e-2)
     axes[2].axhline(0.0, color="0.6", lw=0.6)

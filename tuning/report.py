@@ -15,13 +15,14 @@ import numpy as np
 
 from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
 from jdsmc.disturbance import sample_disturbance
+from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.scenario import Scenario
 from tuning.objective import aggregate_np, evaluate_cost
 
 __all__ = ["heldout_report", "robustness_condition", "REPORT_METRICS", "reference_candidates"]
 
-REPORT_METRICS = ("iae", "ise", "rms_e_steady", "tv_u_per_s", "max_u", "rms_s_steady", "rms_obs_err", "t_settle")
+REPORT_METRICS = METRICS  # every SPEC §7 metric, per command, mean over held-out seeds
 
 
 def reference_candidates() -> dict[str, Gains]:
