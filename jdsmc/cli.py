@@ -227,8 +227,31 @@ def _bench(argv: list[str]) -> int:
     return throughput.main(argv)
 
 
+def _enable_compilation_cache() -> None:
+    """Keep compiled XLA programs between runs (a rerun of ``jdsmc tune`` skips the ~2 s compile).
+
+    Location: ``$JDSMC_XLA_CACHE``, default ``$XDG_CACHE_HOME/jdsmc/xla`` (``~/.cache/jdsmc/xla``);
+    ``JDSMC_XLA_CACHE=`` (empty) switches it off; a cache directory configured for JAX itself wins.
+    """
+    default = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla")
+    path = os.environ.get("JDSMC_XLA_CACHE", default)
+    if not path:
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    except OSError:  # an unwritable cache only costs compile time
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    _enable_compilation_cache()
     parser = build_parser()
     try:
         args, rest = parser.parse_known_args(argv)

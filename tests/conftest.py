@@ -3,6 +3,7 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ["JDSMC_XLA_CACHE"] = ""  # tests never write a compilation cache into the home directory
 
 import jax  # noqa: E402
 
