@@ -71,10 +71,6 @@ class Disturbance:
         """SPEC §5 default slow disturbance ``0.5 + 0.5 sin(pi t)`` deg."""
         return cls(slow_bias=bias, slow_amplitude=amplitude, slow_frequency_hz=frequency_hz)
 
-    @property
-    def is_random(self) -> bool:
-        return self.white_sigma is not None or self.gm_sigma is not None
-
 
 def sample_disturbance(key: jax.Array, spec: Disturbance, N: int, T, dtype=None) -> jax.Array:
     """Draw ``d`` of shape (N,) in deg from ``key`` (one Monte Carlo seed)."""

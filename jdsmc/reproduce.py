@@ -21,7 +21,6 @@ from jdsmc.scenario import Scenario, load_scenario
 __all__ = ["figure_runs", "claims", "main"]
 
 FIGURES = tuple(range(1, 8))
-SYMBOL = {"c1": "c1", "c2": "c2", "q": "q", "eps": "eps", "g": "g"}
 
 
 def _run(scn: Scenario, gains: Gains):
@@ -41,7 +40,7 @@ def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:
     runs = []
     for v in values:
         g = scn.gains.replace(**{name: v})
-        runs.append((f"{SYMBOL[name]} = {v:g}", g, _run(scn, g)))
+        runs.append((f"{name} = {v:g}", g, _run(scn, g)))
     return scn, runs
 
 
