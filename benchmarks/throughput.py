@@ -28,13 +28,13 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdsmc.control import PAPER_IMPROVED, Gains, law_coefficients
-from jdsmc.disturbance import sample_plant
-from jdsmc.montecarlo import PLANT, seed_keys, world
-from jdsmc.plant import discretize
-from jdsmc.scenario import load_scenario
+from jdsmc.control import PAPER_IMPROVED, Gains, law_coefficients  # noqa: E402
+from jdsmc.disturbance import Disturbance, disturbance_block, sample_plant  # noqa: E402
+from jdsmc.montecarlo import PLANT, seed_keys, world  # noqa: E402
+from jdsmc.plant import DiscretePlant, discretize  # noqa: E402
+from jdsmc.scenario import load_scenario  # noqa: E402
 from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
-from jdsmc.simulate import loop_params, rollout  # noqa: E402
+from jdsmc.simulate import array_draw, loop_params, rollout, rollout_sums  # noqa: E402
 
 try:
     import numba
@@ -199,39 +199,82 @@ def numba_run(kernel, p, noise, fresh: bool):
 # --- JAX ------------------------------------------------------------------------------------------
 
 
-def jax_fns(p, impl: str = "threefry2x32"):
-    """Jitted JAX runs: (fresh noise drawn per seed inside the run, pre-drawn noise)."""
+def jax_fns(p):
+    """Jitted JAX runs, each ``fn(G, F, noise_or_seeds) -> (B, 2)`` [IAE, TV(u)]:
+
+    * ``trajectory``: :func:`jdsmc.simulate.rollout` (every per-step signal kept, as
+      ``monte_carlo`` does for its metrics), then the sums, on pre-drawn noise;
+    * ``sums``: :func:`jdsmc.simulate.rollout_sums` (running sums in the carry: the tuner's path)
+      on the same pre-drawn noise (``array_draw``);
+    * ``fresh(impl)``: ``rollout_sums`` drawing the noise inside the scan, a block at a time, from
+      each seed's key (``disturbance_block``: what ``monte_carlo``'s running sums and the tuner do);
+    * ``minimal``: not the library: the Numba kernel's arithmetic written directly as a JAX scan
+      (no divergence guard, no generic actuator), to show what XLA makes of this recurrence.
+    """
     scn = p["scn"]
     w = world(scn)
     gains = Gains(**PAPER_IMPROVED)
     r, rd = jnp.asarray(p["r"]), jnp.asarray(p["rd"])
     slow = jnp.asarray(p["slow"])
-    N = r.shape[0]
+    dist = Disturbance(white_sigma=p["sigma"], slow_bias=0.5, slow_amplitude=0.5, slow_frequency_hz=0.5)
 
-    def one(plant, d):
-        params = loop_params(w.model, gains, plant, actuator=w.actuator)
-        tr = rollout(params, w.x0, r, rd, d, None, switching="sign")
+    def params(G, F):
+        return loop_params(w.model, gains, DiscretePlant(G, F, w.model.T), actuator=w.actuator)
+
+    def sums_of(acc):
+        return jnp.stack([acc.iae, acc.tv_u])
+
+    def trajectory(G, F, n):
+        tr = rollout(params(G, F), w.x0, r, rd, slow + p["sigma"] * n, None, switching="sign")
         return jnp.stack([jnp.sum(jnp.abs(tr.e)) * scn.T, jnp.sum(jnp.abs(jnp.diff(tr.u)))])
 
-    plants = jax.tree_util.tree_map(jnp.asarray, (p["Gt"], p["Ft"]))
-    from jdsmc.plant import DiscretePlant
+    def sums(G, F, n):
+        draw, s0 = array_draw(slow + p["sigma"] * n)
+        return sums_of(rollout_sums(params(G, F), w.x0, r, rd, draw, s0, p["limit"], switching="sign"))
 
-    def dp(G, F):
-        return DiscretePlant(G, F, w.model.T)
+    def fresh(impl):
+        def one(G, F, seed):
+            key = jax.random.key(seed, impl=impl)
 
-    @jax.jit
-    def predrawn(G, F, noise):
-        return jax.vmap(lambda g, f, n: one(dp(g, f), slow + p["sigma"] * n))(G, F, noise)
+            def draw(b, state):
+                return disturbance_block(key, dist, b, scn.T, state, r.dtype)[0], None, state
 
-    @jax.jit
-    def fresh(G, F, seeds):
-        def body(g, f, s):
-            k = jax.random.key(s, impl=impl)
-            return one(dp(g, f), slow + p["sigma"] * jax.random.normal(k, (N,), r.dtype))
+            return sums_of(rollout_sums(params(G, F), w.x0, r, rd, draw, jnp.zeros((), r.dtype), p["limit"], switching="sign"))
 
-        return jax.vmap(body)(G, F, seeds)
+        return one
 
-    return plants, predrawn, fresh
+    f = lambda k: jnp.float32(p[k])  # noqa: E731
+
+    def minimal(G, F, n):
+        Ce0, CeG0, CeG1 = f("Ce")[0], f("CeG")[0], f("CeG")[1]
+
+        def step(c, xs):
+            x0, x1, theta, e_prev, dhat, s_pred, armed, rp, rdp, iae, tv, u_prev = c
+            R0, R1v, sl, wk = xs
+            e = R0 - x0
+            theta = theta + f("c2T") * e_prev
+            s = Ce0 * (R0 - x0) + (R1v - x1) + theta
+            dhat = dhat + armed * f("gC") * (s_pred - s)
+            sw = jnp.sign(s)
+            ce_r1 = Ce0 * (2 * R0 - rp) + (2 * R1v - rdp)
+            u = -dhat + (ce_r1 - (CeG0 * x0 + CeG1 * x1) - f("a") * s + f("b") * sw + theta + f("c2T") * e) * f("inv_CeF")
+            ua = jnp.clip(u, -f("limit"), f("limit")) + sl + f("sigma") * wk
+            nx0 = G[0, 0] * x0 + G[0, 1] * x1 + F[0] * ua
+            nx1 = G[1, 0] * x0 + G[1, 1] * x1 + F[1] * ua
+            tv = tv + armed * jnp.abs(u - u_prev)
+            return (nx0, nx1, theta, e, dhat, f("a") * s - f("b") * sw, jnp.float32(1), R0, R1v, iae + jnp.abs(e) * f("T"), tv, u), None
+
+        z = jnp.float32(0)
+        c0 = (f("x0")[0], f("x0")[1], z, z, z, z, z, r[0], rd[0], z, z, z)
+        c, _ = jax.lax.scan(step, c0, (r, rd, slow, n))
+        return jnp.stack([c[9], c[10]])
+
+    fns = {"jax_trajectory_predrawn": trajectory, "jax_sums_predrawn": sums, "jax_minimal_predrawn": minimal}
+    fns.update({f"jax_sums_fresh_{impl}": fresh(impl) for impl in FRESH_IMPLS})
+    return {name: jax.jit(jax.vmap(fn)) for name, fn in fns.items()}
+
+
+FRESH_IMPLS = ("threefry2x32", "philox4x32", "rbg", "unsafe_rbg")
 
 
 def _time(fn, repeats: int) -> tuple[float, float]:
@@ -256,9 +299,12 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
     rows = {}
 
     # correctness first: all implementations agree on the pre-drawn noise
-    (G, F), predrawn, fresh = jax_fns(p)
-    ref = np.asarray(predrawn(G[:loop_seeds], F[:loop_seeds], jnp.asarray(noise[:loop_seeds])))
+    fns = jax_fns(p)
+    G, F = jnp.asarray(p["Gt"]), jnp.asarray(p["Ft"])
+    sub = (G[:loop_seeds], F[:loop_seeds], jnp.asarray(noise[:loop_seeds]))
+    ref = np.asarray(fns["jax_sums_predrawn"](*sub))
     chk = {"numpy_loop": numpy_loop(p, noise[:loop_seeds]), "numpy_vectorised": numpy_vectorised(p, noise[:loop_seeds])}
+    chk.update({k: np.asarray(fn(*sub)) for k, fn in fns.items() if k.endswith("predrawn")})
     kernel = _numba_kernels()
     if kernel is not None:
         chk["numba"] = numba_run(kernel, {**p, "Gt": p["Gt"][:loop_seeds], "Ft": p["Ft"][:loop_seeds]}, noise[:loop_seeds], False)
@@ -278,17 +324,15 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
     mesh = seed_mesh()
     G, F = shard_seeds(G, mesh), shard_seeds(F, mesh)
     nz = shard_seeds(jnp.asarray(noise), mesh)
-    t, first = _time(lambda: predrawn(G, F, nz), repeats)
-    rows["jax_predrawn"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
     seeds = shard_seeds(jnp.arange(batch, dtype=jnp.uint32), mesh)
-    for impl in ("threefry2x32", "philox4x32", "rbg", "unsafe_rbg"):
-        _, _, fr = jax_fns(p, impl)
+    for name, fn in fns.items():
+        arg = nz if name.endswith("predrawn") else seeds
         try:
-            t, first = _time(lambda fr=fr: fr(G, F, seeds), repeats)
+            t, first = _time(lambda fn=fn, arg=arg: fn(G, F, arg), repeats)
         except Exception as err:  # noqa: BLE001 -- an XLA lowering failure is a result to report
-            rows[f"jax_fresh_{impl}"] = {"seed_steps_per_s": float("nan"), "note": f"failed: {str(err).splitlines()[0][:80]}"}
+            rows[name] = {"seed_steps_per_s": float("nan"), "note": f"failed: {str(err).splitlines()[0][:80]}"}
             continue
-        rows[f"jax_fresh_{impl}"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
+        rows[name] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
     return {
         "batch": batch,
         "horizon": horizon,
@@ -310,15 +354,17 @@ def print_table(table: dict) -> None:
     print(f"B = {table['batch']} seeds, N = {table['horizon']} steps, float32; {table['platform']} ({table['device']}), "
           f"{table['cores']} cores, {table['devices']} JAX device(s), jax {table['jax']}, numba {table['numba']}, numpy {table['numpy']}; median of {table['repeats']}")
     base = {k: rows[k]["seed_steps_per_s"] for k in ("numpy_loop", "numpy_vectorised", "numba_predrawn", "numba_fresh") if k in rows}
-    print(f"{'implementation':22s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
+    print(f"{'implementation':28s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
     for name, r in rows.items():
         ratios = "  ".join(f"{r['seed_steps_per_s'] / v:18.2f}" for v in base.values())
         comp = f"{r['compile_s']:10.2f}" if "compile_s" in r else f"{'':10s}"
-        print(f"{name:22s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
+        print(f"{name:28s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
     if "numba_fresh" in rows:
-        best_fresh = np.nanmax([v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_fresh")])
-        print(f"target fresh noise >= 4x Numba (fresh): {best_fresh / rows['numba_fresh']['seed_steps_per_s']:.2f}x")
-        print(f"target pre-drawn >= 8x Numba (pre-drawn): {rows['jax_predrawn']['seed_steps_per_s'] / rows['numba_predrawn']['seed_steps_per_s']:.2f}x")
+        best_fresh = np.nanmax([v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_sums_fresh")])
+        pre = max(rows[k]["seed_steps_per_s"] for k in ("jax_trajectory_predrawn", "jax_sums_predrawn"))
+        print(f"target fresh noise >= 4x Numba (fresh): {best_fresh / rows['numba_fresh']['seed_steps_per_s']:.2f}x (best generator)")
+        print(f"target pre-drawn >= 8x Numba (pre-drawn): {pre / rows['numba_predrawn']['seed_steps_per_s']:.2f}x (library's best path);"
+              f" minimal hand-written JAX step {rows['jax_minimal_predrawn']['seed_steps_per_s'] / rows['numba_predrawn']['seed_steps_per_s']:.2f}x")
     else:
         print("Numba not installed (pip install -e '.[bench]'): Numba baselines skipped")
 

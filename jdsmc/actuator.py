@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jdsmc.disturbance import BLOCK, normal_block
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
 
@@ -62,13 +63,19 @@ class SensorNoise:
     def enabled(self) -> bool:
         return self.alpha_sigma is not None or self.omega_sigma is not None
 
-    def sample(self, key: jax.Array, N: int, dtype=None) -> jax.Array:
-        """Noise of shape (N, 2) added to the measured ``[alpha, omega]``."""
+    def block(self, key: jax.Array, b, dtype=None) -> jax.Array:
+        """Samples ``b BLOCK .. (b+1) BLOCK - 1`` of the noise, shape (BLOCK, 2) (see
+        :func:`jdsmc.disturbance.normal_block`)."""
         dtype = dtype or jnp.result_type(float)
         sa = 0.0 if self.alpha_sigma is None else self.alpha_sigma
         so = 0.0 if self.omega_sigma is None else self.omega_sigma
         scale = jnp.stack([jnp.asarray(sa), jnp.asarray(so)]).astype(dtype)
-        return jax.random.normal(key, (N, 2), dtype) * scale[None, :]
+        return normal_block(key, b, (2,), dtype) * scale[None, :]
+
+    def sample(self, key: jax.Array, N: int, dtype=None) -> jax.Array:
+        """Noise of shape (N, 2) added to the measured ``[alpha, omega]``: the blocks joined."""
+        blocks = jax.vmap(lambda b: self.block(key, b, dtype))(jnp.arange(-(-N // BLOCK)))
+        return blocks.reshape(-1, 2)[:N]
 
 
 class TruePlant(NamedTuple):

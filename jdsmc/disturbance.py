@@ -3,6 +3,8 @@
 Everything that samples takes a typed PRNG key first. Each component draws from its own
 ``fold_in`` sub-key, so switching one component on or off never changes another's path, and a
 Monte Carlo seed ``i`` (key ``fold_in(key, i)``) gives the same path whatever the batch size.
+Gaussian streams are drawn in blocks of :data:`BLOCK` samples (:func:`normal_block`), so the
+simulator can draw them inside its scan, a block at a time, with memory independent of the horizon.
 """
 
 from __future__ import annotations
@@ -16,10 +18,22 @@ import numpy as np
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import LinearPlant, PitchPlant, perturb
 
-__all__ = ["Disturbance", "Uncertainty", "sample_disturbance", "sample_plant", "WHITE", "GAUSS_MARKOV"]
+__all__ = [
+    "Disturbance",
+    "Uncertainty",
+    "BLOCK",
+    "normal_block",
+    "disturbance_block",
+    "sample_disturbance",
+    "sample_plant",
+    "WHITE",
+    "GAUSS_MARKOV",
+]
 
 # Sub-stream tags under a seed's key (see module docstring).
 WHITE, GAUSS_MARKOV = 0, 1
+#: Samples per random block (see :func:`normal_block`).
+BLOCK = 128
 
 
 def _check(owner: str, **fields):
@@ -72,31 +86,54 @@ class Disturbance:
         return cls(slow_bias=bias, slow_amplitude=amplitude, slow_frequency_hz=frequency_hz)
 
 
-def sample_disturbance(key: jax.Array, spec: Disturbance, N: int, T, dtype=None) -> jax.Array:
-    """Draw ``d`` of shape (N,) in deg from ``key`` (one Monte Carlo seed)."""
+def normal_block(key: jax.Array, b, shape=(), dtype=None) -> jax.Array:
+    """Block ``b`` of a per-seed Gaussian stream: ``BLOCK`` samples (times ``shape``) drawn from
+    ``fold_in(key, b)``. Sample ``k`` of a stream is entry ``k % BLOCK`` of block ``k // BLOCK``, so
+    a stream can be drawn whole (:func:`sample_disturbance`) or a block at a time inside a scan
+    (:func:`jdsmc.simulate.rollout_sums`) with the same numbers, and its memory never has to grow
+    with the horizon.
+    """
+    return jax.random.normal(jax.random.fold_in(key, b), (BLOCK, *shape), dtype or jnp.result_type(float))
+
+
+def disturbance_block(key: jax.Array, spec: Disturbance, b, T, gm_prev, dtype=None):
+    """Samples ``b BLOCK .. (b+1) BLOCK - 1`` of ``d`` (deg), and the Gauss-Markov state to carry
+    into block ``b + 1`` (``gm_prev`` is the last sample of block ``b - 1``; ignored for ``b = 0``).
+    """
     dtype = dtype or jnp.result_type(float)
-    d = jnp.zeros(N, dtype)
-    t = jnp.arange(N, dtype=dtype) * T
+    k = b * BLOCK + jnp.arange(BLOCK)
+    d = jnp.zeros(BLOCK, dtype)
     if spec.slow_bias is not None or spec.slow_amplitude is not None:
         bias = 0.0 if spec.slow_bias is None else spec.slow_bias
         amp = 0.0 if spec.slow_amplitude is None else spec.slow_amplitude
         f = 0.5 if spec.slow_frequency_hz is None else spec.slow_frequency_hz
-        d = d + bias + amp * jnp.sin(2.0 * jnp.pi * f * t)
+        d = d + bias + amp * jnp.sin(2.0 * jnp.pi * f * (k.astype(dtype) * T))
     if spec.white_sigma is not None:
-        d = d + spec.white_sigma * jax.random.normal(jax.random.fold_in(key, WHITE), (N,), dtype)
+        d = d + spec.white_sigma * normal_block(jax.random.fold_in(key, WHITE), b, (), dtype)
     if spec.gm_sigma is not None:
-        w = jax.random.normal(jax.random.fold_in(key, GAUSS_MARKOV), (N,), dtype)
+        w = normal_block(jax.random.fold_in(key, GAUSS_MARKOV), b, (), dtype)
         a = jnp.exp(-T / spec.gm_tau)
-        b = spec.gm_sigma * jnp.sqrt(1.0 - a**2)
+        scale = spec.gm_sigma * jnp.sqrt(1.0 - a**2)
 
-        def body(x, wk):
-            x = a * x + b * wk
+        def body(x, wk_first):
+            wk, first = wk_first
+            x = jnp.where(first, spec.gm_sigma * wk, a * x + scale * wk)  # sample 0: stationary law
             return x, x
 
-        x0 = spec.gm_sigma * w[0]
-        _, rest = jax.lax.scan(body, x0, w[1:])
-        d = d + jnp.concatenate([x0[None], rest])
-    return d
+        gm_prev, x = jax.lax.scan(body, jnp.asarray(gm_prev, dtype), (w, k == 0))
+        d = d + x
+    return d, gm_prev
+
+
+def sample_disturbance(key: jax.Array, spec: Disturbance, N: int, T, dtype=None) -> jax.Array:
+    """Draw ``d`` of shape (N,) in deg from ``key`` (one Monte Carlo seed): the blocks of
+    :func:`disturbance_block`, joined and cut to ``N``."""
+    dtype = dtype or jnp.result_type(float)
+    blocks = -(-N // BLOCK)
+    _, d = jax.lax.scan(
+        lambda gm, b: disturbance_block(key, spec, b, T, gm, dtype)[::-1], jnp.zeros((), dtype), jnp.arange(blocks)
+    )
+    return d.reshape(-1)[:N]
 
 
 @jax.tree_util.register_dataclass

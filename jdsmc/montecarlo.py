@@ -24,19 +24,20 @@ import numpy as np
 
 from jdsmc.actuator import Actuator, SensorNoise
 from jdsmc.control import SWITCHING, Gains, check_feasible
-from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant
+from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
 from jdsmc.metrics import batch_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
-from jdsmc.simulate import RunningSums, Trajectory, loop_params, rollout, rollout_sums
+from jdsmc.simulate import Draw, RunningSums, Trajectory, loop_params, rollout, rollout_sums
 
 __all__ = [
     "World",
     "world",
     "seed_keys",
     "seed_setup",
+    "seed_draw",
     "rollout_seed",
     "rollout_seed_sums",
     "seed_trajectories",
@@ -84,16 +85,31 @@ def seed_keys(key: jax.Array, seeds: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, (None, 0))(key, seeds)
 
 
+def _seed_params(w: World, gains: Gains, key: jax.Array, width, *, uncertain: bool):
+    truth = sample_plant(jax.random.fold_in(key, PLANT), w.plant, w.uncertainty) if uncertain else w.plant
+    return loop_params(w.model, gains, truth, width=width, actuator=w.actuator, div_limit=w.div_limit)
+
+
 def seed_setup(w: World, gains: Gains, key: jax.Array, width, *, uncertain: bool):
     """One seed's loop parameters, disturbance (N,) and sensor noise (N, 2) or ``None`` (ideal sensor)."""
     N = w.r.shape[-1]
-    T = w.model.T
     dtype = w.r.dtype
-    d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), w.disturbance, N, T, dtype)
-    truth = sample_plant(jax.random.fold_in(key, PLANT), w.plant, w.uncertainty) if uncertain else w.plant
+    d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), w.disturbance, N, w.model.T, dtype)
     noise = w.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype) if w.sensor.enabled else None
-    params = loop_params(w.model, gains, truth, width=width, actuator=w.actuator, div_limit=w.div_limit)
-    return params, d, noise
+    return _seed_params(w, gains, key, width, uncertain=uncertain), d, noise
+
+
+def seed_draw(w: World, key: jax.Array) -> tuple[Draw, jax.Array]:
+    """One seed's random inputs as a block-at-a-time :data:`jdsmc.simulate.Draw` (the same numbers
+    as :func:`seed_setup`'s), and its initial state (the Gauss-Markov sample carried between blocks)."""
+    dkey, skey = jax.random.fold_in(key, DISTURBANCE), jax.random.fold_in(key, SENSOR)
+    dtype = w.r.dtype
+
+    def draw(b, gm):
+        d, gm = disturbance_block(dkey, w.disturbance, b, w.model.T, gm, dtype)
+        return d, (w.sensor.block(skey, b, dtype) if w.sensor.enabled else None), gm
+
+    return draw, jnp.zeros((), dtype)
 
 
 def rollout_seed(
@@ -106,11 +122,13 @@ def rollout_seed(
 
 
 def rollout_seed_sums(
-    w: World, gains: Gains, key: jax.Array, width, u_limit, *, switching: str, uncertain: bool
+    w: World, gains: Gains, key: jax.Array, width, u_limit, *, switching: str, uncertain: bool, remat: bool = False
 ) -> RunningSums:
-    """All commands of one seed as running sums (each of shape (C,)): horizon-independent memory."""
-    params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
-    run = lambda r, rd: rollout_sums(params, w.x0, r, rd, d, noise, u_limit, switching=switching)  # noqa: E731
+    """All commands of one seed as running sums (each of shape (C,)), the random inputs drawn
+    inside the scan (:func:`seed_draw`): memory independent of the horizon."""
+    params = _seed_params(w, gains, key, width, uncertain=uncertain)
+    draw, state0 = seed_draw(w, key)
+    run = lambda r, rd: rollout_sums(params, w.x0, r, rd, draw, state0, u_limit, switching=switching, remat=remat)  # noqa: E731
     return jax.vmap(run)(w.r, w.rd)
 
 

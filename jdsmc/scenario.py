@@ -134,7 +134,7 @@ SCHEMA: dict[str, Any] = {
         "checkpoint_every": Key("int", ">= 1", lambda v: v >= 1, 10),
         "chat_ref": _pos(100.0, " deg/s (TV(u)/s that costs as much as w_track * 1)"),
         "clip_norm": _pos(1.0),
-        "grad_mode": Key("str", "", None, "rev", ("rev", "fwd")),
+        "grad_mode": Key("str", "", None, "fwd", ("fwd", "rev")),
     },
 }
 
@@ -223,7 +223,7 @@ class TuningSpec:
     g_max: float = 1.0
     checkpoint_every: int = 10
     clip_norm: float = 1.0
-    grad_mode: str = "rev"  # "fwd": forward-mode sensitivities, memory independent of the horizon
+    grad_mode: str = "fwd"  # forward-mode sensitivities (5 gains: cheaper than reverse); "rev": reverse mode, block-checkpointed
 
 
 @dataclasses.dataclass(frozen=True)

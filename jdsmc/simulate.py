@@ -14,7 +14,8 @@ cannot poison the others or a gradient with NaN (the "double where" idea applied
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -32,6 +33,7 @@ from jdsmc.control import (
     law_coefficients,
     matvec,
 )
+from jdsmc.disturbance import BLOCK
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 
@@ -41,6 +43,8 @@ __all__ = [
     "Carry",
     "StepInputs",
     "RunningSums",
+    "Draw",
+    "array_draw",
     "closed_loop_step",
     "rollout",
     "rollout_sums",
@@ -128,7 +132,7 @@ class Trajectory(NamedTuple):
     diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
 
 
-def _scan_layout(params: LoopParams, x0, r, rd, d, noise):
+def _scan_layout(params: LoopParams, x0, R0):
     """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why)."""
     G, Fu, Fd = params.plant
     n = G.shape[-1]
@@ -139,9 +143,12 @@ def _scan_layout(params: LoopParams, x0, r, rd, d, noise):
     )
     zero = jnp.zeros((), x0.dtype)
     z0 = (x0[0], x0[1]) + (zero,) * (n - 2)
-    carry0 = Carry(z=z0, ctrl=init_controller((r[0], rd[0])), u_prev=zero, diverged=jnp.zeros((), bool))
-    xs = StepInputs(R=(r, rd), d=d, noise=None if noise is None else (noise[:, 0], noise[:, 1]))
-    return params._replace(plant=plant), carry0, xs
+    carry0 = Carry(z=z0, ctrl=init_controller(R0), u_prev=zero, diverged=jnp.zeros((), bool))
+    return params._replace(plant=plant), carry0
+
+
+def _inputs(r, rd, d, noise) -> StepInputs:
+    return StepInputs(R=(r, rd), d=d, noise=None if noise is None else (noise[:, 0], noise[:, 1]))
 
 
 def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: str) -> Trajectory:
@@ -149,9 +156,9 @@ def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: st
 
     ``r, rd, d`` (N,), ``noise`` (N, 2) or ``None``, ``x0`` (2,).
     """
-    params, carry0, xs = _scan_layout(params, x0, r, rd, d, noise)
+    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
     step = lambda c, i: closed_loop_step(params, c, i, switching=switching)  # noqa: E731
-    last, out = jax.lax.scan(step, carry0, xs)
+    last, out = jax.lax.scan(step, carry0, _inputs(r, rd, d, noise))
     t = jnp.arange(r.shape[0], dtype=r.dtype) * params.T
     return Trajectory(
         t=t,
@@ -183,22 +190,52 @@ class RunningSums(NamedTuple):
     diverged: jax.Array
 
 
-def rollout_sums(params: LoopParams, x0, r, rd, d, noise, u_limit, *, switching: str) -> RunningSums:
-    """:func:`rollout`, but returning only running sums: memory independent of the horizon.
+#: ``draw(b, state) -> (d (BLOCK,), noise (BLOCK, 2) or None, state)``: the random inputs of
+#: samples ``b BLOCK .. (b+1) BLOCK - 1`` (see :func:`jdsmc.disturbance.normal_block`).
+Draw = Callable[[jax.Array, Any], tuple[jax.Array, jax.Array | None, Any]]
 
-    This is what the tuning objective differentiates; with forward-mode sensitivities its memory
-    does not grow with N (the reverse mode still stores one residual set per step).
+
+def array_draw(d, noise=None) -> tuple[Draw, None]:
+    """A :data:`Draw` over given arrays ``d`` (N,) and ``noise`` (N, 2) or ``None`` (zero-padded to
+    whole blocks), for :func:`rollout_sums` on inputs drawn beforehand. Returns ``(draw, state0)``."""
+    pad = -d.shape[0] % BLOCK
+    d = jnp.pad(d, (0, pad))
+    noise = None if noise is None else jnp.pad(noise, ((0, pad), (0, 0)))
+
+    def draw(b, state):
+        lo = b * BLOCK
+        nz = None if noise is None else jax.lax.dynamic_slice_in_dim(noise, lo, BLOCK)
+        return jax.lax.dynamic_slice_in_dim(d, lo, BLOCK), nz, state
+
+    return draw, None
+
+
+def rollout_sums(
+    params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, switching: str, remat: bool = False
+) -> RunningSums:
+    """:func:`rollout`, but returning only running sums, with the random inputs drawn inside the
+    scan a block at a time by ``draw`` (from ``state0``): memory independent of the horizon.
+
+    The horizon runs as an outer scan over ``ceil(N / BLOCK)`` blocks of :data:`BLOCK` samples (an
+    inner scan each); the samples past ``N`` in the last block are simulated but not summed (one
+    copy of the step in the program, not two: it compiles faster). Forward-mode sensitivities need
+    O(1) memory in N; for reverse mode, ``remat=True`` checkpoints each block, so the backward pass
+    stores one carry per block plus one block's residuals instead of every step's.
     """
-    params, carry0, xs = _scan_layout(params, x0, r, rd, d, noise)
+    N = r.shape[0]
+    blocks = -(-N // BLOCK)
+    pad = blocks * BLOCK - N
+    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
     zero = jnp.zeros((), x0.dtype)
     T = params.T
 
     def step(c, i):
         carry, acc = c
+        k, i = i
         carry, out = closed_loop_step(params, carry, i, switching=switching)
         e, u = out.e, out.u
         du = jnp.where(acc.steps > 0, jnp.abs(u - acc.u_last), 0.0)
-        acc = RunningSums(
+        new = RunningSums(
             iae=acc.iae + jnp.abs(e) * T,
             ise=acc.ise + e**2 * T,
             tv_u=acc.tv_u + du,
@@ -208,10 +245,22 @@ def rollout_sums(params: LoopParams, x0, r, rd, d, noise, u_limit, *, switching:
             steps=acc.steps + 1.0,
             diverged=carry.diverged,
         )
-        return (carry, acc), None
+        if pad:
+            new = jax.tree_util.tree_map(functools.partial(jnp.where, k < N), new, acc)
+        return (carry, new), None
 
+    def block(c, xs):
+        carry, acc, state = c
+        b, rb, rdb = xs
+        d, noise, state = draw(b, state)
+        (carry, acc), _ = jax.lax.scan(step, (carry, acc), (b * BLOCK + jnp.arange(BLOCK), _inputs(rb, rdb, d, noise)))
+        return (carry, acc, state), None
+
+    if remat:
+        block = jax.checkpoint(block)
     acc0 = RunningSums(zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), bool))
-    (_, acc), _ = jax.lax.scan(step, (carry0, acc0), xs)
+    rb, rdb = (jnp.pad(v, (0, pad), mode="edge").reshape(blocks, BLOCK) for v in (r, rd))
+    (_, acc, _), _ = jax.lax.scan(block, (carry0, acc0, state0), (jnp.arange(blocks), rb, rdb))
     return acc
 
 

@@ -6,6 +6,7 @@ lanes (jdsmc.sharding.LANES); metric sums and the tuner agree to rounding (reduc
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -28,8 +29,19 @@ SCRIPT = textwrap.dedent(
     res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
     tr = seed_trajectories(jax.random.key(3), scn, seeds=range(8))
     t = tuning.tune(scn, steps=3)
+    # the reverse-mode gradient over a sharded seed bank, as the tuner compiles it
+    from jdsmc.montecarlo import world
+    from jdsmc.sharding import seed_mesh, shard_seeds
+    from tuning.objective import batch_cost, cost_config
+    from tuning.params import from_unconstrained, to_unconstrained
+    w, cfg = world(scn), cost_config(scn)
+    loss = lambda z, seeds: batch_cost(w, cfg, from_unconstrained(z, scn.T, 1.0), jax.random.key(0), seeds, 0.05,
+        switching="tanh", uncertain=True, tracking="ise", how="mean", tail=None)[0]
+    seeds = shard_seeds(jnp.arange(8, dtype=jnp.uint32), seed_mesh())
+    hlo = jax.jit(jax.grad(loss)).lower(to_unconstrained(scn.gains, scn.T, 1.0), seeds).compile().as_text()
     print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
-                      "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist()}))
+                      "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist(),
+                      "grad_hlo": hlo}))
     """
 )
 
@@ -47,6 +59,31 @@ def _run(devices: int) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+COLLECTIVES = ("all-reduce(", "all-gather(", "collective-permute(", "all-to-all(", "reduce-scatter(")
+
+
+def collectives_in_loops(hlo: str) -> list[str]:
+    """Collective ops of a compiled HLO module that sit inside a while loop (directly or in a
+    computation the loop calls): those run once per time step instead of once per call."""
+    comps, name = {}, None
+    for line in hlo.splitlines():
+        m = re.match(r"^(?:ENTRY )?%([\w.\-]+) ", line)
+        if m and line.rstrip().endswith("{"):
+            name = m.group(1)
+            comps[name] = []
+        elif name is not None:
+            comps[name].append(line)
+    called = lambda lines: {c for ln in lines for c in re.findall(r"(?:body|condition|calls|to_apply)=%([\w.\-]+)", ln)}  # noqa: E731
+    todo = [b for lines in comps.values() for ln in lines for b in re.findall(r"body=%([\w.\-]+)", ln)]
+    seen = set()
+    while todo:
+        c = todo.pop()
+        if c not in seen and c in comps:
+            seen.add(c)
+            todo.extend(called(comps[c]))
+    return [ln.strip()[:120] for c in sorted(seen) for ln in comps[c] if any(op in ln for op in COLLECTIVES)]
+
+
 def test_one_and_four_devices_agree_bitwise():
     one, four = _run(1), _run(4)
     assert one["devices"] == 1 and four["devices"] == 4
@@ -54,3 +91,8 @@ def test_one_and_four_devices_agree_bitwise():
     np.testing.assert_array_equal(np.asarray(four["u"]), np.asarray(one["u"]))
     np.testing.assert_allclose(np.asarray(four["iae"]), np.asarray(one["iae"]), rtol=1e-13)
     np.testing.assert_allclose(np.asarray(four["z"]), np.asarray(one["z"]), rtol=1e-12)
+    # The reverse pass keeps one gain copy per seed (tuning.objective.seed_costs): with shared
+    # gains it summed their cotangents over the sharded seed axis at every step, one all-reduce per
+    # step inside the backward loop (1.8 s instead of 28 ms per gradient on 2 CPU devices).
+    assert "all-reduce(" in four["grad_hlo"]  # the final sum over seeds is there, once
+    assert collectives_in_loops(four["grad_hlo"]) == []

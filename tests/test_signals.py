@@ -7,6 +7,8 @@ import pytest
 
 import jdsmc
 from jdsmc import ConfigError, Disturbance, PitchPlant, Uncertainty, sample_disturbance, sample_plant
+from jdsmc.actuator import SensorNoise
+from jdsmc.disturbance import BLOCK, disturbance_block
 
 T = 0.005
 
@@ -94,3 +96,32 @@ def test_plant_samples_within_bounds():
 def test_signal_validation_messages(make, match):
     with pytest.raises(ConfigError, match=match):
         make()
+
+
+@pytest.mark.parametrize("N", [1, BLOCK, 2 * BLOCK + 37])
+def test_streams_are_their_blocks(N):
+    """A full-horizon draw is the blocks a scan draws one at a time (same numbers), cut to N."""
+    key = jax.random.key(4)
+    spec = Disturbance(white_sigma=0.2, slow_bias=0.1, slow_amplitude=0.3, slow_frequency_hz=0.5, gm_sigma=0.3, gm_tau=0.05)
+    d = np.asarray(sample_disturbance(key, spec, N, T))
+    gm, blocks = jnp.zeros(()), []
+    for b in range(-(-N // BLOCK)):
+        blk, gm = disturbance_block(key, spec, b, T, gm)
+        blocks.append(np.asarray(blk))
+    assert d.shape == (N,)
+    np.testing.assert_allclose(d, np.concatenate(blocks)[:N], rtol=0, atol=1e-15)
+    sensor = SensorNoise(alpha_sigma=0.1, omega_sigma=0.2)
+    nz = np.asarray(sensor.sample(key, N))
+    assert nz.shape == (N, 2)
+    np.testing.assert_array_equal(nz, np.concatenate([sensor.block(key, b) for b in range(-(-N // BLOCK))])[:N])
+
+
+def test_gauss_markov_is_continuous_across_blocks():
+    """The Gauss-Markov state carries over block boundaries: lag-1 correlation is a there too."""
+    tau, sigma = 0.05, 0.3
+    keys = jax.vmap(jax.random.fold_in, (None, 0))(jax.random.key(6), jnp.arange(400))
+    x = np.asarray(jax.vmap(lambda k: sample_disturbance(k, Disturbance(gm_sigma=sigma, gm_tau=tau), 2 * BLOCK, T))(keys))
+    a = np.exp(-T / tau)
+    at_edge = np.corrcoef(x[:, BLOCK - 1], x[:, BLOCK])[0, 1]
+    inside = np.corrcoef(x[:, BLOCK // 2 - 1], x[:, BLOCK // 2])[0, 1]
+    assert abs(at_edge - a) < 0.03 and abs(inside - a) < 0.03

@@ -161,25 +161,65 @@ def test_cli_tune_bad_input(argv, match, capsys):
     assert len(err.splitlines()) == 1 and re.search(match, err), err
 
 
-def test_running_sums_equal_trajectory_metrics(scn):
+LONG = scenario_toml(
+    horizon=1.5,  # 300 samples: two whole noise blocks and a padded third
+    tables={
+        "disturbance.white": {"sigma": 0.1},
+        "disturbance.gauss_markov": {"sigma": 0.2, "tau": 0.1},
+        "sensor": {"alpha_sigma": 0.02, "omega_sigma": 0.1},
+        "uncertainty": {"cma": 0.3, "cmd": 0.2},
+        "actuator": {"limit": 20.0},
+    },
+)
+
+
+@pytest.mark.parametrize("which", ["tiny", "long"])
+def test_running_sums_equal_trajectory_metrics(scn, which):
+    """The objective's path (noise drawn block by block inside the scan, running sums) equals the
+    trajectory path (noise drawn whole, every signal kept), horizon shorter and longer than a block."""
+    from jdsmc.disturbance import BLOCK
     from jdsmc.metrics import batch_metrics
     from jdsmc.montecarlo import rollout_seed, rollout_seed_sums
 
+    scn = scn if which == "tiny" else parse_scenario(tomllib.loads(LONG), name="long")
+    assert (scn.N < BLOCK) == (which == "tiny") and scn.N % BLOCK
     w = world(scn)
     key = jax.random.key(5)
     tr = rollout_seed(w, scn.gains, key, 0.05, switching="sign", uncertain=True)
-    acc = rollout_seed_sums(w, scn.gains, key, 0.05, 20.0, switching="sign", uncertain=True)
-    m = batch_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=20.0)
-    for a, b in ((acc.iae, m["iae"]), (acc.ise, m["ise"]), (acc.tv_u, m["tv_u"]), (acc.effort, m["effort"])):
-        np.testing.assert_allclose(a, b, rtol=1e-12)
-    over = np.sum(np.maximum(np.abs(np.asarray(tr.u)) - 20.0, 0.0) ** 2, axis=-1)
-    np.testing.assert_allclose(acc.over2, over, rtol=1e-12, atol=1e-300)
-    np.testing.assert_array_equal(acc.diverged, tr.diverged)
+    for remat in (False, True):
+        acc = rollout_seed_sums(w, scn.gains, key, 0.05, 20.0, switching="sign", uncertain=True, remat=remat)
+        m = batch_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=20.0)
+        for a, b in ((acc.iae, m["iae"]), (acc.ise, m["ise"]), (acc.tv_u, m["tv_u"]), (acc.effort, m["effort"])):
+            np.testing.assert_allclose(a, b, rtol=1e-12)
+        over = np.sum(np.maximum(np.abs(np.asarray(tr.u)) - 20.0, 0.0) ** 2, axis=-1)
+        np.testing.assert_allclose(acc.over2, over, rtol=1e-12, atol=1e-300)
+        np.testing.assert_array_equal(acc.steps, scn.N)
+        np.testing.assert_array_equal(acc.diverged, tr.diverged)
+
+
+@pytest.mark.parametrize("mode", ["fwd", "rev"])
+def test_gradient_memory_does_not_grow_with_horizon(mode):
+    """XLA's temporary buffers for the gradient at N = 256 and N = 2560 (compile-time numbers)."""
+    temp = []
+    for horizon in (1.28, 12.8):
+        s = parse_scenario(tomllib.loads(scenario_toml(horizon=horizon, tables={"disturbance.white": {"sigma": 0.1}})), name="m")
+        w, cfg = world(s), cost_config(s)
+        seeds = jnp.arange(8, dtype=jnp.uint32)
+
+        def f(z, w=w, cfg=cfg, s=s, seeds=seeds):
+            return batch_cost(w, cfg, from_unconstrained(z, s.T, 1.0), jax.random.key(0), seeds, 0.05,
+                              switching="tanh", uncertain=False, tracking="ise", how="mean", tail=None)[0]
+
+        g = jax.jacfwd(f) if mode == "fwd" else jax.grad(f)
+        temp.append(jax.jit(g).lower(to_unconstrained(s.gains, s.T, 1.0)).compile().memory_analysis().temp_size_in_bytes)
+    # reverse mode keeps one carry per block (N / 128 of them): a few kB more, not 10x
+    assert temp[1] < 1.25 * temp[0] + 64_000, temp
 
 
 def test_forward_mode_gradient_equals_reverse(scn):
-    fwd = scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="fwd"))
-    a = tune(scn, steps=3)
-    b = tune(fwd, steps=3)
+    assert scn.tuning.grad_mode == "fwd"  # the default
+    rev = scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev"))
+    a = tune(rev, steps=3)
+    b = tune(scn, steps=3)
     np.testing.assert_allclose([h["grad_norm"] for h in a.history], [h["grad_norm"] for h in b.history], rtol=1e-9)
     np.testing.assert_allclose(a.z, b.z, rtol=1e-9)
