@@ -5,8 +5,9 @@
 Measured on the tuning objective of `robust` (both commands, running sums in the scan carry):
 * value-and-gradient w.r.t. the five gains, reverse and forward mode, against the value alone
   (ratio, target <= 4 at B = 4096);
-* XLA's temporary memory of the compiled gradient at N = 2000 and N = 20000 (forward mode keeps
-  no per-step residuals);
+* XLA's temporary memory of the compiled gradient at N = 2000 and N = 20000 (the noise is drawn
+  inside the scan a block at a time; forward mode keeps no residuals, reverse mode one carry per
+  checkpointed block);
 * the tuning step's trace + compile time (target < 2 s);
 * fitted exponents of the forward cost in seeds and in horizon over a 16x range (linear = 1);
 * the JAX gradient against central finite differences on the Numba baseline (10 evaluations of
@@ -135,8 +136,11 @@ def main() -> None:
         tp.numba_run(kernel, p, noise, False)
         t_numba = time.perf_counter() - t0
         fd = 10 * 2 * t_numba  # central differences on 5 gains, 2 commands per seed
-        out["fd_numba"] = {"numba_forward_s_per_command": t_numba, "fd_gradient_s": fd, "jax_grad_s": t_r, "speedup": fd / t_r}
-        print(f"finite-difference gradient on Numba: {fd:.2f} s; JAX reverse gradient {t_r:.3f} s: {fd / t_r:.1f}x faster   [target >= 20x]")
+        t_best = min(t_r, t_w)
+        out["fd_numba"] = {"numba_forward_s_per_command": t_numba, "fd_gradient_s": fd, "jax_grad_s": t_best,
+                           "jax_rev_s": t_r, "jax_fwd_s": t_w, "speedup": fd / t_best}
+        print(f"finite-difference gradient on Numba: {fd:.2f} s; JAX value+gradient {t_best:.3f} s"
+              f" ({'forward' if t_w <= t_r else 'reverse'} mode): {fd / t_best:.1f}x faster   [target >= 20x]")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=2, default=float)

@@ -30,10 +30,10 @@ import numpy as np  # noqa: E402
 
 from jdsmc.control import PAPER_IMPROVED, Gains, law_coefficients  # noqa: E402
 from jdsmc.disturbance import Disturbance, disturbance_block, sample_plant  # noqa: E402
-from jdsmc.montecarlo import PLANT, seed_keys, world  # noqa: E402
+from jdsmc.montecarlo import PLANT, monte_carlo, seed_keys, world  # noqa: E402
 from jdsmc.plant import DiscretePlant, discretize  # noqa: E402
 from jdsmc.scenario import load_scenario  # noqa: E402
-from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.sharding import per_device, seed_mesh, shard_seeds  # noqa: E402
 from jdsmc.simulate import array_draw, loop_params, rollout, rollout_sums  # noqa: E402
 
 try:
@@ -271,7 +271,14 @@ def jax_fns(p):
 
     fns = {"jax_trajectory_predrawn": trajectory, "jax_sums_predrawn": sums, "jax_minimal_predrawn": minimal}
     fns.update({f"jax_sums_fresh_{impl}": fresh(impl) for impl in FRESH_IMPLS})
-    return {name: jax.jit(jax.vmap(fn)) for name, fn in fns.items()}
+    # one program per device on its share of the seeds, as jdsmc.montecarlo and the tuner run
+    mesh = seed_mesh()
+    return {name: _per_device_jit(fn, mesh) for name, fn in fns.items()}
+
+
+def _per_device_jit(fn, mesh):
+    run = per_device(lambda args: jax.vmap(fn)(*args), mesh)
+    return jax.jit(lambda G, F, x: run((G, F, x)))
 
 
 FRESH_IMPLS = ("threefry2x32", "philox4x32", "rbg", "unsafe_rbg")
@@ -333,6 +340,15 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
             rows[name] = {"seed_steps_per_s": float("nan"), "note": f"failed: {str(err).splitlines()[0][:80]}"}
             continue
         rows[name] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
+    # the library's own Monte Carlo on the same scenario: both commands, its own plant samples and
+    # threefry streams, all 19 SPEC 7 metrics computed in the scan (what `jdsmc montecarlo` runs)
+    scn = p["scn"].replace(horizon=horizon * p["scn"].T, steady_start=min(p["scn"].steady_start, 0.5 * horizon * p["scn"].T))
+    t, first = _time(lambda: monte_carlo(jax.random.key(0), scn, n_seeds=batch, chunk=batch).per_seed["iae"], repeats)
+    rows["jdsmc_monte_carlo_fresh"] = {
+        "seed_steps_per_s": batch * len(scn.commands) * horizon / t,
+        "compile_s": first - t,
+        "note": "monte_carlo(): both commands (seed-steps count each), all metrics in the scan, threefry",
+    }
     return {
         "batch": batch,
         "horizon": horizon,

@@ -19,13 +19,15 @@ Batched statistics exclude divergent runs (counted and reported, never silently 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.simulate import Trajectory
 
-__all__ = ["trajectory_metrics", "batch_metrics", "summarize", "cvar", "tail_count", "METRICS"]
+__all__ = ["trajectory_metrics", "batch_metrics", "running_metrics", "MetricSums", "summarize", "cvar", "tail_count", "METRICS"]
 
 METRICS = (
     "iae",
@@ -115,6 +117,122 @@ def batch_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dic
     for _ in range(traj.e.ndim - 1):
         f = jax.vmap(f)
     return f(traj)
+
+
+class MetricSums(NamedTuple):
+    """What :func:`running_metrics` carries through the scan (one scalar each per run)."""
+
+    e0_abs: jax.Array  # |e(0)|, |s(0)|: the reference of the reach and settle bands
+    s0_abs: jax.Array
+    reach_k: jax.Array  # first k with |e| <= 10 % |e(0)| (N if never)
+    e_out_k: jax.Array  # last k with |e| > 2 % |e(0)| (-1 if never)
+    s_out_k: jax.Array  # last k with |s| > 2 % |s(0)|
+    iae: jax.Array
+    ise: jax.Array
+    itae: jax.Array
+    e2_steady: jax.Array
+    max_e_steady: jax.Array
+    n_steady: jax.Array  # samples in the steady window
+    n_steady_du: jax.Array  # differences (k-1, k) with k in the steady window
+    tv_u: jax.Array
+    tv_u_steady: jax.Array
+    du2: jax.Array
+    flips_steady: jax.Array
+    s2_steady: jax.Array
+    max_s_steady: jax.Array
+    effort: jax.Array
+    max_u: jax.Array
+    n_saturated: jax.Array
+    obs2_steady: jax.Array
+    u_prev: jax.Array
+    s_prev: jax.Array
+    d_prev: jax.Array
+    diverged: jax.Array
+
+
+def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
+    """``(acc0, update, finish)`` computing :func:`trajectory_metrics` inside the scan
+    (:func:`jdsmc.simulate.rollout_accumulate`): memory independent of the horizon, and no
+    (B, N) signals for a batch of runs to store and reduce. ``finish(acc)`` gives the same dict
+    (equal to rounding: the sums are sequential here; tested)."""
+    horizon = N * T
+
+    def acc0(dtype) -> MetricSums:
+        z = jnp.zeros((), dtype)
+        i = jnp.zeros((), jnp.result_type(int))  # the dtype of the scan's step counter
+        return MetricSums(z, z, i + N, i - 1, i - 1, *([z] * 20), diverged=jnp.zeros((), bool))
+
+    def update(a: MetricSums, k, out, inputs) -> MetricSums:
+        e, u, s = out.e, out.u, out.s
+        dtype = e.dtype
+        t = k.astype(dtype) * T
+        m = t >= steady_start - 0.5 * T
+        later = k > 0
+        ae, as_, au = jnp.abs(e), jnp.abs(s), jnp.abs(u)
+        e0 = jnp.where(later, a.e0_abs, ae)
+        s0 = jnp.where(later, a.s0_abs, as_)
+        adu = jnp.where(later, jnp.abs(u - a.u_prev), 0.0)
+        m_du = m & later
+        flip = m_du & ((jnp.sign(s) * jnp.sign(a.s_prev)) < 0)
+        obs = jnp.where(m_du, (out.dhat - a.d_prev) ** 2, 0.0)
+        return MetricSums(
+            e0_abs=e0,
+            s0_abs=s0,
+            reach_k=jnp.where((a.reach_k == N) & (ae <= 0.1 * e0), k, a.reach_k),
+            e_out_k=jnp.where(ae > 0.02 * e0, k, a.e_out_k),
+            s_out_k=jnp.where(as_ > 0.02 * s0, k, a.s_out_k),
+            iae=a.iae + ae * T,
+            ise=a.ise + e**2 * T,
+            itae=a.itae + t * ae * T,
+            e2_steady=a.e2_steady + jnp.where(m, e**2, 0.0),
+            max_e_steady=jnp.maximum(a.max_e_steady, jnp.where(m, ae, 0.0)),
+            n_steady=a.n_steady + m.astype(dtype),
+            n_steady_du=a.n_steady_du + m_du.astype(dtype),
+            tv_u=a.tv_u + adu,
+            tv_u_steady=a.tv_u_steady + jnp.where(m_du, adu, 0.0),
+            du2=a.du2 + (adu / T) ** 2,
+            flips_steady=a.flips_steady + flip.astype(dtype),
+            s2_steady=a.s2_steady + jnp.where(m, s**2, 0.0),
+            max_s_steady=jnp.maximum(a.max_s_steady, jnp.where(m, as_, 0.0)),
+            effort=a.effort + u**2 * T,
+            max_u=jnp.maximum(a.max_u, au),
+            n_saturated=a.n_saturated + (au > u_limit).astype(dtype),
+            obs2_steady=a.obs2_steady + obs,
+            u_prev=u,
+            s_prev=s,
+            d_prev=inputs.d,
+            diverged=out.diverged,
+        )
+
+    def finish(a: MetricSums) -> dict[str, jax.Array]:
+        dtype = a.iae.dtype
+        settle = lambda last: jnp.where(last >= 0, (last + 1).astype(dtype) * T, 0.0)  # noqa: E731
+        n_ss = jnp.maximum(a.n_steady, 1.0)
+        n_du = jnp.maximum(a.n_steady_du, 1.0)
+        steady_seconds = n_du * T
+        return {
+            "iae": a.iae,
+            "ise": a.ise,
+            "itae": a.itae,
+            "rms_e_steady": jnp.sqrt(a.e2_steady / n_ss),
+            "max_e_steady": a.max_e_steady,
+            "t_reach": jnp.where(a.reach_k < N, a.reach_k.astype(dtype) * T, horizon),
+            "t_settle": settle(a.e_out_k),
+            "t_s_settle": settle(a.s_out_k),
+            "tv_u": a.tv_u,
+            "tv_u_per_s": a.tv_u / horizon,
+            "tv_u_per_s_steady": a.tv_u_steady / steady_seconds,
+            "rms_du_dt": jnp.sqrt(a.du2 / (N - 1)),
+            "switch_rate_s": a.flips_steady / steady_seconds,
+            "rms_s_steady": jnp.sqrt(a.s2_steady / n_ss),
+            "max_s_steady": a.max_s_steady,
+            "effort": a.effort,
+            "max_u": a.max_u,
+            "frac_saturated": a.n_saturated / N,
+            "rms_obs_err": jnp.sqrt(a.obs2_steady / n_du),
+        }
+
+    return acc0, update, finish
 
 
 def tail_count(n: int, alpha: float) -> int:

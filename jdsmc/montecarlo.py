@@ -26,11 +26,11 @@ from jdsmc.actuator import Actuator, SensorNoise
 from jdsmc.control import SWITCHING, Gains, check_feasible
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
-from jdsmc.metrics import batch_metrics, summarize, trajectory_metrics
+from jdsmc.metrics import running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
-from jdsmc.sharding import round_up, seed_mesh, shard_seeds
-from jdsmc.simulate import Draw, RunningSums, Trajectory, loop_params, rollout, rollout_sums
+from jdsmc.sharding import per_device, round_up, seed_mesh, shard_seeds
+from jdsmc.simulate import Draw, RunningSums, Trajectory, loop_params, rollout, rollout_accumulate, rollout_sums
 
 __all__ = [
     "World",
@@ -40,6 +40,7 @@ __all__ = [
     "seed_draw",
     "rollout_seed",
     "rollout_seed_sums",
+    "rollout_seed_metrics",
     "seed_trajectories",
     "per_command",
     "monte_carlo",
@@ -132,6 +133,22 @@ def rollout_seed_sums(
     return jax.vmap(run)(w.r, w.rd)
 
 
+def rollout_seed_metrics(
+    w: World, gains: Gains, key: jax.Array, width, steady_start, u_limit, *, switching: str, uncertain: bool
+):
+    """All commands of one seed as SPEC §7 metrics computed inside the scan (each of shape (C,)),
+    and the divergence flags (C,): what :func:`monte_carlo` runs. Nothing of size N is stored."""
+    params = _seed_params(w, gains, key, width, uncertain=uncertain)
+    draw, state0 = seed_draw(w, key)
+    acc0, update, finish = running_metrics(w.r.shape[-1], w.model.T, steady_start=steady_start, u_limit=u_limit)
+
+    def run(r, rd):
+        acc = rollout_accumulate(params, w.x0, r, rd, draw, state0, acc0(w.r.dtype), update, switching=switching)
+        return finish(acc), acc.diverged
+
+    return jax.vmap(run)(w.r, w.rd)
+
+
 def per_command(traj: Trajectory, scenario: Scenario):
     """Split one seed's trajectories (C, N) by command: ``[(label, trajectory (N,), metrics)]``
     with the metrics as Python floats."""
@@ -191,10 +208,11 @@ class MonteCarloResult:
 
 @functools.partial(jax.jit, static_argnames=("switching", "uncertain"))
 def _batch(w: World, gains: Gains, key, seeds, width, steady_start, u_limit, *, switching: str, uncertain: bool):
-    keys = seed_keys(key, seeds)
-    traj = jax.vmap(lambda k: rollout_seed(w, gains, k, width, switching=switching, uncertain=uncertain))(keys)
-    m = batch_metrics(traj, w.model.T, steady_start=steady_start, u_limit=u_limit)
-    return m, traj.diverged
+    def run(seeds, w, gains, key, width, steady_start, u_limit):
+        one = lambda k: rollout_seed_metrics(w, gains, k, width, steady_start, u_limit, switching=switching, uncertain=uncertain)  # noqa: E731
+        return jax.vmap(one)(seed_keys(key, seeds))
+
+    return per_device(run, seed_mesh())(seeds, w, gains, key, width, steady_start, u_limit)
 
 
 def monte_carlo(

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["seed_mesh", "shard_seeds", "round_up", "LANES"]
+__all__ = ["seed_mesh", "shard_seeds", "per_device", "round_up", "LANES"]
 
 AXIS = "seed"
 #: Batches are padded to a multiple of this many seeds per device, so that every seed runs in a
@@ -47,3 +47,30 @@ def shard_seeds(x, mesh: Mesh | None):
         return x
     spec = PartitionSpec(AXIS, *([None] * (np.ndim(x) - 1)))
     return jax.device_put(x, NamedSharding(mesh, spec))
+
+
+def per_device(fn, mesh: Mesh | None):
+    """``fn(seeded, *shared)`` run as one program per device (``jax.shard_map``) on its share of
+    the seeds: the leading axis of every leaf of ``seeded`` and of every output; ``shared``
+    arguments are replicated. A no-op without a mesh or when the seeds do not split evenly.
+
+    Why not leave it to the partitioner: under ``grad``, the cotangent of a replicated input
+    (the gains) is summed over the seed axis at every time step of the backward loop, and with the
+    seeds sharded that sum became an all-reduce per step (1.8 s instead of 23 ms per gradient on
+    2 CPU devices). Inside ``shard_map`` each device sums its own seeds and one ``psum`` follows.
+    """
+    if mesh is None:
+        return fn
+
+    def wrapped(seeded, *shared):
+        if jax.tree_util.tree_leaves(seeded)[0].shape[0] % mesh.size:
+            return fn(seeded, *shared)
+        return jax.shard_map(
+            fn,
+            mesh=mesh,
+            in_specs=(PartitionSpec(AXIS),) + (PartitionSpec(),) * len(shared),
+            out_specs=PartitionSpec(AXIS),
+            check_vma=False,  # fn is seed-wise; the shared inputs' cotangents are psum'd on transpose
+        )(seeded, *shared)
+
+    return wrapped

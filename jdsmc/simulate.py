@@ -44,7 +44,9 @@ __all__ = [
     "StepInputs",
     "RunningSums",
     "Draw",
+    "Update",
     "array_draw",
+    "rollout_accumulate",
     "closed_loop_step",
     "rollout",
     "rollout_sums",
@@ -177,22 +179,13 @@ def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: st
     )
 
 
-class RunningSums(NamedTuple):
-    """Sums over the horizon accumulated in the scan carry (no per-step outputs are stored)."""
-
-    iae: jax.Array  # sum |e| T
-    ise: jax.Array  # sum e^2 T
-    tv_u: jax.Array  # sum |u(k+1) - u(k)|
-    effort: jax.Array  # sum u^2 T
-    over2: jax.Array  # sum max(|u| - u_limit, 0)^2
-    u_last: jax.Array
-    steps: jax.Array  # samples seen (float)
-    diverged: jax.Array
-
-
 #: ``draw(b, state) -> (d (BLOCK,), noise (BLOCK, 2) or None, state)``: the random inputs of
 #: samples ``b BLOCK .. (b+1) BLOCK - 1`` (see :func:`jdsmc.disturbance.normal_block`).
 Draw = Callable[[jax.Array, Any], tuple[jax.Array, jax.Array | None, Any]]
+
+#: ``update(acc, k, out, inputs) -> acc``: fold step ``k``'s :class:`StepOutput` (and its
+#: :class:`StepInputs`) into an accumulator pytree.
+Update = Callable[[Any, jax.Array, StepOutput, StepInputs], Any]
 
 
 def array_draw(d, noise=None) -> tuple[Draw, None]:
@@ -210,58 +203,85 @@ def array_draw(d, noise=None) -> tuple[Draw, None]:
     return draw, None
 
 
+def rollout_accumulate(
+    params: LoopParams, x0, r, rd, draw: Draw, state0, acc0, update: Update, *, switching: str, remat: bool = False
+):
+    """:func:`rollout` folded into an accumulator (``acc0``, :data:`Update`) instead of stored per
+    step, with the random inputs drawn inside the scan a block at a time by ``draw`` (from
+    ``state0``): memory independent of the horizon. Returns the final accumulator.
+
+    The horizon runs as an outer scan over the whole blocks of :data:`BLOCK` samples (an inner
+    scan each), then an inner scan over the remaining ``N mod BLOCK`` samples. Forward-mode
+    sensitivities need O(1) memory in N; for reverse mode, ``remat=True`` checkpoints each block,
+    so the backward pass stores one carry per block plus one block's residuals instead of every
+    step's.
+    """
+    N = r.shape[0]
+    full, rem = divmod(N, BLOCK)
+    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
+
+    def step(c, ki):
+        carry, acc = c
+        k, i = ki
+        carry, out = closed_loop_step(params, carry, i, switching=switching)
+        return (carry, update(acc, k, out, i)), None
+
+    def run_block(c, b, rb, rdb):
+        """Samples ``b BLOCK ..`` (``len(rb)`` of them, at most ``BLOCK``)."""
+        carry, acc, state = c
+        d, noise, state = draw(b, state)
+        n = rb.shape[0]
+        xs = (b * BLOCK + jnp.arange(n), _inputs(rb, rdb, d[:n], None if noise is None else noise[:n]))
+        (carry, acc), _ = jax.lax.scan(step, (carry, acc), xs)
+        return carry, acc, state
+
+    if remat:
+        run_block = jax.checkpoint(run_block)
+    c = (carry0, acc0, state0)
+    if full:
+        cut = full * BLOCK
+        xs = (jnp.arange(full), r[:cut].reshape(full, BLOCK), rd[:cut].reshape(full, BLOCK))
+        c, _ = jax.lax.scan(lambda c, xs: (run_block(c, *xs), None), c, xs)
+    if rem:
+        c = run_block(c, jnp.asarray(full), r[full * BLOCK :], rd[full * BLOCK :])
+    return c[1]
+
+
+class RunningSums(NamedTuple):
+    """Sums over the horizon accumulated in the scan carry (what the tuning objective needs)."""
+
+    iae: jax.Array  # sum |e| T
+    ise: jax.Array  # sum e^2 T
+    tv_u: jax.Array  # sum |u(k+1) - u(k)|
+    effort: jax.Array  # sum u^2 T
+    over2: jax.Array  # sum max(|u| - u_limit, 0)^2
+    u_last: jax.Array
+    steps: jax.Array  # samples seen (float)
+    diverged: jax.Array
+
+
 def rollout_sums(
     params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, switching: str, remat: bool = False
 ) -> RunningSums:
-    """:func:`rollout`, but returning only running sums, with the random inputs drawn inside the
-    scan a block at a time by ``draw`` (from ``state0``): memory independent of the horizon.
-
-    The horizon runs as an outer scan over ``ceil(N / BLOCK)`` blocks of :data:`BLOCK` samples (an
-    inner scan each); the samples past ``N`` in the last block are simulated but not summed (one
-    copy of the step in the program, not two: it compiles faster). Forward-mode sensitivities need
-    O(1) memory in N; for reverse mode, ``remat=True`` checkpoints each block, so the backward pass
-    stores one carry per block plus one block's residuals instead of every step's.
-    """
-    N = r.shape[0]
-    blocks = -(-N // BLOCK)
-    pad = blocks * BLOCK - N
-    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
-    zero = jnp.zeros((), x0.dtype)
+    """:func:`rollout_accumulate` into :class:`RunningSums` (the tuner's path)."""
     T = params.T
 
-    def step(c, i):
-        carry, acc = c
-        k, i = i
-        carry, out = closed_loop_step(params, carry, i, switching=switching)
+    def update(acc: RunningSums, k, out: StepOutput, inputs: StepInputs) -> RunningSums:
         e, u = out.e, out.u
-        du = jnp.where(acc.steps > 0, jnp.abs(u - acc.u_last), 0.0)
-        new = RunningSums(
+        return RunningSums(
             iae=acc.iae + jnp.abs(e) * T,
             ise=acc.ise + e**2 * T,
-            tv_u=acc.tv_u + du,
+            tv_u=acc.tv_u + jnp.where(acc.steps > 0, jnp.abs(u - acc.u_last), 0.0),
             effort=acc.effort + u**2 * T,
             over2=acc.over2 + jnp.maximum(jnp.abs(u) - u_limit, 0.0) ** 2,
             u_last=u,
             steps=acc.steps + 1.0,
-            diverged=carry.diverged,
+            diverged=out.diverged,
         )
-        if pad:
-            new = jax.tree_util.tree_map(functools.partial(jnp.where, k < N), new, acc)
-        return (carry, new), None
 
-    def block(c, xs):
-        carry, acc, state = c
-        b, rb, rdb = xs
-        d, noise, state = draw(b, state)
-        (carry, acc), _ = jax.lax.scan(step, (carry, acc), (b * BLOCK + jnp.arange(BLOCK), _inputs(rb, rdb, d, noise)))
-        return (carry, acc, state), None
-
-    if remat:
-        block = jax.checkpoint(block)
+    zero = jnp.zeros((), x0.dtype)
     acc0 = RunningSums(zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), bool))
-    rb, rdb = (jnp.pad(v, (0, pad), mode="edge").reshape(blocks, BLOCK) for v in (r, rd))
-    (_, acc, _), _ = jax.lax.scan(block, (carry0, acc0, state0), (jnp.arange(blocks), rb, rdb))
-    return acc
+    return rollout_accumulate(params, x0, r, rd, draw, state0, acc0, update, switching=switching, remat=remat)
 
 
 def loop_params(

@@ -85,3 +85,23 @@ def test_bad_arguments(scn):
         monte_carlo(jax.random.key(0), scn, n_seeds=0)
     with pytest.raises(ConfigError, match="qT"):
         monte_carlo(jax.random.key(0), scn, Gains(5.0, 1.0, 500.0, 1.0, 0.5), n_seeds=2)
+
+
+@pytest.mark.parametrize("horizon", [0.4, 1.5])  # shorter than one noise block; two blocks and a part
+def test_in_scan_metrics_equal_trajectory_metrics(horizon):
+    """monte_carlo computes SPEC §7 metrics inside the scan; they equal trajectory_metrics of the
+    stored trajectories of the same seeds (float64: to rounding of the sequential sums)."""
+    from jdsmc.metrics import batch_metrics
+
+    s = scenario("m", horizon=horizon, steady_start=horizon / 2, tables=SMALL_TABLES)
+    key = jax.random.key(11)
+    res = monte_carlo(key, s, n_seeds=6)
+    tr = seed_trajectories(key, s, seeds=range(6))
+    ref = batch_metrics(tr, s.T, steady_start=s.steady_start, u_limit=s.u_limit)
+    assert set(res.per_seed) == set(ref)
+    for name, v in ref.items():
+        np.testing.assert_allclose(res.per_seed[name], np.asarray(v), rtol=1e-11, atol=1e-12, err_msg=name)
+    np.testing.assert_array_equal(res.diverged, np.asarray(tr.diverged))
+    # the steady-window and band metrics are not trivially zero here
+    for name in ("t_settle", "t_s_settle", "rms_obs_err", "max_s_steady", "tv_u_per_s_steady"):
+        assert np.all(res.per_seed[name] > 0), name

@@ -29,6 +29,8 @@ SCRIPT = textwrap.dedent(
     res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
     tr = seed_trajectories(jax.random.key(3), scn, seeds=range(8))
     t = tuning.tune(scn, steps=3)
+    import dataclasses
+    t_rev = tuning.tune(scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev")), steps=3)
     # the reverse-mode gradient over a sharded seed bank, as the tuner compiles it
     from jdsmc.montecarlo import world
     from jdsmc.sharding import seed_mesh, shard_seeds
@@ -41,7 +43,7 @@ SCRIPT = textwrap.dedent(
     hlo = jax.jit(jax.grad(loss)).lower(to_unconstrained(scn.gains, scn.T, 1.0), seeds).compile().as_text()
     print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
                       "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist(),
-                      "grad_hlo": hlo}))
+                      "z_rev": t_rev.z.tolist(), "grad_hlo": hlo}))
     """
 )
 
@@ -91,8 +93,11 @@ def test_one_and_four_devices_agree_bitwise():
     np.testing.assert_array_equal(np.asarray(four["u"]), np.asarray(one["u"]))
     np.testing.assert_allclose(np.asarray(four["iae"]), np.asarray(one["iae"]), rtol=1e-13)
     np.testing.assert_allclose(np.asarray(four["z"]), np.asarray(one["z"]), rtol=1e-12)
-    # The reverse pass keeps one gain copy per seed (tuning.objective.seed_costs): with shared
-    # gains it summed their cotangents over the sharded seed axis at every step, one all-reduce per
-    # step inside the backward loop (1.8 s instead of 28 ms per gradient on 2 CPU devices).
+    np.testing.assert_allclose(np.asarray(four["z_rev"]), np.asarray(one["z_rev"]), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(four["z_rev"]), np.asarray(one["z"]), rtol=1e-9)  # rev = fwd
+    # The objective runs one program per device (jdsmc.sharding.per_device): left to the
+    # partitioner, the reverse pass summed the gains' cotangents over the sharded seed axis at
+    # every step, one all-reduce per step inside the backward loop (1.8 s instead of 23 ms per
+    # gradient on 2 CPU devices).
     assert "all-reduce(" in four["grad_hlo"]  # the final sum over seeds is there, once
     assert collectives_in_loops(four["grad_hlo"]) == []

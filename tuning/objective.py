@@ -30,6 +30,7 @@ from jdsmc.control import Gains
 from jdsmc.metrics import cvar, tail_count
 from jdsmc.montecarlo import World, rollout_seed_sums, seed_keys, world
 from jdsmc.scenario import Scenario, TuningSpec
+from jdsmc.sharding import per_device, seed_mesh
 
 __all__ = [
     "CostConfig",
@@ -79,14 +80,11 @@ def seed_costs(
     """Cost per seed, shape (B,), and the mean cost terms (for logging)."""
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
-    # One copy of the gains per seed: the reverse pass then accumulates each seed's cotangent in
-    # place and sums over seeds once at the end. With shared (unbatched) gains it would sum over
-    # the seed axis at every time step, which on a sharded seed axis is one all-reduce per step
-    # (measured: 1.8 s instead of 28 ms per gradient on 2 CPU devices).
-    per_seed = jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, keys.shape[:1] + jnp.shape(v)), gains)
-    acc = jax.vmap(
-        lambda k, g: rollout_seed_sums(w, g, k, width, cfg.u_limit, switching=switching, uncertain=uncertain, remat=True)
-    )(keys, per_seed)  # each (B, C)
+    def sums(keys, w, gains, width):
+        run = lambda k: rollout_seed_sums(w, gains, k, width, cfg.u_limit, switching=switching, uncertain=uncertain, remat=True)  # noqa: E731
+        return jax.vmap(run)(keys)
+
+    acc = per_device(sums, seed_mesh())(keys, w, gains, width)  # each (B, C)
     H = acc.steps * w.model.T
     A = cfg.amplitude[None, :]  # (1, C) against sums of shape (B, C)
     L = cfg.u_limit
