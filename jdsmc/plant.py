@@ -22,7 +22,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 
-__all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "perturb"]
+__all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
 
 def _register(cls):
@@ -147,16 +147,43 @@ class DiscretePlant:
             raise ConfigError(f"DiscretePlant.T = {T}: the sampling time must be a finite scalar > 0 s")
 
 
+#: Taylor degree and squaring budget of :func:`expm_small`: with ``||X||_1 <= 1/2`` the truncation
+#: error of the degree-18 polynomial is below 1e-22 (relative to 1); 40 squarings cover
+#: ``||M||_1`` up to ``2^39``.
+TAYLOR_DEGREE, MAX_SQUARINGS = 18, 40
+
+
+def expm_small(M: jax.Array) -> jax.Array:
+    """``exp(M)`` of a small square matrix by scaling and squaring a Taylor polynomial.
+
+    Matrix products only, no linear solve. Why not ``jax.scipy.linalg.expm``: its Pade step solves
+    with a batched LU, and jaxlib's CPU LU kernel parallelises a large batch over the intra-op
+    thread pool and blocks on it; with several host devices each sampling thousands of plants at
+    once, both blocked and the run hung (``monte_carlo`` with 8192 seeds per device on 2 forced
+    CPU devices). This form has no custom call, is differentiable in every mode (fixed trip
+    count), and compiles to less code.
+    """
+    n = M.shape[-1]
+    eye = jnp.eye(n, dtype=M.dtype)
+    norm = jnp.max(jnp.sum(jnp.abs(M), axis=-2))
+    squarings = jax.lax.stop_gradient(jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.5)), 0, MAX_SQUARINGS))
+    X = M * 2.0**-squarings
+    E = eye
+    for k in range(TAYLOR_DEGREE, 0, -1):  # Horner: I + X (I + X/2 (I + X/3 (...)))
+        E = eye + (X @ E) / k
+    return jax.lax.fori_loop(0, MAX_SQUARINGS, lambda i, E: jnp.where(i < squarings, E @ E, E), E)
+
+
 def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
     r"""Exact ZOH of ``xdot = A x + Bs w``: ``expm([[A, Bs], [0, 0]] T) = [[G, Fs], [0, I]]``.
 
     ``A`` (n, n), ``Bs`` (n, m); returns ``G`` (n, n) and ``Fs`` (n, m). Differentiable in ``A``,
-    ``Bs`` and ``T`` (``jax.scipy.linalg.expm``), so gradients reach plant parameters.
+    ``Bs`` and ``T`` (:func:`expm_small`), so gradients reach plant parameters.
     """
     n, m = Bs.shape
     M = jnp.zeros((n + m, n + m), dtype=jnp.result_type(A, Bs, T))
     M = M.at[:n, :n].set(A).at[:n, n:].set(Bs)
-    E = jax.scipy.linalg.expm(M * T)
+    E = expm_small(M * T)
     return E[:n, :n], E[:n, n:]
 
 

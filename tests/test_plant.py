@@ -84,3 +84,25 @@ def test_perturb_scales_the_three_entries():
 def test_plant_validation_messages(make, match):
     with pytest.raises(ConfigError, match=match):
         make()
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-3, 0.3, 1.0, 7.0, 60.0])
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_expm_small_matches_scipy(n, scale):
+    """The solve-free matrix exponential behind the ZOH, small and large norms (squarings)."""
+    from scipy.linalg import expm
+
+    from jdsmc.plant import expm_small
+
+    rng = np.random.default_rng(n * 100 + int(scale * 10))
+    M = scale * rng.standard_normal((n, n))
+    ref = expm(M)
+    # exp of a large-norm matrix is ill-conditioned (and scipy's own answer is only that good)
+    rtol = 1e-12 if scale <= 1 else 1e-10
+    np.testing.assert_allclose(np.asarray(expm_small(jnp.asarray(M))), ref, rtol=rtol, atol=1e-14 * max(1.0, np.abs(ref).max()))
+    # differentiable in reverse mode: directional derivative against central differences
+    V = rng.standard_normal((n, n))
+    f = lambda t: jnp.sum(expm_small(jnp.asarray(M) + t * V) * jnp.asarray(V))  # noqa: E731
+    h = 1e-6 * max(1.0, scale)
+    fd = (f(h) - f(-h)) / (2 * h)
+    np.testing.assert_allclose(jax.grad(f)(0.0), fd, rtol=1e-5, atol=1e-8 * max(1.0, np.abs(ref).max()))
