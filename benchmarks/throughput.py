@@ -16,7 +16,6 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 
 # Layout choice: on a CPU, XLA runs one device's loop on one thread, so the seed axis is split over
@@ -334,7 +333,6 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
     nz = shard_seeds(jnp.asarray(noise), mesh)
     seeds = shard_seeds(jnp.arange(batch, dtype=jnp.uint32), mesh)
     for name, fn in fns.items():
-        print(f"timing {name} ...", file=sys.stderr, flush=True)
         arg = nz if name.endswith("predrawn") else seeds
         try:
             t, first = _time(lambda fn=fn, arg=arg: fn(G, F, arg), repeats)
