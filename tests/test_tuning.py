@@ -195,6 +195,14 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
         np.testing.assert_allclose(acc.over2, over, rtol=1e-12, atol=1e-300)
         np.testing.assert_array_equal(acc.steps, scn.N)
         np.testing.assert_array_equal(acc.diverged, tr.diverged)
+    # the same sums from arrays drawn beforehand (simulate.array_draw): the same numbers
+    from jdsmc.montecarlo import seed_setup
+    from jdsmc.simulate import array_draw, rollout_sums
+
+    params, d, noise = seed_setup(w, scn.gains, key, 0.05, uncertain=True)
+    arr = jax.vmap(lambda r, rd: rollout_sums(params, w.x0, r, rd, *array_draw(d, noise), 20.0, switching="sign"))(w.r, w.rd)
+    for a, b in zip(arr, acc, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["fwd", "rev"])
