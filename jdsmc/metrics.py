@@ -132,8 +132,6 @@ class MetricSums(NamedTuple):
     itae: jax.Array
     e2_steady: jax.Array
     max_e_steady: jax.Array
-    n_steady: jax.Array  # samples in the steady window
-    n_steady_du: jax.Array  # differences (k-1, k) with k in the steady window
     tv_u: jax.Array
     tv_u_steady: jax.Array
     du2: jax.Array
@@ -157,16 +155,20 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
     (equal to rounding: the sums are sequential here; tested)."""
     horizon = N * T
 
+    def steady(k, dtype):
+        """The steady window ``t >= steady_start`` (the mask of :func:`trajectory_metrics`)."""
+        return k.astype(dtype) * T >= steady_start - 0.5 * T
+
     def acc0(dtype) -> MetricSums:
         z = jnp.zeros((), dtype)
         i = jnp.zeros((), jnp.result_type(int))  # the dtype of the scan's step counter
-        return MetricSums(z, z, i + N, i - 1, i - 1, *([z] * 20), diverged=jnp.zeros((), bool))
+        return MetricSums(z, z, i + N, i - 1, i - 1, *([z] * 18), diverged=jnp.zeros((), bool))
 
     def update(a: MetricSums, k, out, inputs) -> MetricSums:
         e, u, s = out.e, out.u, out.s
         dtype = e.dtype
         t = k.astype(dtype) * T
-        m = t >= steady_start - 0.5 * T
+        m = steady(k, dtype)
         later = k > 0
         ae, as_, au = jnp.abs(e), jnp.abs(s), jnp.abs(u)
         e0 = jnp.where(later, a.e0_abs, ae)
@@ -186,8 +188,6 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             itae=a.itae + t * ae * T,
             e2_steady=a.e2_steady + jnp.where(m, e**2, 0.0),
             max_e_steady=jnp.maximum(a.max_e_steady, jnp.where(m, ae, 0.0)),
-            n_steady=a.n_steady + m.astype(dtype),
-            n_steady_du=a.n_steady_du + m_du.astype(dtype),
             tv_u=a.tv_u + adu,
             tv_u_steady=a.tv_u_steady + jnp.where(m_du, adu, 0.0),
             du2=a.du2 + (adu / T) ** 2,
@@ -207,8 +207,9 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
     def finish(a: MetricSums) -> dict[str, jax.Array]:
         dtype = a.iae.dtype
         settle = lambda last: jnp.where(last >= 0, (last + 1).astype(dtype) * T, 0.0)  # noqa: E731
-        n_ss = jnp.maximum(a.n_steady, 1.0)
-        n_du = jnp.maximum(a.n_steady_du, 1.0)
+        m = steady(jnp.arange(N), dtype)  # the window's size does not depend on the run
+        n_ss = jnp.maximum(jnp.sum(m), 1).astype(dtype)
+        n_du = jnp.maximum(jnp.sum(m[1:]), 1).astype(dtype)
         steady_seconds = n_du * T
         return {
             "iae": a.iae,

@@ -122,15 +122,23 @@ def rollout_seed(
     return jax.vmap(run)(w.r, w.rd)
 
 
+def _fold_commands(w: World, gains: Gains, key: jax.Array, width, run, *, uncertain: bool):
+    """``run(params, r, rd, draw, state0)`` for every command of one seed (vmapped), the random
+    inputs drawn inside the scan (:func:`seed_draw`)."""
+    params = _seed_params(w, gains, key, width, uncertain=uncertain)
+    draw, state0 = seed_draw(w, key)
+    return jax.vmap(lambda r, rd: run(params, r, rd, draw, state0))(w.r, w.rd)
+
+
 def rollout_seed_sums(
     w: World, gains: Gains, key: jax.Array, width, u_limit, *, switching: str, uncertain: bool, remat: bool = False
 ) -> RunningSums:
-    """All commands of one seed as running sums (each of shape (C,)), the random inputs drawn
-    inside the scan (:func:`seed_draw`): memory independent of the horizon."""
-    params = _seed_params(w, gains, key, width, uncertain=uncertain)
-    draw, state0 = seed_draw(w, key)
-    run = lambda r, rd: rollout_sums(params, w.x0, r, rd, draw, state0, u_limit, switching=switching, remat=remat)  # noqa: E731
-    return jax.vmap(run)(w.r, w.rd)
+    """All commands of one seed as running sums (each of shape (C,)): memory independent of the horizon."""
+
+    def run(params, r, rd, draw, state0):
+        return rollout_sums(params, w.x0, r, rd, draw, state0, u_limit, switching=switching, remat=remat)
+
+    return _fold_commands(w, gains, key, width, run, uncertain=uncertain)
 
 
 def rollout_seed_metrics(
@@ -138,15 +146,13 @@ def rollout_seed_metrics(
 ):
     """All commands of one seed as SPEC §7 metrics computed inside the scan (each of shape (C,)),
     and the divergence flags (C,): what :func:`monte_carlo` runs. Nothing of size N is stored."""
-    params = _seed_params(w, gains, key, width, uncertain=uncertain)
-    draw, state0 = seed_draw(w, key)
     acc0, update, finish = running_metrics(w.r.shape[-1], w.model.T, steady_start=steady_start, u_limit=u_limit)
 
-    def run(r, rd):
+    def run(params, r, rd, draw, state0):
         acc = rollout_accumulate(params, w.x0, r, rd, draw, state0, acc0(w.r.dtype), update, switching=switching)
         return finish(acc), acc.diverged
 
-    return jax.vmap(run)(w.r, w.rd)
+    return _fold_commands(w, gains, key, width, run, uncertain=uncertain)
 
 
 def per_command(traj: Trajectory, scenario: Scenario):

@@ -148,9 +148,12 @@ class DiscretePlant:
 
 
 #: Taylor degree and squaring budget of :func:`expm_small`: with ``||X||_1 <= 1/2`` the truncation
-#: error of the degree-18 polynomial is below 1e-22 (relative to 1); 40 squarings cover
-#: ``||M||_1`` up to ``2^39``.
-TAYLOR_DEGREE, MAX_SQUARINGS = 18, 40
+#: error of the degree-18 polynomial is below 1e-22 (relative to 1); 16 squarings cover
+#: ``||M||_1`` up to ``2^15`` (:func:`zoh` refuses more). The squarings are unrolled: as a
+#: ``fori_loop`` they cost 0.4 ms per iteration inside a Monte Carlo chunk (``monte_carlo`` of
+#: 4096 seeds: 0.21 s instead of 0.13 s).
+TAYLOR_DEGREE, MAX_SQUARINGS = 18, 16
+EXPM_NORM_MAX = 0.5 * 2.0**MAX_SQUARINGS
 
 
 def expm_small(M: jax.Array) -> jax.Array:
@@ -171,7 +174,9 @@ def expm_small(M: jax.Array) -> jax.Array:
     E = eye
     for k in range(TAYLOR_DEGREE, 0, -1):  # Horner: I + X (I + X/2 (I + X/3 (...)))
         E = eye + (X @ E) / k
-    return jax.lax.fori_loop(0, MAX_SQUARINGS, lambda i, E: jnp.where(i < squarings, E @ E, E), E)
+    for i in range(MAX_SQUARINGS):
+        E = jnp.where(i < squarings, E @ E, E)
+    return E
 
 
 def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
@@ -181,6 +186,15 @@ def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
     ``Bs`` and ``T`` (:func:`expm_small`), so gradients reach plant parameters.
     """
     n, m = Bs.shape
+    vals = concrete(A, Bs, T)
+    if vals is not None:
+        a, b, t = (np.asarray(v, dtype=float) for v in vals)
+        norm = np.max(np.sum(np.abs(np.concatenate([a, b], axis=-1)), axis=-2)) * np.max(t)
+        if not norm <= EXPM_NORM_MAX:
+            raise ConfigError(
+                f"ZOH: ||[A B]||_1 T = {norm:g} exceeds {EXPM_NORM_MAX:g}: the sampling time T = {np.max(t):g} s is far"
+                " too long for this plant (or A, B hold inf/NaN); use a smaller T"
+            )
     M = jnp.zeros((n + m, n + m), dtype=jnp.result_type(A, Bs, T))
     M = M.at[:n, :n].set(A).at[:n, n:].set(Bs)
     E = expm_small(M * T)

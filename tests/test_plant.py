@@ -106,3 +106,11 @@ def test_expm_small_matches_scipy(n, scale):
     h = 1e-6 * max(1.0, scale)
     fd = (f(h) - f(-h)) / (2 * h)
     np.testing.assert_allclose(jax.grad(f)(0.0), fd, rtol=1e-5, atol=1e-8 * max(1.0, np.abs(ref).max()))
+
+
+def test_zoh_refuses_a_norm_beyond_the_squaring_budget():
+    from jdsmc.plant import EXPM_NORM_MAX
+
+    A = np.array([[0.0, 1.0], [-EXPM_NORM_MAX, 0.0]])
+    with pytest.raises(ConfigError, match=r"ZOH: \|\|\[A B\]\|\|_1 T = .* use a smaller T"):
+        discretize(LinearPlant(A, [0.0, 1.0]), 2.0)
