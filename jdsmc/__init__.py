@@ -1,15 +1,36 @@
 """jdsmc: a JAX differentiable simulator and gain tuner for the improved discrete-time sliding
-mode controller with disturbance observer of a lift-type aircraft's pitch channel."""
+mode controller with disturbance observer of a lift-type aircraft's pitch channel.
 
+    import jax, jdsmc
+    dp = jdsmc.discretize(jdsmc.PitchPlant(), 0.005)
+    ref = jdsmc.sine(2000, 0.005)
+    traj = jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0])
+    scn = jdsmc.load_scenario("robust")
+    mc = jdsmc.monte_carlo(jax.random.key(0), scn, n_seeds=256)
+    law = jdsmc.laws.get("traditional")
+"""
+
+from importlib import metadata as _metadata
+
+from jdsmc import laws
 from jdsmc.actuator import Actuator, SensorNoise
-from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains, check_feasible, switch
 from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
+from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains, Law, switch
+from jdsmc.laws.smc import check_feasible
+from jdsmc.montecarlo import MonteCarloResult, monte_carlo, run_seed, seed_trajectories
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize, perturb
-from jdsmc.reference import Reference, from_arrays, prefilter, sine, step
+from jdsmc.reference import Reference, from_arrays, prefilter, sine, step_command
+from jdsmc.scenario import Scenario, load_scenario
 from jdsmc.simulate import Trajectory, simulate
 
-__version__ = "0.1.0"
+try:
+    __version__ = _metadata.version("jdsmc")
+except _metadata.PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
+
+#: Deprecated name of :func:`step_command` (kept so that existing scripts run).
+step = step_command
 
 __all__ = [
     "Actuator",
@@ -17,23 +38,33 @@ __all__ = [
     "DiscretePlant",
     "Disturbance",
     "Gains",
+    "Law",
     "LinearPlant",
+    "MonteCarloResult",
     "PAPER_IMPROVED",
     "PAPER_TRADITIONAL",
     "PitchPlant",
     "Reference",
+    "Scenario",
     "SensorNoise",
     "Trajectory",
     "Uncertainty",
     "check_feasible",
     "discretize",
     "from_arrays",
+    "laws",
+    "load_scenario",
+    "monte_carlo",
     "perturb",
     "prefilter",
+    "run_seed",
     "sample_disturbance",
     "sample_plant",
+    "seed_trajectories",
     "simulate",
     "sine",
     "step",
+    "step_command",
     "switch",
+    "__version__",
 ]

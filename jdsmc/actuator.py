@@ -22,6 +22,7 @@ import numpy as np
 from jdsmc.disturbance import BLOCK, normal_block
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
+from jdsmc.schema import positive
 
 __all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate"]
 
@@ -40,9 +41,9 @@ def _positive(owner: str, **values):
 class Actuator:
     """``limit`` [deg], ``rate_limit`` [deg/s], ``lag_tau`` [s]; ``None`` switches a feature off."""
 
-    limit: jax.Array | None = None
-    rate_limit: jax.Array | None = None
-    lag_tau: jax.Array | None = None
+    limit: jax.Array | None = positive(None, " deg")
+    rate_limit: jax.Array | None = positive(None, " deg/s")
+    lag_tau: jax.Array | None = positive(None, " s")
 
     def __post_init__(self):
         _positive("actuator", limit=self.limit, rate_limit=self.rate_limit, lag_tau=self.lag_tau)
@@ -53,8 +54,8 @@ class Actuator:
 class SensorNoise:
     """Gaussian measurement noise: ``alpha_sigma`` [deg], ``omega_sigma`` [deg/s]."""
 
-    alpha_sigma: jax.Array | None = None
-    omega_sigma: jax.Array | None = None
+    alpha_sigma: jax.Array | None = positive(None, " deg")
+    omega_sigma: jax.Array | None = positive(None, " deg/s")
 
     def __post_init__(self):
         _positive("sensor", alpha_sigma=self.alpha_sigma, omega_sigma=self.omega_sigma)

@@ -17,6 +17,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import LinearPlant, PitchPlant, perturb
+from jdsmc.schema import key, nonneg, number, positive
 
 __all__ = [
     "Disturbance",
@@ -60,12 +61,12 @@ class Disturbance:
       started from its stationary law.
     """
 
-    white_sigma: jax.Array | None = None
-    slow_bias: jax.Array | None = None
-    slow_amplitude: jax.Array | None = None
-    slow_frequency_hz: jax.Array | None = None
-    gm_sigma: jax.Array | None = None
-    gm_tau: jax.Array | None = None
+    white_sigma: jax.Array | None = nonneg(None, " deg", toml="white.sigma", toml_default=0.5)
+    slow_bias: jax.Array | None = number(None, " deg", toml="slow.bias", toml_default=0.5)
+    slow_amplitude: jax.Array | None = number(None, " deg", toml="slow.amplitude", toml_default=0.5)
+    slow_frequency_hz: jax.Array | None = nonneg(None, " Hz", toml="slow.frequency_hz", toml_default=0.5)
+    gm_sigma: jax.Array | None = nonneg(None, " deg", toml="gauss_markov.sigma", toml_default=0.5)
+    gm_tau: jax.Array | None = positive(None, " s", toml="gauss_markov.tau", toml_default=1.0)
 
     def __post_init__(self):
         _check(
@@ -136,6 +137,9 @@ def sample_disturbance(key: jax.Array, spec: Disturbance, N: int, T, dtype=None)
     return d.reshape(-1)[:N]
 
 
+_HALF_WIDTH = "in [0, 1) (relative half-width)"
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Uncertainty:
@@ -144,9 +148,9 @@ class Uncertainty:
     from ``U(0.7, 1.3)``. The controller keeps the nominal model.
     """
 
-    cma: jax.Array = 0.0
-    cmw: jax.Array = 0.0
-    cmd: jax.Array = 0.0
+    cma: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
+    cmw: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
+    cmd: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
 
     def __post_init__(self):
         _check(

@@ -25,9 +25,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.simulate import Trajectory
+from jdsmc.laws import Law
+from jdsmc.simulate import Draw, LoopParams, StepInputs, StepOutput, Trajectory, rollout_accumulate
 
-__all__ = ["trajectory_metrics", "batch_metrics", "running_metrics", "MetricSums", "summarize", "cvar", "tail_count", "METRICS"]
+__all__ = [
+    "trajectory_metrics",
+    "batch_metrics",
+    "running_metrics",
+    "MetricSums",
+    "RunningSums",
+    "rollout_sums",
+    "summarize",
+    "cvar",
+    "tail_count",
+    "METRICS",
+]
 
 METRICS = (
     "iae",
@@ -50,6 +62,30 @@ METRICS = (
     "frac_saturated",
     "rms_obs_err",
 )
+
+
+# --- the per-sample terms of the sums, defined once for the trajectory metrics, the in-scan metrics
+# and the tuner's running sums -------------------------------------------------------------------
+
+
+def iae_term(e, T):
+    """``|e| T``: IAE = sum over samples."""
+    return jnp.abs(e) * T
+
+
+def ise_term(e, T):
+    """``e^2 T``: ISE = sum over samples."""
+    return e**2 * T
+
+
+def effort_term(u, T):
+    """``u^2 T``: effort = sum over samples."""
+    return u**2 * T
+
+
+def tv_term(u, u_prev):
+    """``|u(k) - u(k-1)|``: TV(u) = sum over k >= 1."""
+    return jnp.abs(u - u_prev)
 
 
 def _count(m, dtype) -> jax.Array:
@@ -77,8 +113,9 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     m = t >= steady_start - 0.5 * T
     ae = jnp.abs(e)
     du = jnp.diff(u)
+    adu = tv_term(u[1:], u[:-1])
     m_du = m[1:]
-    tv_steady = jnp.sum(jnp.where(m_du, jnp.abs(du), 0.0))
+    tv_steady = jnp.sum(jnp.where(m_du, adu, 0.0))
     steady_seconds = _count(m_du, e.dtype) * T
     flips = (jnp.sign(s[1:]) * jnp.sign(s[:-1])) < 0
     e0 = ae[0]
@@ -89,22 +126,22 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     t_s_settle = _settle_time(jnp.abs(s), 0.02, T)
     obs_err = traj.dhat[1:] - traj.d[:-1]
     return {
-        "iae": jnp.sum(ae) * T,
-        "ise": jnp.sum(e**2) * T,
+        "iae": jnp.sum(iae_term(e, T)),
+        "ise": jnp.sum(ise_term(e, T)),
         "itae": jnp.sum(t * ae) * T,
         "rms_e_steady": jnp.sqrt(_mean_over(e**2, m)),
         "max_e_steady": jnp.max(jnp.where(m, ae, 0.0)),
         "t_reach": t_reach,
         "t_settle": t_settle,
         "t_s_settle": t_s_settle,
-        "tv_u": jnp.sum(jnp.abs(du)),
-        "tv_u_per_s": jnp.sum(jnp.abs(du)) / horizon,
+        "tv_u": jnp.sum(adu),
+        "tv_u_per_s": jnp.sum(adu) / horizon,
         "tv_u_per_s_steady": tv_steady / steady_seconds,
         "rms_du_dt": jnp.sqrt(jnp.mean((du / T) ** 2)),
         "switch_rate_s": jnp.sum(jnp.where(m_du, flips, False)).astype(e.dtype) / steady_seconds,
         "rms_s_steady": jnp.sqrt(_mean_over(s**2, m)),
         "max_s_steady": jnp.max(jnp.where(m, jnp.abs(s), 0.0)),
-        "effort": jnp.sum(u**2) * T,
+        "effort": jnp.sum(effort_term(u, T)),
         "max_u": jnp.max(jnp.abs(u)),
         "frac_saturated": jnp.mean((jnp.abs(u) > u_limit).astype(e.dtype)),
         "rms_obs_err": jnp.sqrt(_mean_over(obs_err**2, m[1:])),
@@ -162,7 +199,8 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
     def acc0(dtype) -> MetricSums:
         z = jnp.zeros((), dtype)
         i = jnp.zeros((), jnp.result_type(int))  # the dtype of the scan's step counter
-        return MetricSums(z, z, i + N, i - 1, i - 1, *([z] * 18), diverged=jnp.zeros((), bool))
+        sums = {f: z for f in MetricSums._fields[5:-1]}
+        return MetricSums(e0_abs=z, s0_abs=z, reach_k=i + N, e_out_k=i - 1, s_out_k=i - 1, **sums, diverged=jnp.zeros((), bool))
 
     def update(a: MetricSums, k, out, inputs) -> MetricSums:
         e, u, s = out.e, out.u, out.s
@@ -173,7 +211,7 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
         ae, as_, au = jnp.abs(e), jnp.abs(s), jnp.abs(u)
         e0 = jnp.where(later, a.e0_abs, ae)
         s0 = jnp.where(later, a.s0_abs, as_)
-        adu = jnp.where(later, jnp.abs(u - a.u_prev), 0.0)
+        adu = jnp.where(later, tv_term(u, a.u_prev), 0.0)
         m_du = m & later
         flip = m_du & ((jnp.sign(s) * jnp.sign(a.s_prev)) < 0)
         obs = jnp.where(m_du, (out.dhat - a.d_prev) ** 2, 0.0)
@@ -183,8 +221,8 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             reach_k=jnp.where((a.reach_k == N) & (ae <= 0.1 * e0), k, a.reach_k),
             e_out_k=jnp.where(ae > 0.02 * e0, k, a.e_out_k),
             s_out_k=jnp.where(as_ > 0.02 * s0, k, a.s_out_k),
-            iae=a.iae + ae * T,
-            ise=a.ise + e**2 * T,
+            iae=a.iae + iae_term(e, T),
+            ise=a.ise + ise_term(e, T),
             itae=a.itae + t * ae * T,
             e2_steady=a.e2_steady + jnp.where(m, e**2, 0.0),
             max_e_steady=jnp.maximum(a.max_e_steady, jnp.where(m, ae, 0.0)),
@@ -194,7 +232,7 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             flips_steady=a.flips_steady + flip.astype(dtype),
             s2_steady=a.s2_steady + jnp.where(m, s**2, 0.0),
             max_s_steady=jnp.maximum(a.max_s_steady, jnp.where(m, as_, 0.0)),
-            effort=a.effort + u**2 * T,
+            effort=a.effort + effort_term(u, T),
             max_u=jnp.maximum(a.max_u, au),
             n_saturated=a.n_saturated + (au > u_limit).astype(dtype),
             obs2_steady=a.obs2_steady + obs,
@@ -234,6 +272,41 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
         }
 
     return acc0, update, finish
+
+
+class RunningSums(NamedTuple):
+    """Sums over the horizon accumulated in the scan carry (what the tuning objective needs)."""
+
+    iae: jax.Array  # sum |e| T
+    ise: jax.Array  # sum e^2 T
+    tv_u: jax.Array  # sum |u(k+1) - u(k)|
+    effort: jax.Array  # sum u^2 T
+    over2: jax.Array  # sum max(|u| - u_limit, 0)^2
+    u_last: jax.Array
+    steps: jax.Array  # samples seen (float)
+    diverged: jax.Array
+
+
+def rollout_sums(law: Law, params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, remat: bool = False) -> RunningSums:
+    """:func:`jdsmc.simulate.rollout_accumulate` into :class:`RunningSums` (the tuner's path)."""
+    T = params.T
+
+    def update(acc: RunningSums, k, out: StepOutput, inputs: StepInputs) -> RunningSums:
+        e, u = out.e, out.u
+        return RunningSums(
+            iae=acc.iae + iae_term(e, T),
+            ise=acc.ise + ise_term(e, T),
+            tv_u=acc.tv_u + jnp.where(acc.steps > 0, tv_term(u, acc.u_last), 0.0),
+            effort=acc.effort + effort_term(u, T),
+            over2=acc.over2 + jnp.maximum(jnp.abs(u) - u_limit, 0.0) ** 2,
+            u_last=u,
+            steps=acc.steps + 1.0,
+            diverged=out.diverged,
+        )
+
+    z = jnp.zeros((), x0.dtype)
+    acc0 = RunningSums(iae=z, ise=z, tv_u=z, effort=z, over2=z, u_last=z, steps=z, diverged=jnp.zeros((), bool))
+    return rollout_accumulate(law, params, x0, r, rd, draw, state0, acc0, update, remat=remat)
 
 
 def tail_count(n: int, alpha: float) -> int:

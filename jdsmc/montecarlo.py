@@ -16,44 +16,58 @@ import dataclasses
 import functools
 import operator
 from collections.abc import Callable
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import Actuator, SensorNoise
-from jdsmc.control import SWITCHING, Gains, check_feasible
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
-from jdsmc.metrics import running_metrics, summarize, trajectory_metrics
+from jdsmc.laws import Law
+from jdsmc.metrics import RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
-from jdsmc.sharding import per_device, round_up, seed_mesh, shard_seeds
-from jdsmc.simulate import Draw, RunningSums, Trajectory, loop_params, rollout, rollout_accumulate, rollout_sums
+from jdsmc.sharding import map_chunks, per_device, seed_mesh
+from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
 
 __all__ = [
-    "World",
-    "world",
+    "Experiment",
+    "experiment",
     "seed_keys",
-    "seed_setup",
+    "seed_indices",
+    "seed_loop",
+    "seed_inputs",
     "seed_draw",
     "rollout_seed",
     "rollout_seed_sums",
     "rollout_seed_metrics",
+    "run_seed",
     "seed_trajectories",
     "per_command",
     "monte_carlo",
     "MonteCarloResult",
+    "MAX_SEED",
 ]
 
 DISTURBANCE, PLANT, SENSOR = 0, 1, 2
+#: Seed indices are folded into the key as uint32: every index must lie in [0, MAX_SEED).
+MAX_SEED = 2**32
 
 
-class World(NamedTuple):
-    """The traced numbers of a scenario (changing them never recompiles)."""
+@functools.partial(jax.tree_util.register_dataclass, meta_fields=["uncertain"], data_fields=[
+    "model", "plant", "disturbance", "uncertainty", "actuator", "sensor", "r", "rd", "x0", "div_limit", "steady_start", "u_limit",
+])
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """A scenario as arrays: everything a run needs except the law and its parameters.
 
-    model: DiscretePlant
+    A pytree: the numbers are traced (changing them never recompiles); which components are on
+    (disturbance terms, actuator features, sensor noise: ``None`` fields) and ``uncertain`` (sample
+    a true plant per seed) are in its structure, so they are static without being passed as flags.
+    """
+
+    model: DiscretePlant  # the controller's model
     plant: PitchPlant | LinearPlant  # nominal true plant (continuous)
     disturbance: Disturbance
     uncertainty: Uncertainty
@@ -63,11 +77,19 @@ class World(NamedTuple):
     rd: jax.Array  # (C, N)
     x0: jax.Array  # (2,)
     div_limit: jax.Array
+    steady_start: jax.Array  # s: start of the steady window of the metrics
+    u_limit: jax.Array  # deg: the elevator limit of the metrics and the tuning penalty
+    uncertain: bool = False
+
+    def replace(self, **changes) -> Experiment:
+        return dataclasses.replace(self, **changes)
 
 
-def world(scn: Scenario) -> World:
+def experiment(scn: Scenario) -> Experiment:
+    """The arrays of ``scn`` (:class:`Experiment`)."""
     ref = scn.references()
-    return World(
+    f = lambda v: jnp.asarray(v, ref.r.dtype)  # noqa: E731
+    return Experiment(
         model=scn.model(),
         plant=scn.plant,
         disturbance=scn.disturbance,
@@ -76,8 +98,11 @@ def world(scn: Scenario) -> World:
         sensor=scn.sensor,
         r=ref.r,
         rd=ref.rd,
-        x0=jnp.asarray(scn.x0, ref.r.dtype),
-        div_limit=jnp.asarray(scn.div_limit, ref.r.dtype),
+        x0=f(scn.x0),
+        div_limit=f(scn.div_limit),
+        steady_start=f(scn.steady_start),
+        u_limit=f(scn.u_limit),
+        uncertain=scn.has_uncertainty,
     )
 
 
@@ -86,73 +111,83 @@ def seed_keys(key: jax.Array, seeds: jax.Array) -> jax.Array:
     return jax.vmap(jax.random.fold_in, (None, 0))(key, seeds)
 
 
-def _seed_params(w: World, gains: Gains, key: jax.Array, width, *, uncertain: bool):
-    truth = sample_plant(jax.random.fold_in(key, PLANT), w.plant, w.uncertainty) if uncertain else w.plant
-    return loop_params(w.model, gains, truth, width=width, actuator=w.actuator, div_limit=w.div_limit)
+def seed_indices(seeds, what: str = "seeds") -> np.ndarray:
+    """Seed indices as uint32, refusing any outside ``[0, 2^32)`` (they would wrap onto other seeds)."""
+    a = np.asarray(seeds)
+    if a.size == 0:
+        raise ConfigError(f"{what}: give one or more seed indices")
+    if not np.issubdtype(a.dtype, np.integer):
+        raise ConfigError(f"{what} = {a.tolist()[:4]}...: seed indices must be integers")
+    if a.min() < 0 or a.max() >= MAX_SEED:
+        raise ConfigError(
+            f"{what} span {int(a.min())} .. {int(a.max())}: seed indices must lie in [0, 2^32)"
+            " (they are folded into the key as uint32 and would wrap onto other seeds)"
+        )
+    return a.astype(np.uint32).reshape(-1)
 
 
-def seed_setup(w: World, gains: Gains, key: jax.Array, width, *, uncertain: bool):
-    """One seed's loop parameters, disturbance (N,) and sensor noise (N, 2) or ``None`` (ideal sensor)."""
-    N = w.r.shape[-1]
-    dtype = w.r.dtype
-    d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), w.disturbance, N, w.model.T, dtype)
-    noise = w.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype) if w.sensor.enabled else None
-    return _seed_params(w, gains, key, width, uncertain=uncertain), d, noise
+def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
+    """One seed's loop parameters: its true plant (sampled when ``exp.uncertain``)."""
+    truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty) if exp.uncertain else exp.plant
+    return loop_params(law, params, exp.model, truth, actuator=exp.actuator, div_limit=exp.div_limit)
 
 
-def seed_draw(w: World, key: jax.Array) -> tuple[Draw, jax.Array]:
+def seed_inputs(exp: Experiment, key: jax.Array):
+    """One seed's disturbance (N,) and sensor noise (N, 2) or ``None`` (ideal sensor)."""
+    N = exp.r.shape[-1]
+    dtype = exp.r.dtype
+    d = sample_disturbance(jax.random.fold_in(key, DISTURBANCE), exp.disturbance, N, exp.model.T, dtype)
+    noise = exp.sensor.sample(jax.random.fold_in(key, SENSOR), N, dtype) if exp.sensor.enabled else None
+    return d, noise
+
+
+def seed_draw(exp: Experiment, key: jax.Array) -> tuple[Draw, jax.Array]:
     """One seed's random inputs as a block-at-a-time :data:`jdsmc.simulate.Draw` (the same numbers
-    as :func:`seed_setup`'s), and its initial state (the Gauss-Markov sample carried between blocks)."""
+    as :func:`seed_inputs`), and its initial state (the Gauss-Markov sample carried between blocks)."""
     dkey, skey = jax.random.fold_in(key, DISTURBANCE), jax.random.fold_in(key, SENSOR)
-    dtype = w.r.dtype
+    dtype = exp.r.dtype
 
     def draw(b, gm):
-        d, gm = disturbance_block(dkey, w.disturbance, b, w.model.T, gm, dtype)
-        return d, (w.sensor.block(skey, b, dtype) if w.sensor.enabled else None), gm
+        d, gm = disturbance_block(dkey, exp.disturbance, b, exp.model.T, gm, dtype)
+        return d, (exp.sensor.block(skey, b, dtype) if exp.sensor.enabled else None), gm
 
     return draw, jnp.zeros((), dtype)
 
 
-def rollout_seed(
-    w: World, gains: Gains, key: jax.Array, width, *, switching: str, uncertain: bool
-) -> Trajectory:
+def rollout_seed(exp: Experiment, law: Law, params, key: jax.Array) -> Trajectory:
     """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,)."""
-    params, d, noise = seed_setup(w, gains, key, width, uncertain=uncertain)
-    run = lambda r, rd: rollout(params, w.x0, r, rd, d, noise, switching=switching)  # noqa: E731
-    return jax.vmap(run)(w.r, w.rd)
+    lp = seed_loop(exp, law, params, key)
+    d, noise = seed_inputs(exp, key)
+    return jax.vmap(lambda r, rd: rollout(law, lp, exp.x0, r, rd, d, noise))(exp.r, exp.rd)
 
 
-def _fold_commands(w: World, gains: Gains, key: jax.Array, width, run, *, uncertain: bool):
-    """``run(params, r, rd, draw, state0)`` for every command of one seed (vmapped), the random
-    inputs drawn inside the scan (:func:`seed_draw`)."""
-    params = _seed_params(w, gains, key, width, uncertain=uncertain)
-    draw, state0 = seed_draw(w, key)
-    return jax.vmap(lambda r, rd: run(params, r, rd, draw, state0))(w.r, w.rd)
+def _fold_commands(exp: Experiment, law: Law, params, key: jax.Array, run):
+    """``run(loop_params, r, rd, draw, state0)`` for every command of one seed (vmapped), the
+    random inputs drawn inside the scan (:func:`seed_draw`)."""
+    lp = seed_loop(exp, law, params, key)
+    draw, state0 = seed_draw(exp, key)
+    return jax.vmap(lambda r, rd: run(lp, r, rd, draw, state0))(exp.r, exp.rd)
 
 
-def rollout_seed_sums(
-    w: World, gains: Gains, key: jax.Array, width, u_limit, *, switching: str, uncertain: bool, remat: bool = False
-) -> RunningSums:
+def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, remat: bool = False) -> RunningSums:
     """All commands of one seed as running sums (each of shape (C,)): memory independent of the horizon."""
 
-    def run(params, r, rd, draw, state0):
-        return rollout_sums(params, w.x0, r, rd, draw, state0, u_limit, switching=switching, remat=remat)
+    def run(lp, r, rd, draw, state0):
+        return rollout_sums(law, lp, exp.x0, r, rd, draw, state0, exp.u_limit, remat=remat)
 
-    return _fold_commands(w, gains, key, width, run, uncertain=uncertain)
+    return _fold_commands(exp, law, params, key, run)
 
 
-def rollout_seed_metrics(
-    w: World, gains: Gains, key: jax.Array, width, steady_start, u_limit, *, switching: str, uncertain: bool
-):
+def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array):
     """All commands of one seed as SPEC §7 metrics computed inside the scan (each of shape (C,)),
     and the divergence flags (C,): what :func:`monte_carlo` runs. Nothing of size N is stored."""
-    acc0, update, finish = running_metrics(w.r.shape[-1], w.model.T, steady_start=steady_start, u_limit=u_limit)
+    acc0, update, finish = running_metrics(exp.r.shape[-1], exp.model.T, steady_start=exp.steady_start, u_limit=exp.u_limit)
 
-    def run(params, r, rd, draw, state0):
-        acc = rollout_accumulate(params, w.x0, r, rd, draw, state0, acc0(w.r.dtype), update, switching=switching)
+    def run(lp, r, rd, draw, state0):
+        acc = rollout_accumulate(law, lp, exp.x0, r, rd, draw, state0, acc0(exp.r.dtype), update)
         return finish(acc), acc.diverged
 
-    return _fold_commands(w, gains, key, width, run, uncertain=uncertain)
+    return _fold_commands(exp, law, params, key, run)
 
 
 def per_command(traj: Trajectory, scenario: Scenario):
@@ -166,36 +201,47 @@ def per_command(traj: Trajectory, scenario: Scenario):
     return out
 
 
-@functools.partial(jax.jit, static_argnames=("switching", "uncertain"))
-def _trajectories(w: World, gains: Gains, key, seeds, width, *, switching: str, uncertain: bool):
-    keys = seed_keys(key, seeds)
-    return jax.vmap(lambda k: rollout_seed(w, gains, k, width, switching=switching, uncertain=uncertain))(keys)
+_rollout_seed_jit = jax.jit(rollout_seed)
 
 
-def seed_trajectories(
-    key: jax.Array, scenario: Scenario, gains: Gains | None = None, seeds=(0,), *, switching=None, width=None
-) -> Trajectory:
+def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None = None, key=None, nominal: bool = True):
+    """Seed ``seed`` of ``scenario`` (the key ``fold_in(key, seed)``, ``key`` defaulting to the
+    scenario's ``[montecarlo] seed``), all commands: ``[(label, trajectory (N,), metrics)]``.
+
+    ``nominal=True`` keeps the nominal true plant (no plant sample): what a single response plot shows.
+    """
+    law, params = _law_and_params(scenario, law, params)
+    exp = experiment(scenario)
+    if nominal:
+        exp = exp.replace(uncertain=False)
+    key = jax.random.key(scenario.seed) if key is None else key
+    idx = seed_indices([seed], "seed")
+    traj = jax.device_get(_rollout_seed_jit(exp, law, params, jax.random.fold_in(key, idx[0])))
+    return per_command(traj, scenario)
+
+
+def _law_and_params(scenario: Scenario, law: Law | None, params):
+    law = scenario.law if law is None else law
+    params = scenario.params if params is None else params
+    law.check(params, scenario.model())
+    return law, params
+
+
+@jax.jit
+def _trajectories(exp: Experiment, law: Law, params, key, seeds):
+    return jax.vmap(lambda k: rollout_seed(exp, law, params, k))(seed_keys(key, seeds))
+
+
+def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,), *, law: Law | None = None) -> Trajectory:
     """Full trajectories of the given seed indices: signals (S, C, N), ``diverged`` (S, C).
 
     The batch is padded (:data:`jdsmc.sharding.LANES`) so a seed's trajectory is bit-identical
     whatever other seeds are asked for with it.
     """
-    gains = scenario.gains if gains is None else gains
-    switching = scenario.switching if switching is None else switching
-    width = scenario.width if width is None else width
-    seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
-    if seeds.size == 0 or np.any(seeds < 0):
-        raise ConfigError(f"seeds = {seeds.tolist()}: give one or more seed indices >= 0")
-    w = world(scenario)
-    check_feasible(w.model, gains)
-    mesh = seed_mesh()
-    n = round_up(seeds.size, mesh)
-    idx = np.concatenate([seeds, np.full(n - seeds.size, seeds[0])]).astype(np.uint32)
-    tr = _trajectories(
-        w, gains, key, shard_seeds(jnp.asarray(idx), mesh), jnp.asarray(width, w.r.dtype),
-        switching=switching, uncertain=scenario.has_uncertainty,
-    )
-    return jax.tree_util.tree_map(lambda a: a[: seeds.size], tr)
+    law, params = _law_and_params(scenario, law, params)
+    idx = seed_indices(list(seeds) if not isinstance(seeds, np.ndarray) else seeds)
+    exp = experiment(scenario)
+    return map_chunks(lambda s: _trajectories(exp, law, params, key, s), idx, idx.size, mesh=seed_mesh())
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,64 +258,42 @@ class MonteCarloResult:
     summary: dict
 
 
-@functools.partial(jax.jit, static_argnames=("switching", "uncertain"))
-def _batch(w: World, gains: Gains, key, seeds, width, steady_start, u_limit, *, switching: str, uncertain: bool):
-    def run(seeds, w, gains, key, width, steady_start, u_limit):
-        one = lambda k: rollout_seed_metrics(w, gains, k, width, steady_start, u_limit, switching=switching, uncertain=uncertain)  # noqa: E731
-        return jax.vmap(one)(seed_keys(key, seeds))
+@jax.jit
+def _batch(exp: Experiment, law: Law, params, key, seeds):
+    def run(seeds, exp, law, params, key):
+        return jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k))(seed_keys(key, seeds))
 
-    return per_device(run, seed_mesh())(seeds, w, gains, key, width, steady_start, u_limit)
+    return per_device(run, seed_mesh())(seeds, exp, law, params, key)
 
 
 def monte_carlo(
     key: jax.Array,
     scenario: Scenario,
-    gains: Gains | None = None,
+    params=None,
     n_seeds: int | None = None,
     *,
+    law: Law | None = None,
     start: int = 0,
     chunk: int | None = None,
-    switching: str | None = None,
-    width=None,
     progress: Callable[[int, int], None] | None = None,
 ) -> MonteCarloResult:
-    """Run seeds ``start .. start + n_seeds - 1`` of ``scenario`` with ``gains``.
+    """Run seeds ``start .. start + n_seeds - 1`` of ``scenario`` with ``law`` and ``params``.
 
-    Defaults come from the scenario (its gains, ``[montecarlo] seeds``/``chunk``, switching and
-    width). ``progress(done, total)`` is called after each chunk.
+    Defaults come from the scenario (its law with its switching and width, its parameters,
+    ``[montecarlo] seeds``/``chunk``); to evaluate with exact switching pass
+    ``law=scenario.law.replace(switching="sign")``. ``progress(done, total)`` is called after each chunk.
     """
-    gains = scenario.gains if gains is None else gains
-    n_seeds = scenario.seeds if n_seeds is None else n_seeds
-    chunk = scenario.chunk if chunk is None else chunk
-    switching = scenario.switching if switching is None else switching
-    width = scenario.width if width is None else width
-    if not isinstance(n_seeds, int) or isinstance(n_seeds, bool) or n_seeds < 1:
-        raise ConfigError(f"seeds = {n_seeds!r}: must be an integer >= 1")
-    if not isinstance(chunk, int) or chunk < 1:
-        raise ConfigError(f"chunk = {chunk!r}: must be an integer >= 1")
-    if switching not in SWITCHING:
-        raise ConfigError(f"switching = {switching!r}: must be one of {', '.join(SWITCHING)}")
-    w = world(scenario)
-    check_feasible(w.model, gains)
-    mesh = seed_mesh()
-    chunk = round_up(min(chunk, n_seeds), mesh)
-    width = jnp.asarray(width, w.r.dtype)
-    parts, divs = [], []
-    for lo in range(0, n_seeds, chunk):
-        n = min(chunk, n_seeds - lo)
-        idx = start + lo + np.arange(chunk)
-        idx[n:] = idx[0]  # padding, dropped below
-        m, dv = _batch(
-            w, gains, key, shard_seeds(jnp.asarray(idx, jnp.uint32), mesh), width, scenario.steady_start, scenario.u_limit,
-            switching=switching, uncertain=scenario.has_uncertainty,
-        )
-        m, dv = jax.device_get((m, dv))
-        parts.append({k: v[:n] for k, v in m.items()})
-        divs.append(dv[:n])
-        if progress is not None:
-            progress(lo + n, n_seeds)
-    per_seed = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    diverged = np.concatenate(divs)
+    n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
+    chunk = scenario.montecarlo.chunk if chunk is None else chunk
+    for name, v in (("seeds", n_seeds), ("chunk", chunk), ("start", start)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "start" else 1):
+            raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
+    law, params = _law_and_params(scenario, law, params)
+    idx = seed_indices(start + np.arange(n_seeds, dtype=np.int64), f"seeds {start} .. {start + n_seeds - 1}")
+    exp = experiment(scenario)
+    per_seed, diverged = map_chunks(
+        lambda s: _batch(exp, law, params, key, s), idx, chunk, mesh=seed_mesh(), progress=progress
+    )
     labels = scenario.command_labels
     summary = {lab: summarize({k: v[:, c] for k, v in per_seed.items()}, diverged[:, c]) for c, lab in enumerate(labels)}
     summary["all"] = summarize(per_seed, diverged)

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
+from jdsmc.schema import key, number, positive
 
 __all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
@@ -44,14 +45,14 @@ class PitchPlant:
     ``Jz`` [kg m^2]. The aero coefficients are assumptions of SPEC §2 (the paper gives none).
     """
 
-    cma: jax.Array = -0.20
-    cmw: jax.Array = -2.0
-    cmd: jax.Array = -0.15
-    V: jax.Array = 1950.0
-    rho: jax.Array = 8.4634e-3
-    S: jax.Array = 0.4
-    l: jax.Array = 5.0  # noqa: E741 -- the paper's symbol for the reference length
-    Jz: jax.Array = 1200.0
+    cma: jax.Array = number(-0.20, " (1/rad)")
+    cmw: jax.Array = number(-2.0)
+    cmd: jax.Array = number(-0.15, " (1/rad)")
+    V: jax.Array = positive(1950.0, " m/s")
+    rho: jax.Array = positive(8.4634e-3, " kg/m^3")
+    S: jax.Array = positive(0.4, " m^2")
+    l: jax.Array = positive(5.0, " m")  # noqa: E741 -- the paper's symbol for the reference length
+    Jz: jax.Array = positive(1200.0, " kg m^2")
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -94,8 +95,8 @@ class LinearPlant:
     DC-motor-like plant ``133 / (s (s + 25))``: ``LinearPlant([[0, 1], [0, -25]], [0, 133])``.
     """
 
-    A: jax.Array
-    B: jax.Array
+    A: jax.Array = key(kind="matrix", allowed="a 2x2 list of lists", ok=lambda v: len(v) == 2 and all(len(r) == 2 for r in v))
+    B: jax.Array = key(kind="floats", allowed="a list of 2 numbers", ok=lambda v: len(v) == 2)
 
     def __post_init__(self):
         A, B = self.A, self.B

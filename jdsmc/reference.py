@@ -17,8 +17,9 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import zoh
+from jdsmc.schema import key, nonneg, number, positive
 
-__all__ = ["Reference", "CommandSpec", "sine", "step", "prefilter", "from_arrays", "make_command", "COMMANDS"]
+__all__ = ["Reference", "CommandSpec", "sine", "step_command", "step", "prefilter", "from_arrays", "make_command", "COMMANDS"]
 
 COMMANDS = ("sine", "step")
 
@@ -29,6 +30,11 @@ class Reference(NamedTuple):
 
 
 def _times(N: int, T) -> jax.Array:
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 2:
+        raise ConfigError(f"N = {N!r}: a command needs an integer number of samples N >= 2")
+    vals = concrete(T)
+    if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+        raise ConfigError(f"T = {vals[0]}: the sample time must be finite and > 0 s")
     return jnp.arange(N, dtype=jnp.result_type(float)) * T
 
 
@@ -58,7 +64,7 @@ def prefilter(r: jax.Array, T, *, omega_n=4.0, r0=0.0) -> Reference:
     return Reference(z[:, 0], z[:, 1])
 
 
-def step(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -> Reference:
+def step_command(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -> Reference:
     """``r = amplitude`` for ``t >= t_step`` (0 before), ``rd = 0``; optionally prefiltered."""
     t = _times(N, T)
     # Half a sample of slack so that t_step = k T lands on sample k despite rounding.
@@ -66,6 +72,10 @@ def step(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -
     if filtered:
         return prefilter(r, T, omega_n=omega_n)
     return Reference(r, jnp.zeros_like(r))
+
+
+#: Deprecated name of :func:`step_command`.
+step = step_command
 
 
 def from_arrays(r, rd=None, *, T=None) -> Reference:
@@ -91,21 +101,24 @@ def from_arrays(r, rd=None, *, T=None) -> Reference:
 class CommandSpec:
     """A command as a scenario names it: ``kind`` ``"sine"`` or ``"step"`` and its numbers."""
 
-    kind: str = "sine"
-    amplitude: float = 0.5
-    frequency_hz: float = 0.5  # sine only
-    t_step: float = 0.0  # step only
-    prefilter: bool = False  # step only
-    omega_n: float = 4.0  # prefilter natural frequency, rad/s
+    kind: str = key("sine", kind="str", choices=COMMANDS)
+    amplitude: float = number(None, " deg (default 0.5 for a sine, 1 for a step)")
+    frequency_hz: float = nonneg(0.5, " Hz (sine only)")
+    t_step: float = nonneg(0.0, " s (step only)")
+    prefilter: bool = key(False, kind="bool")  # step only
+    omega_n: float = positive(4.0, " rad/s (prefilter natural frequency)")
+    label: str = key("", kind="str", allowed="unique among the commands (default: the kind, numbered if repeated)")
 
-    @property
-    def label(self) -> str:
-        return self.kind
+    def __post_init__(self):
+        if self.amplitude is None:
+            object.__setattr__(self, "amplitude", 0.5 if self.kind == "sine" else 1.0)
+        if not self.label:
+            object.__setattr__(self, "label", self.kind)
 
 
 def make_command(spec: CommandSpec, N: int, T) -> Reference:
     if spec.kind == "sine":
         return sine(N, T, amplitude=spec.amplitude, frequency_hz=spec.frequency_hz)
     if spec.kind == "step":
-        return step(N, T, amplitude=spec.amplitude, t_step=spec.t_step, filtered=spec.prefilter, omega_n=spec.omega_n)
+        return step_command(N, T, amplitude=spec.amplitude, t_step=spec.t_step, filtered=spec.prefilter, omega_n=spec.omega_n)
     raise ConfigError(f"command kind = {spec.kind!r}: must be one of {', '.join(COMMANDS)}")

@@ -13,22 +13,20 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
-from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import monte_carlo, per_command, rollout_seed, world
+from jdsmc import laws
+from jdsmc.cliargs import check_out_dir, positive_int
+from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
+from jdsmc.montecarlo import monte_carlo, run_seed
 from jdsmc.scenario import Scenario, load_scenario
 
-__all__ = ["figure_runs", "claims", "main"]
+__all__ = ["figure_runs", "claims", "add_parser", "run"]
 
 FIGURES = tuple(range(1, 8))
 
 
 def _run(scn: Scenario, gains: Gains):
     """Seed 0 of the scenario (nominal plant), all commands: trajectories and metrics per command."""
-    w = world(scn)
-    key = jax.random.fold_in(jax.random.key(scn.seed), 0)
-    traj = jax.device_get(rollout_seed(w, gains, key, scn.width, switching=scn.switching, uncertain=False))
-    return {label: (tr, m) for label, tr, m in per_command(traj, scn)}
+    return {label: (tr, m) for label, tr, m in run_seed(scn, gains, 0)}
 
 
 def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:
@@ -135,9 +133,11 @@ def _why_comparison(aspect: str, white_only: bool) -> str:
 
 
 def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
-    imp, trad = Gains(**PAPER_IMPROVED), Gains(**PAPER_TRADITIONAL)
     key = jax.random.key(scn.seed)
-    res = {n: monte_carlo(key, scn, g, seeds) for n, g in (("improved", imp), ("traditional", trad))}
+    res = {
+        name: monte_carlo(key, scn, p, seeds, law=law.replace(switching=scn.law.switching, width=scn.law.width))
+        for name, law, p in (("improved", laws.IMPROVED, PAPER_IMPROVED), ("traditional", laws.TRADITIONAL, PAPER_TRADITIONAL))
+    }
     white_only = scn.disturbance.white_sigma is not None and scn.disturbance.slow_bias is None
     rows = []
     for aspect, metric, desc in COMPARISONS:
@@ -243,17 +243,19 @@ def claims_summary_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str]) -> int:
-    from jdsmc.cli import _Parser, _positive_int
+def add_parser(sub) -> None:
+    p = sub.add_parser("reproduce", help="paper figures 1-7 and the claims table", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/reproduce", help="output directory (default %(default)s)")
+    p.add_argument("--seeds", type=positive_int("seeds"), default=64, help="Monte Carlo seeds per comparison (default 64)")
+    p.add_argument("--no-svg", action="store_true", help="write PNG only")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
     from jdsmc.io import atomic_path, write_json
     from jdsmc.plots import response_figure, save
 
-    p = _Parser(prog="jdsmc reproduce", description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="runs/reproduce", help="output directory (default %(default)s)")
-    p.add_argument("--seeds", type=_positive_int("seeds"), default=64, help="Monte Carlo seeds per comparison (default 64)")
-    p.add_argument("--no-svg", action="store_true", help="write PNG only")
-    args = p.parse_args(argv)
-    out = Path(args.out)
+    out = check_out_dir(args.out)
     t0 = time.perf_counter()
     runs_by_fig = {}
     for fig in FIGURES:
@@ -279,14 +281,4 @@ def main(argv: list[str]) -> int:
             print(f"  does not hold: {r['id']}")
     print(f"wrote {out}/: fig*_*.png{'' if args.no_svg else ', .svg'}, claims.md, claims_summary.md, claims.json")
     return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    try:
-        sys.exit(main(sys.argv[1:]))
-    except ConfigError as err:
-        print(f"jdsmc: error: {err}", file=sys.stderr)
-        sys.exit(2)
 

@@ -3,227 +3,159 @@
 A scenario fixes everything about a run except the gains under study: the plant (the controller's
 model; the true plant is the model perturbed per Monte Carlo seed by ``[uncertainty]``), the
 commands, the disturbance, the non-idealities, the gains to start from, and the Monte Carlo and
-tuning settings. ``docs/scenarios.md`` documents every key; :data:`SCHEMA` is the single source of
-truth for names, types, ranges and defaults. Any unknown key, wrong type or infeasible value raises
-one :class:`~jdsmc.errors.ConfigError` naming the key (with a "did you mean" suggestion).
+tuning settings. Each key is declared once, on the dataclass field it fills (:mod:`jdsmc.schema`);
+:func:`schema` assembles them, and the validator, the "did you mean" messages and
+``docs/scenarios.md`` all read that. Any unknown key, wrong type or infeasible value raises one
+:class:`~jdsmc.errors.ConfigError` naming the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import jax.numpy as jnp
 
+from jdsmc import laws
 from jdsmc.actuator import Actuator, SensorNoise
-from jdsmc.control import SWITCHING, Gains, check_feasible
 from jdsmc.disturbance import Disturbance, Uncertainty
 from jdsmc.errors import ConfigError, suggest
+from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS, SWITCHING, Law
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize
-from jdsmc.reference import COMMANDS, CommandSpec, Reference, make_command
+from jdsmc.reference import CommandSpec, Reference, make_command
+from jdsmc.schema import Key, check_value, fill, key, markdown, nonneg, positive, table, validate
 
-__all__ = ["Scenario", "TuningSpec", "load_scenario", "parse_scenario", "builtin_scenarios", "SCHEMA"]
+__all__ = [
+    "Scenario",
+    "LawSpec",
+    "MonteCarloSpec",
+    "TuningSpec",
+    "SweepSpec",
+    "load_scenario",
+    "parse_scenario",
+    "builtin_scenarios",
+    "schema",
+    "schema_markdown",
+]
 
 
-# --- schema ----------------------------------------------------------------------------------
+# --- the tables of a scenario, each declared once (jdsmc.schema) ---------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
-class Key:
-    """One scenario key: its type, a check on the value, what the check allows, and a default."""
+class LawSpec:
+    """Which law runs and its static settings: top-level ``law``, ``switching``, ``width`` and the
+    ``[controller]`` table (options of the SMC laws with an observer, see :mod:`jdsmc.laws.smc`)."""
 
-    kind: str  # "float", "int", "str", "bool", "floats", "matrix"
-    allowed: str = ""
-    ok: Any = None
-    default: Any = None
-    choices: tuple = ()
+    name: str = key("improved", kind="str", toml="law", allowed="a registered law (jdsmc.laws.names())")
+    switching: str = key("sign", kind="str", choices=SWITCHING)
+    width: float = positive(0.05, " (switching width, units of s)")
+    observer_input: str = key("commanded", kind="str", choices=OBSERVER_INPUTS, toml="controller.observer_input")
+    integral: str = key("always", kind="str", choices=INTEGRAL_MODES, toml="controller.integral")
 
-
-def _pos(default=None, unit=""):
-    return Key("float", f"> 0{unit}", lambda v: v > 0, default)
-
-
-def _nonneg(default=None, unit=""):
-    return Key("float", f">= 0{unit}", lambda v: v >= 0, default)
+    def law(self) -> Law:
+        return laws.get(self.name).replace(
+            switching=self.switching, width=self.width, observer_input=self.observer_input, integral=self.integral
+        )
 
 
-def _num(default=None, unit=""):
-    return Key("float", f"a number{unit}", lambda v: True, default)
+@dataclasses.dataclass(frozen=True)
+class MonteCarloSpec:
+    """The ``[montecarlo]`` section."""
+
+    seeds: int = key(256, kind="int", allowed=">= 1", ok=lambda v: v >= 1)
+    seed: int = key(0, kind="int", allowed="in [0, 2^63) (the root PRNG key)", ok=lambda v: 0 <= v < 2**63)
+    chunk: int = key(1024, kind="int", allowed=">= 1", ok=lambda v: v >= 1)
 
 
-def _unit(default=None):
-    return Key("float", "in [0, 1) (relative half-width)", lambda v: 0 <= v < 1, default)
-
-
-GAIN_KEYS = {
-    "c1": _pos(unit=" (1/s)"),
-    "c2": _nonneg(unit=" (1/s^2)"),
-    "q": _pos(unit=" (1/s), with qT < 1"),
-    "eps": _nonneg(unit=" (deg/s)"),
-    "g": Key("float", "in [0, 2)", lambda v: 0 <= v < 2),
-}
-
-SCHEMA: dict[str, Any] = {
-    "name": Key("str", default=None),
-    "description": Key("str", default=""),
-    "T": _pos(0.005, " s"),
-    "horizon": _pos(10.0, " s"),
-    "x0": Key("floats", "a list [alpha0 deg, omega0 deg/s]", lambda v: len(v) == 2, [-3.0, 0.0]),
-    "steady_start": _nonneg(5.0, " s, and < horizon"),
-    "switching": Key("str", "", None, "sign", SWITCHING),
-    "width": _pos(0.05, " (switching width, units of s)"),
-    "div_limit": _pos(90.0, " deg"),
-    "u_limit": _pos(20.0, " deg (elevator limit for metrics and the tuning penalty)"),
-    "plant": {
-        "kind": Key("str", "", None, "pitch", ("pitch", "linear")),
-        **{k: _num(None) for k in ("cma", "cmw", "cmd")},
-        **{k: _pos(None) for k in ("V", "rho", "S", "l", "Jz")},
-        "A": Key("matrix", "a 2x2 list of lists", lambda v: len(v) == 2 and all(len(r) == 2 for r in v)),
-        "B": Key("floats", "a list of 2 numbers", lambda v: len(v) == 2),
-    },
-    "command": [  # an array of tables
-        {
-            "kind": Key("str", "", None, "sine", COMMANDS),
-            "amplitude": _num(None, " deg"),
-            "frequency_hz": _nonneg(0.5, " Hz"),
-            "t_step": _nonneg(0.0, " s"),
-            "prefilter": Key("bool", default=False),
-            "omega_n": _pos(4.0, " rad/s"),
-        }
-    ],
-    "disturbance": {
-        "white": {"sigma": _nonneg(0.5, " deg")},
-        "slow": {"bias": _num(0.5, " deg"), "amplitude": _num(0.5, " deg"), "frequency_hz": _nonneg(0.5, " Hz")},
-        "gauss_markov": {"sigma": _nonneg(0.5, " deg"), "tau": _pos(1.0, " s")},
-    },
-    "uncertainty": {"cma": _unit(0.0), "cmw": _unit(0.0), "cmd": _unit(0.0)},
-    "actuator": {"limit": _pos(None, " deg"), "rate_limit": _pos(None, " deg/s"), "lag_tau": _pos(None, " s")},
-    "sensor": {"alpha_sigma": _pos(None, " deg"), "omega_sigma": _pos(None, " deg/s")},
-    "gains": GAIN_KEYS,
-    "sweep": {
-        "gain": Key("str", "", None, None, tuple(GAIN_KEYS)),
-        "values": Key("floats", "a non-empty list of numbers", lambda v: len(v) >= 1),
-    },
-    "montecarlo": {
-        "seeds": Key("int", ">= 1", lambda v: v >= 1, 256),
-        "seed": Key("int", ">= 0", lambda v: v >= 0, 0),
-        "chunk": Key("int", ">= 1", lambda v: v >= 1, 1024),
-    },
-    "tuning": {
-        "steps": Key("int", ">= 1", lambda v: v >= 1, 150),
-        "lr": _pos(0.2),
-        "train_seeds": Key("int", ">= 1", lambda v: v >= 1, 32),
-        "heldout_seeds": Key("int", ">= 1", lambda v: v >= 1, 256),
-        "seed": Key("int", ">= 0", lambda v: v >= 0, 0),
-        "heldout_start": Key("int", ">= train_seeds (held-out seed indices never overlap training ones)", lambda v: v >= 0, 1_000_000),
-        "tracking": Key("str", "", None, "ise", ("ise", "iae")),
-        "w_track": _nonneg(1.0),
-        "w_chat": _nonneg(1.0),
-        "w_effort": _nonneg(0.0),
-        "w_limit": _nonneg(10.0),
-        "aggregate": Key("str", "", None, "cvar", ("mean", "cvar")),
-        "cvar_alpha": Key("float", "in [0, 1)", lambda v: 0 <= v < 1, 0.9),
-        "switching": Key("str", "", None, "tanh", ("sat", "tanh", "frac")),
-        "width_start": _pos(1.0),
-        "width_final": _pos(1e-3, " (below eps T, so the smooth law approaches sign)"),
-        "g_max": Key("float", "1 or 2 (upper end of the observer gain)", lambda v: v in (1.0, 2.0), 1.0),
-        "checkpoint_every": Key("int", ">= 1", lambda v: v >= 1, 10),
-        "chat_ref": _pos(100.0, " deg/s (TV(u)/s that costs as much as w_track * 1)"),
-        "clip_norm": _pos(1.0),
-        "grad_mode": Key("str", "", None, "fwd", ("fwd", "rev")),
-    },
-}
-
-
-def _check_value(path: str, key: Key, v):
-    if key.kind == "float":
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ConfigError(f"{path} = {v!r}: must be a number, {key.allowed}")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ConfigError(f"{path} = {v}: must be finite, {key.allowed}")
-    elif key.kind == "int":
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(f"{path} = {v!r}: must be an integer, {key.allowed}")
-    elif key.kind == "bool":
-        if not isinstance(v, bool):
-            raise ConfigError(f"{path} = {v!r}: must be true or false")
-    elif key.kind == "str":
-        if not isinstance(v, str):
-            raise ConfigError(f"{path} = {v!r}: must be a string")
-        if key.choices and v not in key.choices:
-            raise ConfigError(f"{path} = {v!r}: must be one of {', '.join(map(repr, key.choices))}{suggest(v, key.choices)}")
-        return v
-    elif key.kind in ("floats", "matrix"):
-        rows = v if key.kind == "matrix" else [v]
-        if not isinstance(v, list) or not all(isinstance(r, list) for r in rows):
-            raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
-        for r in rows:
-            for x in r:
-                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                    raise ConfigError(f"{path} = {v!r}: every entry must be a finite number ({key.allowed})")
-    if key.ok is not None and not key.ok(v):
-        raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
-    return v
-
-
-def _validate(table: dict, schema: dict, path: str) -> dict:
-    out = {}
-    for k, v in table.items():
-        where = f"{path}.{k}" if path else k
-        if k not in schema:
-            raise ConfigError(f"unknown key {where!r}{suggest(k, schema)}; allowed here: {', '.join(schema)}")
-        sub = schema[k]
-        if isinstance(sub, dict):
-            if not isinstance(v, dict):
-                raise ConfigError(f"{where} must be a table [{where}]")
-            out[k] = _validate(v, sub, where)
-        elif isinstance(sub, list):
-            items = v if isinstance(v, list) else [v]
-            if not all(isinstance(i, dict) for i in items):
-                raise ConfigError(f"{where} must be an array of tables [[{where}]]")
-            out[k] = [_validate(i, sub[0], f"{where}[{n}]") for n, i in enumerate(items)]
-        else:
-            out[k] = _check_value(where, sub, v)
-    return out
-
-
-def _get(table: dict, schema: dict, k: str):
-    return table.get(k, schema[k].default)
-
-
-# --- the scenario object ---------------------------------------------------------------------
+def _int(default, allowed=">= 1", ok=lambda v: v >= 1):
+    return key(default, kind="int", allowed=allowed, ok=ok)
 
 
 @dataclasses.dataclass(frozen=True)
 class TuningSpec:
-    """The ``[tuning]`` section with its defaults (see ``SCHEMA["tuning"]`` for ranges)."""
+    """The ``[tuning]`` section with its defaults."""
 
-    steps: int = 150
-    lr: float = 0.2
-    train_seeds: int = 32
-    heldout_seeds: int = 256
-    seed: int = 0
-    heldout_start: int = 1_000_000
-    chat_ref: float = 100.0
-    tracking: str = "ise"
-    w_track: float = 1.0
-    w_chat: float = 1.0
-    w_effort: float = 0.0
-    w_limit: float = 10.0
-    aggregate: str = "cvar"
-    cvar_alpha: float = 0.9
-    switching: str = "tanh"
-    width_start: float = 1.0
-    width_final: float = 1e-3
-    g_max: float = 1.0
-    checkpoint_every: int = 10
-    clip_norm: float = 1.0
-    grad_mode: str = "fwd"  # forward-mode sensitivities (5 gains: cheaper than reverse); "rev": reverse mode, block-checkpointed
+    steps: int = _int(150)
+    lr: float = positive(0.2)
+    train_seeds: int = _int(32)
+    heldout_seeds: int = _int(256)
+    seed: int = _int(0, "in [0, 2^63) (the root PRNG key)", lambda v: 0 <= v < 2**63)
+    heldout_start: int = _int(
+        1_000_000, ">= train_seeds, and heldout_start + heldout_seeds <= 2^32 (held-out seeds never overlap training ones)",
+        lambda v: 0 <= v < 2**32,
+    )
+    chat_ref: float = positive(100.0, " deg/s (TV(u)/s that costs as much as w_track * 1)")
+    tracking: str = key("ise", kind="str", choices=("ise", "iae"))
+    w_track: float = nonneg(1.0)
+    w_chat: float = nonneg(1.0)
+    w_effort: float = nonneg(0.0)
+    w_limit: float = nonneg(10.0)
+    aggregate: str = key("cvar", kind="str", choices=("mean", "cvar"))
+    cvar_alpha: float = key(0.9, allowed="in [0, 1)", ok=lambda v: 0 <= v < 1)
+    switching: str = key("tanh", kind="str", choices=("sat", "tanh", "frac"))
+    width_start: float = positive(1.0)
+    width_final: float = positive(1e-3, " (below eps T, so the smooth law approaches sign)")
+    g_max: float = key(1.0, allowed="1 or 2 (upper end of the observer gain)", ok=lambda v: v in (1.0, 2.0))
+    checkpoint_every: int = _int(10)
+    clip_norm: float = positive(1.0)
+    # forward-mode sensitivities (5 gains: cheaper than reverse); "rev": reverse mode, block-checkpointed
+    grad_mode: str = key("fwd", kind="str", choices=("fwd", "rev"))
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepSpec:
+    """The ``[sweep]`` table: one parameter of the law over a list of values (the paper's figures)."""
+
+    gain: str = key(None, kind="str", allowed="a parameter of the law")
+    values: tuple = key(None, kind="floats", allowed="a non-empty list of numbers", ok=lambda v: len(v) >= 1)
+
+
+def _gain_keys() -> dict[str, Key]:
+    """``[gains]``: the parameters of the SMC laws, with their ranges (from the law's PARAMS)."""
+    return {
+        p.name: Key("float", p.allowed() + (f" ({p.unit})" if p.unit else ""), lambda v, p=p: p.check(v) is None)
+        for p in laws.IMPROVED.specs
+    }
+
+
+def _top_keys() -> dict:
+    return {
+        "name": Key("str"),
+        "description": Key("str", default=""),
+        "T": Key("float", "> 0 s", lambda v: v > 0, 0.005),
+        "horizon": Key("float", "> 0 s (a whole number of samples T)", lambda v: v > 0, 10.0),
+        "x0": Key("floats", "a list [alpha0 deg, omega0 deg/s]", lambda v: len(v) == 2, [-3.0, 0.0]),
+        "steady_start": Key("float", ">= 0 s, and < horizon", lambda v: v >= 0, 5.0),
+        "div_limit": Key("float", "> 0 deg, and > |alpha0|", lambda v: v > 0, 90.0),
+        "u_limit": Key("float", "> 0 deg (elevator limit for metrics and the tuning penalty)", lambda v: v > 0, 20.0),
+    }
+
+
+def schema() -> dict:
+    """Every scenario key, assembled from the declarations above and the dataclasses they fill."""
+    law_keys = table(LawSpec)
+    controller = law_keys.pop("controller")
+    return {
+        **_top_keys(),
+        **law_keys,
+        "plant": {"kind": Key("str", "", None, "pitch", ("pitch", "linear")), **table(PitchPlant), **table(LinearPlant)},
+        "command": [table(CommandSpec)],
+        "disturbance": table(Disturbance),
+        "uncertainty": table(Uncertainty),
+        "actuator": table(Actuator),
+        "sensor": table(SensorNoise),
+        "controller": controller,
+        "gains": _gain_keys(),
+        "sweep": table(SweepSpec),
+        "montecarlo": table(MonteCarloSpec),
+        "tuning": table(TuningSpec),
+    }
+
+
+# --- the scenario object ---------------------------------------------------------------------
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,27 +168,33 @@ class Scenario:
     horizon: float
     x0: tuple[float, float]
     steady_start: float
-    switching: str
-    width: float
     div_limit: float
     u_limit: float
+    law: Law  # with the scenario's switching, width and controller options
     plant: PitchPlant | LinearPlant
     commands: tuple[CommandSpec, ...]
     disturbance: Disturbance
     uncertainty: Uncertainty
     actuator: Actuator
     sensor: SensorNoise
-    gains: Gains
+    params: object  # the law's parameters (Gains for the SMC laws)
     sweep: tuple[str, tuple[float, ...]] | None
-    seeds: int
-    seed: int
-    chunk: int
+    montecarlo: MonteCarloSpec
     tuning: TuningSpec
 
     @property
     def N(self) -> int:
         """Number of samples: ``round(horizon / T)``."""
         return int(round(self.horizon / self.T))
+
+    @property
+    def gains(self):
+        """The law's parameters (the name the SMC laws' ``[gains]`` table uses)."""
+        return self.params
+
+    @property
+    def seed(self) -> int:
+        return self.montecarlo.seed
 
     def model(self) -> DiscretePlant:
         """The controller's model ``(G, F)``: exact ZOH of the nominal plant."""
@@ -277,60 +215,94 @@ class Scenario:
         return any(float(getattr(u, k)) > 0 for k in ("cma", "cmw", "cmd"))
 
     def replace(self, **changes) -> Scenario:
+        if "gains" in changes:
+            changes["params"] = changes.pop("gains")
         return dataclasses.replace(self, **changes)
 
 
-def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
-    """Validate a parsed TOML table and build the :class:`Scenario`; raises ConfigError."""
-    d = _validate(data, SCHEMA, "")
-    top = {k: _get(d, SCHEMA, k) for k in ("T", "horizon", "x0", "steady_start", "switching", "width", "div_limit", "u_limit")}
-    if top["steady_start"] >= top["horizon"]:
-        raise ConfigError(f"steady_start = {top['steady_start']} s: must be < horizon = {top['horizon']} s")
-    if round(top["horizon"] / top["T"]) < 2:
-        raise ConfigError(f"horizon = {top['horizon']} s with T = {top['T']} s gives < 2 samples: lengthen the horizon")
+def _unique_labels(commands: list[CommandSpec]) -> tuple[CommandSpec, ...]:
+    """Default labels are the kind, numbered when a kind repeats (``sine``, ``sine2``); explicit
+    labels must be unique (they name summaries, CSV files and report columns)."""
+    kinds = [c.kind for c in commands]
+    out, seen = [], set()
+    for c in commands:
+        label = c.label
+        if label == c.kind and kinds.count(c.kind) > 1:
+            n = sum(1 for o in out if o.kind == c.kind) + 1
+            label = c.kind if n == 1 else f"{c.kind}{n}"
+        if label in seen:
+            raise ConfigError(f"command label {label!r} is used twice: give each [[command]] a unique label = \"...\"")
+        seen.add(label)
+        out.append(dataclasses.replace(c, label=label))
+    return tuple(out)
 
-    p = d.get("plant", {})
+
+def _plant(p: dict) -> PitchPlant | LinearPlant:
     kind = p.get("kind", "pitch")
     if kind == "pitch":
         extra = [k for k in ("A", "B") if k in p]
         if extra:
             raise ConfigError(f"plant.{extra[0]} is only for kind = 'linear'; set plant.kind = 'linear' or remove it")
-        plant = PitchPlant(**{k: v for k, v in p.items() if k != "kind"})
-    else:
-        extra = [k for k in p if k not in ("kind", "A", "B")]
-        if extra:
-            raise ConfigError(f"plant.{extra[0]} is only for kind = 'pitch'")
-        if "A" not in p or "B" not in p:
-            raise ConfigError("plant.kind = 'linear' needs plant.A (2x2) and plant.B (2 numbers)")
-        plant = LinearPlant(A=p["A"], B=p["B"])
+        return PitchPlant(**{k: v for k, v in p.items() if k != "kind"})
+    extra = [k for k in p if k not in ("kind", "A", "B")]
+    if extra:
+        raise ConfigError(f"plant.{extra[0]} is only for kind = 'pitch'")
+    if "A" not in p or "B" not in p:
+        raise ConfigError("plant.kind = 'linear' needs plant.A (2x2) and plant.B (2 numbers)")
+    return LinearPlant(A=p["A"], B=p["B"])
 
-    cmd_schema = SCHEMA["command"][0]
-    commands = []
-    for c in d.get("command", [{"kind": "sine"}]):
-        ck = c.get("kind", "sine")
-        amp = c.get("amplitude", 0.5 if ck == "sine" else 1.0)
-        commands.append(CommandSpec(kind=ck, amplitude=amp, **{k: c.get(k, cmd_schema[k].default) for k in ("frequency_hz", "t_step", "prefilter", "omega_n")}))
 
-    dist = d.get("disturbance", {})
-    dsch = SCHEMA["disturbance"]
-    dkw = {}
-    if "white" in dist:
-        dkw["white_sigma"] = dist["white"].get("sigma", dsch["white"]["sigma"].default)
-    if "slow" in dist:
-        for k, target in (("bias", "slow_bias"), ("amplitude", "slow_amplitude"), ("frequency_hz", "slow_frequency_hz")):
-            dkw[target] = dist["slow"].get(k, dsch["slow"][k].default)
-    if "gauss_markov" in dist:
-        dkw["gm_sigma"] = dist["gauss_markov"].get("sigma", dsch["gauss_markov"]["sigma"].default)
-        dkw["gm_tau"] = dist["gauss_markov"].get("tau", dsch["gauss_markov"]["tau"].default)
+def _disturbance(dist: dict) -> Disturbance:
+    kw = {}
+    for f in dataclasses.fields(Disturbance):
+        k = f.metadata["key"]
+        tab, name = k.toml.split(".")
+        if tab in dist:
+            kw[f.name] = dist[tab].get(name, k.default)
+    return Disturbance(**kw)
+
+
+def _fill(cls, values: dict, where: str):
+    try:
+        return fill(cls, values)
+    except ConfigError as err:
+        raise ConfigError(f"[{where}]: {err}") from None
+
+
+def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
+    """Validate a parsed TOML table and build the :class:`Scenario`; raises ConfigError."""
+    d = validate(data, schema())
+    top = {k: d.get(k, v.default) for k, v in _top_keys().items()}
+    if top["steady_start"] >= top["horizon"]:
+        raise ConfigError(f"steady_start = {top['steady_start']} s: must be < horizon = {top['horizon']} s")
+    n = top["horizon"] / top["T"]
+    if round(n) < 2:
+        raise ConfigError(f"horizon = {top['horizon']} s with T = {top['T']} s gives < 2 samples: lengthen the horizon")
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ConfigError(
+            f"horizon = {top['horizon']} s is not a whole number of samples T = {top['T']} s ({n:.6g}):"
+            f" use horizon = {round(n) * top['T']:g} ({round(n)} samples)"
+        )
+    if top["div_limit"] <= max(abs(v) for v in top["x0"]):
+        raise ConfigError(f"div_limit = {top['div_limit']} deg: must be > |x0[0]| = {abs(top['x0'][0])} deg, or every run starts diverged")
+
+    law_values = {"name": d.get("law", "improved"), **{k: d[k] for k in ("switching", "width") if k in d}, **d.get("controller", {})}
+    spec = fill(LawSpec, law_values)
+    law = spec.law()
+    plant = _plant(d.get("plant", {}))
+    commands = _unique_labels([fill(CommandSpec, c) for c in d.get("command", [{"kind": "sine"}])])
 
     g = d.get("gains", {})
-    missing = [k for k in GAIN_KEYS if k not in g]
+    missing = [k for k in law.free_names if k not in g]
     if missing:
-        raise ConfigError(f"[gains] is missing {', '.join(missing)}: a scenario gives all of c1, c2, q, eps, g")
-    gains = Gains(**g)
+        raise ConfigError(f"[gains] is missing {', '.join(missing)}: a scenario gives all of {', '.join(law.free_names)}")
+    try:
+        params = law.params(**g)
+    except ConfigError as err:
+        raise ConfigError(f"[gains]: {err}") from None
     model = discretize(plant, top["T"])
     try:
-        check_feasible(model, gains)
+        law.check(params, model)
     except ConfigError as err:
         raise ConfigError(f"[gains]: {err}") from None
 
@@ -338,23 +310,28 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     if "sweep" in d:
         s = d["sweep"]
         if "gain" not in s or "values" not in s:
-            raise ConfigError("[sweep] needs both gain (one of c1, c2, q, eps, g) and values (a list)")
+            raise ConfigError(f"[sweep] needs both gain (one of {', '.join(law.free_names)}) and values (a list)")
+        if s["gain"] not in law.free_names:
+            raise ConfigError(f"sweep.gain = {s['gain']!r}: must be one of {', '.join(law.free_names)}{suggest(s['gain'], law.free_names)}")
+        gk = _gain_keys()[s["gain"]]
         for v in s["values"]:
-            _check_value(f"sweep.values ({s['gain']})", GAIN_KEYS[s["gain"]], v)
+            check_value(f"sweep.values ({s['gain']})", gk, v)
             try:
-                check_feasible(model, gains.replace(**{s["gain"]: float(v)}))
+                law.check(dataclasses.replace(params, **{s["gain"]: float(v)}), model)
             except ConfigError as err:
                 raise ConfigError(f"sweep.values: {err}") from None
         sweep = (s["gain"], tuple(float(v) for v in s["values"]))
 
-    mc = d.get("montecarlo", {})
-    msch = SCHEMA["montecarlo"]
-    tun = d.get("tuning", {})
-    tuning = TuningSpec(**tun)
+    tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
     if tuning.heldout_start < tuning.train_seeds:
         raise ConfigError(
             f"tuning.heldout_start = {tuning.heldout_start}: must be >= tuning.train_seeds = {tuning.train_seeds}"
             " so that held-out seeds never overlap the training seeds"
+        )
+    if tuning.heldout_start + tuning.heldout_seeds > 2**32:
+        raise ConfigError(
+            f"tuning.heldout_start = {tuning.heldout_start}: heldout_start + heldout_seeds must be <= 2^32"
+            " (seed indices are uint32; larger ones would wrap onto the training seeds)"
         )
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
@@ -365,55 +342,36 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         horizon=float(top["horizon"]),
         x0=tuple(float(v) for v in top["x0"]),
         steady_start=float(top["steady_start"]),
-        switching=top["switching"],
-        width=float(top["width"]),
         div_limit=float(top["div_limit"]),
         u_limit=float(top["u_limit"]),
+        law=law,
         plant=plant,
-        commands=tuple(commands),
-        disturbance=Disturbance(**dkw),
-        uncertainty=Uncertainty(**d.get("uncertainty", {})),
-        actuator=Actuator(**d.get("actuator", {})),
-        sensor=SensorNoise(**d.get("sensor", {})),
-        gains=gains,
+        commands=commands,
+        disturbance=_disturbance(d.get("disturbance", {})),
+        uncertainty=fill(Uncertainty, d.get("uncertainty", {})),
+        actuator=fill(Actuator, d.get("actuator", {})),
+        sensor=fill(SensorNoise, d.get("sensor", {})),
+        params=params,
         sweep=sweep,
-        seeds=_get(mc, msch, "seeds"),
-        seed=_get(mc, msch, "seed"),
-        chunk=_get(mc, msch, "chunk"),
+        montecarlo=fill(MonteCarloSpec, d.get("montecarlo", {})),
         tuning=tuning,
     )
 
 
 def schema_markdown() -> str:
-    """docs/scenarios.md, generated from :data:`SCHEMA` (a test keeps the file in step)."""
-    lines = [
-        "# Scenario files",
-        "",
-        "A scenario is a TOML file (or a built-in name: " + ", ".join(f"`{n}`" for n in builtin_scenarios()) + ").",
-        "Every key below is optional unless said; an unknown key, a wrong type or an infeasible value is one",
-        "error naming the key. `[gains]` must give all five gains. `[[command]]` may repeat (default: one sine).",
-        "A `[disturbance.*]` table switches its component on. Generated from `jdsmc.scenario.SCHEMA`.",
-        "",
-        "| key | type | allowed | default |",
-        "| --- | --- | --- | --- |",
-    ]
-
-    def walk(table, prefix):
-        for k, v in table.items():
-            name = f"{prefix}{k}"
-            if isinstance(v, dict):
-                walk(v, f"{name}.")
-            elif isinstance(v, list):
-                walk(v[0], f"{name}[].")
-            else:
-                allowed = v.allowed
-                if v.choices and not allowed:
-                    allowed = "one of " + ", ".join(f"`{c}`" for c in v.choices)
-                default = "" if v.default is None else f"`{v.default}`"
-                lines.append(f"| `{name}` | {v.kind} | {allowed} | {default} |")
-
-    walk(SCHEMA, "")
-    return "\n".join(lines) + "\n"
+    """docs/scenarios.md, generated from :func:`schema` (a test keeps the file in step)."""
+    return markdown(
+        schema(),
+        [
+            "# Scenario files",
+            "",
+            "A scenario is a TOML file (or a built-in name: " + ", ".join(f"`{n}`" for n in builtin_scenarios()) + ").",
+            "Every key below is optional unless said; an unknown key, a wrong type or an infeasible value is one",
+            "error naming the key. `[gains]` must give every free parameter of the law. `[[command]]` may repeat",
+            "(default: one sine). A `[disturbance.*]` table switches its component on. Generated from",
+            "`jdsmc.scenario.schema()`, which reads the declarations of the dataclasses each table fills.",
+        ],
+    )
 
 
 _PACKAGE_DIR = "scenarios"

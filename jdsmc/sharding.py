@@ -18,7 +18,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["seed_mesh", "shard_seeds", "per_device", "round_up", "LANES"]
+__all__ = ["seed_mesh", "shard_seeds", "per_device", "round_up", "map_chunks", "LANES"]
 
 AXIS = "seed"
 #: Batches are padded to a multiple of this many seeds per device, so that every seed runs in a
@@ -74,3 +74,28 @@ def per_device(fn, mesh: Mesh | None):
         )(seeded, *shared)
 
     return wrapped
+
+
+def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, progress=None):
+    """``fn`` over ``items`` (a NumPy array, leading axis = seeds or candidates) in fixed-size
+    chunks: one compilation, bounded memory. Each chunk is padded (with its first item) to
+    :func:`round_up` ``(min(chunk, len(items)))`` so every item runs in a full SIMD lane whatever the
+    batch (see :data:`LANES`), placed over ``mesh``, and the padding dropped. Returns ``fn``'s
+    output pytree as NumPy arrays concatenated along the leading axis. ``progress(done, total)``
+    is called after each chunk.
+    """
+    items = np.asarray(items)
+    n = items.shape[0]
+    if n == 0:
+        raise ValueError("map_chunks: no items")
+    size = round_up(min(chunk, n), mesh, lanes)
+    parts = []
+    for lo in range(0, n, size):
+        part = items[lo : lo + size]
+        k = part.shape[0]
+        padded = np.concatenate([part, np.repeat(part[:1], size - k, axis=0)]) if k < size else part
+        out = jax.device_get(fn(shard_seeds(jax.numpy.asarray(padded), mesh)))
+        parts.append(jax.tree_util.tree_map(lambda a, k=k: np.asarray(a)[:k], out))
+        if progress is not None:
+            progress(lo + k, n)
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)

@@ -22,19 +22,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import Actuator, TruePlant, actuate, true_plant
-from jdsmc.control import (
-    SWITCHING,
-    ControllerState,
-    Gains,
-    LawCoefficients,
-    check_feasible,
-    control_step,
-    init_controller,
-    law_coefficients,
-    matvec,
-)
 from jdsmc.disturbance import BLOCK
 from jdsmc.errors import ConfigError, concrete
+from jdsmc.laws import IMPROVED, Law, LawInput
+from jdsmc.laws.smc import matvec
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 
 __all__ = [
@@ -42,14 +33,13 @@ __all__ = [
     "LoopParams",
     "Carry",
     "StepInputs",
-    "RunningSums",
+    "StepOutput",
     "Draw",
     "Update",
     "array_draw",
     "rollout_accumulate",
     "closed_loop_step",
     "rollout",
-    "rollout_sums",
     "loop_params",
     "simulate",
 ]
@@ -58,7 +48,9 @@ DIV_LIMIT = 90.0
 
 
 class LoopParams(NamedTuple):
-    coef: LawCoefficients
+    """Everything the scan needs that does not change per step."""
+
+    coef: Any  # the law's prepared coefficients (Law.prepare)
     plant: TruePlant
     actuator: Actuator
     T: jax.Array
@@ -67,8 +59,9 @@ class LoopParams(NamedTuple):
 
 class Carry(NamedTuple):
     z: tuple  # true state, (alpha, omega) or (alpha, omega, delta), one scalar per component
-    ctrl: ControllerState
-    u_prev: jax.Array  # deflection command of the previous step (for the rate limit)
+    ctrl: Any  # the law's state
+    R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) := R(0)
+    u_prev: jax.Array  # deflection command the limiter let through at k-1 (rate limit; the law's input)
     diverged: jax.Array  # bool, sticky
 
 
@@ -90,12 +83,12 @@ class StepOutput(NamedTuple):
     diverged: jax.Array
 
 
-def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, switching: str):
+def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInputs):
     """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
     x = carry.z[:2]
     measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
-    ctrl, law = control_step(params.coef, carry.ctrl, measured, inputs.R, switching=switching)
-    u_app = actuate(params.actuator, law.u, carry.u_prev, params.T)
+    ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, carry.u_prev))
+    u_app = actuate(params.actuator, u, carry.u_prev, params.T)
     p = params.plant
     Gz = matvec(p.G, carry.z)
     z_next = tuple(gz + fu * u_app + fd * inputs.d for gz, fu, fd in zip(Gz, p.Fu, p.Fd, strict=True))
@@ -105,15 +98,15 @@ def closed_loop_step(params: LoopParams, carry: Carry, inputs: StepInputs, *, sw
     out = StepOutput(
         alpha=x[0],
         omega=x[1],
-        u=law.u,
+        u=u,
         u_applied=u_app,
-        s=law.s,
-        dhat=law.dhat,
-        theta=law.theta,
+        s=sig.s,
+        dhat=sig.dhat,
+        theta=sig.theta,
         e=inputs.R[0] - x[0],
         diverged=diverged,
     )
-    return Carry(z=z_next, ctrl=ctrl, u_prev=u_app, diverged=diverged), out
+    return Carry(z=z_next, ctrl=ctrl, R_prev=tuple(inputs.R), u_prev=u_app, diverged=diverged), out
 
 
 class Trajectory(NamedTuple):
@@ -134,7 +127,7 @@ class Trajectory(NamedTuple):
     diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
 
 
-def _scan_layout(params: LoopParams, x0, R0):
+def _scan_layout(law: Law, params: LoopParams, x0, R0):
     """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why)."""
     G, Fu, Fd = params.plant
     n = G.shape[-1]
@@ -145,7 +138,7 @@ def _scan_layout(params: LoopParams, x0, R0):
     )
     zero = jnp.zeros((), x0.dtype)
     z0 = (x0[0], x0[1]) + (zero,) * (n - 2)
-    carry0 = Carry(z=z0, ctrl=init_controller(R0), u_prev=zero, diverged=jnp.zeros((), bool))
+    carry0 = Carry(z=z0, ctrl=law.init(params.coef, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool))
     return params._replace(plant=plant), carry0
 
 
@@ -153,13 +146,13 @@ def _inputs(r, rd, d, noise) -> StepInputs:
     return StepInputs(R=(r, rd), d=d, noise=None if noise is None else (noise[:, 0], noise[:, 1]))
 
 
-def rollout(params: LoopParams, x0: jax.Array, r, rd, d, noise, *, switching: str) -> Trajectory:
+def rollout(law: Law, params: LoopParams, x0: jax.Array, r, rd, d, noise) -> Trajectory:
     """Scan :func:`closed_loop_step` over the horizon (the pure core of :func:`simulate`).
 
     ``r, rd, d`` (N,), ``noise`` (N, 2) or ``None``, ``x0`` (2,).
     """
-    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
-    step = lambda c, i: closed_loop_step(params, c, i, switching=switching)  # noqa: E731
+    params, carry0 = _scan_layout(law, params, x0, (r[0], rd[0]))
+    step = lambda c, i: closed_loop_step(law, params, c, i)  # noqa: E731
     last, out = jax.lax.scan(step, carry0, _inputs(r, rd, d, noise))
     t = jnp.arange(r.shape[0], dtype=r.dtype) * params.T
     return Trajectory(
@@ -203,9 +196,7 @@ def array_draw(d, noise=None) -> tuple[Draw, None]:
     return draw, None
 
 
-def rollout_accumulate(
-    params: LoopParams, x0, r, rd, draw: Draw, state0, acc0, update: Update, *, switching: str, remat: bool = False
-):
+def rollout_accumulate(law: Law, params: LoopParams, x0, r, rd, draw: Draw, state0, acc0, update: Update, *, remat: bool = False):
     """:func:`rollout` folded into an accumulator (``acc0``, :data:`Update`) instead of stored per
     step, with the random inputs drawn inside the scan a block at a time by ``draw`` (from
     ``state0``): memory independent of the horizon. Returns the final accumulator.
@@ -218,12 +209,12 @@ def rollout_accumulate(
     """
     N = r.shape[0]
     full, rem = divmod(N, BLOCK)
-    params, carry0 = _scan_layout(params, x0, (r[0], rd[0]))
+    params, carry0 = _scan_layout(law, params, x0, (r[0], rd[0]))
 
     def step(c, ki):
         carry, acc = c
         k, i = ki
-        carry, out = closed_loop_step(params, carry, i, switching=switching)
+        carry, out = closed_loop_step(law, params, carry, i)
         return (carry, update(acc, k, out, i)), None
 
     def run_block(c, b, rb, rdb):
@@ -247,60 +238,18 @@ def rollout_accumulate(
     return c[1]
 
 
-class RunningSums(NamedTuple):
-    """Sums over the horizon accumulated in the scan carry (what the tuning objective needs)."""
-
-    iae: jax.Array  # sum |e| T
-    ise: jax.Array  # sum e^2 T
-    tv_u: jax.Array  # sum |u(k+1) - u(k)|
-    effort: jax.Array  # sum u^2 T
-    over2: jax.Array  # sum max(|u| - u_limit, 0)^2
-    u_last: jax.Array
-    steps: jax.Array  # samples seen (float)
-    diverged: jax.Array
-
-
-def rollout_sums(
-    params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, switching: str, remat: bool = False
-) -> RunningSums:
-    """:func:`rollout_accumulate` into :class:`RunningSums` (the tuner's path)."""
-    T = params.T
-
-    def update(acc: RunningSums, k, out: StepOutput, inputs: StepInputs) -> RunningSums:
-        e, u = out.e, out.u
-        return RunningSums(
-            iae=acc.iae + jnp.abs(e) * T,
-            ise=acc.ise + e**2 * T,
-            tv_u=acc.tv_u + jnp.where(acc.steps > 0, jnp.abs(u - acc.u_last), 0.0),
-            effort=acc.effort + u**2 * T,
-            over2=acc.over2 + jnp.maximum(jnp.abs(u) - u_limit, 0.0) ** 2,
-            u_last=u,
-            steps=acc.steps + 1.0,
-            diverged=out.diverged,
-        )
-
-    zero = jnp.zeros((), x0.dtype)
-    acc0 = RunningSums(zero, zero, zero, zero, zero, zero, zero, jnp.zeros((), bool))
-    return rollout_accumulate(params, x0, r, rd, draw, state0, acc0, update, switching=switching, remat=remat)
-
-
 def loop_params(
-    model: DiscretePlant,
-    gains: Gains,
-    plant=None,
-    *,
-    width=0.05,
-    actuator: Actuator | None = None,
-    div_limit=DIV_LIMIT,
+    law: Law, params, model: DiscretePlant, plant=None, *, actuator: Actuator | None = None, div_limit=DIV_LIMIT
 ) -> LoopParams:
-    """Everything the scan needs that does not change per step. ``plant`` is the true plant:
-    ``None`` (= the model), a :class:`DiscretePlant`, or a continuous plant discretised at ``model.T``.
+    """Everything the scan needs that does not change per step: the law's prepared coefficients
+    for ``params`` on ``model``, and the true plant: ``None`` (= the model), a
+    :class:`DiscretePlant`, or a continuous plant discretised at ``model.T``.
     """
     actuator = actuator or Actuator()
     truth = true_plant(model if plant is None else plant, model.T, actuator.lag_tau)
     dtype = jnp.asarray(model.G).dtype
     return LoopParams(
-        coef=law_coefficients(model, gains, width),
+        coef=law.prepare(params, model),
         plant=truth,
         actuator=actuator,
         T=jnp.asarray(model.T, dtype),
@@ -308,65 +257,68 @@ def loop_params(
     )
 
 
-_rollout_jit = jax.jit(rollout, static_argnames=("switching",))
+_rollout_jit = jax.jit(rollout)
 
 
-def _check_signal(name: str, v, N: int | None, shape_hint: str) -> None:
+def _check_signal(name: str, v, shape: tuple, spec: str, N: int | None = None) -> None:
+    """``v`` must have ``shape`` (``None`` entries free; shown as ``spec``) and finite entries."""
     vals = concrete(v)
     if vals is None:
         return
     a = vals[0]
-    if a.ndim != len(shape_hint.split(",")) or (N is not None and a.shape[0] != N):
-        raise ConfigError(f"{name} has shape {a.shape}: must be ({shape_hint}) with N = {N} (the length of r)")
+    if a.ndim != len(shape) or any(want is not None and got != want for got, want in zip(a.shape, shape, strict=False)):
+        where = f" with N = {N} (the length of r)" if N is not None else ""
+        raise ConfigError(f"{name} has shape {a.shape}: must be ({spec}){where}")
     if not np.all(np.isfinite(a)):
         raise ConfigError(f"{name} contains NaN or inf: give finite samples")
 
 
 def simulate(
     dp: DiscretePlant,
-    gains: Gains,
+    params,
     *,
     r,
     rd,
     d=None,
     x0=(0.0, 0.0),
     plant: PitchPlant | LinearPlant | DiscretePlant | None = None,
-    switching: str = "sign",
-    width=0.05,
+    law: Law | None = None,
+    switching: str | None = None,
+    width=None,
     actuator: Actuator | None = None,
     noise=None,
     div_limit=DIV_LIMIT,
 ) -> Trajectory:
-    """Simulate the closed loop of SPEC §3 over ``N = len(r)`` samples.
+    """Simulate the closed loop over ``N = len(r)`` samples.
 
-    ``dp`` is the controller's model; ``plant`` the true plant (default: the model). ``r``, ``rd``,
-    ``d`` (deg, deg/s, deg; ``d`` defaults to 0) have shape (N,); ``x0 = [alpha0, omega0]``;
-    ``noise`` (N, 2) is added to the measured state. ``switching`` is one of ``sign``, ``sat``,
-    ``tanh``, ``frac`` (smooth ones use ``width``, in units of ``s``). jit/vmap/grad-compatible;
-    input checks apply to concrete values only.
+    ``dp`` is the controller's model; ``plant`` the true plant (default: the model); ``law`` the
+    control law (default: the paper's improved law, :data:`jdsmc.laws.IMPROVED`) and ``params`` its
+    parameters (:class:`~jdsmc.Gains` for the SMC laws). ``r``, ``rd``, ``d`` (deg, deg/s, deg;
+    ``d`` defaults to 0) have shape (N,); ``x0 = [alpha0, omega0]``; ``noise`` (N, 2) is added to
+    the measured state. ``switching`` (``sign``, ``sat``, ``tanh``, ``frac``) and ``width`` (units
+    of ``s``) override the law's. jit/vmap/grad-compatible; input checks apply to concrete values.
     """
-    if switching not in SWITCHING:
-        raise ConfigError(f"switching = {switching!r}: must be one of {', '.join(SWITCHING)}")
+    law = IMPROVED if law is None else law
+    if switching is not None or width is not None:
+        law = law.replace(**({} if switching is None else {"switching": switching}), **({} if width is None else {"width": width}))
     dtype = jnp.asarray(dp.G).dtype
     N = np.shape(r)[0] if np.ndim(r) >= 1 else None
-    _check_signal("r", r, None, "N")
+    _check_signal("r", r, (None,), "N")
     if N is None or N < 2:
         raise ConfigError(f"r has {N} samples: the horizon needs N >= 2")
-    _check_signal("rd", rd, N, "N")
+    _check_signal("rd", rd, (N,), "N", N)
     if d is not None:
-        _check_signal("d", d, N, "N")
+        _check_signal("d", d, (N,), "N", N)
     if noise is not None:
-        _check_signal("noise", noise, N, "N, 2")
-        if np.shape(noise)[1:] != (2,):
-            raise ConfigError(f"noise has shape {np.shape(noise)}: must be (N, 2)")
-    _check_signal("x0", x0, 2, "2")
-    check_feasible(dp, gains)
-    vals = concrete(width)
-    if vals is not None and switching != "sign" and not (np.isfinite(vals[0]) and vals[0] > 0):
-        raise ConfigError(f"width = {vals[0]}: the switching width must be > 0 for {switching!r}")
-    params = loop_params(dp, gains, plant, width=width, actuator=actuator, div_limit=div_limit)
+        _check_signal("noise", noise, (N, 2), "N, 2", N)
+    _check_signal("x0", x0, (2,), "2,")
+    vals = concrete(div_limit)
+    if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+        raise ConfigError(f"div_limit = {vals[0]}: must be finite and > 0 deg (|alpha| beyond it counts as divergence)")
+    law.check(params, dp)
+    lp = loop_params(law, params, dp, plant, actuator=actuator, div_limit=div_limit)
     r = jnp.asarray(r, dtype)
     rd = jnp.asarray(rd, dtype)
     d = jnp.zeros(N, dtype) if d is None else jnp.asarray(d, dtype)
     noise = None if noise is None else jnp.asarray(noise, dtype)
-    return _rollout_jit(params, jnp.asarray(x0, dtype), r, rd, d, noise, switching=switching)
+    return _rollout_jit(law, lp, jnp.asarray(x0, dtype), r, rd, d, noise)

@@ -15,89 +15,105 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.control import Gains
 from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import world
+from jdsmc.laws import Gains
+from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario
-from tuning.objective import batch_cost, cost_config, cvar_count
-from tuning.params import from_unconstrained, to_unconstrained
+from jdsmc.sharding import map_chunks
+from tuning.objective import batch_cost, objective
+from tuning.optimize import tuning_law
+from tuning.params import tuning_bounds
 
-__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective"]
+__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box"]
 
 
 @dataclasses.dataclass
 class BaselineResult:
-    gains: Gains
+    params: object
     cost: float  # best training cost
     evaluations: int
     history: list[float]  # best-so-far cost after each batch
 
+    @property
+    def gains(self):
+        return self.params
+
 
 def batched_objective(scn: Scenario, train_seeds: np.ndarray):
     """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
-    for a batch of unconstrained points ``Z`` (P, 5)."""
+    for a batch of unconstrained points ``Z`` (P, n_free)."""
     t = scn.tuning
-    w, cfg = world(scn), cost_config(scn)
+    exp, obj = experiment(scn), objective(scn, len(train_seeds))
+    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
+    upper = tuning_bounds(law, t.g_max)
     key = jax.random.key(t.seed)
     seeds = jnp.asarray(train_seeds, jnp.uint32)
-    static = dict(
-        switching=t.switching, uncertain=scn.has_uncertainty, tracking=t.tracking, how=t.aggregate,
-        tail=cvar_count(len(train_seeds), t.cvar_alpha),
-    )
-    width = jnp.asarray(t.width_final, w.r.dtype)
 
     @jax.jit
-    def f(Z):
-        one = lambda z: batch_cost(w, cfg, from_unconstrained(z, scn.T, t.g_max), key, seeds, width, **static)[0]  # noqa: E731
+    def f(Z, exp, obj, law):
+        one = lambda z: batch_cost(exp, obj, law, law.from_unconstrained(z, scn.T, upper), key, seeds)[0]  # noqa: E731
         return jax.vmap(one)(Z)
 
-    return f
+    return lambda Z: f(Z, exp, obj, law)
 
 
-def _box(scn: Scenario):
-    """Sampling box of random search, in gains (log-uniform), mapped to z."""
-    T, gm = scn.T, scn.tuning.g_max
-    lo = Gains(c1=0.5, c2=0.01, q=0.2, eps=0.01, g=0.01 * gm)
-    hi = Gains(c1=50.0, c2=20.0, q=0.5 / T, eps=10.0, g=0.99 * gm)
-    return lo, hi
+def search_box(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Random search's log-uniform box over the law's free parameters, in parameter units.
+
+    The SMC gains: ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps`` 0.01-10, ``g`` 1-99 % of
+    ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
+    x 10 (0.01-10 for a zero default), shifted by its lower bound.
+    """
+    law, T, gm = scn.law, scn.T, scn.tuning.g_max
+    known = {"c1": (0.5, 50.0), "c2": (0.01, 20.0), "q": (0.2, 0.5 / T), "eps": (0.01, 10.0), "g": (0.01 * gm, 0.99 * gm)}
+    lo, hi = [], []
+    for p in law.specs:
+        if p.name not in law.free_names:
+            continue
+        if law.params_type is Gains:
+            a, b = known[p.name]
+        elif p.upper is not None:
+            top = p.upper / T if p.per_T else p.upper
+            a, b = p.lower + 0.01 * (top - p.lower), p.lower + 0.99 * (top - p.lower)
+        else:
+            base = abs(p.default) if p.default else 1.0
+            a, b = p.lower + base / 10 if p.default else p.lower + 0.01, p.lower + base * 10
+        lo.append(a)
+        hi.append(b)
+    return np.asarray(lo), np.asarray(hi)
 
 
 def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:
-    """Best of ``budget`` log-uniform samples (the scenario's gains are the first sample)."""
+    """Best of ``budget`` log-uniform samples (the scenario's parameters are the first sample)."""
+    law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
     f = batched_objective(scn, np.arange(n_train))
-    lo, hi = _box(scn)
+    lo, hi = search_box(scn)
     rng = np.random.default_rng(seed)
-    names = ("c1", "c2", "q", "eps", "g")
-    llo = np.log([getattr(lo, n) for n in names])
-    lhi = np.log([getattr(hi, n) for n in names])
-    samples = np.exp(rng.uniform(llo, lhi, size=(budget, 5)))
-    samples[0] = [float(getattr(scn.gains, n)) for n in names]
-    samples[0, 4] = min(samples[0, 4], 0.99 * scn.tuning.g_max)
-    Z = np.stack([np.asarray(to_unconstrained(Gains(*row), scn.T, scn.tuning.g_max)) for row in samples])
-    best, best_z, hist = np.inf, None, []
-    for lo_i in range(0, budget, batch):
-        zb = Z[lo_i : lo_i + batch]
-        pad = np.concatenate([zb, np.repeat(zb[:1], batch - len(zb), 0)])
-        costs = np.asarray(f(jnp.asarray(pad)))[: len(zb)]
-        costs = np.where(np.isfinite(costs), costs, np.inf)
-        i = int(np.argmin(costs))
-        if costs[i] < best:
-            best, best_z = float(costs[i]), zb[i]
-        hist.append(best)
-    g = from_unconstrained(jnp.asarray(best_z), scn.T, scn.tuning.g_max)
-    return BaselineResult(Gains(**g.as_dict()), best, budget, hist)
+    samples = np.exp(rng.uniform(np.log(lo), np.log(hi), size=(budget, lo.size)))
+    samples[0] = np.minimum([law.as_dict(scn.params)[n] for n in law.free_names], hi)
+    upper = tuning_bounds(law, scn.tuning.g_max)
+    full = lambda row: law.params(**dict(zip(law.free_names, row, strict=True)))  # noqa: E731
+    Z = np.stack([np.asarray(law.to_unconstrained(full(row), scn.T, upper)) for row in samples])
+    costs = map_chunks(lambda zb: f(zb), Z, batch, mesh=None, lanes=1)
+    costs = np.where(np.isfinite(costs), costs, np.inf)
+    hist = list(np.minimum.accumulate([costs[i : i + batch].min() for i in range(0, budget, batch)]))
+    i = int(np.argmin(costs))
+    p = law.from_unconstrained(jnp.asarray(Z[i]), scn.T, upper)
+    return BaselineResult(law.params_type(**law.as_dict(p)), float(costs[i]), budget, [float(h) for h in hist])
 
 
 def cma_es(scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, train_seeds: int | None = None) -> BaselineResult:
-    """CMA-ES (``cma`` package) from the scenario's gains, ``budget`` evaluations in all."""
+    """CMA-ES (``cma`` package) from the scenario's parameters, ``budget`` evaluations in all."""
     try:
         import cma
     except ImportError:
         raise ConfigError("CMA-ES needs the optional package 'cma': pip install 'jdsmc[cma]'") from None
+    law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
     f = batched_objective(scn, np.arange(n_train))
-    z0 = np.asarray(to_unconstrained(scn.gains, scn.T, scn.tuning.g_max), dtype=float)
+    upper = tuning_bounds(law, scn.tuning.g_max)
+    z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, upper), dtype=float)
     es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget, "popsize": 8})
     used, hist, best, best_z = 0, [], np.inf, z0
     pop = es.popsize
@@ -111,7 +127,5 @@ def cma_es(scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, tr
         if costs[i] < best:
             best, best_z = float(costs[i]), Z[i]
         hist.append(best)
-    g = from_unconstrained(jnp.asarray(best_z, jnp.result_type(float)), scn.T, scn.tuning.g_max)
-    return BaselineResult(Gains(**g.as_dict()), best, used, hist)
-
-
+    p = law.from_unconstrained(jnp.asarray(best_z, jnp.result_type(float)), scn.T, upper)
+    return BaselineResult(law.params_type(**law.as_dict(p)), best, used, hist)

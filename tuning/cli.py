@@ -2,64 +2,78 @@
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import time
-from pathlib import Path
 
-from jdsmc.cli import _Parser, _positive_int, _progress, parse_gains
+from jdsmc.cliargs import add_run_options, check_out_dir, positive_int, progress_bar, scenario_from_args
 from jdsmc.errors import ConfigError
 
-__all__ = ["main"]
+__all__ = ["add_parser", "run"]
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="jdsmc tune", description=__doc__)
-    p.add_argument("--scenario", default="robust", help="built-in name or .toml file (default %(default)s)")
-    p.add_argument("--steps", type=_positive_int("steps"), help="optimiser steps (default: the scenario's [tuning] steps)")
-    p.add_argument("--seeds", type=_positive_int("seeds"), help="training seeds (default: [tuning] train_seeds)")
-    p.add_argument("--heldout-seeds", type=_positive_int("heldout-seeds"), help="held-out seeds (default: [tuning] heldout_seeds)")
-    p.add_argument("--init", help="initial gains: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
+def add_parser(sub) -> None:
+    p = sub.add_parser("tune", help="tune the gains on a scenario (robust by default)", description=__doc__)
+    add_run_options(p, "robust", out_required=False)
+    p.add_argument("--steps", type=positive_int("steps"), help="optimiser steps (default: the scenario's [tuning] steps)")
+    p.add_argument("--seeds", type=positive_int("seeds", 2**32), help="training seeds (default: [tuning] train_seeds)")
+    p.add_argument("--heldout-seeds", type=positive_int("heldout-seeds", 2**32), help="held-out seeds (default: [tuning] heldout_seeds)")
+    p.add_argument("--init", help="initial parameters: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
-    return p
+    p.set_defaults(run=run)
 
 
 def _table(report: dict, order: list[str]) -> str:
-    rows = [f"{'gains':12s} {'c1':>7s} {'c2':>7s} {'q':>7s} {'eps':>7s} {'g':>6s} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s}"]
+    names = list(report["candidates"][order[0]]["gains"])
+    head = " ".join(f"{n:>7s}" for n in names)
+    rows = [f"{'gains':13s} {head} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s}"]
     for name in order:
         c = report["candidates"][name]
         g = c["gains"]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
+        vals = " ".join(f"{g.get(n, float('nan')):7.3f}" for n in names)
         rows.append(
-            f"{name:12s} {g['c1']:7.3f} {g['c2']:7.3f} {g['q']:7.3f} {g['eps']:7.3f} {g['g']:6.3f} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
+            f"{name:13s} {vals} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
             f" {m.get('sine', {}).get('iae', float('nan')):8.4f} {m.get('step', {}).get('iae', float('nan')):8.4f}"
             f" {m.get('sine', {}).get('tv_u_per_s', float('nan')):9.3f} {m.get('step', {}).get('tv_u_per_s', float('nan')):9.3f} {hs['n_diverged']:4d}"
         )
     return "\n".join(rows)
 
 
-def main(argv: list[str]) -> int:
-    args = _parser().parse_args(argv)
-    from jdsmc.scenario import load_scenario
+def _resume_command(args, scn) -> str:
+    """The exact command that continues this run (every setting that the checkpoint checks)."""
+    parts = ["jdsmc tune", f"--scenario {args.scenario}", f"--out {args.out}"]
+    for flag, v in (("--law", args.law), ("--params", args.params), ("--switching", args.switching), ("--width", args.width),
+                    ("--observer-input", args.observer_input), ("--steps", args.steps), ("--seeds", args.seeds),
+                    ("--heldout-seeds", args.heldout_seeds), ("--init", args.init)):
+        if v is not None:
+            parts.append(f"{flag} {v}")
+    return " ".join(parts + ["--resume"])
 
-    scn = load_scenario(args.scenario)
+
+def run(args) -> int:
+    import dataclasses
+
+    scn = scenario_from_args(args)
+    t = scn.tuning
     if args.heldout_seeds:
-        scn = scn.replace(tuning=dataclasses.replace(scn.tuning, heldout_seeds=args.heldout_seeds))
-    if args.seeds and args.seeds > scn.tuning.heldout_start:
-        raise ConfigError(f"--seeds {args.seeds}: must be <= tuning.heldout_start = {scn.tuning.heldout_start}")
+        t = dataclasses.replace(t, heldout_seeds=args.heldout_seeds)
+    if args.seeds and args.seeds > t.heldout_start:
+        raise ConfigError(f"--seeds {args.seeds}: must be <= tuning.heldout_start = {t.heldout_start}")
     if args.seeds:
-        scn = scn.replace(tuning=dataclasses.replace(scn.tuning, train_seeds=args.seeds))
-    init = parse_gains(args.init, scn.gains)
-    from jdsmc.control import check_feasible
+        t = dataclasses.replace(t, train_seeds=args.seeds)
+    if t.heldout_start + t.heldout_seeds > 2**32:
+        raise ConfigError(f"--heldout-seeds {t.heldout_seeds}: heldout_start + heldout_seeds must be <= 2^32")
+    scn = scn.replace(tuning=t)
+    from jdsmc.cliargs import parse_params
 
-    check_feasible(scn.model(), init)
-    if float(init.g) >= scn.tuning.g_max:
-        raise ConfigError(f"--init g = {float(init.g)}: must be < tuning.g_max = {scn.tuning.g_max}")
-    scn = scn.replace(gains=init)
-    out = Path(args.out)
+    init = parse_params(args.init, scn.law, scn.params, flag="--init")
+    scn.law.check(init, scn.model())
+    if "g" in scn.law.free_names and float(init.g) >= t.g_max:
+        raise ConfigError(f"--init g = {float(init.g)}: must be < tuning.g_max = {t.g_max}")
+    scn = scn.replace(params=init)
+    out = check_out_dir(args.out)
 
     import tuning
     from jdsmc.io import write_csv, write_json
@@ -67,37 +81,40 @@ def main(argv: list[str]) -> int:
     from tuning.plots import cost_figure, heldout_histogram, responses_figure
 
     t0 = time.perf_counter()
-    bar = _progress("tune")
+    bar = progress_bar("tune")
+    law = scn.law
 
     def progress(k, n, rec):
-        bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} c1 {rec['c1']:.2f} c2 {rec['c2']:.2f} q {rec['q']:.2f} eps {rec['eps']:.3f} g {rec['g']:.3f}")
+        vals = " ".join(f"{p} {rec[p]:.3g}" for p in law.free_names)
+        bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} {vals}")
 
     try:
         res = tuning.tune(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
     except tuning.TuneInterrupted as err:
-        print(f"\njdsmc tune: {err} (jdsmc tune --scenario {args.scenario} --out {out} --resume)")
-        return 130
+        raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
     tune_s = time.perf_counter() - t0
-    cands = {"tuned": res.gains, **tuning.reference_candidates()}
+    cands = {"tuned": res.params, **tuning.reference_candidates()}
     budget = res.steps
     if not args.no_baselines:
-        cands["random_search"] = tuning.random_search(scn, budget).gains
+        cands["random_search"] = tuning.random_search(scn, budget).params
         try:
-            cands["cma_es"] = tuning.cma_es(scn, budget).gains
+            cands["cma_es"] = tuning.cma_es(scn, budget).params
         except ConfigError as err:
             print(f"note: {err}; CMA-ES skipped")
     report = tuning.heldout_report(scn, cands)
     wall = time.perf_counter() - t0
     hist = res.history
+    as_dict = lambda c: (c[0].as_dict(c[1]) if isinstance(c, tuple) else law.as_dict(c))  # noqa: E731
     write_csv(out / "history.csv", {k: [h[k] for h in hist] for k in hist[0]} if hist else {"step": []})
     write_json(
         out / "gains.json",
         {
             "scenario": scn.name,
-            "tuned": res.gains.as_dict(),
-            "paper": cands["paper"].as_dict(),
-            "traditional": cands["traditional"].as_dict(),
-            "baselines": {k: v.as_dict() for k, v in cands.items() if k in ("random_search", "cma_es")},
+            "law": law.name,
+            "tuned": law.as_dict(res.params),
+            "paper": as_dict(cands["paper"]),
+            "traditional": as_dict(cands["traditional"]),
+            "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},
             "budget_evaluations": budget,
             "steps": res.steps,
             "tune_wall_s": tune_s,
@@ -107,13 +124,12 @@ def main(argv: list[str]) -> int:
         },
     )
     save(cost_figure(hist), out / "cost.png")
-    save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.gains}), out / "responses.png")
+    save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.params}), out / "responses.png")
     save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")
-    print(f"scenario {scn.name}: {res.steps} steps on {scn.tuning.train_seeds} training seeds in {tune_s:.1f} s"
-          f" (first step incl. compile {res.compile_s:.1f} s); held-out: {scn.tuning.heldout_seeds} seeds; total {wall:.1f} s")
+    print(f"scenario {scn.name}: law {law.name}, {res.steps} steps on {t.train_seeds} training seeds in {tune_s:.1f} s"
+          f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
     print(_table(report, list(cands)))
     paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
     print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3f}")
     print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
-
     return 0

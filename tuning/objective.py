@@ -19,26 +19,25 @@ the worst ``1 - alpha`` fraction) over seeds.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.control import Gains
+from jdsmc.laws import Law
 from jdsmc.metrics import cvar, tail_count
-from jdsmc.montecarlo import World, rollout_seed_sums, seed_keys, world
-from jdsmc.scenario import Scenario, TuningSpec
-from jdsmc.sharding import per_device, seed_mesh
+from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
+from jdsmc.scenario import Scenario
+from jdsmc.sharding import map_chunks, per_device, seed_mesh
 
 __all__ = [
-    "CostConfig",
-    "cost_config",
+    "Objective",
+    "objective",
     "seed_costs",
     "aggregate",
     "aggregate_np",
-    "cvar_count",
     "batch_cost",
     "evaluate_cost",
     "DIVERGED_COST",
@@ -47,52 +46,66 @@ __all__ = [
 DIVERGED_COST = 100.0
 
 
-class CostConfig(NamedTuple):
-    """Traced numbers of the cost (changing them never recompiles)."""
+@functools.partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["amplitude", "w_track", "w_chat", "w_effort", "w_limit", "chat_ref"],
+    meta_fields=["tracking", "aggregate", "tail"],
+)
+@dataclasses.dataclass(frozen=True)
+class Objective:
+    """The cost of the module docstring as one pytree: weights are traced (changing them never
+    recompiles); the tracking measure, the aggregation and the CVaR tail count (a shape) are static."""
 
     amplitude: jax.Array  # (C,) command amplitudes, deg
-    u_limit: jax.Array
     w_track: jax.Array
     w_chat: jax.Array
     w_effort: jax.Array
     w_limit: jax.Array
     chat_ref: jax.Array
+    tracking: str = "ise"  # "ise" or "iae"
+    aggregate: str = "cvar"  # "mean" or "cvar"
+    tail: int | None = None  # seeds in the CVaR tail (cvar only)
+
+    def replace(self, **changes) -> Objective:
+        return dataclasses.replace(self, **changes)
 
 
-def cost_config(scn: Scenario) -> CostConfig:
-    t: TuningSpec = scn.tuning
+def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
+    """The scenario's ``[tuning]`` cost, aggregated over ``n_seeds`` seeds (default the training bank)."""
+    t = scn.tuning
+    n = t.train_seeds if n_seeds is None else n_seeds
     f = lambda v: jnp.asarray(v, dtype=jnp.result_type(float))  # noqa: E731
     amps = [abs(c.amplitude) if c.amplitude != 0 else 1.0 for c in scn.commands]
-    return CostConfig(
+    return Objective(
         amplitude=f(amps),
-        u_limit=f(scn.u_limit),
         w_track=f(t.w_track),
         w_chat=f(t.w_chat),
         w_effort=f(t.w_effort),
         w_limit=f(t.w_limit),
         chat_ref=f(t.chat_ref),
+        tracking=t.tracking,
+        aggregate=t.aggregate,
+        tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
     )
 
 
-def seed_costs(
-    w: World, cfg: CostConfig, gains: Gains, keys: jax.Array, width, *, switching: str, uncertain: bool, tracking: str
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Cost per seed, shape (B,), and the mean cost terms (for logging)."""
+
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
-    def sums(keys, w, gains, width):
-        run = lambda k: rollout_seed_sums(w, gains, k, width, cfg.u_limit, switching=switching, uncertain=uncertain, remat=True)  # noqa: E731
-        return jax.vmap(run)(keys)
+    def sums(keys, exp, law, params):
+        return jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, remat=True))(keys)
 
-    acc = per_device(sums, seed_mesh())(keys, w, gains, width)  # each (B, C)
-    H = acc.steps * w.model.T
-    A = cfg.amplitude[None, :]  # (1, C) against sums of shape (B, C)
-    L = cfg.u_limit
-    trk = acc.ise / (A**2 * H) if tracking == "ise" else acc.iae / (A * H)
-    chat = acc.tv_u / H / cfg.chat_ref
+    acc = per_device(sums, seed_mesh())(keys, exp, law, params)  # each (B, C)
+    H = acc.steps * exp.model.T
+    A = obj.amplitude[None, :]  # (1, C) against sums of shape (B, C)
+    L = exp.u_limit
+    trk = acc.ise / (A**2 * H) if obj.tracking == "ise" else acc.iae / (A * H)
+    chat = acc.tv_u / H / obj.chat_ref
     effort = acc.effort / (L**2 * H)
     limit = acc.over2 / acc.steps / L**2
-    run = cfg.w_track * trk + cfg.w_chat * chat + cfg.w_effort * effort + cfg.w_limit * limit
+    run = obj.w_track * trk + obj.w_chat * chat + obj.w_effort * effort + obj.w_limit * limit
     div = acc.diverged
     run = jnp.where(div, DIVERGED_COST, run)
     terms = {
@@ -105,44 +118,29 @@ def seed_costs(
     return jnp.mean(run, axis=-1), terms
 
 
-#: Number of tail seeds of CVaR_alpha over ``B`` seeds (the same rule as the batch statistics).
-cvar_count = tail_count
-
-
-def aggregate(per_seed: jax.Array, how: str, tail: int | None = None) -> jax.Array:
-    """``mean`` over seeds, or ``cvar``: the mean of the ``tail`` worst seeds (a static count,
-    from :func:`cvar_count`, since it fixes a shape)."""
-    if how == "mean":
+def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
+    """``mean`` over seeds, or ``cvar``: the mean of the ``obj.tail`` worst seeds."""
+    if obj.aggregate == "mean":
         return jnp.mean(per_seed)
-    return jnp.mean(jax.lax.top_k(per_seed, tail)[0])
+    return jnp.mean(jax.lax.top_k(per_seed, obj.tail)[0])
 
 
-@functools.partial(jax.jit, static_argnames=("switching", "uncertain", "tracking", "how", "tail"))
-def batch_cost(
-    w: World, cfg: CostConfig, gains: Gains, key, seeds, width, *, switching, uncertain, tracking, how, tail
-):
-    """Aggregated cost of ``gains`` over the seed indices ``seeds`` (B,), plus per-seed costs."""
-    per_seed, terms = seed_costs(
-        w, cfg, gains, seed_keys(key, seeds), width, switching=switching, uncertain=uncertain, tracking=tracking
+@jax.jit
+def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
+    """Aggregated cost of ``params`` over the seed indices ``seeds`` (B,), plus per-seed costs."""
+    per_seed, terms = seed_costs(exp, obj, law, params, seed_keys(key, seeds))
+    return aggregate(per_seed, obj), (per_seed, terms)
+
+
+def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
+    """Per-seed costs of ``params`` on any number of seeds (chunked and padded to whole lanes, so a
+    seed's cost does not depend on the chunk size), and the aggregated cost (the scenario's rule)."""
+    law = scn.law if law is None else law
+    exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
+    per_seed = map_chunks(
+        lambda s: batch_cost(exp, obj, law, params, key, s)[1][0], seed_indices(seeds), chunk, mesh=seed_mesh()
     )
-    return aggregate(per_seed, how, tail), (per_seed, terms)
-
-
-def evaluate_cost(scn: Scenario, gains: Gains, key, seeds: np.ndarray, *, switching: str, width, chunk: int = 256):
-    """Per-seed costs of ``gains`` on any number of seeds (chunked), and the aggregated cost."""
-    w, cfg = world(scn), cost_config(scn)
     t = scn.tuning
-    out = []
-    for lo in range(0, len(seeds), chunk):
-        idx = np.asarray(seeds[lo : lo + chunk])
-        n = idx.size
-        pad = np.concatenate([idx, np.full(min(chunk, len(seeds)) - n, idx[0])]).astype(np.uint32)
-        _, (per_seed, _) = batch_cost(
-            w, cfg, gains, key, jnp.asarray(pad), jnp.asarray(width, w.r.dtype),
-            switching=switching, uncertain=scn.has_uncertainty, tracking=t.tracking, how="mean", tail=None,
-        )
-        out.append(np.asarray(per_seed)[:n])
-    per_seed = np.concatenate(out)
     return aggregate_np(per_seed, t.aggregate, t.cvar_alpha), per_seed
 
 

@@ -21,6 +21,7 @@ import io
 import json
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 from pathlib import Path
 
 import jax
@@ -28,16 +29,16 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.control import Gains
 from jdsmc.errors import ConfigError
 from jdsmc.io import atomic_path
-from jdsmc.montecarlo import world
+from jdsmc.laws import Law
+from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
-from tuning.objective import batch_cost, cost_config, cvar_count
-from tuning.params import from_unconstrained, to_unconstrained
+from tuning.objective import batch_cost, objective
+from tuning.params import tuning_bounds
 
-__all__ = ["TuneResult", "tune", "anneal_width", "make_step", "TuneInterrupted", "CHECKPOINT"]
+__all__ = ["TuneResult", "NoBoundedRun", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -60,36 +61,60 @@ def _optimizer(spec, steps: int) -> optax.GradientTransformation:
     )
 
 
-def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
-    """Build ``(init(z) -> opt_state, step(z, opt_state, width) -> (z, opt_state, info))``, jitted once."""
+def tuning_law(scn: Scenario) -> Law:
+    """The scenario's law with the tuner's smooth switching (its width is set per step)."""
+    return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
+
+
+class TuningStep(NamedTuple):
+    """``init(z) -> opt_state`` and ``step(z, opt_state, width) -> (z, opt_state, info)``.
+
+    ``update`` is the jitted function behind ``step`` (``update(z, opt_state, law, *args)``) and
+    ``args`` its bound arguments (experiment, objective, key, seeds): exposed so that tests can
+    check it compiles once and benchmarks can time it.
+    """
+
+    init: Callable
+    update: Callable
+    args: tuple
+    law: Law
+    upper: dict
+
+    def step(self, z, opt_state, width):
+        return self.update(z, opt_state, self.law.replace(width=width), *self.args)
+
+    def params(self, z):
+        """The law's parameters at ``z``."""
+        return self.law.from_unconstrained(z, self.args[0].model.T, self.upper)
+
+
+def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int) -> TuningStep:
+    """Build the tuning step for ``scn`` on the training seeds, jitted once."""
     spec = scn.tuning
-    w, cfg = world(scn), cost_config(scn)
+    exp, obj = experiment(scn), objective(scn, len(train_seeds))
+    law = tuning_law(scn)
+    upper = tuning_bounds(law, spec.g_max)
     T = scn.T
     opt = _optimizer(spec, steps)
     mesh = seed_mesh()
     seeds = jnp.asarray(train_seeds, jnp.uint32)
     if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
         seeds = shard_seeds(seeds, mesh)
-    tail = cvar_count(len(train_seeds), spec.cvar_alpha)
-    static = dict(
-        switching=spec.switching, uncertain=scn.has_uncertainty, tracking=spec.tracking, how=spec.aggregate, tail=tail
-    )
 
-    def loss(z, width, w, cfg, key, seeds):
-        gains = from_unconstrained(z, T, spec.g_max)
-        cost, (_, terms) = batch_cost(w, cfg, gains, key, seeds, width, **static)
+    def loss(z, law, exp, obj, key, seeds):
+        cost, (_, terms) = batch_cost(exp, obj, law, law.from_unconstrained(z, T, upper), key, seeds)
         return cost, terms
 
     def value_and_grad(z, *args):
         if spec.grad_mode == "fwd":
-            # 5 tangents pushed through the scan: no per-step residuals, memory flat in N
+            # n tangents pushed through the scan: no per-step residuals, memory flat in N
             grad, (cost, terms) = jax.jacfwd(lambda z: (lambda c, t: (c, (c, t)))(*loss(z, *args)), has_aux=True)(z)
             return (cost, terms), grad
         return jax.value_and_grad(loss, has_aux=True)(z, *args)
 
     @jax.jit
-    def step(z, opt_state, width, w, cfg, key, seeds):
-        (cost, terms), grad = value_and_grad(z, width, w, cfg, key, seeds)
+    def update(z, opt_state, law, exp, obj, key, seeds):
+        (cost, terms), grad = value_and_grad(z, law, exp, obj, key, seeds)
         # optax mixes int step counts with floats internally; our own code runs (and is tested)
         # under strict promotion, optax's update under the standard rules.
         with jax.numpy_dtype_promotion("standard"):
@@ -98,61 +123,93 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int):
         info = {"cost": cost, "grad_norm": jnp.linalg.norm(grad), "finite": jnp.all(jnp.isfinite(grad)), **terms}
         return z_new, opt_state, info
 
-    def bound(z, opt_state, width):
-        return step(z, opt_state, width, w, cfg, key, seeds)
-
-    bound.jitted = step  # exposed for the no-recompilation test and the benchmarks
-    bound.extra = (w, cfg, key, seeds)
-    return opt.init, bound
+    return TuningStep(init=opt.init, update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
 
 
 @dataclasses.dataclass
 class TuneResult:
-    """Tuned gains, the per-step history, and (if evaluated) the held-out report."""
+    """The tuned parameters of the scenario's law and the per-step history."""
 
-    gains: Gains
+    params: object
     z: np.ndarray
     history: list[dict]
     steps: int
     wall_s: float
     compile_s: float
-    report: dict | None = None
+
+    @property
+    def gains(self):
+        """The tuned parameters (the SMC laws' name for them)."""
+        return self.params
 
 
-def _fingerprint(scn: Scenario, steps: int, train_seeds: int, init: Gains) -> dict:
+def _fingerprint(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
     t = dataclasses.asdict(scn.tuning)
     t.pop("checkpoint_every")
-    return {"scenario": scn.name, "steps": steps, "train_seeds": train_seeds, "init": init.as_dict(), "tuning": t}
+    return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t}
 
 
-def _save(path: Path, z, opt_state, step: int, history: list[dict], meta: dict) -> None:
+def _save(path: Path, z, opt_state, step: int, history, meta: dict) -> None:
     leaves = jax.tree_util.tree_leaves(opt_state)
     buf = io.BytesIO()
     arrays = {f"opt_{i}": np.asarray(v) for i, v in enumerate(leaves)}
-    np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": history})), **arrays)
+    np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": list(history)})), **arrays)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         f.write(buf.getvalue())
 
 
-def _load(path: Path, opt_state_template, meta: dict):
+def _differences(saved, meta, prefix="") -> list[str]:
+    """``name: saved -> now`` for each setting that differs (nested dicts flattened)."""
+    out = []
+    for k in sorted(set(saved) | set(meta)):
+        a, b = saved.get(k), meta.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _differences(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k}: {a!r} in the checkpoint, {b!r} now")
+    return out
+
+
+def _load(path: Path, z_template, opt_state_template, meta: dict):
+    """Read a checkpoint (never with pickling); any damage is one clear error, not a traceback."""
+    unreadable = f"checkpoint {path} is unreadable or damaged"
+    fix = "; delete it (or use another --out) to start afresh"
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"checkpoint {path} is unreadable ({err}); delete it to start afresh") from None
-    saved = json.loads(str(data["meta"]))
-    history = saved.pop("history")
+        saved = json.loads(str(data["meta"]))
+        history = saved.pop("history")
+        z, step = np.asarray(data["z"], dtype=float), int(data["step"])
+    except Exception as err:  # zip, npy, json and missing-key errors all mean the same to the user
+        raise ConfigError(f"{unreadable} ({type(err).__name__}: {err}){fix}") from None
     if saved != meta:
-        diff = [k for k in meta if saved.get(k) != meta.get(k)]
+        diff = _differences(saved, meta)
         raise ConfigError(
-            f"checkpoint {path} was made with other settings ({', '.join(diff)} differ);"
+            f"checkpoint {path} was made with other settings ({'; '.join(diff)});"
             " rerun with the same settings, or delete it / use another --out to start afresh"
         )
     treedef = jax.tree_util.tree_structure(opt_state_template)
-    n = treedef.num_leaves
     templ = jax.tree_util.tree_leaves(opt_state_template)
-    leaves = [jnp.asarray(data[f"opt_{i}"], dtype=jnp.asarray(templ[i]).dtype) for i in range(n)]
-    return jnp.asarray(data["z"]), jax.tree_util.tree_unflatten(treedef, leaves), int(data["step"]), history
+    try:
+        leaves = []
+        for i, t in enumerate(templ):
+            a = np.asarray(data[f"opt_{i}"])
+            if a.shape != np.shape(t):
+                raise ValueError(f"opt_{i} has shape {a.shape}, expected {np.shape(t)}")
+            leaves.append(jnp.asarray(a, dtype=jnp.asarray(t).dtype))
+        if z.shape != np.shape(z_template):
+            raise ValueError(f"z has shape {z.shape}, expected {np.shape(z_template)}")
+        if not (isinstance(history, list) and len(history) == step):
+            raise ValueError(f"history has {len(history) if isinstance(history, list) else '?'} entries for step {step}")
+        if not np.all(np.isfinite(z)):
+            raise ValueError("z is not finite")
+    except (KeyError, ValueError, TypeError) as err:
+        raise ConfigError(f"{unreadable} ({err}){fix}") from None
+    return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history)
+
+
+class NoBoundedRun(ConfigError):
+    """Every training run diverged at the tuned point: there is nothing to call tuned."""
 
 
 def tune(
@@ -160,18 +217,20 @@ def tune(
     *,
     steps: int | None = None,
     train_seeds: int | None = None,
-    init: Gains | None = None,
+    init=None,
     out: str | Path | None = None,
     resume: bool = False,
     progress: Callable[[int, int, dict], None] | None = None,
     stop_after: int | None = None,
 ) -> TuneResult:
-    """Tune the gains of ``scn`` (defaults from its ``[tuning]`` section; start from its gains).
+    """Tune the parameters of ``scn``'s law (defaults from its ``[tuning]`` section; start from
+    its parameters, or ``init``).
 
     With ``out``, a checkpoint is written every ``checkpoint_every`` steps and at the end, and
     ``resume=True`` continues from it. ``stop_after`` ends the run early after that many steps
     (checkpointed), as an interruption would. Ctrl-C saves a checkpoint and raises
-    :class:`TuneInterrupted`.
+    :class:`TuneInterrupted`. Raises :class:`NoBoundedRun` when every training run diverges at
+    the final point.
     """
     spec = scn.tuning
     steps = spec.steps if steps is None else steps
@@ -179,51 +238,63 @@ def tune(
     for name, v in (("steps", steps), ("train_seeds", n_train)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
-    init = scn.gains if init is None else init
-    if float(init.g) >= spec.g_max:
+    if n_train > spec.heldout_start:
+        raise ConfigError(f"train_seeds = {n_train}: must be <= tuning.heldout_start = {spec.heldout_start} (the banks must not overlap)")
+    init = scn.params if init is None else init
+    scn.law.check(init, scn.model())
+    if "g" in scn.law.free_names and float(init.g) >= spec.g_max:
         raise ConfigError(f"initial gain g = {float(init.g)}: must be < tuning.g_max = {spec.g_max}")
     key = jax.random.key(spec.seed)
     train = np.arange(n_train)
-    opt_init, step_fn = make_step(scn, train, key, steps)
-    z = to_unconstrained(init, scn.T, spec.g_max)
-    opt_state = opt_init(z)
-    k0, history = 0, []
+    ts = make_step(scn, train, key, steps)
+    z = ts.law.to_unconstrained(init, scn.T, ts.upper)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = _fingerprint(scn, steps, n_train, init)
+    # The committed state is one tuple, replaced by a single assignment after each step: an
+    # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
+    state = (z, ts.init(z), 0, ())
     if resume:
         if ckpt is None or not ckpt.exists():
             raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
-        z, opt_state, k0, history = _load(ckpt, opt_state, meta)
+        state = _load(ckpt, state[0], state[1], meta)
+    k0 = state[2]
     t_start = time.perf_counter()
     compile_s = 0.0
-    k = k0
     end = steps if stop_after is None else min(steps, k0 + stop_after)
     try:
-        while k < end:
+        while state[2] < end:
+            z, opt_state, k, history = state
             width = anneal_width(k, steps, spec.width_start, spec.width_final)
             t0 = time.perf_counter()
-            z, opt_state, info = step_fn(z, opt_state, jnp.asarray(width, z.dtype))
+            z_new, opt_new, info = ts.step(z, opt_state, jnp.asarray(width, z.dtype))
             info = jax.device_get(info)
             if k == k0:
                 compile_s = time.perf_counter() - t0
-            k += 1
-            g = from_unconstrained(z, scn.T, spec.g_max).as_dict()
-            rec = {"step": k, "width": float(width), **{n: float(v) for n, v in info.items()}, **g}
-            history.append(rec)
+            p = ts.law.as_dict(ts.params(z_new))
+            rec = {"step": k + 1, "width": float(width), **{n: float(v) for n, v in info.items()}, **p}
+            state = (z_new, opt_new, k + 1, (*history, rec))  # the commit
             if progress is not None:
-                progress(k, steps, rec)
-            if ckpt is not None and (k % spec.checkpoint_every == 0 or k == end):
-                _save(ckpt, z, opt_state, k, history, meta)
+                progress(k + 1, steps, rec)
+            if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
+                _save(ckpt, *state, meta)
     except KeyboardInterrupt:
         if ckpt is not None:
-            _save(ckpt, z, opt_state, k, history, meta)
-            raise TuneInterrupted(f"interrupted at step {k}/{steps}; checkpoint saved to {ckpt}; continue with --resume") from None
+            _save(ckpt, *state, meta)
+            raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
         raise
-    gains = from_unconstrained(z, scn.T, spec.g_max)
+    z, _, k, history = state
+    runs = n_train * len(scn.commands)
+    if history and history[-1]["diverged"] >= runs:
+        raise NoBoundedRun(
+            f"tuning {scn.name}: every training run diverged ({runs} of {runs}) at the final gains, so no seed stayed"
+            " bounded and nothing is reported as tuned; start from gains that keep the loop bounded (--init), or"
+            " check x0, div_limit and the plant"
+        )
+    params = ts.params(z)
     return TuneResult(
-        gains=Gains(**gains.as_dict()),
+        params=ts.law.params_type(**ts.law.as_dict(params)),
         z=np.asarray(z),
-        history=history,
+        history=list(history),
         steps=k,
         wall_s=time.perf_counter() - t_start,
         compile_s=compile_s,

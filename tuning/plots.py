@@ -6,8 +6,7 @@ import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
-from jdsmc.control import Gains
-from jdsmc.montecarlo import rollout_seed, world
+from jdsmc.montecarlo import run_seed
 from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
 
@@ -31,12 +30,16 @@ def cost_figure(history: list[dict]):
     return fig
 
 
-def responses_figure(scn: Scenario, gains: dict[str, Gains]):
-    """First held-out seed, nominal plant, ``sign`` switching, first command, each candidate."""
-    w = world(scn)
-    key = jax.random.fold_in(jax.random.key(scn.tuning.seed), scn.tuning.heldout_start)
-    trajs = [jax.device_get(jax.tree_util.tree_map(lambda a: a[0], rollout_seed(w, g, key, scn.width, switching="sign", uncertain=False))) for g in gains.values()]
-    return response_figure(trajs, list(gains), title=f"{scn.name}: {scn.command_labels[0]} command, held-out seed, sign switching")
+def responses_figure(scn: Scenario, candidates: dict):
+    """First held-out seed, nominal plant, ``sign`` switching, first command, each candidate
+    (parameters of the scenario's law, or ``(law, params)``)."""
+    key = jax.random.key(scn.tuning.seed)
+    trajs = []
+    for cand in candidates.values():
+        law, params = cand if isinstance(cand, tuple) else (scn.law, cand)
+        runs = run_seed(scn, params, scn.tuning.heldout_start, law=law.replace(switching="sign"), key=key)
+        trajs.append(runs[0][1])
+    return response_figure(trajs, list(candidates), title=f"{scn.name}: {scn.command_labels[0]} command, held-out seed, sign switching")
 
 
 def heldout_histogram(report: dict, names: list[str]):

@@ -13,23 +13,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
+from jdsmc import laws
 from jdsmc.disturbance import sample_disturbance
+from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.scenario import Scenario
 from tuning.objective import aggregate_np, evaluate_cost
 
-__all__ = ["heldout_report", "robustness_condition", "REPORT_METRICS", "reference_candidates"]
-
-REPORT_METRICS = METRICS  # every SPEC §7 metric, per command, mean over held-out seeds
+__all__ = ["heldout_report", "robustness_condition", "reference_candidates"]
 
 
-def reference_candidates() -> dict[str, Gains]:
-    return {"paper": Gains(**PAPER_IMPROVED), "traditional": Gains(**PAPER_TRADITIONAL)}
+def reference_candidates() -> dict[str, tuple[Law, object]]:
+    """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6)."""
+    return {"paper": (laws.IMPROVED, PAPER_IMPROVED), "traditional": (laws.TRADITIONAL, PAPER_TRADITIONAL)}
 
 
-def robustness_condition(scn: Scenario, gains: Gains, key, seeds: np.ndarray) -> dict:
+def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
     """The paper's condition (§4, (3)): ``|CeF| m / g < eps T`` with ``m`` measured."""
     keys = seed_keys(key, jnp.asarray(seeds, jnp.uint32))
     d = jax.vmap(lambda k: sample_disturbance(jax.random.fold_in(k, DISTURBANCE), scn.disturbance, scn.N, scn.T))(keys)
@@ -42,26 +42,36 @@ def robustness_condition(scn: Scenario, gains: Gains, key, seeds: np.ndarray) ->
     return {"m": m, "lhs_CeF_m_over_g": lhs, "rhs_eps_T": rhs, "holds": bool(lhs < rhs)}
 
 
-def heldout_report(scn: Scenario, candidates: dict[str, Gains], *, heldout_seeds: int | None = None) -> dict:
-    """For each candidate: cost and metrics on train and held-out seeds, smoothed and ``sign``."""
+def _law_and_params(scn: Scenario, candidate) -> tuple[Law, object]:
+    """A candidate is the scenario law's parameters, or a ``(law, params)`` pair."""
+    if isinstance(candidate, tuple):
+        return candidate
+    return scn.law, candidate
+
+
+def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None) -> dict:
+    """For each candidate (parameters of the scenario's law, or ``(law, params)``): cost and
+    metrics on train and held-out seeds, smoothed and ``sign``."""
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
     key = jax.random.key(t.seed)
     banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
-    for name, gains in candidates.items():
-        entry = {"gains": gains.as_dict(), "robustness_condition": robustness_condition(scn, gains, key, banks["heldout"])}
+    for name, cand in candidates.items():
+        law, params = _law_and_params(scn, cand)
+        entry = {"law": law.name, "gains": law.as_dict(params)}
+        if "g" in law.param_names and "eps" in law.param_names:
+            entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])
         for bank, seeds in banks.items():
             for sw_name, (sw, width) in switchings.items():
-                cost, per_seed = evaluate_cost(scn, gains, key, seeds, switching=sw, width=width)
+                run_law = law.replace(switching=sw, width=width)
+                cost, per_seed = evaluate_cost(scn, params, key, seeds, law=run_law)
                 cell = {"cost": cost, "cost_mean": aggregate_np(per_seed, "mean", 0.0), "per_seed_cost": per_seed.tolist()}
                 if bank == "heldout":
-                    mc = monte_carlo(key, scn, gains, len(seeds), start=int(seeds[0]), switching=sw, width=width)
+                    mc = monte_carlo(key, scn, params, len(seeds), law=run_law, start=int(seeds[0]))
                     cell["n_diverged"] = mc.summary["all"]["n_diverged"]
-                    cell["metrics"] = {
-                        lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in REPORT_METRICS} for lab in mc.commands
-                    }
+                    cell["metrics"] = {lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in METRICS} for lab in mc.commands}
                 entry[f"{bank}/{sw_name}"] = cell
         report["candidates"][name] = entry
     return report

@@ -1,0 +1,183 @@
+"""What every ``jdsmc`` subcommand shares: the parser that fails with one line, typed arguments,
+the progress bar, ``--law/--params`` parsing, and the options that pick a scenario and a law.
+
+Each subcommand module (``jdsmc.cli``, ``tuning.cli``, ``jdsmc.reproduce``) exposes
+``add_parser(subparsers)``, which registers its options and ``run(args) -> int``; :mod:`jdsmc.cli`
+only dispatches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from jdsmc.errors import ConfigError, suggest
+
+__all__ = [
+    "Parser",
+    "int_at_least",
+    "positive_int",
+    "progress_bar",
+    "parse_params",
+    "add_run_options",
+    "scenario_from_args",
+    "check_out_dir",
+]
+
+#: Largest PRNG seed the CLI accepts (``jax.random.key`` takes a 64-bit integer).
+MAX_KEY = 2**63
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2
+        raise ConfigError(f"{self.prog}: {message}")
+
+
+def int_at_least(lo: int, name: str, hi: int | None = None):
+    """An argparse type: an integer in ``[lo, hi)`` (its message becomes the one error line)."""
+
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (must be >= {lo})") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"{v} must be >= {lo}")
+        if hi is not None and v >= hi:
+            raise argparse.ArgumentTypeError(f"{v} must be < {hi}")
+        return v
+
+    conv.__name__ = name
+    return conv
+
+
+def positive_int(name: str, hi: int | None = None):
+    return int_at_least(1, name, hi)
+
+
+def progress_bar(label: str):
+    """Progress on stderr: a redrawn bar on a terminal, otherwise a line every 10 %."""
+    start = time.perf_counter()
+    tty = sys.stderr.isatty()
+    shown = {"decile": -1}
+
+    def show(done: int, total: int, extra: str = ""):
+        frac = done / max(total, 1)
+        el = time.perf_counter() - start
+        if tty:
+            sys.stderr.write(f"\r{label} [{'#' * int(30 * frac):<30}] {done}/{total} {el:5.1f}s {extra}\033[K")
+            if done >= total:
+                sys.stderr.write("\n")
+        elif int(10 * frac) > shown["decile"]:
+            shown["decile"] = int(10 * frac)
+            sys.stderr.write(f"{label} {done}/{total} {el:5.1f}s {extra}\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def parse_params(text: str | None, law, base, *, flag: str = "--params"):
+    """``"c1=5,c2=1"`` (any subset, each name once, overriding ``base``), or a preset name:
+    ``paper`` / ``improved`` (the paper's Fig. 7 gains) or ``traditional`` (Fig. 6)."""
+    from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL
+
+    if text is None:
+        return base
+    presets = {"paper": PAPER_IMPROVED, "improved": PAPER_IMPROVED, "traditional": PAPER_TRADITIONAL}
+    if text.strip() in presets:
+        preset = presets[text.strip()]
+        if law.params_type is not type(preset):
+            raise ConfigError(f"{flag} {text}: a preset of the SMC laws; law {law.name} takes {', '.join(law.param_names)}")
+        return law.params(**{k: v for k, v in preset.as_dict().items() if k in law.free_names})
+    items = [p.strip() for p in text.split(",") if p.strip()]
+    if not items:
+        raise ConfigError(f"{flag} is empty: give name=value pairs, e.g. {', '.join(f'{n}=...' for n in law.free_names[:2])}")
+    values = law.as_dict(base)
+    given = set()
+    for item in items:
+        name, sep, val = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise ConfigError(f"{flag} item {item!r}: write name=value, e.g. {law.free_names[0]}=1.0")
+        if name not in law.param_names:
+            raise ConfigError(
+                f"{flag}: unknown parameter {name!r} of law {law.name}{suggest(name, law.param_names)};"
+                f" its parameters are {', '.join(law.param_names)}"
+            )
+        if name in given:
+            raise ConfigError(f"{flag}: {name} is given twice; give each parameter once")
+        given.add(name)
+        try:
+            values[name] = float(val)
+        except ValueError:
+            raise ConfigError(f"{flag} {name}={val!r}: not a number") from None
+    pinned = dict(law.fixed)
+    return law.params(**{k: v for k, v in values.items() if k not in pinned or k in given})
+
+
+def add_run_options(sp, default_scenario: str, *, out_required: bool = True) -> None:
+    """``--scenario``, ``--law``, ``--params`` (alias ``--gains``), ``--switching``, ``--width``,
+    ``--observer-input`` and ``--out``."""
+    from jdsmc.laws import OBSERVER_INPUTS, SWITCHING
+
+    sp.add_argument("--scenario", default=default_scenario, help="built-in name or a .toml file (default %(default)s)")
+    sp.add_argument("--law", help="control law (default: the scenario's); jdsmc.laws.names() lists them")
+    sp.add_argument("--params", "--gains", dest="params", help="c1=5,c2=1,... (any subset over the scenario's), or paper / traditional")
+    sp.add_argument("--switching", choices=SWITCHING, help="override the scenario's switching function")
+    sp.add_argument("--width", type=float, help="switching width for sat/tanh/frac (units of s)")
+    sp.add_argument("--observer-input", choices=OBSERVER_INPUTS, help="what the SMC observer subtracts: the commanded u (paper) or the limiter's applied u")
+    if out_required:
+        sp.add_argument("--out", required=True, help="output directory")
+
+
+def scenario_from_args(args):
+    """The scenario with the command line's law, switching and observer options, and its parameters."""
+    import dataclasses
+    import math
+
+    from jdsmc import laws
+    from jdsmc.scenario import load_scenario
+
+    scn = load_scenario(args.scenario)
+    law = scn.law
+    if getattr(args, "law", None):
+        new = laws.get(args.law)
+        law = new.replace(switching=law.switching, width=law.width, observer_input=law.observer_input, integral=law.integral)
+    changes = {}
+    if getattr(args, "switching", None):
+        changes["switching"] = args.switching
+    if getattr(args, "width", None) is not None:
+        if not (math.isfinite(args.width) and args.width > 0):
+            raise ConfigError(f"--width {args.width}: must be finite and > 0")
+        changes["width"] = args.width
+    if getattr(args, "observer_input", None):
+        changes["observer_input"] = args.observer_input
+    law = law.replace(**changes) if changes else law
+    base = scn.params
+    if law.params_type is not type(base):
+        base = law.params()
+    elif law.fixed:
+        base = law.params(**{k: v for k, v in law.as_dict(base).items() if k in law.free_names})
+    params = parse_params(getattr(args, "params", None), law, base)
+    law.check(params, scn.model())
+    return dataclasses.replace(scn, law=law, params=params)
+
+
+def check_out_dir(out: str | Path) -> Path:
+    """Refuse an ``--out`` that cannot be written before any work is done: an existing file, or a
+    directory (or its first existing parent) that is not writable."""
+    import os
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: is an existing file, not a directory; give a directory path")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"--out {out}: {probe} is a file, so the directory cannot be created")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {probe} is not writable; choose another directory")
+    return out

@@ -1,0 +1,74 @@
+"""Control laws (SPEC §10): the interface, the built-in laws, and a registry by name.
+
+    law = jdsmc.laws.get("improved")          # or "traditional"; jdsmc.laws.names() lists them
+    p   = law.params(c1=5., c2=1., q=2., eps=1., g=0.95)
+    traj = jdsmc.simulate(dp, p, r=r, rd=rd, law=law.replace(switching="tanh", width=0.05))
+
+A user's law is a :class:`Law` built from a parameter type (:func:`make_params_type` over a
+tuple of :class:`Param`) and three pure functions; :func:`register` makes it available by name to
+scenarios and the CLI. Everything downstream (simulate, Monte Carlo, metrics, the tuner, baselines,
+reports) takes any law.
+"""
+
+from __future__ import annotations
+
+from jdsmc.errors import ConfigError, suggest
+from jdsmc.laws.base import (
+    FLOOR,
+    INTEGRAL_MODES,
+    OBSERVER_INPUTS,
+    SWITCHING,
+    Law,
+    LawInput,
+    Param,
+    Signals,
+    make_params_type,
+    switch,
+)
+from jdsmc.laws.smc import IMPROVED, PAPER_IMPROVED, PAPER_TRADITIONAL, TRADITIONAL, Gains
+
+__all__ = [
+    "Law",
+    "LawInput",
+    "Param",
+    "Signals",
+    "make_params_type",
+    "switch",
+    "get",
+    "names",
+    "register",
+    "SWITCHING",
+    "OBSERVER_INPUTS",
+    "INTEGRAL_MODES",
+    "FLOOR",
+    "IMPROVED",
+    "TRADITIONAL",
+    "Gains",
+    "PAPER_IMPROVED",
+    "PAPER_TRADITIONAL",
+]
+
+_REGISTRY: dict[str, Law] = {}
+
+
+def register(law: Law, *, replace: bool = False) -> Law:
+    """Make ``law`` available to :func:`get`, scenarios (``law = "name"``) and the CLI (``--law``)."""
+    if law.name in _REGISTRY and not replace:
+        raise ConfigError(f"a law named {law.name!r} is already registered; pass replace=True to override it")
+    _REGISTRY[law.name] = law
+    return law
+
+
+def get(name: str) -> Law:
+    """The registered law called ``name`` (with its default settings: ``sign`` switching)."""
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown law {name!r}{suggest(name, _REGISTRY)}; laws are {', '.join(_REGISTRY)}")
+    return _REGISTRY[name]
+
+
+def names() -> tuple[str, ...]:
+    return tuple(_REGISTRY)
+
+
+register(IMPROVED)
+register(TRADITIONAL)

@@ -1,0 +1,341 @@
+r"""The control-law interface (SPEC §10): what every law is, and what the simulator gives it.
+
+A :class:`Law` is one small value. Its static part (name, parameter type, switching kind, observer
+options, the functions) decides the compiled graph and lives in the pytree's treedef; its traced
+part (the smoothing ``width``) is a leaf, so annealing it never recompiles. Passing a law to a
+jitted function therefore needs no ``static_argnames``: the law *is* the static key plus one number.
+
+A law is three pure functions, all scan-shaped::
+
+    coef          = prepare(law, params, model)        # once per run, outside the scan
+    state         = init(law, coef, R0)                # before step 0
+    state, u, sig = step(law, coef, state, LawInput)   # one sample
+
+``LawInput`` carries the measured state ``x = (alpha, omega)``, the command ``R(k) = (r, rd)``, the
+previous command ``R(k-1)`` (``R(-1) := R(0)``) and ``u_applied(k-1)``, the deflection command the
+flight software's own rate/position limiter let through at the previous step (a controller knows
+its limiter's output; it does not know the lag state of the actuator behind it). ``sig`` is a
+:class:`Signals` (the sliding variable, the disturbance estimate and the integral state; a law
+without one of them returns zeros), which the simulator stores or folds into metrics.
+
+Parameters are a registered dataclass pytree whose class carries :data:`PARAMS`-style metadata: a
+tuple of :class:`Param` (name, feasible interval, default, unit). The tuner's bijections
+(:meth:`Law.from_unconstrained`) are derived from those intervals, so a user's law is tunable
+without any tuning code of its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError, concrete, suggest
+
+__all__ = [
+    "Law",
+    "Param",
+    "LawInput",
+    "Signals",
+    "SWITCHING",
+    "OBSERVER_INPUTS",
+    "INTEGRAL_MODES",
+    "switch",
+    "FLOOR",
+]
+
+#: Switching functions of SPEC §6; ``sign`` is the deployed law, the others are smooth (``width``).
+SWITCHING = ("sign", "sat", "tanh", "frac")
+#: What the SMC observer subtracts from its innovation (issue 16): ``commanded`` (the paper) or the
+#: limiter's ``applied`` output.
+OBSERVER_INPUTS = ("commanded", "applied")
+#: ``always`` integrate the error (the paper); ``conditional``: not while the limiter is active.
+INTEGRAL_MODES = ("always", "conditional")
+#: Margin that keeps a bijected parameter strictly inside an open bound, even in float32.
+FLOOR = 1e-4
+
+
+def switch(s: jax.Array, kind: str, width) -> jax.Array:
+    """Switching function ``sw(s)``: ``sign`` (the deployed law), ``sat(s/width)``, ``tanh(s/width)``
+    or ``s / (|s| + width)``. ``kind`` is static (it changes the graph); ``width`` is a traced leaf.
+    """
+    if kind == "sign":
+        return jnp.sign(s)
+    if kind == "sat":
+        return jnp.clip(s / width, -1.0, 1.0)
+    if kind == "tanh":
+        return jnp.tanh(s / width)
+    if kind == "frac":
+        return s / (jnp.abs(s) + width)
+    raise ConfigError(f"switching = {kind!r}: must be one of {', '.join(SWITCHING)}{suggest(kind, SWITCHING)}")
+
+
+class LawInput(NamedTuple):
+    """What the simulator hands a law at step ``k`` (tuples of scalars: see :func:`jdsmc.laws.smc.dot`)."""
+
+    x: tuple  # measured (alpha, omega)
+    R: tuple  # (r(k), rd(k))
+    R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) = R(0)
+    u_applied_prev: jax.Array  # what the limiter let through at k-1 (0 before step 0)
+
+
+class Signals(NamedTuple):
+    """Per-step internal signals a law reports (zeros where a law has no such thing)."""
+
+    s: jax.Array  # sliding variable (or the tracking error for a law without a surface)
+    dhat: jax.Array  # disturbance estimate
+    theta: jax.Array  # integral state
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One parameter of a law: its feasible interval, default, unit and meaning.
+
+    The interval is ``lower <(=) value <(=) upper``; ``per_T`` makes the upper bound apply to
+    ``value * T`` (e.g. ``qT < 1``). ``upper = None`` is unbounded. The tuner maps an unconstrained
+    real onto it: ``lower (+ FLOOR) + softplus(z)`` when unbounded, otherwise
+    ``(lower + (upper - lower) squash(z)) [/ T]`` with ``squash`` a sigmoid kept ``FLOOR`` inside.
+    """
+
+    name: str
+    default: float
+    lower: float = 0.0
+    upper: float | None = None
+    lower_open: bool = False
+    upper_open: bool = True
+    per_T: bool = False
+    unit: str = ""
+    doc: str = ""
+
+    def allowed(self) -> str:
+        """The interval in words (``> 0``, ``in [0, 2)``, ``> 0, with qT < 1``), for messages and docs."""
+        if self.upper is None:
+            return f"{'>' if self.lower_open else '>='} {self.lower:g}"
+        if self.per_T:
+            return f"{'>' if self.lower_open else '>='} {self.lower:g}, with {self.name}T {'<' if self.upper_open else '<='} {self.upper:g}"
+        return f"in {'(' if self.lower_open else '['}{self.lower:g}, {self.upper:g}{')' if self.upper_open else ']'}"
+
+    def check(self, v: float, T: float | None = None) -> str | None:
+        """``None`` if ``v`` is feasible, else why not."""
+        if not math.isfinite(v):
+            return "must be finite"
+        if v < self.lower or (self.lower_open and v == self.lower):
+            return f"must be {self.allowed()}"
+        if self.upper is not None and (not self.per_T or T is not None):
+            y = v * T if self.per_T else v
+            if y > self.upper or (self.upper_open and y == self.upper):
+                extra = f" (T = {T:g}: {self.name}T = {y:g})" if self.per_T else ""
+                fix = f"; use {self.name} < {self.upper / T:g}" if self.per_T else ""
+                return f"must be {self.allowed()}{extra}{fix}"
+        return None
+
+    # --- the tuner's bijection (see the class docstring) -----------------------------------------
+
+    def forward(self, z, T, upper=None):
+        upper = self.upper if upper is None else upper
+        if upper is None:
+            lo = self.lower + FLOOR if self.lower_open else self.lower
+            return lo + jax.nn.softplus(z)
+        y = self.lower + (upper - self.lower) * _squash(z)
+        return y / T if self.per_T else y
+
+    def inverse(self, v, T, upper=None):
+        upper = self.upper if upper is None else upper
+        v = jnp.asarray(v, dtype=jnp.result_type(float))
+        if upper is None:
+            lo = self.lower + FLOOR if self.lower_open else self.lower
+            return _softplus_inv(jnp.maximum(v - lo, FLOOR))
+        y = v * T if self.per_T else v
+        return _unsquash((y - self.lower) / (upper - self.lower))
+
+
+def _softplus_inv(y):
+    return y + jnp.log(-jnp.expm1(-y))  # log(expm1(y)), accurate for small and large y
+
+
+def _squash(z):
+    # a sigmoid mapped into [FLOOR, 1 - FLOOR]: saturation (|z| large, or float32) stays feasible
+    return FLOOR + (1.0 - 2.0 * FLOOR) * jax.nn.sigmoid(z)
+
+
+def _unsquash(y):
+    p = (jnp.clip(y, FLOOR * (1 + 1e-6), 1 - FLOOR * (1 + 1e-6)) - FLOOR) / (1.0 - 2.0 * FLOOR)
+    return jnp.log(p) - jnp.log1p(-p)
+
+
+def _context(law: Law, params, model):
+    """Default ``prepare``: hand the step the parameters and the model as they are."""
+    return (params, model)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Law:
+    """A control law (see the module docstring). Build variants with :meth:`replace`.
+
+    ``name``, ``params_type``, ``init_fn``, ``step_fn``, ``prepare_fn``, ``fixed``, ``switching``,
+    ``observer_input``, ``integral`` and ``doc`` are static; ``width`` (switching width, units of
+    ``s``) is traced. ``fixed`` names parameters the law pins (the traditional law fixes
+    ``c2 = 0, g = 0``); they are not tuned and may not be given other values.
+    """
+
+    name: str
+    params_type: type
+    init_fn: Callable
+    step_fn: Callable
+    prepare_fn: Callable = _context
+    fixed: tuple[tuple[str, float], ...] = ()
+    check_fn: Callable | None = None  # (law, params, model) -> None, raises ConfigError
+    switching: str = "sign"
+    observer_input: str = "commanded"
+    integral: str = "always"
+    doc: str = ""
+    width: Any = 0.05
+
+    def __post_init__(self):
+        if self.switching not in SWITCHING:
+            raise ConfigError(f"switching = {self.switching!r}: must be one of {', '.join(SWITCHING)}{suggest(self.switching, SWITCHING)}")
+        if self.observer_input not in OBSERVER_INPUTS:
+            raise ConfigError(
+                f"observer_input = {self.observer_input!r}: must be one of {', '.join(OBSERVER_INPUTS)}"
+                f"{suggest(self.observer_input, OBSERVER_INPUTS)}"
+            )
+        if self.integral not in INTEGRAL_MODES:
+            raise ConfigError(f"integral = {self.integral!r}: must be one of {', '.join(INTEGRAL_MODES)}{suggest(self.integral, INTEGRAL_MODES)}")
+        if isinstance(self.width, int) and not isinstance(self.width, bool):
+            object.__setattr__(self, "width", float(self.width))
+        vals = concrete(self.width)
+        if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+            raise ConfigError(f"width = {vals[0]}: the switching width must be finite and > 0")
+        if not hasattr(self.params_type, "PARAMS"):
+            raise ConfigError(f"law {self.name!r}: params_type {self.params_type.__name__} needs a PARAMS tuple of jdsmc.laws.Param")
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    @property
+    def specs(self) -> tuple[Param, ...]:
+        return tuple(self.params_type.PARAMS)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.specs)
+
+    @property
+    def free_names(self) -> tuple[str, ...]:
+        """The parameters the tuner moves (all but :attr:`fixed`)."""
+        pinned = dict(self.fixed)
+        return tuple(n for n in self.param_names if n not in pinned)
+
+    def params(self, **values):
+        """The law's parameter pytree from keyword values (defaults for the rest; fixed ones pinned).
+
+        Unknown names get a "did you mean"; a value for a pinned parameter other than its pin is
+        refused (use the law that frees it)."""
+        names, pinned = self.param_names, dict(self.fixed)
+        for k, v in values.items():
+            if k not in names:
+                raise ConfigError(f"law {self.name}: unknown parameter {k!r}{suggest(k, names)}; its parameters are {', '.join(names)}")
+            if k in pinned and concrete(v) is not None and float(np.asarray(v)) != pinned[k]:
+                raise ConfigError(f"law {self.name}: {k} is fixed at {pinned[k]:g}; use law 'improved' to set it")
+        full = {p.name: p.default for p in self.specs}
+        full.update(pinned)
+        full.update({k: v for k, v in values.items() if k not in pinned})
+        return self.params_type(**full)
+
+    def as_dict(self, params) -> dict[str, float]:
+        return {n: float(getattr(params, n)) for n in self.param_names}
+
+    def check(self, params, model=None) -> None:
+        """Raise :class:`ConfigError` unless ``params`` are feasible (concrete values only)."""
+        if self.check_fn is not None and model is not None:
+            self.check_fn(self, params, model)  # the law's own messages first (e.g. qT, CeF)
+        T = None if model is None else float(np.asarray(model.T))
+        for p in self.specs:
+            vals = concrete(getattr(params, p.name))
+            if vals is None:
+                return
+            for v in np.atleast_1d(vals[0]).reshape(-1):
+                why = p.check(float(v), T)
+                if why:
+                    raise ConfigError(f"{self.name} parameter {p.name} = {float(v):g}: {why}")
+
+    # --- the tuner's bijection ------------------------------------------------------------------
+
+    def from_unconstrained(self, z: jax.Array, T, upper: dict[str, float] | None = None):
+        """``z`` (n_free,) -> parameters strictly inside the feasible set. ``upper`` overrides
+        upper bounds for tuning (e.g. ``{"g": 1.0}``: the paper's proof range)."""
+        upper = upper or {}
+        pinned = dict(self.fixed)
+        vals, i = {}, 0
+        for p in self.specs:
+            if p.name in pinned:
+                vals[p.name] = jnp.asarray(pinned[p.name], z.dtype)
+            else:
+                vals[p.name] = p.forward(z[i], T, upper.get(p.name))
+                i += 1
+        return self.params_type(**vals)
+
+    def to_unconstrained(self, params, T, upper: dict[str, float] | None = None) -> jax.Array:
+        """Inverse of :meth:`from_unconstrained` (values outside its range are clipped into it)."""
+        upper = upper or {}
+        return jnp.stack([p.inverse(getattr(params, p.name), T, upper.get(p.name)) for p in self.specs if p.name in self.free_names])
+
+    # --- the three pure functions -----------------------------------------------------------------
+
+    def prepare(self, params, model):
+        return self.prepare_fn(self, params, model)
+
+    def init(self, coef, R0):
+        return self.init_fn(self, coef, R0)
+
+    def step(self, coef, state, inp: LawInput):
+        return self.step_fn(self, coef, state, inp)
+
+    def switch(self, s):
+        """This law's switching function of ``s`` (its kind and width)."""
+        return switch(s, self.switching, self.width)
+
+    def replace(self, **changes) -> Law:
+        return dataclasses.replace(self, **changes)
+
+    def __repr__(self) -> str:
+        opts = f"switching={self.switching!r}"
+        if self.switching != "sign":
+            opts += f", width={self.width}"
+        if self.observer_input != "commanded":
+            opts += f", observer_input={self.observer_input!r}"
+        if self.integral != "always":
+            opts += f", integral={self.integral!r}"
+        return f"Law({self.name!r}, {opts})"
+
+
+_STATIC = [f.name for f in dataclasses.fields(Law) if f.name != "width"]
+jax.tree_util.register_dataclass(Law, data_fields=["width"], meta_fields=_STATIC)
+
+
+def make_params_type(cls):
+    """Class decorator for a law's parameter type: a frozen dataclass pytree whose fields are the
+    names of ``cls.PARAMS``. Python ints become floats; range checks need the model (``qT < 1``),
+    so they live in :meth:`Law.check`, run at every public boundary."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    if names != [p.name for p in cls.PARAMS]:
+        raise TypeError(f"{cls.__name__}: fields {names} must match PARAMS {[p.name for p in cls.PARAMS]}")
+    original = getattr(cls, "__post_init__", None)
+
+    def __post_init__(self):
+        for n in names:
+            v = getattr(self, n)
+            if v is None or isinstance(v, (str, bytes, bool)):
+                raise ConfigError(f"{cls.__name__}.{n} = {v!r}: must be a number")
+            if isinstance(v, int):
+                object.__setattr__(self, n, float(v))
+        if original is not None:
+            original(self)
+
+    cls.__post_init__ = __post_init__
+    return jax.tree_util.register_dataclass(cls)

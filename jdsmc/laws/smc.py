@@ -1,0 +1,268 @@
+r"""The paper's sliding-mode laws (SPEC §3, paper eq. 4-10): ``improved`` and ``traditional``.
+
+With ``Ce = [c1, 1]``, ``CeF = Ce F`` and ``R = [r, rd]``, one step of the law is, in this order::
+
+    R1(k)    = 2 R(k) - R(k-1)                               # linear extrapolation, R(-1) := R(0)
+    e(k)     = r(k) - alpha(k)
+    theta(k) = theta(k-1) + c2 T e(k-1)                      # theta(0) = 0
+    s(k)     = Ce (R(k) - x(k)) + theta(k)
+    dhat(k)  = dhat(k-1) + g/CeF ((1-qT) s(k-1) - eps T sw(s(k-1)) - s(k))   # dhat(0) = 0
+    u(k)     = -dhat(k) + (Ce R1 - Ce G x - (1-qT) s + eps T sw(s) + theta + c2 T e) / CeF
+
+so that, without disturbance, ``s(k+1) = (1-qT) s(k) - eps T sw(s(k))`` (the discrete exponential
+reaching law, eq. 7). ``traditional`` is the same law with ``c2 = 0, g = 0`` pinned.
+
+Two options beyond the paper (static settings of the law, defaults = the paper):
+
+* ``observer_input = "applied"``: the observer's innovation also subtracts what the limiter took
+  away at the previous step, ``dhat(k) = dhat(k-1) + g ((target(k-1) - s(k)) / CeF - (u_applied(k-1)
+  - u(k-1)))``. With the paper's update, a rate or position limit that cannot follow ``u`` is
+  "estimated" as disturbance, fed back, and winds up (docs/design.md, "Actuator-aware observer").
+  The controller is assumed to know its limiter's output, not the actuator's lag state.
+* ``integral = "conditional"``: ``theta`` does not integrate while the limiter was active at
+  ``k - 1`` (``u_applied(k-1) != u(k-1)``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError, concrete, suggest
+from jdsmc.laws.base import Law, LawInput, Param, Signals, make_params_type, switch
+from jdsmc.plant import DiscretePlant
+
+__all__ = [
+    "Gains",
+    "GAIN_NAMES",
+    "IMPROVED",
+    "TRADITIONAL",
+    "PAPER_IMPROVED",
+    "PAPER_TRADITIONAL",
+    "check_feasible",
+    "LawCoefficients",
+    "ControllerState",
+    "dot",
+    "matvec",
+]
+
+#: |CeF| below this is treated as singular: the law divides by CeF.
+CEF_MIN = 1e-9
+
+
+@make_params_type
+class Gains:
+    """The five gains of the improved law.
+
+    ``c1 > 0`` [1/s] surface slope, ``c2 >= 0`` [1/s^2] integral gain, ``q > 0`` [1/s] reaching
+    rate (with ``qT < 1``, checked against a plant by :func:`check_feasible`), ``eps >= 0``
+    [deg/s] switching gain, ``0 <= g < 2`` observer gain (the paper's proof assumes ``0 < g < 1``;
+    the observer recursion ``dtilde(k+1) = (1-g) dtilde(k) + ...`` is stable for ``0 < g < 2``).
+
+    Constructible from traced values (inside ``jit``/``grad``); range checks apply to concrete values.
+    """
+
+    PARAMS = (
+        Param("c1", 5.0, lower=0.0, lower_open=True, unit="1/s", doc="the sliding surface slope"),
+        Param("c2", 1.0, unit="1/s^2", doc="the integral gain; 0 disables the integral term"),
+        Param("q", 2.0, lower=0.0, lower_open=True, upper=1.0, per_T=True, unit="1/s", doc="the reaching rate"),
+        Param("eps", 1.0, unit="deg/s", doc="the switching gain"),
+        Param("g", 0.95, upper=2.0, doc="the observer gain; 0 disables the observer"),
+    )
+
+    c1: jax.Array
+    c2: jax.Array
+    q: jax.Array
+    eps: jax.Array
+    g: jax.Array
+
+    def __post_init__(self):
+        for p in self.PARAMS:
+            vals = concrete(getattr(self, p.name))
+            if vals is None:
+                return
+            for v in np.atleast_1d(vals[0]).reshape(-1):
+                why = p.check(float(v))
+                if why:
+                    raise ConfigError(f"gain {p.name} = {float(v)}: {why} ({p.doc})")
+
+    def as_dict(self) -> dict[str, float]:
+        return {n: float(getattr(self, n)) for n in GAIN_NAMES}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Gains:
+        for k in d:
+            if k not in GAIN_NAMES:
+                raise ConfigError(f"unknown gain {k!r}{suggest(k, GAIN_NAMES)}; gains are {', '.join(GAIN_NAMES)}")
+        missing = [n for n in GAIN_NAMES if n not in d]
+        if missing:
+            raise ConfigError(f"missing gain(s) {', '.join(missing)}; give all of {', '.join(GAIN_NAMES)}")
+        return cls(**{k: d[k] for k in GAIN_NAMES})
+
+    def replace(self, **changes) -> Gains:
+        return dataclasses.replace(self, **changes)
+
+    # A mapping view, so that scripts written for the old dict presets (``Gains(**PAPER_IMPROVED)``,
+    # ``dict(PAPER_IMPROVED)``) keep working now that the presets are Gains values.
+    def keys(self):
+        return GAIN_NAMES
+
+    def __getitem__(self, name: str):
+        return getattr(self, name)
+
+
+GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in Gains.PARAMS)
+
+
+def check_feasible(model: DiscretePlant, gains: Gains) -> None:
+    """Raise :class:`ConfigError` unless ``qT < 1`` and ``|Ce F|`` is not ~0 (concrete values only)."""
+    vals = concrete(gains.q, model.T, gains.c1, model.F)
+    if vals is None:
+        return
+    q, T, c1, F = vals
+    if np.any(q * T >= 1):
+        raise ConfigError(
+            f"gain q = {q} with T = {T}: qT = {q * T} must be < 1 (reaching law s(k+1) = (1-qT) s(k) ...);"
+            f" use q < {1 / T:g}"
+        )
+    if F.ndim == 1 and F.shape[0] >= 2:
+        cef = c1 * F[0] + F[1]
+        if np.any(np.abs(cef) < CEF_MIN) or not np.all(np.isfinite(cef)):
+            raise ConfigError(
+                f"gain c1 = {c1}: CeF = c1*F[0] + F[1] = {cef} is ~0, the law divides by it;"
+                " change c1 (or check that the plant's input reaches the rate)"
+            )
+
+
+# --- scalar layout helpers ----------------------------------------------------------------------
+
+
+def dot(a, b):
+    """``sum_j a[j] b[j]`` for short vectors given as arrays or tuples of scalars.
+
+    Why: the simulator keeps each state component as its own scalar (a tuple, not a (2,) array),
+    so that under ``vmap`` every component is a contiguous (B,) array; a per-seed ``@`` on a (2,)
+    array would become strided access and tiny batched matrix products on CPU. The unrolled sum
+    stays elementwise over the seed axis and fuses with the rest of the step.
+    """
+    out = a[0] * b[0]
+    for j in range(1, len(b)):
+        out = out + a[j] * b[j]
+    return out
+
+
+def matvec(G, z) -> tuple:
+    """``G @ z`` for a small square ``G`` ((n, n) array or nested tuple) and a tuple ``z``."""
+    return tuple(dot(G[i], z) for i in range(len(z)))
+
+
+# --- the law --------------------------------------------------------------------------------------
+
+
+class LawCoefficients(NamedTuple):
+    """Step-invariant numbers of the law, computed once outside the scan."""
+
+    Ce: jax.Array  # (2,) [c1, 1]
+    CeG: jax.Array  # (2,) Ce @ G
+    inv_CeF: jax.Array  # () 1 / (Ce F)
+    a: jax.Array  # () 1 - qT
+    b: jax.Array  # () eps T
+    c2T: jax.Array  # () c2 T
+    g_over_CeF: jax.Array  # () g / (Ce F)
+    g: jax.Array  # () observer gain (the actuator-aware innovation term)
+    width: jax.Array  # () switching width, in the model's dtype
+
+
+def _prepare(law: Law, gains: Gains, model: DiscretePlant) -> LawCoefficients:
+    """Hoist everything that does not change from step to step (``Ce``, ``CeG``, ``1/CeF``, ...)."""
+    G, F, T = jnp.asarray(model.G), jnp.asarray(model.F), model.T
+    c1 = jnp.asarray(gains.c1, dtype=G.dtype)
+    Ce = jnp.stack([c1, jnp.ones_like(c1)])
+    CeF = Ce @ F
+    return LawCoefficients(
+        Ce=Ce,
+        CeG=Ce @ G,
+        inv_CeF=1.0 / CeF,
+        a=1.0 - gains.q * T,
+        b=gains.eps * T,
+        c2T=gains.c2 * T,
+        g_over_CeF=gains.g / CeF,
+        g=jnp.asarray(gains.g, G.dtype),
+        width=jnp.asarray(law.width, dtype=G.dtype),
+    )
+
+
+class ControllerState(NamedTuple):
+    """What the law remembers from step k-1."""
+
+    theta: jax.Array  # theta(k-1)
+    e_prev: jax.Array  # e(k-1)
+    dhat: jax.Array  # dhat(k-1)
+    s_pred: jax.Array  # (1-qT) s(k-1) - eps T sw(s(k-1)): the reaching law's target for s(k)
+    armed: jax.Array  # 0 at k = 0 (no observer update yet), 1 afterwards
+    u_prev: jax.Array | None  # u(k-1) as commanded; kept only when an option needs it
+
+
+def _needs_u_prev(law: Law) -> bool:
+    return law.observer_input == "applied" or law.integral == "conditional"
+
+
+def _init(law: Law, coef: LawCoefficients, R0: tuple) -> ControllerState:
+    """``theta = dhat = 0``, no observer update at k = 0."""
+    z = jnp.zeros_like(R0[0])
+    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z if _needs_u_prev(law) else None)
+
+
+def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
+    """One step of SPEC §3 (the module docstring), from the measured ``x`` and the command ``R``."""
+    x, R, Rp = inp.x, inp.R, inp.R_prev
+    R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
+    e = R[0] - x[0]
+    if law.integral == "conditional":
+        theta = state.theta + jnp.where(inp.u_applied_prev == state.u_prev, coef.c2T * state.e_prev, 0.0)
+    else:
+        theta = state.theta + coef.c2T * state.e_prev
+    s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
+    dhat = state.dhat + state.armed * coef.g_over_CeF * (state.s_pred - s)
+    if law.observer_input == "applied":
+        # what the limiter removed is not disturbance: zero when it is inactive (bit-identical then)
+        dhat = dhat - state.armed * coef.g * (inp.u_applied_prev - state.u_prev)
+    sw = switch(s, law.switching, coef.width)
+    u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
+    new = ControllerState(
+        theta=theta,
+        e_prev=e,
+        dhat=dhat,
+        s_pred=coef.a * s - coef.b * sw,
+        armed=jnp.ones_like(state.armed),
+        u_prev=u if _needs_u_prev(law) else None,
+    )
+    return new, u, Signals(s=s, dhat=dhat, theta=theta)
+
+
+def _check(law: Law, gains: Gains, model: DiscretePlant) -> None:
+    check_feasible(model, gains)
+
+
+IMPROVED = Law(
+    name="improved",
+    params_type=Gains,
+    init_fn=_init,
+    step_fn=_step,
+    prepare_fn=_prepare,
+    check_fn=_check,
+    doc="The paper's law (SPEC §3): integral surface, exponential reaching law, disturbance observer.",
+)
+TRADITIONAL = IMPROVED.replace(
+    name="traditional",
+    fixed=(("c2", 0.0), ("g", 0.0)),
+    doc="Traditional DSMC (SPEC §3): the improved law with c2 = 0 (no integral) and g = 0 (no observer).",
+)
+
+#: The paper's gains of Fig. 7 (improved) and Fig. 6 (traditional: c2 = 0, g = 0).
+PAPER_IMPROVED = Gains(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
+PAPER_TRADITIONAL = Gains(c1=5.0, c2=0.0, q=2.0, eps=1.0, g=0.0)
