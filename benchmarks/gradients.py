@@ -29,10 +29,11 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdsmc.montecarlo import world  # noqa: E402
+from jdsmc.montecarlo import experiment  # noqa: E402
 from jdsmc.scenario import load_scenario  # noqa: E402
 from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
-from tuning.objective import batch_cost, cost_config, cvar_count  # noqa: E402
+from tuning.objective import batch_cost  # noqa: E402
+from tuning.objective import objective as tuning_objective  # noqa: E402
 from tuning.optimize import make_step  # noqa: E402
 from tuning.params import from_unconstrained, to_unconstrained  # noqa: E402
 
@@ -48,14 +49,13 @@ def _median_time(fn, repeats=3):
 
 
 def objective(scn, B: int):
-    t = scn.tuning
-    w, cfg = world(scn), cost_config(scn)
+    exp, obj = experiment(scn), tuning_objective(scn, B).replace(aggregate="mean", tail=None)
+    law = scn.law.replace(switching="tanh", width=0.05)
     key = jax.random.key(0)
     seeds = shard_seeds(jnp.arange(B, dtype=jnp.uint32), seed_mesh())
-    static = dict(switching="tanh", uncertain=True, tracking=t.tracking, how="mean", tail=cvar_count(B, 0.9))
 
     def f(z):
-        return batch_cost(w, cfg, from_unconstrained(z, scn.T, 1.0), key, seeds, 0.05, **static)[0]
+        return batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), key, seeds)[0]
 
     return f, to_unconstrained(scn.gains, scn.T, 1.0)
 
@@ -94,11 +94,11 @@ def main() -> None:
     comp = {}
     for mode in ("rev", "fwd"):
         scn = base.replace(tuning=dataclasses.replace(base.tuning, grad_mode=mode))
-        init, step = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
+        ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
         zz = to_unconstrained(scn.gains, scn.T, 1.0)
-        args = (zz, init(zz), jnp.asarray(0.5, zz.dtype), *step.extra)
+        args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args)
         t0 = time.perf_counter()
-        lowered = step.jitted.lower(*args)
+        lowered = ts.update.lower(*args)
         t1 = time.perf_counter()
         lowered.compile()
         t2 = time.perf_counter()
@@ -125,15 +125,14 @@ def main() -> None:
 
         sys.path.insert(0, os.path.dirname(__file__))
         import throughput as tp
-    kernel = tp._numba_kernels()
-    if kernel is None:
+    if tp.numba is None:
         print("Numba not installed: finite-difference comparison skipped")
     else:
-        p = tp.problem(a.batch, 2000)
+        p, _, _ = tp.problem(a.batch, 2000)
         noise = np.random.default_rng(0).standard_normal((a.batch, 2000)).astype(np.float32)
-        tp.numba_run(kernel, p, noise, False)
+        tp.numba_run(p, noise, False)
         t0 = time.perf_counter()
-        tp.numba_run(kernel, p, noise, False)
+        tp.numba_run(p, noise, False)
         t_numba = time.perf_counter() - t0
         fd = 10 * 2 * t_numba  # central differences on 5 gains, 2 commands per seed
         t_best = min(t_r, t_w)

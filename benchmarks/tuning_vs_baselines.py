@@ -20,7 +20,7 @@ import jax
 import numpy as np
 
 import tuning
-from jdsmc.control import PAPER_IMPROVED, Gains
+from jdsmc import PAPER_IMPROVED
 from jdsmc.scenario import load_scenario
 from tuning.objective import evaluate_cost
 
@@ -47,9 +47,10 @@ def main() -> None:
             t0 = time.perf_counter()
             found[name] = fn(scn, res.steps, seed=r).gains
             walls[name].append(time.perf_counter() - t0)
-        found["paper"] = Gains(**PAPER_IMPROVED)
+        found["paper"] = PAPER_IMPROVED
+        sign = scn.law.replace(switching="sign", width=t.width_final)
         for name, g in found.items():
-            c, _ = evaluate_cost(scn, g, key, held, switching="sign", width=t.width_final)
+            c, _ = evaluate_cost(scn, g, key, held, law=sign)
             rows[name].append(c)
         print(f"restart {r}: " + "  ".join(f"{k} {v[-1]:.4f}" for k, v in rows.items()), flush=True)
     print(f"\n{a.scenario}: held-out cost (sign switching), {a.restarts} restarts, budget {base.tuning.steps} evaluations"

@@ -95,6 +95,7 @@ def parse_params(text: str | None, law, base, *, flag: str = "--params"):
     if not items:
         raise ConfigError(f"{flag} is empty: give name=value pairs, e.g. {', '.join(f'{n}=...' for n in law.free_names[:2])}")
     values = law.as_dict(base)
+    noun = "gain" if law.params_type.__name__ == "Gains" else "parameter"
     given = set()
     for item in items:
         name, sep, val = item.partition("=")
@@ -103,8 +104,8 @@ def parse_params(text: str | None, law, base, *, flag: str = "--params"):
             raise ConfigError(f"{flag} item {item!r}: write name=value, e.g. {law.free_names[0]}=1.0")
         if name not in law.param_names:
             raise ConfigError(
-                f"{flag}: unknown parameter {name!r} of law {law.name}{suggest(name, law.param_names)};"
-                f" its parameters are {', '.join(law.param_names)}"
+                f"{flag}: unknown {noun} {name!r} of law {law.name}{suggest(name, law.param_names)};"
+                f" its {noun}s are {', '.join(law.param_names)}"
             )
         if name in given:
             raise ConfigError(f"{flag}: {name} is given twice; give each parameter once")

@@ -129,7 +129,7 @@ def _top_keys() -> dict:
         "horizon": Key("float", "> 0 s (a whole number of samples T)", lambda v: v > 0, 10.0),
         "x0": Key("floats", "a list [alpha0 deg, omega0 deg/s]", lambda v: len(v) == 2, [-3.0, 0.0]),
         "steady_start": Key("float", ">= 0 s, and < horizon", lambda v: v >= 0, 5.0),
-        "div_limit": Key("float", "> 0 deg, and > |alpha0|", lambda v: v > 0, 90.0),
+        "div_limit": Key("float", "> 0 deg, and above the initial angle alpha0", lambda v: v > 0, 90.0),
         "u_limit": Key("float", "> 0 deg (elevator limit for metrics and the tuning penalty)", lambda v: v > 0, 20.0),
     }
 

@@ -47,7 +47,8 @@ def key(
     """A dataclass field carrying its scenario :class:`Key`. ``toml_default`` is the value a
     scenario gets when the key is omitted, if it differs from the field's own default (e.g. a
     disturbance component is off by default, but its table's sigma defaults to 0.5)."""
-    k = Key(kind, allowed, ok, default if toml_default is MISSING else toml_default, choices, toml)
+    scenario_default = default if toml_default is MISSING else toml_default
+    k = Key(kind, allowed, ok, None if scenario_default is MISSING else scenario_default, choices, toml)
     return dataclasses.field(default=default, metadata={"key": k})
 
 

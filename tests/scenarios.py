@@ -34,3 +34,21 @@ def scenario_toml(
 
 def scenario(name: str = "test", **kw) -> Scenario:
     return parse_scenario(tomllib.loads(scenario_toml(**kw)), name=name)
+
+
+def cost_fn(scn: Scenario, *, switching="tanh", width=0.05, how="mean", tail=None, seeds=4, uncertain=None):
+    """``f(z)``: the tuning objective of ``scn`` on seeds ``0 .. seeds-1`` through the public pieces."""
+    import jax
+    import jax.numpy as jnp
+
+    from jdsmc.montecarlo import experiment
+    from tuning.objective import batch_cost, objective
+    from tuning.params import from_unconstrained
+
+    exp = experiment(scn)
+    if uncertain is not None:
+        exp = exp.replace(uncertain=uncertain)
+    obj = objective(scn, seeds).replace(aggregate=how, tail=tail)
+    law = scn.law.replace(switching=switching, width=width)
+    idx = jnp.arange(seeds, dtype=jnp.uint32)
+    return lambda z, seeds=idx: batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), jax.random.key(0), seeds)[0]

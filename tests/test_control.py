@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jdsmc import ConfigError, DiscretePlant, Gains, PitchPlant, check_feasible, discretize, switch
-from jdsmc.control import PAPER_IMPROVED
+from jdsmc import PAPER_IMPROVED
 
 DP = discretize(PitchPlant(), 0.005)
 

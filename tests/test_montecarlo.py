@@ -5,7 +5,7 @@ import pytest
 from scenarios import scenario
 
 from jdsmc import ConfigError, Gains
-from jdsmc.montecarlo import monte_carlo, rollout_seed, seed_keys, seed_trajectories, world
+from jdsmc.montecarlo import experiment, monte_carlo, rollout_seed, seed_keys, seed_trajectories
 
 SMALL_TABLES = {
     "disturbance.white": {"sigma": 0.1},
@@ -51,9 +51,10 @@ def test_seed_metrics_independent_of_batch_and_chunk_size(scn):
 
 
 def test_vmap_consistency_of_rollout_seed(scn):
-    w = world(scn)
+    exp = experiment(scn)
+    assert exp.uncertain
     keys = seed_keys(jax.random.key(3), jnp.arange(5))
-    f = jax.jit(lambda k: rollout_seed(w, scn.gains, k, 0.05, switching="sign", uncertain=True))
+    f = jax.jit(lambda k: rollout_seed(exp, scn.law, scn.gains, k))
     batched = jax.vmap(f)(keys)
     for i in range(5):
         # an unbatched call is a different XLA program (no SIMD lanes): equal to rounding

@@ -32,13 +32,10 @@ SCRIPT = textwrap.dedent(
     import dataclasses
     t_rev = tuning.tune(scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev")), steps=3)
     # the reverse-mode gradient over a sharded seed bank, as the tuner compiles it
-    from jdsmc.montecarlo import world
     from jdsmc.sharding import seed_mesh, shard_seeds
-    from tuning.objective import batch_cost, cost_config
-    from tuning.params import from_unconstrained, to_unconstrained
-    w, cfg = world(scn), cost_config(scn)
-    loss = lambda z, seeds: batch_cost(w, cfg, from_unconstrained(z, scn.T, 1.0), jax.random.key(0), seeds, 0.05,
-        switching="tanh", uncertain=True, tracking="ise", how="mean", tail=None)[0]
+    from scenarios import cost_fn
+    from tuning.params import to_unconstrained
+    loss = cost_fn(scn)
     seeds = shard_seeds(jnp.arange(8, dtype=jnp.uint32), seed_mesh())
     hlo = jax.jit(jax.grad(loss)).lower(to_unconstrained(scn.gains, scn.T, 1.0), seeds).compile().as_text()
     print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
@@ -56,6 +53,7 @@ SCN = scenario_toml(
 def _run(devices: int) -> dict:
     env = dict(os.environ)
     env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(os.path.abspath(__file__)), env.get("PYTHONPATH", "")])
     p = subprocess.run([sys.executable, "-c", SCRIPT, SCN], capture_output=True, text=True, env=env, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     return json.loads(p.stdout.strip().splitlines()[-1])

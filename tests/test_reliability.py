@@ -76,10 +76,22 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
-    assert "--resume" in stdout and "checkpoint saved" in stdout
+    assert "--resume" in stderr and "checkpoint saved" in stderr and "--resume" not in stdout  # on stderr
     assert "Traceback" not in stderr
     with np.load(out / "checkpoint.npz") as f:
         assert int(f["step"]) >= 5
+    # the printed command continues the run as it is (it carries every setting the checkpoint checks)
+    cmd = stderr.split("continue with: ")[1].strip().splitlines()[0]
+    assert cmd.startswith("jdsmc tune") and "--steps" not in cmd  # nothing was overridden here
+    short = tmp_path / "short"
+    proc = subprocess.Popen(_tune_cmd(tiny, short, "--steps", "40", "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_checkpoint(proc, short / "checkpoint.npz", min_step=5)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    cmd = stderr.split("continue with: ")[1].strip().splitlines()[0]
+    assert "--steps 40" in cmd and "--seeds 3" in cmd, cmd
+    assert "--no-baselines" in cmd
+    assert main(cmd.split()[1:]) == 0
 
 
 def test_same_seed_same_bits_across_runs(tiny, tmp_path):

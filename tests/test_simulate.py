@@ -6,7 +6,7 @@ from reference_loop import simulate_numpy
 
 import jdsmc
 from jdsmc import ConfigError, Gains, LinearPlant, PitchPlant, discretize
-from jdsmc.control import PAPER_IMPROVED, PAPER_TRADITIONAL
+from jdsmc import PAPER_IMPROVED, PAPER_TRADITIONAL
 
 T = 0.005
 N = 2000
@@ -34,7 +34,7 @@ def _random_gains(rng, T):
 
 @pytest.mark.parametrize("which", ["paper", "traditional", "random0", "random1", "random2"])
 def test_matches_numpy_reference_pitch(which):
-    rng = np.random.default_rng(abs(hash(which)) % 2**32)
+    rng = np.random.default_rng(abs(sum(map(ord, which))) + 11)
     gains = {"paper": Gains(**PAPER_IMPROVED), "traditional": Gains(**PAPER_TRADITIONAL)}.get(which) or _random_gains(rng, T)
     ref = jdsmc.sine(N, T)
     d = 0.5 + 0.5 * np.sin(np.pi * np.arange(N) * T) + 0.1 * rng.standard_normal(N)

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scenarios import PAPER, scenario_toml
+from scenarios import PAPER, cost_fn, scenario_toml
 
 from jdsmc import Gains
 from jdsmc.cli import main
-from jdsmc.montecarlo import world
+from jdsmc.metrics import tail_count
+from jdsmc.montecarlo import experiment
 from jdsmc.scenario import parse_scenario
 from tuning import from_unconstrained, to_unconstrained, tune
-from tuning.objective import batch_cost, cost_config, cvar_count
 from tuning.optimize import make_step
 
 SMALL = scenario_toml(
@@ -56,16 +56,7 @@ def test_bijection_maps_everything_into_the_feasible_set():
 
 
 def _loss(scn, how):
-    w, cfg = world(scn), cost_config(scn)
-    key = jax.random.key(0)
-    seeds = jnp.arange(4, dtype=jnp.uint32)
-
-    def f(z):
-        gains = from_unconstrained(z, scn.T, 1.0)
-        return batch_cost(w, cfg, gains, key, seeds, 0.1, switching="tanh", uncertain=True, tracking="ise",
-                          how=how, tail=cvar_count(4, 0.5))[0]
-
-    return f
+    return cost_fn(scn, width=0.1, how=how, tail=tail_count(4, 0.5) if how == "cvar" else None)
 
 
 @pytest.mark.parametrize("how", ["mean", "cvar"])
@@ -97,14 +88,17 @@ def test_short_run_decreases_training_cost(scn):
 
 
 def test_no_recompilation_after_first_step(scn):
-    opt_init, step = make_step(scn, np.arange(4), jax.random.key(0), 10)
+    ts = make_step(scn, np.arange(4), jax.random.key(0), 10)
     z = to_unconstrained(scn.gains, scn.T, 1.0)
-    s = opt_init(z)
-    z, s, _ = step(z, s, jnp.asarray(0.5))
-    n = step.jitted._cache_size()
+    s = ts.init(z)
+    z, s, _ = ts.step(z, s, jnp.asarray(0.5))
+    n = ts.update._cache_size()
     for width in (0.3, 0.1, 0.01):
-        z, s, _ = step(z, s, jnp.asarray(width))
-    assert step.jitted._cache_size() == n == 1
+        z, s, _ = ts.step(z, s, jnp.asarray(width))
+    # other gains, seeds and objective weights are traced too
+    exp, obj, key, seeds = ts.args
+    ts.update(z, s, ts.law.replace(width=jnp.asarray(0.5)), exp, obj.replace(w_chat=obj.w_chat * 3), jax.random.key(9), seeds + 7)
+    assert ts.update._cache_size() == n == 1
 
 
 def test_resume_equals_uninterrupted(scn, tmp_path):
@@ -113,6 +107,50 @@ def test_resume_equals_uninterrupted(scn, tmp_path):
     assert part.steps == 5
     rest = tune(scn, steps=12, out=tmp_path / "b", resume=True)
     assert rest.steps == 12
+    np.testing.assert_array_equal(rest.z, full.z)
+    assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
+
+
+@pytest.mark.parametrize("where", ["after-compute", "in-progress", "in-checkpoint-write"])
+@pytest.mark.parametrize("at", [3, 4, 9])
+def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, tmp_path, monkeypatch, where, at):
+    """Ctrl-C lands wherever the loop is: while it waits for a step's result (the result is then
+    not committed), after the commit, or inside the checkpoint write. Resuming always gives the
+    uninterrupted run's gains exactly (no step applied twice or lost)."""
+    import tuning.optimize as opt
+    from tuning import TuneInterrupted
+
+    full = tune(scn, steps=12)
+    calls = {"n": 0}
+
+    def trip():
+        calls["n"] += 1
+        if calls["n"] == at:
+            raise KeyboardInterrupt
+
+    if where == "after-compute":
+        real = jax.device_get
+        monkeypatch.setattr(opt.jax, "device_get", lambda x: (trip(), real(x))[1])
+    elif where == "in-checkpoint-write":
+        at = at % 3 + 1  # the 1st or 2nd of the checkpoints at steps 4, 8, 12
+        real_save = opt._save
+
+        def save(path, *a):
+            if calls["n"] + 1 == at:  # die inside the atomic write: after the temp file exists
+                calls["n"] += 1
+                with opt.atomic_path(path) as tmp:
+                    open(tmp, "wb").write(b"half a checkpoint")
+                    raise KeyboardInterrupt
+            calls["n"] += 1
+            return real_save(path, *a)
+
+        monkeypatch.setattr(opt, "_save", save)
+    progress = (lambda k, n, rec: trip()) if where == "in-progress" else None
+    with pytest.raises(TuneInterrupted):
+        tune(scn, steps=12, out=tmp_path, progress=progress)
+    monkeypatch.undo()
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    rest = tune(scn, steps=12, out=tmp_path, resume=True)
     np.testing.assert_array_equal(rest.z, full.z)
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
 
@@ -183,11 +221,11 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
 
     scn = scn if which == "tiny" else parse_scenario(tomllib.loads(LONG), name="long")
     assert (scn.N < BLOCK) == (which == "tiny") and scn.N % BLOCK
-    w = world(scn)
+    exp = experiment(scn)
     key = jax.random.key(5)
-    tr = rollout_seed(w, scn.gains, key, 0.05, switching="sign", uncertain=True)
+    tr = rollout_seed(exp, scn.law, scn.gains, key)
     for remat in (False, True):
-        acc = rollout_seed_sums(w, scn.gains, key, 0.05, 20.0, switching="sign", uncertain=True, remat=remat)
+        acc = rollout_seed_sums(exp, scn.law, scn.gains, key, remat=remat)
         m = batch_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=20.0)
         for a, b in ((acc.iae, m["iae"]), (acc.ise, m["ise"]), (acc.tv_u, m["tv_u"]), (acc.effort, m["effort"])):
             np.testing.assert_allclose(a, b, rtol=1e-12)
@@ -196,11 +234,13 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
         np.testing.assert_array_equal(acc.steps, scn.N)
         np.testing.assert_array_equal(acc.diverged, tr.diverged)
     # the same sums from arrays drawn beforehand (simulate.array_draw): the same numbers
-    from jdsmc.montecarlo import seed_setup
-    from jdsmc.simulate import array_draw, rollout_sums
+    from jdsmc.metrics import rollout_sums
+    from jdsmc.montecarlo import seed_inputs, seed_loop
+    from jdsmc.simulate import array_draw
 
-    params, d, noise = seed_setup(w, scn.gains, key, 0.05, uncertain=True)
-    arr = jax.vmap(lambda r, rd: rollout_sums(params, w.x0, r, rd, *array_draw(d, noise), 20.0, switching="sign"))(w.r, w.rd)
+    lp = seed_loop(exp, scn.law, scn.gains, key)
+    d, noise = seed_inputs(exp, key)
+    arr = jax.vmap(lambda r, rd: rollout_sums(scn.law, lp, exp.x0, r, rd, *array_draw(d, noise), 20.0))(exp.r, exp.rd)
     for a, b in zip(arr, acc, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12)
 
@@ -211,12 +251,7 @@ def test_gradient_memory_does_not_grow_with_horizon(mode):
     temp = []
     for horizon in (1.28, 12.8):
         s = parse_scenario(tomllib.loads(scenario_toml(horizon=horizon, tables={"disturbance.white": {"sigma": 0.1}})), name="m")
-        w, cfg = world(s), cost_config(s)
-        seeds = jnp.arange(8, dtype=jnp.uint32)
-
-        def f(z, w=w, cfg=cfg, s=s, seeds=seeds):
-            return batch_cost(w, cfg, from_unconstrained(z, s.T, 1.0), jax.random.key(0), seeds, 0.05,
-                              switching="tanh", uncertain=False, tracking="ise", how="mean", tail=None)[0]
+        f = cost_fn(s, seeds=8)
 
         g = jax.jacfwd(f) if mode == "fwd" else jax.grad(f)
         temp.append(jax.jit(g).lower(to_unconstrained(s.gains, s.T, 1.0)).compile().memory_analysis().temp_size_in_bytes)

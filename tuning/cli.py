@@ -49,6 +49,8 @@ def _resume_command(args, scn) -> str:
                     ("--heldout-seeds", args.heldout_seeds), ("--init", args.init)):
         if v is not None:
             parts.append(f"{flag} {v}")
+    if args.no_baselines:
+        parts.append("--no-baselines")
     return " ".join(parts + ["--resume"])
 
 

@@ -210,7 +210,7 @@ class Law:
             object.__setattr__(self, "width", float(self.width))
         vals = concrete(self.width)
         if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
-            raise ConfigError(f"width = {vals[0]}: the switching width must be finite and > 0")
+            raise ConfigError(f"width = {vals[0]}: the switching width must be > 0 (and finite)")
         if not hasattr(self.params_type, "PARAMS"):
             raise ConfigError(f"law {self.name!r}: params_type {self.params_type.__name__} needs a PARAMS tuple of jdsmc.laws.Param")
 
