@@ -150,9 +150,8 @@ class DiscretePlant:
 
 #: Taylor degree and squaring budget of :func:`expm_small`: with ``||X||_1 <= 1/2`` the truncation
 #: error of the degree-18 polynomial is below 1e-22 (relative to 1); 16 squarings cover
-#: ``||M||_1`` up to ``2^15`` (:func:`zoh` refuses more). The squarings are unrolled: as a
-#: ``fori_loop`` they cost 0.4 ms per iteration inside a Monte Carlo chunk (``monte_carlo`` of
-#: 4096 seeds: 0.21 s instead of 0.13 s).
+#: ``||M||_1`` up to ``2^15`` (:func:`zoh` refuses more). The squarings are unrolled: a
+#: ``fori_loop`` was slower inside a Monte Carlo chunk (docs/design.md, "ZOH").
 TAYLOR_DEGREE, MAX_SQUARINGS = 18, 16
 EXPM_NORM_MAX = 0.5 * 2.0**MAX_SQUARINGS
 

@@ -54,10 +54,9 @@ def per_device(fn, mesh: Mesh | None):
     the seeds: the leading axis of every leaf of ``seeded`` and of every output; ``shared``
     arguments are replicated. A no-op without a mesh or when the seeds do not split evenly.
 
-    Why not leave it to the partitioner: under ``grad``, the cotangent of a replicated input
-    (the gains) is summed over the seed axis at every time step of the backward loop, and with the
-    seeds sharded that sum became an all-reduce per step (1.8 s instead of 23 ms per gradient on
-    2 CPU devices). Inside ``shard_map`` each device sums its own seeds and one ``psum`` follows.
+    Why not leave it to the partitioner: under ``grad`` it put the all-reduce of the replicated
+    gains' cotangents inside the backward loop, once per time step (docs/design.md, "Devices");
+    inside ``shard_map`` each device sums its own seeds and one ``psum`` follows.
     """
     if mesh is None:
         return fn
