@@ -24,7 +24,12 @@ from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
 from jdsmc.schema import positive
 
-__all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate"]
+__all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate", "sample_actuator", "LAG_MIN"]
+
+#: A sampled lag below this [s] is simulated as this: at T = 5 ms, exp(-T / LAG_MIN) = e^-50, so the
+#: lag state equals the command to float64 precision, while the exact ZOH of the augmented state
+#: (which divides by tau) stays well conditioned.
+LAG_MIN = 1e-4
 
 
 def _positive(owner: str, **values):
@@ -110,11 +115,25 @@ def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None)
     return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
 
 
+def sample_actuator(key: jax.Array, act: Actuator, unc) -> Actuator:
+    """The true actuator of one seed: ``act`` with its lag and/or rate limit drawn uniformly from
+    ``unc.lag_tau`` / ``unc.rate_limit`` (:class:`jdsmc.disturbance.Uncertainty`) where declared."""
+    u = jax.random.uniform(key, (2,), dtype=jnp.result_type(float))
+    changes = {}
+    if unc.lag_tau is not None:
+        lo, hi = unc.lag_tau
+        changes["lag_tau"] = jnp.maximum(lo + (hi - lo) * u[0], LAG_MIN)
+    if unc.rate_limit is not None:
+        lo, hi = unc.rate_limit
+        changes["rate_limit"] = lo + (hi - lo) * u[1]
+    return dataclasses.replace(act, **changes)
+
+
 def actuate(act: Actuator, u: jax.Array, u_prev: jax.Array, T) -> jax.Array:
     """Commanded ``u(k)`` -> deflection command reaching the plant: rate limit, then saturation."""
     if act.rate_limit is not None:
         du = act.rate_limit * T
-        u = u_prev + jnp.clip(u - u_prev, -du, du)
+        u = jnp.clip(u, u_prev - du, u_prev + du)  # u itself (bit for bit) while within the rate
     if act.limit is not None:
         u = jnp.clip(u, -act.limit, act.limit)
     return u

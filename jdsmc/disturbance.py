@@ -146,11 +146,19 @@ class Uncertainty:
     """Relative half-widths of uniform factors on the true plant: ``cma`` (stiffness ``A[1,0]``),
     ``cmw`` (damping ``A[1,1]``), ``cmd`` (control ``B[1]``). ``cma = 0.3`` means a factor drawn
     from ``U(0.7, 1.3)``. The controller keeps the nominal model.
+
+    Unmodelled actuator dynamics: ``lag_tau = (lo, hi)`` [s] draws the true actuator's lag time
+    constant uniformly per seed, ``rate_limit = (lo, hi)`` [deg/s] its rate limit (each replaces
+    the scenario's ``[actuator]`` value; see :func:`jdsmc.actuator.sample_actuator`).
     """
 
     cma: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmw: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmd: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
+    lag_tau: tuple | None = key(None, kind="floats", allowed="[lo, hi] s with 0 <= lo <= hi (actuator lag, uniform per seed)",
+                                ok=lambda v: len(v) == 2 and 0 <= v[0] <= v[1])
+    rate_limit: tuple | None = key(None, kind="floats", allowed="[lo, hi] deg/s with 0 < lo <= hi (uniform per seed)",
+                                   ok=lambda v: len(v) == 2 and 0 < v[0] <= v[1])
 
     def __post_init__(self):
         _check(
@@ -159,6 +167,21 @@ class Uncertainty:
             cmw=(self.cmw, lambda v: (v >= 0) & (v < 1), "in [0, 1) (relative half-width)"),
             cmd=(self.cmd, lambda v: (v >= 0) & (v < 1), "in [0, 1) (relative half-width; the sign of Cmd must not flip)"),
         )
+        for name, lo_ok in (("lag_tau", lambda lo: lo >= 0), ("rate_limit", lambda lo: lo > 0)):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            if isinstance(v, list):
+                v = tuple(v)
+                object.__setattr__(self, name, v)
+            vals = concrete(*v) if isinstance(v, tuple) else None
+            if vals is not None and not (len(vals) == 2 and np.all(np.isfinite(vals)) and lo_ok(vals[0]) and vals[0] <= vals[1]):
+                raise ConfigError(f"uncertainty.{name} = {list(v)}: must be [lo, hi], finite, with {'0 <= lo' if name == 'lag_tau' else '0 < lo'} <= hi")
+
+    @property
+    def actuator(self) -> bool:
+        """Whether the true actuator is sampled per seed."""
+        return self.lag_tau is not None or self.rate_limit is not None
 
 
 def sample_plant(key: jax.Array, plant: PitchPlant | LinearPlant, unc: Uncertainty) -> LinearPlant:

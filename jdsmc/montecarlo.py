@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.actuator import Actuator, SensorNoise
+from jdsmc.actuator import Actuator, SensorNoise, sample_actuator
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
@@ -50,7 +50,7 @@ __all__ = [
     "MAX_SEED",
 ]
 
-DISTURBANCE, PLANT, SENSOR = 0, 1, 2
+DISTURBANCE, PLANT, SENSOR, ACTUATOR = 0, 1, 2, 3
 #: Seed indices are folded into the key as uint32: every index must lie in [0, MAX_SEED).
 MAX_SEED = 2**32
 
@@ -127,9 +127,13 @@ def seed_indices(seeds, what: str = "seeds") -> np.ndarray:
 
 
 def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
-    """One seed's loop parameters: its true plant (sampled when ``exp.uncertain``)."""
-    truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty) if exp.uncertain else exp.plant
-    return loop_params(law, params, exp.model, truth, actuator=exp.actuator, div_limit=exp.div_limit)
+    """One seed's loop parameters: its true plant and actuator (sampled when ``exp.uncertain``)."""
+    truth, act = exp.plant, exp.actuator
+    if exp.uncertain:
+        truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty)
+        if exp.uncertainty.actuator:
+            act = sample_actuator(jax.random.fold_in(key, ACTUATOR), act, exp.uncertainty)
+    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit)
 
 
 def seed_inputs(exp: Experiment, key: jax.Array):

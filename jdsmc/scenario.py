@@ -212,7 +212,7 @@ class Scenario:
     @property
     def has_uncertainty(self) -> bool:
         u = self.uncertainty
-        return any(float(getattr(u, k)) > 0 for k in ("cma", "cmw", "cmd"))
+        return u.actuator or any(float(getattr(u, k)) > 0 for k in ("cma", "cmw", "cmd"))
 
     def replace(self, **changes) -> Scenario:
         if "gains" in changes:

@@ -1,23 +1,26 @@
 """Gain tuning for jdsmc: bijections, objective, optax loop, gradient-free baselines, report.
 
-    from jdsmc.scenario import load_scenario
-    import tuning
-    result = tuning.tune(load_scenario("robust"))
-    report = tuning.heldout_report(scn, {"tuned": result.gains, **tuning.reference_candidates()})
+    import jdsmc, tuning
+    scn = jdsmc.load_scenario("robust")
+    result = tuning.tune(scn)
+    report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)})
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search
-from tuning.optimize import TuneInterrupted, TuneResult, tune
+from tuning.margin import lag_margin
+from tuning.optimize import NoBoundedRun, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.report import heldout_report, reference_candidates, robustness_condition
 
 __all__ = [
     "BaselineResult",
+    "NoBoundedRun",
     "TuneInterrupted",
     "TuneResult",
     "cma_es",
     "from_unconstrained",
     "heldout_report",
+    "lag_margin",
     "random_search",
     "reference_candidates",
     "robustness_condition",

@@ -18,6 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("--heldout-seeds", type=positive_int("heldout-seeds", 2**32), help="held-out seeds (default: [tuning] heldout_seeds)")
     p.add_argument("--init", help="initial parameters: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
+    p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/margin.py)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
     p.set_defaults(run=run)
@@ -26,7 +27,7 @@ def add_parser(sub) -> None:
 def _table(report: dict, order: list[str]) -> str:
     names = list(report["candidates"][order[0]]["gains"])
     head = " ".join(f"{n:>7s}" for n in names)
-    rows = [f"{'gains':13s} {head} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s}"]
+    rows = [f"{'gains':13s} {head} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s} {'lag ms':>6s}"]
     for name in order:
         c = report["candidates"][name]
         g = c["gains"]
@@ -37,8 +38,14 @@ def _table(report: dict, order: list[str]) -> str:
             f"{name:13s} {vals} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
             f" {m.get('sine', {}).get('iae', float('nan')):8.4f} {m.get('step', {}).get('iae', float('nan')):8.4f}"
             f" {m.get('sine', {}).get('tv_u_per_s', float('nan')):9.3f} {m.get('step', {}).get('tv_u_per_s', float('nan')):9.3f} {hs['n_diverged']:4d}"
+            + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
         )
     return "\n".join(rows)
+
+
+def _margin_ms(m: dict) -> str:
+    ms = f"{1e3 * m['margin_s']:.0f}"
+    return (">=" + ms) if m["limited_by"] == "tau_max" else ms
 
 
 def _resume_command(args, scn) -> str:
@@ -49,8 +56,9 @@ def _resume_command(args, scn) -> str:
                     ("--heldout-seeds", args.heldout_seeds), ("--init", args.init)):
         if v is not None:
             parts.append(f"{flag} {v}")
-    if args.no_baselines:
-        parts.append("--no-baselines")
+    for flag in ("no_baselines", "no_margin"):
+        if getattr(args, flag):
+            parts.append("--" + flag.replace("_", "-"))
     return " ".join(parts + ["--resume"])
 
 
@@ -95,7 +103,7 @@ def run(args) -> int:
     except tuning.TuneInterrupted as err:
         raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
     tune_s = time.perf_counter() - t0
-    cands = {"tuned": res.params, **tuning.reference_candidates()}
+    cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
     budget = res.steps
     if not args.no_baselines:
         cands["random_search"] = tuning.random_search(scn, budget).params
@@ -103,7 +111,7 @@ def run(args) -> int:
             cands["cma_es"] = tuning.cma_es(scn, budget).params
         except ConfigError as err:
             print(f"note: {err}; CMA-ES skipped")
-    report = tuning.heldout_report(scn, cands)
+    report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
     wall = time.perf_counter() - t0
     hist = res.history
     as_dict = lambda c: (c[0].as_dict(c[1]) if isinstance(c, tuple) else law.as_dict(c))  # noqa: E731
@@ -132,6 +140,10 @@ def run(args) -> int:
           f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
     print(_table(report, list(cands)))
     paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
-    print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3f}")
+    print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
+    wide = report["candidates"]["tuned"]["heldout/sign"].get("lag_range_x1.5")
+    if wide is not None:
+        print(f"tuned at 1.5x the declared lag range ({1e3 * wide['lag_tau'][0]:g}-{1e3 * wide['lag_tau'][1]:g} ms), held-out seeds:"
+              f" {wide['n_diverged']} diverged, IAE " + ", ".join(f"{k} {v:.4f}" for k, v in wide["iae"].items()))
     print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
     return 0

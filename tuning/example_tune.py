@@ -3,12 +3,12 @@
     python tuning/example_tune.py
 """
 
+import jdsmc
 import tuning
-from jdsmc.scenario import load_scenario
 
-scn = load_scenario("robust")
+scn = jdsmc.load_scenario("robust")
 result = tuning.tune(scn, steps=100)
-report = tuning.heldout_report(scn, {"tuned": result.gains, **tuning.reference_candidates()}, heldout_seeds=128)
+report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)}, heldout_seeds=128)
 for name, entry in report["candidates"].items():
     held = entry["heldout/sign"]
     gains = ", ".join(f"{k}={v:.3f}" for k, v in entry["gains"].items())

@@ -39,6 +39,7 @@ __all__ = [
     "aggregate",
     "aggregate_np",
     "batch_cost",
+    "evaluate",
     "evaluate_cost",
     "DIVERGED_COST",
 ]
@@ -89,8 +90,9 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
     )
 
 
-def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Cost per seed, shape (B,), and the mean cost terms (for logging)."""
+def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array):
+    """Cost per seed (B,), the mean cost terms (for logging), and whether any command of a seed
+    diverged (B,)."""
 
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
@@ -115,7 +117,7 @@ def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Arra
         "limit": jnp.mean(jnp.where(div, 0.0, limit)),
         "diverged": jnp.sum(div),
     }
-    return jnp.mean(run, axis=-1), terms
+    return jnp.mean(run, axis=-1), terms, jnp.any(div, axis=-1)
 
 
 def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
@@ -127,19 +129,28 @@ def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
 
 @jax.jit
 def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
-    """Aggregated cost of ``params`` over the seed indices ``seeds`` (B,), plus per-seed costs."""
-    per_seed, terms = seed_costs(exp, obj, law, params, seed_keys(key, seeds))
-    return aggregate(per_seed, obj), (per_seed, terms)
+    """Aggregated cost of ``params`` over the seed indices ``seeds`` (B,), and ``(per-seed costs,
+    mean terms, per-seed divergence)``."""
+    per_seed, terms, diverged = seed_costs(exp, obj, law, params, seed_keys(key, seeds))
+    return aggregate(per_seed, obj), (per_seed, terms, diverged)
+
+
+def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
+    """Per-seed costs of ``params`` on any number of seeds, and per-seed divergence flags (chunked
+    and padded to whole lanes, so a seed's cost does not depend on the chunk size)."""
+    law = scn.law if law is None else law
+    exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
+
+    def run(s):
+        _, (per_seed, _, diverged) = batch_cost(exp, obj, law, params, key, s)
+        return per_seed, diverged
+
+    return map_chunks(run, seed_indices(seeds), chunk, mesh=seed_mesh())
 
 
 def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
-    """Per-seed costs of ``params`` on any number of seeds (chunked and padded to whole lanes, so a
-    seed's cost does not depend on the chunk size), and the aggregated cost (the scenario's rule)."""
-    law = scn.law if law is None else law
-    exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
-    per_seed = map_chunks(
-        lambda s: batch_cost(exp, obj, law, params, key, s)[1][0], seed_indices(seeds), chunk, mesh=seed_mesh()
-    )
+    """The aggregated cost (the scenario's rule) and the per-seed costs of :func:`evaluate`."""
+    per_seed, _ = evaluate(scn, params, key, seeds, law=law, chunk=chunk)
     t = scn.tuning
     return aggregate_np(per_seed, t.aggregate, t.cvar_alpha), per_seed
 

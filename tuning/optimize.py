@@ -102,7 +102,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int) -> Tuning
         seeds = shard_seeds(seeds, mesh)
 
     def loss(z, law, exp, obj, key, seeds):
-        cost, (_, terms) = batch_cost(exp, obj, law, law.from_unconstrained(z, T, upper), key, seeds)
+        cost, (_, terms, _) = batch_cost(exp, obj, law, law.from_unconstrained(z, T, upper), key, seeds)
         return cost, terms
 
     def value_and_grad(z, *args):

@@ -9,6 +9,8 @@ measured on the held-out disturbances.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -19,14 +21,17 @@ from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.scenario import Scenario
+from tuning import margin
 from tuning.objective import aggregate_np, evaluate_cost
 
 __all__ = ["heldout_report", "robustness_condition", "reference_candidates"]
 
 
-def reference_candidates() -> dict[str, tuple[Law, object]]:
-    """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6)."""
-    return {"paper": (laws.IMPROVED, PAPER_IMPROVED), "traditional": (laws.TRADITIONAL, PAPER_TRADITIONAL)}
+def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, object]]:
+    """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6), with the
+    scenario's controller options (e.g. the actuator-aware observer) where ``scn`` is given."""
+    opts = {} if scn is None else {"observer_input": scn.law.observer_input, "integral": scn.law.integral}
+    return {"paper": (laws.IMPROVED.replace(**opts), PAPER_IMPROVED), "traditional": (laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
 
 
 def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
@@ -49,9 +54,10 @@ def _law_and_params(scn: Scenario, candidate) -> tuple[Law, object]:
     return scn.law, candidate
 
 
-def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None) -> dict:
+def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False) -> dict:
     """For each candidate (parameters of the scenario's law, or ``(law, params)``): cost and
-    metrics on train and held-out seeds, smoothed and ``sign``."""
+    metrics on train and held-out seeds, smoothed and ``sign``; with ``lag_margin``, its lag
+    margin on the held-out seeds (:func:`tuning.margin.lag_margin`)."""
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
     key = jax.random.key(t.seed)
@@ -72,6 +78,15 @@ def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None
                     mc = monte_carlo(key, scn, params, len(seeds), law=run_law, start=int(seeds[0]))
                     cell["n_diverged"] = mc.summary["all"]["n_diverged"]
                     cell["metrics"] = {lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in METRICS} for lab in mc.commands}
+                    if sw_name == "sign" and scn.uncertainty.lag_tau is not None:
+                        # beyond the declared lag range: the same seeds with the range stretched 1.5x
+                        lo, hi = scn.uncertainty.lag_tau
+                        wide = scn.replace(uncertainty=dataclasses.replace(scn.uncertainty, lag_tau=(lo, 1.5 * hi)))
+                        mcw = monte_carlo(key, wide, params, len(seeds), law=run_law, start=int(seeds[0]))
+                        cell["lag_range_x1.5"] = {"lag_tau": [lo, 1.5 * hi], "n_diverged": mcw.summary["all"]["n_diverged"],
+                                                  "iae": {lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands}}
                 entry[f"{bank}/{sw_name}"] = cell
+        if lag_margin:
+            entry["lag_margin"] = margin.lag_margin(scn, law, params, banks["heldout"], key=key)
         report["candidates"][name] = entry
     return report

@@ -173,7 +173,8 @@ class LawCoefficients(NamedTuple):
     b: jax.Array  # () eps T
     c2T: jax.Array  # () c2 T
     g_over_CeF: jax.Array  # () g / (Ce F)
-    g: jax.Array  # () observer gain (the actuator-aware innovation term)
+    aware_CeF: jax.Array  # () Ce F with observer_input = "applied", else 0
+    conditional: jax.Array  # () 1 with integral = "conditional", else 0
     width: jax.Array  # () switching width, in the model's dtype
 
 
@@ -191,7 +192,8 @@ def _prepare(law: Law, gains: Gains, model: DiscretePlant) -> LawCoefficients:
         b=gains.eps * T,
         c2T=gains.c2 * T,
         g_over_CeF=gains.g / CeF,
-        g=jnp.asarray(gains.g, G.dtype),
+        aware_CeF=CeF * (1.0 if law.observer_input == "applied" else 0.0),
+        conditional=jnp.asarray(1.0 if law.integral == "conditional" else 0.0, G.dtype),
         width=jnp.asarray(law.width, dtype=G.dtype),
     )
 
@@ -204,17 +206,13 @@ class ControllerState(NamedTuple):
     dhat: jax.Array  # dhat(k-1)
     s_pred: jax.Array  # (1-qT) s(k-1) - eps T sw(s(k-1)): the reaching law's target for s(k)
     armed: jax.Array  # 0 at k = 0 (no observer update yet), 1 afterwards
-    u_prev: jax.Array | None  # u(k-1) as commanded; kept only when an option needs it
-
-
-def _needs_u_prev(law: Law) -> bool:
-    return law.observer_input == "applied" or law.integral == "conditional"
+    u_prev: jax.Array  # u(k-1) as commanded (what the limiter's output is compared with)
 
 
 def _init(law: Law, coef: LawCoefficients, R0: tuple) -> ControllerState:
     """``theta = dhat = 0``, no observer update at k = 0."""
     z = jnp.zeros_like(R0[0])
-    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z if _needs_u_prev(law) else None)
+    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z)
 
 
 def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
@@ -222,15 +220,16 @@ def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput
     x, R, Rp = inp.x, inp.R, inp.R_prev
     R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
     e = R[0] - x[0]
-    if law.integral == "conditional":
-        theta = state.theta + jnp.where(inp.u_applied_prev == state.u_prev, coef.c2T * state.e_prev, 0.0)
-    else:
-        theta = state.theta + coef.c2T * state.e_prev
+    # Both options enter as exact identities while the limiter is idle (a gate of 1, a correction
+    # of 0) and the options only set the constants 0/1 of one and the same graph, so the compiled
+    # step is the paper's in every mode and idle-limiter runs are bit-identical across modes.
+    limited = inp.u_applied_prev != state.u_prev
+    gate = 1.0 - coef.conditional * limited.astype(e.dtype)  # conditional integration: 0 while limited
+    theta = state.theta + coef.c2T * (state.e_prev * gate)
     s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
-    dhat = state.dhat + state.armed * coef.g_over_CeF * (state.s_pred - s)
-    if law.observer_input == "applied":
-        # what the limiter removed is not disturbance: zero when it is inactive (bit-identical then)
-        dhat = dhat - state.armed * coef.g * (inp.u_applied_prev - state.u_prev)
+    # actuator-aware: what the limiter took away at k-1 moved s(k) by CeF (u_applied - u); not disturbance
+    s_pred = state.s_pred - coef.aware_CeF * (inp.u_applied_prev - state.u_prev)
+    dhat = state.dhat + state.armed * coef.g_over_CeF * (s_pred - s)
     sw = switch(s, law.switching, coef.width)
     u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
     new = ControllerState(
@@ -239,7 +238,7 @@ def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput
         dhat=dhat,
         s_pred=coef.a * s - coef.b * sw,
         armed=jnp.ones_like(state.armed),
-        u_prev=u if _needs_u_prev(law) else None,
+        u_prev=u,
     )
     return new, u, Signals(s=s, dhat=dhat, theta=theta)
 
