@@ -26,7 +26,6 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-
 from baselines import Problem, numba, numba_run, numpy_loop, numpy_vectorised  # noqa: E402
 
 from jdsmc import PAPER_IMPROVED  # noqa: E402

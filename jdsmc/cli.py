@@ -12,7 +12,15 @@ import sys
 import time
 from pathlib import Path
 
-from jdsmc.cliargs import Parser, add_run_options, check_out_dir, int_at_least, positive_int, progress_bar, scenario_from_args
+from jdsmc.cliargs import (
+    Parser,
+    add_run_options,
+    check_out_dir,
+    int_at_least,
+    positive_int,
+    progress_bar,
+    scenario_from_args,
+)
 from jdsmc.errors import ConfigError
 
 __all__ = ["main", "build_parser"]
@@ -52,7 +60,6 @@ def run_simulate(args) -> int:
 
 
 def run_montecarlo(args) -> int:
-    import time
 
     import jax
     import numpy as np

@@ -8,7 +8,6 @@ written; none is adjusted to make a claim hold.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import jax
 import numpy as np

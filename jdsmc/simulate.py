@@ -87,7 +87,9 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
     """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
     x = carry.z[:2]
     measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
-    ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, carry.u_prev))
+    limiter = params.actuator.limit is not None or params.actuator.rate_limit is not None
+    ua_prev = carry.u_prev if limiter else None
+    ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
     u_app = actuate(params.actuator, u, carry.u_prev, params.T)
     p = params.plant
     Gz = matvec(p.G, carry.z)

@@ -34,7 +34,8 @@ def test_aware_observer_is_the_papers_while_the_limiter_is_idle(actuator):
     c = jdsmc.simulate(DP, jdsmc.PAPER_IMPROVED, law=APPLIED.replace(integral="conditional"), **kw)
     for k in SIGNALS:
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)  # bit-identical
-        np.testing.assert_array_equal(getattr(a, k), getattr(c, k), err_msg=k)
+        # conditional integration is its own graph (XLA may contract differently): equal to rounding
+        np.testing.assert_allclose(getattr(a, k), getattr(c, k), rtol=1e-13, atol=1e-13, err_msg=k)
 
 
 def test_papers_observer_winds_up_under_a_rate_limit_and_the_aware_one_does_not():

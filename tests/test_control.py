@@ -3,8 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jdsmc import ConfigError, DiscretePlant, Gains, PitchPlant, check_feasible, discretize, switch
-from jdsmc import PAPER_IMPROVED
+from jdsmc import PAPER_IMPROVED, ConfigError, DiscretePlant, Gains, PitchPlant, check_feasible, discretize, switch
 
 DP = discretize(PitchPlant(), 0.005)
 

@@ -174,3 +174,54 @@ def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd
     m = trajectory_metrics(tr, 0.005, steady_start=0.75)
     finite = all(np.isfinite(float(v)) for v in m.values())
     assert finite, (bool(tr.diverged), m)
+
+
+# --- silent results of issue 11 ------------------------------------------------------------------
+
+
+def test_tune_where_every_seed_diverges_says_so_and_writes_nothing_as_tuned(tmp_path):
+    """A step to -10 deg with div_limit 4 deg: every run crosses the limit, whatever the gains."""
+    text = scenario_toml(horizon=0.3, commands=("step",), tables={"tuning": {"steps": 3, "train_seeds": 2, "heldout_seeds": 2}})
+    text = text.replace('[[command]]\nkind = "step"\n', '[[command]]\nkind = "step"\namplitude = -10.0\n')
+    p = tmp_path / "div.toml"
+    p.write_text("div_limit = 4.0\n" + text)
+    out = tmp_path / "out"
+    proc = subprocess.run(_tune_cmd(p, out), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert "every training run diverged" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (out / "gains.json").exists()
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(train=st.integers(1, 2**33), start=st.integers(-5, 2**33), held=st.integers(1, 2**33))
+def test_heldout_and_training_banks_never_coincide(train, start, held):
+    """Any [tuning] setting the scenario accepts gives disjoint uint32 seed banks (seeds are folded
+    in as uint32: an index >= 2^32 would wrap onto a training seed)."""
+    import tomllib
+
+    from jdsmc import ConfigError
+    from jdsmc.montecarlo import seed_indices
+    from jdsmc.scenario import parse_scenario
+
+    text = scenario_toml(horizon=0.2, tables={"tuning": {"train_seeds": train, "heldout_start": start, "heldout_seeds": held}})
+    try:
+        scn = parse_scenario(tomllib.loads(text), name="banks")
+    except ConfigError:
+        return
+    t = scn.tuning
+    tr = seed_indices(np.arange(t.train_seeds, dtype=np.int64))
+    ho_lo, ho_hi = seed_indices([t.heldout_start, t.heldout_start + t.heldout_seeds - 1])
+    assert int(ho_lo) == t.heldout_start and int(ho_hi) == t.heldout_start + t.heldout_seeds - 1  # no wrap
+    assert int(tr.max()) < int(ho_lo)
+
+
+def test_seed_indices_outside_uint32_are_refused():
+    import jax
+
+    from jdsmc import ConfigError, load_scenario, monte_carlo, seed_trajectories
+
+    scn = load_scenario("paper-fig1")
+    for start in (2**32, -1, 2**32 - 1):  # the last: its second seed is 2^32
+        with pytest.raises(ConfigError, match=r"seed indices must lie in \[0, 2\^32\)"):
+            monte_carlo(jax.random.key(0), scn, n_seeds=2, start=start) if start != -1 else seed_trajectories(jax.random.key(0), scn, seeds=[-1])
+    assert main(["montecarlo", "--scenario", "paper-fig1", "--seeds", str(2**40), "--out", "/tmp/x"]) == 2

@@ -5,8 +5,7 @@ import pytest
 from reference_loop import simulate_numpy
 
 import jdsmc
-from jdsmc import ConfigError, Gains, LinearPlant, PitchPlant, discretize
-from jdsmc import PAPER_IMPROVED, PAPER_TRADITIONAL
+from jdsmc import PAPER_IMPROVED, PAPER_TRADITIONAL, ConfigError, Gains, LinearPlant, PitchPlant, discretize
 
 T = 0.005
 N = 2000

@@ -8,13 +8,13 @@
 
 from tuning.baselines import BaselineResult, cma_es, random_search
 from tuning.margin import lag_margin
-from tuning.optimize import NoBoundedRun, TuneInterrupted, TuneResult, tune
+from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.report import heldout_report, reference_candidates, robustness_condition
 
 __all__ = [
     "BaselineResult",
-    "NoBoundedRun",
+    "NoBoundedRunError",
     "TuneInterrupted",
     "TuneResult",
     "cma_es",

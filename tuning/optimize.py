@@ -21,8 +21,8 @@ import io
 import json
 import time
 from collections.abc import Callable
-from typing import NamedTuple
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +38,7 @@ from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, objective
 from tuning.params import tuning_bounds
 
-__all__ = ["TuneResult", "NoBoundedRun", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -208,7 +208,7 @@ def _load(path: Path, z_template, opt_state_template, meta: dict):
     return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history)
 
 
-class NoBoundedRun(ConfigError):
+class NoBoundedRunError(ConfigError):
     """Every training run diverged at the tuned point: there is nothing to call tuned."""
 
 
@@ -229,7 +229,7 @@ def tune(
     With ``out``, a checkpoint is written every ``checkpoint_every`` steps and at the end, and
     ``resume=True`` continues from it. ``stop_after`` ends the run early after that many steps
     (checkpointed), as an interruption would. Ctrl-C saves a checkpoint and raises
-    :class:`TuneInterrupted`. Raises :class:`NoBoundedRun` when every training run diverges at
+    :class:`TuneInterrupted`. Raises :class:`NoBoundedRunError` when every training run diverges at
     the final point.
     """
     spec = scn.tuning
@@ -285,7 +285,7 @@ def tune(
     z, _, k, history = state
     runs = n_train * len(scn.commands)
     if history and history[-1]["diverged"] >= runs:
-        raise NoBoundedRun(
+        raise NoBoundedRunError(
             f"tuning {scn.name}: every training run diverged ({runs} of {runs}) at the final gains, so no seed stayed"
             " bounded and nothing is reported as tuned; start from gains that keep the loop bounded (--init), or"
             " check x0, div_limit and the plant"

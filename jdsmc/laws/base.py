@@ -14,7 +14,8 @@ A law is three pure functions, all scan-shaped::
 ``LawInput`` carries the measured state ``x = (alpha, omega)``, the command ``R(k) = (r, rd)``, the
 previous command ``R(k-1)`` (``R(-1) := R(0)``) and ``u_applied(k-1)``, the deflection command the
 flight software's own rate/position limiter let through at the previous step (a controller knows
-its limiter's output; it does not know the lag state of the actuator behind it). ``sig`` is a
+its limiter's output; it does not know the lag state of the actuator behind it), or ``None`` when
+there is no limiter (what was commanded was applied). ``sig`` is a
 :class:`Signals` (the sliding variable, the disturbance estimate and the integral state; a law
 without one of them returns zeros), which the simulator stores or folds into metrics.
 
@@ -81,7 +82,7 @@ class LawInput(NamedTuple):
     x: tuple  # measured (alpha, omega)
     R: tuple  # (r(k), rd(k))
     R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) = R(0)
-    u_applied_prev: jax.Array  # what the limiter let through at k-1 (0 before step 0)
+    u_applied_prev: jax.Array | None  # what the limiter let through at k-1 (0 before step 0); None: no limiter
 
 
 class Signals(NamedTuple):
@@ -327,7 +328,7 @@ def make_params_type(cls):
         raise TypeError(f"{cls.__name__}: fields {names} must match PARAMS {[p.name for p in cls.PARAMS]}")
     original = getattr(cls, "__post_init__", None)
 
-    def __post_init__(self):
+    def post_init(self):
         for n in names:
             v = getattr(self, n)
             if v is None or isinstance(v, (str, bytes, bool)):
@@ -337,5 +338,5 @@ def make_params_type(cls):
         if original is not None:
             original(self)
 
-    cls.__post_init__ = __post_init__
+    cls.__post_init__ = post_init
     return jax.tree_util.register_dataclass(cls)

@@ -173,8 +173,7 @@ class LawCoefficients(NamedTuple):
     b: jax.Array  # () eps T
     c2T: jax.Array  # () c2 T
     g_over_CeF: jax.Array  # () g / (Ce F)
-    aware_CeF: jax.Array  # () Ce F with observer_input = "applied", else 0
-    conditional: jax.Array  # () 1 with integral = "conditional", else 0
+    CeF: jax.Array  # () Ce F (the actuator-aware observer's correction)
     width: jax.Array  # () switching width, in the model's dtype
 
 
@@ -192,8 +191,7 @@ def _prepare(law: Law, gains: Gains, model: DiscretePlant) -> LawCoefficients:
         b=gains.eps * T,
         c2T=gains.c2 * T,
         g_over_CeF=gains.g / CeF,
-        aware_CeF=CeF * (1.0 if law.observer_input == "applied" else 0.0),
-        conditional=jnp.asarray(1.0 if law.integral == "conditional" else 0.0, G.dtype),
+        CeF=CeF,
         width=jnp.asarray(law.width, dtype=G.dtype),
     )
 
@@ -206,13 +204,17 @@ class ControllerState(NamedTuple):
     dhat: jax.Array  # dhat(k-1)
     s_pred: jax.Array  # (1-qT) s(k-1) - eps T sw(s(k-1)): the reaching law's target for s(k)
     armed: jax.Array  # 0 at k = 0 (no observer update yet), 1 afterwards
-    u_prev: jax.Array  # u(k-1) as commanded (what the limiter's output is compared with)
+    u_prev: jax.Array | None  # u(k-1) as commanded, for the options only (None for the paper's law)
+
+
+def _needs_u_prev(law: Law) -> bool:
+    return law.observer_input == "applied" or law.integral == "conditional"
 
 
 def _init(law: Law, coef: LawCoefficients, R0: tuple) -> ControllerState:
     """``theta = dhat = 0``, no observer update at k = 0."""
     z = jnp.zeros_like(R0[0])
-    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z)
+    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z if _needs_u_prev(law) else None)
 
 
 def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
@@ -220,15 +222,19 @@ def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput
     x, R, Rp = inp.x, inp.R, inp.R_prev
     R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
     e = R[0] - x[0]
-    # Both options enter as exact identities while the limiter is idle (a gate of 1, a correction
-    # of 0) and the options only set the constants 0/1 of one and the same graph, so the compiled
-    # step is the paper's in every mode and idle-limiter runs are bit-identical across modes.
-    limited = inp.u_applied_prev != state.u_prev
-    gate = 1.0 - coef.conditional * limited.astype(e.dtype)  # conditional integration: 0 while limited
-    theta = state.theta + coef.c2T * (state.e_prev * gate)
+    # Without a limiter (u_applied_prev is None) both options are void. With one, the aware
+    # observer's correction is an exact 0 while the limiter is idle, so such runs equal the
+    # paper's bit for bit (tested; docs/design.md).
+    limiter = inp.u_applied_prev is not None
+    e_prev = state.e_prev
+    if law.integral == "conditional" and limiter:  # hold theta while the limiter was active at k-1
+        e_prev = e_prev * (inp.u_applied_prev == state.u_prev).astype(e_prev.dtype)
+    theta = state.theta + coef.c2T * e_prev
     s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
-    # actuator-aware: what the limiter took away at k-1 moved s(k) by CeF (u_applied - u); not disturbance
-    s_pred = state.s_pred - coef.aware_CeF * (inp.u_applied_prev - state.u_prev)
+    # actuator-aware: what the limiter took away at k-1 moved s(k) by CeF (u_applied - u): not disturbance
+    s_pred = state.s_pred
+    if law.observer_input == "applied" and limiter:
+        s_pred = s_pred - coef.CeF * (inp.u_applied_prev - state.u_prev)
     dhat = state.dhat + state.armed * coef.g_over_CeF * (s_pred - s)
     sw = switch(s, law.switching, coef.width)
     u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
@@ -238,7 +244,7 @@ def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput
         dhat=dhat,
         s_pred=coef.a * s - coef.b * sw,
         armed=jnp.ones_like(state.armed),
-        u_prev=u,
+        u_prev=u if _needs_u_prev(law) else None,
     )
     return new, u, Signals(s=s, dhat=dhat, theta=theta)
 
