@@ -7,6 +7,7 @@ written; none is adjusted to make a claim hold.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -96,6 +97,9 @@ def _disturbance_label(scn: Scenario) -> str:
     if scn.has_uncertainty:
         u = scn.uncertainty
         parts.append(f"plant Cma ±{u.cma:g} Cmd ±{u.cmd:g} Cmw ±{u.cmw:g}")
+    a = scn.actuator
+    if a.rate_limit is not None or a.lag_tau is not None:
+        parts.append(f"actuator rate limit {a.rate_limit:g} deg/s, lag {1e3 * a.lag_tau:g} ms")
     return ", ".join(parts) or "none"
 
 
@@ -131,6 +135,14 @@ def _why_comparison(aspect: str, white_only: bool) -> str:
     return "not isolated here"
 
 
+def _why_windup(diverged: int, seeds: int) -> str:
+    return (
+        f"the improved law diverged on {diverged} of {seeds} seeds: its observer attributes what the rate limiter"
+        " removes from u to the disturbance, feeds it back and winds up (the actuator-aware observer,"
+        " observer_input = 'applied', removes this; docs/design.md); the other numbers are its surviving seeds"
+    )
+
+
 def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
     key = jax.random.key(scn.seed)
     res = {
@@ -143,7 +155,9 @@ def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
         for lab in scn.command_labels:
             vi = res["improved"].summary[lab]["metrics"][metric]["mean"]
             vt = res["traditional"].summary[lab]["metrics"][metric]["mean"]
-            holds = bool(vi < vt)
+            di, dt = (res[n].summary[lab]["n_diverged"] for n in ("improved", "traditional"))
+            # a law that diverges on more seeds does not beat the other, whatever its survivors' mean
+            holds = bool(vi is not None and vt is not None and vi < vt and di <= dt)
             rows.append(
                 {
                     "id": f"improved-vs-traditional-{aspect}-{condition.split()[0]}-{lab}",
@@ -154,7 +168,7 @@ def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
                     "metric": f"{metric} (mean over {seeds} seeds, lower is better)",
                     "values": {"improved": vi, "traditional": vt},
                     "holds": holds,
-                    "why_not": "" if holds else _why_comparison(aspect, white_only),
+                    "why_not": "" if holds else (_why_windup(di, seeds) if di > dt else _why_comparison(aspect, white_only)),
                     "diverged": {n: r.summary[lab]["n_diverged"] for n, r in res.items()},
                 }
             )
@@ -195,6 +209,9 @@ def claims(runs_by_fig: dict, seeds: int = 64) -> list[dict]:
     rows += _comparison_rows("slow disturbance", slow, seeds)
     robust = load_scenario("robust")
     rows += _comparison_rows("robust (plant uncertainty)", robust, seeds)
+    # beyond the paper: its law as written (the paper's observer) behind a rate-limited, lagging elevator
+    limited = robust.replace(actuator=dataclasses.replace(robust.actuator, rate_limit=150.0, lag_tau=0.02), name="rate-limited")
+    rows += _comparison_rows("rate-limited actuator (robust + 150 deg/s, 20 ms lag)", limited, seeds)
     return rows
 
 

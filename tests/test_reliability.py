@@ -209,10 +209,11 @@ def test_heldout_and_training_banks_never_coincide(train, start, held):
     except ConfigError:
         return
     t = scn.tuning
-    tr = seed_indices(np.arange(t.train_seeds, dtype=np.int64))
+    # the banks' end points as the tuner and the report fold them in (the banks are ranges)
+    tr_lo, tr_hi = seed_indices([0, t.train_seeds - 1])
     ho_lo, ho_hi = seed_indices([t.heldout_start, t.heldout_start + t.heldout_seeds - 1])
     assert int(ho_lo) == t.heldout_start and int(ho_hi) == t.heldout_start + t.heldout_seeds - 1  # no wrap
-    assert int(tr.max()) < int(ho_lo)
+    assert int(tr_hi) == t.train_seeds - 1 and int(tr_hi) < int(ho_lo)
 
 
 def test_seed_indices_outside_uint32_are_refused():

@@ -16,9 +16,12 @@ next step depends on nothing else.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import json
+import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -149,7 +152,27 @@ def _fingerprint(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t}
 
 
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold SIGINT while a checkpoint is written (main thread, POSIX): a Ctrl-C arriving inside
+    ``np.savez`` would otherwise surface as zipfile's ValueError instead of KeyboardInterrupt. The
+    held signal is delivered as soon as the write is done."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _save(path: Path, z, opt_state, step: int, history, meta: dict) -> None:
+    with _sigint_deferred():
+        _write_checkpoint(path, z, opt_state, step, history, meta)
+
+
+def _write_checkpoint(path: Path, z, opt_state, step: int, history, meta: dict) -> None:
     leaves = jax.tree_util.tree_leaves(opt_state)
     buf = io.BytesIO()
     arrays = {f"opt_{i}": np.asarray(v) for i, v in enumerate(leaves)}
