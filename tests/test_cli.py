@@ -52,6 +52,14 @@ def test_montecarlo_writes_outputs(tmp_path, scenario_file, capsys):
         (["montecarlo", "--seeds", "-3", "--out", "x"], "must be >= 1"),
         (["simulate", "--out", "x", "--frobnicate"], "unrecognized arguments"),
         (["simulate"], "required: --out"),
+        (["simulate", "--gains", "c1=5,c1=6", "--out", "x"], "c1 is given twice"),
+        (["simulate", "--gains", " , ", "--out", "x"], "--params is empty"),
+        (["simulate", "--width", "inf", "--switching", "tanh", "--out", "x"], "--width inf: must be finite and > 0"),
+        (["simulate", "--law", "improvd", "--out", "x"], "did you mean 'improved'"),
+        (["simulate", "--law", "traditional", "--gains", "g=0.5", "--out", "x"], "g is fixed at 0"),
+        (["simulate", "--out", str(__file__)], "is an existing file"),
+        (["montecarlo", "--seeds", str(2**40), "--out", "x"], "must be < 4294967297"),
+        (["bench", "--batch", "-1"], "--batch: -1 must be >= 1"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(argv, match, capsys):
@@ -71,3 +79,20 @@ def test_console_script_no_traceback(tmp_path):
     )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "prefix,match",
+    [
+        ("div_limit = 2.0\n", r"div_limit = 2.0 deg: must be > \|x0\[0\]\| = 3.0"),
+        ("", r"horizon = 0.3021 s is not a whole number of samples"),
+    ],
+)
+def test_scenario_values_a_user_would_not_mean(tmp_path, prefix, match, capsys):
+    text = SMALL.replace("horizon = 0.5", "horizon = 0.3021") if not prefix else prefix + SMALL
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    assert main(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o")]) == 2
+    import re
+
+    assert re.search(match, capsys.readouterr().err), match
