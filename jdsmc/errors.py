@@ -28,21 +28,13 @@ def concrete(*values) -> list[np.ndarray] | None:
     """
     out = []
     for v in values:
-        if isinstance(v, jax.core.Tracer):
+        if isinstance(v, jax.core.Tracer) or isinstance(v, (bool, np.bool_)):
             return None
-        if isinstance(v, (bool, np.bool_)):
+        if not isinstance(v, (int, float, list, tuple, np.ndarray, np.generic, jax.Array)):
             return None
-        if isinstance(v, (int, float, np.ndarray, np.generic, jax.Array)):
-            try:
-                out.append(np.asarray(v, dtype=float))
-            except (TypeError, ValueError):
-                return None
-        elif isinstance(v, (list, tuple)):
-            try:
-                out.append(np.asarray(v, dtype=float))
-            except (TypeError, ValueError):
-                return None
-        else:
+        try:
+            out.append(np.asarray(v, dtype=float))
+        except (TypeError, ValueError):
             return None
     return out
 
