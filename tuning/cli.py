@@ -114,7 +114,12 @@ def run(args) -> int:
     report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
     wall = time.perf_counter() - t0
     hist = res.history
-    as_dict = lambda c: (c[0].as_dict(c[1]) if isinstance(c, tuple) else law.as_dict(c))  # noqa: E731
+    from tuning.report import candidate
+
+    def as_dict(cand) -> dict:
+        law_c, params = candidate(scn, cand)
+        return law_c.as_dict(params)
+
     write_csv(out / "history.csv", {k: [h[k] for h in hist] for k in hist[0]} if hist else {"step": []})
     write_json(
         out / "gains.json",

@@ -9,6 +9,7 @@ import numpy as np
 from jdsmc.montecarlo import run_seed
 from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
+from tuning.report import candidate
 
 __all__ = ["cost_figure", "responses_figure", "heldout_histogram"]
 
@@ -36,7 +37,7 @@ def responses_figure(scn: Scenario, candidates: dict):
     key = jax.random.key(scn.tuning.seed)
     trajs = []
     for cand in candidates.values():
-        law, params = cand if isinstance(cand, tuple) else (scn.law, cand)
+        law, params = candidate(scn, cand)
         runs = run_seed(scn, params, scn.tuning.heldout_start, law=law.replace(switching="sign"), key=key)
         trajs.append(runs[0][1])
     return response_figure(trajs, list(candidates), title=f"{scn.name}: {scn.command_labels[0]} command, held-out seed, sign switching")

@@ -24,7 +24,7 @@ from jdsmc.scenario import Scenario
 from tuning import margin
 from tuning.objective import aggregate_np, evaluate_cost
 
-__all__ = ["heldout_report", "robustness_condition", "reference_candidates"]
+__all__ = ["heldout_report", "robustness_condition", "reference_candidates", "candidate"]
 
 
 def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, object]]:
@@ -47,11 +47,11 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
     return {"m": m, "lhs_CeF_m_over_g": lhs, "rhs_eps_T": rhs, "holds": bool(lhs < rhs)}
 
 
-def _law_and_params(scn: Scenario, candidate) -> tuple[Law, object]:
-    """A candidate is the scenario law's parameters, or a ``(law, params)`` pair."""
-    if isinstance(candidate, tuple):
-        return candidate
-    return scn.law, candidate
+def candidate(scn: Scenario, cand) -> tuple[Law, object]:
+    """A candidate is the scenario law's parameters, or a ``(law, params)`` pair: the pair."""
+    if isinstance(cand, tuple):
+        return cand
+    return scn.law, cand
 
 
 def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False) -> dict:
@@ -65,7 +65,7 @@ def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     for name, cand in candidates.items():
-        law, params = _law_and_params(scn, cand)
+        law, params = candidate(scn, cand)
         entry = {"law": law.name, "gains": law.as_dict(params)}
         if "g" in law.param_names and "eps" in law.param_names:
             entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])
