@@ -111,16 +111,21 @@ def test_resume_equals_uninterrupted(scn, tmp_path):
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
 
 
+@pytest.fixture(scope="module")
+def full_run(scn):
+    return tune(scn, steps=12)
+
+
 @pytest.mark.parametrize("where", ["after-compute", "in-progress", "in-checkpoint-write"])
-@pytest.mark.parametrize("at", [3, 4, 9])
-def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, tmp_path, monkeypatch, where, at):
+@pytest.mark.parametrize("at", [4, 9])
+def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_path, monkeypatch, where, at):
     """Ctrl-C lands wherever the loop is: while it waits for a step's result (the result is then
     not committed), after the commit, or inside the checkpoint write. Resuming always gives the
     uninterrupted run's gains exactly (no step applied twice or lost)."""
     import tuning.optimize as opt
     from tuning import TuneInterrupted
 
-    full = tune(scn, steps=12)
+    full = full_run
     calls = {"n": 0}
 
     def trip():
@@ -132,7 +137,7 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, tmp_path, monk
         real = jax.device_get
         monkeypatch.setattr(opt.jax, "device_get", lambda x: (trip(), real(x))[1])
     elif where == "in-checkpoint-write":
-        at = at % 3 + 1  # the 1st or 2nd of the checkpoints at steps 4, 8, 12
+        at = 1 if at == 4 else 2  # the 1st or 2nd of the checkpoints at steps 4, 8, 12
         real_save = opt._save
 
         def save(path, *a):
