@@ -26,9 +26,6 @@ __all__ = [
     "check_out_dir",
 ]
 
-#: Largest PRNG seed the CLI accepts (``jax.random.key`` takes a 64-bit integer).
-MAX_KEY = 2**63
-
 
 class Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2
