@@ -17,12 +17,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jdsmc.disturbance import BLOCK, normal_block
-from jdsmc.errors import ConfigError, concrete
+from jdsmc.errors import ConfigError
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
-from jdsmc.schema import positive
+from jdsmc.schema import check_fields, positive
 
 __all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate", "sample_actuator", "LAG_MIN"]
 
@@ -30,15 +29,6 @@ __all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate", "sam
 #: lag state equals the command to float64 precision, while the exact ZOH of the augmented state
 #: (which divides by tau) stays well conditioned.
 LAG_MIN = 1e-4
-
-
-def _positive(owner: str, **values):
-    for name, v in values.items():
-        if v is None:
-            continue
-        vals = concrete(v)
-        if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
-            raise ConfigError(f"{owner}.{name} = {vals[0]}: must be finite and > 0 (or omitted to switch it off)")
 
 
 @jax.tree_util.register_dataclass
@@ -51,7 +41,7 @@ class Actuator:
     lag_tau: jax.Array | None = positive(None, " s")
 
     def __post_init__(self):
-        _positive("actuator", limit=self.limit, rate_limit=self.rate_limit, lag_tau=self.lag_tau)
+        check_fields(self, "actuator")
 
 
 @jax.tree_util.register_dataclass
@@ -63,7 +53,7 @@ class SensorNoise:
     omega_sigma: jax.Array | None = positive(None, " deg/s")
 
     def __post_init__(self):
-        _positive("sensor", alpha_sigma=self.alpha_sigma, omega_sigma=self.omega_sigma)
+        check_fields(self, "sensor")
 
     @property
     def enabled(self) -> bool:

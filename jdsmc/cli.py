@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+from jdsmc.budget import CSV_BYTES_PER_VALUE
 from jdsmc.cliargs import (
     Parser,
     add_run_options,
@@ -25,6 +26,9 @@ from jdsmc.errors import ConfigError
 
 __all__ = ["main", "build_parser"]
 
+#: A generous size for one response or histogram PNG, for the free-space check.
+PNG_BYTES = 500_000
+
 
 def _fmt_params(scn) -> str:
     return ", ".join(f"{k}={v:g}" for k, v in scn.law.as_dict(scn.params).items())
@@ -33,29 +37,30 @@ def _fmt_params(scn) -> str:
 def run_simulate(args) -> int:
     import numpy as np
 
-    from jdsmc.io import write_csv, write_json
+    from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.montecarlo import run_seed
     from jdsmc.plots import response_figure, save
 
     scn = scenario_from_args(args)
-    out = check_out_dir(args.out)
+    out = check_out_dir(args.out, writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     runs = run_seed(scn, seed=args.seed)
-    metrics = {}
-    print(f"scenario {scn.name}: {scn.description}")
-    print(f"law {scn.law.name} {scn.law.as_dict(scn.params)}  switching {scn.law.switching}")
-    for label, tr, m in runs:
-        m["diverged"] = bool(tr.diverged)
-        metrics[label] = m
-        cols = {f: np.asarray(getattr(tr, f)) for f in ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e")}
-        write_csv(out / f"trajectory_{label}.csv", cols)
-        save(response_figure(tr, [label], title=f"{scn.name}, {label} command, {_fmt_params(scn)}"), out / f"response_{label}.png")
-        print(
-            f"  {label:5s} IAE {float(m['iae']):8.4f} deg s  steady rms(e) {float(m['rms_e_steady']):.4f} deg"
-            f"  TV(u)/s {float(m['tv_u_per_s']):8.3f} deg/s  max|u| {float(m['max_u']):7.3f} deg"
-            + ("  DIVERGED" if m["diverged"] else "")
-        )
-    write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "metrics": metrics})
-    print(f"wrote {out}/: trajectory_*.csv, metrics.json, response_*.png")
+    with output_dir(out, "simulate", args.argv):
+        metrics = {}
+        print(f"scenario {scn.name}: {scn.description}")
+        print(f"law {scn.law.name} {scn.law.as_dict(scn.params)}  switching {scn.law.switching}")
+        for label, tr, m in runs:
+            m["diverged"] = bool(tr.diverged)
+            metrics[label] = m
+            cols = {f: np.asarray(getattr(tr, f)) for f in ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e")}
+            write_csv(out / f"trajectory_{label}.csv", cols)
+            save(response_figure(tr, [label], title=f"{scn.name}, {label} command, {_fmt_params(scn)}"), out / f"response_{label}.png")
+            print(
+                f"  {label:5s} IAE {float(m['iae']):8.4f} deg s  steady rms(e) {float(m['rms_e_steady']):.4f} deg"
+                f"  TV(u)/s {float(m['tv_u_per_s']):8.3f} deg/s  max|u| {float(m['max_u']):7.3f} deg"
+                + ("  DIVERGED" if m["diverged"] else "")
+            )
+        write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "metrics": metrics})
+        print(f"wrote {out}/: trajectory_*.csv, metrics.json, response_*.png")
     return 0
 
 
@@ -64,31 +69,32 @@ def run_montecarlo(args) -> int:
     import jax
     import numpy as np
 
-    from jdsmc.io import write_csv, write_json
+    from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.montecarlo import monte_carlo
     from jdsmc.plots import histogram_figure, save
 
     scn = scenario_from_args(args)
-    out = check_out_dir(args.out)
     n = args.seeds or scn.montecarlo.seeds
+    out = check_out_dir(args.out, writes=n * len(scn.commands) * 22 * CSV_BYTES_PER_VALUE + PNG_BYTES, what="montecarlo")
     t0 = time.perf_counter()
     res = monte_carlo(jax.random.key(scn.seed), scn, n_seeds=n, chunk=args.chunk or scn.montecarlo.chunk, progress=progress_bar("montecarlo"))
     wall = time.perf_counter() - t0
-    seeds = np.repeat(res.seeds, len(res.commands))
-    cmds = np.tile(np.arange(len(res.commands)), len(res.seeds))
-    cols = {"seed": seeds, "command": np.asarray(res.commands)[cmds]}
-    cols.update({k: v.reshape(-1) for k, v in res.per_seed.items()})
-    cols["diverged"] = res.diverged.reshape(-1).astype(int)
-    write_csv(out / "per_seed.csv", cols)
-    write_json(
-        out / "summary.json",
-        {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seeds": n, "wall_s": wall, "summary": res.summary},
-    )
-    names = ["iae", "rms_e_steady", "tv_u_per_s", "max_u"]
-    save(
-        histogram_figure(res.per_seed, names, labels=res.commands, diverged=res.diverged, title=f"{scn.name}: {n} seeds, {_fmt_params(scn)}"),
-        out / "histogram.png",
-    )
+    with output_dir(out, "montecarlo", args.argv):
+        seeds = np.repeat(res.seeds, len(res.commands))
+        cmds = np.tile(np.arange(len(res.commands)), len(res.seeds))
+        cols = {"seed": seeds, "command": np.asarray(res.commands)[cmds]}
+        cols.update({k: v.reshape(-1) for k, v in res.per_seed.items()})
+        cols["diverged"] = res.diverged.reshape(-1).astype(int)
+        write_csv(out / "per_seed.csv", cols)
+        write_json(
+            out / "summary.json",
+            {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seeds": n, "wall_s": wall, "summary": res.summary},
+        )
+        names = ["iae", "rms_e_steady", "tv_u_per_s", "max_u"]
+        save(
+            histogram_figure(res.per_seed, names, labels=res.commands, diverged=res.diverged, title=f"{scn.name}: {n} seeds, {_fmt_params(scn)}"),
+            out / "histogram.png",
+        )
     print(f"scenario {scn.name}: {n} seeds x {len(res.commands)} commands in {wall:.1f} s; law {scn.law.name} {_fmt_params(scn)}")
     for lab in res.commands:
         s = res.summary[lab]
@@ -173,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         if argv[:1] == ["bench"]:
             return run_bench(argparse.Namespace(rest=argv[1:]))
         args = build_parser().parse_args(argv)
+        args.argv = list(argv)
         return args.run(args)
     except ConfigError as err:
         print(f"jdsmc: error: {err}", file=sys.stderr)

@@ -163,10 +163,13 @@ def scenario_from_args(args):
     return dataclasses.replace(scn, law=law, params=params)
 
 
-def check_out_dir(out: str | Path) -> Path:
-    """Refuse an ``--out`` that cannot be written before any work is done: an existing file, or a
-    directory (or its first existing parent) that is not writable."""
+def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command") -> Path:
+    """Refuse an ``--out`` that cannot be written before any work is done: an existing file, a
+    directory (or its first existing parent) that is not writable, or a file system with less free
+    space than the ``writes`` bytes the command's files will take."""
     import os
+
+    from jdsmc.budget import require_disk
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -178,4 +181,5 @@ def check_out_dir(out: str | Path) -> Path:
         raise ConfigError(f"--out {out}: {probe} is a file, so the directory cannot be created")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: {probe} is not writable; choose another directory")
+    require_disk(out, writes, what)
     return out

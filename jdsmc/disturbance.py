@@ -17,7 +17,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import LinearPlant, PitchPlant, perturb
-from jdsmc.schema import key, nonneg, number, positive
+from jdsmc.schema import check_fields, key, nonneg, number, positive
 
 __all__ = [
     "Disturbance",
@@ -35,18 +35,6 @@ __all__ = [
 WHITE, GAUSS_MARKOV = 0, 1
 #: Samples per random block (see :func:`normal_block`).
 BLOCK = 128
-
-
-def _check(owner: str, **fields):
-    for name, (value, ok, allowed) in fields.items():
-        if value is None:
-            continue
-        vals = concrete(value)
-        if vals is None:
-            continue
-        v = vals[0]
-        if not (np.all(np.isfinite(v)) and np.all(ok(v))):
-            raise ConfigError(f"{owner}.{name} = {v}: must be finite and {allowed}")
 
 
 @jax.tree_util.register_dataclass
@@ -69,15 +57,7 @@ class Disturbance:
     gm_tau: jax.Array | None = positive(None, " s", toml="gauss_markov.tau", toml_default=1.0)
 
     def __post_init__(self):
-        _check(
-            "disturbance",
-            white_sigma=(self.white_sigma, lambda v: v >= 0, ">= 0 deg"),
-            slow_frequency_hz=(self.slow_frequency_hz, lambda v: v >= 0, ">= 0 Hz"),
-            slow_bias=(self.slow_bias, lambda v: True, "a number of deg"),
-            slow_amplitude=(self.slow_amplitude, lambda v: True, "a number of deg"),
-            gm_sigma=(self.gm_sigma, lambda v: v >= 0, ">= 0 deg"),
-            gm_tau=(self.gm_tau, lambda v: v > 0, "> 0 s"),
-        )
+        check_fields(self, "disturbance")
         if (self.gm_sigma is None) != (self.gm_tau is None):
             raise ConfigError("disturbance gauss_markov needs both sigma (deg) and tau (s)")
 
@@ -161,12 +141,7 @@ class Uncertainty:
                                    ok=lambda v: len(v) == 2 and 0 < v[0] <= v[1])
 
     def __post_init__(self):
-        _check(
-            "uncertainty",
-            cma=(self.cma, lambda v: (v >= 0) & (v < 1), "in [0, 1) (relative half-width)"),
-            cmw=(self.cmw, lambda v: (v >= 0) & (v < 1), "in [0, 1) (relative half-width)"),
-            cmd=(self.cmd, lambda v: (v >= 0) & (v < 1), "in [0, 1) (relative half-width; the sign of Cmd must not flip)"),
-        )
+        check_fields(self, "uncertainty")
         for name, lo_ok in (("lag_tau", lambda lo: lo >= 0), ("rate_limit", lambda lo: lo > 0)):
             v = getattr(self, name)
             if v is None:

@@ -22,10 +22,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import Actuator, SensorNoise, sample_actuator
+from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
-from jdsmc.metrics import RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
+from jdsmc.metrics import METRICS, RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
@@ -215,6 +216,7 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
     ``nominal=True`` keeps the nominal true plant (no plant sample): what a single response plot shows.
     """
     law, params = _law_and_params(scenario, law, params)
+    _require_trajectories(scenario, 1)
     exp = experiment(scenario)
     if nominal:
         exp = exp.replace(uncertain=False)
@@ -222,6 +224,25 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
     idx = seed_indices([seed], "seed")
     traj = jax.device_get(_rollout_seed_jit(exp, law, params, jax.random.fold_in(key, idx[0])))
     return per_command(traj, scenario)
+
+
+def _itemsize() -> int:
+    return jnp.dtype(jnp.result_type(float)).itemsize
+
+
+def _inputs_bytes(scenario: Scenario) -> int:
+    """The experiment's per-command inputs (r, rd, the slow disturbance, ...): a few (C, N) arrays."""
+    return 4 * len(scenario.commands) * scenario.N * _itemsize()
+
+
+def _require_trajectories(scenario: Scenario, n_seeds: int) -> None:
+    C, N = len(scenario.commands), scenario.N
+    require_memory(
+        f"storing {n_seeds} seed(s) x {C} command(s) x N = {N} samples of trajectories",
+        trajectory_bytes(N, n_seeds * C, _itemsize()) + _inputs_bytes(scenario),
+        "shorten the horizon or ask for fewer seeds; monte_carlo and the tuner compute their metrics inside"
+        " the scan, with memory flat in N",
+    )
 
 
 def _law_and_params(scenario: Scenario, law: Law | None, params):
@@ -244,6 +265,7 @@ def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,
     """
     law, params = _law_and_params(scenario, law, params)
     idx = seed_indices(list(seeds) if not isinstance(seeds, np.ndarray) else seeds)
+    _require_trajectories(scenario, idx.size)
     exp = experiment(scenario)
     return map_chunks(lambda s: _trajectories(exp, law, params, key, s), idx, idx.size, mesh=seed_mesh())
 
@@ -293,6 +315,16 @@ def monte_carlo(
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "start" else 1):
             raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
     law, params = _law_and_params(scenario, law, params)
+    if start + n_seeds > MAX_SEED:  # before allocating the index range
+        seed_indices([start, start + n_seeds - 1], f"seeds {start} .. {start + n_seeds - 1}")
+    C = len(scenario.commands)
+    require_memory(
+        f"monte_carlo over {n_seeds} seeds x {C} command(s)",
+        # per-seed metrics and flags, as device output, host copy and summary work; the indices;
+        # a chunk's padded batch; the inputs
+        3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
+        "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined",
+    )
     idx = seed_indices(start + np.arange(n_seeds, dtype=np.int64), f"seeds {start} .. {start + n_seeds - 1}")
     exp = experiment(scenario)
     per_seed, diverged = map_chunks(

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.schema import key, number, positive
+from jdsmc.schema import check_fields, key, number, positive
 
 __all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
@@ -55,16 +55,7 @@ class PitchPlant:
     Jz: jax.Array = positive(1200.0, " kg m^2")
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _as_float(getattr(self, f.name)))
-        for name in ("V", "rho", "S", "l", "Jz"):
-            vals = concrete(getattr(self, name))
-            if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
-                raise ConfigError(f"PitchPlant.{name} = {vals[0]}: must be finite and > 0")
-        for name in ("cma", "cmw", "cmd"):
-            vals = concrete(getattr(self, name))
-            if vals is not None and not np.all(np.isfinite(vals[0])):
-                raise ConfigError(f"PitchPlant.{name} = {vals[0]}: must be finite")
+        check_fields(self)
 
     @property
     def Q(self) -> jax.Array:

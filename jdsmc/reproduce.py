@@ -268,27 +268,28 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from jdsmc.io import atomic_path, write_json
+    from jdsmc.io import atomic_path, output_dir, write_json
     from jdsmc.plots import response_figure, save
 
     out = check_out_dir(args.out)
-    t0 = time.perf_counter()
-    runs_by_fig = {}
-    for fig in FIGURES:
-        scn, runs = figure_runs(fig)
-        runs_by_fig[fig] = (scn, runs)
-        for lab in scn.command_labels:
-            trajs = [r[2][lab][0] for r in runs]
-            labels = [r[0] or f"{lab}" for r in runs]
-            observer = any(float(r[1].g) > 0 for r in runs) or scn.disturbance.slow_bias is not None
-            title = f"{scn.description} ({lab} command)"
-            save(response_figure(trajs, labels, title=title, observer=observer), out / f"fig{fig}_{lab}.png", svg=not args.no_svg)
-    rows = claims(runs_by_fig, seeds=args.seeds)
-    write_json(out / "claims.json", rows)
-    with atomic_path(out / "claims.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
-        f.write(claims_markdown(rows))
-    with atomic_path(out / "claims_summary.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
-        f.write(claims_summary_markdown(rows))
+    with output_dir(out, "reproduce", getattr(args, "argv", None)):
+        t0 = time.perf_counter()
+        runs_by_fig = {}
+        for fig in FIGURES:
+            scn, runs = figure_runs(fig)
+            runs_by_fig[fig] = (scn, runs)
+            for lab in scn.command_labels:
+                trajs = [r[2][lab][0] for r in runs]
+                labels = [r[0] or f"{lab}" for r in runs]
+                observer = any(float(r[1].g) > 0 for r in runs) or scn.disturbance.slow_bias is not None
+                title = f"{scn.description} ({lab} command)"
+                save(response_figure(trajs, labels, title=title, observer=observer), out / f"fig{fig}_{lab}.png", svg=not args.no_svg)
+        rows = claims(runs_by_fig, seeds=args.seeds)
+        write_json(out / "claims.json", rows)
+        with atomic_path(out / "claims.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
+            f.write(claims_markdown(rows))
+        with atomic_path(out / "claims_summary.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
+            f.write(claims_summary_markdown(rows))
     n = sum(r["holds"] for r in rows)
     print(f"reproduced figures 1-7 ({len(FIGURES)} x {len(runs_by_fig[1][0].commands)} commands) and {len(rows)} claim rows"
           f" in {time.perf_counter() - t0:.1f} s: {n} hold, {len(rows) - n} do not")

@@ -283,7 +283,12 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
             f"horizon = {top['horizon']} s is not a whole number of samples T = {top['T']} s ({n:.6g}):"
             f" use horizon = {round(n) * top['T']:g} ({round(n)} samples)"
         )
-    if top["div_limit"] <= max(abs(v) for v in top["x0"]):
+    if n > MAX_SAMPLES:
+        raise ConfigError(
+            f"horizon = {top['horizon']} s with T = {top['T']} s is N = {n:.4g} samples: at most {MAX_SAMPLES}"
+            f" (the time index is int32); shorten the horizon to <= {MAX_SAMPLES * top['T']:g} s"
+        )
+    if top["div_limit"] <= abs(top["x0"][0]):
         raise ConfigError(f"div_limit = {top['div_limit']} deg: must be > |x0[0]| = {abs(top['x0'][0])} deg, or every run starts diverged")
 
     law_values = {"name": d.get("law", "improved"), **{k: d[k] for k in ("switching", "width") if k in d}, **d.get("controller", {})}
@@ -375,6 +380,8 @@ def schema_markdown() -> str:
 
 
 _PACKAGE_DIR = "scenarios"
+#: The most samples a horizon may have: the scan's time index is an int32.
+MAX_SAMPLES = 2**31 - 1
 
 
 def builtin_scenarios() -> list[str]:
@@ -389,7 +396,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise ConfigError(f"scenario file {str(path)!r} not found")
-        text, label, default_name = path.read_text(encoding="utf-8"), str(path), path.stem
+        label, default_name = str(path), path.stem
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as err:
+            raise ConfigError(f"scenario file {label!r}: not UTF-8 text ({err.reason} at byte {err.start}); save it as UTF-8 TOML") from None
+        except OSError as err:
+            raise ConfigError(f"scenario file {label!r}: cannot be read ({err.strerror})") from None
     else:
         names = builtin_scenarios()
         if str(name_or_path) not in names:

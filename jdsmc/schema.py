@@ -15,9 +15,24 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from jdsmc.errors import ConfigError, suggest
+import numpy as np
 
-__all__ = ["Key", "key", "table", "validate", "check_value", "markdown", "positive", "nonneg", "number", "MISSING"]
+from jdsmc.errors import ConfigError, concrete, suggest
+
+__all__ = [
+    "Key",
+    "key",
+    "table",
+    "validate",
+    "check_value",
+    "check_fields",
+    "as_number",
+    "markdown",
+    "positive",
+    "nonneg",
+    "number",
+    "MISSING",
+]
 
 MISSING = dataclasses.MISSING
 
@@ -112,6 +127,55 @@ def check_value(path: str, key: Key, v):
     if key.ok is not None and not key.ok(v):
         raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
     return v
+
+
+def check_fields(obj, owner: str | None = None) -> None:
+    """The constructor side of the one validation layer: every ``float`` field of the dataclass
+    ``obj`` declared with :func:`key` is checked the way :func:`check_value` checks a scenario key.
+
+    A field is ``None`` only where its declared default is ``None`` (a feature that is off);
+    strings, bytes and booleans are refused; Python ints become floats (so that integer literals
+    never start integer arithmetic). Concrete values (NumPy, JAX arrays of any shape: leading axes
+    are batch axes under ``vmap``) must be finite and within the declared range; tracers pass
+    untouched, so a dataclass can be rebuilt inside ``jit``/``vmap``/``grad``.
+    """
+    owner = owner or type(obj).__name__
+    for f in dataclasses.fields(obj):
+        k = f.metadata.get("key")
+        if k is None or k.kind != "float":
+            continue
+        v = getattr(obj, f.name)
+        path = f"{owner}.{f.name}"
+        if v is None:
+            if f.default is None:
+                continue
+            as_number(path, None, k.allowed)
+        v = as_number(path, v, k.allowed)
+        object.__setattr__(obj, f.name, v)
+        vals = concrete(v)
+        if vals is None:
+            continue
+        a = vals[0]
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{path} = {_show(a)}: must be finite, {k.allowed}")
+        if k.ok is not None:
+            bad = [x for x in a.reshape(-1) if not k.ok(float(x))]
+            if bad:
+                raise ConfigError(f"{path} = {_show(a)}: must be {k.allowed}")
+
+
+def as_number(path: str, v, allowed: str = ""):
+    """``v`` if it is a number, a numeric array or a tracer (a Python int becomes a float), else a
+    :class:`ConfigError` naming ``path``. Ranges are the caller's (they may need the model)."""
+    dtype = np.dtype(type(v)) if isinstance(v, (int, float, np.number)) and not isinstance(v, bool) else getattr(v, "dtype", None)
+    if isinstance(v, (str, bytes)) or dtype is None or not np.issubdtype(dtype, np.number):
+        what = allowed if allowed.startswith("a number") else "a number" + (f", {allowed}" if allowed else "")
+        raise ConfigError(f"{path} = {v!r}: must be {what}")
+    return float(v) if isinstance(v, int) else v
+
+
+def _show(a: np.ndarray) -> str:
+    return f"{a.item()!r}" if a.ndim == 0 else f"array of shape {a.shape} with {a.reshape(-1)[:3].tolist()}..."
 
 
 def validate(data: dict, schema: dict, path: str = "") -> dict:

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import Actuator, TruePlant, actuate, true_plant
+from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import BLOCK
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import IMPROVED, Law, LawInput
@@ -308,6 +309,11 @@ def simulate(
     _check_signal("r", r, (None,), "N")
     if N is None or N < 2:
         raise ConfigError(f"r has {N} samples: the horizon needs N >= 2")
+    require_memory(
+        f"simulate over N = {N} samples",
+        trajectory_bytes(N, 1, dtype.itemsize),
+        "shorten r; monte_carlo and the tuner compute their metrics inside the scan, with memory flat in N",
+    )
     _check_signal("rd", rd, (N,), "N", N)
     if d is not None:
         _check_signal("d", d, (N,), "N", N)

@@ -74,7 +74,7 @@ def test_perturb_scales_the_three_entries():
         (lambda: LinearPlant(np.eye(3), [0.0, 1.0]), r"LinearPlant.A has shape \(3, 3\): must be \(2, 2\)"),
         (lambda: LinearPlant(np.eye(2), [0.0, 1.0, 2.0]), r"LinearPlant.B has shape \(3,\): must be \(2,\) or \(2, 1\)"),
         (lambda: LinearPlant([[0.0, np.nan], [0.0, 1.0]], [0.0, 1.0]), "must be finite"),
-        (lambda: PitchPlant(V=-1.0), r"PitchPlant.V = -1.0: must be finite and > 0"),
+        (lambda: PitchPlant(V=-1.0), r"PitchPlant.V = -1.0: must be > 0 m/s"),
         (lambda: PitchPlant(cma=float("nan")), r"PitchPlant.cma = nan: must be finite"),
         (lambda: discretize(PitchPlant(), 0.0), r"T = 0.0: the sampling time must be a finite scalar > 0 s"),
         (lambda: DiscretePlant(np.eye(2), np.ones(3), 0.01), "must be \\(n, n\\) and \\(n,\\)"),

@@ -85,11 +85,11 @@ def test_plant_samples_within_bounds():
 @pytest.mark.parametrize(
     "make,match",
     [
-        (lambda: Disturbance(white_sigma=-1.0), r"disturbance.white_sigma = -1.0: must be finite and >= 0 deg"),
+        (lambda: Disturbance(white_sigma=-1.0), r"disturbance.white_sigma = -1.0: must be >= 0 deg"),
         (lambda: Disturbance(gm_sigma=1.0), "gauss_markov needs both sigma"),
-        (lambda: Disturbance(gm_sigma=1.0, gm_tau=0.0), r"gm_tau = 0.0: must be finite and > 0 s"),
-        (lambda: Uncertainty(cmd=1.2), r"uncertainty.cmd = 1.2: must be finite and in \[0, 1\)"),
-        (lambda: jdsmc.Actuator(limit=-1.0), r"actuator.limit = -1.0: must be finite and > 0"),
+        (lambda: Disturbance(gm_sigma=1.0, gm_tau=0.0), r"gm_tau = 0.0: must be > 0 s"),
+        (lambda: Uncertainty(cmd=1.2), r"uncertainty.cmd = 1.2: must be in \[0, 1\)"),
+        (lambda: jdsmc.Actuator(limit=-1.0), r"actuator.limit = -1.0: must be > 0 deg"),
         (lambda: jdsmc.SensorNoise(alpha_sigma=float("nan")), r"sensor.alpha_sigma = nan"),
     ],
 )

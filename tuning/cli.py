@@ -86,61 +86,62 @@ def run(args) -> int:
     out = check_out_dir(args.out)
 
     import tuning
-    from jdsmc.io import write_csv, write_json
+    from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.plots import save
     from tuning.plots import cost_figure, heldout_histogram, responses_figure
 
-    t0 = time.perf_counter()
-    bar = progress_bar("tune")
-    law = scn.law
+    with output_dir(out, "tune", getattr(args, "argv", None)):
+        t0 = time.perf_counter()
+        bar = progress_bar("tune")
+        law = scn.law
 
-    def progress(k, n, rec):
-        vals = " ".join(f"{p} {rec[p]:.3g}" for p in law.free_names)
-        bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} {vals}")
+        def progress(k, n, rec):
+            vals = " ".join(f"{p} {rec[p]:.3g}" for p in law.free_names)
+            bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} {vals}")
 
-    try:
-        res = tuning.tune(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
-    except tuning.TuneInterrupted as err:
-        raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
-    tune_s = time.perf_counter() - t0
-    cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
-    budget = res.steps
-    if not args.no_baselines:
-        cands["random_search"] = tuning.random_search(scn, budget).params
         try:
-            cands["cma_es"] = tuning.cma_es(scn, budget).params
-        except ConfigError as err:
-            print(f"note: {err}; CMA-ES skipped")
-    report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
-    wall = time.perf_counter() - t0
-    hist = res.history
-    from tuning.report import candidate
+            res = tuning.tune(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+        except tuning.TuneInterrupted as err:
+            raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
+        tune_s = time.perf_counter() - t0
+        cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
+        budget = res.steps
+        if not args.no_baselines:
+            cands["random_search"] = tuning.random_search(scn, budget).params
+            try:
+                cands["cma_es"] = tuning.cma_es(scn, budget).params
+            except ConfigError as err:
+                print(f"note: {err}; CMA-ES skipped")
+        report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
+        wall = time.perf_counter() - t0
+        hist = res.history
+        from tuning.report import candidate
 
-    def as_dict(cand) -> dict:
-        law_c, params = candidate(scn, cand)
-        return law_c.as_dict(params)
+        def as_dict(cand) -> dict:
+            law_c, params = candidate(scn, cand)
+            return law_c.as_dict(params)
 
-    write_csv(out / "history.csv", {k: [h[k] for h in hist] for k in hist[0]} if hist else {"step": []})
-    write_json(
-        out / "gains.json",
-        {
-            "scenario": scn.name,
-            "law": law.name,
-            "tuned": law.as_dict(res.params),
-            "paper": as_dict(cands["paper"]),
-            "traditional": as_dict(cands["traditional"]),
-            "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},
-            "budget_evaluations": budget,
-            "steps": res.steps,
-            "tune_wall_s": tune_s,
-            "compile_s": res.compile_s,
-            "wall_s": wall,
-            "report": report,
-        },
-    )
-    save(cost_figure(hist), out / "cost.png")
-    save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.params}), out / "responses.png")
-    save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")
+        write_csv(out / "history.csv", {k: [h[k] for h in hist] for k in hist[0]} if hist else {"step": []})
+        write_json(
+            out / "gains.json",
+            {
+                "scenario": scn.name,
+                "law": law.name,
+                "tuned": law.as_dict(res.params),
+                "paper": as_dict(cands["paper"]),
+                "traditional": as_dict(cands["traditional"]),
+                "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},
+                "budget_evaluations": budget,
+                "steps": res.steps,
+                "tune_wall_s": tune_s,
+                "compile_s": res.compile_s,
+                "wall_s": wall,
+                "report": report,
+            },
+        )
+        save(cost_figure(hist), out / "cost.png")
+        save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.params}), out / "responses.png")
+        save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")
     print(f"scenario {scn.name}: law {law.name}, {res.steps} steps on {t.train_seeds} training seeds in {tune_s:.1f} s"
           f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
     print(_table(report, list(cands)))

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete, suggest
+from jdsmc.schema import as_number
 
 __all__ = [
     "Law",
@@ -252,6 +253,13 @@ class Law:
 
     def check(self, params, model=None) -> None:
         """Raise :class:`ConfigError` unless ``params`` are feasible (concrete values only)."""
+        for p in self.specs:
+            vals = concrete(getattr(params, p.name))
+            if vals is not None and vals[0].ndim:
+                raise ConfigError(
+                    f"{self.name} parameter {p.name} has shape {vals[0].shape}: one run takes scalar parameters;"
+                    " for a batch, jax.vmap over the call (the parameters are a pytree)"
+                )
         if self.check_fn is not None and model is not None:
             self.check_fn(self, params, model)  # the law's own messages first (e.g. qT, CeF)
         T = None if model is None else float(np.asarray(model.T))
@@ -330,11 +338,7 @@ def make_params_type(cls):
 
     def post_init(self):
         for n in names:
-            v = getattr(self, n)
-            if v is None or isinstance(v, (str, bytes, bool)):
-                raise ConfigError(f"{cls.__name__}.{n} = {v!r}: must be a number")
-            if isinstance(v, int):
-                object.__setattr__(self, n, float(v))
+            object.__setattr__(self, n, as_number(f"{cls.__name__}.{n}", getattr(self, n)))
         if original is not None:
             original(self)
 

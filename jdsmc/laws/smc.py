@@ -131,6 +131,12 @@ def check_feasible(model: DiscretePlant, gains: Gains) -> None:
         )
     if F.ndim == 1 and F.shape[0] >= 2:
         cef = c1 * F[0] + F[1]
+        if np.max(np.abs(F)) < CEF_MIN:
+            raise ConfigError(
+                f"sampling time T = {T:g} s: the input matrix F = {F.tolist()} of the discrete plant is ~0"
+                f" (|F| < {CEF_MIN:g}), so CeF = c1*F[0] + F[1] is ~0 whatever c1; use a larger T"
+                " (or check the plant's input gain B)"
+            )
         if np.any(np.abs(cef) < CEF_MIN) or not np.all(np.isfinite(cef)):
             raise ConfigError(
                 f"gain c1 = {c1}: CeF = c1*F[0] + F[1] = {cef} is ~0, the law divides by it;"
