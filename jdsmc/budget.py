@@ -53,7 +53,7 @@ def available_memory() -> int:
 
 
 def _gb(n: float) -> str:
-    return f"{n / 1e9:.3g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
+    return f"{n / 1e9:.4g} GB" if n >= 1e8 else f"{n / 1e6:.3g} MB"
 
 
 def require_memory(what: str, need: float, fix: str) -> None:

@@ -17,6 +17,7 @@ from jdsmc.cliargs import (
     Parser,
     add_run_options,
     check_out_dir,
+    dry_run,
     int_at_least,
     positive_int,
     progress_bar,
@@ -38,11 +39,14 @@ def run_simulate(args) -> int:
     import numpy as np
 
     from jdsmc.io import output_dir, write_csv, write_json
-    from jdsmc.montecarlo import run_seed
+    from jdsmc.montecarlo import check_trajectories, run_seed
     from jdsmc.plots import response_figure, save
 
     scn = scenario_from_args(args)
+    check_trajectories(scn, 1)
     out = check_out_dir(args.out, writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
+    if args.dry_run:
+        return dry_run(scn, out, f"simulate seed {args.seed}")
     runs = run_seed(scn, seed=args.seed)
     with output_dir(out, "simulate", args.argv):
         metrics = {}
@@ -70,14 +74,18 @@ def run_montecarlo(args) -> int:
     import numpy as np
 
     from jdsmc.io import output_dir, write_csv, write_json
-    from jdsmc.montecarlo import monte_carlo
+    from jdsmc.montecarlo import check_monte_carlo, monte_carlo
     from jdsmc.plots import histogram_figure, save
 
     scn = scenario_from_args(args)
     n = args.seeds or scn.montecarlo.seeds
+    chunk = args.chunk or scn.montecarlo.chunk
+    check_monte_carlo(scn, n, chunk=chunk)
     out = check_out_dir(args.out, writes=n * len(scn.commands) * 22 * CSV_BYTES_PER_VALUE + PNG_BYTES, what="montecarlo")
+    if args.dry_run:
+        return dry_run(scn, out, f"montecarlo over seeds 0 .. {n - 1} in chunks of {chunk}")
     t0 = time.perf_counter()
-    res = monte_carlo(jax.random.key(scn.seed), scn, n_seeds=n, chunk=args.chunk or scn.montecarlo.chunk, progress=progress_bar("montecarlo"))
+    res = monte_carlo(jax.random.key(scn.seed), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
     wall = time.perf_counter() - t0
     with output_dir(out, "montecarlo", args.argv):
         seeds = np.repeat(res.seeds, len(res.commands))
@@ -172,6 +180,11 @@ def _enable_compilation_cache() -> None:
         pass
 
 
+def _one_line(text: str) -> str:
+    """Control characters (a newline in a user's value, say) shown escaped: the error stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _enable_compilation_cache()
@@ -182,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         args.argv = list(argv)
         return args.run(args)
     except ConfigError as err:
-        print(f"jdsmc: error: {err}", file=sys.stderr)
+        print(f"jdsmc: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
         print(f"jdsmc: interrupted{': ' + str(err) if str(err) else ''}", file=sys.stderr)

@@ -128,6 +128,24 @@ def add_run_options(sp, default_scenario: str, *, out_required: bool = True) -> 
     sp.add_argument("--observer-input", choices=OBSERVER_INPUTS, help="what the SMC observer subtracts: the commanded u (paper) or the limiter's applied u")
     if out_required:
         sp.add_argument("--out", required=True, help="output directory")
+    add_dry_run(sp)
+
+
+def add_dry_run(sp) -> None:
+    sp.add_argument(
+        "--dry-run", action="store_true",
+        help="check the scenario, the options, --out, memory and disk as a run would, print the plan, and exit (0 or 2)",
+    )
+
+
+def dry_run(scn, out, plan: str) -> int:
+    """What ``--dry-run`` prints once every check a run makes before its work has passed."""
+    params = ", ".join(f"{k}={v:g}" for k, v in scn.law.as_dict(scn.params).items())
+    print(f"dry run, all checks passed: {plan}")
+    print(f"  scenario {scn.name}: N = {scn.N} samples (T = {scn.T:g} s), commands {', '.join(scn.command_labels)}")
+    print(f"  law {scn.law.name} ({params}), switching {scn.law.switching}")
+    print(f"  would write into {out}/")
+    return 0
 
 
 def scenario_from_args(args):

@@ -47,6 +47,8 @@ __all__ = [
     "seed_trajectories",
     "per_command",
     "monte_carlo",
+    "check_monte_carlo",
+    "check_trajectories",
     "MonteCarloResult",
     "MAX_SEED",
 ]
@@ -216,7 +218,7 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
     ``nominal=True`` keeps the nominal true plant (no plant sample): what a single response plot shows.
     """
     law, params = _law_and_params(scenario, law, params)
-    _require_trajectories(scenario, 1)
+    check_trajectories(scenario, 1)
     exp = experiment(scenario)
     if nominal:
         exp = exp.replace(uncertain=False)
@@ -235,13 +237,30 @@ def _inputs_bytes(scenario: Scenario) -> int:
     return 4 * len(scenario.commands) * scenario.N * _itemsize()
 
 
-def _require_trajectories(scenario: Scenario, n_seeds: int) -> None:
+def check_trajectories(scenario: Scenario, n_seeds: int) -> None:
+    """Refuse (with the estimate) full trajectories of ``n_seeds`` seeds that would not fit in memory."""
     C, N = len(scenario.commands), scenario.N
     require_memory(
         f"storing {n_seeds} seed(s) x {C} command(s) x N = {N} samples of trajectories",
         trajectory_bytes(N, n_seeds * C, _itemsize()) + _inputs_bytes(scenario),
         "shorten the horizon or ask for fewer seeds; monte_carlo and the tuner compute their metrics inside"
         " the scan, with memory flat in N",
+    )
+
+
+def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk: int = 1) -> None:
+    """Everything :func:`monte_carlo` checks before it allocates: the counts, the seed range
+    (uint32), and the memory of the per-seed results. The CLI's ``--dry-run`` calls it too."""
+    for name, v in (("seeds", n_seeds), ("chunk", chunk), ("start", start)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "start" else 1):
+            raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
+    seed_indices([start, start + n_seeds - 1], f"seeds {start} .. {start + n_seeds - 1}")
+    C = len(scenario.commands)
+    require_memory(
+        f"monte_carlo over {n_seeds} seeds x {C} command(s)",
+        # per-seed metrics and flags (device output, host copy, summary work), the indices, the inputs
+        3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
+        "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined",
     )
 
 
@@ -265,7 +284,7 @@ def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,
     """
     law, params = _law_and_params(scenario, law, params)
     idx = seed_indices(list(seeds) if not isinstance(seeds, np.ndarray) else seeds)
-    _require_trajectories(scenario, idx.size)
+    check_trajectories(scenario, idx.size)
     exp = experiment(scenario)
     return map_chunks(lambda s: _trajectories(exp, law, params, key, s), idx, idx.size, mesh=seed_mesh())
 
@@ -311,20 +330,8 @@ def monte_carlo(
     """
     n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
     chunk = scenario.montecarlo.chunk if chunk is None else chunk
-    for name, v in (("seeds", n_seeds), ("chunk", chunk), ("start", start)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "start" else 1):
-            raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
     law, params = _law_and_params(scenario, law, params)
-    if start + n_seeds > MAX_SEED:  # before allocating the index range
-        seed_indices([start, start + n_seeds - 1], f"seeds {start} .. {start + n_seeds - 1}")
-    C = len(scenario.commands)
-    require_memory(
-        f"monte_carlo over {n_seeds} seeds x {C} command(s)",
-        # per-seed metrics and flags, as device output, host copy and summary work; the indices;
-        # a chunk's padded batch; the inputs
-        3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
-        "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined",
-    )
+    check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)
     idx = seed_indices(start + np.arange(n_seeds, dtype=np.int64), f"seeds {start} .. {start + n_seeds - 1}")
     exp = experiment(scenario)
     per_seed, diverged = map_chunks(

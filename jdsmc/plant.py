@@ -21,19 +21,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.schema import check_fields, key, number, positive
+from jdsmc.schema import as_number, check_fields, check_number, key, number, positive
 
 __all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
 
 def _register(cls):
     return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls))
-
-
-def _as_float(v):
-    # Python ints become floats so that integer literals never start integer arithmetic; arrays
-    # and tracers are left alone (their dtype is the caller's choice, float32 by default).
-    return float(v) if isinstance(v, int) and not isinstance(v, bool) else v
 
 
 @_register
@@ -125,7 +119,7 @@ class DiscretePlant:
     T: jax.Array
 
     def __post_init__(self):
-        object.__setattr__(self, "T", _as_float(self.T))
+        object.__setattr__(self, "T", as_number("DiscretePlant.T", self.T, "the sampling time, > 0 s"))
         vals = concrete(self.G, self.F, self.T)
         if vals is None:
             return
@@ -194,6 +188,7 @@ def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
 
 def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
     """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (SPEC §2)."""
+    T = check_number("discretize: T", T, "the sampling time, a finite scalar > 0 s", lambda v: v > 0, scalar=True)
     vals = concrete(T)
     if vals is not None and not np.all(np.isfinite(vals[0]) & (vals[0] > 0)):
         raise ConfigError(f"discretize: T = {vals[0]}: the sampling time must be a finite scalar > 0 s")

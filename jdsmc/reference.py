@@ -17,7 +17,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import zoh
-from jdsmc.schema import key, nonneg, number, positive
+from jdsmc.schema import check_number, key, nonneg, number, positive
 
 __all__ = ["Reference", "CommandSpec", "sine", "step_command", "step", "prefilter", "from_arrays", "make_command", "COMMANDS"]
 
@@ -29,19 +29,22 @@ class Reference(NamedTuple):
     rd: jax.Array  # (N,) deg/s
 
 
-def _times(N: int, T) -> jax.Array:
+def _times(N: int, T) -> tuple[jax.Array, float]:
+    """The sample times ``k T`` and the checked ``T``."""
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 2:
         raise ConfigError(f"N = {N!r}: a command needs an integer number of samples N >= 2")
+    T = check_number("T", T, "the sample time, > 0 s", scalar=True)
     vals = concrete(T)
     if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
         raise ConfigError(f"T = {vals[0]}: the sample time must be finite and > 0 s")
-    return jnp.arange(N, dtype=jnp.result_type(float)) * T
+    return jnp.arange(N, dtype=jnp.result_type(float)) * T, T
 
 
 def sine(N: int, T, *, amplitude=0.5, frequency_hz=0.5) -> Reference:
     """``r = amplitude sin(2 pi f t)`` with the analytic rate. Default: ``0.5 sin(pi t)`` deg."""
-    w = 2.0 * jnp.pi * frequency_hz
-    t = _times(N, T)
+    amplitude = check_number("sine: amplitude", amplitude, "deg")
+    w = 2.0 * jnp.pi * check_number("sine: frequency_hz", frequency_hz, ">= 0 Hz", lambda v: v >= 0)
+    t, T = _times(N, T)
     return Reference(amplitude * jnp.sin(w * t), amplitude * w * jnp.cos(w * t))
 
 
@@ -66,7 +69,9 @@ def prefilter(r: jax.Array, T, *, omega_n=4.0, r0=0.0) -> Reference:
 
 def step_command(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -> Reference:
     """``r = amplitude`` for ``t >= t_step`` (0 before), ``rd = 0``; optionally prefiltered."""
-    t = _times(N, T)
+    t, T = _times(N, T)
+    amplitude = check_number("step: amplitude", amplitude, "deg")
+    t_step = check_number("step: t_step", t_step, ">= 0 s", lambda v: v >= 0)
     # Half a sample of slack so that t_step = k T lands on sample k despite rounding.
     r = jnp.where(t >= t_step - 0.5 * T, amplitude, 0.0).astype(t.dtype)
     if filtered:

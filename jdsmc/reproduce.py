@@ -14,7 +14,7 @@ import jax
 import numpy as np
 
 from jdsmc import laws
-from jdsmc.cliargs import check_out_dir, positive_int
+from jdsmc.cliargs import add_dry_run, check_out_dir, positive_int
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
 from jdsmc.montecarlo import monte_carlo, run_seed
 from jdsmc.scenario import Scenario, load_scenario
@@ -264,6 +264,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/reproduce", help="output directory (default %(default)s)")
     p.add_argument("--seeds", type=positive_int("seeds"), default=64, help="Monte Carlo seeds per comparison (default 64)")
     p.add_argument("--no-svg", action="store_true", help="write PNG only")
+    add_dry_run(p)
     p.set_defaults(run=run)
 
 
@@ -271,7 +272,10 @@ def run(args) -> int:
     from jdsmc.io import atomic_path, output_dir, write_json
     from jdsmc.plots import response_figure, save
 
-    out = check_out_dir(args.out)
+    out = check_out_dir(args.out, writes=20e6, what="reproduce")
+    if args.dry_run:
+        print(f"dry run, all checks passed: reproduce figures {', '.join(map(str, FIGURES))} and the claims on {args.seeds} seeds into {out}/")
+        return 0
     with output_dir(out, "reproduce", getattr(args, "argv", None)):
         t0 = time.perf_counter()
         runs_by_fig = {}

@@ -276,17 +276,17 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     if top["steady_start"] >= top["horizon"]:
         raise ConfigError(f"steady_start = {top['steady_start']} s: must be < horizon = {top['horizon']} s")
     n = top["horizon"] / top["T"]
+    if not n <= MAX_SAMPLES:  # also inf (a subnormal T)
+        raise ConfigError(
+            f"horizon = {top['horizon']} s with T = {top['T']} s is N = {n:.4g} samples: at most {MAX_SAMPLES}"
+            f" (the time index is int32); shorten the horizon to <= {MAX_SAMPLES * top['T']:g} s"
+        )
     if round(n) < 2:
         raise ConfigError(f"horizon = {top['horizon']} s with T = {top['T']} s gives < 2 samples: lengthen the horizon")
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise ConfigError(
             f"horizon = {top['horizon']} s is not a whole number of samples T = {top['T']} s ({n:.6g}):"
             f" use horizon = {round(n) * top['T']:g} ({round(n)} samples)"
-        )
-    if n > MAX_SAMPLES:
-        raise ConfigError(
-            f"horizon = {top['horizon']} s with T = {top['T']} s is N = {n:.4g} samples: at most {MAX_SAMPLES}"
-            f" (the time index is int32); shorten the horizon to <= {MAX_SAMPLES * top['T']:g} s"
         )
     if top["div_limit"] <= abs(top["x0"][0]):
         raise ConfigError(f"div_limit = {top['div_limit']} deg: must be > |x0[0]| = {abs(top['x0'][0])} deg, or every run starts diverged")

@@ -27,6 +27,7 @@ __all__ = [
     "check_value",
     "check_fields",
     "as_number",
+    "check_number",
     "markdown",
     "positive",
     "nonneg",
@@ -150,18 +151,24 @@ def check_fields(obj, owner: str | None = None) -> None:
             if f.default is None:
                 continue
             as_number(path, None, k.allowed)
-        v = as_number(path, v, k.allowed)
-        object.__setattr__(obj, f.name, v)
-        vals = concrete(v)
-        if vals is None:
-            continue
-        a = vals[0]
-        if not np.all(np.isfinite(a)):
-            raise ConfigError(f"{path} = {_show(a)}: must be finite, {k.allowed}")
-        if k.ok is not None:
-            bad = [x for x in a.reshape(-1) if not k.ok(float(x))]
-            if bad:
-                raise ConfigError(f"{path} = {_show(a)}: must be {k.allowed}")
+        object.__setattr__(obj, f.name, check_number(path, v, k.allowed, k.ok))
+
+
+def check_number(path: str, v, allowed: str = "", ok: Callable[[float], bool] | None = None, *, scalar: bool = False):
+    """``v`` checked as a number (:func:`as_number`); if concrete, also finite, within ``ok``
+    (element by element) and, with ``scalar``, of shape (). Tracers pass. Returns ``v``."""
+    v = as_number(path, v, allowed)
+    vals = concrete(v)
+    if vals is None:
+        return v
+    a = vals[0]
+    if scalar and a.ndim:
+        raise ConfigError(f"{path} has shape {a.shape}: must be a scalar" + (f", {allowed}" if allowed else ""))
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{path} = {_show(a)}: must be finite" + (f", {allowed}" if allowed else ""))
+    if ok is not None and not all(ok(float(x)) for x in a.reshape(-1)):
+        raise ConfigError(f"{path} = {_show(a)}: must be {allowed}")
+    return v
 
 
 def as_number(path: str, v, allowed: str = ""):
@@ -171,7 +178,9 @@ def as_number(path: str, v, allowed: str = ""):
     if isinstance(v, (str, bytes)) or dtype is None or not np.issubdtype(dtype, np.number):
         what = allowed if allowed.startswith("a number") else "a number" + (f", {allowed}" if allowed else "")
         raise ConfigError(f"{path} = {v!r}: must be {what}")
-    return float(v) if isinstance(v, int) else v
+    # Python ints and NumPy scalars become Python floats: weakly typed, like a literal, so that they
+    # never decide the dtype of a computation (and never start integer arithmetic).
+    return float(v) if isinstance(v, (int, np.number)) else v
 
 
 def _show(a: np.ndarray) -> str:

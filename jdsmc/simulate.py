@@ -28,6 +28,7 @@ from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import IMPROVED, Law, LawInput
 from jdsmc.laws.smc import matvec
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
+from jdsmc.schema import check_number
 
 __all__ = [
     "Trajectory",
@@ -265,6 +266,14 @@ _rollout_jit = jax.jit(rollout)
 
 def _check_signal(name: str, v, shape: tuple, spec: str, N: int | None = None) -> None:
     """``v`` must have ``shape`` (``None`` entries free; shown as ``spec``) and finite entries."""
+    if v is None or isinstance(v, (str, bytes, bool)) or np.issubdtype(getattr(v, "dtype", np.dtype(float)), np.bool_):
+        raise ConfigError(f"{name} = {v!r}: must be an array of numbers of shape ({spec})")
+    if isinstance(v, jax.core.Tracer):
+        return
+    try:
+        v = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {v!r}: must be an array of numbers of shape ({spec})") from None
     vals = concrete(v)
     if vals is None:
         return
@@ -320,7 +329,7 @@ def simulate(
     if noise is not None:
         _check_signal("noise", noise, (N, 2), "N, 2", N)
     _check_signal("x0", x0, (2,), "2,")
-    vals = concrete(div_limit)
+    vals = concrete(check_number("div_limit", div_limit, "> 0 deg", scalar=True))
     if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
         raise ConfigError(f"div_limit = {vals[0]}: must be finite and > 0 deg (|alpha| beyond it counts as divergence)")
     law.check(params, dp)

@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -226,3 +227,153 @@ def test_seed_indices_outside_uint32_are_refused():
         with pytest.raises(ConfigError, match=r"seed indices must lie in \[0, 2\^32\)"):
             monte_carlo(jax.random.key(0), scn, n_seeds=2, start=start) if start != -1 else seed_trajectories(jax.random.key(0), scn, seeds=[-1])
     assert main(["montecarlo", "--scenario", "paper-fig1", "--seeds", str(2**40), "--out", "/tmp/x"]) == 2
+
+
+# --- resources, output hygiene, input classes of issue 11 ----------------------------------------
+
+
+def _err(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("jdsmc: error:"), err
+    return err
+
+
+def test_runs_that_cannot_fit_in_memory_are_refused_with_the_estimate(tmp_path, monkeypatch, capsys):
+    big = tmp_path / "big.toml"
+    big.write_text(scenario_toml(horizon=1e6))  # N = 2e8 samples: ~40 GB of trajectories
+    monkeypatch.setenv("JDSMC_MEMORY_BYTES", str(8e9))
+    assert main(["simulate", "--scenario", str(big), "--out", str(tmp_path / "o")]) == 2
+    assert re.search(r"N = 200000000 samples of trajectories needs about [\d.]+ GB of memory, 8 GB is available; shorten the horizon", _err(capsys))
+    assert not (tmp_path / "o").exists()
+    t0 = time.perf_counter()
+    assert main(["montecarlo", "--scenario", "paper-fig7", "--seeds", str(10**9), "--out", str(tmp_path / "o")]) == 2
+    assert "monte_carlo over 1000000000 seeds x 2 command(s) needs about" in _err(capsys)
+    assert time.perf_counter() - t0 < 30  # refused before allocating a 10^9 index range
+    assert main(["tune", "--scenario", "robust", "--heldout-seeds", str(10**8), "--out", str(tmp_path / "t"), "--dry-run"]) == 2
+    assert "tuning on 32 training seeds (100000000 held out)" in _err(capsys)
+
+    from jdsmc import PAPER_IMPROVED, ConfigError, PitchPlant, discretize, simulate
+
+    with pytest.raises(ConfigError, match=r"simulate over N = 10000000 samples needs about"):
+        monkeypatch.setenv("JDSMC_MEMORY_BYTES", str(1e8))
+        simulate(discretize(PitchPlant(), 0.005), PAPER_IMPROVED, r=np.zeros(10**7), rd=np.zeros(10**7))
+
+
+def test_out_without_room_for_the_files_is_refused_before_the_work(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    real = shutil.disk_usage
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: real(p)._replace(free=10_000))
+    assert main(["montecarlo", "--scenario", "paper-fig7", "--seeds", "2000", "--out", str(tmp_path / "o")]) == 2
+    assert re.search(r"montecarlo writes about [\d.]+ MB, only 0.01 MB is free there", _err(capsys))
+
+
+def test_a_disk_that_fills_mid_run_gives_one_line_and_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
+    import errno
+
+    import jdsmc.io
+
+    out = tmp_path / "o"
+    assert main(["simulate", "--scenario", "paper-fig1", "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    calls = {"n": 0}
+    real_fsync = jdsmc.io.os.fsync
+
+    def fsync(fd):
+        calls["n"] += 1
+        if calls["n"] == 3:  # the third file of the run
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+
+    monkeypatch.setattr(jdsmc.io.os, "fsync", fsync)
+    capsys.readouterr()
+    assert main(["simulate", "--scenario", "paper-fig1", "--gains", "c1=6", "--out", str(out)]) == 2
+    assert re.search(r"writing .*: No space left on device .* the partial file was removed", _err(capsys))
+    names = {p.name for p in out.iterdir()}
+    assert names == set(before)  # no temporary left behind, nothing removed
+    assert (out / "manifest.json").read_bytes() == before["manifest.json"]  # the failed run changed no manifest
+
+
+def test_output_files_follow_the_umask(tmp_path):
+    import os
+
+    for mask, mode in ((0o022, 0o644), (0o077, 0o600), (0o002, 0o664)):
+        old = os.umask(mask)
+        try:
+            out = tmp_path / f"m{mask:o}"
+            assert main(["simulate", "--scenario", "paper-fig1", "--out", str(out)]) == 0
+        finally:
+            os.umask(old)
+        modes = {p.name: p.stat().st_mode & 0o777 for p in out.iterdir()}
+        assert set(modes.values()) == {mode}, modes
+
+
+def test_rerunning_into_an_old_out_removes_only_the_previous_runs_stale_files(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["simulate", "--scenario", "paper-fig1", "--out", str(out)]) == 0
+    (out / "notes.txt").write_text("mine")
+    one = tmp_path / "one.toml"
+    one.write_text(scenario_toml(horizon=0.5, commands=("sine",)))
+    capsys.readouterr()
+    assert main(["simulate", "--scenario", str(one), "--out", str(out)]) == 0
+    assert "removed 2 file(s) of the previous run" in capsys.readouterr().err
+    names = {p.name for p in out.iterdir()}
+    assert names == {"manifest.json", "metrics.json", "trajectory_sine.csv", "response_sine.png", "notes.txt"}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["command"] == "simulate" and manifest["removed_from_previous_run"] == ["response_step.png", "trajectory_step.csv"]
+    assert "trajectory_step.csv" not in manifest["files"]
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        (b'name = "\xff\xfe"\n', r"not UTF-8 text \(invalid start byte at byte 8\); save it as UTF-8 TOML"),
+        (b"T = 1e-320\n", r"is N = inf samples: at most 2147483647 \(the time index is int32\)"),
+        (b"horizon = 1e9\n", r"is N = 2e\+11 samples: at most 2147483647"),
+        (b"T = 1e-12\nhorizon = 1e-9\nsteady_start = 0.0\n", r"sampling time T = 1e-12 s: the input matrix F .* is ~0 .* use a larger T"),
+        (b"[montecarlo]\nseed = 18446744073709551616\n", r"montecarlo.seed = 18446744073709551616: must be in \[0, 2\^63\)"),
+        (b'name = "a\\nb\\rc"\n[gains]\nc1 = "x"\n', r"gains.c1 = 'x': must be a number"),
+    ],
+)
+def test_scenario_input_classes_give_one_line(tmp_path, capsys, text, match):
+    p = tmp_path / "s.toml"
+    gains = "".join(f"{k} = {v}\n" for k, v in PAPER.items())
+    body = text if b"[gains]" in text else text + b'[[command]]\nkind = "sine"\n[gains]\n' + gains.encode()
+    p.write_bytes(body)
+    assert main(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o"), "--dry-run"]) == 2
+    assert re.search(match, _err(capsys))
+
+
+def test_an_omega_start_beyond_the_alpha_divergence_limit_is_accepted(tmp_path, capsys):
+    """div_limit bounds |alpha|; a large initial pitch rate is not a divergence."""
+    p = tmp_path / "s.toml"
+    p.write_text(scenario_toml().replace("steady_start", "x0 = [0.0, 30.0]\nsteady_start"))
+    assert main(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+
+
+def test_control_characters_in_a_value_keep_the_error_on_one_line(capsys):
+    assert main(["simulate", "--law", "a\nb\rc", "--out", "x"]) == 2
+    assert "a\\nb\\rc" in _err(capsys)
+
+
+def test_api_misuse_is_one_config_error():
+    import jdsmc
+    from jdsmc import ConfigError
+
+    dp = jdsmc.discretize(jdsmc.PitchPlant(), 0.005)
+    ref = jdsmc.sine(50, 0.005)
+    with pytest.raises(ConfigError, match=r"improved parameter c1 has shape \(2,\): one run takes scalar parameters; for a batch, jax.vmap"):
+        jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED.replace(c1=np.array([4.0, 5.0])), r=ref.r, rd=ref.rd)
+    with pytest.raises(ConfigError, match=r"PitchPlant.cma = 'x': must be a number"):
+        jdsmc.PitchPlant(cma="x")
+    with pytest.raises(ConfigError, match=r"discretize: T has shape \(2,\): must be a scalar"):
+        jdsmc.discretize(jdsmc.PitchPlant(), np.array([0.005, 0.01]))
+    with pytest.raises(ConfigError, match=r"x0 = None: must be an array of numbers of shape \(2,\)"):
+        jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=ref.r, rd=ref.rd, x0=None)
+
+    import jax
+
+    # a batch of gains through vmap is the supported way (the check above only refuses concrete arrays)
+    gains = jax.vmap(lambda c1: jdsmc.PAPER_IMPROVED.replace(c1=c1))(np.array([4.0, 5.0]))
+    iae = jax.vmap(lambda g: jdsmc.simulate(dp, g, r=ref.r, rd=ref.rd).alpha[-1])(gains)
+    assert iae.shape == (2,)

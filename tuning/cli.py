@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, positive_int, progress_bar, scenario_from_args
+from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, progress_bar, scenario_from_args
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -79,11 +79,13 @@ def run(args) -> int:
     from jdsmc.cliargs import parse_params
 
     init = parse_params(args.init, scn.law, scn.params, flag="--init")
-    scn.law.check(init, scn.model())
-    if "g" in scn.law.free_names and float(init.g) >= t.g_max:
-        raise ConfigError(f"--init g = {float(init.g)}: must be < tuning.g_max = {t.g_max}")
+    from tuning.optimize import check_tune
+
+    check_tune(scn, args.steps or t.steps, t.train_seeds, init)
     scn = scn.replace(params=init)
-    out = check_out_dir(args.out)
+    out = check_out_dir(args.out, writes=2e6 + 500 * (args.steps or t.steps), what="tune")
+    if args.dry_run:
+        return dry_run(scn, out, f"tune: {args.steps or t.steps} steps on {t.train_seeds} training seeds, {t.heldout_seeds} held out")
 
     import tuning
     from jdsmc.io import output_dir, write_csv, write_json

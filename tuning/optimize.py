@@ -32,16 +32,18 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError
 from jdsmc.io import atomic_path
 from jdsmc.laws import Law
+from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, objective
 from tuning.params import tuning_bounds
 
-__all__ = ["TuneResult", "NoBoundedRunError", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -235,6 +237,32 @@ class NoBoundedRunError(ConfigError):
     """Every training run diverged at the tuned point: there is nothing to call tuned."""
 
 
+#: Peak bytes per training seed and command of one tuning step (forward mode, 5 tangents): about
+#: 1.5 kB measured from the compiled step's temporaries (robust scenario, 256 and 4096 seeds), x2.7.
+TUNE_BYTES_PER_SEED = 4096
+
+
+def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
+    """Everything :func:`tune` checks before it compiles (the CLI's ``--dry-run`` calls it too)."""
+    spec = scn.tuning
+    for name, v in (("steps", steps), ("train_seeds", n_train)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
+    if n_train > spec.heldout_start:
+        raise ConfigError(f"train_seeds = {n_train}: must be <= tuning.heldout_start = {spec.heldout_start} (the banks must not overlap)")
+    scn.law.check(init, scn.model())
+    if "g" in scn.law.free_names and float(init.g) >= spec.g_max:
+        raise ConfigError(f"initial gain g = {float(init.g)}: must be < tuning.g_max = {spec.g_max}")
+    C = len(scn.commands)
+    require_memory(
+        f"tuning on {n_train} training seeds ({spec.heldout_seeds} held out) x {C} command(s)",
+        # the training bank is one batch; the held-out one is evaluated in chunks, keeping per-seed
+        # metrics (all of METRICS, three copies) for each of up to 8 candidates
+        TUNE_BYTES_PER_SEED * n_train * C + 8 * 3 * 8 * (len(METRICS) + 1) * spec.heldout_seeds * C,
+        "use fewer seeds (--seeds / [tuning] train_seeds, --heldout-seeds / [tuning] heldout_seeds)",
+    )
+
+
 def tune(
     scn: Scenario,
     *,
@@ -258,15 +286,8 @@ def tune(
     spec = scn.tuning
     steps = spec.steps if steps is None else steps
     n_train = spec.train_seeds if train_seeds is None else train_seeds
-    for name, v in (("steps", steps), ("train_seeds", n_train)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
-    if n_train > spec.heldout_start:
-        raise ConfigError(f"train_seeds = {n_train}: must be <= tuning.heldout_start = {spec.heldout_start} (the banks must not overlap)")
     init = scn.params if init is None else init
-    scn.law.check(init, scn.model())
-    if "g" in scn.law.free_names and float(init.g) >= spec.g_max:
-        raise ConfigError(f"initial gain g = {float(init.g)}: must be < tuning.g_max = {spec.g_max}")
+    check_tune(scn, steps, n_train, init)
     key = jax.random.key(spec.seed)
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps)
