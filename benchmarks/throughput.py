@@ -55,7 +55,7 @@ def problem(batch: int, horizon: int):
     f32 = lambda a: np.asarray(a, dtype=np.float32)  # noqa: E731
     p = Problem(
         T=np.float32(T), Ce0=np.float32(coef.Ce[0]), CeG0=np.float32(coef.CeG[0]), CeG1=np.float32(coef.CeG[1]),
-        inv_CeF=np.float32(coef.inv_CeF), a=np.float32(coef.a), b=np.float32(coef.b), c2T=np.float32(coef.c2T),
+        inv_CeF=np.float32(coef.inv_CeF), a=np.float32(coef.reach[0]), b=np.float32(coef.reach[1]), c2T=np.float32(coef.c2T),
         gC=np.float32(coef.g_over_CeF), Gt=f32(plants.G), Ft=f32(plants.F),
         r=f32(0.5 * np.sin(np.pi * t)), rd=f32(0.5 * np.pi * np.cos(np.pi * t)), slow=f32(0.5 + 0.5 * np.sin(np.pi * t)),
         sigma=np.float32(0.1), limit=np.float32(20.0), x00=np.float32(-3.0), x01=np.float32(0.0),

@@ -160,7 +160,11 @@ def scenario_from_args(args):
     law = scn.law
     if getattr(args, "law", None):
         new = laws.get(args.law)
-        law = new.replace(switching=law.switching, width=law.width, observer_input=law.observer_input, integral=law.integral)
+        # the scenario's switching and width carry over; its observer and integral options only where
+        # the scenario set them (differ from its law's defaults), else the new law keeps its own
+        default = laws.get(law.name)
+        options = {k: getattr(law, k) for k in ("observer_input", "integral") if getattr(law, k) != getattr(default, k)}
+        law = new.replace(switching=law.switching, width=law.width, **options)
     changes = {}
     if getattr(args, "switching", None):
         changes["switching"] = args.switching

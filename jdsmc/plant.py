@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.schema import as_number, check_fields, check_number, key, number, positive
+from jdsmc.schema import as_number, check_fields, key, number, positive
 
 __all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
@@ -188,8 +188,10 @@ def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
 
 def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
     """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (SPEC §2)."""
-    T = check_number("discretize: T", T, "the sampling time, a finite scalar > 0 s", lambda v: v > 0, scalar=True)
+    T = as_number("discretize: T", T, "the sampling time, a finite scalar > 0 s")
     vals = concrete(T)
+    if vals is not None and vals[0].ndim:
+        raise ConfigError(f"discretize: T has shape {vals[0].shape}: must be a scalar (the sampling time, > 0 s)")
     if vals is not None and not np.all(np.isfinite(vals[0]) & (vals[0] > 0)):
         raise ConfigError(f"discretize: T = {vals[0]}: the sampling time must be a finite scalar > 0 s")
     G, F = zoh(jnp.asarray(plant.A), jnp.asarray(plant.B)[:, None], T)

@@ -52,13 +52,13 @@ class LawSpec:
     name: str = key("improved", kind="str", toml="law", allowed="a registered law (jdsmc.laws.names())")
     switching: str = key("sign", kind="str", choices=SWITCHING)
     width: float = positive(0.05, " (switching width, units of s)")
-    observer_input: str = key("commanded", kind="str", choices=OBSERVER_INPUTS, toml="controller.observer_input")
-    integral: str = key("always", kind="str", choices=INTEGRAL_MODES, toml="controller.integral")
+    # None: the law's own default (the SMC laws: "commanded", "always"; pid: "conditional")
+    observer_input: str | None = key(None, kind="str", choices=OBSERVER_INPUTS, toml="controller.observer_input")
+    integral: str | None = key(None, kind="str", choices=INTEGRAL_MODES, toml="controller.integral")
 
     def law(self) -> Law:
-        return laws.get(self.name).replace(
-            switching=self.switching, width=self.width, observer_input=self.observer_input, integral=self.integral
-        )
+        options = {k: v for k, v in (("observer_input", self.observer_input), ("integral", self.integral)) if v is not None}
+        return laws.get(self.name).replace(switching=self.switching, width=self.width, **options)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,12 +113,16 @@ class SweepSpec:
     values: tuple = key(None, kind="floats", allowed="a non-empty list of numbers", ok=lambda v: len(v) >= 1)
 
 
-def _gain_keys() -> dict[str, Key]:
-    """``[gains]``: the parameters of the SMC laws, with their ranges (from the law's PARAMS)."""
+def _param_keys(law: Law) -> dict[str, Key]:
+    """``[params]`` (or ``[gains]``): the law's parameters, with their ranges (from its PARAMS)."""
     return {
         p.name: Key("float", p.allowed() + (f" ({p.unit})" if p.unit else ""), lambda v, p=p: p.check(v) is None)
-        for p in laws.IMPROVED.specs
+        for p in law.specs
     }
+
+
+def _gain_keys() -> dict[str, Key]:
+    return _param_keys(laws.IMPROVED)
 
 
 def _top_keys() -> dict:
@@ -271,7 +275,10 @@ def _fill(cls, values: dict, where: str):
 
 def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     """Validate a parsed TOML table and build the :class:`Scenario`; raises ConfigError."""
-    d = validate(data, schema())
+    if "gains" in data and "params" in data:
+        raise ConfigError("give the law's parameters once: [params] or [gains] (its alias), not both")
+    table_name = "params" if "params" in data else "gains"
+    d = validate({k: v for k, v in data.items() if k not in ("gains", "params")}, schema())
     top = {k: d.get(k, v.default) for k, v in _top_keys().items()}
     if top["steady_start"] >= top["horizon"]:
         raise ConfigError(f"steady_start = {top['steady_start']} s: must be < horizon = {top['horizon']} s")
@@ -297,19 +304,24 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     plant = _plant(d.get("plant", {}))
     commands = _unique_labels([fill(CommandSpec, c) for c in d.get("command", [{"kind": "sine"}])])
 
-    g = d.get("gains", {})
+    raw = data.get(table_name, {})
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{table_name} must be a table [{table_name}]")
+    g = validate(raw, _param_keys(law), table_name)
     missing = [k for k in law.free_names if k not in g]
     if missing:
-        raise ConfigError(f"[gains] is missing {', '.join(missing)}: a scenario gives all of {', '.join(law.free_names)}")
+        raise ConfigError(
+            f"[{table_name}] is missing {', '.join(missing)}: a scenario gives all of {', '.join(law.free_names)} (law {law.name})"
+        )
     try:
         params = law.params(**g)
     except ConfigError as err:
-        raise ConfigError(f"[gains]: {err}") from None
+        raise ConfigError(f"[{table_name}]: {err}") from None
     model = discretize(plant, top["T"])
     try:
         law.check(params, model)
     except ConfigError as err:
-        raise ConfigError(f"[gains]: {err}") from None
+        raise ConfigError(f"[{table_name}]: {err}") from None
 
     sweep = None
     if "sweep" in d:
@@ -318,7 +330,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
             raise ConfigError(f"[sweep] needs both gain (one of {', '.join(law.free_names)}) and values (a list)")
         if s["gain"] not in law.free_names:
             raise ConfigError(f"sweep.gain = {s['gain']!r}: must be one of {', '.join(law.free_names)}{suggest(s['gain'], law.free_names)}")
-        gk = _gain_keys()[s["gain"]]
+        gk = _param_keys(law)[s["gain"]]
         for v in s["values"]:
             check_value(f"sweep.values ({s['gain']})", gk, v)
             try:

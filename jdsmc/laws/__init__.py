@@ -1,6 +1,6 @@
 """Control laws (SPEC §10): the interface, the built-in laws, and a registry by name.
 
-    law = jdsmc.laws.get("improved")          # or "traditional"; jdsmc.laws.names() lists them
+    law = jdsmc.laws.get("improved")   # traditional, power_rate, super_twisting, pid: jdsmc.laws.names()
     p   = law.params(c1=5., c2=1., q=2., eps=1., g=0.95)
     traj = jdsmc.simulate(dp, p, r=r, rd=rd, law=law.replace(switching="tanh", width=0.05))
 
@@ -25,7 +25,19 @@ from jdsmc.laws.base import (
     make_params_type,
     switch,
 )
-from jdsmc.laws.smc import IMPROVED, PAPER_IMPROVED, PAPER_TRADITIONAL, TRADITIONAL, Gains
+from jdsmc.laws.pid import PID, PidParams
+from jdsmc.laws.smc import (
+    IMPROVED,
+    PAPER_IMPROVED,
+    PAPER_TRADITIONAL,
+    POWER_RATE_LAW,
+    SUPER_TWISTING_LAW,
+    TRADITIONAL,
+    Gains,
+    PowerRateParams,
+    SuperTwistingParams,
+    smc_law,
+)
 
 __all__ = [
     "Law",
@@ -44,6 +56,13 @@ __all__ = [
     "IMPROVED",
     "TRADITIONAL",
     "Gains",
+    "PowerRateParams",
+    "SuperTwistingParams",
+    "PidParams",
+    "POWER_RATE_LAW",
+    "SUPER_TWISTING_LAW",
+    "PID",
+    "smc_law",
     "PAPER_IMPROVED",
     "PAPER_TRADITIONAL",
 ]
@@ -72,3 +91,6 @@ def names() -> tuple[str, ...]:
 
 register(IMPROVED)
 register(TRADITIONAL)
+register(POWER_RATE_LAW)
+register(SUPER_TWISTING_LAW)
+register(PID)

@@ -26,6 +26,7 @@ Two options beyond the paper (static settings of the law, defaults = the paper):
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -33,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete, suggest
-from jdsmc.laws.base import Law, LawInput, Param, Signals, make_params_type, switch
+from jdsmc.laws.base import Law, LawInput, Param, Signals, make_params_type
 from jdsmc.plant import DiscretePlant
 
 __all__ = [
@@ -44,6 +45,16 @@ __all__ = [
     "PAPER_IMPROVED",
     "PAPER_TRADITIONAL",
     "check_feasible",
+    "smc_law",
+    "power",
+    "ReachingLaw",
+    "EXPONENTIAL",
+    "POWER_RATE",
+    "SUPER_TWISTING",
+    "POWER_RATE_LAW",
+    "SUPER_TWISTING_LAW",
+    "PowerRateParams",
+    "SuperTwistingParams",
     "LawCoefficients",
     "ControllerState",
     "dot",
@@ -118,9 +129,10 @@ class Gains:
 GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in Gains.PARAMS)
 
 
-def check_feasible(model: DiscretePlant, gains: Gains) -> None:
-    """Raise :class:`ConfigError` unless ``qT < 1`` and ``|Ce F|`` is not ~0 (concrete values only)."""
-    vals = concrete(gains.q, model.T, gains.c1, model.F)
+def check_feasible(model: DiscretePlant, gains) -> None:
+    """Raise :class:`ConfigError` unless ``qT < 1`` (laws with a ``q``) and ``|Ce F|`` is not ~0
+    (concrete values only). ``gains``: any SMC law's parameters (they all have ``c1``)."""
+    vals = concrete(getattr(gains, "q", 0.0), model.T, gains.c1, model.F)
     if vals is None:
         return
     q, T, c1, F = vals
@@ -166,7 +178,51 @@ def matvec(G, z) -> tuple:
     return tuple(dot(G[i], z) for i in range(len(z)))
 
 
-# --- the law --------------------------------------------------------------------------------------
+# --- the laws: one SMC core, a reaching law each ------------------------------------------------
+
+
+def power(s, p, law: Law):
+    """``|s|^p sign(s)``; with a smooth switching function its SPEC §10 smooth variant
+    ``s (s^2 + w^2)^((p-1)/2)`` (``w`` the law's width). Exact 0 at ``s = 0`` (and a zero gradient)."""
+    if law.switching == "sign":
+        a = jnp.abs(s)
+        safe = jnp.where(a > 0, a, 1.0)
+        return jnp.where(a > 0, jnp.sign(s) * safe**p, 0.0)
+    w = jnp.asarray(law.width, dtype=s.dtype)
+    return s * (s * s + w * w) ** ((p - 1.0) / 2.0)
+
+
+class ReachingLaw(NamedTuple):
+    """What distinguishes the SMC laws of SPEC §10: the target ``s(k+1)`` from ``s(k)``.
+
+    ``constants(params, T)`` is hoisted out of the scan; ``target(law, constants, s, v)`` returns
+    ``(linear, switching, v_next)`` with ``s(k+1) = linear - switching``, kept apart so that the
+    control adds them in the paper's order (the improved law stays bit-identical to eq. 10); ``v``
+    is the reaching law's own state (super-twisting's integral; the others pass it through).
+    """
+
+    constants: Callable
+    target: Callable
+
+
+def _exponential_target(law, k, s, v):
+    a, b = k  # 1 - qT, eps T
+    return a * s, b * law.switch(s), v
+
+
+def _power_rate_target(law, k, s, v):
+    a, b, p = k  # 1 - qT, k T, p
+    return a * s, b * power(s, p, law), v
+
+
+def _super_twisting_target(law, k, s, v):
+    k1T, k2T, T = k
+    return s + T * v, k1T * power(s, 0.5, law), v - k2T * law.switch(s)
+
+
+EXPONENTIAL = ReachingLaw(lambda p, T: (1.0 - p.q * T, p.eps * T), _exponential_target)
+POWER_RATE = ReachingLaw(lambda p, T: (1.0 - p.q * T, p.k * T, p.p), _power_rate_target)
+SUPER_TWISTING = ReachingLaw(lambda p, T: (p.k1 * T, p.k2 * T, T), _super_twisting_target)
 
 
 class LawCoefficients(NamedTuple):
@@ -175,31 +231,32 @@ class LawCoefficients(NamedTuple):
     Ce: jax.Array  # (2,) [c1, 1]
     CeG: jax.Array  # (2,) Ce @ G
     inv_CeF: jax.Array  # () 1 / (Ce F)
-    a: jax.Array  # () 1 - qT
-    b: jax.Array  # () eps T
+    reach: tuple  # the reaching law's constants (EXPONENTIAL: 1 - qT, eps T)
     c2T: jax.Array  # () c2 T
     g_over_CeF: jax.Array  # () g / (Ce F)
     CeF: jax.Array  # () Ce F (the actuator-aware observer's correction)
     width: jax.Array  # () switching width, in the model's dtype
 
 
-def _prepare(law: Law, gains: Gains, model: DiscretePlant) -> LawCoefficients:
-    """Hoist everything that does not change from step to step (``Ce``, ``CeG``, ``1/CeF``, ...)."""
-    G, F, T = jnp.asarray(model.G), jnp.asarray(model.F), model.T
-    c1 = jnp.asarray(gains.c1, dtype=G.dtype)
-    Ce = jnp.stack([c1, jnp.ones_like(c1)])
-    CeF = Ce @ F
-    return LawCoefficients(
-        Ce=Ce,
-        CeG=Ce @ G,
-        inv_CeF=1.0 / CeF,
-        a=1.0 - gains.q * T,
-        b=gains.eps * T,
-        c2T=gains.c2 * T,
-        g_over_CeF=gains.g / CeF,
-        CeF=CeF,
-        width=jnp.asarray(law.width, dtype=G.dtype),
-    )
+def _smc_prepare(reaching: ReachingLaw):
+    def prepare(law: Law, params, model: DiscretePlant) -> LawCoefficients:
+        """Hoist everything that does not change from step to step (``Ce``, ``CeG``, ``1/CeF``, ...)."""
+        G, F, T = jnp.asarray(model.G), jnp.asarray(model.F), model.T
+        c1 = jnp.asarray(params.c1, dtype=G.dtype)
+        Ce = jnp.stack([c1, jnp.ones_like(c1)])
+        CeF = Ce @ F
+        return LawCoefficients(
+            Ce=Ce,
+            CeG=Ce @ G,
+            inv_CeF=1.0 / CeF,
+            reach=reaching.constants(params, T),
+            c2T=params.c2 * T,
+            g_over_CeF=params.g / CeF,
+            CeF=CeF,
+            width=jnp.asarray(law.width, dtype=G.dtype),
+        )
+
+    return prepare
 
 
 class ControllerState(NamedTuple):
@@ -208,71 +265,136 @@ class ControllerState(NamedTuple):
     theta: jax.Array  # theta(k-1)
     e_prev: jax.Array  # e(k-1)
     dhat: jax.Array  # dhat(k-1)
-    s_pred: jax.Array  # (1-qT) s(k-1) - eps T sw(s(k-1)): the reaching law's target for s(k)
+    s_pred: jax.Array  # the reaching law's target for s(k), from s(k-1)
     armed: jax.Array  # 0 at k = 0 (no observer update yet), 1 afterwards
     u_prev: jax.Array | None  # u(k-1) as commanded, for the options only (None for the paper's law)
+    v: jax.Array | None  # the reaching law's own state (super-twisting's v); None where it has none
 
 
 def _needs_u_prev(law: Law) -> bool:
     return law.observer_input == "applied" or law.integral == "conditional"
 
 
-def _init(law: Law, coef: LawCoefficients, R0: tuple) -> ControllerState:
-    """``theta = dhat = 0``, no observer update at k = 0."""
-    z = jnp.zeros_like(R0[0])
-    return ControllerState(theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z if _needs_u_prev(law) else None)
+def _smc_init(stateful: bool):
+    def init(law: Law, coef: LawCoefficients, R0: tuple) -> ControllerState:
+        """``theta = dhat = 0`` (and ``v = 0``), no observer update at k = 0."""
+        z = jnp.zeros_like(R0[0])
+        return ControllerState(
+            theta=z, e_prev=z, dhat=z, s_pred=z, armed=z, u_prev=z if _needs_u_prev(law) else None, v=z if stateful else None
+        )
+
+    return init
 
 
-def _step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
-    """One step of SPEC §3 (the module docstring), from the measured ``x`` and the command ``R``."""
-    x, R, Rp = inp.x, inp.R, inp.R_prev
-    R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
-    e = R[0] - x[0]
-    # Without a limiter (u_applied_prev is None) both options are void. With one, the aware
-    # observer's correction is an exact 0 while the limiter is idle, so such runs equal the
-    # paper's bit for bit (tested; docs/design.md).
-    limiter = inp.u_applied_prev is not None
-    e_prev = state.e_prev
-    if law.integral == "conditional" and limiter:  # hold theta while the limiter was active at k-1
-        e_prev = e_prev * (inp.u_applied_prev == state.u_prev).astype(e_prev.dtype)
-    theta = state.theta + coef.c2T * e_prev
-    s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
-    # actuator-aware: what the limiter took away at k-1 moved s(k) by CeF (u_applied - u): not disturbance
-    s_pred = state.s_pred
-    if law.observer_input == "applied" and limiter:
-        s_pred = s_pred - coef.CeF * (inp.u_applied_prev - state.u_prev)
-    dhat = state.dhat + state.armed * coef.g_over_CeF * (s_pred - s)
-    sw = switch(s, law.switching, coef.width)
-    u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - coef.a * s + coef.b * sw + theta + coef.c2T * e) * coef.inv_CeF
-    new = ControllerState(
-        theta=theta,
-        e_prev=e,
-        dhat=dhat,
-        s_pred=coef.a * s - coef.b * sw,
-        armed=jnp.ones_like(state.armed),
-        u_prev=u if _needs_u_prev(law) else None,
+def _smc_step(reaching: ReachingLaw):
+    def step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
+        """One step of SPEC §3 (the module docstring), from the measured ``x`` and the command ``R``."""
+        x, R, Rp = inp.x, inp.R, inp.R_prev
+        R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
+        e = R[0] - x[0]
+        # Without a limiter (u_applied_prev is None) both options are void. With one, the aware
+        # observer's correction is an exact 0 while the limiter is idle, so such runs equal the
+        # paper's bit for bit (tested; docs/design.md).
+        limiter = inp.u_applied_prev is not None
+        e_prev = state.e_prev
+        if law.integral == "conditional" and limiter:  # hold theta while the limiter was active at k-1
+            e_prev = e_prev * (inp.u_applied_prev == state.u_prev).astype(e_prev.dtype)
+        theta = state.theta + coef.c2T * e_prev
+        s = dot(coef.Ce, (R[0] - x[0], R[1] - x[1])) + theta
+        # actuator-aware: what the limiter took away at k-1 moved s(k) by CeF (u_applied - u): not disturbance
+        s_pred = state.s_pred
+        if law.observer_input == "applied" and limiter:
+            s_pred = s_pred - coef.CeF * (inp.u_applied_prev - state.u_prev)
+        dhat = state.dhat + state.armed * coef.g_over_CeF * (s_pred - s)
+        linear, switching, v = reaching.target(law, coef.reach, s, state.v)
+        u = -dhat + (dot(coef.Ce, R1) - dot(coef.CeG, x) - linear + switching + theta + coef.c2T * e) * coef.inv_CeF
+        new = ControllerState(
+            theta=theta,
+            e_prev=e,
+            dhat=dhat,
+            s_pred=linear - switching,
+            armed=jnp.ones_like(state.armed),
+            u_prev=u if _needs_u_prev(law) else None,
+            v=v,
+        )
+        return new, u, Signals(s=s, dhat=dhat, theta=theta)
+
+    return step
+
+
+def _check(law: Law, params, model: DiscretePlant) -> None:
+    check_feasible(model, params)
+
+
+def smc_law(name: str, params_type: type, reaching: ReachingLaw, doc: str, *, stateful: bool = False) -> Law:
+    """An SMC law of SPEC §10: §3's surface, equivalent control and observer, with ``reaching``."""
+    return Law(
+        name=name,
+        params_type=params_type,
+        init_fn=_smc_init(stateful),
+        step_fn=_smc_step(reaching),
+        prepare_fn=_smc_prepare(reaching),
+        check_fn=_check,
+        doc=doc,
     )
-    return new, u, Signals(s=s, dhat=dhat, theta=theta)
 
 
-def _check(law: Law, gains: Gains, model: DiscretePlant) -> None:
-    check_feasible(model, gains)
-
-
-IMPROVED = Law(
-    name="improved",
-    params_type=Gains,
-    init_fn=_init,
-    step_fn=_step,
-    prepare_fn=_prepare,
-    check_fn=_check,
-    doc="The paper's law (SPEC §3): integral surface, exponential reaching law, disturbance observer.",
+IMPROVED = smc_law(
+    "improved", Gains, EXPONENTIAL,
+    "The paper's law (SPEC §3): integral surface, exponential reaching law, disturbance observer.",
 )
 TRADITIONAL = IMPROVED.replace(
     name="traditional",
     fixed=(("c2", 0.0), ("g", 0.0)),
     doc="Traditional DSMC (SPEC §3): the improved law with c2 = 0 (no integral) and g = 0 (no observer).",
 )
+
+
+@make_params_type
+class PowerRateParams:
+    """``power_rate``: ``s(k+1) = (1-qT) s(k) - k T |s(k)|^p sign(s(k))`` (SPEC §10)."""
+
+    PARAMS = (
+        *Gains.PARAMS[:3],
+        Param("k", 1.0, lower=0.0, lower_open=True, unit="deg/s^(1-p)", doc="the power-rate gain"),
+        Param("p", 0.5, lower=0.0, lower_open=True, upper=1.0, doc="the power; |s|^p shrinks the band as s -> 0"),
+        Gains.PARAMS[4],
+    )
+    c1: jax.Array
+    c2: jax.Array
+    q: jax.Array
+    k: jax.Array
+    p: jax.Array
+    g: jax.Array
+
+
+@make_params_type
+class SuperTwistingParams:
+    """``super_twisting``: ``s(k+1) = s - k1 T |s|^(1/2) sign(s) + T v``, ``v(k+1) = v - k2 T sign(s)`` (SPEC §10)."""
+
+    PARAMS = (
+        *Gains.PARAMS[:2],
+        Param("k1", 1.5, lower=0.0, lower_open=True, unit="(deg/s)^(1/2)", doc="the square-root gain (1.5 sqrt(L))"),
+        Param("k2", 1.1, lower=0.0, lower_open=True, unit="deg/s^2", doc="the integral gain (1.1 L)"),
+        Gains.PARAMS[4],
+    )
+    c1: jax.Array
+    c2: jax.Array
+    k1: jax.Array
+    k2: jax.Array
+    g: jax.Array
+
+
+POWER_RATE_LAW = smc_law(
+    "power_rate", PowerRateParams, POWER_RATE,
+    "Power-rate reaching law (Gao) with the exponential term, on §3's surface and observer (SPEC §10).",
+)
+SUPER_TWISTING_LAW = smc_law(
+    "super_twisting", SuperTwistingParams, SUPER_TWISTING,
+    "Discrete super-twisting (explicit Euler) reaching law, on §3's surface and observer (SPEC §10).",
+    stateful=True,
+)
+
 
 #: The paper's gains of Fig. 7 (improved) and Fig. 6 (traditional: c2 = 0, g = 0).
 PAPER_IMPROVED = Gains(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
