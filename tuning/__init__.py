@@ -10,6 +10,7 @@ from tuning.baselines import BaselineResult, cma_es, random_search
 from tuning.margin import lag_margin
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
+from tuning.compare import compare
 from tuning.report import heldout_report, reference_candidates, robustness_condition
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "TuneInterrupted",
     "TuneResult",
     "cma_es",
+    "compare",
     "from_unconstrained",
     "heldout_report",
     "lag_margin",

@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError
-from jdsmc.laws import Gains
 from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
@@ -60,8 +59,8 @@ def batched_objective(scn: Scenario, train_seeds: np.ndarray):
 def search_box(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """Random search's log-uniform box over the law's free parameters, in parameter units.
 
-    The SMC gains: ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps`` 0.01-10, ``g`` 1-99 % of
-    ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
+    The SMC gains (by name, in any law): ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps``
+    0.01-10, ``g`` 1-99 % of ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
     x 10 (0.01-10 for a zero default), shifted by its lower bound.
     """
     law, T, gm = scn.law, scn.T, scn.tuning.g_max
@@ -70,7 +69,7 @@ def search_box(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
     for p in law.specs:
         if p.name not in law.free_names:
             continue
-        if law.params_type is Gains:
+        if p.name in known:  # the SMC laws' shared parameters, whatever the law
             a, b = known[p.name]
         elif p.upper is not None:
             top = p.upper / T if p.per_T else p.upper

@@ -54,3 +54,32 @@ def heldout_histogram(report: dict, names: list[str]):
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
+
+
+def comparison_figure(result: dict):
+    """Held-out IAE against TV(u)/s (mean over the commands), one point per candidate: each tuned
+    law (filled), its CMA-ES run (open) and the scenario's own parameters (star)."""
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    rows = result["rows"]
+    laws = sorted({r["law"] for r in rows.values()})
+    colours = {law: plt.cm.tab10(i) for i, law in enumerate(laws)}
+    for name, r in rows.items():
+        x = float(np.mean(list(r["tv_u_per_s"].values())))
+        y = float(np.mean(list(r["iae"].values())))
+        if name == "paper":
+            ax.plot(x, y, "*", ms=16, color="k", label=f"scenario's {r['law']} parameters")
+        elif name.endswith("/cma_es"):
+            ax.plot(x, y, "o", ms=9, mfc="none", color=colours[r["law"]], label=f"{r['law']} (CMA-ES)")
+        else:
+            ax.plot(x, y, "o", ms=9, color=colours[r["law"]], label=f"{r['law']} (tuned)")
+        if r["n_diverged"]:
+            ax.annotate(f"{r['n_diverged']} div", (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
+    ax.set_xscale("log")
+    ax.set_xlabel("held-out TV(u)/s, mean over commands [deg/s] (chattering)")
+    ax.set_ylabel("held-out IAE, mean over commands [deg s] (tracking)")
+    v = result["verdict"]
+    ax.set_title(f"{result['scenario']}: laws tuned alike, judged on held-out seeds; best: {v['best']}", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig

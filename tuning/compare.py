@@ -1,0 +1,151 @@
+"""A fair comparison of control laws (SPEC §10): every law tuned alike, all judged on the same seeds.
+
+For each law: the same scenario (plant, commands, disturbance, uncertainty, actuator), the same
+objective, training bank, step budget and width annealing (its ``[tuning]``), started from the
+law's defaults with the scenario's values for the parameters it shares (``c1``, ``c2``, ``g``, ...);
+and CMA-ES on the same objective at the same number of evaluations. All candidates, and the
+scenario's own parameters as the "paper" row, are then evaluated on the same held-out seeds and
+plants, the SMC laws with exact ``sign`` switching (PID has no switching). The verdict is the
+lowest held-out cost among the tuned laws, computed here, never written by hand.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from jdsmc import laws as law_registry
+from jdsmc.errors import ConfigError
+from jdsmc.laws import Law
+from jdsmc.scenario import Scenario
+from tuning.baselines import cma_es
+from tuning.optimize import NoBoundedRunError, tune
+from tuning.report import heldout_report
+
+__all__ = ["compare", "law_scenario", "DEFAULT_LAWS", "comparison_markdown"]
+
+DEFAULT_LAWS = ("improved", "traditional", "power_rate", "super_twisting", "pid")
+
+
+def law_scenario(scn: Scenario, name: str | Law) -> Scenario:
+    """``scn`` with law ``name`` (the scenario's switching and width; its observer and integral
+    options where the scenario set them) and that law's starting parameters: the law's defaults,
+    with the scenario's values for the parameters the two laws share."""
+    new = law_registry.get(name) if isinstance(name, str) else name
+    default = law_registry.get(scn.law.name) if scn.law.name in law_registry.names() else scn.law
+    options = {k: getattr(scn.law, k) for k in ("observer_input", "integral") if getattr(scn.law, k) != getattr(default, k)}
+    law = new.replace(switching=scn.law.switching, width=scn.law.width, **options)
+    shared = {k: v for k, v in scn.law.as_dict(scn.params).items() if k in law.free_names}
+    return scn.replace(law=law, params=law.params(**shared))
+
+
+def compare(
+    scn: Scenario,
+    laws=DEFAULT_LAWS,
+    *,
+    steps: int | None = None,
+    cma: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Tune each of ``laws`` on ``scn`` (and run CMA-ES at the same budget), evaluate every result
+    and the scenario's parameters on the held-out seeds; return the comparison (module docstring)."""
+    laws = tuple(laws)
+    if not laws:
+        raise ConfigError("compare: give at least one law")
+    steps = scn.tuning.steps if steps is None else steps
+    say = progress or (lambda line: None)
+    candidates = {"paper": (scn.law, scn.params)}
+    walls, failed = {}, {}
+    for name in laws:
+        t0 = time.perf_counter()
+        s = law_scenario(scn, name)
+        try:
+            res = tune(s, steps=steps)
+        except NoBoundedRunError as err:  # a law that cannot be tuned here is a finding, not a crash
+            failed[s.law.name] = str(err)
+            say(f"{s.law.name:15s} not tuned: {err}")
+            continue
+        candidates[s.law.name] = (s.law, res.params)
+        line = f"{s.law.name:15s} tuned in {res.steps} steps"
+        if cma:
+            try:
+                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.steps).params)
+                line += " + CMA-ES"
+            except ConfigError as err:  # the optional package is missing
+                line += f" (CMA-ES skipped: {err})"
+        walls[s.law.name] = time.perf_counter() - t0
+        say(f"{line}: {walls[s.law.name]:.1f} s")
+    t0 = time.perf_counter()
+    report = heldout_report(scn, candidates)
+    say(f"held-out evaluation of {len(candidates)} candidates on {scn.tuning.heldout_seeds} seeds: {time.perf_counter() - t0:.1f} s")
+    rows = {name: _row(entry, walls.get(name)) for name, entry in report["candidates"].items()}
+    if not walls:
+        raise ConfigError(f"compare: no law could be tuned on {scn.name}: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
+    # each law by the better of its two tuners at the same budget (fewest divergences, then cost)
+    rank = lambda n: (rows[n]["n_diverged"], rows[n]["heldout_cost"])  # noqa: E731
+    per_law = {law: min((n for n in (law, f"{law}/cma_es") if n in rows), key=rank) for law in walls}
+    ranking = sorted(per_law, key=lambda law: rank(per_law[law]))
+    best = ranking[0]
+    return {
+        "scenario": scn.name,
+        "steps": steps,
+        "train_seeds": scn.tuning.train_seeds,
+        "heldout_seeds": scn.tuning.heldout_seeds,
+        "banks": report["banks"],
+        "rows": rows,
+        "verdict": {
+            "best": best,
+            "best_candidate": per_law[best],
+            "best_cost": rows[per_law[best]]["heldout_cost"],
+            "ranking": ranking,
+            "per_law": {law: {"candidate": c, "heldout_cost": rows[c]["heldout_cost"]} for law, c in per_law.items()},
+            "paper_cost": rows["paper"]["heldout_cost"],
+        },
+        "wall_s": walls,
+        "not_tuned": failed,
+    }
+
+
+def _row(entry: dict, wall: float | None) -> dict:
+    cell = entry["heldout/sign"]
+    m = cell["metrics"]
+    row = {
+        "law": entry["law"],
+        "params": entry["gains"],
+        "heldout_cost": cell["cost"],
+        "iae": {c: v["iae"] for c, v in m.items()},
+        "tv_u_per_s": {c: v["tv_u_per_s"] for c, v in m.items()},
+        "max_u": max(v["max_u"] for v in m.values()),
+        "frac_saturated": max(v["frac_saturated"] for v in m.values()),
+        "n_diverged": cell["n_diverged"],
+    }
+    if wall is not None:
+        row["tune_wall_s"] = wall
+    return row
+
+
+def comparison_markdown(result: dict) -> str:
+    """The comparison as a Markdown table, best first, with the computed verdict."""
+    rows = result["rows"]
+    cmds = list(next(iter(rows.values()))["iae"])
+    head = "| candidate | law | held-out cost | " + " | ".join(f"IAE {c}" for c in cmds) + " | " + " | ".join(f"TV(u)/s {c}" for c in cmds)
+    head += " | max abs u | sat. frac | div | parameters |"
+    lines = [head, "|" + " --- |" * (head.count("|") - 1)]
+    for name in sorted(rows, key=lambda n: (rows[n]["n_diverged"], rows[n]["heldout_cost"])):
+        r = rows[name]
+        params = ", ".join(f"{k}={v:.3g}" for k, v in r["params"].items())
+        lines.append(
+            f"| {name} | {r['law']} | {r['heldout_cost']:.4f} | " + " | ".join(f"{r['iae'][c]:.4f}" for c in cmds) + " | "
+            + " | ".join(f"{r['tv_u_per_s'][c]:.3f}" for c in cmds)
+            + f" | {r['max_u']:.2f} | {r['frac_saturated']:.3f} | {r['n_diverged']} | {params} |"
+        )
+    v = result["verdict"]
+    lines += [
+        "",
+        f"Scenario `{result['scenario']}`: {result['steps']} steps on {result['train_seeds']} training seeds per law; held-out"
+        f" seeds {result['banks']['heldout'][0]}..{result['banks']['heldout'][1]}, SMC laws with exact sign switching.",
+        f"Lowest held-out cost, each law by the better of its two tuners: **{v['best']}** ({v['best_candidate']},"
+        f" {v['best_cost']:.4f}; the scenario's own parameters: {v['paper_cost']:.4f}). Ranking: "
+        + ", ".join(f"{law} {v['per_law'][law]['heldout_cost']:.4f}" for law in v["ranking"]) + ".",
+    ]
+    return "\n".join(lines) + "\n"
