@@ -28,7 +28,10 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from baselines import Problem, numba, numba_run, numpy_loop, numpy_vectorised  # noqa: E402
 
-from jdsmc import PAPER_IMPROVED  # noqa: E402
+from jdsmc import (
+    PAPER_IMPROVED,  # noqa: E402
+    laws,  # noqa: E402
+)
 from jdsmc.cliargs import Parser, int_at_least, positive_int  # noqa: E402
 from jdsmc.disturbance import Disturbance, disturbance_block, sample_plant  # noqa: E402
 from jdsmc.laws import IMPROVED  # noqa: E402
@@ -84,8 +87,8 @@ def jax_fns(p: Problem, scn):
     slow = jnp.asarray(p.slow)
     dist = Disturbance(white_sigma=p.sigma, slow_bias=0.5, slow_amplitude=0.5, slow_frequency_hz=0.5)
 
-    def params(G, F):
-        return loop_params(law, PAPER_IMPROVED, exp.model, DiscretePlant(G, F, exp.model.T), actuator=exp.actuator)
+    def params(G, F, law=law, law_params=PAPER_IMPROVED):
+        return loop_params(law, law_params, exp.model, DiscretePlant(G, F, exp.model.T), actuator=exp.actuator)
 
     def sums_of(acc):
         return jnp.stack([acc.iae, acc.tv_u])
@@ -98,14 +101,15 @@ def jax_fns(p: Problem, scn):
         draw, s0 = array_draw(slow + p.sigma * n)
         return sums_of(rollout_sums(law, params(G, F), exp.x0, r, rd, draw, s0, p.limit))
 
-    def fresh(impl):
+    def fresh(impl, law=law, law_params=PAPER_IMPROVED):
         def one(G, F, seed):
             key = jax.random.key(seed, impl=impl)
 
             def draw(b, state):
                 return disturbance_block(key, dist, b, scn.T, state, r.dtype)[0], None, state
 
-            return sums_of(rollout_sums(law, params(G, F), exp.x0, r, rd, draw, jnp.zeros((), r.dtype), p.limit))
+            lp = params(G, F, law, law_params)
+            return sums_of(rollout_sums(law, lp, exp.x0, r, rd, draw, jnp.zeros((), r.dtype), p.limit))
 
         return one
 
@@ -137,6 +141,11 @@ def jax_fns(p: Problem, scn):
 
     fns = {"jax_trajectory_predrawn": trajectory, "jax_sums_predrawn": sums, "jax_minimal_predrawn": minimal}
     fns.update({f"jax_sums_fresh_{impl}": fresh(impl) for impl in FRESH_IMPLS})
+    # every other registered law on the same path (threefry, running sums), at its default parameters
+    for name in laws.names():
+        if name != law.name:
+            other = laws.get(name)
+            fns[f"law_{name}_fresh_threefry2x32"] = fresh("threefry2x32", other, other.params())
     # one program per device on its share of the seeds, as jdsmc.montecarlo and the tuner run
     mesh = seed_mesh()
     return {name: _per_device_jit(fn, mesh) for name, fn in fns.items()}
@@ -235,11 +244,11 @@ def print_table(table: dict) -> None:
     print(f"B = {table['batch']} seeds, N = {table['horizon']} steps, float32; {table['platform']} ({table['device']}), "
           f"{table['cores']} cores, {table['devices']} JAX device(s), jax {table['jax']}, numba {table['numba']}, numpy {table['numpy']}; median of {table['repeats']}")
     base = {k: rows[k]["seed_steps_per_s"] for k in ("numpy_loop", "numpy_vectorised", "numba_predrawn", "numba_fresh") if k in rows}
-    print(f"{'implementation':28s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
+    print(f"{'implementation':38s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
     for name, r in rows.items():
         ratios = "  ".join(f"{r['seed_steps_per_s'] / v:18.2f}" for v in base.values())
         comp = f"{r['compile_s']:10.2f}" if "compile_s" in r else f"{'':10s}"
-        print(f"{name:28s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
+        print(f"{name:38s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
     if "numba_fresh" in rows:
         best_fresh = np.nanmax([v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_sums_fresh")])
         pre = max(rows[k]["seed_steps_per_s"] for k in ("jax_trajectory_predrawn", "jax_sums_predrawn"))

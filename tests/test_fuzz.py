@@ -4,7 +4,7 @@
 * 500 scenario files per run: mutations of the built-in scenarios' text (deleted, duplicated and
   swapped lines, values replaced by hostile ones, bytes that are not UTF-8, truncation) and
   documents generated key by key;
-* 500 command lines per run: the four subcommands with flags drawn from their real option set (and
+* 500 command lines per run: the five subcommands with flags drawn from their real option set (and
   near misses), values from a hostile pool (huge, negative, non-finite, empty, non-numeric,
   non-ASCII; paths that are files, missing or not writable).
 
@@ -122,13 +122,15 @@ FLAGS = {
     "montecarlo": ["--law", "--params", "--switching", "--width", "--observer-input", "--seeds", "--chunk"],
     "tune": ["--law", "--params", "--switching", "--width", "--steps", "--seeds", "--heldout-seeds", "--init", "--resume", "--no-baselines", "--no-margin"],
     "reproduce": ["--seeds", "--no-svg"],
+    "compare": ["--laws", "--steps", "--no-cma"],
 }
-SWITCHES = {"--resume", "--no-baselines", "--no-margin", "--no-svg"}
+SWITCHES = {"--resume", "--no-baselines", "--no-margin", "--no-svg", "--no-cma"}
 NEAR_MISSES = ["--seed", "--seedz", "--gain", "--Law", "-x", "--", "--out=", "--width=1", "--steps=0"]
 VALUES = st.one_of(
     st.sampled_from([
         "0", "1", "-1", "2", "7", "64", "2.5", "1e3", "nan", "inf", "-inf", "", " ", "abc", "9" * 25, str(2**32), str(2**63),
-        str(2**64 + 1), "improved", "traditional", "improvd", "paper", "sign", "tanh", "sat", "frac", "commanded", "applied",
+        str(2**64 + 1), "improved", "traditional", "improvd", "paper", "pid", "power_rate", "super_twisting", "improved,pid", "pid,pid",
+        "Kp=3,Kd=1", "k1=2,k2=1", "p=0.7", "p=1.5", "Ki=-1", "sign", "tanh", "sat", "frac", "commanded", "applied",
         "c1=6", "c1=6,g=0.5", "c1=5,c1=6", " , ", "g=2", "q=300", "c3=1", "c1=abc", "c1=nan", "eps=-1", "c2=0,g=0",
         "é", "\u202e", "c1=1e400",
     ]),
@@ -143,7 +145,7 @@ def argument_lists(draw, out_dir: str, file_path: str) -> list[str]:
     cmd = draw(st.sampled_from(sorted(FLAGS)))
     argv = [cmd]
     scenario = draw(st.sampled_from(["robust", "paper-fig1", "paper-fig7", "robuts", "", "missing.toml", file_path, out_dir]))
-    if draw(st.booleans()) and cmd != "reproduce":
+    if draw(st.booleans()) and cmd not in ("reproduce",):
         argv += ["--scenario", scenario]
     for _ in range(draw(st.integers(0, 4))):
         flag = draw(st.sampled_from(FLAGS[cmd] + NEAR_MISSES[: draw(st.integers(0, len(NEAR_MISSES)))]))

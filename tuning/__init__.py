@@ -7,10 +7,10 @@
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search
+from tuning.compare import compare
 from tuning.margin import lag_margin
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
-from tuning.compare import compare
 from tuning.report import heldout_report, reference_candidates, robustness_condition
 
 __all__ = [
