@@ -405,9 +405,10 @@ def builtin_scenarios() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name, or a TOML file by path."""
     path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
+    # a built-in name wins over a directory of the same name (e.g. an --out called "robust")
+    if path.suffix == ".toml" or path.is_file() or (path.exists() and str(name_or_path) not in builtin_scenarios()):
         if not path.is_file():
-            raise ConfigError(f"scenario file {str(path)!r} not found")
+            raise ConfigError(f"scenario file {str(path)!r} not found" + (" (it is a directory)" if path.is_dir() else ""))
         label, default_name = str(path), path.stem
         try:
             text = path.read_text(encoding="utf-8")

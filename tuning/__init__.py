@@ -7,7 +7,7 @@
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search
-from tuning.compare import compare
+from tuning.compare import compare, comparison_markdown, law_scenario
 from tuning.margin import lag_margin
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
@@ -20,6 +20,8 @@ __all__ = [
     "TuneResult",
     "cma_es",
     "compare",
+    "comparison_markdown",
+    "law_scenario",
     "from_unconstrained",
     "heldout_report",
     "lag_margin",

@@ -14,6 +14,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from jdsmc import laws as law_registry
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
@@ -76,7 +78,7 @@ def compare(
         walls[s.law.name] = time.perf_counter() - t0
         say(f"{line}: {walls[s.law.name]:.1f} s")
     t0 = time.perf_counter()
-    report = heldout_report(scn, candidates)
+    report = heldout_report(scn, candidates, cells=("heldout/sign",))
     say(f"held-out evaluation of {len(candidates)} candidates on {scn.tuning.heldout_seeds} seeds: {time.perf_counter() - t0:.1f} s")
     rows = {name: _row(entry, walls.get(name)) for name, entry in report["candidates"].items()}
     if not walls:
@@ -86,6 +88,12 @@ def compare(
     per_law = {law: min((n for n in (law, f"{law}/cma_es") if n in rows), key=rank) for law in walls}
     ranking = sorted(per_law, key=lambda law: rank(per_law[law]))
     best = ranking[0]
+    paired = None
+    if len(ranking) > 1:  # how sure: the runner-up minus the best, seed by seed on the same held-out seeds
+        a = np.asarray(report["candidates"][per_law[best]]["heldout/sign"]["per_seed_cost"])
+        b = np.asarray(report["candidates"][per_law[ranking[1]]]["heldout/sign"]["per_seed_cost"])
+        d = (b - a)[np.isfinite(a) & np.isfinite(b)]
+        paired = {"runner_up": ranking[1], "mean_diff": float(d.mean()), "two_se": float(2 * d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else None}
     return {
         "scenario": scn.name,
         "steps": steps,
@@ -100,6 +108,7 @@ def compare(
             "ranking": ranking,
             "per_law": {law: {"candidate": c, "heldout_cost": rows[c]["heldout_cost"]} for law, c in per_law.items()},
             "paper_cost": rows["paper"]["heldout_cost"],
+            "paired_vs_runner_up": paired,
         },
         "wall_s": walls,
         "not_tuned": failed,
@@ -148,4 +157,11 @@ def comparison_markdown(result: dict) -> str:
         f" {v['best_cost']:.4f}; the scenario's own parameters: {v['paper_cost']:.4f}). Ranking: "
         + ", ".join(f"{law} {v['per_law'][law]['heldout_cost']:.4f}" for law in v["ranking"]) + ".",
     ]
+    pr = v.get("paired_vs_runner_up")
+    if pr and pr["two_se"] is not None:
+        clear = abs(pr["mean_diff"]) > pr["two_se"]
+        lines.append(
+            f"Per held-out seed, {pr['runner_up']} minus {v['best']}: {pr['mean_diff']:+.4f} ± {pr['two_se']:.4f} (2 s.e.) in the"
+            f" per-seed cost: {'a clear margin' if clear else 'within noise: the two are tied on these seeds'}."
+        )
     return "\n".join(lines) + "\n"

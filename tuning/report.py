@@ -54,10 +54,13 @@ def candidate(scn: Scenario, cand) -> tuple[Law, object]:
     return scn.law, cand
 
 
-def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False) -> dict:
+def heldout_report(
+    scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
+) -> dict:
     """For each candidate (parameters of the scenario's law, or ``(law, params)``): cost and
     metrics on train and held-out seeds, smoothed and ``sign``; with ``lag_margin``, its lag
-    margin on the held-out seeds (:func:`tuning.margin.lag_margin`)."""
+    margin on the held-out seeds (:func:`tuning.margin.lag_margin`). ``cells`` restricts the
+    evaluations to some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"``."""
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
     key = jax.random.key(t.seed)
@@ -71,6 +74,8 @@ def heldout_report(scn: Scenario, candidates: dict, *, heldout_seeds: int | None
             entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])
         for bank, seeds in banks.items():
             for sw_name, (sw, width) in switchings.items():
+                if cells is not None and f"{bank}/{sw_name}" not in cells:
+                    continue
                 run_law = law.replace(switching=sw, width=width)
                 cost, per_seed = evaluate_cost(scn, params, key, seeds, law=run_law)
                 cell = {"cost": cost, "cost_mean": aggregate_np(per_seed, "mean", 0.0), "per_seed_cost": per_seed.tolist()}

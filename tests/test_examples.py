@@ -1,0 +1,17 @@
+"""examples/: a user's own law, through the public API only, at a small size."""
+
+import importlib.util
+from pathlib import Path
+
+
+def test_custom_law_example_runs_end_to_end(capsys):
+    path = Path(__file__).resolve().parents[1] / "examples" / "custom_law.py"
+    spec = importlib.util.spec_from_file_location("custom_law", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    result = mod.main(small=True)
+    assert set(result["rows"]) == {"paper", "sat_pd", "improved", "pid"}
+    assert result["rows"]["sat_pd"]["params"].keys() == {"Kp", "Kd", "umax"}
+    assert result["verdict"]["best"] in ("sat_pd", "improved", "pid")
+    out = capsys.readouterr().out
+    assert "simulate:" in out and "monte carlo:" in out and "tuned:" in out
