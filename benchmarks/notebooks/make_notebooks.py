@@ -34,6 +34,19 @@ NOTEBOOKS = {
                  "display(Markdown(claims_summary_markdown(rows)))"),
         ("code", "for r in rows:\n    if not r['holds']:\n        print(f\"{r['id']}: {r['values']}\\n   why: {r['why_not']}\")"),
     ],
+    "controller_comparison.ipynb": [
+        ("md", "# Controller comparison\nIs the paper's law worth it? Every law (SPEC §10) tuned by the same tuner on the same "
+               "training seeds and budget, plus CMA-ES per law, then judged on the same held-out seeds with exact `sign` "
+               "switching. `jdsmc compare --scenario robust --out DIR` writes the same as files."),
+        ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
+                 "import tuning\nfrom jdsmc import laws, load_scenario\nfrom tuning.plots import comparison_figure\nprint(laws.names())"),
+        ("code", "scn = load_scenario('robust')\nnames = laws.names()  # every registered law\nif SMALL:\n"
+                 "    scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4))\n"
+                 "    names = ('improved', 'pid')\n"
+                 "result = tuning.compare(scn, laws=names, cma=not SMALL, progress=print)"),
+        ("code", "display(Markdown(tuning.comparison_markdown(result)))"),
+        ("code", "comparison_figure(result)"),
+    ],
     "gain_tuning.ipynb": [
         ("md", "# Gain tuning\nTune c1, c2, q, eps, g on the `robust` scenario with optax, then compare with the paper's gains "
                "on held-out seeds with the deployed `sign` switching."),
