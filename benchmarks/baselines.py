@@ -4,7 +4,11 @@ seed), written as a skilled user would without jdsmc. Each returns ``(B, 2)`` [I
 
 * :func:`numpy_loop`: plain NumPy, one seed and one step at a time (the MATLAB-style script);
 * :func:`numpy_vectorised`: NumPy over seeds, one Python iteration per step;
-* :func:`numba_run`: Numba ``prange`` over seeds, the time loop inside (one seed per task).
+* :func:`numba_run`: Numba ``prange`` over seeds, the time loop inside (one seed per task);
+* :func:`numba_seed_inner_run`: the strongest CPU baseline a Numba user would write: ``prange`` over
+  chunks of 256 seeds, the time loop outside and the seed loop innermost, so each step is one
+  vectorisable loop over the chunk's small state arrays; noise pre-drawn (time-major) or drawn by
+  ``np.random`` inside, a block of 128 steps x chunk at a time.
 
 Every number they need is a named field of :class:`Problem` (float32).
 """
@@ -20,7 +24,12 @@ try:
 except ImportError:  # the bench extra installs it
     numba = None
 
-__all__ = ["Problem", "numpy_loop", "numpy_vectorised", "numba_run", "numba"]
+__all__ = ["Problem", "numpy_loop", "numpy_vectorised", "numba_run", "numba_seed_inner_run", "numba", "CHUNK"]
+
+#: Seeds per ``prange`` task of the seed-inner kernel.
+CHUNK = 256
+#: Time steps of fresh noise drawn at once per chunk by the seed-inner kernel.
+NOISE_BLOCK = 128
 
 
 class Problem(NamedTuple):
@@ -178,3 +187,92 @@ def numba_run(p: Problem, noise, fresh: bool, seed: int = 12345):
         _KERNEL = _numba_kernel()
     nz = noise if not fresh else np.zeros((1, 1), np.float32)
     return _KERNEL(p, nz, fresh, seed)
+
+
+def _numba_seed_inner_kernel():
+    @numba.njit(fastmath=False, cache=False)
+    def chunk(p, noise_t, fresh, lo, n, out):
+        # the law's numbers as locals (hoisted out of the loops)
+        T, Ce0, CeG0, CeG1, inv_CeF, a, b, c2T, gC = p.T, p.Ce0, p.CeG0, p.CeG1, p.inv_CeF, p.a, p.b, p.c2T, p.gC
+        sigma, limit = p.sigma, p.limit
+        N = p.r.shape[0]
+        g00 = p.Gt[lo:lo + n, 0, 0].copy()
+        g01 = p.Gt[lo:lo + n, 0, 1].copy()
+        g10 = p.Gt[lo:lo + n, 1, 0].copy()
+        g11 = p.Gt[lo:lo + n, 1, 1].copy()
+        f0 = p.Ft[lo:lo + n, 0].copy()
+        f1 = p.Ft[lo:lo + n, 1].copy()
+        x0 = np.full(n, p.x00, np.float32)
+        x1 = np.full(n, p.x01, np.float32)
+        theta = np.zeros(n, np.float32)
+        e_prev = np.zeros(n, np.float32)
+        dhat = np.zeros(n, np.float32)
+        s_pred = np.zeros(n, np.float32)
+        iae = np.zeros(n, np.float32)
+        tv = np.zeros(n, np.float32)
+        u_prev = np.zeros(n, np.float32)
+        block = np.zeros((NOISE_BLOCK, n), np.float32)
+        rp, rdp = p.r[0], p.rd[0]
+        for k in range(N):
+            if fresh:
+                if k % NOISE_BLOCK == 0:
+                    block[:, :] = np.random.standard_normal((NOISE_BLOCK, n)).astype(np.float32)
+                w = block[k % NOISE_BLOCK]
+            else:
+                w = noise_t[k, lo:lo + n]
+            R0, R1v = p.r[k], p.rd[k]
+            ce_r1 = Ce0 * (2 * R0 - rp) + (2 * R1v - rdp)
+            armed = np.float32(1.0) if k > 0 else np.float32(0.0)
+            sl = p.slow[k]
+            for j in range(n):  # independent lanes: this loop vectorises
+                e = R0 - x0[j]
+                th = theta[j] + c2T * e_prev[j]
+                s = Ce0 * (R0 - x0[j]) + (R1v - x1[j]) + th
+                dh = dhat[j] + armed * gC * (s_pred[j] - s)
+                sw = np.float32(s > 0) - np.float32(s < 0)
+                u = -dh + (ce_r1 - (CeG0 * x0[j] + CeG1 * x1[j]) - a * s + b * sw + th + c2T * e) * inv_CeF
+                ua = min(max(u, -limit), limit)
+                dk = sl + sigma * w[j]
+                nx0 = g00[j] * x0[j] + g01[j] * x1[j] + f0[j] * (ua + dk)
+                nx1 = g10[j] * x0[j] + g11[j] * x1[j] + f1[j] * (ua + dk)
+                x0[j] = nx0
+                x1[j] = nx1
+                iae[j] += abs(e) * T
+                tv[j] += armed * abs(u - u_prev[j])
+                u_prev[j] = u
+                e_prev[j] = e
+                theta[j] = th
+                dhat[j] = dh
+                s_pred[j] = a * s - b * sw
+            rp, rdp = R0, R1v
+        out[lo:lo + n, 0] = iae
+        out[lo:lo + n, 1] = tv
+
+    @numba.njit(parallel=True, fastmath=False, cache=False)
+    def run(p, noise_t, fresh, seed):
+        B = p.Gt.shape[0]
+        out = np.zeros((B, 2), np.float32)
+        n_chunks = (B + CHUNK - 1) // CHUNK
+        for c in numba.prange(n_chunks):
+            if fresh:
+                np.random.seed(seed + c)
+            lo = c * CHUNK
+            chunk(p, noise_t, fresh, lo, min(CHUNK, B - lo), out)
+        return out
+
+    return run
+
+
+_SEED_INNER = None
+
+
+def numba_seed_inner_run(p: Problem, noise_t, fresh: bool, seed: int = 12345):
+    """The seed-inner Numba kernel (module docstring). ``noise_t`` is time-major, (N, B): the layout
+    this kernel reads contiguously (ignored when ``fresh``)."""
+    global _SEED_INNER
+    if numba is None:
+        raise RuntimeError("Numba is not installed: pip install -e '.[bench]'")
+    if _SEED_INNER is None:
+        _SEED_INNER = _numba_seed_inner_kernel()
+    nz = noise_t if not fresh else np.zeros((1, 1), np.float32)
+    return _SEED_INNER(p, nz, fresh, seed)

@@ -26,7 +26,7 @@ os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from baselines import Problem, numba, numba_run, numpy_loop, numpy_vectorised  # noqa: E402
+from baselines import Problem, numba, numba_run, numba_seed_inner_run, numpy_loop, numpy_vectorised  # noqa: E402
 
 from jdsmc import (
     PAPER_IMPROVED,  # noqa: E402
@@ -189,6 +189,7 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
     chk.update({k: np.asarray(fn(*sub)) for k, fn in fns.items() if k.endswith("predrawn")})
     if numba is not None:
         chk["numba"] = numba_run(p.seeds(loop_seeds), noise[:loop_seeds], False)
+        chk["numba_seed_inner"] = numba_seed_inner_run(p.seeds(loop_seeds), np.ascontiguousarray(noise[:loop_seeds].T), False)
     for name, v in chk.items():
         np.testing.assert_allclose(v, ref, rtol=2e-3, atol=2e-3, err_msg=name)
 
@@ -202,6 +203,12 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
         rows["numba_predrawn"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
         t, first = _time(lambda: numba_run(p, noise, True), repeats)
         rows["numba_fresh"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
+        # the strongest CPU baseline: seed loop innermost (noise handed over time-major, its own layout)
+        noise_t = np.ascontiguousarray(noise.T)
+        t, first = _time(lambda: numba_seed_inner_run(p, noise_t, False), repeats)
+        rows["numba_seed_inner_predrawn"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
+        t, first = _time(lambda: numba_seed_inner_run(p, noise_t, True), repeats)
+        rows["numba_seed_inner_fresh"] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
     mesh = seed_mesh()
     G, F = shard_seeds(G, mesh), shard_seeds(F, mesh)
     nz = shard_seeds(jnp.asarray(noise), mesh)
@@ -243,12 +250,18 @@ def print_table(table: dict) -> None:
     rows = table["rows"]
     print(f"B = {table['batch']} seeds, N = {table['horizon']} steps, float32; {table['platform']} ({table['device']}), "
           f"{table['cores']} cores, {table['devices']} JAX device(s), jax {table['jax']}, numba {table['numba']}, numpy {table['numpy']}; median of {table['repeats']}")
-    base = {k: rows[k]["seed_steps_per_s"] for k in ("numpy_loop", "numpy_vectorised", "numba_predrawn", "numba_fresh") if k in rows}
-    print(f"{'implementation':38s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>18s}" for k in base))
+    refs = ("numpy_vectorised", "numba_predrawn", "numba_fresh", "numba_seed_inner_predrawn", "numba_seed_inner_fresh")
+    base = {k: rows[k]["seed_steps_per_s"] for k in refs if k in rows}
+    print(f"{'implementation':38s} {'Mseed-steps/s':>14s} {'compile s':>10s}  " + "  ".join(f"{'x ' + k:>26s}" for k in base))
     for name, r in rows.items():
-        ratios = "  ".join(f"{r['seed_steps_per_s'] / v:18.2f}" for v in base.values())
+        ratios = "  ".join(f"{r['seed_steps_per_s'] / v:26.2f}" for v in base.values())
         comp = f"{r['compile_s']:10.2f}" if "compile_s" in r else f"{'':10s}"
         print(f"{name:38s} {r['seed_steps_per_s'] / 1e6:14.3f} {comp}  {ratios}")
+    if "numba_seed_inner_predrawn" in rows:
+        strong_pre, strong_fresh = rows["numba_seed_inner_predrawn"]["seed_steps_per_s"], rows["numba_seed_inner_fresh"]["seed_steps_per_s"]
+        print(f"headline, against the strongest CPU baseline (Numba, seed loop innermost), same run:"
+              f" rollout_sums pre-drawn {rows['jax_sums_predrawn']['seed_steps_per_s'] / strong_pre:.2f}x (target 0.6x);"
+              f" monte_carlo fresh {rows['jdsmc_monte_carlo_fresh']['seed_steps_per_s'] / strong_fresh:.2f}x (target 0.5x)")
     if "numba_fresh" in rows:
         best_fresh = np.nanmax([v["seed_steps_per_s"] for k, v in rows.items() if k.startswith("jax_sums_fresh")])
         pre = max(rows[k]["seed_steps_per_s"] for k in ("jax_trajectory_predrawn", "jax_sums_predrawn"))

@@ -53,8 +53,14 @@ class LawSpec:
     switching: str = key("sign", kind="str", choices=SWITCHING)
     width: float = positive(0.05, " (switching width, units of s)")
     # None: the law's own default (the SMC laws: "commanded", "always"; pid: "conditional")
-    observer_input: str | None = key(None, kind="str", choices=OBSERVER_INPUTS, toml="controller.observer_input")
-    integral: str | None = key(None, kind="str", choices=INTEGRAL_MODES, toml="controller.integral")
+    observer_input: str | None = key(
+        None, kind="str", choices=OBSERVER_INPUTS, toml="controller.observer_input",
+        allowed="`commanded` or `applied`; omitted: the law's own (`commanded`)",
+    )
+    integral: str | None = key(
+        None, kind="str", choices=INTEGRAL_MODES, toml="controller.integral",
+        allowed="`always` or `conditional`; omitted: the law's own (SMC laws `always`, pid `conditional`)",
+    )
 
     def law(self) -> Law:
         options = {k: v for k, v in (("observer_input", self.observer_input), ("integral", self.integral)) if v is not None}
@@ -384,7 +390,9 @@ def schema_markdown() -> str:
             "",
             "A scenario is a TOML file (or a built-in name: " + ", ".join(f"`{n}`" for n in builtin_scenarios()) + ").",
             "Every key below is optional unless said; an unknown key, a wrong type or an infeasible value is one",
-            "error naming the key. `[gains]` must give every free parameter of the law. `[[command]]` may repeat",
+            "error naming the key. `[gains]` (or `[params]`) must give every free parameter of the law: the table",
+            "below lists the SMC laws' five; with `law = \"pid\"` it is `Kp, Ki, Kd`, and each law's names come from",
+            "its parameter type (docs/laws.md). `[[command]]` may repeat",
             "(default: one sine). A `[disturbance.*]` table switches its component on. Generated from",
             "`jdsmc.scenario.schema()`, which reads the declarations of the dataclasses each table fills.",
         ],

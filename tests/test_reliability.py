@@ -377,3 +377,14 @@ def test_api_misuse_is_one_config_error():
     gains = jax.vmap(lambda c1: jdsmc.PAPER_IMPROVED.replace(c1=c1))(np.array([4.0, 5.0]))
     iae = jax.vmap(lambda g: jdsmc.simulate(dp, g, r=ref.r, rd=ref.rd).alpha[-1])(gains)
     assert iae.shape == (2,)
+
+
+def test_a_builtin_scenario_name_wins_over_a_directory_of_that_name(tmp_path, monkeypatch, capsys):
+    """`jdsmc compare --out robust` then `--scenario robust` in the same directory must still load
+    the built-in scenario, not fail on the directory."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "robust").mkdir()
+    assert main(["simulate", "--scenario", "robust", "--out", "o", "--dry-run"]) == 0
+    (tmp_path / "mine").mkdir()
+    assert main(["simulate", "--scenario", "mine", "--out", "o", "--dry-run"]) == 2
+    assert "scenario file 'mine' not found (it is a directory)" in capsys.readouterr().err
