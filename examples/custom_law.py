@@ -76,7 +76,7 @@ def main(small: bool = False) -> dict:
     res = tuning.tune(mine)
     print("tuned:", SAT_PD.as_dict(res.params))
     # 4. compare with two built-in laws, on the same seeds
-    result = tuning.compare(scn, laws=(SAT_PD, "improved", "pid"), cma=False, progress=print)
+    result = tuning.compare(scn, laws=(SAT_PD, "pid") if small else (SAT_PD, "improved", "pid"), cma=not small, progress=print)
     print(tuning.comparison_markdown(result))
     return result
 

@@ -10,8 +10,8 @@ def test_custom_law_example_runs_end_to_end(capsys):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     result = mod.main(small=True)
-    assert set(result["rows"]) == {"paper", "sat_pd", "improved", "pid"}
+    assert set(result["rows"]) == {"paper", "sat_pd", "pid"}
     assert result["rows"]["sat_pd"]["params"].keys() == {"Kp", "Kd", "umax"}
-    assert result["verdict"]["best"] in ("sat_pd", "improved", "pid")
+    assert result["verdict"]["best"] in ("sat_pd", "pid")
     out = capsys.readouterr().out
     assert "simulate:" in out and "monte carlo:" in out and "tuned:" in out
