@@ -1,9 +1,17 @@
 """Test configuration: float64 for reference comparisons, strict promotion to catch silent casts."""
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-os.environ["JDSMC_XLA_CACHE"] = ""  # tests never write a compilation cache into the home directory
+# One XLA compilation cache for this test session, never the home directory: the CLI calls in this
+# process and the `jdsmc` subprocesses the interrupt tests start share compiled programs (a
+# killed-and-resumed tune compiles what the uninterrupted one already did), as a user's reruns do.
+_XLA_CACHE = tempfile.mkdtemp(prefix="jdsmc-tests-xla-")
+os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
+atexit.register(shutil.rmtree, _XLA_CACHE, True)
 
 import jax  # noqa: E402
 

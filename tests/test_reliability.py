@@ -30,7 +30,8 @@ TINY = scenario_toml(
 
 
 def _tune_cmd(scn, out, *extra):
-    return [sys.executable, "-m", "jdsmc.cli", "tune", "--scenario", str(scn), "--out", str(out), "--no-baselines", *extra]
+    # no baselines, no lag margins: what these tests check is the checkpoint and resume path
+    return [sys.executable, "-m", "jdsmc.cli", "tune", "--scenario", str(scn), "--out", str(out), "--no-baselines", "--no-margin", *extra]
 
 
 def _wait_for_checkpoint(proc, ckpt, min_step=10, timeout=240):

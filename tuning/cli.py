@@ -33,7 +33,8 @@ def _table(report: dict, order: list[str]) -> str:
         g = c["gains"]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
-        vals = " ".join(f"{g.get(n, float('nan')):7.3f}" for n in names)
+        # a candidate of another law (the paper's gains beside a tuned pid) shows its own names
+        vals = " ".join(f"{g[n]:7.3f}" for n in names) if set(names) <= set(g) else f"{', '.join(f'{k}={v:.3g}' for k, v in g.items()):{len(head)}s}"
         rows.append(
             f"{name:13s} {vals} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
             f" {m.get('sine', {}).get('iae', float('nan')):8.4f} {m.get('step', {}).get('iae', float('nan')):8.4f}"
