@@ -26,17 +26,21 @@ def add_parser(sub) -> None:
 
 def _table(report: dict, order: list[str]) -> str:
     names = list(report["candidates"][order[0]]["gains"])
+
+    def params(g: dict) -> str:
+        # a candidate of another law (the paper's gains beside a tuned pid) shows its own names
+        return " ".join(f"{g[n]:7.3f}" for n in names) if set(names) <= set(g) else ", ".join(f"{k}={v:.3g}" for k, v in g.items())
+
+    cells = {name: params(report["candidates"][name]["gains"]) for name in order}
+    width = max(len(" ".join(f"{n:>7s}" for n in names)), *(len(v) for v in cells.values()))
     head = " ".join(f"{n:>7s}" for n in names)
-    rows = [f"{'gains':13s} {head} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s} {'lag ms':>6s}"]
+    rows = [f"{'gains':13s} {head:>{width}s} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s} {'lag ms':>6s}"]
     for name in order:
         c = report["candidates"][name]
-        g = c["gains"]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
-        # a candidate of another law (the paper's gains beside a tuned pid) shows its own names
-        vals = " ".join(f"{g[n]:7.3f}" for n in names) if set(names) <= set(g) else f"{', '.join(f'{k}={v:.3g}' for k, v in g.items()):{len(head)}s}"
         rows.append(
-            f"{name:13s} {vals} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
+            f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
             f" {m.get('sine', {}).get('iae', float('nan')):8.4f} {m.get('step', {}).get('iae', float('nan')):8.4f}"
             f" {m.get('sine', {}).get('tv_u_per_s', float('nan')):9.3f} {m.get('step', {}).get('tv_u_per_s', float('nan')):9.3f} {hs['n_diverged']:4d}"
             + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
