@@ -17,7 +17,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import LinearPlant, PitchPlant, perturb
-from jdsmc.schema import check_fields, key, nonneg, number, positive
+from jdsmc.schema import as_number, check_fields, key, nonneg, number, positive
 
 __all__ = [
     "Disturbance",
@@ -146,10 +146,14 @@ class Uncertainty:
             v = getattr(self, name)
             if v is None:
                 continue
-            if isinstance(v, list):
-                v = tuple(v)
-                object.__setattr__(self, name, v)
-            vals = concrete(*v) if isinstance(v, tuple) else None
+            allowed = f"[lo, hi], finite, with {'0 <= lo' if name == 'lag_tau' else '0 < lo'} <= hi"
+            if isinstance(v, jax.core.Tracer):
+                continue
+            if not isinstance(v, (list, tuple)) or len(v) != 2:
+                raise ConfigError(f"uncertainty.{name} = {v!r}: must be {allowed}")
+            v = tuple(as_number(f"uncertainty.{name}", x, allowed) for x in v)
+            object.__setattr__(self, name, v)
+            vals = concrete(*v)
             if vals is not None and not (len(vals) == 2 and np.all(np.isfinite(vals)) and lo_ok(vals[0]) and vals[0] <= vals[1]):
                 raise ConfigError(f"uncertainty.{name} = {list(v)}: must be [lo, hi], finite, with {'0 <= lo' if name == 'lag_tau' else '0 < lo'} <= hi")
 

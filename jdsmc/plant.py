@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.schema import as_number, check_fields, key, number, positive
+from jdsmc.schema import as_number, check_fields, key, number, positive, real_array
 
 __all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
 
@@ -84,11 +84,8 @@ class LinearPlant:
     B: jax.Array = key(kind="floats", allowed="a list of 2 numbers", ok=lambda v: len(v) == 2)
 
     def __post_init__(self):
-        A, B = self.A, self.B
-        if isinstance(A, (list, tuple)):
-            A = np.asarray(A, dtype=float)
-        if isinstance(B, (list, tuple)):
-            B = np.asarray(B, dtype=float)
+        A = real_array("LinearPlant.A", self.A, "a 2x2 array of real numbers")
+        B = real_array("LinearPlant.B", self.B, "an array of 2 real numbers")
         shape = getattr(B, "shape", None)
         if shape is not None and len(shape) >= 2 and shape[-2:] == (2, 1):
             B = B.reshape(shape[:-1])
@@ -119,6 +116,8 @@ class DiscretePlant:
     T: jax.Array
 
     def __post_init__(self):
+        object.__setattr__(self, "G", real_array("DiscretePlant.G", self.G, "an (n, n) array of real numbers"))
+        object.__setattr__(self, "F", real_array("DiscretePlant.F", self.F, "an (n,) array of real numbers"))
         object.__setattr__(self, "T", as_number("DiscretePlant.T", self.T, "the sampling time, > 0 s"))
         vals = concrete(self.G, self.F, self.T)
         if vals is None:

@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import jax
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete, suggest
@@ -28,6 +29,7 @@ __all__ = [
     "check_fields",
     "as_number",
     "check_number",
+    "real_array",
     "markdown",
     "positive",
     "nonneg",
@@ -171,11 +173,30 @@ def check_number(path: str, v, allowed: str = "", ok: Callable[[float], bool] | 
     return v
 
 
+def real_array(path: str, v, allowed: str = "an array of real numbers"):
+    """``v`` as a real NumPy array (lists converted; NumPy/JAX arrays of a real dtype and tracers
+    returned as they are), else a :class:`ConfigError` naming ``path``: ``None``, strings,
+    booleans, complex numbers and objects are refused here, not inside the scan."""
+    if isinstance(v, jax.core.Tracer):
+        return v
+    bad = ConfigError(f"{path} = {v!r}: must be {allowed}")
+    if v is None or isinstance(v, (str, bytes, bool)):
+        raise bad
+    try:
+        a = np.asarray(v)
+    except (TypeError, ValueError):
+        raise bad from None
+    if not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise bad
+    return v if hasattr(v, "dtype") and not np.issubdtype(a.dtype, np.integer) else a.astype(float)
+
+
 def as_number(path: str, v, allowed: str = ""):
     """``v`` if it is a number, a numeric array or a tracer (a Python int becomes a float), else a
     :class:`ConfigError` naming ``path``. Ranges are the caller's (they may need the model)."""
     dtype = np.dtype(type(v)) if isinstance(v, (int, float, np.number)) and not isinstance(v, bool) else getattr(v, "dtype", None)
-    if isinstance(v, (str, bytes)) or dtype is None or not np.issubdtype(dtype, np.number):
+    real = dtype is not None and (np.issubdtype(dtype, np.integer) or np.issubdtype(dtype, np.floating))
+    if isinstance(v, (str, bytes)) or not real:  # also refuses booleans and complex numbers
         what = allowed if allowed.startswith("a number") else "a number" + (f", {allowed}" if allowed else "")
         raise ConfigError(f"{path} = {v!r}: must be {what}")
     # Python ints and NumPy scalars become Python floats: weakly typed, like a literal, so that they

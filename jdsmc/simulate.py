@@ -28,7 +28,7 @@ from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import IMPROVED, Law, LawInput
 from jdsmc.laws.smc import matvec
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
-from jdsmc.schema import check_number
+from jdsmc.schema import check_number, real_array
 
 __all__ = [
     "Trajectory",
@@ -266,14 +266,7 @@ _rollout_jit = jax.jit(rollout)
 
 def _check_signal(name: str, v, shape: tuple, spec: str, N: int | None = None) -> None:
     """``v`` must have ``shape`` (``None`` entries free; shown as ``spec``) and finite entries."""
-    if v is None or isinstance(v, (str, bytes, bool)) or np.issubdtype(getattr(v, "dtype", np.dtype(float)), np.bool_):
-        raise ConfigError(f"{name} = {v!r}: must be an array of numbers of shape ({spec})")
-    if isinstance(v, jax.core.Tracer):
-        return
-    try:
-        v = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} = {v!r}: must be an array of numbers of shape ({spec})") from None
+    v = real_array(name, v, f"an array of real numbers of shape ({spec})")
     vals = concrete(v)
     if vals is None:
         return

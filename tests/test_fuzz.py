@@ -185,7 +185,7 @@ def test_accepted_command_lines_also_run(tmp_path, capsys):
 ANY = st.one_of(
     st.none(), st.booleans(), st.text(max_size=3), st.integers(-10, 10), st.floats(allow_nan=True, allow_infinity=True),
     st.lists(st.floats(-5, 5), max_size=3), st.just(np.array([1.0, 2.0])), st.just(np.float32(0.5)), st.just(np.int64(3)),
-    st.just(np.array(True)), st.just(object()),
+    st.just(np.array(True)), st.just(object()), st.just(np.complex64(1.0)), st.just(1j),
 )
 
 
@@ -217,6 +217,8 @@ def _constructors() -> dict:
         "simulate.x0": lambda v: sim(x0=v),
         "simulate.r": lambda v: sim(r=v),
         "law.params.eps": lambda v: jdsmc.laws.get("improved").params(eps=v),
+        "law.width": lambda v: jdsmc.laws.get("improved").replace(width=v),
+        "DiscretePlant.G": lambda v: jdsmc.DiscretePlant(v, [0.0, 1.0], 0.005),
     }
 
 

@@ -208,8 +208,7 @@ class Law:
             )
         if self.integral not in INTEGRAL_MODES:
             raise ConfigError(f"integral = {self.integral!r}: must be one of {', '.join(INTEGRAL_MODES)}{suggest(self.integral, INTEGRAL_MODES)}")
-        if isinstance(self.width, int) and not isinstance(self.width, bool):
-            object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "width", as_number("width", self.width, "the switching width, > 0"))
         vals = concrete(self.width)
         if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
             raise ConfigError(f"width = {vals[0]}: the switching width must be > 0 (and finite)")
