@@ -369,7 +369,7 @@ def test_api_misuse_is_one_config_error():
         jdsmc.PitchPlant(cma="x")
     with pytest.raises(ConfigError, match=r"discretize: T has shape \(2,\): must be a scalar"):
         jdsmc.discretize(jdsmc.PitchPlant(), np.array([0.005, 0.01]))
-    with pytest.raises(ConfigError, match=r"x0 = None: must be an array of numbers of shape \(2,\)"):
+    with pytest.raises(ConfigError, match=r"x0 = None: must be an array of real numbers of shape \(2,\)"):
         jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=ref.r, rd=ref.rd, x0=None)
 
     import jax
