@@ -15,6 +15,7 @@ Every number they need is a named field of :class:`Problem` (float32).
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -175,18 +176,18 @@ def _numba_kernel():
     return run
 
 
-_KERNEL = None
+@functools.cache
+def _compiled(build):
+    """Each Numba kernel built once, on first use (Numba is an optional extra)."""
+    if numba is None:
+        raise RuntimeError("Numba is not installed: pip install -e '.[bench]'")
+    return build()
 
 
 def numba_run(p: Problem, noise, fresh: bool, seed: int = 12345):
     """Numba ``prange`` over seeds; ``fresh`` draws the noise with ``np.random`` inside (seeded per seed)."""
-    global _KERNEL
-    if numba is None:
-        raise RuntimeError("Numba is not installed: pip install -e '.[bench]'")
-    if _KERNEL is None:
-        _KERNEL = _numba_kernel()
     nz = noise if not fresh else np.zeros((1, 1), np.float32)
-    return _KERNEL(p, nz, fresh, seed)
+    return _compiled(_numba_kernel)(p, nz, fresh, seed)
 
 
 def _numba_seed_inner_kernel():
@@ -263,16 +264,8 @@ def _numba_seed_inner_kernel():
     return run
 
 
-_SEED_INNER = None
-
-
 def numba_seed_inner_run(p: Problem, noise_t, fresh: bool, seed: int = 12345):
     """The seed-inner Numba kernel (module docstring). ``noise_t`` is time-major, (N, B): the layout
     this kernel reads contiguously (ignored when ``fresh``)."""
-    global _SEED_INNER
-    if numba is None:
-        raise RuntimeError("Numba is not installed: pip install -e '.[bench]'")
-    if _SEED_INNER is None:
-        _SEED_INNER = _numba_seed_inner_kernel()
     nz = noise_t if not fresh else np.zeros((1, 1), np.float32)
-    return _SEED_INNER(p, nz, fresh, seed)
+    return _compiled(_numba_seed_inner_kernel)(p, nz, fresh, seed)
