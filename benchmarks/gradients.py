@@ -95,7 +95,7 @@ def main() -> None:
     for mode in ("rev", "fwd"):
         scn = base.replace(tuning=dataclasses.replace(base.tuning, grad_mode=mode))
         ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
-        zz = to_unconstrained(scn.gains, scn.T, 1.0)
+        zz = to_unconstrained(scn.gains, scn.T, 1.0)[None]  # one restart
         args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args)
         t0 = time.perf_counter()
         lowered = ts.update.lower(*args)

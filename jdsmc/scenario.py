@@ -32,6 +32,7 @@ __all__ = [
     "LawSpec",
     "MonteCarloSpec",
     "TuningSpec",
+    "check_banks",
     "SweepSpec",
     "load_scenario",
     "parse_scenario",
@@ -109,6 +110,44 @@ class TuningSpec:
     clip_norm: float = positive(1.0)
     # forward-mode sensitivities (5 gains: cheaper than reverse); "rev": reverse mode, block-checkpointed
     grad_mode: str = key("fwd", kind="str", choices=("fwd", "rev"))
+    # restarts: tune this many initial parameter sets at once (the scenario's, then random ones),
+    # keep the best on a validation bank disjoint from the training and held-out banks
+    restarts: int = _int(8, ">= 1 (1: tune from the scenario's parameters only)")
+    # random candidates (Latin hypercube in the search box) scored once on the training bank; the
+    # best restarts - 1 of them are tuned beside the scenario's parameters (0: no scoring)
+    restart_pool: int = _int(256, ">= 0", lambda v: v >= 0)
+    validation_seeds: int = _int(64)
+    validation_start: int = _int(
+        2_000_000, "in [0, 2^32), its bank disjoint from the training and held-out ones", lambda v: 0 <= v < 2**32
+    )
+
+    def banks(self) -> dict[str, tuple[int, int]]:
+        """The seed banks as ``name: (first, count)``: training, held-out, validation (restarts)."""
+        return {
+            "train": (0, self.train_seeds),
+            "heldout": (self.heldout_start, self.heldout_seeds),
+            "validation": (self.validation_start, self.validation_seeds),
+        }
+
+
+def check_banks(t: TuningSpec) -> None:
+    """The training, held-out and validation banks are disjoint ranges of uint32 seed indices."""
+    b = t.banks()
+    for name, (first, n) in b.items():
+        if first + n > 2**32:
+            start = "heldout_start" if name == "heldout" else f"{name}_start"
+            raise ConfigError(
+                f"tuning.{start} = {first}: {start} + {name}_seeds must be <= 2^32"
+                " (seed indices are uint32; larger ones would wrap onto the training seeds)"
+            )
+    used = [(name, first, n) for name, (first, n) in b.items() if name != "validation" or t.restarts > 1]
+    for i, (a, fa, na) in enumerate(used):
+        for c, fc, nc in used[i + 1 :]:
+            if fa < fc + nc and fc < fa + na:
+                raise ConfigError(
+                    f"tuning: the {a} seeds [{fa}, {fa + na}) overlap the {c} seeds [{fc}, {fc + nc});"
+                    " move one bank (tuning.heldout_start / tuning.validation_start) or use fewer seeds"
+                )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -346,16 +385,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         sweep = (s["gain"], tuple(float(v) for v in s["values"]))
 
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
-    if tuning.heldout_start < tuning.train_seeds:
-        raise ConfigError(
-            f"tuning.heldout_start = {tuning.heldout_start}: must be >= tuning.train_seeds = {tuning.train_seeds}"
-            " so that held-out seeds never overlap the training seeds"
-        )
-    if tuning.heldout_start + tuning.heldout_seeds > 2**32:
-        raise ConfigError(
-            f"tuning.heldout_start = {tuning.heldout_start}: heldout_start + heldout_seeds must be <= 2^32"
-            " (seed indices are uint32; larger ones would wrap onto the training seeds)"
-        )
+    check_banks(tuning)
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     return Scenario(

@@ -13,7 +13,7 @@ SMALL = scenario_toml(
     tables={
         "disturbance.white": {"sigma": 0.1},
         "uncertainty": {"cma": 0.3},
-        "tuning": {"steps": 3, "train_seeds": 2, "heldout_seeds": 4, "heldout_start": 100},
+        "tuning": {"steps": 3, "train_seeds": 2, "heldout_seeds": 4, "heldout_start": 100, "restarts": 2, "restart_pool": 4, "validation_seeds": 2},
     },
     gains=PAPER,
 )

@@ -25,7 +25,9 @@ SMALL = scenario_toml(
         "disturbance.white": {"sigma": 0.1},
         "uncertainty": {"cma": 0.3, "cmd": 0.2},
         "actuator": {"limit": 20.0},
-        "tuning": {"steps": 12, "train_seeds": 4, "heldout_seeds": 8, "checkpoint_every": 4, "width_start": 0.5, "width_final": 0.01},
+        "tuning": {"steps": 12, "train_seeds": 4, "heldout_seeds": 8, "checkpoint_every": 4, "width_start": 0.5, "width_final": 0.01,
+                   # two restarts from fixed points: the interrupt tests count the loop's device_get calls
+                   "restarts": 2, "restart_pool": 0},
     },
     gains={**PAPER, "g": 0.9},
 )
@@ -89,7 +91,7 @@ def test_short_run_decreases_training_cost(scn):
 
 def test_no_recompilation_after_first_step(scn):
     ts = make_step(scn, np.arange(4), jax.random.key(0), 10)
-    z = to_unconstrained(scn.gains, scn.T, 1.0)
+    z = to_unconstrained(scn.gains, scn.T, 1.0)[None]  # one restart
     s = ts.init(z)
     z, s, _ = ts.step(z, s, jnp.asarray(0.5))
     n = ts.update._cache_size()

@@ -11,19 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
-from tuning.objective import batch_cost, objective
-from tuning.optimize import tuning_law
-from tuning.params import tuning_bounds
+from tuning.objective import batched_objective
+from tuning.params import search_box, tuning_bounds
 
-__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box"]
+__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box"]  # the last two re-exported
 
 
 @dataclasses.dataclass
@@ -36,50 +33,6 @@ class BaselineResult:
     @property
     def gains(self):
         return self.params
-
-
-def batched_objective(scn: Scenario, train_seeds: np.ndarray):
-    """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
-    for a batch of unconstrained points ``Z`` (P, n_free)."""
-    t = scn.tuning
-    exp, obj = experiment(scn), objective(scn, len(train_seeds))
-    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
-    upper = tuning_bounds(law, t.g_max)
-    key = jax.random.key(t.seed)
-    seeds = jnp.asarray(train_seeds, jnp.uint32)
-
-    @jax.jit
-    def f(Z, exp, obj, law):
-        one = lambda z: batch_cost(exp, obj, law, law.from_unconstrained(z, scn.T, upper), key, seeds)[0]  # noqa: E731
-        return jax.vmap(one)(Z)
-
-    return lambda Z: f(Z, exp, obj, law)
-
-
-def search_box(scn: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Random search's log-uniform box over the law's free parameters, in parameter units.
-
-    The SMC gains (by name, in any law): ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps``
-    0.01-10, ``g`` 1-99 % of ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
-    x 10 (0.01-10 for a zero default), shifted by its lower bound.
-    """
-    law, T, gm = scn.law, scn.T, scn.tuning.g_max
-    known = {"c1": (0.5, 50.0), "c2": (0.01, 20.0), "q": (0.2, 0.5 / T), "eps": (0.01, 10.0), "g": (0.01 * gm, 0.99 * gm)}
-    lo, hi = [], []
-    for p in law.specs:
-        if p.name not in law.free_names:
-            continue
-        if p.name in known:  # the SMC laws' shared parameters, whatever the law
-            a, b = known[p.name]
-        elif p.upper is not None:
-            top = p.upper / T if p.per_T else p.upper
-            a, b = p.lower + 0.01 * (top - p.lower), p.lower + 0.99 * (top - p.lower)
-        else:
-            base = abs(p.default) if p.default else 1.0
-            a, b = p.lower + base / 10 if p.default else p.lower + 0.01, p.lower + base * 10
-        lo.append(a)
-        hi.append(b)
-    return np.asarray(lo), np.asarray(hi)
 
 
 def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:

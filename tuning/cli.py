@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, progress_bar, scenario_from_args
 from jdsmc.errors import ConfigError
+from jdsmc.scenario import check_banks
 
 __all__ = ["add_parser", "run"]
 
@@ -16,6 +19,7 @@ def add_parser(sub) -> None:
     p.add_argument("--steps", type=positive_int("steps"), help="optimiser steps (default: the scenario's [tuning] steps)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**32), help="training seeds (default: [tuning] train_seeds)")
     p.add_argument("--heldout-seeds", type=positive_int("heldout-seeds", 2**32), help="held-out seeds (default: [tuning] heldout_seeds)")
+    p.add_argument("--restarts", type=positive_int("restarts", 1024), help="initial parameter sets tuned at once (default: [tuning] restarts, 8)")
     p.add_argument("--init", help="initial parameters: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/margin.py)")
@@ -48,6 +52,16 @@ def _table(report: dict, order: list[str]) -> str:
     return "\n".join(rows)
 
 
+def _restarts_line(res, t) -> str:
+    """The spread of the restarts' final costs and which one was kept."""
+    v = np.array([r["validation_cost"] for r in res.restarts])
+    tr = np.array([r["train_cost"] for r in res.restarts])
+    q = lambda a: f"min {np.min(a):.4f} median {np.median(a):.4f} max {np.max(a):.4f}"  # noqa: E731
+    return (f"restarts: {len(v)} tuned at once (the scenario's parameters and the best {len(v) - 1} of {res.screened} random"
+            f" candidates); final training cost {q(tr)}; validation ({t.validation_seeds} seeds, sign) {q(v)};"
+            f" kept restart {res.chosen}")
+
+
 def _margin_ms(m: dict) -> str:
     ms = f"{1e3 * m['margin_s']:.0f}"
     return (">=" + ms) if m["limited_by"] == "tau_max" else ms
@@ -58,7 +72,7 @@ def _resume_command(args, scn) -> str:
     parts = ["jdsmc tune", f"--scenario {args.scenario}", f"--out {args.out}"]
     for flag, v in (("--law", args.law), ("--params", args.params), ("--switching", args.switching), ("--width", args.width),
                     ("--observer-input", args.observer_input), ("--steps", args.steps), ("--seeds", args.seeds),
-                    ("--heldout-seeds", args.heldout_seeds), ("--init", args.init)):
+                    ("--heldout-seeds", args.heldout_seeds), ("--restarts", args.restarts), ("--init", args.init)):
         if v is not None:
             parts.append(f"{flag} {v}")
     for flag in ("no_baselines", "no_margin"):
@@ -74,12 +88,11 @@ def run(args) -> int:
     t = scn.tuning
     if args.heldout_seeds:
         t = dataclasses.replace(t, heldout_seeds=args.heldout_seeds)
-    if args.seeds and args.seeds > t.heldout_start:
-        raise ConfigError(f"--seeds {args.seeds}: must be <= tuning.heldout_start = {t.heldout_start}")
     if args.seeds:
         t = dataclasses.replace(t, train_seeds=args.seeds)
-    if t.heldout_start + t.heldout_seeds > 2**32:
-        raise ConfigError(f"--heldout-seeds {t.heldout_seeds}: heldout_start + heldout_seeds must be <= 2^32")
+    if args.restarts:
+        t = dataclasses.replace(t, restarts=args.restarts)
+    check_banks(t)
     scn = scn.replace(tuning=t)
     from jdsmc.cliargs import parse_params
 
@@ -112,7 +125,7 @@ def run(args) -> int:
             raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
         tune_s = time.perf_counter() - t0
         cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
-        budget = res.steps
+        budget = res.evaluations  # the baselines get what the restarts (and their scoring) used
         if not args.no_baselines:
             cands["random_search"] = tuning.random_search(scn, budget).params
             try:
@@ -140,6 +153,8 @@ def run(args) -> int:
                 "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},
                 "budget_evaluations": budget,
                 "steps": res.steps,
+                "restarts": res.restarts,
+                "screened_candidates": res.screened,
                 "tune_wall_s": tune_s,
                 "compile_s": res.compile_s,
                 "wall_s": wall,
@@ -151,6 +166,8 @@ def run(args) -> int:
         save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")
     print(f"scenario {scn.name}: law {law.name}, {res.steps} steps on {t.train_seeds} training seeds in {tune_s:.1f} s"
           f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
+    if res.restarts:
+        print(_restarts_line(res, t))
     print(_table(report, list(cands)))
     paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
     print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")

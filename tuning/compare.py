@@ -71,7 +71,7 @@ def compare(
         line = f"{s.law.name:15s} tuned in {res.steps} steps"
         if cma:
             try:
-                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.steps).params)
+                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.evaluations).params)
                 line += " + CMA-ES"
             except ConfigError as err:  # the optional package is missing
                 line += f" (CMA-ES skipped: {err})"

@@ -31,6 +31,7 @@ from jdsmc.metrics import cvar, tail_count
 from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
+from tuning.params import tuning_bounds
 
 __all__ = [
     "Objective",
@@ -42,6 +43,8 @@ __all__ = [
     "evaluate",
     "evaluate_cost",
     "DIVERGED_COST",
+    "tuning_law",
+    "batched_objective",
 ]
 
 DIVERGED_COST = 100.0
@@ -158,3 +161,26 @@ def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | N
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
     """:func:`aggregate` for concrete per-seed costs (NumPy)."""
     return float(np.mean(per_seed)) if how == "mean" else cvar(per_seed, alpha)
+
+
+def tuning_law(scn: Scenario) -> Law:
+    """The scenario's law with the tuner's smooth switching (its width is set per step)."""
+    return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
+
+
+def batched_objective(scn: Scenario, train_seeds: np.ndarray):
+    """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
+    for a batch of unconstrained points ``Z`` (P, n_free)."""
+    t = scn.tuning
+    exp, obj = experiment(scn), objective(scn, len(train_seeds))
+    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
+    upper = tuning_bounds(law, t.g_max)
+    key = jax.random.key(t.seed)
+    seeds = jnp.asarray(train_seeds, jnp.uint32)
+
+    @jax.jit
+    def f(Z, exp, obj, law):
+        one = lambda z: batch_cost(exp, obj, law, law.from_unconstrained(z, scn.T, upper), key, seeds)[0]  # noqa: E731
+        return jax.vmap(one)(Z)
+
+    return lambda Z: f(Z, exp, obj, law)

@@ -38,10 +38,10 @@ from jdsmc.io import atomic_path
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment
-from jdsmc.scenario import Scenario
-from jdsmc.sharding import round_up, seed_mesh, shard_seeds
-from tuning.objective import batch_cost, objective
-from tuning.params import tuning_bounds
+from jdsmc.scenario import Scenario, check_banks
+from jdsmc.sharding import map_chunks, round_up, seed_mesh, shard_seeds
+from tuning.objective import batch_cost, batched_objective, evaluate_cost, objective, tuning_law
+from tuning.params import restart_points, tuning_bounds
 
 __all__ = ["TuneResult", "NoBoundedRunError", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
 
@@ -66,15 +66,11 @@ def _optimizer(spec, steps: int) -> optax.GradientTransformation:
     )
 
 
-def tuning_law(scn: Scenario) -> Law:
-    """The scenario's law with the tuner's smooth switching (its width is set per step)."""
-    return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
-
-
 class TuningStep(NamedTuple):
-    """``init(z) -> opt_state`` and ``step(z, opt_state, width) -> (z, opt_state, info)``.
+    """``init(Z) -> opt_state`` and ``step(Z, opt_state, width) -> (Z, opt_state, info)`` for a
+    batch ``Z`` (restarts, n_free) of points tuned at once (vmapped; ``info``'s values are per row).
 
-    ``update`` is the jitted function behind ``step`` (``update(z, opt_state, law, *args)``) and
+    ``update`` is the jitted function behind ``step`` (``update(Z, opt_state, law, *args)``) and
     ``args`` its bound arguments (experiment, objective, key, seeds): exposed so that tests can
     check it compiles once and benchmarks can time it.
     """
@@ -89,7 +85,7 @@ class TuningStep(NamedTuple):
         return self.update(z, opt_state, self.law.replace(width=width), *self.args)
 
     def params(self, z):
-        """The law's parameters at ``z``."""
+        """The law's parameters at one point ``z`` (n_free,)."""
         return self.law.from_unconstrained(z, self.args[0].model.T, self.upper)
 
 
@@ -117,23 +113,29 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int) -> Tuning
             return (cost, terms), grad
         return jax.value_and_grad(loss, has_aux=True)(z, *args)
 
-    @jax.jit
-    def update(z, opt_state, law, exp, obj, key, seeds):
+    def one(z, opt_state, law, exp, obj, key, seeds):
         (cost, terms), grad = value_and_grad(z, law, exp, obj, key, seeds)
         # optax mixes int step counts with floats internally; our own code runs (and is tested)
         # under strict promotion, optax's update under the standard rules.
         with jax.numpy_dtype_promotion("standard"):
-            updates, opt_state = opt.update(grad, opt_state, z)
+            updates, opt_new = opt.update(grad, opt_state, z)
             z_new = optax.apply_updates(z, updates)
+        # apply_if_finite lets a non-finite update through after 10 in a row (a restart started
+        # where the loop diverges); such a restart stays where it was instead of turning NaN
+        ok = jnp.all(jnp.isfinite(z_new))
+        keep = lambda new, old: jnp.where(ok, new, old)  # noqa: E731
         info = {"cost": cost, "grad_norm": jnp.linalg.norm(grad), "finite": jnp.all(jnp.isfinite(grad)), **terms}
-        return z_new, opt_state, info
+        return keep(z_new, z), jax.tree.map(keep, opt_new, opt_state), info
 
-    return TuningStep(init=opt.init, update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
+    # the restarts share the law, the experiment and the training bank (common random numbers)
+    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, None, None, None)))
+    return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
 
 
 @dataclasses.dataclass
 class TuneResult:
-    """The tuned parameters of the scenario's law and the per-step history."""
+    """The tuned parameters of the scenario's law, the per-step history (of the restart with the
+    lowest training cost at each step) and, with restarts, one record per restart."""
 
     params: object
     z: np.ndarray
@@ -141,11 +143,74 @@ class TuneResult:
     steps: int
     wall_s: float
     compile_s: float
+    restarts: list[dict] = dataclasses.field(default_factory=list)
+    chosen: int = 0  # the restart whose parameters are ``params``
+    screened: int = 0  # random candidates scored to pick the restarts' starting points
 
     @property
     def gains(self):
         """The tuned parameters (the SMC laws' name for them)."""
         return self.params
+
+    @property
+    def evaluations(self) -> int:
+        """Objective evaluations spent on the training bank: steps x restarts, plus the scored
+        candidates (the baselines' budget)."""
+        return self.steps * max(1, len(self.restarts)) + self.screened
+
+
+def _starts(scn: Scenario, init, train: np.ndarray) -> tuple[np.ndarray, int]:
+    """The restarts' starting points ``(restarts, n_free)``: ``init``, then the best ``restarts - 1``
+    of ``restart_pool`` random candidates on the training objective (or, with no pool, that many
+    candidates as drawn), and the number of objective evaluations the scoring used."""
+    t = scn.tuning
+    M, pool = t.restarts, t.restart_pool
+    if M == 1 or pool <= M - 1:
+        return restart_points(scn, init, M, t.seed), 0
+    Z = restart_points(scn, init, pool + 1, t.seed)
+    f = batched_objective(scn, train)
+    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1)
+    best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
+    return np.concatenate([Z[:1], Z[1:][best]]), pool
+
+
+def _record(step: int, width, info: dict, ts: TuningStep, Z) -> dict:
+    """One history row: the restart with the lowest training cost at this step (its terms and
+    parameters after the update) and, with restarts, every restart's cost and divergences."""
+    cost = np.where(np.isfinite(info["cost"]), info["cost"], np.inf)
+    best = int(np.argmin(cost))
+    rec = {"step": step, "width": float(width), **{n: float(v[best]) for n, v in info.items()}, **ts.law.as_dict(ts.params(Z[best]))}
+    if len(cost) > 1:
+        rec["restart"] = best
+        rec.update({f"cost_r{i}": float(c) for i, c in enumerate(info["cost"])})
+        rec.update({f"diverged_r{i}": float(d) for i, d in enumerate(info["diverged"])})
+    return rec
+
+
+def _per_restart(rec: dict, name: str, restarts: int) -> list[float]:
+    return [rec[name]] if restarts == 1 else [rec[f"{name}_r{i}"] for i in range(restarts)]
+
+
+def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[list[dict], int]:
+    """With restarts, score each final point with ``sign`` switching on the validation bank (the
+    scenario's aggregate) and keep the lowest; one record per restart."""
+    M = len(finals)
+    if M == 1:
+        return [], 0
+    t = scn.tuning
+    bank = t.validation_start + np.arange(t.validation_seeds)
+    sign = scn.law.replace(switching="sign")
+    law = scn.law
+    records = []
+    for i, (p0, p) in enumerate(zip(inits, finals, strict=True)):
+        cost, _ = evaluate_cost(scn, p, key, bank, law=sign)
+        records.append({
+            "restart": i, "init": law.as_dict(p0), "params": law.as_dict(p),
+            "train_cost": last.get(f"cost_r{i}", float("nan")), "validation_cost": cost if np.isfinite(cost) else float("inf"),
+        })
+    chosen = int(np.argmin([r["validation_cost"] for r in records]))
+    records[chosen]["chosen"] = True
+    return records, chosen
 
 
 def _fingerprint(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
@@ -248,8 +313,7 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
     for name, v in (("steps", steps), ("train_seeds", n_train)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
-    if n_train > spec.heldout_start:
-        raise ConfigError(f"train_seeds = {n_train}: must be <= tuning.heldout_start = {spec.heldout_start} (the banks must not overlap)")
+    check_banks(dataclasses.replace(spec, train_seeds=n_train))
     scn.law.check(init, scn.model())
     if "g" in scn.law.free_names and float(init.g) >= spec.g_max:
         raise ConfigError(f"initial gain g = {float(init.g)}: must be < tuning.g_max = {spec.g_max}")
@@ -258,7 +322,7 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
         f"tuning on {n_train} training seeds ({spec.heldout_seeds} held out) x {C} command(s)",
         # the training bank is one batch; the held-out one is evaluated in chunks, keeping per-seed
         # metrics (all of METRICS, three copies) for each of up to 8 candidates
-        TUNE_BYTES_PER_SEED * n_train * C + 8 * 3 * 8 * (len(METRICS) + 1) * spec.heldout_seeds * C,
+        TUNE_BYTES_PER_SEED * n_train * C * spec.restarts + 8 * 3 * 8 * (len(METRICS) + 1) * spec.heldout_seeds * C,
         "use fewer seeds (--seeds / [tuning] train_seeds, --heldout-seeds / [tuning] heldout_seeds)",
     )
 
@@ -288,15 +352,18 @@ def tune(
     n_train = spec.train_seeds if train_seeds is None else train_seeds
     init = scn.params if init is None else init
     check_tune(scn, steps, n_train, init)
+    M = spec.restarts
     key = jax.random.key(spec.seed)
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps)
-    z = ts.law.to_unconstrained(init, scn.T, ts.upper)
+    z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
+    Z0, screened = _starts(scn, init, train)
+    Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = _fingerprint(scn, steps, n_train, init)
     # The committed state is one tuple, replaced by a single assignment after each step: an
     # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
-    state = (z, ts.init(z), 0, ())
+    state = (Z0, ts.init(Z0), 0, ())
     if resume:
         if ckpt is None or not ckpt.exists():
             raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
@@ -307,16 +374,15 @@ def tune(
     end = steps if stop_after is None else min(steps, k0 + stop_after)
     try:
         while state[2] < end:
-            z, opt_state, k, history = state
+            Z, opt_state, k, history = state
             width = anneal_width(k, steps, spec.width_start, spec.width_final)
             t0 = time.perf_counter()
-            z_new, opt_new, info = ts.step(z, opt_state, jnp.asarray(width, z.dtype))
+            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype))
             info = jax.device_get(info)
             if k == k0:
                 compile_s = time.perf_counter() - t0
-            p = ts.law.as_dict(ts.params(z_new))
-            rec = {"step": k + 1, "width": float(width), **{n: float(v) for n, v in info.items()}, **p}
-            state = (z_new, opt_new, k + 1, (*history, rec))  # the commit
+            rec = _record(k + 1, width, info, ts, Z_new)
+            state = (Z_new, opt_new, k + 1, (*history, rec))  # the commit
             if progress is not None:
                 progress(k + 1, steps, rec)
             if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
@@ -326,20 +392,25 @@ def tune(
             _save(ckpt, *state, meta)
             raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
         raise
-    z, _, k, history = state
+    Z, _, k, history = state
     runs = n_train * len(scn.commands)
-    if history and history[-1]["diverged"] >= runs:
+    if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):
         raise NoBoundedRunError(
-            f"tuning {scn.name}: every training run diverged ({runs} of {runs}) at the final gains, so no seed stayed"
+            f"tuning {scn.name}: every training run diverged ({runs} of {runs}) at the final gains"
+            + (f" of all {M} restarts" if M > 1 else "") + ", so no seed stayed"
             " bounded and nothing is reported as tuned; start from gains that keep the loop bounded (--init), or"
             " check x0, div_limit and the plant"
         )
-    params = ts.params(z)
+    finals = [ts.params(Z[i]) for i in range(M)]
+    restarts, chosen = _choose(scn, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {})
     return TuneResult(
-        params=ts.law.params_type(**ts.law.as_dict(params)),
-        z=np.asarray(z),
+        params=ts.law.params_type(**ts.law.as_dict(finals[chosen])),
+        z=np.asarray(Z[chosen]),
         history=list(history),
         steps=k,
         wall_s=time.perf_counter() - t_start,
         compile_s=compile_s,
+        restarts=restarts,
+        chosen=chosen,
+        screened=screened,
     )

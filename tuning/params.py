@@ -19,10 +19,11 @@ Pinned parameters (the traditional law's ``c2 = g = 0``) are not in ``z``.
 from __future__ import annotations
 
 import jax
+import numpy as np
 
 from jdsmc.laws import FLOOR, IMPROVED, Law
 
-__all__ = ["from_unconstrained", "to_unconstrained", "tuning_bounds", "FLOOR"]
+__all__ = ["from_unconstrained", "to_unconstrained", "tuning_bounds", "search_box", "restart_points", "FLOOR"]
 
 
 def tuning_bounds(law: Law, g_max: float) -> dict[str, float]:
@@ -38,3 +39,46 @@ def from_unconstrained(z: jax.Array, T, g_max=1.0, *, law: Law = IMPROVED):
 def to_unconstrained(params, T, g_max=1.0, *, law: Law = IMPROVED) -> jax.Array:
     """Inverse of :func:`from_unconstrained` (values outside its range are clipped into it)."""
     return law.to_unconstrained(params, T, tuning_bounds(law, g_max))
+
+
+def search_box(scn) -> tuple[np.ndarray, np.ndarray]:
+    """Random search's log-uniform box over the law's free parameters, in parameter units.
+
+    The SMC gains (by name, in any law): ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps``
+    0.01-10, ``g`` 1-99 % of ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
+    x 10 (0.01-10 for a zero default), shifted by its lower bound.
+    """
+    law, T, gm = scn.law, scn.T, scn.tuning.g_max
+    known = {"c1": (0.5, 50.0), "c2": (0.01, 100.0), "q": (0.02, 0.5 / T), "eps": (0.01, 10.0), "g": (0.01 * gm, 0.99 * gm)}
+    lo, hi = [], []
+    for p in law.specs:
+        if p.name not in law.free_names:
+            continue
+        if p.name in known:  # the SMC laws' shared parameters, whatever the law
+            a, b = known[p.name]
+        elif p.upper is not None:
+            top = p.upper / T if p.per_T else p.upper
+            a, b = p.lower + 0.01 * (top - p.lower), p.lower + 0.99 * (top - p.lower)
+        else:
+            base = abs(p.default) if p.default else 1.0
+            a, b = p.lower + base / 10 if p.default else p.lower + 0.01, p.lower + base * 10
+        lo.append(a)
+        hi.append(b)
+    return np.asarray(lo), np.asarray(hi)
+
+
+def restart_points(scn, init, restarts: int, seed: int) -> np.ndarray:
+    """``(restarts, n_free)`` starting points in ``z``: ``init`` first, then log-uniform samples of
+    :func:`search_box` (a Latin hypercube: each parameter's log-range cut into ``restarts - 1``
+    strata, one sample in each, the strata shuffled per parameter), so that even a few restarts
+    cover every parameter's whole range."""
+    law, T = scn.law, scn.T
+    upper = tuning_bounds(law, scn.tuning.g_max)
+    lo, hi = (np.log(b) for b in search_box(scn))
+    rng = np.random.default_rng(seed)
+    n = restarts - 1
+    strata = (np.stack([rng.permutation(n) for _ in lo], axis=1) + rng.uniform(size=(n, lo.size))) / max(n, 1)
+    rows = np.exp(lo + strata * (hi - lo))
+    full = lambda row: law.params(**dict(zip(law.free_names, row, strict=True)))  # noqa: E731
+    z0 = np.asarray(law.to_unconstrained(init, T, upper))
+    return np.stack([z0, *(np.asarray(law.to_unconstrained(full(r), T, upper)) for r in rows)]).reshape(restarts, z0.size)
