@@ -108,7 +108,12 @@ def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None)
 def sample_actuator(key: jax.Array, act: Actuator, unc) -> Actuator:
     """The true actuator of one seed: ``act`` with its lag and/or rate limit drawn uniformly from
     ``unc.lag_tau`` / ``unc.rate_limit`` (:class:`jdsmc.disturbance.Uncertainty`) where declared."""
-    u = jax.random.uniform(key, (2,), dtype=jnp.result_type(float))
+    return actuator_at(act, unc, jax.random.uniform(key, (2,), dtype=jnp.result_type(float)))
+
+
+def actuator_at(act: Actuator, unc, u: jax.Array) -> Actuator:
+    """The true actuator at ``u`` (2,) in ``[0, 1]``: lag and rate limit at that fraction of their
+    declared ranges (where declared)."""
     changes = {}
     if unc.lag_tau is not None:
         lo, hi = unc.lag_tau

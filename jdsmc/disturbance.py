@@ -27,6 +27,7 @@ __all__ = [
     "disturbance_block",
     "sample_disturbance",
     "sample_plant",
+    "plant_at",
     "WHITE",
     "GAUSS_MARKOV",
 ]
@@ -165,7 +166,12 @@ class Uncertainty:
 
 def sample_plant(key: jax.Array, plant: PitchPlant | LinearPlant, unc: Uncertainty) -> LinearPlant:
     """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its three entries."""
-    u = jax.random.uniform(key, (3,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
+    return plant_at(plant, unc, jax.random.uniform(key, (3,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float)))
+
+
+def plant_at(plant: PitchPlant | LinearPlant, unc: Uncertainty, u: jax.Array) -> LinearPlant:
+    """The true plant at ``u`` (3,) in ``[-1, 1]``: factors ``1 + p u`` on ``A[1,0]`` (``cma``),
+    ``A[1,1]`` (``cmw``) and ``B[1]`` (``cmd``)."""
     p = jnp.stack([jnp.asarray(unc.cma), jnp.asarray(unc.cmw), jnp.asarray(unc.cmd)]).astype(u.dtype)
     f = 1.0 + p * u
     return perturb(plant, a21=f[0], a22=f[1], b2=f[2])

@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.actuator import Actuator, SensorNoise, sample_actuator
+from jdsmc.actuator import Actuator, SensorNoise, actuator_at, sample_actuator
 from jdsmc.budget import require_memory, trajectory_bytes
-from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, sample_disturbance, sample_plant
+from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant_at, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
@@ -38,6 +38,7 @@ __all__ = [
     "seed_keys",
     "seed_indices",
     "seed_loop",
+    "point_loop",
     "seed_inputs",
     "seed_draw",
     "rollout_seed",
@@ -139,6 +140,15 @@ def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
     return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit)
 
 
+def point_loop(exp: Experiment, law: Law, params, u_plant: jax.Array, u_act: jax.Array) -> LoopParams:
+    """The loop parameters at a given point of the uncertainty set: plant factors at ``u_plant``
+    (3,) in ``[-1, 1]``, actuator ranges at ``u_act`` (2,) in ``[0, 1]`` (what :func:`seed_loop`
+    samples; see :func:`jdsmc.disturbance.plant_at`, :func:`jdsmc.actuator.actuator_at`)."""
+    truth = plant_at(exp.plant, exp.uncertainty, u_plant)
+    act = actuator_at(exp.actuator, exp.uncertainty, u_act) if exp.uncertainty.actuator else exp.actuator
+    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit)
+
+
 def seed_inputs(exp: Experiment, key: jax.Array):
     """One seed's disturbance (N,) and sensor noise (N, 2) or ``None`` (ideal sensor)."""
     N = exp.r.shape[-1]
@@ -168,24 +178,25 @@ def rollout_seed(exp: Experiment, law: Law, params, key: jax.Array) -> Trajector
     return jax.vmap(lambda r, rd: rollout(law, lp, exp.x0, r, rd, d, noise))(exp.r, exp.rd)
 
 
-def _fold_commands(exp: Experiment, law: Law, params, key: jax.Array, run):
+def _fold_commands(exp: Experiment, law: Law, params, key: jax.Array, run, lp: LoopParams | None = None):
     """``run(loop_params, r, rd, draw, state0)`` for every command of one seed (vmapped), the
-    random inputs drawn inside the scan (:func:`seed_draw`)."""
-    lp = seed_loop(exp, law, params, key)
+    random inputs drawn inside the scan (:func:`seed_draw`); the seed's own loop unless ``lp``."""
+    lp = seed_loop(exp, law, params, key) if lp is None else lp
     draw, state0 = seed_draw(exp, key)
     return jax.vmap(lambda r, rd: run(lp, r, rd, draw, state0))(exp.r, exp.rd)
 
 
-def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, remat: bool = False) -> RunningSums:
-    """All commands of one seed as running sums (each of shape (C,)): memory independent of the horizon."""
+def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, remat: bool = False, lp: LoopParams | None = None) -> RunningSums:
+    """All commands of one seed as running sums (each of shape (C,)): memory independent of the
+    horizon. ``lp`` replaces the seed's sampled plant and actuator (e.g. :func:`point_loop`)."""
 
     def run(lp, r, rd, draw, state0):
         return rollout_sums(law, lp, exp.x0, r, rd, draw, state0, exp.u_limit, remat=remat)
 
-    return _fold_commands(exp, law, params, key, run)
+    return _fold_commands(exp, law, params, key, run, lp)
 
 
-def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array):
+def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array, lp: LoopParams | None = None):
     """All commands of one seed as SPEC §7 metrics computed inside the scan (each of shape (C,)),
     and the divergence flags (C,): what :func:`monte_carlo` runs. Nothing of size N is stored."""
     acc0, update, finish = running_metrics(exp.r.shape[-1], exp.model.T, steady_start=exp.steady_start, u_limit=exp.u_limit)
@@ -194,7 +205,7 @@ def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array):
         acc = rollout_accumulate(law, lp, exp.x0, r, rd, draw, state0, acc0(exp.r.dtype), update)
         return finish(acc), acc.diverged
 
-    return _fold_commands(exp, law, params, key, run)
+    return _fold_commands(exp, law, params, key, run, lp)
 
 
 def per_command(traj: Trajectory, scenario: Scenario):

@@ -37,6 +37,7 @@ __all__ = [
     "Objective",
     "objective",
     "seed_costs",
+    "run_costs",
     "aggregate",
     "aggregate_np",
     "batch_cost",
@@ -103,8 +104,15 @@ def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Arra
         return jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, remat=True))(keys)
 
     acc = per_device(sums, seed_mesh())(keys, exp, law, params)  # each (B, C)
+    run, terms = run_costs(acc, exp, obj)
+    return jnp.mean(run, axis=-1), terms, jnp.any(acc.diverged, axis=-1)
+
+
+def run_costs(acc, exp: Experiment, obj: Objective):
+    """The cost of each run from its running sums (any shape ending in commands, C), and the mean
+    terms (for logging)."""
     H = acc.steps * exp.model.T
-    A = obj.amplitude[None, :]  # (1, C) against sums of shape (B, C)
+    A = obj.amplitude.reshape((1,) * (acc.iae.ndim - 1) + (-1,))  # (C,) against sums of shape (..., C)
     L = exp.u_limit
     trk = acc.ise / (A**2 * H) if obj.tracking == "ise" else acc.iae / (A * H)
     chat = acc.tv_u / H / obj.chat_ref
@@ -120,7 +128,7 @@ def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Arra
         "limit": jnp.mean(jnp.where(div, 0.0, limit)),
         "diverged": jnp.sum(div),
     }
-    return jnp.mean(run, axis=-1), terms, jnp.any(div, axis=-1)
+    return run, terms
 
 
 def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:

@@ -11,7 +11,7 @@ from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
 from tuning.report import candidate
 
-__all__ = ["cost_figure", "responses_figure", "heldout_histogram"]
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure"]
 
 
 def cost_figure(history: list[dict]):
@@ -82,4 +82,37 @@ def comparison_figure(result: dict):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
+    return fig
+
+
+def worst_figure(result: dict):
+    """``sign`` cost over the two most sensitive axes of ``U`` through the worst point, with the
+    ascent paths projected on them (``result`` of :func:`tuning.worst.worst_case`)."""
+    sl = result["slice"]
+    lo = [result["uncertainty_set"][a][0] for a in sl["axes"]]
+    hi = [result["uncertainty_set"][a][1] for a in sl["axes"]]
+    phys = lambda v, j: lo[j] + (hi[j] - lo[j]) * (np.asarray(v) + 1) / 2  # noqa: E731
+    paths = np.asarray(result["paths"])  # (steps + 1, starts, dim)
+    idx = sl["index"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
+    x = phys(sl["v"], 0)
+    cost = np.asarray(sl["cost"])
+    if len(idx) == 1:
+        ax.plot(x, cost[0], label="cost (sign)")
+        for p in range(paths.shape[1]):
+            ax.plot(phys(paths[:, p, idx[0]], 0), result["costs"][-1][p] * np.ones(paths.shape[0]), ".", ms=3)
+        ax.set_xlabel(sl["axes"][0])
+        ax.set_ylabel("cost")
+    else:
+        y = phys(sl["v"], 1)
+        cs = ax.contourf(x, y, cost, levels=20, cmap="viridis")
+        fig.colorbar(cs, ax=ax, label="cost (sign), other axes at the worst point")
+        for p in range(paths.shape[1]):
+            ax.plot(phys(paths[:, p, idx[0]], 0), phys(paths[:, p, idx[1]], 1), "w.-", lw=0.8, ms=2, alpha=0.8)
+        w = result["worst"]["point"]
+        ax.plot([w[sl["axes"][0]]], [w[sl["axes"][1]]], "r*", ms=14, clip_on=False, label=f"worst: {result['worst']['cost_sign']:.4f}")
+        ax.set_xlabel(sl["axes"][0] + (" factor" if sl["axes"][0].startswith("cm") else ""))
+        ax.set_ylabel(sl["axes"][1] + (" factor" if sl["axes"][1].startswith("cm") else ""))
+        ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"worst case of {result['law']} on {result['scenario']}: ascent paths (white) from {paths.shape[1]} starts", fontsize=9)
     return fig

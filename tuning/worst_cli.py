@@ -1,0 +1,91 @@
+"""``jdsmc worst-case``: the worst case of given parameters over the scenario's uncertainty set."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, positive_int, scenario_from_args
+from jdsmc.errors import ConfigError
+
+__all__ = ["add_parser", "run", "params_from_file"]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("worst-case", help="worst case of given parameters over the uncertainty set", description=__doc__)
+    add_run_options(p, "robust", out_required=False)
+    p.add_argument("--from", dest="from_file", help="take the law and parameters from a gains.json of jdsmc tune (its 'tuned' entry)")
+    p.add_argument("--seeds", type=int_at_least(0, "seeds", 2**16), default=0,
+                   help="0 (default): random inputs off; K: the disturbance and noise of seeds 0..K-1, cost averaged")
+    p.add_argument("--starts", type=positive_int("starts", 4097), default=8, help="ascent starts, run at once (default %(default)s)")
+    p.add_argument("--steps", type=positive_int("steps", 10001), default=30, help="ascent steps (default %(default)s)")
+    p.add_argument("--grid", type=int_at_least(2, "grid", 65), default=9, help="grid points per axis where U has <= 3 axes (default %(default)s)")
+    p.add_argument("--out", default="runs/worst", help="output directory (default %(default)s)")
+    p.set_defaults(run=run)
+
+
+def params_from_file(path: str | Path, scn):
+    """``(law, params)`` from a ``gains.json`` written by ``jdsmc tune``: its law and its ``tuned``
+    parameters; a file of another law than the scenario's replaces the law (with its options)."""
+    from jdsmc import laws
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        name, values = data["law"], data["tuned"]
+    except FileNotFoundError:
+        raise ConfigError(f"--from {path}: no such file; give the gains.json of a jdsmc tune run") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ConfigError(f"--from {path}: not a gains.json of jdsmc tune ({type(err).__name__}: {err}); it needs 'law' and 'tuned'") from None
+    law = scn.law if name == scn.law.name else laws.get(name).replace(switching=scn.law.switching, width=scn.law.width)
+    if not isinstance(values, dict):
+        raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
+    unknown = sorted(set(values) - set(law.param_names))
+    if unknown:
+        raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
+    params = law.params(**{k: v for k, v in values.items() if k in law.free_names})
+    law.check(params, scn.model())
+    return law, params
+
+
+def run(args) -> int:
+    from tuning.worst import uncertainty_set
+
+    scn = scenario_from_args(args)
+    law, params = scn.law, scn.params
+    if args.from_file:
+        if args.params:
+            raise ConfigError("--from and --params both give the parameters; give one")
+        law, params = params_from_file(args.from_file, scn)
+    uset = uncertainty_set(scn)
+    out = check_out_dir(args.out, writes=2e6, what="worst-case")
+    grid = f", {args.grid}^{uset.dim} grid" if uset.dim <= 3 else ""
+    plan = f"worst case over {', '.join(uset.axes)}: {args.starts} starts x {args.steps} ascent steps{grid}"
+    if args.dry_run:
+        return dry_run(scn.replace(law=law, params=params), out, plan)
+
+    from jdsmc.io import output_dir, write_json
+    from jdsmc.plots import save
+    from tuning.plots import worst_figure
+    from tuning.worst import worst_case
+
+    t0 = time.perf_counter()
+    res = worst_case(scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
+    res["wall_s"] = time.perf_counter() - t0
+    with output_dir(out, "worst-case", getattr(args, "argv", None)):
+        save(worst_figure(res), out / "worst.png")
+        write_json(out / "worst.json", {k: v for k, v in res.items() if k not in ("paths", "costs")} | {"ascent_paths": res["paths"]})
+    w, ev = res["worst"], res["evaluations"]
+    print(f"worst case of {law.name} ({', '.join(f'{k}={v:.4g}' for k, v in res['params'].items())}) on {scn.name}, random parts {res['random_parts']}:")
+    print(f"  worst point {', '.join(f'{k} {v:.4g}' for k, v in w['point'].items())}: cost {w['cost_sign']:.4f} (sign), {w['cost_smooth']:.4f} (smooth);"
+          f" {ev['ascent_gradients']} ascent gradients + {ev['sign']} sign evaluations")
+    if "grid_max" in res:
+        g = res["grid_max"]
+        print(f"  {g['per_axis']}^{uset.dim} grid max {g['cost']:.4f} ({ev['grid']} evaluations), vertex max {res['vertex_max']['cost']:.4f}:"
+              f" ascent {'reached' if res['ascent_reached_grid_max'] else 'did NOT reach'} the grid max ({100 * res['ascent_minus_grid_max_rel']:+.2f} %)")
+    mc, sm = res["monte_carlo"], res["sampled"]
+    print(f"  Monte Carlo ({mc['seeds']} seeds, its own noise): max {mc['max']:.4f}, CVaR {mc['cvar']:.4f}; {sm['points']} uniform samples of U"
+          f" (same fixed random parts): max {sm['max']:.4f}, so sampling misses the worst case by {100 * res['sampling_misses_by_rel']:.2f} %")
+    print(f"wrote {out}/: worst.json, worst.png ({res['wall_s']:.1f} s)")
+    return 0
