@@ -64,7 +64,7 @@ SAT_PD = laws.Law(name="sat_pd", params_type=SatPDParams, init_fn=init, step_fn=
 def main(small: bool = False) -> dict:
     scn = jdsmc.load_scenario("robust")
     if small:
-        scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4))
+        scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4, restarts=2, restart_pool=4, validation_seeds=2))
     mine = tuning.law_scenario(scn, SAT_PD)  # the scenario, with this law and its default parameters
     # 1. simulate one seed
     runs = jdsmc.montecarlo.run_seed(mine)

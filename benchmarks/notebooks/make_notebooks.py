@@ -41,7 +41,7 @@ NOTEBOOKS = {
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
                  "import tuning\nfrom jdsmc import laws, load_scenario\nfrom tuning.plots import comparison_figure\nprint(laws.names())"),
         ("code", "scn = load_scenario('robust')\nnames = laws.names()  # every registered law\nif SMALL:\n"
-                 "    scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4))\n"
+                 "    scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4, restarts=2, restart_pool=4, validation_seeds=2))\n"
                  "    names = ('improved', 'pid')\n"
                  "result = tuning.compare(scn, laws=names, cma=not SMALL, progress=print)"),
         ("code", "display(Markdown(tuning.comparison_markdown(result)))"),
@@ -53,7 +53,7 @@ NOTEBOOKS = {
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nimport tuning\n"
                  "from jdsmc.scenario import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
         ("code", "scn = load_scenario('robust')\nif SMALL:\n"
-                 "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8))\n"
+                 "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8, restarts=2, restart_pool=4, validation_seeds=2))\n"
                  "result = tuning.tune(scn)\nprint(result.gains.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
         ("code", "report = tuning.heldout_report(scn, {'tuned': result.gains, **tuning.reference_candidates(scn)})\n"
                  "for name, c in report['candidates'].items():\n"
