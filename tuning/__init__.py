@@ -12,6 +12,7 @@ from tuning.margin import lag_margin
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.report import heldout_report, reference_candidates, robustness_condition
+from tuning.worst import worst_case
 
 __all__ = [
     "BaselineResult",
@@ -30,4 +31,5 @@ __all__ = [
     "robustness_condition",
     "to_unconstrained",
     "tune",
+    "worst_case",
 ]
