@@ -46,6 +46,10 @@ __all__ = [
     "DIVERGED_COST",
     "tuning_law",
     "batched_objective",
+    "batched_terms",
+    "seed_sums",
+    "run_terms",
+    "weighted_cost",
 ]
 
 DIVERGED_COST = 100.0
@@ -94,41 +98,54 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
     )
 
 
-def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array):
-    """Cost per seed (B,), the mean cost terms (for logging), and whether any command of a seed
-    diverged (B,)."""
+def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array):
+    """The running sums of every seed and command (each (B, C)), split over the local devices."""
 
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
     def sums(keys, exp, law, params):
         return jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, remat=True))(keys)
 
-    acc = per_device(sums, seed_mesh())(keys, exp, law, params)  # each (B, C)
+    return per_device(sums, seed_mesh())(keys, exp, law, params)
+
+
+def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array):
+    """Cost per seed (B,), the mean cost terms (for logging), and whether any command of a seed
+    diverged (B,)."""
+    acc = seed_sums(exp, law, params, keys)  # each (B, C)
     run, terms = run_costs(acc, exp, obj)
     return jnp.mean(run, axis=-1), terms, jnp.any(acc.diverged, axis=-1)
+
+
+def run_terms(acc, exp: Experiment, obj: Objective) -> dict:
+    """The unweighted cost terms of each run from its running sums (any shape ending in commands,
+    C): ``tracking``, ``chattering``, ``effort``, ``limit``, and ``diverged``."""
+    H = acc.steps * exp.model.T
+    A = obj.amplitude.reshape((1,) * (acc.iae.ndim - 1) + (-1,))  # (C,) against sums of shape (..., C)
+    L = exp.u_limit
+    return {
+        "tracking": acc.ise / (A**2 * H) if obj.tracking == "ise" else acc.iae / (A * H),
+        "chattering": acc.tv_u / H / obj.chat_ref,
+        "effort": acc.effort / (L**2 * H),
+        "limit": acc.over2 / acc.steps / L**2,
+        "diverged": acc.diverged,
+    }
+
+
+def weighted_cost(terms: dict, obj: Objective):
+    """The cost of each run from its terms and ``obj``'s weights (a diverged run costs
+    :data:`DIVERGED_COST`)."""
+    run = obj.w_track * terms["tracking"] + obj.w_chat * terms["chattering"] + obj.w_effort * terms["effort"] + obj.w_limit * terms["limit"]
+    return jnp.where(terms["diverged"], DIVERGED_COST, run)
 
 
 def run_costs(acc, exp: Experiment, obj: Objective):
     """The cost of each run from its running sums (any shape ending in commands, C), and the mean
     terms (for logging)."""
-    H = acc.steps * exp.model.T
-    A = obj.amplitude.reshape((1,) * (acc.iae.ndim - 1) + (-1,))  # (C,) against sums of shape (..., C)
-    L = exp.u_limit
-    trk = acc.ise / (A**2 * H) if obj.tracking == "ise" else acc.iae / (A * H)
-    chat = acc.tv_u / H / obj.chat_ref
-    effort = acc.effort / (L**2 * H)
-    limit = acc.over2 / acc.steps / L**2
-    run = obj.w_track * trk + obj.w_chat * chat + obj.w_effort * effort + obj.w_limit * limit
-    div = acc.diverged
-    run = jnp.where(div, DIVERGED_COST, run)
-    terms = {
-        "tracking": jnp.mean(jnp.where(div, 0.0, trk)),
-        "chattering": jnp.mean(jnp.where(div, 0.0, chat)),
-        "effort": jnp.mean(jnp.where(div, 0.0, effort)),
-        "limit": jnp.mean(jnp.where(div, 0.0, limit)),
-        "diverged": jnp.sum(div),
-    }
-    return run, terms
+    t = run_terms(acc, exp, obj)
+    div = t["diverged"]
+    terms = {k: jnp.mean(jnp.where(div, 0.0, t[k])) for k in ("tracking", "chattering", "effort", "limit")}
+    return weighted_cost(t, obj), {**terms, "diverged": jnp.sum(div)}
 
 
 def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
@@ -176,19 +193,29 @@ def tuning_law(scn: Scenario) -> Law:
     return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
 
 
-def batched_objective(scn: Scenario, train_seeds: np.ndarray):
-    """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
-    for a batch of unconstrained points ``Z`` (P, n_free)."""
+def _batched(scn: Scenario, train_seeds: np.ndarray, fn):
+    """``f(Z)``: ``fn(exp, obj, law, params, keys)`` for each row of ``Z`` (P, n_free), the law with
+    the tuner's smooth switching at ``width_final``, on the training seeds."""
     t = scn.tuning
     exp, obj = experiment(scn), objective(scn, len(train_seeds))
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
     upper = tuning_bounds(law, t.g_max)
-    key = jax.random.key(t.seed)
-    seeds = jnp.asarray(train_seeds, jnp.uint32)
+    keys = seed_keys(jax.random.key(t.seed), jnp.asarray(train_seeds, jnp.uint32))
 
     @jax.jit
     def f(Z, exp, obj, law):
-        one = lambda z: batch_cost(exp, obj, law, law.from_unconstrained(z, scn.T, upper), key, seeds)[0]  # noqa: E731
-        return jax.vmap(one)(Z)
+        return jax.vmap(lambda z: fn(exp, obj, law, law.from_unconstrained(z, scn.T, upper), keys))(Z)
 
     return lambda Z: f(Z, exp, obj, law)
+
+
+def batched_objective(scn: Scenario, train_seeds: np.ndarray):
+    """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
+    for a batch of unconstrained points ``Z`` (P, n_free)."""
+    return _batched(scn, train_seeds, lambda exp, obj, law, params, keys: aggregate(seed_costs(exp, obj, law, params, keys)[0], obj))
+
+
+def batched_terms(scn: Scenario, train_seeds: np.ndarray):
+    """``f(Z) -> terms``: :func:`run_terms` of every point, seed and command (each (P, B, C)),
+    so that the cost under other weights is :func:`weighted_cost` without simulating again."""
+    return _batched(scn, train_seeds, lambda exp, obj, law, params, keys: run_terms(seed_sums(exp, law, params, keys), exp, obj))

@@ -43,7 +43,7 @@ from jdsmc.sharding import map_chunks, round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, batched_objective, evaluate_cost, objective, tuning_law
 from tuning.params import restart_points, tuning_bounds
 
-__all__ = ["TuneResult", "NoBoundedRunError", "tune", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -89,10 +89,13 @@ class TuningStep(NamedTuple):
         return self.law.from_unconstrained(z, self.args[0].model.T, self.upper)
 
 
-def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int) -> TuningStep:
-    """Build the tuning step for ``scn`` on the training seeds, jitted once."""
+def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None) -> TuningStep:
+    """Build the tuning step for ``scn`` on the training seeds, jitted once. ``obj`` (default the
+    scenario's objective) may carry one set of weights per row (leaves with a leading axis, as
+    :func:`tuning.pareto.pareto` uses): then row ``i`` descends on objective ``i``."""
     spec = scn.tuning
-    exp, obj = experiment(scn), objective(scn, len(train_seeds))
+    exp = experiment(scn)
+    obj = objective(scn, len(train_seeds)) if obj is None else obj
     law = tuning_law(scn)
     upper = tuning_bounds(law, spec.g_max)
     T = scn.T
@@ -128,7 +131,8 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int) -> Tuning
         return keep(z_new, z), jax.tree.map(keep, opt_new, opt_state), info
 
     # the restarts share the law, the experiment and the training bank (common random numbers)
-    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, None, None, None)))
+    per_row = jnp.ndim(obj.w_chat) == 1
+    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None)))
     return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
 
 
@@ -307,6 +311,46 @@ class NoBoundedRunError(ConfigError):
 TUNE_BYTES_PER_SEED = 4096
 
 
+def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, meta: dict | None = None, resume: bool = False,
+            progress=None, stop_after: int | None = None):
+    """The optimiser loop over the rows of ``Z0`` (restarts, or weights): the width annealed,
+    checkpointed every ``spec.checkpoint_every`` steps to ``ckpt`` (resumable) and on Ctrl-C.
+    Returns ``(Z, steps done, history, compile_s, t_start)``."""
+    # The committed state is one tuple, replaced by a single assignment after each step: an
+    # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
+    state = (Z0, ts.init(Z0), 0, ())
+    if resume:
+        if ckpt is None or not ckpt.exists():
+            raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
+        state = _load(ckpt, state[0], state[1], meta)
+    k0 = state[2]
+    t_start = time.perf_counter()
+    compile_s = 0.0
+    end = steps if stop_after is None else min(steps, k0 + stop_after)
+    try:
+        while state[2] < end:
+            Z, opt_state, k, history = state
+            width = anneal_width(k, steps, spec.width_start, spec.width_final)
+            t0 = time.perf_counter()
+            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype))
+            info = jax.device_get(info)
+            if k == k0:
+                compile_s = time.perf_counter() - t0
+            rec = _record(k + 1, width, info, ts, Z_new)
+            state = (Z_new, opt_new, k + 1, (*history, rec))  # the commit
+            if progress is not None:
+                progress(k + 1, steps, rec)
+            if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
+                _save(ckpt, *state, meta)
+    except KeyboardInterrupt:
+        if ckpt is not None:
+            _save(ckpt, *state, meta)
+            raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
+        raise
+    Z, _, k, history = state
+    return Z, k, history, compile_s, t_start
+
+
 def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
     """Everything :func:`tune` checks before it compiles (the CLI's ``--dry-run`` calls it too)."""
     spec = scn.tuning
@@ -361,38 +405,7 @@ def tune(
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = _fingerprint(scn, steps, n_train, init)
-    # The committed state is one tuple, replaced by a single assignment after each step: an
-    # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
-    state = (Z0, ts.init(Z0), 0, ())
-    if resume:
-        if ckpt is None or not ckpt.exists():
-            raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
-        state = _load(ckpt, state[0], state[1], meta)
-    k0 = state[2]
-    t_start = time.perf_counter()
-    compile_s = 0.0
-    end = steps if stop_after is None else min(steps, k0 + stop_after)
-    try:
-        while state[2] < end:
-            Z, opt_state, k, history = state
-            width = anneal_width(k, steps, spec.width_start, spec.width_final)
-            t0 = time.perf_counter()
-            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype))
-            info = jax.device_get(info)
-            if k == k0:
-                compile_s = time.perf_counter() - t0
-            rec = _record(k + 1, width, info, ts, Z_new)
-            state = (Z_new, opt_new, k + 1, (*history, rec))  # the commit
-            if progress is not None:
-                progress(k + 1, steps, rec)
-            if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
-                _save(ckpt, *state, meta)
-    except KeyboardInterrupt:
-        if ckpt is not None:
-            _save(ckpt, *state, meta)
-            raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
-        raise
-    Z, _, k, history = state
+    Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)
     runs = n_train * len(scn.commands)
     if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):
         raise NoBoundedRunError(

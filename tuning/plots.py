@@ -11,7 +11,7 @@ from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
 from tuning.report import candidate
 
-__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure"]
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure"]
 
 
 def cost_figure(history: list[dict]):
@@ -115,4 +115,29 @@ def worst_figure(result: dict):
         ax.set_ylabel(sl["axes"][1] + (" factor" if sl["axes"][1].startswith("cm") else ""))
         ax.legend(loc="best", fontsize=8)
     ax.set_title(f"worst case of {result['law']} on {result['scenario']}: ascent paths (white) from {paths.shape[1]} starts", fontsize=9)
+    return fig
+
+
+def pareto_figure(result: dict):
+    """Held-out IAE against TV(u)/s: the gradient front, CMA-ES's points, the paper's and the
+    traditional gains, the knee (``result`` of :func:`tuning.pareto.pareto`)."""
+    fig, ax = plt.subplots(figsize=(6.8, 4.6), constrained_layout=True)
+    styles = {"gradient": ("C0", "o", "gradient (one vmapped run)"), "cma_es": ("C1", "s", "CMA-ES, same budget per weight")}
+    for name, m in result["methods"].items():
+        c, mk, label = styles[name]
+        P = np.array([[r["iae"], r["tv_u_per_s"]] for r in m["rows"]])
+        ax.plot(P[:, 0], P[:, 1], mk, color=c, alpha=0.35, ms=5)
+        F = P[m["front"]]
+        ax.plot(F[:, 0], F[:, 1], mk + "-", color=c, ms=6, label=f"{label}: HV {m['hypervolume']:.4g}")
+    g = result["methods"]["gradient"]
+    k = g["rows"][g["knee"]]
+    ax.plot([k["iae"]], [k["tv_u_per_s"]], "*", color="C3", ms=16, label=f"knee: w_chat {k['w_chat']:.3g}")
+    for name, r in result["references"].items():
+        ax.plot([r["iae"]], [r["tv_u_per_s"]], "kx" if name == "paper" else "k+", ms=10, label=f"{name} gains")
+    ax.set_xlabel("held-out IAE (mean over seeds and commands, sign)")
+    ax.set_ylabel("held-out TV(u)/s, deg/s")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(f"tracking / chattering trade-off, {result['law']} on {result['scenario']}", fontsize=9)
     return fig

@@ -1,0 +1,176 @@
+"""The tracking / chattering trade-off (SPEC §12): one tuning run per ``w_chat``, all at once.
+
+Each weight of a log grid of ``w_chat`` (default 12 values from 0.01 to 100) gets its own row of
+the vmapped tuning step (:func:`tuning.optimize.make_step` with per-row objectives), started from
+the best of the scenario's parameters and ``restart_pool`` random candidates under that weight
+(the candidates are simulated once; their cost under every weight is recombined from their cost
+terms, :func:`tuning.objective.batched_terms`). CMA-ES gets the same budget per weight (its steps
+plus its share of the scored pool) from the same start. Every result, the paper's gains and the
+traditional law are judged on the held-out seeds with ``sign`` in (IAE, TV(u)/s), each the mean
+over seeds and commands; the non-dominated set of each method is its front.
+
+Hypervolume (both objectives minimised) is the area dominated by a front and bounded by the
+reference point, written down in ``pareto.json``: 1.1 x the largest IAE and TV(u)/s among all
+judged points (both fronts, the paper, traditional). The knee is the front point farthest from the
+line through the front's two ends, in coordinates normalised by the front's ranges.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError
+from jdsmc.montecarlo import monte_carlo
+from jdsmc.scenario import Scenario
+from jdsmc.sharding import map_chunks
+from tuning.objective import aggregate, batched_terms, objective, weighted_cost
+from tuning.optimize import check_tune, descend, make_step
+from tuning.params import restart_points, tuning_bounds
+from tuning.report import reference_candidates
+
+__all__ = ["pareto", "default_weights", "check_weights", "non_dominated", "hypervolume", "knee", "pareto_rows"]
+
+
+def default_weights(n: int = 12) -> tuple[float, ...]:
+    return tuple(float(w) for w in np.geomspace(0.01, 100.0, n))
+
+
+def check_weights(weights) -> tuple[float, ...]:
+    """A non-empty list of finite ``w_chat`` > 0, each once."""
+    try:
+        w = tuple(float(v) for v in weights)
+    except (TypeError, ValueError):
+        raise ConfigError(f"w_chat grid {weights!r}: give numbers, e.g. 0.01,0.1,1,10") from None
+    if not w:
+        raise ConfigError("w_chat grid is empty: give at least one weight > 0")
+    bad = [v for v in w if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise ConfigError(f"w_chat grid: {bad[0]:g} is not > 0 (finite); every chattering weight must be positive")
+    if len(set(w)) != len(w):
+        raise ConfigError("w_chat grid: a weight is given twice; give each once")
+    return w
+
+
+def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
+    """Tune one row per weight at once. Returns ``(params per weight, starts, evaluations per
+    weight, wall_s)``."""
+    weights = check_weights(weights)
+    t = scn.tuning
+    steps = t.steps if steps is None else steps
+    check_tune(scn, steps, t.train_seeds, scn.params)
+    K = len(weights)
+    train = np.arange(t.train_seeds)
+    t0 = time.perf_counter()
+    base = objective(scn)
+    obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
+    ts = make_step(scn, train, jax.random.key(t.seed), steps, obj=obj)
+    Z0 = _starts(scn, weights, train, t.restart_pool)
+    Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
+    params = [ts.params(Z[i]) for i in range(K)]
+    return params, Z0, steps + -(-t.restart_pool // K), time.perf_counter() - t0
+
+
+def _starts(scn: Scenario, weights, train, pool: int) -> np.ndarray:
+    """Per weight, the best of the scenario's parameters and ``pool`` random candidates."""
+    Z = restart_points(scn, scn.params, pool + 1, scn.tuning.seed)
+    if pool == 0:
+        return np.repeat(Z[:1], len(weights), axis=0)
+    terms = map_chunks(batched_terms(scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1)
+    base = objective(scn)
+    best = []
+    for w in weights:
+        o = base.replace(w_chat=jnp.asarray(w, base.w_chat.dtype))
+        per_seed = jnp.mean(weighted_cost(terms, o), axis=-1)  # (P, B)
+        cost = np.asarray(jax.vmap(lambda c, o=o: aggregate(c, o))(per_seed))
+        best.append(int(np.argmin(np.where(np.isfinite(cost), cost, np.inf))))
+    return Z[best]
+
+
+def non_dominated(points: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated rows of ``points`` (n, 2), both minimised, sorted by the first."""
+    pts = np.asarray(points, dtype=float)
+    keep = [i for i in range(len(pts)) if not np.any(np.all(pts <= pts[i], axis=1) & np.any(pts < pts[i], axis=1))]
+    return np.asarray(sorted(keep, key=lambda i: (pts[i, 0], pts[i, 1])), dtype=int)
+
+
+def hypervolume(points: np.ndarray, ref) -> float:
+    """Area dominated by ``points`` (n, 2, both minimised) and bounded by ``ref``."""
+    pts = np.asarray(points, dtype=float)
+    pts = pts[np.all(pts < np.asarray(ref), axis=1)]
+    if len(pts) == 0:
+        return 0.0
+    pts = pts[non_dominated(pts)]
+    xs = np.append(pts[1:, 0], ref[0])
+    return float(np.sum((xs - pts[:, 0]) * (ref[1] - pts[:, 1])))
+
+
+def knee(front: np.ndarray) -> int:
+    """Index (into ``front``, sorted by the first objective) of the point farthest from the line
+    through its two ends, in coordinates normalised by the front's ranges."""
+    f = np.asarray(front, dtype=float)
+    if len(f) <= 2:
+        return 0
+    span = np.where(np.ptp(f, axis=0) > 0, np.ptp(f, axis=0), 1.0)
+    g = (f - f.min(axis=0)) / span
+    a, b = g[0], g[-1]
+    u, w = b - a, g - a
+    d = np.abs(u[0] * w[:, 1] - u[1] * w[:, 0]) / max(np.linalg.norm(u), 1e-300)
+    return int(np.argmax(d))
+
+
+def _judge(scn: Scenario, law, params) -> dict:
+    t = scn.tuning
+    key = jax.random.key(t.seed)
+    mc = monte_carlo(key, scn, params, t.heldout_seeds, law=law.replace(switching="sign"), start=t.heldout_start)
+    m = {lab: mc.summary[lab]["metrics"] for lab in mc.commands}
+    iae = float(np.mean([m[lab]["iae"]["mean"] for lab in mc.commands]))
+    tv = float(np.mean([m[lab]["tv_u_per_s"]["mean"] for lab in mc.commands]))
+    return {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"]["n_diverged"], "params": law.as_dict(params)}
+
+
+def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:
+    """The front of the module docstring; the dictionary written as ``pareto.json``."""
+    from tuning.baselines import cma_es
+
+    weights = default_weights() if weights is None else check_weights(weights)
+    say = progress or (lambda line: None)
+    law = scn.law
+    params, Z0, budget, wall = pareto_rows(scn, weights, steps=steps)
+    say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
+    rows = {"gradient": [], "cma_es": []}
+    for w, p in zip(weights, params, strict=True):
+        rows["gradient"].append({"w_chat": w, **_judge(scn, law, p)})
+    if cma:
+        t0 = time.perf_counter()
+        t = scn.tuning
+        upper = tuning_bounds(law, t.g_max)
+        for w, z0 in zip(weights, Z0, strict=True):
+            start = law.from_unconstrained(jnp.asarray(z0, jnp.result_type(float)), scn.T, upper)
+            s = scn.replace(tuning=dataclasses.replace(t, w_chat=w), params=law.params_type(**law.as_dict(start)))
+            rows["cma_es"].append({"w_chat": w, **_judge(scn, law, cma_es(s, budget).params)})
+        say(f"CMA-ES: {len(weights)} weights x {budget} evaluations in {time.perf_counter() - t0:.1f} s")
+    refs = {name: _judge(scn, *cand) for name, cand in reference_candidates(scn).items()}
+    pts = {k: np.array([[r["iae"], r["tv_u_per_s"]] for r in v]) for k, v in rows.items() if v}
+    every = np.concatenate([*pts.values(), [[r["iae"], r["tv_u_per_s"]] for r in refs.values()]])
+    ref = (1.1 * every[:, 0].max(), 1.1 * every[:, 1].max())
+    out = {"scenario": scn.name, "law": law.name, "weights": list(weights), "steps": steps or scn.tuning.steps,
+           "budget_per_weight": budget, "gradient_wall_s": wall, "reference_point": {"iae": ref[0], "tv_u_per_s": ref[1],
+           "rule": "1.1 x the largest IAE and TV(u)/s among all judged points"}, "references": refs, "methods": {}}
+    for k, P in pts.items():
+        front = non_dominated(P)
+        out["methods"][k] = {"rows": rows[k], "front": front.tolist(), "hypervolume": hypervolume(P, ref)}
+    g = out["methods"]["gradient"]
+    front_pts = pts["gradient"][g["front"]]
+    kn = g["front"][knee(front_pts)]
+    g["knee"] = kn
+    for r in refs.values():  # is the reference dominated by a point of the gradient front?
+        q = np.array([r["iae"], r["tv_u_per_s"]])
+        dom = [int(i) for i in g["front"] if np.all(pts["gradient"][i] <= q) and np.any(pts["gradient"][i] < q)]
+        r["dominated_by"] = dom
+    return out
