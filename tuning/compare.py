@@ -97,6 +97,7 @@ def compare(
     return {
         "scenario": scn.name,
         "steps": steps,
+        "restarts": scn.tuning.restarts,
         "train_seeds": scn.tuning.train_seeds,
         "heldout_seeds": scn.tuning.heldout_seeds,
         "banks": report["banks"],
@@ -151,7 +152,7 @@ def comparison_markdown(result: dict) -> str:
     v = result["verdict"]
     lines += [
         "",
-        f"Scenario `{result['scenario']}`: {result['steps']} steps on {result['train_seeds']} training seeds per law; held-out"
+        f"Scenario `{result['scenario']}`: {result['steps']} steps x {result.get('restarts', 1)} restarts on {result['train_seeds']} training seeds per law; held-out"
         f" seeds {result['banks']['heldout'][0]}..{result['banks']['heldout'][1]}, SMC laws with exact sign switching.",
         f"Lowest held-out cost, each law by the better of its two tuners: **{v['best']}** ({v['best_candidate']},"
         f" {v['best_cost']:.4f}; the scenario's own parameters: {v['paper_cost']:.4f}). Ranking: "
