@@ -100,7 +100,9 @@ class TuningSpec:
     w_chat: float = nonneg(1.0)
     w_effort: float = nonneg(0.0)
     w_limit: float = nonneg(10.0)
-    aggregate: str = key("cvar", kind="str", choices=("mean", "cvar"))
+    # "worst": minimax, the gradient tuner's loss is the maximum over a population of points of the
+    # uncertainty set that an ascent refreshes (tuning/worst.py); over seed banks, the maximum
+    aggregate: str = key("cvar", kind="str", choices=("mean", "cvar", "worst"))
     cvar_alpha: float = key(0.9, allowed="in [0, 1)", ok=lambda v: 0 <= v < 1)
     switching: str = key("tanh", kind="str", choices=("sat", "tanh", "frac"))
     width_start: float = positive(1.0)
@@ -112,6 +114,10 @@ class TuningSpec:
     grad_mode: str = key("fwd", kind="str", choices=("fwd", "rev"))
     # restarts: tune this many initial parameter sets at once (the scenario's, then random ones),
     # keep the best on a validation bank disjoint from the training and held-out banks
+    worst_points: int = _int(8, ">= 1 (minimax: ascended points of the uncertainty set, besides its vertices where it has <= 3 axes)")
+    worst_every: int = _int(10, ">= 1 (minimax: steps between refreshes of the worst points)")
+    worst_ascent_steps: int = _int(10, ">= 1 (minimax: ascent steps per refresh)")
+    worst_seeds: int = _int(4, ">= 1, <= train_seeds (minimax: training seeds whose disturbance and noise each point's cost averages)")
     restarts: int = _int(8, ">= 1 (1: tune from the scenario's parameters only)")
     # random candidates (Latin hypercube in the search box) scored once on the training bank; the
     # best restarts - 1 of them are tuned beside the scenario's parameters (0: no scoring)

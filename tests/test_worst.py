@@ -75,3 +75,52 @@ def test_cli_worst_case_from_a_gains_file(robust_small, tmp_path, capsys):
     gains.write_text(json.dumps({"law": "improved", "tuned": {"c1": 6.0, "k9": 1.0}}))
     assert main(["worst-case", "--scenario", str(scn_file), "--from", str(gains), "--out", str(tmp_path / "x")]) == 2
     assert "k9 are not parameters of law improved" in capsys.readouterr().err
+
+
+MINIMAX = {"aggregate": "worst", "steps": 6, "train_seeds": 3, "heldout_seeds": 4, "validation_seeds": 2, "restarts": 2,
+           "restart_pool": 0, "worst_points": 2, "worst_every": 2, "worst_ascent_steps": 2, "worst_seeds": 2, "checkpoint_every": 2,
+           "width_start": 0.5, "width_final": 0.01}
+
+
+@pytest.fixture(scope="module")
+def minimax_scn():
+    return scenario(horizon=0.4, tables={"disturbance.slow": {"bias": 0.5}, "uncertainty": {"cma": 0.3, "cmd": 0.2},
+                                         "actuator": {"limit": 20.0}, "tuning": MINIMAX})
+
+
+def test_minimax_resume_equals_an_uninterrupted_run(minimax_scn, tmp_path):
+    from tuning import tune
+
+    full = tune(minimax_scn)
+    part = tune(minimax_scn, out=tmp_path, stop_after=3)  # stops between two refreshes of the worst points
+    assert part.steps == 3
+    rest = tune(minimax_scn, out=tmp_path, resume=True)
+    np.testing.assert_array_equal(rest.z, full.z)
+    assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
+
+
+def test_minimax_loss_is_the_largest_cost_over_the_worst_points(minimax_scn):
+    """One step's loss equals the maximum of worst.point_cost over the population at the start."""
+    import jax
+
+    from tuning.optimize import make_step
+    from tuning.worst import point_cost
+
+    ts = make_step(minimax_scn, np.arange(3), jax.random.key(0), 6)
+    z = jnp.asarray(minimax_scn.law.to_unconstrained(minimax_scn.params, minimax_scn.T, {"g": 1.0}))[None]
+    V = jnp.asarray(ts.population)[None]
+    width = jnp.asarray(0.05)
+    _, _, info = ts.step(z, ts.init(z), width, V)
+    exp, obj, key, seeds = ts.args
+    keys = jax.vmap(jax.random.fold_in, (None, 0))(key, jnp.arange(2, dtype=jnp.uint32))
+    law = ts.law.replace(width=width)
+    costs = [float(point_cost(exp.replace(uncertain=False), obj, law, minimax_scn.params, uncertainty_set(minimax_scn), v, keys)) for v in V[0]]
+    assert float(info["cost"][0]) == pytest.approx(max(costs), rel=1e-12)
+    assert ts.population.shape == (2 + 4, 2)  # two ascended points and the four vertices
+
+
+def test_minimax_needs_an_uncertainty_set():
+    from tuning import tune
+
+    with pytest.raises(ConfigError, match="uncertainty set is empty"):
+        tune(scenario(horizon=0.4, tables={"tuning": MINIMAX}))

@@ -109,6 +109,7 @@ def run(args) -> int:
     from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.plots import save
     from tuning.plots import cost_figure, heldout_histogram, responses_figure
+    from tuning.report import candidate
 
     with output_dir(out, "tune", getattr(args, "argv", None)):
         t0 = time.perf_counter()
@@ -133,9 +134,13 @@ def run(args) -> int:
             except ConfigError as err:
                 print(f"note: {err}; CMA-ES skipped")
         report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
+        if t.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
+            for name in ("tuned", "paper"):
+                law_c, params_c = candidate(scn, cands[name])
+                w = tuning.worst_case(scn, params_c, law=law_c)
+                report["candidates"][name]["worst_case"] = {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}
         wall = time.perf_counter() - t0
         hist = res.history
-        from tuning.report import candidate
 
         def as_dict(cand) -> dict:
             law_c, params = candidate(scn, cand)
@@ -171,6 +176,12 @@ def run(args) -> int:
     print(_table(report, list(cands)))
     paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
     print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
+    for name in ("tuned", "paper"):
+        w = report["candidates"][name].get("worst_case")
+        if w is not None:
+            m = report["candidates"][name]["heldout/sign"]["cost_mean"]
+            print(f"{name}: worst case over U ({w['random_parts'].split(' (')[0]}) {w['worst']['cost_sign']:.4f} at "
+                  + ", ".join(f"{k} {v:.3g}" for k, v in w["worst"]["point"].items()) + f"; held-out mean {m:.4f}")
     wide = report["candidates"]["tuned"]["heldout/sign"].get("lag_range_x1.5")
     if wide is not None:
         print(f"tuned at 1.5x the declared lag range ({1e3 * wide['lag_tau'][0]:g}-{1e3 * wide['lag_tau'][1]:g} ms), held-out seeds:"

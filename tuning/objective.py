@@ -72,7 +72,7 @@ class Objective:
     w_limit: jax.Array
     chat_ref: jax.Array
     tracking: str = "ise"  # "ise" or "iae"
-    aggregate: str = "cvar"  # "mean" or "cvar"
+    aggregate: str = "cvar"  # "mean", "cvar" or "worst" (over seeds: the maximum)
     tail: int | None = None  # seeds in the CVaR tail (cvar only)
 
     def replace(self, **changes) -> Objective:
@@ -152,6 +152,8 @@ def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
     """``mean`` over seeds, or ``cvar``: the mean of the ``obj.tail`` worst seeds."""
     if obj.aggregate == "mean":
         return jnp.mean(per_seed)
+    if obj.aggregate == "worst":
+        return jnp.max(per_seed)
     return jnp.mean(jax.lax.top_k(per_seed, obj.tail)[0])
 
 
@@ -185,6 +187,8 @@ def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | N
 
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
     """:func:`aggregate` for concrete per-seed costs (NumPy)."""
+    if how == "worst":
+        return float(np.max(per_seed))
     return float(np.mean(per_seed)) if how == "mean" else cvar(per_seed, alpha)
 
 

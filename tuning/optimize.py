@@ -37,16 +37,18 @@ from jdsmc.errors import ConfigError
 from jdsmc.io import atomic_path
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import experiment
+from jdsmc.montecarlo import experiment, seed_keys
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import map_chunks, round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, batched_objective, evaluate_cost, objective, tuning_law
 from tuning.params import restart_points, tuning_bounds
+from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
 
 __all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
+WORST_LR = 0.2  # minimax: the ascent's step size in the normalised box, as tuning.worst_case
 
 
 class TuneInterrupted(KeyboardInterrupt):
@@ -80,9 +82,11 @@ class TuningStep(NamedTuple):
     args: tuple
     law: Law
     upper: dict
+    refresh: Callable | None = None  # minimax: (Z, V, width) -> V, the worst points re-ascended
+    population: np.ndarray | None = None  # minimax: the worst points to start from (P, dim)
 
-    def step(self, z, opt_state, width):
-        return self.update(z, opt_state, self.law.replace(width=width), *self.args)
+    def step(self, z, opt_state, width, V=None):
+        return self.update(z, opt_state, self.law.replace(width=width), *self.args, V)
 
     def params(self, z):
         """The law's parameters at one point ``z`` (n_free,)."""
@@ -105,9 +109,22 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None)
     if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
         seeds = shard_seeds(seeds, mesh)
 
-    def loss(z, law, exp, obj, key, seeds):
-        cost, (_, terms, _) = batch_cost(exp, obj, law, law.from_unconstrained(z, T, upper), key, seeds)
-        return cost, terms
+    worst = spec.aggregate == "worst"
+    uset = uncertainty_set(scn) if worst else None
+
+    def worst_keys(key, seeds):
+        return seed_keys(key, seeds[: spec.worst_seeds])
+
+    def loss(z, law, exp, obj, key, seeds, V):
+        params = law.from_unconstrained(z, T, upper)
+        if V is None:
+            cost, (_, terms, _) = batch_cost(exp, obj, law, params, key, seeds)
+            return cost, terms
+        # minimax: the largest cost over the worst points (the gradient is that point's)
+        keys = worst_keys(key, seeds)
+        costs, terms = jax.vmap(lambda v: point_cost_terms(exp.replace(uncertain=False), obj, law, params, uset, v, keys))(V)
+        i = jnp.argmax(costs)
+        return costs[i], jax.tree.map(lambda t: t[i], terms)
 
     def value_and_grad(z, *args):
         if spec.grad_mode == "fwd":
@@ -116,8 +133,8 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None)
             return (cost, terms), grad
         return jax.value_and_grad(loss, has_aux=True)(z, *args)
 
-    def one(z, opt_state, law, exp, obj, key, seeds):
-        (cost, terms), grad = value_and_grad(z, law, exp, obj, key, seeds)
+    def one(z, opt_state, law, exp, obj, key, seeds, V):
+        (cost, terms), grad = value_and_grad(z, law, exp, obj, key, seeds, V)
         # optax mixes int step counts with floats internally; our own code runs (and is tested)
         # under strict promotion, optax's update under the standard rules.
         with jax.numpy_dtype_promotion("standard"):
@@ -132,8 +149,27 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None)
 
     # the restarts share the law, the experiment and the training bank (common random numbers)
     per_row = jnp.ndim(obj.w_chat) == 1
-    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None)))
-    return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
+    if per_row and worst:
+        raise ConfigError("tuning.aggregate = 'worst' takes one objective; per-weight rows (jdsmc pareto) need 'mean' or 'cvar'")
+    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
+    if not worst:
+        return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
+    V0, moving = population(uset, spec.worst_points, spec.seed)
+
+    def refresh_one(z, V, law, exp, obj, key, seeds):
+        params = law.from_unconstrained(z, T, upper)
+        keys = worst_keys(key, seeds)
+        cost = lambda v: point_cost(exp.replace(uncertain=False), obj, law, params, uset, v, keys)  # noqa: E731
+        paths, _ = ascend(cost, V[:moving], spec.worst_ascent_steps, WORST_LR)
+        return jnp.concatenate([paths[-1], V[moving:]])
+
+    refresh_rows = jax.jit(jax.vmap(refresh_one, in_axes=(0, 0, None, None, None, None, None)))
+
+    def refresh(Z, V, width):
+        return refresh_rows(Z, V, law.replace(width=width), exp, obj, key, seeds)
+
+    return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper,
+                      refresh=refresh, population=V0)
 
 
 @dataclasses.dataclass
@@ -238,15 +274,17 @@ def _sigint_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _save(path: Path, z, opt_state, step: int, history, meta: dict) -> None:
+def _save(path: Path, z, opt_state, step: int, history, V, meta: dict) -> None:
     with _sigint_deferred():
-        _write_checkpoint(path, z, opt_state, step, history, meta)
+        _write_checkpoint(path, z, opt_state, step, history, V, meta)
 
 
-def _write_checkpoint(path: Path, z, opt_state, step: int, history, meta: dict) -> None:
+def _write_checkpoint(path: Path, z, opt_state, step: int, history, V, meta: dict) -> None:
     leaves = jax.tree_util.tree_leaves(opt_state)
     buf = io.BytesIO()
     arrays = {f"opt_{i}": np.asarray(v) for i, v in enumerate(leaves)}
+    if V is not None:  # minimax: the worst points
+        arrays["population"] = np.asarray(V)
     np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": list(history)})), **arrays)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         f.write(buf.getvalue())
@@ -264,7 +302,7 @@ def _differences(saved, meta, prefix="") -> list[str]:
     return out
 
 
-def _load(path: Path, z_template, opt_state_template, meta: dict):
+def _load(path: Path, z_template, opt_state_template, meta: dict, V_template=None):
     """Read a checkpoint (never with pickling); any damage is one clear error, not a traceback."""
     unreadable = f"checkpoint {path} is unreadable or damaged"
     fix = "; delete it (or use another --out) to start afresh"
@@ -297,9 +335,15 @@ def _load(path: Path, z_template, opt_state_template, meta: dict):
             raise ValueError(f"history has {len(history) if isinstance(history, list) else '?'} entries for step {step}")
         if not np.all(np.isfinite(z)):
             raise ValueError("z is not finite")
+        V = None
+        if V_template is not None:
+            V = np.asarray(data["population"], dtype=float)
+            if V.shape != np.shape(V_template):
+                raise ValueError(f"population has shape {V.shape}, expected {np.shape(V_template)}")
+            V = jnp.asarray(V, dtype=V_template.dtype)
     except (KeyError, ValueError, TypeError) as err:
         raise ConfigError(f"{unreadable} ({err}){fix}") from None
-    return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history)
+    return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history), V
 
 
 class NoBoundedRunError(ConfigError):
@@ -318,26 +362,29 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
     Returns ``(Z, steps done, history, compile_s, t_start)``."""
     # The committed state is one tuple, replaced by a single assignment after each step: an
     # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
-    state = (Z0, ts.init(Z0), 0, ())
+    V0 = None if ts.population is None else jnp.broadcast_to(jnp.asarray(ts.population, Z0.dtype), (Z0.shape[0], *ts.population.shape))
+    state = (Z0, ts.init(Z0), 0, (), V0)
     if resume:
         if ckpt is None or not ckpt.exists():
             raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
-        state = _load(ckpt, state[0], state[1], meta)
+        state = _load(ckpt, state[0], state[1], meta, state[4])
     k0 = state[2]
     t_start = time.perf_counter()
     compile_s = 0.0
     end = steps if stop_after is None else min(steps, k0 + stop_after)
     try:
         while state[2] < end:
-            Z, opt_state, k, history = state
+            Z, opt_state, k, history, V = state
             width = anneal_width(k, steps, spec.width_start, spec.width_final)
             t0 = time.perf_counter()
-            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype))
+            if V is not None and k % spec.worst_every == 0:  # minimax: re-ascend the worst points for the current gains
+                V = ts.refresh(Z, V, jnp.asarray(width, Z.dtype))
+            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V)
             info = jax.device_get(info)
             if k == k0:
                 compile_s = time.perf_counter() - t0
             rec = _record(k + 1, width, info, ts, Z_new)
-            state = (Z_new, opt_new, k + 1, (*history, rec))  # the commit
+            state = (Z_new, opt_new, k + 1, (*history, rec), V)  # the commit
             if progress is not None:
                 progress(k + 1, steps, rec)
             if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
@@ -347,7 +394,7 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             _save(ckpt, *state, meta)
             raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
         raise
-    Z, _, k, history = state
+    Z, _, k, history, _ = state
     return Z, k, history, compile_s, t_start
 
 
@@ -358,6 +405,10 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
     check_banks(dataclasses.replace(spec, train_seeds=n_train))
+    if spec.aggregate == "worst":
+        uncertainty_set(scn)  # minimax needs a non-empty uncertainty set
+        if spec.worst_seeds > n_train:
+            raise ConfigError(f"tuning.worst_seeds = {spec.worst_seeds}: must be <= train_seeds = {n_train} (it uses the first training seeds)")
     scn.law.check(init, scn.model())
     if "g" in scn.law.free_names and float(init.g) >= spec.g_max:
         raise ConfigError(f"initial gain g = {float(init.g)}: must be < tuning.g_max = {spec.g_max}")

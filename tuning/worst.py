@@ -39,7 +39,7 @@ from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import evaluate, objective, run_costs
 
-__all__ = ["UncertaintySet", "uncertainty_set", "point_cost", "ascend", "worst_case", "PLANT_AXES"]
+__all__ = ["UncertaintySet", "uncertainty_set", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
 
 PLANT_AXES = ("cma", "cmw", "cmd")
 
@@ -100,11 +100,25 @@ def fixed_random_parts(scn: Scenario, seeds: int) -> Scenario:
 
 def point_cost(exp, obj, law: Law, params, uset: UncertaintySet, v: jax.Array, keys: jax.Array) -> jax.Array:
     """The cost at ``v``: the mean over commands and the fixed seeds ``keys`` (K,)."""
+    return point_cost_terms(exp, obj, law, params, uset, v, keys)[0]
+
+
+def point_cost_terms(exp, obj, law: Law, params, uset: UncertaintySet, v: jax.Array, keys: jax.Array):
+    """:func:`point_cost` and the mean cost terms there (for the tuner's log)."""
     u_plant, u_act = uset.split(v)
     lp = point_loop(exp, law, params, u_plant, u_act)
     acc = jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, lp=lp))(keys)  # each (K, C)
-    run, _ = run_costs(acc, exp, obj)
-    return jnp.mean(run)
+    run, terms = run_costs(acc, exp, obj)
+    return jnp.mean(run), terms
+
+
+def population(uset: UncertaintySet, n: int, seed: int) -> tuple[np.ndarray, int]:
+    """Minimax's worst points to start from: ``n`` Latin-hypercube points (the ones the ascent
+    moves), then the box's vertices where it has at most 3 axes (kept). Returns ``(V, n)``."""
+    V = _lhs(n, uset.dim, seed)
+    if uset.dim <= 3:
+        V = np.concatenate([V, np.array(list(itertools.product((-1.0, 1.0), repeat=uset.dim)))])
+    return V, n
 
 
 def ascend(cost, V0: jax.Array, steps: int, lr: float):
