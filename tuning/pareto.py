@@ -34,7 +34,7 @@ from tuning.optimize import check_tune, descend, make_step
 from tuning.params import restart_points, tuning_bounds
 from tuning.report import reference_candidates
 
-__all__ = ["pareto", "default_weights", "check_weights", "non_dominated", "hypervolume", "knee", "pareto_rows"]
+__all__ = ["pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
 
 def default_weights(n: int = 12) -> tuple[float, ...]:
@@ -57,13 +57,21 @@ def check_weights(weights) -> tuple[float, ...]:
     return w
 
 
+def check_pareto(scn: Scenario, weights, steps: int) -> tuple[float, ...]:
+    """Everything :func:`pareto` checks before its work (the CLI's ``--dry-run`` too)."""
+    weights = check_weights(weights)
+    if scn.tuning.aggregate == "worst":
+        raise ConfigError("pareto: tuning.aggregate = 'worst' (minimax) takes one objective; use 'cvar' or 'mean' for the front")
+    check_tune(scn, steps, scn.tuning.train_seeds, scn.params)
+    return weights
+
+
 def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
     """Tune one row per weight at once. Returns ``(params per weight, starts, evaluations per
     weight, wall_s)``."""
-    weights = check_weights(weights)
     t = scn.tuning
     steps = t.steps if steps is None else steps
-    check_tune(scn, steps, t.train_seeds, scn.params)
+    weights = check_pareto(scn, weights, steps)
     K = len(weights)
     train = np.arange(t.train_seeds)
     t0 = time.perf_counter()

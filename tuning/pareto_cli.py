@@ -21,8 +21,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from tuning.optimize import check_tune
-    from tuning.pareto import check_weights, default_weights
+    from tuning.pareto import check_pareto, check_weights, default_weights
 
     scn = scenario_from_args(args)
     if args.weights is not None:
@@ -38,7 +37,7 @@ def run(args) -> int:
     else:
         weights = default_weights()
     steps = args.steps or scn.tuning.steps
-    check_tune(scn, steps, scn.tuning.train_seeds, scn.params)
+    check_pareto(scn, weights, steps)
     out = check_out_dir(args.out, writes=2e6, what="pareto")
     if args.dry_run:
         return dry_run(scn, out, f"pareto over {len(weights)} weights ({weights[0]:g} .. {weights[-1]:g}), {steps} steps each"
