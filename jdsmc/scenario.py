@@ -124,7 +124,7 @@ class TuningSpec:
     restart_pool: int = _int(256, ">= 0", lambda v: v >= 0)
     validation_seeds: int = _int(64)
     validation_start: int = _int(
-        2_000_000, "in [0, 2^32), its bank disjoint from the training and held-out ones", lambda v: 0 <= v < 2**32
+        500_000, "in [0, 2^32), its bank disjoint from the training and held-out ones (default: between them)", lambda v: 0 <= v < 2**32
     )
 
     def banks(self) -> dict[str, tuple[int, int]]:

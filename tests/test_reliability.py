@@ -182,8 +182,10 @@ def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd
 
 
 def test_tune_where_every_seed_diverges_says_so_and_writes_nothing_as_tuned(tmp_path):
-    """A step to -10 deg with div_limit 4 deg: every run crosses the limit, whatever the gains."""
-    text = scenario_toml(horizon=0.3, commands=("step",), tables={"tuning": {"steps": 3, "train_seeds": 2, "heldout_seeds": 2}})
+    """A step to -10 deg with div_limit 4 deg: every run from the paper's gains crosses the limit.
+    (One restart: random starts find slow gains that stay inside it for 0.3 s; the table then shows
+    the diverged candidates' metrics as '-'.)"""
+    text = scenario_toml(horizon=0.3, commands=("step",), tables={"tuning": {"steps": 3, "train_seeds": 2, "heldout_seeds": 2, "restarts": 1}})
     text = text.replace('[[command]]\nkind = "step"\n', '[[command]]\nkind = "step"\namplitude = -10.0\n')
     p = tmp_path / "div.toml"
     p.write_text("div_limit = 4.0\n" + text)

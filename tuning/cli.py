@@ -43,10 +43,14 @@ def _table(report: dict, order: list[str]) -> str:
         c = report["candidates"][name]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
+        def cell(cmd: str, metric: str, w: int, d: int) -> str:
+            v = m.get(cmd, {}).get(metric)  # None where every run of the command diverged
+            return f"{'-' if v is None else format(v, f'.{d}f'):>{w}s}"
+
         rows.append(
             f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
-            f" {m.get('sine', {}).get('iae', float('nan')):8.4f} {m.get('step', {}).get('iae', float('nan')):8.4f}"
-            f" {m.get('sine', {}).get('tv_u_per_s', float('nan')):9.3f} {m.get('step', {}).get('tv_u_per_s', float('nan')):9.3f} {hs['n_diverged']:4d}"
+            f" {cell('sine', 'iae', 8, 4)} {cell('step', 'iae', 8, 4)}"
+            f" {cell('sine', 'tv_u_per_s', 9, 3)} {cell('step', 'tv_u_per_s', 9, 3)} {hs['n_diverged']:4d}"
             + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
         )
     return "\n".join(rows)
