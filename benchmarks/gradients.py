@@ -96,7 +96,7 @@ def main() -> None:
         scn = base.replace(tuning=dataclasses.replace(base.tuning, grad_mode=mode))
         ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
         zz = to_unconstrained(scn.gains, scn.T, 1.0)[None]  # one restart
-        args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args)
+        args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args, None)  # no minimax population
         t0 = time.perf_counter()
         lowered = ts.update.lower(*args)
         t1 = time.perf_counter()

@@ -39,8 +39,10 @@ def step_memory_mb(scn, weights) -> float:
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
     ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps, obj=obj)
     Z = jnp.zeros((K, len(scn.law.free_names)), jnp.result_type(float))
-    args = (Z, ts.init(Z), ts.law.replace(width=jnp.asarray(0.5, Z.dtype)), *ts.args)
-    return ts.update.lower(*args).compile().memory_analysis().temp_size_in_bytes / 1e6
+    law = ts.law.replace(width=jnp.asarray(0.5, Z.dtype))
+    # the scenario's pytrees closed over (they validate on unflattening, which lowering's arg info would trip)
+    step = jax.jit(lambda Z, state: ts.update(Z, state, law, *ts.args, None))  # no minimax population
+    return step.lower(Z, ts.init(Z)).compile().memory_analysis().temp_size_in_bytes / 1e6
 
 
 def main() -> None:

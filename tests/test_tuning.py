@@ -99,7 +99,7 @@ def test_no_recompilation_after_first_step(scn):
         z, s, _ = ts.step(z, s, jnp.asarray(width))
     # other gains, seeds and objective weights are traced too
     exp, obj, key, seeds = ts.args
-    ts.update(z, s, ts.law.replace(width=jnp.asarray(0.5)), exp, obj.replace(w_chat=obj.w_chat * 3), jax.random.key(9), seeds + 7)
+    ts.update(z, s, ts.law.replace(width=jnp.asarray(0.5)), exp, obj.replace(w_chat=obj.w_chat * 3), jax.random.key(9), seeds + 7, None)
     assert ts.update._cache_size() == n == 1
 
 
