@@ -43,17 +43,19 @@ def _table(report: dict, order: list[str]) -> str:
         c = report["candidates"][name]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
-        def cell(cmd: str, metric: str, w: int, d: int) -> str:
-            v = m.get(cmd, {}).get(metric)  # None where every run of the command diverged
-            return f"{'-' if v is None else format(v, f'.{d}f'):>{w}s}"
-
         rows.append(
             f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
-            f" {cell('sine', 'iae', 8, 4)} {cell('step', 'iae', 8, 4)}"
-            f" {cell('sine', 'tv_u_per_s', 9, 3)} {cell('step', 'tv_u_per_s', 9, 3)} {hs['n_diverged']:4d}"
+            f" {_cell(m, 'sine', 'iae', 8, 4)} {_cell(m, 'step', 'iae', 8, 4)}"
+            f" {_cell(m, 'sine', 'tv_u_per_s', 9, 3)} {_cell(m, 'step', 'tv_u_per_s', 9, 3)} {hs['n_diverged']:4d}"
             + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
         )
     return "\n".join(rows)
+
+
+def _cell(metrics: dict, cmd: str, metric: str, w: int, d: int) -> str:
+    """One metric of the table; '-' where every run of the command diverged (its mean is None)."""
+    v = metrics.get(cmd, {}).get(metric)
+    return f"{'-' if v is None else format(v, f'.{d}f'):>{w}s}"
 
 
 def _restarts_line(res, t) -> str:
