@@ -14,6 +14,7 @@ from importlib import metadata as _metadata
 
 from jdsmc import laws
 from jdsmc.actuator import Actuator, SensorNoise
+from jdsmc.atmosphere import OperatingPoint, operating_plant, operating_point
 from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains, Law, switch
@@ -33,6 +34,9 @@ except _metadata.PackageNotFoundError:  # imported from a source tree that was n
 step = step_command
 
 __all__ = [
+    "OperatingPoint",
+    "operating_point",
+    "operating_plant",
     "Actuator",
     "ConfigError",
     "DiscretePlant",

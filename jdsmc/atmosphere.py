@@ -1,0 +1,64 @@
+"""Operating points of the flight envelope (SPEC §11): ICAO standard atmosphere, ``(h, M) -> Q, V``.
+
+``rho(h)`` and the speed of sound ``a(h)`` come from the ``ambiance`` package (ICAO 1993 standard
+atmosphere, valid from -5 km to 81 km geometric altitude); then ``V = M a(h)``, ``Q = rho V^2 / 2``,
+and the plant there is :class:`jdsmc.plant.PitchPlant` with that ``V`` and ``rho``: its ``A(Q, V)``
+and ``B(Q)`` stay differentiable in ``V`` and ``rho`` (the atmosphere itself is a table lookup in
+NumPy, evaluated once per operating point, not inside a trace). At 35 km: ``rho = 8.46333e-3``
+kg/m^3, ``a = 308.299`` m/s, so 1950 m/s is Mach 6.325 and ``Q = 16 090.9`` Pa (SPEC §2's point).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jdsmc.errors import ConfigError
+from jdsmc.plant import PitchPlant
+
+__all__ = ["OperatingPoint", "operating_point", "operating_plant", "H_RANGE_KM"]
+
+#: Geometric altitudes the atmosphere model covers, km.
+H_RANGE_KM = (-5.0, 81.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class OperatingPoint:
+    """A point ``(h, M)`` with its air data: arrays of the broadcast shape of ``h_km`` and ``mach``."""
+
+    h_km: np.ndarray
+    mach: np.ndarray
+    rho: np.ndarray  # kg/m^3
+    a: np.ndarray  # m/s, speed of sound
+    V: np.ndarray  # m/s
+    Q: np.ndarray  # Pa, dynamic pressure
+
+
+def operating_point(h_km, mach) -> OperatingPoint:
+    """Air data at altitude ``h_km`` [km] and Mach ``mach`` (scalars or arrays, broadcast)."""
+    from ambiance import Atmosphere
+
+    h, M = np.broadcast_arrays(np.asarray(h_km, dtype=float), np.asarray(mach, dtype=float))
+    lo, hi = H_RANGE_KM
+    if not np.all(np.isfinite(h)) or np.any(h < lo) or np.any(h > hi):
+        bad = h[~(np.isfinite(h) & (h >= lo) & (h <= hi))].ravel()[0]
+        raise ConfigError(f"altitude h = {bad:g} km: must be finite and in [{lo:g}, {hi:g}] km, the standard atmosphere's range")
+    if not np.all(np.isfinite(M)) or np.any(M <= 0):
+        bad = M[~(np.isfinite(M) & (M > 0))].ravel()[0]
+        raise ConfigError(f"Mach M = {bad:g}: must be finite and > 0")
+    atm = Atmosphere(1e3 * h.ravel())
+    rho = np.asarray(atm.density, dtype=float).reshape(h.shape)
+    a = np.asarray(atm.speed_of_sound, dtype=float).reshape(h.shape)
+    V = M * a
+    return OperatingPoint(h_km=h, mach=M, rho=rho, a=a, V=V, Q=0.5 * rho * V**2)
+
+
+def operating_plant(h_km: float, mach: float, plant: PitchPlant | None = None) -> PitchPlant:
+    """``plant`` (default SPEC §2's coefficients) flown at ``(h_km, mach)``: its ``V`` and ``rho``
+    replaced by the operating point's."""
+    op = operating_point(h_km, mach)
+    if op.h_km.ndim:
+        raise ConfigError(f"operating_plant: one point at a time (got shape {op.h_km.shape}); vmap over the plants instead")
+    base = PitchPlant() if plant is None else plant
+    return dataclasses.replace(base, V=float(op.V), rho=float(op.rho))
