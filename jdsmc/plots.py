@@ -10,11 +10,12 @@ import matplotlib
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
 
 from jdsmc.io import atomic_path  # noqa: E402
 from jdsmc.simulate import Trajectory  # noqa: E402
 
-__all__ = ["response_figure", "histogram_figure", "save"]
+__all__ = ["response_figure", "histogram_figure", "envelope_maps", "save"]
 
 
 def response_figure(
@@ -97,3 +98,24 @@ def save(fig, path, *, svg: bool = False) -> None:
         with atomic_path(str(path)[: -len(".png")] + ".svg") as tmp:
             fig.savefig(tmp, format="svg")
     plt.close(fig)
+
+
+def envelope_maps(result: dict, n: tuple[int, int], title: str = ""):
+    """Maps over ``(M, h)`` of :func:`jdsmc.envelope.envelope_monte_carlo`'s result on an
+    ``n = (n_h, n_M)`` grid: IAE, TV(u)/s, max |u|, saturated fraction, diverged runs."""
+    panels = [("iae", "IAE (mean)"), ("tv_u_per_s", "TV(u)/s, deg/s"), ("max_u", "max |u|, deg"),
+              ("frac_saturated", "saturated fraction"), ("n_diverged", f"diverged runs (of {result['runs']})")]
+    H = np.asarray(result["h_km"]).reshape(n)
+    M = np.asarray(result["mach"]).reshape(n)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.4), constrained_layout=True)
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        v = np.asarray(result[key], dtype=float).reshape(n)
+        log = key in ("tv_u_per_s", "max_u") and np.nanmin(v) > 0 and np.nanmax(v) / max(np.nanmin(v), 1e-300) > 20
+        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis", norm=LogNorm() if log else None)
+        fig.colorbar(pc, ax=ax, label=label)
+        ax.set_xlabel("Mach")
+        ax.set_ylabel("altitude, km")
+        ax.set_title(label, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig

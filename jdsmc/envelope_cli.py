@@ -1,0 +1,68 @@
+"""``jdsmc envelope``: Monte Carlo of given parameters over a grid of operating points (h, M)."""
+
+from __future__ import annotations
+
+import time
+
+from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, positive_int, scenario_from_args
+from jdsmc.errors import ConfigError
+
+__all__ = ["add_parser", "run"]
+
+
+def _pair(text: str, flag: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{flag} {text!r}: give min,max, e.g. {flag} 30,45") from None
+    return lo, hi
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("envelope", help="Monte Carlo over a grid of flight conditions (h, M)", description=__doc__)
+    add_run_options(p, "robust", out_required=False)
+    p.add_argument("--h", default="30,45", help="altitude range min,max in km (default %(default)s, SPEC §11)")
+    p.add_argument("--mach", default="5,8", help="Mach range min,max (default %(default)s)")
+    p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis (default %(default)s)")
+    p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")
+    p.add_argument("--fixed-model", action="store_true", help="keep the scenario's model everywhere (default: the nominal plant at each point)")
+    p.add_argument("--out", default="runs/envelope", help="output directory (default %(default)s)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from jdsmc.atmosphere import operating_point
+    from jdsmc.envelope import envelope_grid
+
+    scn = scenario_from_args(args)
+    h, M = _pair(args.h, "--h"), _pair(args.mach, "--mach")
+    hs, ms = envelope_grid(h, M, (args.grid, args.grid))
+    operating_point(np.array(h), np.array(M))  # the box's ends inside the atmosphere model (named in the error)
+    out = check_out_dir(args.out, writes=2e6, what="envelope")
+    model = "fixed (the scenario's)" if args.fixed_model else "scheduled (the nominal plant at each point)"
+    if args.dry_run:
+        return dry_run(scn, out, f"envelope h {h[0]:g}-{h[1]:g} km x M {M[0]:g}-{M[1]:g}, {args.grid}x{args.grid} points x {args.seeds} seeds, model {model}")
+
+    from jdsmc.envelope import envelope_monte_carlo
+    from jdsmc.io import output_dir, write_json
+    from jdsmc.plots import envelope_maps, save
+
+    t0 = time.perf_counter()
+    res = envelope_monte_carlo(scn, scn.params, hs, ms, args.seeds, scheduled=not args.fixed_model)
+    wall = time.perf_counter() - t0
+    n = (args.grid, args.grid)
+    with output_dir(out, "envelope", getattr(args, "argv", None)):
+        write_json(out / "envelope.json", {"scenario": scn.name, "law": scn.law.name, "params": scn.law.as_dict(scn.params), "model": model,
+                                           "wall_s": wall, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in res.items()}})
+        save(envelope_maps(res, n, f"{scn.law.name} on {scn.name} over the envelope, model {model}"), out / "envelope.png")
+    worst = int(np.nanargmax(np.where(np.isnan(res["iae"]), -np.inf, res["iae"])))
+    sat = res["frac_saturated"]
+    print(f"envelope of {scn.law.name} ({', '.join(f'{k}={v:g}' for k, v in scn.law.as_dict(scn.params).items())}) on {scn.name}: "
+          f"{hs.size} points (Q {res['Q'].min() / 1e3:.2f}-{res['Q'].max() / 1e3:.1f} kPa) x {args.seeds} seeds in {wall:.1f} s, model {model}")
+    print(f"  IAE {np.nanmin(res['iae']):.3f}-{np.nanmax(res['iae']):.3f} (worst at h {hs[worst]:g} km, M {ms[worst]:g});"
+          f" TV(u)/s {np.nanmin(res['tv_u_per_s']):.3g}-{np.nanmax(res['tv_u_per_s']):.3g}; saturated > 50 % at {int(np.sum(sat > 0.5))} points;"
+          f" diverged runs {int(res['n_diverged'].sum())} of {res['runs'] * hs.size}")
+    print(f"wrote {out}/: envelope.json, envelope.png")
+    return 0

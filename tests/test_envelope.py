@@ -1,0 +1,48 @@
+"""Monte Carlo over the flight envelope (SPEC §11) at a small size."""
+
+import json
+
+import jax
+import numpy as np
+import pytest
+from scenarios import scenario
+
+from jdsmc import monte_carlo
+from jdsmc.atmosphere import operating_plant
+from jdsmc.cli import main
+from jdsmc.envelope import envelope_grid, envelope_monte_carlo
+from jdsmc.errors import ConfigError
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return scenario(horizon=0.4, tables={"uncertainty": {"cma": 0.3}, "actuator": {"limit": 20.0}, "disturbance.white": {"sigma": 0.1}})
+
+
+def test_one_program_over_points_equals_a_monte_carlo_at_each_point(scn):
+    """Point i of the vmapped run is the ordinary Monte Carlo of the scenario flown at that point."""
+    h, M = envelope_grid(n=(2, 1))
+    res = envelope_monte_carlo(scn, None, h, M, seeds=3)
+    for i in range(len(h)):
+        at = scn.replace(plant=operating_plant(h[i], M[i], scn.plant))  # its model is the nominal plant there: scheduled
+        mc = monte_carlo(jax.random.key(scn.seed), at, scn.params, 3)
+        iae = np.mean([mc.summary[c]["metrics"]["iae"]["mean"] for c in mc.commands])
+        assert res["iae"][i] == pytest.approx(iae, rel=1e-9)
+    assert res["Q"][0] > res["Q"][1]  # 30 km is denser than 45 km
+
+
+def test_bad_envelopes_are_refused():
+    with pytest.raises(ConfigError, match=r"envelope h_km = \[45, 30\]: give \[min, max\] with min <= max"):
+        envelope_grid((45.0, 30.0))
+    with pytest.raises(ConfigError, match="Mach M = 0"):
+        envelope_monte_carlo(scenario(horizon=0.4), None, [35.0], [0.0], seeds=1)
+
+
+def test_cli_envelope_small(tmp_path, capsys):
+    out = tmp_path / "e"
+    assert main(["envelope", "--scenario", "paper-fig7", "--grid", "2", "--seeds", "1", "--out", str(out)]) == 0
+    res = json.loads((out / "envelope.json").read_text())
+    assert len(res["iae"]) == 4 and res["model"].startswith("scheduled") and (out / "envelope.png").stat().st_size > 0
+    assert "36 points" not in capsys.readouterr().out
+    assert main(["envelope", "--h", "30,95", "--out", str(tmp_path / "x")]) == 2
+    assert "altitude h = 95 km" in capsys.readouterr().err and not (tmp_path / "x").exists()
