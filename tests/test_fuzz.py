@@ -4,7 +4,7 @@
 * 500 scenario files per run: mutations of the built-in scenarios' text (deleted, duplicated and
   swapped lines, values replaced by hostile ones, bytes that are not UTF-8, truncation) and
   documents generated key by key;
-* 500 command lines per run: the seven subcommands with flags drawn from their real option set (and
+* 500 command lines per run: the eight subcommands with flags drawn from their real option set (and
   near misses), values from a hostile pool (huge, negative, non-finite, empty, non-numeric,
   non-ASCII; paths that are files, missing or not writable).
 
@@ -124,10 +124,11 @@ FLAGS = {
              "--no-baselines", "--no-margin"],
     "worst-case": ["--law", "--params", "--from", "--seeds", "--starts", "--steps", "--grid"],
     "pareto": ["--law", "--params", "--weights", "--steps", "--no-cma"],
+    "envelope": ["--law", "--params", "--h", "--mach", "--grid", "--seeds", "--fixed-model"],
     "reproduce": ["--seeds", "--no-svg"],
     "compare": ["--laws", "--steps", "--no-cma"],
 }
-SWITCHES = {"--resume", "--no-baselines", "--no-margin", "--no-svg", "--no-cma"}
+SWITCHES = {"--resume", "--no-baselines", "--no-margin", "--no-svg", "--no-cma", "--fixed-model"}
 NEAR_MISSES = ["--seed", "--seedz", "--gain", "--Law", "-x", "--", "--out=", "--width=1", "--steps=0"]
 VALUES = st.one_of(
     st.sampled_from([
@@ -135,7 +136,7 @@ VALUES = st.one_of(
         str(2**64 + 1), "improved", "traditional", "improvd", "paper", "pid", "power_rate", "super_twisting", "improved,pid", "pid,pid",
         "Kp=3,Kd=1", "k1=2,k2=1", "p=0.7", "p=1.5", "Ki=-1", "sign", "tanh", "sat", "frac", "commanded", "applied",
         "c1=6", "c1=6,g=0.5", "c1=5,c1=6", " , ", "g=2", "q=300", "c3=1", "c1=abc", "c1=nan", "eps=-1", "c2=0,g=0",
-        "é", "\u202e", "c1=1e400", "0.1,10", "0,1", "1,1", "-2", "gains.json",
+        "é", "\u202e", "c1=1e400", "0.1,10", "0,1", "1,1", "-2", "gains.json", "30,45", "45,30", "30,95", "5,8",
     ]),
     st.text(max_size=6),
     st.integers(-(2**70), 2**70).map(str),
