@@ -62,7 +62,7 @@ def test_user_law_simulates_as_its_equation():
 def test_user_law_monte_carlo_and_tuning_without_internals():
     scn = jdsmc.scenario.parse_scenario(tomllib.loads(scenario_toml(
         horizon=0.4, tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3},
-                             "tuning": {"steps": 4, "train_seeds": 4, "heldout_seeds": 4}})), name="sf")
+                             "tuning": {"steps": 4, "train_seeds": 4, "heldout_seeds": 4, "restarts": 2, "restart_pool": 4, "validation_seeds": 2}})), name="sf")
     scn = scn.replace(law=STATE_FEEDBACK, params=STATE_FEEDBACK.params())
     mc = jdsmc.monte_carlo(jax.random.key(0), scn, n_seeds=8)
     assert mc.per_seed["iae"].shape == (8, 2) and not mc.diverged.any()

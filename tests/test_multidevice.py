@@ -46,7 +46,7 @@ SCRIPT = textwrap.dedent(
 
 SCN = scenario_toml(
     horizon=0.4,
-    tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "tuning": {"train_seeds": 8}},
+    tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "tuning": {"train_seeds": 8, "restarts": 2, "restart_pool": 4, "validation_seeds": 2}},
 )
 
 

@@ -23,7 +23,8 @@ TINY = scenario_toml(
     tables={
         "disturbance.white": {"sigma": 0.1},
         "uncertainty": {"cma": 0.3},
-        "tuning": {"steps": 300, "train_seeds": 4, "heldout_seeds": 4, "checkpoint_every": 5},
+        "tuning": {"steps": 300, "train_seeds": 4, "heldout_seeds": 4, "checkpoint_every": 5, "restarts": 2, "restart_pool": 4,
+                   "validation_seeds": 2},
     },
     gains={**PAPER, "g": 0.9},
 )
