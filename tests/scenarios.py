@@ -32,6 +32,23 @@ def scenario_toml(
     return top + cmds + rest + _table("gains", gains or PAPER)
 
 
+def tuning_toml(*, horizon: float = 0.6, uncertainty: dict | None = None, **tuning) -> str:
+    """The tuning tests' small scenario ``tiny``: slow + white disturbance, plant uncertainty, a 20 deg
+    limit, the paper's gains with g = 0.9, and the ``[tuning]`` keys given (annealed 0.5 -> 0.01)."""
+    return scenario_toml(
+        name="tiny",
+        horizon=horizon,
+        tables={
+            "disturbance.slow": {"bias": 0.5},
+            "disturbance.white": {"sigma": 0.1},
+            "uncertainty": {"cma": 0.3, "cmd": 0.2} if uncertainty is None else uncertainty,
+            "actuator": {"limit": 20.0},
+            "tuning": {**tuning, "width_start": 0.5, "width_final": 0.01},
+        },
+        gains={**PAPER, "g": 0.9},
+    )
+
+
 def scenario(name: str = "test", **kw) -> Scenario:
     return parse_scenario(tomllib.loads(scenario_toml(**kw)), name=name)
 

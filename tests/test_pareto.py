@@ -7,7 +7,7 @@ import tomllib
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scenarios import PAPER, scenario_toml
+from scenarios import tuning_toml
 
 from jdsmc.cli import main
 from jdsmc.errors import ConfigError
@@ -15,18 +15,7 @@ from jdsmc.scenario import parse_scenario
 from tuning import tune
 from tuning.pareto import check_weights, hypervolume, knee, non_dominated, pareto_rows
 
-SMALL = scenario_toml(
-    name="tiny",
-    horizon=0.5,
-    tables={
-        "disturbance.slow": {"bias": 0.5},
-        "disturbance.white": {"sigma": 0.1},
-        "uncertainty": {"cma": 0.3},
-        "actuator": {"limit": 20.0},
-        "tuning": {"steps": 6, "train_seeds": 4, "heldout_seeds": 4, "restart_pool": 6, "validation_seeds": 2, "width_start": 0.5, "width_final": 0.01},
-    },
-    gains={**PAPER, "g": 0.9},
-)
+SMALL = tuning_toml(horizon=0.5, uncertainty={"cma": 0.3}, steps=6, train_seeds=4, heldout_seeds=4, restart_pool=6, validation_seeds=2)
 
 
 @pytest.fixture(scope="module")

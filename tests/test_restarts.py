@@ -5,7 +5,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from scenarios import PAPER, scenario_toml
+from scenarios import tuning_toml
 
 from jdsmc.cli import main
 from jdsmc.errors import ConfigError
@@ -13,19 +13,7 @@ from jdsmc.scenario import parse_scenario
 from tuning import tune
 from tuning.params import restart_points, search_box
 
-SMALL = scenario_toml(
-    name="tiny",
-    horizon=0.6,
-    tables={
-        "disturbance.slow": {"bias": 0.5},
-        "disturbance.white": {"sigma": 0.1},
-        "uncertainty": {"cma": 0.3, "cmd": 0.2},
-        "actuator": {"limit": 20.0},
-        "tuning": {"steps": 8, "train_seeds": 4, "heldout_seeds": 8, "validation_seeds": 4, "restarts": 3, "restart_pool": 0,
-                   "width_start": 0.5, "width_final": 0.01},
-    },
-    gains={**PAPER, "g": 0.9},
-)
+SMALL = tuning_toml(steps=8, train_seeds=4, heldout_seeds=8, validation_seeds=4, restarts=3, restart_pool=0)
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scenarios import PAPER, cost_fn, scenario_toml
+from scenarios import cost_fn, scenario_toml, tuning_toml
 
 from jdsmc import Gains
 from jdsmc.cli import main
@@ -17,19 +17,10 @@ from jdsmc.scenario import parse_scenario
 from tuning import from_unconstrained, to_unconstrained, tune
 from tuning.optimize import make_step
 
-SMALL = scenario_toml(
-    name="tiny",
-    horizon=0.6,
-    tables={
-        "disturbance.slow": {"bias": 0.5},
-        "disturbance.white": {"sigma": 0.1},
-        "uncertainty": {"cma": 0.3, "cmd": 0.2},
-        "actuator": {"limit": 20.0},
-        "tuning": {"steps": 12, "train_seeds": 4, "heldout_seeds": 8, "checkpoint_every": 4, "width_start": 0.5, "width_final": 0.01,
-                   # two restarts from fixed points: the interrupt tests count the loop's device_get calls
-                   "restarts": 2, "restart_pool": 0},
-    },
-    gains={**PAPER, "g": 0.9},
+SMALL = tuning_toml(
+    steps=12, train_seeds=4, heldout_seeds=8, checkpoint_every=4,
+    # two restarts from fixed points: the interrupt tests count the loop's device_get calls
+    restarts=2, restart_pool=0,
 )
 
 
