@@ -148,13 +148,13 @@ def _add_bench(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from jdsmc import envelope_cli, reproduce
+    from jdsmc import envelope_cli, glide_cli, reproduce
     from tuning import cli as tuning_cli
     from tuning import compare_cli, pareto_cli, worst_cli
 
     p = Parser(prog="jdsmc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for add in (_add_simulate, _add_montecarlo, tuning_cli.add_parser, worst_cli.add_parser, pareto_cli.add_parser, compare_cli.add_parser, envelope_cli.add_parser, reproduce.add_parser, _add_bench):
+    for add in (_add_simulate, _add_montecarlo, tuning_cli.add_parser, worst_cli.add_parser, pareto_cli.add_parser, compare_cli.add_parser, envelope_cli.add_parser, glide_cli.add_parser, reproduce.add_parser, _add_bench):
         add(sub)
     return p
 

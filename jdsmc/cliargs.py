@@ -23,6 +23,8 @@ __all__ = [
     "parse_params",
     "add_run_options",
     "scenario_from_args",
+    "schedule_from_args",
+    "gains_from_file",
     "check_out_dir",
 ]
 
@@ -115,14 +117,16 @@ def parse_params(text: str | None, law, base, *, flag: str = "--params"):
     return law.params(**{k: v for k, v in values.items() if k not in pinned or k in given})
 
 
-def add_run_options(sp, default_scenario: str, *, out_required: bool = True) -> None:
-    """``--scenario``, ``--law``, ``--params`` (alias ``--gains``), ``--switching``, ``--width``,
-    ``--observer-input`` and ``--out``."""
+def add_run_options(sp, default_scenario: str, *, out_required: bool = True, from_file: bool = True) -> None:
+    """``--scenario``, ``--law``, ``--params`` (alias ``--gains``), ``--from`` (a gains.json),
+    ``--switching``, ``--width``, ``--observer-input`` and ``--out``."""
     from jdsmc.laws import OBSERVER_INPUTS, SWITCHING
 
     sp.add_argument("--scenario", default=default_scenario, help="built-in name or a .toml file (default %(default)s)")
     sp.add_argument("--law", help="control law (default: the scenario's); jdsmc.laws.names() lists them")
     sp.add_argument("--params", "--gains", dest="params", help="c1=5,c2=1,... (any subset over the scenario's), or paper / traditional")
+    if from_file:
+        sp.add_argument("--from", dest="from_file", help="take the law and parameters (or gain schedule) from a gains.json of jdsmc tune")
     sp.add_argument("--switching", choices=SWITCHING, help="override the scenario's switching function")
     sp.add_argument("--width", type=float, help="switching width for sat/tanh/frac (units of s)")
     sp.add_argument("--observer-input", choices=OBSERVER_INPUTS, help="what the SMC observer subtracts: the commanded u (paper) or the limiter's applied u")
@@ -180,9 +184,60 @@ def scenario_from_args(args):
         base = law.params()
     elif law.fixed:
         base = law.params(**{k: v for k, v in law.as_dict(base).items() if k in law.free_names})
-    params = parse_params(getattr(args, "params", None), law, base)
+    if getattr(args, "from_file", None):
+        if getattr(args, "params", None):
+            raise ConfigError("--from and --params both give the parameters; give one")
+        law, params, sched = gains_from_file(args.from_file, dataclasses.replace(scn, law=law), law_given=bool(getattr(args, "law", None)))
+        if sched is not None:
+            from jdsmc.schedule import schedule_params
+
+            params = law.params(**law.as_dict(schedule_params(law, sched, scn.plant.Q, scn.T)))  # read at the scenario's own Q
+    else:
+        params = parse_params(getattr(args, "params", None), law, base)
     law.check(params, scn.model())
     return dataclasses.replace(scn, law=law, params=params)
+
+
+def schedule_from_args(args, scn):
+    """The gain schedule of ``--from``'s gains.json, or ``None`` (no ``--from``, or fixed gains)."""
+    if not getattr(args, "from_file", None):
+        return None
+    return gains_from_file(args.from_file, scn, law_given=True)[2]
+
+
+def gains_from_file(path, scn, *, law_given: bool = False):
+    """``(law, params, schedule or None)`` from a ``gains.json`` of ``jdsmc tune``: its law, its
+    ``tuned`` parameters and, from an envelope tune, its ``schedule`` (:mod:`jdsmc.schedule`). A
+    file of another law than the scenario's replaces the law (with the scenario's switching),
+    unless the law was given on the command line (``law_given``): then it is an error."""
+    import json
+
+    from jdsmc import laws
+    from jdsmc.schedule import schedule_from_json
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        name, values = data["law"], data["tuned"]
+    except FileNotFoundError:
+        raise ConfigError(f"--from {path}: no such file; give the gains.json of a jdsmc tune run") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ConfigError(f"--from {path}: not a gains.json of jdsmc tune ({type(err).__name__}: {err}); it needs 'law' and 'tuned'") from None
+    if name != scn.law.name and law_given:
+        raise ConfigError(f"--from {path}: its gains are for law {name!r}, not {scn.law.name!r}; drop --law or give a file tuned for {scn.law.name}")
+    try:
+        law = scn.law if name == scn.law.name else laws.get(name).replace(switching=scn.law.switching, width=scn.law.width)
+    except ConfigError as err:
+        raise ConfigError(f"--from {path}: {err}") from None
+    if not isinstance(values, dict):
+        raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
+    unknown = sorted(set(values) - set(law.param_names))
+    if unknown:
+        raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
+    params = law.params(**{k: v for k, v in values.items() if k in law.free_names})
+    law.check(params, scn.model())
+    sched = schedule_from_json(data["schedule"], law, scn.T, where=f"--from {path}: schedule") if "schedule" in data else None
+    return law, params, sched
 
 
 def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command") -> Path:

@@ -27,6 +27,7 @@ __all__ = [
     "disturbance_block",
     "sample_disturbance",
     "sample_plant",
+    "plant_point",
     "plant_at",
     "WHITE",
     "GAUSS_MARKOV",
@@ -166,7 +167,12 @@ class Uncertainty:
 
 def sample_plant(key: jax.Array, plant: PitchPlant | LinearPlant, unc: Uncertainty) -> LinearPlant:
     """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its three entries."""
-    return plant_at(plant, unc, jax.random.uniform(key, (3,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float)))
+    return plant_at(plant, unc, plant_point(key))
+
+
+def plant_point(key: jax.Array) -> jax.Array:
+    """The point ``u`` (3,) of ``[-1, 1]^3`` that :func:`sample_plant` draws from ``key``."""
+    return jax.random.uniform(key, (3,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
 
 
 def plant_at(plant: PitchPlant | LinearPlant, unc: Uncertainty, u: jax.Array) -> LinearPlant:

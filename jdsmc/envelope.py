@@ -3,8 +3,8 @@
 At each operating point ``(h, M)`` (:mod:`jdsmc.atmosphere`) the true plant is the scenario's
 pitch plant flown there (perturbed per seed by ``[uncertainty]`` as usual), and the controller's
 model is either the nominal plant there (``scheduled=True``, the scheduled model) or the scenario's
-own model (a fixed design point). The same parameters run everywhere (a gain schedule is issue 14's
-next step). Seeds ``0 .. seeds-1`` of the scenario's key give every point the same disturbances and
+own model (a fixed design point). The parameters are the same everywhere, or a
+:class:`jdsmc.schedule.GainSchedule` read at each point's ``Q``. Seeds ``0 .. seeds-1`` of the scenario's key give every point the same disturbances and
 plant factors (common random numbers), so the maps differ only by the operating point.
 """
 
@@ -21,9 +21,10 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import PitchPlant, discretize
-from jdsmc.scenario import Scenario
+from jdsmc.scenario import EnvelopeSpec, Scenario
+from jdsmc.schedule import GainSchedule, schedule_params
 
-__all__ = ["envelope_grid", "envelope_monte_carlo", "MAP_METRICS"]
+__all__ = ["envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -40,9 +41,50 @@ def envelope_grid(h_km=(30.0, 45.0), mach=(5.0, 8.0), n=(4, 4)) -> tuple[np.ndar
     return H.ravel(), M.ravel()
 
 
+def training_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The ``[envelope]`` training grid: ``(h (P,), M (P,))``."""
+    return envelope_grid(env.h_km, env.mach, env.grid)
+
+
+def heldout_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
+    """``env.heldout_points`` points drawn uniformly inside the box (seeded by ``points_seed``),
+    redrawn where one lands on a training-grid point (within 1e-9 of its range in both axes)."""
+    gh, gm = training_points(env)
+    span = np.array([np.ptp(env.h_km), np.ptp(env.mach)])
+    rng = np.random.default_rng(env.points_seed)
+    out = []
+    for _ in range(1000 * env.heldout_points):
+        if len(out) == env.heldout_points:
+            break
+        p = np.array([rng.uniform(*env.h_km), rng.uniform(*env.mach)])
+        if not np.any(np.all(np.abs(np.stack([gh, gm], 1) - p) <= 1e-9 * np.maximum(span, 1.0), axis=1)):
+            out.append(p)
+    if len(out) < env.heldout_points:
+        raise ConfigError(
+            f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)} is a single grid point, so no held-out point lies off"
+            " the grid; give a box with min < max"
+        )
+    h, m = np.stack(out).T
+    return h, m
+
+
+def point_plants(exp, V, rho, scheduled: bool):
+    """One operating point's experiment: ``exp``'s nominal (pitch) plant flown at ``V``, ``rho``
+    (traced), and the controller's model there (``scheduled``, the exact ZOH at the model's ``T``)
+    or ``exp``'s own."""
+    plant = dataclasses.replace(exp.plant, V=V, rho=rho)
+    return exp.replace(plant=plant, model=discretize(plant, exp.model.T) if scheduled else exp.model)
+
+
+def point_params(law: Law, params, Q, T):
+    """The parameters at dynamic pressure ``Q``: ``params`` itself, or a schedule read at ``Q``."""
+    return schedule_params(law, params, Q, T) if isinstance(params, GainSchedule) else params
+
+
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
                          scheduled: bool = True) -> dict:
-    """Metrics of ``params`` at every point ``(h_km[i], mach[i])`` over ``seeds`` seeds.
+    """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
+    ``(h_km[i], mach[i])`` over ``seeds`` seeds.
 
     Returns per point (arrays of shape (P,)): ``Q`` (Pa), ``V`` (m/s), the means over seeds and
     commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and ``n_diverged`` (runs).
@@ -55,19 +97,19 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     op = operating_point(h_km, mach)
-    law.check(params, scn.model())
+    if not isinstance(params, GainSchedule):
+        law.check(params, scn.model())
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
     keys = seed_keys(jax.random.key(scn.seed), jnp.asarray(idx))
 
-    def point(V, rho):
-        plant = dataclasses.replace(scn.plant, V=V, rho=rho)
-        model = discretize(plant, scn.T) if scheduled else exp.model
-        e = exp.replace(plant=plant, model=model)
-        return jax.vmap(lambda k: rollout_seed_metrics(e, law, params, k))(keys)  # metrics (S, C), diverged (S, C)
+    def point(V, rho, Q):
+        e = point_plants(exp, V, rho, scheduled)
+        p = point_params(law, params, Q, scn.T)
+        return jax.vmap(lambda k: rollout_seed_metrics(e, law, p, k))(keys)  # metrics (S, C), diverged (S, C)
 
-    metrics, diverged = jax.device_get(jax.jit(jax.vmap(point))(jnp.asarray(op.V, dtype), jnp.asarray(op.rho, dtype)))
+    metrics, diverged = jax.device_get(jax.jit(jax.vmap(point))(*(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))))
     div = np.asarray(diverged, bool)  # (P, S, C)
     out = {"h_km": h_km, "mach": mach, "Q": op.Q, "V": op.V, "n_diverged": div.sum(axis=(1, 2)), "runs": div[0].size,
            "scheduled": scheduled, "seeds": seeds}

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, positive_int, scenario_from_args
+from jdsmc.cliargs import (
+    add_run_options,
+    check_out_dir,
+    dry_run,
+    int_at_least,
+    positive_int,
+    scenario_from_args,
+    schedule_from_args,
+)
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -18,11 +26,17 @@ def _pair(text: str, flag: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _describe(scn, sched) -> str:
+    if sched is None:
+        return "(" + ", ".join(f"{k}={v:g}" for k, v in scn.law.as_dict(scn.params).items()) + ")"
+    return f"gain schedule ({sched.knots} knots in log Q)"
+
+
 def add_parser(sub) -> None:
     p = sub.add_parser("envelope", help="Monte Carlo over a grid of flight conditions (h, M)", description=__doc__)
     add_run_options(p, "robust", out_required=False)
-    p.add_argument("--h", default="30,45", help="altitude range min,max in km (default %(default)s, SPEC §11)")
-    p.add_argument("--mach", default="5,8", help="Mach range min,max (default %(default)s)")
+    p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else 30,45 of SPEC §11)")
+    p.add_argument("--mach", help="Mach range min,max (default: the scenario's [envelope], else 5,8)")
     p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis (default %(default)s)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")
     p.add_argument("--fixed-model", action="store_true", help="keep the scenario's model everywhere (default: the nominal plant at each point)")
@@ -35,9 +49,13 @@ def run(args) -> int:
 
     from jdsmc.atmosphere import operating_point
     from jdsmc.envelope import envelope_grid
+    from jdsmc.scenario import EnvelopeSpec
 
     scn = scenario_from_args(args)
-    h, M = _pair(args.h, "--h"), _pair(args.mach, "--mach")
+    sched = schedule_from_args(args, scn)
+    box = scn.envelope or EnvelopeSpec()
+    h = box.h_km if args.h is None else _pair(args.h, "--h")
+    M = box.mach if args.mach is None else _pair(args.mach, "--mach")
     hs, ms = envelope_grid(h, M, (args.grid, args.grid))
     operating_point(np.array(h), np.array(M))  # the box's ends inside the atmosphere model (named in the error)
     out = check_out_dir(args.out, writes=2e6, what="envelope")
@@ -50,16 +68,21 @@ def run(args) -> int:
     from jdsmc.plots import envelope_maps, save
 
     t0 = time.perf_counter()
-    res = envelope_monte_carlo(scn, scn.params, hs, ms, args.seeds, scheduled=not args.fixed_model)
+    params = scn.params if sched is None else sched
+    res = envelope_monte_carlo(scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model)
+    what = _describe(scn, sched)
     wall = time.perf_counter() - t0
     n = (args.grid, args.grid)
     with output_dir(out, "envelope", getattr(args, "argv", None)):
-        write_json(out / "envelope.json", {"scenario": scn.name, "law": scn.law.name, "params": scn.law.as_dict(scn.params), "model": model,
+        from jdsmc.schedule import schedule_json
+
+        given = {"params": scn.law.as_dict(scn.params)} if sched is None else {"schedule": schedule_json(scn.law, sched, scn.T)}
+        write_json(out / "envelope.json", {"scenario": scn.name, "law": scn.law.name, **given, "model": model,
                                            "wall_s": wall, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in res.items()}})
-        save(envelope_maps(res, n, f"{scn.law.name} on {scn.name} over the envelope, model {model}"), out / "envelope.png")
+        save(envelope_maps(res, n, f"{scn.law.name} {what} on {scn.name}, model {model}"), out / "envelope.png")
     worst = int(np.nanargmax(np.where(np.isnan(res["iae"]), -np.inf, res["iae"])))
     sat = res["frac_saturated"]
-    print(f"envelope of {scn.law.name} ({', '.join(f'{k}={v:g}' for k, v in scn.law.as_dict(scn.params).items())}) on {scn.name}: "
+    print(f"envelope of {scn.law.name} {what} on {scn.name}: "
           f"{hs.size} points (Q {res['Q'].min() / 1e3:.2f}-{res['Q'].max() / 1e3:.1f} kPa) x {args.seeds} seeds in {wall:.1f} s, model {model}")
     print(f"  IAE {np.nanmin(res['iae']):.3f}-{np.nanmax(res['iae']):.3f} (worst at h {hs[worst]:g} km, M {ms[worst]:g});"
           f" TV(u)/s {np.nanmin(res['tv_u_per_s']):.3g}-{np.nanmax(res['tv_u_per_s']):.3g}; saturated > 50 % at {int(np.sum(sat > 0.5))} points;"

@@ -171,9 +171,10 @@ def seed_draw(exp: Experiment, key: jax.Array) -> tuple[Draw, jax.Array]:
     return draw, jnp.zeros((), dtype)
 
 
-def rollout_seed(exp: Experiment, law: Law, params, key: jax.Array) -> Trajectory:
-    """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,)."""
-    lp = seed_loop(exp, law, params, key)
+def rollout_seed(exp: Experiment, law: Law, params, key: jax.Array, lp: LoopParams | None = None) -> Trajectory:
+    """All commands of one seed: signals of shape (C, N), ``diverged`` of shape (C,); ``lp``
+    replaces the seed's sampled plant and actuator (as in :func:`rollout_seed_sums`)."""
+    lp = seed_loop(exp, law, params, key) if lp is None else lp
     d, noise = seed_inputs(exp, key)
     return jax.vmap(lambda r, rd: rollout(law, lp, exp.x0, r, rd, d, noise))(exp.r, exp.rd)
 

@@ -119,3 +119,30 @@ def envelope_maps(result: dict, n: tuple[int, int], title: str = ""):
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+def glide_figure(runs: dict, path, command: int = 0, label: str = ""):
+    """Responses along a glide: ``runs`` maps a name to its trajectories (C, N); the path's ``h``,
+    ``M`` and ``Q`` below."""
+    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    first = next(iter(runs.values()))
+    t = np.asarray(first.t[command])
+    ax[0].plot(t, np.asarray(first.r[command]), "k--", lw=1, label="r")
+    for name, tr in runs.items():
+        ax[0].plot(t, np.asarray(tr.alpha[command]), lw=1.2, label=name + (" (diverged)" if bool(tr.diverged[command]) else ""))
+        ax[1].plot(t, np.asarray(tr.u_applied[command]), lw=0.8, label=name)
+    ax[0].set_ylabel("alpha [deg]")
+    ax[0].legend(fontsize=8, ncol=4)
+    ax[0].set_title(f"glide, {label} command, nominal plant")
+    ax[1].set_ylabel("u applied [deg]")
+    ax[2].plot(path.t, path.Q / 1e3, "k")
+    ax[2].set_ylabel("Q [kPa]")
+    ax[2].set_xlabel("t [s]")
+    tw = ax[2].twinx()
+    tw.plot(path.t, path.h, "C0", lw=0.8, label="h [km]")
+    tw.plot(path.t, 5 * path.M, "C1", lw=0.8, label="5 M")
+    tw.legend(fontsize=8, loc="upper center")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig

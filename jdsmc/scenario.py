@@ -34,6 +34,8 @@ __all__ = [
     "TuningSpec",
     "check_banks",
     "SweepSpec",
+    "EnvelopeSpec",
+    "GlideSpec",
     "load_scenario",
     "parse_scenario",
     "builtin_scenarios",
@@ -164,6 +166,36 @@ class SweepSpec:
     values: tuple = key(None, kind="floats", allowed="a non-empty list of numbers", ok=lambda v: len(v) >= 1)
 
 
+def _pair(v) -> bool:
+    return len(v) == 2 and v[0] <= v[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvelopeSpec:
+    """The ``[envelope]`` table (SPEC §11): the flight envelope, its training grid and held-out
+    points, the controller's model (scheduled or fixed) and the gain schedule's knots."""
+
+    h_km: tuple = key((30.0, 45.0), kind="floats", allowed="[min, max] km with min <= max, inside the standard atmosphere (-5 to 81 km)", ok=_pair)
+    mach: tuple = key((5.0, 8.0), kind="floats", allowed="[min, max] with 0 < min <= max", ok=lambda v: _pair(v) and v[0] > 0)
+    grid: tuple = key((4.0, 4.0), kind="floats", allowed="[points in h, points in M], integers >= 1 (the training grid)",
+                      ok=lambda v: len(v) == 2 and all(float(n).is_integer() and n >= 1 for n in v))
+    heldout_points: int = _int(16, ">= 1 (drawn uniformly inside the box, never on the grid)")
+    points_seed: int = _int(1, ">= 0 (the draw of the held-out points)", lambda v: v >= 0)
+    scheduled_model: bool = key(True, kind="bool", allowed="true (the controller's model is the nominal plant at each point) or false (the scenario's design point)")
+    knots: int = _int(4, ">= 1 (gain-schedule knots equally spaced in log Q; 1 = fixed gains)")
+    smoothness: float = nonneg(0.01, " (weight of the schedule's mean squared knot-to-knot change of z)")
+
+
+@dataclasses.dataclass(frozen=True)
+class GlideSpec:
+    """The ``[glide]`` table (SPEC §11): ``(h, M)`` moves on a straight line over the run; the true
+    plant, the scheduled model and the scheduled gains follow it every step."""
+
+    start: tuple = key((45.0, 8.0), kind="floats", allowed="[h km, Mach] at t = 0", ok=lambda v: len(v) == 2 and v[1] > 0)
+    end: tuple = key((30.0, 5.0), kind="floats", allowed="[h km, Mach] at the end of the horizon", ok=lambda v: len(v) == 2 and v[1] > 0)
+    q_noise: float = nonneg(0.0, " (relative standard deviation of the measured Q the schedule reads, per step)")
+
+
 def _param_keys(law: Law) -> dict[str, Key]:
     """``[params]`` (or ``[gains]``): the law's parameters, with their ranges (from its PARAMS)."""
     return {
@@ -207,6 +239,8 @@ def schema() -> dict:
         "sweep": table(SweepSpec),
         "montecarlo": table(MonteCarloSpec),
         "tuning": table(TuningSpec),
+        "envelope": table(EnvelopeSpec),
+        "glide": table(GlideSpec),
     }
 
 
@@ -236,6 +270,8 @@ class Scenario:
     sweep: tuple[str, tuple[float, ...]] | None
     montecarlo: MonteCarloSpec
     tuning: TuningSpec
+    envelope: EnvelopeSpec | None = None  # [envelope]: tune and evaluate over the flight envelope
+    glide: GlideSpec | None = None  # [glide]: the operating point moves during the run
 
     @property
     def N(self) -> int:
@@ -392,6 +428,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
 
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
     check_banks(tuning)
+    envelope, glide = _envelope(d, plant)
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     return Scenario(
@@ -414,7 +451,37 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         sweep=sweep,
         montecarlo=fill(MonteCarloSpec, d.get("montecarlo", {})),
         tuning=tuning,
+        envelope=envelope,
+        glide=glide,
     )
+
+
+def _check_altitude(where: str, h: float) -> None:
+    from jdsmc.atmosphere import H_RANGE_KM
+
+    lo, hi = H_RANGE_KM
+    if not lo <= h <= hi:
+        raise ConfigError(f"{where} = {h:g} km: outside the standard atmosphere's range [{lo:g}, {hi:g}] km")
+
+
+def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
+    """The ``[envelope]`` and ``[glide]`` tables (a glide without an envelope gets the default one,
+    whose ``Q`` range spaces the schedule's knots)."""
+    if "envelope" not in d and "glide" not in d:
+        return None, None
+    if not isinstance(plant, PitchPlant):
+        raise ConfigError("[envelope] / [glide] need the pitch plant ([plant] kind = \"pitch\"): an operating point sets its Q and V")
+    env = _fill(EnvelopeSpec, d.get("envelope", {}), "envelope")
+    env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid))
+    for i, h in enumerate(env.h_km):
+        _check_altitude(f"envelope.h_km[{i}]", h)
+    glide = None
+    if "glide" in d:
+        glide = _fill(GlideSpec, d["glide"], "glide")
+        for name in ("start", "end"):
+            _check_altitude(f"glide.{name}[0] (h)", getattr(glide, name)[0])
+        glide = dataclasses.replace(glide, start=tuple(map(float, glide.start)), end=tuple(map(float, glide.end)))
+    return env, glide
 
 
 def schema_markdown() -> str:

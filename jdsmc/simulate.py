@@ -50,7 +50,10 @@ DIV_LIMIT = 90.0
 
 
 class LoopParams(NamedTuple):
-    """Everything the scan needs that does not change per step."""
+    """Everything the scan needs that does not change per step, or (a time-varying loop: the
+    glide of :mod:`jdsmc.glide`) ``coef`` and ``plant`` with a leading time axis of length N, one
+    law and plant per step. The true plant's ``G`` being (N, n, n) instead of (n, n) says which,
+    statically."""
 
     coef: Any  # the law's prepared coefficients (Law.prepare)
     plant: TruePlant
@@ -131,19 +134,33 @@ class Trajectory(NamedTuple):
     diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
 
 
+def varying(params: LoopParams) -> bool:
+    """Whether ``params`` is a time-varying loop (per-step ``coef`` and ``plant``)."""
+    return jnp.ndim(params.plant.G) == 3
+
+
 def _scan_layout(law: Law, params: LoopParams, x0, R0):
-    """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why)."""
+    """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why). For a
+    time-varying loop, also return its per-step part ``(coef, plant)`` (leading axis N, scanned
+    with the inputs); else ``None``."""
     G, Fu, Fd = params.plant
     n = G.shape[-1]
     plant = TruePlant(
-        G=tuple(tuple(G[i, j] for j in range(n)) for i in range(n)),
-        Fu=tuple(Fu[i] for i in range(n)),
-        Fd=tuple(Fd[i] for i in range(n)),
+        G=tuple(tuple(G[..., i, j] for j in range(n)) for i in range(n)),
+        Fu=tuple(Fu[..., i] for i in range(n)),
+        Fd=tuple(Fd[..., i] for i in range(n)),
     )
+    per_step = (params.coef, plant) if varying(params) else None
+    coef0 = params.coef if per_step is None else jax.tree.map(lambda a: a[0], params.coef)
     zero = jnp.zeros((), x0.dtype)
     z0 = (x0[0], x0[1]) + (zero,) * (n - 2)
-    carry0 = Carry(z=z0, ctrl=law.init(params.coef, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool))
-    return params._replace(plant=plant), carry0
+    carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool))
+    return params._replace(plant=plant), carry0, per_step
+
+
+def _at(params: LoopParams, step) -> LoopParams:
+    """The loop parameters of one step: ``params``, or its time-varying part's slice ``step``."""
+    return params if step is None else params._replace(coef=step[0], plant=step[1])
 
 
 def _inputs(r, rd, d, noise) -> StepInputs:
@@ -155,9 +172,9 @@ def rollout(law: Law, params: LoopParams, x0: jax.Array, r, rd, d, noise) -> Tra
 
     ``r, rd, d`` (N,), ``noise`` (N, 2) or ``None``, ``x0`` (2,).
     """
-    params, carry0 = _scan_layout(law, params, x0, (r[0], rd[0]))
-    step = lambda c, i: closed_loop_step(law, params, c, i)  # noqa: E731
-    last, out = jax.lax.scan(step, carry0, _inputs(r, rd, d, noise))
+    params, carry0, per_step = _scan_layout(law, params, x0, (r[0], rd[0]))
+    step = lambda c, xs: closed_loop_step(law, _at(params, xs[1]), c, xs[0])  # noqa: E731
+    last, out = jax.lax.scan(step, carry0, (_inputs(r, rd, d, noise), per_step))
     t = jnp.arange(r.shape[0], dtype=r.dtype) * params.T
     return Trajectory(
         t=t,
@@ -213,32 +230,32 @@ def rollout_accumulate(law: Law, params: LoopParams, x0, r, rd, draw: Draw, stat
     """
     N = r.shape[0]
     full, rem = divmod(N, BLOCK)
-    params, carry0 = _scan_layout(law, params, x0, (r[0], rd[0]))
+    params, carry0, per_step = _scan_layout(law, params, x0, (r[0], rd[0]))
 
     def step(c, ki):
         carry, acc = c
-        k, i = ki
-        carry, out = closed_loop_step(law, params, carry, i)
+        k, i, ps = ki
+        carry, out = closed_loop_step(law, _at(params, ps), carry, i)
         return (carry, update(acc, k, out, i)), None
 
-    def run_block(c, b, rb, rdb):
+    def run_block(c, b, rb, rdb, psb):
         """Samples ``b BLOCK ..`` (``len(rb)`` of them, at most ``BLOCK``)."""
         carry, acc, state = c
         d, noise, state = draw(b, state)
         n = rb.shape[0]
-        xs = (b * BLOCK + jnp.arange(n), _inputs(rb, rdb, d[:n], None if noise is None else noise[:n]))
+        xs = (b * BLOCK + jnp.arange(n), _inputs(rb, rdb, d[:n], None if noise is None else noise[:n]), psb)
         (carry, acc), _ = jax.lax.scan(step, (carry, acc), xs)
         return carry, acc, state
 
     if remat:
         run_block = jax.checkpoint(run_block)
     c = (carry0, acc0, state0)
+    cut = full * BLOCK
     if full:
-        cut = full * BLOCK
-        xs = (jnp.arange(full), r[:cut].reshape(full, BLOCK), rd[:cut].reshape(full, BLOCK))
-        c, _ = jax.lax.scan(lambda c, xs: (run_block(c, *xs), None), c, xs)
+        blocks = jax.tree.map(lambda a: a[:cut].reshape(full, BLOCK, *a.shape[1:]), (r, rd, per_step))
+        c, _ = jax.lax.scan(lambda c, xs: (run_block(c, *xs), None), c, (jnp.arange(full), *blocks))
     if rem:
-        c = run_block(c, jnp.asarray(full), r[full * BLOCK :], rd[full * BLOCK :])
+        c = run_block(c, jnp.asarray(full), *jax.tree.map(lambda a: a[cut:], (r, rd, per_step)))
     return c[1]
 
 

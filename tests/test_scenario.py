@@ -15,7 +15,7 @@ def parse(extra: str = "", base: str = BASE):
 
 def test_builtins_load():
     names = builtin_scenarios()
-    assert names == [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator"]
+    assert names == ["envelope", "glide"] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator"]
     for n in names:
         s = load_scenario(n)
         assert s.N == 2000 and s.x0 == (-3.0, 0.0)

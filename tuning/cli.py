@@ -15,7 +15,7 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub) -> None:
     p = sub.add_parser("tune", help="tune the gains on a scenario (robust by default)", description=__doc__)
-    add_run_options(p, "robust", out_required=False)
+    add_run_options(p, "robust", out_required=False, from_file=False)
     p.add_argument("--steps", type=positive_int("steps"), help="optimiser steps (default: the scenario's [tuning] steps)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**32), help="training seeds (default: [tuning] train_seeds)")
     p.add_argument("--heldout-seeds", type=positive_int("heldout-seeds", 2**32), help="held-out seeds (default: [tuning] heldout_seeds)")
@@ -108,6 +108,21 @@ def run(args) -> int:
     check_tune(scn, args.steps or t.steps, t.train_seeds, init)
     scn = scn.replace(params=init)
     out = check_out_dir(args.out, writes=2e6 + 500 * (args.steps or t.steps), what="tune")
+    if scn.envelope is not None:  # tune over the flight envelope: fixed gains and a gain schedule
+        from jdsmc.envelope import heldout_points, training_points
+
+        if t.aggregate == "worst":
+            raise ConfigError("tuning.aggregate = 'worst' (minimax) is not built for envelope tuning; use 'mean' or 'cvar'")
+        if args.init:
+            raise ConfigError("--init: envelope tuning starts from the scenario's parameters; set them with --params")
+        P, H = len(training_points(scn.envelope)[0]), len(heldout_points(scn.envelope)[0])
+        if args.dry_run:
+            return dry_run(scn, out, f"envelope tune: {args.steps or t.steps} steps x ({t.restarts} fixed restarts + 1 schedule) on {P} points x"
+                                     f" {t.train_seeds} training seeds, held out {H} points x {t.heldout_seeds} seeds")
+        from tuning.envelope_cli import run_tune
+
+        args.out_path = out
+        return run_tune(args, scn)
     if args.dry_run:
         return dry_run(scn, out, f"tune: {args.steps or t.steps} steps on {t.train_seeds} training seeds, {t.heldout_seeds} held out")
 

@@ -84,6 +84,7 @@ class TuningStep(NamedTuple):
     upper: dict
     refresh: Callable | None = None  # minimax: (Z, V, width) -> V, the worst points re-ascended
     population: np.ndarray | None = None  # minimax: the worst points to start from (P, dim)
+    describe: Callable | None = None  # z -> {name: value} for the history (default: the law's parameters at z)
 
     def step(self, z, opt_state, width, V=None):
         return self.update(z, opt_state, self.law.replace(width=width), *self.args, V)
@@ -92,11 +93,17 @@ class TuningStep(NamedTuple):
         """The law's parameters at one point ``z`` (n_free,)."""
         return self.law.from_unconstrained(z, self.args[0].model.T, self.upper)
 
+    def as_dict(self, z) -> dict:
+        """What the history records of the point ``z``."""
+        return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
 
-def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None) -> TuningStep:
+
+def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None) -> TuningStep:
     """Build the tuning step for ``scn`` on the training seeds, jitted once. ``obj`` (default the
     scenario's objective) may carry one set of weights per row (leaves with a leading axis, as
-    :func:`tuning.pareto.pareto` uses): then row ``i`` descends on objective ``i``."""
+    :func:`tuning.pareto.pareto` uses): then row ``i`` descends on objective ``i``. ``loss(z, law,
+    exp, obj, key, seeds) -> (cost, terms)`` replaces the scenario's cost of the law's parameters
+    at ``z`` (the envelope tuner's schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``."""
     spec = scn.tuning
     exp = experiment(scn)
     obj = objective(scn, len(train_seeds)) if obj is None else obj
@@ -115,7 +122,11 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None)
     def worst_keys(key, seeds):
         return seed_keys(key, seeds[: spec.worst_seeds])
 
+    custom = loss
+
     def loss(z, law, exp, obj, key, seeds, V):
+        if custom is not None:
+            return custom(z, law, exp, obj, key, seeds)
         params = law.from_unconstrained(z, T, upper)
         if V is None:
             cost, (_, terms, _) = batch_cost(exp, obj, law, params, key, seeds)
@@ -149,11 +160,13 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None)
 
     # the restarts share the law, the experiment and the training bank (common random numbers)
     per_row = jnp.ndim(obj.w_chat) == 1
+    if custom is not None and worst:
+        raise ConfigError("tuning.aggregate = 'worst' (minimax over the uncertainty set) is not built for envelope tuning; use 'mean' or 'cvar'")
     if per_row and worst:
         raise ConfigError("tuning.aggregate = 'worst' takes one objective; per-weight rows (jdsmc pareto) need 'mean' or 'cvar'")
     update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
     if not worst:
-        return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper)
+        return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper, describe=describe)
     V0, moving = population(uset, spec.worst_points, spec.seed)
 
     def refresh_one(z, V, law, exp, obj, key, seeds):
@@ -199,16 +212,17 @@ class TuneResult:
         return self.steps * max(1, len(self.restarts)) + self.screened
 
 
-def _starts(scn: Scenario, init, train: np.ndarray) -> tuple[np.ndarray, int]:
+def _starts(scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
     """The restarts' starting points ``(restarts, n_free)``: ``init``, then the best ``restarts - 1``
-    of ``restart_pool`` random candidates on the training objective (or, with no pool, that many
-    candidates as drawn), and the number of objective evaluations the scoring used."""
+    of ``restart_pool`` random candidates on the training objective (``f(Z) -> costs``, default
+    :func:`batched_objective`; or, with no pool, that many candidates as drawn), and the number of
+    objective evaluations the scoring used."""
     t = scn.tuning
     M, pool = t.restarts, t.restart_pool
     if M == 1 or pool <= M - 1:
         return restart_points(scn, init, M, t.seed), 0
     Z = restart_points(scn, init, pool + 1, t.seed)
-    f = batched_objective(scn, train)
+    f = batched_objective(scn, train) if f is None else f
     costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1)
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
     return np.concatenate([Z[:1], Z[1:][best]]), pool
@@ -219,7 +233,7 @@ def _record(step: int, width, info: dict, ts: TuningStep, Z) -> dict:
     parameters after the update) and, with restarts, every restart's cost and divergences."""
     cost = np.where(np.isfinite(info["cost"]), info["cost"], np.inf)
     best = int(np.argmin(cost))
-    rec = {"step": step, "width": float(width), **{n: float(v[best]) for n, v in info.items()}, **ts.law.as_dict(ts.params(Z[best]))}
+    rec = {"step": step, "width": float(width), **{n: float(v[best]) for n, v in info.items()}, **ts.as_dict(Z[best])}
     if len(cost) > 1:
         rec["restart"] = best
         rec.update({f"cost_r{i}": float(c) for i, c in enumerate(info["cost"])})

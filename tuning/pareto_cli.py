@@ -12,7 +12,7 @@ __all__ = ["add_parser", "run"]
 
 def add_parser(sub) -> None:
     p = sub.add_parser("pareto", help="the tracking / chattering trade-off over a grid of w_chat", description=__doc__)
-    add_run_options(p, "robust", out_required=False)
+    add_run_options(p, "robust", out_required=False, from_file=False)
     p.add_argument("--weights", help="comma-separated w_chat values > 0 (default: 12 from 0.01 to 100, log-spaced)")
     p.add_argument("--steps", type=positive_int("steps"), help="optimiser steps per weight (default: [tuning] steps)")
     p.add_argument("--no-cma", action="store_true", help="skip CMA-ES (and its hypervolume)")

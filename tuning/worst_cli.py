@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import time
-from pathlib import Path
 
 from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, positive_int, scenario_from_args
-from jdsmc.errors import ConfigError
 
-__all__ = ["add_parser", "run", "params_from_file"]
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("worst-case", help="worst case of given parameters over the uncertainty set", description=__doc__)
     add_run_options(p, "robust", out_required=False)
-    p.add_argument("--from", dest="from_file", help="take the law and parameters from a gains.json of jdsmc tune (its 'tuned' entry)")
     p.add_argument("--seeds", type=int_at_least(0, "seeds", 2**16), default=0,
                    help="0 (default): random inputs off; K: the disturbance and noise of seeds 0..K-1, cost averaged")
     p.add_argument("--starts", type=positive_int("starts", 4097), default=8, help="ascent starts, run at once (default %(default)s)")
@@ -25,39 +21,11 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def params_from_file(path: str | Path, scn):
-    """``(law, params)`` from a ``gains.json`` written by ``jdsmc tune``: its law and its ``tuned``
-    parameters; a file of another law than the scenario's replaces the law (with its options)."""
-    from jdsmc import laws
-
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        name, values = data["law"], data["tuned"]
-    except FileNotFoundError:
-        raise ConfigError(f"--from {path}: no such file; give the gains.json of a jdsmc tune run") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
-        raise ConfigError(f"--from {path}: not a gains.json of jdsmc tune ({type(err).__name__}: {err}); it needs 'law' and 'tuned'") from None
-    law = scn.law if name == scn.law.name else laws.get(name).replace(switching=scn.law.switching, width=scn.law.width)
-    if not isinstance(values, dict):
-        raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
-    unknown = sorted(set(values) - set(law.param_names))
-    if unknown:
-        raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
-    params = law.params(**{k: v for k, v in values.items() if k in law.free_names})
-    law.check(params, scn.model())
-    return law, params
-
-
 def run(args) -> int:
     from tuning.worst import uncertainty_set
 
     scn = scenario_from_args(args)
     law, params = scn.law, scn.params
-    if args.from_file:
-        if args.params:
-            raise ConfigError("--from and --params both give the parameters; give one")
-        law, params = params_from_file(args.from_file, scn)
     uset = uncertainty_set(scn)
     out = check_out_dir(args.out, writes=2e6, what="worst-case")
     grid = f", {args.grid}^{uset.dim} grid" if uset.dim <= 3 else ""

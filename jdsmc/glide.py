@@ -1,0 +1,178 @@
+"""A glide through the flight envelope (SPEC §11): the operating point moves during the run.
+
+``(h, M)`` follows the ``[glide]`` line from ``start`` at ``t = 0`` to ``end`` at ``t = horizon``;
+at every sample ``k`` the true plant is the (per-seed perturbed) pitch plant at ``(h_k, M_k)``,
+exactly ZOH-discretised at that step's ``V``, ``rho`` (:func:`jdsmc.plant.zoh`, the same
+Taylor-scaling-squaring as every other discretisation; the test compares it with scipy's ``expm``
+on the path), and the law runs on the model and the parameters (fixed, or a
+:class:`jdsmc.schedule.GainSchedule`) at the *measured* ``Q_m = Q (1 + q_noise n_k)``, ``n_k ~
+N(0, 1)`` per step (sub-stream 4 of the seed's key).
+
+The time-varying loop is a :class:`jdsmc.simulate.LoopParams` whose ``coef`` and ``plant`` carry a
+leading time axis, scanned with the inputs. Everything per step is computed before the scan, not
+in it: the model and the law's coefficients once for all seeds when ``q_noise = 0`` (they depend
+only on the shared path), the true plants per seed (their aero factors differ), vectorised over
+the N steps. Memory: about ``N x (the law's coefficients + the plant's ZOH)`` floats per seed in a
+batch (~30 x 8 bytes x N), which the chunked Monte Carlo bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.actuator import sample_actuator, true_plant
+from jdsmc.atmosphere import operating_point
+from jdsmc.disturbance import plant_at, plant_point
+from jdsmc.envelope import MAP_METRICS, point_params
+from jdsmc.errors import ConfigError
+from jdsmc.laws import Law
+from jdsmc.montecarlo import (
+    ACTUATOR,
+    PLANT,
+    Experiment,
+    experiment,
+    rollout_seed,
+    rollout_seed_metrics,
+    seed_indices,
+    seed_keys,
+)
+from jdsmc.plant import discretize
+from jdsmc.scenario import Scenario
+from jdsmc.schedule import GainSchedule
+from jdsmc.sharding import map_chunks
+from jdsmc.simulate import LoopParams
+
+__all__ = ["GlidePath", "glide_path", "glide_control", "glide_loop", "glide_monte_carlo", "glide_trajectories", "Q_NOISE"]
+
+Q_NOISE = 4  # the seed's sub-stream of the measured-Q noise (montecarlo.py uses 0-3)
+
+
+@dataclasses.dataclass(frozen=True)
+class GlidePath:
+    """The operating point at every sample: ``t`` (s), ``h`` (km), ``M``, ``V`` (m/s), ``rho``, ``Q`` (Pa), each (N,)."""
+
+    t: np.ndarray
+    h: np.ndarray
+    M: np.ndarray
+    V: np.ndarray
+    rho: np.ndarray
+    Q: np.ndarray
+
+
+def glide_path(scn: Scenario) -> GlidePath:
+    """The ``[glide]`` line sampled at ``t_k = k T``, ``k = 0 .. N-1``."""
+    if scn.glide is None:
+        raise ConfigError(f"scenario {scn.name} has no [glide] table; use --scenario glide, or add [glide] start/end to it")
+    g = scn.glide
+    t = np.arange(scn.N) * scn.T
+    f = t / scn.horizon
+    h = g.start[0] + (g.end[0] - g.start[0]) * f
+    M = g.start[1] + (g.end[1] - g.start[1]) * f
+    op = operating_point(h, M)
+    return GlidePath(t=t, h=h, M=M, V=op.V, rho=op.rho, Q=op.Q)
+
+
+def glide_control(exp: Experiment, law: Law, params, V, rho, Q, Qm, scheduled: bool):
+    """The law's coefficients at every step (leading axis N): the model at the measured ``Qm``
+    (the nominal plant there, or ``exp``'s own when not ``scheduled``) and the parameters there."""
+    T = exp.model.T
+
+    def one(V, rho, Q, Qm):
+        model = discretize(dataclasses.replace(exp.plant, V=V, rho=rho * Qm / Q), T) if scheduled else exp.model
+        return law.prepare(point_params(law, params, Qm, T), model)
+
+    return jax.vmap(one)(V, rho, Q, Qm)
+
+
+def _measured_q(key, Q, q_noise):
+    n = jax.random.normal(jax.random.fold_in(key, Q_NOISE), Q.shape, Q.dtype)
+    return jnp.maximum(Q * (1.0 + q_noise * n), 1e-3 * Q)
+
+
+def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: float, scheduled: bool, coef=None) -> LoopParams:
+    """One seed's time-varying loop: its true plant at every step of the path (its aero factors
+    and actuator sampled as :func:`jdsmc.montecarlo.seed_loop` samples them, when ``exp.uncertain``)
+    and the law's per-step coefficients (``coef`` when shared by all seeds, else computed here at
+    the seed's measured ``Q``)."""
+    V, rho, Q = path_arrays
+    T = exp.model.T
+    act = exp.actuator
+    u = plant_point(jax.random.fold_in(key, PLANT)) if exp.uncertain else None
+    if exp.uncertain and exp.uncertainty.actuator:
+        act = sample_actuator(jax.random.fold_in(key, ACTUATOR), act, exp.uncertainty)
+
+    def truth(V, rho):
+        p = dataclasses.replace(exp.plant, V=V, rho=rho)
+        return true_plant(p if u is None else plant_at(p, exp.uncertainty, u), T, act.lag_tau)
+
+    if coef is None:
+        coef = glide_control(exp, law, params, V, rho, Q, _measured_q(key, Q, q_noise), scheduled)
+    return LoopParams(coef=coef, plant=jax.vmap(truth)(V, rho), actuator=act, T=jnp.asarray(T, V.dtype), div_limit=exp.div_limit)
+
+
+def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float):
+    law = scn.law if law is None else law
+    params = scn.params if params is None else params
+    if not isinstance(params, GainSchedule):
+        law.check(params, scn.model())
+    if not (np.isfinite(uncertainty_scale) and uncertainty_scale >= 0):
+        raise ConfigError(f"uncertainty_scale = {uncertainty_scale}: must be finite and >= 0")
+    path = glide_path(scn)
+    exp = experiment(scn)
+    if uncertainty_scale != 1.0:
+        u = exp.uncertainty
+        exp = exp.replace(uncertainty=dataclasses.replace(u, cma=u.cma * uncertainty_scale, cmw=u.cmw * uncertainty_scale, cmd=u.cmd * uncertainty_scale))
+    dtype = exp.r.dtype
+    arrays = tuple(jnp.asarray(v, dtype) for v in (path.V, path.rho, path.Q))
+    return law, params, path, exp, arrays
+
+
+@functools.partial(jax.jit, static_argnames=("scheduled",))
+def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled):
+    shared = None
+    if q_noise is None:  # the path alone sets the model and the gains: once for every seed
+        shared = glide_control(exp, law, params, *arrays, arrays[2], scheduled)
+
+    def one(k):
+        lp = glide_loop(exp, law, params, k, arrays, 0.0 if q_noise is None else q_noise, scheduled, coef=shared)
+        return rollout_seed_metrics(exp, law, params, k, lp=lp)
+
+    return jax.vmap(one)(seed_keys(key, seeds))
+
+
+def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None, uncertainty_scale: float = 1.0,
+                      chunk: int = 64) -> dict:
+    """Metrics of ``params`` (or a schedule) over seeds ``0 .. seeds-1`` of the glide: per seed
+    and command (S, C) each of :data:`jdsmc.envelope.MAP_METRICS` and ``diverged``; the plant
+    uncertainty optionally widened by ``uncertainty_scale``."""
+    law, params, path, exp, arrays = _setup(scn, law, params, uncertainty_scale)
+    g = scn.glide
+    q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
+    scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
+    key = jax.random.key(scn.seed)
+    run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled)  # noqa: E731
+    metrics, diverged = map_chunks(run, seed_indices(np.arange(seeds), "glide seeds"), chunk, mesh=None)
+    return {"metrics": {m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, "diverged": np.asarray(diverged, bool),
+            "path": path, "uncertainty_scale": uncertainty_scale}
+
+
+@functools.partial(jax.jit, static_argnames=("scheduled",))
+def _glide_traj(exp, law, params, arrays, key, q_noise, scheduled):
+    lp = glide_loop(exp, law, params, key, arrays, q_noise, scheduled)
+    return rollout_seed(exp, law, params, key, lp=lp)
+
+
+def glide_trajectories(scn: Scenario, params=None, seed: int = 0, *, law: Law | None = None, nominal: bool = True):
+    """One seed's full trajectories along the glide (signals (C, N)); ``nominal`` keeps the
+    nominal true plant (no plant sample), as a response plot shows."""
+    law, params, path, exp, arrays = _setup(scn, law, params, 1.0)
+    if nominal:
+        exp = exp.replace(uncertain=False)
+    key = jax.random.fold_in(jax.random.key(scn.seed), seed_indices([seed], "seed")[0])
+    scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
+    return jax.device_get(_glide_traj(exp, law, params, arrays, key, jnp.asarray(scn.glide.q_noise, exp.r.dtype), scheduled=scheduled)), path

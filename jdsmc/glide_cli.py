@@ -1,0 +1,85 @@
+"""``jdsmc glide``: the paper's gains, fixed tuned gains and a gain schedule along a glide through the envelope."""
+
+from __future__ import annotations
+
+import time
+
+from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, scenario_from_args
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("glide", help="fly a glide through the envelope (time-varying plant, model and gains)", description=__doc__)
+    add_run_options(p, "glide", out_required=False)
+    p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=64, help="Monte Carlo seeds (default %(default)s)")
+    p.add_argument("--out", default="runs/glide", help="output directory (default %(default)s)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from jdsmc.cliargs import gains_from_file
+    from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
+    from jdsmc.io import output_dir, write_json
+    from jdsmc.plots import glide_figure, save
+
+    scn = scenario_from_args(_without_from(args))
+    path = glide_path(scn)
+    cands = {"paper": scn.params}
+    if args.from_file:
+        law, fixed, sched = gains_from_file(args.from_file, scn, law_given=bool(args.law))
+        scn = scn.replace(law=law)
+        cands["fixed"] = fixed
+        if sched is not None:
+            cands["schedule"] = sched
+    out = check_out_dir(args.out, writes=2e6, what="glide")
+    if args.dry_run:
+        return dry_run(scn, out, f"glide from h {path.h[0]:g} km M {path.M[0]:g} to h {path.h[-1]:g} km M {path.M[-1]:g}: {', '.join(cands)} x {args.seeds} seeds")
+    sign = scn.law.replace(switching="sign")
+    t0 = time.perf_counter()
+    rows = {}
+    for name, p in cands.items():
+        r = glide_monte_carlo(scn, p, args.seeds, law=sign)
+        m, div = r["metrics"], r["diverged"]
+        ok = ~div
+        rows[name] = {
+            "n_diverged": int(div.sum()), "runs": int(div.size),
+            **{k: {lab: (float(np.mean(m[k][ok[:, c], c])) if ok[:, c].any() else None) for c, lab in enumerate(scn.command_labels)}
+               for k in ("iae", "tv_u_per_s", "max_u", "frac_saturated")},
+        }
+    wall = time.perf_counter() - t0
+    with output_dir(out, "glide", getattr(args, "argv", None)):
+        write_json(out / "glide.json", {"scenario": scn.name, "law": scn.law.name, "seeds": args.seeds, "wall_s": wall,
+                                        "uncertainty": dataclasses.asdict(scn.uncertainty), "q_noise": scn.glide.q_noise,
+                                        "path": {"h_km": [path.h[0], path.h[-1]], "mach": [path.M[0], path.M[-1]],
+                                                 "Q_Pa": [float(path.Q.min()), float(path.Q.max())]}, "rows": rows})
+        traj = {name: glide_trajectories(scn, p, 0, law=sign)[0] for name, p in cands.items()}
+        for c, lab in enumerate(scn.command_labels):
+            save(glide_figure(traj, path, c, lab), out / f"glide_{lab}.png")
+    print(f"glide on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"
+          f"{path.Q.max() / 1e3:.1f} kPa over {scn.horizon:g} s; {args.seeds} seeds, sign switching, {wall:.1f} s")
+    labels = scn.command_labels
+    head = " ".join(f"{'IAE ' + lab:>10s}" for lab in labels) + " " + " ".join(f"{'TV/s ' + lab:>10s}" for lab in labels)
+    print(f"{'gains':9s} {head} {'max|u|':>7s} {'sat':>5s} {'div':>9s}")
+    for name, r in rows.items():
+        cell = lambda v, d: f"{'-' if v is None else format(v, f'.{d}f'):>10s}"  # noqa: E731
+        mu = max((v for v in r["max_u"].values() if v is not None), default=float("nan"))
+        sat = max((v for v in r["frac_saturated"].values() if v is not None), default=float("nan"))
+        print(f"{name:9s} " + " ".join(cell(r["iae"][lab], 4) for lab in labels) + " " + " ".join(cell(r["tv_u_per_s"][lab], 2) for lab in labels)
+              + f" {mu:7.2f} {sat:5.2f} {r['n_diverged']:4d}/{r['runs']}")
+    print(f"wrote {out}/: glide.json, " + ", ".join(f"glide_{lab}.png" for lab in labels))
+    return 0
+
+
+def _without_from(args):
+    """``args`` for :func:`scenario_from_args` without ``--from`` (the glide reads the file itself,
+    to keep the schedule whole instead of reading it at the scenario's Q)."""
+    import argparse
+
+    ns = argparse.Namespace(**vars(args))
+    ns.from_file = None
+    return ns

@@ -1,0 +1,92 @@
+"""Tuning over the envelope and the schedule's file form through the CLI (small sizes)."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jdsmc.cli import main
+from jdsmc.scenario import parse_scenario
+from tests.scenarios import scenario_toml
+
+ENVELOPE = {"grid": [2, 1], "heldout_points": 2, "knots": 2, "smoothness": 0.01}
+TUNING = {"steps": 3, "train_seeds": 2, "heldout_seeds": 3, "restarts": 2, "restart_pool": 0, "validation_seeds": 2,
+          "width_start": 0.5, "width_final": 0.01}
+
+
+def _text(**extra):
+    tables = {"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "actuator": {"limit": 20.0},
+              "tuning": TUNING, "envelope": ENVELOPE, **extra}
+    return scenario_toml(name="tinyenv", horizon=0.3, commands=("step",), tables=tables)
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("envtune")
+    (d / "env.toml").write_text(_text())
+    (d / "glide.toml").write_text(_text(glide={"start": [45.0, 8.0], "end": [30.0, 5.0]}))
+    assert main(["tune", "--scenario", str(d / "env.toml"), "--out", str(d / "out")]) == 0
+    return d
+
+
+def test_schedule_phase_starts_from_the_kept_fixed_gains(tmp_path):
+    from tuning.envelope import _loss, points, q_range, tune_envelope
+    from tuning.objective import objective, tuning_law
+    from jdsmc.envelope import training_points
+    from jdsmc.montecarlo import experiment
+    from jdsmc.schedule import log_q_knots
+
+    scn = parse_scenario(tomllib.loads(_text()))
+    res = tune_envelope(scn)
+    assert res.schedule.knots == 2 and len(res.restarts) == 2 and sum(r.get("chosen", False) for r in res.restarts) == 1
+    t = scn.tuning
+    z = np.asarray(scn.law.to_unconstrained(res.fixed, scn.T, {"g": 1.0}))
+    lq = log_q_knots(*q_range(scn), 2)
+    pts = points(*training_points(scn.envelope))
+    loss = _loss(scn, pts, lq, True, scn.envelope.smoothness, {"g": 1.0})
+    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final))
+    cost, _ = loss(jnp.asarray(np.tile(z, 2)), law, experiment(scn), objective(scn, 2 * len(pts.Q)), jax.random.key(t.seed),
+                   jnp.arange(2, dtype=jnp.uint32))
+    np.testing.assert_allclose(res.schedule_history[0]["cost"], float(cost), rtol=1e-9)
+
+
+def test_tune_writes_the_schedule_and_every_command_reads_it(tuned, capsys):
+    d = tuned
+    data = json.loads((d / "out" / "gains.json").read_text())
+    assert data["law"] == "improved" and len(data["schedule"]["knots"]) == 2 and len(data["schedule"]["Q_knots_Pa"]) == 2
+    rows = data["report"]["rows"]
+    assert set(rows) == {f"{g}/{m}_model" for g in ("paper", "fixed", "schedule") for m in ("scheduled", "fixed")}
+    assert all(np.isfinite(r["cost"]) for r in rows.values())
+    for png in ("envelope_paper.png", "envelope_schedule.png", "cost.png"):
+        assert (d / "out" / png).stat().st_size > 0
+    g = str(d / "out" / "gains.json")
+    assert main(["simulate", "--scenario", str(d / "env.toml"), "--from", g, "--out", str(d / "sim")]) == 0
+    assert main(["envelope", "--scenario", str(d / "env.toml"), "--from", g, "--grid", "2", "--seeds", "2", "--out", str(d / "map")]) == 0
+    assert "schedule" in json.loads((d / "map" / "envelope.json").read_text())
+    capsys.readouterr()
+    assert main(["glide", "--scenario", str(d / "glide.toml"), "--from", g, "--seeds", "2", "--out", str(d / "glide")]) == 0
+    out = capsys.readouterr().out
+    for name in ("paper", "fixed", "schedule"):
+        assert name in out
+    assert set(json.loads((d / "glide" / "glide.json").read_text())["rows"]) == {"paper", "fixed", "schedule"}
+
+
+def test_a_schedule_file_for_another_law_is_one_clear_error(tuned, capsys):
+    d = tuned
+    code = main(["simulate", "--scenario", str(d / "env.toml"), "--law", "pid", "--from", str(d / "out" / "gains.json"), "--out", str(d / "x")])
+    err = capsys.readouterr().err
+    assert code == 2 and "for law 'improved', not 'pid'" in err and len(err.strip().splitlines()) == 1
+    assert not (d / "x").exists()
+
+
+def test_bad_envelope_input_exits_2_with_nothing_written(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(_text(envelope={**ENVELOPE, "knots": 0}))
+    assert main(["tune", "--scenario", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "envelope.knots" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

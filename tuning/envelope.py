@@ -1,0 +1,260 @@
+r"""Tuning over the flight envelope (SPEC §11): fixed gains, then a gain schedule in ``log Q``.
+
+The training objective is the scenario's SPEC §9 cost of every (training point, training seed)
+pair, aggregated over all of them by the scenario's rule (CVaR by default): the training points
+are the ``[envelope]`` grid, every point sees the same seeds (common random numbers), and the
+controller's model at a point is the nominal plant there (or the scenario's, ``scheduled_model =
+false``). Two phases share the optimiser loop of :mod:`tuning.optimize` (checkpointed, resumable):
+
+1. **fixed gains** (one set everywhere): the scenario's parameters plus ``restarts - 1`` random
+   starts (the best of ``restart_pool`` scored candidates), all tuned at once; the one kept is the
+   best with ``sign`` on the validation seeds at the training points;
+2. **the schedule**: ``K`` knots (:mod:`jdsmc.schedule`) started from the kept fixed gains at every
+   knot, tuned on the same objective plus ``smoothness`` x the schedule's roughness, at the final
+   switching width throughout (the fixed phase already annealed it).
+
+Starting the schedule at the fixed gains means its training cost can only improve on them; whether
+that carries to held-out points is what :func:`envelope_report` measures: every candidate (the
+paper's gains, the fixed gains, the schedule) on the held-out points x held-out seeds with ``sign``,
+under the scheduled and the fixed model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.atmosphere import operating_point
+from jdsmc.envelope import heldout_points, point_params, point_plants, training_points
+from jdsmc.errors import ConfigError
+from jdsmc.laws import Law
+from jdsmc.montecarlo import experiment, seed_indices, seed_keys
+from jdsmc.scenario import Scenario
+from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
+from jdsmc.sharding import map_chunks
+from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
+from tuning.optimize import NoBoundedRunError, _fingerprint, _starts, check_tune, descend, make_step
+
+__all__ = ["EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Points:
+    """Operating points as the arrays a compiled program takes: ``h``, ``M``, ``V``, ``rho``, ``Q`` (P,)."""
+
+    h: np.ndarray
+    M: np.ndarray
+    V: np.ndarray
+    rho: np.ndarray
+    Q: np.ndarray
+
+    def arrays(self, dtype):
+        return tuple(jnp.asarray(v, dtype) for v in (self.V, self.rho, self.Q))
+
+
+def points(h, M) -> Points:
+    op = operating_point(h, M)
+    return Points(h=op.h_km.ravel(), M=op.mach.ravel(), V=op.V.ravel(), rho=op.rho.ravel(), Q=op.Q.ravel())
+
+
+def q_range(scn: Scenario) -> tuple[float, float]:
+    """The dynamic pressure over the ``[envelope]`` box (its corners: Q grows with M, falls with h)."""
+    env = scn.envelope
+    op = operating_point([env.h_km[1], env.h_km[0]], [env.mach[0], env.mach[1]])
+    return float(op.Q[0]), float(op.Q[1])
+
+
+def _require_envelope(scn: Scenario) -> None:
+    if scn.envelope is None:
+        raise ConfigError(f"scenario {scn.name} has no [envelope] table; use --scenario envelope, or add [envelope] to it")
+
+
+def _loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
+    """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` over the points x seeds, for
+    :func:`tuning.optimize.make_step`; ``z`` is the schedule's knots flattened (K n_free,)."""
+    K, T = len(log_q), scn.T
+    up = tuple(sorted(upper.items()))
+
+    def loss(z, law, exp, obj, key, seeds):
+        sched = GainSchedule(log_q=jnp.asarray(log_q, z.dtype), z=z.reshape(K, -1), upper=up)
+        keys = seed_keys(key, seeds)
+
+        def point(V, rho, Q):
+            e = point_plants(exp, V, rho, scheduled)
+            per_seed, terms, _ = seed_costs(e, obj, law, point_params(law, sched, Q, T), keys)
+            return per_seed, terms
+
+        per, terms = jax.vmap(point)(*pts.arrays(z.dtype))  # (P, S), each term (P,)
+        cost = aggregate(per.reshape(-1), obj) + smooth_w * smoothness(sched)
+        return cost, {k: (jnp.sum(v) if k == "diverged" else jnp.mean(v)) for k, v in terms.items()}
+
+    return loss
+
+
+@functools.partial(jax.jit, static_argnames=("scheduled",))
+def _costs(exp, obj, law: Law, params, pts, seeds, key, *, scheduled: bool):
+    keys = seed_keys(key, seeds)
+
+    def point(V, rho, Q):
+        e = point_plants(exp, V, rho, scheduled)
+        per_seed, _, div = seed_costs(e, obj, law, point_params(law, params, Q, exp.model.T), keys)
+        return per_seed, div
+
+    per, div = jax.vmap(point)(*pts)
+    return per.T, div.T  # (S, P): seeds lead, for map_chunks
+
+
+def envelope_costs(scn: Scenario, params, pts: Points, seeds, *, law: Law | None = None, scheduled: bool | None = None,
+                   chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Per (seed, point) costs ``(S, P)`` of ``params`` (a law's parameters or a
+    :class:`GainSchedule`) with the scenario's weights, and the divergence flags, on the seed
+    indices ``seeds`` of the tuning key, at the points ``pts`` (chunked over seeds)."""
+    _require_envelope(scn)
+    law = scn.law if law is None else law
+    scheduled = scn.envelope.scheduled_model if scheduled is None else scheduled
+    exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
+    dtype = exp.r.dtype
+    key = jax.random.key(scn.tuning.seed)
+    run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, scheduled=scheduled)  # noqa: E731
+    return map_chunks(run, seed_indices(seeds), chunk, mesh=None)
+
+
+@dataclasses.dataclass
+class EnvelopeTuneResult:
+    """The kept fixed gains, the schedule (and its knots' ``Q``), both phases' histories, the
+    restarts of the fixed phase, and the cost (wall time, objective evaluations)."""
+
+    fixed: object
+    schedule: GainSchedule
+    fixed_history: list[dict]
+    schedule_history: list[dict]
+    restarts: list[dict]
+    chosen: int
+    wall_s: float
+    compile_s: float
+    evaluations: int
+    training: Points
+
+
+def _describe(law: Law, T, log_q, upper):
+    K = len(log_q)
+
+    def describe(z):
+        z = np.asarray(z).reshape(K, -1)
+        rows = [law.as_dict(law.from_unconstrained(jnp.asarray(r), T, upper)) for r in z]
+        return rows[0] if K == 1 else {f"{n}_k{i}": v for i, r in enumerate(rows) for n, v in r.items()}
+
+    return describe
+
+
+def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int | None = None, knots: int | None = None,
+                  out: str | Path | None = None, resume: bool = False, progress=None) -> EnvelopeTuneResult:
+    """Tune fixed gains, then a ``knots``-knot schedule (default ``[envelope] knots``), over the
+    scenario's envelope (module docstring). With ``out``, each phase checkpoints to its own file
+    and ``resume=True`` continues from them."""
+    _require_envelope(scn)
+    env, t = scn.envelope, scn.tuning
+    steps = t.steps if steps is None else steps
+    n_train = t.train_seeds if train_seeds is None else train_seeds
+    K = env.knots if knots is None else knots
+    init = scn.params
+    check_tune(scn, steps, n_train, init)
+    log_q = log_q_knots(*q_range(scn), K)
+    pts = points(*training_points(env))
+    train = np.arange(n_train)
+    key = jax.random.key(t.seed)
+    law = tuning_law(scn)
+    upper = {"g": t.g_max} if "g" in law.free_names else {}
+    obj = objective(scn, n_train * len(pts.Q))
+    out = None if out is None else Path(out)
+    t0 = time.perf_counter()
+
+    def phase(name, lq, smooth_w, Z0, restarts, spec):
+        loss = _loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
+        ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=_describe(scn.law, scn.T, lq, upper))
+        meta = {**_fingerprint(scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
+        ckpt = None if out is None else out / f"checkpoint_{name}.npz"
+        report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))
+        Z, k, hist, compile_s, _ = descend(ts, jnp.asarray(Z0), steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=report)
+        runs = n_train * len(pts.Q) * len(scn.commands)
+        last = hist[-1] if hist else {}
+        div = [last.get(f"diverged_r{i}", last.get("diverged", 0)) for i in range(restarts)] if restarts > 1 else [last.get("diverged", 0)]
+        if hist and all(d >= runs for d in div):
+            raise NoBoundedRunError(f"envelope tuning ({name}): every training run diverged ({runs} of {runs}) at the final gains; start from gains that keep the loop bounded")
+        return np.asarray(Z), list(hist), compile_s
+
+    # phase 1: fixed gains, with restarts
+    fixed_loss = _loss(scn, pts, log_q[:1], env.scheduled_model, 0.0, upper)
+    final_law = law.replace(width=jnp.asarray(t.width_final, jnp.result_type(float)))
+    exp = experiment(scn)
+    seeds = jnp.asarray(train, jnp.uint32)
+    pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, exp, obj, key, seeds)[0]))
+    Z0, screened = _starts(scn, init, train, f=lambda Z: pool_cost(Z))
+    M = Z0.shape[0]
+    Zf, hist_f, compile_s = phase("fixed", log_q[:1], 0.0, Z0, M, t)
+    finals = [scn.law.from_unconstrained(jnp.asarray(z), scn.T, upper) for z in Zf]
+    bank = t.validation_start + np.arange(t.validation_seeds)
+    sign = scn.law.replace(switching="sign")
+    records = []
+    for i, p in enumerate(finals):
+        per, _ = envelope_costs(scn, p, pts, bank, law=sign) if M > 1 else (np.zeros(1), None)
+        v = aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha)
+        records.append({"restart": i, "init": scn.law.as_dict(scn.law.from_unconstrained(jnp.asarray(Z0[i]), scn.T, upper)),
+                        "params": scn.law.as_dict(p), "train_cost": hist_f[-1].get(f"cost_r{i}", hist_f[-1]["cost"]) if hist_f else float("nan"),
+                        "validation_cost": v if np.isfinite(v) else float("inf")})
+    chosen = int(np.argmin([r["validation_cost"] for r in records]))
+    records[chosen]["chosen"] = True
+
+    # phase 2: the schedule, from the kept fixed gains at every knot
+    if K == 1:
+        Zs, hist_s = Zf[chosen][None], []
+    else:
+        # the width is already annealed: the schedule starts where the fixed gains ended, at width_final
+        Zs, hist_s, _ = phase("schedule", log_q, env.smoothness, np.tile(Zf[chosen], K)[None], 1,
+                              dataclasses.replace(t, width_start=t.width_final))
+    sched = GainSchedule(log_q=jnp.asarray(log_q), z=jnp.asarray(Zs[0]).reshape(K, -1), upper=tuple(sorted(upper.items())))
+    return EnvelopeTuneResult(
+        fixed=scn.law.params_type(**scn.law.as_dict(finals[chosen])),
+        schedule=sched,
+        fixed_history=hist_f,
+        schedule_history=hist_s,
+        restarts=records if M > 1 else [],
+        chosen=chosen,
+        wall_s=time.perf_counter() - t0,
+        compile_s=compile_s,
+        evaluations=steps * (M + (K > 1)) + screened,
+        training=pts,
+    )
+
+
+def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None) -> dict:
+    """Every candidate (parameters or a schedule) on the held-out points x held-out seeds, with
+    ``sign``, under the scheduled and the fixed model: the scenario's aggregate over all (point,
+    seed) pairs, the mean, the worst point's mean, divergences, and the per-point means."""
+    _require_envelope(scn)
+    t = scn.tuning
+    n = t.heldout_seeds if seeds is None else seeds
+    pts = points(*heldout_points(scn.envelope))
+    bank = t.heldout_start + np.arange(n)
+    sign = scn.law.replace(switching="sign")
+    rows = {}
+    for name, params in candidates.items():
+        for scheduled in (True, False):
+            per, div = envelope_costs(scn, params, pts, bank, law=sign, scheduled=scheduled)
+            point_mean = per.mean(axis=0)
+            rows[f"{name}/{'scheduled' if scheduled else 'fixed'}_model"] = {
+                "gains": name, "model": "scheduled" if scheduled else "fixed",
+                "cost": aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha), "cost_mean": float(per.mean()),
+                "worst_point": {"h_km": float(pts.h[np.argmax(point_mean)]), "mach": float(pts.M[np.argmax(point_mean)]),
+                                "Q_Pa": float(pts.Q[np.argmax(point_mean)]), "cost_mean": float(point_mean.max())},
+                "n_diverged": int(div.sum()), "runs": int(div.size * len(scn.commands)), "per_point_mean": point_mean.tolist(),
+            }
+    return {"points": {"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, "seeds": n,
+            "aggregate": t.aggregate, "cvar_alpha": t.cvar_alpha, "rows": rows,
+            "schedule_json": {k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)}}

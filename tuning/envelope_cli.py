@@ -1,0 +1,90 @@
+"""``jdsmc tune --scenario envelope``: fixed gains and a gain schedule over the flight envelope,
+judged on held-out points x held-out seeds; writes gains.json (with the schedule) and envelope maps."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from jdsmc.cliargs import progress_bar
+
+__all__ = ["run_tune", "table"]
+
+
+def table(report: dict) -> str:
+    """The held-out table: one row per candidate and model."""
+    agg = report["aggregate"] + (f" {report['cvar_alpha']:g}" if report["aggregate"] == "cvar" else "")
+    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"]
+    for r in report["rows"].values():
+        w = r["worst_point"]
+        where = f"{w['h_km']:.1f}, {w['mach']:.2f}"
+        rows.append(f"{r['gains']:10s} {r['model']:9s} | {r['cost']:9.4f} {r['cost_mean']:7.4f} |"
+                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}")
+    return "\n".join(rows)
+
+
+def run_tune(args, scn) -> int:
+    import tuning.envelope as te
+    from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
+    from jdsmc.io import output_dir, write_csv, write_json
+    from jdsmc.plots import envelope_maps, save
+    from jdsmc.schedule import schedule_json
+    from tuning.optimize import TuneInterrupted
+    from tuning.plots import cost_figure
+
+    env, t = scn.envelope, scn.tuning
+    out = args.out_path
+    with output_dir(out, "tune", getattr(args, "argv", None)):
+        t0 = time.perf_counter()
+        bars = {}
+
+        def progress(phase, k, n, rec):
+            bar = bars.setdefault(phase, progress_bar(f"tune {phase}"))
+            bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
+
+        try:
+            res = te.tune_envelope(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+        except TuneInterrupted as err:
+            raise TuneInterrupted(f"{err}; continue with the same command and --resume") from None
+        tune_s = time.perf_counter() - t0
+        cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
+        report = te.envelope_report(scn, cands)
+        wall = time.perf_counter() - t0
+        law = scn.law
+        hist = [{"phase": "fixed", **h} for h in res.fixed_history] + [{"phase": "schedule", **h} for h in res.schedule_history]
+        cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
+        write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
+        write_json(out / "gains.json", {
+            "scenario": scn.name, "law": law.name, "tuned": law.as_dict(res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
+            "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
+                                                           "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
+                                                           "smoothness": env.smoothness},
+            "restarts": res.restarts, "evaluations": res.evaluations, "tune_wall_s": tune_s, "compile_s": res.compile_s, "wall_s": wall,
+            "report": report,
+        })
+        save(cost_figure(res.fixed_history), out / "cost.png")
+        # maps on a regular grid, the held-out points' seeds: the paper's gains against the schedule
+        n = 6
+        from jdsmc.envelope import envelope_grid
+
+        hs, ms = envelope_grid(env.h_km, env.mach, (n, n))
+        maps = {}
+        for name in ("paper", "schedule"):
+            maps[name] = envelope_monte_carlo(scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
+            save(envelope_maps(maps[name], (n, n), f"{law.name} {name} over {scn.name} (sign, 16 seeds)"), out / f"envelope_{name}.png")
+    print(f"scenario {scn.name}: law {law.name}, {len(training_points(env)[0])} training points x {t.train_seeds} seeds, fixed gains"
+          f" ({max(1, len(res.restarts))} restarts) then a {res.schedule.knots}-knot schedule in {tune_s:.1f} s; held-out:"
+          f" {len(heldout_points(env)[0])} points x {t.heldout_seeds} seeds, sign; total {wall:.1f} s")
+    print("fixed gains: " + ", ".join(f"{k} {v:.4g}" for k, v in law.as_dict(res.fixed).items()))
+    for i, row in enumerate(schedule_json(law, res.schedule, scn.T)["knots"]):
+        q = float(np.exp(np.asarray(res.schedule.log_q)[i]))
+        print(f"schedule knot {i} (Q {q / 1e3:6.2f} kPa): " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()))
+    print(table(report))
+    rows = report["rows"]
+    m = "scheduled" if env.scheduled_model else "fixed"
+    ratio = rows[f"schedule/{m}_model"]["cost"] / rows[f"fixed/{m}_model"]["cost"]
+    print(f"held-out {report['aggregate']}: schedule / fixed gains = {ratio:.3f}; fixed gains / paper = "
+          f"{rows[f'fixed/{m}_model']['cost'] / rows[f'paper/{m}_model']['cost']:.3f}")
+    print(f"wrote {out}/: gains.json (tuned = fixed gains, schedule), history.csv, cost.png, envelope_paper.png, envelope_schedule.png")
+    return 0
