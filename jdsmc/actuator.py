@@ -85,8 +85,9 @@ class TruePlant(NamedTuple):
     Fd: jax.Array  # (n,)
 
 
-def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None) -> TruePlant:
-    """The simulated plant, from a discrete one (no lag) or a continuous one (ZOH at ``T``)."""
+def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None, *, norm_bound: float | None = None) -> TruePlant:
+    """The simulated plant, from a discrete one (no lag) or a continuous one (ZOH at ``T``;
+    ``norm_bound``: a static bound on the ZOH's ``||[A B]||_1 T``, see :func:`jdsmc.plant.zoh`)."""
     if isinstance(plant, DiscretePlant):
         if lag_tau is not None:
             raise ConfigError(
@@ -96,12 +97,12 @@ def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None)
         return TruePlant(G=plant.G, Fu=plant.F, Fd=plant.F)
     A, B = jnp.asarray(plant.A), jnp.asarray(plant.B)
     if lag_tau is None:
-        G, F = zoh(A, B[:, None], T)
+        G, F = zoh(A, B[:, None], T, norm_bound=norm_bound)
         return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
     inv_tau = 1.0 / jnp.asarray(lag_tau, dtype=A.dtype)
     Aa = jnp.zeros((3, 3), A.dtype).at[:2, :2].set(A).at[:2, 2].set(B).at[2, 2].set(-inv_tau)
     Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
-    G, F = zoh(Aa, Ba, T)
+    G, F = zoh(Aa, Ba, T, norm_bound=norm_bound)
     return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
 
 

@@ -11,6 +11,7 @@ plant factors (common random numbers), so the maps differ only by the operating 
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -81,6 +82,18 @@ def point_params(law: Law, params, Q, T):
     return schedule_params(law, params, Q, T) if isinstance(params, GainSchedule) else params
 
 
+@functools.partial(jax.jit, static_argnames=("scheduled",))
+def _points_metrics(exp, law: Law, params, pts, keys, *, scheduled: bool):
+    """In-scan metrics (each (P, S, C)) and divergence flags at every point x seed: one program."""
+
+    def point(V, rho, Q):
+        e = point_plants(exp, V, rho, scheduled)
+        p = point_params(law, params, Q, exp.model.T)
+        return jax.vmap(lambda k: rollout_seed_metrics(e, law, p, k))(keys)
+
+    return jax.vmap(point)(*pts)
+
+
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
                          scheduled: bool = True) -> dict:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
@@ -103,13 +116,8 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     exp = experiment(scn)
     dtype = exp.r.dtype
     keys = seed_keys(jax.random.key(scn.seed), jnp.asarray(idx))
-
-    def point(V, rho, Q):
-        e = point_plants(exp, V, rho, scheduled)
-        p = point_params(law, params, Q, scn.T)
-        return jax.vmap(lambda k: rollout_seed_metrics(e, law, p, k))(keys)  # metrics (S, C), diverged (S, C)
-
-    metrics, diverged = jax.device_get(jax.jit(jax.vmap(point))(*(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))))
+    pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
+    metrics, diverged = jax.device_get(_points_metrics(exp, law, params, pts, keys, scheduled=scheduled))
     div = np.asarray(diverged, bool)  # (P, S, C)
     out = {"h_km": h_km, "mach": mach, "Q": op.Q, "V": op.V, "n_diverged": div.sum(axis=(1, 2)), "runs": div[0].size,
            "scheduled": scheduled, "seeds": seeds}

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.actuator import sample_actuator, true_plant
+from jdsmc.actuator import LAG_MIN, sample_actuator, true_plant
 from jdsmc.atmosphere import operating_point
 from jdsmc.disturbance import plant_at, plant_point
 from jdsmc.envelope import MAP_METRICS, point_params
@@ -47,7 +47,7 @@ from jdsmc.schedule import GainSchedule
 from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
 
-__all__ = ["GlidePath", "glide_path", "glide_control", "glide_loop", "glide_monte_carlo", "glide_trajectories", "Q_NOISE"]
+__all__ = ["GlidePath", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "glide_trajectories", "Q_NOISE"]
 
 Q_NOISE = 4  # the seed's sub-stream of the measured-Q noise (montecarlo.py uses 0-3)
 
@@ -94,7 +94,25 @@ def _measured_q(key, Q, q_noise):
     return jnp.maximum(Q * (1.0 + q_noise * n), 1e-3 * Q)
 
 
-def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: float, scheduled: bool, coef=None) -> LoopParams:
+def zoh_bound(scn: Scenario, path: GlidePath) -> float:
+    """A bound on ``||[A B]||_1 T`` of every true plant of the glide (any seed: the aero factors at
+    their largest, the shortest lag), so the per-step ZOH is sized before tracing
+    (:func:`jdsmc.plant.expm_bounded`)."""
+    unc = scn.uncertainty
+    grow = 1.0 + max(float(unc.cma), float(unc.cmw), float(unc.cmd))
+    worst = 0.0
+    for V, rho in ((path.V[0], path.rho[0]), (path.V[-1], path.rho[-1]), (path.V[np.argmax(path.Q)], path.rho[np.argmax(path.Q)])):
+        p = dataclasses.replace(scn.plant, V=float(V), rho=float(rho))
+        M = np.abs(np.concatenate([np.asarray(p.A), np.asarray(p.B)[:, None]], axis=1))
+        worst = max(worst, float(np.max(M.sum(axis=0))))  # columns of [A B]
+    # A(Q, V), B(Q) are monotone along a straight path in Q and V: its ends and the max-Q step bound it
+    taus = [max(float(t), LAG_MIN) for t in (scn.actuator.lag_tau, *(unc.lag_tau or ())) if t is not None]
+    lag = 2.0 / min(taus) if taus else 0.0  # the lag's column and row of the augmented plant
+    return 1.05 * scn.T * (grow * worst + lag)
+
+
+def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: float, scheduled: bool, coef=None,
+               norm_bound: float | None = None) -> LoopParams:
     """One seed's time-varying loop: its true plant at every step of the path (its aero factors
     and actuator sampled as :func:`jdsmc.montecarlo.seed_loop` samples them, when ``exp.uncertain``)
     and the law's per-step coefficients (``coef`` when shared by all seeds, else computed here at
@@ -108,7 +126,7 @@ def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: flo
 
     def truth(V, rho):
         p = dataclasses.replace(exp.plant, V=V, rho=rho)
-        return true_plant(p if u is None else plant_at(p, exp.uncertainty, u), T, act.lag_tau)
+        return true_plant(p if u is None else plant_at(p, exp.uncertainty, u), T, act.lag_tau, norm_bound=norm_bound)
 
     if coef is None:
         coef = glide_control(exp, law, params, V, rho, Q, _measured_q(key, Q, q_noise), scheduled)
@@ -132,14 +150,14 @@ def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float):
     return law, params, path, exp, arrays
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled",))
-def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled):
+@functools.partial(jax.jit, static_argnames=("scheduled", "bound"))
+def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled, bound):
     shared = None
     if q_noise is None:  # the path alone sets the model and the gains: once for every seed
         shared = glide_control(exp, law, params, *arrays, arrays[2], scheduled)
 
     def one(k):
-        lp = glide_loop(exp, law, params, k, arrays, 0.0 if q_noise is None else q_noise, scheduled, coef=shared)
+        lp = glide_loop(exp, law, params, k, arrays, 0.0 if q_noise is None else q_noise, scheduled, coef=shared, norm_bound=bound)
         return rollout_seed_metrics(exp, law, params, k, lp=lp)
 
     return jax.vmap(one)(seed_keys(key, seeds))
@@ -155,15 +173,16 @@ def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law |
     q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
     key = jax.random.key(scn.seed)
-    run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled)  # noqa: E731
+    bound = zoh_bound(scn, path)
+    run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
     metrics, diverged = map_chunks(run, seed_indices(np.arange(seeds), "glide seeds"), chunk, mesh=None)
     return {"metrics": {m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, "diverged": np.asarray(diverged, bool),
             "path": path, "uncertainty_scale": uncertainty_scale}
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled",))
-def _glide_traj(exp, law, params, arrays, key, q_noise, scheduled):
-    lp = glide_loop(exp, law, params, key, arrays, q_noise, scheduled)
+@functools.partial(jax.jit, static_argnames=("scheduled", "bound"))
+def _glide_traj(exp, law, params, arrays, key, q_noise, scheduled, bound):
+    lp = glide_loop(exp, law, params, key, arrays, q_noise, scheduled, norm_bound=bound)
     return rollout_seed(exp, law, params, key, lp=lp)
 
 
@@ -175,4 +194,5 @@ def glide_trajectories(scn: Scenario, params=None, seed: int = 0, *, law: Law | 
         exp = exp.replace(uncertain=False)
     key = jax.random.fold_in(jax.random.key(scn.seed), seed_indices([seed], "seed")[0])
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
-    return jax.device_get(_glide_traj(exp, law, params, arrays, key, jnp.asarray(scn.glide.q_noise, exp.r.dtype), scheduled=scheduled)), path
+    return jax.device_get(_glide_traj(exp, law, params, arrays, key, jnp.asarray(scn.glide.q_noise, exp.r.dtype), scheduled=scheduled,
+                                      bound=zoh_bound(scn, path))), path

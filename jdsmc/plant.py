@@ -15,6 +15,7 @@ that one can ``vmap`` over plant samples and differentiate with respect to aerod
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -163,11 +164,35 @@ def expm_small(M: jax.Array) -> jax.Array:
     return E
 
 
-def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
+def expm_bounded(M: jax.Array, norm_bound: float) -> jax.Array:
+    """``exp(M)`` for any ``M`` with ``||M||_1 <= norm_bound`` (a Python float known before
+    tracing): the scaling-and-squaring Taylor method of :func:`expm_small` with its squarings and
+    degree fixed from the bound (truncation below 1e-18 relative), so nothing is computed and then
+    discarded. What the glide uses for its N plants per seed (:mod:`jdsmc.glide`)."""
+    if not (np.isfinite(norm_bound) and 0 <= norm_bound <= EXPM_NORM_MAX):
+        raise ConfigError(f"expm_bounded: norm bound {norm_bound:g} must be finite and <= {EXPM_NORM_MAX:g}")
+    squarings = max(0, math.ceil(math.log2(max(norm_bound, 1e-300) / 0.5)))
+    x = norm_bound * 2.0**-squarings
+    degree, term = 1, x
+    while term > 1e-18 and degree < TAYLOR_DEGREE:  # x^(d+1)/(d+1)! bounds the remainder for x <= 1/2
+        degree += 1
+        term *= x / degree
+    eye = jnp.eye(M.shape[-1], dtype=M.dtype)
+    X = M * 2.0**-squarings
+    E = eye
+    for k in range(degree, 0, -1):
+        E = eye + (X @ E) / k
+    for _ in range(squarings):
+        E = E @ E
+    return E
+
+
+def zoh(A: jax.Array, Bs: jax.Array, T, *, norm_bound: float | None = None) -> tuple[jax.Array, jax.Array]:
     r"""Exact ZOH of ``xdot = A x + Bs w``: ``expm([[A, Bs], [0, 0]] T) = [[G, Fs], [0, I]]``.
 
     ``A`` (n, n), ``Bs`` (n, m); returns ``G`` (n, n) and ``Fs`` (n, m). Differentiable in ``A``,
-    ``Bs`` and ``T`` (:func:`expm_small`), so gradients reach plant parameters.
+    ``Bs`` and ``T`` (:func:`expm_small`), so gradients reach plant parameters. ``norm_bound``: a
+    known bound on ``||[A Bs]||_1 T`` (:func:`expm_bounded`: the same method, sized statically).
     """
     n, m = Bs.shape
     vals = concrete(A, Bs, T)
@@ -181,7 +206,7 @@ def zoh(A: jax.Array, Bs: jax.Array, T) -> tuple[jax.Array, jax.Array]:
             )
     M = jnp.zeros((n + m, n + m), dtype=jnp.result_type(A, Bs, T))
     M = M.at[:n, :n].set(A).at[:n, n:].set(Bs)
-    E = expm_small(M * T)
+    E = expm_small(M * T) if norm_bound is None else expm_bounded(M * T, norm_bound)
     return E[:n, :n], E[:n, n:]
 
 

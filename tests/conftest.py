@@ -33,3 +33,18 @@ from hypothesis import settings  # noqa: E402
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Under pytest-xdist (``-n 2``, pyproject's addopts) with ``--dist loadgroup``: the tests of a
+    module that uses a module- or session-scoped fixture run on one worker, so that fixture (a
+    small tune, a Monte Carlo) is computed once; every other test is handed out one at a time."""
+    import pytest
+
+    fm = session._fixturemanager
+    for item in items:
+        for name in getattr(item, "fixturenames", ()):
+            defs = fm.getfixturedefs(name, item)
+            if defs and defs[-1].scope in ("module", "session") and defs[-1].baseid:
+                item.add_marker(pytest.mark.xdist_group(item.path.stem))
+                break

@@ -10,7 +10,6 @@ def sign(s):
 def simulate_numpy(Gm, Fm, Gt, Ft, T, c1, c2, q, eps, g, r, rd, d, x0, sw=sign):
     """A time-varying loop when the matrices carry a leading time axis (Gm (N, 2, 2), Fm (N, 2),
     ...) and the gains are arrays (N,): step k uses entry k of each."""
-    N = len(r)
     per_step = {name: np.ndim(v) == nd + 1 for name, v, nd in
                 (("Gm", Gm, 2), ("Fm", Fm, 1), ("Gt", Gt, 2), ("Ft", Ft, 1), ("c1", c1, 0), ("c2", c2, 0), ("q", q, 0), ("eps", eps, 0), ("g", g, 0))}
     if any(per_step.values()):
@@ -27,6 +26,7 @@ def _loop(at, T, r, rd, d, x0, sw):
     e_prev = 0.0
     dhat = 0.0
     R_prev = np.array([r[0], rd[0]])
+    s_target = 0.0  # set at the end of step 0, first used at step 1
     out = {k: np.zeros(N) for k in ("alpha", "omega", "u", "s", "dhat", "theta", "e")}
     for k in range(N):
         p = at(k)

@@ -30,29 +30,37 @@ def tuned(tmp_path_factory):
     d = tmp_path_factory.mktemp("envtune")
     (d / "env.toml").write_text(_text())
     (d / "glide.toml").write_text(_text(glide={"start": [45.0, 8.0], "end": [30.0, 5.0]}))
-    assert main(["tune", "--scenario", str(d / "env.toml"), "--out", str(d / "out")]) == 0
+    assert main(["tune", "--scenario", str(d / "env.toml"), "--out", str(d / "out"), "--no-maps"]) == 0  # the maps: test_envelope's CLI test
     return d
 
 
-def test_schedule_phase_starts_from_the_kept_fixed_gains(tmp_path):
-    from tuning.envelope import _loss, points, q_range, tune_envelope
-    from tuning.objective import objective, tuning_law
+def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
+    """The schedule's first training cost is the envelope loss of the kept fixed gains at every
+    knot, at the final width (zero roughness): the schedule can only start where fixed gains end."""
+    import csv
+
     from jdsmc.envelope import training_points
     from jdsmc.montecarlo import experiment
     from jdsmc.schedule import log_q_knots
+    from tuning.envelope import _loss, points, q_range
+    from tuning.objective import objective, tuning_law
 
     scn = parse_scenario(tomllib.loads(_text()))
-    res = tune_envelope(scn)
-    assert res.schedule.knots == 2 and len(res.restarts) == 2 and sum(r.get("chosen", False) for r in res.restarts) == 1
+    data = json.loads((tuned / "out" / "gains.json").read_text())
+    assert len(data["restarts"]) == 2 and sum(r.get("chosen", False) for r in data["restarts"]) == 1
+    with open(tuned / "out" / "history.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["phase"] for r in rows] == ["fixed"] * 3 + ["fixed_continued"] * 3 + ["schedule"] * 3
     t = scn.tuning
-    z = np.asarray(scn.law.to_unconstrained(res.fixed, scn.T, {"g": 1.0}))
-    lq = log_q_knots(*q_range(scn), 2)
+    kept = next(r for r in data["restarts"] if r.get("chosen"))["params"]  # phase 1's kept gains: where both continuations start
+    z = np.asarray(scn.law.to_unconstrained(scn.law.params(**kept), scn.T, {"g": 1.0}))
     pts = points(*training_points(scn.envelope))
-    loss = _loss(scn, pts, lq, True, scn.envelope.smoothness, {"g": 1.0})
+    loss = _loss(scn, pts, log_q_knots(*q_range(scn), 2), True, scn.envelope.smoothness, {"g": 1.0})
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final))
     cost, _ = loss(jnp.asarray(np.tile(z, 2)), law, experiment(scn), objective(scn, 2 * len(pts.Q)), jax.random.key(t.seed),
                    jnp.arange(2, dtype=jnp.uint32))
-    np.testing.assert_allclose(res.schedule_history[0]["cost"], float(cost), rtol=1e-9)
+    np.testing.assert_allclose(float(rows[6]["cost"]), float(cost), rtol=1e-6)  # the CSV keeps ~7 digits
+    np.testing.assert_allclose(float(rows[3]["cost"]), float(cost), rtol=1e-6)  # the fixed continuation starts there too (roughness 0)
 
 
 def test_tune_writes_the_schedule_and_every_command_reads_it(tuned, capsys):
@@ -62,8 +70,7 @@ def test_tune_writes_the_schedule_and_every_command_reads_it(tuned, capsys):
     rows = data["report"]["rows"]
     assert set(rows) == {f"{g}/{m}_model" for g in ("paper", "fixed", "schedule") for m in ("scheduled", "fixed")}
     assert all(np.isfinite(r["cost"]) for r in rows.values())
-    for png in ("envelope_paper.png", "envelope_schedule.png", "cost.png"):
-        assert (d / "out" / png).stat().st_size > 0
+    assert (d / "out" / "cost.png").stat().st_size > 0
     g = str(d / "out" / "gains.json")
     assert main(["simulate", "--scenario", str(d / "env.toml"), "--from", g, "--out", str(d / "sim")]) == 0
     assert main(["envelope", "--scenario", str(d / "env.toml"), "--from", g, "--grid", "2", "--seeds", "2", "--out", str(d / "map")]) == 0

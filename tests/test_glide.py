@@ -12,7 +12,7 @@ import pytest
 import scipy.linalg
 
 from jdsmc.errors import ConfigError
-from jdsmc.glide import glide_loop, glide_monte_carlo, glide_path, glide_trajectories
+from jdsmc.glide import glide_loop, glide_monte_carlo, glide_path, glide_trajectories, zoh_bound
 from jdsmc.montecarlo import experiment, monte_carlo
 from jdsmc.plant import PitchPlant
 from jdsmc.scenario import parse_scenario
@@ -26,28 +26,55 @@ def _glide(start=(45.0, 8.0), end=(30.0, 5.0), horizon=0.5, tables=None, **glide
     return parse_scenario(tomllib.loads(scenario_toml(horizon=horizon, commands=("sine",), tables=t)))
 
 
-def _zoh_scipy(V, rho, T):
-    """The exact ZOH of the pitch plant at (V, rho), by scipy's expm."""
+def _zoh_scipy(V, rho, T, factors=(1.0, 1.0, 1.0), tau=None):
+    """The exact ZOH of the pitch plant at (V, rho), its Cma, Cmw, Cmd entries scaled by
+    ``factors``, with a first-order actuator lag ``tau`` (state delta), by scipy's expm:
+    ``(G, Fu, Fd)``."""
     p = PitchPlant(V=V, rho=rho)
-    A, B = np.asarray(p.A), np.asarray(p.B)
-    M = np.zeros((3, 3))
-    M[:2, :2], M[:2, 2] = A, B
+    A, B = np.array(p.A), np.array(p.B)
+    A[1, 0] *= factors[0]
+    A[1, 1] *= factors[1]
+    B[1] *= factors[2]
+    if tau is None:
+        Aa, Ba = A, np.stack([B, B], axis=1)
+    else:
+        Aa = np.zeros((3, 3))
+        Aa[:2, :2], Aa[:2, 2], Aa[2, 2] = A, B, -1.0 / tau
+        Ba = np.zeros((3, 2))
+        Ba[2, 0], Ba[:2, 1] = 1.0 / tau, B
+    n = Aa.shape[0]
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n], M[:n, n:] = Aa, Ba
     E = scipy.linalg.expm(M * T)
-    return E[:2, :2], E[:2, 2]
+    return E[:n, :n], E[:n, n], E[:n, n + 1]
 
 
-def test_per_step_discretisation_is_exact_against_scipy_expm():
-    scn = _glide(horizon=1.0)
+@pytest.mark.parametrize("tables", [{}, {"uncertainty": {"cma": 0.4, "cmw": 0.6, "cmd": 0.3}}, {"actuator": {"lag_tau": 0.002}}],
+                         ids=["nominal", "uncertain", "lag"])
+def test_per_step_discretisation_is_exact_against_scipy_expm(tables):
+    """Every step's true plant (the seed's aero factors, the lag) against scipy's expm: 1e-9."""
+    from jdsmc.disturbance import plant_point
+    from jdsmc.montecarlo import PLANT
+
+    scn = _glide(horizon=1.0, tables=tables)
     path = glide_path(scn)
     exp = experiment(scn)
+    key = jax.random.key(0)
     V, rho, Q = (jnp.asarray(v) for v in (path.V, path.rho, path.Q))
-    lp = glide_loop(exp, scn.law, scn.params, jax.random.key(0), (V, rho, Q), 0.0, True)
+    bound = zoh_bound(scn, path)  # sized statically: no squarings, a short Taylor polynomial here
+    lp = glide_loop(exp, scn.law, scn.params, key, (V, rho, Q), 0.0, True, norm_bound=bound)
     G = np.asarray(lp.plant.G)
-    assert G.shape == (scn.N, 2, 2)
+    n = 3 if "actuator" in tables else 2
+    assert G.shape == (scn.N, n, n)
+    factors = (1.0, 1.0, 1.0)
+    if "uncertainty" in tables:
+        u = np.asarray(plant_point(jax.random.fold_in(key, PLANT)))
+        factors = tuple(1.0 + np.array([0.4, 0.6, 0.3]) * u)
     for k in (0, 57, scn.N // 2, scn.N - 1):
-        Gs, Fs = _zoh_scipy(path.V[k], path.rho[k], scn.T)
+        Gs, Fu, Fd = _zoh_scipy(path.V[k], path.rho[k], scn.T, factors, tables.get("actuator", {}).get("lag_tau"))
         np.testing.assert_allclose(G[k], Gs, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(np.asarray(lp.plant.Fu)[k], Fs, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(lp.plant.Fu)[k], Fu, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(lp.plant.Fd)[k], Fd, rtol=0, atol=1e-9)
     # the path itself: the line from start to end over the horizon
     assert path.h[0] == 45.0 and path.M[0] == 8.0
     np.testing.assert_allclose([path.h[-1], path.M[-1]], [45 - 15 * (scn.N - 1) / scn.N, 8 - 3 * (scn.N - 1) / scn.N])
@@ -64,7 +91,7 @@ def test_scheduled_glide_matches_an_independent_time_varying_numpy_loop():
     sched = GainSchedule(log_q=jnp.asarray(lq), z=jnp.asarray(z0 + 0.3 * rng.standard_normal((3, z0.size))), upper=(("g", 1.0),))
     traj, path = glide_trajectories(scn, sched, 0, law=law)
     gains = [law.as_dict(schedule_params(law, sched, q, scn.T)) for q in path.Q]
-    G, F = zip(*(_zoh_scipy(v, r, scn.T) for v, r in zip(path.V, path.rho, strict=True)), strict=True)
+    G, F, _ = zip(*(_zoh_scipy(v, r, scn.T) for v, r in zip(path.V, path.rho, strict=True)), strict=True)
     G, F = np.stack(G), np.stack(F)
     col = lambda n: np.array([g[n] for g in gains])  # noqa: E731
     assert np.ptp(col("c1")) > 0.01 and np.ptp(col("q")) > 0.01  # the gains do change along the path

@@ -46,17 +46,21 @@ SCRIPT = textwrap.dedent(
 
 SCN = scenario_toml(
     horizon=0.4,
-    tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "tuning": {"train_seeds": 8, "restarts": 2, "restart_pool": 4, "validation_seeds": 2}},
+    tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}, "tuning": {"train_seeds": 8, "restarts": 1}},
 )
 
 
-def _run(devices: int) -> dict:
+def _start(devices: int) -> subprocess.Popen:
     env = dict(os.environ)
     env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
     env["PYTHONPATH"] = os.pathsep.join([os.path.dirname(os.path.abspath(__file__)), env.get("PYTHONPATH", "")])
-    p = subprocess.run([sys.executable, "-c", SCRIPT, SCN], capture_output=True, text=True, env=env, timeout=600)
-    assert p.returncode == 0, p.stderr[-2000:]
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return subprocess.Popen([sys.executable, "-c", SCRIPT, SCN], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _result(p: subprocess.Popen) -> dict:
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err[-2000:]
+    return json.loads(out.strip().splitlines()[-1])
 
 
 COLLECTIVES = ("all-reduce(", "all-gather(", "collective-permute(", "all-to-all(", "reduce-scatter(")
@@ -85,7 +89,8 @@ def collectives_in_loops(hlo: str) -> list[str]:
 
 
 def test_one_and_four_devices_agree_bitwise():
-    one, four = _run(1), _run(4)
+    p1, p4 = _start(1), _start(4)  # both at once
+    one, four = _result(p1), _result(p4)
     assert one["devices"] == 1 and four["devices"] == 4
     np.testing.assert_array_equal(np.asarray(four["alpha"]), np.asarray(one["alpha"]))
     np.testing.assert_array_equal(np.asarray(four["u"]), np.asarray(one["u"]))

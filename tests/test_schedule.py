@@ -14,7 +14,15 @@ from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Gains
 from jdsmc.scenario import EnvelopeSpec, load_scenario, parse_scenario
-from jdsmc.schedule import GainSchedule, fixed_schedule, log_q_knots, schedule_from_json, schedule_json, schedule_params, smoothness
+from jdsmc.schedule import (
+    GainSchedule,
+    fixed_schedule,
+    log_q_knots,
+    schedule_from_json,
+    schedule_json,
+    schedule_params,
+    smoothness,
+)
 from tests.scenarios import PAPER, scenario_toml
 
 LAW = laws.IMPROVED

@@ -9,14 +9,15 @@ false``). Two phases share the optimiser loop of :mod:`tuning.optimize` (checkpo
 1. **fixed gains** (one set everywhere): the scenario's parameters plus ``restarts - 1`` random
    starts (the best of ``restart_pool`` scored candidates), all tuned at once; the one kept is the
    best with ``sign`` on the validation seeds at the training points;
-2. **the schedule**: ``K`` knots (:mod:`jdsmc.schedule`) started from the kept fixed gains at every
-   knot, tuned on the same objective plus ``smoothness`` x the schedule's roughness, at the final
-   switching width throughout (the fixed phase already annealed it).
+2. from the kept fixed gains, at the final switching width (phase 1 annealed it), with the same
+   budget each: **the fixed gains continued** (``K = 1``), and **the schedule**: ``K`` knots
+   (:mod:`jdsmc.schedule`) started from the kept gains at every knot, tuned on the same objective
+   plus ``smoothness`` x the schedule's roughness. The reported fixed gains are the continued ones,
+   so the schedule's advantage is not just more steps of descent.
 
-Starting the schedule at the fixed gains means its training cost can only improve on them; whether
-that carries to held-out points is what :func:`envelope_report` measures: every candidate (the
-paper's gains, the fixed gains, the schedule) on the held-out points x held-out seeds with ``sign``,
-under the scheduled and the fixed model.
+Whether the schedule's training advantage carries to points it never saw is what
+:func:`envelope_report` measures: every candidate (the paper's gains, the fixed gains, the
+schedule) on the held-out points x held-out seeds with ``sign``, under the scheduled and the fixed model.
 """
 
 from __future__ import annotations
@@ -127,12 +128,14 @@ def envelope_costs(scn: Scenario, params, pts: Points, seeds, *, law: Law | None
 
 @dataclasses.dataclass
 class EnvelopeTuneResult:
-    """The kept fixed gains, the schedule (and its knots' ``Q``), both phases' histories, the
-    restarts of the fixed phase, and the cost (wall time, objective evaluations)."""
+    """The fixed gains (continued), the schedule, each phase's history (phase 1 ``fixed``, then
+    ``continued`` and ``schedule``), the restarts of phase 1, and the cost (wall time, objective
+    evaluations)."""
 
     fixed: object
     schedule: GainSchedule
     fixed_history: list[dict]
+    continued_history: list[dict]
     schedule_history: list[dict]
     restarts: list[dict]
     chosen: int
@@ -211,24 +214,28 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     chosen = int(np.argmin([r["validation_cost"] for r in records]))
     records[chosen]["chosen"] = True
 
-    # phase 2: the schedule, from the kept fixed gains at every knot
+    # phase 2, from the kept fixed gains, at the already annealed width_final and with the same
+    # budget each: the fixed gains continued (K = 1), and the schedule (the kept gains at every knot).
+    # Comparing the two separates what the schedule buys from what more descent buys.
+    final = dataclasses.replace(t, width_start=t.width_final)
+    Zc, hist_c, _ = phase("fixed_continued", log_q[:1], 0.0, Zf[chosen][None], 1, final)
     if K == 1:
-        Zs, hist_s = Zf[chosen][None], []
+        Zs, hist_s = Zc, []
     else:
-        # the width is already annealed: the schedule starts where the fixed gains ended, at width_final
-        Zs, hist_s, _ = phase("schedule", log_q, env.smoothness, np.tile(Zf[chosen], K)[None], 1,
-                              dataclasses.replace(t, width_start=t.width_final))
+        Zs, hist_s, _ = phase("schedule", log_q, env.smoothness, np.tile(Zf[chosen], K)[None], 1, final)
     sched = GainSchedule(log_q=jnp.asarray(log_q), z=jnp.asarray(Zs[0]).reshape(K, -1), upper=tuple(sorted(upper.items())))
+    fixed = scn.law.from_unconstrained(jnp.asarray(Zc[0]), scn.T, upper)
     return EnvelopeTuneResult(
-        fixed=scn.law.params_type(**scn.law.as_dict(finals[chosen])),
+        fixed=scn.law.params_type(**scn.law.as_dict(fixed)),
         schedule=sched,
         fixed_history=hist_f,
+        continued_history=hist_c,
         schedule_history=hist_s,
         restarts=records if M > 1 else [],
         chosen=chosen,
         wall_s=time.perf_counter() - t0,
         compile_s=compile_s,
-        evaluations=steps * (M + (K > 1)) + screened,
+        evaluations=steps * (M + 1 + (K > 1)) + screened,
         training=pts,
     )
 

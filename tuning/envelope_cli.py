@@ -52,7 +52,8 @@ def run_tune(args, scn) -> int:
         report = te.envelope_report(scn, cands)
         wall = time.perf_counter() - t0
         law = scn.law
-        hist = [{"phase": "fixed", **h} for h in res.fixed_history] + [{"phase": "schedule", **h} for h in res.schedule_history]
+        hist = [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),
+                                                      ("schedule", res.schedule_history)) for h in hs]
         cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
         write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
         write_json(out / "gains.json", {
@@ -64,17 +65,17 @@ def run_tune(args, scn) -> int:
             "report": report,
         })
         save(cost_figure(res.fixed_history), out / "cost.png")
-        # maps on a regular grid, the held-out points' seeds: the paper's gains against the schedule
-        n = 6
-        from jdsmc.envelope import envelope_grid
+        if not args.no_maps:  # on a 6 x 6 grid, 16 seeds: the paper's gains against the schedule
+            from jdsmc.envelope import envelope_grid
 
-        hs, ms = envelope_grid(env.h_km, env.mach, (n, n))
-        maps = {}
-        for name in ("paper", "schedule"):
-            maps[name] = envelope_monte_carlo(scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
-            save(envelope_maps(maps[name], (n, n), f"{law.name} {name} over {scn.name} (sign, 16 seeds)"), out / f"envelope_{name}.png")
+            n = (6, 6)
+            hs, ms = envelope_grid(env.h_km, env.mach, n)
+            for name in ("paper", "schedule"):
+                res_map = envelope_monte_carlo(scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
+                save(envelope_maps(res_map, n, f"{law.name} {name} over {scn.name} (sign, 16 seeds)"), out / f"envelope_{name}.png")
     print(f"scenario {scn.name}: law {law.name}, {len(training_points(env)[0])} training points x {t.train_seeds} seeds, fixed gains"
-          f" ({max(1, len(res.restarts))} restarts) then a {res.schedule.knots}-knot schedule in {tune_s:.1f} s; held-out:"
+          f" ({max(1, len(res.restarts))} restarts), then from them, with the same budget each, the fixed gains continued and a"
+          f" {res.schedule.knots}-knot schedule in {tune_s:.1f} s; held-out:"
           f" {len(heldout_points(env)[0])} points x {t.heldout_seeds} seeds, sign; total {wall:.1f} s")
     print("fixed gains: " + ", ".join(f"{k} {v:.4g}" for k, v in law.as_dict(res.fixed).items()))
     for i, row in enumerate(schedule_json(law, res.schedule, scn.T)["knots"]):
@@ -86,5 +87,6 @@ def run_tune(args, scn) -> int:
     ratio = rows[f"schedule/{m}_model"]["cost"] / rows[f"fixed/{m}_model"]["cost"]
     print(f"held-out {report['aggregate']}: schedule / fixed gains = {ratio:.3f}; fixed gains / paper = "
           f"{rows[f'fixed/{m}_model']['cost'] / rows[f'paper/{m}_model']['cost']:.3f}")
-    print(f"wrote {out}/: gains.json (tuned = fixed gains, schedule), history.csv, cost.png, envelope_paper.png, envelope_schedule.png")
+    maps = "" if args.no_maps else ", envelope_paper.png, envelope_schedule.png"
+    print(f"wrote {out}/: gains.json (tuned = fixed gains, schedule), history.csv, cost.png{maps}")
     return 0

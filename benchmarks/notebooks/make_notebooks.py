@@ -86,6 +86,33 @@ NOTEBOOKS = {
                  "ax.set_xlabel('uncertainty scale (1 = Cma ±30 %, Cmd ±20 %, Cmw ±50 %)'); ax.set_ylabel('fraction of seeds diverged'); ax.legend(); ax.grid(alpha=0.3)\n"
                  "print(rates)\nfig"),
     ],
+    "flight_envelope.ipynb": [
+        ("md", "# Flight envelope\nThe paper tunes one flight condition (35 km, 1950 m/s). Here: the default envelope of SPEC §11 "
+               "(30-45 km, Mach 5-8, Q 2.6-53.6 kPa), fixed gains and a 4-knot gain schedule in log Q tuned over a 4 x 4 grid, "
+               "judged on held-out points x held-out seeds with `sign`, then a glide from (45 km, M 8) to (30 km, M 5) at 1.33x the "
+               "plant uncertainty. `jdsmc tune --scenario envelope` and `jdsmc glide --from gains.json` write the same as files."),
+        ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\n"
+                 "from jdsmc import load_scenario\nfrom jdsmc.envelope import envelope_grid, envelope_monte_carlo\n"
+                 "from jdsmc.glide import glide_monte_carlo, glide_trajectories\nfrom jdsmc.plots import envelope_maps, glide_figure\n"
+                 "from tuning.envelope import tune_envelope, envelope_report\nfrom tuning.envelope_cli import table"),
+        ("code", "scn = load_scenario('envelope')\nif SMALL:\n"
+                 "    scn = scn.replace(horizon=0.5, steady_start=0.25,\n"
+                 "                      tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=3, restarts=2, restart_pool=0, validation_seeds=2),\n"
+                 "                      envelope=dataclasses.replace(scn.envelope, grid=(2, 1), heldout_points=2, knots=2))\n"
+                 "res = tune_envelope(scn)\nprint(f'{res.wall_s:.1f} s; fixed gains', scn.law.as_dict(res.fixed))"),
+        ("code", "report = envelope_report(scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(table(report))"),
+        ("code", "n = 2 if SMALL else 6\nh, M = envelope_grid(scn.envelope.h_km, scn.envelope.mach, (n, n))\n"
+                 "sign = scn.law.replace(switching='sign')\n"
+                 "for name, p in (('paper', scn.params), ('schedule', res.schedule)):\n"
+                 "    display(envelope_maps(envelope_monte_carlo(scn, p, h, M, 2 if SMALL else 16, law=sign), (n, n), f'{name} over the envelope'))"),
+        ("code", "glide = load_scenario('glide')\nif SMALL:\n    glide = glide.replace(horizon=0.5, steady_start=0.25)\n"
+                 "cands = {'paper': glide.params, 'fixed': res.fixed, 'schedule': res.schedule}\n"
+                 "for name, p in cands.items():\n"
+                 "    r = glide_monte_carlo(glide, p, 4 if SMALL else 64, law=sign)\n"
+                 "    print(f\"{name:9s} IAE {r['metrics']['iae'].mean():.4f}  TV(u)/s {r['metrics']['tv_u_per_s'].mean():.2f}  diverged {int(r['diverged'].sum())}/{r['diverged'].size}\")\n"
+                 "runs = {name: glide_trajectories(glide, p, 0, law=sign)[0] for name, p in cands.items()}\n"
+                 "glide_figure(runs, glide_trajectories(glide, glide.params, 0)[1], 1, 'step')"),
+    ],
     "performance.ipynb": [
         ("md", "# Performance\nMonte Carlo throughput of the JAX simulator against the NumPy and Numba baselines of "
                "`benchmarks/throughput.py` (same process). Full-size numbers: `python benchmarks/throughput.py`."),
