@@ -57,14 +57,12 @@ def tiny(tmp_path):
 
 def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     full = tmp_path / "full"
-    uninterrupted = subprocess.Popen(_tune_cmd(tiny, full), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # beside the killed one
+    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)
     killed = tmp_path / "killed"
     proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     step = _wait_for_checkpoint(proc, killed / "checkpoint.npz")
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
-    _, err = uninterrupted.communicate(timeout=600)
-    assert uninterrupted.returncode == 0, err[-2000:]
     assert step < 300
     assert not (killed / "gains.json").exists()
     assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind

@@ -97,7 +97,7 @@ NOTEBOOKS = {
                  "from tuning.envelope import tune_envelope, envelope_report\nfrom tuning.envelope_cli import table"),
         ("code", "scn = load_scenario('envelope')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=0.5, steady_start=0.25,\n"
-                 "                      tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=3, restarts=2, restart_pool=0, validation_seeds=2),\n"
+                 "                      tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0),\n"
                  "                      envelope=dataclasses.replace(scn.envelope, grid=(2, 1), heldout_points=2, knots=2))\n"
                  "res = tune_envelope(scn)\nprint(f'{res.wall_s:.1f} s; fixed gains', scn.law.as_dict(res.fixed))"),
         ("code", "report = envelope_report(scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(table(report))"),
