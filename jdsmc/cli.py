@@ -15,6 +15,7 @@ from pathlib import Path
 from jdsmc.budget import CSV_BYTES_PER_VALUE
 from jdsmc.cliargs import (
     Parser,
+    add_distributed,
     add_run_options,
     check_out_dir,
     dry_run,
@@ -138,6 +139,7 @@ def _add_montecarlo(sub) -> None:
     add_run_options(m, "robust")
     m.add_argument("--seeds", type=positive_int("seeds", 2**32 + 1), help="number of seeds (default: the scenario's)")
     m.add_argument("--chunk", type=positive_int("chunk"), help="seeds per compiled batch (memory bound)")
+    add_distributed(m)
     m.set_defaults(run=run_montecarlo)
 
 
@@ -186,6 +188,30 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+def _run_distributed(args) -> int:
+    """Join the multi-process run; process 0 runs as usual, the others compute the same with their
+    files going to a scratch directory (removed) and their prints discarded."""
+    import contextlib
+    import io
+    import shutil
+    import tempfile
+
+    from jdsmc.distributed import initialize, is_main
+
+    if not args.distributed:
+        raise ConfigError("--coordinator / --num-processes / --process-id need --distributed")
+    initialize(args.coordinator, args.num_processes, args.process_id)
+    if is_main():
+        return args.run(args)
+    scratch = tempfile.mkdtemp(prefix="jdsmc-worker-")
+    try:
+        args.out = str(Path(scratch) / "out")
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            return args.run(args)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _enable_compilation_cache()
@@ -194,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
             return run_bench(argparse.Namespace(rest=argv[1:]))
         args = build_parser().parse_args(argv)
         args.argv = list(argv)
+        if getattr(args, "distributed", False) or getattr(args, "coordinator", None) or getattr(args, "num_processes", None) is not None:
+            return _run_distributed(args)
         return args.run(args)
     except ConfigError as err:
         print(f"jdsmc: error: {_one_line(str(err))}", file=sys.stderr)

@@ -22,6 +22,7 @@ __all__ = [
     "progress_bar",
     "parse_params",
     "add_run_options",
+    "add_distributed",
     "scenario_from_args",
     "schedule_from_args",
     "gains_from_file",
@@ -133,6 +134,15 @@ def add_run_options(sp, default_scenario: str, *, out_required: bool = True, fro
     if out_required:
         sp.add_argument("--out", required=True, help="output directory")
     add_dry_run(sp)
+
+
+def add_distributed(sp) -> None:
+    """``--distributed`` and its explicit coordinates (:mod:`jdsmc.distributed`)."""
+    sp.add_argument("--distributed", action="store_true",
+                    help="one run over several processes / hosts (jax.distributed; SLURM and Open MPI are detected); only process 0 writes --out")
+    sp.add_argument("--coordinator", help="with --distributed: HOST:PORT of process 0 (else detected)")
+    sp.add_argument("--num-processes", type=positive_int("num-processes", 4097), help="with --distributed: how many processes")
+    sp.add_argument("--process-id", type=int_at_least(0, "process-id", 4096), help="with --distributed: this process's index, 0 .. N-1")
 
 
 def add_dry_run(sp) -> None:

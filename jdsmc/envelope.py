@@ -24,6 +24,7 @@ from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, see
 from jdsmc.plant import PitchPlant, discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params
+from jdsmc.sharding import map_chunks, seed_mesh
 
 __all__ = ["envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
 
@@ -83,15 +84,17 @@ def point_params(law: Law, params, Q, T):
 
 
 @functools.partial(jax.jit, static_argnames=("scheduled",))
-def _points_metrics(exp, law: Law, params, pts, keys, *, scheduled: bool):
-    """In-scan metrics (each (P, S, C)) and divergence flags at every point x seed: one program."""
+def _points_metrics(exp, law: Law, params, pts, key, seeds, *, scheduled: bool):
+    """In-scan metrics (each (S, P, C): seeds lead, for :func:`map_chunks`) and divergence flags
+    at every seed x point: one program."""
+    keys = seed_keys(key, seeds)
 
     def point(V, rho, Q):
         e = point_plants(exp, V, rho, scheduled)
         p = point_params(law, params, Q, exp.model.T)
         return jax.vmap(lambda k: rollout_seed_metrics(e, law, p, k))(keys)
 
-    return jax.vmap(point)(*pts)
+    return jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), jax.vmap(point)(*pts))
 
 
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
@@ -115,10 +118,13 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
-    keys = seed_keys(jax.random.key(scn.seed), jnp.asarray(idx))
+    key = jax.random.key(scn.seed)
     pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
-    metrics, diverged = jax.device_get(_points_metrics(exp, law, params, pts, keys, scheduled=scheduled))
-    div = np.asarray(diverged, bool)  # (P, S, C)
+    # the seeds split over the devices (of every process in a multi-process run), one chunk
+    run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731
+    metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh())
+    metrics = {k: np.swapaxes(v, 0, 1) for k, v in metrics.items()}
+    div = np.swapaxes(np.asarray(diverged, bool), 0, 1)  # (P, S, C)
     out = {"h_km": h_km, "mach": mach, "Q": op.Q, "V": op.V, "n_diverged": div.sum(axis=(1, 2)), "runs": div[0].size,
            "scheduled": scheduled, "seeds": seeds}
     for m in MAP_METRICS:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 from jdsmc.cliargs import (
+    add_distributed,
     add_run_options,
     check_out_dir,
     dry_run,
@@ -41,6 +42,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")
     p.add_argument("--fixed-model", action="store_true", help="keep the scenario's model everywhere (default: the nominal plant at each point)")
     p.add_argument("--out", default="runs/envelope", help="output directory (default %(default)s)")
+    add_distributed(p)
     p.set_defaults(run=run)
 
 

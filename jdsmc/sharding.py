@@ -7,9 +7,9 @@ every device (tested with 1 and 4 forced CPU devices).
 
 On a CPU, XLA runs one device's loop on one thread; to use all cores, start the process with
 ``XLA_FLAGS=--xla_force_host_platform_device_count=<cores>`` (benchmarks/README.md shows the
-effect). On several GPUs the local devices are used as they are. Several hosts: call
-``jax.distributed.initialize()`` and give each process its own seed range with ``start=`` of
-:func:`jdsmc.montecarlo.monte_carlo` (seed ``i`` is ``fold_in(key, i)`` wherever it runs).
+effect). On several GPUs the local devices are used as they are. Several processes or hosts:
+:func:`jdsmc.distributed.initialize` makes the mesh span all of them (seed ``i`` is
+``fold_in(key, i)`` wherever it runs, so the numbers do not change).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["seed_mesh", "shard_seeds", "per_device", "round_up", "map_chunks", "LANES"]
+__all__ = ["seed_mesh", "shard_seeds", "to_host", "per_device", "round_up", "map_chunks", "LANES"]
 
 AXIS = "seed"
 #: Batches are padded to a multiple of this many seeds per device, so that every seed runs in a
@@ -28,8 +28,9 @@ LANES = 16
 
 
 def seed_mesh() -> Mesh | None:
-    """A 1-D mesh over the local devices, or ``None`` with a single device."""
-    devices = jax.local_devices()
+    """A 1-D mesh over the local devices (over every process's devices in a multi-process run,
+    :mod:`jdsmc.distributed`), or ``None`` with a single device."""
+    devices = jax.devices() if jax.process_count() > 1 else jax.local_devices()
     if len(devices) == 1:
         return None
     return Mesh(np.asarray(devices), (AXIS,))
@@ -46,7 +47,26 @@ def shard_seeds(x, mesh: Mesh | None):
     if mesh is None:
         return x
     spec = PartitionSpec(AXIS, *([None] * (np.ndim(x) - 1)))
-    return jax.device_put(x, NamedSharding(mesh, spec))
+    sharding = NamedSharding(mesh, spec)
+    if jax.process_count() > 1:  # every process holds the same host array and places its own shards
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda idx: host[idx])
+    return jax.device_put(x, sharding)
+
+
+def to_host(tree):
+    """``tree``'s arrays as NumPy on this process: a leaf spread over other processes' devices
+    (a seed-sharded result of a multi-process run) is gathered from all of them first."""
+    if jax.process_count() == 1:
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
+
+    def one(a):
+        if isinstance(a, jax.Array) and not a.is_fully_addressable and not a.is_fully_replicated:
+            return np.asarray(multihost_utils.process_allgather(a, tiled=True))
+        return np.asarray(jax.device_get(a))
+
+    return jax.tree_util.tree_map(one, tree)
 
 
 def per_device(fn, mesh: Mesh | None):
@@ -93,7 +113,7 @@ def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, 
         part = items[lo : lo + size]
         k = part.shape[0]
         padded = np.concatenate([part, np.repeat(part[:1], size - k, axis=0)]) if k < size else part
-        out = jax.device_get(fn(shard_seeds(jax.numpy.asarray(padded), mesh)))
+        out = to_host(fn(shard_seeds(jax.numpy.asarray(padded), mesh)))
         parts.append(jax.tree_util.tree_map(lambda a, k=k: np.asarray(a)[:k], out))
         if progress is not None:
             progress(lo + k, n)

@@ -6,7 +6,15 @@ import time
 
 import numpy as np
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, progress_bar, scenario_from_args
+from jdsmc.cliargs import (
+    add_distributed,
+    add_run_options,
+    check_out_dir,
+    dry_run,
+    positive_int,
+    progress_bar,
+    scenario_from_args,
+)
 from jdsmc.errors import ConfigError
 from jdsmc.scenario import check_banks
 
@@ -26,6 +34,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-maps", action="store_true", help="envelope scenarios: skip the maps of the paper's gains and the schedule")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
+    add_distributed(p)
     p.set_defaults(run=run)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_dry_run, check_out_dir, dry_run, positive_int, progress_bar
+from jdsmc.cliargs import add_distributed, add_dry_run, check_out_dir, dry_run, positive_int, progress_bar
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -18,6 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-cma", action="store_true", help="skip CMA-ES per law")
     p.add_argument("--out", default="runs/compare", help="output directory (default %(default)s)")
     add_dry_run(p)
+    add_distributed(p)
     p.set_defaults(run=run)
 
 

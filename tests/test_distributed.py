@@ -1,0 +1,94 @@
+"""Two local processes, one CPU device each, as one run (``--distributed``, jax.distributed + gloo)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.scenarios import tuning_toml
+
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="gloo CPU collectives: Linux")
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _env(devices: int = 1) -> dict:
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    return env
+
+
+def _jdsmc(*args) -> list[str]:
+    return [sys.executable, "-m", "jdsmc.cli", *map(str, args)]
+
+
+def _two(args: list, tmp, port: int | None = None) -> list[subprocess.Popen]:
+    """Both processes of a 2-process run of ``jdsmc args``, started at once."""
+    port = port or _port()
+    return [subprocess.Popen(_jdsmc(*args, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2, "--process-id", i),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(1)) for i in (0, 1)]
+
+
+def _finish(procs, timeout=300):
+    outs = [p.communicate(timeout=timeout) for p in procs]
+    for p, (_, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err[-3000:]
+    return outs
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("dist")
+    p = d / "tiny.toml"
+    p.write_text(tuning_toml(steps=3, train_seeds=4, heldout_seeds=8, restarts=1))
+    return p
+
+
+def test_two_processes_give_the_one_process_monte_carlo_bit_for_bit(tiny, tmp_path):
+    """Against one process with the same two devices: identical files. (Against a single device
+    the float32 metric divisions may differ in the last bit: the sharded program fuses them
+    differently; trajectories and sums are the same.)"""
+    one = tmp_path / "one"
+    subprocess.run(_jdsmc("montecarlo", "--scenario", tiny, "--seeds", 12, "--out", one), check=True, capture_output=True, env=_env(2), timeout=300)
+    two = tmp_path / "two"
+    (out0, _), (out1, _) = _finish(_two(["montecarlo", "--scenario", tiny, "--seeds", 12, "--out", two], tmp_path))
+    assert (two / "per_seed.csv").read_bytes() == (one / "per_seed.csv").read_bytes()
+    assert "wrote" in out0 and "wrote" not in out1 and "scenario" not in out1  # only process 0 prints and writes
+    assert json.loads((two / "summary.json").read_text())["summary"] == json.loads((one / "summary.json").read_text())["summary"]
+
+
+def test_two_processes_tune_to_the_one_process_gains(tiny, tmp_path):
+    one, two = tmp_path / "one", tmp_path / "two"
+    ref = subprocess.Popen(_jdsmc("tune", "--scenario", tiny, "--out", one, "--no-baselines", "--no-margin"), stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=_env(1))  # one process, one device, beside the pair
+    _finish([*_two(["tune", "--scenario", tiny, "--out", two, "--no-baselines", "--no-margin"], tmp_path), ref])
+    a, b = (json.loads((d / "gains.json").read_text())["tuned"] for d in (one, two))
+    for k in a:
+        assert abs(a[k] - b[k]) <= 1e-6 * abs(a[k]), (k, a[k], b[k])
+
+
+def test_a_killed_process_ends_the_run_in_bounded_time_with_nothing_written(tiny, tmp_path):
+    out = tmp_path / "killed"
+    p0, p1 = _two(["montecarlo", "--scenario", tiny, "--seeds", 400_000, "--chunk", 64, "--out", out], tmp_path)
+    time.sleep(10)  # past start-up and compilation: both are in the chunk loop (it takes minutes)
+    assert p0.poll() is None and p1.poll() is None
+    p1.send_signal(signal.SIGKILL)
+    t_kill = time.time()
+    _, err = p0.communicate(timeout=120)
+    waited = time.time() - t_kill
+    p1.wait(timeout=30)
+    assert p0.returncode != 0
+    assert waited < 90, waited  # the coordinator's heartbeat timeout (jdsmc.distributed.HEARTBEAT_S = 20 s), not a hang
+    assert "another task died" in err or "unhealthy" in err or "jdsmc: error" in err, err[-2000:]
+    assert not out.exists()
