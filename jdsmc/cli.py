@@ -122,9 +122,17 @@ def run_bench(args) -> int:
     if not (root / "throughput.py").exists():
         raise ConfigError("jdsmc bench runs benchmarks/throughput.py of a repository checkout; install with pip install -e . from one")
     sys.path.insert(0, str(root))
+    rest = list(args.rest)
+    if rest[:1] == ["--suite"] or any(r.startswith("--suite=") for r in rest[:1]):
+        name = rest[1] if rest[:1] == ["--suite"] and len(rest) > 1 else rest[0].partition("=")[2]
+        if name != "gpu":
+            raise ConfigError(f"jdsmc bench --suite {name!r}: the suite is 'gpu' (throughput, gradient and tune at GPU-sized batches)")
+        import suite
+
+        return suite.main(rest[2:] if rest[:1] == ["--suite"] else rest[1:])
     import throughput
 
-    return throughput.main(args.rest)
+    return throughput.main(rest)
 
 
 def _add_simulate(sub) -> None:
@@ -144,8 +152,9 @@ def _add_montecarlo(sub) -> None:
 
 
 def _add_bench(sub) -> None:
-    # its arguments go to benchmarks/throughput.py as they are (see main)
-    b = sub.add_parser("bench", help="throughput vs NumPy / Numba baselines (benchmarks/throughput.py of a checkout)", add_help=False)
+    # its arguments go to benchmarks/throughput.py as they are (see main); --suite gpu: benchmarks/suite.py
+    b = sub.add_parser("bench", help="throughput vs NumPy / Numba baselines (benchmarks/throughput.py of a checkout);"
+                       " --suite gpu: throughput, gradient and tune at GPU-sized batches (benchmarks/suite.py)", add_help=False)
     b.set_defaults(run=run_bench, rest=[])
 
 

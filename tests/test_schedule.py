@@ -115,15 +115,23 @@ def test_builtin_envelope_and_glide_scenarios_load_with_spec_defaults():
     assert glide.uncertainty.cma == pytest.approx(1.33 * 0.3)
 
 
-def test_a_schedule_reads_each_point_at_its_own_q():
-    """Over the envelope, a schedule equals fixed gains at each point set to the schedule's value there."""
-    scn = parse_scenario(tomllib.loads(scenario_toml(horizon=0.3, commands=("step",), tables={"envelope": {}})))
-    s = _schedule()
-    h, M = np.array([31.0, 44.0]), np.array([7.5, 5.2])
-    got = envelope_monte_carlo(scn, s, h, M, 2)
+@pytest.mark.parametrize("name", ["improved", "pid"])
+def test_a_schedule_reads_each_point_at_its_own_q(name):
+    """Over the envelope, a schedule equals fixed gains at each point set to the schedule's value
+    there, for any law of the interface (the SMC law and PID)."""
     from jdsmc.atmosphere import operating_point
 
+    scn = parse_scenario(tomllib.loads(scenario_toml(horizon=0.3, commands=("step",), tables={"envelope": {}})))
+    law = laws.get(name)
+    base = Gains(**PAPER) if name == "improved" else law.params()
+    up = UP if "g" in law.free_names else {}
+    z0 = np.asarray(law.to_unconstrained(base, T, up))
+    z = z0 + 0.3 * np.random.default_rng(1).standard_normal((3, z0.size))
+    s = GainSchedule(log_q=jnp.asarray(log_q_knots(2.6e3, 53.6e3, 3)), z=jnp.asarray(z), upper=tuple(sorted(up.items())))
+    h, M = np.array([31.0, 44.0]), np.array([7.5, 5.2])
+    got = envelope_monte_carlo(scn, s, h, M, 2, law=law)
     Q = operating_point(h, M).Q
     for i in range(2):
-        one = envelope_monte_carlo(scn, LAW.params(**LAW.as_dict(schedule_params(LAW, s, Q[i], T))), h[i:i + 1], M[i:i + 1], 2)
+        fixed = law.params(**law.as_dict(schedule_params(law, s, Q[i], T)))
+        one = envelope_monte_carlo(scn, fixed, h[i:i + 1], M[i:i + 1], 2, law=law)
         np.testing.assert_allclose(got["iae"][i], one["iae"][0], rtol=1e-9)
