@@ -1,11 +1,11 @@
-"""Two processes as one run (issue 15): `jdsmc montecarlo --distributed` against one process.
+"""Two processes as one run (issue 15): jax.distributed against one process, on this machine.
 
     python benchmarks/distributed.py [--seeds 16384] [--scenario robust]
 
-Runs `jdsmc montecarlo` three ways on this machine, each twice (the second with the XLA cache
-warm), and prints the Monte Carlo's own wall time (summary.json's `wall_s`, compile included on
-the cold run): one process with one device, one process with two host devices, and two processes
-with one device each joined by jax.distributed over localhost (gloo collectives).
+Each configuration runs ``jdsmc.monte_carlo`` on the scenario three times in one process (or one
+pair of processes) and prints the first call (compile included) and the best of the other two:
+one process with one device, one process with two host devices, and two processes with one device
+each joined by ``jdsmc.distributed.initialize`` over localhost (gloo collectives).
 """
 
 from __future__ import annotations
@@ -16,8 +16,20 @@ import os
 import socket
 import subprocess
 import sys
-import tempfile
-from pathlib import Path
+
+SNIPPET = """
+import json, sys, time
+import jax
+if sys.argv[1] != "-":
+    from jdsmc.distributed import initialize
+    initialize(sys.argv[1], 2, int(sys.argv[2]))
+from jdsmc import load_scenario, monte_carlo
+scn = load_scenario(sys.argv[3]); n = int(sys.argv[4])
+ts = []
+for _ in range(3):
+    t0 = time.perf_counter(); monte_carlo(jax.random.key(0), scn, n_seeds=n, chunk=n); ts.append(time.perf_counter() - t0)
+print(json.dumps(ts))
+"""
 
 
 def _port() -> int:
@@ -26,20 +38,21 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def run(how: str, seeds: int, scenario: str, out: Path, cache: str) -> float:
-    env = dict(os.environ, JDSMC_XLA_CACHE=cache, XLA_FLAGS=f"--xla_force_host_platform_device_count={2 if how == '1 process, 2 devices' else 1}")
-    base = [sys.executable, "-m", "jdsmc.cli", "montecarlo", "--scenario", scenario, "--seeds", str(seeds), "--chunk", str(seeds), "--out", str(out)]
-    if how == "2 processes, 1 device each":
-        port = _port()
-        procs = [subprocess.Popen(base + ["--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
-                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
-        for p in procs:
-            _, err = p.communicate(timeout=1200)
-            if p.returncode:
-                raise SystemExit(err[-2000:])
-    else:
-        subprocess.run(base, env=env, check=True, capture_output=True, timeout=1200)
-    return json.loads((out / "summary.json").read_text())["wall_s"]
+def run(how: str, seeds: int, scenario: str) -> list[float]:
+    devices = 2 if how == "1 process, 2 devices" else 1
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JDSMC_XLA_CACHE="")
+    if how.startswith("2 processes"):
+        addr = f"127.0.0.1:{_port()}"
+        procs = [subprocess.Popen([sys.executable, "-c", SNIPPET, addr, str(i), scenario, str(seeds)], env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+        outs = [p.communicate(timeout=1200) for p in procs]
+        if any(p.returncode for p in procs):
+            raise SystemExit(outs[0][1][-2000:] + outs[1][1][-2000:])
+        return json.loads(outs[0][0].strip().splitlines()[-1])
+    p = subprocess.run([sys.executable, "-c", SNIPPET, "-", "0", scenario, str(seeds)], env=env, capture_output=True, text=True, timeout=1200)
+    if p.returncode:
+        raise SystemExit(p.stderr[-2000:])
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -47,15 +60,11 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=16384)
     ap.add_argument("--scenario", default="robust")
     a = ap.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        rows = {}
-        for how in ("1 process, 1 device", "1 process, 2 devices", "2 processes, 1 device each"):
-            cache = str(Path(tmp) / how.replace(" ", "_").replace(",", ""))
-            rows[how] = [run(how, a.seeds, a.scenario, Path(tmp) / f"o{i}", cache) for i in range(2)]
-    base = rows["1 process, 1 device"][1]
-    print(f"jdsmc montecarlo --scenario {a.scenario} --seeds {a.seeds} (one chunk): Monte Carlo wall, cold / warm XLA cache")
-    for how, (cold, warm) in rows.items():
-        print(f"  {how:28s} {cold:6.2f} s / {warm:6.2f} s   speed-up (warm) {base / warm:.2f}x")
+    rows = {how: run(how, a.seeds, a.scenario) for how in ("1 process, 1 device", "1 process, 2 devices", "2 processes, 1 device each")}
+    base = min(rows["1 process, 1 device"][1:])
+    print(f"monte_carlo --scenario {a.scenario}, {a.seeds} seeds in one chunk: first call (compile included) / best of the next two")
+    for how, ts in rows.items():
+        print(f"  {how:28s} {ts[0]:6.2f} s / {min(ts[1:]):6.2f} s   speed-up {base / min(ts[1:]):.2f}x")
 
 
 if __name__ == "__main__":
