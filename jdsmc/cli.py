@@ -209,6 +209,8 @@ def _run_distributed(args) -> int:
 
     if not args.distributed:
         raise ConfigError("--coordinator / --num-processes / --process-id need --distributed")
+    if getattr(args, "resume", False):  # only process 0 keeps the checkpoint; the others could not read it
+        raise ConfigError("--resume with --distributed is not supported: resume the run in one process (without --distributed)")
     initialize(args.coordinator, args.num_processes, args.process_id)
     if is_main():
         return args.run(args)

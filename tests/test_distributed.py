@@ -92,3 +92,10 @@ def test_a_killed_process_ends_the_run_in_bounded_time_with_nothing_written(tiny
     assert waited < 90, waited  # the coordinator's heartbeat timeout (jdsmc.distributed.HEARTBEAT_S = 20 s), not a hang
     assert "another task died" in err or "unhealthy" in err or "jdsmc: error" in err, err[-2000:]
     assert not out.exists()
+
+
+def test_resume_is_refused_with_distributed(tiny, tmp_path, capsys):
+    from jdsmc.cli import main
+
+    code = main(["tune", "--scenario", str(tiny), "--out", str(tmp_path / "o"), "--resume", "--distributed"])
+    assert code == 2 and "--resume with --distributed is not supported" in capsys.readouterr().err
