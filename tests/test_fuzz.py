@@ -118,13 +118,14 @@ def test_fuzzed_scenario_files_end_in_a_result_or_one_line(text, tmp_path, capsy
 # --- command lines --------------------------------------------------------------------------------
 
 FLAGS = {
-    "simulate": ["--law", "--params", "--gains", "--switching", "--width", "--observer-input", "--seed"],
+    "simulate": ["--law", "--params", "--gains", "--from", "--switching", "--width", "--observer-input", "--seed"],
     "montecarlo": ["--law", "--params", "--switching", "--width", "--observer-input", "--seeds", "--chunk"],
     "tune": ["--law", "--params", "--switching", "--width", "--steps", "--seeds", "--heldout-seeds", "--restarts", "--init", "--resume",
              "--no-baselines", "--no-margin"],
     "worst-case": ["--law", "--params", "--from", "--seeds", "--starts", "--steps", "--grid"],
     "pareto": ["--law", "--params", "--weights", "--steps", "--no-cma"],
-    "envelope": ["--law", "--params", "--h", "--mach", "--grid", "--seeds", "--fixed-model"],
+    "envelope": ["--law", "--params", "--from", "--h", "--mach", "--grid", "--seeds", "--fixed-model"],
+    "glide": ["--law", "--params", "--from", "--seeds"],
     "reproduce": ["--seeds", "--no-svg"],
     "compare": ["--laws", "--steps", "--no-cma"],
 }
@@ -148,7 +149,7 @@ VALUES = st.one_of(
 def argument_lists(draw, out_dir: str, file_path: str) -> list[str]:
     cmd = draw(st.sampled_from(sorted(FLAGS)))
     argv = [cmd]
-    scenario = draw(st.sampled_from(["robust", "paper-fig1", "paper-fig7", "robuts", "", "missing.toml", file_path, out_dir]))
+    scenario = draw(st.sampled_from(["robust", "paper-fig1", "paper-fig7", "envelope", "glide", "robuts", "", "missing.toml", file_path, out_dir]))
     if draw(st.booleans()) and cmd not in ("reproduce",):
         argv += ["--scenario", scenario]
     for _ in range(draw(st.integers(0, 4))):
