@@ -41,6 +41,7 @@ from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
 from tuning.optimize import NoBoundedRunError, _fingerprint, _starts, check_tune, descend, make_step
+from tuning.params import tuning_bounds
 
 __all__ = ["EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
@@ -173,7 +174,7 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     train = np.arange(n_train)
     key = jax.random.key(t.seed)
     law = tuning_law(scn)
-    upper = {"g": t.g_max} if "g" in law.free_names else {}
+    upper = tuning_bounds(law, t.g_max)
     obj = objective(scn, n_train * len(pts.Q))
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
