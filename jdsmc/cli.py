@@ -171,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _enable_compilation_cache() -> None:
-    """Keep compiled XLA programs between runs (a rerun of ``jdsmc tune`` skips the ~2 s compile).
+    """Keep compiled XLA programs between runs (a rerun of ``jdsmc tune`` skips its compiles).
 
     Location: ``$JDSMC_XLA_CACHE``, default ``$XDG_CACHE_HOME/jdsmc/xla`` (``~/.cache/jdsmc/xla``);
     ``JDSMC_XLA_CACHE=`` (empty) switches it off; a cache directory configured for JAX itself wins.
@@ -187,7 +187,9 @@ def _enable_compilation_cache() -> None:
     try:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+        # every program, the small eager ones too: a rerun of a tiny `jdsmc tune` then takes 14 s
+        # instead of 20 s (some 140 programs of ~50 ms each; benchmarks/README.md, compile time)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     except OSError:  # an unwritable cache only costs compile time
         pass
 

@@ -68,12 +68,36 @@ def test_two_processes_give_the_one_process_monte_carlo_bit_for_bit(tiny, tmp_pa
     assert json.loads((two / "summary.json").read_text())["summary"] == json.loads((one / "summary.json").read_text())["summary"]
 
 
-def test_two_processes_tune_to_the_one_process_gains(tiny, tmp_path):
-    one, two = tmp_path / "one", tmp_path / "two"
-    ref = subprocess.Popen(_jdsmc("tune", "--scenario", tiny, "--out", one, "--no-baselines", "--no-margin"), stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True, env=_env(1))  # one process, one device, beside the pair
-    _finish([*_two(["tune", "--scenario", tiny, "--out", two, "--no-baselines", "--no-margin"], tmp_path), ref])
-    a, b = (json.loads((d / "gains.json").read_text())["tuned"] for d in (one, two))
+#: The API equivalent of ``jdsmc tune --distributed`` (the CLI's distributed path is the montecarlo
+#: test's; this one skips the held-out report and plots, which the tuner's result does not need):
+#: ``python -c TUNE scenario.toml [coordinator process_id]`` prints process 0's tuned gains.
+TUNE = """
+import json, sys
+from jdsmc import distributed
+if len(sys.argv) > 2:
+    distributed.initialize(sys.argv[2], 2, int(sys.argv[3]))
+import tuning
+from jdsmc.scenario import load_scenario
+scn = load_scenario(sys.argv[1])
+res = tuning.tune(scn)
+if distributed.is_main():
+    print(json.dumps(scn.law.as_dict(res.params)))
+"""
+
+
+def test_two_processes_tune_to_the_one_process_gains(tiny):
+    def start(*extra):
+        return subprocess.Popen([sys.executable, "-c", TUNE, str(tiny), *map(str, extra)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=_env(1))
+
+    ref = start()  # one process, one device, beside the pair
+    coordinator = f"127.0.0.1:{_port()}"
+    (out0, _), (out1, _), (out_ref, _) = _finish([start(coordinator, 0), start(coordinator, 1), ref])
+    def gains(out):  # gloo prints its own lines on stdout
+        return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+    assert gains(out1) == []  # only process 0 reports
+    (a,), (b,) = gains(out_ref), gains(out0)
     for k in a:
         assert abs(a[k] - b[k]) <= 1e-6 * abs(a[k]), (k, a[k], b[k])
 

@@ -57,7 +57,7 @@ def tiny(tmp_path):
 
 def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     full = tmp_path / "full"
-    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)
+    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)  # float32, as the CLI runs (the tests run float64)
     killed = tmp_path / "killed"
     proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     step = _wait_for_checkpoint(proc, killed / "checkpoint.npz")
@@ -74,7 +74,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
 
 def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     out = tmp_path / "int"
-    proc = subprocess.Popen(_tune_cmd(tiny, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(_tune_cmd(tiny, out, "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for_checkpoint(proc, out / "checkpoint.npz", min_step=5)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
@@ -83,18 +83,13 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     assert "Traceback" not in stderr
     with np.load(out / "checkpoint.npz") as f:
         assert int(f["step"]) >= 5
-    # the printed command continues the run as it is (it carries every setting the checkpoint checks)
+    # the printed command continues the run as it is: it carries what was overridden (and every
+    # setting the checkpoint checks), and nothing that was not
     cmd = stderr.split("continue with: ")[1].strip().splitlines()[0]
-    assert cmd.startswith("jdsmc tune") and "--steps" not in cmd  # nothing was overridden here
-    short = tmp_path / "short"
-    proc = subprocess.Popen(_tune_cmd(tiny, short, "--steps", "40", "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for_checkpoint(proc, short / "checkpoint.npz", min_step=5)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
-    cmd = stderr.split("continue with: ")[1].strip().splitlines()[0]
-    assert "--steps 40" in cmd and "--seeds 3" in cmd, cmd
-    assert "--no-baselines" in cmd
+    assert cmd.startswith("jdsmc tune") and "--seeds 3" in cmd and "--no-baselines" in cmd, cmd
+    assert "--steps" not in cmd, cmd
     assert main(cmd.split()[1:]) == 0
+    assert (out / "gains.json").exists()
 
 
 def test_same_seed_same_bits_across_runs(tiny, tmp_path):

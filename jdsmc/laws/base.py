@@ -310,6 +310,14 @@ class Law:
     def replace(self, **changes) -> Law:
         return dataclasses.replace(self, **changes)
 
+    @property
+    def runtime(self) -> Law:
+        """This law as a simulation runs it, with ``name``, ``fixed`` and ``doc`` blanked: they
+        never change a step (``fixed`` only shapes the tuner's bijection), so laws that differ only
+        there (``traditional`` against ``improved`` with ``c2 = g = 0``) share one compiled
+        program instead of compiling it twice."""
+        return dataclasses.replace(self, name="", fixed=(), doc="")
+
     def __repr__(self) -> str:
         opts = f"switching={self.switching!r}"
         if self.switching != "sign":
