@@ -193,7 +193,17 @@ def worst_case(
 
     def batch(run_law):
         f = jax.jit(jax.vmap(lambda v, p: point_cost(exp, obj, run_law, p, uset, v, keys), in_axes=(0, None)))
-        return lambda V: map_chunks(lambda Vb: f(Vb, params), np.asarray(V, dtype), 64, mesh=None, lanes=1)
+
+        def run(V):
+            # fewer than 64 points padded to 8, 16 or 32: the ascent's ends, the vertices, the grid,
+            # the slice and the samples share a few compiled programs instead of one per size
+            V = np.asarray(V, dtype)
+            n = len(V)
+            size = min(64, 1 << max(3, (n - 1).bit_length()))
+            padded = np.concatenate([V, np.repeat(V[:1], max(size - n, 0), axis=0)])
+            return map_chunks(lambda Vb: f(Vb, params), padded, 64, mesh=None, lanes=1)[:n]
+
+        return run
 
     cost_sign = batch(sign)
     V0 = jnp.asarray(_lhs(starts, uset.dim, seed), dtype)
