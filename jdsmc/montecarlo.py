@@ -280,7 +280,7 @@ def _law_and_params(scenario: Scenario, law: Law | None, params):
     law = scenario.law if law is None else law
     params = scenario.params if params is None else params
     law.check(params, scenario.model())
-    return law.runtime, params
+    return law.runtime(params)
 
 
 @jax.jit

@@ -173,11 +173,17 @@ def check_number(path: str, v, allowed: str = "", ok: Callable[[float], bool] | 
     return v
 
 
+def _jax_placeholder(v) -> bool:
+    """A leaf JAX itself puts into a pytree it rebuilds (``jit(f).lower(...)``'s ``ArgInfo``, a
+    ``ShapeDtypeStruct``): not a value to check. Checking it would make ``.lower()`` fail."""
+    return not hasattr(v, "__array__") and type(v).__module__.split(".")[0] == "jax"
+
+
 def real_array(path: str, v, allowed: str = "an array of real numbers"):
     """``v`` as a real NumPy array (lists converted; NumPy/JAX arrays of a real dtype and tracers
     returned as they are), else a :class:`ConfigError` naming ``path``: ``None``, strings,
     booleans, complex numbers and objects are refused here, not inside the scan."""
-    if isinstance(v, jax.core.Tracer):
+    if isinstance(v, jax.core.Tracer) or _jax_placeholder(v):
         return v
     bad = ConfigError(f"{path} = {v!r}: must be {allowed}")
     if v is None or isinstance(v, (str, bytes, bool)):

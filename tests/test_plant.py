@@ -114,3 +114,14 @@ def test_zoh_refuses_a_norm_beyond_the_squaring_budget():
     A = np.array([[0.0, 1.0], [-EXPM_NORM_MAX, 0.0]])
     with pytest.raises(ConfigError, match=r"ZOH: \|\|\[A B\]\|\|_1 T = .* use a smaller T"):
         discretize(LinearPlant(A, [0.0, 1.0]), 2.0)
+
+
+def test_plants_survive_ahead_of_time_lowering():
+    """``jit(f).lower(plant)`` rebuilds the plant pytree with JAX's own placeholders (``ArgInfo``):
+    the input checks must let them through (they raised before, so ``.lower()`` failed)."""
+    dp = discretize(PitchPlant(), 0.005)
+    f = jax.jit(lambda dp, pp: dp.G @ dp.F + pp.V)
+    out = f.lower(dp, PitchPlant()).compile()(dp, PitchPlant())
+    np.testing.assert_allclose(out, f(dp, PitchPlant()))
+    with pytest.raises(ConfigError, match="DiscretePlant.G"):
+        DiscretePlant(object(), np.ones(2), 0.005)  # a user's object is still refused

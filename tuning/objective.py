@@ -168,7 +168,7 @@ def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
 def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
     """Per-seed costs of ``params`` on any number of seeds, and per-seed divergence flags (chunked
     and padded to whole lanes, so a seed's cost does not depend on the chunk size)."""
-    law = (scn.law if law is None else law).runtime
+    law, params = (scn.law if law is None else law).runtime(params)
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
 
     def run(s):

@@ -310,13 +310,14 @@ class Law:
     def replace(self, **changes) -> Law:
         return dataclasses.replace(self, **changes)
 
-    @property
-    def runtime(self) -> Law:
-        """This law as a simulation runs it, with ``name``, ``fixed`` and ``doc`` blanked: they
-        never change a step (``fixed`` only shapes the tuner's bijection), so laws that differ only
-        there (``traditional`` against ``improved`` with ``c2 = g = 0``) share one compiled
-        program instead of compiling it twice."""
-        return dataclasses.replace(self, name="", fixed=(), doc="")
+    def runtime(self, params) -> tuple[Law, Any]:
+        """``(law, params)`` as a simulation runs them, so that equal computations share one
+        compiled program: ``name``, ``fixed`` and ``doc`` blanked (they never change a step;
+        ``fixed`` only shapes the tuner's bijection: ``traditional`` runs as ``improved`` with
+        ``c2 = g = 0``), and the width and every parameter an array of the default float dtype (a
+        Python float is weakly typed, a tuned value is not: the same program would compile twice)."""
+        f = lambda v: jnp.asarray(v, jnp.result_type(float))  # noqa: E731
+        return dataclasses.replace(self, name="", fixed=(), doc="", width=f(self.width)), jax.tree.map(f, params)
 
     def __repr__(self) -> str:
         opts = f"switching={self.switching!r}"
