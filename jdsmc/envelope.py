@@ -113,8 +113,9 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     op = operating_point(h_km, mach)
-    if not isinstance(params, GainSchedule):
+    if not isinstance(params, GainSchedule):  # a schedule reads its knots through the law's own bijection: kept as it is
         law.check(params, scn.model())
+        law, params = law.runtime(params)
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype

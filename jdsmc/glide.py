@@ -136,8 +136,9 @@ def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: flo
 def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float):
     law = scn.law if law is None else law
     params = scn.params if params is None else params
-    if not isinstance(params, GainSchedule):
+    if not isinstance(params, GainSchedule):  # a schedule reads its knots through the law's own bijection: kept as it is
         law.check(params, scn.model())
+        law, params = law.runtime(params)
     if not (np.isfinite(uncertainty_scale) and uncertainty_scale >= 0):
         raise ConfigError(f"uncertainty_scale = {uncertainty_scale}: must be finite and >= 0")
     path = glide_path(scn)

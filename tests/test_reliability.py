@@ -88,7 +88,8 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     cmd = stderr.split("continue with: ")[1].strip().splitlines()[0]
     assert cmd.startswith("jdsmc tune") and "--seeds 3" in cmd and "--no-baselines" in cmd, cmd
     assert "--steps" not in cmd, cmd
-    assert main(cmd.split()[1:]) == 0
+    # run as printed (float32, as a user would: the interrupted run's programs come from the cache)
+    subprocess.run([sys.executable, "-m", "jdsmc.cli", *cmd.split()[1:]], check=True, capture_output=True, timeout=300)
     assert (out / "gains.json").exists()
 
 
