@@ -12,6 +12,7 @@ and versions.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -229,6 +230,14 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
         "seed_steps_per_s": batch * len(scn.commands) * horizon / t,
         "compile_s": first - t,
         "note": "monte_carlo(): both commands (seed-steps count each), all metrics in the scan, threefry",
+    }
+    # the same with [montecarlo] generator = "counter" (jdsmc.rng: threefry in counter mode)
+    ctr = scn.replace(montecarlo=dataclasses.replace(scn.montecarlo, generator="counter"))
+    t, first = _time(lambda: monte_carlo(ctr.key(), ctr, n_seeds=batch, chunk=batch).per_seed["iae"], repeats)
+    rows["jdsmc_monte_carlo_fresh_counter"] = {
+        "seed_steps_per_s": batch * len(scn.commands) * horizon / t,
+        "compile_s": first - t,
+        "note": "the same with [montecarlo] generator = 'counter'",
     }
     return {
         "batch": batch,

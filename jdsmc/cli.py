@@ -71,7 +71,6 @@ def run_simulate(args) -> int:
 
 def run_montecarlo(args) -> int:
 
-    import jax
     import numpy as np
 
     from jdsmc.io import output_dir, write_csv, write_json
@@ -86,7 +85,7 @@ def run_montecarlo(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, f"montecarlo over seeds 0 .. {n - 1} in chunks of {chunk}")
     t0 = time.perf_counter()
-    res = monte_carlo(jax.random.key(scn.seed), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
+    res = monte_carlo(scn.key(), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
     wall = time.perf_counter() - t0
     with output_dir(out, "montecarlo", args.argv):
         seeds = np.repeat(res.seeds, len(res.commands))

@@ -17,6 +17,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import LinearPlant, PitchPlant, perturb
+from jdsmc.rng import gaussian_counter, is_counter
 from jdsmc.schema import as_number, check_fields, key, nonneg, number, positive
 
 __all__ = [
@@ -74,9 +75,12 @@ def normal_block(key: jax.Array, b, shape=(), dtype=None) -> jax.Array:
     ``fold_in(key, b)``. Sample ``k`` of a stream is entry ``k % BLOCK`` of block ``k // BLOCK``, so
     a stream can be drawn whole (:func:`sample_disturbance`) or a block at a time inside a scan
     (:func:`jdsmc.simulate.rollout_sums`) with the same numbers, and its memory never has to grow
-    with the horizon.
+    with the horizon. A ``counter`` key (:mod:`jdsmc.rng`) draws the block in counter mode instead.
     """
-    return jax.random.normal(jax.random.fold_in(key, b), (BLOCK, *shape), dtype or jnp.result_type(float))
+    dtype = dtype or jnp.result_type(float)
+    if is_counter(key):
+        return gaussian_counter(key, b, (BLOCK, *shape), dtype)
+    return jax.random.normal(jax.random.fold_in(key, b), (BLOCK, *shape), dtype)
 
 
 def disturbance_block(key: jax.Array, spec: Disturbance, b, T, gm_prev, dtype=None):

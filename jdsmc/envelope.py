@@ -119,7 +119,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
-    key = jax.random.key(scn.seed)
+    key = scn.key()
     pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
     # the seeds split over the devices (of every process in a multi-process run), one chunk
     run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731

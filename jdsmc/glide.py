@@ -173,7 +173,7 @@ def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law |
     g = scn.glide
     q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
-    key = jax.random.key(scn.seed)
+    key = scn.key()
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
     metrics, diverged = map_chunks(run, seed_indices(np.arange(seeds), "glide seeds"), chunk, mesh=None)
@@ -193,7 +193,7 @@ def glide_trajectories(scn: Scenario, params=None, seed: int = 0, *, law: Law | 
     law, params, path, exp, arrays = _setup(scn, law, params, 1.0)
     if nominal:
         exp = exp.replace(uncertain=False)
-    key = jax.random.fold_in(jax.random.key(scn.seed), seed_indices([seed], "seed")[0])
+    key = jax.random.fold_in(scn.key(), seed_indices([seed], "seed")[0])
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
     return jax.device_get(_glide_traj(exp, law, params, arrays, key, jnp.asarray(scn.glide.q_noise, exp.r.dtype), scheduled=scheduled,
                                       bound=zoh_bound(scn, path))), path

@@ -234,7 +234,7 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
     exp = experiment(scenario)
     if nominal:
         exp = exp.replace(uncertain=False)
-    key = jax.random.key(scenario.seed) if key is None else key
+    key = scenario.key() if key is None else key
     idx = seed_indices([seed], "seed")
     traj = jax.device_get(_rollout_seed_jit(exp, law, params, jax.random.fold_in(key, idx[0])))
     return per_command(traj, scenario)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import jax
 import numpy as np
 
 from jdsmc import laws
@@ -144,7 +143,7 @@ def _why_windup(diverged: int, seeds: int) -> str:
 
 
 def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
-    key = jax.random.key(scn.seed)
+    key = scn.key()
     res = {
         name: monte_carlo(key, scn, p, seeds, law=law.replace(switching=scn.law.switching, width=scn.law.width))
         for name, law, p in (("improved", laws.IMPROVED, PAPER_IMPROVED), ("traditional", laws.TRADITIONAL, PAPER_TRADITIONAL))

@@ -16,6 +16,7 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
+import jax
 import jax.numpy as jnp
 
 from jdsmc import laws
@@ -25,6 +26,7 @@ from jdsmc.errors import ConfigError, suggest
 from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS, SWITCHING, Law
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize
 from jdsmc.reference import CommandSpec, Reference, make_command
+from jdsmc.rng import GENERATORS, MAX_COUNTER_SAMPLES, root_key
 from jdsmc.schema import Key, check_value, fill, key, markdown, nonneg, positive, table, validate
 
 __all__ = [
@@ -77,6 +79,9 @@ class MonteCarloSpec:
     seeds: int = key(256, kind="int", allowed=">= 1", ok=lambda v: v >= 1)
     seed: int = key(0, kind="int", allowed="in [0, 2^63) (the root PRNG key)", ok=lambda v: 0 <= v < 2**63)
     chunk: int = key(1024, kind="int", allowed=">= 1", ok=lambda v: v >= 1)
+    # of every random stream of the scenario (Monte Carlo, the tuner's banks, ...): jdsmc.rng
+    generator: str = key("threefry", kind="str", choices=GENERATORS,
+                         allowed="threefry or counter: the Gaussian blocks' generator (counter: threefry in counter mode, faster; jdsmc.rng)")
 
 
 def _int(default, allowed=">= 1", ok=lambda v: v >= 1):
@@ -287,6 +292,10 @@ class Scenario:
     def seed(self) -> int:
         return self.montecarlo.seed
 
+    def key(self, seed: int | None = None) -> jax.Array:
+        """The root PRNG key ``seed`` (default ``[montecarlo] seed``) of the scenario's generator."""
+        return root_key(self.seed if seed is None else seed, self.montecarlo.generator)
+
     def model(self) -> DiscretePlant:
         """The controller's model ``(G, F)``: exact ZOH of the nominal plant."""
         return discretize(self.plant, self.T)
@@ -426,6 +435,10 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
                 raise ConfigError(f"sweep.values: {err}") from None
         sweep = (s["gain"], tuple(float(v) for v in s["values"]))
 
+    montecarlo = fill(MonteCarloSpec, d.get("montecarlo", {}))
+    if montecarlo.generator == "counter" and n > MAX_COUNTER_SAMPLES:
+        raise ConfigError(f"montecarlo.generator = 'counter' serves at most {MAX_COUNTER_SAMPLES} samples per stream; this horizon is"
+                          f" N = {n:.0f}: shorten it or use generator = 'threefry'")
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
     check_banks(tuning)
     envelope, glide = _envelope(d, plant)
@@ -449,7 +462,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         sensor=fill(SensorNoise, d.get("sensor", {})),
         params=params,
         sweep=sweep,
-        montecarlo=fill(MonteCarloSpec, d.get("montecarlo", {})),
+        montecarlo=montecarlo,
         tuning=tuning,
         envelope=envelope,
         glide=glide,

@@ -122,7 +122,7 @@ def envelope_costs(scn: Scenario, params, pts: Points, seeds, *, law: Law | None
     scheduled = scn.envelope.scheduled_model if scheduled is None else scheduled
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
     dtype = exp.r.dtype
-    key = jax.random.key(scn.tuning.seed)
+    key = scn.key(scn.tuning.seed)
     run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, scheduled=scheduled)  # noqa: E731
     return map_chunks(run, seed_indices(seeds), chunk, mesh=None)
 
@@ -172,7 +172,7 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     log_q = log_q_knots(*q_range(scn), K)
     pts = points(*training_points(env))
     train = np.arange(n_train)
-    key = jax.random.key(t.seed)
+    key = scn.key(t.seed)
     law = tuning_law(scn)
     upper = tuning_bounds(law, t.g_max)
     obj = objective(scn, n_train * len(pts.Q))

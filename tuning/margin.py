@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 
 from jdsmc.actuator import LAG_MIN
@@ -53,7 +52,7 @@ def lag_margin(
 
     Returns ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by", "evaluations", "at_margin"}``.
     """
-    key = jax.random.key(scn.tuning.seed) if key is None else key
+    key = scn.key(scn.tuning.seed) if key is None else key
     law = law.replace(switching="sign")
     alpha = scn.tuning.cvar_alpha
 

@@ -204,7 +204,7 @@ def _batched(scn: Scenario, train_seeds: np.ndarray, fn):
     exp, obj = experiment(scn), objective(scn, len(train_seeds))
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
     upper = tuning_bounds(law, t.g_max)
-    keys = seed_keys(jax.random.key(t.seed), jnp.asarray(train_seeds, jnp.uint32))
+    keys = seed_keys(scn.key(t.seed), jnp.asarray(train_seeds, jnp.uint32))
 
     @jax.jit
     def f(Z, exp, obj, law):

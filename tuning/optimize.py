@@ -462,7 +462,7 @@ def tune(
     init = scn.params if init is None else init
     check_tune(scn, steps, n_train, init)
     M = spec.restarts
-    key = jax.random.key(spec.seed)
+    key = scn.key(spec.seed)
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)

@@ -77,7 +77,7 @@ def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
     t0 = time.perf_counter()
     base = objective(scn)
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
-    ts = make_step(scn, train, jax.random.key(t.seed), steps, obj=obj)
+    ts = make_step(scn, train, scn.key(t.seed), steps, obj=obj)
     Z0 = _starts(scn, weights, train, t.restart_pool)
     Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
     params = [ts.params(Z[i]) for i in range(K)]
@@ -134,7 +134,7 @@ def knee(front: np.ndarray) -> int:
 
 def _judge(scn: Scenario, law, params) -> dict:
     t = scn.tuning
-    key = jax.random.key(t.seed)
+    key = scn.key(t.seed)
     mc = monte_carlo(key, scn, params, t.heldout_seeds, law=law.replace(switching="sign"), start=t.heldout_start)
     m = {lab: mc.summary[lab]["metrics"] for lab in mc.commands}
     iae = float(np.mean([m[lab]["iae"]["mean"] for lab in mc.commands]))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -34,7 +33,7 @@ def cost_figure(history: list[dict]):
 def responses_figure(scn: Scenario, candidates: dict):
     """First held-out seed, nominal plant, ``sign`` switching, first command, each candidate
     (parameters of the scenario's law, or ``(law, params)``)."""
-    key = jax.random.key(scn.tuning.seed)
+    key = scn.key(scn.tuning.seed)
     trajs = []
     for cand in candidates.values():
         law, params = candidate(scn, cand)

@@ -63,7 +63,7 @@ def heldout_report(
     evaluations to some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"``."""
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
-    key = jax.random.key(t.seed)
+    key = scn.key(t.seed)
     banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}

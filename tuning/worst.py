@@ -185,7 +185,7 @@ def worst_case(
     exp = experiment(fixed).replace(uncertain=False)
     obj = objective(scn).replace(aggregate="mean", tail=None)
     t = scn.tuning
-    key = jax.random.key(t.seed)
+    key = scn.key(t.seed)
     keys = seed_keys(key, jnp.arange(max(seeds, 1), dtype=jnp.uint32))
     dtype = exp.r.dtype
     smooth = law.replace(switching=t.switching, width=jnp.asarray(t.width_final, dtype))
