@@ -23,7 +23,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-SIZES = {"throughput": (10_000, 100_000, 1_000_000), "gradient": (4096, 32_768, 262_144), "tune_seeds": 4096, "tune_steps": 20}
+SIZES = {"throughput": (10_000, 100_000, 1_000_000), "chunk": 2**17, "gradient": (4096, 32_768, 262_144), "tune_seeds": 4096, "tune_steps": 20}
 SMALL = {"throughput": (16, 64), "chunk": 16, "gradient": (16, 32), "tune_seeds": 8, "tune_steps": 2}  # one Monte Carlo program for both sizes
 
 
@@ -50,7 +50,7 @@ def run(small: bool = False) -> dict:
            "date": time.strftime("%Y-%m-%d"), "N": scn.N, "commands": len(scn.commands), "small": small, "rows": []}
     key = jax.random.key(0)
     for B in sizes["throughput"]:
-        chunk = min(B, sizes.get("chunk", 2**17))
+        chunk = min(B, sizes["chunk"])
         t = _timed(lambda B=B, chunk=chunk: monte_carlo(key, scn, n_seeds=B, chunk=chunk).diverged)
         out["rows"].append({"what": "monte_carlo", "seeds": B, "s": t, "Mseed_steps_per_s": B * scn.N * len(scn.commands) / t / 1e6})
     law = scn.law.replace(switching="tanh", width=0.05)

@@ -23,7 +23,7 @@ from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import PitchPlant, discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
-from jdsmc.schedule import GainSchedule, schedule_params
+from jdsmc.schedule import GainSchedule, checked, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
 __all__ = ["envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
@@ -113,9 +113,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     op = operating_point(h_km, mach)
-    if not isinstance(params, GainSchedule):  # a schedule reads its knots through the law's own bijection: kept as it is
-        law.check(params, scn.model())
-        law, params = law.runtime(params)
+    law, params = checked(law, params, scn.model())
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype

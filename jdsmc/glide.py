@@ -43,7 +43,7 @@ from jdsmc.montecarlo import (
 )
 from jdsmc.plant import discretize
 from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule
+from jdsmc.schedule import checked
 from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
 
@@ -136,9 +136,7 @@ def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: flo
 def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float):
     law = scn.law if law is None else law
     params = scn.params if params is None else params
-    if not isinstance(params, GainSchedule):  # a schedule reads its knots through the law's own bijection: kept as it is
-        law.check(params, scn.model())
-        law, params = law.runtime(params)
+    law, params = checked(law, params, scn.model())
     if not (np.isfinite(uncertainty_scale) and uncertainty_scale >= 0):
         raise ConfigError(f"uncertainty_scale = {uncertainty_scale}: must be finite and >= 0")
     path = glide_path(scn)

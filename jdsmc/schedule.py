@@ -35,7 +35,8 @@ import numpy as np
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 
-__all__ = ["GainSchedule", "log_q_knots", "fixed_schedule", "schedule_params", "smoothness", "schedule_json", "schedule_from_json"]
+__all__ = ["GainSchedule", "log_q_knots", "fixed_schedule", "schedule_params", "smoothness", "schedule_json", "schedule_from_json",
+           "checked"]
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["log_q", "z"], meta_fields=["upper"])
@@ -144,3 +145,13 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
             raise ConfigError(f"{where}.knots[{i}]: missing {', '.join(missing)}")
         z.append(np.asarray(law.to_unconstrained(law.params(**{k: row[k] for k in law.free_names}), T, upper)))
     return GainSchedule(log_q=jnp.asarray(np.log(q)), z=jnp.asarray(np.stack(z)), upper=tuple(sorted((k, float(v)) for k, v in upper.items())))
+
+
+def checked(law: Law, params, model) -> tuple[Law, object]:
+    """``(law, params)`` ready to run over the envelope: fixed parameters checked against ``model``
+    and in :meth:`Law.runtime` form; a schedule as it is (it reads its knots through the law's own
+    bijection, pins included)."""
+    if isinstance(params, GainSchedule):
+        return law, params
+    law.check(params, model)
+    return law.runtime(params)

@@ -95,19 +95,20 @@ def per_device(fn, mesh: Mesh | None):
     return wrapped
 
 
-def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, progress=None):
+def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, progress=None, min_size: int = 1):
     """``fn`` over ``items`` (a NumPy array, leading axis = seeds or candidates) in fixed-size
     chunks: one compilation, bounded memory. Each chunk is padded (with its first item) to
-    :func:`round_up` ``(min(chunk, len(items)))`` so every item runs in a full SIMD lane whatever the
-    batch (see :data:`LANES`), placed over ``mesh``, and the padding dropped. Returns ``fn``'s
-    output pytree as NumPy arrays concatenated along the leading axis. ``progress(done, total)``
-    is called after each chunk.
+    :func:`round_up` ``(min(chunk, max(len(items), min_size)))`` so every item runs in a full SIMD
+    lane whatever the batch (see :data:`LANES`), placed over ``mesh``, and the padding dropped
+    (``min_size``: calls with fewer items share one program of that size). Returns ``fn``'s output
+    pytree as NumPy arrays concatenated along the leading axis. ``progress(done, total)`` is called
+    after each chunk.
     """
     items = np.asarray(items)
     n = items.shape[0]
     if n == 0:
         raise ValueError("map_chunks: no items")
-    size = round_up(min(chunk, n), mesh, lanes)
+    size = round_up(min(chunk, max(n, min_size)), mesh, lanes)
     parts = []
     for lo in range(0, n, size):
         part = items[lo : lo + size]

@@ -197,11 +197,8 @@ def worst_case(
         def run(V):
             # fewer than 64 points padded to 8, 16 or 32: the ascent's ends, the vertices, the grid,
             # the slice and the samples share a few compiled programs instead of one per size
-            V = np.asarray(V, dtype)
-            n = len(V)
-            size = min(64, 1 << max(3, (n - 1).bit_length()))
-            padded = np.concatenate([V, np.repeat(V[:1], max(size - n, 0), axis=0)])
-            return map_chunks(lambda Vb: f(Vb, params), padded, 64, mesh=None, lanes=1)[:n]
+            bucket = 1 << max(3, (len(V) - 1).bit_length())
+            return map_chunks(lambda Vb: f(Vb, params), np.asarray(V, dtype), 64, mesh=None, lanes=1, min_size=bucket)
 
         return run
 
