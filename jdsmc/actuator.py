@@ -13,17 +13,13 @@ traced leaves.
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
 from jdsmc.disturbance import BLOCK, normal_block
-from jdsmc.errors import ConfigError
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
 from jdsmc.schema import check_fields, positive
 
-__all__ = ["Actuator", "SensorNoise", "TruePlant", "true_plant", "actuate", "sample_actuator", "LAG_MIN"]
+__all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "LAG_MIN"]
 
 #: A sampled lag below this [s] is simulated as this: at T = 5 ms, exp(-T / LAG_MIN) = e^-50, so the
 #: lag state equals the command to float64 precision, while the exact ZOH of the augmented state
@@ -72,38 +68,6 @@ class SensorNoise:
         """Noise of shape (N, 2) added to the measured ``[alpha, omega]``: the blocks joined."""
         blocks = jax.vmap(lambda b: self.block(key, b, dtype))(jnp.arange(-(-N // BLOCK)))
         return blocks.reshape(-1, 2)[:N]
-
-
-class TruePlant(NamedTuple):
-    """What the simulator integrates: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``x = z[:2]``.
-
-    ``z`` is ``x`` (n = 2) or ``[x, delta]`` with actuator lag (n = 3).
-    """
-
-    G: jax.Array  # (n, n)
-    Fu: jax.Array  # (n,)
-    Fd: jax.Array  # (n,)
-
-
-def true_plant(plant: PitchPlant | LinearPlant | DiscretePlant, T, lag_tau=None, *, norm_bound: float | None = None) -> TruePlant:
-    """The simulated plant, from a discrete one (no lag) or a continuous one (ZOH at ``T``;
-    ``norm_bound``: a static bound on the ZOH's ``||[A B]||_1 T``, see :func:`jdsmc.plant.zoh`)."""
-    if isinstance(plant, DiscretePlant):
-        if lag_tau is not None:
-            raise ConfigError(
-                "actuator lag needs the continuous true plant: pass plant=PitchPlant(...) or LinearPlant(...),"
-                " not a DiscretePlant"
-            )
-        return TruePlant(G=plant.G, Fu=plant.F, Fd=plant.F)
-    A, B = jnp.asarray(plant.A), jnp.asarray(plant.B)
-    if lag_tau is None:
-        G, F = zoh(A, B[:, None], T, norm_bound=norm_bound)
-        return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
-    inv_tau = 1.0 / jnp.asarray(lag_tau, dtype=A.dtype)
-    Aa = jnp.zeros((3, 3), A.dtype).at[:2, :2].set(A).at[:2, 2].set(B).at[2, 2].set(-inv_tau)
-    Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
-    G, F = zoh(Aa, Ba, T, norm_bound=norm_bound)
-    return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
 
 
 def sample_actuator(key: jax.Array, act: Actuator, unc) -> Actuator:

@@ -30,6 +30,8 @@ __all__ = [
     "sample_plant",
     "plant_point",
     "plant_at",
+    "plant_axes",
+    "LINEAR_AXES",
     "WHITE",
     "GAUSS_MARKOV",
 ]
@@ -131,7 +133,10 @@ _HALF_WIDTH = "in [0, 1) (relative half-width)"
 class Uncertainty:
     """Relative half-widths of uniform factors on the true plant: ``cma`` (stiffness ``A[1,0]``),
     ``cmw`` (damping ``A[1,1]``), ``cmd`` (control ``B[1]``). ``cma = 0.3`` means a factor drawn
-    from ``U(0.7, 1.3)``. The controller keeps the nominal model.
+    from ``U(0.7, 1.3)``. The controller keeps the nominal model. For the winged-cone vehicle
+    (:class:`jdsmc.truth.WingedCone`) ``cma``, ``cmw``, ``cmd`` are factors on ``C_M(alpha)``,
+    ``C_M(q)`` and the 0.0292 of ``C_M(delta_e)``, and ``cl``, ``cd``, ``rho``, ``iyy`` (that
+    vehicle's only) on ``C_L``, ``C_D``, the density and ``I_yy``.
 
     Unmodelled actuator dynamics: ``lag_tau = (lo, hi)`` [s] draws the true actuator's lag time
     constant uniformly per seed, ``rate_limit = (lo, hi)`` [deg/s] its rate limit (each replaces
@@ -141,6 +146,11 @@ class Uncertainty:
     cma: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmw: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmd: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
+    # the winged-cone vehicle's own (docs/model.md): factors on C_L, C_D, the density and I_yy
+    cl: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: C_L)", ok=lambda v: 0 <= v < 1)
+    cd: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: C_D)", ok=lambda v: 0 <= v < 1)
+    rho: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: the density)", ok=lambda v: 0 <= v < 1)
+    iyy: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: I_yy)", ok=lambda v: 0 <= v < 1)
     lag_tau: tuple | None = key(None, kind="floats", allowed="[lo, hi] s with 0 <= lo <= hi (actuator lag, uniform per seed)",
                                 ok=lambda v: len(v) == 2 and 0 <= v[0] <= v[1])
     rate_limit: tuple | None = key(None, kind="floats", allowed="[lo, hi] deg/s with 0 < lo <= hi (uniform per seed)",
@@ -169,19 +179,38 @@ class Uncertainty:
         return self.lag_tau is not None or self.rate_limit is not None
 
 
-def sample_plant(key: jax.Array, plant: PitchPlant | LinearPlant, unc: Uncertainty) -> LinearPlant:
-    """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its three entries."""
-    return plant_at(plant, unc, plant_point(key))
+#: The plant factors of the uncertainty set of a linear 2-state plant, in the order of a plant point.
+LINEAR_AXES = ("cma", "cmw", "cmd")
 
 
-def plant_point(key: jax.Array) -> jax.Array:
-    """The point ``u`` (3,) of ``[-1, 1]^3`` that :func:`sample_plant` draws from ``key``."""
-    return jax.random.uniform(key, (3,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
+def plant_axes(plant) -> tuple[str, ...]:
+    """The factors of ``plant``'s uncertainty set, in the order of a plant point ``u``: the three
+    of a linear plant, or the seven of the winged-cone vehicle (:data:`jdsmc.vehicles.winged_cone.FACTORS`)."""
+    from jdsmc.truth import WingedCone
+    from jdsmc.vehicles.winged_cone import FACTORS
+
+    return FACTORS if isinstance(plant, WingedCone) else LINEAR_AXES
 
 
-def plant_at(plant: PitchPlant | LinearPlant, unc: Uncertainty, u: jax.Array) -> LinearPlant:
-    """The true plant at ``u`` (3,) in ``[-1, 1]``: factors ``1 + p u`` on ``A[1,0]`` (``cma``),
-    ``A[1,1]`` (``cmw``) and ``B[1]`` (``cmd``)."""
-    p = jnp.stack([jnp.asarray(unc.cma), jnp.asarray(unc.cmw), jnp.asarray(unc.cmd)]).astype(u.dtype)
+def sample_plant(key: jax.Array, plant, unc: Uncertainty):
+    """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its uncertain terms."""
+    return plant_at(plant, unc, plant_point(key, len(plant_axes(plant))))
+
+
+def plant_point(key: jax.Array, n: int = 3) -> jax.Array:
+    """The point ``u`` (n,) of ``[-1, 1]^n`` that :func:`sample_plant` draws from ``key`` (``n`` =
+    the number of :func:`plant_axes`; 3 for the linear plants)."""
+    return jax.random.uniform(key, (n,), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
+
+
+def plant_at(plant, unc: Uncertainty, u: jax.Array):
+    """The true plant at ``u`` in ``[-1, 1]^n`` (:func:`plant_axes`): factors ``1 + p u``. For a
+    linear plant on ``A[1,0]`` (``cma``), ``A[1,1]`` (``cmw``) and ``B[1]`` (``cmd``); for the
+    winged-cone vehicle on its seven coefficient factors."""
+    axes = plant_axes(plant)
+    p = jnp.stack([jnp.asarray(getattr(unc, a)) for a in axes]).astype(u.dtype)
     f = 1.0 + p * u
+    if axes is not LINEAR_AXES:
+        veh = plant.vehicle
+        return plant.replace(vehicle=veh.replace(**{a: jnp.asarray(getattr(veh, a)) * f[i] for i, a in enumerate(axes)}))
     return perturb(plant, a21=f[0], a22=f[1], b2=f[2])

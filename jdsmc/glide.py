@@ -25,7 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.actuator import LAG_MIN, sample_actuator, true_plant
+from jdsmc.actuator import LAG_MIN, sample_actuator
+from jdsmc.truth import true_plant
 from jdsmc.atmosphere import operating_point
 from jdsmc.disturbance import plant_at, plant_point
 from jdsmc.envelope import MAP_METRICS, point_params

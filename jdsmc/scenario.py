@@ -21,13 +21,15 @@ import jax.numpy as jnp
 
 from jdsmc import laws
 from jdsmc.actuator import Actuator, SensorNoise
-from jdsmc.disturbance import Disturbance, Uncertainty
+from jdsmc.disturbance import Disturbance, Uncertainty, plant_axes
 from jdsmc.errors import ConfigError, suggest
 from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS, SWITCHING, Law
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize
 from jdsmc.reference import CommandSpec, Reference, make_command
 from jdsmc.rng import GENERATORS, MAX_COUNTER_SAMPLES, root_key
 from jdsmc.schema import Key, check_value, fill, key, markdown, nonneg, positive, table, validate
+from jdsmc.truth import SUBSTEPS, TRUTHS, WingedCone, winged_cone
+from jdsmc.vehicles.winged_cone import FACTORS
 
 __all__ = [
     "Scenario",
@@ -233,7 +235,7 @@ def schema() -> dict:
     return {
         **_top_keys(),
         **law_keys,
-        "plant": {"kind": Key("str", "", None, "pitch", ("pitch", "linear")), **table(PitchPlant), **table(LinearPlant)},
+        "plant": {"kind": Key("str", "", None, "pitch", PLANT_KINDS), **table(PitchPlant), **table(LinearPlant), **WINGED_CONE_KEYS},
         "command": [table(CommandSpec)],
         "disturbance": table(Disturbance),
         "uncertainty": table(Uncertainty),
@@ -265,7 +267,7 @@ class Scenario:
     div_limit: float
     u_limit: float
     law: Law  # with the scenario's switching, width and controller options
-    plant: PitchPlant | LinearPlant
+    plant: PitchPlant | LinearPlant | WingedCone
     commands: tuple[CommandSpec, ...]
     disturbance: Disturbance
     uncertainty: Uncertainty
@@ -312,7 +314,7 @@ class Scenario:
     @property
     def has_uncertainty(self) -> bool:
         u = self.uncertainty
-        return u.actuator or any(float(getattr(u, k)) > 0 for k in ("cma", "cmw", "cmd"))
+        return u.actuator or any(float(getattr(u, k)) > 0 for k in FACTORS)
 
     def replace(self, **changes) -> Scenario:
         if "gains" in changes:
@@ -337,16 +339,32 @@ def _unique_labels(commands: list[CommandSpec]) -> tuple[CommandSpec, ...]:
     return tuple(out)
 
 
-def _plant(p: dict) -> PitchPlant | LinearPlant:
+PLANT_KINDS = ("pitch", "linear", "winged-cone")
+#: The ``[plant]`` keys of ``kind = "winged-cone"`` (docs/model.md, "The winged-cone vehicle").
+WINGED_CONE_KEYS = {
+    "V_fps": Key("float", "> 0 ft/s (the flight condition's airspeed; default 15060, Mach 15)", lambda v: v > 0, 15060.0),
+    "h_ft": Key("float", "in [0, 300000] ft (the flight condition's altitude; default 110000)", lambda v: 0 <= v <= 300000, 110000.0),
+    "truth": Key("str", "", None, "nonlinear", TRUTHS),
+    "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
+}
+
+
+def _plant_kind_of(name: str) -> str:
+    if name in ("A", "B"):
+        return "linear"
+    return "winged-cone" if name in WINGED_CONE_KEYS else "pitch"
+
+
+def _plant(p: dict) -> PitchPlant | LinearPlant | WingedCone:
     kind = p.get("kind", "pitch")
-    if kind == "pitch":
-        extra = [k for k in ("A", "B") if k in p]
-        if extra:
-            raise ConfigError(f"plant.{extra[0]} is only for kind = 'linear'; set plant.kind = 'linear' or remove it")
-        return PitchPlant(**{k: v for k, v in p.items() if k != "kind"})
-    extra = [k for k in p if k not in ("kind", "A", "B")]
+    extra = [k for k in p if k != "kind" and _plant_kind_of(k) != kind]
     if extra:
-        raise ConfigError(f"plant.{extra[0]} is only for kind = 'pitch'")
+        owner = _plant_kind_of(extra[0])
+        raise ConfigError(f"plant.{extra[0]} is only for kind = {owner!r}; set plant.kind = {owner!r} or remove it")
+    if kind == "pitch":
+        return PitchPlant(**{k: v for k, v in p.items() if k != "kind"})
+    if kind == "winged-cone":
+        return winged_cone(**{k: v for k, v in p.items() if k != "kind"})
     if "A" not in p or "B" not in p:
         raise ConfigError("plant.kind = 'linear' needs plant.A (2x2) and plant.B (2 numbers)")
     return LinearPlant(A=p["A"], B=p["B"])
@@ -442,6 +460,14 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
     check_banks(tuning)
     envelope, glide = _envelope(d, plant)
+    uncertainty = fill(Uncertainty, d.get("uncertainty", {}))
+    own = set(plant_axes(plant)) | {"lag_tau", "rate_limit"}
+    foreign = [k for k in d.get("uncertainty", {}) if k not in own]
+    if foreign:
+        raise ConfigError(
+            f"uncertainty.{foreign[0]} applies to the winged-cone vehicle only ([plant] kind = \"winged-cone\"); this plant's"
+            f" factors are {', '.join(plant_axes(plant))}: remove it"
+        )
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     return Scenario(
@@ -457,7 +483,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         plant=plant,
         commands=commands,
         disturbance=_disturbance(d.get("disturbance", {})),
-        uncertainty=fill(Uncertainty, d.get("uncertainty", {})),
+        uncertainty=uncertainty,
         actuator=fill(Actuator, d.get("actuator", {})),
         sensor=fill(SensorNoise, d.get("sensor", {})),
         params=params,

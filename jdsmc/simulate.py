@@ -21,14 +21,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.actuator import Actuator, TruePlant, actuate, true_plant
+from jdsmc.actuator import Actuator, actuate
 from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import BLOCK
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import IMPROVED, Law, LawInput
-from jdsmc.laws.smc import matvec
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
 from jdsmc.schema import check_number, real_array
+from jdsmc.truth import TruePlant, WingedCone, true_plant
 
 __all__ = [
     "Trajectory",
@@ -56,14 +56,14 @@ class LoopParams(NamedTuple):
     statically."""
 
     coef: Any  # the law's prepared coefficients (Law.prepare)
-    plant: TruePlant
+    plant: Any  # the truth (jdsmc.truth): TruePlant (linear ZOH) or VehicleTruth
     actuator: Actuator
     T: jax.Array
     div_limit: jax.Array
 
 
 class Carry(NamedTuple):
-    z: tuple  # true state, (alpha, omega) or (alpha, omega, delta), one scalar per component
+    z: tuple  # the truth's state, one scalar per component; z[:2] = (alpha, omega) (jdsmc.truth)
     ctrl: Any  # the law's state
     R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) := R(0)
     u_prev: jax.Array  # deflection command the limiter let through at k-1 (rate limit; the law's input)
@@ -86,19 +86,18 @@ class StepOutput(NamedTuple):
     theta: jax.Array
     e: jax.Array  # r - alpha (true, not measured)
     diverged: jax.Array
+    aux: Any = None  # the truth's extra outputs (jdsmc.truth: None, or (V, gamma, h) of a vehicle)
 
 
 def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInputs):
-    """One sample: measure, run the law, actuate, advance the true plant by ZOH."""
+    """One sample: measure, run the law, actuate, advance the truth (:mod:`jdsmc.truth`)."""
     x = carry.z[:2]
     measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
     limiter = params.actuator.limit is not None or params.actuator.rate_limit is not None
     ua_prev = carry.u_prev if limiter else None
     ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
     u_app = actuate(params.actuator, u, carry.u_prev, params.T)
-    p = params.plant
-    Gz = matvec(p.G, carry.z)
-    z_next = tuple(gz + fu * u_app + fd * inputs.d for gz, fu, fd in zip(Gz, p.Fu, p.Fd, strict=True))
+    z_next = params.plant.advance(carry.z, u_app, inputs.d)
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(v) for v in z_next])
     diverged = carry.diverged | ~finite | (jnp.abs(z_next[0]) > params.div_limit)
     z_next = tuple(jnp.where(diverged, zc, zn) for zc, zn in zip(carry.z, z_next, strict=True))
@@ -112,12 +111,18 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
         theta=sig.theta,
         e=inputs.R[0] - x[0],
         diverged=diverged,
+        aux=params.plant.observe(carry.z),
     )
     return Carry(z=z_next, ctrl=ctrl, R_prev=tuple(inputs.R), u_prev=u_app, diverged=diverged), out
 
 
 class Trajectory(NamedTuple):
-    """Per-step signals, each of shape (N,) (or (..., N) when batched); ``diverged`` per run."""
+    """Per-step signals, each of shape (N,) (or (..., N) when batched); ``diverged`` per run.
+
+    ``V`` (ft/s), ``gamma`` (deg), ``h`` (ft): the absolute flight path of a vehicle truth
+    (:class:`jdsmc.truth.VehicleTruth`), ``None`` for a linear one; ``alpha``, ``omega``, ``u``
+    are then the loop's deviations from trim (what the controller measures and commands).
+    """
 
     t: jax.Array
     r: jax.Array
@@ -132,28 +137,34 @@ class Trajectory(NamedTuple):
     theta: jax.Array
     e: jax.Array
     diverged: jax.Array  # () bool: crossed |alpha| > div_limit or went non-finite
+    V: jax.Array | None = None
+    gamma: jax.Array | None = None
+    h: jax.Array | None = None
 
 
 def varying(params: LoopParams) -> bool:
     """Whether ``params`` is a time-varying loop (per-step ``coef`` and ``plant``)."""
-    return jnp.ndim(params.plant.G) == 3
+    return isinstance(params.plant, TruePlant) and jnp.ndim(params.plant.G) == 3
 
 
 def _scan_layout(law: Law, params: LoopParams, x0, R0):
-    """Split vectors into per-component scalars (see :func:`jdsmc.control.dot` for why). For a
-    time-varying loop, also return its per-step part ``(coef, plant)`` (leading axis N, scanned
-    with the inputs); else ``None``."""
-    G, Fu, Fd = params.plant
-    n = G.shape[-1]
-    plant = TruePlant(
-        G=tuple(tuple(G[..., i, j] for j in range(n)) for i in range(n)),
-        Fu=tuple(Fu[..., i] for i in range(n)),
-        Fd=tuple(Fd[..., i] for i in range(n)),
-    )
-    per_step = (params.coef, plant) if varying(params) else None
+    """Split a linear truth's vectors into per-component scalars (see :func:`jdsmc.control.dot`
+    for why). For a time-varying loop, also return its per-step part ``(coef, plant)`` (leading
+    axis N, scanned with the inputs); else ``None``."""
+    plant = params.plant
+    per_step = None
+    if isinstance(plant, TruePlant):
+        G, Fu, Fd = plant
+        n = G.shape[-1]
+        plant = TruePlant(
+            G=tuple(tuple(G[..., i, j] for j in range(n)) for i in range(n)),
+            Fu=tuple(Fu[..., i] for i in range(n)),
+            Fd=tuple(Fd[..., i] for i in range(n)),
+        )
+        per_step = (params.coef, plant) if varying(params) else None
     coef0 = params.coef if per_step is None else jax.tree.map(lambda a: a[0], params.coef)
     zero = jnp.zeros((), x0.dtype)
-    z0 = (x0[0], x0[1]) + (zero,) * (n - 2)
+    z0 = plant.initial((x0[0], x0[1]))
     carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool))
     return params._replace(plant=plant), carry0, per_step
 
@@ -190,6 +201,7 @@ def rollout(law: Law, params: LoopParams, x0: jax.Array, r, rd, d, noise) -> Tra
         theta=out.theta,
         e=out.e,
         diverged=last.diverged,
+        **({} if out.aux is None else dict(zip(("V", "gamma", "h"), out.aux, strict=True))),
     )
 
 
@@ -303,7 +315,7 @@ def simulate(
     rd,
     d=None,
     x0=(0.0, 0.0),
-    plant: PitchPlant | LinearPlant | DiscretePlant | None = None,
+    plant: PitchPlant | LinearPlant | DiscretePlant | WingedCone | None = None,
     law: Law | None = None,
     switching: str | None = None,
     width=None,

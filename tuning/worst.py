@@ -31,6 +31,7 @@ import numpy as np
 import optax
 
 from jdsmc.actuator import SensorNoise
+from jdsmc.disturbance import LINEAR_AXES, plant_axes
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, cvar
@@ -41,7 +42,9 @@ from tuning.objective import evaluate, objective, run_costs
 
 __all__ = ["UncertaintySet", "uncertainty_set", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
 
-PLANT_AXES = ("cma", "cmw", "cmd")
+#: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
+#: :func:`jdsmc.disturbance.plant_axes`).
+PLANT_AXES = LINEAR_AXES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,16 +54,18 @@ class UncertaintySet:
     axes: tuple[str, ...]
     lo: tuple[float, ...]
     hi: tuple[float, ...]
+    plant_axes: tuple[str, ...] = PLANT_AXES  # the plant's factors, in the order of a plant point
 
     @property
     def dim(self) -> int:
         return len(self.axes)
 
     def split(self, v: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """``v`` (dim,) in ``[-1, 1]`` -> plant ``u`` (3,) in ``[-1, 1]`` and actuator ``u`` (2,) in ``[0, 1]``."""
+        """``v`` (dim,) in ``[-1, 1]`` -> plant ``u`` (one per plant factor) in ``[-1, 1]`` and
+        actuator ``u`` (2,) in ``[0, 1]``."""
         at = {a: v[i] for i, a in enumerate(self.axes)}
         zero = jnp.zeros((), v.dtype)
-        plant = jnp.stack([at.get(a, zero) for a in PLANT_AXES])
+        plant = jnp.stack([at.get(a, zero) for a in self.plant_axes])
         act = jnp.stack([(at[a] + 1.0) / 2.0 if a in at else zero for a in ("lag_tau", "rate_limit")])
         return plant, act
 
@@ -74,7 +79,8 @@ def uncertainty_set(scn: Scenario) -> UncertaintySet:
     """``U`` of ``scn``; an empty set is refused with the keys that declare it."""
     unc = scn.uncertainty
     axes, lo, hi = [], [], []
-    for a in PLANT_AXES:
+    factors = plant_axes(scn.plant)
+    for a in factors:
         p = float(getattr(unc, a))
         if p > 0:
             axes.append(a), lo.append(1 - p), hi.append(1 + p)
@@ -84,10 +90,10 @@ def uncertainty_set(scn: Scenario) -> UncertaintySet:
             axes.append(a), lo.append(float(r[0])), hi.append(float(r[1]))
     if not axes:
         raise ConfigError(
-            f"worst case of {scn.name}: its uncertainty set is empty; declare [uncertainty] cma, cmw or cmd"
+            f"worst case of {scn.name}: its uncertainty set is empty; declare [uncertainty] {', '.join(factors)}"
             " (relative half-widths > 0) or lag_tau / rate_limit ranges [lo, hi] with lo < hi"
         )
-    return UncertaintySet(tuple(axes), tuple(lo), tuple(hi))
+    return UncertaintySet(tuple(axes), tuple(lo), tuple(hi), factors)
 
 
 def fixed_random_parts(scn: Scenario, seeds: int) -> Scenario:
