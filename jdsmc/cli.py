@@ -56,7 +56,8 @@ def run_simulate(args) -> int:
         for label, tr, m in runs:
             m["diverged"] = bool(tr.diverged)
             metrics[label] = m
-            cols = {f: np.asarray(getattr(tr, f)) for f in ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e")}
+            names = ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e", "V", "gamma", "h")
+            cols = {f: np.asarray(getattr(tr, f)) for f in names if getattr(tr, f) is not None}
             write_csv(out / f"trajectory_{label}.csv", cols)
             save(response_figure(tr, [label], title=f"{scn.name}, {label} command, {_fmt_params(scn)}"), out / f"response_{label}.png")
             print(

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import matplotlib
 
 matplotlib.use("Agg", force=False)
+import jax  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
@@ -30,11 +31,12 @@ def response_figure(
     """
     if isinstance(trajs, Trajectory):
         trajs = [trajs]
-    trajs = [Trajectory(*(np.asarray(f) for f in tr)) for tr in trajs]
+    trajs = [jax.tree.map(np.asarray, tr) for tr in trajs]
     labels = list(labels) if labels is not None else [None] * len(trajs)
     if observer is None:
         observer = any(np.any(tr.dhat != 0) for tr in trajs)
-    n = 4 if observer else 3
+    vehicle = trajs[0].V is not None  # a vehicle truth: its flight path below the loop's signals
+    n = (4 if observer else 3) + (3 if vehicle else 0)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n + 0.6), sharex=True, constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (tr, lab) in enumerate(zip(trajs, labels, strict=True)):
@@ -44,6 +46,9 @@ def response_figure(
         axes[2].plot(tr.t, tr.s, color=c, lw=0.8)
         if observer:
             axes[3].plot(tr.t, tr.dhat, color=c, lw=0.9, label=None if lab is None else f"dhat, {lab}")
+        if vehicle:
+            for ax, v in zip(axes[-3:], (tr.V, tr.gamma, tr.h), strict=True):
+                ax.plot(tr.t, v, color=c, lw=0.9)
     axes[0].plot(trajs[0].t, trajs[0].r, "k--", lw=1.0, label="command r")
     axes[0].set_ylabel("alpha [deg]")
     axes[1].set_ylabel("elevator u [deg]")
@@ -55,6 +60,12 @@ def response_figure(
         axes[3].plot(trajs[0].t, trajs[0].d, color="0.3", lw=0.6, alpha=0.6, label="true d")
         axes[3].set_ylabel("disturbance [deg]")
         axes[3].legend(loc="upper right", fontsize=7, ncol=2)
+    if vehicle:
+        for ax, name in zip(axes[-3:], ("V [ft/s]", "flight path gamma [deg]", "altitude h [ft]"), strict=True):
+            ax.set_ylabel(name)
+            ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+        axes[0].set_ylabel("alpha - alpha* [deg]")
+        axes[1].set_ylabel("elevator u - de* [deg]")
     axes[0].legend(loc="lower right", fontsize=8, ncol=min(5, len(trajs) + 1))
     axes[-1].set_xlabel("time [s]")
     for ax in axes:

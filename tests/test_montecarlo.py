@@ -26,7 +26,7 @@ def test_seed_trajectory_is_bitwise_independent_of_batch_size(scn):
     ref = seed_trajectories(key, scn, seeds=[0])
     for B in (7, 4096):
         tr = seed_trajectories(key, scn, seeds=np.arange(B))
-        for a, b in zip(tr, ref, strict=True):
+        for a, b in zip(jax.tree.leaves(tr), jax.tree.leaves(ref), strict=True):
             np.testing.assert_array_equal(np.asarray(a)[:1], np.asarray(b))
     # and in the middle of another batch
     mid = seed_trajectories(key, scn, seeds=[3, 0, 9])
