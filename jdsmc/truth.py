@@ -38,9 +38,10 @@ from jdsmc.vehicles import winged_cone as wc
 
 __all__ = ["TruePlant", "VehicleTruth", "WingedCone", "true_plant", "winged_cone", "SUBSTEPS", "TRUTHS"]
 
-#: RK4 steps per sample of the vehicle truth (docs/model.md: at T = 5 ms, 2 substeps keep alpha
-#: within 1e-7 deg of a tight-tolerance solver over 10 s; tests/test_winged_cone.py measures it).
-SUBSTEPS = 2
+#: RK4 steps per sample of the vehicle truth (docs/model.md: at T = 5 ms, one step keeps alpha
+#: within 2e-9 deg of a tight-tolerance solver over 10 s on the pull-up; tests/test_winged_cone.py
+#: checks 1e-6 deg. Two steps cost 3.7x one in the Monte Carlo, not 2x, so one it is).
+SUBSTEPS = 1
 #: What a winged-cone plant's truth may be: the vehicle itself, or its short-period linearisation.
 TRUTHS = ("nonlinear", "linear")
 _DEG = 180.0 / math.pi
