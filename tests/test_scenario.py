@@ -15,7 +15,7 @@ def parse(extra: str = "", base: str = BASE):
 
 def test_builtins_load():
     names = builtin_scenarios()
-    assert names == ["envelope", "glide"] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator"]
+    assert names == ["envelope", "glide"] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator", "winged-cone", "winged-cone-linear"]
     for n in names:
         s = load_scenario(n)
         assert s.N == 2000 and s.x0 == (-3.0, 0.0)
@@ -23,6 +23,9 @@ def test_builtins_load():
     assert r.command_labels == ("sine", "step")
     assert r.has_uncertainty and float(r.uncertainty.cma) == 0.3 and float(r.actuator.limit) == 20.0
     assert float(r.disturbance.white_sigma) == 0.1 and float(r.disturbance.slow_bias) == 0.5
+    w = load_scenario("winged-cone")
+    assert w.command_labels == ("sine", "step", "pullup") and w.plant.truth == "nonlinear"
+    assert load_scenario("winged-cone-linear").plant.truth == "linear" and float(w.uncertainty.iyy) == 0.1
     f4 = load_scenario("paper-fig4")
     assert f4.sweep == ("g", (0.0, 0.3, 0.6, 0.95))
     assert float(load_scenario("paper-fig7").gains.g) == 0.95

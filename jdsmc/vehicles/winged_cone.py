@@ -142,6 +142,17 @@ def _check_condition(V_fps, h_ft) -> tuple[float, float]:
     return float(V_fps), float(h_ft)
 
 
+def _residual(p, V, h, vehicle):
+    """``(Vdot, gammadot, qdot)`` in level flight at ``(V, h)`` with ``p = (alpha, beta, delta_e)``."""
+    zero = jnp.zeros_like(V)
+    f = derivatives(jnp.stack([V, zero, h, p[0], zero]), p[2], p[1], vehicle)
+    return jnp.stack([f[0], f[1], f[4]])
+
+
+_trim_residual = jax.jit(_residual)
+_trim_jacobian = jax.jit(jax.jacfwd(_residual))
+
+
 def trim(V_fps: float = V_FPS, h_ft: float = H_FT, vehicle: Vehicle = NOMINAL, *, tol: float = 1e-10) -> Trim:
     """Level trim (``gamma = q = 0``): ``Vdot = gammadot = qdot = 0`` solved for ``(alpha, beta,
     delta_e)`` by Newton's method in float64 (Jacobian by ``jax.jacfwd`` of :func:`derivatives`),
@@ -153,27 +164,19 @@ def trim(V_fps: float = V_FPS, h_ft: float = H_FT, vehicle: Vehicle = NOMINAL, *
     V, h = _check_condition(V_fps, h_ft)
     with jax.enable_x64(True):
         veh = jax.tree.map(lambda a: jnp.asarray(a, jnp.float64), vehicle)
-
-        def res(p):
-            X = jnp.stack([jnp.asarray(V, jnp.float64), jnp.zeros((), jnp.float64), jnp.asarray(h, jnp.float64), p[0], jnp.zeros((), jnp.float64)])
-            f = derivatives(X, p[2], p[1], veh)
-            return jnp.stack([f[0], f[1], f[4]])
-
-        # Scale the equations so Newton's tolerance means the same for each (Vdot ft/s^2, others rad/s(^2)).
-        res_jit = jax.jit(res)
-        jac = jax.jit(jax.jacfwd(res))
-        p = jnp.array([0.03, 0.2, 0.0])  # alpha, beta, delta_e: the benchmark's trim is near (1.8 deg, 0.18, -0.0 deg)
-        r = np.asarray(res_jit(p))
+        V64, h64 = jnp.asarray(V, jnp.float64), jnp.asarray(h, jnp.float64)
+        p = jnp.array([0.03, 0.2, 0.0])  # alpha, beta, delta_e: the benchmark's trim is near (1.8 deg, 0.18, -0.4 deg)
+        r = np.asarray(_trim_residual(p, V64, h64, veh))
         for _ in range(50):
             if np.max(np.abs(r)) < tol:
                 break
-            J = np.asarray(jac(p))
+            J = np.asarray(_trim_jacobian(p, V64, h64, veh))
             try:
                 step = np.linalg.solve(J, -r)
             except np.linalg.LinAlgError:
                 raise ConfigError(f"winged-cone: no trim at V = {V:g} ft/s, h = {h:g} ft (singular Jacobian)") from None
             p = p + jnp.asarray(step)
-            r = np.asarray(res_jit(p))
+            r = np.asarray(_trim_residual(p, V64, h64, veh))
             if not np.all(np.isfinite(r)):
                 break
         alpha, beta, de = (float(x) for x in np.asarray(p))
