@@ -223,7 +223,7 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
             continue
         rows[name] = {"seed_steps_per_s": steps / t, "compile_s": first - t}
     # the library's own Monte Carlo on the same scenario: both commands, its own plant samples and
-    # threefry streams, all 19 SPEC 7 metrics computed in the scan (what `jdsmc montecarlo` runs)
+    # threefry streams, all 19 docs/model.md §7 metrics computed in the scan (what `jdsmc montecarlo` runs)
     scn = scn.replace(horizon=horizon * scn.T, steady_start=min(scn.steady_start, 0.5 * horizon * scn.T))
     t, first = _time(lambda: monte_carlo(jax.random.key(0), scn, n_seeds=batch, chunk=batch).per_seed["iae"], repeats)
     rows["jdsmc_monte_carlo_fresh"] = {

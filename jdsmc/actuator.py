@@ -1,4 +1,4 @@
-r"""Non-idealities beyond the paper, each optional and off by default (SPEC §5).
+r"""Non-idealities beyond the paper, each optional and off by default (docs/model.md §5).
 
 * elevator saturation ``|u| <= limit`` (deg), rate limit ``|du/dt| <= rate_limit`` (deg/s);
 * first-order actuator lag ``delta' = (u - delta) / lag_tau``, discretised exactly (ZOH of the

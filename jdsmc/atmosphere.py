@@ -1,11 +1,11 @@
-"""Operating points of the flight envelope (SPEC §11): ICAO standard atmosphere, ``(h, M) -> Q, V``.
+"""Operating points of the flight envelope (docs/model.md §11): ICAO standard atmosphere, ``(h, M) -> Q, V``.
 
 ``rho(h)`` and the speed of sound ``a(h)`` come from the ``ambiance`` package (ICAO 1993 standard
 atmosphere, valid from -5 km to 81 km geometric altitude); then ``V = M a(h)``, ``Q = rho V^2 / 2``,
 and the plant there is :class:`jdsmc.plant.PitchPlant` with that ``V`` and ``rho``: its ``A(Q, V)``
 and ``B(Q)`` stay differentiable in ``V`` and ``rho`` (the atmosphere itself is a table lookup in
 NumPy, evaluated once per operating point, not inside a trace). At 35 km: ``rho = 8.46333e-3``
-kg/m^3, ``a = 308.299`` m/s, so 1950 m/s is Mach 6.325 and ``Q = 16 090.9`` Pa (SPEC §2's point).
+kg/m^3, ``a = 308.299`` m/s, so 1950 m/s is Mach 6.325 and ``Q = 16 090.9`` Pa (docs/model.md §2's point).
 """
 
 from __future__ import annotations
@@ -55,7 +55,7 @@ def operating_point(h_km, mach) -> OperatingPoint:
 
 
 def operating_plant(h_km: float, mach: float, plant: PitchPlant | None = None) -> PitchPlant:
-    """``plant`` (default SPEC §2's coefficients) flown at ``(h_km, mach)``: its ``V`` and ``rho``
+    """``plant`` (default docs/model.md §2's coefficients) flown at ``(h_km, mach)``: its ``V`` and ``rho``
     replaced by the operating point's."""
     op = operating_point(h_km, mach)
     if op.h_km.ndim:

@@ -1,4 +1,4 @@
-"""Matched disturbances ``d(k)`` (deg, added to the elevator) and plant-parameter samples (SPEC §5).
+"""Matched disturbances ``d(k)`` (deg, added to the elevator) and plant-parameter samples (docs/model.md §5).
 
 Everything that samples takes a typed PRNG key first. Each component draws from its own
 ``fold_in`` sub-key, so switching one component on or off never changes another's path, and a
@@ -68,7 +68,7 @@ class Disturbance:
 
     @classmethod
     def slow(cls, bias=0.5, amplitude=0.5, frequency_hz=0.5) -> Disturbance:
-        """SPEC §5 default slow disturbance ``0.5 + 0.5 sin(pi t)`` deg."""
+        """docs/model.md §5 default slow disturbance ``0.5 + 0.5 sin(pi t)`` deg."""
         return cls(slow_bias=bias, slow_amplitude=amplitude, slow_frequency_hz=frequency_hz)
 
 

@@ -1,4 +1,4 @@
-"""Monte Carlo over the flight envelope (SPEC §11): points x seeds in one compiled program.
+"""Monte Carlo over the flight envelope (docs/model.md §11): points x seeds in one compiled program.
 
 At each operating point ``(h, M)`` (:mod:`jdsmc.atmosphere`) the true plant is the scenario's
 pitch plant flown there (perturbed per seed by ``[uncertainty]`` as usual), and the controller's

@@ -36,7 +36,7 @@ def _describe(scn, sched) -> str:
 def add_parser(sub) -> None:
     p = sub.add_parser("envelope", help="Monte Carlo over a grid of flight conditions (h, M)", description=__doc__)
     add_run_options(p, "robust", out_required=False)
-    p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else 30,45 of SPEC §11)")
+    p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else 30,45 of docs/model.md §11)")
     p.add_argument("--mach", help="Mach range min,max (default: the scenario's [envelope], else 5,8)")
     p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis (default %(default)s)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")

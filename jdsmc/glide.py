@@ -1,4 +1,4 @@
-"""A glide through the flight envelope (SPEC §11): the operating point moves during the run.
+"""A glide through the flight envelope (docs/model.md §11): the operating point moves during the run.
 
 ``(h, M)`` follows the ``[glide]`` line from ``start`` at ``t = 0`` to ``end`` at ``t = horizon``;
 at every sample ``k`` the true plant is the (per-seed perturbed) pitch plant at ``(h_k, M_k)``,

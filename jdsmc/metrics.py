@@ -1,4 +1,4 @@
-r"""Metrics of SPEC §7, per trajectory (jittable, vmappable) and over a batch (NumPy).
+r"""Metrics of docs/model.md §7, per trajectory (jittable, vmappable) and over a batch (NumPy).
 
 Per trajectory, with ``e = r - alpha`` (deg), ``u`` the commanded elevator (deg), the steady window
 ``k >= k0`` (``t >= steady_start``, default 5 s) and horizon ``N T``:
@@ -105,7 +105,7 @@ def _settle_time(a: jax.Array, frac: float, T) -> jax.Array:
 
 
 def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
-    """Every SPEC §7 metric of one trajectory (signals of shape (N,)); returns scalars."""
+    """Every docs/model.md §7 metric of one trajectory (signals of shape (N,)); returns scalars."""
     e, u, s = traj.e, traj.u, traj.s
     N = e.shape[0]
     t = jnp.arange(N, dtype=e.dtype) * T

@@ -198,7 +198,7 @@ def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, rema
 
 
 def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array, lp: LoopParams | None = None):
-    """All commands of one seed as SPEC §7 metrics computed inside the scan (each of shape (C,)),
+    """All commands of one seed as docs/model.md §7 metrics computed inside the scan (each of shape (C,)),
     and the divergence flags (C,): what :func:`monte_carlo` runs. Nothing of size N is stored."""
     acc0, update, finish = running_metrics(exp.r.shape[-1], exp.model.T, steady_start=exp.steady_start, u_limit=exp.u_limit)
 

@@ -1,4 +1,4 @@
-r"""The pitch-channel plant and its exact zero-order-hold discretisation (SPEC §2).
+r"""The pitch-channel plant and its exact zero-order-hold discretisation (docs/model.md §2).
 
 Continuous model (paper eq. 1-2), state ``x = [alpha, omega]`` in deg and deg/s:
 
@@ -33,11 +33,11 @@ def _register(cls):
 
 @_register
 class PitchPlant:
-    """Lift-type aircraft pitch channel with the SPEC §2 defaults (35 km, 1950 m/s).
+    """Lift-type aircraft pitch channel with the docs/model.md §2 defaults (35 km, 1950 m/s).
 
     ``cma`` [1/rad] static stability, ``cmw`` [-] pitch damping (normalised by ``l / 2V``),
     ``cmd`` [1/rad] elevator effectiveness, ``V`` [m/s], ``rho`` [kg/m^3], ``S`` [m^2], ``l`` [m],
-    ``Jz`` [kg m^2]. The aero coefficients are assumptions of SPEC §2 (the paper gives none).
+    ``Jz`` [kg m^2]. The aero coefficients are assumptions of docs/model.md §2 (the paper gives none).
     """
 
     cma: jax.Array = number(-0.20, " (1/rad)")
@@ -109,7 +109,7 @@ class LinearPlant:
 class DiscretePlant:
     """``x(k+1) = G x(k) + F (u(k) + d(k))`` with sampling time ``T`` [s].
 
-    ``G`` has shape (n, n), ``F`` shape (n,); n = 2 for the plant of SPEC §2.
+    ``G`` has shape (n, n), ``F`` shape (n,); n = 2 for the plant of docs/model.md §2.
     """
 
     G: jax.Array
@@ -211,7 +211,7 @@ def zoh(A: jax.Array, Bs: jax.Array, T, *, norm_bound: float | None = None) -> t
 
 
 def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
-    """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (SPEC §2)."""
+    """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (docs/model.md §2)."""
     T = as_number("discretize: T", T, "the sampling time, a finite scalar > 0 s")
     vals = concrete(T)
     if vals is not None and vals[0].ndim:

@@ -1,4 +1,4 @@
-"""Commands ``(r, rd)`` in deg and deg/s, sampled at ``t_k = k T`` for ``k = 0 .. N-1`` (SPEC §4).
+"""Commands ``(r, rd)`` in deg and deg/s, sampled at ``t_k = k T`` for ``k = 0 .. N-1`` (docs/model.md §4).
 
 The law extrapolates the command one step ahead (``R1 = 2 R(k) - R(k-1)``), so a raw step inside
 the horizon makes it ask for hundreds of degrees of elevator in one step; :func:`prefilter` (a

@@ -1,4 +1,4 @@
-"""``jdsmc reproduce``: the paper's figures 1-7 (SPEC §8) and an honest claims table.
+"""``jdsmc reproduce``: the paper's figures 1-7 (docs/model.md §8) and an honest claims table.
 
 Every verdict is computed from metrics of the reproduction; the explanation column is filled only
 where a claim does not hold. The scenarios are the built-ins ``paper-fig1`` ... ``paper-fig7`` as
@@ -123,7 +123,7 @@ def _why_comparison(aspect: str, white_only: bool) -> str:
     if aspect == "chattering":
         if white_only:
             return (
-                "the observer is a one-step-delayed low-pass of d (SPEC §3): it cannot cancel white noise, and with"
+                "the observer is a one-step-delayed low-pass of d (docs/model.md §3): it cannot cancel white noise, and with"
                 " g = 0.95 it copies the previous sample's noise into u"
             )
         return (
@@ -223,7 +223,7 @@ def claims_markdown(rows: list[dict]) -> str:
         "Verdicts are computed from the reproduction's metrics. A sweep claim holds when the metric moves"
         " monotonically in the claimed direction (changes below 1 % of its largest value count as flat) with a"
         " net change from the first to the last value; a comparison holds when the improved law's mean over"
-        " seeds is lower. Disturbances and gains are the paper's (SPEC §8).",
+        " seeds is lower. Disturbances and gains are the paper's (docs/model.md §8).",
         "",
         "| claim | fig | disturbance | command | metric | measured | holds | why not |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",

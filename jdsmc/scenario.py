@@ -179,7 +179,7 @@ def _pair(v) -> bool:
 
 @dataclasses.dataclass(frozen=True)
 class EnvelopeSpec:
-    """The ``[envelope]`` table (SPEC §11): the flight envelope, its training grid and held-out
+    """The ``[envelope]`` table (docs/model.md §11): the flight envelope, its training grid and held-out
     points, the controller's model (scheduled or fixed) and the gain schedule's knots."""
 
     h_km: tuple = key((30.0, 45.0), kind="floats", allowed="[min, max] km with min <= max, inside the standard atmosphere (-5 to 81 km)", ok=_pair)
@@ -195,7 +195,7 @@ class EnvelopeSpec:
 
 @dataclasses.dataclass(frozen=True)
 class GlideSpec:
-    """The ``[glide]`` table (SPEC §11): ``(h, M)`` moves on a straight line over the run; the true
+    """The ``[glide]`` table (docs/model.md §11): ``(h, M)`` moves on a straight line over the run; the true
     plant, the scheduled model and the scheduled gains follow it every step."""
 
     start: tuple = key((45.0, 8.0), kind="floats", allowed="[h km, Mach] at t = 0", ok=lambda v: len(v) == 2 and v[1] > 0)

@@ -1,4 +1,4 @@
-r"""Gain schedules (SPEC §11): a law's parameters as a function of the dynamic pressure ``Q``.
+r"""Gain schedules (docs/model.md §11): a law's parameters as a function of the dynamic pressure ``Q``.
 
 A schedule holds, at ``K`` knots equally spaced in ``log Q`` across the envelope, the law's free
 parameters in its unconstrained space ``z`` (:meth:`jdsmc.laws.Law.from_unconstrained`, with the
@@ -11,7 +11,7 @@ tuner's bounds). At a measured ``Q`` the law uses
 piecewise linear between knots, constant beyond the end knots. Interpolating in ``z`` keeps every
 scheduled value feasible (``qT < 1``, ``g < g_max``, ...) between knots, which interpolating the
 gains themselves would not guarantee for every law. ``K = 1`` is fixed gains. Why ``log Q``: the
-plant's control effectiveness and static stability are proportional to ``Q`` (SPEC §2), which
+plant's control effectiveness and static stability are proportional to ``Q`` (docs/model.md §2), which
 spans 20x over the default envelope; equal steps in ``log Q`` are equal relative changes.
 
 The file form (``gains.json``'s ``schedule`` entry, :func:`schedule_json` / :func:`schedule_from_json`)::

@@ -1,4 +1,4 @@
-"""An independent plain-NumPy loop of SPEC §3, written from the spec (not from jdsmc's code)."""
+"""An independent plain-NumPy loop of docs/model.md §3, written from the spec (not from jdsmc's code)."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""Operating points (SPEC §11): the ICAO atmosphere gives SPEC §2's point and the envelope's corners."""
+"""Operating points (docs/model.md §11): the ICAO atmosphere gives docs/model.md §2's point and the envelope's corners."""
 
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ def test_the_papers_point():
     a = float(operating_point(35.0, 1.0).V)  # Mach 1 at 35 km
     op = operating_point(35.0, 1950.0 / a)
     assert float(op.rho) == pytest.approx(8.46333e-3, rel=1e-6)
-    assert float(op.a) == pytest.approx(308.299, abs=5e-4)  # SPEC gives 6 digits
+    assert float(op.a) == pytest.approx(308.299, abs=5e-4)  # docs/model.md §11 gives 6 digits
     assert float(op.mach) == pytest.approx(6.325, abs=5e-4)
     assert float(op.V) == pytest.approx(1950.0, rel=1e-12)
     assert float(op.Q) == pytest.approx(16090.9, rel=1e-5)
@@ -24,7 +24,7 @@ def test_the_default_envelope_corners():
 
 
 def test_the_plant_at_the_papers_point_is_spec_section_2():
-    """SPEC §2 rounds rho to 8.4634e-3: the plant there agrees to that rounding (1e-5)."""
+    """docs/model.md §2 rounds rho to 8.4634e-3: the plant there agrees to that rounding (1e-5)."""
     p = operating_plant(35.0, 1950.0 / 308.29949587)
     ref = PitchPlant()
     np.testing.assert_allclose(np.asarray(p.A), np.asarray(ref.A), rtol=1e-5)

@@ -1,4 +1,4 @@
-"""Monte Carlo over the flight envelope (SPEC §11) at a small size."""
+"""Monte Carlo over the flight envelope (docs/model.md §11) at a small size."""
 
 import json
 

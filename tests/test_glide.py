@@ -1,4 +1,4 @@
-"""The glide (SPEC §11): time-varying plant, model and gains, against scipy and a NumPy loop."""
+"""The glide (docs/model.md §11): time-varying plant, model and gains, against scipy and a NumPy loop."""
 
 from __future__ import annotations
 

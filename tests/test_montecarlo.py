@@ -90,7 +90,7 @@ def test_bad_arguments(scn):
 
 @pytest.mark.parametrize("horizon", [0.4, 1.5])  # shorter than one noise block; two blocks and a part
 def test_in_scan_metrics_equal_trajectory_metrics(horizon):
-    """monte_carlo computes SPEC §7 metrics inside the scan; they equal trajectory_metrics of the
+    """monte_carlo computes docs/model.md §7 metrics inside the scan; they equal trajectory_metrics of the
     stored trajectories of the same seeds (float64: to rounding of the sequential sums)."""
     from jdsmc.metrics import batch_metrics
 

@@ -1,6 +1,6 @@
-"""The laws of SPEC §10 beyond the paper: power_rate, super_twisting, pid.
+"""The laws of docs/model.md §10 beyond the paper: power_rate, super_twisting, pid.
 
-Each against a plain-NumPy loop written from SPEC §10 (float64, 1e-9), a finite-difference gradient
+Each against a plain-NumPy loop written from docs/model.md §10 (float64, 1e-9), a finite-difference gradient
 check, and a property test of its defining fact.
 """
 
@@ -25,7 +25,7 @@ def _signals(seed=0):
 
 
 def _reach_numpy(name, p, s, v):
-    """SPEC §10's reaching laws: the target s(k+1) and the next v."""
+    """docs/model.md §10's reaching laws: the target s(k+1) and the next v."""
     pw = lambda s, a: np.abs(s) ** a * np.sign(s)  # noqa: E731
     if name == "power_rate":
         return (1 - p["q"] * T) * s - p["k"] * T * pw(s, p["p"]), v
@@ -35,7 +35,7 @@ def _reach_numpy(name, p, s, v):
 
 
 def smc_numpy(name, p, r, rd, d, x0=(-3.0, 0.0)):
-    """SPEC §3's surface, equivalent control and observer with SPEC §10's reaching law ``name``."""
+    """docs/model.md §3's surface, equivalent control and observer with docs/model.md §10's reaching law ``name``."""
     Ce = np.array([p["c1"], 1.0])
     CeF = Ce @ F
     x = np.array(x0, float)

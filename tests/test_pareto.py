@@ -1,4 +1,4 @@
-"""The tracking / chattering front (SPEC §12) at a small size."""
+"""The tracking / chattering front (docs/model.md §12) at a small size."""
 
 import dataclasses
 import json

@@ -1,4 +1,4 @@
-"""SPEC §3 facts as property tests (hypothesis)."""
+"""docs/model.md §3 facts as property tests (hypothesis)."""
 
 import numpy as np
 from hypothesis import given, settings

@@ -1,4 +1,4 @@
-"""Restarts (SPEC §12): several starting points tuned at once, the best kept on a validation bank."""
+"""Restarts (docs/model.md §12): several starting points tuned at once, the best kept on a validation bank."""
 
 import dataclasses
 import tomllib

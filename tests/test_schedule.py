@@ -1,4 +1,4 @@
-"""Gain schedules, the [envelope] table and tuning over the envelope (SPEC §11), at small sizes."""
+"""Gain schedules, the [envelope] table and tuning over the envelope (docs/model.md §11), at small sizes."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Worst case over the uncertainty set (SPEC §12) at a small size."""
+"""Worst case over the uncertainty set (docs/model.md §12) at a small size."""
 
 import json
 

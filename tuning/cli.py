@@ -48,15 +48,19 @@ def _table(report: dict, order: list[str]) -> str:
     cells = {name: params(report["candidates"][name]["gains"]) for name in order}
     width = max(len(" ".join(f"{n:>7s}" for n in names)), *(len(v) for v in cells.values()))
     head = " ".join(f"{n:>7s}" for n in names)
-    rows = [f"{'gains':13s} {head:>{width}s} | {'cost sign':>9s} {'smooth':>7s} | {'IAE sine':>8s} {'IAE step':>8s} {'TV/s sine':>9s} {'TV/s step':>9s} {'div':>4s} {'lag ms':>6s}"]
+    cmds = list(report["candidates"][order[0]]["heldout/sign"]["metrics"])  # every command of the scenario
+    cols = [(f"IAE {c}", c, "iae", 4) for c in cmds] + [(f"TV/s {c}", c, "tv_u_per_s", 3) for c in cmds]
+    widths = [max(8 if metric == "iae" else 9, len(label)) for label, _, metric, _ in cols]
+    rows = [f"{'gains':13s} {head:>{width}s} | {'cost sign':>9s} {'smooth':>7s} | "
+            + " ".join(f"{label:>{w}s}" for (label, *_), w in zip(cols, widths, strict=True)) + f" {'div':>4s} {'lag ms':>6s}"]
     for name in order:
         c = report["candidates"][name]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
         m = hs["metrics"]
         rows.append(
-            f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} |"
-            f" {_cell(m, 'sine', 'iae', 8, 4)} {_cell(m, 'step', 'iae', 8, 4)}"
-            f" {_cell(m, 'sine', 'tv_u_per_s', 9, 3)} {_cell(m, 'step', 'tv_u_per_s', 9, 3)} {hs['n_diverged']:4d}"
+            f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} | "
+            + " ".join(_cell(m, cmd, metric, w, d) for (_, cmd, metric, d), w in zip(cols, widths, strict=True))
+            + f" {hs['n_diverged']:4d}"
             + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
         )
     return "\n".join(rows)

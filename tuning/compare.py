@@ -1,4 +1,4 @@
-"""A fair comparison of control laws (SPEC §10): every law tuned alike, all judged on the same seeds.
+"""A fair comparison of control laws (docs/model.md §10): every law tuned alike, all judged on the same seeds.
 
 For each law: the same scenario (plant, commands, disturbance, uncertainty, actuator), the same
 objective, training bank, step budget and width annealing (its ``[tuning]``), started from the

@@ -1,6 +1,6 @@
-r"""Tuning over the flight envelope (SPEC §11): fixed gains, then a gain schedule in ``log Q``.
+r"""Tuning over the flight envelope (docs/model.md §11): fixed gains, then a gain schedule in ``log Q``.
 
-The training objective is the scenario's SPEC §9 cost of every (training point, training seed)
+The training objective is the scenario's docs/model.md §9 cost of every (training point, training seed)
 pair, aggregated over all of them by the scenario's rule (CVaR by default): the training points
 are the ``[envelope]`` grid, every point sees the same seeds (common random numbers), and the
 controller's model at a point is the nominal plant there (or the scenario's, ``scheduled_model =

@@ -1,4 +1,4 @@
-r"""The tuning cost (SPEC §9): pure, jittable, aggregated over seeds by mean or CVaR.
+r"""The tuning cost (docs/model.md §9): pure, jittable, aggregated over seeds by mean or CVaR.
 
 Per run (one seed, one command of amplitude ``A``, horizon ``H = N T``, elevator limit ``L``):
 

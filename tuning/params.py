@@ -1,4 +1,4 @@
-r"""Smooth bijections between unconstrained reals ``z`` and a law's feasible parameters (SPEC §9).
+r"""Smooth bijections between unconstrained reals ``z`` and a law's feasible parameters (docs/model.md §9).
 
 The bijection of each parameter comes from its declared interval (:class:`jdsmc.laws.Param`); for
 the SMC laws' gains it is

@@ -1,4 +1,4 @@
-"""The tracking / chattering trade-off (SPEC §12): one tuning run per ``w_chat``, all at once.
+"""The tracking / chattering trade-off (docs/model.md §12): one tuning run per ``w_chat``, all at once.
 
 Each weight of a log grid of ``w_chat`` (default 12 values from 0.01 to 100) gets its own row of
 the vmapped tuning step (:func:`tuning.optimize.make_step` with per-row objectives), started from

@@ -2,7 +2,7 @@
 
 Held-out seeds are the indices ``heldout_start .. heldout_start + heldout_seeds - 1`` of the same
 root key as the training seeds ``0 .. train_seeds - 1``: disjoint disturbance paths and disjoint
-plant samples. Each candidate is scored with the tuning cost and the SPEC §7 metrics, and checked
+plant samples. Each candidate is scored with the tuning cost and the docs/model.md §7 metrics, and checked
 against the paper's robustness condition ``|CeF| m / g < eps T`` with ``m = max |d(k+1) - d(k)|``
 measured on the held-out disturbances.
 """

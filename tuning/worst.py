@@ -1,4 +1,4 @@
-"""The worst case of given parameters over a scenario's uncertainty set (SPEC §12).
+"""The worst case of given parameters over a scenario's uncertainty set (docs/model.md §12).
 
 The uncertainty set ``U`` is the box of the scenario's ``[uncertainty]``: the plant factors
 ``1 + p v`` on ``A[1,0]`` (``cma``), ``A[1,1]`` (``cmw``), ``B[1]`` (``cmd``) for each nonzero

@@ -22,7 +22,7 @@ def nb(cells):
 
 NOTEBOOKS = {
     "paper_reproduction.ipynb": [
-        ("md", "# Paper reproduction\nFigures 1-7 of the paper (SPEC §8) and the claims table, computed from metrics. "
+        ("md", "# Paper reproduction\nFigures 1-7 of the paper (docs/model.md §8) and the claims table, computed from metrics. "
                "`jdsmc reproduce --out DIR` writes the same as files."),
         ("code", SIZE + "import matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
                  "from jdsmc.reproduce import figure_runs, claims, claims_summary_markdown\nfrom jdsmc.plots import response_figure"),
@@ -35,7 +35,7 @@ NOTEBOOKS = {
         ("code", "for r in rows:\n    if not r['holds']:\n        print(f\"{r['id']}: {r['values']}\\n   why: {r['why_not']}\")"),
     ],
     "controller_comparison.ipynb": [
-        ("md", "# Controller comparison\nIs the paper's law worth it? Every law (SPEC §10) tuned by the same tuner on the same "
+        ("md", "# Controller comparison\nIs the paper's law worth it? Every law (docs/model.md §10) tuned by the same tuner on the same "
                "training seeds and budget, plus CMA-ES per law, then judged on the same held-out seeds with exact `sign` "
                "switching. `jdsmc compare --scenario robust --out DIR` writes the same as files."),
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
@@ -64,7 +64,7 @@ NOTEBOOKS = {
     "robustness_montecarlo.ipynb": [
         ("md", "# Robustness Monte Carlo\nDistributions of metrics over seeds and plant samples, and the failure (divergence) rate "
                "against the size of the plant uncertainty, with an unmodelled actuator lag (20 ms) and rate limit (150 deg/s): "
-               "the combination SPEC §5 calls fragile for this one-step-inverting law."),
+               "the combination docs/model.md §5 calls fragile for this one-step-inverting law."),
         ("code", SIZE + "import dataclasses\nimport jax\nimport matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
                  "from jdsmc import PAPER_IMPROVED, PAPER_TRADITIONAL, Actuator, Uncertainty, laws, load_scenario, monte_carlo\n"
                  "from jdsmc.plots import histogram_figure\n"
@@ -87,7 +87,7 @@ NOTEBOOKS = {
                  "print(rates)\nfig"),
     ],
     "flight_envelope.ipynb": [
-        ("md", "# Flight envelope\nThe paper tunes one flight condition (35 km, 1950 m/s). Here: the default envelope of SPEC §11 "
+        ("md", "# Flight envelope\nThe paper tunes one flight condition (35 km, 1950 m/s). Here: the default envelope of docs/model.md §11 "
                "(30-45 km, Mach 5-8, Q 2.6-53.6 kPa), fixed gains and a 4-knot gain schedule in log Q tuned over a 4 x 4 grid, "
                "judged on held-out points x held-out seeds with `sign`, then a glide from (45 km, M 8) to (30 km, M 5) at 1.33x the "
                "plant uncertainty. `jdsmc tune --scenario envelope` and `jdsmc glide --from gains.json` write the same as files."),

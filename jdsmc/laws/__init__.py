@@ -1,4 +1,4 @@
-"""Control laws (SPEC §10): the interface, the built-in laws, and a registry by name.
+"""Control laws (docs/model.md §10): the interface, the built-in laws, and a registry by name.
 
     law = jdsmc.laws.get("improved")   # traditional, power_rate, super_twisting, pid: jdsmc.laws.names()
     p   = law.params(c1=5., c2=1., q=2., eps=1., g=0.95)

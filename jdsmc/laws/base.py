@@ -1,4 +1,4 @@
-r"""The control-law interface (SPEC §10): what every law is, and what the simulator gives it.
+r"""The control-law interface (docs/model.md §10): what every law is, and what the simulator gives it.
 
 A :class:`Law` is one small value. Its static part (name, parameter type, switching kind, observer
 options, the functions) decides the compiled graph and lives in the pytree's treedef; its traced
@@ -51,7 +51,7 @@ __all__ = [
     "FLOOR",
 ]
 
-#: Switching functions of SPEC §6; ``sign`` is the deployed law, the others are smooth (``width``).
+#: Switching functions of docs/model.md §6; ``sign`` is the deployed law, the others are smooth (``width``).
 SWITCHING = ("sign", "sat", "tanh", "frac")
 #: What the SMC observer subtracts from its innovation (issue 16): ``commanded`` (the paper) or the
 #: limiter's ``applied`` output.

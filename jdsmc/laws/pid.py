@@ -1,4 +1,4 @@
-r"""``pid``: the industry baseline of SPEC §10 (not a sliding-mode law).
+r"""``pid``: the industry baseline of docs/model.md §10 (not a sliding-mode law).
 
 .. math::
 
@@ -85,5 +85,5 @@ PID = Law(
     step_fn=_step,
     prepare_fn=_prepare,
     integral="conditional",
-    doc="PID on the tracking error, derivative on the measured rate, conditional-integration anti-windup (SPEC §10).",
+    doc="PID on the tracking error, derivative on the measured rate, conditional-integration anti-windup (docs/model.md §10).",
 )

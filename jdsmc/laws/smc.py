@@ -1,4 +1,4 @@
-r"""The paper's sliding-mode laws (SPEC §3, paper eq. 4-10): ``improved`` and ``traditional``.
+r"""The paper's sliding-mode laws (docs/model.md §3, paper eq. 4-10): ``improved`` and ``traditional``.
 
 With ``Ce = [c1, 1]``, ``CeF = Ce F`` and ``R = [r, rd]``, one step of the law is, in this order::
 
@@ -182,7 +182,7 @@ def matvec(G, z) -> tuple:
 
 
 def power(s, p, law: Law):
-    """``|s|^p sign(s)``; with a smooth switching function its SPEC §10 smooth variant
+    """``|s|^p sign(s)``; with a smooth switching function its docs/model.md §10 smooth variant
     ``s (s^2 + w^2)^((p-1)/2)`` (``w`` the law's width). Exact 0 at ``s = 0`` (and a zero gradient)."""
     if law.switching == "sign":
         a = jnp.abs(s)
@@ -193,7 +193,7 @@ def power(s, p, law: Law):
 
 
 class ReachingLaw(NamedTuple):
-    """What distinguishes the SMC laws of SPEC §10: the target ``s(k+1)`` from ``s(k)``.
+    """What distinguishes the SMC laws of docs/model.md §10: the target ``s(k+1)`` from ``s(k)``.
 
     ``constants(params, T)`` is hoisted out of the scan; ``target(law, constants, s, v)`` returns
     ``(linear, switching, v_next)`` with ``s(k+1) = linear - switching``, kept apart so that the
@@ -288,7 +288,7 @@ def _smc_init(stateful: bool):
 
 def _smc_step(reaching: ReachingLaw):
     def step(law: Law, coef: LawCoefficients, state: ControllerState, inp: LawInput):
-        """One step of SPEC §3 (the module docstring), from the measured ``x`` and the command ``R``."""
+        """One step of docs/model.md §3 (the module docstring), from the measured ``x`` and the command ``R``."""
         x, R, Rp = inp.x, inp.R, inp.R_prev
         R1 = (2.0 * R[0] - Rp[0], 2.0 * R[1] - Rp[1])
         e = R[0] - x[0]
@@ -327,7 +327,7 @@ def _check(law: Law, params, model: DiscretePlant) -> None:
 
 
 def smc_law(name: str, params_type: type, reaching: ReachingLaw, doc: str, *, stateful: bool = False) -> Law:
-    """An SMC law of SPEC §10: §3's surface, equivalent control and observer, with ``reaching``."""
+    """An SMC law of docs/model.md §10: §3's surface, equivalent control and observer, with ``reaching``."""
     return Law(
         name=name,
         params_type=params_type,
@@ -341,18 +341,18 @@ def smc_law(name: str, params_type: type, reaching: ReachingLaw, doc: str, *, st
 
 IMPROVED = smc_law(
     "improved", Gains, EXPONENTIAL,
-    "The paper's law (SPEC §3): integral surface, exponential reaching law, disturbance observer.",
+    "The paper's law (docs/model.md §3): integral surface, exponential reaching law, disturbance observer.",
 )
 TRADITIONAL = IMPROVED.replace(
     name="traditional",
     fixed=(("c2", 0.0), ("g", 0.0)),
-    doc="Traditional DSMC (SPEC §3): the improved law with c2 = 0 (no integral) and g = 0 (no observer).",
+    doc="Traditional DSMC (docs/model.md §3): the improved law with c2 = 0 (no integral) and g = 0 (no observer).",
 )
 
 
 @make_params_type
 class PowerRateParams:
-    """``power_rate``: ``s(k+1) = (1-qT) s(k) - k T |s(k)|^p sign(s(k))`` (SPEC §10)."""
+    """``power_rate``: ``s(k+1) = (1-qT) s(k) - k T |s(k)|^p sign(s(k))`` (docs/model.md §10)."""
 
     PARAMS = (
         *Gains.PARAMS[:3],
@@ -370,7 +370,7 @@ class PowerRateParams:
 
 @make_params_type
 class SuperTwistingParams:
-    """``super_twisting``: ``s(k+1) = s - k1 T |s|^(1/2) sign(s) + T v``, ``v(k+1) = v - k2 T sign(s)`` (SPEC §10)."""
+    """``super_twisting``: ``s(k+1) = s - k1 T |s|^(1/2) sign(s) + T v``, ``v(k+1) = v - k2 T sign(s)`` (docs/model.md §10)."""
 
     PARAMS = (
         *Gains.PARAMS[:2],
@@ -387,11 +387,11 @@ class SuperTwistingParams:
 
 POWER_RATE_LAW = smc_law(
     "power_rate", PowerRateParams, POWER_RATE,
-    "Power-rate reaching law (Gao) with the exponential term, on §3's surface and observer (SPEC §10).",
+    "Power-rate reaching law (Gao) with the exponential term, on §3's surface and observer (docs/model.md §10).",
 )
 SUPER_TWISTING_LAW = smc_law(
     "super_twisting", SuperTwistingParams, SUPER_TWISTING,
-    "Discrete super-twisting (explicit Euler) reaching law, on §3's surface and observer (SPEC §10).",
+    "Discrete super-twisting (explicit Euler) reaching law, on §3's surface and observer (docs/model.md §10).",
     stateful=True,
 )
 
