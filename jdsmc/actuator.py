@@ -13,6 +13,7 @@ traced leaves.
 from __future__ import annotations
 
 import dataclasses
+
 import jax
 import jax.numpy as jnp
 

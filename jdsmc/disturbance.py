@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.plant import LinearPlant, PitchPlant, perturb
+from jdsmc.plant import perturb
 from jdsmc.rng import gaussian_counter, is_counter
 from jdsmc.schema import as_number, check_fields, key, nonneg, number, positive
 

@@ -26,7 +26,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import LAG_MIN, sample_actuator
-from jdsmc.truth import true_plant
 from jdsmc.atmosphere import operating_point
 from jdsmc.disturbance import plant_at, plant_point
 from jdsmc.envelope import MAP_METRICS, point_params
@@ -47,6 +46,7 @@ from jdsmc.scenario import Scenario
 from jdsmc.schedule import checked
 from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
+from jdsmc.truth import true_plant
 
 __all__ = ["GlidePath", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "glide_trajectories", "Q_NOISE"]
 
