@@ -1,5 +1,7 @@
 r"""Non-idealities beyond the paper, each optional and off by default (docs/model.md §5).
 
+* an effectiveness factor on the elevator and an extra transport delay of whole samples (what the
+  time-domain stability margins vary, docs/model.md §14);
 * elevator saturation ``|u| <= limit`` (deg), rate limit ``|du/dt| <= rate_limit`` (deg/s);
 * first-order actuator lag ``delta' = (u - delta) / lag_tau``, discretised exactly (ZOH of the
   augmented state ``[alpha, omega, delta]``); the disturbance still adds to the deflection:
@@ -16,9 +18,11 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jdsmc.disturbance import BLOCK, normal_block
-from jdsmc.schema import check_fields, positive
+from jdsmc.errors import ConfigError
+from jdsmc.schema import Key, check_fields, positive
 
 __all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "LAG_MIN"]
 
@@ -36,9 +40,18 @@ class Actuator:
     limit: jax.Array | None = positive(None, " deg")
     rate_limit: jax.Array | None = positive(None, " deg/s")
     lag_tau: jax.Array | None = positive(None, " s")
+    # What reaches the plant is effectiveness * (the limiter's output), delay_samples samples late:
+    # the time-domain margins (docs/model.md §14) vary them; a scenario may set them too.
+    effectiveness: jax.Array | None = positive(None, " (factor on the elevator's effect; 1 = nominal)")
+    delay_samples: int = dataclasses.field(default=0, metadata={
+        "static": True, "key": Key("int", ">= 0 (extra transport delay of the elevator, samples)", lambda v: 0 <= v <= 1000, 0)})
 
     def __post_init__(self):
         check_fields(self, "actuator")
+        n = self.delay_samples
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= 1000:
+            raise ConfigError(f"actuator.delay_samples = {n!r}: must be an integer in [0, 1000] (samples of transport delay)")
+        object.__setattr__(self, "delay_samples", int(n))
 
 
 @jax.tree_util.register_dataclass

@@ -1,4 +1,4 @@
-"""The ``jdsmc`` command: simulate, montecarlo, tune, compare, reproduce, bench.
+"""The ``jdsmc`` command: simulate, montecarlo, tune, compare, worst-case, pareto, margins, envelope, glide, reproduce, bench.
 
 Each subcommand writes into ``--out DIR``, prints a short human summary, and on bad input exits
 with status 2 and one line (no traceback).
@@ -161,11 +161,11 @@ def _add_bench(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from jdsmc import envelope_cli, glide_cli, reproduce
     from tuning import cli as tuning_cli
-    from tuning import compare_cli, pareto_cli, worst_cli
+    from tuning import compare_cli, margins_cli, pareto_cli, worst_cli
 
     p = Parser(prog="jdsmc", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for add in (_add_simulate, _add_montecarlo, tuning_cli.add_parser, worst_cli.add_parser, pareto_cli.add_parser, compare_cli.add_parser, envelope_cli.add_parser, glide_cli.add_parser, reproduce.add_parser, _add_bench):
+    for add in (_add_simulate, _add_montecarlo, tuning_cli.add_parser, worst_cli.add_parser, pareto_cli.add_parser, compare_cli.add_parser, margins_cli.add_parser, envelope_cli.add_parser, glide_cli.add_parser, reproduce.add_parser, _add_bench):
         add(sub)
     return p
 

@@ -16,7 +16,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from jdsmc.io import atomic_path  # noqa: E402
 from jdsmc.simulate import Trajectory  # noqa: E402
 
-__all__ = ["response_figure", "histogram_figure", "envelope_maps", "save"]
+__all__ = ["response_figure", "histogram_figure", "envelope_maps", "margins_figure", "save"]
 
 
 def response_figure(
@@ -156,4 +156,61 @@ def glide_figure(runs: dict, path, command: int = 0, label: str = ""):
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
+    return fig
+
+
+def margins_figure(loop, m, *, title: str = ""):
+    """Bode plot of the loop transfer ``L`` (magnitude and phase against rad/s up to Nyquist) with
+    the gain and phase margins marked, and its Nyquist plot with the balanced disk margin's
+    exclusion region (:mod:`jdsmc.margins`)."""
+    from jdsmc.margins import frequency_grid
+
+    with jax.enable_x64(True):
+        theta = frequency_grid(2000, jax.numpy.float64)
+        L = np.asarray(loop.response(theta))
+    w = np.asarray(theta) / loop.T
+    fig = plt.figure(figsize=(11, 6.5), constrained_layout=True)
+    gs = fig.add_gridspec(2, 2, width_ratios=[1.4, 1])
+    ax_m, ax_p, ax_n = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[:, 1])
+    ax_m.semilogx(w, 20 * np.log10(np.abs(L)), lw=1.2)
+    ax_m.axhline(0.0, color="0.5", lw=0.8)
+    ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(L))), lw=1.2)
+    for k in (-180.0, 180.0):
+        ax_p.axhline(k, color="0.5", lw=0.8, ls="--")
+    f = m.frequencies_rad_s if m.stable else {}
+    for key, gm in (("phase_crossover_upper", m.gain_db_upper), ("phase_crossover_lower", m.gain_db_lower)):
+        if f.get(key) is not None and gm is not None:
+            ax_m.axvline(f[key], color="C3", lw=0.8, ls=":")
+            ax_m.annotate(f"GM {gm:+.1f} dB", (f[key], -gm), color="C3", fontsize=8, ha="right")
+            ax_m.plot([f[key], f[key]], [0.0, -gm], color="C3", lw=2)
+    if f.get("gain_crossover") is not None and m.phase_deg is not None:
+        ax_p.axvline(f["gain_crossover"], color="C2", lw=0.8, ls=":")
+        ax_p.annotate(f"PM {m.phase_deg:.1f} deg", (f["gain_crossover"], -180.0 + m.phase_deg), color="C2", fontsize=8)
+    ax_m.set_ylabel("|L| [dB]")
+    ax_p.set_ylabel("arg L [deg]")
+    ax_p.set_xlabel("frequency [rad/s] (to Nyquist, pi/T)")
+    # Nyquist, clipped to a window around -1 (the low-frequency integrators make |L| huge)
+    ax_n.plot(L.real, L.imag, lw=1.2, label="L(e^{j w T}), w > 0")
+    ax_n.plot(L.real, -L.imag, lw=0.8, color="C0", alpha=0.4, ls="--")
+    ax_n.plot([-1], [0], "kx")
+    t = np.linspace(0, 2 * np.pi, 200)
+    ax_n.plot(np.cos(t), np.sin(t), color="0.6", lw=0.6)
+    if m.stable and m.disk_alpha > 0:
+        # the balanced disk: L may be perturbed by f in the disk {(1 + d/2)/(1 - d/2), |d| < alpha}; the loop
+        # stays stable while L avoids the region -1/f: the disk with real points -(1 - a/2)/(1 + a/2), -(1 + a/2)/(1 - a/2)
+        a = m.disk_alpha
+        lo = -(1 + a / 2) / (1 - a / 2) if a < 2 else -1e3
+        hi = -(1 - a / 2) / (1 + a / 2)
+        c, r = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        ax_n.fill(c + r * np.cos(t), r * np.sin(t), color="C3", alpha=0.15, label=f"disk margin alpha = {a:.3f}")
+    ax_n.set_xlim(-3, 1.5)
+    ax_n.set_ylim(-2.5, 2.5)
+    ax_n.set_aspect("equal")
+    ax_n.set_xlabel("Re L")
+    ax_n.set_ylabel("Im L")
+    ax_n.legend(loc="upper right", fontsize=7)
+    for ax in (ax_m, ax_p, ax_n):
+        ax.grid(alpha=0.3)
+    note = " (sign law: margins inside its boundary layer)" if m.boundary_layer else ""
+    fig.suptitle(textwrap.fill((title + note) if title else note, 110), fontsize=10)
     return fig

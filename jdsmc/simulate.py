@@ -68,6 +68,7 @@ class Carry(NamedTuple):
     R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) := R(0)
     u_prev: jax.Array  # deflection command the limiter let through at k-1 (rate limit; the law's input)
     diverged: jax.Array  # bool, sticky
+    delay: tuple = ()  # the elevator commands still in transit (actuator.delay_samples of them, oldest first)
 
 
 class StepInputs(NamedTuple):
@@ -96,8 +97,13 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
     limiter = params.actuator.limit is not None or params.actuator.rate_limit is not None
     ua_prev = carry.u_prev if limiter else None
     ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
-    u_app = actuate(params.actuator, u, carry.u_prev, params.T)
-    z_next = params.plant.advance(carry.z, u_app, inputs.d)
+    act = params.actuator
+    u_app = actuate(act, u, carry.u_prev, params.T)
+    u_in = u_app if act.effectiveness is None else act.effectiveness * u_app
+    delay = carry.delay
+    if delay:  # transport delay: the plant gets the command of delay_samples samples ago
+        u_in, delay = delay[0], delay[1:] + (u_in,)
+    z_next = params.plant.advance(carry.z, u_in, inputs.d)
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(v) for v in z_next])
     diverged = carry.diverged | ~finite | (jnp.abs(z_next[0]) > params.div_limit)
     z_next = tuple(jnp.where(diverged, zc, zn) for zc, zn in zip(carry.z, z_next, strict=True))
@@ -113,7 +119,7 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
         diverged=diverged,
         aux=params.plant.observe(carry.z),
     )
-    return Carry(z=z_next, ctrl=ctrl, R_prev=tuple(inputs.R), u_prev=u_app, diverged=diverged), out
+    return Carry(z=z_next, ctrl=ctrl, R_prev=tuple(inputs.R), u_prev=u_app, diverged=diverged, delay=delay), out
 
 
 class Trajectory(NamedTuple):
@@ -165,7 +171,8 @@ def _scan_layout(law: Law, params: LoopParams, x0, R0):
     coef0 = params.coef if per_step is None else jax.tree.map(lambda a: a[0], params.coef)
     zero = jnp.zeros((), x0.dtype)
     z0 = plant.initial((x0[0], x0[1]))
-    carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool))
+    carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool),
+                   delay=(zero,) * params.actuator.delay_samples)
     return params._replace(plant=plant), carry0, per_step
 
 

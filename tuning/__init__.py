@@ -8,7 +8,8 @@
 
 from tuning.baselines import BaselineResult, cma_es, random_search
 from tuning.compare import compare, comparison_markdown, law_scenario
-from tuning.margin import lag_margin
+from tuning.margin import lag_margin, time_domain_margins
+from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.report import heldout_report, reference_candidates, robustness_condition
@@ -26,6 +27,8 @@ __all__ = [
     "from_unconstrained",
     "heldout_report",
     "lag_margin",
+    "margins",
+    "time_domain_margins",
     "random_search",
     "reference_candidates",
     "robustness_condition",

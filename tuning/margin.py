@@ -25,7 +25,7 @@ from jdsmc.metrics import cvar
 from jdsmc.scenario import Scenario
 from tuning.objective import evaluate
 
-__all__ = ["lag_margin", "with_lag"]
+__all__ = ["lag_margin", "with_lag", "time_domain_margins"]
 
 
 def with_lag(scn: Scenario, tau: float) -> Scenario:
@@ -90,3 +90,91 @@ def lag_margin(
             hi, why = mid, v
     return {"margin_s": lo, "bracket_s": [lo, hi], "lag_free_cvar": free["cvar"], "limited_by": why,
             "evaluations": evaluations, "at_margin": good}
+
+
+# --- time-domain margins of the deployed law (docs/model.md §14) ------------------------------------
+
+
+def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key) -> tuple[float, bool]:
+    """Mean IAE over the seeds and commands, and whether any seed diverged."""
+    from jdsmc.montecarlo import monte_carlo
+
+    mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
+    all_ = mc.summary["all"]
+    iae = all_["metrics"]["iae"]["mean"]
+    return (float("inf") if iae is None else float(iae)), bool(all_["n_diverged"] > 0)
+
+
+def time_domain_margins(
+    scn: Scenario,
+    law: Law,
+    params,
+    seeds: np.ndarray,
+    *,
+    key=None,
+    gain_max: float = 10.0,
+    gain_min: float = 0.05,
+    delay_max: int = 64,
+    iae_ratio: float = 2.0,
+    tol: float = 0.01,
+) -> dict:
+    """The deployed law's margins by simulation: the largest factor ``k > 1`` and the smallest
+    ``k < 1`` on the elevator's effectiveness (``u_in = k u``), and the largest extra transport
+    delay in whole samples, for which no seed diverges and the mean IAE stays within ``iae_ratio``
+    of nominal (``sign`` switching, the scenario's actuator, disturbances and plants on ``seeds``).
+
+    Bisection (in ``log k`` to a relative ``tol``; over integers for the delay) assumes the
+    acceptable values form an interval around nominal. A value at ``gain_max``, ``gain_min`` or
+    ``delay_max`` means "at least that". Returns ``{"gain_upper", "gain_lower", "delay_samples",
+    "nominal_iae", "brackets", "evaluations"}``.
+    """
+    key = scn.key(scn.tuning.seed) if key is None else key
+    law = law.replace(switching="sign")
+    seeds = np.asarray(seeds)
+    act = scn.actuator
+    nominal, div = _iae_and_divergence(scn, law, params, seeds, key)
+    count = [1]
+
+    def ok(**changes) -> bool:
+        count[0] += 1
+        iae, div = _iae_and_divergence(scn.replace(actuator=dataclasses.replace(act, **changes)), law, params, seeds, key)
+        return not div and iae <= iae_ratio * nominal
+
+    if div or not np.isfinite(nominal):
+        return {"gain_upper": 1.0, "gain_lower": 1.0, "delay_samples": 0, "nominal_iae": nominal,
+                "brackets": {}, "evaluations": count[0], "note": "the nominal loop already diverges on these seeds"}
+
+    def bisect_gain(far: float) -> tuple[float, list]:
+        if ok(effectiveness=far):
+            return far, [far, None]
+        good, bad = 0.0, float(np.log(far))  # in log k, from nominal (0) toward far
+        while abs(bad - good) > np.log1p(tol):
+            mid = 0.5 * (good + bad)
+            if ok(effectiveness=float(np.exp(mid))):
+                good = mid
+            else:
+                bad = mid
+        return float(np.exp(good)), [float(np.exp(good)), float(np.exp(bad))]
+
+    k_up, b_up = bisect_gain(gain_max)
+    k_down, b_down = bisect_gain(gain_min)
+    if ok(delay_samples=delay_max):
+        n_ok, b_delay = delay_max, [delay_max, None]
+    else:
+        good, bad = 0, delay_max
+        while bad - good > 1:
+            mid = (good + bad) // 2
+            if ok(delay_samples=mid):
+                good = mid
+            else:
+                bad = mid
+        n_ok, b_delay = good, [good, bad]
+    return {
+        "gain_upper": k_up,
+        "gain_lower": k_down,
+        "delay_samples": int(n_ok),
+        "delay_ms": float(n_ok * scn.T * 1e3),
+        "nominal_iae": nominal,
+        "brackets": {"gain_upper": b_up, "gain_lower": b_down, "delay_samples": b_delay},
+        "evaluations": count[0],
+    }

@@ -1,0 +1,336 @@
+r"""Stability margins of a law's loop, broken at the actuator input (docs/model.md §14).
+
+:func:`linearize` differentiates one step of any law (the interface of :mod:`jdsmc.laws`) at rest
+(``x = 0``, ``R = 0``, its initial state, which must be an equilibrium) into a discrete LTI
+controller ``K`` from the measured ``x`` to ``u``:
+
+.. math::
+
+    \xi(k+1) = A_k \xi(k) + B_k x(k), \qquad u(k) = C_k \xi(k) + D_k x(k),
+
+with the switching function replaced by its smooth version at width ``w`` (``sat``, slope ``1/w``,
+for a ``sign`` law: margins inside the boundary layer). With the plant ``x(k+1) = G x(k) + F u_in(k)``
+(the design model, a true plant, or a plant with an actuator lag state, measured ``x = z[:2]``) the
+open loop from ``u_in`` to ``u`` is ``H = K P`` and the loop transfer is ``L = -H``: closing
+``u_in = u`` is negative feedback of ``L``, the closed loop's poles are the zeros of ``1 + L``.
+
+Controller states that nothing drives or that never reach ``u`` (the observer of a law with
+``g = 0``, say) are removed first (a minimal realisation, SVD of the controllability and
+observability matrices in float64): their eigenvalue 1 is not an instability of the loop.
+
+:func:`stability_margins` then gives closed-loop stability (every eigenvalue inside the unit
+circle), the gain margins up and down (the gains ``k`` at which ``1 + k L`` has a root on the unit
+circle nearest above and below 1), the phase margin and the delay margin (``PM / theta_c`` samples
+at each gain crossover ``theta_c = omega_c T``, the smallest), and the balanced disk margin
+``alpha = 1 / ||S - 1/2||_inf``, ``S = 1 / (1 + L)``, with its gain range
+``[(1 - alpha/2) / (1 + alpha/2), (1 + alpha/2) / (1 - alpha/2)]`` and phase ``2 atan(alpha / 2)``.
+Frequency responses are computed in JAX on a dense grid of ``theta in (0, pi]`` and crossings
+refined by bisection; :func:`soft_disk_margin` is the differentiable form the tuner penalises.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from jdsmc.errors import ConfigError
+from jdsmc.laws import Law, LawInput
+from jdsmc.plant import DiscretePlant
+from jdsmc.truth import TruePlant, true_plant
+
+__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "soft_disk_margin", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
+
+#: MIL-F-9490D §3.1.3.6 (SAE AS94900): at least 6 dB of gain margin and 45 deg of phase margin.
+MIL_GAIN_DB, MIL_PHASE_DEG = 6.0, 45.0
+#: Grid points of theta = omega T in (0, pi] (log-spaced from THETA_MIN) where crossings are sought.
+GRID, THETA_MIN = 4000, 1e-6
+
+
+class LinearLoop(NamedTuple):
+    """The loop at rest: controller ``(Ak, Bk, Ck, Dk)`` (minimal), plant ``(G, F)`` with the
+    measured ``x = z[:2]``, sampling time ``T``. Arrays; ``Bk`` (m, 2), ``Ck`` (m,), ``Dk`` (2,)."""
+
+    Ak: jax.Array
+    Bk: jax.Array
+    Ck: jax.Array
+    Dk: jax.Array
+    G: jax.Array
+    F: jax.Array
+    T: float
+
+    def open_loop(self):
+        """``(A, B, C)`` of ``H = K P`` from ``u_in`` to ``u`` (``D = 0``: the plant is strictly
+        proper); ``L = -H``. States ``[z, xi]``."""
+        n, m = self.G.shape[0], self.Ak.shape[0]
+        Cp = jnp.eye(2, n, dtype=self.G.dtype)
+        A = jnp.zeros((n + m, n + m), self.G.dtype).at[:n, :n].set(self.G).at[n:, :n].set(self.Bk @ Cp).at[n:, n:].set(self.Ak)
+        B = jnp.zeros(n + m, self.G.dtype).at[:n].set(self.F)
+        C = jnp.concatenate([self.Dk @ Cp, self.Ck])
+        return A, B, C
+
+    def closed_loop(self, k=1.0) -> jax.Array:
+        """The closed loop's matrix with the loop gain ``k`` (``u_in = k u``)."""
+        A, B, C = self.open_loop()
+        return A + k * jnp.outer(B, C)
+
+    def response(self, theta: jax.Array) -> jax.Array:
+        """``L(exp(j theta))`` (complex, the shape of ``theta``)."""
+        A, B, C = self.open_loop()
+        n = A.shape[0]
+        ctype = jnp.result_type(A.dtype, jnp.complex64)
+
+        def one(th):
+            z = jnp.exp(1j * th.astype(ctype))
+            x = jnp.linalg.solve(z * jnp.eye(n, dtype=ctype) - A.astype(ctype), B.astype(ctype))
+            return -(C.astype(ctype) @ x)
+
+        return jax.vmap(one)(jnp.ravel(theta)).reshape(jnp.shape(theta))
+
+
+def _smooth(law: Law, width) -> Law:
+    """The law with its switching function smooth at ``width`` (``sign`` -> ``sat``)."""
+    kind = "sat" if law.switching == "sign" else law.switching
+    return law.replace(switching=kind, width=width if width is not None else law.width)
+
+
+def controller(law: Law, params, model: DiscretePlant, *, width=None):
+    """``(Ak, Bk, Ck, Dk)`` of the law's step at rest (module docstring), full order: the state
+    at rest is where the law's state settles with ``x = 0``, ``R = 0`` (within 3 steps)."""
+    law = _smooth(law, width)
+    coef = law.prepare(params, model)
+    dtype = jnp.asarray(model.G).dtype
+    zero = jnp.zeros((), dtype)
+    state0 = law.init(coef, (zero, zero))
+    xi0, unravel = ravel_pytree(state0)
+
+    def step(xi, x):
+        st, u, _ = law.step(coef, unravel(xi), LawInput((x[0], x[1]), (zero, zero), (zero, zero), None))
+        return ravel_pytree(st)[0], u
+
+    x0 = jnp.zeros(2, dtype)
+    # the state at rest: a law's first step may differ (the observer is armed after step 0)
+    for _ in range(3):
+        xi1, u0 = step(xi0, x0)
+        if np.allclose(np.asarray(xi1), np.asarray(xi0), atol=1e-12):
+            break
+        xi0 = xi1
+    if not (np.allclose(np.asarray(xi1), np.asarray(xi0), atol=1e-12) and abs(float(u0)) < 1e-12):
+        raise ConfigError(f"margins: law {law.name or 'user law'}: its initial state is not an equilibrium at rest (x = 0, r = 0); "
+                          "the loop cannot be linearised there")
+    (Ak, Bk), (Ck, Dk) = jax.jacfwd(step, argnums=(0, 1))(xi0, x0)
+    return Ak, Bk, Ck, Dk
+
+
+def _minimal(Ak, Bk, Ck, tol=1e-10):
+    """The controllable and observable part of ``(Ak, Bk, Ck)`` (orthonormal projections)."""
+    Ak, Bk, Ck = (np.asarray(a, dtype=np.float64) for a in (Ak, Bk, Ck))
+    m = Ak.shape[0]
+    if m == 0:
+        return Ak, Bk, Ck
+    ctrb = np.hstack([np.linalg.matrix_power(Ak, i) @ Bk for i in range(m)])
+    U, S, _ = np.linalg.svd(ctrb)
+    r = int(np.sum(S > tol * max(S[0], 1e-300))) if S.size else 0
+    Q = U[:, :r]
+    Ak, Bk, Ck = Q.T @ Ak @ Q, Q.T @ Bk, Ck @ Q
+    if r == 0:
+        return Ak, Bk, Ck
+    obsv = np.vstack([Ck @ np.linalg.matrix_power(Ak, i) for i in range(r)])
+    _, S, Vt = np.linalg.svd(obsv)
+    ro = int(np.sum(S > tol * max(S[0], 1e-300))) if S.size else 0
+    Q = Vt[:ro].T
+    return Q.T @ Ak @ Q, Q.T @ Bk, Ck @ Q
+
+
+def linearize(law: Law, params, model: DiscretePlant, plant=None, *, width=None, lag_tau=None) -> LinearLoop:
+    """The loop of ``(law, params)`` on ``model`` (the controller's design model) closed through
+    ``plant`` (default: the model; any plant :func:`jdsmc.truth.true_plant` takes, with a
+    first-order actuator lag ``lag_tau`` s as an extra state; the winged-cone vehicle by its
+    short-period linearisation), the switching function smooth at ``width`` (default: the law's)."""
+    with jax.enable_x64(True):
+        f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
+        model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
+        law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
+        Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
+        Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+        truth = true_plant(model64 if plant is None else _linear(plant), model64.T, lag_tau)
+        if not isinstance(truth, TruePlant):
+            raise ConfigError("margins: this plant has no linear truth to analyse")
+        return LinearLoop(Ak=jnp.asarray(Ak), Bk=jnp.asarray(Bk), Ck=jnp.asarray(Ck), Dk=jnp.asarray(Dk, jnp.float64),
+                          G=jnp.asarray(truth.G, jnp.float64), F=jnp.asarray(truth.Fu, jnp.float64), T=float(model.T))
+
+
+def _linear(plant):
+    """A plant as linear-analysable: the winged-cone vehicle by its short period."""
+    from jdsmc.truth import WingedCone
+
+    if isinstance(plant, WingedCone):
+        return plant.replace(truth="linear")
+    return jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant)
+
+
+@dataclasses.dataclass(frozen=True)
+class Margins:
+    """Stability margins of one loop (docs/model.md §14). ``None`` where a margin is infinite (no
+    crossing) or undefined (an unstable loop has none)."""
+
+    stable: bool
+    spectral_radius: float
+    gain_db_upper: float | None
+    gain_db_lower: float | None
+    phase_deg: float | None
+    delay_ms: float | None
+    delay_samples: float | None
+    disk_alpha: float
+    disk_gain_db: tuple[float | None, float | None]
+    disk_phase_deg: float
+    frequencies_rad_s: dict
+    T: float
+    time_domain: dict | None = None  # the deployed law's margins by simulation (tuning.margin.time_domain_margins)
+    width: float | None = None  # the switching width of the linearisation
+    boundary_layer: bool = False  # a sign law: margins inside its boundary layer
+
+    def meets(self, gain_db: float = MIL_GAIN_DB, phase_deg: float = MIL_PHASE_DEG) -> bool:
+        """Whether the loop is stable with at least ``gain_db`` both ways and ``phase_deg``."""
+        if not self.stable:
+            return False
+        up = self.gain_db_upper is None or self.gain_db_upper >= gain_db
+        down = self.gain_db_lower is None or self.gain_db_lower <= -gain_db
+        return up and down and (self.phase_deg is None or self.phase_deg >= phase_deg)
+
+    def to_json(self) -> dict:
+        """The ``margins.json`` layout (``stable``, ``gain_db``, ``phase_deg``, ``delay_ms``, ``disk``,
+        ``time_domain`` are the stable keys scripts read; the rest is extra)."""
+        return {
+            "stable": self.stable,
+            "spectral_radius": self.spectral_radius,
+            "gain_db": {"upper": self.gain_db_upper, "lower": self.gain_db_lower},
+            "phase_deg": self.phase_deg,
+            "delay_ms": self.delay_ms,
+            "delay_samples": self.delay_samples,
+            "disk": {"alpha": self.disk_alpha, "gain_db": list(self.disk_gain_db), "phase_deg": self.disk_phase_deg},
+            "frequencies_rad_s": self.frequencies_rad_s,
+            "meets_mil": self.meets(),
+            "width": self.width,
+            "boundary_layer": self.boundary_layer,
+            "time_domain": self.time_domain,
+        }
+
+
+def frequency_grid(n: int = GRID, dtype=None) -> jax.Array:
+    """``theta = omega T`` in ``(0, pi]``: log-spaced from :data:`THETA_MIN`, ending at ``pi``."""
+    return jnp.geomspace(THETA_MIN, math.pi, n, dtype=dtype or jnp.result_type(float))
+
+
+def _refine(f, lo, hi, iters=60):
+    """Roots of ``f`` (vectorised) bracketed by ``[lo, hi]`` (sign change), by bisection."""
+    flo = f(lo)
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        fm = f(mid)
+        left = jnp.sign(fm) == jnp.sign(flo)
+        lo, flo = jnp.where(left, mid, lo), jnp.where(left, fm, flo)
+        hi = jnp.where(left, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _crossings(f, theta):
+    """The roots of a real function of theta on the grid, refined."""
+    v = np.asarray(f(theta))
+    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+    if idx.size == 0:
+        return np.zeros(0)
+    return np.asarray(_refine(f, theta[idx], theta[idx + 1]))
+
+
+def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
+    """The margins of ``loop`` (module docstring), in float64."""
+    with jax.enable_x64(True):
+        T = loop.T
+        rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(loop.closed_loop(1.0))))))
+        stable = rho < 1.0 - 1e-12
+        theta = frequency_grid(grid, jnp.float64)
+        L = lambda th: loop.response(th)  # noqa: E731
+        Lg = np.asarray(L(theta))
+        # disk margin: max |S - 1/2| over the grid, refined around its peak by a golden search
+        dist = np.abs(1.0 / (1.0 + Lg) - 0.5)
+        i = int(np.argmax(dist))
+        lo, hi = theta[max(i - 1, 0)], theta[min(i + 1, grid - 1)]
+        g = (math.sqrt(5) - 1) / 2
+        fd = lambda th: float(np.abs(1.0 / (1.0 + complex(L(jnp.asarray([th]))[0])) - 0.5))  # noqa: E731
+        a, b = float(lo), float(hi)
+        for _ in range(60):
+            c, d = b - g * (b - a), a + g * (b - a)
+            if fd(c) > fd(d):
+                b = d
+            else:
+                a = c
+        th_disk = 0.5 * (a + b)
+        peak = max(fd(th_disk), float(dist[i]))
+        alpha = 1.0 / peak
+        if not stable:
+            return Margins(False, rho, None, None, None, None, None, 0.0, (None, None), 0.0, {}, T)
+        if alpha < 2:
+            glo, ghi = (1 - alpha / 2) / (1 + alpha / 2), (1 + alpha / 2) / (1 - alpha / 2)
+            disk_gain = (20 * math.log10(glo), 20 * math.log10(ghi))
+        else:
+            disk_gain = (None, None)
+        disk_phase = math.degrees(2 * math.atan(alpha / 2))
+        # gain margins: 1 + k L = 0 on the unit circle <=> L real negative there, k = -1/L
+        ks = []
+        for th in _crossings(lambda t: jnp.imag(L(t)), theta):
+            v = complex(L(jnp.asarray([th]))[0])
+            if v.real < 0:
+                ks.append((-1.0 / v.real, th))
+        for th in (math.pi,):  # L is real at z = -1
+            v = complex(L(jnp.asarray([th]))[0])
+            if v.real < 0:
+                ks.append((-1.0 / v.real, th))
+        up = [(k, th) for k, th in ks if k > 1]
+        down = [(k, th) for k, th in ks if k < 1]
+        k_up = min(up) if up else None
+        k_down = max(down) if down else None
+        # phase and delay margins at the gain crossovers |L| = 1
+        pms = []
+        for th in _crossings(lambda t: jnp.abs(L(t)) - 1.0, theta):
+            v = complex(L(jnp.asarray([th]))[0])
+            pm = math.degrees(math.atan2(v.imag, v.real)) + 180.0
+            pm = (pm + 180.0) % 360.0 - 180.0
+            pms.append((pm, th))
+        pm = min(pms, key=lambda p: abs(p[0])) if pms else None
+        delays = [(math.radians(p) / th, th) for p, th in pms if p > 0]
+        dm = min(delays) if delays else None
+        freqs = {
+            "phase_crossover_upper": None if k_up is None else k_up[1] / T,
+            "phase_crossover_lower": None if k_down is None else k_down[1] / T,
+            "gain_crossover": None if pm is None else pm[1] / T,
+            "disk": th_disk / T,
+        }
+        return Margins(
+            stable=True,
+            spectral_radius=rho,
+            gain_db_upper=None if k_up is None else 20 * math.log10(k_up[0]),
+            gain_db_lower=None if k_down is None else 20 * math.log10(k_down[0]),
+            phase_deg=None if pm is None else pm[0],
+            delay_ms=None if dm is None else dm[0] * T * 1e3,
+            delay_samples=None if dm is None else dm[0],
+            disk_alpha=alpha,
+            disk_gain_db=disk_gain,
+            disk_phase_deg=disk_phase,
+            frequencies_rad_s=freqs,
+            T=T,
+        )
+
+
+def soft_disk_margin(loop: LinearLoop, theta: jax.Array, sharpness: float = 50.0) -> jax.Array:
+    """A smooth lower bound on the disk margin: ``1 / softmax_theta |S - 1/2|`` (log-sum-exp with
+    ``sharpness`` on the grid ``theta``), differentiable in everything ``loop`` is built from."""
+    L = loop.response(theta)
+    dist = jnp.abs(1.0 / (1.0 + L) - 0.5)
+    smax = jax.nn.logsumexp(sharpness * dist) / sharpness
+    return 1.0 / smax
