@@ -39,12 +39,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import Law, LawInput
 from jdsmc.plant import DiscretePlant
 from jdsmc.truth import TruePlant, true_plant
 
-__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "soft_disk_margin", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
+__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
 
 #: MIL-F-9490D §3.1.3.6 (SAE AS94900): at least 6 dB of gain margin and 45 deg of phase margin.
 MIL_GAIN_DB, MIL_PHASE_DEG = 6.0, 45.0
@@ -83,7 +83,7 @@ class LinearLoop(NamedTuple):
         """``L(exp(j theta))`` (complex, the shape of ``theta``)."""
         A, B, C = self.open_loop()
         n = A.shape[0]
-        ctype = jnp.result_type(A.dtype, jnp.complex64)
+        ctype = jnp.complex128 if A.dtype == jnp.float64 else jnp.complex64
 
         def one(th):
             z = jnp.exp(1j * th.astype(ctype))
@@ -108,21 +108,23 @@ def controller(law: Law, params, model: DiscretePlant, *, width=None):
     zero = jnp.zeros((), dtype)
     state0 = law.init(coef, (zero, zero))
     xi0, unravel = ravel_pytree(state0)
+    if xi0.size == 0:  # a law without state (a static gain): ravel gives the default float dtype
+        xi0 = jnp.zeros(0, dtype)
 
     def step(xi, x):
         st, u, _ = law.step(coef, unravel(xi), LawInput((x[0], x[1]), (zero, zero), (zero, zero), None))
-        return ravel_pytree(st)[0], u
+        return ravel_pytree(st)[0].astype(dtype), u
 
     x0 = jnp.zeros(2, dtype)
-    # the state at rest: a law's first step may differ (the observer is armed after step 0)
+    # the state at rest: where the state settles with x = 0 (a law's first step may differ: the
+    # observer is armed after step 0); three steps, checked where the values are concrete
     for _ in range(3):
-        xi1, u0 = step(xi0, x0)
-        if np.allclose(np.asarray(xi1), np.asarray(xi0), atol=1e-12):
-            break
-        xi0 = xi1
-    if not (np.allclose(np.asarray(xi1), np.asarray(xi0), atol=1e-12) and abs(float(u0)) < 1e-12):
-        raise ConfigError(f"margins: law {law.name or 'user law'}: its initial state is not an equilibrium at rest (x = 0, r = 0); "
-                          "the loop cannot be linearised there")
+        xi_prev = xi0
+        xi0, u0 = step(xi0, x0)
+    vals = concrete(xi0, xi_prev, u0)
+    if vals is not None and not (np.allclose(vals[0], vals[1], atol=1e-12) and abs(float(vals[2])) < 1e-12):
+        raise ConfigError(f"margins: law {law.name or 'user law'}: its state does not settle at rest (x = 0, r = 0) within 3 steps;"
+                          " the loop cannot be linearised there")
     (Ak, Bk), (Ck, Dk) = jax.jacfwd(step, argnums=(0, 1))(xi0, x0)
     return Ak, Bk, Ck, Dk
 
@@ -327,7 +329,27 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         )
 
 
-def soft_disk_margin(loop: LinearLoop, theta: jax.Array, sharpness: float = 50.0) -> jax.Array:
+def alpha_for(gain_db: float | None = None, phase_deg: float | None = None) -> float:
+    """The balanced disk margin whose guaranteed ranges give ``gain_db`` (both ways) and
+    ``phase_deg``: ``alpha = 2 (r - 1) / (r + 1)`` with ``r = 10^(gain_db / 20)``, and
+    ``alpha = 2 tan(phase_deg / 2)``; the larger of the two (0 for no goal)."""
+    a = 0.0
+    if gain_db is not None:
+        r = 10.0 ** (gain_db / 20.0)
+        a = max(a, 2.0 * (r - 1.0) / (r + 1.0))
+    if phase_deg is not None:
+        a = max(a, 2.0 * math.tan(math.radians(phase_deg) / 2.0))
+    return a
+
+
+def design_loop(law: Law, params, model: DiscretePlant, width) -> LinearLoop:
+    """The design-model loop at full controller order, traceable (what the tuner's margin goal
+    differentiates; :func:`linearize` is the analysed, minimal form)."""
+    Ak, Bk, Ck, Dk = controller(law, params, model, width=width)
+    return LinearLoop(Ak=Ak, Bk=Bk, Ck=Ck, Dk=Dk, G=jnp.asarray(model.G), F=jnp.asarray(model.F), T=model.T)
+
+
+def soft_disk_margin(loop: LinearLoop, theta: jax.Array, sharpness: float = 200.0) -> jax.Array:
     """A smooth lower bound on the disk margin: ``1 / softmax_theta |S - 1/2|`` (log-sum-exp with
     ``sharpness`` on the grid ``theta``), differentiable in everything ``loop`` is built from."""
     L = loop.response(theta)

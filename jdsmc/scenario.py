@@ -131,6 +131,13 @@ class TuningSpec:
     # random candidates (Latin hypercube in the search box) scored once on the training bank; the
     # best restarts - 1 of them are tuned beside the scenario's parameters (0: no scoring)
     restart_pool: int = _int(256, ">= 0", lambda v: v >= 0)
+    # stability-margin goals (docs/model.md §14): a differentiable penalty on the design-model loop's
+    # balanced disk margin whose guaranteed ranges give these gain and phase margins; off by default
+    margin_gain_db: float | None = key(None, allowed="in (0, 40) dB (goal: gain margin both ways, via the disk margin; off by default)",
+                                       ok=lambda v: 0 < v < 40)
+    margin_phase_deg: float | None = key(None, allowed="in (0, 90) deg (goal: phase margin, via the disk margin; off by default)",
+                                         ok=lambda v: 0 < v < 90)
+    margin_weight: float = nonneg(10.0, " (weight of the margin goal's penalty (1 - alpha / alpha_goal)^2)")
     validation_seeds: int = _int(64)
     validation_start: int = _int(
         500_000, "in [0, 2^32), its bank disjoint from the training and held-out ones (default: between them)", lambda v: 0 <= v < 2**32

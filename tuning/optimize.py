@@ -98,6 +98,33 @@ class TuningStep(NamedTuple):
         return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
 
 
+#: theta = omega T of the margin goal's soft maximum (log-spaced to Nyquist): coarse enough for the
+#: tuning step, fine enough that its soft disk margin is within 1 % of the dense one on robust's gains.
+MARGIN_GRID = 256
+
+
+def margin_penalty(scn: Scenario):
+    """``penalty(params, model)`` of the scenario's margin goals, or ``None`` without goals: the
+    squared shortfall ``max(0, 1 - alpha / alpha_goal)^2`` of the soft disk margin of the
+    design-model loop (the scenario's law, smooth at its ``width``) against the disk margin that
+    guarantees the goals (:func:`jdsmc.margins.alpha_for`)."""
+    from jdsmc.margins import alpha_for, design_loop, soft_disk_margin
+
+    t = scn.tuning
+    goal = alpha_for(t.margin_gain_db, t.margin_phase_deg)
+    if goal <= 0:
+        return None
+    law = scn.law
+    width = scn.law.width
+
+    def penalty(params, model):
+        theta = jnp.geomspace(1e-3, jnp.pi, MARGIN_GRID, dtype=jnp.asarray(model.G).dtype)
+        a = soft_disk_margin(design_loop(law, params, model, jnp.asarray(width, theta.dtype)), theta)
+        return jnp.maximum(0.0, 1.0 - a / goal) ** 2
+
+    return penalty
+
+
 def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None) -> TuningStep:
     """Build the tuning step for ``scn`` on the training seeds, jitted once. ``obj`` (default the
     scenario's objective) may carry one set of weights per row (leaves with a leading axis, as
@@ -123,6 +150,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
         return seed_keys(key, seeds[: spec.worst_seeds])
 
     custom = loss
+    margin_goal = margin_penalty(scn)
 
     def loss(z, law, exp, obj, key, seeds, V):
         if custom is not None:
@@ -130,6 +158,9 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
         params = law.from_unconstrained(z, T, upper)
         if V is None:
             cost, (_, terms, _) = batch_cost(exp, obj, law, params, key, seeds)
+            if margin_goal is not None:
+                pen = margin_goal(params, exp.model)
+                cost, terms = cost + spec.margin_weight * pen, {**terms, "margin": pen}
             return cost, terms
         # minimax: the largest cost over the worst points (the gradient is that point's)
         keys = worst_keys(key, seeds)
