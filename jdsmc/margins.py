@@ -31,6 +31,7 @@ refined by bisection; :func:`soft_disk_margin` is the differentiable form the tu
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -81,16 +82,20 @@ class LinearLoop(NamedTuple):
 
     def response(self, theta: jax.Array) -> jax.Array:
         """``L(exp(j theta))`` (complex, the shape of ``theta``)."""
-        A, B, C = self.open_loop()
-        n = A.shape[0]
-        ctype = jnp.complex128 if A.dtype == jnp.float64 else jnp.complex64
+        return _response(*self.open_loop(), jnp.asarray(theta, self.G.dtype))
 
-        def one(th):
-            z = jnp.exp(1j * th.astype(ctype))
-            x = jnp.linalg.solve(z * jnp.eye(n, dtype=ctype) - A.astype(ctype), B.astype(ctype))
-            return -(C.astype(ctype) @ x)
 
-        return jax.vmap(one)(jnp.ravel(theta)).reshape(jnp.shape(theta))
+@jax.jit
+def _response(A, B, C, theta):
+    n = A.shape[0]
+    ctype = jnp.complex128 if A.dtype == jnp.float64 else jnp.complex64
+
+    def one(th):
+        z = jnp.exp(1j * th.astype(ctype))
+        x = jnp.linalg.solve(z * jnp.eye(n, dtype=ctype) - A.astype(ctype), B.astype(ctype))
+        return -(C.astype(ctype) @ x)
+
+    return jax.vmap(one)(jnp.ravel(theta)).reshape(jnp.shape(theta))
 
 
 def _smooth(law: Law, width) -> Law:
@@ -229,25 +234,42 @@ def frequency_grid(n: int = GRID, dtype=None) -> jax.Array:
     return jnp.geomspace(THETA_MIN, math.pi, n, dtype=dtype or jnp.result_type(float))
 
 
-def _refine(f, lo, hi, iters=60):
-    """Roots of ``f`` (vectorised) bracketed by ``[lo, hi]`` (sign change), by bisection."""
-    flo = f(lo)
-    for _ in range(iters):
+#: The real functions of ``L`` whose roots are the crossings: the phase crossovers (``Im L = 0``)
+#: and the gain crossovers (``|L| = 1``).
+CROSSING = {"phase": lambda L: jnp.imag(L), "gain": lambda L: jnp.abs(L) - 1.0}
+
+
+@functools.partial(jax.jit, static_argnames=("kind",))
+def _refine(A, B, C, lo, hi, *, kind: str, iters: int = 60):
+    """Roots of ``CROSSING[kind](L(theta))`` bracketed by ``[lo, hi]`` (sign change), by bisection."""
+    f = lambda th: CROSSING[kind](_response(A, B, C, th))  # noqa: E731
+
+    def body(_, c):
+        lo, hi, flo = c
         mid = 0.5 * (lo + hi)
         fm = f(mid)
         left = jnp.sign(fm) == jnp.sign(flo)
-        lo, flo = jnp.where(left, mid, lo), jnp.where(left, fm, flo)
-        hi = jnp.where(left, hi, mid)
+        return jnp.where(left, mid, lo), jnp.where(left, hi, mid), jnp.where(left, fm, flo)
+
+    lo, hi, _ = jax.lax.fori_loop(0, iters, body, (lo, hi, f(lo)))
     return 0.5 * (lo + hi)
 
 
-def _crossings(f, theta):
-    """The roots of a real function of theta on the grid, refined."""
-    v = np.asarray(f(theta))
-    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+#: Brackets refined at once (padded to this many, so the refinement compiles once per loop order).
+MAX_CROSSINGS = 64
+
+
+def _crossings(loop: LinearLoop, Lg, theta, kind: str):
+    """The crossings of ``kind`` (:data:`CROSSING`) on the grid ``theta`` where ``L`` is ``Lg``,
+    refined (at most :data:`MAX_CROSSINGS`)."""
+    v = np.asarray(CROSSING[kind](jnp.asarray(Lg)))
+    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0][:MAX_CROSSINGS]
     if idx.size == 0:
         return np.zeros(0)
-    return np.asarray(_refine(f, theta[idx], theta[idx + 1]))
+    pad = MAX_CROSSINGS - idx.size
+    lo = np.concatenate([np.asarray(theta)[idx], np.full(pad, float(theta[0]))])
+    hi = np.concatenate([np.asarray(theta)[idx + 1], np.full(pad, float(theta[1]))])
+    return np.asarray(_refine(*loop.open_loop(), jnp.asarray(lo), jnp.asarray(hi), kind=kind))[: idx.size]
 
 
 def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
@@ -285,7 +307,7 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         disk_phase = math.degrees(2 * math.atan(alpha / 2))
         # gain margins: 1 + k L = 0 on the unit circle <=> L real negative there, k = -1/L
         ks = []
-        for th in _crossings(lambda t: jnp.imag(L(t)), theta):
+        for th in _crossings(loop, Lg, theta, "phase"):
             v = complex(L(jnp.asarray([th]))[0])
             if v.real < 0:
                 ks.append((-1.0 / v.real, th))
@@ -299,7 +321,7 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         k_down = max(down) if down else None
         # phase and delay margins at the gain crossovers |L| = 1
         pms = []
-        for th in _crossings(lambda t: jnp.abs(L(t)) - 1.0, theta):
+        for th in _crossings(loop, Lg, theta, "gain"):
             v = complex(L(jnp.asarray([th]))[0])
             pm = math.degrees(math.atan2(v.imag, v.real)) + 180.0
             pm = (pm + 180.0) % 360.0 - 180.0

@@ -52,7 +52,8 @@ def _table(report: dict, order: list[str]) -> str:
     cols = [(f"IAE {c}", c, "iae", 4) for c in cmds] + [(f"TV/s {c}", c, "tv_u_per_s", 3) for c in cmds]
     widths = [max(8 if metric == "iae" else 9, len(label)) for label, _, metric, _ in cols]
     rows = [f"{'gains':13s} {head:>{width}s} | {'cost sign':>9s} {'smooth':>7s} | "
-            + " ".join(f"{label:>{w}s}" for (label, *_), w in zip(cols, widths, strict=True)) + f" {'div':>4s} {'lag ms':>6s}"]
+            + " ".join(f"{label:>{w}s}" for (label, *_), w in zip(cols, widths, strict=True)) + f" {'div':>4s} {'lag ms':>6s}"
+            + f" | {'GM dB':>6s} {'PM deg':>6s} {'disk':>5s} {'goal':>4s}"]
     for name in order:
         c = report["candidates"][name]
         hs, hm = c["heldout/sign"], c["heldout/smooth"]
@@ -61,9 +62,29 @@ def _table(report: dict, order: list[str]) -> str:
             f"{name:13s} {cells[name]:>{width}s} | {hs['cost']:9.4f} {hm['cost']:7.4f} | "
             + " ".join(_cell(m, cmd, metric, w, d) for (_, cmd, metric, d), w in zip(cols, widths, strict=True))
             + f" {hs['n_diverged']:4d}"
-            + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else "")
+            + (f" {_margin_ms(c['lag_margin']):>6s}" if "lag_margin" in c else f" {'':>6s}")
+            + (f" | {_margins_cells(c['margins'])}" if "margins" in c else "")
         )
     return "\n".join(rows)
+
+
+def _margins_cells(m: dict) -> str:
+    """GM (the smaller of up and down, dB), PM, disk margin alpha, and whether the goals are met."""
+    if not m["stable"]:
+        return f"{'unstable':>19s} {'no':>4s}"
+    gms = [abs(v) for v in (m["gain_db"]["upper"], m["gain_db"]["lower"]) if v is not None]
+    gm = f"{min(gms):6.2f}" if gms else f"{'inf':>6s}"
+    pm = f"{m['phase_deg']:6.1f}" if m["phase_deg"] is not None else f"{'inf':>6s}"
+    return f"{gm} {pm} {m['disk']['alpha']:5.3f} {'yes' if m['meets_goals'] else 'no':>4s}"
+
+
+def _margins_note(report: dict, scn) -> str:
+    """What the margin columns are."""
+    c = next(iter(report["candidates"].values()))
+    goals = c["margins"]["goals"]
+    return (f"margins: the design-model loop broken at the actuator input, linearised at rest with the switching smooth at width"
+            f" {scn.law.width:g} (for sign laws: inside the boundary layer); goal {goals['gain_db']:g} dB / {goals['phase_deg']:g} deg"
+            f" ({'[tuning] margin goals' if scn.tuning.margin_gain_db or scn.tuning.margin_phase_deg else 'MIL-F-9490D'})")
 
 
 def _cell(metrics: dict, cmd: str, metric: str, w: int, d: int) -> str:
@@ -209,6 +230,7 @@ def run(args) -> int:
     if res.restarts:
         print(_restarts_line(res, t))
     print(_table(report, list(cands)))
+    print(_margins_note(report, scn))
     paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
     print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
     for name in ("tuned", "paper"):

@@ -129,9 +129,24 @@ def _row(entry: dict, wall: float | None) -> dict:
         "frac_saturated": max(v["frac_saturated"] for v in m.values()),
         "n_diverged": cell["n_diverged"],
     }
+    if "margins" in entry:
+        m = entry["margins"]
+        row["margins"] = {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals", "goals")}
     if wall is not None:
         row["tune_wall_s"] = wall
     return row
+
+
+def _margin_cells(m: dict | None) -> str:
+    """GM (the smaller of up and down), PM and disk margin of a row's design-model loop."""
+    if m is None:
+        return " | | "
+    if not m["stable"]:
+        return "unstable | | "
+    gms = [abs(v) for v in (m["gain_db"]["upper"], m["gain_db"]["lower"]) if v is not None]
+    gm = f"{min(gms):.2f}" if gms else "inf"
+    pm = "inf" if m["phase_deg"] is None else f"{m['phase_deg']:.1f}"
+    return f"{gm} | {pm} | {m['disk']['alpha']:.3f}"
 
 
 def comparison_markdown(result: dict) -> str:
@@ -139,7 +154,7 @@ def comparison_markdown(result: dict) -> str:
     rows = result["rows"]
     cmds = list(next(iter(rows.values()))["iae"])
     head = "| candidate | law | held-out cost | " + " | ".join(f"IAE {c}" for c in cmds) + " | " + " | ".join(f"TV(u)/s {c}" for c in cmds)
-    head += " | max abs u | sat. frac | div | parameters |"
+    head += " | max abs u | sat. frac | div | GM dB | PM deg | disk | parameters |"
     lines = [head, "|" + " --- |" * (head.count("|") - 1)]
     for name in sorted(rows, key=lambda n: (rows[n]["n_diverged"], rows[n]["heldout_cost"])):
         r = rows[name]
@@ -147,7 +162,7 @@ def comparison_markdown(result: dict) -> str:
         lines.append(
             f"| {name} | {r['law']} | {r['heldout_cost']:.4f} | " + " | ".join(f"{r['iae'][c]:.4f}" for c in cmds) + " | "
             + " | ".join(f"{r['tv_u_per_s'][c]:.3f}" for c in cmds)
-            + f" | {r['max_u']:.2f} | {r['frac_saturated']:.3f} | {r['n_diverged']} | {params} |"
+            + f" | {r['max_u']:.2f} | {r['frac_saturated']:.3f} | {r['n_diverged']} | {_margin_cells(r.get('margins'))} | {params} |"
         )
     v = result["verdict"]
     lines += [

@@ -32,7 +32,7 @@ from jdsmc.sharding import map_chunks
 from tuning.objective import aggregate, batched_terms, objective, weighted_cost
 from tuning.optimize import check_tune, descend, make_step
 from tuning.params import restart_points, tuning_bounds
-from tuning.report import reference_candidates
+from tuning.report import candidate_margins, reference_candidates
 
 __all__ = ["pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
@@ -139,7 +139,9 @@ def _judge(scn: Scenario, law, params) -> dict:
     m = {lab: mc.summary[lab]["metrics"] for lab in mc.commands}
     iae = float(np.mean([m[lab]["iae"]["mean"] for lab in mc.commands]))
     tv = float(np.mean([m[lab]["tv_u_per_s"]["mean"] for lab in mc.commands]))
-    return {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"]["n_diverged"], "params": law.as_dict(params)}
+    row = {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"]["n_diverged"], "params": law.as_dict(params)}
+    m = candidate_margins(scn, law, params)  # margins along the front
+    return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 
 
 def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:

@@ -18,6 +18,7 @@ import numpy as np
 from jdsmc import laws
 from jdsmc.disturbance import sample_disturbance
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
+from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.scenario import Scenario
@@ -93,5 +94,18 @@ def heldout_report(
                 entry[f"{bank}/{sw_name}"] = cell
         if lag_margin:
             entry["lag_margin"] = margin.lag_margin(scn, law, params, banks["heldout"], key=key)
+        entry["margins"] = candidate_margins(scn, law, params)
         report["candidates"][name] = entry
     return report
+
+
+def candidate_margins(scn: Scenario, law: Law, params) -> dict:
+    """The stability margins of a candidate's design-model loop (docs/model.md §14), as
+    ``margins.json`` has them, and whether it meets the scenario's margin goals (``[tuning]
+    margin_gain_db``, ``margin_phase_deg``; MIL-F-9490D's 6 dB / 45 deg where none is set)."""
+    from tuning.margins import margins
+
+    t = scn.tuning
+    m = margins(scn, params, law=law)
+    goals = {"gain_db": t.margin_gain_db or MIL_GAIN_DB, "phase_deg": t.margin_phase_deg or MIL_PHASE_DEG}
+    return {**m.to_json(), "goals": goals, "meets_goals": m.meets(goals["gain_db"], goals["phase_deg"])}
