@@ -142,27 +142,36 @@ class VehicleTruth:
         zero = jnp.zeros_like(x0[0])
         return (x0[0], x0[1], zero, zero, zero) + ((zero,) if self.inv_tau is not None else ())
 
-    def _rhs(self, z: tuple, u, d) -> tuple:
+    def _rhs(self, z: tuple, de) -> tuple:
+        """``dz/dt`` of the five vehicle states under the elevator deviation ``de`` (deg, ``d`` included)."""
         tr = self.trim
         X = jnp.stack([tr.V + z[2], z[3] * _RAD, tr.h + z[4], tr.alpha + z[0] * _RAD, z[1] * _RAD])
-        lag = self.inv_tau is not None
-        de = tr.delta_e + ((z[5] if lag else u) + d) * _RAD
-        f = wc.derivatives(X, de, tr.beta, self.vehicle) - self.f0
-        dz = (f[3] * _DEG, f[4] * _DEG, f[0], f[1] * _DEG, f[2])
-        return dz + (((u - z[5]) * self.inv_tau),) if lag else dz
+        f = wc.derivatives(X, tr.delta_e + de * _RAD, tr.beta, self.vehicle) - self.f0
+        return (f[3] * _DEG, f[4] * _DEG, f[0], f[1] * _DEG, f[2])
 
     def advance(self, z: tuple, u, d) -> tuple:
+        """One sample by ``substeps`` classical RK4 steps with the command held. With an actuator
+        lag the deflection is not an RK4 state: it is linear, so it is taken exactly,
+        ``delta(t) = u + (delta(0) - u) exp(-t / tau)``, at each stage's time (a short lag, stiff for
+        RK4 at this step, stays exact; the lag-free limit is ``delta = u``)."""
         h = self.T / self.substeps
+        x, lag = z[:5], self.inv_tau is not None
 
         def axpy(a, dz, z0):
             return tuple(zi + a * di for zi, di in zip(z0, dz, strict=True))
 
         for _ in range(self.substeps):  # unrolled: a handful of substeps, fused into the scan body
-            k1 = self._rhs(z, u, d)
-            k2 = self._rhs(axpy(h / 2, k1, z), u, d)
-            k3 = self._rhs(axpy(h / 2, k2, z), u, d)
-            k4 = self._rhs(axpy(h, k3, z), u, d)
-            z = tuple(zi + h / 6 * (a + 2 * b + 2 * c + e) for zi, a, b, c, e in zip(z, k1, k2, k3, k4, strict=True))
+            if lag:
+                d0 = z[5]
+                dev = lambda t, d0=d0: u + (d0 - u) * jnp.exp(-t * self.inv_tau) + d  # noqa: E731
+            else:
+                dev = lambda t: u + d  # noqa: E731
+            k1 = self._rhs(x, dev(0.0))
+            k2 = self._rhs(axpy(h / 2, k1, x), dev(h / 2))
+            k3 = self._rhs(axpy(h / 2, k2, x), dev(h / 2))
+            k4 = self._rhs(axpy(h, k3, x), dev(h))
+            x = tuple(xi + h / 6 * (a + 2 * b + 2 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4, strict=True))
+            z = x + ((u + (z[5] - u) * jnp.exp(-h * self.inv_tau)),) if lag else x
         return z
 
     def observe(self, z: tuple):

@@ -155,7 +155,7 @@ def test_small_amplitude_loop_matches_its_linearisation_to_second_order():
     truth = true_plant(plant, T)
     zero = jnp.zeros(())
     z0 = truth.initial((zero, zero))
-    rhs = lambda z, u: jnp.stack(truth._rhs(tuple(z), u, zero))  # noqa: E731
+    rhs = lambda z, u: jnp.stack(truth._rhs(tuple(z), u))  # noqa: E731
     A5 = jax.jacfwd(rhs, 0)(jnp.stack(z0), zero)
     B5 = jax.jacfwd(rhs, 1)(jnp.stack(z0), zero)
     np.testing.assert_allclose(np.asarray(rhs(jnp.stack(z0), zero)), 0.0, atol=1e-14)  # the trim is an equilibrium
@@ -216,6 +216,31 @@ def test_float32_monte_carlo_agrees_with_float64():
     assert np.max(np.abs(np.asarray(tr64.V)[:, -1] - wc.V_FPS)) > 1.0
     np.testing.assert_allclose(np.asarray(tr32.V, np.float64), np.asarray(tr64.V), atol=0.05)
     np.testing.assert_allclose(np.asarray(tr32.h, np.float64), np.asarray(tr64.h), atol=0.05)
+
+
+def test_actuator_lag_on_the_vehicle_is_exact_and_short_lags_vanish():
+    """The lag is integrated exactly (no RK4 stiffness): a 0.1 ms lag gives the lag-free loop, and a
+    20 ms lag matches solve_ivp of the vehicle with the lag as a sixth state."""
+    plant = winged_cone()
+    dp = jdsmc.discretize(plant, T)
+    ref = jdsmc.step_command(600, T, amplitude=1.0)
+    sim = lambda act: jdsmc.simulate(dp, jdsmc.PAPER_TRADITIONAL, r=ref.r, rd=ref.rd, x0=[-1.0, 0.0], plant=plant,  # noqa: E731
+                                     actuator=act, law=jdsmc.laws.get("traditional"))
+    free, short = sim(jdsmc.Actuator()), sim(jdsmc.Actuator(lag_tau=1e-4))
+    assert not bool(short.diverged)
+    np.testing.assert_allclose(np.asarray(short.alpha), np.asarray(free.alpha), atol=2e-3)
+    tau = 0.02
+    lagged = sim(jdsmc.Actuator(lag_tau=tau))
+    tr = plant.trim
+    y = np.array([tr.V, 0.0, tr.h, tr.alpha + math.radians(-1.0), 0.0, 0.0])
+    out = [-1.0]
+    for u in np.asarray(lagged.u_applied)[:-1]:
+        def f(t, y, u=u):
+            xd = reference_derivatives(y[:5], tr.delta_e + math.radians(y[5]), tr.beta)
+            return np.append(xd, (u - y[5]) / tau)
+        y = solve_ivp(f, (0, T), y, method="DOP853", rtol=1e-11, atol=1e-12).y[:, -1]
+        out.append(math.degrees(y[3] - tr.alpha))
+    np.testing.assert_allclose(np.asarray(lagged.alpha), np.array(out), atol=1e-6)
 
 
 def test_uncertainty_samples_vehicle_factors():
