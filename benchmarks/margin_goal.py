@@ -36,7 +36,7 @@ def main() -> None:
     report = heldout_report(judge, {name: r.params for name, (_, r, _) in runs.items()}, cells=("heldout/sign",))
     print(f"scenario {scn.name}, goal {a.gain_db:g} dB both ways and {a.phase_deg:g} deg (through the disk margin), "
           f"{scn.tuning.heldout_seeds} held-out seeds, sign switching")
-    for name, (s, res, wall) in runs.items():
+    for name, (_, _, wall) in runs.items():
         c = report["candidates"][name]
         m, h = c["margins"], c["heldout/sign"]
         gm = ", ".join(f"{k} {v:+.2f} dB" for k, v in m["gain_db"].items() if v is not None)
