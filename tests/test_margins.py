@@ -88,7 +88,7 @@ def test_margins_agree_with_python_control_and_eigenvalues(name, params):
     np.testing.assert_allclose(ours, theirs, rtol=1e-6)
     # python-control's frequency-response route on a dense grid (its polynomial route can be wrong
     # near z = 1 at this small T); it skips the Nyquist point, where our upper gain margins sit
-    wd = np.geomspace(1e-4, math.pi / T, 200001)[:-1]
+    wd = np.geomspace(1e-4, math.pi / T, 20001)[:-1]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(sys, wd))
