@@ -113,6 +113,25 @@ NOTEBOOKS = {
                  "runs = {name: glide_trajectories(glide, p, 0, law=sign)[0] for name, p in cands.items()}\n"
                  "glide_figure(runs, glide_trajectories(glide, glide.params, 0)[1], 1, 'step')"),
     ],
+    "nonlinear_vehicle.ipynb": [
+        ("md", "# The nonlinear vehicle: the design-model gap\nThe winged-cone hypersonic vehicle (docs/model.md §13) as the truth, "
+               "its short-period linearisation as the design model. Each law is tuned on the linear model (`winged-cone-linear`) and "
+               "on the vehicle (`winged-cone`), and all are judged on the same held-out vehicles with `sign`, over the scenario's "
+               "horizon and a longer one. `python benchmarks/design_gap.py` runs the same at full size (docs/nonlinear.md)."),
+        ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
+                 "from jdsmc import laws, load_scenario\nfrom jdsmc.montecarlo import run_seed\nfrom jdsmc.plots import response_figure\n"
+                 "from tuning.gap import design_gap, gap_markdown"),
+        ("code", "nl, li = load_scenario('winged-cone'), load_scenario('winged-cone-linear')\nnames = ('improved', 'traditional', 'power_rate', 'super_twisting', 'pid')\n"
+                 "long = 30.0\nif SMALL:\n"
+                 "    small = lambda s: s.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(s.tuning, steps=2, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0))\n"
+                 "    nl, li, names, long = small(nl), small(li), ('improved', 'pid'), 1.0\n"
+                 "res = design_gap(nl, li, names, long_horizon=long, progress=print)\ndisplay(Markdown(gap_markdown(res)))"),
+        ("code", "trajs = []\nshown = ('paper', 'improved/linear', 'pid/linear')\nfor name in shown:\n"
+                 "    row = res['rows'][name]\n    law = laws.get(row['law']).replace(switching='sign')\n"
+                 "    runs = run_seed(nl.replace(law=law, params=law.params(**row['params'])), seed=0)\n"
+                 "    trajs.append(next(tr for label, tr, _ in runs if label == 'pullup'))\n"
+                 "response_figure(trajs, list(shown), title='pull-up on the nominal vehicle: alpha, q, de, V, gamma, h', observer=False)"),
+    ],
     "performance.ipynb": [
         ("md", "# Performance\nMonte Carlo throughput of the JAX simulator against the NumPy and Numba baselines of "
                "`benchmarks/throughput.py` (same process). Full-size numbers: `python benchmarks/throughput.py`."),
