@@ -41,7 +41,8 @@ def main() -> None:
         m, h = c["margins"], c["heldout/sign"]
         gm = ", ".join(f"{k} {v:+.2f} dB" for k, v in m["gain_db"].items() if v is not None)
         print(f"  {name:24s} {', '.join(f'{k}={v:.4g}' for k, v in c['gains'].items())}  ({wall:.0f} s)")
-        print(f"    margins: GM {gm}, PM {m['phase_deg']:.1f} deg, disk {m['disk']['alpha']:.3f}; goal met: {m['meets_goals']}")
+        print(f"    margins: GM {gm}, PM {m['phase_deg']:.1f} deg, disk {m['disk']['alpha']:.3f} (goal {m['goals']['disk_alpha']:.3f});"
+              f" classical goal met: {m['meets_goals']}, disk goal met: {m['meets_disk_goal']}")
         print(f"    held-out cost {h['cost']:.4f}; " + "; ".join(
             f"{cmd} IAE {v['iae']:.4f} TV/s {v['tv_u_per_s']:.2f}" for cmd, v in h["metrics"].items()))
 

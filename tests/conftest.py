@@ -6,12 +6,20 @@ import shutil
 import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# One XLA compilation cache for this test session, never the home directory: the CLI calls in this
-# process and the `jdsmc` subprocesses the interrupt tests start share compiled programs (a
-# killed-and-resumed tune compiles what the uninterrupted one already did), as a user's reruns do.
-_XLA_CACHE = tempfile.mkdtemp(prefix="jdsmc-tests-xla-")
+# One XLA compilation cache for the test session: the CLI calls in this process and the `jdsmc`
+# subprocesses the interrupt tests start share compiled programs (a killed-and-resumed tune compiles
+# what the uninterrupted one already did), as a user's reruns do. In CI a fresh one, thrown away
+# after the run (every run compiles from scratch, as a newcomer's would); locally one kept between
+# runs under ~/.cache/jdsmc/xla-tests (JDSMC_TEST_XLA_CACHE moves it), so rerunning the fast lane
+# skips the compiles.
+if os.environ.get("CI"):
+    _XLA_CACHE = tempfile.mkdtemp(prefix="jdsmc-tests-xla-")
+    atexit.register(shutil.rmtree, _XLA_CACHE, True)
+else:
+    _XLA_CACHE = os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests")
+    os.makedirs(_XLA_CACHE, exist_ok=True)
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
-atexit.register(shutil.rmtree, _XLA_CACHE, True)
 
 import jax  # noqa: E402
 
@@ -31,8 +39,13 @@ from hypothesis import settings  # noqa: E402
 # locally each run draws new ones, so the fuzz suites keep exploring. Failures found locally are
 # kept in .hypothesis/ and replayed first.
 settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+# The example counts are written at the tests as examples(n) (tests/profiles.py): n in CI and by
+# default, a tenth with HYPOTHESIS_PROFILE=dev (the fast lane while working; README).
+settings.register_profile("dev")
 if os.environ.get("CI"):
     settings.load_profile("ci")
+elif os.environ.get("HYPOTHESIS_PROFILE") in ("dev", "ci"):
+    settings.load_profile(os.environ["HYPOTHESIS_PROFILE"])
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
 from scenarios import PAPER, scenario_toml
 
 from jdsmc.cli import main
+
+pytestmark = pytest.mark.slow  # subprocesses / several processes / whole notebooks or examples: not in the fast lane
 
 SMALL = scenario_toml(
     name="small-compare",

@@ -14,7 +14,8 @@ import pytest
 
 from tests.scenarios import tuning_toml
 
-pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="gloo CPU collectives: Linux")
+# several processes: not in the fast lane
+pytestmark = [pytest.mark.skipif(sys.platform != "linux", reason="gloo CPU collectives: Linux"), pytest.mark.slow]
 
 
 def _port() -> int:

@@ -14,6 +14,8 @@ from jdsmc.cli import main
 from jdsmc.scenario import parse_scenario
 from tests.scenarios import scenario_toml
 
+pytestmark = pytest.mark.slow  # subprocesses / several processes / whole notebooks or examples: not in the fast lane
+
 ENVELOPE = {"grid": [2, 1], "heldout_points": 2, "knots": 2, "smoothness": 0.01}
 TUNING = {"steps": 3, "train_seeds": 2, "heldout_seeds": 3, "restarts": 2, "restart_pool": 0, "validation_seeds": 2,
           "width_start": 0.5, "width_final": 0.01}

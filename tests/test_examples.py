@@ -3,6 +3,10 @@
 import importlib.util
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # subprocesses / several processes / whole notebooks or examples: not in the fast lane
+
 
 def test_custom_law_example_runs_end_to_end(capsys):
     path = Path(__file__).resolve().parents[1] / "examples" / "custom_law.py"

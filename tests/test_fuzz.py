@@ -24,11 +24,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from profiles import examples
 
 from jdsmc import ConfigError
 from jdsmc.cli import main
 
-FUZZ = settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+FUZZ = settings(max_examples=examples(500), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 BUILTINS = {
     f.name: f.read_text(encoding="utf-8")
     for f in resources.files("jdsmc").joinpath("scenarios").iterdir()
@@ -227,7 +228,7 @@ def _constructors() -> dict:
     }
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(which=st.sampled_from(sorted(_constructors())), value=ANY)
 def test_fuzzed_constructors_return_or_raise_config_error(which, value):
     try:

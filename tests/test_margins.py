@@ -63,11 +63,11 @@ def _pc_loop(loop):
 
 
 CANDIDATES = [
-    ("improved", jdsmc.PAPER_IMPROVED),
-    ("traditional", jdsmc.PAPER_TRADITIONAL),
-    ("pid", None),
-    ("power_rate", None),
-    ("super_twisting", None),
+    ("improved", jdsmc.PAPER_IMPROVED),  # the other laws: the full suite (9 s each)
+    pytest.param("traditional", jdsmc.PAPER_TRADITIONAL, marks=pytest.mark.slow),
+    pytest.param("pid", None, marks=pytest.mark.slow),
+    pytest.param("power_rate", None, marks=pytest.mark.slow),
+    pytest.param("super_twisting", None, marks=pytest.mark.slow),
 ]
 
 

@@ -12,7 +12,10 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 from scenarios import scenario_toml
+
+pytestmark = pytest.mark.slow  # subprocesses / several processes / whole notebooks or examples: not in the fast lane
 
 SCRIPT = textwrap.dedent(
     """

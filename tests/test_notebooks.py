@@ -24,6 +24,7 @@ def test_notebooks_are_stored_without_outputs():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.slow
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JDSMC_NB_SMALL", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")

@@ -3,6 +3,7 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from profiles import examples
 
 import jdsmc
 from jdsmc import Gains, PitchPlant, discretize
@@ -19,7 +20,7 @@ gains_st = st.builds(
     eps=st.floats(0.0, 5.0),
     g=st.floats(0.0, 1.9),
 )
-SETTINGS = settings(max_examples=25, deadline=None)
+SETTINGS = settings(max_examples=examples(25), deadline=None)
 
 
 def _linear_command(N, r0, a, b, c):

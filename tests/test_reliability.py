@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from profiles import examples
 from scenarios import PAPER, scenario_toml
 
 from jdsmc.cli import main
@@ -55,6 +56,7 @@ def tiny(tmp_path):
     return p
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     full = tmp_path / "full"
     subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)  # float32, as the CLI runs (the tests run float64)
@@ -72,6 +74,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     assert a == b
 
 
+@pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen(_tune_cmd(tiny, out, "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -93,6 +96,7 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     assert (out / "gains.json").exists()
 
 
+@pytest.mark.slow
 def test_same_seed_same_bits_across_runs(tiny, tmp_path):
     outs = []
     for i in range(2):
@@ -137,7 +141,7 @@ scenario_docs = st.fixed_dictionaries(
 )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(max_examples=examples(25), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(doc=scenario_docs)
 def test_cli_on_random_scenarios_gives_results_or_one_clear_error(doc, tmp_path, capsys):
     extra = doc.pop("extra", {})
@@ -159,7 +163,7 @@ def test_cli_on_random_scenarios_gives_results_or_one_clear_error(doc, tmp_path,
             assert cmd["diverged"] or all(v is not None for v in cmd.values()), cmd
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(c1=st.floats(0.01, 100), c2=st.floats(0, 100), qT=st.floats(0.001, 0.999), eps=st.floats(0, 50),
        g=st.floats(0, 1.999), cma=st.floats(-5, 5), cmd=st.sampled_from([-0.15, -0.01, 0.15]))
 def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd):
@@ -178,6 +182,7 @@ def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd
 # --- silent results of issue 11 ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_tune_where_every_seed_diverges_says_so_and_writes_nothing_as_tuned(tmp_path):
     """A step to -10 deg with div_limit 4 deg: every run from the paper's gains crosses the limit.
     (One restart: random starts find slow gains that stay inside it for 0.3 s; the table then shows
@@ -193,7 +198,7 @@ def test_tune_where_every_seed_diverges_says_so_and_writes_nothing_as_tuned(tmp_
     assert not (out / "gains.json").exists()
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(200), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(train=st.integers(1, 2**33), start=st.integers(-5, 2**33), held=st.integers(1, 2**33))
 def test_heldout_and_training_banks_never_coincide(train, start, held):
     """Any [tuning] setting the scenario accepts gives disjoint uint32 seed banks (seeds are folded

@@ -1,9 +1,12 @@
 import json
 
+import pytest
+
 from jdsmc.cli import main
 from jdsmc.reproduce import _trend_holds, claims_markdown, surface_roots
 
 
+@pytest.mark.slow
 def test_reproduce_end_to_end_small(tmp_path, capsys):
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--seeds", "2"]) == 0

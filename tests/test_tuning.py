@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from profiles import examples
 from scenarios import cost_fn, scenario_toml, tuning_toml
 
 from jdsmc import Gains
@@ -29,7 +30,7 @@ def scn():
     return parse_scenario(tomllib.loads(SMALL), name="tiny")
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50), deadline=None)
 @given(c1=st.floats(0.01, 100), c2=st.floats(0.01, 50), qT=st.floats(0.001, 0.999), eps=st.floats(0.01, 20),
        g=st.floats(0.001, 0.999), g_max=st.sampled_from([1.0, 2.0]))
 def test_bijection_round_trip(c1, c2, qT, eps, g, g_max):
@@ -161,6 +162,7 @@ def test_resume_with_other_settings_is_refused(scn, tmp_path):
         tune(scn, steps=20, out=tmp_path, resume=True)
 
 
+@pytest.mark.slow
 def test_cli_tune_end_to_end(tmp_path, capsys):
     import json
 

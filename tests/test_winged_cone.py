@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from profiles import examples
 from scipy.integrate import solve_ivp
 
 import jdsmc
@@ -63,7 +64,7 @@ def test_trim_residual_and_known_values():
     assert abs(math.degrees(tr.alpha) - 1.789) < 0.01 and abs(tr.beta - 0.176) < 0.002
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=examples(10), deadline=None)
 @given(dV=st.floats(100.0, 1500.0), dh=st.floats(1000.0, 10000.0))
 def test_trim_moves_the_right_way(dV, dh):
     """Less dynamic pressure (slower or higher) needs more angle of attack and more throttle."""

@@ -36,6 +36,7 @@ def robust_small():
     )
 
 
+@pytest.mark.slow
 def test_worst_case_reaches_the_grid_maximum_in_fewer_evaluations(robust_small):
     # the random parts held fixed as seeds 0..1 (the CLI test below runs with them off)
     res = worst_case(robust_small, seeds=2, starts=3, steps=8, grid=7, mc_seeds=8)
@@ -88,6 +89,7 @@ def minimax_scn():
                                          "actuator": {"limit": 20.0}, "tuning": MINIMAX})
 
 
+@pytest.mark.slow
 def test_minimax_resume_equals_an_uninterrupted_run(minimax_scn, tmp_path):
     from tuning import tune
 

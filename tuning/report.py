@@ -18,7 +18,7 @@ import numpy as np
 from jdsmc import laws
 from jdsmc.disturbance import sample_disturbance
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
-from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG
+from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.scenario import Scenario
@@ -108,4 +108,7 @@ def candidate_margins(scn: Scenario, law: Law, params) -> dict:
     t = scn.tuning
     m = margins(scn, params, law=law)
     goals = {"gain_db": t.margin_gain_db or MIL_GAIN_DB, "phase_deg": t.margin_phase_deg or MIL_PHASE_DEG}
-    return {**m.to_json(), "goals": goals, "meets_goals": m.meets(goals["gain_db"], goals["phase_deg"])}
+    disk_goal = alpha_for(goals["gain_db"], goals["phase_deg"])
+    # the classical margins against the goals, and the (sufficient, stricter) disk margin the tuner's penalty acts on
+    return {**m.to_json(), "goals": {**goals, "disk_alpha": disk_goal}, "meets_goals": m.meets(goals["gain_db"], goals["phase_deg"]),
+            "meets_disk_goal": bool(m.stable and m.disk_alpha >= disk_goal)}
