@@ -67,12 +67,15 @@ def run(args) -> int:
 
     from jdsmc.envelope import envelope_monte_carlo
     from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import envelope_maps, save
+    from jdsmc.plots import envelope_maps, envelope_margin_maps, save
 
     t0 = time.perf_counter()
     params = scn.params if sched is None else sched
     res = envelope_monte_carlo(scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model)
     what = _describe(scn, sched)
+    from tuning.margins import envelope_margins  # the CLI may import both packages
+
+    margins = envelope_margins(scn, params, hs, ms, scheduled=not args.fixed_model)
     wall = time.perf_counter() - t0
     n = (args.grid, args.grid)
     with output_dir(out, "envelope", getattr(args, "argv", None)):
@@ -80,8 +83,11 @@ def run(args) -> int:
 
         given = {"params": scn.law.as_dict(scn.params)} if sched is None else {"schedule": schedule_json(scn.law, sched, scn.T)}
         write_json(out / "envelope.json", {"scenario": scn.name, "law": scn.law.name, **given, "model": model,
-                                           "wall_s": wall, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in res.items()}})
+                                           "wall_s": wall, **{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in res.items()},
+                                           "margins": {k: v.tolist() for k, v in margins.items()}})
         save(envelope_maps(res, n, f"{scn.law.name} {what} on {scn.name}, model {model}"), out / "envelope.png")
+        save(envelope_margin_maps(margins, hs, ms, n, f"design-loop margins of {scn.law.name} {what}, model {model}"
+                                  f" (linearised at rest, switching smooth at width {scn.law.width:g})"), out / "margins.png")
     worst = int(np.nanargmax(np.where(np.isnan(res["iae"]), -np.inf, res["iae"])))
     sat = res["frac_saturated"]
     print(f"envelope of {scn.law.name} {what} on {scn.name}: "
@@ -89,5 +95,8 @@ def run(args) -> int:
     print(f"  IAE {np.nanmin(res['iae']):.3f}-{np.nanmax(res['iae']):.3f} (worst at h {hs[worst]:g} km, M {ms[worst]:g});"
           f" TV(u)/s {np.nanmin(res['tv_u_per_s']):.3g}-{np.nanmax(res['tv_u_per_s']):.3g}; saturated > 50 % at {int(np.sum(sat > 0.5))} points;"
           f" diverged runs {int(res['n_diverged'].sum())} of {res['runs'] * hs.size}")
-    print(f"wrote {out}/: envelope.json, envelope.png")
+    alpha = margins["disk_alpha"]
+    print(f"  margins (design loop at each point): disk alpha {alpha.min():.3f}-{alpha.max():.3f}; unstable at {int((~margins['stable']).sum())}"
+          f" points; 6 dB / 45 deg met at {int(margins['meets_mil'].sum())} of {hs.size}")
+    print(f"wrote {out}/: envelope.json, envelope.png, margins.png")
     return 0

@@ -272,6 +272,23 @@ def _crossings(loop: LinearLoop, Lg, theta, kind: str):
     return np.asarray(_refine(*loop.open_loop(), jnp.asarray(lo), jnp.asarray(hi), kind=kind))[: idx.size]
 
 
+@jax.jit
+def _disk_peak(A, B, C, lo, hi, iters: int = 60):
+    """The maximum of ``|S - 1/2|`` on ``[lo, hi]`` by golden-section search: ``(theta, value)``."""
+    g = (math.sqrt(5) - 1) / 2
+    f = lambda th: jnp.abs(1.0 / (1.0 + _response(A, B, C, th[None])[0]) - 0.5)  # noqa: E731
+
+    def body(_, ab):
+        a, b = ab
+        c, d = b - g * (b - a), a + g * (b - a)
+        left = f(c) > f(d)
+        return jnp.where(left, a, c), jnp.where(left, d, b)
+
+    a, b = jax.lax.fori_loop(0, iters, body, (lo, hi))
+    th = 0.5 * (a + b)
+    return th, f(th)
+
+
 def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
     """The margins of ``loop`` (module docstring), in float64."""
     with jax.enable_x64(True):
@@ -285,17 +302,8 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         dist = np.abs(1.0 / (1.0 + Lg) - 0.5)
         i = int(np.argmax(dist))
         lo, hi = theta[max(i - 1, 0)], theta[min(i + 1, grid - 1)]
-        g = (math.sqrt(5) - 1) / 2
-        fd = lambda th: float(np.abs(1.0 / (1.0 + complex(L(jnp.asarray([th]))[0])) - 0.5))  # noqa: E731
-        a, b = float(lo), float(hi)
-        for _ in range(60):
-            c, d = b - g * (b - a), a + g * (b - a)
-            if fd(c) > fd(d):
-                b = d
-            else:
-                a = c
-        th_disk = 0.5 * (a + b)
-        peak = max(fd(th_disk), float(dist[i]))
+        th_disk, peak_refined = (float(v) for v in _disk_peak(*loop.open_loop(), lo, hi))
+        peak = max(peak_refined, float(dist[i]))
         alpha = 1.0 / peak
         if not stable:
             return Margins(False, rho, None, None, None, None, None, 0.0, (None, None), 0.0, {}, T)

@@ -16,7 +16,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from jdsmc.io import atomic_path  # noqa: E402
 from jdsmc.simulate import Trajectory  # noqa: E402
 
-__all__ = ["response_figure", "histogram_figure", "envelope_maps", "margins_figure", "save"]
+__all__ = ["response_figure", "histogram_figure", "envelope_maps", "envelope_margin_maps", "margins_figure", "save"]
 
 
 def response_figure(
@@ -129,6 +129,31 @@ def envelope_maps(result: dict, n: tuple[int, int], title: str = ""):
         ax.set_title(label, fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def envelope_margin_maps(margins: dict, h_km, mach, n: tuple[int, int], title: str = ""):
+    """Maps over ``(M, h)`` of the design loop's margins at each point
+    (:func:`tuning.margins.envelope_margins`): disk margin, the smaller gain margin, phase margin;
+    the points that meet 6 dB / 45 deg are ringed."""
+    panels = [("disk_alpha", "disk margin alpha"), ("gain_db_min", "gain margin, dB (smaller side)"), ("phase_deg", "phase margin, deg")]
+    H, M = np.asarray(h_km).reshape(n), np.asarray(mach).reshape(n)
+    ok = np.asarray(margins["meets_mil"], bool).reshape(n)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), constrained_layout=True)
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        v = np.asarray(margins[key], dtype=float).reshape(n)
+        v = np.where(np.isfinite(v), v, np.nan)
+        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis")
+        fig.colorbar(pc, ax=ax, label=label)
+        ax.scatter(M[ok], H[ok], s=40, facecolors="none", edgecolors="w", linewidths=1.2, label="meets 6 dB / 45 deg")
+        bad = ~np.asarray(margins["stable"], bool).reshape(n)
+        ax.scatter(M[bad], H[bad], s=30, marker="x", color="r", label="unstable")
+        ax.set_xlabel("Mach")
+        ax.set_ylabel("altitude, km")
+        ax.set_title(label, fontsize=9)
+    axes[0].legend(loc="lower left", fontsize=7)
+    if title:
+        fig.suptitle(textwrap.fill(title, 130), fontsize=10)
     return fig
 
 

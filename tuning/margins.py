@@ -14,7 +14,7 @@ from jdsmc.margins import Margins, linearize, stability_margins
 from jdsmc.scenario import Scenario
 from tuning.margin import time_domain_margins
 
-__all__ = ["margins", "loop_of", "PLANTS"]
+__all__ = ["margins", "loop_of", "envelope_margins", "PLANTS"]
 
 #: Which plant the loop is closed through: the controller's design model, or the scenario's nominal
 #: truth with its actuator lag (for the winged-cone vehicle, its short-period linearisation).
@@ -61,3 +61,35 @@ def margins(
         held = t.heldout_start + np.arange(seeds)
         m = dataclasses.replace(m, time_domain=time_domain_margins(scn, law, params, held, key=scn.key(t.seed)))
     return m
+
+
+def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: Law | None = None, scheduled: bool = True) -> dict:
+    """The design loop's margins at every operating point ``(h_km[i], mach[i])`` (docs/model.md §11,
+    §14): the scenario's pitch plant flown there, the controller's model there (``scheduled``) or
+    the scenario's own (a fixed design point, so the loop is the model's controller on the point's
+    plant), and the parameters ``params`` or a :class:`jdsmc.schedule.GainSchedule` read at the
+    point's ``Q``. Returns arrays (P,): ``stable``, ``disk_alpha``, ``gain_db_min`` (the smaller
+    of the two gain margins' sizes), ``phase_deg``, ``meets_mil``."""
+    from jdsmc.atmosphere import operating_plant, operating_point
+    from jdsmc.envelope import envelope_grid, point_params
+    from jdsmc.plant import discretize
+    from jdsmc.schedule import checked
+
+    law = scn.law if law is None else law
+    params = scn.params if params is None else params
+    law, params = checked(law, params, scn.model())
+    h_km, mach = envelope_grid() if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
+    op = operating_point(h_km, mach)
+    out = {k: [] for k in ("stable", "disk_alpha", "gain_db_min", "phase_deg", "meets_mil")}
+    for h, M, Q in zip(h_km, mach, np.asarray(op.Q), strict=True):
+        plant = operating_plant(float(h), float(M), scn.plant)
+        model = discretize(plant, scn.T) if scheduled else scn.model()
+        p = point_params(law, params, float(Q), scn.T)
+        m = stability_margins(linearize(law, p, model, plant, width=scn.law.width))
+        gms = [abs(v) for v in (m.gain_db_upper, m.gain_db_lower) if v is not None]
+        out["stable"].append(m.stable)
+        out["disk_alpha"].append(m.disk_alpha if m.stable else 0.0)
+        out["gain_db_min"].append((min(gms) if gms else np.inf) if m.stable else np.nan)
+        out["phase_deg"].append((np.inf if m.phase_deg is None else m.phase_deg) if m.stable else np.nan)
+        out["meets_mil"].append(m.meets())
+    return {k: np.asarray(v) for k, v in out.items()}
