@@ -212,3 +212,19 @@ def test_margin_goal_penalty_is_zero_when_met_and_positive_when_not():
     assert float(pen(jdsmc.PAPER_IMPROVED, model)) > 0  # alpha 0.65 < 0.83
     assert float(pen(jdsmc.PAPER_TRADITIONAL, model)) == 0.0  # alpha 1.57
 
+
+
+def test_envelope_margins_fixed_and_scheduled_model():
+    """At the design point both equal the design loop's; with the scheduled model the paper's law
+    (which inverts its model) keeps them nearly constant, with the fixed model they move with Q."""
+    from tuning.margins import envelope_margins
+
+    scn = jdsmc.load_scenario("robust")
+    design = tuning.margins(scn).disk_alpha
+    op_h, op_m = 35.0, 1950.0 / float(jdsmc.operating_point(35.0, 1.0).a)
+    h, M = np.array([op_h, 30.0, 45.0]), np.array([op_m, 8.0, 5.0])
+    sched = envelope_margins(scn, None, h, M, scheduled=True)
+    fixed = envelope_margins(scn, None, h, M, scheduled=False)
+    assert sched["disk_alpha"][0] == pytest.approx(design, rel=1e-3) and fixed["disk_alpha"][0] == pytest.approx(design, rel=1e-3)
+    assert np.ptp(sched["disk_alpha"]) < 0.01
+    assert not fixed["stable"][1] and fixed["stable"][2] and fixed["disk_alpha"][2] > design  # 53.6 kPa: unstable; 2.6 kPa: more margin

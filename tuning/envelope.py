@@ -39,6 +39,7 @@ from jdsmc.montecarlo import experiment, seed_indices, seed_keys
 from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
+from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
 from tuning.optimize import NoBoundedRunError, _fingerprint, _starts, check_tune, descend, make_step
 from tuning.params import tuning_bounds
@@ -241,6 +242,13 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     )
 
 
+def _margins_summary(m: dict) -> dict:
+    """The design loop's margins over the held-out points: the smallest, and how many meet MIL."""
+    return {"min_disk_alpha": float(m["disk_alpha"].min()), "min_gain_db": float(np.nanmin(np.where(m["stable"], m["gain_db_min"], np.nan)))
+            if m["stable"].any() else None, "n_unstable": int((~m["stable"]).sum()), "n_meet_mil": int(m["meets_mil"].sum()),
+            "points": int(m["stable"].size), "per_point_disk_alpha": m["disk_alpha"].tolist()}
+
+
 def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None) -> dict:
     """Every candidate (parameters or a schedule) on the held-out points x held-out seeds, with
     ``sign``, under the scheduled and the fixed model: the scenario's aggregate over all (point,
@@ -262,6 +270,7 @@ def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None
                 "worst_point": {"h_km": float(pts.h[np.argmax(point_mean)]), "mach": float(pts.M[np.argmax(point_mean)]),
                                 "Q_Pa": float(pts.Q[np.argmax(point_mean)]), "cost_mean": float(point_mean.max())},
                 "n_diverged": int(div.sum()), "runs": int(div.size * len(scn.commands)), "per_point_mean": point_mean.tolist(),
+                "margins": _margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled)),
             }
     return {"points": {"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, "seeds": n,
             "aggregate": t.aggregate, "cvar_alpha": t.cvar_alpha, "rows": rows,

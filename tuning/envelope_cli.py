@@ -15,12 +15,14 @@ __all__ = ["run_tune", "table"]
 def table(report: dict) -> str:
     """The held-out table: one row per candidate and model."""
     agg = report["aggregate"] + (f" {report['cvar_alpha']:g}" if report["aggregate"] == "cvar" else "")
-    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"]
+    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"
+            f" | {'min disk':>8s} {'MIL met':>8s}"]
     for r in report["rows"].values():
         w = r["worst_point"]
         where = f"{w['h_km']:.1f}, {w['mach']:.2f}"
         rows.append(f"{r['gains']:10s} {r['model']:9s} | {r['cost']:9.4f} {r['cost_mean']:7.4f} |"
-                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}")
+                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}"
+                    + (f" | {r['margins']['min_disk_alpha']:8.3f} {r['margins']['n_meet_mil']:>3d}/{r['margins']['points']:<4d}" if "margins" in r else ""))
     return "\n".join(rows)
 
 
