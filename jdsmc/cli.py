@@ -45,7 +45,7 @@ def run_simulate(args) -> int:
 
     scn = scenario_from_args(args)
     check_trajectories(scn, 1)
-    out = check_out_dir(args.out, writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     if args.dry_run:
         return dry_run(scn, out, f"simulate seed {args.seed}")
     runs = run_seed(scn, seed=args.seed)
@@ -82,7 +82,7 @@ def run_montecarlo(args) -> int:
     n = args.seeds or scn.montecarlo.seeds
     chunk = args.chunk or scn.montecarlo.chunk
     check_monte_carlo(scn, n, chunk=chunk)
-    out = check_out_dir(args.out, writes=n * len(scn.commands) * 22 * CSV_BYTES_PER_VALUE + PNG_BYTES, what="montecarlo")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=n * len(scn.commands) * 22 * CSV_BYTES_PER_VALUE + PNG_BYTES, what="montecarlo")
     if args.dry_run:
         return dry_run(scn, out, f"montecarlo over seeds 0 .. {n - 1} in chunks of {chunk}")
     t0 = time.perf_counter()
@@ -245,6 +245,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `jdsmc reproduce | head`: the outputs are written, stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    finally:
+        from jdsmc.io import release_out_dirs
+
+        release_out_dirs()
 
 
 if __name__ == "__main__":

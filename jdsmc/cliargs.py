@@ -27,6 +27,7 @@ __all__ = [
     "schedule_from_args",
     "gains_from_file",
     "check_out_dir",
+    "resume_command",
 ]
 
 
@@ -233,32 +234,76 @@ def gains_from_file(path, scn, *, law_given: bool = False):
         raise ConfigError(f"--from {path}: no such file; give the gains.json of a jdsmc tune run") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as err:
         raise ConfigError(f"--from {path}: not a gains.json of jdsmc tune ({type(err).__name__}: {err}); it needs 'law' and 'tuned'") from None
+    if not isinstance(name, str):
+        raise ConfigError(f"--from {path}: 'law' = {name!r} must be a law's name, one of {', '.join(laws.names())}")
     if name != scn.law.name and law_given:
         raise ConfigError(f"--from {path}: its gains are for law {name!r}, not {scn.law.name!r}; drop --law or give a file tuned for {scn.law.name}")
     try:
         law = scn.law if name == scn.law.name else laws.get(name).replace(switching=scn.law.switching, width=scn.law.width)
     except ConfigError as err:
         raise ConfigError(f"--from {path}: {err}") from None
+    law = _file_options(path, data, law)
     if not isinstance(values, dict):
         raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
     unknown = sorted(set(values) - set(law.param_names))
     if unknown:
         raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
+    missing = [k for k in law.free_names if k not in values]
+    if missing:
+        raise ConfigError(f"--from {path}: 'tuned' lacks {', '.join(missing)}; a gains.json gives every parameter of law {name}"
+                          f" ({', '.join(law.free_names)})")
+    for k, pinned in law.fixed:
+        v = values.get(k, pinned)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != float(pinned):
+            raise ConfigError(f"--from {path}: {k} = {v!r}, but law {name} pins {k} = {pinned:g}; fix the file or use law 'improved'")
     params = law.params(**{k: v for k, v in values.items() if k in law.free_names})
     law.check(params, scn.model())
     sched = schedule_from_json(data["schedule"], law, scn.T, where=f"--from {path}: schedule") if "schedule" in data else None
     return law, params, sched
 
 
-def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command") -> Path:
-    """Refuse an ``--out`` that cannot be written before any work is done: an existing file, a
-    directory (or its first existing parent) that is not writable, or a file system with less free
-    space than the ``writes`` bytes the command's files will take."""
+def _file_options(path, data: dict, law):
+    """The law's static options a gains.json recorded (``controller``: ``observer_input``,
+    ``integral``): the file's parameters were tuned with them, so they are run with them."""
+    opts = data.get("controller", {})
+    if not isinstance(opts, dict):
+        raise ConfigError(f"--from {path}: 'controller' must be a table of the law's options (observer_input, integral)")
+    from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS
+
+    changes = {}
+    for k, allowed in (("observer_input", OBSERVER_INPUTS), ("integral", INTEGRAL_MODES)):
+        if k in opts:
+            if opts[k] not in allowed:
+                raise ConfigError(f"--from {path}: controller.{k} = {opts[k]!r}: must be one of {', '.join(allowed)}")
+            changes[k] = opts[k]
+    return law.replace(**changes) if changes else law
+
+
+def resume_command(args) -> str:
+    """The command line that continues this run: the user's own (every setting the checkpoint
+    checks is in it), with ``--resume``, shell-quoted (a path with spaces survives a copy-paste)."""
+    import shlex
+
+    argv = [a for a in getattr(args, "argv", []) if a != "--resume"]
+    return shlex.join(["jdsmc", *argv, "--resume"])
+
+
+def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command", claim: bool = True) -> Path:
+    """Refuse an ``--out`` that cannot be written before any work is done: an empty path, an
+    existing file, a dangling link, a directory (or its first existing parent) that is not
+    writable, one holding a ``manifest.json`` jdsmc did not write, one another running jdsmc holds,
+    or a file system with less free space than the ``writes`` bytes the command's files will take.
+    With ``claim`` (not for ``--dry-run``, which writes nothing) the directory is created and locked
+    for this run (:func:`jdsmc.io.claim_out_dir`)."""
     import os
 
     from jdsmc.budget import require_disk
 
+    if not str(out).strip():
+        raise ConfigError("--out is empty: give a directory path (jdsmc never writes into the working directory by default)")
     out = Path(out)
+    if out.is_symlink() and not out.exists():
+        raise ConfigError(f"--out {out}: is a dangling symbolic link (to {os.readlink(out)}); give an existing directory or a new path")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: is an existing file, not a directory; give a directory path")
     probe = out
@@ -269,4 +314,10 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: {probe} is not writable; choose another directory")
     require_disk(out, writes, what)
+    from jdsmc.io import _manifest, claim_out_dir
+
+    if out.is_dir():
+        _manifest(out)  # a manifest jdsmc did not write: refused up front, before the work
+    if claim:
+        claim_out_dir(out)
     return out

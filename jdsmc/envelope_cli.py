@@ -60,7 +60,7 @@ def run(args) -> int:
     M = box.mach if args.mach is None else _pair(args.mach, "--mach")
     hs, ms = envelope_grid(h, M, (args.grid, args.grid))
     operating_point(np.array(h), np.array(M))  # the box's ends inside the atmosphere model (named in the error)
-    out = check_out_dir(args.out, writes=2e6, what="envelope")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="envelope")
     model = "fixed (the scenario's)" if args.fixed_model else "scheduled (the nominal plant at each point)"
     if args.dry_run:
         return dry_run(scn, out, f"envelope h {h[0]:g}-{h[1]:g} km x M {M[0]:g}-{M[1]:g}, {args.grid}x{args.grid} points x {args.seeds} seeds, model {model}")

@@ -36,7 +36,7 @@ def run(args) -> int:
         cands["fixed"] = fixed
         if sched is not None:
             cands["schedule"] = sched
-    out = check_out_dir(args.out, writes=2e6, what="glide")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="glide")
     if args.dry_run:
         return dry_run(scn, out, f"glide from h {path.h[0]:g} km M {path.M[0]:g} to h {path.h[-1]:g} km M {path.M[-1]:g}: {', '.join(cands)} x {args.seeds} seeds")
     sign = scn.law.replace(switching="sign")

@@ -6,15 +6,20 @@
   temporary file's 0600.
 * A write the file system refuses (full disk, quota, read-only) is one :class:`OutputError`
   naming the file: the partial temporary is removed, the files written before it stay complete.
-* A command's files are listed in ``DIR/manifest.json`` (:func:`output_dir`). When a command
-  completes, the files the directory's *previous* manifest listed and this run did not write again
-  (another scenario's ``trajectory_*.csv``, say) are removed, so a directory never mixes two runs'
-  outputs. Files no manifest lists (the user's own) are never touched. A run that fails or is
-  interrupted changes neither the manifest nor the old files.
+* A command's files are listed in ``DIR/manifest.json`` (:func:`output_dir`), per command. When a
+  command completes, the files the same command's previous run listed and this run did not write
+  again (another scenario's ``trajectory_*.csv``, say) are removed, so a rerun never mixes two runs'
+  outputs; another command's files (a tune's ``gains.json`` beside a simulate) stay, and a file the
+  run read is never removed. Files no manifest lists (the user's own) are never touched, and a
+  ``manifest.json`` jdsmc did not write makes jdsmc leave the directory alone (the CLI refuses such
+  an ``--out``). A run that fails or is interrupted changes neither the manifest nor the old files.
+* A running command holds a lock on its ``--out`` (:func:`claim_out_dir`): a second run into the
+  same directory is refused with one line.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import csv
 import datetime
@@ -31,7 +36,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "OutputError", "MANIFEST"]
+__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "MANIFEST", "LOCK"]
 
 MANIFEST = "manifest.json"
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -53,6 +58,10 @@ def _file_mode() -> int:
 def atomic_path(path: str | os.PathLike) -> Iterator[str]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically."""
     path = Path(path)
+    if _RECORDERS and not any(path.resolve().parent == root for root, _ in _RECORDERS):
+        # inside a command's output directory every file it writes lands directly in it (no label,
+        # name or path from a scenario may lead elsewhere or make subfolders)
+        raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1][0]}; a file name must not contain a path")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -85,44 +94,127 @@ def _output_error(path: Path, err: OSError) -> OutputError:
     return OutputError(f"writing {path}: {err.strerror or err}; choose another --out or fix its permissions")
 
 
+#: The lock a running command holds on its ``--out`` (:func:`claim_out_dir`).
+LOCK = ".jdsmc.lock"
+_LOCKS: dict[str, int] = {}
+#: The keys of the manifests jdsmc wrote before they carried ``written_by``.
+_LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
+
+
+def _manifest(root: Path) -> dict | None:
+    """``root``'s manifest as ``{"runs": {command: [files]}, ...}`` if jdsmc wrote it, ``None`` if
+    there is none; a :class:`ConfigError` if there is one jdsmc did not write (left alone)."""
+    path = root / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        data = None
+    ours = isinstance(data, dict) and (data.get("written_by") == "jdsmc" or set(data) == _LEGACY_KEYS)
+    if not ours:
+        raise ConfigError(f"--out {root}: holds a {MANIFEST} that jdsmc did not write; jdsmc leaves it and the files it"
+                          " lists alone: choose another --out (or move that file)")
+    runs = data.get("runs") if isinstance(data.get("runs"), dict) else {str(data.get("command")): {"files": data.get("files", [])}}
+    return {"runs": {str(c): _names(r.get("files", []) if isinstance(r, dict) else []) for c, r in runs.items()},
+            "meta": {str(c): r for c, r in runs.items() if isinstance(r, dict)}}
+
+
+def _names(files) -> list[str]:
+    """The plain file names of a manifest list (no paths, nothing odd)."""
+    return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..", MANIFEST, LOCK)] if isinstance(files, list) else []
+
+
+def claim_out_dir(out: str | os.PathLike) -> None:
+    """Make ``out`` this process's for the run: refuse a directory whose ``manifest.json`` jdsmc
+    did not write, create it, and lock it (``.jdsmc.lock``, released when the process ends), so a
+    second jdsmc run into the same ``--out`` is refused with one line instead of replacing the first."""
+    import fcntl
+
+    root = Path(out)
+    if root.is_dir():
+        _manifest(root)
+    key = str(root.resolve())
+    if key in _LOCKS:
+        return
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, _file_mode())
+    except OSError as err:
+        raise _output_error(root / LOCK, err) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        try:
+            pid = os.read(fd, 32).decode(errors="replace").strip()
+        finally:
+            os.close(fd)
+        raise ConfigError(f"--out {out}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    _LOCKS[key] = fd
+
+
+def release_out_dirs() -> None:
+    """Release every ``--out`` this process claimed (the CLI calls it when a command ends; also at exit)."""
+    for key, fd in list(_LOCKS.items()):
+        with contextlib.suppress(OSError):
+            (Path(key) / LOCK).unlink()
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        del _LOCKS[key]
+
+
+atexit.register(release_out_dirs)
+
+
 @contextlib.contextmanager
 def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None = None) -> Iterator[Path]:
     """Record the files a ``command`` writes into ``out``; on success write ``out/manifest.json``
-    and remove the files of the previous manifest that this run did not write (module docstring)."""
+    and remove the files that the same command's previous run in ``out`` wrote and this run did
+    not (module docstring). Files of other commands' runs stay (and stay listed); a file this run
+    read (an argument that is a file in ``out``, e.g. ``--from out/gains.json``) is never removed;
+    a manifest jdsmc did not write is left alone and nothing is removed."""
     root = Path(out).resolve()
+    argv = list(sys.argv[1:] if argv is None else argv)
     files: list[str] = []
     _RECORDERS.append((root, files))
     try:
         yield Path(out)
     finally:
         _RECORDERS.remove((root, files))
-    old = _read_manifest(root)
+    try:
+        old = _manifest(root) or {"runs": {}, "meta": {}}
+    except ConfigError as err:
+        print(f"note: {err}; this run's manifest was not written", file=sys.stderr)
+        return
     written = sorted(set(files))
-    for name in old:
+    inputs = {Path(a).resolve().name for a in argv if Path(a).is_file() and Path(a).resolve().parent == root}
+    removed = []
+    for name in old["runs"].get(command, []):
         stale = root / name
-        if name not in written and stale.parent == root and stale.is_file():
+        if name not in written and name not in inputs and stale.is_file():
             stale.unlink()
-    removed = sorted(n for n in old if n not in written)
+            removed.append(name)
+    runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c != command}
+    runs = {c: fs for c, fs in runs.items() if fs}
     if removed:
-        print(f"note: removed {len(removed)} file(s) of the previous run in {out} ({', '.join(removed)}); see {MANIFEST}", file=sys.stderr)
+        print(f"note: removed {len(removed)} file(s) of the previous {command} run in {out} ({', '.join(removed)}); see {MANIFEST}",
+              file=sys.stderr)
+    finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     write_json(
         root / MANIFEST,
         {
+            "written_by": "jdsmc",
             "command": command,
-            "argv": list(sys.argv[1:] if argv is None else argv),
-            "finished": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "files": written,
+            "argv": argv,
+            "finished": finished,
+            "files": sorted(set(written) | {f for fs in runs.values() for f in fs}),
             "removed_from_previous_run": removed,
+            "runs": {**{c: {**old["meta"].get(c, {}), "files": fs} for c, fs in runs.items()},
+                     command: {"argv": argv, "finished": finished, "files": written}},
         },
     )
-
-
-def _read_manifest(root: Path) -> list[str]:
-    try:
-        files = json.loads((root / MANIFEST).read_text(encoding="utf-8")).get("files", [])
-    except (OSError, ValueError, AttributeError):
-        return []  # none, or not ours: remove nothing
-    return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..", MANIFEST)]
 
 
 def to_jsonable(obj):

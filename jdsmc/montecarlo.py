@@ -16,6 +16,7 @@ import dataclasses
 import functools
 import operator
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -229,7 +230,7 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
 
     ``nominal=True`` keeps the nominal true plant (no plant sample): what a single response plot shows.
     """
-    law, params = _law_and_params(scenario, law, params)
+    law, params = _law_and_params(scenario, law, params, "run_seed")
     check_trajectories(scenario, 1)
     exp = experiment(scenario)
     if nominal:
@@ -276,9 +277,26 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
     )
 
 
-def _law_and_params(scenario: Scenario, law: Law | None, params):
+def check_key(key, what: str) -> None:
+    """``key`` must be a PRNG key (``jax.random.key(seed)``, or ``scenario.key()``)."""
+    ok = hasattr(key, "dtype") and (jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
+                                    or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,)))
+    if not ok:
+        raise ConfigError(f"{what}: key = {key!r}: must be a PRNG key, e.g. jax.random.key(0) or scenario.key()")
+
+
+def _law_and_params(scenario: Scenario, law: Law | None, params, what: str = "monte_carlo"):
+    """The scenario's law and parameters, or the given ones, checked as the arguments of ``what``."""
+    if not isinstance(scenario, Scenario):
+        hint = f": load it first, jdsmc.load_scenario({scenario!r})" if isinstance(scenario, (str, Path)) else ""
+        raise ConfigError(f"{what}: scenario is a {type(scenario).__name__}, not a jdsmc.Scenario{hint}")
     law = scenario.law if law is None else law
+    if not isinstance(law, Law):
+        raise ConfigError(f"{what}: law = {law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")
     params = scenario.params if params is None else params
+    if not isinstance(params, law.params_type):
+        raise ConfigError(f"{what}: params is a {type(params).__name__}, not law {law.name}'s parameters"
+                          f" ({law.params_type.__name__}); build them with law.params(...), names {', '.join(law.param_names)}")
     law.check(params, scenario.model())
     return law.runtime(params)
 
@@ -294,7 +312,8 @@ def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,
     The batch is padded (:data:`jdsmc.sharding.LANES`) so a seed's trajectory is bit-identical
     whatever other seeds are asked for with it.
     """
-    law, params = _law_and_params(scenario, law, params)
+    law, params = _law_and_params(scenario, law, params, "seed_trajectories")
+    check_key(key, "seed_trajectories")
     idx = seed_indices(list(seeds) if not isinstance(seeds, np.ndarray) else seeds)
     check_trajectories(scenario, idx.size)
     exp = experiment(scenario)
@@ -340,9 +359,10 @@ def monte_carlo(
     ``[montecarlo] seeds``/``chunk``); to evaluate with exact switching pass
     ``law=scenario.law.replace(switching="sign")``. ``progress(done, total)`` is called after each chunk.
     """
+    law, params = _law_and_params(scenario, law, params, "monte_carlo")
+    check_key(key, "monte_carlo")
     n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
     chunk = scenario.montecarlo.chunk if chunk is None else chunk
-    law, params = _law_and_params(scenario, law, params)
     check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)
     idx = seed_indices(start + np.arange(n_seeds, dtype=np.int64), f"seeds {start} .. {start + n_seeds - 1}")
     exp = experiment(scenario)

@@ -9,6 +9,7 @@ engineer would reach for.
 from __future__ import annotations
 
 import dataclasses
+import re
 from typing import NamedTuple
 
 import jax
@@ -19,7 +20,7 @@ from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import zoh
 from jdsmc.schema import check_number, key, nonneg, number, positive
 
-__all__ = ["Reference", "CommandSpec", "sine", "step_command", "step", "prefilter", "from_arrays", "make_command", "COMMANDS"]
+__all__ = ["Reference", "CommandSpec", "sine", "step_command", "step", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL"]
 
 COMMANDS = ("sine", "step")
 
@@ -112,7 +113,8 @@ class CommandSpec:
     t_step: float = nonneg(0.0, " s (step only)")
     prefilter: bool = key(False, kind="bool")  # step only
     omega_n: float = positive(4.0, " rad/s (prefilter natural frequency)")
-    label: str = key("", kind="str", allowed="unique among the commands (default: the kind, numbered if repeated)")
+    label: str = key("", kind="str", allowed="1-64 letters, digits, '_', '-' or '.', starting with a letter or digit, unique among the commands"
+                     " (default: the kind, numbered if repeated; it names output files)", ok=lambda v: v == "" or LABEL.fullmatch(v) is not None)
 
     def __post_init__(self):
         if self.amplitude is None:
@@ -121,7 +123,29 @@ class CommandSpec:
             object.__setattr__(self, "label", self.kind)
 
 
+#: What a command label may be: it names files (``trajectory_<label>.csv``), so nothing that could
+#: leave ``--out`` or make a subfolder (``/``, ``..``, a leading dot, spaces), at most 64 characters.
+LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+def check_command(spec: CommandSpec, N: int, T: float, where: str = "command") -> None:
+    """A command the sampled loop can follow: a sine with at least 4 samples a period (at the
+    Nyquist rate ``sin(pi k)`` is 0 at every sample), a step inside the horizon, a prefilter
+    slower than the sampling (``omega_n T <= 1``)."""
+    if spec.kind == "sine" and spec.frequency_hz * T > 0.25:
+        raise ConfigError(
+            f"{where}.frequency_hz = {spec.frequency_hz:g} Hz with T = {T:g} s: {1 / (spec.frequency_hz * T):.3g} samples a period;"
+            f" a sine needs at least 4 (frequency_hz <= {0.25 / T:g}); lower it or the sampling time"
+        )
+    if spec.kind == "step" and spec.t_step >= N * T:
+        raise ConfigError(f"{where}.t_step = {spec.t_step:g} s: beyond the horizon ({N * T:g} s); the step would never happen")
+    if spec.kind == "step" and spec.prefilter and spec.omega_n * T > 1.0:
+        raise ConfigError(f"{where}.omega_n = {spec.omega_n:g} rad/s with T = {T:g} s: the prefilter must be slower than the"
+                          f" sampling (omega_n T <= 1, omega_n <= {1 / T:g}); lower omega_n")
+
+
 def make_command(spec: CommandSpec, N: int, T) -> Reference:
+    check_command(spec, N, float(T))
     if spec.kind == "sine":
         return sine(N, T, amplitude=spec.amplitude, frequency_hz=spec.frequency_hz)
     if spec.kind == "step":

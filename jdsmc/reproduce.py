@@ -271,7 +271,7 @@ def run(args) -> int:
     from jdsmc.io import atomic_path, output_dir, write_json
     from jdsmc.plots import response_figure, save
 
-    out = check_out_dir(args.out, writes=20e6, what="reproduce")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=20e6, what="reproduce")
     if args.dry_run:
         print(f"dry run, all checks passed: reproduce figures {', '.join(map(str, FIGURES))} and the claims on {args.seeds} seeds into {out}/")
         return 0

@@ -25,7 +25,7 @@ from jdsmc.disturbance import Disturbance, Uncertainty, plant_axes
 from jdsmc.errors import ConfigError, suggest
 from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS, SWITCHING, Law
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize
-from jdsmc.reference import CommandSpec, Reference, make_command
+from jdsmc.reference import CommandSpec, Reference, check_command, make_command
 from jdsmc.rng import GENERATORS, MAX_COUNTER_SAMPLES, root_key
 from jdsmc.schema import Key, check_value, fill, key, markdown, nonneg, positive, table, validate
 from jdsmc.truth import SUBSTEPS, TRUTHS, WingedCone, winged_cone
@@ -424,6 +424,8 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     law = spec.law()
     plant = _plant(d.get("plant", {}))
     commands = _unique_labels([fill(CommandSpec, c) for c in d.get("command", [{"kind": "sine"}])])
+    for i, c in enumerate(commands):
+        check_command(c, int(round(n)), float(top["T"]), f"command[{i}]")
 
     raw = data.get(table_name, {})
     if not isinstance(raw, dict):
@@ -561,6 +563,8 @@ def builtin_scenarios() -> list[str]:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name, or a TOML file by path."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise ConfigError(f"load_scenario({name_or_path!r}): give a built-in name ({', '.join(builtin_scenarios())}) or a path to a .toml file")
     path = Path(name_or_path)
     # a built-in name wins over a directory of the same name (e.g. an --out called "robust")
     if path.suffix == ".toml" or path.is_file() or (path.exists() and str(name_or_path) not in builtin_scenarios()):

@@ -124,6 +124,8 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
         raise ConfigError(f"{where}: a schedule of law {data['law']!r}, not of {law.name!r}; tune {law.name} over the envelope, or run with --law {data['law']}")
     if "T" in data and not math.isclose(float(data["T"]), float(T), rel_tol=1e-9):
         raise ConfigError(f"{where}: made for T = {data['T']} s, the scenario has T = {T} s (the bijection of q depends on T); retune")
+    if data.get("variable", "log_Q") != "log_Q":
+        raise ConfigError(f"{where}.variable = {data['variable']!r}: schedules are in 'log_Q' (the dynamic pressure) only")
     qk, rows = data["Q_knots_Pa"], data["knots"]
     if not isinstance(qk, list) or not isinstance(rows, list) or len(qk) != len(rows) or not qk:
         raise ConfigError(f"{where}: Q_knots_Pa and knots must be lists of the same length >= 1")
@@ -143,6 +145,15 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
         missing = [k for k in law.free_names if k not in row]
         if missing:
             raise ConfigError(f"{where}.knots[{i}]: missing {', '.join(missing)}")
+        for spec in law.specs:  # a knot outside the feasible set would be clamped silently by the bijection
+            if spec.name not in law.free_names:
+                continue
+            v = row[spec.name]
+            why = "must be a number" if isinstance(v, bool) or not isinstance(v, int | float) else spec.check(float(v), T)
+            if why is None and spec.name in upper and not float(v) < float(upper[spec.name]):
+                why = f"must be < the schedule's upper bound {float(upper[spec.name]):g}"
+            if why:
+                raise ConfigError(f"{where}.knots[{i}].{spec.name} = {v!r}: {why}")
         z.append(np.asarray(law.to_unconstrained(law.params(**{k: row[k] for k in law.free_names}), T, upper)))
     return GainSchedule(log_q=jnp.asarray(np.log(q)), z=jnp.asarray(np.stack(z)), upper=tuple(sorted((k, float(v)) for k, v in upper.items())))
 

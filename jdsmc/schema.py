@@ -118,6 +118,8 @@ def check_value(path: str, key: Key, v):
             raise ConfigError(f"{path} = {v!r}: must be a string")
         if key.choices and v not in key.choices:
             raise ConfigError(f"{path} = {v!r}: must be one of {', '.join(map(repr, key.choices))}{suggest(v, key.choices)}")
+        if key.ok is not None and not key.ok(v):
+            raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
         return v
     elif key.kind in ("floats", "matrix"):
         rows = v if key.kind == "matrix" else [v]

@@ -3,6 +3,7 @@
 import json
 import math
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -92,7 +93,7 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     assert cmd.startswith("jdsmc tune") and "--seeds 3" in cmd and "--no-baselines" in cmd, cmd
     assert "--steps" not in cmd, cmd
     # run as printed (float32, as a user would: the interrupted run's programs come from the cache)
-    subprocess.run([sys.executable, "-m", "jdsmc.cli", *cmd.split()[1:]], check=True, capture_output=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "jdsmc.cli", *shlex.split(cmd)[1:]], check=True, capture_output=True, timeout=300)
     assert (out / "gains.json").exists()
 
 
@@ -321,7 +322,7 @@ def test_rerunning_into_an_old_out_removes_only_the_previous_runs_stale_files(tm
     one.write_text(scenario_toml(horizon=0.5, commands=("sine",)))
     capsys.readouterr()
     assert main(["simulate", "--scenario", str(one), "--out", str(out)]) == 0
-    assert "removed 2 file(s) of the previous run" in capsys.readouterr().err
+    assert "removed 2 file(s) of the previous simulate run" in capsys.readouterr().err
     names = {p.name for p in out.iterdir()}
     assert names == {"manifest.json", "metrics.json", "trajectory_sine.csv", "response_sine.png", "notes.txt"}
     manifest = json.loads((out / "manifest.json").read_text())

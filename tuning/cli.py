@@ -13,6 +13,7 @@ from jdsmc.cliargs import (
     dry_run,
     positive_int,
     progress_bar,
+    resume_command,
     scenario_from_args,
 )
 from jdsmc.errors import ConfigError
@@ -108,20 +109,6 @@ def _margin_ms(m: dict) -> str:
     return (">=" + ms) if m["limited_by"] == "tau_max" else ms
 
 
-def _resume_command(args, scn) -> str:
-    """The exact command that continues this run (every setting that the checkpoint checks)."""
-    parts = ["jdsmc tune", f"--scenario {args.scenario}", f"--out {args.out}"]
-    for flag, v in (("--law", args.law), ("--params", args.params), ("--switching", args.switching), ("--width", args.width),
-                    ("--observer-input", args.observer_input), ("--steps", args.steps), ("--seeds", args.seeds),
-                    ("--heldout-seeds", args.heldout_seeds), ("--restarts", args.restarts), ("--init", args.init)):
-        if v is not None:
-            parts.append(f"{flag} {v}")
-    for flag in ("no_baselines", "no_margin"):
-        if getattr(args, flag):
-            parts.append("--" + flag.replace("_", "-"))
-    return " ".join(parts + ["--resume"])
-
-
 def run(args) -> int:
     import dataclasses
 
@@ -142,7 +129,7 @@ def run(args) -> int:
 
     check_tune(scn, args.steps or t.steps, t.train_seeds, init)
     scn = scn.replace(params=init)
-    out = check_out_dir(args.out, writes=2e6 + 500 * (args.steps or t.steps), what="tune")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6 + 500 * (args.steps or t.steps), what="tune")
     if scn.envelope is not None:  # tune over the flight envelope: fixed gains and a gain schedule
         from jdsmc.envelope import heldout_points, training_points
 
@@ -179,7 +166,7 @@ def run(args) -> int:
         try:
             res = tuning.tune(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
         except tuning.TuneInterrupted as err:
-            raise tuning.TuneInterrupted(f"{err}; continue with: {_resume_command(args, scn)}") from None
+            raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
         tune_s = time.perf_counter() - t0
         cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
         budget = res.evaluations  # the baselines get what the restarts (and their scoring) used
@@ -209,6 +196,7 @@ def run(args) -> int:
                 "scenario": scn.name,
                 "law": law.name,
                 "tuned": law.as_dict(res.params),
+                "controller": {"observer_input": law.observer_input, "integral": law.integral},  # what the parameters were tuned with
                 "paper": as_dict(cands["paper"]),
                 "traditional": as_dict(cands["traditional"]),
                 "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},

@@ -51,7 +51,7 @@ def compare(
 ) -> dict:
     """Tune each of ``laws`` on ``scn`` (and run CMA-ES at the same budget), evaluate every result
     and the scenario's parameters on the held-out seeds; return the comparison (module docstring)."""
-    laws = tuple(laws)
+    laws = (laws,) if isinstance(laws, (str, Law)) else tuple(laws)  # one law by name is a list of one, not of letters
     if not laws:
         raise ConfigError("compare: give at least one law")
     steps = scn.tuning.steps if steps is None else steps

@@ -39,7 +39,7 @@ def run(args) -> int:
         registry.get(n)  # "did you mean" for a misspelt law
         s = law_scenario(scn, n)
         check_tune(s, steps, s.tuning.train_seeds, s.params)
-    out = check_out_dir(args.out, writes=2e6, what="compare")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="compare")
     if args.dry_run:
         return dry_run(scn, out, f"compare {', '.join(names)}: {steps} steps each" + ("" if args.no_cma else " + CMA-ES"))
 

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from jdsmc.cliargs import progress_bar
+from jdsmc.cliargs import progress_bar, resume_command
 
 __all__ = ["run_tune", "table"]
 
@@ -48,7 +48,7 @@ def run_tune(args, scn) -> int:
         try:
             res = te.tune_envelope(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
         except TuneInterrupted as err:
-            raise TuneInterrupted(f"{err}; continue with the same command and --resume") from None
+            raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
         tune_s = time.perf_counter() - t0
         cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
         report = te.envelope_report(scn, cands)
@@ -59,7 +59,8 @@ def run_tune(args, scn) -> int:
         cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
         write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
         write_json(out / "gains.json", {
-            "scenario": scn.name, "law": law.name, "tuned": law.as_dict(res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
+            "scenario": scn.name, "law": law.name, "tuned": law.as_dict(res.fixed),
+            "controller": {"observer_input": law.observer_input, "integral": law.integral}, "schedule": schedule_json(law, res.schedule, scn.T),
             "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
                                                            "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
                                                            "smoothness": env.smoothness},

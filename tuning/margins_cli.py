@@ -57,7 +57,7 @@ def summary(m, name: str) -> str:
 
 def run(args) -> int:
     scn = scenario_from_args(args)
-    out = check_out_dir(args.out, writes=1e6, what="margins")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=1e6, what="margins")
     plan = f"margins of {scn.law.name} through the {args.plant} plant" + (f", time-domain margins on {args.seeds} seeds" if args.seeds else "")
     if args.dry_run:
         return dry_run(scn, out, plan)

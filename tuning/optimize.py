@@ -34,7 +34,7 @@ import optax
 
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError
-from jdsmc.io import atomic_path
+from jdsmc.io import atomic_path, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment, seed_keys
@@ -360,7 +360,8 @@ def _load(path: Path, z_template, opt_state_template, meta: dict, V_template=Non
     except Exception as err:  # zip, npy, json and missing-key errors all mean the same to the user
         raise ConfigError(f"{unreadable} ({type(err).__name__}: {err}){fix}") from None
     if saved != meta:
-        diff = _differences(saved, meta)
+        # compared as the checkpoint stores them (JSON: a tuple now is a list there)
+        diff = _differences(saved, json.loads(json.dumps(to_jsonable(meta))))
         raise ConfigError(
             f"checkpoint {path} was made with other settings ({'; '.join(diff)});"
             " rerun with the same settings, or delete it / use another --out to start afresh"
@@ -439,6 +440,10 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             _save(ckpt, *state, meta)
             raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
         raise
+    if ckpt is not None and k0 >= end:
+        # resumed with nothing left to do: the checkpoint is this run's output too (rewritten as it
+        # is, so the output directory's manifest keeps it instead of removing it as stale)
+        _save(ckpt, *state, meta)
     Z, _, k, history, _ = state
     return Z, k, history, compile_s, t_start
 

@@ -54,7 +54,17 @@ def check_weights(weights) -> tuple[float, ...]:
         raise ConfigError(f"w_chat grid: {bad[0]:g} is not > 0 (finite); every chattering weight must be positive")
     if len(set(w)) != len(w):
         raise ConfigError("w_chat grid: a weight is given twice; give each once")
+    lo, hi = W_RANGE
+    out = [v for v in w if not lo <= v <= hi]
+    if out:
+        # in float32 a cost term times 1e300 overflows: the row would stay at its untuned start
+        raise ConfigError(f"w_chat grid: {out[0]:g} is outside [{lo:g}, {hi:g}], where the tuning cost stays finite in float32;"
+                          " give weights in that range (the trade-off is relative: 1e-4 .. 1e4 spans it)")
     return w
+
+
+#: The chattering weights a Pareto row may have (w_track = 1 beside them).
+W_RANGE = (1e-6, 1e6)
 
 
 def check_pareto(scn: Scenario, weights, steps: int) -> tuple[float, ...]:

@@ -38,7 +38,7 @@ def run(args) -> int:
         weights = default_weights()
     steps = args.steps or scn.tuning.steps
     check_pareto(scn, weights, steps)
-    out = check_out_dir(args.out, writes=2e6, what="pareto")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="pareto")
     if args.dry_run:
         return dry_run(scn, out, f"pareto over {len(weights)} weights ({weights[0]:g} .. {weights[-1]:g}), {steps} steps each"
                        + ("" if args.no_cma else " + CMA-ES per weight"))

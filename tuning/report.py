@@ -17,6 +17,7 @@ import numpy as np
 
 from jdsmc import laws
 from jdsmc.disturbance import sample_disturbance
+from jdsmc.errors import ConfigError
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
 from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
@@ -62,6 +63,8 @@ def heldout_report(
     metrics on train and held-out seeds, smoothed and ``sign``; with ``lag_margin``, its lag
     margin on the held-out seeds (:func:`tuning.margin.lag_margin`). ``cells`` restricts the
     evaluations to some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"``."""
+    if not isinstance(candidates, dict):
+        raise ConfigError(f"heldout_report: candidates is a {type(candidates).__name__}: give a dict {{name: params or (law, params)}}")
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
     key = scn.key(t.seed)

@@ -80,6 +80,8 @@ def register(law: Law, *, replace: bool = False) -> Law:
 
 def get(name: str) -> Law:
     """The registered law called ``name`` (with its default settings: ``sign`` switching)."""
+    if not isinstance(name, str):
+        raise ConfigError(f"law name {name!r}: must be a string, one of {', '.join(_REGISTRY)}")
     if name not in _REGISTRY:
         raise ConfigError(f"unknown law {name!r}{suggest(name, _REGISTRY)}; laws are {', '.join(_REGISTRY)}")
     return _REGISTRY[name]
