@@ -1,0 +1,198 @@
+"""Reliability round 3: files jdsmc does not own, resumes, gains and schedule files, commands that
+cannot be sampled, and the Python API's argument types. Each class of input ends in its right
+result or exit 2 with one line (the CLI) / one ConfigError (the API)."""
+
+import argparse
+import json
+import shlex
+import subprocess
+import sys
+import textwrap
+
+import jax
+import numpy as np
+import pytest
+from scenarios import scenario_toml
+
+import jdsmc
+import tuning
+from jdsmc.cli import main
+from jdsmc.cliargs import resume_command
+from jdsmc.errors import ConfigError
+
+
+def _one_line_error(argv, capsys, match):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and match in err[0], (rc, err)
+
+
+@pytest.fixture()
+def small(tmp_path):
+    p = tmp_path / "small.toml"
+    p.write_text(scenario_toml(horizon=0.2, commands=("step",)))
+    return str(p)
+
+
+def test_a_manifest_jdsmc_did_not_write_is_left_alone(tmp_path, small, capsys):
+    out = tmp_path / "userdir"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"name": "my app", "files": ["notes.txt", "data.csv"]}))
+    for f in ("notes.txt", "data.csv"):
+        (out / f).write_text("mine")
+    _one_line_error(["simulate", "--scenario", small, "--out", str(out)], capsys, "manifest.json that jdsmc did not write")
+    assert {p.name for p in out.iterdir()} == {"manifest.json", "notes.txt", "data.csv"}
+    assert json.loads((out / "manifest.json").read_text())["name"] == "my app"
+
+
+@pytest.mark.parametrize("label", ["/../../../escaped", "a b/c", "..", ".hidden", "x" * 65])
+def test_a_label_cannot_leave_out_or_make_folders(tmp_path, capsys, label):
+    p = tmp_path / "s.toml"
+    p.write_text(scenario_toml(horizon=0.2, commands=()) + f'[[command]]\nkind = "step"\nlabel = {json.dumps(label)}\n')
+    out = tmp_path / "o" / "deep"
+    _one_line_error(["simulate", "--scenario", str(p), "--out", str(out)], capsys, "label")
+    assert not (tmp_path / "o").exists() and not list(tmp_path.glob("*escaped*"))
+
+
+def test_writes_outside_the_output_directory_are_refused(tmp_path):
+    from jdsmc.io import OutputError, output_dir, write_json
+
+    with pytest.raises(OutputError, match="outside the output directory"), output_dir(tmp_path / "o", "x"):
+        write_json(tmp_path / "o" / ".." / "escaped.json", {})
+    assert not (tmp_path / "escaped.json").exists()
+
+
+def test_another_commands_files_stay_and_a_rerun_replaces_its_own(tmp_path, small, capsys):
+    out = tmp_path / "d"
+    assert main(["montecarlo", "--scenario", small, "--seeds", "4", "--out", str(out)]) == 0
+    assert main(["simulate", "--scenario", small, "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"per_seed.csv", "summary.json", "trajectory_step.csv"} <= names
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["written_by"] == "jdsmc" and set(m["runs"]) == {"montecarlo", "simulate"} and "per_seed.csv" in m["files"]
+    capsys.readouterr()
+
+
+@pytest.mark.slow  # a subprocess holds the lock
+def test_an_out_in_use_by_another_run_is_refused(tmp_path, small, capsys):
+    out = tmp_path / "busy"
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import sys, time
+        from jdsmc.io import claim_out_dir
+        claim_out_dir({str(out)!r}); print("held", flush=True); time.sleep(60)
+    """)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        _one_line_error(["simulate", "--scenario", small, "--out", str(out)], capsys, "in use by another running jdsmc")
+    finally:
+        holder.kill()
+        holder.wait()
+    assert main(["simulate", "--scenario", small, "--out", str(out)]) == 0  # free again
+    assert not (out / ".jdsmc.lock").exists()
+
+
+@pytest.mark.parametrize("out,match", [("", "--out is empty"), (" ", "--out is empty")])
+def test_an_empty_out_is_refused(small, capsys, out, match):
+    _one_line_error(["simulate", "--scenario", small, "--out", out], capsys, match)
+
+
+def test_a_dangling_link_out_is_refused_up_front(tmp_path, small, capsys):
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "nowhere")
+    _one_line_error(["simulate", "--scenario", small, "--out", str(link)], capsys, "dangling symbolic link")
+
+
+def test_resume_command_is_the_users_own_shell_quoted():
+    args = argparse.Namespace(argv=["tune", "--scenario", "my runs/s.toml", "--out", "a b", "--seeds", "3"])
+    cmd = resume_command(args)
+    assert shlex.split(cmd) == ["jdsmc", "tune", "--scenario", "my runs/s.toml", "--out", "a b", "--seeds", "3", "--resume"]
+
+
+def _gains_file(tmp_path, data) -> str:
+    p = tmp_path / "gains.json"
+    p.write_text(json.dumps(data))
+    return str(p)
+
+
+@pytest.mark.parametrize("data,match", [
+    ({"law": "improved", "tuned": {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0}}, "'tuned' lacks g"),
+    ({"law": "improved", "tuned": {}}, "'tuned' lacks c1, c2, q, eps, g"),
+    ({"law": "traditional", "tuned": {"c1": 5.0, "c2": 3.0, "q": 2.0, "eps": 1.0, "g": 0.5}}, "pins c2 = 0"),
+    ({"law": 5, "tuned": {}}, "'law' = 5 must be a law's name"),
+    ({"law": ["pid"], "tuned": {}}, "must be a law's name"),
+    ({"law": "improved", "tuned": {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.5}, "controller": {"observer_input": "x"}},
+     "controller.observer_input = 'x'"),
+])
+def test_gains_files_follow_one_schema(tmp_path, small, capsys, data, match):
+    _one_line_error(["simulate", "--scenario", small, "--from", _gains_file(tmp_path, data), "--out", str(tmp_path / "o")], capsys, match)
+
+
+def test_a_gains_file_runs_with_the_options_it_was_tuned_with(tmp_path, small, capsys):
+    g = {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.9}
+    f = _gains_file(tmp_path, {"law": "improved", "tuned": g, "controller": {"observer_input": "applied", "integral": "always"}})
+    assert main(["simulate", "--scenario", small, "--from", f, "--out", str(tmp_path / "a")]) == 0
+    assert main(["simulate", "--scenario", small, "--gains", ",".join(f"{k}={v}" for k, v in g.items()), "--observer-input", "applied",
+                 "--out", str(tmp_path / "b")]) == 0
+    a, b = (json.loads((tmp_path / d / "metrics.json").read_text())["metrics"]["step"] for d in ("a", "b"))
+    assert a == b
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("change,match", [
+    ({"knots": [{"c1": 5.0, "c2": 1.0, "q": 500.0, "eps": 1.0, "g": 0.5}]}, "knots[0].q = 500.0"),
+    ({"knots": [{"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 1.5}]}, "must be < the schedule's upper bound 1"),
+    ({"variable": "h_km"}, "variable = 'h_km'"),
+])
+def test_schedule_knots_are_not_clamped_silently(change, match):
+    from jdsmc.schedule import schedule_from_json
+
+    data = {"law": "improved", "variable": "log_Q", "T": 0.005, "upper": {"g": 1.0}, "Q_knots_Pa": [1e4],
+            "knots": [{"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.5}]} | change
+    with pytest.raises(ConfigError, match=match.replace("[", r"\[").replace("]", r"\]")):
+        schedule_from_json(data, jdsmc.laws.IMPROVED, 0.005)
+
+
+@pytest.mark.parametrize("extra,match", [
+    ('[[command]]\nkind = "sine"\nfrequency_hz = 150.0\n', "a sine needs at least 4"),
+    ('[[command]]\nkind = "step"\nt_step = 50.0\n', "beyond the horizon"),
+    ('[[command]]\nkind = "step"\nprefilter = true\nomega_n = 1e6\n', "omega_n T <= 1"),
+])
+def test_commands_that_cannot_be_sampled_are_refused(tmp_path, capsys, extra, match):
+    p = tmp_path / "s.toml"
+    p.write_text(scenario_toml(horizon=1.0, commands=()) + extra)
+    _one_line_error(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o")], capsys, match)
+
+
+def test_the_default_sine_at_a_one_second_sample_is_refused(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text('T = 1.0\nhorizon = 10.0\nsteady_start = 5.0\n[gains]\nc1 = 0.5\nc2 = 0.0\nq = 0.5\neps = 1.0\ng = 0.0\n')
+    _one_line_error(["simulate", "--scenario", str(p), "--out", str(tmp_path / "o")], capsys, "2 samples a period")
+
+
+def test_pareto_weights_beyond_float32_are_refused():
+    from tuning.pareto import check_weights
+
+    with pytest.raises(ConfigError, match="outside"):
+        check_weights([1e-300, 1e300])
+
+
+def test_api_arguments_are_checked_at_the_boundary():
+    scn = jdsmc.load_scenario("robust")
+    key = jax.random.key(0)
+    cases = [
+        (lambda: jdsmc.monte_carlo(key, "robust"), "load it first"),
+        (lambda: jdsmc.monte_carlo(0, scn), "must be a PRNG key"),
+        (lambda: jdsmc.monte_carlo(None, scn), "must be a PRNG key"),
+        (lambda: jdsmc.monte_carlo(key, scn, [5.0, 1.0, 2.0, 1.0, 0.9]), "params is a list"),
+        (lambda: jdsmc.monte_carlo(key, scn, {"c1": 5.0}), "params is a dict"),
+        (lambda: jdsmc.monte_carlo(key, scn, jdsmc.laws.get("pid").params()), "params is a PidParams"),
+        (lambda: jdsmc.seed_trajectories(0, scn), "must be a PRNG key"),
+        (lambda: jdsmc.load_scenario(5), "load_scenario(5)"),
+        (lambda: tuning.heldout_report(scn, [jdsmc.PAPER_IMPROVED]), "candidates is a list"),
+        (lambda: jdsmc.laws.get(None), "must be a string"),
+    ]
+    for f, match in cases:
+        with pytest.raises(ConfigError, match=match.replace("(", r"\(").replace(")", r"\)")):
+            f()
+    mc = jdsmc.monte_carlo(scn.key(), scn.replace(horizon=0.2, steady_start=0.1), n_seeds=2)  # the right call still works
+    assert np.all(np.isfinite(mc.per_seed["iae"]))
