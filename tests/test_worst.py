@@ -45,8 +45,9 @@ def test_worst_case_reaches_the_grid_maximum_in_fewer_evaluations(robust_small):
     ev = res["evaluations"]
     assert ev["ascent_gradients"] + ev["sign"] < ev["grid"] == 49 and ev["vertices"] == 4
     assert res["ascent_reached_grid_max"]
-    assert res["worst"]["cost_sign"] >= res["vertex_max"]["cost"] * (1 - 0.01)
-    assert res["worst"]["cost_sign"] >= res["sampled"]["max"] - 1e-12 or res["sampling_misses_by_rel"] < 0
+    # the worst case is the highest point anything evaluated with sign: never below the grid's or the samples'
+    assert res["worst"]["cost_sign"] >= max(res["grid_max"]["cost"], res["vertex_max"]["cost"], res["sampled"]["max"])
+    assert res["sampling_misses_by_rel"] >= 0 and res["worst"]["found_by"] in ("ascent", "vertex", "grid", "sampled")
     w = res["worst"]["point"]
     assert 0.7 <= w["cma"] <= 1.3 and 0.8 <= w["cmd"] <= 1.2
     assert res["slice"]["axes"] and np.shape(res["slice"]["cost"]) == (15, 15)

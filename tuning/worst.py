@@ -215,22 +215,18 @@ def worst_case(
     ends = paths[-1]
     end_sign = cost_sign(ends)
     i = int(np.argmax(end_sign))
-    worst_v = ends[i]
+    # every point evaluated with sign is a candidate: the worst case is the highest of them all
+    # (the ascent's best end, the vertices and the grid where U has <= 3 axes, the uniform samples)
+    found = [("ascent", ends[i], float(end_sign[i]))]
     out = {
         "scenario": scn.name,
         "law": law.name,
         "params": law.as_dict(params),
         "uncertainty_set": {a: [lo, hi] for a, lo, hi in zip(uset.axes, uset.lo, uset.hi, strict=True)},
         "random_parts": "off (white, Gauss-Markov disturbance and sensor noise)" if seeds == 0 else f"seeds 0..{seeds - 1} (cost averaged)",
-        "worst": {
-            "point": uset.named(worst_v),
-            "v": worst_v.tolist(),
-            "cost_sign": float(end_sign[i]),
-            "cost_smooth": float(costs[-1, i]),
-            "metrics": _metrics(exp, sign, params, uset, worst_v, keys, scn.command_labels),
-        },
         "ascent": {"starts": starts, "steps": steps, "lr": lr, "switching": f"{smooth.switching} (width {t.width_final:g})",
-                   "end_costs_sign": end_sign.tolist()},
+                   "end_costs_sign": end_sign.tolist(), "best": {"point": uset.named(ends[i]), "cost_sign": float(end_sign[i]),
+                                                                "cost_smooth": float(costs[-1, i])}},
         "evaluations": {"ascent_gradients": starts * steps, "sign": starts},
     }
     if uset.dim <= 3:
@@ -243,8 +239,7 @@ def worst_case(
         out["ascent_reached_grid_max"] = bool(end_sign[i] >= cg.max() * (1 - 0.01))
         out["ascent_minus_grid_max_rel"] = float(end_sign[i] / cg.max() - 1)
         out["evaluations"].update(vertices=len(vertices), grid=len(G))
-    out["slice"] = _slice(cost_sign, worst_v, uset, grid)
-    out["evaluations"]["figure"] = out["slice"]["evaluations"]
+        found += [("vertex", vertices[int(np.argmax(cv))], float(cv.max())), ("grid", G[int(np.argmax(cg))], float(cg.max()))]
     # what sampling says: the scenario's Monte Carlo (its own noise) and uniform samples of U (same fixed parts)
     per_seed, div = evaluate(scn, params, key, np.arange(mc_seeds), law=sign)
     out["monte_carlo"] = {"seeds": mc_seeds, "max": float(per_seed.max()), "cvar": cvar(per_seed, t.cvar_alpha), "cvar_alpha": t.cvar_alpha,
@@ -253,7 +248,20 @@ def worst_case(
     cs = cost_sign(samples)
     out["sampled"] = {"points": mc_seeds, "max": float(cs.max()), "cvar": cvar(cs, t.cvar_alpha), "mean": float(cs.mean()),
                       "noise": out["random_parts"]}
-    out["sampling_misses_by_rel"] = float(end_sign[i] / cs.max() - 1)
+    found.append(("sampled", samples[int(np.argmax(cs))], float(cs.max())))
+    source, worst_v, worst_cost = max(found, key=lambda f: f[2])
+    worst_v = np.asarray(worst_v, float)
+    out["worst"] = {
+        "point": uset.named(worst_v),
+        "v": worst_v.tolist(),
+        "cost_sign": worst_cost,
+        "cost_smooth": float(costs[-1, i]) if source == "ascent" else float(batch(smooth)(worst_v[None])[0]),
+        "found_by": source,
+        "metrics": _metrics(exp, sign, params, uset, worst_v, keys, scn.command_labels),
+    }
+    out["slice"] = _slice(cost_sign, worst_v, uset, grid)
+    out["evaluations"]["figure"] = out["slice"]["evaluations"]
+    out["sampling_misses_by_rel"] = float(worst_cost / cs.max() - 1)
     out["paths"], out["costs"] = paths.tolist(), costs.tolist()
     return out
 

@@ -46,7 +46,7 @@ def run(args) -> int:
         write_json(out / "worst.json", {k: v for k, v in res.items() if k not in ("paths", "costs")} | {"ascent_paths": res["paths"]})
     w, ev = res["worst"], res["evaluations"]
     print(f"worst case of {law.name} ({', '.join(f'{k}={v:.4g}' for k, v in res['params'].items())}) on {scn.name}, random parts {res['random_parts']}:")
-    print(f"  worst point {', '.join(f'{k} {v:.4g}' for k, v in w['point'].items())}: cost {w['cost_sign']:.4f} (sign), {w['cost_smooth']:.4f} (smooth);"
+    print(f"  worst point ({w.get('found_by', 'ascent')}) {', '.join(f'{k} {v:.4g}' for k, v in w['point'].items())}: cost {w['cost_sign']:.4f} (sign), {w['cost_smooth']:.4f} (smooth);"
           f" {ev['ascent_gradients']} ascent gradients + {ev['sign']} sign evaluations")
     if "grid_max" in res:
         g = res["grid_max"]
