@@ -36,9 +36,12 @@ def available_memory() -> int:
     env = os.environ.get("JDSMC_MEMORY_BYTES")
     if env:
         try:
-            return int(float(env))
+            v = float(env)
         except ValueError:
             raise ConfigError(f"JDSMC_MEMORY_BYTES = {env!r}: must be a number of bytes") from None
+        if not (v > 0 and v < float("inf")):
+            raise ConfigError(f"JDSMC_MEMORY_BYTES = {env!r}: must be a finite number of bytes > 0 (unset it to use the available memory)")
+        return int(v)
     try:
         with open("/proc/meminfo", encoding="ascii") as f:
             for line in f:

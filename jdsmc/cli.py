@@ -123,6 +123,10 @@ def run_bench(args) -> int:
         raise ConfigError("jdsmc bench runs benchmarks/throughput.py of a repository checkout; install with pip install -e . from one")
     sys.path.insert(0, str(root))
     rest = list(args.rest)
+    for i, a in enumerate(rest):  # the results file is checked before the work, not after it
+        target = rest[i + 1] if a == "--json" and i + 1 < len(rest) else (a.partition("=")[2] if a.startswith("--json=") else None)
+        if target is not None and (Path(target).is_dir() or not os.access(Path(target).resolve().parent, os.W_OK)):
+            raise ConfigError(f"bench --json {target}: must be a file path in a writable directory (it is a directory or not writable)")
     if rest[:1] == ["--suite"] or any(r.startswith("--suite=") for r in rest[:1]):
         name = rest[1] if rest[:1] == ["--suite"] and len(rest) > 1 else rest[0].partition("=")[2]
         if name != "gpu":
@@ -179,6 +183,9 @@ def _enable_compilation_cache() -> None:
     default = os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla")
     path = os.environ.get("JDSMC_XLA_CACHE", default)
     if not path:
+        return
+    if os.path.exists(path) and not os.access(path, os.W_OK | os.X_OK):
+        print(f"note: JDSMC_XLA_CACHE {path} is not writable: compiled programs are not cached this run", file=sys.stderr)
         return
     import jax
 

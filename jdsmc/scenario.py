@@ -569,7 +569,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     # a built-in name wins over a directory of the same name (e.g. an --out called "robust")
     if path.suffix == ".toml" or path.is_file() or (path.exists() and str(name_or_path) not in builtin_scenarios()):
         if not path.is_file():
-            raise ConfigError(f"scenario file {str(path)!r} not found" + (" (it is a directory)" if path.is_dir() else ""))
+            why = " (it is a directory)" if path.is_dir() else (" (it is not a regular file: a device, a pipe or a socket)" if path.exists() else "")
+            raise ConfigError(f"scenario file {str(path)!r} " + ("not found" if not path.exists() or path.is_dir() else "cannot be read") + why)
         label, default_name = str(path), path.stem
         try:
             text = path.read_text(encoding="utf-8")

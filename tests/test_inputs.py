@@ -196,3 +196,16 @@ def test_api_arguments_are_checked_at_the_boundary():
             f()
     mc = jdsmc.monte_carlo(scn.key(), scn.replace(horizon=0.2, steady_start=0.1), n_seeds=2)  # the right call still works
     assert np.all(np.isfinite(mc.per_seed["iae"]))
+
+
+@pytest.mark.parametrize("argv,env,match", [
+    (["simulate", "--law", "pid", "--observer-input", "applied", "--out", "x"], {}, "has no disturbance observer"),
+    (["montecarlo", "--seeds", "4", "--out", "x", "--dry-run"], {"JDSMC_MEMORY_BYTES": "-1"}, "JDSMC_MEMORY_BYTES = '-1'"),
+    (["simulate", "--scenario", "/dev/null", "--out", "x"], {}, "not a regular file"),
+    (["simulate", "--gains", "c1=1e39", "--out", "x", "--dry-run"], {}, "at most 1e30"),
+])
+def test_more_one_line_errors(tmp_path, monkeypatch, capsys, argv, env, match):
+    monkeypatch.chdir(tmp_path)
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    _one_line_error(argv, capsys, match)

@@ -126,6 +126,8 @@ class Param:
         """``None`` if ``v`` is feasible, else why not."""
         if not math.isfinite(v):
             return "must be finite"
+        if abs(v) > 1e30:  # beyond float32 (3.4e38) once it meets the plant's numbers: inf inside the scan
+            return f"must be at most 1e30 in size (float32 runs), {self.allowed()}"
         if v < self.lower or (self.lower_open and v == self.lower):
             return f"must be {self.allowed()}"
         if self.upper is not None and (not self.per_T or T is not None):
