@@ -26,38 +26,42 @@ def run(args) -> int:
     from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.io import output_dir, write_json
     from jdsmc.plots import glide_figure, save
+    from jdsmc.schedule import GainSchedule, schedule_json
 
     scn = scenario_from_args(_without_from(args))
     path = glide_path(scn)
-    cands = {"paper": scn.params}
+    # each row is (law, parameters or schedule); the first is the command line's, named "paper" only
+    # when it is the scenario's own law and parameters
+    own = not (args.law or args.params)
+    cands = {"paper" if own else "given": (scn.law, scn.params)}
     if args.from_file:
         law, fixed, sched = gains_from_file(args.from_file, scn, law_given=bool(args.law))
-        scn = scn.replace(law=law)
-        cands["fixed"] = fixed
+        cands["fixed"] = (law, fixed)
         if sched is not None:
-            cands["schedule"] = sched
+            cands["schedule"] = (law, sched)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="glide")
     if args.dry_run:
         return dry_run(scn, out, f"glide from h {path.h[0]:g} km M {path.M[0]:g} to h {path.h[-1]:g} km M {path.M[-1]:g}: {', '.join(cands)} x {args.seeds} seeds")
-    sign = scn.law.replace(switching="sign")
     t0 = time.perf_counter()
     rows = {}
-    for name, p in cands.items():
-        r = glide_monte_carlo(scn, p, args.seeds, law=sign)
+    for name, (law, p) in cands.items():
+        r = glide_monte_carlo(scn.replace(law=law), p, args.seeds, law=law.replace(switching="sign"))
         m, div = r["metrics"], r["diverged"]
         ok = ~div
         rows[name] = {
+            "law": law.name,
+            **({"schedule": schedule_json(law, p, scn.T)} if isinstance(p, GainSchedule) else {"params": law.as_dict(p)}),
             "n_diverged": int(div.sum()), "runs": int(div.size),
             **{k: {lab: (float(np.mean(m[k][ok[:, c], c])) if ok[:, c].any() else None) for c, lab in enumerate(scn.command_labels)}
                for k in ("iae", "tv_u_per_s", "max_u", "frac_saturated")},
         }
     wall = time.perf_counter() - t0
     with output_dir(out, "glide", getattr(args, "argv", None)):
-        write_json(out / "glide.json", {"scenario": scn.name, "law": scn.law.name, "seeds": args.seeds, "wall_s": wall,
+        write_json(out / "glide.json", {"scenario": scn.name, "law": next(iter(cands.values()))[0].name, "seeds": args.seeds, "wall_s": wall,
                                         "uncertainty": dataclasses.asdict(scn.uncertainty), "q_noise": scn.glide.q_noise,
                                         "path": {"h_km": [path.h[0], path.h[-1]], "mach": [path.M[0], path.M[-1]],
                                                  "Q_Pa": [float(path.Q.min()), float(path.Q.max())]}, "rows": rows})
-        traj = {name: glide_trajectories(scn, p, 0, law=sign)[0] for name, p in cands.items()}
+        traj = {name: glide_trajectories(scn.replace(law=law), p, 0, law=law.replace(switching="sign"))[0] for name, (law, p) in cands.items()}
         for c, lab in enumerate(scn.command_labels):
             save(glide_figure(traj, path, c, lab), out / f"glide_{lab}.png")
     print(f"glide on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"

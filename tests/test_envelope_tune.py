@@ -82,7 +82,9 @@ def test_tune_writes_the_schedule_and_every_command_reads_it(tuned, capsys):
     out = capsys.readouterr().out
     for name in ("paper", "fixed", "schedule"):
         assert name in out
-    assert set(json.loads((d / "glide" / "glide.json").read_text())["rows"]) == {"paper", "fixed", "schedule"}
+    rows = json.loads((d / "glide" / "glide.json").read_text())["rows"]
+    assert set(rows) == {"paper", "fixed", "schedule"}
+    assert set(rows["fixed"]["params"]) == {"c1", "c2", "q", "eps", "g"} and "Q_knots_Pa" in rows["schedule"]["schedule"]
 
 
 def test_a_schedule_file_for_another_law_is_one_clear_error(tuned, capsys):
