@@ -24,7 +24,7 @@ from tuning.baselines import cma_es
 from tuning.optimize import NoBoundedRunError, tune
 from tuning.report import heldout_report
 
-__all__ = ["compare", "law_scenario", "DEFAULT_LAWS", "comparison_markdown"]
+__all__ = ["compare", "law_scenario", "require_one_point", "DEFAULT_LAWS", "comparison_markdown"]
 
 DEFAULT_LAWS = ("improved", "traditional", "power_rate", "super_twisting", "pid")
 
@@ -41,6 +41,14 @@ def law_scenario(scn: Scenario, name: str | Law) -> Scenario:
     return scn.replace(law=law, params=law.params(**shared))
 
 
+def require_one_point(scn: Scenario, what: str) -> None:
+    """``what`` tunes and judges one operating point: a scenario with ``[envelope]`` is refused
+    rather than having its envelope silently ignored."""
+    if scn.envelope is not None:
+        raise ConfigError(f"{what} on {scn.name}: its [envelope] would be ignored ({what} works at one operating point);"
+                          " remove [envelope], or tune over the envelope with jdsmc tune")
+
+
 def compare(
     scn: Scenario,
     laws=DEFAULT_LAWS,
@@ -51,6 +59,7 @@ def compare(
 ) -> dict:
     """Tune each of ``laws`` on ``scn`` (and run CMA-ES at the same budget), evaluate every result
     and the scenario's parameters on the held-out seeds; return the comparison (module docstring)."""
+    require_one_point(scn, "compare")
     laws = (laws,) if isinstance(laws, (str, Law)) else tuple(laws)  # one law by name is a list of one, not of letters
     if not laws:
         raise ConfigError("compare: give at least one law")

@@ -25,10 +25,11 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     from jdsmc import laws as registry
     from jdsmc.scenario import load_scenario
-    from tuning.compare import DEFAULT_LAWS, law_scenario
+    from tuning.compare import DEFAULT_LAWS, law_scenario, require_one_point
     from tuning.optimize import check_tune
 
     scn = load_scenario(args.scenario)
+    require_one_point(scn, "compare")
     names = DEFAULT_LAWS if args.laws is None else tuple(n.strip() for n in args.laws.split(",") if n.strip())
     if not names:
         raise ConfigError("--laws is empty: give law names, e.g. improved,pid")

@@ -157,6 +157,9 @@ def _judge(scn: Scenario, law, params) -> dict:
 def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:
     """The front of the module docstring; the dictionary written as ``pareto.json``."""
     from tuning.baselines import cma_es
+    from tuning.compare import require_one_point
+
+    require_one_point(scn, "pareto")
 
     weights = default_weights() if weights is None else check_weights(weights)
     say = progress or (lambda line: None)

@@ -24,6 +24,9 @@ def run(args) -> int:
     from tuning.pareto import check_pareto, check_weights, default_weights
 
     scn = scenario_from_args(args)
+    from tuning.compare import require_one_point
+
+    require_one_point(scn, "pareto")
     if args.weights is not None:
         parts = [v.strip() for v in args.weights.split(",") if v.strip()]
         try:
