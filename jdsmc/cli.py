@@ -252,6 +252,17 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `jdsmc reproduce | head`: the outputs are written, stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except OSError as err:  # the file system refused a path the user gave (too long, a loop, ...): one line, not a traceback
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"jdsmc: error: {_one_line(where + (err.strerror or str(err)))}; check the path", file=sys.stderr)
+        return 2
+    except RuntimeError as err:  # JAX_PLATFORMS naming a device this machine lacks: JAX's backend error, as one line
+        if "backend" not in str(err).lower() or "platform" not in str(err).lower():
+            raise
+        first = str(err).strip().splitlines()[0]
+        print(f"jdsmc: error: {_one_line(first)} (JAX_PLATFORMS={os.environ.get('JAX_PLATFORMS', '')!r}: unset it or name a"
+              " device this machine has, e.g. cpu)", file=sys.stderr)
+        return 2
     finally:
         from jdsmc.io import release_out_dirs
 

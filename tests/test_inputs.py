@@ -209,3 +209,9 @@ def test_more_one_line_errors(tmp_path, monkeypatch, capsys, argv, env, match):
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     _one_line_error(argv, capsys, match)
+
+
+def test_a_path_the_file_system_refuses_is_one_line(tmp_path, capsys):
+    long = "a" * 300
+    _one_line_error(["simulate", "--scenario", str(tmp_path / f"{long}.toml"), "--out", str(tmp_path / "o")], capsys, "File name too long")
+    _one_line_error(["simulate", "--out", str(tmp_path / long)], capsys, "File name too long")
