@@ -20,7 +20,7 @@ from pathlib import Path
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["available_memory", "require_memory", "require_disk", "trajectory_bytes", "SIGNALS", "CSV_BYTES_PER_VALUE"]
+__all__ = ["available_memory", "require_memory", "require_disk", "trajectory_bytes", "lanes_bytes", "LANE_VALUES", "SIGNALS", "CSV_BYTES_PER_VALUE"]
 
 #: Signals a stored trajectory holds per sample (t, r, rd, d, alpha, omega, u, u_applied, s, dhat,
 #: theta, e), plus as many again for the scan's stacked outputs before they are split.
@@ -75,6 +75,18 @@ def require_disk(out: str | os.PathLike, need: float, what: str) -> None:
     free = shutil.disk_usage(probe).free
     if need > free:
         raise ConfigError(f"--out {out}: {what} writes about {_gb(need)}, only {_gb(free)} is free there; free space or choose another directory")
+
+
+#: Values one lane (a seed x command x point of a batched scan) keeps live per step: the loop's
+#: carry and its running sums, with room for XLA's temporaries and double buffering (an estimate,
+#: on the generous side).
+LANE_VALUES = 256
+
+
+def lanes_bytes(lanes: int, itemsize: int, tangents: int = 0) -> int:
+    """Estimated peak bytes of a scan over ``lanes`` lanes at once (``tangents`` forward-mode
+    directions each carry a copy of the state)."""
+    return int(lanes) * LANE_VALUES * (1 + tangents) * itemsize
 
 
 def trajectory_bytes(n_samples: int, n_commands: int, itemsize: int) -> int:

@@ -26,7 +26,7 @@ from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, checked, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
-__all__ = ["envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
+__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -97,6 +97,17 @@ def _points_metrics(exp, law: Law, params, pts, key, seeds, *, scheduled: bool):
     return jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), jax.vmap(point)(*pts))
 
 
+def check_envelope_size(scn: Scenario, points: int, seeds: int) -> None:
+    """Refuse an envelope run whose points x seeds x commands would not fit in memory (one program
+    holds them all at once)."""
+    from jdsmc.budget import lanes_bytes, require_memory
+
+    C = len(scn.commands)
+    require_memory(f"the envelope over {points} points x {seeds} seeds x {C} command(s) at once",
+                   lanes_bytes(points * seeds * C, jnp.dtype(jnp.result_type(float)).itemsize),
+                   "use fewer points (--grid) or seeds (--seeds)")
+
+
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
                          scheduled: bool = True) -> dict:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
@@ -113,6 +124,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     op = operating_point(h_km, mach)
+    check_envelope_size(scn, h_km.size, seeds)
     law, params = checked(law, params, scn.model())
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)

@@ -60,6 +60,9 @@ def run(args) -> int:
     M = box.mach if args.mach is None else _pair(args.mach, "--mach")
     hs, ms = envelope_grid(h, M, (args.grid, args.grid))
     operating_point(np.array(h), np.array(M))  # the box's ends inside the atmosphere model (named in the error)
+    from jdsmc.envelope import check_envelope_size
+
+    check_envelope_size(scn, hs.size, args.seeds)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="envelope")
     model = "fixed (the scenario's)" if args.fixed_model else "scheduled (the nominal plant at each point)"
     if args.dry_run:

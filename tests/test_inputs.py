@@ -215,3 +215,13 @@ def test_a_path_the_file_system_refuses_is_one_line(tmp_path, capsys):
     long = "a" * 300
     _one_line_error(["simulate", "--scenario", str(tmp_path / f"{long}.toml"), "--out", str(tmp_path / "o")], capsys, "File name too long")
     _one_line_error(["simulate", "--out", str(tmp_path / long)], capsys, "File name too long")
+
+
+@pytest.mark.parametrize("argv,match", [
+    (["envelope", "--grid", "60", "--seeds", "4096", "--out", "x", "--dry-run"], "the envelope over 3600 points"),
+    (["worst-case", "--starts", "4096", "--seeds", "65535", "--out", "x", "--dry-run"], "the worst-case ascent over 4096 starts"),
+])
+def test_envelope_and_worst_case_check_memory_before_the_work(tmp_path, monkeypatch, capsys, argv, match):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("JDSMC_MEMORY_BYTES", "4e9")
+    _one_line_error(argv, capsys, match)

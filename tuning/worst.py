@@ -40,7 +40,7 @@ from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import evaluate, objective, run_costs
 
-__all__ = ["UncertaintySet", "uncertainty_set", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
+__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
 
 #: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
 #: :func:`jdsmc.disturbance.plant_axes`).
@@ -162,6 +162,18 @@ def _lhs(n: int, dim: int, seed: int) -> np.ndarray:
     return 2 * u - 1
 
 
+def check_worst_size(scn: Scenario, starts: int, seeds: int) -> None:
+    """Refuse an ascent whose starts x seeds x commands lanes (each with one tangent per axis of U)
+    would not fit in memory."""
+    from jdsmc.budget import lanes_bytes, require_memory
+
+    dim = uncertainty_set(scn).dim
+    C = len(scn.commands)
+    require_memory(f"the worst-case ascent over {starts} starts x {max(seeds, 1)} seed(s) x {C} command(s) at once",
+                   lanes_bytes(starts * max(seeds, 1) * C, jnp.dtype(jnp.result_type(float)).itemsize, tangents=dim),
+                   "use fewer --starts or --seeds")
+
+
 def worst_case(
     scn: Scenario,
     params=None,
@@ -187,6 +199,7 @@ def worst_case(
         raise ConfigError(f"worst case: lr = {lr!r}: must be finite and > 0")
     law.check(params, scn.model())
     uset = uncertainty_set(scn)
+    check_worst_size(scn, starts, seeds)
     fixed = fixed_random_parts(scn, seeds)
     exp = experiment(fixed).replace(uncertain=False)
     obj = objective(scn).replace(aggregate="mean", tail=None)

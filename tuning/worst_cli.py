@@ -27,6 +27,9 @@ def run(args) -> int:
     scn = scenario_from_args(args)
     law, params = scn.law, scn.params
     uset = uncertainty_set(scn)
+    from tuning.worst import check_worst_size
+
+    check_worst_size(scn, args.starts, args.seeds)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="worst-case")
     grid = f", {args.grid}^{uset.dim} grid" if uset.dim <= 3 else ""
     plan = f"worst case over {', '.join(uset.axes)}: {args.starts} starts x {args.steps} ascent steps{grid}"
