@@ -269,6 +269,10 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
             raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
     seed_indices([start, start + n_seeds - 1], f"seeds {start} .. {start + n_seeds - 1}")
     C = len(scenario.commands)
+    require_memory(  # the commands alone (r, rd, the slow disturbance): the horizon, not the seeds, is the fix
+        f"the {C} command(s) of N = {scenario.N} samples", _inputs_bytes(scenario),
+        f"shorten the horizon (now {scenario.horizon:g} s); the seeds are not the problem",
+    )
     require_memory(
         f"monte_carlo over {n_seeds} seeds x {C} command(s)",
         # per-seed metrics and flags (device output, host copy, summary work), the indices, the inputs
