@@ -64,6 +64,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1][0]}; a file name must not contain a path")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        if _PENDING and str(path.parent.resolve()) in _PENDING:
+            _lock(path.parent)  # the first file of a claimed --out: lock it now (a second run is refused)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)
         os.chmod(tmp, _file_mode())
@@ -97,6 +99,7 @@ def _output_error(path: Path, err: OSError) -> OutputError:
 #: The lock a running command holds on its ``--out`` (:func:`claim_out_dir`).
 LOCK = ".jdsmc.lock"
 _LOCKS: dict[str, int] = {}
+_PENDING: set[str] = set()  # claimed --out directories that do not exist yet
 #: The keys of the manifests jdsmc wrote before they carried ``written_by``.
 _LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
 
@@ -127,18 +130,26 @@ def _names(files) -> list[str]:
 
 def claim_out_dir(out: str | os.PathLike) -> None:
     """Make ``out`` this process's for the run: refuse a directory whose ``manifest.json`` jdsmc
-    did not write, create it, and lock it (``.jdsmc.lock``, released when the process ends), so a
-    second jdsmc run into the same ``--out`` is refused with one line instead of replacing the first."""
-    import fcntl
-
+    did not write, and lock it (``.jdsmc.lock``, released when the command ends), so a second jdsmc
+    run into the same ``--out`` is refused with one line instead of replacing the first. A directory
+    that does not exist yet is not created here (a run that fails writes nothing): it is locked by
+    the first file written into it (:func:`atomic_path`), where a second run is refused the same way."""
     root = Path(out)
     if root.is_dir():
         _manifest(root)
+        _lock(root)
+    else:
+        _PENDING.add(str(root.resolve()))
+
+
+def _lock(root: Path) -> None:
+    import fcntl
+
     key = str(root.resolve())
+    _PENDING.discard(key)
     if key in _LOCKS:
         return
     try:
-        root.mkdir(parents=True, exist_ok=True)
         fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, _file_mode())
     except OSError as err:
         raise _output_error(root / LOCK, err) from None
@@ -149,7 +160,7 @@ def claim_out_dir(out: str | os.PathLike) -> None:
             pid = os.read(fd, 32).decode(errors="replace").strip()
         finally:
             os.close(fd)
-        raise ConfigError(f"--out {out}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
+        raise ConfigError(f"--out {root}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
     os.ftruncate(fd, 0)
     os.write(fd, str(os.getpid()).encode())
     _LOCKS[key] = fd
@@ -163,6 +174,7 @@ def release_out_dirs() -> None:
         with contextlib.suppress(OSError):
             os.close(fd)
         del _LOCKS[key]
+    _PENDING.clear()
 
 
 atexit.register(release_out_dirs)

@@ -77,8 +77,9 @@ def test_another_commands_files_stay_and_a_rerun_replaces_its_own(tmp_path, smal
 def test_an_out_in_use_by_another_run_is_refused(tmp_path, small, capsys):
     out = tmp_path / "busy"
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
-        import sys, time
+        import os, sys, time
         from jdsmc.io import claim_out_dir
+        os.makedirs({str(out)!r}, exist_ok=True)  # an existing --out is locked at once (a new one at its first file)
         claim_out_dir({str(out)!r}); print("held", flush=True); time.sleep(60)
     """)], stdout=subprocess.PIPE, text=True)
     try:

@@ -73,7 +73,8 @@ def test_cli_worst_case_from_a_gains_file(robust_small, tmp_path, capsys):
     assert main(["worst-case", "--scenario", str(scn_file), "--from", str(gains), "--starts", "2", "--steps", "3", "--grid", "3", "--out", str(out)]) == 0
     res = json.loads((out / "worst.json").read_text())
     assert res["params"]["c1"] == 6.0 and list(res["worst"]["point"]) == ["cmd"] and (out / "worst.png").stat().st_size > 0
-    assert "worst point cmd" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "worst point (" in printed and "cmd" in printed
     gains.write_text(json.dumps({"law": "improved", "tuned": {"c1": 6.0, "k9": 1.0}}))
     assert main(["worst-case", "--scenario", str(scn_file), "--from", str(gains), "--out", str(tmp_path / "x")]) == 2
     assert "k9 are not parameters of law improved" in capsys.readouterr().err
