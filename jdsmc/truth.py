@@ -131,10 +131,9 @@ class VehicleTruth:
     (``delta + d`` with a lag), in rad inside the fits.
     """
 
-    vehicle: wc.Coefficients  # the true vehicle's numbers, combined once (wc.coefficients)
+    vehicle: wc.Vehicle
     trim: wc.Trim
-    C_T: jax.Array  # the trim throttle's thrust coefficient
-    f0: tuple  # the nominal vehicle's five derivatives at trim in working precision
+    f0: jax.Array  # (5,) the nominal vehicle's derivative at trim in working precision
     T: jax.Array
     inv_tau: jax.Array | None  # 1 / actuator lag [1/s], None: no lag
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
@@ -147,7 +146,7 @@ class VehicleTruth:
         """``dz/dt`` of the five vehicle states under the elevator deviation ``de`` (deg, ``d`` included)."""
         tr = self.trim
         X = jnp.stack([tr.V + z[2], z[3] * _RAD, tr.h + z[4], tr.alpha + z[0] * _RAD, z[1] * _RAD])
-        f = tuple(a - b for a, b in zip(wc.state_derivatives(X, tr.delta_e + de * _RAD, self.C_T, self.vehicle), self.f0, strict=True))
+        f = wc.derivatives(X, tr.delta_e + de * _RAD, tr.beta, self.vehicle) - self.f0
         return (f[3] * _DEG, f[4] * _DEG, f[0], f[1] * _DEG, f[2])
 
     def advance(self, z: tuple, u, d) -> tuple:
@@ -184,12 +183,10 @@ def vehicle_truth(plant: WingedCone, T, lag_tau=None) -> VehicleTruth:
     """The nonlinear truth of ``plant`` sampled at ``T`` (with a first-order actuator lag ``lag_tau``)."""
     tr, veh = plant.trim, plant.vehicle
     nominal = veh.replace(**{f: jnp.ones_like(jnp.asarray(getattr(veh, f))) for f in wc.FACTORS})
-    C_T = wc.thrust_coefficient(tr.beta)
-    f0 = wc.state_derivatives(tr.X, tr.delta_e, C_T, wc.coefficients(nominal))
-    dtype = f0[0].dtype
+    f0 = wc.derivatives(tr.X, tr.delta_e, tr.beta, nominal)
+    dtype = f0.dtype
     inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
-    return VehicleTruth(vehicle=wc.coefficients(veh), trim=tr, C_T=C_T, f0=f0, T=jnp.asarray(T, dtype), inv_tau=inv_tau,
-                        substeps=plant.substeps)
+    return VehicleTruth(vehicle=veh, trim=tr, f0=f0, T=jnp.asarray(T, dtype), inv_tau=inv_tau, substeps=plant.substeps)
 
 
 def true_plant(plant, T, lag_tau=None, *, norm_bound: float | None = None):

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +36,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["Vehicle", "Trim", "NOMINAL", "derivatives", "Coefficients", "coefficients", "thrust_coefficient", "state_derivatives", "trim", "short_period", "FACTORS", "V_FPS", "H_FT"]
+__all__ = ["Vehicle", "Trim", "NOMINAL", "derivatives", "trim", "short_period", "FACTORS", "V_FPS", "H_FT"]
 
 #: The flight condition of the benchmark (Mach 15 at 110 000 ft).
 V_FPS, H_FT = 15060.0, 110000.0
@@ -85,58 +84,26 @@ def derivatives(X, delta_e, beta, vehicle: Vehicle = NOMINAL) -> jax.Array:
     """``Xdot`` (5,) of ``X = (V, gamma, h, alpha, q)`` (ft/s, rad, ft, rad, rad/s) under elevator
     ``delta_e`` (rad) and throttle ``beta``, by the equations of the module docstring.
     jit/vmap/grad-compatible; float64 where ``X`` is."""
-    return jnp.stack(state_derivatives(X, delta_e, thrust_coefficient(beta), coefficients(vehicle)), axis=-1)
-
-
-class Coefficients(NamedTuple):
-    """A :class:`Vehicle`'s numbers combined the way the equations use them (:func:`coefficients`),
-    so an integrator computes them once, outside its loop, instead of at every stage."""
-
-    qS0: jax.Array  # rho_factor rho0 S / 2: qbar S = qS0 exp(-h / h_scale) V^2
-    inv_h_scale: jax.Array
-    R_E: jax.Array
-    mu: jax.Array
-    inv_m: jax.Array
-    C_L: jax.Array  # C_L = C_L alpha
-    C_D: tuple  # C_D = C_D[0] alpha^2 + C_D[1] alpha + C_D[2]
-    C_Ma: tuple  # C_M(alpha), the same form
-    C_Mq: tuple  # cbar / 2 times C_M(q)'s polynomial in alpha (times q / V)
-    C_Md: jax.Array  # C_M(de) = C_Md (de - alpha)
-    cbar: jax.Array
-    inv_I: jax.Array
-
-
-def coefficients(v: Vehicle) -> Coefficients:
-    """The curve fits of the module docstring with the uncertainty factors applied."""
-    return Coefficients(
-        qS0=0.5 * v.rho * v.rho0 * v.S, inv_h_scale=1.0 / v.h_scale, R_E=v.R_E, mu=v.mu, inv_m=1.0 / v.m,
-        C_L=v.cl * 0.6203, C_D=(v.cd * 0.6450, v.cd * 0.0043378, v.cd * 0.003772),
-        C_Ma=(v.cma * -0.035, v.cma * 0.036617, v.cma * 5.3261e-6),
-        C_Mq=tuple(0.5 * v.cbar * v.cmw * k for k in (-6.796, 0.3015, -0.2289)),
-        C_Md=v.cmd * 0.0292, cbar=v.cbar, inv_I=1.0 / (v.iyy * v.Iyy),
-    )
-
-
-def thrust_coefficient(beta):
-    """``C_T`` of the throttle ``beta`` (two linear pieces, joined at ``beta = 1``)."""
-    return jnp.where(beta < 1.0, 0.02576 * beta, 0.0224 + 0.00336 * beta)
-
-
-def state_derivatives(X, delta_e, C_T, c: Coefficients) -> tuple:
-    """The five derivatives of the module docstring, given ``C_T`` and the vehicle's
-    :class:`Coefficients`: the one statement of the equations (:func:`derivatives` wraps it)."""
+    v = vehicle
     V, gamma, h, alpha, q = (X[..., i] for i in range(5))
-    inv_r = 1.0 / (h + c.R_E)
-    inv_V = 1.0 / V
-    qS = c.qS0 * jnp.exp(-h * c.inv_h_scale) * V**2
-    poly = lambda k: (k[0] * alpha + k[1]) * alpha + k[2]  # noqa: E731
-    L, D, T = qS * (c.C_L * alpha), qS * poly(c.C_D), qS * C_T
-    M = qS * c.cbar * (poly(c.C_Ma) + poly(c.C_Mq) * q * inv_V + c.C_Md * (delta_e - alpha))
-    g_r = c.mu * inv_r**2
-    sg, cg = jnp.sin(gamma), jnp.cos(gamma)
-    Vdot = (T * jnp.cos(alpha) - D) * c.inv_m - g_r * sg
-    gammadot = (L + T * jnp.sin(alpha)) * c.inv_m * inv_V - (g_r - V**2 * inv_r) * cg * inv_V
-    return Vdot, gammadot, V * sg, q - gammadot, M * c.inv_I
+    r = h + v.R_E
+    rho = v.rho * v.rho0 * jnp.exp(-h / v.h_scale)
+    qbar = 0.5 * rho * V**2
+    C_L = v.cl * 0.6203 * alpha
+    C_D = v.cd * (0.6450 * alpha**2 + 0.0043378 * alpha + 0.003772)
+    C_T = jnp.where(beta < 1.0, 0.02576 * beta, 0.0224 + 0.00336 * beta)
+    C_Ma = v.cma * (-0.035 * alpha**2 + 0.036617 * alpha + 5.3261e-6)
+    C_Mq = v.cmw * (v.cbar / (2.0 * V)) * q * (-6.796 * alpha**2 + 0.3015 * alpha - 0.2289)
+    C_Md = v.cmd * 0.0292 * (delta_e - alpha)
+    qS = qbar * v.S
+    L, D, T = qS * C_L, qS * C_D, qS * C_T
+    M = qS * v.cbar * (C_Ma + C_Mq + C_Md)
+    Vdot = (T * jnp.cos(alpha) - D) / v.m - v.mu * jnp.sin(gamma) / r**2
+    gammadot = (L + T * jnp.sin(alpha)) / (v.m * V) - (v.mu - V**2 * r) * jnp.cos(gamma) / (V * r**2)
+    hdot = V * jnp.sin(gamma)
+    alphadot = q - gammadot
+    qdot = M / (v.iyy * v.Iyy)
+    return jnp.stack([Vdot, gammadot, hdot, alphadot, qdot], axis=-1)
 
 
 @jax.tree_util.register_dataclass
