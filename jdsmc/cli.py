@@ -22,11 +22,12 @@ from jdsmc.cliargs import (
     int_at_least,
     positive_int,
     progress_bar,
+    saving_partial,
     scenario_from_args,
 )
 from jdsmc.errors import ConfigError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "console", "build_parser"]
 
 #: A generous size for one response or histogram PNG, for the free-space check.
 PNG_BYTES = 500_000
@@ -86,7 +87,8 @@ def run_montecarlo(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, f"montecarlo over seeds 0 .. {n - 1} in chunks of {chunk}")
     t0 = time.perf_counter()
-    res = monte_carlo(scn.key(), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
+    with saving_partial(out, "montecarlo", args.argv):
+        res = monte_carlo(scn.key(), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
     wall = time.perf_counter() - t0
     with output_dir(out, "montecarlo", args.argv):
         seeds = np.repeat(res.seeds, len(res.commands))
@@ -247,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jdsmc: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as err:
-        print(f"jdsmc: interrupted{': ' + str(err) if str(err) else ''}", file=sys.stderr)
+        msg = str(err)
+        print(f"jdsmc: {msg if msg.startswith('interrupted') else 'interrupted' + (': ' + msg if msg else '')}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `jdsmc reproduce | head`: the outputs are written, stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
@@ -269,5 +272,24 @@ def main(argv: list[str] | None = None) -> int:
         release_out_dirs()
 
 
+def console() -> None:
+    """The ``jdsmc`` executable: :func:`main`, then exit. After a Ctrl-C (status 130) the process
+    ends at once, without the interpreter's teardown: XLA's threads may still be compiling or
+    running an interrupted program, and tearing the runtime down under them can crash (a
+    segmentation fault, exit 139, instead of 130). Everything worth keeping is written and the
+    ``--out`` lock released by then. A Ctrl-C after a command finished is ignored."""
+    import signal
+
+    rc = main()
+    if rc == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    # the command has finished and written its files: a Ctrl-C during the interpreter's teardown
+    # has nothing left to stop (it would only print "Exception ignored in atexit callback")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

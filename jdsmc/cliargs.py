@@ -9,6 +9,7 @@ only dispatches.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
@@ -291,6 +292,28 @@ def resume_command(args) -> str:
     return shlex.join(["jdsmc", *argv, "--resume"])
 
 
+PARTIAL = "partial.json"
+
+
+@contextlib.contextmanager
+def saving_partial(out: str | Path, command: str, argv=None):
+    """Ctrl-C inside: what the command had finished (:class:`jdsmc.errors.Interrupted`'s
+    ``partial``) is written to ``out/partial.json`` and the interrupt goes on with a message saying
+    so (the CLI exits 130). The file is recorded under the run ``"<command> (interrupted)"`` of the
+    manifest, so the previous complete run's files stay, and the next complete run removes it."""
+    from jdsmc.errors import Interrupted
+    from jdsmc.io import output_dir, write_json
+
+    try:
+        yield
+    except Interrupted as err:
+        if not isinstance(err.partial, dict):
+            raise
+        with output_dir(out, f"{command} (interrupted)", argv):
+            write_json(Path(out) / PARTIAL, {"command": command, "interrupted": True, "note": str(err), "finished": err.partial})
+        raise Interrupted(f"{err}; what it finished is in {Path(out) / PARTIAL}") from None
+
+
 def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command", claim: bool = True) -> Path:
     """Refuse an ``--out`` that cannot be written before any work is done: an empty path, an
     existing file, a dangling link, a directory (or its first existing parent) that is not
@@ -317,10 +340,10 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: {probe} is not writable; choose another directory")
     require_disk(out, writes, what)
-    from jdsmc.io import _manifest, claim_out_dir
+    from jdsmc.io import claim_out_dir, read_manifest
 
     if out.is_dir():
-        _manifest(out)  # a manifest jdsmc did not write: refused up front, before the work
+        read_manifest(out)  # a manifest jdsmc did not write: refused up front, before the work
     if claim:
         claim_out_dir(out)
     return out

@@ -14,11 +14,20 @@ from collections.abc import Iterable
 import jax
 import numpy as np
 
-__all__ = ["ConfigError", "concrete", "suggest"]
+__all__ = ["ConfigError", "Interrupted", "concrete", "suggest"]
 
 
 class ConfigError(ValueError):
     """Bad input: the message names the field and the fix."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C in a long computation. ``partial`` is what it had finished (JSON-shaped: the
+    candidates tuned, the seeds run, ...) or ``None``; the CLI writes it to ``--out/partial.json``."""
+
+    def __init__(self, message: str = "", partial=None):
+        super().__init__(message)
+        self.partial = partial
 
 
 def concrete(*values) -> list[np.ndarray] | None:

@@ -36,7 +36,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "MANIFEST", "LOCK"]
+__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "MANIFEST", "LOCK"]
 
 MANIFEST = "manifest.json"
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -104,7 +104,7 @@ _PENDING: set[str] = set()  # claimed --out directories that do not exist yet
 _LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
 
 
-def _manifest(root: Path) -> dict | None:
+def read_manifest(root: Path) -> dict | None:
     """``root``'s manifest as ``{"runs": {command: [files]}, ...}`` if jdsmc wrote it, ``None`` if
     there is none; a :class:`ConfigError` if there is one jdsmc did not write (left alone)."""
     path = root / MANIFEST
@@ -136,7 +136,7 @@ def claim_out_dir(out: str | os.PathLike) -> None:
     the first file written into it (:func:`atomic_path`), where a second run is refused the same way."""
     root = Path(out)
     if root.is_dir():
-        _manifest(root)
+        read_manifest(root)
         _lock(root)
     else:
         _PENDING.add(str(root.resolve()))
@@ -196,19 +196,21 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     finally:
         _RECORDERS.remove((root, files))
     try:
-        old = _manifest(root) or {"runs": {}, "meta": {}}
+        old = read_manifest(root) or {"runs": {}, "meta": {}}
     except ConfigError as err:
         print(f"note: {err}; this run's manifest was not written", file=sys.stderr)
         return
     written = sorted(set(files))
     inputs = {Path(a).resolve().name for a in argv if Path(a).is_file() and Path(a).resolve().parent == root}
     removed = []
-    for name in old["runs"].get(command, []):
+    # a complete run replaces the same command's previous run, and the partial.json its interrupted run left
+    mine = (command, f"{command} (interrupted)")
+    for name in [f for c in mine for f in old["runs"].get(c, [])]:
         stale = root / name
         if name not in written and name not in inputs and stale.is_file():
             stale.unlink()
             removed.append(name)
-    runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c != command}
+    runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c not in mine}
     runs = {c: fs for c, fs in runs.items() if fs}
     if removed:
         print(f"note: removed {len(removed)} file(s) of the previous {command} run in {out} ({', '.join(removed)}); see {MANIFEST}",

@@ -25,7 +25,7 @@ import numpy as np
 from jdsmc.actuator import Actuator, SensorNoise, actuator_at, sample_actuator
 from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant_at, sample_disturbance, sample_plant
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
@@ -370,12 +370,22 @@ def monte_carlo(
     check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)
     idx = seed_indices(start + np.arange(n_seeds, dtype=np.int64), f"seeds {start} .. {start + n_seeds - 1}")
     exp = experiment(scenario)
-    per_seed, diverged = map_chunks(
-        lambda s: _batch(exp, law, params, key, s), idx, chunk, mesh=seed_mesh(), progress=progress
-    )
+    try:
+        per_seed, diverged = map_chunks(
+            lambda s: _batch(exp, law, params, key, s), idx, chunk, mesh=seed_mesh(), progress=progress
+        )
+    except Interrupted as err:  # the finished chunks, summarised as a result of their own
+        done, out = err.partial
+        partial = None
+        if out is not None:
+            res = _result(scenario, start, done, *out)
+            partial = {"seeds_done": done, "seeds_asked": n_seeds, "start": start, "summary": res.summary}
+        raise Interrupted(f"interrupted after {done} of {n_seeds} seeds", partial=partial) from None
+    return _result(scenario, start, n_seeds, per_seed, diverged)
+
+
+def _result(scenario: Scenario, start: int, n: int, per_seed: dict, diverged: np.ndarray) -> MonteCarloResult:
     labels = scenario.command_labels
     summary = {lab: summarize({k: v[:, c] for k, v in per_seed.items()}, diverged[:, c]) for c, lab in enumerate(labels)}
     summary["all"] = summarize(per_seed, diverged)
-    return MonteCarloResult(
-        seeds=start + np.arange(n_seeds), commands=labels, per_seed=per_seed, diverged=diverged, summary=summary
-    )
+    return MonteCarloResult(seeds=start + np.arange(n), commands=labels, per_seed=per_seed, diverged=diverged, summary=summary)

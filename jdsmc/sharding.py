@@ -18,6 +18,8 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from jdsmc.errors import Interrupted
+
 __all__ = ["seed_mesh", "shard_seeds", "to_host", "per_device", "round_up", "map_chunks", "LANES"]
 
 AXIS = "seed"
@@ -102,20 +104,26 @@ def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, 
     lane whatever the batch (see :data:`LANES`), placed over ``mesh``, and the padding dropped
     (``min_size``: calls with fewer items share one program of that size). Returns ``fn``'s output
     pytree as NumPy arrays concatenated along the leading axis. ``progress(done, total)`` is called
-    after each chunk.
+    after each chunk. Ctrl-C raises :class:`jdsmc.errors.Interrupted` whose ``partial`` is
+    ``(items_done, outputs_of_those_items)`` (``None`` outputs before the first chunk ends).
     """
     items = np.asarray(items)
     n = items.shape[0]
     if n == 0:
         raise ValueError("map_chunks: no items")
     size = round_up(min(chunk, max(n, min_size)), mesh, lanes)
-    parts = []
-    for lo in range(0, n, size):
-        part = items[lo : lo + size]
-        k = part.shape[0]
-        padded = np.concatenate([part, np.repeat(part[:1], size - k, axis=0)]) if k < size else part
-        out = to_host(fn(shard_seeds(jax.numpy.asarray(padded), mesh)))
-        parts.append(jax.tree_util.tree_map(lambda a, k=k: np.asarray(a)[:k], out))
-        if progress is not None:
-            progress(lo + k, n)
+    parts, done = [], 0
+    try:
+        for lo in range(0, n, size):
+            part = items[lo : lo + size]
+            k = part.shape[0]
+            padded = np.concatenate([part, np.repeat(part[:1], size - k, axis=0)]) if k < size else part
+            out = to_host(fn(shard_seeds(jax.numpy.asarray(padded), mesh)))
+            parts.append(jax.tree_util.tree_map(lambda a, k=k: np.asarray(a)[:k], out))
+            done += k
+            if progress is not None:
+                progress(done, n)
+    except KeyboardInterrupt:  # the finished chunks go with the interrupt: (items done, their outputs)
+        joined = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts) if parts else None
+        raise Interrupted(f"interrupted after {done} of {n}", partial=(done, joined)) from None
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)

@@ -226,3 +226,77 @@ def test_envelope_and_worst_case_check_memory_before_the_work(tmp_path, monkeypa
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("JDSMC_MEMORY_BYTES", "4e9")
     _one_line_error(argv, capsys, match)
+
+
+# --- Ctrl-C: exit 130 with what was finished saved ------------------------------------------------
+
+
+def _interrupt_at(n):
+    """A progress callback that raises KeyboardInterrupt (Ctrl-C) on its n-th call."""
+    calls = [0]
+
+    def progress(*_):
+        calls[0] += 1
+        if calls[0] >= n:
+            raise KeyboardInterrupt
+
+    return progress
+
+
+def test_interrupted_monte_carlo_carries_the_finished_chunks(small):
+    from jdsmc.sharding import LANES
+
+    scn = jdsmc.load_scenario(small)
+    with pytest.raises(jdsmc.errors.Interrupted) as err:
+        jdsmc.monte_carlo(scn.key(), scn, n_seeds=3 * LANES, chunk=LANES, progress=_interrupt_at(2))
+    p = err.value.partial
+    assert p["seeds_done"] == 2 * LANES and p["seeds_asked"] == 3 * LANES
+    full = jdsmc.monte_carlo(scn.key(), scn, n_seeds=2 * LANES, chunk=LANES)  # the same seeds, uninterrupted
+    assert p["summary"]["all"]["metrics"]["iae"]["mean"] == pytest.approx(full.summary["all"]["metrics"]["iae"]["mean"], rel=1e-12)
+
+
+def test_interrupted_compare_carries_the_laws_tuned(small):
+    scn = jdsmc.load_scenario(small)
+    with pytest.raises(jdsmc.errors.Interrupted) as err:
+        tuning.compare(scn, ["traditional", "pid"], steps=2, cma=False, progress=_interrupt_at(1))
+    assert set(err.value.partial["tuned"]) == {"traditional"}
+    assert "1 of 2 laws" in str(err.value)
+
+
+def test_ctrl_c_in_montecarlo_exits_130_keeps_the_previous_run_and_saves_partial(small, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)]) == 0
+    before = (out / "per_seed.csv").read_text()
+    import jdsmc.cli
+
+    monkeypatch.setattr(jdsmc.cli, "progress_bar", lambda label: _interrupt_at(2))
+    capsys.readouterr()
+    from jdsmc.sharding import LANES
+
+    assert main(["montecarlo", "--scenario", small, "--seeds", str(3 * LANES), "--chunk", str(LANES), "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert f"after {2 * LANES} of {3 * LANES} seeds" in err and "partial.json" in err and "Traceback" not in err
+    assert (out / "per_seed.csv").read_text() == before  # the complete run's files stay
+    assert json.loads((out / "partial.json").read_text())["finished"]["seeds_done"] == 2 * LANES
+    monkeypatch.undo()
+    assert main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)]) == 0
+    assert not (out / "partial.json").exists()  # a complete run removes its interrupted run's partial
+
+
+@pytest.mark.slow
+def test_sigint_exits_130_not_a_crash(small, tmp_path):
+    """A real SIGINT while XLA compiles or runs (the compilation cache off: the segfault came in
+    the interpreter's teardown under running compile threads)."""
+    import os
+    import signal
+    import time
+
+    env = {**os.environ, "JDSMC_XLA_CACHE": ""}
+    for delay in (4.0, 7.0):
+        proc = subprocess.Popen([sys.executable, "-m", "jdsmc.cli", "worst-case", "--scenario", "robust", "--out", str(tmp_path / f"w{delay}")],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode in (0, 130), (proc.returncode, err[-2000:])  # 0: it had finished first
+        assert "Traceback" not in err

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from jdsmc import laws as law_registry
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es
@@ -67,27 +67,14 @@ def compare(
     say = progress or (lambda line: None)
     candidates = {"paper": (scn.law, scn.params)}
     walls, failed = {}, {}
-    for name in laws:
+    try:
+        _tune_each(scn, laws, steps, cma, candidates, walls, failed, say)
         t0 = time.perf_counter()
-        s = law_scenario(scn, name)
-        try:
-            res = tune(s, steps=steps)
-        except NoBoundedRunError as err:  # a law that cannot be tuned here is a finding, not a crash
-            failed[s.law.name] = str(err)
-            say(f"{s.law.name:15s} not tuned: {err}")
-            continue
-        candidates[s.law.name] = (s.law, res.params)
-        line = f"{s.law.name:15s} tuned in {res.steps} steps"
-        if cma:
-            try:
-                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.evaluations).params)
-                line += " + CMA-ES"
-            except ConfigError as err:  # the optional package is missing
-                line += f" (CMA-ES skipped: {err})"
-        walls[s.law.name] = time.perf_counter() - t0
-        say(f"{line}: {walls[s.law.name]:.1f} s")
-    t0 = time.perf_counter()
-    report = heldout_report(scn, candidates, cells=("heldout/sign",))
+        report = heldout_report(scn, candidates, cells=("heldout/sign",))
+    except KeyboardInterrupt:  # the laws tuned so far go with the interrupt (the CLI writes them to partial.json)
+        tuned = {n: {"law": law.name, "params": law.as_dict(p)} for n, (law, p) in candidates.items() if n != "paper"}
+        raise Interrupted(f"interrupted after tuning {len(walls)} of {len(laws)} laws",
+                          partial={"scenario": scn.name, "steps": steps, "tuned": tuned, "not_tuned": failed, "wall_s": walls}) from None
     say(f"held-out evaluation of {len(candidates)} candidates on {scn.tuning.heldout_seeds} seeds: {time.perf_counter() - t0:.1f} s")
     rows = {name: _row(entry, walls.get(name)) for name, entry in report["candidates"].items()}
     if not walls:
@@ -123,6 +110,30 @@ def compare(
         "wall_s": walls,
         "not_tuned": failed,
     }
+
+
+def _tune_each(scn, laws, steps, cma, candidates, walls, failed, say) -> None:
+    """Tune each law (and CMA-ES at the same budget) into ``candidates``; ``walls`` and ``failed``
+    record the time per law and the laws that could not be tuned."""
+    for name in laws:
+        t0 = time.perf_counter()
+        s = law_scenario(scn, name)
+        try:
+            res = tune(s, steps=steps)
+        except NoBoundedRunError as err:  # a law that cannot be tuned here is a finding, not a crash
+            failed[s.law.name] = str(err)
+            say(f"{s.law.name:15s} not tuned: {err}")
+            continue
+        candidates[s.law.name] = (s.law, res.params)
+        line = f"{s.law.name:15s} tuned in {res.steps} steps"
+        if cma:
+            try:
+                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.evaluations).params)
+                line += " + CMA-ES"
+            except ConfigError as err:  # the optional package is missing
+                line += f" (CMA-ES skipped: {err})"
+        walls[s.law.name] = time.perf_counter() - t0
+        say(f"{line}: {walls[s.law.name]:.1f} s")
 
 
 def _row(entry: dict, wall: float | None) -> dict:

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_distributed, add_dry_run, check_out_dir, dry_run, positive_int, progress_bar
+from jdsmc.cliargs import (
+    add_distributed,
+    add_dry_run,
+    check_out_dir,
+    dry_run,
+    positive_int,
+    progress_bar,
+    saving_partial,
+)
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -58,7 +66,8 @@ def run(args) -> int:
         bar(min(done[0], len(names)), len(names), "")
         print(line, flush=True)
 
-    result = compare(scn, names, steps=steps, cma=not args.no_cma, progress=progress)
+    with saving_partial(out, "compare", getattr(args, "argv", None)):
+        result = compare(scn, names, steps=steps, cma=not args.no_cma, progress=progress)
     result["total_wall_s"] = time.perf_counter() - t0
     with output_dir(out, "compare", getattr(args, "argv", None)):
         write_json(out / "comparison.json", result)

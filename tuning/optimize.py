@@ -33,7 +33,7 @@ import numpy as np
 import optax
 
 from jdsmc.budget import require_memory
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.io import atomic_path, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
@@ -51,7 +51,7 @@ ANNEAL_FRACTION = 0.7
 WORST_LR = 0.2  # minimax: the ascent's step size in the normalised box, as tuning.worst_case
 
 
-class TuneInterrupted(KeyboardInterrupt):
+class TuneInterrupted(Interrupted):
     """Ctrl-C during tuning: a checkpoint was saved; the message says how to resume."""
 
 

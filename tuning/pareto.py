@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.montecarlo import monte_carlo
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
@@ -154,19 +154,10 @@ def _judge(scn: Scenario, law, params) -> dict:
     return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 
 
-def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:
-    """The front of the module docstring; the dictionary written as ``pareto.json``."""
+def _judge_rows(scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say) -> None:
+    """Judge each weight's gradient result (and tune and judge CMA-ES from the same start) into ``rows``."""
     from tuning.baselines import cma_es
-    from tuning.compare import require_one_point
 
-    require_one_point(scn, "pareto")
-
-    weights = default_weights() if weights is None else check_weights(weights)
-    say = progress or (lambda line: None)
-    law = scn.law
-    params, Z0, budget, wall = pareto_rows(scn, weights, steps=steps)
-    say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
-    rows = {"gradient": [], "cma_es": []}
     for w, p in zip(weights, params, strict=True):
         rows["gradient"].append({"w_chat": w, **_judge(scn, law, p)})
     if cma:
@@ -178,7 +169,27 @@ def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool =
             s = scn.replace(tuning=dataclasses.replace(t, w_chat=w), params=law.params_type(**law.as_dict(start)))
             rows["cma_es"].append({"w_chat": w, **_judge(scn, law, cma_es(s, budget).params)})
         say(f"CMA-ES: {len(weights)} weights x {budget} evaluations in {time.perf_counter() - t0:.1f} s")
-    refs = {name: _judge(scn, *cand) for name, cand in reference_candidates(scn).items()}
+
+
+def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:
+    """The front of the module docstring; the dictionary written as ``pareto.json``."""
+    from tuning.compare import require_one_point
+
+    require_one_point(scn, "pareto")
+
+    weights = default_weights() if weights is None else check_weights(weights)
+    say = progress or (lambda line: None)
+    law = scn.law
+    params, Z0, budget, wall = pareto_rows(scn, weights, steps=steps)
+    say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
+    rows = {"gradient": [], "cma_es": []}
+    try:
+        _judge_rows(scn, law, weights, params, Z0, budget, cma, rows, say)
+        refs = {name: _judge(scn, *cand) for name, cand in reference_candidates(scn).items()}
+    except KeyboardInterrupt:  # the tuned parameters of every weight, and the rows judged so far
+        raise Interrupted(f"interrupted after judging {len(rows['gradient'])} + {len(rows['cma_es'])} of {len(weights)} weights",
+                          partial={"scenario": scn.name, "weights": list(weights), "gradient_params": [law.as_dict(p) for p in params],
+                                   "rows": rows}) from None
     pts = {k: np.array([[r["iae"], r["tv_u_per_s"]] for r in v]) for k, v in rows.items() if v}
     every = np.concatenate([*pts.values(), [[r["iae"], r["tv_u_per_s"]] for r in refs.values()]])
     ref = (1.1 * every[:, 0].max(), 1.1 * every[:, 1].max())

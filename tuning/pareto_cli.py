@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, scenario_from_args
+from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, saving_partial, scenario_from_args
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -53,7 +53,8 @@ def run(args) -> int:
     from tuning.report import reference_candidates
 
     t0 = time.perf_counter()
-    res = pareto(scn, weights, steps=args.steps, cma=not args.no_cma, progress=lambda line: print(line, flush=True))
+    with saving_partial(out, "pareto", getattr(args, "argv", None)):
+        res = pareto(scn, weights, steps=args.steps, cma=not args.no_cma, progress=lambda line: print(line, flush=True))
     res["wall_s"] = time.perf_counter() - t0
     g = res["methods"]["gradient"]
     knee = g["rows"][g["knee"]]

@@ -32,7 +32,7 @@ import optax
 
 from jdsmc.actuator import SensorNoise
 from jdsmc.disturbance import LINEAR_AXES, plant_axes
-from jdsmc.errors import ConfigError
+from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, cvar
 from jdsmc.montecarlo import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
@@ -242,39 +242,45 @@ def worst_case(
                                                                 "cost_smooth": float(costs[-1, i])}},
         "evaluations": {"ascent_gradients": starts * steps, "sign": starts},
     }
-    if uset.dim <= 3:
-        vertices = np.array(list(itertools.product((-1.0, 1.0), repeat=uset.dim)))
-        axis = np.linspace(-1.0, 1.0, grid)
-        G = np.array(list(itertools.product(axis, repeat=uset.dim)))
-        cv, cg = cost_sign(vertices), cost_sign(G)
-        out["vertex_max"] = {"cost": float(cv.max()), "point": uset.named(vertices[int(np.argmax(cv))])}
-        out["grid_max"] = {"cost": float(cg.max()), "point": uset.named(G[int(np.argmax(cg))]), "per_axis": grid}
-        out["ascent_reached_grid_max"] = bool(end_sign[i] >= cg.max() * (1 - 0.01))
-        out["ascent_minus_grid_max_rel"] = float(end_sign[i] / cg.max() - 1)
-        out["evaluations"].update(vertices=len(vertices), grid=len(G))
-        found += [("vertex", vertices[int(np.argmax(cv))], float(cv.max())), ("grid", G[int(np.argmax(cg))], float(cg.max()))]
-    # what sampling says: the scenario's Monte Carlo (its own noise) and uniform samples of U (same fixed parts)
-    per_seed, div = evaluate(scn, params, key, np.arange(mc_seeds), law=sign)
-    out["monte_carlo"] = {"seeds": mc_seeds, "max": float(per_seed.max()), "cvar": cvar(per_seed, t.cvar_alpha), "cvar_alpha": t.cvar_alpha,
-                          "mean": float(per_seed.mean()), "n_diverged": int(np.sum(div)), "noise": "the scenario's own"}
-    samples = np.random.default_rng(seed + 1).uniform(-1, 1, size=(mc_seeds, uset.dim))
-    cs = cost_sign(samples)
-    out["sampled"] = {"points": mc_seeds, "max": float(cs.max()), "cvar": cvar(cs, t.cvar_alpha), "mean": float(cs.mean()),
-                      "noise": out["random_parts"]}
-    found.append(("sampled", samples[int(np.argmax(cs))], float(cs.max())))
-    source, worst_v, worst_cost = max(found, key=lambda f: f[2])
-    worst_v = np.asarray(worst_v, float)
-    out["worst"] = {
-        "point": uset.named(worst_v),
-        "v": worst_v.tolist(),
-        "cost_sign": worst_cost,
-        "cost_smooth": float(costs[-1, i]) if source == "ascent" else float(batch(smooth)(worst_v[None])[0]),
-        "found_by": source,
-        "metrics": _metrics(exp, sign, params, uset, worst_v, keys, scn.command_labels),
-    }
-    out["slice"] = _slice(cost_sign, worst_v, uset, grid)
-    out["evaluations"]["figure"] = out["slice"]["evaluations"]
-    out["sampling_misses_by_rel"] = float(worst_cost / cs.max() - 1)
+    try:
+        if uset.dim <= 3:
+            vertices = np.array(list(itertools.product((-1.0, 1.0), repeat=uset.dim)))
+            axis = np.linspace(-1.0, 1.0, grid)
+            G = np.array(list(itertools.product(axis, repeat=uset.dim)))
+            cv, cg = cost_sign(vertices), cost_sign(G)
+            out["vertex_max"] = {"cost": float(cv.max()), "point": uset.named(vertices[int(np.argmax(cv))])}
+            out["grid_max"] = {"cost": float(cg.max()), "point": uset.named(G[int(np.argmax(cg))]), "per_axis": grid}
+            out["ascent_reached_grid_max"] = bool(end_sign[i] >= cg.max() * (1 - 0.01))
+            out["ascent_minus_grid_max_rel"] = float(end_sign[i] / cg.max() - 1)
+            out["evaluations"].update(vertices=len(vertices), grid=len(G))
+            found += [("vertex", vertices[int(np.argmax(cv))], float(cv.max())), ("grid", G[int(np.argmax(cg))], float(cg.max()))]
+        # what sampling says: the scenario's Monte Carlo (its own noise) and uniform samples of U (same fixed parts)
+        per_seed, div = evaluate(scn, params, key, np.arange(mc_seeds), law=sign)
+        out["monte_carlo"] = {"seeds": mc_seeds, "max": float(per_seed.max()), "cvar": cvar(per_seed, t.cvar_alpha), "cvar_alpha": t.cvar_alpha,
+                              "mean": float(per_seed.mean()), "n_diverged": int(np.sum(div)), "noise": "the scenario's own"}
+        samples = np.random.default_rng(seed + 1).uniform(-1, 1, size=(mc_seeds, uset.dim))
+        cs = cost_sign(samples)
+        out["sampled"] = {"points": mc_seeds, "max": float(cs.max()), "cvar": cvar(cs, t.cvar_alpha), "mean": float(cs.mean()),
+                          "noise": out["random_parts"]}
+        found.append(("sampled", samples[int(np.argmax(cs))], float(cs.max())))
+        source, worst_v, worst_cost = max(found, key=lambda f: f[2])
+        worst_v = np.asarray(worst_v, float)
+        out["worst"] = {
+            "point": uset.named(worst_v),
+            "v": worst_v.tolist(),
+            "cost_sign": worst_cost,
+            "cost_smooth": float(costs[-1, i]) if source == "ascent" else float(batch(smooth)(worst_v[None])[0]),
+            "found_by": source,
+            "metrics": _metrics(exp, sign, params, uset, worst_v, keys, scn.command_labels),
+        }
+        out["slice"] = _slice(cost_sign, worst_v, uset, grid)
+        out["evaluations"]["figure"] = out["slice"]["evaluations"]
+        out["sampling_misses_by_rel"] = float(worst_cost / cs.max() - 1)
+    except KeyboardInterrupt:  # what was evaluated so far, and the highest point among it
+        source, v, cost = max(found, key=lambda f: f[2])
+        partial = {k: out[k] for k in out if k not in ("paths", "costs")}
+        partial["worst_so_far"] = {"point": uset.named(np.asarray(v, float)), "cost_sign": cost, "found_by": source}
+        raise Interrupted(f"interrupted after the {', '.join(dict.fromkeys(f[0] for f in found))} evaluations", partial=partial) from None
     out["paths"], out["costs"] = paths.tolist(), costs.tolist()
     return out
 

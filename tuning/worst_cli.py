@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, positive_int, scenario_from_args
+from jdsmc.cliargs import (
+    add_run_options,
+    check_out_dir,
+    dry_run,
+    int_at_least,
+    positive_int,
+    saving_partial,
+    scenario_from_args,
+)
 
 __all__ = ["add_parser", "run"]
 
@@ -42,7 +50,8 @@ def run(args) -> int:
     from tuning.worst import worst_case
 
     t0 = time.perf_counter()
-    res = worst_case(scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
+    with saving_partial(out, "worst-case", getattr(args, "argv", None)):
+        res = worst_case(scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
     res["wall_s"] = time.perf_counter() - t0
     with output_dir(out, "worst-case", getattr(args, "argv", None)):
         save(worst_figure(res), out / "worst.png")
