@@ -203,6 +203,22 @@ def _enable_compilation_cache() -> None:
         pass
 
 
+def _check_xla_flags() -> None:
+    """Garbage in ``XLA_FLAGS`` makes XLA abort the process when JAX starts (a fatal C++ log line,
+    exit 1, mid-run). Where the variable is set, a child process starts JAX first (about a
+    second) and its complaint becomes one ConfigError."""
+    import subprocess
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if all(t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit() for t in flags.split()):
+        return  # unset, or only the device count the benchmarks and multi-device runs set
+    probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True, text=True, timeout=300)
+    if probe.returncode != 0:
+        lines = [ln for ln in probe.stderr.strip().splitlines() if ln.strip()]
+        why = next((ln.split("] ", 1)[1] for ln in lines if "XLA_FLAGS" in ln and "] " in ln), lines[-1] if lines else "JAX did not start")
+        raise ConfigError(f"XLA_FLAGS={flags!r}: {why}; fix it (flags are --xla_name=value) or unset XLA_FLAGS")
+
+
 def _one_line(text: str) -> str:
     """Control characters (a newline in a user's value, say) shown escaped: the error stays one line."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
@@ -222,7 +238,7 @@ def _run_distributed(args) -> int:
         raise ConfigError("--coordinator / --num-processes / --process-id need --distributed")
     if getattr(args, "resume", False):  # only process 0 keeps the checkpoint; the others could not read it
         raise ConfigError("--resume with --distributed is not supported: resume the run in one process (without --distributed)")
-    initialize(args.coordinator, args.num_processes, args.process_id)
+    initialize(args.coordinator, args.num_processes, args.process_id, timeout_s=args.join_timeout)
     if is_main():
         return args.run(args)
     scratch = tempfile.mkdtemp(prefix="jdsmc-worker-")
@@ -242,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             return run_bench(argparse.Namespace(rest=argv[1:]))
         args = build_parser().parse_args(argv)
         args.argv = list(argv)
+        _check_xla_flags()
         if getattr(args, "distributed", False) or getattr(args, "coordinator", None) or getattr(args, "num_processes", None) is not None:
             return _run_distributed(args)
         return args.run(args)

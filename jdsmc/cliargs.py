@@ -145,6 +145,8 @@ def add_distributed(sp) -> None:
     sp.add_argument("--coordinator", help="with --distributed: HOST:PORT of process 0 (else detected)")
     sp.add_argument("--num-processes", type=positive_int("num-processes", 4097), help="with --distributed: how many processes")
     sp.add_argument("--process-id", type=int_at_least(0, "process-id", 4096), help="with --distributed: this process's index, 0 .. N-1")
+    sp.add_argument("--join-timeout", type=positive_int("join-timeout", 86401), default=120,
+                    help="with --distributed: seconds to wait for every process to join (default %(default)s)")
 
 
 def add_dry_run(sp) -> None:

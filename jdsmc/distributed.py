@@ -14,6 +14,10 @@ latest when the coordinator misses its heartbeat (``heartbeat_s``), and exit wit
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
+
 from jdsmc.errors import ConfigError
 
 __all__ = ["initialize", "is_main", "process_count", "HEARTBEAT_S"]
@@ -38,13 +42,32 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
         raise ConfigError(f"--process-id {process_id}: must be in [0, {num_processes})")
     if coordinator is not None and (":" not in coordinator or not coordinator.rsplit(":", 1)[1].isdigit()):
         raise ConfigError(f"--coordinator {coordinator!r}: give HOST:PORT, e.g. 10.0.0.1:12345")
+    if not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
+        raise ConfigError(f"--join-timeout {timeout_s}: must be > 0 seconds")
     jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU collectives across processes
+    # XLA's client aborts the process (a fatal log and a C++ stack, "another task died") when the
+    # processes do not all join in time: it is given 30 s more, and a watchdog ends the process
+    # first with one line that says what happened and what to do
+    watchdog = threading.Timer(timeout_s, _not_joined, args=(timeout_s, num_processes, coordinator))
+    watchdog.daemon = True
+    watchdog.start()
     try:
         jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes, process_id=process_id,
-                                   initialization_timeout=timeout_s, heartbeat_timeout_seconds=heartbeat_s)
+                                   initialization_timeout=int(timeout_s) + 30, heartbeat_timeout_seconds=heartbeat_s)
     except (RuntimeError, ValueError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ConfigError(f"--distributed: could not join the run ({first}); check the coordinator address and that every process was started") from None
+    finally:
+        watchdog.cancel()
+
+
+def _not_joined(timeout_s: float, num_processes: int | None, coordinator: str | None) -> None:
+    n = f"all {num_processes} processes" if num_processes else "every process"
+    at = f" at {coordinator}" if coordinator else ""
+    print(f"jdsmc: error: --distributed: {n} did not join{at} within {timeout_s:g} s; start every process (the same --coordinator and"
+          " --num-processes, a distinct --process-id) or give more time with --join-timeout", file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(2)
 
 
 def process_count() -> int:

@@ -300,3 +300,30 @@ def test_sigint_exits_130_not_a_crash(small, tmp_path):
         _, err = proc.communicate(timeout=120)
         assert proc.returncode in (0, 130), (proc.returncode, err[-2000:])  # 0: it had finished first
         assert "Traceback" not in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flags", ["garbage", "--xla_no_such_flag=1"])
+def test_garbage_xla_flags_is_one_line_not_a_fatal_log(flags, tmp_path):
+    import os
+
+    proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--scenario", "paper-fig7", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, env={**os.environ, "XLA_FLAGS": flags}, timeout=300)
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and "XLA_FLAGS" in err[0] and "unset XLA_FLAGS" in err[0], (proc.returncode, err)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_distributed_peer_that_never_joins_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "montecarlo", "--scenario", "robust", "--seeds", "4", "--out", str(tmp_path / "o"),
+                           "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", "0",
+                           "--join-timeout", "3"], capture_output=True, text=True, timeout=120)
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and "did not join" in err[0] and "--join-timeout" in err[0], (proc.returncode, err)
+    assert not (tmp_path / "o").exists()
