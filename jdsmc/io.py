@@ -10,7 +10,9 @@
   command completes, the files the same command's previous run listed and this run did not write
   again (another scenario's ``trajectory_*.csv``, say) are removed, so a rerun never mixes two runs'
   outputs; another command's files (a tune's ``gains.json`` beside a simulate) stay, and a file the
-  run read is never removed. Files no manifest lists (the user's own) are never touched, and a
+  run read is never removed, nor is a file whose size or modification time differs from what the
+  manifest recorded (``stamps``: changed since, or listed by a manifest jdsmc did not write).
+  Files no manifest lists (the user's own) are never touched, and a
   ``manifest.json`` jdsmc did not write makes jdsmc leave the directory alone (the CLI refuses such
   an ``--out``). A run that fails or is interrupted changes neither the manifest nor the old files.
 * A running command holds a lock on its ``--out`` (:func:`claim_out_dir`): a second run into the
@@ -123,6 +125,23 @@ def read_manifest(root: Path) -> dict | None:
             "meta": {str(c): r for c, r in runs.items() if isinstance(r, dict)}}
 
 
+def _stamp(path: Path) -> list[int]:
+    """What identifies a file jdsmc wrote: ``[bytes, mtime_ns]`` right after the run."""
+    st = path.stat()
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _ours(root: Path, meta: dict, name: str) -> bool:
+    """``name`` is still the file a previous run recorded: its stamp in the manifest matches. A
+    manifest that lists a file without its stamp (forged, or from before stamps) proves nothing,
+    and a file changed since (edited, replaced by the user's own) is no longer jdsmc's."""
+    stamp = meta.get("stamps", {}).get(name) if isinstance(meta.get("stamps"), dict) else None
+    try:
+        return stamp is not None and list(stamp) == _stamp(root / name)
+    except (OSError, TypeError):
+        return False
+
+
 def _names(files) -> list[str]:
     """The plain file names of a manifest list (no paths, nothing odd)."""
     return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..", MANIFEST, LOCK)] if isinstance(files, list) else []
@@ -205,9 +224,9 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     removed = []
     # a complete run replaces the same command's previous run, and the partial.json its interrupted run left
     mine = (command, f"{command} (interrupted)")
-    for name in [f for c in mine for f in old["runs"].get(c, [])]:
+    for c, name in [(c, f) for c in mine for f in old["runs"].get(c, [])]:
         stale = root / name
-        if name not in written and name not in inputs and stale.is_file():
+        if name not in written and name not in inputs and stale.is_file() and _ours(root, old["meta"].get(c, {}), name):
             stale.unlink()
             removed.append(name)
     runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c not in mine}
@@ -226,7 +245,7 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
             "files": sorted(set(written) | {f for fs in runs.values() for f in fs}),
             "removed_from_previous_run": removed,
             "runs": {**{c: {**old["meta"].get(c, {}), "files": fs} for c, fs in runs.items()},
-                     command: {"argv": argv, "finished": finished, "files": written}},
+                     command: {"argv": argv, "finished": finished, "files": written, "stamps": {f: _stamp(root / f) for f in written}}},
         },
     )
 
