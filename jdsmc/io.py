@@ -224,9 +224,9 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     removed = []
     # a complete run replaces the same command's previous run, and the partial.json its interrupted run left
     mine = (command, f"{command} (interrupted)")
-    for c, name in [(c, f) for c in mine for f in old["runs"].get(c, [])]:
+    for run, name in [(r, f) for r in mine for f in old["runs"].get(r, [])]:
         stale = root / name
-        if name not in written and name not in inputs and stale.is_file() and _ours(root, old["meta"].get(c, {}), name):
+        if name not in written and name not in inputs and stale.is_file() and _ours(root, old["meta"].get(run, {}), name):
             stale.unlink()
             removed.append(name)
     runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c not in mine}

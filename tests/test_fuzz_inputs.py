@@ -21,7 +21,6 @@ from jdsmc.cli import main
 from jdsmc.errors import ConfigError
 
 
-
 def fuzz(n: int):
     return settings(max_examples=examples(n), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
