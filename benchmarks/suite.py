@@ -90,7 +90,7 @@ def table(res: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from jdsmc.cliargs import Parser
+    from jdsmc.cli.args import Parser
 
     ap = Parser(prog="jdsmc bench --suite gpu", description=__doc__.splitlines()[0])
     ap.add_argument("--small", action="store_true", help="CPU-test sizes")

@@ -33,7 +33,7 @@ from jdsmc import (
     PAPER_IMPROVED,  # noqa: E402
     laws,  # noqa: E402
 )
-from jdsmc.cliargs import Parser, int_at_least, positive_int  # noqa: E402
+from jdsmc.cli.args import Parser, int_at_least, positive_int  # noqa: E402
 from jdsmc.disturbance import Disturbance, disturbance_block, sample_plant  # noqa: E402
 from jdsmc.laws import IMPROVED  # noqa: E402
 from jdsmc.metrics import rollout_sums  # noqa: E402

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["available_memory", "require_memory", "require_disk", "trajectory_bytes", "lanes_bytes", "LANE_VALUES", "SIGNALS", "CSV_BYTES_PER_VALUE"]
+__all__ = ["PNG_BYTES", "available_memory", "require_memory", "require_disk", "trajectory_bytes", "lanes_bytes", "LANE_VALUES", "SIGNALS", "CSV_BYTES_PER_VALUE"]
 
 #: Signals a stored trajectory holds per sample (t, r, rd, d, alpha, omega, u, u_applied, s, dhat,
 #: theta, e), plus as many again for the scan's stacked outputs before they are split.
@@ -92,3 +92,6 @@ def lanes_bytes(lanes: int, itemsize: int, tangents: int = 0) -> int:
 def trajectory_bytes(n_samples: int, n_commands: int, itemsize: int) -> int:
     """Peak bytes of storing full trajectories: every signal, twice (scan output and its split)."""
     return 2 * SIGNALS * n_samples * n_commands * itemsize
+
+#: A generous size for one response or histogram PNG, for the free-space check.
+PNG_BYTES = 500_000

@@ -8,17 +8,15 @@ written; none is adjusted to make a claim hold.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 
 from jdsmc import laws
-from jdsmc.cliargs import add_dry_run, check_out_dir, positive_int
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
 from jdsmc.montecarlo import monte_carlo, run_seed
 from jdsmc.scenario import Scenario, load_scenario
 
-__all__ = ["figure_runs", "claims", "add_parser", "run"]
+__all__ = ["figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]
 
 FIGURES = tuple(range(1, 8))
 
@@ -51,7 +49,7 @@ def _slowest(c1: float, c2: float) -> str:
     return f"{max(r.real):.3g}"
 
 
-def _trend_holds(values: list[float], decreasing: bool) -> bool:
+def trend_holds(values: list[float], decreasing: bool) -> bool:
     """Monotone in the claimed direction, changes below 1 % of the largest |value| counting as flat,
     and a net change in that direction from the first to the last value."""
     v = np.asarray(values, dtype=float)
@@ -66,7 +64,7 @@ def _sweep_claim(cid, text, fig, runs, scn, metric, decreasing, why):
     name = scn.sweep[0]
     for lab in scn.command_labels:
         vals = [r[2][lab][1][metric] for r in runs]
-        holds = _trend_holds(vals, decreasing)
+        holds = trend_holds(vals, decreasing)
         roots = ", ".join(f"{r[0]}: {_slowest(float(r[1].c1), float(r[1].c2))}" for r in runs)
         rows.append(
             {
@@ -256,49 +254,3 @@ def claims_summary_markdown(rows: list[dict]) -> str:
     for (claim, metric, cond), v in groups.items():
         lines.append(f"| {claim} | {metric} | {cond} | {cell(v, 'sine')} | {cell(v, 'step')} |")
     return "\n".join(lines) + "\n"
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="paper figures 1-7 and the claims table", description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="runs/reproduce", help="output directory (default %(default)s)")
-    p.add_argument("--seeds", type=positive_int("seeds"), default=64, help="Monte Carlo seeds per comparison (default 64)")
-    p.add_argument("--no-svg", action="store_true", help="write PNG only")
-    add_dry_run(p)
-    p.set_defaults(run=run)
-
-
-def run(args) -> int:
-    from jdsmc.io import atomic_path, output_dir, write_json
-    from jdsmc.plots import response_figure, save
-
-    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=20e6, what="reproduce")
-    if args.dry_run:
-        print(f"dry run, all checks passed: reproduce figures {', '.join(map(str, FIGURES))} and the claims on {args.seeds} seeds into {out}/")
-        return 0
-    with output_dir(out, "reproduce", getattr(args, "argv", None)):
-        t0 = time.perf_counter()
-        runs_by_fig = {}
-        for fig in FIGURES:
-            scn, runs = figure_runs(fig)
-            runs_by_fig[fig] = (scn, runs)
-            for lab in scn.command_labels:
-                trajs = [r[2][lab][0] for r in runs]
-                labels = [r[0] or f"{lab}" for r in runs]
-                observer = any(float(r[1].g) > 0 for r in runs) or scn.disturbance.slow_bias is not None
-                title = f"{scn.description} ({lab} command)"
-                save(response_figure(trajs, labels, title=title, observer=observer), out / f"fig{fig}_{lab}.png", svg=not args.no_svg)
-        rows = claims(runs_by_fig, seeds=args.seeds)
-        write_json(out / "claims.json", rows)
-        with atomic_path(out / "claims.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
-            f.write(claims_markdown(rows))
-        with atomic_path(out / "claims_summary.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
-            f.write(claims_summary_markdown(rows))
-    n = sum(r["holds"] for r in rows)
-    print(f"reproduced figures 1-7 ({len(FIGURES)} x {len(runs_by_fig[1][0].commands)} commands) and {len(rows)} claim rows"
-          f" in {time.perf_counter() - t0:.1f} s: {n} hold, {len(rows) - n} do not")
-    for r in rows:
-        if not r["holds"]:
-            print(f"  does not hold: {r['id']}")
-    print(f"wrote {out}/: fig*_*.png{'' if args.no_svg else ', .svg'}, claims.md, claims_summary.md, claims.json")
-    return 0
-

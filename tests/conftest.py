@@ -27,11 +27,11 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-from jdsmc.cli import _enable_compilation_cache  # noqa: E402
+from jdsmc.cache import enable_compilation_cache  # noqa: E402
 
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again
-_enable_compilation_cache()
+enable_compilation_cache()
 
 from hypothesis import settings  # noqa: E402
 

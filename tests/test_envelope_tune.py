@@ -44,7 +44,7 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     from jdsmc.envelope import training_points
     from jdsmc.montecarlo import experiment
     from jdsmc.schedule import log_q_knots
-    from tuning.envelope import _loss, points, q_range
+    from tuning.envelope import envelope_loss, points, q_range
     from tuning.objective import objective, tuning_law
 
     scn = parse_scenario(tomllib.loads(_text()))
@@ -57,7 +57,7 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     kept = next(r for r in data["restarts"] if r.get("chosen"))["params"]  # phase 1's kept gains: where both continuations start
     z = np.asarray(scn.law.to_unconstrained(scn.law.params(**kept), scn.T, {"g": 1.0}))
     pts = points(*training_points(scn.envelope))
-    loss = _loss(scn, pts, log_q_knots(*q_range(scn), 2), True, scn.envelope.smoothness, {"g": 1.0})
+    loss = envelope_loss(scn, pts, log_q_knots(*q_range(scn), 2), True, scn.envelope.smoothness, {"g": 1.0})
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final))
     cost, _ = loss(jnp.asarray(np.tile(z, 2)), law, experiment(scn), objective(scn, 2 * len(pts.Q)), jax.random.key(t.seed),
                    jnp.arange(2, dtype=jnp.uint32))

@@ -17,7 +17,7 @@ from scenarios import scenario_toml
 import jdsmc
 import tuning
 from jdsmc.cli import main
-from jdsmc.cliargs import resume_command
+from jdsmc.cli.args import resume_command
 from jdsmc.errors import ConfigError
 
 
@@ -267,9 +267,9 @@ def test_ctrl_c_in_montecarlo_exits_130_keeps_the_previous_run_and_saves_partial
     out = tmp_path / "mc"
     assert main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)]) == 0
     before = (out / "per_seed.csv").read_text()
-    import jdsmc.cli
+    import jdsmc.cli.montecarlo
 
-    monkeypatch.setattr(jdsmc.cli, "progress_bar", lambda label: _interrupt_at(2))
+    monkeypatch.setattr(jdsmc.cli.montecarlo, "progress_bar", lambda label: _interrupt_at(2))
     capsys.readouterr()
     from jdsmc.sharding import LANES
 

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from jdsmc.cli import main
-from jdsmc.reproduce import _trend_holds, claims_markdown, surface_roots
+from jdsmc.reproduce import claims_markdown, surface_roots, trend_holds
 
 
 @pytest.mark.slow
@@ -33,11 +33,11 @@ def test_reproduce_end_to_end_small(tmp_path, capsys):
 
 
 def test_verdicts_follow_the_metrics():
-    assert _trend_holds([3.0, 2.0, 1.0], decreasing=True)
-    assert not _trend_holds([3.0, 2.0, 2.5], decreasing=True)
-    assert _trend_holds([3.0, 2.0, 2.01], decreasing=True)  # below 1 % of the largest value: flat
-    assert not _trend_holds([1.0, 1.0, 1.0], decreasing=True)  # no net change
-    assert _trend_holds([0.1, 1.0, 30.0], decreasing=False)
+    assert trend_holds([3.0, 2.0, 1.0], decreasing=True)
+    assert not trend_holds([3.0, 2.0, 2.5], decreasing=True)
+    assert trend_holds([3.0, 2.0, 2.01], decreasing=True)  # below 1 % of the largest value: flat
+    assert not trend_holds([1.0, 1.0, 1.0], decreasing=True)  # no net change
+    assert trend_holds([0.1, 1.0, 30.0], decreasing=False)
     rows = [{"claim": "c", "figure": 1, "disturbance": "none", "command": "sine", "metric": "m",
              "values": {"a": 1.0}, "holds": False, "why_not": "because"}]
     assert "**no**" in claims_markdown(rows) and "0 of 1 rows hold" in claims_markdown(rows)

@@ -12,6 +12,7 @@ from tuning.margin import lag_margin, time_domain_margins
 from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
+from tuning.pipeline import TuneRun, tune_and_judge
 from tuning.report import heldout_report, reference_candidates, robustness_condition
 from tuning.worst import worst_case
 
@@ -20,6 +21,7 @@ __all__ = [
     "NoBoundedRunError",
     "TuneInterrupted",
     "TuneResult",
+    "TuneRun",
     "cma_es",
     "compare",
     "comparison_markdown",
@@ -34,5 +36,6 @@ __all__ = [
     "robustness_condition",
     "to_unconstrained",
     "tune",
+    "tune_and_judge",
     "worst_case",
 ]

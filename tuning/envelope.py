@@ -41,10 +41,11 @@ from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
-from tuning.optimize import NoBoundedRunError, _fingerprint, _starts, check_tune, descend, make_step
+from tuning.optimize import NoBoundedRunError, check_tune, checkpoint_meta, descend, make_step
 from tuning.params import tuning_bounds
+from tuning.restarts import restart_starts
 
-__all__ = ["EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
+__all__ = ["envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,7 +79,7 @@ def _require_envelope(scn: Scenario) -> None:
         raise ConfigError(f"scenario {scn.name} has no [envelope] table; use --scenario envelope, or add [envelope] to it")
 
 
-def _loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
+def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
     """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` over the points x seeds, for
     :func:`tuning.optimize.make_step`; ``z`` is the schedule's knots flattened (K n_free,)."""
     K, T = len(log_q), scn.T
@@ -181,9 +182,9 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     t0 = time.perf_counter()
 
     def phase(name, lq, smooth_w, Z0, restarts, spec):
-        loss = _loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
+        loss = envelope_loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
         ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=_describe(scn.law, scn.T, lq, upper))
-        meta = {**_fingerprint(scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
+        meta = {**checkpoint_meta(scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))
         Z, k, hist, compile_s, _ = descend(ts, jnp.asarray(Z0), steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=report)
@@ -195,12 +196,12 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
         return np.asarray(Z), list(hist), compile_s
 
     # phase 1: fixed gains, with restarts
-    fixed_loss = _loss(scn, pts, log_q[:1], env.scheduled_model, 0.0, upper)
+    fixed_loss = envelope_loss(scn, pts, log_q[:1], env.scheduled_model, 0.0, upper)
     final_law = law.replace(width=jnp.asarray(t.width_final, jnp.result_type(float)))
     exp = experiment(scn)
     seeds = jnp.asarray(train, jnp.uint32)
     pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, exp, obj, key, seeds)[0]))
-    Z0, screened = _starts(scn, init, train, f=lambda Z: pool_cost(Z))
+    Z0, screened = restart_starts(scn, init, train, f=lambda Z: pool_cost(Z))
     M = Z0.shape[0]
     Zf, hist_f, compile_s = phase("fixed", log_q[:1], 0.0, Z0, M, t)
     finals = [scn.law.from_unconstrained(jnp.asarray(z), scn.T, upper) for z in Zf]
@@ -275,3 +276,17 @@ def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None
     return {"points": {"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, "seeds": n,
             "aggregate": t.aggregate, "cvar_alpha": t.cvar_alpha, "rows": rows,
             "schedule_json": {k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)}}
+
+
+def envelope_table(report: dict) -> str:
+    """The held-out table: one row per candidate and model."""
+    agg = report["aggregate"] + (f" {report['cvar_alpha']:g}" if report["aggregate"] == "cvar" else "")
+    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"
+            f" | {'min disk':>8s} {'MIL met':>8s}"]
+    for r in report["rows"].values():
+        w = r["worst_point"]
+        where = f"{w['h_km']:.1f}, {w['mach']:.2f}"
+        rows.append(f"{r['gains']:10s} {r['model']:9s} | {r['cost']:9.4f} {r['cost_mean']:7.4f} |"
+                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}"
+                    + (f" | {r['margins']['min_disk_alpha']:8.3f} {r['margins']['n_meet_mil']:>3d}/{r['margins']['points']:<4d}" if "margins" in r else ""))
+    return "\n".join(rows)

@@ -39,12 +39,13 @@ from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment, seed_keys
 from jdsmc.scenario import Scenario, check_banks
-from jdsmc.sharding import map_chunks, round_up, seed_mesh, shard_seeds
-from tuning.objective import batch_cost, batched_objective, evaluate_cost, objective, tuning_law
-from tuning.params import restart_points, tuning_bounds
+from jdsmc.sharding import round_up, seed_mesh, shard_seeds
+from tuning.objective import batch_cost, evaluate_cost, objective, tuning_law
+from tuning.params import tuning_bounds
+from tuning.restarts import restart_starts
 from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
 
-__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune", "checkpoint_meta"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -243,22 +244,6 @@ class TuneResult:
         return self.steps * max(1, len(self.restarts)) + self.screened
 
 
-def _starts(scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
-    """The restarts' starting points ``(restarts, n_free)``: ``init``, then the best ``restarts - 1``
-    of ``restart_pool`` random candidates on the training objective (``f(Z) -> costs``, default
-    :func:`batched_objective`; or, with no pool, that many candidates as drawn), and the number of
-    objective evaluations the scoring used."""
-    t = scn.tuning
-    M, pool = t.restarts, t.restart_pool
-    if M == 1 or pool <= M - 1:
-        return restart_points(scn, init, M, t.seed), 0
-    Z = restart_points(scn, init, pool + 1, t.seed)
-    f = batched_objective(scn, train) if f is None else f
-    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1)
-    best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
-    return np.concatenate([Z[:1], Z[1:][best]]), pool
-
-
 def _record(step: int, width, info: dict, ts: TuningStep, Z) -> dict:
     """One history row: the restart with the lowest training cost at this step (its terms and
     parameters after the update) and, with restarts, every restart's cost and divergences."""
@@ -298,7 +283,9 @@ def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[
     return records, chosen
 
 
-def _fingerprint(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
+def checkpoint_meta(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
+    """What a checkpoint must match to be resumed: the scenario, law, budget, start and ``[tuning]``
+    (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
     t = dataclasses.asdict(scn.tuning)
     t.pop("checkpoint_every")
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t}
@@ -502,10 +489,10 @@ def tune(
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
-    Z0, screened = _starts(scn, init, train)
+    Z0, screened = restart_starts(scn, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
-    meta = _fingerprint(scn, steps, n_train, init)
+    meta = checkpoint_meta(scn, steps, n_train, init)
     Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)
     runs = n_train * len(scn.commands)
     if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):

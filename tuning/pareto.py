@@ -28,11 +28,11 @@ import numpy as np
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.montecarlo import monte_carlo
 from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks
-from tuning.objective import aggregate, batched_terms, objective, weighted_cost
+from tuning.objective import objective
 from tuning.optimize import check_tune, descend, make_step
-from tuning.params import restart_points, tuning_bounds
+from tuning.params import tuning_bounds
 from tuning.report import candidate_margins, reference_candidates
+from tuning.restarts import weight_starts
 
 __all__ = ["pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
@@ -88,26 +88,10 @@ def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
     base = objective(scn)
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
     ts = make_step(scn, train, scn.key(t.seed), steps, obj=obj)
-    Z0 = _starts(scn, weights, train, t.restart_pool)
+    Z0 = weight_starts(scn, weights, train, t.restart_pool)
     Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
     params = [ts.params(Z[i]) for i in range(K)]
     return params, Z0, steps + -(-t.restart_pool // K), time.perf_counter() - t0
-
-
-def _starts(scn: Scenario, weights, train, pool: int) -> np.ndarray:
-    """Per weight, the best of the scenario's parameters and ``pool`` random candidates."""
-    Z = restart_points(scn, scn.params, pool + 1, scn.tuning.seed)
-    if pool == 0:
-        return np.repeat(Z[:1], len(weights), axis=0)
-    terms = map_chunks(batched_terms(scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1)
-    base = objective(scn)
-    best = []
-    for w in weights:
-        o = base.replace(w_chat=jnp.asarray(w, base.w_chat.dtype))
-        per_seed = jnp.mean(weighted_cost(terms, o), axis=-1)  # (P, B)
-        cost = np.asarray(jax.vmap(lambda c, o=o: aggregate(c, o))(per_seed))
-        best.append(int(np.argmin(np.where(np.isfinite(cost), cost, np.inf))))
-    return Z[best]
 
 
 def non_dominated(points: np.ndarray) -> np.ndarray:

@@ -94,13 +94,13 @@ NOTEBOOKS = {
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\n"
                  "from jdsmc import load_scenario\nfrom jdsmc.envelope import envelope_grid, envelope_monte_carlo\n"
                  "from jdsmc.glide import glide_monte_carlo, glide_trajectories\nfrom jdsmc.plots import envelope_maps, glide_figure\n"
-                 "from tuning.envelope import tune_envelope, envelope_report\nfrom tuning.envelope_cli import table"),
+                 "from tuning.envelope import tune_envelope, envelope_report, envelope_table"),
         ("code", "scn = load_scenario('envelope')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=0.5, steady_start=0.25,\n"
                  "                      tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0),\n"
                  "                      envelope=dataclasses.replace(scn.envelope, grid=(2, 1), heldout_points=2, knots=2))\n"
                  "res = tune_envelope(scn)\nprint(f'{res.wall_s:.1f} s; fixed gains', scn.law.as_dict(res.fixed))"),
-        ("code", "report = envelope_report(scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(table(report))"),
+        ("code", "report = envelope_report(scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(envelope_table(report))"),
         ("code", "n = 2 if SMALL else 6\nh, M = envelope_grid(scn.envelope.h_km, scn.envelope.mach, (n, n))\n"
                  "sign = scn.law.replace(switching='sign')\n"
                  "for name, p in (('paper', scn.params), ('schedule', res.schedule)):\n"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, positive_int, scenario_from_args
+from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, positive_int, scenario_from_args
 
 __all__ = ["add_parser", "run"]
 
@@ -22,7 +22,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from jdsmc.cliargs import gains_from_file
+    from jdsmc.cli.args import gains_from_file
     from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.io import output_dir, write_json
     from jdsmc.plots import glide_figure, save

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import (
+from jdsmc.cli.args import (
     add_distributed,
     add_dry_run,
     check_out_dir,

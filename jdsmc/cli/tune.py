@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from jdsmc.cliargs import (
+from jdsmc.cli.args import (
     add_distributed,
     add_run_options,
     check_out_dir,
@@ -122,7 +120,7 @@ def run(args) -> int:
         t = dataclasses.replace(t, restarts=args.restarts)
     check_banks(t)
     scn = scn.replace(tuning=t)
-    from jdsmc.cliargs import parse_params
+    from jdsmc.cli.args import parse_params
 
     init = parse_params(args.init, scn.law, scn.params, flag="--init")
     from tuning.optimize import check_tune
@@ -141,7 +139,7 @@ def run(args) -> int:
         if args.dry_run:
             return dry_run(scn, out, f"envelope tune: {args.steps or t.steps} steps x ({t.restarts} fixed restarts + 1 schedule) on {P} points x"
                                      f" {t.train_seeds} training seeds, held out {H} points x {t.heldout_seeds} seeds")
-        from tuning.envelope_cli import run_tune
+        from jdsmc.cli.tune_envelope import run_tune
 
         args.out_path = out
         return run_tune(args, scn)
@@ -151,11 +149,10 @@ def run(args) -> int:
     import tuning
     from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.plots import save
+    from tuning.pipeline import tune_and_judge
     from tuning.plots import cost_figure, heldout_histogram, responses_figure
-    from tuning.report import candidate
 
     with output_dir(out, "tune", getattr(args, "argv", None)):
-        t0 = time.perf_counter()
         bar = progress_bar("tune")
         law = scn.law
 
@@ -164,52 +161,16 @@ def run(args) -> int:
             bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} {vals}")
 
         try:
-            res = tuning.tune(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+            run_ = tune_and_judge(scn, steps=args.steps, out=out, resume=args.resume, progress=progress,
+                                  baselines=not args.no_baselines, lag_margin=not args.no_margin)
         except tuning.TuneInterrupted as err:
             raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
-        tune_s = time.perf_counter() - t0
-        cands = {"tuned": res.params, **tuning.reference_candidates(scn)}
-        budget = res.evaluations  # the baselines get what the restarts (and their scoring) used
-        if not args.no_baselines:
-            cands["random_search"] = tuning.random_search(scn, budget).params
-            try:
-                cands["cma_es"] = tuning.cma_es(scn, budget).params
-            except ConfigError as err:
-                print(f"note: {err}; CMA-ES skipped")
-        report = tuning.heldout_report(scn, cands, lag_margin=not args.no_margin)
-        if t.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
-            for name in ("tuned", "paper"):
-                law_c, params_c = candidate(scn, cands[name])
-                w = tuning.worst_case(scn, params_c, law=law_c)
-                report["candidates"][name]["worst_case"] = {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}
-        wall = time.perf_counter() - t0
+        for note in run_.notes:
+            print(f"note: {note}")
+        res, cands, report, tune_s, wall = run_.result, run_.candidates, run_.report, run_.tune_s, run_.wall_s
         hist = res.history
-
-        def as_dict(cand) -> dict:
-            law_c, params = candidate(scn, cand)
-            return law_c.as_dict(params)
-
         write_csv(out / "history.csv", {k: [h[k] for h in hist] for k in hist[0]} if hist else {"step": []})
-        write_json(
-            out / "gains.json",
-            {
-                "scenario": scn.name,
-                "law": law.name,
-                "tuned": law.as_dict(res.params),
-                "controller": {"observer_input": law.observer_input, "integral": law.integral},  # what the parameters were tuned with
-                "paper": as_dict(cands["paper"]),
-                "traditional": as_dict(cands["traditional"]),
-                "baselines": {k: as_dict(v) for k, v in cands.items() if k in ("random_search", "cma_es")},
-                "budget_evaluations": budget,
-                "steps": res.steps,
-                "restarts": res.restarts,
-                "screened_candidates": res.screened,
-                "tune_wall_s": tune_s,
-                "compile_s": res.compile_s,
-                "wall_s": wall,
-                "report": report,
-            },
-        )
+        write_json(out / "gains.json", run_.gains_json())
         save(cost_figure(hist), out / "cost.png")
         save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.params}), out / "responses.png")
         save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")

@@ -7,23 +7,9 @@ import time
 
 import numpy as np
 
-from jdsmc.cliargs import progress_bar, resume_command
+from jdsmc.cli.args import progress_bar, resume_command
 
-__all__ = ["run_tune", "table"]
-
-
-def table(report: dict) -> str:
-    """The held-out table: one row per candidate and model."""
-    agg = report["aggregate"] + (f" {report['cvar_alpha']:g}" if report["aggregate"] == "cvar" else "")
-    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"
-            f" | {'min disk':>8s} {'MIL met':>8s}"]
-    for r in report["rows"].values():
-        w = r["worst_point"]
-        where = f"{w['h_km']:.1f}, {w['mach']:.2f}"
-        rows.append(f"{r['gains']:10s} {r['model']:9s} | {r['cost']:9.4f} {r['cost_mean']:7.4f} |"
-                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}"
-                    + (f" | {r['margins']['min_disk_alpha']:8.3f} {r['margins']['n_meet_mil']:>3d}/{r['margins']['points']:<4d}" if "margins" in r else ""))
-    return "\n".join(rows)
+__all__ = ["run_tune"]
 
 
 def run_tune(args, scn) -> int:
@@ -84,7 +70,7 @@ def run_tune(args, scn) -> int:
     for i, row in enumerate(schedule_json(law, res.schedule, scn.T)["knots"]):
         q = float(np.exp(np.asarray(res.schedule.log_q)[i]))
         print(f"schedule knot {i} (Q {q / 1e3:6.2f} kPa): " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()))
-    print(table(report))
+    print(te.envelope_table(report))
     rows = report["rows"]
     m = "scheduled" if env.scheduled_model else "fixed"
     ratio = rows[f"schedule/{m}_model"]["cost"] / rows[f"fixed/{m}_model"]["cost"]

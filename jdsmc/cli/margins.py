@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cliargs import add_run_options, check_out_dir, dry_run, int_at_least, scenario_from_args
+from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, int_at_least, scenario_from_args
 
 __all__ = ["add_parser", "run", "summary"]
 

@@ -1,0 +1,54 @@
+"""``jdsmc simulate``: one seed of a scenario: trajectories, metrics and response plots."""
+
+from __future__ import annotations
+
+from jdsmc.budget import CSV_BYTES_PER_VALUE, PNG_BYTES
+from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, int_at_least, scenario_from_args
+
+__all__ = ["add_parser", "run", "params_text"]
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("simulate", help="simulate one seed of a scenario")
+    add_run_options(s, "paper-fig7")
+    s.add_argument("--seed", type=int_at_least(0, "seed", 2**32), default=0, help="Monte Carlo seed index for the random draws (default 0)")
+    s.set_defaults(run=run)
+
+
+def params_text(scn) -> str:
+    """The scenario's parameters as ``c1=5, c2=1, ...`` (plot titles)."""
+    return ", ".join(f"{k}={v:g}" for k, v in scn.law.as_dict(scn.params).items())
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from jdsmc.io import output_dir, write_csv, write_json
+    from jdsmc.montecarlo import check_trajectories, run_seed
+    from jdsmc.plots import response_figure, save
+
+    scn = scenario_from_args(args)
+    check_trajectories(scn, 1)
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
+    if args.dry_run:
+        return dry_run(scn, out, f"simulate seed {args.seed}")
+    runs = run_seed(scn, seed=args.seed)
+    with output_dir(out, "simulate", args.argv):
+        metrics = {}
+        print(f"scenario {scn.name}: {scn.description}")
+        print(f"law {scn.law.name} {scn.law.as_dict(scn.params)}  switching {scn.law.switching}")
+        for label, tr, m in runs:
+            m["diverged"] = bool(tr.diverged)
+            metrics[label] = m
+            names = ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e", "V", "gamma", "h")
+            cols = {f: np.asarray(getattr(tr, f)) for f in names if getattr(tr, f) is not None}
+            write_csv(out / f"trajectory_{label}.csv", cols)
+            save(response_figure(tr, [label], title=f"{scn.name}, {label} command, {params_text(scn)}"), out / f"response_{label}.png")
+            print(
+                f"  {label:5s} IAE {float(m['iae']):8.4f} deg s  steady rms(e) {float(m['rms_e_steady']):.4f} deg"
+                f"  TV(u)/s {float(m['tv_u_per_s']):8.3f} deg/s  max|u| {float(m['max_u']):7.3f} deg"
+                + ("  DIVERGED" if m["diverged"] else "")
+            )
+        write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "metrics": metrics})
+        print(f"wrote {out}/: trajectory_*.csv, metrics.json, response_*.png")
+    return 0

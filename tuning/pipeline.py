@@ -1,0 +1,111 @@
+"""The tune pipeline behind ``jdsmc tune``, callable from a script: tune, run the baselines at the
+same budget, judge every candidate on the held-out seeds (with margins), and for minimax the
+searched worst case; :meth:`TuneRun.gains_json` is what ``jdsmc tune`` writes as ``gains.json``."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from jdsmc.errors import ConfigError
+from jdsmc.scenario import Scenario
+from tuning.baselines import cma_es, random_search
+from tuning.optimize import TuneResult, tune
+from tuning.report import candidate, heldout_report, reference_candidates
+from tuning.worst import worst_case
+
+__all__ = ["TuneRun", "tune_and_judge"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneRun:
+    """One run of the pipeline.
+
+    Attributes:
+        scenario: the scenario tuned (its ``params`` the start).
+        result: the tuner's :class:`tuning.TuneResult`.
+        candidates: ``{name: params or (law, params)}``: ``tuned``, ``paper``, ``traditional`` and
+            the baselines run (``random_search``, ``cma_es``).
+        report: :func:`tuning.heldout_report`'s dictionary (``worst_case`` added per candidate for minimax).
+        tune_s: seconds spent in :func:`tuning.tune`; ``wall_s``: the whole pipeline.
+        notes: what was skipped and why (e.g. CMA-ES without its package).
+    """
+
+    scenario: Scenario
+    result: TuneResult
+    candidates: dict
+    report: dict
+    tune_s: float
+    wall_s: float
+    notes: tuple[str, ...] = ()
+
+    def gains_json(self) -> dict:
+        """The ``gains.json`` of ``jdsmc tune`` (keys of docs/design.md)."""
+        scn, res, law = self.scenario, self.result, self.scenario.law
+
+        def as_dict(cand) -> dict:
+            law_c, params = candidate(scn, cand)
+            return law_c.as_dict(params)
+
+        return {
+            "scenario": scn.name,
+            "law": law.name,
+            "tuned": law.as_dict(res.params),
+            "controller": {"observer_input": law.observer_input, "integral": law.integral},  # what the parameters were tuned with
+            "paper": as_dict(self.candidates["paper"]),
+            "traditional": as_dict(self.candidates["traditional"]),
+            "baselines": {k: as_dict(v) for k, v in self.candidates.items() if k in ("random_search", "cma_es")},
+            "budget_evaluations": res.evaluations,
+            "steps": res.steps,
+            "restarts": res.restarts,
+            "screened_candidates": res.screened,
+            "tune_wall_s": self.tune_s,
+            "compile_s": res.compile_s,
+            "wall_s": self.wall_s,
+            "report": self.report,
+        }
+
+
+def tune_and_judge(
+    scn: Scenario,
+    *,
+    steps: int | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    progress: Callable | None = None,
+    baselines: bool = True,
+    lag_margin: bool = True,
+) -> TuneRun:
+    """Tune ``scn`` (:func:`tuning.tune`, checkpointing into ``out``), then judge the result.
+
+    Args:
+        scn: the scenario; its ``params`` are the start, its ``[tuning]`` the problem.
+        steps: optimiser steps (default ``[tuning] steps``).
+        out: directory for ``checkpoint.npz`` (``None``: no checkpoint); ``resume`` continues from it.
+        progress: ``progress(step, steps, record)`` after each step.
+        baselines: also run random search and CMA-ES at the tuner's evaluation budget.
+        lag_margin: the lag margin of each candidate in the held-out report.
+
+    Returns:
+        A :class:`TuneRun`.
+    """
+    t0 = time.perf_counter()
+    res = tune(scn, steps=steps, out=out, resume=resume, progress=progress)
+    tune_s = time.perf_counter() - t0
+    cands = {"tuned": res.params, **reference_candidates(scn)}
+    notes = []
+    if baselines:  # they get what the restarts (and their scoring) used
+        cands["random_search"] = random_search(scn, res.evaluations).params
+        try:
+            cands["cma_es"] = cma_es(scn, res.evaluations).params
+        except ConfigError as err:
+            notes.append(f"{err}; CMA-ES skipped")
+    report = heldout_report(scn, cands, lag_margin=lag_margin)
+    if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
+        for name in ("tuned", "paper"):
+            law_c, params_c = candidate(scn, cands[name])
+            w = worst_case(scn, params_c, law=law_c)
+            report["candidates"][name]["worst_case"] = {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}
+    return TuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0, tuple(notes))
