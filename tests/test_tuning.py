@@ -266,3 +266,31 @@ def test_forward_mode_gradient_equals_reverse(scn):
     b = tune(scn, steps=3)
     np.testing.assert_allclose([h["grad_norm"] for h in a.history], [h["grad_norm"] for h in b.history], rtol=1e-9)
     np.testing.assert_allclose(a.z, b.z, rtol=1e-9)
+
+
+def test_tune_takes_any_optax_optimizer():
+    import optax
+
+    scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=3, train_seeds=2, restarts=1)), name="opt")
+    frozen = tune(scn, optimizer=optax.sgd(0.0))  # a zero step: the parameters stay where they started
+    assert scn.law.as_dict(frozen.params) == pytest.approx(scn.law.as_dict(scn.params), rel=1e-6)
+    moved = tune(scn, optimizer=optax.sgd(1.0))
+    assert scn.law.as_dict(moved.params) != pytest.approx(scn.law.as_dict(scn.params), rel=1e-3)
+
+
+def test_typed_results_read_as_their_json():
+    import json
+
+    import tuning
+    from jdsmc.io import to_jsonable
+
+    scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2)), name="typed")
+    rep = tuning.heldout_report(scn, {"paper": scn.params}, cells=("heldout/sign",), lag_margin=False)
+    assert isinstance(rep, tuning.HeldoutReport) and rep.candidates is rep["candidates"]
+    assert list(rep.to_json()) == ["banks", "switching", "candidates"] == list(rep)
+    assert json.loads(json.dumps(to_jsonable(rep))) == json.loads(json.dumps(to_jsonable(rep.to_json())))
+    w = tuning.worst_case(scn, starts=1, steps=1, grid=2, mc_seeds=2)
+    assert w.worst["found_by"] in ("ascent", "vertex", "grid", "sampled") and "grid_max" in w  # 2 axes: the grid is searched
+    assert "wall_s" not in w and dataclasses.replace(w, wall_s=1.0)["wall_s"] == 1.0  # an optional key appears once set
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        w.worst = {}

@@ -7,17 +7,22 @@
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search
-from tuning.compare import compare, comparison_markdown, law_scenario
+from tuning.compare import Comparison, compare, comparison_markdown, law_scenario
 from tuning.margin import lag_margin, time_domain_margins
 from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.pipeline import TuneRun, tune_and_judge
-from tuning.report import heldout_report, reference_candidates, robustness_condition
-from tuning.worst import worst_case
+from tuning.pareto import ParetoFront, pareto
+from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
+from tuning.worst import WorstCase, worst_case
 
 __all__ = [
     "BaselineResult",
+    "Comparison",
+    "HeldoutReport",
+    "ParetoFront",
+    "WorstCase",
     "NoBoundedRunError",
     "TuneInterrupted",
     "TuneResult",
@@ -30,6 +35,7 @@ __all__ = [
     "heldout_report",
     "lag_margin",
     "margins",
+    "pareto",
     "time_domain_margins",
     "random_search",
     "reference_candidates",

@@ -11,6 +11,7 @@ lowest held-out cost among the tuned laws, computed here, never written by hand.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -19,12 +20,13 @@ import numpy as np
 from jdsmc import laws as law_registry
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
+from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es
 from tuning.optimize import NoBoundedRunError, tune
 from tuning.report import heldout_report
 
-__all__ = ["compare", "law_scenario", "require_one_point", "DEFAULT_LAWS", "comparison_markdown"]
+__all__ = ["Comparison", "compare", "law_scenario", "require_one_point", "DEFAULT_LAWS", "comparison_markdown"]
 
 DEFAULT_LAWS = ("improved", "traditional", "power_rate", "super_twisting", "pid")
 
@@ -49,6 +51,31 @@ def require_one_point(scn: Scenario, what: str) -> None:
                           " remove [envelope], or tune over the envelope with jdsmc tune")
 
 
+@dataclasses.dataclass(frozen=True)
+class Comparison(Result):
+    """:func:`compare`'s result, written as ``comparison.json``.
+
+    Attributes:
+        rows: per candidate (``paper``, each law, ``law/cma_es``): held-out cost, IAE and TV(u)/s
+            per command, max |u|, saturated fraction, divergences, margins, parameters.
+        verdict: ``best`` law, ``best_candidate``, ``ranking``, ``per_law``, ``paper_cost`` and the
+            paired difference to the runner-up (computed, never written by hand).
+        wall_s: seconds per law; ``total_wall_s``: the whole comparison (set by the CLI).
+    """
+
+    scenario: str
+    steps: int
+    restarts: int
+    train_seeds: int
+    heldout_seeds: int
+    banks: dict
+    rows: dict
+    verdict: dict
+    wall_s: dict
+    not_tuned: dict
+    total_wall_s: float | None = optional()
+
+
 def compare(
     scn: Scenario,
     laws=DEFAULT_LAWS,
@@ -56,7 +83,7 @@ def compare(
     steps: int | None = None,
     cma: bool = True,
     progress: Callable[[str], None] | None = None,
-) -> dict:
+) -> Comparison:
     """Tune each of ``laws`` on ``scn`` (and run CMA-ES at the same budget), evaluate every result
     and the scenario's parameters on the held-out seeds; return the comparison (module docstring)."""
     require_one_point(scn, "compare")
@@ -90,7 +117,7 @@ def compare(
         b = np.asarray(report["candidates"][per_law[ranking[1]]]["heldout/sign"]["per_seed_cost"])
         d = (b - a)[np.isfinite(a) & np.isfinite(b)]
         paired = {"runner_up": ranking[1], "mean_diff": float(d.mean()), "two_se": float(2 * d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else None}
-    return {
+    return Comparison(**{
         "scenario": scn.name,
         "steps": steps,
         "restarts": scn.tuning.restarts,
@@ -109,7 +136,7 @@ def compare(
         },
         "wall_s": walls,
         "not_tuned": failed,
-    }
+    })
 
 
 def _tune_each(scn, laws, steps, cma, candidates, walls, failed, say) -> None:

@@ -36,6 +36,7 @@ from jdsmc.envelope import heldout_points, point_params, point_plants, training_
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, seed_indices, seed_keys
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
@@ -45,7 +46,7 @@ from tuning.optimize import NoBoundedRunError, check_tune, checkpoint_meta, desc
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 
-__all__ = ["envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
+__all__ = ["EnvelopeReport", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -250,7 +251,21 @@ def _margins_summary(m: dict) -> dict:
             "points": int(m["stable"].size), "per_point_disk_alpha": m["disk_alpha"].tolist()}
 
 
-def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None) -> dict:
+@dataclasses.dataclass(frozen=True)
+class EnvelopeReport(Result):
+    """:func:`envelope_report`'s result (gains.json's ``report`` of an envelope tune): the held-out
+    ``points`` (h, M, Q), ``seeds``, the ``aggregate`` (and ``cvar_alpha``), per candidate and model
+    a row (cost, mean, worst point, divergences, per-point means, margins), and the schedules' JSON."""
+
+    points: dict
+    seeds: int
+    aggregate: str
+    cvar_alpha: float
+    rows: dict
+    schedule_json: dict
+
+
+def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None) -> EnvelopeReport:
     """Every candidate (parameters or a schedule) on the held-out points x held-out seeds, with
     ``sign``, under the scheduled and the fixed model: the scenario's aggregate over all (point,
     seed) pairs, the mean, the worst point's mean, divergences, and the per-point means."""
@@ -273,9 +288,9 @@ def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None
                 "n_diverged": int(div.sum()), "runs": int(div.size * len(scn.commands)), "per_point_mean": point_mean.tolist(),
                 "margins": _margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled)),
             }
-    return {"points": {"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, "seeds": n,
-            "aggregate": t.aggregate, "cvar_alpha": t.cvar_alpha, "rows": rows,
-            "schedule_json": {k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)}}
+    return EnvelopeReport(points={"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, seeds=n,
+                          aggregate=t.aggregate, cvar_alpha=t.cvar_alpha, rows=rows,
+                          schedule_json={k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)})
 
 
 def envelope_table(report: dict) -> str:

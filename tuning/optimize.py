@@ -45,7 +45,7 @@ from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
 
-__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune", "checkpoint_meta"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune", "checkpoint_meta", "default_optimizer"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -62,7 +62,9 @@ def anneal_width(step, steps: int, start: float, final: float):
     return start * (final / start) ** frac
 
 
-def _optimizer(spec, steps: int) -> optax.GradientTransformation:
+def default_optimizer(spec, steps: int) -> optax.GradientTransformation:
+    """Adam on a cosine-decayed step size (``[tuning] lr`` down to 10 %), the gradient clipped to
+    ``clip_norm``, non-finite updates skipped (up to 10 in a row)."""
     sched = optax.cosine_decay_schedule(spec.lr, decay_steps=max(1, steps), alpha=0.1)
     return optax.apply_if_finite(
         optax.chain(optax.clip_by_global_norm(spec.clip_norm), optax.adam(sched)), max_consecutive_errors=10
@@ -126,19 +128,21 @@ def margin_penalty(scn: Scenario):
     return penalty
 
 
-def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None) -> TuningStep:
+def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None,
+              optimizer: optax.GradientTransformation | None = None) -> TuningStep:
     """Build the tuning step for ``scn`` on the training seeds, jitted once. ``obj`` (default the
     scenario's objective) may carry one set of weights per row (leaves with a leading axis, as
     :func:`tuning.pareto.pareto` uses): then row ``i`` descends on objective ``i``. ``loss(z, law,
     exp, obj, key, seeds) -> (cost, terms)`` replaces the scenario's cost of the law's parameters
-    at ``z`` (the envelope tuner's schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``."""
+    at ``z`` (the envelope tuner's schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``.
+    ``optimizer`` replaces the default (:func:`default_optimizer`)."""
     spec = scn.tuning
     exp = experiment(scn)
     obj = objective(scn, len(train_seeds)) if obj is None else obj
     law = tuning_law(scn)
     upper = tuning_bounds(law, spec.g_max)
     T = scn.T
-    opt = _optimizer(spec, steps)
+    opt = default_optimizer(spec, steps) if optimizer is None else optimizer
     mesh = seed_mesh()
     seeds = jnp.asarray(train_seeds, jnp.uint32)
     if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
@@ -469,6 +473,7 @@ def tune(
     resume: bool = False,
     progress: Callable[[int, int, dict], None] | None = None,
     stop_after: int | None = None,
+    optimizer: optax.GradientTransformation | None = None,
 ) -> TuneResult:
     """Tune the parameters of ``scn``'s law (defaults from its ``[tuning]`` section; start from
     its parameters, or ``init``).
@@ -477,7 +482,8 @@ def tune(
     ``resume=True`` continues from it. ``stop_after`` ends the run early after that many steps
     (checkpointed), as an interruption would. Ctrl-C saves a checkpoint and raises
     :class:`TuneInterrupted`. Raises :class:`NoBoundedRunError` when every training run diverges at
-    the final point.
+    the final point. ``optimizer``: any optax ``GradientTransformation`` applied to the restarts'
+    unconstrained parameters (default :func:`default_optimizer`; a checkpoint records which was used).
     """
     spec = scn.tuning
     steps = spec.steps if steps is None else steps
@@ -487,12 +493,14 @@ def tune(
     M = spec.restarts
     key = scn.key(spec.seed)
     train = np.arange(n_train)
-    ts = make_step(scn, train, key, steps)
+    ts = make_step(scn, train, key, steps, optimizer=optimizer)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
     Z0, screened = restart_starts(scn, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = checkpoint_meta(scn, steps, n_train, init)
+    if optimizer is not None:  # its state has another shape: a checkpoint of one cannot resume the other
+        meta["optimizer"] = "custom"
     Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)
     runs = n_train * len(scn.commands)
     if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):

@@ -27,6 +27,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.montecarlo import monte_carlo
+from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.objective import objective
 from tuning.optimize import check_tune, descend, make_step
@@ -34,7 +35,7 @@ from tuning.params import tuning_bounds
 from tuning.report import candidate_margins, reference_candidates
 from tuning.restarts import weight_starts
 
-__all__ = ["pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
+__all__ = ["ParetoFront", "pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
 
 def default_weights(n: int = 12) -> tuple[float, ...]:
@@ -155,7 +156,27 @@ def _judge_rows(scn: Scenario, law, weights, params, Z0, budget: int, cma: bool,
         say(f"CMA-ES: {len(weights)} weights x {budget} evaluations in {time.perf_counter() - t0:.1f} s")
 
 
-def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> dict:
+@dataclasses.dataclass(frozen=True)
+class ParetoFront(Result):
+    """:func:`pareto`'s result, written as ``pareto.json``: per method (``gradient``, ``cma_es``)
+    its ``rows`` (one per weight: IAE, TV(u)/s, divergences, margins, parameters), the indices of
+    its non-dominated ``front``, its ``hypervolume`` from ``reference_point`` (and the gradient's
+    ``knee``); ``references``: the paper's and the traditional gains, each with the front points
+    that dominate it."""
+
+    scenario: str
+    law: str
+    weights: list
+    steps: int
+    budget_per_weight: int
+    gradient_wall_s: float
+    reference_point: dict
+    references: dict
+    methods: dict
+    wall_s: float | None = optional()
+
+
+def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> ParetoFront:
     """The front of the module docstring; the dictionary written as ``pareto.json``."""
     from tuning.compare import require_one_point
 
@@ -191,4 +212,4 @@ def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool =
         q = np.array([r["iae"], r["tv_u_per_s"]])
         dom = [int(i) for i in g["front"] if np.all(pts["gradient"][i] <= q) and np.any(pts["gradient"][i] < q)]
         r["dominated_by"] = dom
-    return out
+    return ParetoFront(**out)

@@ -22,11 +22,12 @@ from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
 from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning import margin
 from tuning.objective import aggregate_np, evaluate_cost
 
-__all__ = ["heldout_report", "robustness_condition", "reference_candidates", "candidate"]
+__all__ = ["HeldoutReport", "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
 
 
 def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, object]]:
@@ -56,9 +57,25 @@ def candidate(scn: Scenario, cand) -> tuple[Law, object]:
     return scn.law, cand
 
 
+@dataclasses.dataclass(frozen=True)
+class HeldoutReport(Result):
+    """:func:`heldout_report`'s result (``report.json`` / gains.json's ``report``).
+
+    Attributes:
+        banks: ``{"train": [first, last], "heldout": [first, last]}`` seed indices.
+        switching: ``{"smooth": [kind, width], "sign": ["sign", width]}``.
+        candidates: per candidate: ``law``, ``gains``, cells ``"heldout/sign"`` etc. (cost,
+            cost_mean, per_seed_cost, n_diverged, metrics), ``margins``, ``lag_margin``.
+    """
+
+    banks: dict
+    switching: dict
+    candidates: dict
+
+
 def heldout_report(
     scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
-) -> dict:
+) -> HeldoutReport:
     """For each candidate (parameters of the scenario's law, or ``(law, params)``): cost and
     metrics on train and held-out seeds, smoothed and ``sign``; with ``lag_margin``, its lag
     margin on the held-out seeds (:func:`tuning.margin.lag_margin`). ``cells`` restricts the
@@ -99,7 +116,7 @@ def heldout_report(
             entry["lag_margin"] = margin.lag_margin(scn, law, params, banks["heldout"], key=key)
         entry["margins"] = candidate_margins(scn, law, params)
         report["candidates"][name] = entry
-    return report
+    return HeldoutReport(**report)
 
 
 def candidate_margins(scn: Scenario, law: Law, params) -> dict:

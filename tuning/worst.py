@@ -36,11 +36,12 @@ from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, cvar
 from jdsmc.montecarlo import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
+from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import evaluate, objective, run_costs
 
-__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
+__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "WorstCase", "PLANT_AXES"]
 
 #: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
 #: :func:`jdsmc.disturbance.plant_axes`).
@@ -174,6 +175,34 @@ def check_worst_size(scn: Scenario, starts: int, seeds: int) -> None:
                    "use fewer --starts or --seeds")
 
 
+@dataclasses.dataclass(frozen=True)
+class WorstCase(Result):
+    """:func:`worst_case`'s result; ``to_json()`` less ``paths``/``costs`` (and with
+    ``ascent_paths``) is ``worst.json``. ``worst`` is the highest cost among every point evaluated
+    with ``sign`` (``found_by``: ascent, vertex, grid or sampled); ``vertex_max``, ``grid_max`` and
+    the ascent's comparison with it exist where the set has at most 3 axes."""
+
+    scenario: str
+    law: str
+    params: dict
+    uncertainty_set: dict
+    random_parts: str
+    ascent: dict
+    evaluations: dict
+    vertex_max: dict | None = optional()
+    grid_max: dict | None = optional()
+    ascent_reached_grid_max: bool | None = optional()
+    ascent_minus_grid_max_rel: float | None = optional()
+    monte_carlo: dict | None = None
+    sampled: dict | None = None
+    worst: dict | None = None
+    slice: dict | None = None
+    sampling_misses_by_rel: float | None = None
+    paths: list | None = None
+    costs: list | None = None
+    wall_s: float | None = optional()
+
+
 def worst_case(
     scn: Scenario,
     params=None,
@@ -186,7 +215,7 @@ def worst_case(
     grid: int = 9,
     mc_seeds: int = 256,
     seed: int = 0,
-) -> dict:
+) -> WorstCase:
     """The worst case of ``params`` (default the scenario's) of ``law`` (default the scenario's)
     over ``U`` (module docstring). Returns the dictionary written as ``worst.json``; its ``"paths"``
     (ascent paths) and ``"costs"`` entries are for the figure."""
@@ -282,7 +311,7 @@ def worst_case(
         partial["worst_so_far"] = {"point": uset.named(np.asarray(v, float)), "cost_sign": cost, "found_by": source}
         raise Interrupted(f"interrupted after the {', '.join(dict.fromkeys(f[0] for f in found))} evaluations", partial=partial) from None
     out["paths"], out["costs"] = paths.tolist(), costs.tolist()
-    return out
+    return WorstCase(**out)
 
 
 def _slice(cost_sign, v, uset: UncertaintySet, n: int, side: int = 15) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from jdsmc.cli.args import (
@@ -68,7 +69,7 @@ def run(args) -> int:
 
     with saving_partial(out, "compare", getattr(args, "argv", None)):
         result = compare(scn, names, steps=steps, cma=not args.no_cma, progress=progress)
-    result["total_wall_s"] = time.perf_counter() - t0
+    result = dataclasses.replace(result, total_wall_s=time.perf_counter() - t0)
     with output_dir(out, "compare", getattr(args, "argv", None)):
         write_json(out / "comparison.json", result)
         with atomic_path(out / "comparison.md") as tmp, open(tmp, "w", encoding="utf-8") as f:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, positive_int, saving_partial, scenario_from_args
@@ -55,7 +56,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     with saving_partial(out, "pareto", getattr(args, "argv", None)):
         res = pareto(scn, weights, steps=args.steps, cma=not args.no_cma, progress=lambda line: print(line, flush=True))
-    res["wall_s"] = time.perf_counter() - t0
+    res = dataclasses.replace(res, wall_s=time.perf_counter() - t0)
     g = res["methods"]["gradient"]
     knee = g["rows"][g["knee"]]
     with output_dir(out, "pareto", getattr(args, "argv", None)):

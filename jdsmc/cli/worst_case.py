@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from jdsmc.cli.args import (
@@ -52,7 +53,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     with saving_partial(out, "worst-case", getattr(args, "argv", None)):
         res = worst_case(scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
-    res["wall_s"] = time.perf_counter() - t0
+    res = dataclasses.replace(res, wall_s=time.perf_counter() - t0)
     with output_dir(out, "worst-case", getattr(args, "argv", None)):
         save(worst_figure(res), out / "worst.png")
         write_json(out / "worst.json", {k: v for k, v in res.items() if k not in ("paths", "costs")} | {"ascent_paths": res["paths"]})
