@@ -12,8 +12,8 @@ from tuning.margin import lag_margin, time_domain_margins
 from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
-from tuning.pipeline import TuneRun, tune_and_judge
 from tuning.pareto import ParetoFront, pareto
+from tuning.pipeline import TuneRun, tune_and_judge
 from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
 from tuning.worst import WorstCase, worst_case
 
