@@ -1,4 +1,4 @@
-"""Two processes as one run (issue 15): jax.distributed against one process, on this machine.
+"""Two processes as one run: jax.distributed against one process, on this machine.
 
     python benchmarks/distributed.py [--seeds 16384] [--scenario robust]
 

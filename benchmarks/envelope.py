@@ -1,4 +1,4 @@
-"""Throughput over the flight envelope (issue 14): points x seeds against one point's Monte Carlo.
+"""Throughput over the flight envelope: points x seeds against one point's Monte Carlo.
 
     python benchmarks/envelope.py [--points 16] [--seeds 64] [--json results/envelope_cpu.json]
 

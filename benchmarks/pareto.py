@@ -1,4 +1,4 @@
-"""The Pareto run's cost (issue 13): 12 weights in one vmapped run against one default tune.
+"""The Pareto run's cost: 12 weights in one vmapped run against one default tune.
 
     python benchmarks/pareto.py [--json results/pareto_cpu.json]
 

@@ -1,4 +1,4 @@
-"""GPU-sized benchmarks in one command: ``jdsmc bench --suite gpu`` (issue 15, item 4).
+"""GPU-sized benchmarks in one command: ``jdsmc bench --suite gpu`` (item 4).
 
     jdsmc bench --suite gpu [--small] [--json results/suite_<device>.json]
 

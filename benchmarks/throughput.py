@@ -1,6 +1,6 @@
 """Monte Carlo throughput: JAX vs a plain NumPy loop, NumPy vectorised over seeds, and Numba.
 
-Workload (issue 5): the `robust` scenario's dynamics — sine command, slow + white (0.1 deg)
+Workload: the `robust` scenario's dynamics — sine command, slow + white (0.1 deg)
 disturbance, a perturbed true plant per seed, 20 deg saturation, `sign` switching — N steps at
 T = 5 ms, B seeds, float32. Every implementation returns IAE and TV(u) per seed, and they are
 checked against each other before anything is timed. Reported: seed-steps per second (median of

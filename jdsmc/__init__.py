@@ -30,9 +30,6 @@ try:
 except _metadata.PackageNotFoundError:  # imported from a source tree that was never installed
     __version__ = "0+unknown"
 
-#: Deprecated name of :func:`step_command` (kept so that existing scripts run).
-step = step_command
-
 __all__ = [
     "OperatingPoint",
     "operating_point",
@@ -67,7 +64,6 @@ __all__ = [
     "seed_trajectories",
     "simulate",
     "sine",
-    "step",
     "step_command",
     "switch",
     "__version__",

@@ -20,7 +20,7 @@ from jdsmc.errors import ConfigError, concrete
 from jdsmc.plant import zoh
 from jdsmc.schema import check_number, key, nonneg, number, positive
 
-__all__ = ["Reference", "CommandSpec", "sine", "step_command", "step", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL"]
+__all__ = ["Reference", "CommandSpec", "sine", "step_command", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL"]
 
 COMMANDS = ("sine", "step")
 
@@ -78,10 +78,6 @@ def step_command(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_
     if filtered:
         return prefilter(r, T, omega_n=omega_n)
     return Reference(r, jnp.zeros_like(r))
-
-
-#: Deprecated name of :func:`step_command`.
-step = step_command
 
 
 def from_arrays(r, rd=None, *, T=None) -> Reference:

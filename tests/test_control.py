@@ -22,7 +22,7 @@ DP = discretize(PitchPlant(), 0.005)
     ],
 )
 def test_gain_ranges(field, value, match):
-    kw = dict(PAPER_IMPROVED)
+    kw = PAPER_IMPROVED.as_dict()
     kw[field] = value
     with pytest.raises(ConfigError, match=match):
         Gains(**kw)
@@ -54,7 +54,7 @@ def test_gains_from_traced_values():
 
 def test_from_dict_reports_unknown_and_missing():
     with pytest.raises(ConfigError, match=r"unknown gain 'c3' \(did you mean 'c1'\?\)|unknown gain 'c3' \(did you mean 'c2'\?\)"):
-        Gains.from_dict({**PAPER_IMPROVED, "c3": 1.0})
+        Gains.from_dict({**PAPER_IMPROVED.as_dict(), "c3": 1.0})
     with pytest.raises(ConfigError, match="missing gain"):
         Gains.from_dict({"c1": 1.0})
 

@@ -218,7 +218,7 @@ def _constructors() -> dict:
         "Uncertainty.lag_tau": lambda v: jdsmc.Uncertainty(lag_tau=v),
         "discretize.T": lambda v: jdsmc.discretize(jdsmc.PitchPlant(), v),
         "sine.N": lambda v: jdsmc.sine(v, 0.005),
-        "step.T": lambda v: jdsmc.step(30, v),
+        "step.T": lambda v: jdsmc.step_command(30, v),
         "simulate.div_limit": lambda v: sim(div_limit=v),
         "simulate.x0": lambda v: sim(x0=v),
         "simulate.r": lambda v: sim(r=v),

@@ -147,4 +147,4 @@ def test_top_level_api():
         assert hasattr(jdsmc, name), name
     assert isinstance(jdsmc.PAPER_IMPROVED, jdsmc.Gains)
     assert jdsmc.__version__ and jdsmc.__version__ != "0+unknown"
-    assert jdsmc.step is jdsmc.step_command  # the old name keeps working
+    assert not hasattr(jdsmc, "step")  # one name per concept: step_command

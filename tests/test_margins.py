@@ -5,6 +5,7 @@ import json
 import math
 import warnings
 
+import control  # python-control, in the [test] extra: the margins are checked against it in CI too
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -17,7 +18,6 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import Law, Param, Signals, make_params_type
 from jdsmc.margins import alpha_for, design_loop, linearize, soft_disk_margin, stability_margins
 
-control = pytest.importorskip("control")
 T = 0.005
 
 

@@ -18,14 +18,14 @@ def test_sine_and_step():
     t = np.arange(2000) * T
     np.testing.assert_allclose(ref.r, 0.5 * np.sin(np.pi * t), atol=1e-12)
     np.testing.assert_allclose(ref.rd, 0.5 * np.pi * np.cos(np.pi * t), atol=1e-12)
-    st = jdsmc.step(100, T, amplitude=1.0, t_step=0.1)
+    st = jdsmc.step_command(100, T, amplitude=1.0, t_step=0.1)
     assert float(st.r[19]) == 0.0 and float(st.r[20]) == 1.0
     np.testing.assert_array_equal(st.rd, 0.0)
 
 
 def test_prefilter_is_critically_damped_and_consistent():
     n = 2000
-    pf = jdsmc.step(n, T, amplitude=1.0, t_step=1.0, filtered=True)
+    pf = jdsmc.step_command(n, T, amplitude=1.0, t_step=1.0, filtered=True)
     r, rd = np.asarray(pf.r), np.asarray(pf.rd)
     assert r[:199].max() == 0.0
     assert r.max() <= 1.0 + 1e-12  # no overshoot

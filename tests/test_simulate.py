@@ -34,7 +34,7 @@ def _random_gains(rng, T):
 @pytest.mark.parametrize("which", ["paper", "traditional", "random0", "random1", "random2"])
 def test_matches_numpy_reference_pitch(which):
     rng = np.random.default_rng(abs(sum(map(ord, which))) + 11)
-    gains = {"paper": Gains(**PAPER_IMPROVED), "traditional": Gains(**PAPER_TRADITIONAL)}.get(which) or _random_gains(rng, T)
+    gains = {"paper": PAPER_IMPROVED, "traditional": PAPER_TRADITIONAL}.get(which) or _random_gains(rng, T)
     ref = jdsmc.sine(N, T)
     d = 0.5 + 0.5 * np.sin(np.pi * np.arange(N) * T) + 0.1 * rng.standard_normal(N)
     worst = _compare(DP, DP, gains, ref.r, ref.rd, d, [-3.0, 0.0])
@@ -44,9 +44,9 @@ def test_matches_numpy_reference_pitch(which):
 def test_matches_numpy_reference_with_model_error():
     true = jdsmc.perturb(PitchPlant(), a21=1.3, a22=0.5, b2=0.8)
     dpt = discretize(true, T)
-    ref = jdsmc.step(N, T)
+    ref = jdsmc.step_command(N, T)
     d = 0.3 * np.ones(N)
-    worst = _compare(DP, dpt, Gains(**PAPER_IMPROVED), ref.r, ref.rd, d, [-3.0, 0.0], plant=dpt)
+    worst = _compare(DP, dpt, PAPER_IMPROVED, ref.r, ref.rd, d, [-3.0, 0.0], plant=dpt)
     assert worst <= 1e-9, worst
 
 
@@ -57,14 +57,14 @@ def test_matches_numpy_reference_textbook_plant():
     ref = jdsmc.sine(n, Tm, amplitude=1.0, frequency_hz=1.0)
     rng = np.random.default_rng(3)
     d = 0.05 * rng.standard_normal(n)
-    for gains in (Gains(15.0, 5.0, 30.0, 2.0, 0.8), Gains(**PAPER_TRADITIONAL)):
+    for gains in (Gains(15.0, 5.0, 30.0, 2.0, 0.8), PAPER_TRADITIONAL):
         worst = _compare(dp, dp, gains, ref.r, ref.rd, d, [0.5, 0.0])
         assert worst <= 1e-9, worst
 
 
 def test_jit_equals_no_jit():
     ref = jdsmc.sine(60, T)
-    g = Gains(**PAPER_IMPROVED)
+    g = PAPER_IMPROVED
     a = jdsmc.simulate(DP, g, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], switching="tanh", width=0.1)
     with jax.disable_jit():
         b = jdsmc.simulate(DP, g, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], switching="tanh", width=0.1)
@@ -87,7 +87,7 @@ def test_vmap_over_gains_matches_loop():
 
 def test_traditional_is_the_special_case():
     ref = jdsmc.sine(400, T)
-    tr = jdsmc.simulate(DP, Gains(**PAPER_TRADITIONAL), r=ref.r, rd=ref.rd, d=0.3 * np.ones(400), x0=[-3.0, 0.0])
+    tr = jdsmc.simulate(DP, PAPER_TRADITIONAL, r=ref.r, rd=ref.rd, d=0.3 * np.ones(400), x0=[-3.0, 0.0])
     np.testing.assert_array_equal(tr.dhat, 0.0)
     np.testing.assert_array_equal(tr.theta, 0.0)
 
@@ -95,7 +95,7 @@ def test_traditional_is_the_special_case():
 def test_actuator_saturation_and_rate_limit():
     ref = jdsmc.sine(400, T)
     act = jdsmc.Actuator(limit=2.0, rate_limit=100.0)
-    tr = jdsmc.simulate(DP, Gains(**PAPER_IMPROVED), r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], actuator=act)
+    tr = jdsmc.simulate(DP, PAPER_IMPROVED, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], actuator=act)
     ua = np.asarray(tr.u_applied)
     assert np.max(np.abs(ua)) <= 2.0 + 1e-12
     assert np.max(np.abs(np.diff(ua))) <= 100.0 * T + 1e-12
@@ -120,8 +120,8 @@ def test_actuator_lag_zoh_matches_scipy():
     np.testing.assert_allclose(tp.Fd, Fs[:, 1], rtol=1e-12, atol=1e-14)
     # the lagged loop runs and stays close to the ideal one for a fast actuator
     ref = jdsmc.sine(1000, T)
-    ideal = jdsmc.simulate(DP, Gains(**PAPER_TRADITIONAL), r=ref.r, rd=ref.rd, x0=[-3.0, 0.0])
-    lag = jdsmc.simulate(DP, Gains(**PAPER_TRADITIONAL), r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], plant=p,
+    ideal = jdsmc.simulate(DP, PAPER_TRADITIONAL, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0])
+    lag = jdsmc.simulate(DP, PAPER_TRADITIONAL, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], plant=p,
                          actuator=jdsmc.Actuator(lag_tau=0.002))
     assert not bool(lag.diverged)
     assert np.max(np.abs(np.asarray(lag.alpha) - np.asarray(ideal.alpha))[500:]) < 0.05
@@ -130,7 +130,7 @@ def test_actuator_lag_zoh_matches_scipy():
 def test_divergence_is_flagged_and_state_stays_finite():
     ref = jdsmc.sine(2000, T)
     wrong = LinearPlant(PitchPlant().A, -PitchPlant().B)  # elevator sign reversed: unstable loop
-    tr = jdsmc.simulate(DP, Gains(**PAPER_IMPROVED), r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], plant=wrong)
+    tr = jdsmc.simulate(DP, PAPER_IMPROVED, r=ref.r, rd=ref.rd, x0=[-3.0, 0.0], plant=wrong)
     assert bool(tr.diverged)
     assert np.all(np.isfinite(np.asarray(tr.alpha)))
     assert np.max(np.abs(np.asarray(tr.alpha))) <= 90.0
@@ -151,7 +151,7 @@ def test_simulate_input_errors(kw, match):
     args = dict(r=np.zeros(10), rd=np.zeros(10))
     args.update(kw)
     with pytest.raises(ConfigError, match=match):
-        jdsmc.simulate(DP, Gains(**PAPER_IMPROVED), **args)
+        jdsmc.simulate(DP, PAPER_IMPROVED, **args)
 
 
 def test_simulate_rejects_infeasible_q():

@@ -1,9 +1,11 @@
 """Gain tuning for jdsmc: bijections, objective, optax loop, gradient-free baselines, report.
 
-    import jdsmc, tuning
-    scn = jdsmc.load_scenario("robust")
-    result = tuning.tune(scn)
-    report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)})
+    A session::
+
+        import jdsmc, tuning
+        scn = jdsmc.load_scenario("robust")
+        result = tuning.tune(scn)
+        report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)})
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search

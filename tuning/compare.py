@@ -57,7 +57,7 @@ class Comparison(Result):
 
     Attributes:
         rows: per candidate (``paper``, each law, ``law/cma_es``): held-out cost, IAE and TV(u)/s
-            per command, max |u|, saturated fraction, divergences, margins, parameters.
+            per command, ``max |u|``, saturated fraction, divergences, margins, parameters.
         verdict: ``best`` law, ``best_candidate``, ``ranking``, ``per_law``, ``paper_cost`` and the
             paired difference to the runner-up (computed, never written by hand).
         wall_s: seconds per law; ``total_wall_s``: the whole comparison (set by the CLI).

@@ -1,4 +1,4 @@
-"""The lag margin of a controller: how much unmodelled actuator lag it survives (issue 16).
+"""The lag margin of a controller: how much unmodelled actuator lag it survives.
 
 Definition: the largest first-order lag time constant ``tau`` of the true actuator (with the
 scenario's rate and position limits, the plant uncertainty and the disturbances as they are; a

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.laws import Law
-from jdsmc.metrics import cvar, tail_count
+from jdsmc.metrics import tail_count
 from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
@@ -40,6 +40,7 @@ __all__ = [
     "run_costs",
     "aggregate",
     "aggregate_np",
+    "aggregate_rule",
     "batch_cost",
     "evaluate",
     "evaluate_cost",
@@ -148,13 +149,20 @@ def run_costs(acc, exp: Experiment, obj: Objective):
     return weighted_cost(t, obj), {**terms, "diverged": jnp.sum(div)}
 
 
+def aggregate_rule(per_seed, how: str, tail: int | None, xp=jnp):
+    """The one aggregation rule over seeds, for JAX (``xp=jnp``, traceable) and NumPy (``xp=np``):
+    ``mean``, ``worst`` (the maximum) or ``cvar`` (the mean of the ``tail`` worst seeds)."""
+    if how == "mean":
+        return xp.mean(per_seed)
+    if how == "worst":
+        return xp.max(per_seed)
+    worst = jax.lax.top_k(per_seed, tail)[0] if xp is jnp else np.sort(per_seed)[-tail:]
+    return xp.mean(worst)
+
+
 def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
-    """``mean`` over seeds, or ``cvar``: the mean of the ``obj.tail`` worst seeds."""
-    if obj.aggregate == "mean":
-        return jnp.mean(per_seed)
-    if obj.aggregate == "worst":
-        return jnp.max(per_seed)
-    return jnp.mean(jax.lax.top_k(per_seed, obj.tail)[0])
+    """:func:`aggregate_rule` with the objective's aggregate and CVaR tail count."""
+    return aggregate_rule(per_seed, obj.aggregate, obj.tail)
 
 
 @jax.jit
@@ -186,10 +194,9 @@ def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | N
 
 
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
-    """:func:`aggregate` for concrete per-seed costs (NumPy)."""
-    if how == "worst":
-        return float(np.max(per_seed))
-    return float(np.mean(per_seed)) if how == "mean" else cvar(per_seed, alpha)
+    """:func:`aggregate_rule` for concrete per-seed costs (NumPy, float64), the CVaR tail from ``alpha``."""
+    x = np.asarray(per_seed, dtype=float).reshape(-1)
+    return float(aggregate_rule(x, how, tail_count(x.size, alpha), np))
 
 
 def tuning_law(scn: Scenario) -> Law:

@@ -53,7 +53,7 @@ __all__ = [
 
 #: Switching functions of docs/model.md §6; ``sign`` is the deployed law, the others are smooth (``width``).
 SWITCHING = ("sign", "sat", "tanh", "frac")
-#: What the SMC observer subtracts from its innovation (issue 16): ``commanded`` (the paper) or the
+#: What the SMC observer subtracts from its innovation: ``commanded`` (the paper) or the
 #: limiter's ``applied`` output.
 OBSERVER_INPUTS = ("commanded", "applied")
 #: ``always`` integrate the error (the paper); ``conditional``: not while the limiter is active.

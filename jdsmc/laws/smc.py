@@ -117,14 +117,6 @@ class Gains:
     def replace(self, **changes) -> Gains:
         return dataclasses.replace(self, **changes)
 
-    # A mapping view, so that scripts written for the old dict presets (``Gains(**PAPER_IMPROVED)``,
-    # ``dict(PAPER_IMPROVED)``) keep working now that the presets are Gains values.
-    def keys(self):
-        return GAIN_NAMES
-
-    def __getitem__(self, name: str):
-        return getattr(self, name)
-
 
 GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in Gains.PARAMS)
 

@@ -1,0 +1,115 @@
+"""The documentation is true and builds: the site builds strictly, its link check fails on a broken
+link, the README's Python example runs, the names docs/design.md and the README cite exist, and no
+user-facing page carries internal process words."""
+
+import importlib
+import re
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+USER_FACING = [ROOT / "README.md", ROOT / "CHANGELOG.md", ROOT / "benchmarks" / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def _build_module():
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        return importlib.import_module("build")
+    finally:
+        sys.path.pop(0)
+
+
+@pytest.mark.slow
+def test_docs_site_builds_with_warnings_as_errors(tmp_path):
+    proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build.py"), "--out", str(tmp_path / "site")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    site = tmp_path / "site"
+    for page in ("index", "model", "scenarios", "api", "reference", "benchmarks", "notebooks/gain_tuning"):
+        assert (site / f"{page}.html").exists(), page
+    ref = (site / "reference.html").read_text(encoding="utf-8")
+    for name in ("jdsmc.monte_carlo", "tuning.tune", "tuning.heldout_report", "tuning.margins", "jdsmc.laws.Law"):
+        assert f'id="{name}"' in ref, name  # every public function is in the API reference
+    assert (site / "_repo" / "docs" / "comparison" / "robust.png").exists()  # the figures come along
+
+
+def test_the_link_check_fails_on_broken_links(tmp_path):
+    build = _build_module()
+    site = build.Site()
+    page = ROOT / "docs" / "model.md"
+    site.markdown_html(page, "[ok](design.md) [gone](nope.md) [bad anchor](design.md#no-such-heading) ![fig](comparison/missing.png) `[code](x.md)`")
+    assert len(site.problems) == 3, site.problems
+    assert any("nope.md" in p for p in site.problems) and any("#no-such-heading" in p for p in site.problems)
+
+
+def test_every_docs_page_is_in_the_site():
+    build = _build_module()
+    listed = {(ROOT / src).resolve() for src, _, _ in build.PAGES}
+    pages = {p.resolve() for p in (ROOT / "docs").glob("*.md")}
+    assert pages <= listed, sorted(str(p) for p in pages - listed)
+
+
+def test_no_issue_numbers_or_process_words_in_user_facing_text():
+    bad = re.compile(r"\bissues? \d+|\bissue-\d+|\(issue\b|reliability round|\bthis round\b", re.I)
+    hits = [f"{p.relative_to(ROOT)}:{i + 1}: {line.strip()}" for p in USER_FACING for i, line in enumerate(p.read_text(encoding="utf-8").splitlines()) if bad.search(line)]
+    assert not hits, "\n".join(hits)
+
+
+def test_the_readme_stays_one_screen_of_essentials():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 200 and len(text) < 16_000
+    for command in re.findall(r"^\| `jdsmc ([a-z-]+)` \|", text, flags=re.M):  # the command table is complete
+        assert command in _commands()
+    assert set(re.findall(r"^\| `jdsmc ([a-z-]+)` \|", text, flags=re.M)) == set(_commands())
+
+
+def _commands() -> list[str]:
+    from jdsmc.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return list(sub.choices)
+
+
+def test_names_the_design_notes_cite_exist():
+    """Every dotted name in backticks in docs/design.md that starts with jdsmc. or tuning. resolves
+    to a module or an attribute (the notes follow the code)."""
+    text = (ROOT / "docs" / "design.md").read_text(encoding="utf-8")
+    missing = []
+    for name in sorted(set(re.findall(r"`((?:jdsmc|tuning)(?:\.[A-Za-z_]\w*)+)", text))):
+        parts = name.split(".")
+        for i in range(len(parts), 0, -1):  # the longest importable prefix, then attributes
+            try:
+                obj = importlib.import_module(".".join(parts[:i]))
+            except ImportError:
+                continue
+            try:
+                for attr in parts[i:]:
+                    obj = getattr(obj, attr)
+            except AttributeError:
+                missing.append(name)
+            break
+        else:
+            missing.append(name)
+    assert not missing, missing
+
+
+def test_paths_the_readme_cites_exist():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    for path in re.findall(r"\]\(([^)#:]+)", text):
+        assert (ROOT / path).exists(), path
+    for path in re.findall(r"^    ((?:jdsmc|tuning|benchmarks|docs|examples|tests)(?:/[\w.]*)*)/?\s", text, flags=re.M):
+        assert (ROOT / path).exists(), path
+
+
+@pytest.mark.slow
+def test_the_readme_python_example_runs(tmp_path, monkeypatch):
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    code = re.search(r"```python\n(.*?)```", text, flags=re.S).group(1)
+    assert len(code.strip().splitlines()) <= 22
+    f = tmp_path / "example.py"
+    f.write_text(code)
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(f), run_name="__main__")
