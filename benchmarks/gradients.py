@@ -57,7 +57,7 @@ def objective(scn, B: int):
     def f(z):
         return batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), key, seeds)[0]
 
-    return f, to_unconstrained(scn.gains, scn.T, 1.0)
+    return f, to_unconstrained(scn.params, scn.T, 1.0)
 
 
 def with_horizon(scn, N: int):
@@ -95,7 +95,7 @@ def main() -> None:
     for mode in ("rev", "fwd"):
         scn = base.replace(tuning=dataclasses.replace(base.tuning, grad_mode=mode))
         ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
-        zz = to_unconstrained(scn.gains, scn.T, 1.0)[None]  # one restart
+        zz = to_unconstrained(scn.params, scn.T, 1.0)[None]  # one restart
         args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args, None)  # no minimax population
         t0 = time.perf_counter()
         lowered = ts.update.lower(*args)

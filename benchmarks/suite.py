@@ -60,7 +60,7 @@ def run(small: bool = False) -> dict:
     for B in sizes["gradient"]:
         obj = objective(scn, B).replace(aggregate="mean", tail=None)
         seeds = shard_seeds(jnp.arange(B, dtype=jnp.uint32), seed_mesh())
-        z0 = to_unconstrained(scn.gains, scn.T, 1.0)
+        z0 = to_unconstrained(scn.params, scn.T, 1.0)
 
         def cost(z, obj=obj, seeds=seeds):
             return batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), key, seeds)[0]

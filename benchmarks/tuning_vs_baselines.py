@@ -42,10 +42,10 @@ def main() -> None:
         t0 = time.perf_counter()
         res = tuning.tune(scn)
         walls["gradient"].append(time.perf_counter() - t0)
-        found = {"gradient": res.gains}
+        found = {"gradient": res.params}
         for name, fn in (("random_search", tuning.random_search), ("cma_es", tuning.cma_es)):
             t0 = time.perf_counter()
-            found[name] = fn(scn, res.steps, seed=r).gains
+            found[name] = fn(scn, res.steps, seed=r).params
             walls[name].append(time.perf_counter() - t0)
         found["paper"] = PAPER_IMPROVED
         sign = scn.law.replace(switching="sign", width=t.width_final)

@@ -30,11 +30,11 @@ def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:
     """The runs of one paper figure: ``(label, gains, {command: (trajectory, metrics)})`` each."""
     scn = load_scenario(f"paper-fig{fig}")
     if scn.sweep is None:
-        return scn, [("", scn.gains, _run(scn, scn.gains))]
+        return scn, [("", scn.params, _run(scn, scn.params))]
     name, values = scn.sweep
     runs = []
     for v in values:
-        g = scn.gains.replace(**{name: v})
+        g = scn.params.replace(**{name: v})
         runs.append((f"{name} = {v:g}", g, _run(scn, g)))
     return scn, runs
 

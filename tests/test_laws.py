@@ -89,7 +89,7 @@ def test_registry_and_params():
     with pytest.raises(ConfigError, match=r"unknown parameter 'cc1' \(did you mean 'c1'\?\)"):
         laws.IMPROVED.params(cc1=1.0)
     assert jdsmc.PAPER_IMPROVED == laws.IMPROVED.params(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
-    assert dict(jdsmc.PAPER_TRADITIONAL) == {"c1": 5.0, "c2": 0.0, "q": 2.0, "eps": 1.0, "g": 0.0}
+    assert jdsmc.PAPER_TRADITIONAL.as_dict() == {"c1": 5.0, "c2": 0.0, "q": 2.0, "eps": 1.0, "g": 0.0}
 
 
 def test_traditional_law_equals_improved_with_zero_c2_g():

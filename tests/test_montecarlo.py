@@ -54,7 +54,7 @@ def test_vmap_consistency_of_rollout_seed(scn):
     exp = experiment(scn)
     assert exp.uncertain
     keys = seed_keys(jax.random.key(3), jnp.arange(5))
-    f = jax.jit(lambda k: rollout_seed(exp, scn.law, scn.gains, k))
+    f = jax.jit(lambda k: rollout_seed(exp, scn.law, scn.params, k))
     batched = jax.vmap(f)(keys)
     for i in range(5):
         # an unbatched call is a different XLA program (no SIMD lanes): equal to rounding

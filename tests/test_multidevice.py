@@ -40,7 +40,7 @@ SCRIPT = textwrap.dedent(
     from tuning.params import to_unconstrained
     loss = cost_fn(scn)
     seeds = shard_seeds(jnp.arange(8, dtype=jnp.uint32), seed_mesh())
-    hlo = jax.jit(jax.grad(loss)).lower(to_unconstrained(scn.gains, scn.T, 1.0), seeds).compile().as_text()
+    hlo = jax.jit(jax.grad(loss)).lower(to_unconstrained(scn.params, scn.T, 1.0), seeds).compile().as_text()
     print(json.dumps({"devices": jax.local_device_count(), "iae": res.per_seed["iae"].tolist(),
                       "alpha": np.asarray(tr.alpha).tolist(), "u": np.asarray(tr.u).tolist(), "z": t.z.tolist(),
                       "z_rev": t_rev.z.tolist(), "grad_hlo": hlo}))

@@ -28,7 +28,7 @@ def test_builtins_load():
     assert load_scenario("winged-cone-linear").plant.truth == "linear" and float(w.uncertainty.iyy) == 0.1
     f4 = load_scenario("paper-fig4")
     assert f4.sweep == ("g", (0.0, 0.3, 0.6, 0.95))
-    assert float(load_scenario("paper-fig7").gains.g) == 0.95
+    assert float(load_scenario("paper-fig7").params.g) == 0.95
 
 
 def test_file_scenario(tmp_path):

@@ -83,7 +83,7 @@ def test_short_run_decreases_training_cost(scn):
 
 def test_no_recompilation_after_first_step(scn):
     ts = make_step(scn, np.arange(4), jax.random.key(0), 10)
-    z = to_unconstrained(scn.gains, scn.T, 1.0)[None]  # one restart
+    z = to_unconstrained(scn.params, scn.T, 1.0)[None]  # one restart
     s = ts.init(z)
     z, s, _ = ts.step(z, s, jnp.asarray(0.5))
     n = ts.update._cache_size()
@@ -223,9 +223,9 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
     assert (scn.N < BLOCK) == (which == "tiny") and scn.N % BLOCK
     exp = experiment(scn)
     key = jax.random.key(5)
-    tr = rollout_seed(exp, scn.law, scn.gains, key)
+    tr = rollout_seed(exp, scn.law, scn.params, key)
     for remat in (False, True):
-        acc = rollout_seed_sums(exp, scn.law, scn.gains, key, remat=remat)
+        acc = rollout_seed_sums(exp, scn.law, scn.params, key, remat=remat)
         m = batch_metrics(tr, scn.T, steady_start=scn.steady_start, u_limit=20.0)
         for a, b in ((acc.iae, m["iae"]), (acc.ise, m["ise"]), (acc.tv_u, m["tv_u"]), (acc.effort, m["effort"])):
             np.testing.assert_allclose(a, b, rtol=1e-12)
@@ -238,7 +238,7 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
     from jdsmc.montecarlo import seed_inputs, seed_loop
     from jdsmc.simulate import array_draw
 
-    lp = seed_loop(exp, scn.law, scn.gains, key)
+    lp = seed_loop(exp, scn.law, scn.params, key)
     d, noise = seed_inputs(exp, key)
     arr = jax.vmap(lambda r, rd: rollout_sums(scn.law, lp, exp.x0, r, rd, *array_draw(d, noise), 20.0))(exp.r, exp.rd)
     for a, b in zip(arr, acc, strict=True):
@@ -254,7 +254,7 @@ def test_gradient_memory_does_not_grow_with_horizon(mode):
         f = cost_fn(s, seeds=8)
 
         g = jax.jacfwd(f) if mode == "fwd" else jax.grad(f)
-        temp.append(jax.jit(g).lower(to_unconstrained(s.gains, s.T, 1.0)).compile().memory_analysis().temp_size_in_bytes)
+        temp.append(jax.jit(g).lower(to_unconstrained(s.params, s.T, 1.0)).compile().memory_analysis().temp_size_in_bytes)
     # reverse mode keeps one carry per block (N / 128 of them): a few kB more, not 10x
     assert temp[1] < 1.25 * temp[0] + 64_000, temp
 

@@ -30,10 +30,6 @@ class BaselineResult:
     evaluations: int
     history: list[float]  # best-so-far cost after each batch
 
-    @property
-    def gains(self):
-        return self.params
-
 
 def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:
     """Best of ``budget`` log-uniform samples (the scenario's parameters are the first sample)."""

@@ -237,11 +237,6 @@ class TuneResult:
     screened: int = 0  # random candidates scored to pick the restarts' starting points
 
     @property
-    def gains(self):
-        """The tuned parameters (the SMC laws' name for them)."""
-        return self.params
-
-    @property
     def evaluations(self) -> int:
         """Objective evaluations spent on the training bank: steps x restarts, plus the scored
         candidates (the baselines' budget)."""

@@ -54,12 +54,12 @@ NOTEBOOKS = {
                  "from jdsmc.scenario import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
         ("code", "scn = load_scenario('robust')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8, restarts=2, restart_pool=4, validation_seeds=2))\n"
-                 "result = tuning.tune(scn)\nprint(result.gains.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
-        ("code", "report = tuning.heldout_report(scn, {'tuned': result.gains, **tuning.reference_candidates(scn)})\n"
+                 "result = tuning.tune(scn)\nprint(result.params.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
+        ("code", "report = tuning.heldout_report(scn, {'tuned': result.params, **tuning.reference_candidates(scn)})\n"
                  "for name, c in report['candidates'].items():\n"
                  "    print(f\"{name:12s} held-out cost sign {c['heldout/sign']['cost']:.4f}  smooth {c['heldout/smooth']['cost']:.4f}"
                  "  robustness condition holds: {c['robustness_condition']['holds']}\")"),
-        ("code", "responses_figure(scn, {'paper': tuning.reference_candidates(scn)['paper'], 'tuned': result.gains})"),
+        ("code", "responses_figure(scn, {'paper': tuning.reference_candidates(scn)['paper'], 'tuned': result.params})"),
     ],
     "robustness_montecarlo.ipynb": [
         ("md", "# Robustness Monte Carlo\nDistributions of metrics over seeds and plant samples, and the failure (divergence) rate "

@@ -26,7 +26,7 @@ __all__ = [
     "add_distributed",
     "scenario_from_args",
     "schedule_from_args",
-    "gains_from_file",
+    "params_from_file",
     "check_out_dir",
     "resume_command",
 ]
@@ -204,7 +204,7 @@ def scenario_from_args(args):
     if getattr(args, "from_file", None):
         if getattr(args, "params", None):
             raise ConfigError("--from and --params both give the parameters; give one")
-        law, params, sched = gains_from_file(args.from_file, dataclasses.replace(scn, law=law), law_given=bool(getattr(args, "law", None)))
+        law, params, sched = params_from_file(args.from_file, dataclasses.replace(scn, law=law), law_given=bool(getattr(args, "law", None)))
         if sched is not None:
             from jdsmc.schedule import schedule_params
 
@@ -219,10 +219,10 @@ def schedule_from_args(args, scn):
     """The gain schedule of ``--from``'s gains.json, or ``None`` (no ``--from``, or fixed gains)."""
     if not getattr(args, "from_file", None):
         return None
-    return gains_from_file(args.from_file, scn, law_given=True)[2]
+    return params_from_file(args.from_file, scn, law_given=True)[2]
 
 
-def gains_from_file(path, scn, *, law_given: bool = False):
+def params_from_file(path, scn, *, law_given: bool = False):
     """``(law, params, schedule or None)`` from a ``gains.json`` of ``jdsmc tune``: its law, its
     ``tuned`` parameters and, from an envelope tune, its ``schedule`` (:mod:`jdsmc.schedule`). A
     file of another law than the scenario's replaces the law (with the scenario's switching),

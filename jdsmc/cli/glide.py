@@ -22,7 +22,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from jdsmc.cli.args import gains_from_file
+    from jdsmc.cli.args import params_from_file
     from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.io import output_dir, write_json
     from jdsmc.plots import glide_figure, save
@@ -35,7 +35,7 @@ def run(args) -> int:
     own = not (args.law or args.params)
     cands = {"paper" if own else "given": (scn.law, scn.params)}
     if args.from_file:
-        law, fixed, sched = gains_from_file(args.from_file, scn, law_given=bool(args.law))
+        law, fixed, sched = params_from_file(args.from_file, scn, law_given=bool(args.law))
         cands["fixed"] = (law, fixed)
         if sched is not None:
             cands["schedule"] = (law, sched)
