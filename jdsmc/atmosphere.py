@@ -36,7 +36,16 @@ class OperatingPoint:
 
 
 def operating_point(h_km, mach) -> OperatingPoint:
-    """Air data at altitude ``h_km`` [km] and Mach ``mach`` (scalars or arrays, broadcast)."""
+    """Air data of the ICAO standard atmosphere at a flight condition (docs/model.md §11).
+
+    Args:
+        h_km: altitude [km], 0-81; a scalar or an array.
+        mach: Mach number; a scalar or an array broadcast against ``h_km``.
+
+    Returns:
+        An :class:`OperatingPoint` with ``rho`` [kg/m^3], ``a`` (speed of sound) [m/s], ``V`` [m/s]
+        and ``Q`` (dynamic pressure) [Pa], each of the broadcast shape.
+    """
     from ambiance import Atmosphere
 
     h, M = np.broadcast_arrays(np.asarray(h_km, dtype=float), np.asarray(mach, dtype=float))
@@ -55,8 +64,17 @@ def operating_point(h_km, mach) -> OperatingPoint:
 
 
 def operating_plant(h_km: float, mach: float, plant: PitchPlant | None = None) -> PitchPlant:
-    """``plant`` (default docs/model.md §2's coefficients) flown at ``(h_km, mach)``: its ``V`` and ``rho``
-    replaced by the operating point's."""
+    """The pitch plant flown at ``(h_km, mach)``: ``plant``'s coefficients with the operating point's
+    ``V`` and ``rho``.
+
+    Args:
+        h_km: altitude [km] (scalar).
+        mach: Mach number (scalar).
+        plant: the coefficients to fly (default: docs/model.md §2's :class:`PitchPlant`).
+
+    Returns:
+        A :class:`PitchPlant`.
+    """
     op = operating_point(h_km, mach)
     if op.h_km.ndim:
         raise ConfigError(f"operating_plant: one point at a time (got shape {op.h_km.shape}); vmap over the plants instead")

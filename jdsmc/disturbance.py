@@ -115,8 +115,19 @@ def disturbance_block(key: jax.Array, spec: Disturbance, b, T, gm_prev, dtype=No
 
 
 def sample_disturbance(key: jax.Array, spec: Disturbance, N: int, T, dtype=None) -> jax.Array:
-    """Draw ``d`` of shape (N,) in deg from ``key`` (one Monte Carlo seed): the blocks of
-    :func:`disturbance_block`, joined and cut to ``N``."""
+    """One seed's disturbance ``d``: white, slow and Gauss-Markov parts as ``spec`` declares, drawn in
+    blocks of 128 samples (:func:`disturbance_block`), joined and cut to ``N``.
+
+    Args:
+        key: the seed's PRNG key.
+        spec: the :class:`Disturbance`.
+        N: number of samples.
+        T: sampling time [s].
+        dtype: the result's dtype (default JAX's float).
+
+    Returns:
+        ``d`` [deg], shape (N,).
+    """
     dtype = dtype or jnp.result_type(float)
     blocks = -(-N // BLOCK)
     _, d = jax.lax.scan(
@@ -193,7 +204,16 @@ def plant_axes(plant) -> tuple[str, ...]:
 
 
 def sample_plant(key: jax.Array, plant, unc: Uncertainty):
-    """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its uncertain terms."""
+    """One true plant: the nominal ``plant`` with factors ``U(1 - p, 1 + p)`` on its uncertain terms.
+
+    Args:
+        key: the seed's PRNG key.
+        plant: the nominal plant (pitch, linear or the winged-cone vehicle).
+        unc: the :class:`Uncertainty` (relative half-widths ``p`` per coefficient).
+
+    Returns:
+        The perturbed plant, of the same kind as ``plant``.
+    """
     return plant_at(plant, unc, plant_point(key, len(plant_axes(plant))))
 
 

@@ -225,10 +225,19 @@ _rollout_seed_jit = jax.jit(rollout_seed)
 
 
 def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None = None, key=None, nominal: bool = True):
-    """Seed ``seed`` of ``scenario`` (the key ``fold_in(key, seed)``, ``key`` defaulting to the
-    scenario's ``[montecarlo] seed``), all commands: ``[(label, trajectory (N,), metrics)]``.
+    """One seed of a scenario, every command, with its full trajectories.
 
-    ``nominal=True`` keeps the nominal true plant (no plant sample): what a single response plot shows.
+    Args:
+        scenario: the :class:`Scenario`.
+        params: the law's parameters (default the scenario's).
+        seed: the seed index; its key is ``fold_in(key, seed)``.
+        law: the law (default the scenario's).
+        key: the root key (default ``scenario.key()``, from ``[montecarlo] seed``).
+        nominal: keep the nominal true plant (no plant sample), as a single response plot shows.
+
+    Returns:
+        ``[(label, trajectory, metrics)]`` per command: a :class:`Trajectory` of (N,) signals and
+        docs/model.md §7's metrics.
     """
     law, params = _law_and_params(scenario, law, params, "run_seed")
     check_trajectories(scenario, 1)
@@ -311,10 +320,19 @@ def _trajectories(exp: Experiment, law: Law, params, key, seeds):
 
 
 def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,), *, law: Law | None = None) -> Trajectory:
-    """Full trajectories of the given seed indices: signals (S, C, N), ``diverged`` (S, C).
+    """Full trajectories of the given seeds (every signal stored), for plots and checks.
 
-    The batch is padded (:data:`jdsmc.sharding.LANES`) so a seed's trajectory is bit-identical
-    whatever other seeds are asked for with it.
+    Args:
+        key: the root PRNG key; seed ``i`` uses ``fold_in(key, i)``.
+        scenario: the :class:`Scenario`.
+        params: the law's parameters (default the scenario's).
+        seeds: the seed indices (S of them).
+        law: the law (default the scenario's).
+
+    Returns:
+        A :class:`Trajectory` whose signals have shape (S, C, N) (C commands) and ``diverged`` (S, C).
+        The batch is padded to whole SIMD lanes, so a seed's trajectory is bit-identical whatever other
+        seeds are asked for with it.
     """
     law, params = _law_and_params(scenario, law, params, "seed_trajectories")
     check_key(key, "seed_trajectories")
@@ -357,11 +375,27 @@ def monte_carlo(
     chunk: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> MonteCarloResult:
-    """Run seeds ``start .. start + n_seeds - 1`` of ``scenario`` with ``law`` and ``params``.
+    """Monte Carlo over seeds ``start .. start + n_seeds - 1``: every command of the scenario, with
+    fresh disturbance, noise and plant samples per seed, metrics computed inside the scan.
 
-    Defaults come from the scenario (its law with its switching and width, its parameters,
-    ``[montecarlo] seeds``/``chunk``); to evaluate with exact switching pass
-    ``law=scenario.law.replace(switching="sign")``. ``progress(done, total)`` is called after each chunk.
+    Args:
+        key: the root PRNG key (``jax.random.key(0)`` or ``scenario.key()``); seed ``i`` uses
+            ``fold_in(key, i)``, so a seed's result does not depend on the batch, chunk or devices.
+        scenario: the :class:`Scenario`.
+        params: the law's parameters (default the scenario's).
+        n_seeds: number of seeds (default ``[montecarlo] seeds``).
+        law: the law (default the scenario's, with its switching and width); for the deployed law pass
+            ``scenario.law.replace(switching="sign")``.
+        start: the first seed index.
+        chunk: seeds per compiled batch (default ``[montecarlo] chunk``; bounds the memory).
+        progress: ``progress(done, total)``, called after each chunk.
+
+    Returns:
+        A :class:`MonteCarloResult`: ``per_seed`` metrics ``{name: (n_seeds, n_commands)}``,
+        ``diverged`` (n_seeds, n_commands) and ``summary`` per command and ``"all"``.
+
+    Raises:
+        ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary.
     """
     law, params = _law_and_params(scenario, law, params, "monte_carlo")
     check_key(key, "monte_carlo")

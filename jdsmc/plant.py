@@ -211,7 +211,16 @@ def zoh(A: jax.Array, Bs: jax.Array, T, *, norm_bound: float | None = None) -> t
 
 
 def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
-    """Exact ZOH discretisation of a continuous plant at sampling time ``T`` [s] (docs/model.md §2)."""
+    """Exact zero-order-hold discretisation of a continuous 2-state plant (docs/model.md §2).
+
+    Args:
+        plant: a :class:`PitchPlant` or :class:`LinearPlant`.
+        T: sampling time [s], > 0.
+
+    Returns:
+        A :class:`DiscretePlant` with ``G`` (2, 2), ``F`` (2,) and ``T``; differentiable in the plant's
+        coefficients and in ``T``.
+    """
     T = as_number("discretize: T", T, "the sampling time, a finite scalar > 0 s")
     vals = concrete(T)
     if vals is not None and vals[0].ndim:
@@ -223,10 +232,16 @@ def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
 
 
 def perturb(plant: PitchPlant | LinearPlant, a21=1.0, a22=1.0, b2=1.0) -> LinearPlant:
-    """Scale the stiffness ``A[1,0]``, damping ``A[1,1]`` and control ``B[1]`` entries.
+    """A plant with its stiffness ``A[1,0]``, damping ``A[1,1]`` and control ``B[1]`` entries scaled.
+    For a :class:`PitchPlant` these are exactly the factors on ``cma``, ``cmw`` and ``cmd`` (each entry
+    is linear in its coefficient), so one mechanism serves every 2-state plant.
 
-    For a :class:`PitchPlant` these are exactly the factors on ``cma``, ``cmw`` and ``cmd``
-    (each entry is linear in its coefficient), so one mechanism serves every 2-state plant.
+    Args:
+        plant: a :class:`PitchPlant` or :class:`LinearPlant`.
+        a21, a22, b2: the factors (scalars, traceable).
+
+    Returns:
+        A :class:`LinearPlant`.
     """
     A = jnp.asarray(plant.A)
     B = jnp.asarray(plant.B)

@@ -42,7 +42,17 @@ def _times(N: int, T) -> tuple[jax.Array, float]:
 
 
 def sine(N: int, T, *, amplitude=0.5, frequency_hz=0.5) -> Reference:
-    """``r = amplitude sin(2 pi f t)`` with the analytic rate. Default: ``0.5 sin(pi t)`` deg."""
+    """A sine command ``r = amplitude sin(2 pi f t)`` with its analytic rate (default ``0.5 sin(pi t)``).
+
+    Args:
+        N: number of samples.
+        T: sampling time [s].
+        amplitude: [deg].
+        frequency_hz: ``f`` [Hz]; at least 4 samples a period (``f T <= 0.25``) for a scenario.
+
+    Returns:
+        A :class:`Reference` ``(r [deg], rd [deg/s])``, each (N,).
+    """
     amplitude = check_number("sine: amplitude", amplitude, "deg")
     w = 2.0 * jnp.pi * check_number("sine: frequency_hz", frequency_hz, ">= 0 Hz", lambda v: v >= 0)
     t, T = _times(N, T)
@@ -50,9 +60,17 @@ def sine(N: int, T, *, amplitude=0.5, frequency_hz=0.5) -> Reference:
 
 
 def prefilter(r: jax.Array, T, *, omega_n=4.0, r0=0.0) -> Reference:
-    r"""Critically damped second-order prefilter ``rf'' = w^2 (r - rf) - 2 w rf'``, exact ZOH.
+    """A critically damped second-order prefilter ``rf'' = w^2 (r - rf) - 2 w rf'``, exact ZOH, starting
+    at rest at ``r0``.
 
-    Starts at rest at ``r0`` (deg); returns ``(rf, rf')`` at each sample, shapes (N,).
+    Args:
+        r: the raw command [deg], shape (N,).
+        T: sampling time [s].
+        omega_n: the filter's natural frequency ``w`` [rad/s], ``omega_n T <= 1``.
+        r0: the initial value [deg].
+
+    Returns:
+        A :class:`Reference` ``(rf, rf')`` [deg, deg/s], each (N,).
     """
     r = jnp.asarray(r)
     w = jnp.asarray(omega_n, dtype=r.dtype)
@@ -69,7 +87,19 @@ def prefilter(r: jax.Array, T, *, omega_n=4.0, r0=0.0) -> Reference:
 
 
 def step_command(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_n=4.0) -> Reference:
-    """``r = amplitude`` for ``t >= t_step`` (0 before), ``rd = 0``; optionally prefiltered."""
+    """A step command ``r = amplitude`` for ``t >= t_step`` (0 before), ``rd = 0``; optionally prefiltered.
+
+    Args:
+        N: number of samples.
+        T: sampling time [s].
+        amplitude: [deg].
+        t_step: the step's time [s].
+        filtered: pass it through :func:`prefilter`.
+        omega_n: the prefilter's natural frequency [rad/s].
+
+    Returns:
+        A :class:`Reference` ``(r [deg], rd [deg/s])``, each (N,).
+    """
     t, T = _times(N, T)
     amplitude = check_number("step: amplitude", amplitude, "deg")
     t_step = check_number("step: t_step", t_step, ">= 0 s", lambda v: v >= 0)
@@ -81,7 +111,16 @@ def step_command(N: int, T, *, amplitude=1.0, t_step=0.0, filtered=False, omega_
 
 
 def from_arrays(r, rd=None, *, T=None) -> Reference:
-    """A user command. Without ``rd`` the rate is the backward difference ``(r(k) - r(k-1)) / T``."""
+    """A user's command.
+
+    Args:
+        r: the command [deg], shape (N,).
+        rd: its rate [deg/s], shape (N,); default the backward difference ``(r(k) - r(k-1)) / T``.
+        T: sampling time [s]; needed when ``rd`` is not given.
+
+    Returns:
+        A :class:`Reference` ``(r, rd)``.
+    """
     r = jnp.asarray(r, dtype=jnp.result_type(float))
     vals = concrete(r)
     if vals is not None:

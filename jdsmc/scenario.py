@@ -404,7 +404,18 @@ def builtin_scenarios() -> list[str]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario by name, or a TOML file by path."""
+    """Load and validate a scenario.
+
+    Args:
+        name_or_path: a built-in name (:func:`builtin_scenarios`: ``robust``, ``paper-fig1`` ...) or
+            the path of a TOML file (keys: docs/scenarios.md).
+
+    Returns:
+        A :class:`Scenario`.
+
+    Raises:
+        ConfigError: an unknown name, a missing file, or any bad key (named, with the fix).
+    """
     if not isinstance(name_or_path, (str, Path)):
         raise ConfigError(f"load_scenario({name_or_path!r}): give a built-in name ({', '.join(builtin_scenarios())}) or a path to a .toml file")
     path = Path(name_or_path)

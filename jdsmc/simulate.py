@@ -330,14 +330,27 @@ def simulate(
     noise=None,
     div_limit=DIV_LIMIT,
 ) -> Trajectory:
-    """Simulate the closed loop over ``N = len(r)`` samples.
+    """Simulate the closed loop over ``N = len(r)`` samples. jit-, vmap- and grad-compatible; the input
+    checks apply to concrete values.
 
-    ``dp`` is the controller's model; ``plant`` the true plant (default: the model); ``law`` the
-    control law (default: the paper's improved law, :data:`jdsmc.laws.IMPROVED`) and ``params`` its
-    parameters (:class:`~jdsmc.Gains` for the SMC laws). ``r``, ``rd``, ``d`` (deg, deg/s, deg;
-    ``d`` defaults to 0) have shape (N,); ``x0 = [alpha0, omega0]``; ``noise`` (N, 2) is added to
-    the measured state. ``switching`` (``sign``, ``sat``, ``tanh``, ``frac``) and ``width`` (units
-    of ``s``) override the law's. jit/vmap/grad-compatible; input checks apply to concrete values.
+    Args:
+        dp: the controller's model (:func:`discretize`).
+        params: the law's parameters (:class:`~jdsmc.Gains` for the SMC laws).
+        r: the command [deg], shape (N,).
+        rd: its rate [deg/s], shape (N,).
+        d: the disturbance [deg], shape (N,) (default 0).
+        x0: the initial state ``[alpha0 (deg), omega0 (deg/s)]``.
+        plant: the true plant (default the model): continuous, discrete or the winged-cone vehicle.
+        law: the control law (default the paper's improved law, :data:`jdsmc.laws.IMPROVED`).
+        switching: ``sign``, ``sat``, ``tanh`` or ``frac`` (overrides the law's).
+        width: the boundary-layer width, in units of ``s`` (overrides the law's).
+        actuator: saturation, rate limit, lag (:class:`~jdsmc.Actuator`).
+        noise: added to the measured state, shape (N, 2).
+        div_limit: ``|alpha|`` [deg] beyond which the run counts as diverged.
+
+    Returns:
+        A :class:`Trajectory` of (N,) signals (``t, r, rd, d, alpha, omega, u, u_applied, s, dhat,
+        theta, e``; ``V, gamma, h`` for the vehicle) and ``diverged``.
     """
     law = IMPROVED if law is None else law
     if switching is not None or width is not None:

@@ -113,3 +113,22 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch):
     f.write_text(code)
     monkeypatch.chdir(tmp_path)
     runpy.run_path(str(f), run_name="__main__")
+
+
+def test_every_public_function_documents_its_arguments_and_result():
+    """As optax does: an Args section (units, shapes) and a Returns (or Raises) section."""
+    import inspect
+
+    import jdsmc
+    import tuning
+
+    missing = []
+    for mod in (jdsmc, tuning):
+        for name in mod.__all__:
+            f = getattr(mod, name)
+            if not inspect.isfunction(f):
+                continue
+            doc = f.__doc__ or ""
+            if inspect.signature(f).parameters and "Args:" not in doc or not ("Returns:" in doc or "Raises:" in doc):
+                missing.append(f"{mod.__name__}.{name}")
+    assert not missing, missing

@@ -32,7 +32,18 @@ class BaselineResult:
 
 
 def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:
-    """Best of ``budget`` log-uniform samples (the scenario's parameters are the first sample)."""
+    """The best of ``budget`` log-uniform samples of the search box, the scenario's parameters first.
+
+    Args:
+        scn: the scenario.
+        budget: objective evaluations in all.
+        seed: the sampler's seed.
+        batch: samples evaluated per compiled call.
+        train_seeds: the training bank's size (default ``[tuning] train_seeds``).
+
+    Returns:
+        A :class:`BaselineResult`.
+    """
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
     f = batched_objective(scn, np.arange(n_train))
@@ -52,7 +63,21 @@ def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16,
 
 
 def cma_es(scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, train_seeds: int | None = None) -> BaselineResult:
-    """CMA-ES (``cma`` package) from the scenario's parameters, ``budget`` evaluations in all."""
+    """CMA-ES (the ``cma`` package) on the tuner's training objective, from the scenario's parameters.
+
+    Args:
+        scn: the scenario (its law, parameters and ``[tuning]``).
+        budget: objective evaluations in all (the tuner's, for a fair comparison).
+        seed: CMA-ES's own seed.
+        sigma0: the initial step size in the unconstrained parameters.
+        train_seeds: the training bank's size (default ``[tuning] train_seeds``).
+
+    Returns:
+        A :class:`BaselineResult`: ``params``, ``cost`` (best training cost), ``evaluations``, ``history``.
+
+    Raises:
+        ConfigError: the ``cma`` package is not installed (``pip install -e ".[cma]"``).
+    """
     try:
         import cma
     except ImportError:

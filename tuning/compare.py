@@ -32,9 +32,17 @@ DEFAULT_LAWS = ("improved", "traditional", "power_rate", "super_twisting", "pid"
 
 
 def law_scenario(scn: Scenario, name: str | Law) -> Scenario:
-    """``scn`` with law ``name`` (the scenario's switching and width; its observer and integral
-    options where the scenario set them) and that law's starting parameters: the law's defaults,
-    with the scenario's values for the parameters the two laws share."""
+    """``scn`` with another law: the scenario's switching and width, its observer and integral options
+    where it set them, and the law's default parameters with the scenario's values for the parameters
+    the two laws share.
+
+    Args:
+        scn: the scenario.
+        name: a law's name or a :class:`~jdsmc.laws.Law`.
+
+    Returns:
+        A :class:`~jdsmc.Scenario`.
+    """
     new = law_registry.get(name) if isinstance(name, str) else name
     default = law_registry.get(scn.law.name) if scn.law.name in law_registry.names() else scn.law
     options = {k: getattr(scn.law, k) for k in ("observer_input", "integral") if getattr(scn.law, k) != getattr(default, k)}
@@ -84,8 +92,23 @@ def compare(
     cma: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> Comparison:
-    """Tune each of ``laws`` on ``scn`` (and run CMA-ES at the same budget), evaluate every result
-    and the scenario's parameters on the held-out seeds; return the comparison (module docstring)."""
+    """A fair comparison of control laws (docs/model.md §10): each law tuned alike on ``scn`` (the same
+    objective, bank, budget and annealing; and CMA-ES at the same budget), then every result and the
+    scenario's own parameters judged on the same held-out seeds with ``sign`` switching.
+
+    Args:
+        scn: the scenario (one operating point: a scenario with ``[envelope]`` is refused).
+        laws: law names or :class:`~jdsmc.laws.Law` values (one name is a list of one).
+        steps: optimiser steps per law (default ``[tuning] steps``).
+        cma: also run CMA-ES per law.
+        progress: ``progress(line)`` after each law.
+
+    Returns:
+        A :class:`Comparison` (``comparison.json``): ``rows`` per candidate, the computed ``verdict``.
+
+    Raises:
+        Interrupted: on Ctrl-C, with the laws tuned so far.
+    """
     require_one_point(scn, "compare")
     laws = (laws,) if isinstance(laws, (str, Law)) else tuple(laws)  # one law by name is a list of one, not of letters
     if not laws:
@@ -197,7 +220,14 @@ def _margin_cells(m: dict | None) -> str:
 
 
 def comparison_markdown(result: dict) -> str:
-    """The comparison as a Markdown table, best first, with the computed verdict."""
+    """The comparison as a Markdown table, best first, with the computed verdict.
+
+    Args:
+        result: a :class:`Comparison` (or its JSON).
+
+    Returns:
+        The Markdown text.
+    """
     rows = result["rows"]
     cmds = list(next(iter(rows.values()))["iae"])
     head = "| candidate | law | held-out cost | " + " | ".join(f"IAE {c}" for c in cmds) + " | " + " | ".join(f"TV(u)/s {c}" for c in cmds)

@@ -48,9 +48,22 @@ def lag_margin(
     max_diverged: float = 0.01,
     cost_ratio: float = 1.5,
 ) -> dict:
-    """The lag margin of ``(law, params)`` on ``scn`` over ``seeds`` (module docstring).
+    """The lag margin: the largest first-order actuator lag [s] that ``(law, params)`` survives on
+    ``scn`` (no seed diverges and the CVaR cost stays within ``cost_ratio`` of the lag-free one).
 
-    Returns ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by", "evaluations", "at_margin"}``.
+    Args:
+        scn: the scenario.
+        law: the law.
+        params: its parameters.
+        seeds: the seed indices to judge on.
+        key: the root key (default ``scn.key([tuning] seed)``).
+        tau_max: the largest lag tried [s].
+        tol: the bisection's tolerance [s].
+        max_diverged: the fraction of diverged seeds allowed.
+        cost_ratio: the cost allowed, relative to the lag-free cost.
+
+    Returns:
+        ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by", "evaluations", "at_margin"}``.
     """
     key = scn.key(scn.tuning.seed) if key is None else key
     law = law.replace(switching="sign")
@@ -118,15 +131,26 @@ def time_domain_margins(
     iae_ratio: float = 2.0,
     tol: float = 0.01,
 ) -> dict:
-    """The deployed law's margins by simulation: the largest factor ``k > 1`` and the smallest
-    ``k < 1`` on the elevator's effectiveness (``u_in = k u``), and the largest extra transport
-    delay in whole samples, for which no seed diverges and the mean IAE stays within ``iae_ratio``
-    of nominal (``sign`` switching, the scenario's actuator, disturbances and plants on ``seeds``).
+    """The deployed law's margins by simulation (``sign`` switching, the scenario's actuator,
+    disturbances and plants): the largest factor ``k > 1`` and the smallest ``k < 1`` on the
+    elevator's effectiveness (``u_in = k u``), and the largest extra transport delay in whole samples,
+    for which no seed diverges and the mean IAE stays within ``iae_ratio`` of nominal. Bisection in
+    ``log k`` (over integers for the delay) assumes the acceptable values form an interval around
+    nominal; a value at a bound means "at least that".
 
-    Bisection (in ``log k`` to a relative ``tol``; over integers for the delay) assumes the
-    acceptable values form an interval around nominal. A value at ``gain_max``, ``gain_min`` or
-    ``delay_max`` means "at least that". Returns ``{"gain_upper", "gain_lower", "delay_samples",
-    "nominal_iae", "brackets", "evaluations"}``.
+    Args:
+        scn: the scenario.
+        law: the law.
+        params: its parameters.
+        seeds: the seed indices.
+        key: the root key (default ``scn.key([tuning] seed)``).
+        gain_max, gain_min: the factors' bounds.
+        delay_max: the largest delay tried [samples].
+        iae_ratio: the IAE allowed, relative to nominal.
+        tol: the bisection's relative tolerance.
+
+    Returns:
+        ``{"gain_upper", "gain_lower", "delay_samples", "nominal_iae", "brackets", "evaluations"}``.
     """
     key = scn.key(scn.tuning.seed) if key is None else key
     law = law.replace(switching="sign")

@@ -44,10 +44,24 @@ def margins(
     time_domain: bool = False,
     seeds: int = 64,
 ) -> Margins:
-    """The margins of ``params`` (default: the scenario's) of ``law`` (default: the scenario's) on
-    ``scn``: the loop broken at the actuator input, closed through ``plant`` (:data:`PLANTS`), the
-    switching function smooth at ``width`` (default: the scenario's ``width``); with
-    ``time_domain``, also the deployed law's margins on ``seeds`` held-out seeds."""
+    """Stability margins (docs/model.md §14): the loop broken at the actuator input, linearised at rest
+    with the switching function smooth at ``width``.
+
+    Args:
+        scn: the scenario.
+        params: the law's parameters (default the scenario's).
+        law: the law (default the scenario's).
+        width: the switching width of the linearisation (default the scenario's).
+        plant: what closes the loop: ``"design"`` (the controller's model), ``"truth"`` (the nominal
+            true plant, with an actuator lag as a state) (:data:`PLANTS`).
+        time_domain: also the deployed law's margins by simulation (:func:`time_domain_margins`).
+        seeds: held-out seeds for ``time_domain``.
+
+    Returns:
+        A :class:`~jdsmc.margins.Margins`: ``stable``, ``gain_db_upper``/``gain_db_lower`` [dB],
+        ``phase_deg``, ``delay_ms``, ``disk_alpha``, the crossing frequencies [rad/s]; ``to_json()`` is
+        ``margins.json``.
+    """
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     law.check(params, scn.model())

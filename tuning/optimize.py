@@ -470,15 +470,30 @@ def tune(
     stop_after: int | None = None,
     optimizer: optax.GradientTransformation | None = None,
 ) -> TuneResult:
-    """Tune the parameters of ``scn``'s law (defaults from its ``[tuning]`` section; start from
-    its parameters, or ``init``).
+    """Tune the parameters of ``scn``'s law on its training seeds (docs/model.md §9): ``[tuning]
+    restarts`` starting points at once (the scenario's parameters and the best of a random pool),
+    optax on the smoothed objective with the width annealed, the restart with the best validation
+    cost kept.
 
-    With ``out``, a checkpoint is written every ``checkpoint_every`` steps and at the end, and
-    ``resume=True`` continues from it. ``stop_after`` ends the run early after that many steps
-    (checkpointed), as an interruption would. Ctrl-C saves a checkpoint and raises
-    :class:`TuneInterrupted`. Raises :class:`NoBoundedRunError` when every training run diverges at
-    the final point. ``optimizer``: any optax ``GradientTransformation`` applied to the restarts'
-    unconstrained parameters (default :func:`default_optimizer`; a checkpoint records which was used).
+    Args:
+        scn: the scenario (the law, the start, ``[tuning]``: objective, banks, budget, goals).
+        steps: optimiser steps (default ``[tuning] steps``).
+        train_seeds: the training bank's size (default ``[tuning] train_seeds``).
+        init: the starting parameters (default the scenario's).
+        out: a directory for ``checkpoint.npz`` (written every ``checkpoint_every`` steps and at the end).
+        resume: continue from ``out``'s checkpoint (the same settings; refused otherwise).
+        progress: ``progress(step, steps, record)`` after each step.
+        stop_after: end after that many steps (checkpointed), as an interruption would.
+        optimizer: any optax ``GradientTransformation`` on the restarts' unconstrained parameters
+            (default :func:`default_optimizer`).
+
+    Returns:
+        A :class:`TuneResult`: ``params``, ``history`` (one record per step), ``restarts``, ``steps``,
+        ``wall_s``, ``compile_s``.
+
+    Raises:
+        TuneInterrupted: on Ctrl-C, after saving the checkpoint.
+        NoBoundedRunError: every training run diverged at the final parameters.
     """
     spec = scn.tuning
     steps = spec.steps if steps is None else steps

@@ -32,12 +32,33 @@ def tuning_bounds(law: Law, g_max: float) -> dict[str, float]:
 
 
 def from_unconstrained(z: jax.Array, T, g_max=1.0, *, law: Law = IMPROVED):
-    """``z`` (n_free,) -> the law's parameters strictly inside the feasible set."""
+    """The tuner's bijection: unconstrained ``z`` to the law's parameters strictly inside the feasible
+    set (e.g. ``0 < q < 1/T``, ``0 <= g < g_max``).
+
+    Args:
+        z: unconstrained values, shape (n_free,), one per free parameter of ``law``.
+        T: sampling time [s].
+        g_max: the upper bound on ``g`` where the law has one.
+        law: the law (default the paper's improved law).
+
+    Returns:
+        The law's parameters (its parameter pytree).
+    """
     return law.from_unconstrained(z, T, tuning_bounds(law, g_max))
 
 
 def to_unconstrained(params, T, g_max=1.0, *, law: Law = IMPROVED) -> jax.Array:
-    """Inverse of :func:`from_unconstrained` (values outside its range are clipped into it)."""
+    """The inverse of :func:`from_unconstrained` (values outside its range are clipped into it).
+
+    Args:
+        params: the law's parameters.
+        T: sampling time [s].
+        g_max: the upper bound on ``g``.
+        law: the law (default the paper's improved law).
+
+    Returns:
+        ``z``, shape (n_free,).
+    """
     return law.to_unconstrained(params, T, tuning_bounds(law, g_max))
 
 

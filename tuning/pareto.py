@@ -177,7 +177,23 @@ class ParetoFront(Result):
 
 
 def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> ParetoFront:
-    """The front of the module docstring; the dictionary written as ``pareto.json``."""
+    """The tracking / chattering trade-off (docs/model.md §12): the objective tuned for each weight
+    ``w_chat`` at once (and CMA-ES per weight), every result judged on the held-out seeds with ``sign``.
+
+    Args:
+        scn: the scenario (one operating point).
+        weights: the ``w_chat`` values, > 0 (default :func:`default_weights`: 12 from 0.01 to 100).
+        steps: optimiser steps (default ``[tuning] steps``).
+        cma: also CMA-ES per weight.
+        progress: ``progress(line)`` after each phase.
+
+    Returns:
+        A :class:`ParetoFront` (``pareto.json``): per method its rows, non-dominated front,
+        hypervolume (and the gradient's knee); the references and what dominates them.
+
+    Raises:
+        Interrupted: on Ctrl-C, with the tuned parameters and the rows judged so far.
+    """
     from tuning.compare import require_one_point
 
     require_one_point(scn, "pareto")

@@ -31,14 +31,31 @@ __all__ = ["HeldoutReport", "heldout_report", "robustness_condition", "reference
 
 
 def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, object]]:
-    """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6), with the
-    scenario's controller options (e.g. the actuator-aware observer) where ``scn`` is given."""
+    """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6).
+
+    Args:
+        scn: where given, its controller options (e.g. the actuator-aware observer) are applied.
+
+    Returns:
+        ``{"paper": (law, params), "traditional": (law, params)}``.
+    """
     opts = {} if scn is None else {"observer_input": scn.law.observer_input, "integral": scn.law.integral}
     return {"paper": (laws.IMPROVED.replace(**opts), PAPER_IMPROVED), "traditional": (laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
 
 
 def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
-    """The paper's condition (§4, (3)): ``|CeF| m / g < eps T`` with ``m`` measured."""
+    """The paper's robustness condition (§4, (3)): ``|Ce F| m / g < eps T``, with ``m`` the largest
+    disturbance change per sample measured on the seeds.
+
+    Args:
+        scn: the scenario.
+        gains: SMC parameters with ``g`` and ``eps``.
+        key: the root key.
+        seeds: the seed indices.
+
+    Returns:
+        ``{"m", "lhs_CeF_m_over_g", "rhs_eps_T", "holds"}``.
+    """
     keys = seed_keys(key, jnp.asarray(seeds, jnp.uint32))
     d = jax.vmap(lambda k: sample_disturbance(jax.random.fold_in(k, DISTURBANCE), scn.disturbance, scn.N, scn.T))(keys)
     m = float(np.max(np.abs(np.diff(np.asarray(d), axis=-1)))) if scn.N > 1 else 0.0
@@ -76,10 +93,21 @@ class HeldoutReport(Result):
 def heldout_report(
     scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
 ) -> HeldoutReport:
-    """For each candidate (parameters of the scenario's law, or ``(law, params)``): cost and
-    metrics on train and held-out seeds, smoothed and ``sign``; with ``lag_margin``, its lag
-    margin on the held-out seeds (:func:`tuning.margin.lag_margin`). ``cells`` restricts the
-    evaluations to some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"``."""
+    """Each candidate judged on the training and the held-out seeds, with the tuner's smooth switching
+    and with ``sign``, and its stability margins.
+
+    Args:
+        scn: the scenario (its banks: ``[tuning] train_seeds``, ``heldout_start``, ``heldout_seeds``).
+        candidates: ``{name: params}`` (the scenario's law) or ``{name: (law, params)}``.
+        heldout_seeds: the held-out bank's size (default ``[tuning] heldout_seeds``).
+        lag_margin: also each candidate's lag margin on the held-out seeds (:func:`lag_margin`).
+        cells: evaluate only some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``,
+            ``"heldout/sign"``.
+
+    Returns:
+        A :class:`HeldoutReport`: per candidate its ``law``, ``gains``, per cell ``cost``,
+        ``cost_mean``, ``per_seed_cost``, ``n_diverged`` and ``metrics``, and ``margins``.
+    """
     if not isinstance(candidates, dict):
         raise ConfigError(f"heldout_report: candidates is a {type(candidates).__name__}: give a dict {{name: params or (law, params)}}")
     t = scn.tuning

@@ -216,9 +216,29 @@ def worst_case(
     mc_seeds: int = 256,
     seed: int = 0,
 ) -> WorstCase:
-    """The worst case of ``params`` (default the scenario's) of ``law`` (default the scenario's)
-    over ``U`` (module docstring). Returns the dictionary written as ``worst.json``; its ``"paths"``
-    (ascent paths) and ``"costs"`` entries are for the figure."""
+    """The worst case of ``params`` over the uncertainty set ``U`` (docs/model.md §12): projected
+    gradient ascent of the smoothed cost from Latin-hypercube starts, checked with ``sign`` against
+    the vertices and a grid (where ``U`` has at most 3 axes) and against uniform samples.
+
+    Args:
+        scn: the scenario (its ``[uncertainty]`` is ``U``).
+        params: the law's parameters (default the scenario's).
+        law: the law (default the scenario's).
+        seeds: random parts averaged per point (0: disturbance and noise off).
+        starts: ascent starts.
+        steps: ascent steps.
+        lr: the ascent's step size in the normalised box.
+        grid: grid points per axis.
+        mc_seeds: seeds of the Monte Carlo and uniform samples beside it.
+        seed: the starts' and samples' seed.
+
+    Returns:
+        A :class:`WorstCase` (``worst.json``): ``worst`` (the highest cost among every point evaluated,
+        ``found_by``), ``grid_max``, ``vertex_max``, ``monte_carlo``, ``sampled``, ``evaluations``.
+
+    Raises:
+        Interrupted: on Ctrl-C, with the evaluations so far and the worst among them.
+    """
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     for name, v, lo in (("seeds", seeds, 0), ("starts", starts, 1), ("steps", steps, 1), ("grid", grid, 2), ("mc_seeds", mc_seeds, 1)):

@@ -63,8 +63,16 @@ FLOOR = 1e-4
 
 
 def switch(s: jax.Array, kind: str, width) -> jax.Array:
-    """Switching function ``sw(s)``: ``sign`` (the deployed law), ``sat(s/width)``, ``tanh(s/width)``
-    or ``s / (|s| + width)``. ``kind`` is static (it changes the graph); ``width`` is a traced leaf.
+    """The switching function ``sw(s)``.
+
+    Args:
+        s: the sliding variable (any shape).
+        kind: ``sign`` (the deployed law), ``sat`` (``sat(s / width)``), ``tanh`` (``tanh(s / width)``)
+            or ``frac`` (``s / (|s| + width)``); static: it changes the graph.
+        width: the boundary-layer width (units of ``s``); a traced value.
+
+    Returns:
+        ``sw(s)``, the shape of ``s``.
     """
     if kind == "sign":
         return jnp.sign(s)

@@ -122,8 +122,16 @@ GAIN_NAMES: tuple[str, ...] = tuple(p.name for p in Gains.PARAMS)
 
 
 def check_feasible(model: DiscretePlant, gains) -> None:
-    """Raise :class:`ConfigError` unless ``qT < 1`` (laws with a ``q``) and ``|Ce F|`` is not ~0
-    (concrete values only). ``gains``: any SMC law's parameters (they all have ``c1``)."""
+    """Check that an SMC law's parameters are feasible for a model: ``qT < 1`` (laws with a ``q``) and
+    ``|Ce F|`` not ~0 (the equivalent control divides by it). Concrete values only; traced values pass.
+
+    Args:
+        model: the controller's :class:`DiscretePlant`.
+        gains: any SMC law's parameters (they all have ``c1``).
+
+    Raises:
+        ConfigError: naming the parameter and the fix.
+    """
     vals = concrete(getattr(gains, "q", 0.0), model.T, gains.c1, model.F)
     if vals is None:
         return
