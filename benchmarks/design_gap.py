@@ -39,7 +39,8 @@ def main() -> None:
         save(response_figure_of(json.loads((out / "gap.json").read_text())), out / "pullup.png")
         return
     t0 = time.perf_counter()
-    res = design_gap(load_scenario("winged-cone"), load_scenario("winged-cone-linear"), tuple(a.laws.split(",")), steps=a.steps,
+    nl = load_scenario("winged-cone")
+    res = design_gap(nl.key(nl.tuning.seed), nl, load_scenario("winged-cone-linear"), tuple(a.laws.split(",")), steps=a.steps,
                      long_horizon=a.long_horizon, progress=print)
     res["wall_s"] = time.perf_counter() - t0
     res["device"] = jax.devices()[0].device_kind

@@ -31,9 +31,9 @@ def main() -> None:
     runs = {}
     for name, s in (("no goal", scn), (f"goal {a.gain_db:g} dB / {a.phase_deg:g} deg", scn.replace(tuning=goal))):
         t0 = time.perf_counter()
-        runs[name] = (s, tune(s, steps=a.steps), time.perf_counter() - t0)
+        runs[name] = (s, tune(s.key(s.tuning.seed), s, steps=a.steps), time.perf_counter() - t0)
     judge = scn.replace(tuning=goal)  # the same held-out seeds; meets_goals against the goal for both
-    report = heldout_report(judge, {name: r.params for name, (_, r, _) in runs.items()}, cells=("heldout/sign",))
+    report = heldout_report(judge.key(judge.tuning.seed), judge, {name: r.params for name, (_, r, _) in runs.items()}, cells=("heldout/sign",))
     print(f"scenario {scn.name}, goal {a.gain_db:g} dB both ways and {a.phase_deg:g} deg (through the disk margin), "
           f"{scn.tuning.heldout_seeds} held-out seeds, sign switching")
     for name, (_, _, wall) in runs.items():

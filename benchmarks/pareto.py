@@ -51,8 +51,8 @@ def main() -> None:
     a = ap.parse_args()
     scn = load_scenario("robust")
     w = default_weights()
-    t_tune = _timed(lambda: tuning.tune(scn))
-    t_par = _timed(lambda: pareto_rows(scn, w))
+    t_tune = _timed(lambda: tuning.tune(scn.key(scn.tuning.seed), scn))
+    t_par = _timed(lambda: pareto_rows(scn.key(scn.tuning.seed), scn, w))
     print(f"one default tune (8 restarts x 150 steps, 32 seeds): {t_tune:.1f} s; {len(w)} weights in one vmapped run: {t_par:.1f} s;"
           f" ratio {t_par / t_tune:.2f}x   [target < 4x]")
     mem = {}

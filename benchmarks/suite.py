@@ -70,7 +70,7 @@ def run(small: bool = False) -> dict:
         out["rows"].append({"what": "gradient (fwd)", "seeds": B, "s": t, "ms": 1e3 * t})
     t_scn = scn.replace(tuning=dataclasses.replace(scn.tuning, restarts=1, train_seeds=sizes["tune_seeds"], steps=sizes["tune_steps"]))
     t0 = time.perf_counter()
-    res = tuning.tune(t_scn)
+    res = tuning.tune(t_scn.key(t_scn.tuning.seed), t_scn)
     out["rows"].append({"what": "tune", "seeds": sizes["tune_seeds"], "steps": res.steps, "s": time.perf_counter() - t0,
                         "compile_s": res.compile_s, "step_ms": 1e3 * res.wall_s / max(1, res.steps)})
     return out

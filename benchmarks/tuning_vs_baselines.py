@@ -40,7 +40,7 @@ def main() -> None:
         held = t.heldout_start + np.arange(t.heldout_seeds)
         key = jax.random.key(t.seed)
         t0 = time.perf_counter()
-        res = tuning.tune(scn)
+        res = tuning.tune(scn.key(scn.tuning.seed), scn)
         walls["gradient"].append(time.perf_counter() - t0)
         found = {"gradient": res.params}
         for name, fn in (("random_search", tuning.random_search), ("cma_es", tuning.cma_es)):

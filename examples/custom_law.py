@@ -73,10 +73,10 @@ def main(small: bool = False) -> dict:
     mc = jdsmc.monte_carlo(jax.random.key(0), mine, n_seeds=8 if small else 256)
     print("monte carlo: mean IAE", {c: round(mc.summary[c]["metrics"]["iae"]["mean"], 4) for c in mc.commands})
     # 3. tune
-    res = tuning.tune(mine)
+    res = tuning.tune(mine.key(mine.tuning.seed), mine)
     print("tuned:", SAT_PD.as_dict(res.params))
     # 4. compare with two built-in laws, on the same seeds
-    result = tuning.compare(scn, laws=(SAT_PD, "pid") if small else (SAT_PD, "improved", "pid"), cma=not small, progress=print)
+    result = tuning.compare(scn.key(scn.tuning.seed), scn, laws=(SAT_PD, "pid") if small else (SAT_PD, "improved", "pid"), cma=not small, progress=print)
     print(tuning.comparison_markdown(result))
     return result
 

@@ -109,11 +109,11 @@ def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
     seeds = np.arange(100)
     for td, tc, want, why in ((0.037, 1.0, 0.037, "diverged"), (1.0, 0.061, 0.061, "cost")):
         monkeypatch.setattr(margin, "evaluate", fake(td, tc))
-        m = margin.lag_margin(scn, laws.IMPROVED, jdsmc.PAPER_IMPROVED, seeds, tol=1e-4)
+        m = margin.lag_margin(scn.key(scn.tuning.seed), scn, laws.IMPROVED, jdsmc.PAPER_IMPROVED, seeds, tol=1e-4)
         assert m["limited_by"] == why
         assert m["margin_s"] <= want < m["bracket_s"][1] and m["bracket_s"][1] - m["margin_s"] <= 1e-4
     monkeypatch.setattr(margin, "evaluate", fake(1.0, 1.0))
-    m = margin.lag_margin(scn, laws.IMPROVED, jdsmc.PAPER_IMPROVED, seeds, tau_max=0.2)
+    m = margin.lag_margin(scn.key(scn.tuning.seed), scn, laws.IMPROVED, jdsmc.PAPER_IMPROVED, seeds, tau_max=0.2)
     assert m["limited_by"] == "tau_max" and m["margin_s"] == 0.2
 
 
@@ -125,7 +125,7 @@ def test_lag_margin_of_a_real_loop_is_where_it_says():
     seeds = np.arange(16)
     law = laws.IMPROVED.replace(observer_input="applied")
     gains = jdsmc.Gains(c1=6.5, c2=0.2, q=6.6, eps=0.05, g=0.03)
-    m = lag_margin(scn, law, gains, seeds, tau_max=0.2, tol=2e-3)
+    m = lag_margin(scn.key(scn.tuning.seed), scn, law, gains, seeds, tau_max=0.2, tol=2e-3)
     assert 0 < m["margin_s"] < 0.2 and m["bracket_s"][1] - m["margin_s"] <= 2e-3, m
     per, div = evaluate(with_lag(scn, m["bracket_s"][1]), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
     from jdsmc.metrics import cvar

@@ -80,7 +80,7 @@ if len(sys.argv) > 2:
 import tuning
 from jdsmc.scenario import load_scenario
 scn = load_scenario(sys.argv[1])
-res = tuning.tune(scn)
+res = tuning.tune(scn.key(scn.tuning.seed), scn)
 if distributed.is_main():
     print(json.dumps(scn.law.as_dict(res.params)))
 """

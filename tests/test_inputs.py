@@ -189,7 +189,7 @@ def test_api_arguments_are_checked_at_the_boundary():
         (lambda: jdsmc.monte_carlo(key, scn, jdsmc.laws.get("pid").params()), "params is a PidParams"),
         (lambda: jdsmc.seed_trajectories(0, scn), "must be a PRNG key"),
         (lambda: jdsmc.load_scenario(5), "load_scenario(5)"),
-        (lambda: tuning.heldout_report(scn, [jdsmc.PAPER_IMPROVED]), "candidates is a list"),
+        (lambda: tuning.heldout_report(scn.key(scn.tuning.seed), scn, [jdsmc.PAPER_IMPROVED]), "candidates is a list"),
         (lambda: jdsmc.laws.get(None), "must be a string"),
     ]
     for f, match in cases:
@@ -258,7 +258,7 @@ def test_interrupted_monte_carlo_carries_the_finished_chunks(small):
 def test_interrupted_compare_carries_the_laws_tuned(small):
     scn = jdsmc.load_scenario(small)
     with pytest.raises(jdsmc.errors.Interrupted) as err:
-        tuning.compare(scn, ["traditional", "pid"], steps=2, cma=False, progress=_interrupt_at(1))
+        tuning.compare(scn.key(scn.tuning.seed), scn, ["traditional", "pid"], steps=2, cma=False, progress=_interrupt_at(1))
     assert set(err.value.partial["tuned"]) == {"traditional"}
     assert "1 of 2 laws" in str(err.value)
 

@@ -66,13 +66,13 @@ def test_user_law_monte_carlo_and_tuning_without_internals():
     scn = scn.replace(law=STATE_FEEDBACK, params=STATE_FEEDBACK.params())
     mc = jdsmc.monte_carlo(jax.random.key(0), scn, n_seeds=8)
     assert mc.per_seed["iae"].shape == (8, 2) and not mc.diverged.any()
-    res = tuning.tune(scn)
+    res = tuning.tune(scn.key(scn.tuning.seed), scn)
     assert isinstance(res.params, StateFeedbackParams) and res.steps == 4
     assert res.history[-1]["cost"] < res.history[0]["cost"]
-    rep = tuning.heldout_report(scn, {"tuned": res.params})
+    rep = tuning.heldout_report(scn.key(scn.tuning.seed), scn, {"tuned": res.params})
     assert rep["candidates"]["tuned"]["law"] == "state_feedback"
     assert set(rep["candidates"]["tuned"]["gains"]) == {"k0", "k1"}
-    rs = tuning.random_search(scn, 16)
+    rs = tuning.random_search(scn.key(scn.tuning.seed), scn, 16)
     assert isinstance(rs.params, StateFeedbackParams)
 
 

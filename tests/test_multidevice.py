@@ -31,9 +31,9 @@ SCRIPT = textwrap.dedent(
     scn = parse_scenario(tomllib.loads(sys.argv[1]), name="md")
     res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
     tr = seed_trajectories(jax.random.key(3), scn, seeds=range(8))
-    t = tuning.tune(scn, steps=3)
+    t = tuning.tune(scn.key(scn.tuning.seed), scn, steps=3)
     import dataclasses
-    t_rev = tuning.tune(scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev")), steps=3)
+    t_rev = tuning.tune(scn.key(scn.tuning.seed), scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev")), steps=3)
     # the reverse-mode gradient over a sharded seed bank, as the tuner compiles it
     from jdsmc.sharding import seed_mesh, shard_seeds
     from scenarios import cost_fn

@@ -33,11 +33,11 @@ def test_hypervolume_non_dominated_and_knee_on_known_points():
 
 def test_vmapped_weights_equal_sequential_runs(scn):
     weights = (0.3, 30.0)
-    params, Z0, budget, _ = pareto_rows(scn, weights)
+    params, Z0, budget, _ = pareto_rows(scn.key(scn.tuning.seed), scn, weights)
     assert budget == 6 + 3  # steps + the pool's share per weight
     for w, p, z0 in zip(weights, params, Z0, strict=True):
         start = scn.law.from_unconstrained(jnp.asarray(z0), scn.T, {"g": 1.0})
-        one = tune(scn.replace(tuning=dataclasses.replace(scn.tuning, w_chat=w, restarts=1)), init=scn.law.params_type(**scn.law.as_dict(start)))
+        one = tune(scn.key(scn.tuning.seed), scn.replace(tuning=dataclasses.replace(scn.tuning, w_chat=w, restarts=1)), init=scn.law.params_type(**scn.law.as_dict(start)))
         for k, v in scn.law.as_dict(one.params).items():
             np.testing.assert_allclose(float(getattr(p, k)), v, rtol=1e-9, atol=1e-12)
     # a larger chattering weight buys a smoother law

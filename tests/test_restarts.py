@@ -39,14 +39,14 @@ def test_restart_points_start_from_init_and_stratify_the_box(scn):
 
 @pytest.fixture(scope="module")
 def batch(scn):
-    return tune(scn)
+    return tune(scn.key(scn.tuning.seed), scn)
 
 
 def test_vmapped_restarts_equal_sequential_runs(scn, batch):
     """Each restart of the batched run ends where a single run from its start ends."""
     assert len(batch.restarts) == 3 and batch.evaluations == 3 * 8
     for r in batch.restarts:
-        one = tune(_with(scn, restarts=1), init=scn.law.params(**r["init"]))
+        one = tune(scn.key(scn.tuning.seed), _with(scn, restarts=1), init=scn.law.params(**r["init"]))
         assert one.restarts == [] and one.evaluations == 8
         for k, v in scn.law.as_dict(one.params).items():
             np.testing.assert_allclose(r["params"][k], v, rtol=1e-9, atol=1e-12)
@@ -63,24 +63,24 @@ def test_the_kept_restart_is_the_best_on_the_validation_bank(scn, batch):
 
 
 def test_scoring_a_pool_picks_the_best_candidates(scn):
-    res = tune(_with(scn, restart_pool=12), steps=2)
+    res = tune(scn.key(scn.tuning.seed), _with(scn, restart_pool=12), steps=2)
     assert res.screened == 12 and res.evaluations == 3 * 2 + 12
     assert res.restarts[0]["init"] == pytest.approx(scn.law.as_dict(scn.params))
 
 
 def test_resume_with_restarts_equals_an_uninterrupted_run(scn, batch, tmp_path):
-    part = tune(scn, out=tmp_path, stop_after=3)
+    part = tune(scn.key(scn.tuning.seed), scn, out=tmp_path, stop_after=3)
     assert part.steps == 3
-    rest = tune(scn, out=tmp_path, resume=True)
+    rest = tune(scn.key(scn.tuning.seed), scn, out=tmp_path, resume=True)
     np.testing.assert_array_equal(rest.z, batch.z)
     assert rest.restarts == batch.restarts
 
 
 def test_the_validation_bank_must_not_overlap_the_others(scn):
     with pytest.raises(ConfigError, match=r"heldout seeds \[1000000, 1000008\) overlap the validation seeds"):
-        tune(_with(scn, validation_start=scn.tuning.heldout_start + 2))
+        tune(scn.key(scn.tuning.seed), _with(scn, validation_start=scn.tuning.heldout_start + 2))
     with pytest.raises(ConfigError, match="train seeds .* overlap the validation seeds"):
-        tune(_with(scn, validation_start=1))
+        tune(scn.key(scn.tuning.seed), _with(scn, validation_start=1))
 
 
 def test_restarts_zero_is_refused_with_the_fix(capsys):

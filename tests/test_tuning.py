@@ -75,7 +75,7 @@ def test_diverged_seed_gives_bounded_cost_and_finite_gradient(scn):
 
 
 def test_short_run_decreases_training_cost(scn):
-    res = tune(scn, steps=12)
+    res = tune(scn.key(scn.tuning.seed), scn, steps=12)
     costs = [h["cost"] for h in res.history]
     assert costs[-1] < costs[0]
     assert all(h["finite"] for h in res.history)
@@ -96,10 +96,10 @@ def test_no_recompilation_after_first_step(scn):
 
 
 def test_resume_equals_uninterrupted(scn, tmp_path):
-    full = tune(scn, steps=12, out=tmp_path / "a")
-    part = tune(scn, steps=12, out=tmp_path / "b", stop_after=5)
+    full = tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path / "a")
+    part = tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path / "b", stop_after=5)
     assert part.steps == 5
-    rest = tune(scn, steps=12, out=tmp_path / "b", resume=True)
+    rest = tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path / "b", resume=True)
     assert rest.steps == 12
     np.testing.assert_array_equal(rest.z, full.z)
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
@@ -107,7 +107,7 @@ def test_resume_equals_uninterrupted(scn, tmp_path):
 
 @pytest.fixture(scope="module")
 def full_run(scn):
-    return tune(scn, steps=12)
+    return tune(scn.key(scn.tuning.seed), scn, steps=12)
 
 
 @pytest.mark.parametrize("where", ["after-compute", "in-progress", "in-checkpoint-write"])
@@ -146,10 +146,10 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
         monkeypatch.setattr(opt, "_save", save)
     progress = (lambda k, n, rec: trip()) if where == "in-progress" else None
     with pytest.raises(TuneInterrupted):
-        tune(scn, steps=12, out=tmp_path, progress=progress)
+        tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path, progress=progress)
     monkeypatch.undo()
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
-    rest = tune(scn, steps=12, out=tmp_path, resume=True)
+    rest = tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path, resume=True)
     np.testing.assert_array_equal(rest.z, full.z)
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
 
@@ -157,9 +157,9 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
 def test_resume_with_other_settings_is_refused(scn, tmp_path):
     from jdsmc import ConfigError
 
-    tune(scn, steps=12, out=tmp_path, stop_after=4)
+    tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path, stop_after=4)
     with pytest.raises(ConfigError, match="other settings"):
-        tune(scn, steps=20, out=tmp_path, resume=True)
+        tune(scn.key(scn.tuning.seed), scn, steps=20, out=tmp_path, resume=True)
 
 
 @pytest.mark.slow
@@ -262,8 +262,8 @@ def test_gradient_memory_does_not_grow_with_horizon(mode):
 def test_forward_mode_gradient_equals_reverse(scn):
     assert scn.tuning.grad_mode == "fwd"  # the default
     rev = scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev"))
-    a = tune(rev, steps=3)
-    b = tune(scn, steps=3)
+    a = tune(rev.key(rev.tuning.seed), rev, steps=3)
+    b = tune(scn.key(scn.tuning.seed), scn, steps=3)
     np.testing.assert_allclose([h["grad_norm"] for h in a.history], [h["grad_norm"] for h in b.history], rtol=1e-9)
     np.testing.assert_allclose(a.z, b.z, rtol=1e-9)
 
@@ -272,9 +272,9 @@ def test_tune_takes_any_optax_optimizer():
     import optax
 
     scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=3, train_seeds=2, restarts=1)), name="opt")
-    frozen = tune(scn, optimizer=optax.sgd(0.0))  # a zero step: the parameters stay where they started
+    frozen = tune(scn.key(scn.tuning.seed), scn, optimizer=optax.sgd(0.0))  # a zero step: the parameters stay where they started
     assert scn.law.as_dict(frozen.params) == pytest.approx(scn.law.as_dict(scn.params), rel=1e-6)
-    moved = tune(scn, optimizer=optax.sgd(1.0))
+    moved = tune(scn.key(scn.tuning.seed), scn, optimizer=optax.sgd(1.0))
     assert scn.law.as_dict(moved.params) != pytest.approx(scn.law.as_dict(scn.params), rel=1e-3)
 
 
@@ -285,11 +285,11 @@ def test_typed_results_read_as_their_json():
     from jdsmc.io import to_jsonable
 
     scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2)), name="typed")
-    rep = tuning.heldout_report(scn, {"paper": scn.params}, cells=("heldout/sign",), lag_margin=False)
+    rep = tuning.heldout_report(scn.key(scn.tuning.seed), scn, {"paper": scn.params}, cells=("heldout/sign",), lag_margin=False)
     assert isinstance(rep, tuning.HeldoutReport) and rep.candidates is rep["candidates"]
     assert list(rep.to_json()) == ["banks", "switching", "candidates"] == list(rep)
     assert json.loads(json.dumps(to_jsonable(rep))) == json.loads(json.dumps(to_jsonable(rep.to_json())))
-    w = tuning.worst_case(scn, starts=1, steps=1, grid=2, mc_seeds=2)
+    w = tuning.worst_case(scn.key(scn.tuning.seed), scn, starts=1, steps=1, grid=2, mc_seeds=2)
     assert w.worst["found_by"] in ("ascent", "vertex", "grid", "sampled") and "grid_max" in w  # 2 axes: the grid is searched
     assert "wall_s" not in w and dataclasses.replace(w, wall_s=1.0)["wall_s"] == 1.0  # an optional key appears once set
     with pytest.raises(dataclasses.FrozenInstanceError):

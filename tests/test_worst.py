@@ -2,6 +2,7 @@
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -39,7 +40,7 @@ def robust_small():
 @pytest.mark.slow
 def test_worst_case_reaches_the_grid_maximum_in_fewer_evaluations(robust_small):
     # the random parts held fixed as seeds 0..1 (the CLI test below runs with them off)
-    res = worst_case(robust_small, seeds=2, starts=3, steps=8, grid=7, mc_seeds=8)
+    res = worst_case(robust_small.key(robust_small.tuning.seed), robust_small, seeds=2, starts=3, steps=8, grid=7, mc_seeds=8)
     assert res["random_parts"] == "seeds 0..1 (cost averaged)"
     assert list(res["uncertainty_set"]) == ["cma", "cmd"]
     ev = res["evaluations"]
@@ -95,10 +96,10 @@ def minimax_scn():
 def test_minimax_resume_equals_an_uninterrupted_run(minimax_scn, tmp_path):
     from tuning import tune
 
-    full = tune(minimax_scn)
-    part = tune(minimax_scn, out=tmp_path, stop_after=3)  # stops between two refreshes of the worst points
+    full = tune(minimax_scn.key(minimax_scn.tuning.seed), minimax_scn)
+    part = tune(minimax_scn.key(minimax_scn.tuning.seed), minimax_scn, out=tmp_path, stop_after=3)  # stops between two refreshes of the worst points
     assert part.steps == 3
-    rest = tune(minimax_scn, out=tmp_path, resume=True)
+    rest = tune(minimax_scn.key(minimax_scn.tuning.seed), minimax_scn, out=tmp_path, resume=True)
     np.testing.assert_array_equal(rest.z, full.z)
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
 
@@ -127,4 +128,4 @@ def test_minimax_needs_an_uncertainty_set():
     from tuning import tune
 
     with pytest.raises(ConfigError, match="uncertainty set is empty"):
-        tune(scenario(horizon=0.4, tables={"tuning": MINIMAX}))
+        tune(jax.random.key(0), scenario(horizon=0.4, tables={"tuning": MINIMAX}))

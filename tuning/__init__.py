@@ -4,8 +4,9 @@
 
         import jdsmc, tuning
         scn = jdsmc.load_scenario("robust")
-        result = tuning.tune(scn)
-        report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)})
+        key = scn.key(scn.tuning.seed)
+        result = tuning.tune(key, scn)
+        report = tuning.heldout_report(key, scn, {"tuned": result.params, **tuning.reference_candidates(scn)})
 """
 
 from tuning.baselines import BaselineResult, cma_es, random_search

@@ -31,10 +31,11 @@ class BaselineResult:
     history: list[float]  # best-so-far cost after each batch
 
 
-def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:
+def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None) -> BaselineResult:
     """The best of ``budget`` log-uniform samples of the search box, the scenario's parameters first.
 
     Args:
+        key: the PRNG key of the training bank's draws (the CLI passes ``scn.key([tuning] seed)``).
         scn: the scenario.
         budget: objective evaluations in all.
         seed: the sampler's seed.
@@ -46,7 +47,7 @@ def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16,
     """
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
-    f = batched_objective(scn, np.arange(n_train))
+    f = batched_objective(key, scn, np.arange(n_train))
     lo, hi = search_box(scn)
     rng = np.random.default_rng(seed)
     samples = np.exp(rng.uniform(np.log(lo), np.log(hi), size=(budget, lo.size)))
@@ -62,10 +63,11 @@ def random_search(scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16,
     return BaselineResult(law.params_type(**law.as_dict(p)), float(costs[i]), budget, [float(h) for h in hist])
 
 
-def cma_es(scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, train_seeds: int | None = None) -> BaselineResult:
+def cma_es(key, scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, train_seeds: int | None = None) -> BaselineResult:
     """CMA-ES (the ``cma`` package) on the tuner's training objective, from the scenario's parameters.
 
     Args:
+        key: the PRNG key of the training bank's draws.
         scn: the scenario (its law, parameters and ``[tuning]``).
         budget: objective evaluations in all (the tuner's, for a fair comparison).
         seed: CMA-ES's own seed.
@@ -84,7 +86,7 @@ def cma_es(scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.0, tr
         raise ConfigError("CMA-ES needs the optional package 'cma': pip install 'jdsmc[cma]'") from None
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
-    f = batched_objective(scn, np.arange(n_train))
+    f = batched_objective(key, scn, np.arange(n_train))
     upper = tuning_bounds(law, scn.tuning.g_max)
     z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, upper), dtype=float)
     es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget, "popsize": 8})

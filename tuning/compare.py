@@ -15,11 +15,13 @@ import dataclasses
 import time
 from collections.abc import Callable
 
+import jax
 import numpy as np
 
 from jdsmc import laws as law_registry
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
+from jdsmc.montecarlo import check_key
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es
@@ -85,6 +87,7 @@ class Comparison(Result):
 
 
 def compare(
+    key: jax.Array,
     scn: Scenario,
     laws=DEFAULT_LAWS,
     *,
@@ -97,6 +100,7 @@ def compare(
     scenario's own parameters judged on the same held-out seeds with ``sign`` switching.
 
     Args:
+        key: the PRNG key every law is tuned and judged with (the CLI passes ``scn.key([tuning] seed)``).
         scn: the scenario (one operating point: a scenario with ``[envelope]`` is refused).
         laws: law names or :class:`~jdsmc.laws.Law` values (one name is a list of one).
         steps: optimiser steps per law (default ``[tuning] steps``).
@@ -110,6 +114,7 @@ def compare(
         Interrupted: on Ctrl-C, with the laws tuned so far.
     """
     require_one_point(scn, "compare")
+    check_key(key, "compare")
     laws = (laws,) if isinstance(laws, (str, Law)) else tuple(laws)  # one law by name is a list of one, not of letters
     if not laws:
         raise ConfigError("compare: give at least one law")
@@ -118,9 +123,9 @@ def compare(
     candidates = {"paper": (scn.law, scn.params)}
     walls, failed = {}, {}
     try:
-        _tune_each(scn, laws, steps, cma, candidates, walls, failed, say)
+        _tune_each(key, scn, laws, steps, cma, candidates, walls, failed, say)
         t0 = time.perf_counter()
-        report = heldout_report(scn, candidates, cells=("heldout/sign",))
+        report = heldout_report(key, scn, candidates, cells=("heldout/sign",))
     except KeyboardInterrupt:  # the laws tuned so far go with the interrupt (the CLI writes them to partial.json)
         tuned = {n: {"law": law.name, "params": law.as_dict(p)} for n, (law, p) in candidates.items() if n != "paper"}
         raise Interrupted(f"interrupted after tuning {len(walls)} of {len(laws)} laws",
@@ -162,14 +167,14 @@ def compare(
     })
 
 
-def _tune_each(scn, laws, steps, cma, candidates, walls, failed, say) -> None:
+def _tune_each(key, scn, laws, steps, cma, candidates, walls, failed, say) -> None:
     """Tune each law (and CMA-ES at the same budget) into ``candidates``; ``walls`` and ``failed``
     record the time per law and the laws that could not be tuned."""
     for name in laws:
         t0 = time.perf_counter()
         s = law_scenario(scn, name)
         try:
-            res = tune(s, steps=steps)
+            res = tune(key, s, steps=steps)
         except NoBoundedRunError as err:  # a law that cannot be tuned here is a finding, not a crash
             failed[s.law.name] = str(err)
             say(f"{s.law.name:15s} not tuned: {err}")
@@ -178,7 +183,7 @@ def _tune_each(scn, laws, steps, cma, candidates, walls, failed, say) -> None:
         line = f"{s.law.name:15s} tuned in {res.steps} steps"
         if cma:
             try:
-                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(s, res.evaluations).params)
+                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(key, s, res.evaluations).params)
                 line += " + CMA-ES"
             except ConfigError as err:  # the optional package is missing
                 line += f" (CMA-ES skipped: {err})"

@@ -115,17 +115,16 @@ def _costs(exp, obj, law: Law, params, pts, seeds, key, *, scheduled: bool):
     return per.T, div.T  # (S, P): seeds lead, for map_chunks
 
 
-def envelope_costs(scn: Scenario, params, pts: Points, seeds, *, law: Law | None = None, scheduled: bool | None = None,
+def envelope_costs(key, scn: Scenario, params, pts: Points, seeds, *, law: Law | None = None, scheduled: bool | None = None,
                    chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
     """Per (seed, point) costs ``(S, P)`` of ``params`` (a law's parameters or a
     :class:`GainSchedule`) with the scenario's weights, and the divergence flags, on the seed
-    indices ``seeds`` of the tuning key, at the points ``pts`` (chunked over seeds)."""
+    indices ``seeds`` of ``key``, at the points ``pts`` (chunked over seeds)."""
     _require_envelope(scn)
     law = scn.law if law is None else law
     scheduled = scn.envelope.scheduled_model if scheduled is None else scheduled
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
     dtype = exp.r.dtype
-    key = scn.key(scn.tuning.seed)
     run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, scheduled=scheduled)  # noqa: E731
     return map_chunks(run, seed_indices(seeds), chunk, mesh=None)
 
@@ -160,11 +159,12 @@ def _describe(law: Law, T, log_q, upper):
     return describe
 
 
-def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int | None = None, knots: int | None = None,
+def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: int | None = None, knots: int | None = None,
                   out: str | Path | None = None, resume: bool = False, progress=None) -> EnvelopeTuneResult:
     """Tune fixed gains, then a ``knots``-knot schedule (default ``[envelope] knots``), over the
     scenario's envelope (module docstring). With ``out``, each phase checkpoints to its own file
-    and ``resume=True`` continues from them."""
+    and ``resume=True`` continues from them. ``key``: the PRNG key of the training draws (the CLI
+    passes ``scn.key([tuning] seed)``)."""
     _require_envelope(scn)
     env, t = scn.envelope, scn.tuning
     steps = t.steps if steps is None else steps
@@ -175,7 +175,6 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     log_q = log_q_knots(*q_range(scn), K)
     pts = points(*training_points(env))
     train = np.arange(n_train)
-    key = scn.key(t.seed)
     law = tuning_law(scn)
     upper = tuning_bounds(law, t.g_max)
     obj = objective(scn, n_train * len(pts.Q))
@@ -185,7 +184,7 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     def phase(name, lq, smooth_w, Z0, restarts, spec):
         loss = envelope_loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
         ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=_describe(scn.law, scn.T, lq, upper))
-        meta = {**checkpoint_meta(scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
+        meta = {**checkpoint_meta(key, scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))
         Z, k, hist, compile_s, _ = descend(ts, jnp.asarray(Z0), steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=report)
@@ -202,7 +201,7 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     exp = experiment(scn)
     seeds = jnp.asarray(train, jnp.uint32)
     pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, exp, obj, key, seeds)[0]))
-    Z0, screened = restart_starts(scn, init, train, f=lambda Z: pool_cost(Z))
+    Z0, screened = restart_starts(key, scn, init, train, f=lambda Z: pool_cost(Z))
     M = Z0.shape[0]
     Zf, hist_f, compile_s = phase("fixed", log_q[:1], 0.0, Z0, M, t)
     finals = [scn.law.from_unconstrained(jnp.asarray(z), scn.T, upper) for z in Zf]
@@ -210,7 +209,7 @@ def tune_envelope(scn: Scenario, *, steps: int | None = None, train_seeds: int |
     sign = scn.law.replace(switching="sign")
     records = []
     for i, p in enumerate(finals):
-        per, _ = envelope_costs(scn, p, pts, bank, law=sign) if M > 1 else (np.zeros(1), None)
+        per, _ = envelope_costs(key, scn, p, pts, bank, law=sign) if M > 1 else (np.zeros(1), None)
         v = aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha)
         records.append({"restart": i, "init": scn.law.as_dict(scn.law.from_unconstrained(jnp.asarray(Z0[i]), scn.T, upper)),
                         "params": scn.law.as_dict(p), "train_cost": hist_f[-1].get(f"cost_r{i}", hist_f[-1]["cost"]) if hist_f else float("nan"),
@@ -265,7 +264,7 @@ class EnvelopeReport(Result):
     schedule_json: dict
 
 
-def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None) -> EnvelopeReport:
+def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None = None) -> EnvelopeReport:
     """Every candidate (parameters or a schedule) on the held-out points x held-out seeds, with
     ``sign``, under the scheduled and the fixed model: the scenario's aggregate over all (point,
     seed) pairs, the mean, the worst point's mean, divergences, and the per-point means."""
@@ -278,7 +277,7 @@ def envelope_report(scn: Scenario, candidates: dict, *, seeds: int | None = None
     rows = {}
     for name, params in candidates.items():
         for scheduled in (True, False):
-            per, div = envelope_costs(scn, params, pts, bank, law=sign, scheduled=scheduled)
+            per, div = envelope_costs(key, scn, params, pts, bank, law=sign, scheduled=scheduled)
             point_mean = per.mean(axis=0)
             rows[f"{name}/{'scheduled' if scheduled else 'fixed'}_model"] = {
                 "gains": name, "model": "scheduled" if scheduled else "fixed",

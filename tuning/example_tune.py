@@ -7,8 +7,9 @@ import jdsmc
 import tuning
 
 scn = jdsmc.load_scenario("robust")
-result = tuning.tune(scn, steps=100)
-report = tuning.heldout_report(scn, {"tuned": result.params, **tuning.reference_candidates(scn)}, heldout_seeds=128)
+key = scn.key(scn.tuning.seed)  # the key every draw derives from
+result = tuning.tune(key, scn, steps=100)
+report = tuning.heldout_report(key, scn, {"tuned": result.params, **tuning.reference_candidates(scn)}, heldout_seeds=128)
 for name, entry in report["candidates"].items():
     held = entry["heldout/sign"]
     gains = ", ".join(f"{k}={v:.3f}" for k, v in entry["gains"].items())

@@ -36,6 +36,7 @@ def _judged(cell: dict) -> dict:
 
 
 def design_gap(
+    key,
     nonlinear: Scenario,
     linear: Scenario,
     laws=DEFAULT_LAWS,
@@ -47,7 +48,8 @@ def design_gap(
     """Tune each of ``laws`` on ``linear`` and on ``nonlinear``; judge all on ``nonlinear`` (its
     horizon and ``long_horizon`` s) and the linear designs on ``linear`` too (module docstring).
     Returns a JSON-ready dict: ``rows[candidate]`` with ``law``, ``tuned_on``, ``params`` and the
-    judged cells ``nonlinear``, ``nonlinear_long`` (and ``linear`` for linear designs)."""
+    judged cells ``nonlinear``, ``nonlinear_long`` (and ``linear`` for linear designs). ``key``:
+    the PRNG key of every draw (``nonlinear.key([tuning] seed)`` in the benchmark)."""
     if nonlinear.commands != linear.commands or nonlinear.N != linear.N or nonlinear.T != linear.T:
         raise ConfigError("design_gap: the two scenarios must have the same commands, T and horizon (only the truth differs)")
     if not long_horizon > nonlinear.horizon:
@@ -61,7 +63,7 @@ def design_gap(
             t0 = time.perf_counter()
             s = law_scenario(scn, name)
             try:
-                res = tune(s, steps=steps)
+                res = tune(key, s, steps=steps)
             except NoBoundedRunError as err:
                 failed[f"{s.law.name}/{source}"] = str(err)
                 say(f"{s.law.name}/{source}: not tuned: {err}")
@@ -73,10 +75,10 @@ def design_gap(
     t0 = time.perf_counter()
     n_steady = nonlinear.steady_start
     long = nonlinear.replace(horizon=float(long_horizon), steady_start=n_steady)
-    judged = heldout_report(nonlinear, candidates, cells=("heldout/sign",))["candidates"]
-    judged_long = heldout_report(long, candidates, cells=("heldout/sign",))["candidates"]
+    judged = heldout_report(key, nonlinear, candidates, cells=("heldout/sign",))["candidates"]
+    judged_long = heldout_report(key, long, candidates, cells=("heldout/sign",))["candidates"]
     linear_cands = {k: v for k, v in candidates.items() if k == "paper" or k.endswith("/linear")}
-    predicted = heldout_report(linear, linear_cands, cells=("heldout/sign",))["candidates"]
+    predicted = heldout_report(key, linear, linear_cands, cells=("heldout/sign",))["candidates"]
     say(f"judged {len(candidates)} candidates on {nonlinear.tuning.heldout_seeds} held-out seeds: {time.perf_counter() - t0:.1f} s")
     rows = {}
     for cand, entry in judged.items():

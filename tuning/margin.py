@@ -22,6 +22,7 @@ import numpy as np
 from jdsmc.actuator import LAG_MIN
 from jdsmc.laws import Law
 from jdsmc.metrics import cvar
+from jdsmc.montecarlo import check_key
 from jdsmc.scenario import Scenario
 from tuning.objective import evaluate
 
@@ -37,12 +38,12 @@ def with_lag(scn: Scenario, tau: float) -> Scenario:
 
 
 def lag_margin(
+    key,
     scn: Scenario,
     law: Law,
     params,
     seeds: np.ndarray,
     *,
-    key=None,
     tau_max: float = 0.2,
     tol: float = 1e-3,
     max_diverged: float = 0.01,
@@ -52,11 +53,11 @@ def lag_margin(
     ``scn`` (no seed diverges and the CVaR cost stays within ``cost_ratio`` of the lag-free one).
 
     Args:
+        key: the PRNG key of the seeds' draws (the reports pass ``scn.key([tuning] seed)``).
         scn: the scenario.
         law: the law.
         params: its parameters.
         seeds: the seed indices to judge on.
-        key: the root key (default ``scn.key([tuning] seed)``).
         tau_max: the largest lag tried [s].
         tol: the bisection's tolerance [s].
         max_diverged: the fraction of diverged seeds allowed.
@@ -65,7 +66,7 @@ def lag_margin(
     Returns:
         ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by", "evaluations", "at_margin"}``.
     """
-    key = scn.key(scn.tuning.seed) if key is None else key
+    check_key(key, "margins")
     law = law.replace(switching="sign")
     alpha = scn.tuning.cvar_alpha
 
@@ -119,12 +120,12 @@ def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key)
 
 
 def time_domain_margins(
+    key,
     scn: Scenario,
     law: Law,
     params,
     seeds: np.ndarray,
     *,
-    key=None,
     gain_max: float = 10.0,
     gain_min: float = 0.05,
     delay_max: int = 64,
@@ -139,11 +140,11 @@ def time_domain_margins(
     nominal; a value at a bound means "at least that".
 
     Args:
+        key: the PRNG key of the seeds' draws (the reports pass ``scn.key([tuning] seed)``).
         scn: the scenario.
         law: the law.
         params: its parameters.
         seeds: the seed indices.
-        key: the root key (default ``scn.key([tuning] seed)``).
         gain_max, gain_min: the factors' bounds.
         delay_max: the largest delay tried [samples].
         iae_ratio: the IAE allowed, relative to nominal.
@@ -152,7 +153,7 @@ def time_domain_margins(
     Returns:
         ``{"gain_upper", "gain_lower", "delay_samples", "nominal_iae", "brackets", "evaluations"}``.
     """
-    key = scn.key(scn.tuning.seed) if key is None else key
+    check_key(key, "margins")
     law = law.replace(switching="sign")
     seeds = np.asarray(seeds)
     act = scn.actuator

@@ -73,7 +73,7 @@ def margins(
     if time_domain:
         t = scn.tuning
         held = t.heldout_start + np.arange(seeds)
-        m = dataclasses.replace(m, time_domain=time_domain_margins(scn, law, params, held, key=scn.key(t.seed)))
+        m = dataclasses.replace(m, time_domain=time_domain_margins(scn.key(t.seed), scn, law, params, held))
     return m
 
 

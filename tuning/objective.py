@@ -194,9 +194,10 @@ def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | N
 
 
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
-    """:func:`aggregate_rule` for concrete per-seed costs (NumPy, float64), the CVaR tail from ``alpha``."""
-    x = np.asarray(per_seed, dtype=float).reshape(-1)
-    return float(aggregate_rule(x, how, tail_count(x.size, alpha), np))
+    """:func:`aggregate_rule` for concrete per-seed costs (NumPy), the CVaR tail from ``alpha``
+    (the mean and the maximum in the costs' own dtype, the CVaR in float64, as :func:`jdsmc.metrics.cvar`)."""
+    x = np.asarray(per_seed).reshape(-1)
+    return float(aggregate_rule(x.astype(float) if how == "cvar" else x, how, tail_count(x.size, alpha), np))
 
 
 def tuning_law(scn: Scenario) -> Law:
@@ -204,14 +205,14 @@ def tuning_law(scn: Scenario) -> Law:
     return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
 
 
-def _batched(scn: Scenario, train_seeds: np.ndarray, fn):
+def _batched(key, scn: Scenario, train_seeds: np.ndarray, fn):
     """``f(Z)``: ``fn(exp, obj, law, params, keys)`` for each row of ``Z`` (P, n_free), the law with
     the tuner's smooth switching at ``width_final``, on the training seeds."""
     t = scn.tuning
     exp, obj = experiment(scn), objective(scn, len(train_seeds))
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
     upper = tuning_bounds(law, t.g_max)
-    keys = seed_keys(scn.key(t.seed), jnp.asarray(train_seeds, jnp.uint32))
+    keys = seed_keys(key, jnp.asarray(train_seeds, jnp.uint32))
 
     @jax.jit
     def f(Z, exp, obj, law):
@@ -220,13 +221,13 @@ def _batched(scn: Scenario, train_seeds: np.ndarray, fn):
     return lambda Z: f(Z, exp, obj, law)
 
 
-def batched_objective(scn: Scenario, train_seeds: np.ndarray):
+def batched_objective(key, scn: Scenario, train_seeds: np.ndarray):
     """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
     for a batch of unconstrained points ``Z`` (P, n_free)."""
-    return _batched(scn, train_seeds, lambda exp, obj, law, params, keys: aggregate(seed_costs(exp, obj, law, params, keys)[0], obj))
+    return _batched(key, scn, train_seeds, lambda exp, obj, law, params, keys: aggregate(seed_costs(exp, obj, law, params, keys)[0], obj))
 
 
-def batched_terms(scn: Scenario, train_seeds: np.ndarray):
+def batched_terms(key, scn: Scenario, train_seeds: np.ndarray):
     """``f(Z) -> terms``: :func:`run_terms` of every point, seed and command (each (P, B, C)),
     so that the cost under other weights is :func:`weighted_cost` without simulating again."""
-    return _batched(scn, train_seeds, lambda exp, obj, law, params, keys: run_terms(seed_sums(exp, law, params, keys), exp, obj))
+    return _batched(key, scn, train_seeds, lambda exp, obj, law, params, keys: run_terms(seed_sums(exp, law, params, keys), exp, obj))

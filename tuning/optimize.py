@@ -37,7 +37,7 @@ from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.io import atomic_path, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import experiment, seed_keys
+from jdsmc.montecarlo import check_key, experiment, seed_keys
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, evaluate_cost, objective, tuning_law
@@ -282,12 +282,13 @@ def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[
     return records, chosen
 
 
-def checkpoint_meta(scn: Scenario, steps: int, train_seeds: int, init) -> dict:
-    """What a checkpoint must match to be resumed: the scenario, law, budget, start and ``[tuning]``
-    (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
+def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> dict:
+    """What a checkpoint must match to be resumed: the key, the scenario, law, budget, start and
+    ``[tuning]`` (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
     t = dataclasses.asdict(scn.tuning)
     t.pop("checkpoint_every")
-    return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t}
+    return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,
+            "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 
 
 @contextlib.contextmanager
@@ -459,6 +460,7 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
 
 
 def tune(
+    key: jax.Array,
     scn: Scenario,
     *,
     steps: int | None = None,
@@ -476,6 +478,8 @@ def tune(
     cost kept.
 
     Args:
+        key: the PRNG key of the training and validation banks' draws (disturbances, noise,
+            plants); seed ``i`` uses ``fold_in(key, i)``. The CLI passes ``scn.key([tuning] seed)``.
         scn: the scenario (the law, the start, ``[tuning]``: objective, banks, budget, goals).
         steps: optimiser steps (default ``[tuning] steps``).
         train_seeds: the training bank's size (default ``[tuning] train_seeds``).
@@ -500,15 +504,15 @@ def tune(
     n_train = spec.train_seeds if train_seeds is None else train_seeds
     init = scn.params if init is None else init
     check_tune(scn, steps, n_train, init)
+    check_key(key, "tune")
     M = spec.restarts
-    key = scn.key(spec.seed)
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps, optimizer=optimizer)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
-    Z0, screened = restart_starts(scn, init, train)
+    Z0, screened = restart_starts(key, scn, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
-    meta = checkpoint_meta(scn, steps, n_train, init)
+    meta = checkpoint_meta(key, scn, steps, n_train, init)
     if optimizer is not None:  # its state has another shape: a checkpoint of one cannot resume the other
         meta["optimizer"] = "custom"
     Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.montecarlo import monte_carlo
+from jdsmc.montecarlo import check_key, monte_carlo
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.objective import objective
@@ -77,7 +77,7 @@ def check_pareto(scn: Scenario, weights, steps: int) -> tuple[float, ...]:
     return weights
 
 
-def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
+def pareto_rows(key, scn: Scenario, weights, *, steps: int | None = None):
     """Tune one row per weight at once. Returns ``(params per weight, starts, evaluations per
     weight, wall_s)``."""
     t = scn.tuning
@@ -88,8 +88,8 @@ def pareto_rows(scn: Scenario, weights, *, steps: int | None = None):
     t0 = time.perf_counter()
     base = objective(scn)
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
-    ts = make_step(scn, train, scn.key(t.seed), steps, obj=obj)
-    Z0 = weight_starts(scn, weights, train, t.restart_pool)
+    ts = make_step(scn, train, key, steps, obj=obj)
+    Z0 = weight_starts(key, scn, weights, train, t.restart_pool)
     Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
     params = [ts.params(Z[i]) for i in range(K)]
     return params, Z0, steps + -(-t.restart_pool // K), time.perf_counter() - t0
@@ -127,9 +127,8 @@ def knee(front: np.ndarray) -> int:
     return int(np.argmax(d))
 
 
-def _judge(scn: Scenario, law, params) -> dict:
+def _judge(key, scn: Scenario, law, params) -> dict:
     t = scn.tuning
-    key = scn.key(t.seed)
     mc = monte_carlo(key, scn, params, t.heldout_seeds, law=law.replace(switching="sign"), start=t.heldout_start)
     m = {lab: mc.summary[lab]["metrics"] for lab in mc.commands}
     iae = float(np.mean([m[lab]["iae"]["mean"] for lab in mc.commands]))
@@ -139,12 +138,12 @@ def _judge(scn: Scenario, law, params) -> dict:
     return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 
 
-def _judge_rows(scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say) -> None:
+def _judge_rows(key, scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say) -> None:
     """Judge each weight's gradient result (and tune and judge CMA-ES from the same start) into ``rows``."""
     from tuning.baselines import cma_es
 
     for w, p in zip(weights, params, strict=True):
-        rows["gradient"].append({"w_chat": w, **_judge(scn, law, p)})
+        rows["gradient"].append({"w_chat": w, **_judge(key, scn, law, p)})
     if cma:
         t0 = time.perf_counter()
         t = scn.tuning
@@ -152,7 +151,7 @@ def _judge_rows(scn: Scenario, law, weights, params, Z0, budget: int, cma: bool,
         for w, z0 in zip(weights, Z0, strict=True):
             start = law.from_unconstrained(jnp.asarray(z0, jnp.result_type(float)), scn.T, upper)
             s = scn.replace(tuning=dataclasses.replace(t, w_chat=w), params=law.params_type(**law.as_dict(start)))
-            rows["cma_es"].append({"w_chat": w, **_judge(scn, law, cma_es(s, budget).params)})
+            rows["cma_es"].append({"w_chat": w, **_judge(key, scn, law, cma_es(key, s, budget).params)})
         say(f"CMA-ES: {len(weights)} weights x {budget} evaluations in {time.perf_counter() - t0:.1f} s")
 
 
@@ -176,11 +175,12 @@ class ParetoFront(Result):
     wall_s: float | None = optional()
 
 
-def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> ParetoFront:
+def pareto(key, scn: Scenario, weights=None, *, steps: int | None = None, cma: bool = True, progress=None) -> ParetoFront:
     """The tracking / chattering trade-off (docs/model.md §12): the objective tuned for each weight
     ``w_chat`` at once (and CMA-ES per weight), every result judged on the held-out seeds with ``sign``.
 
     Args:
+        key: the PRNG key of the training and held-out draws (the CLI passes ``scn.key([tuning] seed)``).
         scn: the scenario (one operating point).
         weights: the ``w_chat`` values, > 0 (default :func:`default_weights`: 12 from 0.01 to 100).
         steps: optimiser steps (default ``[tuning] steps``).
@@ -201,12 +201,13 @@ def pareto(scn: Scenario, weights=None, *, steps: int | None = None, cma: bool =
     weights = default_weights() if weights is None else check_weights(weights)
     say = progress or (lambda line: None)
     law = scn.law
-    params, Z0, budget, wall = pareto_rows(scn, weights, steps=steps)
+    check_key(key, "pareto")
+    params, Z0, budget, wall = pareto_rows(key, scn, weights, steps=steps)
     say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
     rows = {"gradient": [], "cma_es": []}
     try:
-        _judge_rows(scn, law, weights, params, Z0, budget, cma, rows, say)
-        refs = {name: _judge(scn, *cand) for name, cand in reference_candidates(scn).items()}
+        _judge_rows(key, scn, law, weights, params, Z0, budget, cma, rows, say)
+        refs = {name: _judge(key, scn, *cand) for name, cand in reference_candidates(scn).items()}
     except KeyboardInterrupt:  # the tuned parameters of every weight, and the rows judged so far
         raise Interrupted(f"interrupted after judging {len(rows['gradient'])} + {len(rows['cma_es'])} of {len(weights)} weights",
                           partial={"scenario": scn.name, "weights": list(weights), "gradient_params": [law.as_dict(p) for p in params],

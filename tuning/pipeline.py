@@ -69,6 +69,7 @@ class TuneRun:
 
 
 def tune_and_judge(
+    key,
     scn: Scenario,
     *,
     steps: int | None = None,
@@ -81,6 +82,7 @@ def tune_and_judge(
     """Tune ``scn`` (:func:`tuning.tune`, checkpointing into ``out``), then judge the result.
 
     Args:
+        key: the PRNG key of every draw (the CLI passes ``scn.key([tuning] seed)``).
         scn: the scenario; its ``params`` are the start, its ``[tuning]`` the problem.
         steps: optimiser steps (default ``[tuning] steps``).
         out: directory for ``checkpoint.npz`` (``None``: no checkpoint); ``resume`` continues from it.
@@ -92,20 +94,20 @@ def tune_and_judge(
         A :class:`TuneRun`.
     """
     t0 = time.perf_counter()
-    res = tune(scn, steps=steps, out=out, resume=resume, progress=progress)
+    res = tune(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     tune_s = time.perf_counter() - t0
     cands = {"tuned": res.params, **reference_candidates(scn)}
     notes = []
     if baselines:  # they get what the restarts (and their scoring) used
-        cands["random_search"] = random_search(scn, res.evaluations).params
+        cands["random_search"] = random_search(key, scn, res.evaluations).params
         try:
-            cands["cma_es"] = cma_es(scn, res.evaluations).params
+            cands["cma_es"] = cma_es(key, scn, res.evaluations).params
         except ConfigError as err:
             notes.append(f"{err}; CMA-ES skipped")
-    report = heldout_report(scn, cands, lag_margin=lag_margin)
+    report = heldout_report(key, scn, cands, lag_margin=lag_margin)
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
         for name in ("tuned", "paper"):
             law_c, params_c = candidate(scn, cands[name])
-            w = worst_case(scn, params_c, law=law_c)
+            w = worst_case(key, scn, params_c, law=law_c)
             report["candidates"][name]["worst_case"] = {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}
     return TuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0, tuple(notes))

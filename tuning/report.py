@@ -21,7 +21,7 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
 from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
+from jdsmc.montecarlo import DISTURBANCE, check_key, monte_carlo, seed_keys
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning import margin
@@ -91,12 +91,14 @@ class HeldoutReport(Result):
 
 
 def heldout_report(
-    scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
+    key: jax.Array, scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
 ) -> HeldoutReport:
     """Each candidate judged on the training and the held-out seeds, with the tuner's smooth switching
     and with ``sign``, and its stability margins.
 
     Args:
+        key: the PRNG key of the banks' draws; seed ``i`` uses ``fold_in(key, i)`` (the CLI and the
+            tuner's reports pass ``scn.key([tuning] seed)``, the key :func:`tune` trained on).
         scn: the scenario (its banks: ``[tuning] train_seeds``, ``heldout_start``, ``heldout_seeds``).
         candidates: ``{name: params}`` (the scenario's law) or ``{name: (law, params)}``.
         heldout_seeds: the held-out bank's size (default ``[tuning] heldout_seeds``).
@@ -112,7 +114,7 @@ def heldout_report(
         raise ConfigError(f"heldout_report: candidates is a {type(candidates).__name__}: give a dict {{name: params or (law, params)}}")
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
-    key = scn.key(t.seed)
+    check_key(key, "heldout_report")
     banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
@@ -141,7 +143,7 @@ def heldout_report(
                                                   "iae": {lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands}}
                 entry[f"{bank}/{sw_name}"] = cell
         if lag_margin:
-            entry["lag_margin"] = margin.lag_margin(scn, law, params, banks["heldout"], key=key)
+            entry["lag_margin"] = margin.lag_margin(key, scn, law, params, banks["heldout"])
         entry["margins"] = candidate_margins(scn, law, params)
         report["candidates"][name] = entry
     return HeldoutReport(**report)

@@ -16,7 +16,7 @@ from tuning.params import restart_points
 __all__ = ["restart_starts", "weight_starts"]
 
 
-def restart_starts(scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
+def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
     """The restarts' starting points ``(restarts, n_free)``: ``init``, then the best ``restarts - 1``
     of ``restart_pool`` random candidates on the training objective (``f(Z) -> costs``, default
     :func:`batched_objective`; or, with no pool, that many candidates as drawn), and the number of
@@ -26,18 +26,18 @@ def restart_starts(scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.n
     if M == 1 or pool <= M - 1:
         return restart_points(scn, init, M, t.seed), 0
     Z = restart_points(scn, init, pool + 1, t.seed)
-    f = batched_objective(scn, train) if f is None else f
+    f = batched_objective(key, scn, train) if f is None else f
     costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1)
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
     return np.concatenate([Z[:1], Z[1:][best]]), pool
 
 
-def weight_starts(scn: Scenario, weights, train, pool: int) -> np.ndarray:
+def weight_starts(key, scn: Scenario, weights, train, pool: int) -> np.ndarray:
     """Per weight, the best of the scenario's parameters and ``pool`` random candidates."""
     Z = restart_points(scn, scn.params, pool + 1, scn.tuning.seed)
     if pool == 0:
         return np.repeat(Z[:1], len(weights), axis=0)
-    terms = map_chunks(batched_terms(scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1)
+    terms = map_chunks(batched_terms(key, scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1)
     base = objective(scn)
     best = []
     for w in weights:

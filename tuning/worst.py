@@ -35,7 +35,7 @@ from jdsmc.disturbance import LINEAR_AXES, plant_axes
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, cvar
-from jdsmc.montecarlo import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
+from jdsmc.montecarlo import check_key, experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
@@ -204,6 +204,7 @@ class WorstCase(Result):
 
 
 def worst_case(
+    key: jax.Array,
     scn: Scenario,
     params=None,
     *,
@@ -221,6 +222,8 @@ def worst_case(
     the vertices and a grid (where ``U`` has at most 3 axes) and against uniform samples.
 
     Args:
+        key: the PRNG key of the random parts and the Monte Carlo beside the search (the CLI
+            passes ``scn.key([tuning] seed)``).
         scn: the scenario (its ``[uncertainty]`` is ``U``).
         params: the law's parameters (default the scenario's).
         law: the law (default the scenario's).
@@ -253,7 +256,7 @@ def worst_case(
     exp = experiment(fixed).replace(uncertain=False)
     obj = objective(scn).replace(aggregate="mean", tail=None)
     t = scn.tuning
-    key = scn.key(t.seed)
+    check_key(key, "worst_case")
     keys = seed_keys(key, jnp.arange(max(seeds, 1), dtype=jnp.uint32))
     dtype = exp.r.dtype
     smooth = law.replace(switching=t.switching, width=jnp.asarray(t.width_final, dtype))

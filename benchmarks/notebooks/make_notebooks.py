@@ -43,7 +43,7 @@ NOTEBOOKS = {
         ("code", "scn = load_scenario('robust')\nnames = laws.names()  # every registered law\nif SMALL:\n"
                  "    scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4, restarts=2, restart_pool=4, validation_seeds=2))\n"
                  "    names = ('improved', 'pid')\n"
-                 "result = tuning.compare(scn, laws=names, cma=not SMALL, progress=print)"),
+                 "result = tuning.compare(scn.key(scn.tuning.seed), scn, laws=names, cma=not SMALL, progress=print)"),
         ("code", "display(Markdown(tuning.comparison_markdown(result)))"),
         ("code", "comparison_figure(result)"),
     ],
@@ -54,8 +54,8 @@ NOTEBOOKS = {
                  "from jdsmc.scenario import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
         ("code", "scn = load_scenario('robust')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8, restarts=2, restart_pool=4, validation_seeds=2))\n"
-                 "result = tuning.tune(scn)\nprint(result.params.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
-        ("code", "report = tuning.heldout_report(scn, {'tuned': result.params, **tuning.reference_candidates(scn)})\n"
+                 "result = tuning.tune(scn.key(scn.tuning.seed), scn)\nprint(result.params.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
+        ("code", "report = tuning.heldout_report(scn.key(scn.tuning.seed), scn, {'tuned': result.params, **tuning.reference_candidates(scn)})\n"
                  "for name, c in report['candidates'].items():\n"
                  "    print(f\"{name:12s} held-out cost sign {c['heldout/sign']['cost']:.4f}  smooth {c['heldout/smooth']['cost']:.4f}"
                  "  robustness condition holds: {c['robustness_condition']['holds']}\")"),
@@ -99,8 +99,8 @@ NOTEBOOKS = {
                  "    scn = scn.replace(horizon=0.5, steady_start=0.25,\n"
                  "                      tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0),\n"
                  "                      envelope=dataclasses.replace(scn.envelope, grid=(2, 1), heldout_points=2, knots=2))\n"
-                 "res = tune_envelope(scn)\nprint(f'{res.wall_s:.1f} s; fixed gains', scn.law.as_dict(res.fixed))"),
-        ("code", "report = envelope_report(scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(envelope_table(report))"),
+                 "res = tune_envelope(scn.key(scn.tuning.seed), scn)\nprint(f'{res.wall_s:.1f} s; fixed gains', scn.law.as_dict(res.fixed))"),
+        ("code", "report = envelope_report(scn.key(scn.tuning.seed), scn, {'paper': scn.params, 'fixed': res.fixed, 'schedule': res.schedule})\nprint(envelope_table(report))"),
         ("code", "n = 2 if SMALL else 6\nh, M = envelope_grid(scn.envelope.h_km, scn.envelope.mach, (n, n))\n"
                  "sign = scn.law.replace(switching='sign')\n"
                  "for name, p in (('paper', scn.params), ('schedule', res.schedule)):\n"
@@ -125,7 +125,7 @@ NOTEBOOKS = {
                  "long = 30.0\nif SMALL:\n"
                  "    small = lambda s: s.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(s.tuning, steps=2, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0))\n"
                  "    nl, li, names, long = small(nl), small(li), ('improved', 'pid'), 1.0\n"
-                 "res = design_gap(nl, li, names, long_horizon=long, progress=print)\ndisplay(Markdown(gap_markdown(res)))"),
+                 "res = design_gap(nl.key(nl.tuning.seed), nl, li, names, long_horizon=long, progress=print)\ndisplay(Markdown(gap_markdown(res)))"),
         ("code", "trajs = []\nshown = ('paper', 'improved/linear', 'pid/linear')\nfor name in shown:\n"
                  "    row = res['rows'][name]\n    law = laws.get(row['law']).replace(switching='sign')\n"
                  "    runs = run_seed(nl.replace(law=law, params=law.params(**row['params'])), seed=0)\n"

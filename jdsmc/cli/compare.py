@@ -68,7 +68,7 @@ def run(args) -> int:
         print(line, flush=True)
 
     with saving_partial(out, "compare", getattr(args, "argv", None)):
-        result = compare(scn, names, steps=steps, cma=not args.no_cma, progress=progress)
+        result = compare(scn.key(scn.tuning.seed), scn, names, steps=steps, cma=not args.no_cma, progress=progress)
     result = dataclasses.replace(result, total_wall_s=time.perf_counter() - t0)
     with output_dir(out, "compare", getattr(args, "argv", None)):
         write_json(out / "comparison.json", result)

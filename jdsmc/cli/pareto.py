@@ -55,7 +55,7 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     with saving_partial(out, "pareto", getattr(args, "argv", None)):
-        res = pareto(scn, weights, steps=args.steps, cma=not args.no_cma, progress=lambda line: print(line, flush=True))
+        res = pareto(scn.key(scn.tuning.seed), scn, weights, steps=args.steps, cma=not args.no_cma, progress=lambda line: print(line, flush=True))
     res = dataclasses.replace(res, wall_s=time.perf_counter() - t0)
     g = res["methods"]["gradient"]
     knee = g["rows"][g["knee"]]

@@ -161,7 +161,7 @@ def run(args) -> int:
             bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g} {vals}")
 
         try:
-            run_ = tune_and_judge(scn, steps=args.steps, out=out, resume=args.resume, progress=progress,
+            run_ = tune_and_judge(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress,
                                   baselines=not args.no_baselines, lag_margin=not args.no_margin)
         except tuning.TuneInterrupted as err:
             raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None

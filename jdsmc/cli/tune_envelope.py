@@ -32,12 +32,12 @@ def run_tune(args, scn) -> int:
             bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
 
         try:
-            res = te.tune_envelope(scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+            res = te.tune_envelope(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
         except TuneInterrupted as err:
             raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
         tune_s = time.perf_counter() - t0
         cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
-        report = te.envelope_report(scn, cands)
+        report = te.envelope_report(scn.key(t.seed), scn, cands)
         wall = time.perf_counter() - t0
         law = scn.law
         hist = [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),

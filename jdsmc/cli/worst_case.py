@@ -52,7 +52,7 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     with saving_partial(out, "worst-case", getattr(args, "argv", None)):
-        res = worst_case(scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
+        res = worst_case(scn.key(scn.tuning.seed), scn, params, law=law, seeds=args.seeds, starts=args.starts, steps=args.steps, grid=args.grid)
     res = dataclasses.replace(res, wall_s=time.perf_counter() - t0)
     with output_dir(out, "worst-case", getattr(args, "argv", None)):
         save(worst_figure(res), out / "worst.png")
