@@ -114,8 +114,8 @@ def _why_comparison(aspect: str, white_only: bool) -> str:
     if aspect in ("accuracy", "robustness"):
         return (
             f"the integral surface adds a slow mode: on s = 0, e'' + c1 e' + c2 e = 0 has its slowest root at"
-            f" {_slowest(imp['c1'], imp['c2'])} /s for the improved gains (c1 = {imp['c1']:g}, c2 = {imp['c2']:g})"
-            f" against {_slowest(trad['c1'], trad['c2'])} /s without the integral, so the initial error is still"
+            f" {_slowest(imp.c1, imp.c2)} /s for the improved gains (c1 = {imp.c1:g}, c2 = {imp.c2:g})"
+            f" against {_slowest(trad.c1, trad.c2)} /s without the integral, so the initial error is still"
             " decaying in the steady window"
         )
     if aspect == "chattering":

@@ -31,7 +31,7 @@ def test_docs_site_builds_with_warnings_as_errors(tmp_path):
     for page in ("index", "model", "scenarios", "api", "reference", "benchmarks", "notebooks/gain_tuning"):
         assert (site / f"{page}.html").exists(), page
     ref = (site / "reference.html").read_text(encoding="utf-8")
-    for name in ("jdsmc.monte_carlo", "tuning.tune", "tuning.heldout_report", "tuning.margins", "jdsmc.laws.Law"):
+    for name in ("jdsmc.monte_carlo", "tuning.tune", "tuning.heldout_report", "tuning.margins", "jdsmc.Law", "jdsmc.laws.get"):
         assert f'id="{name}"' in ref, name  # every public function is in the API reference
     assert (site / "_repo" / "docs" / "comparison" / "robust.png").exists()  # the figures come along
 
