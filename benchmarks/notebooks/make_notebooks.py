@@ -124,9 +124,9 @@ NOTEBOOKS = {
         ("code", "nl, li = load_scenario('winged-cone'), load_scenario('winged-cone-linear')\nnames = ('improved', 'traditional', 'power_rate', 'super_twisting', 'pid')\n"
                  "long = 30.0\nif SMALL:\n"
                  "    small = lambda s: s.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(s.tuning, steps=2, train_seeds=2, heldout_seeds=3, restarts=1, restart_pool=0))\n"
-                 "    nl, li, names, long = small(nl), small(li), ('improved', 'pid'), 1.0\n"
+                 "    nl, li, names, long = small(nl), small(li), ('pid',), 1.0\n"
                  "res = design_gap(nl.key(nl.tuning.seed), nl, li, names, long_horizon=long, progress=print)\ndisplay(Markdown(gap_markdown(res)))"),
-        ("code", "trajs = []\nshown = ('paper', 'improved/linear', 'pid/linear')\nfor name in shown:\n"
+        ("code", "trajs = []\nshown = [n for n in ('paper', 'improved/linear', 'pid/linear') if n in res['rows']]\nfor name in shown:\n"
                  "    row = res['rows'][name]\n    law = laws.get(row['law']).replace(switching='sign')\n"
                  "    runs = run_seed(nl.replace(law=law, params=law.params(**row['params'])), seed=0)\n"
                  "    trajs.append(next(tr for label, tr, _ in runs if label == 'pullup'))\n"
