@@ -82,11 +82,15 @@ class Site:
             self.assets.add(dest)  # a figure, a source file, a table: copied into the site at its path in the repository
         return "_repo/" + str(dest.relative_to(ROOT)) + ("/" if dest.is_dir() else "")
 
-    def markdown_html(self, src: Path, text: str) -> str:
+    def markdown_html(self, src: Path, text: str, *, depth: int = 0) -> str:
+        """``text`` (Markdown written in ``src``) as HTML for a page ``depth`` folders below the site's root."""
         import markdown
 
         def repl(m):
-            return f"{m.group(1)}({self.link(src, m.group(2))})"
+            url = self.link(src, m.group(2))
+            if depth and not re.match(r"^([a-z]+:|//|#)", url):
+                url = "../" * depth + url
+            return f"{m.group(1)}({url})"
 
         # rewrite the targets of [text](target) and ![alt](target), outside code
         parts = re.split(r"(```.*?```|`[^`\n]*`)", text, flags=re.S)
@@ -111,7 +115,7 @@ def notebook_html(nb_path: Path, site: Site) -> str:
     for cell in nb["cells"]:
         src = "".join(cell["source"])
         if cell["cell_type"] == "markdown":
-            out.append(site.markdown_html(nb_path, src))
+            out.append(site.markdown_html(nb_path, src, depth=1))
         elif cell["cell_type"] == "code":
             out.append(highlight(src, PythonLexer(), HtmlFormatter(cssclass="highlight")))
             for o in cell.get("outputs", []):
@@ -178,7 +182,26 @@ def main(argv: list[str] | None = None) -> int:
         print("docs: broken links:\n  " + "\n  ".join(site.problems), file=sys.stderr)
         return 1
     proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(src), str(out)], cwd=ROOT)
-    return proc.returncode
+    if proc.returncode:
+        return proc.returncode
+    broken = broken_links(out)
+    if broken:
+        print("docs: links in the built site that lead nowhere:\n  " + "\n  ".join(broken), file=sys.stderr)
+        return 1
+    return 0
+
+
+def broken_links(site: Path) -> list[str]:
+    """Every local ``href`` and ``src`` of the built pages that names no file of the site."""
+    bad = []
+    for page in site.rglob("*.html"):
+        for url in re.findall(r'(?:href|src)="([^"]*)"', page.read_text(encoding="utf-8")):
+            path = url.split("#")[0].split("?")[0]
+            if not path or re.match(r"^([a-z]+:|//)", url):
+                continue
+            if not (page.parent / path).exists():
+                bad.append(f"{page.relative_to(site)}: {url}")
+    return sorted(set(bad))
 
 
 if __name__ == "__main__":

@@ -43,6 +43,10 @@ def test_the_link_check_fails_on_broken_links(tmp_path):
     site.markdown_html(page, "[ok](design.md) [gone](nope.md) [bad anchor](design.md#no-such-heading) ![fig](comparison/missing.png) `[code](x.md)`")
     assert len(site.problems) == 3, site.problems
     assert any("nope.md" in p for p in site.problems) and any("#no-such-heading" in p for p in site.problems)
+    (tmp_path / "sub").mkdir()  # and the check of the built pages
+    (tmp_path / "a.html").write_text('<a href="sub/b.html#x">b</a> <img src="gone.png"> <a href="https://x.org">x</a> <a href="#top">t</a>')
+    (tmp_path / "sub" / "b.html").write_text('<a href="../a.html">a</a> <a href="a.html">wrong level</a>')
+    assert build.broken_links(tmp_path) == ["a.html: gone.png", "sub/b.html: a.html"]
 
 
 def test_every_docs_page_is_in_the_site():
