@@ -21,26 +21,26 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
-#: The guide, in reading order: (source relative to the repository, page name, title in the menu).
+#: The guide, in reading order: (source relative to the repository, page name); the menu shows each page's title.
 PAGES = [
-    ("docs/model.md", "model", None),
-    ("docs/commands.md", "commands", None),
-    ("docs/scenarios.md", "scenarios", None),
-    ("docs/api.md", "api", None),
-    ("docs/laws.md", "laws", None),
-    ("docs/reproduction.md", "reproduction", None),
-    ("docs/robust-tuning.md", "robust-tuning", None),
-    ("docs/comparison.md", "comparison", None),
-    ("docs/envelope.md", "envelope", None),
-    ("docs/actuator.md", "actuator", None),
-    ("docs/margins.md", "margins", None),
-    ("docs/nonlinear.md", "nonlinear", None),
-    ("docs/performance.md", "performance", None),
-    ("docs/reliability.md", "reliability", None),
-    ("docs/design.md", "design", None),
-    ("benchmarks/README.md", "benchmarks", None),
-    ("benchmarks/LOG.md", "benchmarks-log", None),
-    ("CHANGELOG.md", "changelog", None),
+    ("docs/model.md", "model"),
+    ("docs/commands.md", "commands"),
+    ("docs/scenarios.md", "scenarios"),
+    ("docs/api.md", "api"),
+    ("docs/laws.md", "laws"),
+    ("docs/reproduction.md", "reproduction"),
+    ("docs/robust-tuning.md", "robust-tuning"),
+    ("docs/comparison.md", "comparison"),
+    ("docs/envelope.md", "envelope"),
+    ("docs/actuator.md", "actuator"),
+    ("docs/margins.md", "margins"),
+    ("docs/nonlinear.md", "nonlinear"),
+    ("docs/performance.md", "performance"),
+    ("docs/reliability.md", "reliability"),
+    ("docs/design.md", "design"),
+    ("benchmarks/README.md", "benchmarks"),
+    ("benchmarks/LOG.md", "benchmarks-log"),
+    ("CHANGELOG.md", "changelog"),
 ]
 #: The public API: every name in these modules' ``__all__``.
 API = ["jdsmc", "jdsmc.laws", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
@@ -60,7 +60,7 @@ def headings(md: str) -> set[str]:
 class Site:
     def __init__(self):
         self.problems: list[str] = []
-        self.page_of = {(ROOT / src).resolve(): name for src, name, _ in PAGES}
+        self.page_of = {(ROOT / src).resolve(): name for src, name in PAGES}
         self.assets: set[Path] = set()
 
     def link(self, src: Path, target: str) -> str:
@@ -132,7 +132,7 @@ def stage(dest: Path) -> Site:
         shutil.rmtree(dest)
     (dest / "notebooks").mkdir(parents=True)
     toc = []
-    for src, name, _ in PAGES:
+    for src, name in PAGES:
         path = ROOT / src
         text = path.read_text(encoding="utf-8")
         m = re.match(r"#\s+(.*)\n", text)

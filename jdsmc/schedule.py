@@ -139,10 +139,9 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
     for i, row in enumerate(rows):
         if not isinstance(row, dict):
             raise ConfigError(f"{where}.knots[{i}]: must be a table of {law.name}'s parameters")
-        unknown = sorted(set(row) - set(law.param_names))
+        unknown, missing = law.table_names(row)
         if unknown:
             raise ConfigError(f"{where}.knots[{i}]: {', '.join(unknown)} are not parameters of law {law.name} ({', '.join(law.param_names)})")
-        missing = [k for k in law.free_names if k not in row]
         if missing:
             raise ConfigError(f"{where}.knots[{i}]: missing {', '.join(missing)}")
         for spec in law.specs:  # a knot outside the feasible set would be clamped silently by the bijection

@@ -51,7 +51,7 @@ def test_the_link_check_fails_on_broken_links(tmp_path):
 
 def test_every_docs_page_is_in_the_site():
     build = _build_module()
-    listed = {(ROOT / src).resolve() for src, _, _ in build.PAGES}
+    listed = {(ROOT / src).resolve() for src, _ in build.PAGES}
     pages = {p.resolve() for p in (ROOT / "docs").glob("*.md")}
     assert pages <= listed, sorted(str(p) for p in pages - listed)
 

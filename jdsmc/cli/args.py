@@ -251,10 +251,9 @@ def params_from_file(path, scn, *, law_given: bool = False):
     law = _file_options(path, data, law)
     if not isinstance(values, dict):
         raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
-    unknown = sorted(set(values) - set(law.param_names))
+    unknown, missing = law.table_names(values)
     if unknown:
         raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
-    missing = [k for k in law.free_names if k not in values]
     if missing:
         raise ConfigError(f"--from {path}: 'tuned' lacks {', '.join(missing)}; a gains.json gives every parameter of law {name}"
                           f" ({', '.join(law.free_names)})")

@@ -241,6 +241,12 @@ class Law:
         pinned = dict(self.fixed)
         return tuple(n for n in self.param_names if n not in pinned)
 
+    def table_names(self, table) -> tuple[list[str], list[str]]:
+        """For a table of this law's parameters read from a file (a gains.json, a schedule's knot):
+        ``(unknown, missing)``, the names that are not its parameters (sorted) and the free
+        parameters it lacks."""
+        return sorted(set(table) - set(self.param_names)), [k for k in self.free_names if k not in table]
+
     def params(self, **values):
         """The law's parameter pytree from keyword values (defaults for the rest; fixed ones pinned).
 
