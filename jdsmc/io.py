@@ -16,7 +16,8 @@
   ``manifest.json`` jdsmc did not write makes jdsmc leave the directory alone (the CLI refuses such
   an ``--out``). A run that fails or is interrupted changes neither the manifest nor the old files.
 * A running command holds a lock on its ``--out`` (:func:`claim_out_dir`): a second run into the
-  same directory is refused with one line.
+  same directory is refused with one line. Taking the lock removes the temporaries a killed run
+  (SIGKILL: no handler runs) left mid-write; nothing else of a killed run is half-written.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import errno
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
@@ -183,6 +185,21 @@ def _lock(root: Path) -> None:
     os.ftruncate(fd, 0)
     os.write(fd, str(os.getpid()).encode())
     _LOCKS[key] = fd
+    _remove_stale_temporaries(root)
+
+
+#: The name :func:`atomic_path` gives a temporary of a file jdsmc writes (JSON, CSV, figures,
+#: tables, checkpoints): ``.<name>.<8 characters of mkstemp>.tmp``.
+_TEMPORARY = re.compile(r"\..+\.(json|csv|png|svg|md|npz)\.[A-Za-z0-9_]{8}\.tmp")
+
+
+def _remove_stale_temporaries(root: Path) -> None:
+    """Temporaries of :func:`atomic_path` left by a run that was killed mid-write (SIGKILL, power
+    loss: no handler ran). Called with the lock held, so no live jdsmc is writing them."""
+    for p in root.iterdir():
+        if _TEMPORARY.fullmatch(p.name) and p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
 
 
 def release_out_dirs() -> None:

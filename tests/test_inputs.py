@@ -327,3 +327,16 @@ def test_distributed_peer_that_never_joins_is_one_line(tmp_path):
     err = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(err) == 1 and "did not join" in err[0] and "--join-timeout" in err[0], (proc.returncode, err)
     assert not (tmp_path / "o").exists()
+
+
+def test_a_killed_runs_temporaries_are_removed_by_the_next_run_and_nothing_else(small, tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    stale = out / ".checkpoint.npz.ab12_x9z.tmp"  # what atomic_path leaves when SIGKILL lands mid-write
+    stale.write_bytes(b"half")
+    mine = [out / "notes.tmp", out / ".draft.txt.ab12_x9z.tmp", out / ".data.json.tmp"]  # the user's, other shapes
+    for p in mine:
+        p.write_text("the user's own")
+    assert main(["simulate", "--scenario", small, "--out", str(out)]) == 0
+    assert not stale.exists()
+    assert all(p.read_text() == "the user's own" for p in mine)

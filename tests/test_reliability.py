@@ -68,8 +68,10 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     proc.wait(timeout=60)
     assert step < 300
     assert not (killed / "gains.json").exists()
-    assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind
+    with np.load(killed / "checkpoint.npz") as f:  # under its final name a file is whole (a kill mid-write leaves only a temporary)
+        assert int(f["step"]) >= step
     subprocess.run(_tune_cmd(tiny, killed, "--resume"), check=True, capture_output=True, timeout=600)
+    assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind
     a = json.loads((full / "gains.json").read_text())["tuned"]
     b = json.loads((killed / "gains.json").read_text())["tuned"]
     assert a == b
