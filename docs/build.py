@@ -35,6 +35,7 @@ PAGES = [
     ("docs/actuator.md", "actuator"),
     ("docs/margins.md", "margins"),
     ("docs/nonlinear.md", "nonlinear"),
+    ("docs/add-a-vehicle.md", "add-a-vehicle"),
     ("docs/performance.md", "performance"),
     ("docs/reliability.md", "reliability"),
     ("docs/design.md", "design"),
@@ -43,7 +44,7 @@ PAGES = [
     ("CHANGELOG.md", "changelog"),
 ]
 #: The public API: every name in these modules' ``__all__``.
-API = ["jdsmc", "jdsmc.laws", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
+API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
 
 
 def slug(text: str) -> str:

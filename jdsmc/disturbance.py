@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.plant import perturb
 from jdsmc.rng import gaussian_counter, is_counter
 from jdsmc.schema import as_number, check_fields, key, nonneg, number, positive
 
@@ -157,11 +156,14 @@ class Uncertainty:
     cma: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmw: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
     cmd: jax.Array = key(0.0, allowed=_HALF_WIDTH, ok=lambda v: 0 <= v < 1)
-    # the winged-cone vehicle's own (docs/model.md): factors on C_L, C_D, the density and I_yy
+    # factors of the winged-cone vehicle (docs/model.md) on C_L, C_D, the density and I_yy; a
+    # user's vehicle declares its own (jdsmc.plants: Plant.FACTORS), which go to ``extra``
     cl: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: C_L)", ok=lambda v: 0 <= v < 1)
     cd: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: C_D)", ok=lambda v: 0 <= v < 1)
     rho: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: the density)", ok=lambda v: 0 <= v < 1)
     iyy: jax.Array = key(0.0, allowed=_HALF_WIDTH + " (winged-cone only: I_yy)", ok=lambda v: 0 <= v < 1)
+    # the factors of a plant of the protocol that are not fields above ({name: half-width}; jdsmc.plants)
+    extra: dict = dataclasses.field(default_factory=dict)
     lag_tau: tuple | None = key(None, kind="floats", allowed="[lo, hi] s with 0 <= lo <= hi (actuator lag, uniform per seed)",
                                 ok=lambda v: len(v) == 2 and 0 <= v[0] <= v[1])
     rate_limit: tuple | None = key(None, kind="floats", allowed="[lo, hi] deg/s with 0 < lo <= hi (uniform per seed)",
@@ -169,6 +171,12 @@ class Uncertainty:
 
     def __post_init__(self):
         check_fields(self, "uncertainty")
+        if not isinstance(self.extra, dict):
+            raise ConfigError(f"uncertainty.extra = {self.extra!r}: must be a table {{factor name: half-width in [0, 1)}}")
+        for name, v in self.extra.items():
+            vals = concrete(v)
+            if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all((vals[0] >= 0) & (vals[0] < 1))):
+                raise ConfigError(f"uncertainty.{name} = {vals[0]}: must be in [0, 1) (relative half-width)")
         for name, lo_ok in (("lag_tau", lambda lo: lo >= 0), ("rate_limit", lambda lo: lo > 0)):
             v = getattr(self, name)
             if v is None:
@@ -184,6 +192,14 @@ class Uncertainty:
             if vals is not None and not (len(vals) == 2 and np.all(np.isfinite(vals)) and lo_ok(vals[0]) and vals[0] <= vals[1]):
                 raise ConfigError(f"uncertainty.{name} = {list(v)}: must be [lo, hi], finite, with {'0 <= lo' if name == 'lag_tau' else '0 < lo'} <= hi")
 
+    def half_width(self, name: str):
+        """The half-width of the plant factor ``name`` (0 where the scenario gives none)."""
+        if name in self.extra:
+            return self.extra[name]
+        if name in _FIELD_FACTORS:
+            return getattr(self, name)
+        return 0.0
+
     @property
     def actuator(self) -> bool:
         """Whether the true actuator is sampled per seed."""
@@ -192,15 +208,14 @@ class Uncertainty:
 
 #: The plant factors of the uncertainty set of a linear 2-state plant, in the order of a plant point.
 LINEAR_AXES = ("cma", "cmw", "cmd")
+#: The factors that are fields of :class:`Uncertainty` (a plant's other factors go to ``extra``).
+_FIELD_FACTORS = ("cma", "cmw", "cmd", "cl", "cd", "rho", "iyy")
 
 
 def plant_axes(plant) -> tuple[str, ...]:
-    """The factors of ``plant``'s uncertainty set, in the order of a plant point ``u``: the three
-    of a linear plant, or the seven of the winged-cone vehicle (:data:`jdsmc.vehicles.winged_cone.FACTORS`)."""
-    from jdsmc.truth import WingedCone
-    from jdsmc.vehicles.winged_cone import FACTORS
-
-    return FACTORS if isinstance(plant, WingedCone) else LINEAR_AXES
+    """The factors of ``plant``'s uncertainty set, in the order of a plant point ``u``: what the
+    plant declares (:attr:`jdsmc.plants.Plant.FACTORS`)."""
+    return plant.factor_names()
 
 
 def sample_plant(key: jax.Array, plant, unc: Uncertainty):
@@ -208,8 +223,8 @@ def sample_plant(key: jax.Array, plant, unc: Uncertainty):
 
     Args:
         key: the seed's PRNG key.
-        plant: the nominal plant (pitch, linear or the winged-cone vehicle).
-        unc: the :class:`Uncertainty` (relative half-widths ``p`` per coefficient).
+        plant: the nominal plant (any plant of :mod:`jdsmc.plants`).
+        unc: the :class:`Uncertainty` (relative half-widths ``p`` per factor).
 
     Returns:
         The perturbed plant, of the same kind as ``plant``.
@@ -224,13 +239,12 @@ def plant_point(key: jax.Array, n: int = 3) -> jax.Array:
 
 
 def plant_at(plant, unc: Uncertainty, u: jax.Array):
-    """The true plant at ``u`` in ``[-1, 1]^n`` (:func:`plant_axes`): factors ``1 + p u``. For a
-    linear plant on ``A[1,0]`` (``cma``), ``A[1,1]`` (``cmw``) and ``B[1]`` (``cmd``); for the
-    winged-cone vehicle on its seven coefficient factors."""
+    """The true plant at ``u`` in ``[-1, 1]^n`` (:func:`plant_axes`): factors ``1 + p u``, applied by
+    the plant itself (:meth:`jdsmc.plants.Plant.perturbed`; for a linear plant on ``A[1,0]``,
+    ``A[1,1]`` and ``B[1]``)."""
     axes = plant_axes(plant)
-    p = jnp.stack([jnp.asarray(getattr(unc, a)) for a in axes]).astype(u.dtype)
+    if not axes:
+        return plant
+    p = jnp.stack([jnp.asarray(unc.half_width(a)) for a in axes]).astype(u.dtype)
     f = 1.0 + p * u
-    if axes is not LINEAR_AXES:
-        veh = plant.vehicle
-        return plant.replace(vehicle=veh.replace(**{a: jnp.asarray(getattr(veh, a)) * f[i] for i, a in enumerate(axes)}))
-    return perturb(plant, a21=f[0], a22=f[1], b2=f[2])
+    return plant.perturbed({a: f[i] for i, a in enumerate(axes)})

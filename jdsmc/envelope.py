@@ -21,7 +21,7 @@ from jdsmc.atmosphere import operating_point
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
-from jdsmc.plant import PitchPlant, discretize
+from jdsmc.plant import discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, checked, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
@@ -118,8 +118,9 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     """
     law = scn.law if law is None else law
     params = scn.params if params is None else params
-    if not isinstance(scn.plant, PitchPlant):
-        raise ConfigError(f"envelope of {scn.name}: its [plant] is not the pitch plant (kind = \"pitch\"); an operating point needs Q and V")
+    if "Q" not in scn.plant.SCHEDULING:
+        raise ConfigError(f"envelope of {scn.name}: its [plant] (kind {type(scn.plant).kind!r}) is not scheduled in the dynamic pressure;"
+                          " an operating point needs Q and V (the pitch plant, kind = \"pitch\")")
     h_km, mach = envelope_grid() if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")

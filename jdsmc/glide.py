@@ -2,7 +2,7 @@
 
 ``(h, M)`` follows the ``[glide]`` line from ``start`` at ``t = 0`` to ``end`` at ``t = horizon``;
 at every sample ``k`` the true plant is the (per-seed perturbed) pitch plant at ``(h_k, M_k)``,
-exactly ZOH-discretised at that step's ``V``, ``rho`` (:func:`jdsmc.plant.zoh`, the same
+exactly ZOH-discretised at that step's ``V``, ``rho`` (:func:`jdsmc.zoh.zoh`, the same
 Taylor-scaling-squaring as every other discretisation; the test compares it with scipy's ``expm``
 on the path), and the law runs on the model and the parameters (fixed, or a
 :class:`jdsmc.schedule.GainSchedule`) at the *measured* ``Q_m = Q (1 + q_noise n_k)``, ``n_k ~
@@ -98,7 +98,7 @@ def _measured_q(key, Q, q_noise):
 def zoh_bound(scn: Scenario, path: GlidePath) -> float:
     """A bound on ``||[A B]||_1 T`` of every true plant of the glide (any seed: the aero factors at
     their largest, the shortest lag), so the per-step ZOH is sized before tracing
-    (:func:`jdsmc.plant.expm_bounded`)."""
+    (:func:`jdsmc.zoh.expm_bounded`)."""
     unc = scn.uncertainty
     grow = 1.0 + max(float(unc.cma), float(unc.cmw), float(unc.cmd))
     worst = 0.0

@@ -173,12 +173,9 @@ def linearize(law: Law, params, model: DiscretePlant, plant=None, *, width=None,
 
 
 def _linear(plant):
-    """A plant as linear-analysable: the winged-cone vehicle by its short period."""
-    from jdsmc.truth import WingedCone
-
-    if isinstance(plant, WingedCone):
-        return plant.replace(truth="linear")
-    return jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant)
+    """A plant as linear-analysable (:meth:`jdsmc.plants.Plant.linear`: a vehicle by its
+    linearisation), its numbers in float64."""
+    return jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant.linear())
 
 
 @dataclasses.dataclass(frozen=True)

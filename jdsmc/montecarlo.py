@@ -28,7 +28,8 @@ from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
+from jdsmc.plant import DiscretePlant
+from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
@@ -73,7 +74,7 @@ class Experiment:
     """
 
     model: DiscretePlant  # the controller's model
-    plant: PitchPlant | LinearPlant  # nominal true plant (continuous)
+    plant: Plant  # nominal true plant (any plant of jdsmc.plants)
     disturbance: Disturbance
     uncertainty: Uncertainty
     actuator: Actuator

@@ -15,30 +15,54 @@ that one can ``vmap`` over plant samples and differentiate with respect to aerod
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
+from jdsmc.plants import Factor, Plant, TruePlant, register
 from jdsmc.schema import as_number, check_fields, key, number, positive, real_array
+from jdsmc.zoh import expm_small, zoh
 
-__all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb"]
+__all__ = ["PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb", "LINEAR_FACTORS"]
+
+#: The uncertainty factors of a linear 2-state plant, in the order of a plant point.
+LINEAR_FACTORS = (
+    Factor("cma", "A[1,0], the static stability (C_m_alpha of the pitch plant)"),
+    Factor("cmw", "A[1,1], the pitch damping (C_m_omega)"),
+    Factor("cmd", "B[1], the control effectiveness (C_m_delta)"),
+)
+
+
+class _LinearTwoState(Plant):
+    """What the pitch and the linear plant share: the three factors of :data:`LINEAR_FACTORS`."""
+
+    FACTORS = LINEAR_FACTORS
+
+    def linearization(self):
+        return jnp.asarray(self.A), jnp.asarray(self.B)
+
+    def perturbed(self, factors):
+        return perturb(self, a21=factors["cma"], a22=factors["cmw"], b2=factors["cmd"])
 
 
 def _register(cls):
     return jax.tree_util.register_dataclass(dataclasses.dataclass(frozen=True)(cls))
 
 
+@register
 @_register
-class PitchPlant:
+class PitchPlant(_LinearTwoState):
     """Lift-type aircraft pitch channel with the docs/model.md §2 defaults (35 km, 1950 m/s).
 
     ``cma`` [1/rad] static stability, ``cmw`` [-] pitch damping (normalised by ``l / 2V``),
     ``cmd`` [1/rad] elevator effectiveness, ``V`` [m/s], ``rho`` [kg/m^3], ``S`` [m^2], ``l`` [m],
     ``Jz`` [kg m^2]. The aero coefficients are assumptions of docs/model.md §2 (the paper gives none).
     """
+
+    kind = "pitch"
+    SCHEDULING = ("Q",)  # an operating point (h, M) of the envelope sets rho and V (jdsmc.atmosphere)
 
     cma: jax.Array = number(-0.20, " (1/rad)")
     cmw: jax.Array = number(-2.0)
@@ -73,13 +97,22 @@ class PitchPlant:
         return jnp.stack([jnp.zeros_like(b2), b2], -1)
 
 
+@register
 @_register
-class LinearPlant:
+class LinearPlant(_LinearTwoState):
     """Any continuous 2-state plant ``xdot = A x + B (u + d)`` with ``x = [angle, rate]``.
 
     ``A`` has shape (2, 2); ``B`` shape (2,) or (2, 1) (stored as (2,)). Example, the textbook
     DC-motor-like plant ``133 / (s (s + 25))``: ``LinearPlant([[0, 1], [0, -25]], [0, 133])``.
     """
+
+    kind = "linear"
+
+    @classmethod
+    def from_table(cls, values):
+        if "A" not in values or "B" not in values:
+            raise ConfigError("plant.kind = 'linear' needs plant.A (2x2) and plant.B (2 numbers)")
+        return cls(A=values["A"], B=values["B"])
 
     A: jax.Array = key(kind="matrix", allowed="a 2x2 list of lists", ok=lambda v: len(v) == 2 and all(len(r) == 2 for r in v))
     B: jax.Array = key(kind="floats", allowed="a list of 2 numbers", ok=lambda v: len(v) == 2)
@@ -106,11 +139,27 @@ class LinearPlant:
 
 
 @_register
-class DiscretePlant:
+class DiscretePlant(Plant):
     """``x(k+1) = G x(k) + F (u(k) + d(k))`` with sampling time ``T`` [s].
 
-    ``G`` has shape (n, n), ``F`` shape (n,); n = 2 for the plant of docs/model.md §2.
+    ``G`` has shape (n, n), ``F`` shape (n,); n = 2 for the plant of docs/model.md §2. A plant of
+    the protocol whose design model is its own ``(G, F)`` and whose truth is that recursion (no
+    scenario names it: it has no ``kind``).
     """
+
+    def design(self, T):
+        vals = concrete(self.T, T)
+        if vals is not None and not np.allclose(vals[0], vals[1], rtol=1e-12, atol=0.0):
+            raise ConfigError(f"DiscretePlant sampled at T = {float(vals[0]):g} s used at T = {float(vals[1]):g} s: discretize the continuous plant at that T")
+        return self.G, self.F
+
+    def truth_at(self, T, lag_tau=None, *, norm_bound=None):
+        if lag_tau is not None:
+            raise ConfigError(
+                "actuator lag needs the continuous true plant: pass plant=PitchPlant(...) or LinearPlant(...),"
+                " not a DiscretePlant"
+            )
+        return TruePlant(G=self.G, Fu=self.F, Fd=self.F)
 
     G: jax.Array
     F: jax.Array
@@ -133,88 +182,13 @@ class DiscretePlant:
             raise ConfigError(f"DiscretePlant.T = {T}: the sampling time must be a finite scalar > 0 s")
 
 
-#: Taylor degree and squaring budget of :func:`expm_small`: with ``||X||_1 <= 1/2`` the truncation
-#: error of the degree-18 polynomial is below 1e-22 (relative to 1); 16 squarings cover
-#: ``||M||_1`` up to ``2^15`` (:func:`zoh` refuses more). The squarings are unrolled: a
-#: ``fori_loop`` was slower inside a Monte Carlo chunk (docs/design.md, "ZOH").
-TAYLOR_DEGREE, MAX_SQUARINGS = 18, 16
-EXPM_NORM_MAX = 0.5 * 2.0**MAX_SQUARINGS
 
-
-def expm_small(M: jax.Array) -> jax.Array:
-    """``exp(M)`` of a small square matrix by scaling and squaring a Taylor polynomial.
-
-    Matrix products only, no linear solve. Why not ``jax.scipy.linalg.expm``: its Pade step solves
-    with a batched LU, and jaxlib's CPU LU kernel parallelises a large batch over the intra-op
-    thread pool and blocks on it; with several host devices each sampling thousands of plants at
-    once, both blocked and the run hung (``monte_carlo`` with 8192 seeds per device on 2 forced
-    CPU devices). This form has no custom call, is differentiable in every mode (fixed trip
-    count), and compiles to less code.
-    """
-    n = M.shape[-1]
-    eye = jnp.eye(n, dtype=M.dtype)
-    norm = jnp.max(jnp.sum(jnp.abs(M), axis=-2))
-    squarings = jax.lax.stop_gradient(jnp.clip(jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300) / 0.5)), 0, MAX_SQUARINGS))
-    X = M * 2.0**-squarings
-    E = eye
-    for k in range(TAYLOR_DEGREE, 0, -1):  # Horner: I + X (I + X/2 (I + X/3 (...)))
-        E = eye + (X @ E) / k
-    for i in range(MAX_SQUARINGS):
-        E = jnp.where(i < squarings, E @ E, E)
-    return E
-
-
-def expm_bounded(M: jax.Array, norm_bound: float) -> jax.Array:
-    """``exp(M)`` for any ``M`` with ``||M||_1 <= norm_bound`` (a Python float known before
-    tracing): the scaling-and-squaring Taylor method of :func:`expm_small` with its squarings and
-    degree fixed from the bound (truncation below 1e-18 relative), so nothing is computed and then
-    discarded. What the glide uses for its N plants per seed (:mod:`jdsmc.glide`)."""
-    if not (np.isfinite(norm_bound) and 0 <= norm_bound <= EXPM_NORM_MAX):
-        raise ConfigError(f"expm_bounded: norm bound {norm_bound:g} must be finite and <= {EXPM_NORM_MAX:g}")
-    squarings = max(0, math.ceil(math.log2(max(norm_bound, 1e-300) / 0.5)))
-    x = norm_bound * 2.0**-squarings
-    degree, term = 1, x
-    while term > 1e-18 and degree < TAYLOR_DEGREE:  # x^(d+1)/(d+1)! bounds the remainder for x <= 1/2
-        degree += 1
-        term *= x / degree
-    eye = jnp.eye(M.shape[-1], dtype=M.dtype)
-    X = M * 2.0**-squarings
-    E = eye
-    for k in range(degree, 0, -1):
-        E = eye + (X @ E) / k
-    for _ in range(squarings):
-        E = E @ E
-    return E
-
-
-def zoh(A: jax.Array, Bs: jax.Array, T, *, norm_bound: float | None = None) -> tuple[jax.Array, jax.Array]:
-    r"""Exact ZOH of ``xdot = A x + Bs w``: ``expm([[A, Bs], [0, 0]] T) = [[G, Fs], [0, I]]``.
-
-    ``A`` (n, n), ``Bs`` (n, m); returns ``G`` (n, n) and ``Fs`` (n, m). Differentiable in ``A``,
-    ``Bs`` and ``T`` (:func:`expm_small`), so gradients reach plant parameters. ``norm_bound``: a
-    known bound on ``||[A Bs]||_1 T`` (:func:`expm_bounded`: the same method, sized statically).
-    """
-    n, m = Bs.shape
-    vals = concrete(A, Bs, T)
-    if vals is not None:
-        a, b, t = (np.asarray(v, dtype=float) for v in vals)
-        norm = np.max(np.sum(np.abs(np.concatenate([a, b], axis=-1)), axis=-2)) * np.max(t)
-        if not norm <= EXPM_NORM_MAX:
-            raise ConfigError(
-                f"ZOH: ||[A B]||_1 T = {norm:g} exceeds {EXPM_NORM_MAX:g}: the sampling time T = {np.max(t):g} s is far"
-                " too long for this plant (or A, B hold inf/NaN); use a smaller T"
-            )
-    M = jnp.zeros((n + m, n + m), dtype=jnp.result_type(A, Bs, T))
-    M = M.at[:n, :n].set(A).at[:n, n:].set(Bs)
-    E = expm_small(M * T) if norm_bound is None else expm_bounded(M * T, norm_bound)
-    return E[:n, :n], E[:n, n:]
-
-
-def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
-    """Exact zero-order-hold discretisation of a continuous 2-state plant (docs/model.md §2).
+def discretize(plant: Plant, T) -> DiscretePlant:
+    """Exact zero-order-hold discretisation of a continuous 2-state plant (docs/model.md §2): the
+    plant's design model at ``T`` (:meth:`jdsmc.plants.Plant.design`).
 
     Args:
-        plant: a :class:`PitchPlant` or :class:`LinearPlant`.
+        plant: any plant of the protocol (:class:`PitchPlant`, :class:`LinearPlant`, a vehicle, ...).
         T: sampling time [s], > 0.
 
     Returns:
@@ -227,8 +201,10 @@ def discretize(plant: PitchPlant | LinearPlant, T) -> DiscretePlant:
         raise ConfigError(f"discretize: T has shape {vals[0].shape}: must be a scalar (the sampling time, > 0 s)")
     if vals is not None and not np.all(np.isfinite(vals[0]) & (vals[0] > 0)):
         raise ConfigError(f"discretize: T = {vals[0]}: the sampling time must be a finite scalar > 0 s")
-    G, F = zoh(jnp.asarray(plant.A), jnp.asarray(plant.B)[:, None], T)
-    return DiscretePlant(G=G, F=F[:, 0], T=T)
+    if not isinstance(plant, Plant):
+        raise ConfigError(f"discretize: a {type(plant).__name__} is not a plant; give a jdsmc.plants.Plant (PitchPlant, LinearPlant, ...)")
+    G, F = plant.design(T)
+    return DiscretePlant(G=G, F=F, T=T)
 
 
 def perturb(plant: PitchPlant | LinearPlant, a21=1.0, a22=1.0, b2=1.0) -> LinearPlant:

@@ -17,8 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.plant import zoh
 from jdsmc.schema import check_number, key, nonneg, number, positive
+from jdsmc.zoh import zoh
 
 __all__ = ["Reference", "CommandSpec", "sine", "step_command", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL"]
 

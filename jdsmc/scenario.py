@@ -19,12 +19,13 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from jdsmc import laws
+from jdsmc import laws, plants
 from jdsmc.actuator import Actuator, SensorNoise
 from jdsmc.disturbance import Disturbance, Uncertainty, plant_axes
 from jdsmc.errors import ConfigError, suggest
 from jdsmc.laws import Law
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize
+from jdsmc.plant import DiscretePlant, discretize
+from jdsmc.plants import Plant
 from jdsmc.reference import CommandSpec, Reference, check_command, make_command
 from jdsmc.rng import MAX_COUNTER_SAMPLES, root_key
 from jdsmc.schema import Key, check_value, fill, markdown, table, validate
@@ -37,8 +38,6 @@ from jdsmc.specs import (  # the tables: jdsmc.specs
     TuningSpec,
     check_banks,
 )
-from jdsmc.truth import SUBSTEPS, TRUTHS, WingedCone, winged_cone
-from jdsmc.vehicles.winged_cone import FACTORS
 
 __all__ = [
     "Scenario",
@@ -89,10 +88,10 @@ def schema() -> dict:
     return {
         **_top_keys(),
         **law_keys,
-        "plant": {"kind": Key("str", "", None, "pitch", PLANT_KINDS), **table(PitchPlant), **table(LinearPlant), **WINGED_CONE_KEYS},
+        "plant": _plant_keys(),
         "command": [table(CommandSpec)],
         "disturbance": table(Disturbance),
-        "uncertainty": table(Uncertainty),
+        "uncertainty": _uncertainty_keys(),
         "actuator": table(Actuator),
         "sensor": table(SensorNoise),
         "controller": controller,
@@ -121,7 +120,7 @@ class Scenario:
     div_limit: float
     u_limit: float
     law: Law  # with the scenario's switching, width and controller options
-    plant: PitchPlant | LinearPlant | WingedCone
+    plant: Plant  # any plant of jdsmc.plants
     commands: tuple[CommandSpec, ...]
     disturbance: Disturbance
     uncertainty: Uncertainty
@@ -163,7 +162,7 @@ class Scenario:
     @property
     def has_uncertainty(self) -> bool:
         u = self.uncertainty
-        return u.actuator or any(float(getattr(u, k)) > 0 for k in FACTORS)
+        return u.actuator or any(float(u.half_width(k)) > 0 for k in plant_axes(self.plant))
 
     def replace(self, **changes) -> Scenario:
         if "gains" in changes:
@@ -188,35 +187,50 @@ def _unique_labels(commands: list[CommandSpec]) -> tuple[CommandSpec, ...]:
     return tuple(out)
 
 
-PLANT_KINDS = ("pitch", "linear", "winged-cone")
-#: The ``[plant]`` keys of ``kind = "winged-cone"`` (docs/model.md, "The winged-cone vehicle").
-WINGED_CONE_KEYS = {
-    "V_fps": Key("float", "> 0 ft/s (the flight condition's airspeed; default 15060, Mach 15)", lambda v: v > 0, 15060.0),
-    "h_ft": Key("float", "in [0, 300000] ft (the flight condition's altitude; default 110000)", lambda v: 0 <= v <= 300000, 110000.0),
-    "truth": Key("str", "", None, "nonlinear", TRUTHS),
-    "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
-}
+def _plant_keys() -> dict:
+    """``[plant]``: ``kind`` (a registered plant kind) and the keys every kind declares
+    (:meth:`jdsmc.plants.Plant.keys`); :func:`_plant` checks that the keys given belong to the kind."""
+    out = {"kind": Key("str", "", None, "pitch", plants.names())}
+    for name in plants.names():
+        for k, v in plants.get(name).keys().items():
+            out.setdefault(k, v)
+    return out
 
 
-def _plant_kind_of(name: str) -> str:
-    if name in ("A", "B"):
-        return "linear"
-    return "winged-cone" if name in WINGED_CONE_KEYS else "pitch"
+def _uncertainty_keys() -> dict:
+    """``[uncertainty]``: the actuator's ranges and every registered plant's factors."""
+    out = {k: v for k, v in table(Uncertainty).items()}
+    for name, f in plants.all_factors().items():
+        out.setdefault(name, f.key())
+    return out
 
 
-def _plant(p: dict) -> PitchPlant | LinearPlant | WingedCone:
-    kind = p.get("kind", "pitch")
-    extra = [k for k in p if k != "kind" and _plant_kind_of(k) != kind]
+def _plant(p: dict):
+    """The plant of a ``[plant]`` table: its kind's class (:func:`jdsmc.plants.get`) from its keys."""
+    cls = plants.get(p.get("kind", "pitch"))
+    own = cls.keys()
+    extra = [k for k in p if k != "kind" and k not in own]
     if extra:
-        owner = _plant_kind_of(extra[0])
+        owner = next(n for n in plants.names() if extra[0] in plants.get(n).keys())  # validate() knows every kind's keys
         raise ConfigError(f"plant.{extra[0]} is only for kind = {owner!r}; set plant.kind = {owner!r} or remove it")
-    if kind == "pitch":
-        return PitchPlant(**{k: v for k, v in p.items() if k != "kind"})
-    if kind == "winged-cone":
-        return winged_cone(**{k: v for k, v in p.items() if k != "kind"})
-    if "A" not in p or "B" not in p:
-        raise ConfigError("plant.kind = 'linear' needs plant.A (2x2) and plant.B (2 numbers)")
-    return LinearPlant(A=p["A"], B=p["B"])
+    return cls.from_table({k: v for k, v in p.items() if k != "kind"})
+
+
+def _uncertainty(table_: dict, plant) -> Uncertainty:
+    """The ``[uncertainty]`` table for ``plant``: its declared factors (fields of :class:`Uncertainty`
+    or ``extra``) and the actuator's ranges; a factor the plant does not have is refused."""
+    own = set(plant_axes(plant)) | {"lag_tau", "rate_limit"}
+    foreign = [k for k in table_ if k not in own]
+    if foreign:
+        owners = [n for n in plants.names() if foreign[0] in plants.get(n).factor_names()]
+        whose = f"is a factor of kind {owners[0]!r}, not" if owners else "is not a factor"
+        raise ConfigError(
+            f"uncertainty.{foreign[0]} {whose} of this plant ([plant] kind = {type(plant).kind!r}, factors"
+            f" {', '.join(plant_axes(plant)) or '(none)'}): remove it" + (f" or set [plant] kind = {owners[0]!r}" if owners else "")
+        )
+    fields = {f.name for f in dataclasses.fields(Uncertainty)}
+    extra = {k: float(v) for k, v in table_.items() if k not in fields}
+    return fill(Uncertainty, {k: v for k, v in table_.items() if k in fields}, extra=extra)
 
 
 def _disturbance(dist: dict) -> Disturbance:
@@ -311,14 +325,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
     check_banks(tuning)
     envelope, glide = _envelope(d, plant)
-    uncertainty = fill(Uncertainty, d.get("uncertainty", {}))
-    own = set(plant_axes(plant)) | {"lag_tau", "rate_limit"}
-    foreign = [k for k in d.get("uncertainty", {}) if k not in own]
-    if foreign:
-        raise ConfigError(
-            f"uncertainty.{foreign[0]} applies to the winged-cone vehicle only ([plant] kind = \"winged-cone\"); this plant's"
-            f" factors are {', '.join(plant_axes(plant))}: remove it"
-        )
+    uncertainty = _uncertainty(d.get("uncertainty", {}), plant)
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     return Scenario(
@@ -359,8 +366,9 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
     whose ``Q`` range spaces the schedule's knots)."""
     if "envelope" not in d and "glide" not in d:
         return None, None
-    if not isinstance(plant, PitchPlant):
-        raise ConfigError("[envelope] / [glide] need the pitch plant ([plant] kind = \"pitch\"): an operating point sets its Q and V")
+    if "Q" not in plant.SCHEDULING:
+        raise ConfigError(f"[envelope] / [glide] need a plant scheduled in the dynamic pressure Q (the pitch plant, [plant] kind = \"pitch\");"
+                          f" kind {type(plant).kind!r} schedules over {', '.join(plant.SCHEDULING) or 'nothing'}: an operating point sets its Q and V")
     env = _fill(EnvelopeSpec, d.get("envelope", {}), "envelope")
     env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid))
     for i, h in enumerate(env.h_km):

@@ -26,9 +26,10 @@ from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import BLOCK
 from jdsmc.errors import ConfigError, concrete
 from jdsmc.laws import IMPROVED, Law, LawInput
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant
+from jdsmc.plant import DiscretePlant
+from jdsmc.plants import Plant
 from jdsmc.schema import check_number, real_array
-from jdsmc.truth import TruePlant, WingedCone, true_plant
+from jdsmc.truth import TruePlant, true_plant
 
 __all__ = [
     "Trajectory",
@@ -87,7 +88,7 @@ class StepOutput(NamedTuple):
     theta: jax.Array
     e: jax.Array  # r - alpha (true, not measured)
     diverged: jax.Array
-    aux: Any = None  # the truth's extra outputs (jdsmc.truth: None, or (V, gamma, h) of a vehicle)
+    aux: Any = None  # the truth's extra outputs (jdsmc.truth: None, or {name: value}, e.g. V, gamma, h of a vehicle)
 
 
 def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInputs):
@@ -125,9 +126,10 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
 class Trajectory(NamedTuple):
     """Per-step signals, each of shape (N,) (or (..., N) when batched); ``diverged`` per run.
 
-    ``V`` (ft/s), ``gamma`` (deg), ``h`` (ft): the absolute flight path of a vehicle truth
-    (:class:`jdsmc.truth.VehicleTruth`), ``None`` for a linear one; ``alpha``, ``omega``, ``u``
-    are then the loop's deviations from trim (what the controller measures and commands).
+    ``columns``: the truth's extra outputs by name (:attr:`jdsmc.plants.Plant.COLUMNS`: ``V`` ft/s,
+    ``gamma`` deg, ``h`` ft for the winged-cone), ``None`` for a linear truth; ``V``, ``gamma``,
+    ``h`` are the winged-cone's, kept as fields. With a vehicle truth ``alpha``, ``omega``, ``u``
+    are the loop's deviations from trim (what the controller measures and commands).
     """
 
     t: jax.Array
@@ -146,6 +148,7 @@ class Trajectory(NamedTuple):
     V: jax.Array | None = None
     gamma: jax.Array | None = None
     h: jax.Array | None = None
+    columns: dict | None = None
 
 
 def varying(params: LoopParams) -> bool:
@@ -208,8 +211,16 @@ def rollout(law: Law, params: LoopParams, x0: jax.Array, r, rd, d, noise) -> Tra
         theta=out.theta,
         e=out.e,
         diverged=last.diverged,
-        **({} if out.aux is None else dict(zip(("V", "gamma", "h"), out.aux, strict=True))),
+        **_columns(out.aux),
     )
+
+
+def _columns(aux) -> dict:
+    """The truth's extra outputs (``observe``: ``{name: value}`` or ``None``) as Trajectory fields:
+    ``columns``, and ``V``, ``gamma``, ``h`` where the truth gives them."""
+    if not aux:
+        return {}
+    return {"columns": dict(aux), **{k: aux[k] for k in ("V", "gamma", "h") if k in aux}}
 
 
 #: ``draw(b, state) -> (d (BLOCK,), noise (BLOCK, 2) or None, state)``: the random inputs of
@@ -322,7 +333,7 @@ def simulate(
     rd,
     d=None,
     x0=(0.0, 0.0),
-    plant: PitchPlant | LinearPlant | DiscretePlant | WingedCone | None = None,
+    plant: Plant | None = None,
     law: Law | None = None,
     switching: str | None = None,
     width=None,

@@ -9,209 +9,34 @@ margin and the distributed path run on every truth unchanged):
   ``x0 = (alpha, omega)``; ``z[:2]`` is always what the sensor sees, ``(alpha, omega)`` in deg, deg/s;
 * ``advance(z, u, d) -> z``: one sample ``T`` with the deflection command ``u`` (after the actuator's
   limits) and the matched disturbance ``d`` (deg) held;
-* ``observe(z)``: the truth's extra outputs per step (``None``, or ``(V, gamma, h)`` for a vehicle).
+* ``observe(z)``: the truth's extra outputs per step (``None``, or ``{name: value}``: ``V``, ``gamma``, ``h`` of a vehicle).
 
-Two truths ship:
+Each plant builds its own truth (:meth:`jdsmc.plants.Plant.truth_at`); two kinds ship:
 
 * :class:`TruePlant` -- linear, exact ZOH: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``z = x`` or
-  ``[x, delta]`` with actuator lag (the augmented state's exact ZOH);
-* :class:`VehicleTruth` -- a nonlinear vehicle (:mod:`jdsmc.vehicles.winged_cone`), all five
+  ``[x, delta]`` with actuator lag (the augmented state's exact ZOH), in :mod:`jdsmc.plants.base`;
+* :class:`VehicleTruth` -- a nonlinear vehicle (:mod:`jdsmc.plants.winged_cone`), all five
   states integrated by classical RK4 with ``substeps`` steps per sample and the elevator held,
   in deviations from trim (see the class for why).
 
-:func:`true_plant` builds the truth of any plant a scenario or a caller names.
+:func:`true_plant` is the one entry point: the truth of any plant a scenario or a caller names.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
-from typing import NamedTuple
-
-import jax
-import jax.numpy as jnp
-
 from jdsmc.errors import ConfigError
-from jdsmc.laws.smc import matvec
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, zoh
-from jdsmc.vehicles import winged_cone as wc
+from jdsmc.plants import Plant, TruePlant
+from jdsmc.plants.winged_cone import SUBSTEPS, TRUTHS, VehicleTruth, WingedCone, vehicle_truth, winged_cone
 
-__all__ = ["TruePlant", "VehicleTruth", "WingedCone", "true_plant", "winged_cone", "SUBSTEPS", "TRUTHS"]
-
-#: RK4 steps per sample of the vehicle truth (docs/model.md: at T = 5 ms, one step keeps alpha
-#: within 2e-9 deg of a tight-tolerance solver over 10 s on the pull-up; tests/test_winged_cone.py
-#: checks 1e-6 deg. Two steps cost 3.7x one in the Monte Carlo, not 2x, so one it is).
-SUBSTEPS = 1
-#: What a winged-cone plant's truth may be: the vehicle itself, or its short-period linearisation.
-TRUTHS = ("nonlinear", "linear")
-_DEG = 180.0 / math.pi
-_RAD = math.pi / 180.0
-
-
-class TruePlant(NamedTuple):
-    """The linear truth: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``x = z[:2]``.
-
-    ``z`` is ``x`` (n = 2) or ``[x, delta]`` with actuator lag (n = 3). Inside the scan the
-    matrices are tuples of scalars (:func:`jdsmc.simulate.rollout`'s layout); the methods work on that.
-    """
-
-    G: jax.Array  # (n, n)
-    Fu: jax.Array  # (n,)
-    Fd: jax.Array  # (n,)
-
-    def initial(self, x0) -> tuple:
-        zero = jnp.zeros_like(x0[0])
-        return (x0[0], x0[1]) + (zero,) * (len(self.Fu) - 2)
-
-    def advance(self, z: tuple, u, d) -> tuple:
-
-
-        return tuple(gz + fu * u + fd * d for gz, fu, fd in zip(matvec(self.G, z), self.Fu, self.Fd, strict=True))
-
-    def observe(self, z: tuple):
-        return None
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class WingedCone:
-    """The winged-cone vehicle as a plant a scenario names (``[plant] kind = "winged-cone"``).
-
-    ``trim`` is the flight condition's trim (solved once, in float64, by :func:`winged_cone`);
-    ``vehicle`` the constants and uncertainty factors (a true vehicle of the uncertainty set has
-    factors != 1, at the same nominal trim inputs, so it starts off equilibrium: that is model
-    error the loop must absorb). ``A`` and ``B`` are the short-period linearisation of ``vehicle``
-    at ``trim`` (:func:`jdsmc.vehicles.winged_cone.short_period`): the design model for the
-    nominal vehicle, and the truth itself when ``truth = "linear"``. ``substeps``: RK4 steps per
-    sample of the nonlinear truth.
-    """
-
-    trim: wc.Trim
-    vehicle: wc.Vehicle = wc.NOMINAL
-    truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
-    substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
-
-    @property
-    def A(self) -> jax.Array:
-        return wc.short_period(self.trim, self.vehicle)[0]
-
-    @property
-    def B(self) -> jax.Array:
-        return wc.short_period(self.trim, self.vehicle)[1]
-
-    def replace(self, **changes) -> WingedCone:
-        return dataclasses.replace(self, **changes)
-
-
-def winged_cone(V_fps: float = wc.V_FPS, h_ft: float = wc.H_FT, *, truth: str = "nonlinear", substeps: int = SUBSTEPS) -> WingedCone:
-    """The nominal winged-cone plant trimmed at ``(V_fps, h_ft)`` (:func:`~jdsmc.vehicles.winged_cone.trim`)."""
-    if truth not in TRUTHS:
-        raise ConfigError(f"plant.truth = {truth!r}: must be one of {', '.join(TRUTHS)}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
-        raise ConfigError(f"plant.substeps = {substeps!r}: must be an integer in [1, 64] (RK4 steps per sample)")
-    tr = wc.trim(V_fps, h_ft)
-    dtype = jnp.result_type(float)
-    tr = jax.tree.map(lambda a: jnp.asarray(a, dtype), tr)
-    return WingedCone(trim=tr, vehicle=jax.tree.map(lambda a: jnp.asarray(a, dtype), wc.NOMINAL), truth=truth, substeps=substeps)
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class VehicleTruth:
-    r"""A nonlinear vehicle integrated between samples by RK4 with the elevator held.
-
-    The state is kept in deviations from trim, ``z = (alpha - alpha*, q, V - V*, gamma, h - h*)``
-    in deg, deg/s, ft/s, deg, ft (plus the actuator's deflection ``delta`` in deg with a lag): in
-    float32 an increment ``Vdot T / substeps`` (about 1e-4 ft/s) is below the resolution of
-    ``V = 15 060`` ft/s and would vanish, and the same holds for ``h``; as deviations they are
-    kept. The right-hand side is ``f(X* + dz) - f0`` with ``f0 = f_nominal(X*)``: zero in exact
-    arithmetic at the trim, and subtracting it makes the trim an exact equilibrium of the nominal
-    vehicle in float32 too (a float32 residual of order 1e-10 would otherwise act as a tiny
-    constant disturbance). The elevator reaching the vehicle is ``delta_e* + (u + d)``
-    (``delta + d`` with a lag), in rad inside the fits.
-    """
-
-    vehicle: wc.Vehicle
-    trim: wc.Trim
-    f0: jax.Array  # (5,) the nominal vehicle's derivative at trim in working precision
-    T: jax.Array
-    inv_tau: jax.Array | None  # 1 / actuator lag [1/s], None: no lag
-    substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
-
-    def initial(self, x0) -> tuple:
-        zero = jnp.zeros_like(x0[0])
-        return (x0[0], x0[1], zero, zero, zero) + ((zero,) if self.inv_tau is not None else ())
-
-    def _rhs(self, z: tuple, de) -> tuple:
-        """``dz/dt`` of the five vehicle states under the elevator deviation ``de`` (deg, ``d`` included)."""
-        tr = self.trim
-        X = jnp.stack([tr.V + z[2], z[3] * _RAD, tr.h + z[4], tr.alpha + z[0] * _RAD, z[1] * _RAD])
-        f = wc.derivatives(X, tr.delta_e + de * _RAD, tr.beta, self.vehicle) - self.f0
-        return (f[3] * _DEG, f[4] * _DEG, f[0], f[1] * _DEG, f[2])
-
-    def advance(self, z: tuple, u, d) -> tuple:
-        """One sample by ``substeps`` classical RK4 steps with the command held. With an actuator
-        lag the deflection is not an RK4 state: it is linear, so it is taken exactly,
-        ``delta(t) = u + (delta(0) - u) exp(-t / tau)``, at each stage's time (a short lag, stiff for
-        RK4 at this step, stays exact; the lag-free limit is ``delta = u``)."""
-        h = self.T / self.substeps
-        x, lag = z[:5], self.inv_tau is not None
-
-        def axpy(a, dz, z0):
-            return tuple(zi + a * di for zi, di in zip(z0, dz, strict=True))
-
-        for _ in range(self.substeps):  # unrolled: a handful of substeps, fused into the scan body
-            if lag:
-                d0 = z[5]
-                dev = lambda t, d0=d0: u + (d0 - u) * jnp.exp(-t * self.inv_tau) + d  # noqa: E731
-            else:
-                dev = lambda t: u + d  # noqa: E731
-            k1 = self._rhs(x, dev(0.0))
-            k2 = self._rhs(axpy(h / 2, k1, x), dev(h / 2))
-            k3 = self._rhs(axpy(h / 2, k2, x), dev(h / 2))
-            k4 = self._rhs(axpy(h, k3, x), dev(h))
-            x = tuple(xi + h / 6 * (a + 2 * b + 2 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4, strict=True))
-            z = x + ((u + (z[5] - u) * jnp.exp(-h * self.inv_tau)),) if lag else x
-        return z
-
-    def observe(self, z: tuple):
-        """Absolute ``V`` (ft/s), ``gamma`` (deg), ``h`` (ft)."""
-        return (self.trim.V + z[2], z[3], self.trim.h + z[4])
-
-
-def vehicle_truth(plant: WingedCone, T, lag_tau=None) -> VehicleTruth:
-    """The nonlinear truth of ``plant`` sampled at ``T`` (with a first-order actuator lag ``lag_tau``)."""
-    tr, veh = plant.trim, plant.vehicle
-    nominal = veh.replace(**{f: jnp.ones_like(jnp.asarray(getattr(veh, f))) for f in wc.FACTORS})
-    f0 = wc.derivatives(tr.X, tr.delta_e, tr.beta, nominal)
-    dtype = f0.dtype
-    inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
-    return VehicleTruth(vehicle=veh, trim=tr, f0=f0, T=jnp.asarray(T, dtype), inv_tau=inv_tau, substeps=plant.substeps)
+__all__ = ["TruePlant", "VehicleTruth", "WingedCone", "true_plant", "winged_cone", "vehicle_truth", "SUBSTEPS", "TRUTHS"]
 
 
 def true_plant(plant, T, lag_tau=None, *, norm_bound: float | None = None):
-    """The truth of ``plant`` at sampling time ``T``: a :class:`DiscretePlant` as it is (no lag);
-    a continuous linear plant (:class:`~jdsmc.PitchPlant`, :class:`~jdsmc.LinearPlant`, or a
-    :class:`WingedCone` with ``truth = "linear"``) by exact ZOH, with the actuator lag ``lag_tau``
-    as a third state; a :class:`WingedCone` by :class:`VehicleTruth`. ``norm_bound``: a static
-    bound on the ZOH's ``||[A B]||_1 T`` (:func:`jdsmc.plant.zoh`)."""
-    if isinstance(plant, WingedCone) and plant.truth == "nonlinear":
-        return vehicle_truth(plant, T, lag_tau)
-    if isinstance(plant, DiscretePlant):
-        if lag_tau is not None:
-            raise ConfigError(
-                "actuator lag needs the continuous true plant: pass plant=PitchPlant(...) or LinearPlant(...),"
-                " not a DiscretePlant"
-            )
-        return TruePlant(G=plant.G, Fu=plant.F, Fd=plant.F)
-    if not isinstance(plant, (PitchPlant, LinearPlant, WingedCone)):
-        raise ConfigError(f"true plant of type {type(plant).__name__}: give a PitchPlant, LinearPlant, DiscretePlant or WingedCone")
-    A, B = jnp.asarray(plant.A), jnp.asarray(plant.B)
-    if lag_tau is None:
-        G, F = zoh(A, B[:, None], T, norm_bound=norm_bound)
-        return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
-    inv_tau = 1.0 / jnp.asarray(lag_tau, dtype=A.dtype)
-    Aa = jnp.zeros((3, 3), A.dtype).at[:2, :2].set(A).at[:2, 2].set(B).at[2, 2].set(-inv_tau)
-    Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
-    G, F = zoh(Aa, Ba, T, norm_bound=norm_bound)
-    return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
+    """The truth of ``plant`` at sampling time ``T`` (:meth:`jdsmc.plants.Plant.truth_at`): a
+    :class:`~jdsmc.DiscretePlant` as it is (no lag); a continuous linear plant by exact ZOH, with
+    the actuator lag ``lag_tau`` as a third state; a nonlinear vehicle by its own integrator.
+    ``norm_bound``: a static bound on the ZOH's ``||[A B]||_1 T`` (:func:`jdsmc.zoh.zoh`)."""
+    if not isinstance(plant, Plant):
+        raise ConfigError(f"true plant of type {type(plant).__name__}: give a plant of jdsmc.plants (PitchPlant, LinearPlant,"
+                          " DiscretePlant, a registered vehicle or a subclass of jdsmc.plants.Plant)")
+    return plant.truth_at(T, lag_tau, norm_bound=norm_bound)

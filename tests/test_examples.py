@@ -19,3 +19,46 @@ def test_custom_law_example_runs_end_to_end(capsys):
     assert result["verdict"]["best"] in ("sat_pd", "pid")
     out = capsys.readouterr().out
     assert "simulate:" in out and "monte carlo:" in out and "tuned:" in out
+
+
+def _own_vehicle():
+    import sys
+
+    if "own_vehicle" in sys.modules:  # it registers its plant kind once per process
+        return sys.modules["own_vehicle"]
+    path = Path(__file__).resolve().parents[1] / "examples" / "own_vehicle.py"
+    spec = importlib.util.spec_from_file_location("own_vehicle", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["own_vehicle"] = mod  # dataclasses resolve their module's annotations through sys.modules
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_own_vehicle_example_runs_every_command_through_the_plant_protocol(capsys):
+    import numpy as np
+
+    import jdsmc
+
+    mod = _own_vehicle()
+    assert jdsmc.plants.get("cubic-airframe") is mod.CubicAirframe and "cubic-airframe" in jdsmc.plants.names()
+    result = mod.main(small=True)
+    out = capsys.readouterr().out
+    for what in ("simulate:", "monte carlo:", "tuned:", "margins:", "worst case:"):
+        assert what in out, what
+    # the vehicle's own column reaches the trajectory, offset by its trim
+    (label, traj, _), *_ = result["runs"]
+    np.testing.assert_allclose(np.asarray(traj.columns["alpha_abs"]), np.asarray(traj.alpha) + 8.0, rtol=0, atol=1e-4)
+    # its factors are sampled: two seeds see two different plants (a spread of IAE over the Monte Carlo)
+    assert np.ptp(np.asarray(result["mc"].per_seed["iae"])[:, 0]) > 0
+    assert result["margins"].stable and result["worst"].to_json()["worst"]["cost_sign"] > 0
+    assert set(result["compare"]["rows"]) >= {"paper", "improved"}
+    # the design model is the Jacobian of the truth's own derivative function: against central differences
+    p = mod.CubicAirframe(alpha_trim=8.0)
+    A, B = p.linearization()
+    x, h = np.array([8.0, 0.0]), 1e-3
+    f = lambda x, d: np.asarray(mod.derivatives((x[0], x[1]), d, p))  # noqa: E731
+    d0 = float(p.delta_trim)
+    A_fd = np.stack([(f(x + h * e, d0) - f(x - h * e, d0)) / (2 * h) for e in np.eye(2)], axis=1)
+    np.testing.assert_allclose(np.asarray(A), A_fd, rtol=1e-3, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(B), (f(x, d0 + h) - f(x, d0 - h)) / (2 * h), rtol=1e-3, atol=1e-4)
+    assert abs(f(x, d0)[1]) < 1e-4  # the trim is an equilibrium

@@ -160,7 +160,7 @@ def test_small_amplitude_loop_matches_its_linearisation_to_second_order():
     A5 = jax.jacfwd(rhs, 0)(jnp.stack(z0), zero)
     B5 = jax.jacfwd(rhs, 1)(jnp.stack(z0), zero)
     np.testing.assert_allclose(np.asarray(rhs(jnp.stack(z0), zero)), 0.0, atol=1e-14)  # the trim is an equilibrium
-    G, F = jdsmc.plant.zoh(A5, B5[:, None], T)
+    G, F = jdsmc.zoh.zoh(A5, B5[:, None], T)
     linear = TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
     diffs = []
     for a in (0.02, 0.01, 0.005):
@@ -276,8 +276,8 @@ def _toml(tmp_path, plant: str, extra: str = "") -> str:
     "plant,extra,match",
     [
         ('kind = "winged-cone"\nV_fsp = 15000.0', "", "did you mean 'V_fps'"),
-        ('kind = "pitch"', "[uncertainty]\ncl = 0.1", "uncertainty.cl applies to the winged-cone vehicle only"),
-        ('kind = "pitch"', "[uncertainty]\niyy = 0.1", "uncertainty.iyy applies to the winged-cone"),
+        ('kind = "pitch"', "[uncertainty]\ncl = 0.1", "uncertainty.cl is a factor of kind 'winged-cone', not of this plant"),
+        ('kind = "pitch"', "[uncertainty]\niyy = 0.1", "uncertainty.iyy is a factor of kind 'winged-cone'"),
         ('kind = "winged-cone"\nV_fps = -5.0', "", "plant.V_fps = -5.0: must be > 0 ft/s"),
         ('kind = "winged-cone"\nV_fps = 0.0', "", "plant.V_fps = 0.0: must be > 0"),
         ('kind = "winged-cone"\nh_ft = 250000.0', "", "outside the curve fits' range"),

@@ -82,7 +82,7 @@ def uncertainty_set(scn: Scenario) -> UncertaintySet:
     axes, lo, hi = [], [], []
     factors = plant_axes(scn.plant)
     for a in factors:
-        p = float(getattr(unc, a))
+        p = float(unc.half_width(a))
         if p > 0:
             axes.append(a), lo.append(1 - p), hi.append(1 + p)
     for a in ("lag_tau", "rate_limit"):

@@ -40,8 +40,8 @@ def run(args) -> int:
         for label, tr, m in runs:
             m["diverged"] = bool(tr.diverged)
             metrics[label] = m
-            names = ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e", "V", "gamma", "h")
-            cols = {f: np.asarray(getattr(tr, f)) for f in names if getattr(tr, f) is not None}
+            names = ("t", "r", "rd", "d", "alpha", "omega", "u", "u_applied", "s", "dhat", "theta", "e")
+            cols = {f: np.asarray(getattr(tr, f)) for f in names} | {k: np.asarray(v) for k, v in (tr.columns or {}).items()}
             write_csv(out / f"trajectory_{label}.csv", cols)
             save(response_figure(tr, [label], title=f"{scn.name}, {label} command, {params_text(scn)}"), out / f"response_{label}.png")
             print(

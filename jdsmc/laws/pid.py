@@ -18,13 +18,15 @@ anti-windup off (to show what it prevents; tests/test_new_laws.py).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from jdsmc.laws.base import Law, LawInput, Param, Signals, make_params_type
-from jdsmc.plant import DiscretePlant
+
+if TYPE_CHECKING:  # annotations only: the laws do not depend on the plant module
+    from jdsmc.plant import DiscretePlant
 
 __all__ = ["PidParams", "PID", "PidCoefficients", "PidState"]
 

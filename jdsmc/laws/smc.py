@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +35,9 @@ import numpy as np
 
 from jdsmc.errors import ConfigError, concrete, suggest
 from jdsmc.laws.base import Law, LawInput, Param, Signals, make_params_type
-from jdsmc.plant import DiscretePlant
+
+if TYPE_CHECKING:  # annotations only: the laws do not depend on the plant module
+    from jdsmc.plant import DiscretePlant
 
 __all__ = [
     "Gains",

@@ -1,0 +1,66 @@
+"""Plants as values (docs/add-a-vehicle.md): the protocol and a registry by name, like :mod:`jdsmc.laws`.
+
+    plant = jdsmc.plants.get("winged-cone")      # the class of that kind; jdsmc.plants.names(): every kind
+    p = plant.from_table({"V_fps": 15060.0})     # what a scenario's [plant] table builds
+
+A user's vehicle is a frozen dataclass subclassing :class:`Plant` with its declarations (kind,
+factors, keys, columns) and methods (linearization, truth, perturbed); :func:`register` makes it
+available to scenarios (``[plant] kind = "..."``) and the CLI. The built-in kinds register
+themselves in their own modules (:mod:`jdsmc.plant`, :mod:`jdsmc.plants.winged_cone`), which
+:func:`get` and :func:`names` load on first use.
+"""
+
+from __future__ import annotations
+
+from jdsmc.errors import ConfigError, suggest
+from jdsmc.plants.base import HALF_WIDTH, Factor, Plant, TruePlant, check_factors, linear_truth
+
+__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "check_factors", "HALF_WIDTH", "register", "get", "names", "all_factors"]
+
+_REGISTRY: dict[str, type] = {}
+
+
+def register(cls: type, *, replace: bool = False) -> type:
+    """Make the plant class ``cls`` (a :class:`Plant` subclass with a ``kind``) available by name;
+    usable as a class decorator."""
+    if not (isinstance(cls, type) and issubclass(cls, Plant)):
+        raise ConfigError(f"register: {cls!r} is not a subclass of jdsmc.plants.Plant")
+    if not cls.kind or not isinstance(cls.kind, str):
+        raise ConfigError(f"register: {cls.__name__} needs a class attribute kind = 'name' (its [plant] kind)")
+    if cls.kind in _REGISTRY and _REGISTRY[cls.kind] is not cls and not replace:
+        raise ConfigError(f"a plant kind {cls.kind!r} is already registered; pass replace=True to override it")
+    clash = [k for k in cls.keys() if k == "kind"]
+    if clash:
+        raise ConfigError(f"register: {cls.__name__} declares a [plant] key 'kind', which names the plant itself")
+    _REGISTRY[cls.kind] = cls
+    return cls
+
+
+def _builtins() -> None:
+    import jdsmc.plant  # noqa: F401  (pitch, linear)
+    import jdsmc.plants.winged_cone  # noqa: F401
+
+
+def get(name: str) -> type:
+    """The registered plant class of kind ``name``."""
+    _builtins()
+    if not isinstance(name, str):
+        raise ConfigError(f"plant kind {name!r}: must be a string, one of {', '.join(_REGISTRY)}")
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown plant kind {name!r}{suggest(name, _REGISTRY)}; kinds are {', '.join(_REGISTRY)}")
+    return _REGISTRY[name]
+
+
+def names() -> tuple[str, ...]:
+    _builtins()
+    return tuple(_REGISTRY)
+
+
+def all_factors() -> dict[str, Factor]:
+    """Every registered kind's factors by name (the ``[uncertainty]`` keys the schema knows); the
+    first declaration of a name gives its words."""
+    out: dict[str, Factor] = {}
+    for name in names():
+        for f in _REGISTRY[name].FACTORS:
+            out.setdefault(f.name, f)
+    return out

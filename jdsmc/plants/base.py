@@ -1,0 +1,171 @@
+r"""The plant protocol (docs/add-a-vehicle.md): what every plant declares, and the linear truth.
+
+A *plant* is one value: a frozen dataclass pytree (its numbers are traced leaves, so one can
+``vmap`` over plant samples and differentiate with respect to them) subclassing :class:`Plant`,
+the way a diffrax solver subclasses ``AbstractSolver``: the class declares, once,
+
+* ``kind``: its name in the registry (:func:`jdsmc.plants.get`) and in a scenario's
+  ``[plant] kind = ...``; ``""`` for a plant no scenario names (:class:`~jdsmc.DiscretePlant`);
+* ``FACTORS``: the uncertainty factors it accepts (:class:`Factor`: name and meaning), in the order
+  of a plant point ``u`` in ``[-1, 1]^n``; a scenario's ``[uncertainty] name = p`` draws
+  ``1 + p u`` on each (:meth:`Plant.perturbed` applies them);
+* its ``[plant]`` keys: :meth:`Plant.keys` (by default the :func:`jdsmc.schema.key` declarations of
+  its dataclass fields), read by :meth:`Plant.from_table`; the schema validates and documents them;
+* ``COLUMNS``: the extra per-step outputs of its truth (``(name, unit)``; ``truth.observe(z)``
+  returns ``{name: value}``), which trajectories (``Trajectory.columns``), CSV files and plots carry;
+* ``SCHEDULING``: the variables a gain schedule over its operating points may use.
+
+and provides, per value, its design model at its operating point (:meth:`Plant.linearization`:
+continuous ``A, B`` in degrees, or :meth:`Plant.design` for a discrete pair), its truth
+(:meth:`Plant.truth_at`: the ``initial / advance / observe`` interface of :mod:`jdsmc.truth`), the
+perturbed plant of a sampled factor set, and a linear stand-in for the margins
+(:meth:`Plant.linear`). A trim, where a vehicle has one, belongs to its own module
+(:mod:`jdsmc.vehicles`).
+
+Nothing outside a plant's own module asks which class a plant is: everything downstream
+(simulate, Monte Carlo, the tuner, worst case, margins, compare) goes through these members.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jdsmc.errors import ConfigError, suggest
+from jdsmc.laws.smc import matvec
+from jdsmc.schema import Key, table
+from jdsmc.zoh import zoh
+
+__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "HALF_WIDTH"]
+
+#: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
+HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
+
+
+class Factor(NamedTuple):
+    """One uncertainty factor of a plant: its ``[uncertainty]`` key and what it multiplies."""
+
+    name: str
+    doc: str
+
+    def key(self) -> Key:
+        """The scenario key of this factor's half-width."""
+        return Key("float", f"{HALF_WIDTH}: {self.doc}", lambda v: 0 <= v < 1, 0.0)
+
+
+class TruePlant(NamedTuple):
+    """The linear truth: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``x = z[:2]``.
+
+    ``z`` is ``x`` (n = 2) or ``[x, delta]`` with actuator lag (n = 3). Inside the scan the
+    matrices are tuples of scalars (:func:`jdsmc.simulate.rollout`'s layout); the methods work on that.
+    """
+
+    G: jax.Array  # (n, n)
+    Fu: jax.Array  # (n,)
+    Fd: jax.Array  # (n,)
+
+    def initial(self, x0) -> tuple:
+        zero = jnp.zeros_like(x0[0])
+        return (x0[0], x0[1]) + (zero,) * (len(self.Fu) - 2)
+
+    def advance(self, z: tuple, u, d) -> tuple:
+        return tuple(gz + fu * u + fd * d for gz, fu, fd in zip(matvec(self.G, z), self.Fu, self.Fd, strict=True))
+
+    def observe(self, z: tuple):
+        return None
+
+
+def linear_truth(A, B, T, lag_tau=None, *, norm_bound: float | None = None) -> TruePlant:
+    """The exact-ZOH truth of ``xdot = A x + B (u + d)`` at ``T``; with a first-order actuator lag
+    ``lag_tau`` [s] its deflection is a third state (the augmented state's exact ZOH)."""
+    A, B = jnp.asarray(A), jnp.asarray(B)
+    if lag_tau is None:
+        G, F = zoh(A, B[:, None], T, norm_bound=norm_bound)
+        return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
+    inv_tau = 1.0 / jnp.asarray(lag_tau, dtype=A.dtype)
+    Aa = jnp.zeros((3, 3), A.dtype).at[:2, :2].set(A).at[:2, 2].set(B).at[2, 2].set(-inv_tau)
+    Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
+    G, F = zoh(Aa, Ba, T, norm_bound=norm_bound)
+    return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
+
+
+class Plant:
+    """The base of every plant (module docstring). Subclasses are frozen registered dataclasses.
+
+    A subclass must provide :meth:`linearization` (or override :meth:`design` and :meth:`truth_at`
+    for a plant that is discrete only) and, if it declares ``FACTORS``, :meth:`perturbed`. The
+    defaults make a continuous linear plant complete: its truth is the exact ZOH of its
+    linearisation, and it is its own linear stand-in.
+    """
+
+    kind: ClassVar[str] = ""
+    FACTORS: ClassVar[tuple[Factor, ...]] = ()
+    COLUMNS: ClassVar[tuple[tuple[str, str], ...]] = ()
+    SCHEDULING: ClassVar[tuple[str, ...]] = ()
+
+    # --- declarations read by the scenario schema ----------------------------------------------
+
+    @classmethod
+    def keys(cls) -> dict[str, Key]:
+        """The ``[plant]`` keys of this kind (``kind`` itself excluded)."""
+        return table(cls)
+
+    @classmethod
+    def from_table(cls, values: Mapping[str, Any]) -> Plant:
+        """The plant a scenario's ``[plant]`` table describes (its keys already validated)."""
+        return cls(**values)
+
+    @classmethod
+    def factor_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in cls.FACTORS)
+
+    # --- what a plant value provides -----------------------------------------------------------
+
+    def linearization(self) -> tuple[jax.Array, jax.Array]:
+        """The continuous design model at this plant's operating point: ``A`` (2, 2), ``B`` (2,),
+        ``x = [angle deg, rate deg/s]``, input in deg."""
+        raise NotImplementedError(f"{type(self).__name__} gives no continuous linearization; override design() and truth_at()")
+
+    def design(self, T) -> tuple[jax.Array, jax.Array]:
+        """The controller's discrete model ``(G, F)`` at sampling time ``T``: exact ZOH of
+        :meth:`linearization`."""
+        A, B = self.linearization()
+        G, F = zoh(jnp.asarray(A), jnp.asarray(B)[:, None], T)
+        return G, F[:, 0]
+
+    def truth_at(self, T, lag_tau=None, *, norm_bound: float | None = None):
+        """What the simulator integrates between samples of ``T`` s (with a first-order actuator lag
+        ``lag_tau`` s, or none): an object with ``initial(x0)``, ``advance(z, u, d)`` and
+        ``observe(z)`` (:mod:`jdsmc.truth`). Default: the linear exact-ZOH truth of
+        :meth:`linearization`."""
+        A, B = self.linearization()
+        return linear_truth(A, B, T, lag_tau, norm_bound=norm_bound)
+
+    def perturbed(self, factors: Mapping[str, jax.Array]) -> Plant:
+        """This plant with each factor of ``FACTORS`` applied (``{name: 1 + p u}``, traceable)."""
+        if not self.FACTORS:
+            return self
+        raise NotImplementedError(f"{type(self).__name__} declares FACTORS but no perturbed()")
+
+    def linear(self) -> Plant:
+        """A plant whose truth is linear (a :class:`TruePlant`), for the frequency-domain margins:
+        itself for a linear plant, the linearisation of a nonlinear vehicle."""
+        return self
+
+    def replace(self, **changes) -> Plant:
+        return dataclasses.replace(self, **changes)
+
+
+def check_factors(plant_cls: type, table_: Mapping[str, Any], where: str = "uncertainty") -> None:
+    """Refuse ``[uncertainty]`` factor keys that ``plant_cls`` does not declare, naming its own."""
+    own = plant_cls.factor_names()
+    for k in table_:
+        if k not in own:
+            raise ConfigError(
+                f"{where}.{k}: not an uncertainty factor of plant kind {plant_cls.kind!r}{suggest(k, own)}; its factors are"
+                f" {', '.join(own) or '(none)'} (plus lag_tau, rate_limit): remove it or change [plant] kind"
+            )
