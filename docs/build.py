@@ -36,6 +36,7 @@ PAGES = [
     ("docs/margins.md", "margins"),
     ("docs/nonlinear.md", "nonlinear"),
     ("docs/add-a-vehicle.md", "add-a-vehicle"),
+    ("docs/export.md", "export"),
     ("docs/performance.md", "performance"),
     ("docs/reliability.md", "reliability"),
     ("docs/design.md", "design"),
@@ -44,7 +45,7 @@ PAGES = [
     ("CHANGELOG.md", "changelog"),
 ]
 #: The public API: every name in these modules' ``__all__``.
-API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
+API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.export", "jdsmc.interop", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
 
 
 def slug(text: str) -> str:

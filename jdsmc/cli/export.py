@@ -1,0 +1,48 @@
+"""``jdsmc export``: the tuned law as C99 (jdsmc_controller.h, .c), golden vectors and a check harness (docs/export.md)."""
+
+from __future__ import annotations
+
+from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, scenario_from_args
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("export", help="the tuned law as C99 source with golden vectors (docs/export.md)", description=__doc__)
+    add_run_options(p, "robust", out_required=False)
+    p.add_argument("--out", default="runs/export", help="output directory (default %(default)s)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import json
+    from pathlib import Path
+
+    from jdsmc.errors import ConfigError
+
+    if getattr(args, "from_file", None) and "--scenario" not in getattr(args, "argv", []):
+        try:  # the scenario the file was tuned on: its design model and limiter are the controller's
+            name = json.loads(Path(args.from_file).read_text(encoding="utf-8")).get("scenario")
+        except (OSError, ValueError, AttributeError):
+            name = None  # scenario_from_args reports a bad file with one line
+        if isinstance(name, str):
+            args.scenario = name
+    scn = scenario_from_args(args)
+    from jdsmc.export import EXPORTABLE, export_c
+
+    if scn.law.name not in EXPORTABLE:
+        raise ConfigError(f"export: law {scn.law.name!r} has no C form; the built-in laws export: {', '.join(EXPORTABLE)}")
+    out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=scn.N * 2 * 6 * 25 + 2e4, what="export")
+    if args.dry_run:
+        return dry_run(scn, out, f"export {scn.law.name} as C99")
+    from jdsmc.io import output_dir, write_json
+
+    with output_dir(out, "export", getattr(args, "argv", None)):
+        info = export_c(scn, scn.law, scn.params, out)
+        write_json(out / "export.json", {"scenario": scn.name, **info.to_json()})
+    params = ", ".join(f"{k}={v:.6g}" for k, v in info.params.items())
+    print(f"exported {info.law} ({params}; switching {info.switching}) on {scn.name}'s design model"
+          + (f", limiter {info.limiter}" if info.limiter else ""))
+    print(f"wrote {out}/: {', '.join(info.files)}, export.json")
+    print(f"check it: cd {out} && cc -std=c99 -O2 golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
+    return 0

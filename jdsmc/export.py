@@ -1,0 +1,409 @@
+r"""The tuned law as C99 (docs/export.md, SPEC §17): a header, a source and golden vectors.
+
+What is exported is exactly the step the simulator runs (:func:`jdsmc.simulate.closed_loop_step`'s
+law part and the flight software's limiter), in the same order of operations, so that a float32
+build matches the JAX float32 step to a few ulps and a float64 build the JAX float64 step to
+rounding:
+
+* the law's step-invariant coefficients (``Law.prepare``: ``Ce``, ``Ce G``, ``1/CeF``, ``1 - qT``,
+  ``eps T``, ...) are computed by JAX from the design model ``(G, F)`` and written as constants, once
+  as JAX computes them in float32 and once in float64 (``-DJDSMC_DOUBLE`` picks); nothing is
+  re-derived in C, so the C and the JAX step start from the same numbers;
+* the step is written out per law (``improved``/``traditional``: eq. 4-10; ``power_rate``,
+  ``super_twisting``; ``pid``) with the law's switching function and width and its options
+  (``observer_input = "applied"``, ``integral = "conditional"``);
+* where the scenario has an elevator limit or rate limit, the limiter of :func:`jdsmc.actuator.actuate`
+  (rate limit, then saturation) runs inside ``jdsmc_step``: its output is what the actuator must be
+  sent (``jdsmc_applied``), and the law's next step reads it, as in the simulation.
+
+``jdsmc_step`` returns the law's own output ``u`` (deg), the column ``u`` of ``golden.csv``.
+A user's own law has no C form: :func:`export_c` refuses it by name (its step is arbitrary JAX).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.errors import ConfigError
+
+__all__ = ["export_c", "CExport", "EXPORTABLE", "golden_run", "HEADER", "SOURCE", "GOLDEN"]
+
+#: The built-in laws with a C form.
+EXPORTABLE = ("improved", "traditional", "power_rate", "super_twisting", "pid")
+HEADER, SOURCE, GOLDEN, HARNESS = "jdsmc_controller.h", "jdsmc_controller.c", "golden.csv", "golden_check.c"
+#: The same run in float32: what the float build is checked against (golden.csv is the float64 run).
+GOLDEN32 = "golden_float32.csv"
+
+
+@dataclasses.dataclass(frozen=True)
+class CExport:
+    """What :func:`export_c` wrote: the files and the numbers they embed."""
+
+    law: str
+    params: dict
+    switching: str
+    files: tuple[str, ...]
+    golden_steps: int
+    limiter: dict
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self) | {"files": list(self.files)}
+
+
+def _lit(v: float, double: bool) -> str:
+    """A C literal that reads back as exactly ``v`` (17 significant digits in double, 9 in float)."""
+    v = float(v)
+    if not np.isfinite(v):
+        raise ConfigError(f"export: a coefficient is {v}: the law's parameters do not give a finite controller")
+    return f"{v:.16e}" if double else f"{float(np.float32(v)):.8e}f"  # always a floating literal (5.0, not 5)
+
+
+def _coefficients(law, params, model, dtype) -> dict[str, float]:
+    """The law's prepared coefficients as JAX computes them in ``dtype``, flattened to named scalars."""
+    f = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
+    run_law, p = law.runtime(params)
+    run_law, p = run_law.replace(width=jnp.asarray(law.width, dtype)), f(p)
+    from jdsmc.plant import DiscretePlant
+
+    m = DiscretePlant(G=jnp.asarray(model.G, dtype), F=jnp.asarray(model.F, dtype), T=jnp.asarray(model.T, dtype))
+    coef = run_law.prepare(p, m)
+    out = {}
+    if law.name == "pid":
+        out.update(sb_Kp=coef.sb_Kp, sb_Ki=coef.sb_Ki, sb_Kd=coef.sb_Kd, T=coef.T)
+    else:
+        out.update(Ce0=coef.Ce[0], Ce1=coef.Ce[1], CeG0=coef.CeG[0], CeG1=coef.CeG[1], inv_CeF=coef.inv_CeF, c2T=coef.c2T,
+                   g_over_CeF=coef.g_over_CeF, CeF=coef.CeF)
+        out.update({f"reach{i}": v for i, v in enumerate(coef.reach)})
+    out["width"] = jnp.asarray(law.width, dtype)
+    out["T"] = jnp.asarray(model.T, dtype)
+    return {k: float(np.asarray(v)) for k, v in out.items()}
+
+
+def _switch(kind: str) -> str:
+    """The C of ``sw(s)`` (jdsmc.laws.switch)."""
+    return {
+        "sign": "return (jdsmc_real)((s > 0) - (s < 0));",
+        "sat": "jdsmc_real y = s / JD_width; return y > 1 ? (jdsmc_real)1 : (y < -1 ? (jdsmc_real)-1 : y);",
+        "tanh": "return JD_TANH(s / JD_width);",
+        "frac": "return s / (JD_FABS(s) + JD_width);",
+    }[kind]
+
+
+def _power(switching: str) -> str:
+    """The C of ``|s|^p sign(s)`` (sign switching) or its smooth form ``s (s^2 + w^2)^((p-1)/2)`` (jdsmc.laws.smc.power)."""
+    if switching == "sign":
+        return "jdsmc_real a = JD_FABS(s); return a > 0 ? jd_sw_sign(s) * JD_POW(a, p) : (jdsmc_real)0;"
+    return "return s * JD_POW(s * s + JD_width * JD_width, (p - (jdsmc_real)1) / (jdsmc_real)2);"
+
+
+def _smc_step(law) -> str:
+    """The SMC step of jdsmc.laws.smc._smc_step, line for line."""
+    name = law.name
+    if name in ("improved", "traditional"):
+        target = ("    linear = JD_reach0 * s;                                  /* (1 - qT) s */\n"
+                  "    switching = JD_reach1 * jd_sw(s);                       /* eps T sw(s) */\n")
+    elif name == "power_rate":
+        target = ("    linear = JD_reach0 * s;                                  /* (1 - qT) s */\n"
+                  "    switching = JD_reach1 * jd_power(s, JD_reach2);          /* k T |s|^p sign(s) */\n")
+    else:
+        target = ("    linear = s + JD_reach2 * st->v;                          /* s + T v */\n"
+                  "    switching = JD_reach0 * jd_power(s, (jdsmc_real)0.5);    /* k1 T |s|^(1/2) sign(s) */\n"
+                  "    v_next = st->v - JD_reach1 * jd_sw(s);                   /* v - k2 T sw(s) */\n")
+    cond = law.integral == "conditional"
+    aware = law.observer_input == "applied"
+    lines = [
+        "    jdsmc_real R1_0 = (jdsmc_real)2 * r - st->r_prev;              /* R1(k) = 2 R(k) - R(k-1) (eq. 4) */",
+        "    jdsmc_real R1_1 = (jdsmc_real)2 * rd - st->rd_prev;",
+        "    jdsmc_real e = r - alpha;                                      /* e(k) = r(k) - alpha(k) */",
+        "    jdsmc_real e_prev = st->e_prev;",
+    ]
+    if cond:
+        lines.append("    if (JD_LIMITER) e_prev = e_prev * (jdsmc_real)(st->u_applied == st->u_prev);  /* hold theta while the limiter acted */")
+    lines += [
+        "    jdsmc_real theta = st->theta + JD_c2T * e_prev;                /* theta(k) = theta(k-1) + c2 T e(k-1) */",
+        "    jdsmc_real s = JD_Ce0 * (r - alpha) + JD_Ce1 * (rd - omega);   /* s(k) = Ce (R - x) + theta */",
+        "    s = s + theta;",
+        "    jdsmc_real s_pred = st->s_pred;",
+    ]
+    if aware:
+        lines.append("    if (JD_LIMITER) s_pred = s_pred - JD_CeF * (st->u_applied - st->u_prev);  /* what the limiter took is not disturbance */")
+    lines += [
+        "    jdsmc_real dhat = st->dhat + st->armed * JD_g_over_CeF * (s_pred - s);  /* dhat(k) (eq. 9) */",
+        "    jdsmc_real linear, switching, v_next = st->v;",
+        target.rstrip("\n"),
+        "    /* u(k) = -dhat + (Ce R1 - Ce G x - (1-qT) s + eps T sw(s) + theta + c2 T e) / CeF (eq. 10) */",
+        "    jdsmc_real acc = (JD_Ce0 * R1_0 + JD_Ce1 * R1_1) - (JD_CeG0 * alpha + JD_CeG1 * omega);",
+        "    acc = acc - linear;",
+        "    acc = acc + switching;",
+        "    acc = acc + theta;",
+        "    acc = acc + JD_c2T * e;",
+        "    jdsmc_real u = -dhat + acc * JD_inv_CeF;",
+        "    st->theta = theta; st->e_prev = e; st->dhat = dhat; st->s_pred = linear - switching;",
+        "    st->armed = (jdsmc_real)1; st->v = v_next; st->u_prev = u;",
+    ]
+    return "\n".join(lines)
+
+
+def _pid_step(law) -> str:
+    """The PID step of jdsmc.laws.pid._step."""
+    lines = [
+        "    jdsmc_real e = r - alpha;                                      /* e(k) = r(k) - alpha(k) */",
+        "    jdsmc_real inc = JD_T * st->e_prev;                            /* I(k) = I(k-1) + T e(k-1) */",
+    ]
+    if law.integral == "conditional":
+        lines.append("    if (JD_LIMITER) inc = inc * (jdsmc_real)(st->u_applied == st->u_prev);  /* conditional integration */")
+    lines += [
+        "    jdsmc_real integral = st->I + inc;",
+        "    jdsmc_real u = JD_sb_Kp * e + JD_sb_Ki * integral;             /* u = sb (Kp e + Ki I + Kd (rd - omega)) */",
+        "    u = u + JD_sb_Kd * (rd - omega);",
+        "    st->I = integral; st->e_prev = e; st->u_prev = u;",
+    ]
+    return "\n".join(lines)
+
+
+def _constants(c32: dict, c64: dict, limiter: dict) -> str:
+    rows = ["#ifdef JDSMC_DOUBLE"]
+    rows += [f"#define JD_{k} ({_lit(v, True)})" for k, v in c64.items()]
+    rows += ["#else"]
+    rows += [f"#define JD_{k} ({_lit(v, False)})" for k, v in c32.items()]
+    rows += ["#endif"]
+    rows.append(f"#define JD_LIMITER {1 if limiter else 0}")
+    for name in ("limit", "rate_limit"):
+        v = limiter.get(name)
+        rows.append(f"#define JD_HAS_{name.upper()} {0 if v is None else 1}")
+        if v is not None:
+            rows.append(f"#ifdef JDSMC_DOUBLE\n#define JD_{name} ({_lit(v, True)})\n#else\n#define JD_{name} ({_lit(v, False)})\n#endif")
+    return "\n".join(rows)
+
+
+def header(law, params) -> str:
+    return f"""/* jdsmc_controller.h: the tuned {law.name} law of jdsmc, exported by `jdsmc export` (docs/export.md).
+ * Parameters: {", ".join(f"{k} = {v:.9g}" for k, v in law.as_dict(params).items())}; switching {law.switching}.
+ * C99, no allocation, math.h only. float by default; compile with -DJDSMC_DOUBLE for double. */
+#ifndef JDSMC_CONTROLLER_H
+#define JDSMC_CONTROLLER_H
+
+#ifdef JDSMC_DOUBLE
+typedef double jdsmc_real;
+#else
+typedef float jdsmc_real;
+#endif
+
+/* Everything the law remembers between samples (fixed size). Initialise with jdsmc_init. */
+typedef struct jdsmc_state {{
+    int started;           /* 0 before the first step: R(-1) := R(0) */
+    jdsmc_real r_prev;     /* r(k-1), deg */
+    jdsmc_real rd_prev;    /* rd(k-1), deg/s */
+    jdsmc_real theta;      /* integral state theta(k-1) (SMC laws) */
+    jdsmc_real e_prev;     /* e(k-1), deg */
+    jdsmc_real dhat;       /* disturbance estimate dhat(k-1), deg (SMC laws) */
+    jdsmc_real s_pred;     /* the reaching law's target for s(k) (SMC laws) */
+    jdsmc_real armed;      /* 0 at k = 0 (no observer update yet), 1 afterwards */
+    jdsmc_real v;          /* super-twisting's v (0 for the other laws) */
+    jdsmc_real I;          /* PID integrator I(k-1) */
+    jdsmc_real u_prev;     /* u(k-1) as the law commanded it, deg */
+    jdsmc_real u_applied;  /* the limiter's output at k-1, deg: what the actuator is sent */
+}} jdsmc_state;
+
+void jdsmc_init(jdsmc_state *s);
+/* One sample: measured alpha (deg) and omega (deg/s), command r (deg) and its rate rd (deg/s).
+ * Returns the law's output u (deg); send jdsmc_applied(s) to the actuator (u after the limiter). */
+jdsmc_real jdsmc_step(jdsmc_state *s, jdsmc_real alpha_deg, jdsmc_real omega_dps, jdsmc_real r_deg, jdsmc_real rd_dps);
+/* The limiter's output of the last step (equal to the last u when no limiter is exported). */
+jdsmc_real jdsmc_applied(const jdsmc_state *s);
+
+#endif
+"""
+
+
+def source(law, params, plant, T, limiter: dict) -> str:
+    """The C source of ``law`` at ``params`` on ``plant``'s design model at ``T`` (module docstring):
+    the model and the coefficients computed once in float64 and once in float32, as JAX does in
+    each precision."""
+    from jdsmc.plant import discretize
+
+    with jax.enable_x64(True):
+        model = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant), jnp.asarray(T, jnp.float64))
+        c64 = _coefficients(law, params, model, jnp.float64)
+        G, F = np.asarray(model.G, float), np.asarray(model.F, float)
+    model32 = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), plant), jnp.asarray(T, jnp.float32))  # as a float32 run has it
+    c32 = _coefficients(law, params, model32, jnp.float32)
+    step = _pid_step(law) if law.name == "pid" else _smc_step(law)
+    smc = law.name != "pid"
+    helpers = ""
+    if smc:
+        if law.name != "power_rate":  # power_rate's reaching law has no sw(s) of its own
+            helpers = f"""/* sw(s): the law's switching function ({law.switching}, width JD_width) */
+static jdsmc_real jd_sw(jdsmc_real s) {{ {_switch(law.switching)} }}
+"""
+        if law.name in ("power_rate", "super_twisting"):
+            if law.switching == "sign":
+                helpers += "static jdsmc_real jd_sw_sign(jdsmc_real s) { return (jdsmc_real)((s > 0) - (s < 0)); }\n"
+            helpers += f"""/* |s|^p sign(s) (sign switching) or its smooth form s (s^2 + w^2)^((p-1)/2) */
+static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)} }}
+"""
+    return f"""/* jdsmc_controller.c: the tuned {law.name} law (docs/export.md). Generated; do not edit.
+ * Design model (exact ZOH at T = {float(T):.9g} s): G = [[{G[0, 0]:.17g}, {G[0, 1]:.17g}], [{G[1, 0]:.17g}, {G[1, 1]:.17g}]],
+ * F = [{F[0]:.17g}, {F[1]:.17g}]. The coefficients below are computed from them by jdsmc (Law.prepare)
+ * in float32 and in float64, so that this step and the JAX step start from the same numbers. */
+#include <math.h>
+#include "jdsmc_controller.h"
+
+#ifdef JDSMC_DOUBLE
+#define JD_FABS fabs
+#define JD_POW pow
+#define JD_TANH tanh
+#else
+#define JD_FABS fabsf
+#define JD_POW powf
+#define JD_TANH tanhf
+#endif
+
+{_constants(c32, c64, limiter)}
+
+{helpers}
+void jdsmc_init(jdsmc_state *st) {{
+    st->started = 0;
+    st->r_prev = st->rd_prev = st->theta = st->e_prev = st->dhat = st->s_pred = st->armed = 0;
+    st->v = st->I = st->u_prev = st->u_applied = 0;
+}}
+
+jdsmc_real jdsmc_applied(const jdsmc_state *st) {{ return st->u_applied; }}
+
+jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
+    if (!st->started) {{ st->r_prev = r; st->rd_prev = rd; st->started = 1; }}  /* R(-1) := R(0) */
+{step}
+    /* the flight software's limiter (jdsmc.actuator.actuate): rate limit, then saturation */
+    jdsmc_real ua = u;
+#if JD_HAS_RATE_LIMIT
+    {{ jdsmc_real du = JD_rate_limit * JD_T;
+      jdsmc_real lo = st->u_applied - du, hi = st->u_applied + du;
+      ua = ua < lo ? lo : (ua > hi ? hi : ua); }}
+#endif
+#if JD_HAS_LIMIT
+    ua = ua < -JD_limit ? -JD_limit : (ua > JD_limit ? JD_limit : ua);
+#endif
+    st->u_applied = ua;
+    st->r_prev = r; st->rd_prev = rd;
+    return u;
+}}
+"""
+
+
+HARNESS_C = r"""/* golden_check.c: replay golden.csv through the exported controller; print the largest |u - u_golden|.
+ * cc -std=c99 -O2 golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
+ * reads golden_float32.csv (the JAX float32 run); with -DJDSMC_DOUBLE, golden.csv (the float64 run).
+ * Exit 1 if a line cannot be read. */
+#include <stdio.h>
+#include <math.h>
+#include "jdsmc_controller.h"
+
+int main(int argc, char **argv) {
+#ifdef JDSMC_DOUBLE
+    const char *path = argc > 1 ? argv[1] : "golden.csv";
+#else
+    const char *path = argc > 1 ? argv[1] : "golden_float32.csv";
+#endif
+    FILE *f = fopen(path, "r");
+    char line[512];
+    jdsmc_state s;
+    double worst = 0.0;
+    long n = 0;
+    if (!f) { fprintf(stderr, "cannot open %s\n", path); return 1; }
+    if (!fgets(line, sizeof line, f)) { fclose(f); return 1; }  /* the header */
+    jdsmc_init(&s);
+    while (fgets(line, sizeof line, f)) {
+        long k; double alpha, omega, r, rd, u;
+        if (sscanf(line, "%ld,%lf,%lf,%lf,%lf,%lf", &k, &alpha, &omega, &r, &rd, &u) != 6) {
+            fprintf(stderr, "%s: cannot read line %ld\n", path, n + 2); fclose(f); return 1;
+        }
+        double uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
+        double d = fabs(uc - u);
+        if (d > worst) worst = d;
+        n++;
+    }
+    fclose(f);
+    printf("%ld steps, max |u - u_golden| = %.3e deg\n", n, worst);
+    return 0;
+}
+"""
+
+
+def golden_run(scn, law, params, *, command: int = 0, dtype=np.float64):
+    """One closed-loop run of the scenario's nominal plant and limiter (no disturbance, no noise: a
+    deterministic reference a target can replay), as :func:`jdsmc.simulate.simulate` computes it with
+    every number in ``dtype`` (float64: the reference; float32: what a float build is checked
+    against). Returns the :class:`~jdsmc.Trajectory` as NumPy arrays."""
+    from jdsmc.plant import discretize
+    from jdsmc.simulate import simulate
+
+    cast = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
+    with jax.enable_x64(bool(dtype == np.float64) or jax.config.jax_enable_x64):
+        plant = cast(scn.plant)
+        model = discretize(plant, jnp.asarray(scn.T, dtype))
+        ref = cast(scn.references())
+        act = cast(dataclasses.replace(scn.actuator, lag_tau=None, effectiveness=None, delay_samples=0))
+        tr = simulate(model, cast(params), r=ref.r[command], rd=ref.rd[command], x0=jnp.asarray(scn.x0, dtype), law=law,
+                      plant=plant, actuator=act)
+        return jax.tree.map(lambda a: np.asarray(a), tr)
+
+
+def _write(path: Path, text: str) -> None:
+    """One file, written beside and then moved into place (:func:`jdsmc.io.atomic_path`: inside a
+    command's ``--out`` it is recorded in the manifest)."""
+    from jdsmc.io import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+
+
+def write_golden(path, tr) -> None:
+    """``k, alpha, omega, r, rd, u`` of a trajectory, every number as its shortest exact decimal."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["k", "alpha", "omega", "r", "rd", "u"])
+    cols = [np.asarray(getattr(tr, c)) for c in ("alpha", "omega", "r", "rd", "u")]
+    for k in range(cols[0].shape[0]):
+        w.writerow([k, *(repr(c[k].item()) for c in cols)])
+    _write(Path(path), buf.getvalue())
+
+
+def export_c(scn, law, params, out_dir, *, golden_command: int = 0) -> CExport:
+    """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv`` and ``golden_check.c`` into
+    ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and limiter.
+
+    Args:
+        scn: the :class:`~jdsmc.Scenario` the parameters were tuned on (design model, T, actuator).
+        law: a built-in law (:data:`EXPORTABLE`), with its switching and options.
+        params: the law's parameters (checked against the model).
+        out_dir: where to write (created).
+        golden_command: which of the scenario's commands the golden run flies.
+
+    Returns:
+        A :class:`CExport`.
+
+    Raises:
+        ConfigError: a user's own law (no C form), infeasible parameters.
+    """
+    if law.name not in EXPORTABLE:
+        raise ConfigError(f"export: law {law.name!r} has no C form (its step is arbitrary JAX); the built-in laws export:"
+                          f" {', '.join(EXPORTABLE)}")
+    law.check(params, scn.model())
+    limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    _write(out / HEADER, header(law, params))
+    _write(out / SOURCE, source(law, params, scn.plant, scn.T, limiter))
+    _write(out / HARNESS, HARNESS_C)
+    for name, dtype in ((GOLDEN, np.float64), (GOLDEN32, np.float32)):
+        tr = golden_run(scn, law, params, command=golden_command, dtype=dtype)
+        write_golden(out / name, tr)
+    return CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
+                   golden_steps=int(tr.alpha.shape[0]), limiter=limiter)
