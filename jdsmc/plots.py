@@ -35,8 +35,9 @@ def response_figure(
     labels = list(labels) if labels is not None else [None] * len(trajs)
     if observer is None:
         observer = any(np.any(tr.dhat != 0) for tr in trajs)
-    vehicle = trajs[0].V is not None  # a vehicle truth: its flight path below the loop's signals
-    n = (4 if observer else 3) + (3 if vehicle else 0)
+    columns = list(trajs[0].columns or {})  # a vehicle truth's extra outputs (Plant.COLUMNS) below the loop's signals
+    vehicle = bool(columns)
+    n = (4 if observer else 3) + len(columns)
     fig, axes = plt.subplots(n, 1, figsize=(8, 2.3 * n + 0.6), sharex=True, constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (tr, lab) in enumerate(zip(trajs, labels, strict=True)):
@@ -46,9 +47,8 @@ def response_figure(
         axes[2].plot(tr.t, tr.s, color=c, lw=0.8)
         if observer:
             axes[3].plot(tr.t, tr.dhat, color=c, lw=0.9, label=None if lab is None else f"dhat, {lab}")
-        if vehicle:
-            for ax, v in zip(axes[-3:], (tr.V, tr.gamma, tr.h), strict=True):
-                ax.plot(tr.t, v, color=c, lw=0.9)
+        for ax, name in zip(axes[n - len(columns):], columns, strict=True):
+            ax.plot(tr.t, tr.columns[name], color=c, lw=0.9)
     axes[0].plot(trajs[0].t, trajs[0].r, "k--", lw=1.0, label="command r")
     axes[0].set_ylabel("alpha [deg]")
     axes[1].set_ylabel("elevator u [deg]")
@@ -61,11 +61,11 @@ def response_figure(
         axes[3].set_ylabel("disturbance [deg]")
         axes[3].legend(loc="upper right", fontsize=7, ncol=2)
     if vehicle:
-        for ax, name in zip(axes[-3:], ("V [ft/s]", "flight path gamma [deg]", "altitude h [ft]"), strict=True):
-            ax.set_ylabel(name)
+        for ax, name in zip(axes[n - len(columns):], columns, strict=True):
+            ax.set_ylabel(_COLUMN_LABELS.get(name, name))
             ax.ticklabel_format(axis="y", useOffset=False, style="plain")
         axes[0].set_ylabel("alpha - alpha* [deg]")
-        axes[1].set_ylabel("elevator u - de* [deg]")
+        axes[1].set_ylabel("deflection u - delta* [deg]")
     axes[0].legend(loc="lower right", fontsize=8, ncol=min(5, len(trajs) + 1))
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
@@ -73,6 +73,10 @@ def response_figure(
     if title:
         fig.suptitle(textwrap.fill(title, 95), fontsize=10)
     return fig
+
+
+#: Axis labels of the built-in vehicles' extra columns (a user's column is labelled by its name).
+_COLUMN_LABELS = {"V": "V [ft/s]", "gamma": "flight path gamma [deg]", "h": "altitude h [ft]", "mach": "Mach"}
 
 
 def histogram_figure(per_seed: dict[str, np.ndarray], names: Sequence[str], *, labels=None, diverged=None, title=""):

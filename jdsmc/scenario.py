@@ -191,10 +191,23 @@ def _plant_keys() -> dict:
     """``[plant]``: ``kind`` (a registered plant kind) and the keys every kind declares
     (:meth:`jdsmc.plants.Plant.keys`); :func:`_plant` checks that the keys given belong to the kind."""
     out = {"kind": Key("str", "", None, "pitch", plants.names())}
+    owners: dict[str, list[str]] = {}
     for name in plants.names():
         for k, v in plants.get(name).keys().items():
-            out.setdefault(k, v)
+            owners.setdefault(k, []).append(name)
+            out[k] = v if k not in out else _shared_key(out[k], v, owners[k])
     return out
+
+
+def _shared_key(a: Key, b: Key, kinds: list[str]) -> Key:
+    """One schema row for a key two plant kinds declare (``h_ft``): either's values pass here, and
+    the kind's own table check (its ``from_table``) holds it to its own range."""
+    if (a.kind, a.allowed, a.default, a.choices) == (b.kind, b.allowed, b.default, b.choices):
+        return a
+    first = a.allowed if a.allowed.startswith(f"{kinds[0]}: ") else f"{kinds[0]}: {a.allowed}"
+    ok = None if a.ok is None or b.ok is None else (lambda v, f=a.ok, g=b.ok: f(v) or g(v))
+    return Key(a.kind, f"{first}; {kinds[-1]}: {b.allowed}", ok, a.default if a.default == b.default else None,
+               tuple(dict.fromkeys(a.choices + b.choices)))
 
 
 def _uncertainty_keys() -> dict:

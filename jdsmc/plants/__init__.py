@@ -6,16 +6,17 @@
 A user's vehicle is a frozen dataclass subclassing :class:`Plant` with its declarations (kind,
 factors, keys, columns) and methods (linearization, truth, perturbed); :func:`register` makes it
 available to scenarios (``[plant] kind = "..."``) and the CLI. The built-in kinds register
-themselves in their own modules (:mod:`jdsmc.plant`, :mod:`jdsmc.plants.winged_cone`), which
+themselves in their own modules (:mod:`jdsmc.plant`, :mod:`jdsmc.plants.winged_cone`,
+:mod:`jdsmc.plants.missile`), which
 :func:`get` and :func:`names` load on first use.
 """
 
 from __future__ import annotations
 
 from jdsmc.errors import ConfigError, suggest
-from jdsmc.plants.base import HALF_WIDTH, Factor, Plant, TruePlant, check_factors, linear_truth
+from jdsmc.plants.base import HALF_WIDTH, Factor, Plant, TruePlant, check_factors, linear_truth, rk4_held
 
-__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "check_factors", "HALF_WIDTH", "register", "get", "names", "all_factors"]
+__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "all_factors"]
 
 _REGISTRY: dict[str, type] = {}
 
@@ -38,6 +39,7 @@ def register(cls: type, *, replace: bool = False) -> type:
 
 def _builtins() -> None:
     import jdsmc.plant  # noqa: F401  (pitch, linear)
+    import jdsmc.plants.missile  # noqa: F401
     import jdsmc.plants.winged_cone  # noqa: F401
 
 

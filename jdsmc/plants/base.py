@@ -40,7 +40,7 @@ from jdsmc.laws.smc import matvec
 from jdsmc.schema import Key, table
 from jdsmc.zoh import zoh
 
-__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "HALF_WIDTH"]
+__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH"]
 
 #: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
@@ -91,6 +91,33 @@ def linear_truth(A, B, T, lag_tau=None, *, norm_bound: float | None = None) -> T
     Ba = jnp.zeros((3, 2), A.dtype).at[2, 0].set(inv_tau).at[:2, 1].set(B)
     G, F = zoh(Aa, Ba, T, norm_bound=norm_bound)
     return TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 1])
+
+
+def rk4_held(rhs, z: tuple, u, d, h, substeps: int, n: int, inv_tau=None) -> tuple:
+    """``substeps`` classical RK4 steps of ``h`` of the ``n`` integrated states ``z[:n]`` under
+    ``rhs(x, fin) -> xdot`` (tuples), the fin deviation ``u + d`` held over the sample. With an
+    actuator lag ``1/inv_tau`` the deflection ``z[n]`` is not an RK4 state: it is linear, so it is
+    taken exactly at each stage's time, ``delta(t) = u + (delta(0) - u) exp(-t / tau)`` (a short
+    lag, stiff for RK4 at this step, stays exact; the lag-free limit is ``delta = u``). Unrolled: a
+    handful of substeps, fused into the scan body. What every vehicle truth shares."""
+    x, lag = z[:n], inv_tau is not None
+
+    def axpy(a, dz, z0):
+        return tuple(zi + a * di for zi, di in zip(z0, dz, strict=True))
+
+    for _ in range(substeps):
+        if lag:
+            d0 = z[n]
+            fin = lambda t, d0=d0: u + (d0 - u) * jnp.exp(-t * inv_tau) + d  # noqa: E731
+        else:
+            fin = lambda t: u + d  # noqa: E731
+        k1 = rhs(x, fin(0.0))
+        k2 = rhs(axpy(h / 2, k1, x), fin(h / 2))
+        k3 = rhs(axpy(h / 2, k2, x), fin(h / 2))
+        k4 = rhs(axpy(h, k3, x), fin(h))
+        x = tuple(xi + h / 6 * (a + 2 * b + 2 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4, strict=True))
+        z = x + ((u + (z[n] - u) * jnp.exp(-h * inv_tau)),) if lag else x
+    return z
 
 
 class Plant:

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from jdsmc.errors import ConfigError
-from jdsmc.plants import Factor, Plant, register
+from jdsmc.plants import Factor, Plant, register, rk4_held
 from jdsmc.schema import Key
 from jdsmc.vehicles import winged_cone as wc
 
@@ -154,29 +154,9 @@ class VehicleTruth:
         return (f[3] * _DEG, f[4] * _DEG, f[0], f[1] * _DEG, f[2])
 
     def advance(self, z: tuple, u, d) -> tuple:
-        """One sample by ``substeps`` classical RK4 steps with the command held. With an actuator
-        lag the deflection is not an RK4 state: it is linear, so it is taken exactly,
-        ``delta(t) = u + (delta(0) - u) exp(-t / tau)``, at each stage's time (a short lag, stiff for
-        RK4 at this step, stays exact; the lag-free limit is ``delta = u``)."""
-        h = self.T / self.substeps
-        x, lag = z[:5], self.inv_tau is not None
-
-        def axpy(a, dz, z0):
-            return tuple(zi + a * di for zi, di in zip(z0, dz, strict=True))
-
-        for _ in range(self.substeps):  # unrolled: a handful of substeps, fused into the scan body
-            if lag:
-                d0 = z[5]
-                dev = lambda t, d0=d0: u + (d0 - u) * jnp.exp(-t * self.inv_tau) + d  # noqa: E731
-            else:
-                dev = lambda t: u + d  # noqa: E731
-            k1 = self._rhs(x, dev(0.0))
-            k2 = self._rhs(axpy(h / 2, k1, x), dev(h / 2))
-            k3 = self._rhs(axpy(h / 2, k2, x), dev(h / 2))
-            k4 = self._rhs(axpy(h, k3, x), dev(h))
-            x = tuple(xi + h / 6 * (a + 2 * b + 2 * c + e) for xi, a, b, c, e in zip(x, k1, k2, k3, k4, strict=True))
-            z = x + ((u + (z[5] - u) * jnp.exp(-h * self.inv_tau)),) if lag else x
-        return z
+        """One sample by ``substeps`` classical RK4 steps with the command held (:func:`jdsmc.plants.rk4_held`;
+        an actuator lag taken exactly)."""
+        return rk4_held(self._rhs, z, u, d, self.T / self.substeps, self.substeps, 5, self.inv_tau)
 
     def observe(self, z: tuple):
         """Absolute ``V`` (ft/s), ``gamma`` (deg), ``h`` (ft)."""

@@ -1,0 +1,159 @@
+r"""The tail-controlled missile as a plant of the protocol (:mod:`jdsmc.plants`; physics in
+:mod:`jdsmc.vehicles.missile`): ``[plant] kind = "missile"``.
+
+Its design model is the short period at the trim ``(alpha*, M)`` (``jax.jacfwd`` of the same
+derivative function its truth integrates); its truth integrates ``alpha``, ``q`` and Mach by RK4
+between samples (:class:`MissileTruth`), Mach coasting (``mach_dynamics = true``, from ``mach0``)
+or held; with ``truth = "linear"`` the truth is the design model's exact ZOH. Factors ``cma``,
+``cmd``, ``cn``, ``p``; extra column ``mach``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from jdsmc.errors import ConfigError
+from jdsmc.plants import Factor, Plant, register, rk4_held
+from jdsmc.schema import Key
+from jdsmc.vehicles import missile as ms
+
+__all__ = ["MissilePlant", "MissileTruth", "missile", "SUBSTEPS", "TRUTHS"]
+
+#: RK4 steps per sample (tests/test_missile.py: one step at T = 5 ms stays within 1e-5 deg of DOP853
+#: at rtol 1e-11 over a 15 deg step; the fastest mode, |lambda| ~ 13 rad/s at alpha = 20 deg, has
+#: lambda T ~ 0.07).
+SUBSTEPS = 1
+TRUTHS = ("nonlinear", "linear")
+
+KEYS = {
+    "alpha_trim_deg": Key("float", f"in [-{ms.ALPHA_RANGE_DEG:g}, {ms.ALPHA_RANGE_DEG:g}] deg (the design point's alpha*)",
+                          lambda v: abs(v) <= ms.ALPHA_RANGE_DEG, 0.0),
+    "mach": Key("float", f"in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the design point's Mach)",
+                lambda v: ms.MACH_RANGE[0] <= v <= ms.MACH_RANGE[1], 3.0),
+    "h_ft": Key("float", f"in [{ms.H_RANGE_FT[0]:g}, {ms.H_RANGE_FT[1]:g}] ft (altitude; default 20000)",
+                lambda v: ms.H_RANGE_FT[0] <= v <= ms.H_RANGE_FT[1], ms.H_FT),
+    "mach0": Key("float", f"in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the truth's initial Mach; default: mach)",
+                 lambda v: ms.MACH_RANGE[0] <= v <= ms.MACH_RANGE[1], None),
+    "mach_dynamics": Key("bool", "true: the truth coasts (Mdot = K_a M^2 C_x); false: Mach held", None, False),
+    "truth": Key("str", "", None, "nonlinear", TRUTHS),
+    "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
+}
+
+
+@register
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class MissilePlant(Plant):
+    """The missile at a design point: ``trim`` (:class:`jdsmc.vehicles.missile.Trim`), ``vehicle``
+    (constants at the trim's altitude, and the factors of a sampled true missile), ``mach0`` the
+    truth's initial Mach. Static: ``mach_dynamics``, ``truth``, ``substeps``."""
+
+    kind = "missile"
+    FACTORS = (
+        Factor("cma", "the alpha part of C_m (static stability)"),
+        Factor("cmd", "d_m, the fin's pitching effectiveness"),
+        Factor("cn", "C_n, the normal force"),
+        Factor("p", "the static pressure (an altitude error)"),
+    )
+    COLUMNS = (("mach", "-"),)
+    SCHEDULING = ("mach", "alpha")
+
+    trim: ms.Trim
+    vehicle: ms.Missile
+    mach0: jax.Array
+    mach_dynamics: bool = dataclasses.field(default=False, metadata={"static": True})
+    truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
+    substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
+
+    @classmethod
+    def keys(cls):
+        return dict(KEYS)
+
+    @classmethod
+    def from_table(cls, values):
+        return missile(**values)
+
+    def linearization(self):
+        return ms.short_period(self.trim, self.vehicle)
+
+    def truth_at(self, T, lag_tau=None, *, norm_bound=None):
+        if self.truth == "linear":
+            return super().truth_at(T, lag_tau, norm_bound=norm_bound)
+        dtype = jnp.result_type(float)
+        inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
+        return MissileTruth(plant=self, T=jnp.asarray(T, dtype), inv_tau=inv_tau)
+
+    def perturbed(self, factors):
+        v = self.vehicle
+        return self.replace(vehicle=v.replace(**{f: jnp.asarray(getattr(v, f)) * factors[f] for f in ms.FACTORS}))
+
+    def linear(self):
+        return self.replace(truth="linear")
+
+
+def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_FT, *, mach0: float | None = None,
+            mach_dynamics: bool = False, truth: str = "nonlinear", substeps: int = SUBSTEPS) -> MissilePlant:
+    """The nominal missile trimmed at ``(alpha_trim_deg, mach, h_ft)`` (:func:`jdsmc.vehicles.missile.trim`).
+
+    Args:
+        alpha_trim_deg: the design point's alpha*, deg.
+        mach: the design point's Mach.
+        h_ft: altitude, ft.
+        mach0: the truth's initial Mach (default ``mach``).
+        mach_dynamics: coast (Mach falls) or hold Mach.
+        truth: ``nonlinear`` (RK4) or ``linear`` (the design model's ZOH).
+        substeps: RK4 steps per sample.
+
+    Returns:
+        A :class:`MissilePlant`.
+
+    Raises:
+        ConfigError: an input outside the fits, a trim beyond the fin limit.
+    """
+    if truth not in TRUTHS:
+        raise ConfigError(f"plant.truth = {truth!r}: must be one of {', '.join(TRUTHS)}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
+        raise ConfigError(f"plant.substeps = {substeps!r}: must be an integer in [1, 64] (RK4 steps per sample)")
+    if not isinstance(mach_dynamics, bool):
+        raise ConfigError(f"plant.mach_dynamics = {mach_dynamics!r}: must be true or false")
+    tr = ms.trim(alpha_trim_deg, mach, h_ft)
+    m0 = mach if mach0 is None else ms._check("plant.mach0", mach0, *ms.MACH_RANGE, "", "the fits' Mach range")
+    dtype = jnp.result_type(float)
+    f = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
+    return MissilePlant(trim=f(tr), vehicle=f(ms.at_altitude(h_ft)), mach0=jnp.asarray(m0, dtype), mach_dynamics=mach_dynamics,
+                        truth=truth, substeps=substeps)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class MissileTruth:
+    r"""The missile integrated between samples by RK4 with the fin held.
+
+    State ``z = (alpha - alpha*, q - q*, M - mach0)`` in deg, deg/s and Mach (plus the fin's lag
+    state in deg with an actuator lag): deviations, so that float32 keeps small increments. The fin
+    reaching the airframe is ``delta* + u + d`` (``delta + d`` with a lag, the lag taken exactly at
+    each stage as in :class:`jdsmc.plants.winged_cone.VehicleTruth`).
+    """
+
+    plant: MissilePlant
+    T: jax.Array
+    inv_tau: jax.Array | None
+
+    def initial(self, x0) -> tuple:
+        zero = jnp.zeros_like(x0[0])
+        return (x0[0], x0[1], zero) + ((zero,) if self.inv_tau is not None else ())
+
+    def _rhs(self, z: tuple, dfin) -> tuple:
+        p, tr = self.plant, self.plant.trim
+        x = jnp.stack([tr.alpha + z[0], tr.q + z[1], p.mach0 + z[2]])
+        f = ms.derivatives(x, tr.delta + dfin, None, p.vehicle)
+        return (f[0], f[1], f[2] if p.mach_dynamics else jnp.zeros_like(f[2]))
+
+    def advance(self, z: tuple, u, d) -> tuple:
+        return rk4_held(self._rhs, z, u, d, self.T / self.plant.substeps, self.plant.substeps, 3, self.inv_tau)
+
+    def observe(self, z: tuple):
+        return {"mach": self.plant.mach0 + z[2]}
