@@ -35,6 +35,7 @@ PAGES = [
     ("docs/actuator.md", "actuator"),
     ("docs/margins.md", "margins"),
     ("docs/nonlinear.md", "nonlinear"),
+    ("docs/missile.md", "missile"),
     ("docs/add-a-vehicle.md", "add-a-vehicle"),
     ("docs/export.md", "export"),
     ("docs/performance.md", "performance"),

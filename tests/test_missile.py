@@ -166,7 +166,7 @@ def test_the_built_in_missile_scenarios_run_every_law(tmp_path):
         scn = jdsmc.load_scenario(name)
         assert type(scn.plant).kind == "missile" and jdsmc.plants.get("missile") is type(scn.plant)
     scn = jdsmc.load_scenario("missile-flight").replace(horizon=0.5, steady_start=0.25)
-    for law_name in jdsmc.laws.names():
+    for law_name in ("improved", "super_twisting", "pid"):  # every law runs in the gap study (docs/missile.md); here, one of each kind
         law = jdsmc.laws.get(law_name)
         params = scn.params if law_name == "improved" else law.params()
         runs = jdsmc.montecarlo.run_seed(scn.replace(law=law, params=params))

@@ -43,16 +43,23 @@ def design_gap(
     *,
     steps: int | None = None,
     long_horizon: float = 30.0,
+    long_scenario: Scenario | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Tune each of ``laws`` on ``linear`` and on ``nonlinear``; judge all on ``nonlinear`` (its
     horizon and ``long_horizon`` s) and the linear designs on ``linear`` too (module docstring).
     Returns a JSON-ready dict: ``rows[candidate]`` with ``law``, ``tuned_on``, ``params`` and the
     judged cells ``nonlinear``, ``nonlinear_long`` (and ``linear`` for linear designs). ``key``:
-    the PRNG key of every draw (``nonlinear.key([tuning] seed)`` in the benchmark)."""
+    the PRNG key of every draw (``nonlinear.key([tuning] seed)`` in the benchmark). ``long_scenario``:
+    judge on this scenario instead of ``nonlinear`` over ``long_horizon`` (the missile's coasting
+    flight: the same commands, another truth and horizon)."""
     if nonlinear.commands != linear.commands or nonlinear.N != linear.N or nonlinear.T != linear.T:
         raise ConfigError("design_gap: the two scenarios must have the same commands, T and horizon (only the truth differs)")
-    if not long_horizon > nonlinear.horizon:
+    if long_scenario is not None:
+        if long_scenario.commands != nonlinear.commands or long_scenario.T != nonlinear.T:
+            raise ConfigError("design_gap: long_scenario must have the commands and T of the nonlinear scenario")
+        long_horizon = long_scenario.horizon
+    elif not long_horizon > nonlinear.horizon:
         raise ConfigError(f"design_gap: long_horizon = {long_horizon} s must be > the scenario's horizon {nonlinear.horizon} s")
     say = progress or (lambda line: None)
     candidates = {"paper": (nonlinear.law, nonlinear.params)}
@@ -73,8 +80,7 @@ def design_gap(
             walls[cand] = time.perf_counter() - t0
             say(f"{cand:28s} tuned in {walls[cand]:.1f} s")
     t0 = time.perf_counter()
-    n_steady = nonlinear.steady_start
-    long = nonlinear.replace(horizon=float(long_horizon), steady_start=n_steady)
+    long = long_scenario if long_scenario is not None else nonlinear.replace(horizon=float(long_horizon), steady_start=nonlinear.steady_start)
     judged = heldout_report(key, nonlinear, candidates, cells=("heldout/sign",))["candidates"]
     judged_long = heldout_report(key, long, candidates, cells=("heldout/sign",))["candidates"]
     linear_cands = {k: v for k, v in candidates.items() if k == "paper" or k.endswith("/linear")}
@@ -98,6 +104,7 @@ def design_gap(
     return {
         "nonlinear_scenario": nonlinear.name,
         "linear_scenario": linear.name,
+        "long_scenario": long.name,
         "commands": list(nonlinear.command_labels),
         "horizon_s": nonlinear.horizon,
         "long_horizon_s": float(long_horizon),
@@ -115,7 +122,8 @@ def gap_markdown(result: dict) -> str:
         f"Judged on `{result['nonlinear_scenario']}` (the nonlinear vehicle), {result['heldout_seeds']} held-out seeds and"
         f" vehicles, exact `sign` switching; 'predicted' = the same seeds on `{result['linear_scenario']}` (linear truth).",
         "",
-        f"| candidate | tuned on | predicted cost (linear) | cost, {result['horizon_s']:g} s | gap | div | cost, {result['long_horizon_s']:g} s | div |",
+        f"| candidate | tuned on | predicted cost (linear) | cost, {result['horizon_s']:g} s | gap | div |"
+        f" cost, {result.get('long_scenario', result['nonlinear_scenario'])} {result['long_horizon_s']:g} s | div |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     order = sorted(rows, key=lambda n: (rows[n]["law"], n != "paper", rows[n]["tuned_on"]))
