@@ -15,9 +15,15 @@ def parse(extra: str = "", base: str = BASE):
 
 def test_builtins_load():
     names = builtin_scenarios()
-    assert names == ["envelope", "glide"] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator", "winged-cone", "winged-cone-linear"]
+    missiles = ["missile", "missile-flight", "missile-linear"]
+    assert names == ["envelope", "glide", *missiles] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator", "winged-cone",
+                                                                                                 "winged-cone-linear"]
     for n in names:
         s = load_scenario(n)
+        if n in missiles:  # the missile's short period is fast: 3 s (30 s coasting), from its trim
+            assert s.N == (6000 if n == "missile-flight" else 600) and s.x0 == (0.0, 0.0)
+            assert s.command_labels == ("step5", "step10", "step15", "sine10") and float(s.uncertainty.half_width("cn")) == 0.2
+            continue
         assert s.N == 2000 and s.x0 == (-3.0, 0.0)
     r = load_scenario("robust")
     assert r.command_labels == ("sine", "step")
