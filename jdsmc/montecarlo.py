@@ -291,12 +291,32 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
     )
 
 
-def check_key(key, what: str) -> None:
-    """``key`` must be a PRNG key (``jax.random.key(seed)``, or ``scenario.key()``)."""
-    ok = hasattr(key, "dtype") and (jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
-                                    or (key.dtype == jnp.uint32 and key.shape[-1:] == (2,)))
-    if not ok:
-        raise ConfigError(f"{what}: key = {key!r}: must be a PRNG key, e.g. jax.random.key(0) or scenario.key()")
+_NO_SCENARIO = object()
+
+
+def check_key(key, what: str, scn=_NO_SCENARIO) -> None:
+    """The argument check of every public entry point that samples, before anything runs: ``key``
+    must be one PRNG key (``jax.random.key(seed)``, or ``scenario.key()``) and, where given, ``scn``
+    a :class:`~jdsmc.Scenario`. Arguments in the wrong order, a batch of keys or another type are
+    one :class:`ConfigError` that says the call's form.
+
+    Raises:
+        ConfigError: naming the argument and the fix.
+    """
+    form = f"{what}(key, scn, ...)"
+    if isinstance(key, Scenario):
+        raise ConfigError(f"{what}: the first argument is a Scenario: the PRNG key comes first, {form} with key = scn.key()")
+    typed = hasattr(key, "dtype") and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
+    raw = hasattr(key, "dtype") and key.dtype == jnp.uint32 and key.shape[-1:] == (2,)
+    if not (typed or raw):
+        shown = type(key).__name__ if not isinstance(key, (int, float, str)) else repr(key)[:60]
+        raise ConfigError(f"{what}: key = {shown}: must be a PRNG key, e.g. jax.random.key(0) or scenario.key()")
+    if (typed and key.shape != ()) or (raw and key.shape != (2,)):
+        shape = key.shape if typed else key.shape[:-1]
+        raise ConfigError(f"{what}: key is a batch of keys {tuple(shape)}: give one key; each seed's key derives from it"
+                          " (fold_in), so results do not depend on the batch")
+    if scn is not _NO_SCENARIO and not isinstance(scn, Scenario):
+        raise ConfigError(f"{what}: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), {form}")
 
 
 def _law_and_params(scenario: Scenario, law: Law | None, params, what: str = "monte_carlo"):
@@ -398,8 +418,8 @@ def monte_carlo(
     Raises:
         ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary.
     """
+    check_key(key, "monte_carlo", scenario)
     law, params = _law_and_params(scenario, law, params, "monte_carlo")
-    check_key(key, "monte_carlo")
     n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
     chunk = scenario.montecarlo.chunk if chunk is None else chunk
     check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)

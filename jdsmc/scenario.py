@@ -336,6 +336,9 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         raise ConfigError(f"montecarlo.generator = 'counter' serves at most {MAX_COUNTER_SAMPLES} samples per stream; this horizon is"
                           f" N = {n:.0f}: shorten it or use generator = 'threefry'")
     tuning = _fill(TuningSpec, d.get("tuning", {}), "tuning")
+    if "margin_weight" in d.get("tuning", {}) and tuning.margin_gain_db is None and tuning.margin_phase_deg is None:
+        raise ConfigError(f"tuning.margin_weight = {tuning.margin_weight:g}: there is no margin goal to weigh; set tuning.margin_gain_db"
+                          " and/or tuning.margin_phase_deg, or remove margin_weight")
     check_banks(tuning)
     envelope, glide = _envelope(d, plant)
     uncertainty = _uncertainty(d.get("uncertainty", {}), plant)

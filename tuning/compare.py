@@ -113,8 +113,8 @@ def compare(
     Raises:
         Interrupted: on Ctrl-C, with the laws tuned so far.
     """
+    check_key(key, "compare", scn)
     require_one_point(scn, "compare")
-    check_key(key, "compare")
     laws = (laws,) if isinstance(laws, (str, Law)) else tuple(laws)  # one law by name is a list of one, not of letters
     if not laws:
         raise ConfigError("compare: give at least one law")

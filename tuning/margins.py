@@ -62,8 +62,11 @@ def margins(
         ``phase_deg``, ``delay_ms``, ``disk_alpha``, the crossing frequencies [rad/s]; ``to_json()`` is
         ``margins.json``.
     """
+    if not isinstance(scn, Scenario):
+        raise ConfigError(f"margins: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), margins(scn, params)")
     law = scn.law if law is None else law
     params = scn.params if params is None else params
+    law.check_type(params, "margins")
     law.check(params, scn.model())
     w = float(scn.law.width if width is None else width)
     if not (np.isfinite(w) and w > 0):

@@ -499,12 +499,12 @@ def tune(
         TuneInterrupted: on Ctrl-C, after saving the checkpoint.
         NoBoundedRunError: every training run diverged at the final parameters.
     """
+    check_key(key, "tune", scn)
     spec = scn.tuning
     steps = spec.steps if steps is None else steps
     n_train = spec.train_seeds if train_seeds is None else train_seeds
     init = scn.params if init is None else init
     check_tune(scn, steps, n_train, init)
-    check_key(key, "tune")
     M = spec.restarts
     train = np.arange(n_train)
     ts = make_step(scn, train, key, steps, optimizer=optimizer)

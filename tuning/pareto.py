@@ -196,12 +196,12 @@ def pareto(key, scn: Scenario, weights=None, *, steps: int | None = None, cma: b
     """
     from tuning.compare import require_one_point
 
+    check_key(key, "pareto", scn)
     require_one_point(scn, "pareto")
 
     weights = default_weights() if weights is None else check_weights(weights)
     say = progress or (lambda line: None)
     law = scn.law
-    check_key(key, "pareto")
     params, Z0, budget, wall = pareto_rows(key, scn, weights, steps=steps)
     say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
     rows = {"gradient": [], "cma_es": []}

@@ -60,7 +60,7 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
     d = jax.vmap(lambda k: sample_disturbance(jax.random.fold_in(k, DISTURBANCE), scn.disturbance, scn.N, scn.T))(keys)
     m = float(np.max(np.abs(np.diff(np.asarray(d), axis=-1)))) if scn.N > 1 else 0.0
     F = np.asarray(scn.model().F)
-    cef = abs(float(gains.c1) * F[0] + F[1])
+    cef = abs(float(gains.c1) * float(F[0]) + float(F[1]))  # Python floats: the JSON takes no numpy float32
     g = float(gains.g)
     lhs = cef * m / g if g > 0 else float("inf")
     rhs = float(gains.eps) * scn.T
@@ -110,16 +110,17 @@ def heldout_report(
         A :class:`HeldoutReport`: per candidate its ``law``, ``gains``, per cell ``cost``,
         ``cost_mean``, ``per_seed_cost``, ``n_diverged`` and ``metrics``, and ``margins``.
     """
+    check_key(key, "heldout_report", scn)
     if not isinstance(candidates, dict):
         raise ConfigError(f"heldout_report: candidates is a {type(candidates).__name__}: give a dict {{name: params or (law, params)}}")
     t = scn.tuning
     n_held = t.heldout_seeds if heldout_seeds is None else heldout_seeds
-    check_key(key, "heldout_report")
     banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     for name, cand in candidates.items():
         law, params = candidate(scn, cand)
+        law.check_type(params, f"heldout_report: candidate {name!r}")
         entry = {"law": law.name, "gains": law.as_dict(params)}
         if "g" in law.param_names and "eps" in law.param_names:
             entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])

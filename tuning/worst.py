@@ -242,8 +242,10 @@ def worst_case(
     Raises:
         Interrupted: on Ctrl-C, with the evaluations so far and the worst among them.
     """
+    check_key(key, "worst_case", scn)
     law = scn.law if law is None else law
     params = scn.params if params is None else params
+    law.check_type(params, "worst_case")
     for name, v, lo in (("seeds", seeds, 0), ("starts", starts, 1), ("steps", steps, 1), ("grid", grid, 2), ("mc_seeds", mc_seeds, 1)):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise ConfigError(f"worst case: {name} = {v!r}: must be an integer >= {lo}")
@@ -256,7 +258,6 @@ def worst_case(
     exp = experiment(fixed).replace(uncertain=False)
     obj = objective(scn).replace(aggregate="mean", tail=None)
     t = scn.tuning
-    check_key(key, "worst_case")
     keys = seed_keys(key, jnp.arange(max(seeds, 1), dtype=jnp.uint32))
     dtype = exp.r.dtype
     smooth = law.replace(switching=t.switching, width=jnp.asarray(t.width_final, dtype))

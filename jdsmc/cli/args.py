@@ -80,6 +80,22 @@ def progress_bar(label: str):
     return show
 
 
+def _check_in_working_precision(flag: str, name: str, text: str, v: float, law) -> None:
+    """One validation, in the precision the runs use: a value that is feasible as typed but not once
+    rounded to it (``c1=1e-50`` is 0 in float32, ``g=1.99999999999`` is 2) is refused, saying so."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    dtype = jnp.result_type(float)
+    rounded = float(np.asarray(v, dtype))
+    if rounded == v:
+        return
+    spec = next(p for p in law.specs if p.name == name)
+    why = spec.check(rounded)
+    if why is not None and spec.check(v) is None:
+        raise ConfigError(f"{flag} {name}={text}: is {rounded!r} in {np.dtype(dtype).name} (the precision of every run): {why}")
+
+
 def parse_params(text: str | None, law, base, *, flag: str = "--params"):
     """``"c1=5,c2=1"`` (any subset, each name once, overriding ``base``), or a preset name:
     ``paper`` / ``improved`` (the paper's Fig. 7 gains) or ``traditional`` (Fig. 6)."""
@@ -116,6 +132,7 @@ def parse_params(text: str | None, law, base, *, flag: str = "--params"):
             values[name] = float(val)
         except ValueError:
             raise ConfigError(f"{flag} {name}={val!r}: not a number") from None
+        _check_in_working_precision(flag, name, val, values[name], law)
     pinned = dict(law.fixed)
     return law.params(**{k: v for k, v in values.items() if k not in pinned or k in given})
 

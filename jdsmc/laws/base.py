@@ -266,6 +266,15 @@ class Law:
     def as_dict(self, params) -> dict[str, float]:
         return {n: float(getattr(params, n)) for n in self.param_names}
 
+    def check_type(self, params, what: str) -> None:
+        """Raise :class:`ConfigError` unless ``params`` are this law's parameter type (another law's
+        parameters, a dict or a tuple are named, with the fix)."""
+        if not isinstance(params, self.params_type):
+            raise ConfigError(
+                f"{what}: params is a {type(params).__name__}, not law {self.name}'s {self.params_type.__name__}; give"
+                f" jdsmc.laws.get({self.name!r}).params(...), or pass law= the law these parameters belong to"
+            )
+
     def check(self, params, model=None) -> None:
         """Raise :class:`ConfigError` unless ``params`` are feasible (concrete values only)."""
         for p in self.specs:
@@ -350,6 +359,10 @@ _STATIC = [f.name for f in dataclasses.fields(Law) if f.name != "width"]
 jax.tree_util.register_dataclass(Law, data_fields=["width"], meta_fields=_STATIC)
 
 
+def _number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
 def make_params_type(cls):
     """Class decorator for a law's parameter type: a frozen dataclass pytree whose fields are the
     names of ``cls.PARAMS``. Python ints become floats; range checks need the model (``qT < 1``),
@@ -361,10 +374,19 @@ def make_params_type(cls):
     original = getattr(cls, "__post_init__", None)
 
     def post_init(self):
+        typed = {n: getattr(self, n) for n in names}
         for n in names:
             object.__setattr__(self, n, as_number(f"{cls.__name__}.{n}", getattr(self, n)))
-        if original is not None:
+        if original is None:
+            return
+        try:
             original(self)
+        except ConfigError as err:  # a value the working precision changed (1e-50 -> 0 in float32): say what was typed
+            changed = [f"{n} = {typed[n]!r} as typed is {float(np.asarray(getattr(self, n)))!r} in {np.asarray(getattr(self, n)).dtype}"
+                       for n in names if _number(typed[n]) and float(typed[n]) != float(np.asarray(getattr(self, n)))]
+            if not changed:
+                raise
+            raise ConfigError(f"{err} ({'; '.join(changed)})") from None
 
     cls.__post_init__ = post_init
     return jax.tree_util.register_dataclass(cls)
