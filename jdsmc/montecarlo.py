@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import operator
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -315,6 +316,8 @@ def check_key(key, what: str, scn=_NO_SCENARIO) -> None:
         shape = key.shape if typed else key.shape[:-1]
         raise ConfigError(f"{what}: key is a batch of keys {tuple(shape)}: give one key; each seed's key derives from it"
                           " (fold_in), so results do not depend on the batch")
+    if isinstance(scn, (str, os.PathLike)):
+        raise ConfigError(f"{what}: scn = {str(scn)!r} is a name: load it first, jdsmc.load_scenario({str(scn)!r}), then {form}")
     if scn is not _NO_SCENARIO and not isinstance(scn, Scenario):
         raise ConfigError(f"{what}: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), {form}")
 

@@ -29,8 +29,10 @@ def test_a_batch_of_keys_or_no_key_is_one_clear_error(scn):
         jdsmc.monte_carlo(jax.random.split(jax.random.key(0), 3), scn)
     with pytest.raises(jdsmc.ConfigError, match="monte_carlo: key = 7: must be a PRNG key"):
         jdsmc.monte_carlo(7, scn)
-    with pytest.raises(jdsmc.ConfigError, match="tune: scn is a str: must be a jdsmc.Scenario"):
+    with pytest.raises(jdsmc.ConfigError, match="tune: scn = 'robust' is a name: load it first"):
         tuning.tune(scn.key(), "robust")
+    with pytest.raises(jdsmc.ConfigError, match="tune: scn is a int: must be a jdsmc.Scenario"):
+        tuning.tune(scn.key(), 5)
 
 
 def test_parameters_of_another_law_are_named_before_anything_runs(scn):
