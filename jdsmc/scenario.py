@@ -81,17 +81,19 @@ def _top_keys() -> dict:
     }
 
 
-def schema() -> dict:
-    """Every scenario key, assembled from the declarations above and the dataclasses they fill."""
+def schema(kinds: tuple[str, ...] | None = None) -> dict:
+    """Every scenario key, assembled from the declarations above and the dataclasses they fill;
+    ``[plant]`` and ``[uncertainty]`` from the registered plant kinds (``kinds``: only these, e.g.
+    the built-in ones for the generated docs, which must not depend on what a process registered)."""
     law_keys = table(LawSpec)
     controller = law_keys.pop("controller")
     return {
         **_top_keys(),
         **law_keys,
-        "plant": _plant_keys(),
+        "plant": _plant_keys(kinds),
         "command": [table(CommandSpec)],
         "disturbance": table(Disturbance),
-        "uncertainty": _uncertainty_keys(),
+        "uncertainty": _uncertainty_keys(kinds),
         "actuator": table(Actuator),
         "sensor": table(SensorNoise),
         "controller": controller,
@@ -187,12 +189,13 @@ def _unique_labels(commands: list[CommandSpec]) -> tuple[CommandSpec, ...]:
     return tuple(out)
 
 
-def _plant_keys() -> dict:
+def _plant_keys(kinds=None) -> dict:
     """``[plant]``: ``kind`` (a registered plant kind) and the keys every kind declares
     (:meth:`jdsmc.plants.Plant.keys`); :func:`_plant` checks that the keys given belong to the kind."""
-    out = {"kind": Key("str", "", None, "pitch", plants.names())}
+    kinds = plants.names() if kinds is None else kinds
+    out = {"kind": Key("str", "", None, "pitch", tuple(kinds))}
     owners: dict[str, list[str]] = {}
-    for name in plants.names():
+    for name in kinds:
         for k, v in plants.get(name).keys().items():
             owners.setdefault(k, []).append(name)
             out[k] = v if k not in out else _shared_key(out[k], v, owners[k])
@@ -210,10 +213,10 @@ def _shared_key(a: Key, b: Key, kinds: list[str]) -> Key:
                tuple(dict.fromkeys(a.choices + b.choices)))
 
 
-def _uncertainty_keys() -> dict:
+def _uncertainty_keys(kinds=None) -> dict:
     """``[uncertainty]``: the actuator's ranges and every registered plant's factors."""
     out = {k: v for k, v in table(Uncertainty).items()}
-    for name, f in plants.all_factors().items():
+    for name, f in plants.all_factors(kinds).items():
         out.setdefault(name, f.key())
     return out
 
@@ -401,7 +404,7 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
 def schema_markdown() -> str:
     """docs/scenarios.md, generated from :func:`schema` (a test keeps the file in step)."""
     return markdown(
-        schema(),
+        schema(plants.builtin_names()),
         [
             "# Scenario files",
             "",

@@ -16,7 +16,7 @@ from __future__ import annotations
 from jdsmc.errors import ConfigError, suggest
 from jdsmc.plants.base import HALF_WIDTH, Factor, Plant, TruePlant, check_factors, linear_truth, rk4_held
 
-__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "all_factors"]
+__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
 
 _REGISTRY: dict[str, type] = {}
 
@@ -58,11 +58,16 @@ def names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def all_factors() -> dict[str, Factor]:
-    """Every registered kind's factors by name (the ``[uncertainty]`` keys the schema knows); the
-    first declaration of a name gives its words."""
+def builtin_names() -> tuple[str, ...]:
+    """The kinds jdsmc ships (what the generated docs list, whatever else a process registered)."""
+    return tuple(n for n in names() if _REGISTRY[n].__module__.startswith("jdsmc."))
+
+
+def all_factors(kinds: tuple[str, ...] | None = None) -> dict[str, Factor]:
+    """Every registered kind's (or ``kinds``') factors by name (the ``[uncertainty]`` keys the schema
+    knows); the first declaration of a name gives its words."""
     out: dict[str, Factor] = {}
-    for name in names():
+    for name in names() if kinds is None else kinds:
         for f in _REGISTRY[name].FACTORS:
             out.setdefault(f.name, f)
     return out
