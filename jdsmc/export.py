@@ -1,4 +1,4 @@
-r"""The tuned law as C99 (docs/export.md, SPEC §17): a header, a source and golden vectors.
+r"""The tuned law as C99 (docs/export.md): a header, a source and golden vectors.
 
 What is exported is exactly the step the simulator runs (:func:`jdsmc.simulate.closed_loop_step`'s
 law part and the flight software's limiter), in the same order of operations, so that a float32

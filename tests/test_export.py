@@ -1,4 +1,4 @@
-"""The exported C controller (SPEC §17): compiled with the system's compiler, -Wall -Wextra -Werror
+"""The exported C controller (docs/export.md): compiled with the system's compiler, -Wall -Wextra -Werror
 -std=c99, in float and double, replayed on its golden vectors and flown in closed loop through
 ctypes against the plant, for every built-in law, its options and a limiter."""
 

@@ -1,4 +1,4 @@
-"""The tail-controlled missile (SPEC §15): trim, design model, truth against DOP853, coasting, the
+"""The tail-controlled missile (docs/missile.md): trim, design model, truth against DOP853, coasting, the
 stability boundary, precision, gradients and bad input."""
 
 import json
@@ -64,7 +64,7 @@ def test_coasting_mach_is_the_closed_form():
 
 
 def _rhs_numpy(x, d, mach_dynamics):
-    """SPEC §15 written again in plain NumPy (an independent copy of the equations, in rad inside)."""
+    """The equations of docs/missile.md written again in plain NumPy (an independent copy of the equations, in rad inside)."""
     a, q, M = x[0], np.radians(x[1]), x[2]
     Ka, Kq = 0.7 * V.P * V.S / (V.m * V.v_s), 0.7 * V.P * V.S * V.d / V.Iy
     Cn = 0.000103 * a**3 - 0.00945 * a * abs(a) - 0.1696 * (2 - M / 3) * a - 0.034 * d

@@ -1,4 +1,4 @@
-r"""The tail-controlled missile's pitch axis at Mach 2-4 (docs/missile.md, SPEC §15): the classic
+r"""The tail-controlled missile's pitch axis at Mach 2-4 (docs/missile.md): the classic
 gain-scheduling benchmark (Reichert 1992; Nichols, Reichert & Rugh 1993; MATLAB's missile autopilot).
 
 States ``alpha`` (rad inside), ``q`` (rad/s), Mach ``M``; fin ``delta``; the curve fits take
