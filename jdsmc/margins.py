@@ -45,7 +45,8 @@ from jdsmc.laws import Law, LawInput
 from jdsmc.plant import DiscretePlant
 from jdsmc.truth import TruePlant, true_plant
 
-__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
+__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "sampled_disk_margins", "soft_disk_margin", "design_loop", "alpha_for",
+           "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
 
 #: MIL-F-9490D §3.1.3.6 (SAE AS94900): at least 6 dB of gain margin and 45 deg of phase margin.
 MIL_GAIN_DB, MIL_PHASE_DEG = 6.0, 45.0
@@ -354,6 +355,57 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
             frequencies_rad_s=freqs,
             T=T,
         )
+
+
+#: Grid of the batched disk margins (each peak then refined by a golden-section search).
+SAMPLED_GRID = 1000
+
+
+def sampled_disk_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None, *, width=None, grid: int = SAMPLED_GRID):
+    """The balanced disk margin of the loop closed through each of a batch of true plants (the
+    loop of :func:`linearize`, one controller, many plants): what a requirement on the margins of
+    every sampled plant reads (docs/readiness.md).
+
+    Args:
+        law, params: the candidate; its switching function smooth at ``width`` (default the law's).
+        model: the controller's design model.
+        plants: a plant pytree whose leaves have a leading batch axis (B); a vehicle by its
+            linearisation at trim (:meth:`jdsmc.plants.Plant.linear`).
+        lag_tau: the actuator lag of each plant (B,) s, a scalar, or ``None`` (no lag state).
+        grid: points of ``theta`` in ``(0, pi]``; the peak of ``|S - 1/2|`` is refined around the
+            grid's maximum, as :func:`stability_margins` does.
+
+    Returns:
+        ``(alpha, stable)``, NumPy arrays (B,): the disk margin (0 where the closed loop is
+        unstable) and closed-loop stability (every eigenvalue inside the unit circle).
+    """
+    with jax.enable_x64(True):
+        f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
+        model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
+        law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
+        Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
+        Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+        B = jax.tree.leaves(plants)[0].shape[0]
+        lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
+        ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
+        alpha, stable = _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64))
+        return np.asarray(alpha), np.asarray(stable)
+
+
+@jax.jit
+def _sampled(ctrl, plants, lag, T, theta):
+    def one(plant, lag_tau):
+        truth = true_plant(plant.linear(), T, lag_tau)
+        loop = LinearLoop(*ctrl, G=truth.G, F=truth.Fu, T=T)
+        A, B, C = loop.open_loop()
+        stable = jnp.max(jnp.abs(jnp.linalg.eigvals(loop.closed_loop(1.0)))) < 1.0 - 1e-12
+        dist = jnp.abs(1.0 / (1.0 + _response(A, B, C, theta)) - 0.5)
+        i = jnp.argmax(dist)
+        lo, hi = theta[jnp.maximum(i - 1, 0)], theta[jnp.minimum(i + 1, theta.shape[0] - 1)]
+        peak = jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i])
+        return jnp.where(stable, 1.0 / peak, 0.0), stable
+
+    return jax.vmap(one, in_axes=(0, None if lag is None else 0))(plants, lag)
 
 
 def alpha_for(gain_db: float | None = None, phase_deg: float | None = None) -> float:

@@ -11,7 +11,13 @@ Per trajectory, with ``e = r - alpha`` (deg), ``u`` the commanded elevator (deg)
 * chattering: ``tv_u = sum |u(k+1) - u(k)|``, ``tv_u_per_s`` (over the horizon),
   ``tv_u_per_s_steady`` (steady window), ``rms_du_dt``, ``switch_rate_s`` (sign changes of ``s``
   per second, steady window), ``rms_s_steady`` and ``max_s_steady`` (the measured quasi-sliding band);
-* effort: ``effort = sum u^2 T``, ``max_u``, ``frac_saturated`` (``|u| > u_limit``);
+* effort: ``effort = sum u^2 T``, ``max_u``, ``frac_saturated`` (``|u| > u_limit``), ``max_rate``
+  ``= max |u(k) - u(k-1)| / T`` (deg/s, the commanded rate);
+* step response, against the command's final value ``r_f = r(N-1)`` and the net change
+  ``D = r_f - alpha(0)``: ``overshoot_pct = 100 max(0, max_k sign(D) (alpha(k) - r_f)) / |D|`` and
+  ``t_settle_final``, the time after which ``|alpha - r_f|`` stays within ``2 %`` of ``|D|`` (the
+  requirements' settling time: unlike ``t_settle`` it does not depend on ``e(0)``, which is 0 for a
+  prefiltered command); both NaN where ``D = 0``;
 * observer: ``rms_obs_err`` = rms of ``dhat(k) - d(k-1)`` over the steady window.
 
 Batched statistics exclude divergent runs (counted and reported, never silently averaged).
@@ -61,6 +67,9 @@ METRICS = (
     "max_u",
     "frac_saturated",
     "rms_obs_err",
+    "max_rate",
+    "overshoot_pct",
+    "t_settle_final",
 )
 
 
@@ -125,6 +134,8 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
     t_settle = _settle_time(ae, 0.02, T)
     t_s_settle = _settle_time(jnp.abs(s), 0.02, T)
     obs_err = traj.dhat[1:] - traj.d[:-1]
+    r_f, a0 = traj.r[-1], traj.alpha[0]
+    overshoot, t_final = _step_response(jnp.max(traj.alpha), jnp.min(traj.alpha), r_f, a0, _settle_time_final(traj.alpha, r_f, a0, T))
     return {
         "iae": jnp.sum(iae_term(e, T)),
         "ise": jnp.sum(ise_term(e, T)),
@@ -145,7 +156,31 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
         "max_u": jnp.max(jnp.abs(u)),
         "frac_saturated": jnp.mean((jnp.abs(u) > u_limit).astype(e.dtype)),
         "rms_obs_err": jnp.sqrt(_mean_over(obs_err**2, m[1:])),
+        "max_rate": jnp.max(adu) / T,
+        "overshoot_pct": overshoot,
+        "t_settle_final": t_final,
     }
+
+
+def _band(alpha, r_f, a0):
+    """Outside the 2 % band of the net change ``|r_f - alpha(0)|`` around the final command."""
+    return jnp.abs(alpha - r_f) > 0.02 * jnp.abs(r_f - a0)
+
+
+def _settle_time_final(alpha, r_f, a0, T):
+    out = _band(alpha, r_f, a0)
+    last = alpha.shape[0] - 1 - jnp.argmax(out[::-1])
+    return jnp.where(jnp.any(out), (last + 1).astype(alpha.dtype) * T, 0.0)
+
+
+def _step_response(a_max, a_min, r_f, a0, t_final):
+    """``overshoot_pct`` and ``t_settle_final`` (NaN where the command has no net change ``D``)."""
+    D = r_f - a0
+    beyond = jnp.where(D > 0, a_max - r_f, r_f - a_min)
+    none = D == 0
+    safe = jnp.where(none, 1.0, jnp.abs(D))
+    nan = jnp.asarray(jnp.nan, a_max.dtype)
+    return jnp.where(none, nan, 100.0 * jnp.maximum(beyond, 0.0) / safe), jnp.where(none, nan, t_final)
 
 
 def batch_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -> dict[str, jax.Array]:
@@ -179,6 +214,12 @@ class MetricSums(NamedTuple):
     max_u: jax.Array
     n_saturated: jax.Array
     obs2_steady: jax.Array
+    max_du: jax.Array
+    alpha_max: jax.Array
+    alpha_min: jax.Array
+    alpha0: jax.Array
+    r_final: jax.Array  # the command's last value (set by acc0)
+    final_out_k: jax.Array  # last k with |alpha - r_final| > 2 % |r_final - alpha(0)|
     u_prev: jax.Array
     s_prev: jax.Array
     d_prev: jax.Array
@@ -188,7 +229,8 @@ class MetricSums(NamedTuple):
 def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
     """``(acc0, update, finish)`` computing :func:`trajectory_metrics` inside the scan
     (:func:`jdsmc.simulate.rollout_accumulate`): memory independent of the horizon, and no
-    (B, N) signals for a batch of runs to store and reduce. ``finish(acc)`` gives the same dict
+    (B, N) signals for a batch of runs to store and reduce. ``acc0(dtype, r_final)`` takes the
+    command's last value (the step-response metrics' reference). ``finish(acc)`` gives the same dict
     (equal to rounding: the sums are sequential here; tested)."""
     horizon = N * T
 
@@ -196,11 +238,12 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
         """The steady window ``t >= steady_start`` (the mask of :func:`trajectory_metrics`)."""
         return k.astype(dtype) * T >= steady_start - 0.5 * T
 
-    def acc0(dtype) -> MetricSums:
+    def acc0(dtype, r_final=0.0) -> MetricSums:
         z = jnp.zeros((), dtype)
         i = jnp.zeros((), jnp.result_type(int))  # the dtype of the scan's step counter
-        sums = {f: z for f in MetricSums._fields[5:-1]}
-        return MetricSums(e0_abs=z, s0_abs=z, reach_k=i + N, e_out_k=i - 1, s_out_k=i - 1, **sums, diverged=jnp.zeros((), bool))
+        sums = {f: z for f in MetricSums._fields[5:-1] if f not in ("r_final", "final_out_k")}
+        return MetricSums(e0_abs=z, s0_abs=z, reach_k=i + N, e_out_k=i - 1, s_out_k=i - 1, **sums,
+                          r_final=jnp.asarray(r_final, dtype), final_out_k=i - 1, diverged=jnp.zeros((), bool))
 
     def update(a: MetricSums, k, out, inputs) -> MetricSums:
         e, u, s = out.e, out.u, out.s
@@ -215,6 +258,7 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
         m_du = m & later
         flip = m_du & ((jnp.sign(s) * jnp.sign(a.s_prev)) < 0)
         obs = jnp.where(m_du, (out.dhat - a.d_prev) ** 2, 0.0)
+        a0 = jnp.where(later, a.alpha0, out.alpha)
         return MetricSums(
             e0_abs=e0,
             s0_abs=s0,
@@ -236,6 +280,12 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             max_u=jnp.maximum(a.max_u, au),
             n_saturated=a.n_saturated + (au > u_limit).astype(dtype),
             obs2_steady=a.obs2_steady + obs,
+            max_du=jnp.maximum(a.max_du, adu),
+            alpha_max=jnp.where(later, jnp.maximum(a.alpha_max, out.alpha), out.alpha),
+            alpha_min=jnp.where(later, jnp.minimum(a.alpha_min, out.alpha), out.alpha),
+            alpha0=a0,
+            r_final=a.r_final,
+            final_out_k=jnp.where(_band(out.alpha, a.r_final, a0), k, a.final_out_k),
             u_prev=u,
             s_prev=s,
             d_prev=inputs.d,
@@ -269,6 +319,9 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             "max_u": a.max_u,
             "frac_saturated": a.n_saturated / N,
             "rms_obs_err": jnp.sqrt(a.obs2_steady / n_du),
+            "max_rate": a.max_du / T,
+            **dict(zip(("overshoot_pct", "t_settle_final"),
+                       _step_response(a.alpha_max, a.alpha_min, a.r_final, a.alpha0, settle(a.final_out_k)), strict=True)),
         }
 
     return acc0, update, finish

@@ -206,7 +206,7 @@ def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array, lp: 
     acc0, update, finish = running_metrics(exp.r.shape[-1], exp.model.T, steady_start=exp.steady_start, u_limit=exp.u_limit)
 
     def run(lp, r, rd, draw, state0):
-        acc = rollout_accumulate(law, lp, exp.x0, r, rd, draw, state0, acc0(exp.r.dtype), update)
+        acc = rollout_accumulate(law, lp, exp.x0, r, rd, draw, state0, acc0(exp.r.dtype, r[-1]), update)
         return finish(acc), acc.diverged
 
     return _fold_commands(exp, law, params, key, run, lp)

@@ -27,6 +27,7 @@ from jdsmc.laws import Law
 from jdsmc.plant import DiscretePlant, discretize
 from jdsmc.plants import Plant
 from jdsmc.reference import CommandSpec, Reference, check_command, make_command
+from jdsmc.requirements import Requirement, default_requirements, parse_requirements, requirement_keys
 from jdsmc.rng import MAX_COUNTER_SAMPLES, root_key
 from jdsmc.schema import Key, check_value, fill, markdown, table, validate
 from jdsmc.specs import (  # the tables: jdsmc.specs
@@ -103,6 +104,7 @@ def schema(kinds: tuple[str, ...] | None = None) -> dict:
         "tuning": table(TuningSpec),
         "envelope": table(EnvelopeSpec),
         "glide": table(GlideSpec),
+        "requirements": requirement_keys(),
     }
 
 
@@ -134,6 +136,9 @@ class Scenario:
     tuning: TuningSpec
     envelope: EnvelopeSpec | None = None  # [envelope]: tune and evaluate over the flight envelope
     glide: GlideSpec | None = None  # [glide]: the operating point moves during the run
+    # [[requirements]] (jdsmc.requirements), or its defaults where the scenario declares none
+    requirements: tuple[Requirement, ...] = ()
+    requirements_declared: bool = False
 
     @property
     def N(self) -> int:
@@ -347,6 +352,15 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     uncertainty = _uncertainty(d.get("uncertainty", {}), plant)
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
+    actuator = fill(Actuator, d.get("actuator", {}))
+    labels = tuple(c.label for c in commands)
+    if "requirements" in d:
+        x0 = float(top["x0"][0])
+        net = {c.label: float(make_command(c, int(round(n)), float(top["T"])).r[-1]) - x0 for c in commands}
+        requirements = parse_requirements(d["requirements"], labels, net)
+    else:
+        lim = None if actuator.limit is None else float(actuator.limit)
+        requirements = default_requirements(labels, float(top["u_limit"]), lim)
     return Scenario(
         name=d.get("name", name),
         description=d.get("description", ""),
@@ -361,7 +375,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         commands=commands,
         disturbance=_disturbance(d.get("disturbance", {})),
         uncertainty=uncertainty,
-        actuator=fill(Actuator, d.get("actuator", {})),
+        actuator=actuator,
         sensor=fill(SensorNoise, d.get("sensor", {})),
         params=params,
         sweep=sweep,
@@ -369,6 +383,8 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         tuning=tuning,
         envelope=envelope,
         glide=glide,
+        requirements=requirements,
+        requirements_declared="requirements" in d,
     )
 
 

@@ -44,7 +44,7 @@ MISSING = dataclasses.MISSING
 class Key:
     """One scenario key: its type, a check on the value, what the check allows, and a default."""
 
-    kind: str  # "float", "int", "str", "bool", "floats", "matrix"
+    kind: str  # "float", "int", "str", "bool", "floats", "matrix", "strs"
     allowed: str = ""
     ok: Callable[[Any], bool] | None = None
     default: Any = None  # what a scenario gets when it omits the key (None: off / required)
@@ -121,6 +121,9 @@ def check_value(path: str, key: Key, v):
         if key.ok is not None and not key.ok(v):
             raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
         return v
+    elif key.kind == "strs":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise ConfigError(f"{path} = {v!r}: must be a list of strings ({key.allowed})")
     elif key.kind in ("floats", "matrix"):
         rows = v if key.kind == "matrix" else [v]
         if not isinstance(v, list) or not all(isinstance(r, list) for r in rows):

@@ -10,7 +10,7 @@ from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
 from tuning.report import candidate
 
-__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure"]
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure"]
 
 
 def cost_figure(history: list[dict]):
@@ -139,4 +139,47 @@ def pareto_figure(result: dict):
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(f"tracking / chattering trade-off, {result['law']} on {result['scenario']}", fontsize=9)
+    return fig
+
+
+def readiness_figure(rep):
+    """For each requirement some candidate violates: its violation rate in each quartile of its top
+    driver (the factor whose rate spreads most), per candidate, beside the allowed probability. A
+    bar chart of the verdicts' one-sided upper bounds where nothing is violated."""
+    failing = [i for i, _ in enumerate(rep.requirements) if any(c.verdicts[i].violations for c in rep.candidates)]
+    panels = max(len(failing), 1)
+    cols = min(panels, 3)
+    rows = -(-panels // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[panels:]:
+        ax.set_visible(False)
+    if not failing:
+        ax = axes[0, 0]
+        names = [r.name for r in rep.requirements]
+        for j, c in enumerate(rep.candidates):
+            ax.barh(np.arange(len(names)) + 0.8 * j / len(rep.candidates), [v.upper for v in c.verdicts], height=0.8 / len(rep.candidates), label=c.name)
+        ax.axvline(rep.allowed, color="k", ls="--", lw=0.8, label="allowed")
+        ax.set_yticks(np.arange(len(names)), names, fontsize=7)
+        ax.set_xlabel(f"{100 * rep.confidence:g} % upper bound of P(violation)")
+        ax.legend(fontsize=7)
+        return fig
+    for ax, i in zip(axes.ravel(), failing, strict=False):
+        req = rep.requirements[i]
+        top = max((c.verdicts[i] for c in rep.candidates if c.verdicts[i].drivers), key=lambda v: v.violations, default=None)
+        factor = top.drivers[0].factor if top is not None else None
+        for c in rep.candidates:
+            v = c.verdicts[i]
+            d = next((d for d in v.drivers if d.factor == factor), None)
+            if d is None:
+                ax.plot([0.0, 1.0], [v.p_hat, v.p_hat], marker="o", label=f"{c.name} (no factor varies)")
+                continue
+            mid = 0.5 * (np.asarray(d.edges[:-1]) + np.asarray(d.edges[1:]))
+            ax.plot(mid, d.rates, marker="o", label=f"{c.name}: {v.violations}/{v.n}")
+        ax.axhline(rep.allowed, color="k", ls="--", lw=0.8, label="allowed")
+        ax.set_title(f"{req.name}: {req.text()}", fontsize=8)
+        ax.set_xlabel(f"{factor} (quartile centres)" if factor else "(no uncertain factor)")
+        ax.set_ylabel("violation rate")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
     return fig

@@ -1,4 +1,4 @@
-"""The ``jdsmc`` command: simulate, montecarlo, tune, compare, worst-case, pareto, margins, envelope, glide, export, reproduce, bench.
+"""The ``jdsmc`` command: simulate, montecarlo, tune, compare, worst-case, pareto, margins, readiness, envelope, glide, export, reproduce, bench.
 
 Each subcommand writes into ``--out DIR``, prints a short human summary, and on bad input exits
 with status 2 and one line (no traceback).
@@ -18,7 +18,8 @@ from jdsmc.errors import ConfigError
 __all__ = ["main", "console", "build_parser"]
 
 #: The commands in the order ``jdsmc --help`` lists them: one module of this package each.
-COMMANDS = ("simulate", "montecarlo", "tune", "worst_case", "pareto", "compare", "margins", "envelope", "glide", "export", "reproduce", "bench")
+COMMANDS = ("simulate", "montecarlo", "tune", "worst_case", "pareto", "compare", "margins", "readiness", "envelope", "glide", "export", "reproduce",
+            "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

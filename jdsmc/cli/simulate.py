@@ -12,6 +12,8 @@ def add_parser(sub) -> None:
     s = sub.add_parser("simulate", help="simulate one seed of a scenario")
     add_run_options(s, "paper-fig7")
     s.add_argument("--seed", type=int_at_least(0, "seed", 2**32), default=0, help="Monte Carlo seed index for the random draws (default 0)")
+    s.add_argument("--sampled", action="store_true",
+                   help="fly the seed's sampled plant and actuator (as montecarlo and readiness do), not the nominal ones; metrics.json then holds the Monte Carlo's in-scan metrics, bit for bit what readiness reports")
     s.set_defaults(run=run)
 
 
@@ -31,8 +33,13 @@ def run(args) -> int:
     check_trajectories(scn, 1)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     if args.dry_run:
-        return dry_run(scn, out, f"simulate seed {args.seed}")
-    runs = run_seed(scn, seed=args.seed)
+        return dry_run(scn, out, f"simulate seed {args.seed}" + (" (its sampled plant)" if args.sampled else ""))
+    runs = run_seed(scn, seed=args.seed, nominal=not args.sampled)
+    if args.sampled:  # the metrics by the Monte Carlo's own in-scan path: bit for bit what montecarlo and readiness report
+        from jdsmc.montecarlo import monte_carlo
+
+        mc = monte_carlo(scn.key(), scn, n_seeds=1, start=args.seed)
+        runs = [(label, tr, {k: float(v[0, c]) for k, v in mc.per_seed.items()}) for c, (label, tr, _) in enumerate(runs)]
     with output_dir(out, "simulate", args.argv):
         metrics = {}
         print(f"scenario {scn.name}: {scn.description}")
@@ -49,6 +56,7 @@ def run(args) -> int:
                 f"  TV(u)/s {float(m['tv_u_per_s']):8.3f} deg/s  max|u| {float(m['max_u']):7.3f} deg"
                 + ("  DIVERGED" if m["diverged"] else "")
             )
-        write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "metrics": metrics})
+        write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seed": args.seed,
+                                          "sampled": args.sampled, "metrics": metrics})
         print(f"wrote {out}/: trajectory_*.csv, metrics.json, response_*.png")
     return 0

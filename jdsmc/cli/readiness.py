@@ -1,0 +1,148 @@
+"""``jdsmc readiness``: the flight-readiness report: each requirement's probability of violation,
+with exact confidence bounds, per candidate (docs/readiness.md)."""
+
+from __future__ import annotations
+
+import shlex
+
+from jdsmc.cli.args import (
+    add_distributed,
+    add_run_options,
+    check_out_dir,
+    dry_run,
+    int_at_least,
+    progress_bar,
+    saving_partial,
+    scenario_from_args,
+)
+from jdsmc.errors import ConfigError
+
+__all__ = ["add_parser", "run", "candidates_of", "pass_lines"]
+
+
+def _level(name: str):
+    def conv(text):
+        import argparse
+
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not 0.0 < v < 1.0:
+            raise argparse.ArgumentTypeError(f"{v:g} must lie strictly between 0 and 1 (a probability, e.g. 0.95 or 0.01)")
+        return v
+
+    conv.__name__ = name
+    return conv
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("readiness", help="flight-readiness report: probability of violating each requirement, with exact confidence bounds",
+                       description=__doc__)
+    add_run_options(p, "robust", out_required=False)
+    p.add_argument("--seeds", type=int_at_least(1, "seeds", 2**31),
+                   help="Monte Carlo seeds (default: the fewest that can make the claim, 299 for 1 %% at 95 %%)")
+    p.add_argument("--start", type=int_at_least(0, "start", 2**32), help="first seed (default [tuning] heldout_start: the held-out bank)")
+    p.add_argument("--confidence", type=_level("confidence"), default=0.95, help="confidence of the bounds (default %(default)s)")
+    p.add_argument("--allowed", type=_level("allowed"), default=0.01, help="allowed probability of violating a requirement (default %(default)s)")
+    p.add_argument("--plan", action="store_true", help="print the seeds a claim needs (with 0, 1, 2 violations) and exit")
+    p.add_argument("--no-paper", action="store_true", help="do not add the paper's gains as a reference candidate")
+    p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
+    add_distributed(p)
+    p.set_defaults(run=run)
+
+
+def _plan(allowed: float, confidence: float) -> str:
+    from jdsmc.probability import seeds_needed, upper_bound
+
+    lines = [f"a claim P(violation) < {allowed:g} at {100 * confidence:g} % confidence (exact one-sided Clopper-Pearson bound) needs:"]
+    n = seeds_needed(allowed, confidence)
+    lines.append(f"  {n} seeds with no violation")
+    for k in (1, 2):
+        lo, hi = k + 1, max(2 * n, k + 2)
+        while float(upper_bound(k, hi, confidence)) >= allowed:  # the bound falls as n grows
+            lo, hi = hi, 2 * hi
+        while lo < hi:  # the fewest seeds whose k violations still pass
+            mid = (lo + hi) // 2
+            lo, hi = (mid + 1, hi) if float(upper_bound(k, mid, confidence)) >= allowed else (lo, mid)
+        lines.append(f"  {lo} seeds with at most {k} violation{'s' if k > 1 else ''}")
+    return "\n".join(lines)
+
+
+def candidates_of(args, scn) -> tuple[dict, dict]:
+    """The candidates of the command line: the one its run options select (``tuned`` with ``--from``,
+    ``given`` with ``--params``, else ``scenario``) and, unless ``--no-paper`` or it is the same, the
+    paper's gains; and, per candidate, the ``jdsmc simulate`` arguments that replay it."""
+    from tuning.report import reference_candidates
+
+    base = ["--scenario", args.scenario]
+    own = [*base, *(["--law", args.law] if args.law else []), *(["--switching", args.switching] if args.switching else []),
+           *(["--width", repr(args.width)] if args.width is not None else []),
+           *(["--observer-input", args.observer_input] if args.observer_input else [])]
+    name = "tuned" if args.from_file else ("given" if args.params else "scenario")
+    own += ["--from", args.from_file] if args.from_file else ["--params", ",".join(f"{k}={v!r}" for k, v in scn.law.as_dict(scn.params).items())]
+    cands, replay = {name: (scn.law, scn.params)}, {name: shlex.join(own)}
+    if not args.no_paper:
+        law, params = reference_candidates(scn)["paper"]
+        law = law.replace(switching=scn.law.switching, width=scn.law.width)
+        if not (law.name == scn.law.name and law.as_dict(params) == scn.law.as_dict(scn.params)):
+            cands["paper"] = (law, params)
+            replay["paper"] = shlex.join([*base, "--law", "improved", "--params", "paper"])
+    return cands, replay
+
+
+def pass_lines(key, scn, candidates: dict) -> list[str]:
+    """The one pass/fail line per candidate that ``tune`` and ``compare`` print (the default claim,
+    its seed count, the held-out bank)."""
+    from tuning.readiness import readiness
+
+    rep = readiness(key, scn, candidates)
+    return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]
+
+
+def run(args) -> int:
+    from jdsmc.probability import seeds_needed
+
+    if args.plan:
+        print(_plan(args.allowed, args.confidence))
+        return 0
+    scn = scenario_from_args(args)
+    n = args.seeds or seeds_needed(args.allowed, args.confidence)
+    start = scn.tuning.heldout_start if args.start is None else args.start
+    if start + n > 2**32:
+        raise ConfigError(f"--start {start} with {n} seeds runs past seed 2^32 - 1; lower --start or --seeds")
+    cands, replay = candidates_of(args, scn)
+    from jdsmc.montecarlo import check_monte_carlo
+
+    check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk)
+    out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
+    plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
+            f" P(violation) < {args.allowed:g} at {100 * args.confidence:g} %")
+    if args.dry_run:
+        return dry_run(scn, out, plan)
+
+    from jdsmc.io import atomic_path, output_dir, write_json
+    from jdsmc.plots import save
+    from tuning.plots import readiness_figure
+    from tuning.readiness import readiness, readiness_markdown
+
+    bar = progress_bar("readiness")
+    with saving_partial(out, "readiness", getattr(args, "argv", None)):
+        rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed,
+                        progress=lambda d, t: bar(d, t, ""))
+    text = readiness_markdown(rep, replay)
+    data = rep.to_json()
+    data["replay"] = {c: {v.requirement: f"jdsmc simulate {replay[c]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
+                          for v in rep.candidate(c).verdicts} for c in replay}
+    with output_dir(out, "readiness", getattr(args, "argv", None)):
+        write_json(out / "readiness.json", data)
+        with atomic_path(out / "readiness.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        save(readiness_figure(rep), out / "readiness.png")
+    for c in rep.candidates:
+        print(c.line(rep.confidence, rep.allowed))
+    if n < rep.seeds_needed:
+        print(f"  {n} seeds cannot make the claim even with no violation: it needs {rep.seeds_needed} (jdsmc readiness --plan)")
+    print(f"readiness on {scn.name}: {len(rep.candidates)} candidate(s) x {len(rep.requirements)} requirements on {n} seeds in {rep.wall_s:.1f} s;"
+          f" wrote {out}/: readiness.json, readiness.md, readiness.png")
+    return 0

@@ -1,0 +1,327 @@
+"""The flight-readiness report (docs/readiness.md): for each candidate and each requirement of the
+scenario, how many held-out seeds violate it, the exact Clopper-Pearson interval of the probability
+of violation, and a verdict that passes only when the exact one-sided upper bound at the chosen
+confidence is below the allowed probability; which uncertain factor drives each violation; the worst
+seed of each, replayable by ``jdsmc simulate --seed N --sampled``.
+
+The seeds are Monte Carlo seeds of :func:`jdsmc.monte_carlo` (its chunks, its devices, its Ctrl-C),
+by default the held-out bank's indices (``[tuning] heldout_start ..``), so a tuned candidate is
+never judged on a seed it trained on. Each seed is one Bernoulli trial per requirement: its
+disturbance, noise, sampled plant and actuator are independent of every other seed's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import numpy as np
+
+from jdsmc.disturbance import plant_at, plant_axes, plant_point
+from jdsmc.errors import ConfigError, Interrupted
+from jdsmc.margins import sampled_disk_margins
+from jdsmc.montecarlo import ACTUATOR, PLANT, check_key, experiment, monte_carlo, seed_indices, seed_keys
+from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_bound
+from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
+from jdsmc.results import Result
+from jdsmc.scenario import Scenario
+from tuning.report import candidate
+
+__all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "readiness_markdown", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
+
+DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
+#: Seeds per batch of the sampled plants' margins (bounded memory whatever the seed count).
+MARGIN_CHUNK = 2048
+
+
+@dataclasses.dataclass(frozen=True)
+class Driver:
+    """One uncertain factor's share in a requirement's violations: the violation rate in each of
+    ``bins`` equal-count bins of the factor's sampled values (``edges``: the bins' limits), and
+    ``spread``, the largest rate less the smallest (the ranking's key)."""
+
+    factor: str
+    spread: float
+    rates: tuple[float, ...]
+    edges: tuple[float, ...]
+
+    def to_json(self) -> dict:
+        return {"factor": self.factor, "spread": self.spread, "rates": list(self.rates), "edges": list(self.edges)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """One candidate against one requirement (``readiness.json``'s cell)."""
+
+    requirement: str
+    violations: int
+    n: int
+    p_hat: float
+    ci: tuple[float, float]
+    upper: float
+    passes: bool
+    worst_seed: int  # the seed furthest past the bound (or nearest to it, where none is past)
+    worst_value: float | None  # the metric there (None for a diverged run)
+    drivers: tuple[Driver, ...]
+
+    def to_json(self) -> dict:
+        return {"violations": self.violations, "n": self.n, "p_hat": self.p_hat, "ci": list(self.ci), "upper": self.upper, "passes": self.passes,
+                "worst_seed": self.worst_seed, "worst_value": self.worst_value, "drivers": [d.to_json() for d in self.drivers]}
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateVerdicts:
+    """A candidate's verdicts, one per requirement, in the scenario's order."""
+
+    name: str
+    law: str
+    params: tuple[tuple[str, float], ...]
+    verdicts: tuple[Verdict, ...]
+
+    @property
+    def passes(self) -> bool:
+        """Every requirement passes."""
+        return all(v.passes for v in self.verdicts)
+
+    def failing(self) -> tuple[str, ...]:
+        return tuple(v.requirement for v in self.verdicts if not v.passes)
+
+    def line(self, confidence: float, allowed: float) -> str:
+        """The one pass/fail line ``tune`` and ``compare`` print."""
+        n = self.verdicts[0].n if self.verdicts else 0
+        head = f"readiness of {self.name}: {len(self.verdicts) - len(self.failing())}/{len(self.verdicts)} requirements pass"
+        tail = f" ({n} seeds, P(violation) < {allowed:g} at {100 * confidence:g} % confidence)"
+        return head + tail + ("" if self.passes else f"; fails: {', '.join(self.failing())}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Readiness(Result):
+    """:func:`readiness`'s result; ``to_json()`` is ``readiness.json`` (docs/design.md)."""
+
+    scenario: str
+    confidence: float
+    allowed: float
+    n_seeds: int
+    start: int
+    seeds_needed: int
+    requirements: tuple[Requirement, ...]
+    candidates: tuple[CandidateVerdicts, ...]
+    factors: tuple[str, ...]
+    wall_s: float
+
+    def candidate(self, name: str) -> CandidateVerdicts:
+        for c in self.candidates:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def to_json(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "confidence": self.confidence,
+            "allowed": self.allowed,
+            "n_seeds": self.n_seeds,
+            "start": self.start,
+            "seeds_needed": self.seeds_needed,
+            "rows": {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in self.candidates},
+            "passes": {c.name: c.passes for c in self.candidates},
+            "candidates": {c.name: {"law": c.law, "params": dict(c.params)} for c in self.candidates},
+            "requirements": {r.name: r.to_json() for r in self.requirements},
+            "factors": list(self.factors),
+            "wall_s": self.wall_s,
+        }
+
+
+def _factor_values(scn: Scenario, keys: jax.Array) -> dict[str, np.ndarray]:
+    """Each seed's draw of every uncertain factor (what :func:`jdsmc.montecarlo.seed_loop` samples):
+    the plant's factors ``1 + p u`` and the actuator's lag and rate limit, where they vary."""
+    unc, out = scn.uncertainty, {}
+    if not scn.has_uncertainty:
+        return out
+    axes = plant_axes(scn.plant)
+    if axes:
+        u = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), len(axes)))(keys))
+        for i, a in enumerate(axes):
+            p = float(unc.half_width(a))
+            if p > 0:
+                out[a] = 1.0 + p * u[:, i]
+    for i, name in enumerate(("lag_tau", "rate_limit")):
+        rng = getattr(unc, name)
+        if rng is not None and rng[1] > rng[0]:
+            ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(keys))[:, i]
+            out[name] = rng[0] + (rng[1] - rng[0]) * ua
+    return out
+
+
+def _plant_margins(scn: Scenario, law, params, keys: jax.Array) -> dict[str, np.ndarray]:
+    """The disk margins of the candidate's loop on each seed's sampled plant and actuator lag."""
+    exp = experiment(scn)
+    unc, axes = scn.uncertainty, plant_axes(scn.plant)
+    alphas = []
+    for lo in range(0, keys.shape[0], MARGIN_CHUNK):
+        ks = keys[lo : lo + MARGIN_CHUNK]
+        if scn.has_uncertainty and axes:
+            plants = jax.vmap(lambda k: plant_at(exp.plant, unc, plant_point(jax.random.fold_in(k, PLANT), len(axes))))(ks)
+        else:
+            plants = jax.tree.map(lambda v: np.broadcast_to(np.asarray(v), (ks.shape[0], *np.shape(v))), scn.plant)
+        lag = scn.actuator.lag_tau
+        if unc.lag_tau is not None:
+            lo_, hi_ = unc.lag_tau
+            ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(ks))[:, 0]
+            lag = np.maximum(lo_ + (hi_ - lo_) * ua, 1e-6)  # jdsmc.actuator.LAG_MIN: a zero lag is no lag
+        alpha, _ = sampled_disk_margins(law, params, scn.model(), plants, lag, width=law.width)
+        alphas.append(alpha)
+    return disk_metrics(np.concatenate(alphas))
+
+
+def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
+    """The factors ranked by the spread of the violation rate over equal-count bins of each."""
+    out = []
+    if not violated.any():
+        return ()
+    for name, v in factors.items():
+        edges = np.quantile(v, np.linspace(0.0, 1.0, bins + 1))
+        which = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
+        rates = [float(violated[which == b].mean()) if np.any(which == b) else 0.0 for b in range(bins)]
+        out.append(Driver(name, max(rates) - min(rates), tuple(rates), tuple(float(e) for e in edges)))
+    return tuple(sorted(out, key=lambda d: -d.spread))
+
+
+def _verdict(req: Requirement, ex: np.ndarray, vals: np.ndarray, seeds: np.ndarray, factors: dict, confidence: float, allowed: float,
+             bins: int) -> Verdict:
+    violated = ex > 0
+    k, n = int(violated.sum()), int(violated.size)
+    lo, hi = clopper_pearson(k, n, confidence)
+    up = float(upper_bound(k, n, confidence))
+    i = int(np.argmax(ex))  # the first of equals: the lowest seed index
+    row = vals[i]
+    # None: the run diverged there (or its value could not be computed)
+    worst = None if not np.isfinite(ex[i]) else float(np.max(row) if req.spec.sense == "max" else np.min(row))
+    return Verdict(req.name, k, n, k / n, (float(lo), float(hi)), up, bool(up < allowed), int(seeds[i]), worst, _drivers(violated, factors, bins))
+
+
+def readiness(
+    key: jax.Array,
+    scn: Scenario,
+    candidates: dict | None = None,
+    *,
+    n_seeds: int | None = None,
+    start: int | None = None,
+    confidence: float = DEFAULT_CONFIDENCE,
+    allowed: float = DEFAULT_ALLOWED,
+    requirements: tuple[Requirement, ...] | None = None,
+    chunk: int | None = None,
+    bins: int = 4,
+    progress=None,
+) -> Readiness:
+    """Each candidate judged against each requirement on ``n_seeds`` Monte Carlo seeds.
+
+    Args:
+        key: the root PRNG key; seed ``i`` uses ``fold_in(key, i)``. ``jdsmc readiness`` passes
+            ``scn.key()`` (``[montecarlo] seed``), the key ``jdsmc simulate --seed i --sampled``
+            replays.
+        scn: the scenario; its ``requirements`` (``[[requirements]]`` or the defaults).
+        candidates: ``{name: params}`` (the scenario's law) or ``{name: (law, params)}``; default the
+            scenario's own, ``{"scenario": (scn.law, scn.params)}``.
+        n_seeds: seeds (default :func:`jdsmc.probability.seeds_needed` of ``allowed`` and
+            ``confidence``: the fewest that can make the claim, 299 for 1 % at 95 %).
+        start: the first seed (default ``[tuning] heldout_start``: the held-out bank).
+        confidence: of the intervals and the one-sided bound, in (0, 1).
+        allowed: the allowed probability of violation, in (0, 1).
+        requirements: instead of the scenario's.
+        chunk: seeds per compiled batch (default ``[montecarlo] chunk``).
+        bins: equal-count bins of each factor in the drivers' ranking.
+        progress: ``progress(done, total)`` after each chunk of each candidate.
+
+    Returns:
+        A :class:`Readiness`; ``to_json()`` is ``readiness.json``.
+
+    Raises:
+        ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished candidates'
+        verdicts in ``partial``.
+    """
+    t0 = time.perf_counter()
+    check_key(key, "readiness", scn)
+    confidence, allowed = check_level("confidence", confidence), check_level("allowed", allowed)
+    if isinstance(bins, bool) or not isinstance(bins, int) or not 1 <= bins <= 20:
+        raise ConfigError(f"readiness: bins = {bins!r}: must be an integer in 1 .. 20")
+    candidates = {"scenario": (scn.law, scn.params)} if candidates is None else candidates
+    if not isinstance(candidates, dict) or not candidates:
+        raise ConfigError("readiness: candidates must be a non-empty dict {name: params or (law, params)}")
+    reqs = scn.requirements if requirements is None else tuple(requirements)
+    if not reqs or not all(isinstance(r, Requirement) for r in reqs):
+        raise ConfigError("readiness: give one or more jdsmc.requirements.Requirement (a scenario's [[requirements]])")
+    need = seeds_needed(allowed, confidence)
+    n = need if n_seeds is None else n_seeds
+    start = scn.tuning.heldout_start if start is None else start
+    seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
+    keys = seed_keys(key, jax.numpy.asarray(seeds))
+    factors = _factor_values(scn, keys)
+    labels = scn.command_labels
+    rows: list[CandidateVerdicts] = []
+    for name, cand in candidates.items():
+        law, params = candidate(scn, cand)
+        law.check_type(params, f"readiness: candidate {name!r}")
+        try:
+            mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
+        except Interrupted as err:
+            done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
+            raise Interrupted(f"readiness interrupted in candidate {name!r} ({err}); {len(rows)} candidate(s) finished",
+                              partial={"finished": done, "interrupted_in": name}) from None
+        plant = _plant_margins(scn, law, params, keys) if any(r.metric in PLANT_METRICS for r in reqs) else None
+        verdicts = []
+        for r in reqs:
+            ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
+            verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
+        rows.append(CandidateVerdicts(name, law.name, tuple((k, float(v)) for k, v in law.as_dict(params).items()), tuple(verdicts)))
+    return Readiness(scn.name, confidence, allowed, n, int(start), need, reqs, tuple(rows), tuple(factors), time.perf_counter() - t0)
+
+
+def _pct(p: float) -> str:
+    return f"{100 * p:.3g} %"
+
+
+def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> str:
+    """``readiness.md``: the page of a design review. ``replay``: per candidate, the ``jdsmc
+    simulate`` arguments that select it (its scenario, law and parameters), to which the worst seed's
+    ``--seed N --sampled`` is added."""
+    conf = f"{100 * rep.confidence:g} %"
+    lines = [
+        f"# Flight readiness: {rep.scenario}",
+        "",
+        f"{rep.n_seeds} Monte Carlo seeds ({rep.start} .. {rep.start + rep.n_seeds - 1}), each one trial: its own disturbance, noise,"
+        f" sampled plant and actuator. A requirement **passes** when the exact one-sided Clopper-Pearson upper bound of its probability"
+        f" of violation at {conf} confidence is below the allowed {_pct(rep.allowed)}. With no violation, that takes"
+        f" {rep.seeds_needed} seeds." + ("" if rep.n_seeds >= rep.seeds_needed else
+                                          f" **{rep.n_seeds} seeds cannot show it even with no violation**: every requirement fails."),
+        "",
+        "## Requirements",
+        "",
+        "| requirement | bound | commands | where the bound comes from |",
+        "| --- | --- | --- | --- |",
+    ]
+    for r in rep.requirements:
+        bound = "no run diverges" if r.metric == "divergence" else r.text()
+        cmds = "per sampled plant" if r.metric in PLANT_METRICS else ", ".join(r.commands or ("all",))
+        lines.append(f"| {r.name} | {bound} | {cmds} | {r.why} |")
+    for c in rep.candidates:
+        params = ", ".join(f"{k}={v:.6g}" for k, v in c.params)
+        lines += ["", f"## {c.name}: {'PASSES' if c.passes else 'FAILS'}", "", f"law {c.law} ({params})", "",
+                  f"| requirement | violations | p_hat | {conf} interval | {conf} upper bound | verdict | worst seed | worst value | driven by |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r, v in zip(rep.requirements, c.verdicts, strict=True):
+            top = v.drivers[0] if v.drivers and v.drivers[0].spread > 0 else None
+            drive = ("-" if not v.violations else "no factor (as often in every quartile)") if top is None else f"{top.factor} (rate {_pct(min(top.rates))} .. {_pct(max(top.rates))} over its quartiles)"
+            worst = "diverged" if v.worst_value is None else f"{v.worst_value:.4g} {r.spec.unit}".strip()
+            lines.append(f"| {r.name} | {v.violations} / {v.n} | {_pct(v.p_hat)} | [{_pct(v.ci[0])}, {_pct(v.ci[1])}] | {_pct(v.upper)} |"
+                         f" {'pass' if v.passes else '**FAIL**'} | {v.worst_seed} | {worst} | {drive} |")
+        if replay and c.name in replay:
+            fails = [v for v in c.verdicts if v.violations]
+            if fails:
+                lines += ["", "Replay the worst seed of a violated requirement:", ""]
+                lines += [f"    jdsmc simulate {replay[c.name]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}   # {v.requirement}"
+                          for v in fails]
+    lines += ["", "The drivers: the violation rate in each quartile of every uncertain factor's sampled values; the factor whose rate",
+              "spreads most is named (a ranking of association, not a proof of cause). readiness.png plots it."]
+    return "\n".join(lines) + "\n"
