@@ -18,10 +18,11 @@ import time
 import jax
 import numpy as np
 
+from jdsmc.actuator import LAG_MIN
 from jdsmc.disturbance import plant_at, plant_axes, plant_point
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.margins import sampled_disk_margins
-from jdsmc.montecarlo import ACTUATOR, PLANT, check_key, experiment, monte_carlo, seed_indices, seed_keys
+from jdsmc.montecarlo import ACTUATOR, PLANT, check_key, monte_carlo, seed_indices, seed_keys
 from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_bound
 from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
 from jdsmc.results import Result
@@ -133,46 +134,51 @@ class Readiness(Result):
         }
 
 
-def _factor_values(scn: Scenario, keys: jax.Array) -> dict[str, np.ndarray]:
-    """Each seed's draw of every uncertain factor (what :func:`jdsmc.montecarlo.seed_loop` samples):
-    the plant's factors ``1 + p u`` and the actuator's lag and rate limit, where they vary."""
-    unc, out = scn.uncertainty, {}
+def _draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Each seed's points of the uncertainty set, as :func:`jdsmc.montecarlo.seed_loop` draws them:
+    the plant's ``u`` (B, n) in ``[-1, 1]`` and the actuator's (B, 2) in ``[0, 1]`` (``None`` where the
+    scenario samples none)."""
     if not scn.has_uncertainty:
-        return out
-    axes = plant_axes(scn.plant)
-    if axes:
-        u = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), len(axes)))(keys))
-        for i, a in enumerate(axes):
+        return None, None
+    n = len(plant_axes(scn.plant))
+    up = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), n))(keys)) if n else None
+    ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(keys)) if scn.uncertainty.actuator else None
+    return up, ua
+
+
+def _factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
+    """Each seed's value of every factor that varies: the plant's ``1 + p u``, the actuator's lag and rate limit."""
+    unc, out = scn.uncertainty, {}
+    if up is not None:
+        for i, a in enumerate(plant_axes(scn.plant)):
             p = float(unc.half_width(a))
             if p > 0:
-                out[a] = 1.0 + p * u[:, i]
-    for i, name in enumerate(("lag_tau", "rate_limit")):
-        rng = getattr(unc, name)
-        if rng is not None and rng[1] > rng[0]:
-            ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(keys))[:, i]
-            out[name] = rng[0] + (rng[1] - rng[0]) * ua
+                out[a] = 1.0 + p * up[:, i]
+    if ua is not None:
+        for i, name in enumerate(("lag_tau", "rate_limit")):
+            rng = getattr(unc, name)
+            if rng is not None and rng[1] > rng[0]:
+                out[name] = rng[0] + (rng[1] - rng[0]) * ua[:, i]
     return out
 
 
-def _plant_margins(scn: Scenario, law, params, keys: jax.Array) -> dict[str, np.ndarray]:
+def _plant_margins(scn: Scenario, law, params, up, ua) -> dict[str, np.ndarray]:
     """The disk margins of the candidate's loop on each seed's sampled plant and actuator lag."""
-    exp = experiment(scn)
-    unc, axes = scn.uncertainty, plant_axes(scn.plant)
+    unc, B = scn.uncertainty, (len(up) if up is not None else len(ua) if ua is not None else 1)
     alphas = []
-    for lo in range(0, keys.shape[0], MARGIN_CHUNK):
-        ks = keys[lo : lo + MARGIN_CHUNK]
-        if scn.has_uncertainty and axes:
-            plants = jax.vmap(lambda k: plant_at(exp.plant, unc, plant_point(jax.random.fold_in(k, PLANT), len(axes))))(ks)
+    for lo in range(0, B, MARGIN_CHUNK):
+        hi = min(lo + MARGIN_CHUNK, B)
+        if up is not None:
+            plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
         else:
-            plants = jax.tree.map(lambda v: np.broadcast_to(np.asarray(v), (ks.shape[0], *np.shape(v))), scn.plant)
+            plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
         lag = scn.actuator.lag_tau
-        if unc.lag_tau is not None:
-            lo_, hi_ = unc.lag_tau
-            ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(ks))[:, 0]
-            lag = np.maximum(lo_ + (hi_ - lo_) * ua, 1e-6)  # jdsmc.actuator.LAG_MIN: a zero lag is no lag
-        alpha, _ = sampled_disk_margins(law, params, scn.model(), plants, lag, width=law.width)
-        alphas.append(alpha)
-    return disk_metrics(np.concatenate(alphas))
+        if ua is not None and unc.lag_tau is not None:
+            l0, l1 = unc.lag_tau
+            lag = np.maximum(l0 + (l1 - l0) * ua[lo:hi, 0], LAG_MIN)  # as jdsmc.actuator.actuator_at
+        alphas.append(sampled_disk_margins(law, params, scn.model(), plants, lag, width=law.width)[0])
+    alpha = np.concatenate(alphas)
+    return disk_metrics(alpha if up is not None or ua is not None else np.broadcast_to(alpha[:1], (B,)))
 
 
 def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
@@ -257,7 +263,8 @@ def readiness(
     start = scn.tuning.heldout_start if start is None else start
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     keys = seed_keys(key, jax.numpy.asarray(seeds))
-    factors = _factor_values(scn, keys)
+    up, ua = _draws(scn, keys)
+    factors = _factor_values(scn, up, ua)
     labels = scn.command_labels
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
@@ -269,7 +276,7 @@ def readiness(
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
             raise Interrupted(f"readiness interrupted in candidate {name!r} ({err}); {len(rows)} candidate(s) finished",
                               partial={"finished": done, "interrupted_in": name}) from None
-        plant = _plant_margins(scn, law, params, keys) if any(r.metric in PLANT_METRICS for r in reqs) else None
+        plant = _plant_margins(scn, law, params, up, ua) if any(r.metric in PLANT_METRICS for r in reqs) else None
         verdicts = []
         for r in reqs:
             ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
