@@ -340,8 +340,10 @@ class RunningSums(NamedTuple):
     diverged: jax.Array
 
 
-def rollout_sums(law: Law, params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, remat: bool = False) -> RunningSums:
-    """:func:`jdsmc.simulate.rollout_accumulate` into :class:`RunningSums` (the tuner's path)."""
+def rollout_sums(law: Law, params: LoopParams, x0, r, rd, draw: Draw, state0, u_limit, *, remat: bool = False, also=None):
+    """:func:`jdsmc.simulate.rollout_accumulate` into :class:`RunningSums` (the tuner's path).
+    ``also = (acc0, update)``: another accumulator carried in the same scan (e.g.
+    :func:`running_metrics`, for the tuner's chance term); then the result is ``(sums, its acc)``."""
     T = params.T
 
     def update(acc: RunningSums, k, out: StepOutput, inputs: StepInputs) -> RunningSums:
@@ -359,6 +361,10 @@ def rollout_sums(law: Law, params: LoopParams, x0, r, rd, draw: Draw, state0, u_
 
     z = jnp.zeros((), x0.dtype)
     acc0 = RunningSums(iae=z, ise=z, tv_u=z, effort=z, over2=z, u_last=z, steps=z, diverged=jnp.zeros((), bool))
+    if also is not None:
+        other0, other = also
+        both = lambda acc, k, out, inputs: (update(acc[0], k, out, inputs), other(acc[1], k, out, inputs))  # noqa: E731
+        return rollout_accumulate(law, params, x0, r, rd, draw, state0, (acc0, other0), both, remat=remat)
     return rollout_accumulate(law, params, x0, r, rd, draw, state0, acc0, update, remat=remat)
 
 

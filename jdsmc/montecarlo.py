@@ -28,7 +28,7 @@ from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant_at, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
-from jdsmc.metrics import METRICS, RunningSums, rollout_sums, running_metrics, summarize, trajectory_metrics
+from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
@@ -190,12 +190,20 @@ def _fold_commands(exp: Experiment, law: Law, params, key: jax.Array, run, lp: L
     return jax.vmap(lambda r, rd: run(lp, r, rd, draw, state0))(exp.r, exp.rd)
 
 
-def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, remat: bool = False, lp: LoopParams | None = None) -> RunningSums:
+def rollout_seed_sums(exp: Experiment, law: Law, params, key: jax.Array, *, remat: bool = False, lp: LoopParams | None = None,
+                      metrics: bool = False):
     """All commands of one seed as running sums (each of shape (C,)): memory independent of the
-    horizon. ``lp`` replaces the seed's sampled plant and actuator (e.g. :func:`point_loop`)."""
+    horizon. ``lp`` replaces the seed's sampled plant and actuator (e.g. :func:`point_loop`).
+    ``metrics``: also docs/model.md §7's metrics of each command from the same scan (each (C,)),
+    returned as ``(sums, metrics)`` (what the tuner's chance term reads)."""
+    N = exp.r.shape[-1]
 
     def run(lp, r, rd, draw, state0):
-        return rollout_sums(law, lp, exp.x0, r, rd, draw, state0, exp.u_limit, remat=remat)
+        if not metrics:
+            return rollout_sums(law, lp, exp.x0, r, rd, draw, state0, exp.u_limit, remat=remat)
+        acc0, update, finish = running_metrics(N, exp.model.T, steady_start=exp.steady_start, u_limit=exp.u_limit)
+        sums, acc = rollout_sums(law, lp, exp.x0, r, rd, draw, state0, exp.u_limit, remat=remat, also=(acc0(exp.r.dtype, r[-1]), update))
+        return sums, finish(acc)
 
     return _fold_commands(exp, law, params, key, run, lp)
 

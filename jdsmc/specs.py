@@ -106,6 +106,9 @@ class TuningSpec:
     margin_phase_deg: float | None = key(None, allowed="in (0, 90) deg (goal: phase margin, via the disk margin; off by default)",
                                          ok=lambda v: 0 < v < 90)
     margin_weight: float = nonneg(10.0, " (weight of the margin goal's penalty (1 - alpha / alpha_goal)^2)")
+    # the chance term (tuning/chance.py): a smoothed probability of violating the [[requirements]]
+    w_chance: float = nonneg(0.0, " (weight of the smoothed probability of violating the requirements; 0: off)")
+    chance_width: float = positive(0.1, " (the sigmoid's width, relative to each bound: max(|bound|, 1) x this)")
     validation_seeds: int = _int(64)
     validation_start: int = _int(
         500_000, "in [0, 2^32), its bank disjoint from the training and held-out ones (default: between them)", lambda v: 0 <= v < 2**32

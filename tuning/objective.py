@@ -31,6 +31,7 @@ from jdsmc.metrics import tail_count
 from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
+from tuning.chance import Chance, chance_of, seed_chance
 from tuning.params import tuning_bounds
 
 __all__ = [
@@ -58,7 +59,7 @@ DIVERGED_COST = 100.0
 
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=["amplitude", "w_track", "w_chat", "w_effort", "w_limit", "chat_ref"],
+    data_fields=["amplitude", "w_track", "w_chat", "w_effort", "w_limit", "chat_ref", "w_chance", "chance"],
     meta_fields=["tracking", "aggregate", "tail"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +73,8 @@ class Objective:
     w_effort: jax.Array
     w_limit: jax.Array
     chat_ref: jax.Array
+    w_chance: jax.Array | None = None
+    chance: Chance | None = None  # None: no chance term (the graph of the cost without it)
     tracking: str = "ise"  # "ise" or "iae"
     aggregate: str = "cvar"  # "mean", "cvar" or "worst" (over seeds: the maximum)
     tail: int | None = None  # seeds in the CVaR tail (cvar only)
@@ -93,29 +96,38 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
         w_effort=f(t.w_effort),
         w_limit=f(t.w_limit),
         chat_ref=f(t.chat_ref),
+        w_chance=f(t.w_chance) if t.w_chance > 0 else None,
+        chance=chance_of(scn) if t.w_chance > 0 else None,
         tracking=t.tracking,
         aggregate=t.aggregate,
         tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
     )
 
 
-def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array):
-    """The running sums of every seed and command (each (B, C)), split over the local devices."""
+def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array, *, metrics: bool = False):
+    """The running sums of every seed and command (each (B, C)), split over the local devices;
+    with ``metrics``, ``(sums, in-scan metrics)`` (:func:`jdsmc.montecarlo.rollout_seed_sums`)."""
 
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
     def sums(keys, exp, law, params):
-        return jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, remat=True))(keys)
+        return jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, remat=True, metrics=metrics))(keys)
 
     return per_device(sums, seed_mesh())(keys, exp, law, params)
 
 
 def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array):
     """Cost per seed (B,), the mean cost terms (for logging), and whether any command of a seed
-    diverged (B,)."""
-    acc = seed_sums(exp, law, params, keys)  # each (B, C)
+    diverged (B,). With a chance term (``obj.chance``) the seed's cost adds ``w_chance`` times its
+    smoothed violations (:mod:`tuning.chance`), and the terms its mean, ``chance``."""
+    if obj.chance is None:
+        acc = seed_sums(exp, law, params, keys)  # each (B, C)
+        run, terms = run_costs(acc, exp, obj)
+        return jnp.mean(run, axis=-1), terms, jnp.any(acc.diverged, axis=-1)
+    acc, mets = seed_sums(exp, law, params, keys, metrics=True)
     run, terms = run_costs(acc, exp, obj)
-    return jnp.mean(run, axis=-1), terms, jnp.any(acc.diverged, axis=-1)
+    chance, _ = seed_chance(mets, acc.diverged, obj.chance)
+    return jnp.mean(run, axis=-1) + obj.w_chance * chance, {**terms, "chance": jnp.mean(chance)}, jnp.any(acc.diverged, axis=-1)
 
 
 def run_terms(acc, exp: Experiment, obj: Objective) -> dict:

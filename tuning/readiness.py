@@ -29,7 +29,7 @@ from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning.report import candidate
 
-__all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "readiness_markdown", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
+__all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "readiness_markdown", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
 
 DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
 #: Seeds per batch of the sampled plants' margins (bounded memory whatever the seed count).
@@ -283,6 +283,27 @@ def readiness(
             verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
         rows.append(CandidateVerdicts(name, law.name, tuple((k, float(v)) for k, v in law.as_dict(params).items()), tuple(verdicts)))
     return Readiness(scn.name, confidence, allowed, n, int(start), need, reqs, tuple(rows), tuple(factors), time.perf_counter() - t0)
+
+
+def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
+    """The one pass/fail line per candidate that ``jdsmc tune`` and ``jdsmc compare`` print: the
+    default claim (:data:`DEFAULT_ALLOWED` at :data:`DEFAULT_CONFIDENCE`) on its seed count from the
+    held-out bank, each candidate's law deployed with the scenario's switching.
+
+    Args:
+        key: the root key (the CLI passes ``scn.key()``, the key ``jdsmc readiness`` uses).
+        scn: the scenario.
+        candidates: ``{name: params}`` or ``{name: (law, params)}``.
+
+    Returns:
+        One line per candidate (:meth:`CandidateVerdicts.line`).
+    """
+    deployed = {}
+    for name, cand in candidates.items():
+        law, params = candidate(scn, cand)
+        deployed[name] = (law.replace(switching=scn.law.switching, width=scn.law.width), params)
+    rep = readiness(key, scn, deployed)
+    return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]
 
 
 def _pct(p: float) -> str:

@@ -76,5 +76,14 @@ def run(args) -> int:
             f.write(comparison_markdown(result))
         save(comparison_figure(result), out / "comparison.png")
     print(comparison_markdown(result))
+    from tuning.readiness import pass_lines
+
+    best = {n: result.rows[n] for n in ("paper", *result.verdict["per_law"].values())}
+    cands = {}
+    for n, row in best.items():
+        law = law_scenario(scn, row["law"]).law if n != "paper" else scn.law
+        cands[n] = (law, law.params(**{k: v for k, v in row["params"].items() if k in law.free_names}))
+    for line in pass_lines(scn.key(), scn, cands):
+        print(line)
     print(f"compare on {scn.name}: {len(names)} laws in {result['total_wall_s']:.1f} s; wrote {out}/: comparison.json, comparison.md, comparison.png")
     return 0

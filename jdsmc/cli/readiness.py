@@ -17,7 +17,7 @@ from jdsmc.cli.args import (
 )
 from jdsmc.errors import ConfigError
 
-__all__ = ["add_parser", "run", "candidates_of", "pass_lines"]
+__all__ = ["add_parser", "run", "candidates_of"]
 
 
 def _level(name: str):
@@ -89,15 +89,6 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
             cands["paper"] = (law, params)
             replay["paper"] = shlex.join([*base, "--law", "improved", "--params", "paper"])
     return cands, replay
-
-
-def pass_lines(key, scn, candidates: dict) -> list[str]:
-    """The one pass/fail line per candidate that ``tune`` and ``compare`` print (the default claim,
-    its seed count, the held-out bank)."""
-    from tuning.readiness import readiness
-
-    rep = readiness(key, scn, candidates)
-    return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]
 
 
 def run(args) -> int:

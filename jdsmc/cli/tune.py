@@ -192,5 +192,9 @@ def run(args) -> int:
     if wide is not None:
         print(f"tuned at 1.5x the declared lag range ({1e3 * wide['lag_tau'][0]:g}-{1e3 * wide['lag_tau'][1]:g} ms), held-out seeds:"
               f" {wide['n_diverged']} diverged, IAE " + ", ".join(f"{k} {v:.4f}" for k, v in wide["iae"].items()))
+    from tuning.readiness import pass_lines
+
+    for line in pass_lines(scn.key(), scn, {"tuned": cands["tuned"], "paper": cands["paper"]}):
+        print(line + "  (jdsmc readiness --from gains.json for the report)")
     print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
     return 0
