@@ -1,0 +1,222 @@
+"""The flight-readiness report (docs/readiness.md): exact binomial bounds against scipy, the step-response
+metrics on constructed trajectories, verdicts that cannot pass silently, the worst seed replayed bit
+for bit, the chance term's gradient, and bad requirements as one line."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.stats as st
+from scenarios import scenario_toml, tuning_toml
+
+import jdsmc
+from jdsmc.cli import main
+from jdsmc.errors import ConfigError, Interrupted
+from jdsmc.probability import clopper_pearson, seeds_needed, upper_bound
+from jdsmc.scenario import parse_scenario
+from tuning.readiness import _drivers, readiness
+
+
+def _req(name, metric, bound=None, commands=None, weight=None) -> str:
+    s = f'\n[[requirements]]\nname = "{name}"\nmetric = "{metric}"\n'
+    s += "" if bound is None else f"bound = {bound}\n"
+    s += "" if commands is None else "commands = [" + ", ".join(f'"{c}"' for c in commands) + "]\n"
+    return s + ("" if weight is None else f"weight = {weight}\n")
+
+
+REQS = (_req("no divergence", "divergence") + _req("step overshoot", "overshoot", 10.0, ["step"]) + _req("fin", "peak_u", 8.0)
+        + _req("chattering", "tv_u_per_s", 100.0) + _req("disk", "disk_gain_db", 6.0))
+
+
+def _tiny(tmp_path, reqs: str = REQS, **tuning) -> str:
+    p = tmp_path / "tiny.toml"
+    p.write_text(tuning_toml(horizon=0.4, **tuning) + reqs)
+    return str(p)
+
+
+@pytest.mark.parametrize("n", [1, 10, 299, 1000])
+@pytest.mark.parametrize("confidence", [0.9, 0.95, 0.99])
+def test_clopper_pearson_against_scipy_beta(n, confidence):
+    k = np.unique(np.array([0, 1, min(3, n), n // 2, n - 1, n]).clip(0, n))
+    lo, hi = clopper_pearson(k, np.full_like(k, n), confidence)
+    up = upper_bound(k, np.full_like(k, n), confidence)
+    a = 1 - confidence
+    ref_lo = np.where(k == 0, 0.0, st.beta.ppf(a / 2, np.maximum(k, 1), n - k + 1))
+    ref_hi = np.where(k == n, 1.0, st.beta.ppf(1 - a / 2, k + 1, np.maximum(n - k, 1)))
+    ref_up = np.where(k == n, 1.0, st.beta.ppf(confidence, k + 1, np.maximum(n - k, 1)))
+    np.testing.assert_allclose(lo, ref_lo, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(hi, ref_hi, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(up, ref_up, rtol=1e-9, atol=1e-14)
+    assert np.all(lo <= k / n) and np.all(k / n <= hi)
+
+
+def test_sample_size_rule():
+    assert seeds_needed(0.01, 0.95) == 299  # ln(0.05) / ln(0.99) = 298.07
+    assert upper_bound(0, 299) < 0.01 <= upper_bound(0, 298)
+    assert seeds_needed(0.05, 0.95) == 59 and seeds_needed(0.001, 0.99) == 4603
+    with pytest.raises(ConfigError, match="strictly between 0 and 1"):
+        seeds_needed(1.0, 0.95)
+
+
+def test_step_metrics_on_a_constructed_trajectory():
+    """Known overshoot (20 %), settling time (2 % band of the net change), steady error, peaks; the
+    in-scan accumulator (monte_carlo's path) gives the same values."""
+    from jdsmc.metrics import running_metrics, trajectory_metrics
+    from jdsmc.simulate import StepInputs, StepOutput, Trajectory
+
+    N, T = 600, 0.01
+    k = np.arange(N)
+    alpha = np.where(k < 100, 1.2 * k / 99, np.where(k < 300, 1.1, 1.01))  # peak 1.2 at k = 99, inside 2 % from k = 300
+    alpha[0] = 0.0
+    r = np.ones(N)
+    u = np.zeros(N)
+    u[400] = 5.0  # one pulse: peak 5, rate 500 deg/s, TV 10
+    z = np.zeros(N)
+    tr = Trajectory(*(jnp.asarray(v) for v in (k * T, r, z, z, alpha, z, u, u, z, z, z, r - alpha)), diverged=jnp.asarray(False))
+    m = {n: float(v) for n, v in trajectory_metrics(tr, T, steady_start=4.0).items()}
+    assert m["overshoot_pct"] == pytest.approx(20.0, rel=1e-12)
+    assert m["t_settle_final"] == pytest.approx(3.0, rel=1e-12)
+    assert m["rms_e_steady"] == pytest.approx(0.01, rel=1e-9)
+    assert (m["max_u"], m["max_rate"], m["tv_u_per_s"]) == pytest.approx((5.0, 500.0, 10.0 / (N * T)), rel=1e-12)
+    acc0, update, finish = running_metrics(N, T, steady_start=4.0)
+
+    def step(acc, i):
+        out = StepOutput(tr.alpha[i], tr.omega[i], tr.u[i], tr.u[i], tr.s[i], tr.dhat[i], tr.theta[i], tr.e[i], jnp.asarray(False))
+        return update(acc, i, out, StepInputs((tr.r[i], tr.rd[i]), tr.d[i], None)), None
+
+    acc, _ = jax.lax.scan(step, acc0(jnp.float64, tr.r[-1]), jnp.arange(N))
+    run = {n: float(v) for n, v in finish(acc).items()}
+    for name in ("overshoot_pct", "t_settle_final", "max_rate", "rms_e_steady", "max_u"):
+        assert run[name] == pytest.approx(m[name], rel=1e-12), name
+    # a command with no net change has no step response: NaN (and a requirement on it is refused at load)
+    flat = tr._replace(r=jnp.zeros(N), alpha=jnp.zeros(N))
+    assert np.isnan(float(trajectory_metrics(flat, T)["overshoot_pct"]))
+
+
+def test_a_requirement_that_cannot_be_met_fails(tmp_path):
+    """Eight seeds cannot show P < 1 % even with no violation (upper bound 1 - 0.05^(1/8)); a bound no
+    run meets is 8/8; neither passes, and the report says so."""
+    reqs = _req("loose", "peak_u", 1e6) + _req("impossible", "peak_u", 0.0)
+    scn = jdsmc.load_scenario(_tiny(tmp_path, reqs))
+    rep = readiness(scn.key(), scn, n_seeds=8)
+    loose, impossible = rep.candidates[0].verdicts
+    assert (loose.violations, loose.passes) == (0, False) and loose.upper == pytest.approx(1 - 0.05 ** (1 / 8), rel=1e-12)
+    assert (impossible.violations, impossible.upper, impossible.passes) == (8, 1.0, False)
+    assert rep.seeds_needed == 299 and not rep.candidates[0].passes
+    from tuning.readiness import readiness_markdown
+
+    assert "cannot show it even with no violation" in readiness_markdown(rep)
+
+
+def test_cli_report_and_exact_replay_of_the_worst_seed(tmp_path, capsys):
+    """readiness.json has docs/design.md's keys; the worst seed of a requirement, replayed by
+    ``simulate --seed N --sampled``, gives its metric bit for bit."""
+    scn_path = _tiny(tmp_path)
+    out = tmp_path / "rd"
+    assert main(["readiness", "--scenario", scn_path, "--seeds", "12", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "readiness of scenario:" in printed and "requirements pass" in printed
+    d = json.loads((out / "readiness.json").read_text())
+    assert {"confidence", "allowed", "n_seeds", "rows", "requirements"} <= set(d) and d["n_seeds"] == 12
+    cell = d["rows"]["scenario"]["fin"]
+    assert {"violations", "n", "p_hat", "ci", "upper", "passes", "worst_seed"} <= set(cell)
+    assert set(d["requirements"]["step overshoot"]) >= {"metric", "bound", "commands"} and d["requirements"]["step overshoot"]["commands"] == ["step"]
+    assert (out / "readiness.md").read_text().startswith("# Flight readiness")
+    assert (out / "readiness.png").stat().st_size > 10_000
+    for req, metric in (("fin", "max_u"), ("chattering", "tv_u_per_s"), ("step overshoot", "overshoot_pct")):
+        seed = d["rows"]["scenario"][req]["worst_seed"]
+        rp = tmp_path / f"replay-{req.replace(' ', '_')}"
+        assert main(["simulate", "--scenario", scn_path, "--seed", str(seed), "--sampled", "--out", str(rp)]) == 0
+        m = json.loads((rp / "metrics.json").read_text())["metrics"]
+        cmds = d["requirements"][req]["commands"] or list(m)
+        assert max(m[c][metric] for c in cmds) == d["rows"]["scenario"][req]["worst_value"], req
+
+
+def test_plan_prints_the_seeds_a_claim_needs(capsys):
+    assert main(["readiness", "--plan"]) == 0
+    out = capsys.readouterr().out
+    assert "299 seeds with no violation" in out and "473 seeds with at most 1 violation" in out and "628 seeds with at most 2" in out
+
+
+def test_drivers_rank_the_factor_that_decides():
+    rng = np.random.default_rng(0)
+    f = {"cma": rng.uniform(0.7, 1.3, 400), "cmd": rng.uniform(0.8, 1.2, 400)}
+    violated = f["cmd"] > np.quantile(f["cmd"], 0.75)  # decided by cmd alone: its top quartile
+    top = _drivers(violated, f, 4)[0]
+    assert top.factor == "cmd" and top.rates[0] == 0.0 and top.rates[-1] == 1.0 and top.spread == 1.0
+    assert _drivers(np.zeros(400, bool), f, 4) == ()
+
+
+def test_interrupted_readiness_keeps_the_finished_candidates(tmp_path):
+    from jdsmc.sharding import LANES
+
+    scn = jdsmc.load_scenario(_tiny(tmp_path))
+    calls = [0]
+
+    def progress(*_):
+        calls[0] += 1
+        if calls[0] >= 2:
+            raise KeyboardInterrupt
+
+    cands = {"a": scn.params, "b": scn.params}
+    with pytest.raises(Interrupted) as err:
+        readiness(scn.key(), scn, cands, n_seeds=LANES, chunk=LANES, progress=progress)
+    assert set(err.value.partial["finished"]) == {"a"} and err.value.partial["interrupted_in"] == "b"
+
+
+def test_chance_term_gradient_against_finite_differences(tmp_path):
+    """The smoothed probability of violation, differentiated through the scan (float64)."""
+    import dataclasses
+
+    from jdsmc.montecarlo import experiment
+    from tuning.objective import batch_cost, objective
+    from tuning.params import from_unconstrained, to_unconstrained
+
+    scn = jdsmc.load_scenario(_tiny(tmp_path))
+    scn = scn.replace(tuning=dataclasses.replace(scn.tuning, w_chance=1.0, w_track=0.0, w_chat=0.0, w_limit=0.0))
+    exp, obj = experiment(scn), objective(scn, 2).replace(aggregate="mean", tail=None)
+    assert obj.chance.names == ("step overshoot", "fin", "chattering")  # divergence and the margins cannot enter
+    law = scn.law.replace(switching="tanh", width=0.05)
+    seeds = jnp.arange(2, dtype=jnp.uint32)
+    f = lambda z: batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), jax.random.key(0), seeds)[0]  # noqa: E731
+    z = to_unconstrained(jdsmc.PAPER_IMPROVED, scn.T, 1.0)
+    assert 0.0 < float(f(z)) < 3.0
+    g = jax.grad(f)(z)
+    h = 1e-6
+    fd = np.array([(f(z + h * e) - f(z - h * e)) / (2 * h) for e in np.eye(z.shape[0])])
+    np.testing.assert_allclose(np.asarray(g), fd, rtol=1e-5, atol=1e-9)
+    assert np.abs(np.asarray(g)).max() > 1e-4  # not trivially flat
+
+
+@pytest.mark.parametrize(("reqs", "match"), [
+    (_req("a", "overshot", 10.0), "must be one of"),
+    (_req("a", "peak_u") + "bound = nan\n", "must be finite"),
+    (_req("a", "peak_u", 10.0, ["stpe"]), "'stpe' is not a command of this scenario"),
+    (_req("a", "peak_u"), "bound is missing"),
+    (_req("a", "peak_u", 1.0) + _req("a", "peak_u", 2.0), "is used twice"),
+    (_req("a", "disk_alpha", 0.5, ["step"]), "remove commands"),
+    (_req("a", "divergence", 3.0), "bound 0"),
+    ('\n[[requirements]]\nmetric = "peak_u"\nbound = 1.0\n', "name is missing"),
+    (_req("a", "peak_u", 1.0) + "boundd = 2.0\n", "did you mean 'bound'"),
+])
+def test_bad_requirements_are_one_line(tmp_path, capsys, reqs, match):
+    p = _tiny(tmp_path, reqs)
+    rc = main(["readiness", "--scenario", p, "--seeds", "2", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and match in err[0], (rc, err)
+
+
+def test_chance_without_a_smooth_requirement_and_step_metric_on_a_flat_command_are_refused():
+    with pytest.raises(ConfigError, match="none of the scenario's requirements"):
+        from tuning.objective import objective
+
+        scn = parse_scenario(tomllib.loads(tuning_toml(w_chance=1.0) + _req("d", "divergence")))
+        objective(scn)
+    text = scenario_toml(commands=("step",)).replace("T = 0.005", "T = 0.005\nx0 = [1.0, 0.0]") + _req("o", "overshoot", 10.0)  # 1 deg to 1 deg
+    with pytest.raises(ConfigError, match="no net change"):
+        parse_scenario(tomllib.loads(text))
