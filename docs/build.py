@@ -34,6 +34,7 @@ PAGES = [
     ("docs/envelope.md", "envelope"),
     ("docs/actuator.md", "actuator"),
     ("docs/margins.md", "margins"),
+    ("docs/readiness.md", "readiness"),
     ("docs/nonlinear.md", "nonlinear"),
     ("docs/missile.md", "missile"),
     ("docs/add-a-vehicle.md", "add-a-vehicle"),
@@ -46,7 +47,7 @@ PAGES = [
     ("CHANGELOG.md", "changelog"),
 ]
 #: The public API: every name in these modules' ``__all__``.
-API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.export", "jdsmc.interop", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
+API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.requirements", "jdsmc.probability", "jdsmc.export", "jdsmc.interop", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
 
 
 def slug(text: str) -> str:

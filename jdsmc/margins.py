@@ -388,22 +388,24 @@ def sampled_disk_margins(law: Law, params, model: DiscretePlant, plants, lag_tau
         B = jax.tree.leaves(plants)[0].shape[0]
         lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
         ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
-        alpha, stable = _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64))
-        return np.asarray(alpha), np.asarray(stable)
+        peak, closed = _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64))
+        # stability on the host (NumPy's batched eigvals): the batched program holds no LAPACK call
+        stable = np.max(np.abs(np.linalg.eigvals(np.asarray(closed))), axis=-1) < 1.0 - 1e-12
+        return np.where(stable, 1.0 / np.asarray(peak), 0.0), stable
 
 
 @jax.jit
 def _sampled(ctrl, plants, lag, T, theta):
+    """Per plant: the peak of ``|S - 1/2|`` (grid, then refined) and the closed loop's matrix."""
+
     def one(plant, lag_tau):
         truth = true_plant(plant.linear(), T, lag_tau)
         loop = LinearLoop(*ctrl, G=truth.G, F=truth.Fu, T=T)
         A, B, C = loop.open_loop()
-        stable = jnp.max(jnp.abs(jnp.linalg.eigvals(loop.closed_loop(1.0)))) < 1.0 - 1e-12
         dist = jnp.abs(1.0 / (1.0 + _response(A, B, C, theta)) - 0.5)
         i = jnp.argmax(dist)
         lo, hi = theta[jnp.maximum(i - 1, 0)], theta[jnp.minimum(i + 1, theta.shape[0] - 1)]
-        peak = jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i])
-        return jnp.where(stable, 1.0 / peak, 0.0), stable
+        return jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i]), loop.closed_loop(1.0)
 
     return jax.vmap(one, in_axes=(0, None if lag is None else 0))(plants, lag)
 

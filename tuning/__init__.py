@@ -17,6 +17,7 @@ from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import TuneRun, tune_and_judge
+from tuning.readiness import Readiness, readiness
 from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
 from tuning.worst import WorstCase, worst_case
 
@@ -25,6 +26,7 @@ __all__ = [
     "Comparison",
     "HeldoutReport",
     "ParetoFront",
+    "Readiness",
     "WorstCase",
     "NoBoundedRunError",
     "TuneInterrupted",
@@ -41,6 +43,7 @@ __all__ = [
     "pareto",
     "time_domain_margins",
     "random_search",
+    "readiness",
     "reference_candidates",
     "robustness_condition",
     "to_unconstrained",
