@@ -67,7 +67,7 @@ class Requirement:
     bound: float | None = key(None, allowed="required (except divergence, whose bound is 0): a number in the metric's unit")
     commands: tuple[str, ...] | None = key(None, kind="strs", allowed="command labels it applies to (default every command; none for the margins)")
     weight: float = nonneg(1.0, " (its weight in the tuner's chance term, [tuning] w_chance)")
-    why: str = key("", kind="str", allowed="where the bound comes from (shown in the report)")
+    why: str = key("", kind="str", allowed="where the bound comes from (shown in the report)", toml_default=None)
 
     @property
     def spec(self) -> RequirementMetric:
@@ -151,7 +151,7 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
                 if net_change[c] == 0.0:
                     raise ConfigError(f"{where} ({name!r}): {metric} on command {c!r}, which ends where the run starts (no net change):"
                                       " it has no step response; name the step commands in commands = [...]")
-        out.append(fill(Requirement, {**t, "name": name, "bound": float(bound), "commands": cmds}))
+        out.append(fill(Requirement, {**t, "name": name, "bound": float(bound), "commands": cmds, "why": t.get("why", "")}))
     return tuple(out)
 
 

@@ -149,7 +149,7 @@ def test_drivers_rank_the_factor_that_decides():
     violated = f["cmd"] > np.quantile(f["cmd"], 0.75)  # decided by cmd alone: its top quartile
     top = _drivers(violated, f, 4)[0]
     assert top.factor == "cmd" and top.rates[0] == 0.0 and top.rates[-1] == 1.0 and top.spread == 1.0
-    assert _drivers(np.zeros(400, bool), f, 4) == ()
+    assert all(d.spread == 0 and max(d.rates) == 0 for d in _drivers(np.zeros(400, bool), f, 4))
 
 
 def test_interrupted_readiness_keeps_the_finished_candidates(tmp_path):

@@ -182,10 +182,9 @@ def _plant_margins(scn: Scenario, law, params, up, ua) -> dict[str, np.ndarray]:
 
 
 def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
-    """The factors ranked by the spread of the violation rate over equal-count bins of each."""
+    """The factors ranked by the spread of the violation rate over equal-count bins of each (every
+    rate 0, spread 0, where nothing is violated: the figure still has the bins)."""
     out = []
-    if not violated.any():
-        return ()
     for name, v in factors.items():
         edges = np.quantile(v, np.linspace(0.0, 1.0, bins + 1))
         which = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
@@ -332,7 +331,7 @@ def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> 
     for r in rep.requirements:
         bound = "no run diverges" if r.metric == "divergence" else r.text()
         cmds = "per sampled plant" if r.metric in PLANT_METRICS else ", ".join(r.commands or ("all",))
-        lines.append(f"| {r.name} | {bound} | {cmds} | {r.why} |")
+        lines.append(f"| {r.name} | {bound} | {cmds} | {r.why.replace('|', chr(92) + '|')} |")
     for c in rep.candidates:
         params = ", ".join(f"{k}={v:.6g}" for k, v in c.params)
         lines += ["", f"## {c.name}: {'PASSES' if c.passes else 'FAILS'}", "", f"law {c.law} ({params})", "",

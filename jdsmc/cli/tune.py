@@ -195,6 +195,6 @@ def run(args) -> int:
     from tuning.readiness import pass_lines
 
     for line in pass_lines(scn.key(), scn, {"tuned": cands["tuned"], "paper": cands["paper"]}):
-        print(line + "  (jdsmc readiness --from gains.json for the report)")
+        print(line)
     print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
     return 0
