@@ -109,6 +109,8 @@ class TuningSpec:
     # the chance term (tuning/chance.py): a smoothed probability of violating the [[requirements]]
     w_chance: float = nonneg(0.0, " (weight of the smoothed probability of violating the requirements; 0: off)")
     chance_width: float = positive(0.1, " (the sigmoid's width, relative to each bound: max(|bound|, 1) x this)")
+    # a user's own cost terms (tuning.CostTerm values, set from Python: tuning.with_terms); not a TOML key
+    terms: tuple = dataclasses.field(default=(), compare=False)
     validation_seeds: int = _int(64)
     validation_start: int = _int(
         500_000, "in [0, 2^32), its bank disjoint from the training and held-out ones (default: between them)", lambda v: 0 <= v < 2**32

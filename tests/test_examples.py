@@ -62,3 +62,39 @@ def test_own_vehicle_example_runs_every_command_through_the_plant_protocol(capsy
     np.testing.assert_allclose(np.asarray(A), A_fd, rtol=1e-3, atol=1e-4)
     np.testing.assert_allclose(np.asarray(B), (f(x, d0 + h) - f(x, d0 - h)) / (2 * h), rtol=1e-3, atol=1e-4)
     assert abs(f(x, d0)[1]) < 1e-4  # the trim is an equilibrium
+
+
+def test_own_cost_term_from_outside_runs_in_tune_reports_and_pareto(capsys):
+    """examples/own_cost.py: a CostTerm written outside the package changes what the tuner finds,
+    is scored by the held-out report and drives Pareto's rows."""
+    import sys
+
+    import numpy as np
+
+    import jdsmc
+    import tuning
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "own_cost.py"
+    spec = importlib.util.spec_from_file_location("own_cost", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["own_cost"] = mod
+    spec.loader.exec_module(mod)
+    out = mod.main(small=True)
+    assert out["peaks"]["with_term"] < out["peaks"]["plain"]  # the term lowered the peak elevator it penalises
+    assert all(np.isfinite(h["peak_elevator"]) for h in out["history"])
+    # the report scored the term: the plain tune's held-out cost is higher with it than without it
+    rep = out["report"].candidates["plain"]["heldout/sign"]["cost"]
+    scn = jdsmc.load_scenario("robust")
+    t = scn.tuning
+    import dataclasses
+
+    scn = scn.replace(horizon=1.0, steady_start=0.5, tuning=dataclasses.replace(t, heldout_seeds=8))
+    params = out["report"].candidates["plain"]["gains"]
+    bare = tuning.heldout_report(scn.key(t.seed), scn, {"plain": scn.law.params(**params)}, cells=("heldout/sign",))
+    assert rep > bare.candidates["plain"]["heldout/sign"]["cost"]
+    assert len(out["front"].methods["gradient"]["rows"]) == 2
+    assert "peak_elevator" not in {f.name for f in dataclasses.fields(tuning.objective.Objective)}  # a value, not a field of jdsmc
+    with pytest.raises(jdsmc.ConfigError, match="not a tuning.CostTerm"):
+        tuning.with_terms(scn, object())
+    with pytest.raises(jdsmc.ConfigError, match="minimax"):
+        tuning.tune(scn.key(), scn.replace(tuning=dataclasses.replace(t, aggregate="worst")), terms=(mod.PeakElevator(),), steps=1)

@@ -180,7 +180,7 @@ def test_chance_term_gradient_against_finite_differences(tmp_path):
     scn = jdsmc.load_scenario(_tiny(tmp_path))
     scn = scn.replace(tuning=dataclasses.replace(scn.tuning, w_chance=1.0, w_track=0.0, w_chat=0.0, w_limit=0.0))
     exp, obj = experiment(scn), objective(scn, 2).replace(aggregate="mean", tail=None)
-    assert obj.chance.names == ("step overshoot", "fin", "chattering")  # divergence and the margins cannot enter
+    assert obj.terms[0].chance.names == ("step overshoot", "fin", "chattering")  # divergence and the margins cannot enter
     law = scn.law.replace(switching="tanh", width=0.05)
     seeds = jnp.arange(2, dtype=jnp.uint32)
     f = lambda z: batch_cost(exp, obj, law, from_unconstrained(z, scn.T, 1.0), jax.random.key(0), seeds)[0]  # noqa: E731

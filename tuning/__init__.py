@@ -19,10 +19,13 @@ from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
 from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
+from tuning.terms import CostTerm, Rollouts, with_terms
 from tuning.worst import WorstCase, worst_case
 
 __all__ = [
     "BaselineResult",
+    "CostTerm",
+    "Rollouts",
     "Comparison",
     "HeldoutReport",
     "ParetoFront",
@@ -49,5 +52,6 @@ __all__ = [
     "to_unconstrained",
     "tune",
     "tune_and_judge",
+    "with_terms",
     "worst_case",
 ]

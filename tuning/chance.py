@@ -29,8 +29,9 @@ import jax.numpy as jnp
 
 from jdsmc.errors import ConfigError
 from jdsmc.scenario import Scenario
+from tuning.terms import CostTerm, Rollouts
 
-__all__ = ["Chance", "chance_of", "seed_chance"]
+__all__ = ["Chance", "ChanceTerm", "chance_of", "seed_chance"]
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["bound", "weight", "width"], meta_fields=["metrics", "senses", "commands", "names"])
@@ -83,3 +84,18 @@ def seed_chance(metrics: dict, diverged: jax.Array, chance: Chance) -> tuple[jax
         cols.append(jnp.max(v, axis=-1))
     v = jnp.stack(cols, axis=-1)
     return v @ chance.weight, v
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["weight", "chance"], meta_fields=[])
+@dataclasses.dataclass(frozen=True)
+class ChanceTerm(CostTerm):
+    """The chance term as a :class:`tuning.CostTerm`: ``weight`` (``[tuning] w_chance``) times each
+    seed's smoothed violations of ``chance``'s requirements."""
+
+    name = "chance"
+    needs_metrics = True
+    weight: jax.Array
+    chance: Chance
+
+    def __call__(self, batch: Rollouts) -> jax.Array:
+        return self.weight * seed_chance(batch.metrics, batch.sums.diverged, self.chance)[0]

@@ -31,8 +31,9 @@ from jdsmc.metrics import tail_count
 from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
-from tuning.chance import Chance, chance_of, seed_chance
+from tuning.chance import ChanceTerm, chance_of
 from tuning.params import tuning_bounds
+from tuning.terms import CostTerm, Rollouts
 
 __all__ = [
     "Objective",
@@ -59,7 +60,7 @@ DIVERGED_COST = 100.0
 
 @functools.partial(
     jax.tree_util.register_dataclass,
-    data_fields=["amplitude", "w_track", "w_chat", "w_effort", "w_limit", "chat_ref", "w_chance", "chance"],
+    data_fields=["amplitude", "w_track", "w_chat", "w_effort", "w_limit", "chat_ref", "terms"],
     meta_fields=["tracking", "aggregate", "tail"],
 )
 @dataclasses.dataclass(frozen=True)
@@ -73,8 +74,7 @@ class Objective:
     w_effort: jax.Array
     w_limit: jax.Array
     chat_ref: jax.Array
-    w_chance: jax.Array | None = None
-    chance: Chance | None = None  # None: no chance term (the graph of the cost without it)
+    terms: tuple[CostTerm, ...] = ()  # more terms (tuning/terms.py); () is the graph of the built-in cost alone
     tracking: str = "ise"  # "ise" or "iae"
     aggregate: str = "cvar"  # "mean", "cvar" or "worst" (over seeds: the maximum)
     tail: int | None = None  # seeds in the CVaR tail (cvar only)
@@ -96,8 +96,7 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
         w_effort=f(t.w_effort),
         w_limit=f(t.w_limit),
         chat_ref=f(t.chat_ref),
-        w_chance=f(t.w_chance) if t.w_chance > 0 else None,
-        chance=chance_of(scn) if t.w_chance > 0 else None,
+        terms=((ChanceTerm(f(t.w_chance), chance_of(scn)),) if t.w_chance > 0 else ()) + tuple(t.terms),
         tracking=t.tracking,
         aggregate=t.aggregate,
         tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
@@ -118,16 +117,18 @@ def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array, *, metrics: bo
 
 def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Array):
     """Cost per seed (B,), the mean cost terms (for logging), and whether any command of a seed
-    diverged (B,). With a chance term (``obj.chance``) the seed's cost adds ``w_chance`` times its
-    smoothed violations (:mod:`tuning.chance`), and the terms its mean, ``chance``."""
-    if obj.chance is None:
-        acc = seed_sums(exp, law, params, keys)  # each (B, C)
-        run, terms = run_costs(acc, exp, obj)
-        return jnp.mean(run, axis=-1), terms, jnp.any(acc.diverged, axis=-1)
-    acc, mets = seed_sums(exp, law, params, keys, metrics=True)
+    diverged (B,). Each of ``obj.terms`` (:class:`tuning.CostTerm`) adds its per-seed value, and its
+    mean to the terms under its name; the in-scan metrics are folded only when a term needs them."""
+    need = any(t.needs_metrics for t in obj.terms)
+    out = seed_sums(exp, law, params, keys, metrics=need)  # each (B, C)
+    acc, mets = out if need else (out, None)
     run, terms = run_costs(acc, exp, obj)
-    chance, _ = seed_chance(mets, acc.diverged, obj.chance)
-    return jnp.mean(run, axis=-1) + obj.w_chance * chance, {**terms, "chance": jnp.mean(chance)}, jnp.any(acc.diverged, axis=-1)
+    per_seed = jnp.mean(run, axis=-1)
+    batch = Rollouts(acc, mets, exp)
+    for term in obj.terms:
+        v = term(batch)
+        per_seed, terms = per_seed + v, {**terms, term.name: jnp.mean(v)}
+    return per_seed, terms, jnp.any(acc.diverged, axis=-1)
 
 
 def run_terms(acc, exp: Experiment, obj: Objective) -> dict:

@@ -43,6 +43,7 @@ from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.objective import batch_cost, evaluate_cost, objective, tuning_law
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
+from tuning.terms import check_terms, term_signature, with_terms
 from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
 
 __all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune", "checkpoint_meta", "default_optimizer"]
@@ -149,6 +150,9 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
         seeds = shard_seeds(seeds, mesh)
 
     worst = spec.aggregate == "worst"
+    if worst and obj.terms:
+        raise ConfigError(f"tuning.aggregate = 'worst' (minimax) scores the built-in cost only; its terms {', '.join(t.name for t in obj.terms)}"
+                          " (w_chance, tuning.with_terms) need 'mean' or 'cvar'")
     uset = uncertainty_set(scn) if worst else None
 
     def worst_keys(key, seeds):
@@ -285,8 +289,8 @@ def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[
 def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> dict:
     """What a checkpoint must match to be resumed: the key, the scenario, law, budget, start and
     ``[tuning]`` (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
-    t = dataclasses.asdict(scn.tuning)
-    t.pop("checkpoint_every")
+    t = {f.name: getattr(scn.tuning, f.name) for f in dataclasses.fields(scn.tuning) if f.name not in ("checkpoint_every", "terms")}
+    t["terms"] = [term_signature(x) for x in scn.tuning.terms]
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,
             "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 
@@ -471,6 +475,7 @@ def tune(
     progress: Callable[[int, int, dict], None] | None = None,
     stop_after: int | None = None,
     optimizer: optax.GradientTransformation | None = None,
+    terms=None,
 ) -> TuneResult:
     """Tune the parameters of ``scn``'s law on its training seeds (docs/model.md §9): ``[tuning]
     restarts`` starting points at once (the scenario's parameters and the best of a random pool),
@@ -490,6 +495,8 @@ def tune(
         stop_after: end after that many steps (checkpointed), as an interruption would.
         optimizer: any optax ``GradientTransformation`` on the restarts' unconstrained parameters
             (default :func:`default_optimizer`).
+        terms: more cost terms (:class:`tuning.CostTerm` values) besides the scenario's:
+            ``tune(key, with_terms(scn, *terms))``; pass that scenario to the reports too.
 
     Returns:
         A :class:`TuneResult`: ``params``, ``history`` (one record per step), ``restarts``, ``steps``,
@@ -500,6 +507,8 @@ def tune(
         NoBoundedRunError: every training run diverged at the final parameters.
     """
     check_key(key, "tune", scn)
+    if terms is not None:
+        scn = with_terms(scn, *check_terms(terms, "tune: terms"))
     spec = scn.tuning
     steps = spec.steps if steps is None else steps
     n_train = spec.train_seeds if train_seeds is None else train_seeds
