@@ -55,8 +55,10 @@ def test_seed_trajectories_robust(robust):
 def test_monte_carlo_metrics_and_costs(robust):
     mc = jdsmc.monte_carlo(jax.random.key(0), robust, jdsmc.PAPER_IMPROVED, 24)
     np.testing.assert_array_equal(mc.diverged, G["mc_diverged"])
-    for k, v in mc.per_seed.items():
-        np.testing.assert_allclose(v, G[f"mc_{k}"], rtol=1e-12, atol=1e-12, err_msg=k)
+    recorded = [f[3:] for f in G.files if f.startswith("mc_") and f != "mc_diverged"]
+    assert set(recorded) <= set(mc.per_seed) and len(recorded) >= 19  # metrics added later are checked in tests/test_readiness.py
+    for k in recorded:
+        np.testing.assert_allclose(mc.per_seed[k], G[f"mc_{k}"], rtol=1e-12, atol=1e-12, err_msg=k)
     law = robust.law.replace(switching="tanh", width=0.01)
     _, per_seed = evaluate_cost(robust, Gains(c1=6.5, c2=0.2, q=6.6, eps=0.05, g=0.03), jax.random.key(0), np.arange(20), law=law)
     np.testing.assert_allclose(per_seed, G["cost_per_seed"], rtol=1e-12)
