@@ -40,7 +40,8 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "MANIFEST", "LOCK"]
+__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
+           "check_ownership", "MANIFEST", "LOCK"]
 
 MANIFEST = "manifest.json"
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -147,6 +148,38 @@ def _ours(root: Path, meta: dict, name: str) -> bool:
 def _names(files) -> list[str]:
     """The plain file names of a manifest list (no paths, nothing odd)."""
     return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..", MANIFEST, LOCK)] if isinstance(files, list) else []
+
+
+def check_ownership(out: str | os.PathLike, patterns: Sequence[str], command: str | None = None) -> None:
+    """Before any work: refuse an ``--out`` holding a file the command would write (a name matching
+    one of ``patterns``) that jdsmc did not write, i.e. that no run of its manifest lists with the
+    size and time it left (the user's own ``metrics.json``, a hand-edited ``gains.json``), or that
+    another command's run in it owns (``margins`` then ``envelope`` would both write
+    ``margins.png``). One :class:`ConfigError` naming the file; nothing is overwritten.
+
+    Raises:
+        ConfigError: naming the file and the fix.
+    """
+    import fnmatch
+
+    root = Path(out)
+    if not root.is_dir() or not patterns:
+        return
+    manifest = read_manifest(root) or {"runs": {}, "meta": {}}
+    for p in sorted(root.iterdir()):
+        if not p.is_file() or not any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns):
+            continue
+        runs = [r for r, files in manifest["runs"].items() if p.name in files]
+        meta = [manifest["meta"].get(r, {}) for r in runs]
+        ours = any(_ours(root, m, p.name) or "stamps" not in m for m in meta)  # a manifest from before stamps: as it says
+        if not ours:
+            why = "changed since jdsmc wrote it" if runs else "not written by jdsmc (no manifest.json lists it)"
+            raise ConfigError(f"--out {root}: {p} is {why}, and this command writes a file of that name; jdsmc does not"
+                              " overwrite it: move it away or choose another --out")
+        others = sorted({r for r in runs if r.split(" (")[0] != command})
+        if command is not None and others:
+            raise ConfigError(f"--out {root}: {p.name} belongs to the {others[0]} run in this directory, and {command} writes a file of"
+                              " that name; give each command its own --out")
 
 
 def claim_out_dir(out: str | os.PathLike) -> None:

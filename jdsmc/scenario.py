@@ -69,10 +69,15 @@ def _gain_keys() -> dict[str, Key]:
     return _param_keys(laws.IMPROVED)
 
 
+def _plain(v: str, n: int) -> bool:
+    """Printable and short: a shared file's control characters cannot reach the terminal raw."""
+    return len(v) <= n and v.isprintable()
+
+
 def _top_keys() -> dict:
     return {
-        "name": Key("str"),
-        "description": Key("str", default=""),
+        "name": Key("str", "printable text, at most 200 characters (it names runs and files' headers)", lambda v: _plain(v, 200)),
+        "description": Key("str", "printable text, at most 2000 characters (a terminal shows it)", lambda v: _plain(v, 2000), ""),
         "T": Key("float", "> 0 s", lambda v: v > 0, 0.005),
         "horizon": Key("float", "> 0 s (a whole number of samples T)", lambda v: v > 0, 10.0),
         "x0": Key("floats", "a list [alpha0 deg, omega0 deg/s]", lambda v: len(v) == 2, [-3.0, 0.0]),

@@ -119,7 +119,8 @@ def check_value(path: str, key: Key, v):
         if key.choices and v not in key.choices:
             raise ConfigError(f"{path} = {v!r}: must be one of {', '.join(map(repr, key.choices))}{suggest(v, key.choices)}")
         if key.ok is not None and not key.ok(v):
-            raise ConfigError(f"{path} = {v!r}: must be {key.allowed}")
+            shown = repr(v if len(v) <= 60 else v[:60] + "...")
+            raise ConfigError(f"{path} = {shown}{f' ({len(v)} characters)' if len(v) > 60 else ''}: must be {key.allowed}")
         return v
     elif key.kind == "strs":
         if not isinstance(v, list) or not all(isinstance(x, str) for x in v):

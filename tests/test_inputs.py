@@ -340,3 +340,29 @@ def test_a_killed_runs_temporaries_are_removed_by_the_next_run_and_nothing_else(
     assert main(["simulate", "--scenario", small, "--out", str(out)]) == 0
     assert not stale.exists()
     assert all(p.read_text() == "the user's own" for p in mine)
+
+
+# --- ownership: what jdsmc did not write, or another command owns, it does not overwrite -------------
+
+
+def test_a_users_file_under_a_jdsmc_name_is_refused_before_any_work(small, tmp_path, capsys):
+    out = tmp_path / "U"
+    out.mkdir()
+    (out / "metrics.json").write_text("mine\n")
+    _one_line_error(["simulate", "--scenario", small, "--out", str(out)], capsys, "metrics.json is not written by jdsmc")
+    assert (out / "metrics.json").read_text() == "mine\n" and not (out / "manifest.json").exists()
+    fresh = tmp_path / "V"
+    assert main(["simulate", "--scenario", small, "--out", str(fresh)]) == 0
+    assert main(["simulate", "--scenario", small, "--out", str(fresh)]) == 0  # its own files: a rerun replaces them
+    with open(fresh / "metrics.json", "a") as f:
+        f.write(" ")  # edited by hand since
+    _one_line_error(["simulate", "--scenario", small, "--out", str(fresh)], capsys, "metrics.json is changed since jdsmc wrote it")
+
+
+def test_two_commands_cannot_collide_in_one_out(small, tmp_path, capsys):
+    out = tmp_path / "W"
+    assert main(["margins", "--scenario", small, "--seeds", "0", "--out", str(out)]) == 0
+    before = (out / "margins.png").read_bytes()
+    _one_line_error(["envelope", "--scenario", small, "--grid", "2", "--seeds", "2", "--out", str(out)], capsys,
+                    "margins.png belongs to the margins run")
+    assert (out / "margins.png").read_bytes() == before

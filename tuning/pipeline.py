@@ -51,6 +51,7 @@ class TuneRun:
 
         return {
             "scenario": scn.name,
+            "plant": type(scn.plant).kind,
             "law": law.name,
             "tuned": law.as_dict(res.params),
             "controller": {"observer_input": law.observer_input, "integral": law.integral},  # what the parameters were tuned with

@@ -281,6 +281,12 @@ def params_from_file(path, scn, *, law_given: bool = False):
     params = law.params(**{k: v for k, v in values.items() if k in law.free_names})
     law.check(params, scn.model())
     sched = schedule_from_json(data["schedule"], law, scn.T, where=f"--from {path}: schedule") if "schedule" in data else None
+    made_on = data.get("scenario")
+    if isinstance(made_on, str) and made_on != scn.name:  # gains.json records where they were tuned
+        kind = data.get("plant")
+        other = isinstance(kind, str) and kind != type(scn.plant).kind
+        print(f"note: --from {path}: these gains were tuned on scenario {made_on[:80]!r}, here they fly {scn.name!r}"
+              + (f" (tuned on plant kind {kind[:40]!r}, this is {type(scn.plant).kind!r})" if other else ""))
     return law, params, sched
 
 
@@ -332,6 +338,25 @@ def saving_partial(out: str | Path, command: str, argv=None):
         raise Interrupted(f"{err}; what it finished is in {Path(out) / PARTIAL}") from None
 
 
+#: The files each command writes into ``--out`` (patterns; :func:`jdsmc.io.check_ownership` refuses
+#: a file of these names that jdsmc did not write). Checkpoints are not listed: an interrupted
+#: tune's checkpoint is jdsmc's though no manifest lists it, and ``--resume`` reads it.
+OUTPUTS = {
+    "simulate": ("trajectory_*.csv", "response_*.png", "metrics.json"),
+    "montecarlo": ("per_seed.csv", "summary.json", "histogram*.png", "partial.json"),
+    "tune": ("gains.json", "history*.csv", "cost.png", "responses.png", "heldout_hist.png", "envelope*.png", "envelope*.json", "partial.json"),
+    "worst-case": ("worst.json", "worst.png", "partial.json"),
+    "pareto": ("pareto.json", "pareto.png", "knee_responses.png", "partial.json"),
+    "compare": ("comparison.json", "comparison.md", "comparison.png", "partial.json"),
+    "margins": ("margins.json", "margins.png"),
+    "readiness": ("readiness.json", "readiness.md", "readiness.png", "partial.json"),
+    "envelope": ("envelope.json", "envelope*.png", "margins.png", "partial.json"),
+    "glide": ("glide.json", "glide_*.png", "partial.json"),
+    "export": ("jdsmc_controller.h", "jdsmc_controller.c", "golden*.csv", "golden_check.c", "export.json"),
+    "reproduce": ("fig*.png", "claims.json", "claims.md", "claims_summary.md"),
+}
+
+
 def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command", claim: bool = True) -> Path:
     """Refuse an ``--out`` that cannot be written before any work is done: an empty path, an
     existing file, a dangling link, a directory (or its first existing parent) that is not
@@ -362,6 +387,9 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
 
     if out.is_dir():
         read_manifest(out)  # a manifest jdsmc did not write: refused up front, before the work
+        from jdsmc.io import check_ownership
+
+        check_ownership(out, OUTPUTS.get(what, ()), what if what in OUTPUTS else None)  # the user's file, or another command's, under one of its names
     if claim:
         claim_out_dir(out)
     return out
