@@ -340,7 +340,8 @@ def test_rerunning_into_an_old_out_removes_only_the_previous_runs_stale_files(tm
         (b"horizon = 1e9\n", r"is N = 2e\+11 samples: at most 2147483647"),
         (b"T = 1e-12\nhorizon = 1e-9\nsteady_start = 0.0\n", r"sampling time T = 1e-12 s: the input matrix F .* is ~0 .* use a larger T"),
         (b"[montecarlo]\nseed = 18446744073709551616\n", r"montecarlo.seed = 18446744073709551616: must be in \[0, 2\^63\)"),
-        (b'name = "a\\nb\\rc"\n[gains]\nc1 = "x"\n', r"gains.c1 = 'x': must be a number"),
+        (b'name = "a\\nb\\rc"\n[gains]\nc1 = "x"\n', r"name = 'a\\nb\\rc': must be printable text"),  # control characters never reach the terminal
+        (b'description = "' + b"x" * 3000 + b'"\n', r"description = 'x{60}\.\.\.' \(3000 characters\): must be printable text, at most 2000"),
     ],
 )
 def test_scenario_input_classes_give_one_line(tmp_path, capsys, text, match):

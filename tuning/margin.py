@@ -109,14 +109,32 @@ def lag_margin(
 # --- time-domain margins of the deployed law (docs/model.md §14) ------------------------------------
 
 
-def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key) -> tuple[float, bool]:
-    """Mean IAE over the seeds and commands, and whether any seed diverged."""
+#: A loop "tracks" when, on every command, the mean steady rms error is below this fraction of the
+#: command's amplitude and the peak |u| below this multiple of the scenario's u_limit.
+TRACK_ERROR, TRACK_EFFORT = 0.5, 10.0
+
+
+def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key) -> tuple[float, bool, str | None]:
+    """Mean IAE over the seeds and commands, whether any seed diverged, and why the loop does not
+    track (``None`` when it does): a loop whose error never settles or whose input explodes is a
+    failure, not a baseline to measure margins against."""
     from jdsmc.montecarlo import monte_carlo
 
     mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
     all_ = mc.summary["all"]
     iae = all_["metrics"]["iae"]["mean"]
-    return (float("inf") if iae is None else float(iae)), bool(all_["n_diverged"] > 0)
+    why = None
+    for spec, lab in zip(scn.commands, mc.commands, strict=True):
+        m = mc.summary[lab]["metrics"]
+        amp = abs(spec.amplitude) if spec.amplitude else 1.0
+        e, u = m["rms_e_steady"]["mean"], m["max_u"]["max"]
+        if e is None or not np.isfinite(e) or e > TRACK_ERROR * amp:
+            why = f"command {lab}: steady rms error {e if e is None else f'{e:.3g}'} deg, more than {TRACK_ERROR:g} x its amplitude {amp:g} deg"
+            break
+        if u is None or not np.isfinite(u) or u > TRACK_EFFORT * scn.u_limit:
+            why = f"command {lab}: peak |u| {u if u is None else f'{u:.3g}'} deg, more than {TRACK_EFFORT:g} x u_limit {scn.u_limit:g} deg"
+            break
+    return (float("inf") if iae is None else float(iae)), bool(all_["n_diverged"] > 0), why
 
 
 def time_domain_margins(
@@ -157,17 +175,18 @@ def time_domain_margins(
     law = law.replace(switching="sign")
     seeds = np.asarray(seeds)
     act = scn.actuator
-    nominal, div = _iae_and_divergence(scn, law, params, seeds, key)
+    nominal, div, why = _iae_and_divergence(scn, law, params, seeds, key)
     count = [1]
 
     def ok(**changes) -> bool:
         count[0] += 1
-        iae, div = _iae_and_divergence(scn.replace(actuator=dataclasses.replace(act, **changes)), law, params, seeds, key)
-        return not div and iae <= iae_ratio * nominal
+        iae, div, why = _iae_and_divergence(scn.replace(actuator=dataclasses.replace(act, **changes)), law, params, seeds, key)
+        return not div and why is None and iae <= iae_ratio * nominal
 
-    if div or not np.isfinite(nominal):
-        return {"gain_upper": 1.0, "gain_lower": 1.0, "delay_samples": 0, "nominal_iae": nominal,
-                "brackets": {}, "evaluations": count[0], "note": "the nominal loop already diverges on these seeds"}
+    if div or why is not None or not np.isfinite(nominal):
+        note = "the nominal loop already diverges on these seeds" if div or not np.isfinite(nominal) else f"the nominal loop does not track ({why})"
+        return {"gain_upper": 1.0, "gain_lower": 1.0, "delay_samples": 0, "delay_ms": 0.0, "nominal_iae": nominal,
+                "brackets": {}, "evaluations": count[0], "note": note + ": no time-domain margins"}
 
     def bisect_gain(far: float) -> tuple[float, list]:
         if ok(effectiveness=far):

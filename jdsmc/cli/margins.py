@@ -44,11 +44,13 @@ def summary(m, name: str) -> str:
         f"  MIL-F-9490D ({MIL_GAIN_DB:g} dB, {MIL_PHASE_DEG:g} deg): {'met' if m.meets() else 'NOT met'}",
     ]
     td = m.time_domain
-    if td is not None:
+    if td is not None and "note" in td:
+        lines.append(f"  time domain: {td['note']}")
+    elif td is not None:
         fmt = lambda v, b: f"{v:.3g}" + (" (at least)" if b[1] is None else "")  # noqa: E731
         b = td["brackets"]
         lines.append(
-            f"  time domain (sign, actuator, disturbances, {td.get('seeds', '?')} seeds; no divergence, IAE <= 2x): effectiveness x"
+            f"  time domain (sign, actuator, disturbances, {td.get('seeds', '?')} seeds; no divergence, tracking, IAE <= 2x): effectiveness x"
             f" {fmt(td['gain_lower'], b.get('gain_lower', [0, 0]))} .. x{fmt(td['gain_upper'], b.get('gain_upper', [0, 0]))},"
             f" extra delay {td['delay_samples']} samples ({td['delay_ms']:.0f} ms)" + (" (at least)" if b.get("delay_samples", [0, 0])[1] is None else "")
         )
