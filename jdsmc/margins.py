@@ -208,9 +208,20 @@ class Margins:
         down = self.gain_db_lower is None or self.gain_db_lower <= -gain_db
         return up and down and (self.phase_deg is None or self.phase_deg >= phase_deg)
 
+    def unbounded(self) -> list[str]:
+        """The margins whose ``None`` means *infinite* (no crossing: the loop tolerates any such
+        change): only a stable loop has them; an unstable loop's ``None`` means *undefined*."""
+        if not self.stable:
+            return []
+        pairs = (("gain_db.upper", self.gain_db_upper), ("gain_db.lower", self.gain_db_lower), ("phase_deg", self.phase_deg),
+                 ("delay_ms", self.delay_ms), ("disk.gain_db", self.disk_gain_db[0]))
+        return [k for k, v in pairs if v is None]
+
     def to_json(self) -> dict:
         """The ``margins.json`` layout (``stable``, ``gain_db``, ``phase_deg``, ``delay_ms``, ``disk``,
-        ``time_domain`` are the stable keys scripts read; the rest is extra)."""
+        ``time_domain`` are the stable keys scripts read; the rest is extra). A ``null`` margin is
+        infinite when it is listed in ``unbounded`` (a stable loop with no crossing), and undefined
+        otherwise (``stable`` false: an unstable loop has no margins)."""
         return {
             "stable": self.stable,
             "spectral_radius": self.spectral_radius,
@@ -220,6 +231,7 @@ class Margins:
             "delay_samples": self.delay_samples,
             "disk": {"alpha": self.disk_alpha, "gain_db": list(self.disk_gain_db), "phase_deg": self.disk_phase_deg},
             "frequencies_rad_s": self.frequencies_rad_s,
+            "unbounded": self.unbounded(),
             "meets_mil": self.meets(),
             "width": self.width,
             "boundary_layer": self.boundary_layer,
@@ -304,7 +316,8 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         peak = max(peak_refined, float(dist[i]))
         alpha = 1.0 / peak
         if not stable:
-            return Margins(False, rho, None, None, None, None, None, 0.0, (None, None), 0.0, {}, T)
+            none = dict.fromkeys(("phase_crossover_upper", "phase_crossover_lower", "gain_crossover", "disk"))
+            return Margins(False, rho, None, None, None, None, None, 0.0, (None, None), 0.0, none, T)
         if alpha < 2:
             glo, ghi = (1 - alpha / 2) / (1 + alpha / 2), (1 + alpha / 2) / (1 - alpha / 2)
             disk_gain = (20 * math.log10(glo), 20 * math.log10(ghi))

@@ -46,7 +46,10 @@ def test_closed_form_static_gain_loop():
     # the pole 0.5 - gamma k leaves the unit circle at gamma k = 1.5: GM = 1.5 / k, at z = -1 (Nyquist)
     assert m.gain_db_upper == pytest.approx(20 * math.log10(1.5 / k), rel=1e-9)
     assert m.gain_db_lower is None
+    assert "gain_db.lower" in m.to_json()["unbounded"]  # its null means infinite: no crossing below 1
     assert m.frequencies_rad_s["phase_crossover_upper"] == pytest.approx(math.pi / T)
+    bad = stability_margins(linearize(STATIC, StaticParams(k=2.0), FIRST_ORDER))  # gamma k beyond 1.5: unstable
+    assert not bad.stable and bad.to_json()["unbounded"] == [] and set(bad.frequencies_rad_s) == set(m.frequencies_rad_s)
     # |L| = 1 where |e^{j th} - 0.5| = k: cos th = (1.25 - k^2) / 1
     th = math.acos(1.25 - k**2)
     pm = 180.0 - math.degrees(math.atan2(math.sin(th), math.cos(th) - 0.5))
