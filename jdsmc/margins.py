@@ -45,7 +45,7 @@ from jdsmc.laws import Law, LawInput
 from jdsmc.plant import DiscretePlant
 from jdsmc.truth import TruePlant, true_plant
 
-__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "sampled_disk_margins", "soft_disk_margin", "design_loop", "alpha_for",
+__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for",
            "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
 
 #: MIL-F-9490D §3.1.3.6 (SAE AS94900): at least 6 dB of gain margin and 45 deg of phase margin.
@@ -370,14 +370,15 @@ def stability_margins(loop: LinearLoop, *, grid: int = GRID) -> Margins:
         )
 
 
-#: Grid of the batched disk margins (each peak then refined by a golden-section search).
+#: Grid of the batched margins (the disk margin's peak then refined by a golden-section search,
+#: the crossings interpolated linearly between grid points).
 SAMPLED_GRID = 1000
 
 
-def sampled_disk_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None, *, width=None, grid: int = SAMPLED_GRID):
-    """The balanced disk margin of the loop closed through each of a batch of true plants (the
-    loop of :func:`linearize`, one controller, many plants): what a requirement on the margins of
-    every sampled plant reads (docs/readiness.md).
+def sampled_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None, *, width=None, grid: int = SAMPLED_GRID) -> dict:
+    """The margins of the loop closed through each of a batch of true plants (the loop of
+    :func:`linearize`, one controller, many plants): what a requirement on the margins of every
+    sampled plant reads (docs/readiness.md).
 
     Args:
         law, params: the candidate; its switching function smooth at ``width`` (default the law's).
@@ -385,12 +386,16 @@ def sampled_disk_margins(law: Law, params, model: DiscretePlant, plants, lag_tau
         plants: a plant pytree whose leaves have a leading batch axis (B); a vehicle by its
             linearisation at trim (:meth:`jdsmc.plants.Plant.linear`).
         lag_tau: the actuator lag of each plant (B,) s, a scalar, or ``None`` (no lag state).
-        grid: points of ``theta`` in ``(0, pi]``; the peak of ``|S - 1/2|`` is refined around the
-            grid's maximum, as :func:`stability_margins` does.
+        width: the switching width of the linearisation.
+        grid: points of ``theta`` in ``(0, pi]``: the peak of ``|S - 1/2|`` is refined around the
+            grid's maximum as :func:`stability_margins` does; the phase and gain crossovers are
+            interpolated between grid points (within 0.01 dB and 0.05 deg of it, tested).
 
     Returns:
-        ``(alpha, stable)``, NumPy arrays (B,): the disk margin (0 where the closed loop is
-        unstable) and closed-loop stability (every eigenvalue inside the unit circle).
+        NumPy arrays (B,): ``stable`` (every closed-loop eigenvalue inside the unit circle),
+        ``disk_alpha`` (0 where unstable), ``gain_db_upper`` and ``gain_db_lower`` (``+inf`` /
+        ``-inf`` where there is no crossing), ``phase_deg`` (``inf`` where none); the classical
+        margins are NaN where the loop is unstable (it has none).
     """
     with jax.enable_x64(True):
         f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
@@ -401,24 +406,55 @@ def sampled_disk_margins(law: Law, params, model: DiscretePlant, plants, lag_tau
         B = jax.tree.leaves(plants)[0].shape[0]
         lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
         ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
-        peak, closed = _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64))
+        out = {k: np.asarray(v) for k, v in _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64)).items()}
         # stability on the host (NumPy's batched eigvals): the batched program holds no LAPACK call
-        stable = np.max(np.abs(np.linalg.eigvals(np.asarray(closed))), axis=-1) < 1.0 - 1e-12
-        return np.where(stable, 1.0 / np.asarray(peak), 0.0), stable
+        stable = np.max(np.abs(np.linalg.eigvals(out.pop("closed"))), axis=-1) < 1.0 - 1e-12
+        out["disk_alpha"] = np.where(stable, 1.0 / out.pop("peak"), 0.0)
+        for k in ("gain_db_upper", "gain_db_lower", "phase_deg"):
+            out[k] = np.where(stable, out[k], np.nan)
+        return {"stable": stable, **out}
+
+
+def _between(f, i, j):
+    """Linear interpolation weight of the root of ``f`` between grid points ``i`` and ``i + 1``."""
+    return f[i] / jnp.where(f[i] == f[j], 1.0, f[i] - f[j])
 
 
 @jax.jit
 def _sampled(ctrl, plants, lag, T, theta):
-    """Per plant: the peak of ``|S - 1/2|`` (grid, then refined) and the closed loop's matrix."""
+    """Per plant: the peak of ``|S - 1/2|`` (grid, then refined), the classical margins from the
+    grid's crossings, and the closed loop's matrix."""
+    inf = jnp.asarray(jnp.inf, theta.dtype)
 
     def one(plant, lag_tau):
         truth = true_plant(plant.linear(), T, lag_tau)
         loop = LinearLoop(*ctrl, G=truth.G, F=truth.Fu, T=T)
         A, B, C = loop.open_loop()
-        dist = jnp.abs(1.0 / (1.0 + _response(A, B, C, theta)) - 0.5)
+        L = _response(A, B, C, theta)
+        dist = jnp.abs(1.0 / (1.0 + L) - 0.5)
         i = jnp.argmax(dist)
         lo, hi = theta[jnp.maximum(i - 1, 0)], theta[jnp.minimum(i + 1, theta.shape[0] - 1)]
-        return jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i]), loop.closed_loop(1.0)
+        peak = jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i])
+        k0, k1 = jnp.arange(theta.shape[0] - 1), jnp.arange(1, theta.shape[0])
+        # gain margins: L real and negative (a phase crossover), k = -1 / L; and z = -1, where L is real
+        im, re = jnp.imag(L), jnp.real(L)
+        cross = jnp.sign(im[k0]) * jnp.sign(im[k1]) < 0
+        w = _between(im, k0, k1)
+        rc = jnp.concatenate([re[k0] + w * (re[k1] - re[k0]), re[-1:]])
+        valid = jnp.concatenate([cross, jnp.ones(1, bool)]) & (rc < 0)
+        k = jnp.where(valid, -1.0 / jnp.where(rc < 0, rc, -1.0), jnp.nan)
+        up = jnp.min(jnp.where(valid & (k > 1), k, inf))
+        down = jnp.max(jnp.where(valid & (k < 1), k, 0.0))
+        # phase margin: |L| = 1 (a gain crossover), the one nearest to instability
+        g = jnp.abs(L) - 1.0
+        gc = jnp.sign(g[k0]) * jnp.sign(g[k1]) < 0
+        wg = _between(g, k0, k1)
+        Lc = L[k0] + wg.astype(L.dtype) * (L[k1] - L[k0])
+        pm = jnp.degrees(jnp.angle(Lc)) + 180.0
+        pm = (pm + 180.0) % 360.0 - 180.0
+        pm_min = jnp.where(jnp.any(gc), pm[jnp.argmin(jnp.where(gc, jnp.abs(pm), inf))], inf)
+        return {"peak": peak, "gain_db_upper": 20.0 * jnp.log10(up), "gain_db_lower": jnp.where(down > 0, 20.0 * jnp.log10(down), -inf),
+                "phase_deg": pm_min, "closed": loop.closed_loop(1.0)}
 
     return jax.vmap(one, in_axes=(0, None if lag is None else 0))(plants, lag)
 

@@ -51,9 +51,12 @@ REQUIREMENT_METRICS = {
     "disk_alpha": RequirementMetric("disk_alpha", "min", "", "balanced disk margin of the loop on the seed's sampled plant", smooth=False),
     "disk_gain_db": RequirementMetric("disk_gain_db", "min", "dB", "the disk margin's guaranteed gain margin (both ways)", smooth=False),
     "disk_phase_deg": RequirementMetric("disk_phase_deg", "min", "deg", "the disk margin's guaranteed phase margin", smooth=False),
+    "gain_margin": RequirementMetric("gain_margin_db", "min", "dB", "classical gain margin on the seed's sampled plant, the smaller of up and down",
+                                     smooth=False),
+    "phase_margin": RequirementMetric("phase_margin_deg", "min", "deg", "classical phase margin on the seed's sampled plant", smooth=False),
 }
 #: Metrics of the seed's sampled plant (its loop's margins), not of a command's run.
-PLANT_METRICS = ("disk_alpha", "disk_gain_db", "disk_phase_deg")
+PLANT_METRICS = ("disk_alpha", "disk_gain_db", "disk_phase_deg", "gain_margin", "phase_margin")
 _STEP = ("overshoot", "settling_time")
 _NAME_MAX = 60
 
@@ -74,7 +77,9 @@ class Requirement:
         return REQUIREMENT_METRICS[self.metric]
 
     def text(self) -> str:
-        """``peak_u <= 18 deg`` (how the report writes it)."""
+        """``peak_u <= 18 deg`` (how the report writes it); ``no run diverges`` for divergence."""
+        if self.metric == "divergence":
+            return "no run diverges"
         m = self.spec
         op = "<=" if m.sense == "max" else ">="
         return f"{self.metric} {op} {self.bound:g}{(' ' + m.unit) if m.unit else ''}"

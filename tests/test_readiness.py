@@ -220,3 +220,38 @@ def test_chance_without_a_smooth_requirement_and_step_metric_on_a_flat_command_a
     text = scenario_toml(commands=("step",)).replace("T = 0.005", "T = 0.005\nx0 = [1.0, 0.0]") + _req("o", "overshoot", 10.0)  # 1 deg to 1 deg
     with pytest.raises(ConfigError, match="no net change"):
         parse_scenario(tomllib.loads(text))
+
+
+def test_sampled_margins_equal_the_per_plant_analysis():
+    """The batched margins of many sampled plants (one controller) against jdsmc.margins'
+    one-loop analysis: the disk margin to 1e-9, the interpolated classical margins to 0.01 dB / 0.05 deg."""
+    from jdsmc.disturbance import sample_plant
+    from jdsmc.margins import linearize, sampled_margins, stability_margins
+
+    scn = jdsmc.load_scenario("robust")
+    plants = jax.vmap(lambda k: sample_plant(k, scn.plant, scn.uncertainty))(jax.random.split(jax.random.key(3), 4))
+    stable = []
+    for lag in (None, 0.02):
+        out = sampled_margins(scn.law, scn.params, scn.model(), plants, lag)
+        stable += list(out["stable"])
+        for i in range(4):
+            p = jax.tree.map(lambda v, i=i: v[i], plants)
+            m = stability_margins(linearize(scn.law, scn.params, scn.model(), p, lag_tau=lag))
+            assert bool(out["stable"][i]) == m.stable
+            assert out["disk_alpha"][i] == pytest.approx(m.disk_alpha, rel=1e-9)
+            if not m.stable:  # a 20 ms lag destabilises some of the paper's loops: no classical margins
+                assert all(np.isnan(out[k][i]) for k in ("gain_db_upper", "gain_db_lower", "phase_deg"))
+                continue
+            for k, tol in (("gain_db_upper", 0.01), ("gain_db_lower", 0.01), ("phase_deg", 0.05)):
+                ref = getattr(m, k)
+                ref = {"gain_db_upper": np.inf, "gain_db_lower": -np.inf, "phase_deg": np.inf}[k] if ref is None else ref
+                assert out[k][i] == pytest.approx(ref, abs=tol), (k, lag, i)
+    assert sum(stable) >= 5  # the comparison is mostly of stable loops
+
+
+def test_a_scenario_without_uncertainty_judges_its_plant_on_every_seed(tmp_path):
+    p = tmp_path / "nom.toml"
+    p.write_text(scenario_toml(horizon=0.3, commands=("step",)) + _req("gm", "gain_margin", 3.0) + _req("disk", "disk_gain_db", 60.0))
+    scn = jdsmc.load_scenario(str(p))
+    gm, disk = readiness(scn.key(), scn, n_seeds=6).candidates[0].verdicts
+    assert (gm.n, gm.violations, disk.n, disk.violations) == (6, 0, 6, 6)

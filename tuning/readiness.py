@@ -21,7 +21,7 @@ import numpy as np
 from jdsmc.actuator import LAG_MIN
 from jdsmc.disturbance import plant_at, plant_axes, plant_point
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.margins import sampled_disk_margins
+from jdsmc.margins import sampled_margins
 from jdsmc.montecarlo import ACTUATOR, PLANT, check_key, monte_carlo, seed_indices, seed_keys
 from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_bound
 from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
@@ -162,10 +162,12 @@ def _factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
     return out
 
 
-def _plant_margins(scn: Scenario, law, params, up, ua) -> dict[str, np.ndarray]:
-    """The disk margins of the candidate's loop on each seed's sampled plant and actuator lag."""
-    unc, B = scn.uncertainty, (len(up) if up is not None else len(ua) if ua is not None else 1)
-    alphas = []
+def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.ndarray]:
+    """The margins of the candidate's loop on each of the ``n`` seeds' sampled plant and actuator lag
+    (one plant for all where the scenario samples none)."""
+    unc = scn.uncertainty
+    B = n if up is not None or ua is not None else 1
+    parts = []
     for lo in range(0, B, MARGIN_CHUNK):
         hi = min(lo + MARGIN_CHUNK, B)
         if up is not None:
@@ -176,9 +178,13 @@ def _plant_margins(scn: Scenario, law, params, up, ua) -> dict[str, np.ndarray]:
         if ua is not None and unc.lag_tau is not None:
             l0, l1 = unc.lag_tau
             lag = np.maximum(l0 + (l1 - l0) * ua[lo:hi, 0], LAG_MIN)  # as jdsmc.actuator.actuator_at
-        alphas.append(sampled_disk_margins(law, params, scn.model(), plants, lag, width=law.width)[0])
-    alpha = np.concatenate(alphas)
-    return disk_metrics(alpha if up is not None or ua is not None else np.broadcast_to(alpha[:1], (B,)))
+        parts.append(sampled_margins(law, params, scn.model(), plants, lag, width=law.width))
+    m = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    if B != n:  # one plant for every seed
+        m = {k: np.broadcast_to(v[:1], (n,)) for k, v in m.items()}
+    gm = np.minimum(m["gain_db_upper"], -m["gain_db_lower"])  # the smaller of the two sizes
+    return {**disk_metrics(m["disk_alpha"]), "gain_margin_db": np.where(m["stable"], gm, 0.0),
+            "phase_margin_deg": np.where(m["stable"], m["phase_deg"], 0.0)}
 
 
 def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
@@ -275,7 +281,7 @@ def readiness(
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
             raise Interrupted(f"readiness interrupted in candidate {name!r} ({err}); {len(rows)} candidate(s) finished",
                               partial={"finished": done, "interrupted_in": name}) from None
-        plant = _plant_margins(scn, law, params, up, ua) if any(r.metric in PLANT_METRICS for r in reqs) else None
+        plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
         verdicts = []
         for r in reqs:
             ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
@@ -329,7 +335,7 @@ def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> 
         "| --- | --- | --- | --- |",
     ]
     for r in rep.requirements:
-        bound = "no run diverges" if r.metric == "divergence" else r.text()
+        bound = r.text()
         cmds = "per sampled plant" if r.metric in PLANT_METRICS else ", ".join(r.commands or ("all",))
         lines.append(f"| {r.name} | {bound} | {cmds} | {r.why.replace('|', chr(92) + '|')} |")
     for c in rep.candidates:

@@ -78,7 +78,7 @@ def run(args) -> int:
     print(comparison_markdown(result))
     from tuning.readiness import pass_lines
 
-    best = {n: result.rows[n] for n in ("paper", *result.verdict["per_law"].values())}
+    best = {n: result.rows[n] for n in ("paper", *(v["candidate"] for v in result.verdict["per_law"].values()))}
     cands = {}
     for n, row in best.items():
         law = law_scenario(scn, row["law"]).law if n != "paper" else scn.law
