@@ -26,8 +26,13 @@ def test_notebooks_are_stored_without_outputs():
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 @pytest.mark.slow
 def test_notebook_executes(path, monkeypatch):
+    import jax
+
     monkeypatch.setenv("JDSMC_NB_SMALL", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    if jax.config.jax_compilation_cache_dir:  # the kernel shares the suite's compilation cache (tests/conftest.py)
+        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", jax.config.jax_compilation_cache_dir)
+        monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     nb = nbformat.read(path, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NB_DIR)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
