@@ -366,3 +366,30 @@ def test_two_commands_cannot_collide_in_one_out(small, tmp_path, capsys):
     _one_line_error(["envelope", "--scenario", small, "--grid", "2", "--seeds", "2", "--out", str(out)], capsys,
                     "margins.png belongs to the margins run")
     assert (out / "margins.png").read_bytes() == before
+
+
+def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
+    """A SIGINT that lands in JAX's garbage-collection callback is "ignored" by Python with a traceback;
+    the CLI's hook delivers it to the main thread instead (where the command saves and exits 130)."""
+    import gc
+    import time
+
+    from jdsmc.cli import _interrupt_in_a_callback
+
+    def cb(phase, info):
+        if phase == "start":
+            raise KeyboardInterrupt
+
+    old = sys.unraisablehook
+    sys.unraisablehook = _interrupt_in_a_callback
+    gc.callbacks.append(cb)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            try:
+                gc.collect()
+            finally:
+                gc.callbacks.remove(cb)
+            time.sleep(2.0)  # the interrupt arrives within 0.05 s
+    finally:
+        sys.unraisablehook = old
+    assert "Traceback" not in capsys.readouterr().err

@@ -79,8 +79,24 @@ def _run_distributed(args) -> int:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
+def _interrupt_in_a_callback(unraisable) -> None:
+    """A Ctrl-C that lands inside a callback Python cannot raise from (JAX's garbage-collection
+    callback, say) would be printed as "Exception ignored ... KeyboardInterrupt" with a traceback,
+    and the interrupt lost. Deliver it to the main thread instead, where the command's own Ctrl-C
+    handling saves what it finished and exits 130."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        import _thread
+        import threading
+
+        # from another thread, a moment later: raised here, it would be "ignored" in this hook too
+        threading.Timer(0.05, _thread.interrupt_main).start()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _interrupt_in_a_callback
     enable_compilation_cache()
     try:
         if argv[:1] == ["bench"]:  # its arguments go to the benchmark script as they are
@@ -118,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         from jdsmc.io import release_out_dirs
 
         release_out_dirs()
+        sys.unraisablehook = previous_hook
 
 
 def console() -> None:
