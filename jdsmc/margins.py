@@ -155,17 +155,25 @@ def _minimal(Ak, Bk, Ck, tol=1e-10):
     return Q.T @ Ak @ Q, Q.T @ Bk, Ck @ Q
 
 
+def _minimal_controller64(law: Law, params, model: DiscretePlant, width):
+    """The design model and the law's minimal controller ``(Ak, Bk, Ck, Dk)`` in float64, the
+    switching smooth at ``width`` (default the law's): what :func:`linearize` and
+    :func:`sampled_margins` close their loops with. Call inside ``jax.enable_x64``."""
+    f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
+    model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
+    law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
+    Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
+    Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+    return model64, (Ak, Bk, Ck, Dk)
+
+
 def linearize(law: Law, params, model: DiscretePlant, plant=None, *, width=None, lag_tau=None) -> LinearLoop:
     """The loop of ``(law, params)`` on ``model`` (the controller's design model) closed through
     ``plant`` (default: the model; any plant :func:`jdsmc.truth.true_plant` takes, with a
     first-order actuator lag ``lag_tau`` s as an extra state; the winged-cone vehicle by its
     short-period linearisation), the switching function smooth at ``width`` (default: the law's)."""
     with jax.enable_x64(True):
-        f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
-        model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
-        law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
-        Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
-        Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+        model64, (Ak, Bk, Ck, Dk) = _minimal_controller64(law, params, model, width)
         truth = true_plant(model64 if plant is None else _linear(plant), model64.T, lag_tau)
         if not isinstance(truth, TruePlant):
             raise ConfigError("margins: this plant has no linear truth to analyse")
@@ -399,10 +407,7 @@ def sampled_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None
     """
     with jax.enable_x64(True):
         f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
-        model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
-        law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
-        Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
-        Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+        model64, (Ak, Bk, Ck, Dk) = _minimal_controller64(law, params, model, width)
         B = jax.tree.leaves(plants)[0].shape[0]
         lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
         ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
