@@ -24,7 +24,7 @@ from jdsmc.disturbance import BLOCK, normal_block
 from jdsmc.errors import ConfigError
 from jdsmc.schema import Key, check_fields, positive
 
-__all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "LAG_MIN"]
+__all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "actuator_point", "LAG_MIN"]
 
 #: A sampled lag below this [s] is simulated as this: at T = 5 ms, exp(-T / LAG_MIN) = e^-50, so the
 #: lag state equals the command to float64 precision, while the exact ZOH of the augmented state
@@ -87,7 +87,12 @@ class SensorNoise:
 def sample_actuator(key: jax.Array, act: Actuator, unc) -> Actuator:
     """The true actuator of one seed: ``act`` with its lag and/or rate limit drawn uniformly from
     ``unc.lag_tau`` / ``unc.rate_limit`` (:class:`jdsmc.disturbance.Uncertainty`) where declared."""
-    return actuator_at(act, unc, jax.random.uniform(key, (2,), dtype=jnp.result_type(float)))
+    return actuator_at(act, unc, actuator_point(key))
+
+
+def actuator_point(key: jax.Array) -> jax.Array:
+    """The point ``u`` (2,) of ``[0, 1]^2`` that :func:`sample_actuator` draws from ``key``."""
+    return jax.random.uniform(key, (2,), dtype=jnp.result_type(float))
 
 
 def actuator_at(act: Actuator, unc, u: jax.Array) -> Actuator:

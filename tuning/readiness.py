@@ -18,7 +18,7 @@ import time
 import jax
 import numpy as np
 
-from jdsmc.actuator import LAG_MIN
+from jdsmc.actuator import actuator_at, actuator_point
 from jdsmc.disturbance import plant_at, plant_axes, plant_point
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.margins import sampled_margins
@@ -142,7 +142,7 @@ def _draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarra
         return None, None
     n = len(plant_axes(scn.plant))
     up = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), n))(keys)) if n else None
-    ua = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, ACTUATOR), (2,)))(keys)) if scn.uncertainty.actuator else None
+    ua = np.asarray(jax.vmap(lambda k: actuator_point(jax.random.fold_in(k, ACTUATOR)))(keys)) if scn.uncertainty.actuator else None
     return up, ua
 
 
@@ -175,9 +175,8 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
         else:
             plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
         lag = scn.actuator.lag_tau
-        if ua is not None and unc.lag_tau is not None:
-            l0, l1 = unc.lag_tau
-            lag = np.maximum(l0 + (l1 - l0) * ua[lo:hi, 0], LAG_MIN)  # as jdsmc.actuator.actuator_at
+        if ua is not None and unc.lag_tau is not None:  # each seed's lag, as seed_loop draws it
+            lag = np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, unc, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
         parts.append(sampled_margins(law, params, scn.model(), plants, lag, width=law.width))
     m = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     if B != n:  # one plant for every seed
