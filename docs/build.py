@@ -47,7 +47,7 @@ PAGES = [
     ("CHANGELOG.md", "changelog"),
 ]
 #: The public API: every name in these modules' ``__all__``.
-API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.requirements", "jdsmc.probability", "jdsmc.export", "jdsmc.interop", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
+API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.requirements", "jdsmc.probability", "jdsmc.export", "jdsmc.golden", "jdsmc.interop", "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
 
 
 def slug(text: str) -> str:

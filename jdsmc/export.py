@@ -17,6 +17,17 @@ rounding:
   sent (``jdsmc_applied``), and the law's next step reads it, as in the simulation.
 
 ``jdsmc_step`` returns the law's own output ``u`` (deg), the column ``u`` of ``golden.csv``.
+
+A gain schedule (an envelope tune's ``gains.json``) exports ``jdsmc_step_scheduled(..., q_pa)``
+instead: the knots are constants (in the law's unconstrained space, as :mod:`jdsmc.schedule`
+stores them), and every step interpolates them at the measured dynamic pressure, maps them through
+the law's bijection and prepares the coefficients on the design model, as
+:func:`jdsmc.schedule.schedule_params` and ``Law.prepare`` do. The design model is the scenario's,
+fixed: a scheduled design model needs the exact ZOH of the plant at each operating point, which
+depends on the airspeed as well as on ``Q``, and is not exported (``CExport.design_model``).
+
+The golden vectors (:mod:`jdsmc.golden`) are rounded as C99 rounds, so that the C replays them to
+the last bit where the law has no transcendental function.
 A user's own law has no C form: :func:`export_c` refuses it by name (its step is arbitrary JAX).
 """
 
@@ -33,7 +44,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["export_c", "CExport", "EXPORTABLE", "golden_run", "HEADER", "SOURCE", "GOLDEN"]
+__all__ = ["export_c", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
 
 #: The built-in laws with a C form.
 EXPORTABLE = ("improved", "traditional", "power_rate", "super_twisting", "pid")
@@ -52,6 +63,8 @@ class CExport:
     files: tuple[str, ...]
     golden_steps: int
     limiter: dict
+    golden_rounding: str = ""  # how the golden runs were rounded (jdsmc.golden)
+    schedule: dict | None = None  # a scheduled export: its variable, knots and design model
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self) | {"files": list(self.files)}
@@ -107,15 +120,15 @@ def _smc_step(law) -> str:
     """The SMC step of jdsmc.laws.smc._smc_step, line for line."""
     name = law.name
     if name in ("improved", "traditional"):
-        target = ("    linear = JD_reach0 * s;                                  /* (1 - qT) s */\n"
-                  "    switching = JD_reach1 * jd_sw(s);                       /* eps T sw(s) */\n")
+        target = ("    linear = c->reach0 * s;                                  /* (1 - qT) s */\n"
+                  "    switching = c->reach1 * jd_sw(s);                       /* eps T sw(s) */\n")
     elif name == "power_rate":
-        target = ("    linear = JD_reach0 * s;                                  /* (1 - qT) s */\n"
-                  "    switching = JD_reach1 * jd_power(s, JD_reach2);          /* k T |s|^p sign(s) */\n")
+        target = ("    linear = c->reach0 * s;                                  /* (1 - qT) s */\n"
+                  "    switching = c->reach1 * jd_power(s, c->reach2);          /* k T |s|^p sign(s) */\n")
     else:
-        target = ("    linear = s + JD_reach2 * st->v;                          /* s + T v */\n"
-                  "    switching = JD_reach0 * jd_power(s, (jdsmc_real)0.5);    /* k1 T |s|^(1/2) sign(s) */\n"
-                  "    v_next = st->v - JD_reach1 * jd_sw(s);                   /* v - k2 T sw(s) */\n")
+        target = ("    linear = s + c->reach2 * st->v;                          /* s + T v */\n"
+                  "    switching = c->reach0 * jd_power(s, (jdsmc_real)0.5);    /* k1 T |s|^(1/2) sign(s) */\n"
+                  "    v_next = st->v - c->reach1 * jd_sw(s);                   /* v - k2 T sw(s) */\n")
     cond = law.integral == "conditional"
     aware = law.observer_input == "applied"
     lines = [
@@ -127,24 +140,24 @@ def _smc_step(law) -> str:
     if cond:
         lines.append("    if (JD_LIMITER) e_prev = e_prev * (jdsmc_real)(st->u_applied == st->u_prev);  /* hold theta while the limiter acted */")
     lines += [
-        "    jdsmc_real theta = st->theta + JD_c2T * e_prev;                /* theta(k) = theta(k-1) + c2 T e(k-1) */",
-        "    jdsmc_real s = JD_Ce0 * (r - alpha) + JD_Ce1 * (rd - omega);   /* s(k) = Ce (R - x) + theta */",
+        "    jdsmc_real theta = st->theta + c->c2T * e_prev;                /* theta(k) = theta(k-1) + c2 T e(k-1) */",
+        "    jdsmc_real s = c->Ce0 * (r - alpha) + c->Ce1 * (rd - omega);   /* s(k) = Ce (R - x) + theta */",
         "    s = s + theta;",
         "    jdsmc_real s_pred = st->s_pred;",
     ]
     if aware:
-        lines.append("    if (JD_LIMITER) s_pred = s_pred - JD_CeF * (st->u_applied - st->u_prev);  /* what the limiter took is not disturbance */")
+        lines.append("    if (JD_LIMITER) s_pred = s_pred - c->CeF * (st->u_applied - st->u_prev);  /* what the limiter took is not disturbance */")
     lines += [
-        "    jdsmc_real dhat = st->dhat + st->armed * JD_g_over_CeF * (s_pred - s);  /* dhat(k) (eq. 9) */",
+        "    jdsmc_real dhat = st->dhat + st->armed * c->g_over_CeF * (s_pred - s);  /* dhat(k) (eq. 9) */",
         "    jdsmc_real linear, switching, v_next = st->v;",
         target.rstrip("\n"),
         "    /* u(k) = -dhat + (Ce R1 - Ce G x - (1-qT) s + eps T sw(s) + theta + c2 T e) / CeF (eq. 10) */",
-        "    jdsmc_real acc = (JD_Ce0 * R1_0 + JD_Ce1 * R1_1) - (JD_CeG0 * alpha + JD_CeG1 * omega);",
+        "    jdsmc_real acc = (c->Ce0 * R1_0 + c->Ce1 * R1_1) - (c->CeG0 * alpha + c->CeG1 * omega);",
         "    acc = acc - linear;",
         "    acc = acc + switching;",
         "    acc = acc + theta;",
-        "    acc = acc + JD_c2T * e;",
-        "    jdsmc_real u = -dhat + acc * JD_inv_CeF;",
+        "    acc = acc + c->c2T * e;",
+        "    jdsmc_real u = -dhat + acc * c->inv_CeF;",
         "    st->theta = theta; st->e_prev = e; st->dhat = dhat; st->s_pred = linear - switching;",
         "    st->armed = (jdsmc_real)1; st->v = v_next; st->u_prev = u;",
     ]
@@ -161,31 +174,137 @@ def _pid_step(law) -> str:
         lines.append("    if (JD_LIMITER) inc = inc * (jdsmc_real)(st->u_applied == st->u_prev);  /* conditional integration */")
     lines += [
         "    jdsmc_real integral = st->I + inc;",
-        "    jdsmc_real u = JD_sb_Kp * e + JD_sb_Ki * integral;             /* u = sb (Kp e + Ki I + Kd (rd - omega)) */",
-        "    u = u + JD_sb_Kd * (rd - omega);",
+        "    jdsmc_real u = c->sb_Kp * e + c->sb_Ki * integral;             /* u = sb (Kp e + Ki I + Kd (rd - omega)) */",
+        "    u = u + c->sb_Kd * (rd - omega);",
         "    st->I = integral; st->e_prev = e; st->u_prev = u;",
     ]
     return "\n".join(lines)
 
 
-def _constants(c32: dict, c64: dict, limiter: dict) -> str:
-    rows = ["#ifdef JDSMC_DOUBLE"]
-    rows += [f"#define JD_{k} ({_lit(v, True)})" for k, v in c64.items()]
-    rows += ["#else"]
-    rows += [f"#define JD_{k} ({_lit(v, False)})" for k, v in c32.items()]
-    rows += ["#endif"]
+#: The fields of the coefficient struct ``jd_coef`` (what ``Law.prepare`` hoists out of the step).
+SMC_COEF = ("Ce0", "Ce1", "CeG0", "CeG1", "inv_CeF", "c2T", "g_over_CeF", "CeF", "reach0", "reach1", "reach2")
+PID_COEF = ("sb_Kp", "sb_Ki", "sb_Kd")
+
+
+def _coef_fields(law) -> tuple[str, ...]:
+    return PID_COEF if law.name == "pid" else SMC_COEF
+
+
+def _both(name: str, v64: float, v32: float) -> str:
+    return f"#ifdef JDSMC_DOUBLE\n#define JD_{name} ({_lit(v64, True)})\n#else\n#define JD_{name} ({_lit(v32, False)})\n#endif"
+
+
+def _constants(law, c32: dict, c64: dict, limiter: dict, fixed: bool) -> str:
+    """The step's constants: width, T, the limiter and, for fixed gains, the coefficient struct."""
+    rows = [_both(k, c64[k], c32[k]) for k in ("width", "T")]
     rows.append(f"#define JD_LIMITER {1 if limiter else 0}")
     for name in ("limit", "rate_limit"):
         v = limiter.get(name)
         rows.append(f"#define JD_HAS_{name.upper()} {0 if v is None else 1}")
         if v is not None:
-            rows.append(f"#ifdef JDSMC_DOUBLE\n#define JD_{name} ({_lit(v, True)})\n#else\n#define JD_{name} ({_lit(v, False)})\n#endif")
+            rows.append(_both(name, v, v))
+    fields = _coef_fields(law)
+    rows.append("\n/* the law's step-invariant coefficients (Law.prepare) */\ntypedef struct { jdsmc_real " + ", ".join(fields) + "; } jd_coef;")
+    if fixed:
+        rows.append("#ifdef JDSMC_DOUBLE")
+        rows.append("static const jd_coef JD_COEF = {" + ", ".join(_lit(c64.get(f, 0.0), True) for f in fields) + "};")
+        rows.append("#else")
+        rows.append("static const jd_coef JD_COEF = {" + ", ".join(_lit(c32.get(f, 0.0), False) for f in fields) + "};")
+        rows.append("#endif")
     return "\n".join(rows)
 
 
-def header(law, params) -> str:
+def _forward_c(law, T: float, upper: dict) -> list[str]:
+    """C (double) of :meth:`jdsmc.laws.Law.from_unconstrained`: each parameter from ``z[j]`` (or its pin)."""
+    from jdsmc.laws.base import FLOOR
+
+    L = lambda v: _lit(v, True)  # noqa: E731
+    pinned, out, j = dict(law.fixed), [], 0
+    for p in law.specs:
+        if p.name in pinned:
+            out.append(f"    double {p.name} = {L(pinned[p.name])};  /* pinned by the law */")
+            continue
+        up = upper.get(p.name, p.upper)
+        if up is None:
+            lo = p.lower + FLOOR if p.lower_open else p.lower
+            out.append(f"    double {p.name} = {L(lo)} + jd_softplus(z[{j}]);  /* lower + softplus(z) */")
+        else:
+            sq = f"({L(FLOOR)} + {L(1.0 - 2.0 * FLOOR)} * jd_sigmoid(z[{j}]))"
+            out.append(f"    double {p.name} = {L(p.lower)} + {L(up - p.lower)} * {sq}{' / JD_ST' if p.per_T else ''};"
+                       f"  /* lower + (upper - lower) squash(z){' / T' if p.per_T else ''} */")
+        j += 1
+    return out
+
+
+def _prepare_c(law) -> list[str]:
+    """C (double, then rounded to jdsmc_real) of the law's ``prepare`` on the design model ``JD_SG``, ``JD_SF``."""
+    if law.name == "pid":
+        return ["    double sb = JD_SF1 < 0 ? -1.0 : 1.0;  /* the elevator's sign */",
+                "    c->sb_Kp = (jdsmc_real)(sb * Kp); c->sb_Ki = (jdsmc_real)(sb * Ki); c->sb_Kd = (jdsmc_real)(sb * Kd);"]
+    reach = {"improved": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"), "traditional": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"),
+             "power_rate": ("1.0 - q * JD_ST", "k * JD_ST", "p"), "super_twisting": ("k1 * JD_ST", "k2 * JD_ST", "JD_ST")}[law.name]
+    return [
+        "    double CeF = c1 * JD_SF0 + JD_SF1;                                  /* Ce F, Ce = [c1, 1] */",
+        "    c->Ce0 = (jdsmc_real)c1; c->Ce1 = (jdsmc_real)1; c->CeF = (jdsmc_real)CeF;",
+        "    c->CeG0 = (jdsmc_real)(c1 * JD_SG00 + JD_SG10); c->CeG1 = (jdsmc_real)(c1 * JD_SG01 + JD_SG11);  /* Ce G */",
+        "    c->inv_CeF = (jdsmc_real)(1.0 / CeF); c->c2T = (jdsmc_real)(c2 * JD_ST); c->g_over_CeF = (jdsmc_real)(g / CeF);",
+        f"    c->reach0 = (jdsmc_real)({reach[0]}); c->reach1 = (jdsmc_real)({reach[1]}); c->reach2 = (jdsmc_real)({reach[2]});"
+        "  /* the reaching law's constants */",
+    ]
+
+
+def _schedule_c(law, sched, T, model) -> str:
+    """The knots, the design model and ``jd_schedule(c, q_pa)``: interpolate ``z`` in ln Q (clamped at
+    the end knots), the bijection, ``prepare`` (jdsmc.schedule.schedule_params, Law.prepare). In
+    double in both builds, rounded to ``jdsmc_real`` at the end (docs/export.md: why)."""
+    K, n = np.shape(sched.z)
+    G, F = model
+    L = lambda v: _lit(v, True)  # noqa: E731
+    rows = [f"#define JD_KNOTS {K}", f"#define JD_NFREE {n}", f"#define JD_ST ({L(T)})  /* T, s */",
+            "static const double JD_LQ[JD_KNOTS] = {" + ", ".join(L(v) for v in np.asarray(sched.log_q, float)) + "};  /* ln Q of the knots, ln(Pa) */",
+            "static const double JD_Z[JD_KNOTS][JD_NFREE] = {" + ", ".join(
+                "{" + ", ".join(L(v) for v in row) + "}" for row in np.asarray(sched.z, float)) + "};  /* the law's unconstrained parameters at the knots */"]
+    rows += [f"#define JD_SG{i}{j} ({L(G[i][j])})" for i in range(2) for j in range(2)]
+    rows += [f"#define JD_SF{i} ({L(F[i])})" for i in range(2)]
+    interp = ["    for (j = 0; j < JD_NFREE; j++) z[j] = JD_Z[0][j];  /* one knot: fixed gains */",
+              "    (void)x; (void)i; (void)w; (void)JD_LQ;"] if K == 1 else [
+        "    x = x < JD_LQ[0] ? JD_LQ[0] : (x > JD_LQ[JD_KNOTS - 1] ? JD_LQ[JD_KNOTS - 1] : x);  /* constant beyond the end knots */",
+        "    while (i < JD_KNOTS - 2 && JD_LQ[i + 1] <= x) i++;                 /* the knot interval of x */",
+        "    w = (x - JD_LQ[i]) / (JD_LQ[i + 1] - JD_LQ[i]);",
+        "    for (j = 0; j < JD_NFREE; j++) z[j] = (1.0 - w) * JD_Z[i][j] + w * JD_Z[i + 1][j];",
+    ]
+    body = "\n".join(_forward_c(law, T, dict(sched.upper)))
+    helpers = [h for name, h in (
+        ("jd_softplus", "static double jd_softplus(double v) { double m = v > 0 ? v : 0.0; return m + log1p(exp(-fabs(v))); }"),
+        ("jd_sigmoid", "static double jd_sigmoid(double v) { return 1.0 / (1.0 + exp(-v)); }"),
+    ) if name in body]  # only what the bijection uses (-Werror=unused-function)
+    return "\n".join(rows) + "\n\n" + "\n".join(helpers) + f"""
+
+/* The coefficients at dynamic pressure q_pa (Pa): the schedule read at ln Q, the law's bijection,
+ * then prepare on the design model (jdsmc.schedule.schedule_params, Law.prepare), in double. */
+static void jd_schedule(jd_coef *c, jdsmc_real q_pa) {{
+    double x = log((double)q_pa), w = 0, z[JD_NFREE];
+    int i = 0, j;
+{chr(10).join(interp)}
+{body}
+{chr(10).join(_prepare_c(law))}
+}}
+"""
+
+
+def header(law, params, schedule=None) -> str:
+    sched = schedule is not None
+    what = (f"Gain schedule: {schedule.knots} knots in ln Q; parameters at the knots in gains.json"
+            if sched else "Parameters: " + ", ".join(f"{k} = {v:.9g}" for k, v in law.as_dict(params).items()))
+    step = ("""/* One sample: measured alpha (deg) and omega (deg/s), command r (deg) and its rate rd (deg/s), and the
+ * measured dynamic pressure q_pa (Pa), the schedule's variable. Returns the law's output u (deg); send
+ * jdsmc_applied(s) to the actuator (u after the limiter). */
+jdsmc_real jdsmc_step_scheduled(jdsmc_state *s, jdsmc_real alpha_deg, jdsmc_real omega_dps, jdsmc_real r_deg, jdsmc_real rd_dps,
+                                jdsmc_real q_pa);""" if sched else """/* One sample: measured alpha (deg) and omega (deg/s), command r (deg) and its rate rd (deg/s).
+ * Returns the law's output u (deg); send jdsmc_applied(s) to the actuator (u after the limiter). */
+jdsmc_real jdsmc_step(jdsmc_state *s, jdsmc_real alpha_deg, jdsmc_real omega_dps, jdsmc_real r_deg, jdsmc_real rd_dps);""")
     return f"""/* jdsmc_controller.h: the tuned {law.name} law of jdsmc, exported by `jdsmc export` (docs/export.md).
- * Parameters: {", ".join(f"{k} = {v:.9g}" for k, v in law.as_dict(params).items())}; switching {law.switching}.
+ * {what}; switching {law.switching}.
  * C99, no allocation, math.h only. float by default; compile with -DJDSMC_DOUBLE for double. */
 #ifndef JDSMC_CONTROLLER_H
 #define JDSMC_CONTROLLER_H
@@ -195,6 +314,8 @@ typedef double jdsmc_real;
 #else
 typedef float jdsmc_real;
 #endif
+
+#define JDSMC_SCHEDULED {int(sched)}  /* 1: jdsmc_step_scheduled (a gain schedule in Q), 0: jdsmc_step */
 
 /* Everything the law remembers between samples (fixed size). Initialise with jdsmc_init. */
 typedef struct jdsmc_state {{
@@ -213,9 +334,7 @@ typedef struct jdsmc_state {{
 }} jdsmc_state;
 
 void jdsmc_init(jdsmc_state *s);
-/* One sample: measured alpha (deg) and omega (deg/s), command r (deg) and its rate rd (deg/s).
- * Returns the law's output u (deg); send jdsmc_applied(s) to the actuator (u after the limiter). */
-jdsmc_real jdsmc_step(jdsmc_state *s, jdsmc_real alpha_deg, jdsmc_real omega_dps, jdsmc_real r_deg, jdsmc_real rd_dps);
+{step}
 /* The limiter's output of the last step (equal to the last u when no limiter is exported). */
 jdsmc_real jdsmc_applied(const jdsmc_state *s);
 
@@ -223,18 +342,30 @@ jdsmc_real jdsmc_applied(const jdsmc_state *s);
 """
 
 
-def source(law, params, plant, T, limiter: dict) -> str:
-    """The C source of ``law`` at ``params`` on ``plant``'s design model at ``T`` (module docstring):
-    the model and the coefficients computed once in float64 and once in float32, as JAX does in
-    each precision."""
+def _models(plant, T) -> dict:
+    """The design model ``(G, F)`` as JAX discretises it in float64 and in float32."""
     from jdsmc.plant import discretize
 
+    out = {}
     with jax.enable_x64(True):
-        model = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant), jnp.asarray(T, jnp.float64))
-        c64 = _coefficients(law, params, model, jnp.float64)
-        G, F = np.asarray(model.G, float), np.asarray(model.F, float)
-    model32 = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), plant), jnp.asarray(T, jnp.float32))  # as a float32 run has it
-    c32 = _coefficients(law, params, model32, jnp.float32)
+        m = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant), jnp.asarray(T, jnp.float64))
+        out["float64"] = m
+        m32 = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), plant), jnp.asarray(T, jnp.float32))  # as a float32 run has it
+        out["float32"] = m32
+    return out
+
+
+def source(law, params, plant, T, limiter: dict, schedule=None) -> str:
+    """The C source of ``law`` at ``params`` (or on ``schedule``) on ``plant``'s design model at ``T``
+    (module docstring): the model and the coefficients computed once in float64 and once in
+    float32, as JAX does in each precision."""
+    models = _models(plant, T)
+    c = {}
+    for key, dt in (("float64", jnp.float64), ("float32", jnp.float32)):
+        with jax.enable_x64(key == "float64" or jax.config.jax_enable_x64):
+            c[key] = _coefficients(law, params, models[key], dt)
+    G, F = np.asarray(models["float64"].G, float), np.asarray(models["float64"].F, float)
+    mats = {k: (np.asarray(m.G, float).tolist(), np.asarray(m.F, float).tolist()) for k, m in models.items()}
     step = _pid_step(law) if law.name == "pid" else _smc_step(law)
     smc = law.name != "pid"
     helpers = ""
@@ -249,10 +380,24 @@ static jdsmc_real jd_sw(jdsmc_real s) {{ {_switch(law.switching)} }}
             helpers += f"""/* |s|^p sign(s) (sign switching) or its smooth form s (s^2 + w^2)^((p-1)/2) */
 static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)} }}
 """
+    if schedule is None:
+        sched_c = ""
+        public = """jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {
+    return jd_step(st, &JD_COEF, alpha, omega, r, rd);
+}"""
+    else:
+        sched_c = _schedule_c(law, schedule, T, mats["float64"])
+        public = """jdsmc_real jdsmc_step_scheduled(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd,
+                                jdsmc_real q_pa) {
+    jd_coef c;
+    jd_schedule(&c, q_pa);
+    return jd_step(st, &c, alpha, omega, r, rd);
+}"""
+    what = "Law.prepare's coefficients below are" if schedule is None else "The knots and the model below are"
     return f"""/* jdsmc_controller.c: the tuned {law.name} law (docs/export.md). Generated; do not edit.
  * Design model (exact ZOH at T = {float(T):.9g} s): G = [[{G[0, 0]:.17g}, {G[0, 1]:.17g}], [{G[1, 0]:.17g}, {G[1, 1]:.17g}]],
- * F = [{F[0]:.17g}, {F[1]:.17g}]. The coefficients below are computed from them by jdsmc (Law.prepare)
- * in float32 and in float64, so that this step and the JAX step start from the same numbers. */
+ * F = [{F[0]:.17g}, {F[1]:.17g}]. {what} computed by jdsmc in float32 and in float64,
+ * so that this step and the JAX step start from the same numbers. */
 #include <math.h>
 #include "jdsmc_controller.h"
 
@@ -260,14 +405,20 @@ static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)
 #define JD_FABS fabs
 #define JD_POW pow
 #define JD_TANH tanh
+#define JD_EXP exp
+#define JD_LOG log
+#define JD_LOG1P log1p
 #else
 #define JD_FABS fabsf
 #define JD_POW powf
 #define JD_TANH tanhf
+#define JD_EXP expf
+#define JD_LOG logf
+#define JD_LOG1P log1pf
 #endif
 
-{_constants(c32, c64, limiter)}
-
+{_constants(law, c["float32"], c["float64"], limiter, schedule is None)}
+{sched_c}
 {helpers}
 void jdsmc_init(jdsmc_state *st) {{
     st->started = 0;
@@ -277,7 +428,8 @@ void jdsmc_init(jdsmc_state *st) {{
 
 jdsmc_real jdsmc_applied(const jdsmc_state *st) {{ return st->u_applied; }}
 
-jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
+/* One sample of the law with coefficients c, then the limiter. */
+static jdsmc_real jd_step(jdsmc_state *st, const jd_coef *c, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
     if (!st->started) {{ st->r_prev = r; st->rd_prev = rd; st->started = 1; }}  /* R(-1) := R(0) */
 {step}
     /* the flight software's limiter (jdsmc.actuator.actuate): rate limit, then saturation */
@@ -294,12 +446,15 @@ jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc
     st->r_prev = r; st->rd_prev = rd;
     return u;
 }}
+
+{public}
 """
 
 
 HARNESS_C = r"""/* golden_check.c: replay golden.csv through the exported controller; print the largest |u - u_golden|.
- * cc -std=c99 -O2 golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
+ * cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
  * reads golden_float32.csv (the JAX float32 run); with -DJDSMC_DOUBLE, golden.csv (the float64 run).
+ * A scheduled controller's file has a last column q_pa, its scheduling variable.
  * Exit 1 if a line cannot be read. */
 #include <stdio.h>
 #include <math.h>
@@ -320,11 +475,17 @@ int main(int argc, char **argv) {
     if (!fgets(line, sizeof line, f)) { fclose(f); return 1; }  /* the header */
     jdsmc_init(&s);
     while (fgets(line, sizeof line, f)) {
-        long k; double alpha, omega, r, rd, u;
-        if (sscanf(line, "%ld,%lf,%lf,%lf,%lf,%lf", &k, &alpha, &omega, &r, &rd, &u) != 6) {
+        long k; double alpha, omega, r, rd, u, q = 0.0, uc;
+        int want = 6 + JDSMC_SCHEDULED;
+        if (sscanf(line, "%ld,%lf,%lf,%lf,%lf,%lf,%lf", &k, &alpha, &omega, &r, &rd, &u, &q) != want) {
             fprintf(stderr, "%s: cannot read line %ld\n", path, n + 2); fclose(f); return 1;
         }
-        double uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
+#if JDSMC_SCHEDULED
+        uc = (double)jdsmc_step_scheduled(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd, (jdsmc_real)q);
+#else
+        (void)q;
+        uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
+#endif
         double d = fabs(uc - u);
         if (d > worst) worst = d;
         n++;
@@ -336,25 +497,6 @@ int main(int argc, char **argv) {
 """
 
 
-def golden_run(scn, law, params, *, command: int = 0, dtype=np.float64):
-    """One closed-loop run of the scenario's nominal plant and limiter (no disturbance, no noise: a
-    deterministic reference a target can replay), as :func:`jdsmc.simulate.simulate` computes it with
-    every number in ``dtype`` (float64: the reference; float32: what a float build is checked
-    against). Returns the :class:`~jdsmc.Trajectory` as NumPy arrays."""
-    from jdsmc.plant import discretize
-    from jdsmc.simulate import simulate
-
-    cast = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
-    with jax.enable_x64(bool(dtype == np.float64) or jax.config.jax_enable_x64):
-        plant = cast(scn.plant)
-        model = discretize(plant, jnp.asarray(scn.T, dtype))
-        ref = cast(scn.references())
-        act = cast(dataclasses.replace(scn.actuator, lag_tau=None, effectiveness=None, delay_samples=0))
-        tr = simulate(model, cast(params), r=ref.r[command], rd=ref.rd[command], x0=jnp.asarray(scn.x0, dtype), law=law,
-                      plant=plant, actuator=act)
-        return jax.tree.map(lambda a: np.asarray(a), tr)
-
-
 def _write(path: Path, text: str) -> None:
     """One file, written beside and then moved into place (:func:`jdsmc.io.atomic_path`: inside a
     command's ``--out`` it is recorded in the manifest)."""
@@ -364,20 +506,23 @@ def _write(path: Path, text: str) -> None:
         f.write(text)
 
 
-def write_golden(path, tr) -> None:
-    """``k, alpha, omega, r, rd, u`` of a trajectory, every number as its shortest exact decimal."""
+def write_golden(path, cols: dict) -> None:
+    """``k, alpha, omega, r, rd, u`` (and ``q_pa`` for a schedule) of a golden run, every number as
+    its shortest exact decimal."""
+    names = ["alpha", "omega", "r", "rd", "u", *(["q_pa"] if "q_pa" in cols else [])]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["k", "alpha", "omega", "r", "rd", "u"])
-    cols = [np.asarray(getattr(tr, c)) for c in ("alpha", "omega", "r", "rd", "u")]
-    for k in range(cols[0].shape[0]):
-        w.writerow([k, *(repr(c[k].item()) for c in cols)])
+    w.writerow(["k", *names])
+    arrays = [np.asarray(cols[c]) for c in names]
+    for k in range(arrays[0].shape[0]):
+        w.writerow([k, *(repr(a[k].item()) for a in arrays)])
     _write(Path(path), buf.getvalue())
 
 
-def export_c(scn, law, params, out_dir, *, golden_command: int = 0) -> CExport:
-    """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv`` and ``golden_check.c`` into
-    ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and limiter.
+def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None) -> CExport:
+    """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv``, ``golden_float32.csv``
+    and ``golden_check.c`` into ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and
+    limiter.
 
     Args:
         scn: the :class:`~jdsmc.Scenario` the parameters were tuned on (design model, T, actuator).
@@ -385,6 +530,8 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0) -> CExport:
         params: the law's parameters (checked against the model).
         out_dir: where to write (created).
         golden_command: which of the scenario's commands the golden run flies.
+        schedule: a :class:`~jdsmc.schedule.GainSchedule` of ``law`` to export instead of ``params``
+            (``jdsmc_step_scheduled``; module docstring).
 
     Returns:
         A :class:`CExport`.
@@ -392,18 +539,23 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0) -> CExport:
     Raises:
         ConfigError: a user's own law (no C form), infeasible parameters.
     """
+    from jdsmc.golden import golden_runs
+
     if law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {law.name!r} has no C form (its step is arbitrary JAX); the built-in laws export:"
                           f" {', '.join(EXPORTABLE)}")
     law.check(params, scn.model())
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
+    runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    _write(out / HEADER, header(law, params))
-    _write(out / SOURCE, source(law, params, scn.plant, scn.T, limiter))
+    _write(out / HEADER, header(law, params, schedule))
+    _write(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule))
     _write(out / HARNESS, HARNESS_C)
-    for name, dtype in ((GOLDEN, np.float64), (GOLDEN32, np.float32)):
-        tr = golden_run(scn, law, params, command=golden_command, dtype=dtype)
-        write_golden(out / name, tr)
+    write_golden(out / GOLDEN, runs["float64"])
+    write_golden(out / GOLDEN32, runs["float32"])
+    sched = None if schedule is None else {
+        "variable": "q_pa", "knots": schedule.knots, "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(schedule.log_q, float))],
+        "design_model": "fixed: the scenario's design model at every Q (a scheduled design model is not exported)"}
     return CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
-                   golden_steps=int(tr.alpha.shape[0]), limiter=limiter)
+                   golden_steps=int(runs["float64"]["u"].shape[0]), limiter=limiter, golden_rounding=how, schedule=sched)

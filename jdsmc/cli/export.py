@@ -11,6 +11,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("export", help="the tuned law as C99 source with golden vectors (docs/export.md)", description=__doc__)
     add_run_options(p, "robust", out_required=False)
     p.add_argument("--out", default="runs/export", help="output directory (default %(default)s)")
+    p.add_argument("--fixed", action="store_true",
+                   help="from an envelope tune's gains.json: export its fixed gains ('tuned') instead of its gain schedule")
     p.set_defaults(run=run)
 
 
@@ -37,12 +39,40 @@ def run(args) -> int:
         return dry_run(scn, out, f"export {scn.law.name} as C99")
     from jdsmc.io import output_dir, write_json
 
+    schedule, note = _schedule(args, scn)
     with output_dir(out, "export", getattr(args, "argv", None)):
-        info = export_c(scn, scn.law, scn.params, out)
-        write_json(out / "export.json", {"scenario": scn.name, **info.to_json()})
+        info = export_c(scn, scn.law, scn.params, out, schedule=schedule)
+        write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"note": note} if note else {})})
     params = ", ".join(f"{k}={v:.6g}" for k, v in info.params.items())
-    print(f"exported {info.law} ({params}; switching {info.switching}) on {scn.name}'s design model"
+    what = f"a {schedule.knots}-knot gain schedule in Q (jdsmc_step_scheduled)" if schedule is not None else f"({params})"
+    print(f"exported {info.law} {what}; switching {info.switching}, on {scn.name}'s design model"
           + (f", limiter {info.limiter}" if info.limiter else ""))
+    if note:
+        print(f"note: {note}")
+    print(f"golden runs: {info.golden_rounding}")
     print(f"wrote {out}/: {', '.join(info.files)}, export.json")
-    print(f"check it: cd {out} && cc -std=c99 -O2 golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
+    print(f"check it: cd {out} && cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
     return 0
+
+
+def _schedule(args, scn):
+    """The gain schedule of ``--from``'s gains.json (an envelope tune's), unless ``--fixed``; and a
+    note when the schedule was tuned with a scheduled design model, which the C does not carry."""
+    import json
+    from pathlib import Path
+
+    from jdsmc.schedule import schedule_from_json
+
+    path = getattr(args, "from_file", None)
+    if not path or args.fixed:
+        return None, None
+    data = json.loads(Path(path).read_text(encoding="utf-8"))  # scenario_from_args has read it already
+    if "schedule" not in data:
+        return None, None
+    sched = schedule_from_json(data["schedule"], scn.law, scn.T, where=f"--from {path}: schedule")
+    env = data.get("envelope")
+    note = None
+    if isinstance(env, dict) and env.get("scheduled_model"):
+        note = ("the schedule was tuned with the design model scheduled too (the plant's model at each operating point);"
+                " the exported controller uses the scenario's design model at every Q (docs/export.md)")
+    return sched, note
