@@ -134,7 +134,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
     # the seeds split over the devices (of every process in a multi-process run), one chunk
     run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731
-    metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh())
+    metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh(), unit="seeds at every point")
     metrics = {k: np.swapaxes(v, 0, 1) for k, v in metrics.items()}
     div = np.swapaxes(np.asarray(diverged, bool), 0, 1)  # (P, S, C)
     out = {"h_km": h_km, "mach": mach, "Q": op.Q, "V": op.V, "n_diverged": div.sum(axis=(1, 2)), "runs": div[0].size,

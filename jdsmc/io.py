@@ -69,8 +69,6 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1][0]}; a file name must not contain a path")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        if _PENDING and str(path.parent.resolve()) in _PENDING:
-            _lock(path.parent)  # the first file of a claimed --out: lock it now (a second run is refused)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)
         os.chmod(tmp, _file_mode())
@@ -104,7 +102,7 @@ def _output_error(path: Path, err: OSError) -> OutputError:
 #: The lock a running command holds on its ``--out`` (:func:`claim_out_dir`).
 LOCK = ".jdsmc.lock"
 _LOCKS: dict[str, int] = {}
-_PENDING: set[str] = set()  # claimed --out directories that do not exist yet
+_CREATED: dict[str, Path] = {}  # claimed --out directories this process created: the topmost directory it made
 #: The keys of the manifests jdsmc wrote before they carried ``written_by``.
 _LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
 
@@ -185,22 +183,48 @@ def check_ownership(out: str | os.PathLike, patterns: Sequence[str], command: st
 def claim_out_dir(out: str | os.PathLike) -> None:
     """Make ``out`` this process's for the run: refuse a directory whose ``manifest.json`` jdsmc
     did not write, and lock it (``.jdsmc.lock``, released when the command ends), so a second jdsmc
-    run into the same ``--out`` is refused with one line instead of replacing the first. A directory
-    that does not exist yet is not created here (a run that fails writes nothing): it is locked by
-    the first file written into it (:func:`atomic_path`), where a second run is refused the same way."""
+    run into the same ``--out`` is refused with one line, before any work, instead of replacing the
+    first. A directory that does not exist yet is created here so that it can be locked at once; if
+    the run writes nothing into it (it fails or is refused), :func:`release_out_dirs` removes it
+    again, with the parents it created, so a run that fails leaves nothing behind."""
     root = Path(out)
     if root.is_dir():
         read_manifest(root)
         _lock(root)
-    else:
-        _PENDING.add(str(root.resolve()))
+        return
+    created = root
+    while not created.parent.exists():
+        created = created.parent
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _output_error(root, err) from None
+    try:
+        _lock(root)
+    except ConfigError:
+        _remove_if_empty(root, created)  # another run holds it (it created it too, or it will clean up)
+        raise
+    _CREATED[str(root.resolve())] = created.resolve()
+
+
+def _remove_if_empty(root: Path, top: Path) -> None:
+    """Remove ``root`` and its parents up to ``top`` while they are empty (what a claim created)."""
+    d = root.resolve()
+    top = top.resolve()
+    while True:
+        try:
+            d.rmdir()  # only an empty directory
+        except OSError:
+            return
+        if d == top or d.parent == d:
+            return
+        d = d.parent
 
 
 def _lock(root: Path) -> None:
     import fcntl
 
     key = str(root.resolve())
-    _PENDING.discard(key)
     if key in _LOCKS:
         return
     try:
@@ -243,7 +267,8 @@ def release_out_dirs() -> None:
         with contextlib.suppress(OSError):
             os.close(fd)
         del _LOCKS[key]
-    _PENDING.clear()
+        if key in _CREATED:  # created by the claim and nothing written into it: leave no trace
+            _remove_if_empty(Path(key), _CREATED.pop(key))
 
 
 atexit.register(release_out_dirs)

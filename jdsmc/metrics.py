@@ -159,6 +159,7 @@ def trajectory_metrics(traj: Trajectory, T, *, steady_start=5.0, u_limit=20.0) -
         "max_rate": jnp.max(adu) / T,
         "overshoot_pct": overshoot,
         "t_settle_final": t_final,
+        "frac_outside": jnp.zeros((), e.dtype) if traj.outside is None else jnp.mean(traj.outside.astype(e.dtype)),
     }
 
 
@@ -223,6 +224,7 @@ class MetricSums(NamedTuple):
     u_prev: jax.Array
     s_prev: jax.Array
     d_prev: jax.Array
+    n_outside: jax.Array  # steps outside the truth's validity range
     diverged: jax.Array
 
 
@@ -289,6 +291,7 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             u_prev=u,
             s_prev=s,
             d_prev=inputs.d,
+            n_outside=a.n_outside + jnp.asarray(out.outside).astype(dtype),
             diverged=out.diverged,
         )
 
@@ -322,6 +325,7 @@ def running_metrics(N: int, T, *, steady_start=5.0, u_limit=20.0):
             "max_rate": a.max_du / T,
             **dict(zip(("overshoot_pct", "t_settle_final"),
                        _step_response(a.alpha_max, a.alpha_min, a.r_final, a.alpha0, settle(a.final_out_k)), strict=True)),
+            "frac_outside": a.n_outside / N,
         }
 
     return acc0, update, finish
@@ -384,12 +388,15 @@ def cvar(x: np.ndarray, alpha: float = 0.9) -> float:
 def summarize(per_run: dict[str, np.ndarray], diverged: np.ndarray) -> dict:
     """Batch statistics over runs (axis 0), divergent runs excluded and counted.
 
-    Returns ``{"n": ..., "n_diverged": ..., "metrics": {name: {mean, std, q05, q50, q95, cvar90,
-    min, max}}}``; a metric with no finite value left has ``None`` statistics.
+    Returns ``{"n": ..., "n_diverged": ..., "n_outside": ..., "metrics": {name: {mean, std, q05, q50,
+    q95, cvar90, min, max}}}``; a metric with no finite value left has ``None`` statistics;
+    ``n_outside`` counts the runs with ``frac_outside > 0`` (outside the truth's validity range).
     """
     diverged = np.asarray(diverged, dtype=bool).reshape(-1)
     ok = ~diverged
     out = {"n": int(diverged.size), "n_diverged": int(diverged.sum()), "metrics": {}}
+    if "frac_outside" in per_run:  # runs that left the truth's validity range (diverged ones included)
+        out["n_outside"] = int(np.sum(np.asarray(per_run["frac_outside"], dtype=float).reshape(-1) > 0))
     for name, values in per_run.items():
         v = np.asarray(values, dtype=float).reshape(-1)[ok]
         n_nonfinite = int(np.sum(~np.isfinite(v)))

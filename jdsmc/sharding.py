@@ -97,7 +97,7 @@ def per_device(fn, mesh: Mesh | None):
     return wrapped
 
 
-def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, progress=None, min_size: int = 1):
+def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, progress=None, min_size: int = 1, unit: str = "seeds"):
     """``fn`` over ``items`` (a NumPy array, leading axis = seeds or candidates) in fixed-size
     chunks: one compilation, bounded memory. Each chunk is padded (with its first item) to
     :func:`round_up` ``(min(chunk, max(len(items), min_size)))`` so every item runs in a full SIMD
@@ -105,7 +105,8 @@ def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, 
     (``min_size``: calls with fewer items share one program of that size). Returns ``fn``'s output
     pytree as NumPy arrays concatenated along the leading axis. ``progress(done, total)`` is called
     after each chunk. Ctrl-C raises :class:`jdsmc.errors.Interrupted` whose ``partial`` is
-    ``(items_done, outputs_of_those_items)`` (``None`` outputs before the first chunk ends).
+    ``(items_done, outputs_of_those_items)`` (``None`` outputs before the first chunk ends), and
+    its message names the ``unit`` of the items ("seeds", "candidates", ...).
     """
     items = np.asarray(items)
     n = items.shape[0]
@@ -125,5 +126,5 @@ def map_chunks(fn, items, chunk: int, *, mesh: Mesh | None, lanes: int = LANES, 
                 progress(done, n)
     except KeyboardInterrupt:  # the finished chunks go with the interrupt: (items done, their outputs)
         joined = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts) if parts else None
-        raise Interrupted(f"interrupted after {done} of {n}", partial=(done, joined)) from None
+        raise Interrupted(f"interrupted after {done} of {n} {unit}", partial=(done, joined)) from None
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)

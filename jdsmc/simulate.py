@@ -89,6 +89,7 @@ class StepOutput(NamedTuple):
     e: jax.Array  # r - alpha (true, not measured)
     diverged: jax.Array
     aux: Any = None  # the truth's extra outputs (jdsmc.truth: None, or {name: value}, e.g. V, gamma, h of a vehicle)
+    outside: Any = False  # the truth is outside its model's validity range at this step (False for a plant without one)
 
 
 def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInputs):
@@ -107,6 +108,10 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
     z_next = params.plant.advance(carry.z, u_in, inputs.d)
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(v) for v in z_next])
     diverged = carry.diverged | ~finite | (jnp.abs(z_next[0]) > params.div_limit)
+    inside = getattr(params.plant, "inside", None)  # a vehicle's validity range (jdsmc.plants.Plant.VALIDITY)
+    outside = jnp.zeros((), bool) if inside is None else ~inside(carry.z)
+    if inside is not None and params.plant.outside_diverges:  # [plant] outside = "diverge"
+        diverged = diverged | ~inside(z_next)
     z_next = tuple(jnp.where(diverged, zc, zn) for zc, zn in zip(carry.z, z_next, strict=True))
     out = StepOutput(
         alpha=x[0],
@@ -118,6 +123,7 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
         theta=sig.theta,
         e=inputs.R[0] - x[0],
         diverged=diverged,
+        outside=outside,
         aux=params.plant.observe(carry.z),
     )
     return Carry(z=z_next, ctrl=ctrl, R_prev=tuple(inputs.R), u_prev=u_app, diverged=diverged, delay=delay), out
@@ -149,6 +155,7 @@ class Trajectory(NamedTuple):
     gamma: jax.Array | None = None
     h: jax.Array | None = None
     columns: dict | None = None
+    outside: jax.Array | None = None  # (N,) bool: outside the truth's validity range; None for a plant without one
 
 
 def varying(params: LoopParams) -> bool:
@@ -212,6 +219,7 @@ def rollout(law: Law, params: LoopParams, x0: jax.Array, r, rd, d, noise) -> Tra
         e=out.e,
         diverged=last.diverged,
         **_columns(out.aux),
+        outside=out.outside if hasattr(params.plant, "inside") else None,
     )
 
 

@@ -393,3 +393,46 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
     finally:
         sys.unraisablehook = old
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_ctrl_c_in_the_time_domain_margins_keeps_the_linear_margins(small, tmp_path, capsys, monkeypatch):
+    """issue 35: margins on Ctrl-C said 'interrupted after 0 of 4 seeds' and kept nothing although
+    its linear margins were done."""
+    import tuning.margin
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tuning.margin, "time_domain_margins", interrupted)
+    out = tmp_path / "m"
+    assert main(["margins", "--scenario", small, "--seeds", "2", "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert "during the time-domain margins" in err and "linear margins were done" in err and "partial.json" in err and "Traceback" not in err
+    part = json.loads((out / "partial.json").read_text())
+    assert part["command"] == "margins" and part["finished"]["linear"]["stable"] is True
+    assert part["finished"]["linear"]["gain_db"]["upper"] > 0 and part["finished"]["linear"]["phase_deg"] > 0
+
+
+def test_ctrl_c_while_judging_says_how_to_resume_and_after_the_files_says_nothing_is_lost(small, tmp_path, capsys, monkeypatch):
+    """issue 35: an interrupt after the tuning steps gave no resume line, and one after every file
+    was written exited 130 as if the run had failed."""
+    import sys
+
+    import tuning.pipeline
+    import tuning.readiness  # noqa: F401  (the module; tuning.readiness the attribute is its function)
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    out = tmp_path / "t"
+    argv = ["tune", "--scenario", small, "--steps", "3", "--no-baselines", "--no-margin", "--out", str(out)]
+    monkeypatch.setattr(tuning.pipeline, "heldout_report", interrupted)
+    assert main(argv) == 130
+    err = capsys.readouterr().err
+    assert "while judging the tuned gains" in err and "continue with:" in err and "--resume" in err and not (out / "gains.json").exists()
+    monkeypatch.undo()
+    monkeypatch.setattr(sys.modules["tuning.readiness"], "pass_lines", interrupted)
+    assert main([*argv, "--resume"]) == 130  # resumes at the saved last step, judges, writes; then Ctrl-C in the summary
+    err = capsys.readouterr().err
+    assert "after the run finished: every file is written" in err and (out / "gains.json").is_file()
+    assert json.loads((out / "gains.json").read_text())["tuned"]

@@ -177,3 +177,22 @@ def test_the_built_in_missile_scenarios_run_every_law(tmp_path):
     header = (out / "trajectory_step5.csv").read_text().splitlines()[0]
     assert header.split(",")[-1] == "mach"
     assert json.loads((out / "metrics.json").read_text())["scenario"] == "missile"
+
+
+def test_the_missile_says_when_a_run_leaves_its_fits():
+    """issue 35: |alpha| <= 20 deg and Mach in [1.5, 5] (the fits' range), checked per step."""
+    import numpy as np
+
+    import jdsmc
+    from jdsmc.plants.missile import missile
+
+    truth = missile(alpha_trim_deg=10.0, mach=3.0).truth_at(0.005)
+    inside = lambda a, q, m: bool(truth.inside((a, q, m)))  # noqa: E731  (deviations from trim and from mach0)
+    assert inside(9.9, 0.0, 0.0) and not inside(10.1, 0.0, 0.0) and inside(-29.9, 0.0, 0.0) and not inside(-30.1, 0.0, 0.0)
+    assert inside(0.0, 0.0, 1.99) and not inside(0.0, 0.0, 2.01) and not inside(0.0, 0.0, -1.51)
+    scn = jdsmc.load_scenario("missile").replace(horizon=0.05, steady_start=0.02, x0=(-30.0, 0.0))
+    for _, tr, m in jdsmc.run_seed(scn, seed=0, nominal=True):
+        assert bool(np.asarray(tr.outside)[0]) and float(m["frac_outside"]) > 0
+    scn = jdsmc.load_scenario("missile").replace(horizon=0.05, steady_start=0.02)
+    for _, tr, m in jdsmc.run_seed(scn, seed=0, nominal=True):
+        assert not np.any(np.asarray(tr.outside)) and float(m["frac_outside"]) == 0.0

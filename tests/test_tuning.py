@@ -294,3 +294,21 @@ def test_typed_results_read_as_their_json():
     assert "wall_s" not in w and dataclasses.replace(w, wall_s=1.0)["wall_s"] == 1.0  # an optional key appears once set
     with pytest.raises(dataclasses.FrozenInstanceError):
         w.worst = {}
+
+
+def test_a_checkpoint_is_compared_in_one_normal_form_and_names_each_difference(tmp_path):
+    """issue 35: settings holding a tuple (the envelope tune's grid) were refused on every resume
+    with an empty list of differences; now both sides are compared as the checkpoint stores them."""
+    import optax
+
+    import tuning.optimize as opt
+    from jdsmc import ConfigError
+
+    z = np.zeros(3)
+    opt_state = optax.adam(1e-2).init(jnp.asarray(z))
+    meta = {"grid": (2, 3), "steps": 12, "point": {"h_km": (20.0, 30.0)}}
+    path = tmp_path / "checkpoint_fixed.npz"
+    opt._save(path, z, opt_state, 0, [], None, meta)
+    opt._load(path, z, opt_state, dict(meta))  # the same settings, tuples and all: accepted
+    with pytest.raises(ConfigError, match=r"other settings \(point.h_km: \[20.0, 30.0\] in the checkpoint, \[20.0, 31.0\] now\)"):
+        opt._load(path, z, opt_state, {**meta, "point": {"h_km": (20.0, 31.0)}})

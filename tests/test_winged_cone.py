@@ -284,6 +284,7 @@ def _toml(tmp_path, plant: str, extra: str = "") -> str:
         ('kind = "winged-cone"\nV_fps = 3000.0', "", "winged-cone: "),
         ('kind = "pitch"\nh_ft = 1.0', "", "plant.h_ft is only for kind = 'winged-cone'"),
         ('kind = "winged-cone"\ncma = -0.2', "", "plant.cma is only for kind = 'pitch'"),
+        ('kind = "winged-cone"\noutside = "ignore"', "", "plant.outside"),
         ('kind = "winged-cone"\ntruth = "linaer"', "", "did you mean 'linear'"),
     ],
 )
@@ -308,3 +309,46 @@ def test_simulate_cli_writes_flight_path_columns(tmp_path, capsys):
     header = (out / "trajectory_step.csv").read_text().splitlines()[0].split(",")
     assert header[-3:] == ["V", "gamma", "h"] and header[4:6] == ["alpha", "omega"]
     assert json.loads((out / "metrics.json").read_text())["metrics"]["step"]["diverged"] is False
+
+
+def _validity_toml(tmp_path, outside: str, x0=(-3.0, 0.0)) -> str:
+    p = tmp_path / f"wc-{outside}.toml"
+    p.write_text(f'T = 0.005\nhorizon = 3.0\nsteady_start = 2.0\nx0 = [{x0[0]}, {x0[1]}]\n[plant]\nkind = "winged-cone"\noutside = "{outside}"\n'
+                 '[[command]]\nkind = "step"\namplitude = 40.0\nprefilter = true\nlabel = "big"\n'
+                 '[[command]]\nkind = "step"\namplitude = 1.0\nprefilter = true\nlabel = "small"\n'
+                 '[gains]\nc1 = 5.0\nc2 = 1.0\nq = 2.0\neps = 1.0\ng = 0.95\n')
+    return str(p)
+
+
+def test_a_run_beyond_the_fits_is_flagged_per_seed_or_counted_as_diverged(tmp_path, capsys):
+    """issue 35: a 40 deg prefiltered step takes the vehicle far beyond the fits' |alpha| <= 10 deg;
+    the run says so (metrics, summaries, a line on screen), or with outside = "diverge" it diverges."""
+    out = tmp_path / "flag"
+    assert main(["simulate", "--scenario", _validity_toml(tmp_path, "flag"), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert m["big"]["frac_outside"] > 0.3 and m["small"]["frac_outside"] == 0.0
+    assert m["big"]["diverged"] is False
+    assert "OUTSIDE its validity range" in text and "note: big left the range where the winged-cone model holds (|alpha| <= 10 deg" in text
+    alpha = np.loadtxt(out / "trajectory_big.csv", delimiter=",", skiprows=1)[:, 4]
+    trim = math.degrees(float(wc.trim(wc.V_FPS, wc.H_FT).alpha))
+    inside = np.abs(alpha + trim) <= 10.0
+    assert m["big"]["frac_outside"] == pytest.approx(np.mean(~inside), abs=1e-12)  # the flag is the fits' range, step by step
+    mc = tmp_path / "mc"
+    assert main(["montecarlo", "--scenario", _validity_toml(tmp_path, "flag"), "--seeds", "3", "--out", str(mc)]) == 0
+    summary = json.loads((mc / "summary.json").read_text())["summary"]
+    assert summary["big"]["n_outside"] == 3 and summary["small"]["n_outside"] == 0
+    assert "3 of 3 seeds of big left the range" in capsys.readouterr().out
+    assert main(["simulate", "--scenario", _validity_toml(tmp_path, "diverge"), "--out", str(tmp_path / "div")]) == 0
+    m = json.loads((tmp_path / "div" / "metrics.json").read_text())["metrics"]
+    assert m["big"]["diverged"] is True and m["small"]["diverged"] is False
+
+
+def test_a_run_that_starts_beyond_the_fits_is_flagged_from_its_first_step():
+    scn = jdsmc.load_scenario("winged-cone").replace(horizon=0.05, steady_start=0.02, x0=(-80.0, 500.0))
+    runs = jdsmc.run_seed(scn, seed=0, nominal=True)
+    for _, tr, m in runs:
+        assert bool(np.asarray(tr.outside)[0]) and float(m["frac_outside"]) > 0
+    lin = jdsmc.load_scenario("robust").replace(horizon=0.05, steady_start=0.02, x0=(-80.0, 500.0))
+    for _, tr, m in jdsmc.run_seed(lin, seed=0, nominal=True):
+        assert tr.outside is None and float(m["frac_outside"]) == 0.0  # a linear plant holds everywhere

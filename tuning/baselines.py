@@ -55,7 +55,7 @@ def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int 
     upper = tuning_bounds(law, scn.tuning.g_max)
     full = lambda row: law.params(**dict(zip(law.free_names, row, strict=True)))  # noqa: E731
     Z = np.stack([np.asarray(law.to_unconstrained(full(row), scn.T, upper)) for row in samples])
-    costs = map_chunks(lambda zb: f(zb), Z, batch, mesh=None, lanes=1)
+    costs = map_chunks(lambda zb: f(zb), Z, batch, mesh=None, lanes=1, unit="candidate gains")
     costs = np.where(np.isfinite(costs), costs, np.inf)
     hist = list(np.minimum.accumulate([costs[i : i + batch].min() for i in range(0, budget, batch)]))
     i = int(np.argmin(costs))

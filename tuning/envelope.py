@@ -126,7 +126,7 @@ def envelope_costs(key, scn: Scenario, params, pts: Points, seeds, *, law: Law |
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
     dtype = exp.r.dtype
     run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, scheduled=scheduled)  # noqa: E731
-    return map_chunks(run, seed_indices(seeds), chunk, mesh=None)
+    return map_chunks(run, seed_indices(seeds), chunk, mesh=None, unit="seeds at every point")
 
 
 @dataclasses.dataclass

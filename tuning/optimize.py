@@ -350,9 +350,10 @@ def _load(path: Path, z_template, opt_state_template, meta: dict, V_template=Non
         z, step = np.asarray(data["z"], dtype=float), int(data["step"])
     except Exception as err:  # zip, npy, json and missing-key errors all mean the same to the user
         raise ConfigError(f"{unreadable} ({type(err).__name__}: {err}){fix}") from None
-    if saved != meta:
-        # compared as the checkpoint stores them (JSON: a tuple now is a list there)
-        diff = _differences(saved, json.loads(json.dumps(to_jsonable(meta))))
+    # one normal form for both sides: the checkpoint's JSON (a tuple now is a list there); comparing
+    # the raw settings instead refused every resume whose settings hold a tuple, naming no difference
+    diff = _differences(saved, json.loads(json.dumps(to_jsonable(meta))))
+    if diff:
         raise ConfigError(
             f"checkpoint {path} was made with other settings ({'; '.join(diff)});"
             " rerun with the same settings, or delete it / use another --out to start afresh"

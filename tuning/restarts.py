@@ -27,7 +27,7 @@ def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple
         return restart_points(scn, init, M, t.seed), 0
     Z = restart_points(scn, init, pool + 1, t.seed)
     f = batched_objective(key, scn, train) if f is None else f
-    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1)
+    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
     return np.concatenate([Z[:1], Z[1:][best]]), pool
 
@@ -37,7 +37,7 @@ def weight_starts(key, scn: Scenario, weights, train, pool: int) -> np.ndarray:
     Z = restart_points(scn, scn.params, pool + 1, scn.tuning.seed)
     if pool == 0:
         return np.repeat(Z[:1], len(weights), axis=0)
-    terms = map_chunks(batched_terms(key, scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1)
+    terms = map_chunks(batched_terms(key, scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
     base = objective(scn)
     best = []
     for w in weights:

@@ -270,7 +270,7 @@ def worst_case(
             # fewer than 64 points padded to 8, 16 or 32: the ascent's ends, the vertices, the grid,
             # the slice and the samples share a few compiled programs instead of one per size
             bucket = 1 << max(3, (len(V) - 1).bit_length())
-            return map_chunks(lambda Vb: f(Vb, params), np.asarray(V, dtype), 64, mesh=None, lanes=1, min_size=bucket)
+            return map_chunks(lambda Vb: f(Vb, params), np.asarray(V, dtype), 64, mesh=None, lanes=1, min_size=bucket, unit="candidate plants")
 
         return run
 

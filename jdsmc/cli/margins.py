@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, int_at_least, scenario_from_args
+from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, int_at_least, saving_partial, scenario_from_args
 
 __all__ = ["add_parser", "run", "summary"]
 
@@ -69,8 +69,24 @@ def run(args) -> int:
     from tuning.margins import loop_of, margins
 
     t0 = time.perf_counter()
-    m = margins(scn, plant=args.plant, time_domain=args.seeds > 0, seeds=max(args.seeds, 1))
-    if m.time_domain is not None:
+    m = margins(scn, plant=args.plant)  # the linear margins: seconds
+    if args.seeds:  # the time-domain margins: minutes; a Ctrl-C there keeps the linear ones
+        import dataclasses
+
+        import numpy as np
+
+        from jdsmc.errors import Interrupted
+        from tuning.margin import time_domain_margins
+
+        t = scn.tuning
+        with saving_partial(out, "margins", getattr(args, "argv", None)):
+            try:
+                td = time_domain_margins(scn.key(t.seed), scn, scn.law, scn.params, t.heldout_start + np.arange(args.seeds))
+            except KeyboardInterrupt as err:
+                done = f" ({err})" if str(err) else ""
+                raise Interrupted(f"interrupted during the time-domain margins{done}; the linear margins were done",
+                                  partial={"linear": m.to_json()}) from None
+        m = dataclasses.replace(m, time_domain=td)
         m.time_domain["seeds"] = args.seeds
     loop = loop_of(scn, scn.law, scn.params, width=m.width, plant=args.plant)
     params = scn.law.as_dict(scn.params)

@@ -55,8 +55,13 @@ def run(args) -> int:
                 f"  {label:5s} IAE {float(m['iae']):8.4f} deg s  steady rms(e) {float(m['rms_e_steady']):.4f} deg"
                 f"  TV(u)/s {float(m['tv_u_per_s']):8.3f} deg/s  max|u| {float(m['max_u']):7.3f} deg"
                 + ("  DIVERGED" if m["diverged"] else "")
+                + (f"  OUTSIDE its validity range {100 * float(m['frac_outside']):.0f} % of steps" if float(m.get("frac_outside", 0)) > 0 else "")
             )
         write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seed": args.seed,
                                           "sampled": args.sampled, "metrics": metrics})
+        from jdsmc.plants.base import outside_note
+
+        if note := outside_note(scn.plant, [lab for lab, m in metrics.items() if float(m.get("frac_outside", 0)) > 0]):
+            print(note)
         print(f"wrote {out}/: trajectory_*.csv, metrics.json, response_*.png")
     return 0

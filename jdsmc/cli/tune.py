@@ -165,6 +165,9 @@ def run(args) -> int:
                                   baselines=not args.no_baselines, lag_margin=not args.no_margin)
         except tuning.TuneInterrupted as err:
             raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
+        except KeyboardInterrupt as err:  # after the steps, while judging: the final checkpoint is saved
+            raise tuning.TuneInterrupted(f"interrupted while judging the tuned gains ({err or 'Ctrl-C'}); the tune's steps are"
+                                         f" done and checkpointed: continue with: {resume_command(args)}") from None
         for note in run_.notes:
             print(f"note: {note}")
         res, cands, report, tune_s, wall = run_.result, run_.candidates, run_.report, run_.tune_s, run_.wall_s
@@ -174,27 +177,33 @@ def run(args) -> int:
         save(cost_figure(hist), out / "cost.png")
         save(responses_figure(scn, {"paper": cands["paper"], "tuned": res.params}), out / "responses.png")
         save(heldout_histogram(report, list(cands)), out / "heldout_hist.png")
-    print(f"scenario {scn.name}: law {law.name}, {res.steps} steps on {t.train_seeds} training seeds in {tune_s:.1f} s"
-          f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
-    if res.restarts:
-        print(_restarts_line(res, t))
-    print(_table(report, list(cands)))
-    print(_margins_note(report, scn))
-    paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
-    print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
-    for name in ("tuned", "paper"):
-        w = report["candidates"][name].get("worst_case")
-        if w is not None:
-            m = report["candidates"][name]["heldout/sign"]["cost_mean"]
-            print(f"{name}: worst case over U ({w['random_parts'].split(' (')[0]}) {w['worst']['cost_sign']:.4f} at "
-                  + ", ".join(f"{k} {v:.3g}" for k, v in w["worst"]["point"].items()) + f"; held-out mean {m:.4f}")
-    wide = report["candidates"]["tuned"]["heldout/sign"].get("lag_range_x1.5")
-    if wide is not None:
-        print(f"tuned at 1.5x the declared lag range ({1e3 * wide['lag_tau'][0]:g}-{1e3 * wide['lag_tau'][1]:g} ms), held-out seeds:"
-              f" {wide['n_diverged']} diverged, IAE " + ", ".join(f"{k} {v:.4f}" for k, v in wide["iae"].items()))
-    from tuning.readiness import pass_lines
+    try:  # every file is written: a Ctrl-C from here on loses nothing, and says so
+        print(f"scenario {scn.name}: law {law.name}, {res.steps} steps on {t.train_seeds} training seeds in {tune_s:.1f} s"
+              f" (first step incl. compile {res.compile_s:.1f} s); held-out: {t.heldout_seeds} seeds; total {wall:.1f} s")
+        if res.restarts:
+            print(_restarts_line(res, t))
+        print(_table(report, list(cands)))
+        print(_margins_note(report, scn))
+        paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
+        print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
+        for name in ("tuned", "paper"):
+            w = report["candidates"][name].get("worst_case")
+            if w is not None:
+                m = report["candidates"][name]["heldout/sign"]["cost_mean"]
+                print(f"{name}: worst case over U ({w['random_parts'].split(' (')[0]}) {w['worst']['cost_sign']:.4f} at "
+                      + ", ".join(f"{k} {v:.3g}" for k, v in w["worst"]["point"].items()) + f"; held-out mean {m:.4f}")
+        wide = report["candidates"]["tuned"]["heldout/sign"].get("lag_range_x1.5")
+        if wide is not None:
+            print(f"tuned at 1.5x the declared lag range ({1e3 * wide['lag_tau'][0]:g}-{1e3 * wide['lag_tau'][1]:g} ms), held-out seeds:"
+                  f" {wide['n_diverged']} diverged, IAE " + ", ".join(f"{k} {v:.4f}" for k, v in wide["iae"].items()))
+        from tuning.readiness import pass_lines
 
-    for line in pass_lines(scn.key(), scn, {"tuned": cands["tuned"], "paper": cands["paper"]}):
-        print(line)
-    print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
+        for line in pass_lines(scn.key(), scn, {"tuned": cands["tuned"], "paper": cands["paper"]}):
+            print(line)
+        print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
+    except KeyboardInterrupt:
+        from jdsmc.errors import Interrupted
+
+        raise Interrupted(f"interrupted after the run finished: every file is written in {out}/ (gains.json, ...); only the rest"
+                          " of this summary was not printed") from None
     return 0

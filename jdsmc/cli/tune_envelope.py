@@ -37,7 +37,11 @@ def run_tune(args, scn) -> int:
             raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
         tune_s = time.perf_counter() - t0
         cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
-        report = te.envelope_report(scn.key(t.seed), scn, cands)
+        try:
+            report = te.envelope_report(scn.key(t.seed), scn, cands)
+        except KeyboardInterrupt as err:  # the three phases are done and checkpointed: resuming goes straight here
+            raise TuneInterrupted(f"interrupted while judging on the held-out points ({err or 'Ctrl-C'}); the tune's phases are"
+                                  f" done and checkpointed: continue with: {resume_command(args)}") from None
         wall = time.perf_counter() - t0
         law = scn.law
         hist = [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),

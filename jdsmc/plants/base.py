@@ -46,6 +46,30 @@ __all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "HALF_WID
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
 
 
+#: What a run does when its truth leaves the range where the plant's model holds
+#: (:attr:`Plant.VALIDITY`): ``flag`` it (``frac_outside`` > 0 in its metrics, ``n_outside`` in
+#: summaries, a line on screen), or count it as ``diverge`` d from that step on.
+OUTSIDE = ("flag", "diverge")
+
+
+def check_outside(v) -> None:
+    if v not in OUTSIDE:
+        raise ConfigError(f"plant.outside = {v!r}: must be one of {', '.join(OUTSIDE)} (what a run beyond the model's validity range is)")
+
+
+def outside_note(plant, labels) -> str | None:
+    """The screen line for runs (``labels``: which) that left ``plant``'s validity range, or ``None``."""
+    if not labels:
+        return None
+    return (f"note: {', '.join(labels)} left the range where the {type(plant).kind} model holds ({type(plant).VALIDITY}):"
+            " those results are extrapolated; [plant] outside = \"diverge\" counts such runs as diverged")
+
+
+def outside_key() -> Key:
+    """The ``[plant] outside`` key of a plant with a validity range."""
+    return Key("str", "what a run that leaves the model's validity range is: flagged, or counted as diverged", None, "flag", OUTSIDE)
+
+
 class Factor(NamedTuple):
     """One uncertainty factor of a plant: its ``[uncertainty]`` key and what it multiplies."""
 
@@ -132,6 +156,10 @@ class Plant:
     kind: ClassVar[str] = ""
     FACTORS: ClassVar[tuple[Factor, ...]] = ()
     COLUMNS: ClassVar[tuple[tuple[str, str], ...]] = ()
+    #: Where the truth's model holds, in words ("" = everywhere, as for a linear plant). A plant with
+    #: a range gives its truth ``inside(z) -> bool`` (checked at every step by the simulator) and a
+    #: static ``outside_diverges`` (its ``[plant] outside`` choice, :data:`OUTSIDE`).
+    VALIDITY: ClassVar[str] = ""
     SCHEDULING: ClassVar[tuple[str, ...]] = ()
 
     # --- declarations read by the scenario schema ----------------------------------------------

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from jdsmc.errors import ConfigError
 from jdsmc.plants import Factor, Plant, register, rk4_held
+from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
 from jdsmc.vehicles import missile as ms
 
@@ -38,6 +39,7 @@ KEYS = {
     "mach0": Key("float", f"in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the truth's initial Mach; default: mach)",
                  lambda v: ms.MACH_RANGE[0] <= v <= ms.MACH_RANGE[1], None),
     "mach_dynamics": Key("bool", "true: the truth coasts (Mdot = K_a M^2 C_x); false: Mach held", None, False),
+    "outside": outside_key(),
     "truth": Key("str", "", None, "nonlinear", TRUTHS),
     "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
 }
@@ -60,6 +62,7 @@ class MissilePlant(Plant):
     )
     COLUMNS = (("mach", "-"),)
     SCHEDULING = ("mach", "alpha")
+    VALIDITY = f"|alpha| <= {ms.ALPHA_RANGE_DEG:g} deg and Mach in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the aerodynamic fits)"
 
     trim: ms.Trim
     vehicle: ms.Missile
@@ -67,6 +70,7 @@ class MissilePlant(Plant):
     mach_dynamics: bool = dataclasses.field(default=False, metadata={"static": True})
     truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
+    outside: str = dataclasses.field(default="flag", metadata={"static": True})
 
     @classmethod
     def keys(cls):
@@ -95,7 +99,7 @@ class MissilePlant(Plant):
 
 
 def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_FT, *, mach0: float | None = None,
-            mach_dynamics: bool = False, truth: str = "nonlinear", substeps: int = SUBSTEPS) -> MissilePlant:
+            mach_dynamics: bool = False, truth: str = "nonlinear", substeps: int = SUBSTEPS, outside: str = "flag") -> MissilePlant:
     """The nominal missile trimmed at ``(alpha_trim_deg, mach, h_ft)`` (:func:`jdsmc.vehicles.missile.trim`).
 
     Args:
@@ -106,6 +110,7 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
         mach_dynamics: coast (Mach falls) or hold Mach.
         truth: ``nonlinear`` (RK4) or ``linear`` (the design model's ZOH).
         substeps: RK4 steps per sample.
+        outside: what a run beyond the fits' range is (:data:`jdsmc.plants.base.OUTSIDE`).
 
     Returns:
         A :class:`MissilePlant`.
@@ -117,6 +122,7 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
         raise ConfigError(f"plant.truth = {truth!r}: must be one of {', '.join(TRUTHS)}")
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
         raise ConfigError(f"plant.substeps = {substeps!r}: must be an integer in [1, 64] (RK4 steps per sample)")
+    check_outside(outside)
     if not isinstance(mach_dynamics, bool):
         raise ConfigError(f"plant.mach_dynamics = {mach_dynamics!r}: must be true or false")
     tr = ms.trim(alpha_trim_deg, mach, h_ft)
@@ -124,7 +130,7 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
     dtype = jnp.result_type(float)
     f = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
     return MissilePlant(trim=f(tr), vehicle=f(ms.at_altitude(h_ft)), mach0=jnp.asarray(m0, dtype), mach_dynamics=mach_dynamics,
-                        truth=truth, substeps=substeps)
+                        truth=truth, substeps=substeps, outside=outside)
 
 
 @jax.tree_util.register_dataclass
@@ -141,6 +147,16 @@ class MissileTruth:
     plant: MissilePlant
     T: jax.Array
     inv_tau: jax.Array | None
+
+    @property
+    def outside_diverges(self) -> bool:
+        return self.plant.outside == "diverge"
+
+    def inside(self, z: tuple):
+        """Whether the state is inside the fits' range (:attr:`MissilePlant.VALIDITY`)."""
+        p = self.plant
+        mach = p.mach0 + z[2]
+        return (jnp.abs(p.trim.alpha + z[0]) <= ms.ALPHA_RANGE_DEG) & (mach >= ms.MACH_RANGE[0]) & (mach <= ms.MACH_RANGE[1])
 
     def initial(self, x0) -> tuple:
         zero = jnp.zeros_like(x0[0])

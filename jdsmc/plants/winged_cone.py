@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from jdsmc.errors import ConfigError
 from jdsmc.plants import Factor, Plant, register, rk4_held
+from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
 from jdsmc.vehicles import winged_cone as wc
 
@@ -37,7 +38,10 @@ KEYS = {
     "h_ft": Key("float", "in [0, 300000] ft (the flight condition's altitude; default 110000)", lambda v: 0 <= v <= 300000, 110000.0),
     "truth": Key("str", "", None, "nonlinear", TRUTHS),
     "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
+    "outside": outside_key(),
 }
+#: The curve fits' range (docs/model.md: valid for |alpha| <= 10 deg).
+ALPHA_VALID_DEG = 10.0
 
 _FACTOR_DOCS = {
     "cma": "C_M(alpha), the pitching moment's alpha part",
@@ -69,11 +73,13 @@ class WingedCone(Plant):
     FACTORS = tuple(Factor(f, _FACTOR_DOCS[f]) for f in wc.FACTORS)
     COLUMNS = (("V", "ft/s"), ("gamma", "deg"), ("h", "ft"))
     SCHEDULING = ("V", "h")
+    VALIDITY = f"|alpha| <= {ALPHA_VALID_DEG:g} deg (the aerodynamic curve fits)"
 
     trim: wc.Trim
     vehicle: wc.Vehicle = wc.NOMINAL
     truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
+    outside: str = dataclasses.field(default="flag", metadata={"static": True})
 
     @property
     def A(self) -> jax.Array:
@@ -107,16 +113,20 @@ class WingedCone(Plant):
         return self.replace(truth="linear")
 
 
-def winged_cone(V_fps: float = wc.V_FPS, h_ft: float = wc.H_FT, *, truth: str = "nonlinear", substeps: int = SUBSTEPS) -> WingedCone:
-    """The nominal winged-cone plant trimmed at ``(V_fps, h_ft)`` (:func:`~jdsmc.vehicles.winged_cone.trim`)."""
+def winged_cone(V_fps: float = wc.V_FPS, h_ft: float = wc.H_FT, *, truth: str = "nonlinear", substeps: int = SUBSTEPS,
+                outside: str = "flag") -> WingedCone:
+    """The nominal winged-cone plant trimmed at ``(V_fps, h_ft)`` (:func:`~jdsmc.vehicles.winged_cone.trim`);
+    ``outside``: what a run beyond the fits' range is (:data:`jdsmc.plants.base.OUTSIDE`)."""
     if truth not in TRUTHS:
         raise ConfigError(f"plant.truth = {truth!r}: must be one of {', '.join(TRUTHS)}")
+    check_outside(outside)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
         raise ConfigError(f"plant.substeps = {substeps!r}: must be an integer in [1, 64] (RK4 steps per sample)")
     tr = wc.trim(V_fps, h_ft)
     dtype = jnp.result_type(float)
     tr = jax.tree.map(lambda a: jnp.asarray(a, dtype), tr)
-    return WingedCone(trim=tr, vehicle=jax.tree.map(lambda a: jnp.asarray(a, dtype), wc.NOMINAL), truth=truth, substeps=substeps)
+    return WingedCone(trim=tr, vehicle=jax.tree.map(lambda a: jnp.asarray(a, dtype), wc.NOMINAL), truth=truth, substeps=substeps,
+                      outside=outside)
 
 
 @jax.tree_util.register_dataclass
@@ -141,6 +151,11 @@ class VehicleTruth:
     T: jax.Array
     inv_tau: jax.Array | None  # 1 / actuator lag [1/s], None: no lag
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
+    outside_diverges: bool = dataclasses.field(default=False, metadata={"static": True})
+
+    def inside(self, z: tuple):
+        """Whether the state is inside the curve fits' range (:attr:`WingedCone.VALIDITY`)."""
+        return jnp.abs(self.trim.alpha * _DEG + z[0]) <= ALPHA_VALID_DEG
 
     def initial(self, x0) -> tuple:
         zero = jnp.zeros_like(x0[0])
@@ -170,6 +185,7 @@ def vehicle_truth(plant: WingedCone, T, lag_tau=None) -> VehicleTruth:
     f0 = wc.derivatives(tr.X, tr.delta_e, tr.beta, nominal)
     dtype = f0.dtype
     inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
-    return VehicleTruth(vehicle=veh, trim=tr, f0=f0, T=jnp.asarray(T, dtype), inv_tau=inv_tau, substeps=plant.substeps)
+    return VehicleTruth(vehicle=veh, trim=tr, f0=f0, T=jnp.asarray(T, dtype), inv_tau=inv_tau, substeps=plant.substeps,
+                        outside_diverges=plant.outside == "diverge")
 
 
