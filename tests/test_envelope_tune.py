@@ -101,3 +101,17 @@ def test_bad_envelope_input_exits_2_with_nothing_written(tmp_path, capsys):
     assert main(["tune", "--scenario", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "envelope.knots" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_finished_envelope_tune_resumes_from_its_checkpoints(tuned, capsys):
+    """issue 35: the printed '--resume' was refused ('made with other settings ()'): the envelope's
+    settings hold tuples, compared against their JSON form. Resuming a finished tune now reloads
+    every phase's checkpoint and gives the same gains."""
+    import json
+
+    out = tuned / "out"
+    before = json.loads((out / "gains.json").read_text())
+    capsys.readouterr()
+    assert main(["tune", "--scenario", str(tuned / "env.toml"), "--out", str(out), "--no-maps", "--resume"]) == 0
+    after = json.loads((out / "gains.json").read_text())
+    assert after["tuned"] == before["tuned"] and after["schedule"]["knots"] == before["schedule"]["knots"]
