@@ -5,7 +5,12 @@
   The file gets the mode an ``open()`` would give it (``0o666`` less the umask), not the
   temporary file's 0600.
 * A write the file system refuses (full disk, quota, read-only) is one :class:`OutputError`
-  naming the file: the partial temporary is removed, the files written before it stay complete.
+  naming the file: the partial temporary is removed; outside a command's output directory the
+  files written before it stay complete.
+* A run's files replace the previous run's all together or not at all: inside :func:`output_dir`
+  each is written beside its final name and the run switches to them when it completes (renames,
+  with Ctrl-C held); an interrupt, a full disk or an error before that leaves the directory as it
+  was. Checkpoints are written at once (``atomic_path(..., immediate=True)``).
 * A command's files are listed in ``DIR/manifest.json`` (:func:`output_dir`), per command. When a
   command completes, the files the same command's previous run listed and this run did not write
   again (another scenario's ``trajectory_*.csv``, say) are removed, so a rerun never mixes two runs'
@@ -31,8 +36,10 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
@@ -46,7 +53,7 @@ __all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir"
 MANIFEST = "manifest.json"
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 #: The open output directories (innermost last): each records the files written into it.
-_RECORDERS: list[tuple[Path, list[str]]] = []
+_RECORDERS: list = []  # of _Run
 
 
 class OutputError(ConfigError):
@@ -59,14 +66,42 @@ def _file_mode() -> int:
     return 0o666 & ~mask
 
 
+class _Run:
+    """An open output directory (:func:`output_dir`): the files its run wrote, and those staged
+    beside their final names until the run completes (the commit protocol)."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        self.files: list[str] = []
+        self.staged: dict[str, str] = {}  # final name -> its temporary, renamed at the commit
+
+
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[str]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically."""
+def sigint_deferred():
+    """Hold SIGINT (main thread, POSIX) while something must not be cut in two (a checkpoint inside
+    ``np.savez``, a run's switch to its new files); the held signal is delivered when it is done."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, immediate: bool = False) -> Iterator[str]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically. Inside
+    a command's :func:`output_dir` the replacement waits for the run to complete (all of a run's
+    files replace the previous run's, or none do); ``immediate`` replaces at once (a checkpoint,
+    which must survive the run's interruption)."""
     path = Path(path)
-    if _RECORDERS and not any(path.resolve().parent == root for root, _ in _RECORDERS):
+    run = next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+    if _RECORDERS and run is None:
         # inside a command's output directory every file it writes lands directly in it (no label,
         # name or path from a scenario may lead elsewhere or make subfolders)
-        raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1][0]}; a file name must not contain a path")
+        raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1].root}; a file name must not contain a path")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -78,23 +113,48 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        if run is None or immediate:
+            os.replace(tmp, path)
+        else:
+            with contextlib.suppress(FileNotFoundError):  # written twice in one run: the last one counts
+                os.unlink(run.staged.pop(path.name, ""))
+            run.staged[path.name] = tmp
     except BaseException as err:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         if isinstance(err, OSError):
             raise _output_error(path, err) from None
         raise
-    for root, files in _RECORDERS:
+    for r in _RECORDERS:
         with contextlib.suppress(ValueError):
-            files.append(str(path.resolve().relative_to(root)))
+            r.files.append(str(path.resolve().relative_to(r.root)))
+
+
+def _discard(run: _Run) -> None:
+    for tmp in run.staged.values():
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    run.staged.clear()
+
+
+def _commit(run: _Run) -> None:
+    """Switch to the run's staged files: renames within one directory, with Ctrl-C held, so an
+    interrupt sees the previous run's files or this run's, never a mix."""
+    with sigint_deferred():
+        for name, tmp in list(run.staged.items()):
+            try:
+                os.replace(tmp, run.root / name)
+            except OSError as err:
+                _discard(run)
+                raise _output_error(run.root / name, err) from None
+            del run.staged[name]
 
 
 def _output_error(path: Path, err: OSError) -> OutputError:
     if err.errno in _SPACE:
         return OutputError(
-            f"writing {path}: {err.strerror} (no space left for it); the partial file was removed and the files"
-            " written before it are complete; free space (or choose another --out) and run again"
+            f"writing {path}: {err.strerror} (no space left for it); the partial file was removed, and a run's files"
+            " replace the previous run's only when all are written; free space (or choose another --out) and run again"
         )
     return OutputError(f"writing {path}: {err.strerror or err}; choose another --out or fix its permissions")
 
@@ -283,12 +343,23 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     a manifest jdsmc did not write is left alone and nothing is removed."""
     root = Path(out).resolve()
     argv = list(sys.argv[1:] if argv is None else argv)
-    files: list[str] = []
-    _RECORDERS.append((root, files))
+    run = _Run(root)
+    _RECORDERS.append(run)
     try:
         yield Path(out)
+    except BaseException as err:
+        writing = bool(run.staged)
+        _discard(run)  # none of this run's files replace the previous run's
+        if writing and type(err) is KeyboardInterrupt:
+            from jdsmc.errors import Interrupted
+
+            raise Interrupted(f"interrupted while writing the {command} run's files in {out}: none of them replaced the previous"
+                              " run's, the directory is as it was") from None
+        raise
     finally:
-        _RECORDERS.remove((root, files))
+        _RECORDERS.remove(run)
+    _commit(run)
+    files = run.files
     try:
         old = read_manifest(root) or {"runs": {}, "meta": {}}
     except ConfigError as err:

@@ -7,6 +7,12 @@ JSON the CLI writes (the keys of docs/design.md, in their order). They also read
 dictionaries they used to be (``report["candidates"]``, ``"grid_max" in worst``, ``**result``), so
 scripts written against the dictionaries keep working. A field whose value is ``None`` and that is
 marked ``optional`` is left out of the JSON (a key that only some runs have).
+
+They are frozen all the way down: the nested tables are :class:`FrozenDict` and :class:`FrozenList`
+(a ``dict`` and a ``list`` that refuse every change, so they still compare equal to plain ones and
+``json.dumps`` them), arrays read-only copies; ``report.candidates["paper"]["heldout/sign"]["cost"]
+= -1.0`` is a ``TypeError``. :meth:`Result.to_json` returns plain, fresh copies, and
+``dataclasses.replace`` (or :meth:`Result.replace`) makes a changed result.
 """
 
 from __future__ import annotations
@@ -15,7 +21,60 @@ import dataclasses
 from collections.abc import Iterator, Mapping
 from typing import Any
 
-__all__ = ["Result", "optional"]
+__all__ = ["Result", "optional", "FrozenDict", "FrozenList", "freeze", "thaw"]
+
+
+def _refuse(self, *a, **k):
+    raise TypeError(f"a {type(self).__name__} of a typed result is read-only: change a copy (result.to_json()) or use"
+                    " dataclasses.replace(result, field=...)")
+
+
+class FrozenDict(dict):
+    """A ``dict`` that refuses every change (a typed result's nested table)."""
+
+    __setitem__ = __delitem__ = update = pop = popitem = setdefault = clear = __ior__ = _refuse
+
+    def __reduce__(self):
+        return (FrozenDict, (dict(self),))
+
+
+class FrozenList(list):
+    """A ``list`` that refuses every change (a typed result's nested list)."""
+
+    __setitem__ = __delitem__ = append = extend = insert = pop = remove = clear = sort = reverse = __iadd__ = __imul__ = _refuse
+
+    def __reduce__(self):
+        return (FrozenList, (list(self),))
+
+
+def freeze(v):
+    """``v`` with every dict, list and array inside it made read-only (copies)."""
+    import numpy as np
+
+    if isinstance(v, Result):
+        return v
+    if isinstance(v, Mapping):
+        return FrozenDict({k: freeze(x) for k, x in v.items()})
+    if isinstance(v, (list, tuple)) and not hasattr(v, "_fields"):  # a NamedTuple stays what it is
+        return FrozenList(freeze(x) for x in v) if isinstance(v, list) else tuple(freeze(x) for x in v)
+    if isinstance(v, np.ndarray):
+        a = v.copy()
+        a.setflags(write=False)
+        return a
+    return v
+
+
+def thaw(v):
+    """Plain, fresh ``dict`` and ``list`` copies of a frozen value (the JSON)."""
+    if isinstance(v, Result):
+        return v.to_json()
+    if isinstance(v, Mapping):
+        return {k: thaw(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [thaw(x) for x in v]
+    if isinstance(v, tuple) and not hasattr(v, "_fields"):
+        return tuple(thaw(x) for x in v)
+    return v
 
 
 def optional() -> Any:
@@ -26,12 +85,20 @@ def optional() -> Any:
 class Result(Mapping):
     """Base class of the typed results (module docstring); subclasses are frozen dataclasses."""
 
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, freeze(getattr(self, f.name)))
+
+    def replace(self, **changes):
+        """A copy with some fields changed (frozen again)."""
+        return dataclasses.replace(self, **changes)
+
     def _keys(self) -> list[str]:
         return [f.name for f in dataclasses.fields(self) if not (f.metadata.get("optional") and getattr(self, f.name) is None)]
 
     def to_json(self) -> dict:
-        """The result as the JSON-shaped dictionary written to its ``.json`` file."""
-        return {k: getattr(self, k) for k in self._keys()}
+        """The result as the JSON-shaped dictionary written to its ``.json`` file (plain, fresh copies)."""
+        return {k: thaw(getattr(self, k)) for k in self._keys()}
 
     def __getitem__(self, key: str):
         if key not in self._keys():

@@ -436,3 +436,36 @@ def test_ctrl_c_while_judging_says_how_to_resume_and_after_the_files_says_nothin
     err = capsys.readouterr().err
     assert "after the run finished: every file is written" in err and (out / "gains.json").is_file()
     assert json.loads((out / "gains.json").read_text())["tuned"]
+
+
+@pytest.mark.parametrize("failure", ["ctrl-c", "full-disk"])
+def test_a_run_interrupted_in_its_write_phase_leaves_the_previous_runs_files_all_of_them(small, tmp_path, capsys, monkeypatch, failure):
+    """issue 35: Ctrl-C (or a full disk) while montecarlo wrote its files left the new per_seed.csv
+    and summary.json beside the old run's histogram.png and manifest.json. Now a run's files replace
+    the previous run's all together or not at all."""
+    import errno
+
+    import jdsmc.plots
+
+    out = tmp_path / "mc"
+    assert main(["montecarlo", "--scenario", small, "--seeds", "4", "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".jdsmc.lock"}
+    assert {"per_seed.csv", "summary.json", "histogram.png", "manifest.json"} <= set(before)
+
+    def fail(*a, **k):  # the last file of the run: the CSV and the JSON are written by then
+        if failure == "ctrl-c":
+            raise KeyboardInterrupt
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(jdsmc.plots, "save", fail)
+    capsys.readouterr()
+    rc = main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == (130 if failure == "ctrl-c" else 2), err
+    if failure == "ctrl-c":
+        assert "interrupted while writing the montecarlo run's files" in err and "none of them replaced" in err
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".jdsmc.lock"}
+    assert after == before  # every file as the complete run left it, nothing new, no temporary
+    monkeypatch.undo()
+    assert main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)]) == 0
+    assert (out / "per_seed.csv").read_bytes() != before["per_seed.csv"]

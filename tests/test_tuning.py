@@ -294,6 +294,16 @@ def test_typed_results_read_as_their_json():
     assert "wall_s" not in w and dataclasses.replace(w, wall_s=1.0)["wall_s"] == 1.0  # an optional key appears once set
     with pytest.raises(dataclasses.FrozenInstanceError):
         w.worst = {}
+    # frozen all the way down (issue 35): a nested change is refused, the JSON is a fresh plain copy
+    with pytest.raises(TypeError, match="read-only"):
+        rep.candidates["paper"]["heldout/sign"]["cost"] = -1.0
+    with pytest.raises(TypeError, match="read-only"):
+        rep.candidates["paper"]["heldout/sign"]["per_seed_cost"].append(0.0)
+    j = rep.to_json()
+    j["candidates"]["paper"]["heldout/sign"]["cost"] = -1.0
+    assert rep.candidates["paper"]["heldout/sign"]["cost"] > 0 and type(rep.to_json()["candidates"]) is dict
+    changed = rep.replace(candidates={**rep.candidates, "other": {"law": "pid"}})
+    assert set(changed.candidates) == {"paper", "other"} and set(rep.candidates) == {"paper"}
 
 
 def test_a_checkpoint_is_compared_in_one_normal_form_and_names_each_difference(tmp_path):

@@ -16,12 +16,9 @@ next step depends on nothing else.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import io
 import json
-import signal
-import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,7 +31,7 @@ import optax
 
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.io import atomic_path, to_jsonable
+from jdsmc.io import atomic_path, sigint_deferred, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import check_key, experiment, seed_keys
@@ -295,23 +292,8 @@ def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> d
             "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 
 
-@contextlib.contextmanager
-def _sigint_deferred():
-    """Hold SIGINT while a checkpoint is written (main thread, POSIX): a Ctrl-C arriving inside
-    ``np.savez`` would otherwise surface as zipfile's ValueError instead of KeyboardInterrupt. The
-    held signal is delivered as soon as the write is done."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
 def _save(path: Path, z, opt_state, step: int, history, V, meta: dict) -> None:
-    with _sigint_deferred():
+    with sigint_deferred():
         _write_checkpoint(path, z, opt_state, step, history, V, meta)
 
 
@@ -322,7 +304,7 @@ def _write_checkpoint(path: Path, z, opt_state, step: int, history, V, meta: dic
     if V is not None:  # minimax: the worst points
         arrays["population"] = np.asarray(V)
     np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": list(history)})), **arrays)
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+    with atomic_path(path, immediate=True) as tmp, open(tmp, "wb") as f:  # a checkpoint survives the run's interruption
         f.write(buf.getvalue())
 
 

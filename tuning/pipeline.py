@@ -107,8 +107,10 @@ def tune_and_judge(
             notes.append(f"{err}; CMA-ES skipped")
     report = heldout_report(key, scn, cands, lag_margin=lag_margin)
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
+        judged = dict(report.candidates)
         for name in ("tuned", "paper"):
             law_c, params_c = candidate(scn, cands[name])
             w = worst_case(key, scn, params_c, law=law_c)
-            report["candidates"][name]["worst_case"] = {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}
+            judged[name] = {**judged[name], "worst_case": {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}}
+        report = report.replace(candidates=judged)
     return TuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0, tuple(notes))
