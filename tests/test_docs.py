@@ -28,32 +28,45 @@ def test_docs_site_builds_with_warnings_as_errors(tmp_path):
     proc = subprocess.run([sys.executable, str(ROOT / "docs" / "build.py"), "--out", str(tmp_path / "site")], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     site = tmp_path / "site"
-    for page in ("index", "model", "scenarios", "api", "reference", "benchmarks", "notebooks/gain_tuning"):
+    for page in ("index", "README", "docs/index", "docs/model", "docs/scenarios", "docs/api", "docs/_api/reference", "benchmarks/README",
+                 "benchmarks/notebooks/gain_tuning", "docs/comparison/robust"):
         assert (site / f"{page}.html").exists(), page
-    ref = (site / "reference.html").read_text(encoding="utf-8")
+    ref = (site / "docs" / "_api" / "reference.html").read_text(encoding="utf-8")
     for name in ("jdsmc.monte_carlo", "tuning.tune", "tuning.heldout_report", "tuning.margins", "jdsmc.Law", "jdsmc.laws.get"):
         assert f'id="{name}"' in ref, name  # every public function is in the API reference
-    assert (site / "_repo" / "docs" / "comparison" / "robust.png").exists()  # the figures come along
+    assert any(p.name.startswith("robust") and p.suffix == ".png" for p in (site / "_images").iterdir())  # the figures come along
+    assert "furo" in (site / "docs" / "model.html").read_text(encoding="utf-8").lower()  # the maintained theme
 
 
-def test_the_link_check_fails_on_broken_links(tmp_path):
+@pytest.mark.slow
+def test_the_build_fails_on_broken_links_anchors_and_images(tmp_path):
+    """The strict checks of docs/conf.py (MyST under -W) on a page with each kind of break, and the
+    check of the built pages' local links."""
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "index.md").write_text("# t\n\n[ok](other.md) [good](other.md#a-heading) [gone](nope.md)"
+                                               " [bad anchor](other.md#no-such-heading) ![fig](missing.png)\n\n```{toctree}\nother\n```\n")
+    (tmp_path / "docs" / "other.md").write_text("# other\n\n## A heading\n")
+    (tmp_path / "conf.py").write_text(f"exec(open({str(ROOT / 'docs' / 'conf.py')!r}).read())\ninclude_patterns = ['docs/*.md']\nhtml_extra_path = []\n")
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "-c", str(tmp_path), str(tmp_path),
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode != 0
+    err = proc.stderr
+    assert "'nope.md'" in err and "no-such-heading" in err and "missing.png" in err and "a-heading" not in err, err
     build = _build_module()
-    site = build.Site()
-    page = ROOT / "docs" / "model.md"
-    site.markdown_html(page, "[ok](design.md) [gone](nope.md) [bad anchor](design.md#no-such-heading) ![fig](comparison/missing.png) `[code](x.md)`")
-    assert len(site.problems) == 3, site.problems
-    assert any("nope.md" in p for p in site.problems) and any("#no-such-heading" in p for p in site.problems)
-    (tmp_path / "sub").mkdir()  # and the check of the built pages
-    (tmp_path / "a.html").write_text('<a href="sub/b.html#x">b</a> <img src="gone.png"> <a href="https://x.org">x</a> <a href="#top">t</a>')
-    (tmp_path / "sub" / "b.html").write_text('<a href="../a.html">a</a> <a href="a.html">wrong level</a>')
-    assert build.broken_links(tmp_path) == ["a.html: gone.png", "sub/b.html: a.html"]
+    (tmp_path / "b" / "sub").mkdir(parents=True)  # and the check of the built pages
+    (tmp_path / "b" / "a.html").write_text('<a href="sub/b.html#x">b</a> <img src="gone.png"> <a href="https://x.org">x</a> <a href="#top">t</a>')
+    (tmp_path / "b" / "sub" / "b.html").write_text('<a href="../a.html">a</a> <a href="a.html">wrong level</a>')
+    assert build.broken_links(tmp_path / "b") == ["a.html: gone.png", "sub/b.html: a.html"]
 
 
 def test_every_docs_page_is_in_the_site():
-    build = _build_module()
-    listed = {(ROOT / src).resolve() for src, _ in build.PAGES}
-    pages = {p.resolve() for p in (ROOT / "docs").glob("*.md")}
-    assert pages <= listed, sorted(str(p) for p in pages - listed)
+    """docs/index.md's menu lists every page of docs/ (a page in no menu also fails the build)."""
+    menu = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    listed = set(re.findall(r"^([\w./-]+)$", menu, flags=re.M))
+    pages = {p.stem for p in (ROOT / "docs").glob("*.md") if p.stem != "index"}
+    assert pages <= listed, sorted(pages - listed)
+    for extra in ("../README", "../benchmarks/README", "../CHANGELOG"):
+        assert extra in listed
 
 
 def test_no_issue_numbers_or_process_words_in_user_facing_text():
