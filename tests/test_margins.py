@@ -231,3 +231,17 @@ def test_envelope_margins_fixed_and_scheduled_model():
     assert sched["disk_alpha"][0] == pytest.approx(design, rel=1e-3) and fixed["disk_alpha"][0] == pytest.approx(design, rel=1e-3)
     assert np.ptp(sched["disk_alpha"]) < 0.01
     assert not fixed["stable"][1] and fixed["stable"][2] and fixed["disk_alpha"][2] > design  # 53.6 kPa: unstable; 2.6 kPa: more margin
+
+
+def test_a_law_without_switching_gets_no_switching_width_line(tmp_path, capsys):
+    """issue 35: `margins --law pid` printed a switching-width line for a law without switching."""
+    import json
+
+    from jdsmc.cli import main
+
+    assert not jdsmc.laws.get("pid").switches and jdsmc.laws.get("improved").switches
+    assert main(["margins", "--law", "pid", "--out", str(tmp_path / "m")]) == 0
+    out = capsys.readouterr().out
+    assert "the law has no switching function" in out and "switching smooth at width" not in out
+    m = json.loads((tmp_path / "m" / "margins.json").read_text())
+    assert m["width"] is None and m["boundary_layer"] is False

@@ -72,7 +72,7 @@ def margins(
     if not (np.isfinite(w) and w > 0):
         raise ConfigError(f"margins: width = {w}: must be finite and > 0 (units of s)")
     m = stability_margins(loop_of(scn, law, params, width=w, plant=plant))
-    m = dataclasses.replace(m, width=w, boundary_layer=law.switching == "sign")
+    m = dataclasses.replace(m, width=w if law.switches else None, boundary_layer=law.switches and law.switching == "sign")
     if time_domain:
         t = scn.tuning
         held = t.heldout_start + np.arange(seeds)

@@ -33,8 +33,9 @@ def summary(m, name: str) -> str:
         return "\n".join(lines + [f"  the closed loop is UNSTABLE (spectral radius {m.spectral_radius:.6f}): no margins"])
     f = m.frequencies_rad_s
     where = " (inside the boundary layer of the sign law)" if m.boundary_layer else ""
+    how = "the law has no switching function" if m.width is None else f"switching smooth at width {m.width:g}{where}"
     lines += [
-        f"  linearised at rest, switching smooth at width {m.width:g}{where}; closed loop stable (spectral radius {m.spectral_radius:.6f})",
+        f"  linearised at rest, {how}; closed loop stable (spectral radius {m.spectral_radius:.6f})",
         f"  gain margin   up {_db(m.gain_db_upper)}" + ("" if f.get("phase_crossover_upper") is None else f" at {f['phase_crossover_upper']:.4g} rad/s")
         + f", down {_db(m.gain_db_lower)}" + ("" if f.get("phase_crossover_lower") is None else f" at {f['phase_crossover_lower']:.4g} rad/s"),
         "  phase margin  " + ("inf" if m.phase_deg is None else f"{m.phase_deg:.2f} deg at {f['gain_crossover']:.4g} rad/s")

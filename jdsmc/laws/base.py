@@ -190,7 +190,8 @@ class Law:
     """A control law (see the module docstring). Build variants with :meth:`replace`.
 
     ``name``, ``params_type``, ``init_fn``, ``step_fn``, ``prepare_fn``, ``fixed``, ``switching``,
-    ``observer_input``, ``integral`` and ``doc`` are static; ``width`` (switching width, units of
+    ``observer_input``, ``integral``, ``doc`` and ``switches`` (whether the step uses a switching
+    function at all) are static; ``width`` (switching width, units of
     ``s``) is traced. ``fixed`` names parameters the law pins (the traditional law fixes
     ``c2 = 0, g = 0``); they are not tuned and may not be given other values.
     """
@@ -206,6 +207,7 @@ class Law:
     observer_input: str = "commanded"
     integral: str = "always"
     doc: str = ""
+    switches: bool = True  # the step uses sw(s) (switching and width matter); False for a law without one (PID)
     width: Any = 0.05
 
     def __post_init__(self):

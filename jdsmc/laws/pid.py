@@ -87,5 +87,6 @@ PID = Law(
     step_fn=_step,
     prepare_fn=_prepare,
     integral="conditional",
+    switches=False,
     doc="PID on the tracking error, derivative on the measured rate, conditional-integration anti-windup (docs/model.md §10).",
 )
