@@ -240,7 +240,7 @@ def test_a_law_without_switching_gets_no_switching_width_line(tmp_path, capsys):
     from jdsmc.cli import main
 
     assert not jdsmc.laws.get("pid").switches and jdsmc.laws.get("improved").switches
-    assert main(["margins", "--law", "pid", "--out", str(tmp_path / "m")]) == 0
+    assert main(["margins", "--law", "pid", "--seeds", "0", "--out", str(tmp_path / "m")]) == 0
     out = capsys.readouterr().out
     assert "the law has no switching function" in out and "switching smooth at width" not in out
     m = json.loads((tmp_path / "m" / "margins.json").read_text())
