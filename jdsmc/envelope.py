@@ -20,7 +20,7 @@ import numpy as np
 from jdsmc.atmosphere import operating_point
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
-from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
+from jdsmc.montecarlo import check_key, experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, checked, schedule_params
@@ -109,9 +109,10 @@ def check_envelope_size(scn: Scenario, points: int, seeds: int) -> None:
 
 
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
-                         scheduled: bool = True) -> dict:
+                         scheduled: bool = True, key=None) -> dict:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
-    ``(h_km[i], mach[i])`` over ``seeds`` seeds.
+    ``(h_km[i], mach[i])`` over ``seeds`` seeds; seed ``i`` draws from ``fold_in(key, i)``
+    (``key``: a PRNG key, default ``scn.key()``, the ``[montecarlo] seed``'s).
 
     Returns per point (arrays of shape (P,)): ``Q`` (Pa), ``V`` (m/s), the means over seeds and
     commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and ``n_diverged`` (runs).
@@ -130,7 +131,10 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     idx = seed_indices(np.arange(seeds), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
-    key = scn.key()
+    if key is None:
+        key = scn.key()
+    else:
+        check_key(key, "envelope_monte_carlo")
     pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
     # the seeds split over the devices (of every process in a multi-process run), one chunk
     run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731

@@ -35,6 +35,7 @@ from jdsmc.montecarlo import (
     ACTUATOR,
     PLANT,
     Experiment,
+    check_key,
     experiment,
     rollout_seed,
     rollout_seed_metrics,
@@ -164,15 +165,19 @@ def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled, bound
 
 
 def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None, uncertainty_scale: float = 1.0,
-                      chunk: int = 64) -> dict:
+                      chunk: int = 64, key=None) -> dict:
     """Metrics of ``params`` (or a schedule) over seeds ``0 .. seeds-1`` of the glide: per seed
     and command (S, C) each of :data:`jdsmc.envelope.MAP_METRICS` and ``diverged``; the plant
-    uncertainty optionally widened by ``uncertainty_scale``."""
+    uncertainty optionally widened by ``uncertainty_scale``. Seed ``i`` draws from
+    ``fold_in(key, i)`` (``key``: a PRNG key, default ``scn.key()``)."""
     law, params, path, exp, arrays = _setup(scn, law, params, uncertainty_scale)
     g = scn.glide
     q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
-    key = scn.key()
+    if key is None:
+        key = scn.key()
+    else:
+        check_key(key, "glide_monte_carlo")
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
     metrics, diverged = map_chunks(run, seed_indices(np.arange(seeds), "glide seeds"), chunk, mesh=None)

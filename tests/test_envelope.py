@@ -46,3 +46,18 @@ def test_cli_envelope_small(tmp_path, capsys):
     assert "36 points" not in capsys.readouterr().out
     assert main(["envelope", "--h", "30,95", "--out", str(tmp_path / "x")]) == 2
     assert "altitude h = 95 km" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_the_envelope_and_glide_monte_carlo_take_a_key():
+    """Their seeds draw from fold_in(key, i); the default is the scenario's key, and a key given
+    changes the draws (a bad key is one ConfigError)."""
+    import jdsmc
+
+    scn = jdsmc.load_scenario("robust").replace(horizon=0.3, steady_start=0.1)
+    h, m = np.array([30.0]), np.array([6.0])
+    base = envelope_monte_carlo(scn, None, h, m, 2)
+    same = envelope_monte_carlo(scn, None, h, m, 2, key=scn.key())
+    other = envelope_monte_carlo(scn, None, h, m, 2, key=jax.random.key(123))
+    assert np.array_equal(base["iae"], same["iae"]) and not np.array_equal(base["iae"], other["iae"])
+    with pytest.raises(ConfigError, match="envelope_monte_carlo: key"):
+        envelope_monte_carlo(scn, None, h, m, 2, key=7)
