@@ -62,8 +62,7 @@ def _request(scn, law, params, command: int, schedule) -> dict:
     return {
         "plant": scn.plant, "T": float(scn.T), "x0": np.asarray(scn.x0, float), "actuator": act,
         "r": np.asarray(ref.r[command], float), "rd": np.asarray(ref.rd[command], float),
-        "law": {"name": law.name, "switching": law.switching, "width": float(law.width), "observer_input": law.observer_input,
-                "integral": law.integral},
+        "law": {"name": law.name, "switching": law.switching, "width": float(law.width), **law.options()},
         "params": {k: float(v) for k, v in law.as_dict(params).items()},
         "schedule": None if schedule is None else {"log_q": np.asarray(schedule.log_q, float), "z": np.asarray(schedule.z, float),
                                                    "upper": tuple(schedule.upper)},

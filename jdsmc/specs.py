@@ -38,7 +38,7 @@ class LawSpec:
     )
 
     def law(self) -> Law:
-        options = {k: v for k, v in (("observer_input", self.observer_input), ("integral", self.integral)) if v is not None}
+        options = {k: getattr(self, k) for k in laws.OPTIONS if getattr(self, k) is not None}
         return laws.get(self.name).replace(switching=self.switching, width=self.width, **options)
 
 

@@ -148,3 +148,17 @@ def test_top_level_api():
     assert isinstance(jdsmc.PAPER_IMPROVED, jdsmc.Gains)
     assert jdsmc.__version__ and jdsmc.__version__ != "0+unknown"
     assert not hasattr(jdsmc, "step")  # one name per concept: step_command
+
+
+def test_law_options_are_one_list_and_carry_over_to_another_law():
+    """The controller options are declared once (jdsmc.laws.OPTIONS); a law switch carries the
+    switching, the width and only the options the old law set away from its defaults."""
+    from jdsmc import laws
+
+    assert set(laws.OPTIONS) == {"observer_input", "integral"}
+    assert laws.IMPROVED.options() == {"observer_input": "commanded", "integral": "always"}
+    aware = laws.IMPROVED.replace(switching="tanh", width=0.2, observer_input="applied")
+    pid = laws.carry_over(aware, laws.get("pid"))
+    assert (pid.switching, float(pid.width), pid.observer_input, pid.integral) == ("tanh", 0.2, "applied", "conditional")
+    back = laws.carry_over(laws.PID, laws.get("improved"))
+    assert back.integral == "always"  # PID's own default is not an option it set

@@ -45,10 +45,7 @@ def law_scenario(scn: Scenario, name: str | Law) -> Scenario:
     Returns:
         A :class:`~jdsmc.Scenario`.
     """
-    new = law_registry.get(name) if isinstance(name, str) else name
-    default = law_registry.get(scn.law.name) if scn.law.name in law_registry.names() else scn.law
-    options = {k: getattr(scn.law, k) for k in ("observer_input", "integral") if getattr(scn.law, k) != getattr(default, k)}
-    law = new.replace(switching=scn.law.switching, width=scn.law.width, **options)
+    law = law_registry.carry_over(scn.law, law_registry.get(name) if isinstance(name, str) else name)
     shared = {k: v for k, v in scn.law.as_dict(scn.params).items() if k in law.free_names}
     return scn.replace(law=law, params=law.params(**shared))
 

@@ -54,7 +54,7 @@ class TuneRun:
             "plant": type(scn.plant).kind,
             "law": law.name,
             "tuned": law.as_dict(res.params),
-            "controller": {"observer_input": law.observer_input, "integral": law.integral},  # what the parameters were tuned with
+            "controller": law.options(),  # what the parameters were tuned with
             "paper": as_dict(self.candidates["paper"]),
             "traditional": as_dict(self.candidates["traditional"]),
             "baselines": {k: as_dict(v) for k, v in self.candidates.items() if k in ("random_search", "cma_es")},

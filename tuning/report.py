@@ -39,7 +39,7 @@ def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, ob
     Returns:
         ``{"paper": (law, params), "traditional": (law, params)}``.
     """
-    opts = {} if scn is None else {"observer_input": scn.law.observer_input, "integral": scn.law.integral}
+    opts = {} if scn is None else scn.law.options()
     return {"paper": (laws.IMPROVED.replace(**opts), PAPER_IMPROVED), "traditional": (laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
 
 

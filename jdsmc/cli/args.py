@@ -194,12 +194,7 @@ def scenario_from_args(args):
     scn = load_scenario(args.scenario)
     law = scn.law
     if getattr(args, "law", None):
-        new = laws.get(args.law)
-        # the scenario's switching and width carry over; its observer and integral options only where
-        # the scenario set them (differ from its law's defaults), else the new law keeps its own
-        default = laws.get(law.name)
-        options = {k: getattr(law, k) for k in ("observer_input", "integral") if getattr(law, k) != getattr(default, k)}
-        law = new.replace(switching=law.switching, width=law.width, **options)
+        law = laws.carry_over(law, laws.get(args.law))
     changes = {}
     if getattr(args, "switching", None):
         changes["switching"] = args.switching
@@ -293,13 +288,13 @@ def params_from_file(path, scn, *, law_given: bool = False):
 def _file_options(path, data: dict, law):
     """The law's static options a gains.json recorded (``controller``: ``observer_input``,
     ``integral``): the file's parameters were tuned with them, so they are run with them."""
+    from jdsmc.laws import OPTIONS
+
     opts = data.get("controller", {})
     if not isinstance(opts, dict):
-        raise ConfigError(f"--from {path}: 'controller' must be a table of the law's options (observer_input, integral)")
-    from jdsmc.laws import INTEGRAL_MODES, OBSERVER_INPUTS
-
+        raise ConfigError(f"--from {path}: 'controller' must be a table of the law's options ({', '.join(OPTIONS)})")
     changes = {}
-    for k, allowed in (("observer_input", OBSERVER_INPUTS), ("integral", INTEGRAL_MODES)):
+    for k, allowed in OPTIONS.items():
         if k in opts:
             if opts[k] not in allowed:
                 raise ConfigError(f"--from {path}: controller.{k} = {opts[k]!r}: must be one of {', '.join(allowed)}")

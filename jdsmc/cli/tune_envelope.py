@@ -50,7 +50,7 @@ def run_tune(args, scn) -> int:
         write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
         write_json(out / "gains.json", {
             "scenario": scn.name, "law": law.name, "tuned": law.as_dict(res.fixed),
-            "controller": {"observer_input": law.observer_input, "integral": law.integral}, "schedule": schedule_json(law, res.schedule, scn.T),
+            "controller": law.options(), "schedule": schedule_json(law, res.schedule, scn.T),
             "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
                                                            "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
                                                            "smoothness": env.smoothness},

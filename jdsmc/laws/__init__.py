@@ -17,6 +17,7 @@ from jdsmc.laws.base import (
     FLOOR,
     INTEGRAL_MODES,
     OBSERVER_INPUTS,
+    OPTIONS,
     SWITCHING,
     Law,
     LawInput,
@@ -52,6 +53,8 @@ __all__ = [
     "SWITCHING",
     "OBSERVER_INPUTS",
     "INTEGRAL_MODES",
+    "OPTIONS",
+    "carry_over",
     "FLOOR",
     "IMPROVED",
     "TRADITIONAL",
@@ -89,6 +92,16 @@ def get(name: str) -> Law:
 
 def names() -> tuple[str, ...]:
     return tuple(_REGISTRY)
+
+
+def carry_over(old: Law, new: Law) -> Law:
+    """``new`` as it replaces ``old`` in a scenario (``--law``, a comparison's row): ``old``'s
+    switching and width carry over, and of its options (:data:`OPTIONS`) those it set differently
+    from its registered law's defaults; otherwise ``new`` keeps its own (PID integrates
+    conditionally unless told otherwise)."""
+    default = _REGISTRY.get(old.name, old)
+    options = {k: v for k, v in old.options().items() if v != getattr(default, k)}
+    return new.replace(switching=old.switching, width=old.width, **options)
 
 
 register(IMPROVED)

@@ -47,6 +47,7 @@ __all__ = [
     "SWITCHING",
     "OBSERVER_INPUTS",
     "INTEGRAL_MODES",
+    "OPTIONS",
     "switch",
     "FLOOR",
 ]
@@ -58,6 +59,9 @@ SWITCHING = ("sign", "sat", "tanh", "frac")
 OBSERVER_INPUTS = ("commanded", "applied")
 #: ``always`` integrate the error (the paper); ``conditional``: not while the limiter is active.
 INTEGRAL_MODES = ("always", "conditional")
+#: A law's static controller options and their allowed values (gains.json's ``controller`` table,
+#: a scenario's ``[controller]``): the one list every reader and writer of them uses.
+OPTIONS = {"observer_input": OBSERVER_INPUTS, "integral": INTEGRAL_MODES}
 #: Margin that keeps a bijected parameter strictly inside an open bound, even in float32.
 FLOOR = 1e-4
 
@@ -336,6 +340,10 @@ class Law:
 
     def replace(self, **changes) -> Law:
         return dataclasses.replace(self, **changes)
+
+    def options(self) -> dict[str, str]:
+        """The law's controller options (:data:`OPTIONS`) as ``{name: value}``."""
+        return {k: getattr(self, k) for k in OPTIONS}
 
     def runtime(self, params) -> tuple[Law, Any]:
         """``(law, params)`` as a simulation runs them, so that equal computations share one
