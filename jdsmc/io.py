@@ -104,6 +104,8 @@ def atomic_path(path: str | os.PathLike, *, immediate: bool = False) -> Iterator
         raise OutputError(f"writing {path}: outside the output directory {_RECORDERS[-1].root}; a file name must not contain a path")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        if _PENDING and str(path.parent.resolve()) in _PENDING:
+            _lock(path.parent)  # the first file of a claimed new --out: its own lock now (the path lock held it until here)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         os.close(fd)
         os.chmod(tmp, _file_mode())
@@ -162,7 +164,8 @@ def _output_error(path: Path, err: OSError) -> OutputError:
 #: The lock a running command holds on its ``--out`` (:func:`claim_out_dir`).
 LOCK = ".jdsmc.lock"
 _LOCKS: dict[str, int] = {}
-_CREATED: dict[str, Path] = {}  # claimed --out directories this process created: the topmost directory it made
+_PATH_LOCKS: dict[str, int] = {}  # the locks keyed by an --out's path (claim_out_dir)
+_PENDING: set[str] = set()  # claimed --out directories that do not exist yet
 #: The keys of the manifests jdsmc wrote before they carried ``written_by``.
 _LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
 
@@ -241,50 +244,54 @@ def check_ownership(out: str | os.PathLike, patterns: Sequence[str], command: st
 
 
 def claim_out_dir(out: str | os.PathLike) -> None:
-    """Make ``out`` this process's for the run: refuse a directory whose ``manifest.json`` jdsmc
-    did not write, and lock it (``.jdsmc.lock``, released when the command ends), so a second jdsmc
-    run into the same ``--out`` is refused with one line, before any work, instead of replacing the
-    first. A directory that does not exist yet is created here so that it can be locked at once; if
-    the run writes nothing into it (it fails or is refused), :func:`release_out_dirs` removes it
-    again, with the parents it created, so a run that fails leaves nothing behind."""
+    """Make ``out`` this process's for the run, before any work: refuse a directory whose
+    ``manifest.json`` jdsmc did not write, and lock it, so a second jdsmc run into the same
+    ``--out`` is refused with one line instead of replacing the first. Two locks, both released by
+    the kernel when the process ends, however it ends: one keyed by the directory's resolved path,
+    kept outside it (a file in the temporary directory), which holds for an ``--out`` that does not
+    exist yet, since a run that fails must not leave an empty directory behind; and
+    ``out/.jdsmc.lock`` (with the holder's pid), taken at once for an existing directory and at the
+    first file written into a new one (:func:`atomic_path`)."""
     root = Path(out)
+    _path_lock(root)
     if root.is_dir():
         read_manifest(root)
         _lock(root)
+    else:
+        _PENDING.add(str(root.resolve()))
+
+
+def _path_lock(root: Path) -> None:
+    import fcntl
+    import hashlib
+
+    key = str(root.resolve())
+    if key in _PATH_LOCKS:
         return
-    created = root
-    while not created.parent.exists():
-        created = created.parent
     try:
-        root.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise _output_error(root, err) from None
+        folder = Path(tempfile.gettempdir()) / f"jdsmc-locks-{os.getuid()}"
+        folder.mkdir(mode=0o700, exist_ok=True)
+        fd = os.open(folder / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError:
+        return  # no private temporary directory: the lock inside the --out still holds once it exists
     try:
-        _lock(root)
-    except ConfigError:
-        _remove_if_empty(root, created)  # another run holds it (it created it too, or it will clean up)
-        raise
-    _CREATED[str(root.resolve())] = created.resolve()
-
-
-def _remove_if_empty(root: Path, top: Path) -> None:
-    """Remove ``root`` and its parents up to ``top`` while they are empty (what a claim created)."""
-    d = root.resolve()
-    top = top.resolve()
-    while True:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
         try:
-            d.rmdir()  # only an empty directory
-        except OSError:
-            return
-        if d == top or d.parent == d:
-            return
-        d = d.parent
+            pid = os.read(fd, 32).decode(errors="replace").strip()
+        finally:
+            os.close(fd)
+        raise ConfigError(f"--out {root}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    _PATH_LOCKS[key] = fd
 
 
 def _lock(root: Path) -> None:
     import fcntl
 
     key = str(root.resolve())
+    _PENDING.discard(key)
     if key in _LOCKS:
         return
     try:
@@ -307,7 +314,7 @@ def _lock(root: Path) -> None:
 
 #: The name :func:`atomic_path` gives a temporary of a file jdsmc writes (JSON, CSV, figures,
 #: tables, checkpoints): ``.<name>.<8 characters of mkstemp>.tmp``.
-_TEMPORARY = re.compile(r"\..+\.(json|csv|png|svg|md|npz)\.[A-Za-z0-9_]{8}\.tmp")
+_TEMPORARY = re.compile(r"\..+\.(json|csv|png|svg|md|npz|c|h)\.[A-Za-z0-9_]{8}\.tmp")
 
 
 def _remove_stale_temporaries(root: Path) -> None:
@@ -327,8 +334,11 @@ def release_out_dirs() -> None:
         with contextlib.suppress(OSError):
             os.close(fd)
         del _LOCKS[key]
-        if key in _CREATED:  # created by the claim and nothing written into it: leave no trace
-            _remove_if_empty(Path(key), _CREATED.pop(key))
+    for key, fd in list(_PATH_LOCKS.items()):  # the file stays (unlinking a locked file would let two runs lock two files)
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        del _PATH_LOCKS[key]
+    _PENDING.clear()
 
 
 atexit.register(release_out_dirs)

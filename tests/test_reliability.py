@@ -399,7 +399,7 @@ def test_a_builtin_scenario_name_wins_over_a_directory_of_that_name(tmp_path, mo
     assert "scenario file 'mine' not found (it is a directory)" in capsys.readouterr().err
 
 
-def test_a_new_out_is_locked_before_any_work_and_left_behind_only_if_written(tmp_path, capsys):
+def test_a_new_out_is_locked_before_any_work_and_nothing_is_left_if_nothing_was_written(tmp_path, capsys):
     """issue 35: the lock on an --out that did not exist was taken at the first file, so a second
     run into the same new directory compiled and ran before it was refused."""
     new = tmp_path / "a" / "new"
@@ -407,19 +407,19 @@ def test_a_new_out_is_locked_before_any_work_and_left_behind_only_if_written(tmp
                                " print('held', flush=True); time.sleep(60)", str(new)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
-        assert (new / ".jdsmc.lock").is_file()
         t0 = time.perf_counter()
         assert main(["simulate", "--scenario", "robust", "--out", str(new)]) == 2
         assert time.perf_counter() - t0 < 10  # refused at the check, not after the runs
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "in use by another running jdsmc" in err[0]
+        assert len(err) == 1 and "in use by another running jdsmc" in err[0] and f"pid {holder.pid}" in err[0]
+        assert not (tmp_path / "a").exists()  # neither run has written anything
     finally:
-        holder.kill()
+        holder.kill()  # SIGKILL: the kernel releases its locks
         holder.wait()
+    assert main(["simulate", "--scenario", "robust", "--out", str(new), "--dry-run"]) == 0
+    assert not (tmp_path / "a").exists()
     from jdsmc.io import claim_out_dir, release_out_dirs
 
-    other = tmp_path / "b" / "c"
-    claim_out_dir(other)
-    assert other.is_dir()
-    release_out_dirs()  # nothing written: the claim leaves no trace, parents included
-    assert not (tmp_path / "b").exists()
+    claim_out_dir(new)  # the killed holder's lock is gone with it
+    release_out_dirs()
+    assert not (tmp_path / "a").exists()
