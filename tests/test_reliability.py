@@ -423,3 +423,37 @@ def test_a_new_out_is_locked_before_any_work_and_nothing_is_left_if_nothing_was_
     claim_out_dir(new)  # the killed holder's lock is gone with it
     release_out_dirs()
     assert not (tmp_path / "a").exists()
+
+
+_OUT_NAMES = ["metrics.json", "trajectory_step.csv", "response_step.png", "manifest.json", "notes.txt", "gains.json", ".hidden", "data.csv"]
+
+
+@settings(max_examples=examples(12), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(names=st.lists(st.sampled_from(_OUT_NAMES), unique=True, max_size=4), first=st.booleans(), edit=st.booleans())
+def test_files_in_out_are_never_lost_whatever_the_directory_holds(names, first, edit, tmp_path_factory, capsys):
+    """Fuzz of the --out ownership rule and the commit protocol: a directory holding a finished
+    run (or not), then files of the user's own under jdsmc's names or others (a manifest among
+    them), or an edited output. simulate then either finishes, with every file it did not write
+    byte-identical, or refuses with one line and changes nothing at all."""
+    out = tmp_path_factory.mktemp("out")
+    scn = str(out.parent / f"{out.name}.toml")
+    open(scn, "w").write(scenario_toml(horizon=0.2, commands=("step",)))
+    if first:
+        assert main(["simulate", "--scenario", scn, "--out", str(out)]) == 0
+    for n in names:
+        (out / n).write_text(f"the user's own {n}\n")
+    if edit and first and "metrics.json" not in names:
+        (out / "metrics.json").write_text("edited by hand\n")
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    capsys.readouterr()
+    rc = main(["simulate", "--scenario", scn, "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    if rc != 0:
+        assert rc == 2 and len(err) == 1 and err[0].startswith("jdsmc: error: --out"), err
+        assert after == before  # refused: nothing changed
+        return
+    mine = {n for n, b in before.items() if b.startswith(b"the user's own") or b == b"edited by hand\n"}
+    for n in mine:  # finished: none of the user's files was touched
+        assert after.get(n) == before[n], n
+    assert {"metrics.json", "trajectory_step.csv", "manifest.json"} <= set(after)
