@@ -261,8 +261,24 @@ def claim_out_dir(out: str | os.PathLike) -> None:
         _PENDING.add(str(root.resolve()))
 
 
-def _path_lock(root: Path) -> None:
+def _hold(fd: int, root: Path) -> None:
+    """Take the exclusive lock of the open lock file ``fd`` and write this process's pid in it; a
+    lock another process holds is one :class:`ConfigError` naming its pid (``fd`` closed)."""
     import fcntl
+
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        try:
+            pid = os.read(fd, 32).decode(errors="replace").strip()
+        finally:
+            os.close(fd)
+        raise ConfigError(f"--out {root}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+
+
+def _path_lock(root: Path) -> None:
     import hashlib
 
     key = str(root.resolve())
@@ -274,22 +290,11 @@ def _path_lock(root: Path) -> None:
         fd = os.open(folder / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
     except OSError:
         return  # no private temporary directory: the lock inside the --out still holds once it exists
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        try:
-            pid = os.read(fd, 32).decode(errors="replace").strip()
-        finally:
-            os.close(fd)
-        raise ConfigError(f"--out {root}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
-    os.ftruncate(fd, 0)
-    os.write(fd, str(os.getpid()).encode())
+    _hold(fd, root)
     _PATH_LOCKS[key] = fd
 
 
 def _lock(root: Path) -> None:
-    import fcntl
-
     key = str(root.resolve())
     _PENDING.discard(key)
     if key in _LOCKS:
@@ -298,16 +303,7 @@ def _lock(root: Path) -> None:
         fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, _file_mode())
     except OSError as err:
         raise _output_error(root / LOCK, err) from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        try:
-            pid = os.read(fd, 32).decode(errors="replace").strip()
-        finally:
-            os.close(fd)
-        raise ConfigError(f"--out {root}: in use by another running jdsmc (pid {pid or '?'}); wait for it to finish or choose another --out") from None
-    os.ftruncate(fd, 0)
-    os.write(fd, str(os.getpid()).encode())
+    _hold(fd, root)
     _LOCKS[key] = fd
     _remove_stale_temporaries(root)
 

@@ -16,7 +16,7 @@ from jdsmc.export import EXPORTABLE, GOLDEN, GOLDEN32, export_c
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")  # every machine here has gcc
 FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off"]
-#: SPEC §17: the C controller's u matches the JAX step to 1e-12 deg in double and 1e-5 deg in float
+#: docs/export.md: the C controller's u matches the JAX step to 1e-12 deg in double and 1e-5 deg in float
 #: over whole closed-loop runs. Measured (docs/export.md): 0 for fixed gains without tanh, in both.
 TOL64, TOL32 = 1e-12, 1e-5
 PRECISIONS = ((True, TOL64, np.float64), (False, TOL32, np.float32))
