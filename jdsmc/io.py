@@ -47,7 +47,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["atomic_path", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
+__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
            "check_ownership", "MANIFEST", "LOCK"]
 
 MANIFEST = "manifest.json"
@@ -74,6 +74,7 @@ class _Run:
         self.root = root
         self.files: list[str] = []
         self.staged: dict[str, str] = {}  # final name -> its temporary, renamed at the commit
+        self.scratch: set[str] = set()  # files written at once that the commit removes (a tune's progress)
 
 
 @contextlib.contextmanager
@@ -132,6 +133,19 @@ def atomic_path(path: str | os.PathLike, *, immediate: bool = False) -> Iterator
             r.files.append(str(path.resolve().relative_to(r.root)))
 
 
+def remove_at_commit(path: str | os.PathLike) -> None:
+    """``path`` (written with ``immediate``) is scratch of the run in progress: removed once the
+    run's files are switched to (a tune's progress checkpoint, which the finished checkpoint
+    replaces), kept if the run is interrupted first; outside a command's :func:`output_dir`, at once."""
+    path = Path(path)
+    run = next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+    if run is None:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+    else:
+        run.scratch.add(path.name)
+
+
 def _discard(run: _Run) -> None:
     for tmp in run.staged.values():
         with contextlib.suppress(OSError):
@@ -150,6 +164,10 @@ def _commit(run: _Run) -> None:
                 _discard(run)
                 raise _output_error(run.root / name, err) from None
             del run.staged[name]
+        for name in run.scratch:
+            with contextlib.suppress(FileNotFoundError):
+                (run.root / name).unlink()
+    run.files[:] = [f for f in run.files if f not in run.scratch]
 
 
 def _output_error(path: Path, err: OSError) -> OutputError:

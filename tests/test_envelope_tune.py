@@ -115,3 +115,27 @@ def test_a_finished_envelope_tune_resumes_from_its_checkpoints(tuned, capsys):
     assert main(["tune", "--scenario", str(tuned / "env.toml"), "--out", str(out), "--no-maps", "--resume"]) == 0
     after = json.loads((out / "gains.json").read_text())
     assert after["tuned"] == before["tuned"] and after["schedule"]["knots"] == before["schedule"]["knots"]
+
+
+def test_an_envelope_tune_interrupted_in_its_first_phase_resumes_to_the_same_gains(tuned, tmp_path):
+    """A resume after an interruption in the fixed-gains phase: that phase continues from its
+    progress, and the later phases, which the interruption never reached, start afresh (they were
+    refused as having no checkpoint); the result equals the uninterrupted tune's."""
+    import tuning.envelope as te
+    from tuning import TuneInterrupted
+
+    scn = parse_scenario(tomllib.loads(_text()))
+    key = scn.key(scn.tuning.seed)
+    full = te.tune_envelope(key, scn)
+
+    def stop(phase, k, n, rec):
+        if phase == "fixed" and k == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(TuneInterrupted):
+        te.tune_envelope(key, scn, out=tmp_path, progress=stop)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint_fixed.partial.npz"]
+    res = te.tune_envelope(key, scn, out=tmp_path, resume=True)
+    assert scn.law.as_dict(res.fixed) == scn.law.as_dict(full.fixed)
+    np.testing.assert_array_equal(np.asarray(res.schedule.z), np.asarray(full.schedule.z))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint_fixed.npz", "checkpoint_fixed_continued.npz", "checkpoint_schedule.npz"]

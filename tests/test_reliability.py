@@ -63,15 +63,16 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)  # float32, as the CLI runs (the tests run float64)
     killed = tmp_path / "killed"
     proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    step = _wait_for_checkpoint(proc, killed / "checkpoint.npz")
+    step = _wait_for_checkpoint(proc, killed / "checkpoint.partial.npz")  # a running tune's progress
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     assert step < 300
     assert not (killed / "gains.json").exists()
-    with np.load(killed / "checkpoint.npz") as f:  # under its final name a file is whole (a kill mid-write leaves only a temporary)
+    with np.load(killed / "checkpoint.partial.npz") as f:  # under its final name a file is whole (a kill mid-write leaves only a temporary)
         assert int(f["step"]) >= step
     subprocess.run(_tune_cmd(tiny, killed, "--resume"), check=True, capture_output=True, timeout=600)
     assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind
+    assert not (killed / "checkpoint.partial.npz").exists() and (killed / "checkpoint.npz").exists()
     a = json.loads((full / "gains.json").read_text())["tuned"]
     b = json.loads((killed / "gains.json").read_text())["tuned"]
     assert a == b
@@ -81,13 +82,13 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
 def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen(_tune_cmd(tiny, out, "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait_for_checkpoint(proc, out / "checkpoint.npz", min_step=5)
+    _wait_for_checkpoint(proc, out / "checkpoint.partial.npz", min_step=5)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr
     assert "--resume" in stderr and "checkpoint saved" in stderr and "--resume" not in stdout  # on stderr
     assert "Traceback" not in stderr
-    with np.load(out / "checkpoint.npz") as f:
+    with np.load(out / "checkpoint.partial.npz") as f:
         assert int(f["step"]) >= 5
     # the printed command continues the run as it is: it carries what was overridden (and every
     # setting the checkpoint checks), and nothing that was not
@@ -96,7 +97,8 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     assert "--steps" not in cmd, cmd
     # run as printed (float32, as a user would: the interrupted run's programs come from the cache)
     subprocess.run([sys.executable, "-m", "jdsmc.cli", *shlex.split(cmd)[1:]], check=True, capture_output=True, timeout=300)
-    assert (out / "gains.json").exists()
+    assert (out / "gains.json").exists() and (out / "checkpoint.npz").exists()
+    assert not (out / "checkpoint.partial.npz").exists()  # the finished run's checkpoint replaced its progress
 
 
 @pytest.mark.slow

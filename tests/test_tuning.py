@@ -154,6 +154,41 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
     assert [h["cost"] for h in rest.history] == [h["cost"] for h in full.history]
 
 
+def test_an_interrupted_second_tune_leaves_the_finished_runs_checkpoint_with_its_files(scn, tmp_path):
+    """A tune interrupted in the --out of a finished one kept run A's gains.json beside run B's
+    checkpoint.npz. Progress now lives in checkpoint.partial.npz: A's files (checkpoint included)
+    stay together and as the manifest stamped them, and --resume continues B from its progress."""
+    import json
+
+    from jdsmc.io import output_dir, read_manifest, write_json
+    from tuning import TuneInterrupted
+
+    key = scn.key(scn.tuning.seed)
+    with output_dir(tmp_path, "tune"):
+        a = tune(key, scn, steps=8, out=tmp_path)
+        write_json(tmp_path / "gains.json", {"tuned": scn.law.as_dict(a.params)})
+    finished = (tmp_path / "checkpoint.npz").read_bytes()
+    assert not (tmp_path / "checkpoint.partial.npz").exists()
+    assert "checkpoint.npz" in read_manifest(tmp_path)["runs"]["tune"]
+
+    def stop(k, n, rec):
+        if k == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(TuneInterrupted, match="checkpoint.partial.npz"), output_dir(tmp_path, "tune"):
+        tune(key, scn, steps=12, out=tmp_path, progress=stop)
+    assert (tmp_path / "checkpoint.npz").read_bytes() == finished  # run A's, with its gains.json
+    m = read_manifest(tmp_path)["meta"]["tune"]
+    assert all(m["stamps"][f] == [(tmp_path / f).stat().st_size, (tmp_path / f).stat().st_mtime_ns] for f in m["files"])
+    with output_dir(tmp_path, "tune"):
+        b = tune(key, scn, steps=12, out=tmp_path, resume=True)
+    assert [h["cost"] for h in b.history] == [h["cost"] for h in tune(key, scn, steps=12).history]
+    assert not (tmp_path / "checkpoint.partial.npz").exists()
+    with np.load(tmp_path / "checkpoint.npz") as f:
+        assert int(f["step"]) == 12 and json.loads(str(f["meta"]))["steps"] == 12
+    assert "checkpoint.partial.npz" not in read_manifest(tmp_path)["runs"]["tune"]
+
+
 def test_resume_with_other_settings_is_refused(scn, tmp_path):
     from jdsmc import ConfigError
 
@@ -178,6 +213,7 @@ def test_cli_tune_end_to_end(tmp_path, capsys):
     assert "holds" in cands["paper"]["robustness_condition"]
     for f in ("history.csv", "checkpoint.npz", "cost.png", "responses.png", "heldout_hist.png"):
         assert (out / f).stat().st_size > 0
+    assert not (out / "checkpoint.partial.npz").exists()  # the progress file goes when the run's files are switched to
     assert "tuned / paper" in capsys.readouterr().out
 
 

@@ -42,7 +42,7 @@ from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
-from tuning.optimize import NoBoundedRunError, check_tune, checkpoint_meta, descend, make_step
+from tuning.optimize import NoBoundedRunError, check_tune, checkpoint_meta, descend, make_step, resumable
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 
@@ -187,7 +187,9 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
         meta = {**checkpoint_meta(key, scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))
-        Z, k, hist, compile_s, _ = descend(ts, jnp.asarray(Z0), steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=report)
+        # resumed: a later phase an interruption never reached starts afresh from the phase before it
+        again = resume and (name == "fixed" or resumable(ckpt) is not None)
+        Z, k, hist, compile_s, _ = descend(ts, jnp.asarray(Z0), steps, spec, ckpt=ckpt, meta=meta, resume=again, progress=report)
         runs = n_train * len(pts.Q) * len(scn.commands)
         last = hist[-1] if hist else {}
         div = [last.get(f"diverged_r{i}", last.get("diverged", 0)) for i in range(restarts)] if restarts > 1 else [last.get("diverged", 0)]

@@ -9,9 +9,12 @@ with a smooth switching function whose width shrinks geometrically from ``width_
 skips the step instead of poisoning the gains. Everything that changes between steps (``z``, the
 optimiser state, the width) is a traced argument, so the step compiles once.
 
-Checkpoints (``checkpoint.npz``, written atomically) hold ``z``, the optimiser state, the step and
-the history; resuming from one continues to the same result as an uninterrupted run, because the
-next step depends on nothing else.
+Checkpoints (written atomically) hold ``z``, the optimiser state, the step and the history;
+resuming from one continues to the same result as an uninterrupted run, because the next step
+depends on nothing else. A running tune keeps its progress in ``checkpoint.partial.npz`` (written
+at once, so it survives an interruption); a finished one writes ``checkpoint.npz`` with its other
+files, and the progress file goes when they are switched to. So a second tune interrupted in the
+``--out`` of a finished one leaves that run's ``checkpoint.npz`` beside its ``gains.json``.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import optax
 
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.io import atomic_path, sigint_deferred, to_jsonable
+from jdsmc.io import atomic_path, remove_at_commit, sigint_deferred, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import check_key, experiment, seed_keys
@@ -43,7 +46,7 @@ from tuning.restarts import restart_starts
 from tuning.terms import check_terms, term_signature, with_terms
 from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
 
-__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "check_tune", "checkpoint_meta", "default_optimizer"]
+__all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "progress_path", "resumable", "check_tune", "checkpoint_meta", "default_optimizer"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
@@ -292,19 +295,32 @@ def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> d
             "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 
 
-def _save(path: Path, z, opt_state, step: int, history, V, meta: dict) -> None:
+def progress_path(ckpt: Path) -> Path:
+    """Where a running tune keeps its progress: ``checkpoint.partial.npz`` beside ``checkpoint.npz``."""
+    return ckpt.with_name(f"{ckpt.stem}.partial{ckpt.suffix}")
+
+
+def resumable(ckpt: Path | None) -> Path | None:
+    """The checkpoint ``--resume`` continues from: an interrupted run's progress, else a finished
+    run's checkpoint (resumed with nothing left to do), else ``None``."""
+    if ckpt is None:
+        return None
+    return next((p for p in (progress_path(ckpt), ckpt) if p.is_file()), None)
+
+
+def _save(path: Path, z, opt_state, step: int, history, V, meta: dict, *, immediate: bool = True) -> None:
     with sigint_deferred():
-        _write_checkpoint(path, z, opt_state, step, history, V, meta)
+        _write_checkpoint(path, z, opt_state, step, history, V, meta, immediate)
 
 
-def _write_checkpoint(path: Path, z, opt_state, step: int, history, V, meta: dict) -> None:
+def _write_checkpoint(path: Path, z, opt_state, step: int, history, V, meta: dict, immediate: bool = True) -> None:
     leaves = jax.tree_util.tree_leaves(opt_state)
     buf = io.BytesIO()
     arrays = {f"opt_{i}": np.asarray(v) for i, v in enumerate(leaves)}
     if V is not None:  # minimax: the worst points
         arrays["population"] = np.asarray(V)
     np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": list(history)})), **arrays)
-    with atomic_path(path, immediate=True) as tmp, open(tmp, "wb") as f:  # a checkpoint survives the run's interruption
+    with atomic_path(path, immediate=immediate) as tmp, open(tmp, "wb") as f:  # progress survives the run's interruption
         f.write(buf.getvalue())
 
 
@@ -378,16 +394,19 @@ TUNE_BYTES_PER_SEED = 4096
 def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, meta: dict | None = None, resume: bool = False,
             progress=None, stop_after: int | None = None):
     """The optimiser loop over the rows of ``Z0`` (restarts, or weights): the width annealed,
-    checkpointed every ``spec.checkpoint_every`` steps to ``ckpt`` (resumable) and on Ctrl-C.
-    Returns ``(Z, steps done, history, compile_s, t_start)``."""
+    checkpointed every ``spec.checkpoint_every`` steps and on Ctrl-C to ``ckpt``'s
+    :func:`progress_path`, and to ``ckpt`` itself with the run's files once all ``steps`` are done
+    (module docstring). Returns ``(Z, steps done, history, compile_s, t_start)``."""
     # The committed state is one tuple, replaced by a single assignment after each step: an
     # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
     V0 = None if ts.population is None else jnp.broadcast_to(jnp.asarray(ts.population, Z0.dtype), (Z0.shape[0], *ts.population.shape))
     state = (Z0, ts.init(Z0), 0, (), V0)
     if resume:
-        if ckpt is None or not ckpt.exists():
+        src = resumable(ckpt)
+        if src is None:
             raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
-        state = _load(ckpt, state[0], state[1], meta, state[4])
+        state = _load(src, state[0], state[1], meta, state[4])
+    partial = None if ckpt is None else progress_path(ckpt)
     k0 = state[2]
     t_start = time.perf_counter()
     compile_s = 0.0
@@ -408,16 +427,17 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             if progress is not None:
                 progress(k + 1, steps, rec)
             if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
-                _save(ckpt, *state, meta)
+                _save(partial, *state, meta)
     except KeyboardInterrupt:
         if ckpt is not None:
-            _save(ckpt, *state, meta)
-            raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {ckpt}") from None
+            _save(partial, *state, meta)
+            raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {partial}") from None
         raise
-    if ckpt is not None and k0 >= end:
-        # resumed with nothing left to do: the checkpoint is this run's output too (rewritten as it
-        # is, so the output directory's manifest keeps it instead of removing it as stale)
-        _save(ckpt, *state, meta)
+    if ckpt is not None and state[2] >= steps:
+        # done: the checkpoint is one of the run's files (switched to with them; resumed with nothing
+        # left to do, rewritten as it is, so the manifest keeps it); the progress file goes with the switch
+        _save(ckpt, *state, meta, immediate=False)
+        remove_at_commit(partial)
     Z, _, k, history, _ = state
     return Z, k, history, compile_s, t_start
 

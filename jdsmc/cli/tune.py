@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/margin.py)")
     p.add_argument("--no-maps", action="store_true", help="envelope scenarios: skip the maps of the paper's gains and the schedule")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.partial.npz (an interrupted run), else OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
     add_distributed(p)
     p.set_defaults(run=run)
