@@ -8,9 +8,11 @@
   naming the file: the partial temporary is removed; outside a command's output directory the
   files written before it stay complete.
 * A run's files replace the previous run's all together or not at all: inside :func:`output_dir`
-  each is written beside its final name and the run switches to them when it completes (renames,
-  with Ctrl-C held); an interrupt, a full disk or an error before that leaves the directory as it
-  was. Checkpoints are written at once (``atomic_path(..., immediate=True)``).
+  each is written beside its final name, the manifest last, and the run switches to them when it
+  completes (renames, and the removal of the previous run's files it did not write again, with
+  Ctrl-C held); an interrupt, a full disk or an error before that leaves the directory as it was.
+  A tune's progress is written at once (``atomic_path(..., immediate=True)``) and removed at the
+  switch (:func:`remove_at_commit`).
 * A command's files are listed in ``DIR/manifest.json`` (:func:`output_dir`), per command. When a
   command completes, the files the same command's previous run listed and this run did not write
   again (another scenario's ``trajectory_*.csv``, say) are removed, so a rerun never mixes two runs'
@@ -153,9 +155,10 @@ def _discard(run: _Run) -> None:
     run.staged.clear()
 
 
-def _commit(run: _Run) -> None:
-    """Switch to the run's staged files: renames within one directory, with Ctrl-C held, so an
-    interrupt sees the previous run's files or this run's, never a mix."""
+def _commit(run: _Run, stale: Sequence[str] = ()) -> None:
+    """Switch to the run's staged files (its manifest last) and remove the previous run's ``stale``
+    ones and the run's scratch: renames and unlinks within one directory, with Ctrl-C held, so an
+    interrupt sees the previous run's files and manifest or this run's, never a mix."""
     with sigint_deferred():
         for name, tmp in list(run.staged.items()):
             try:
@@ -164,7 +167,7 @@ def _commit(run: _Run) -> None:
                 _discard(run)
                 raise _output_error(run.root / name, err) from None
             del run.staged[name]
-        for name in run.scratch:
+        for name in (*run.scratch, *stale):
             with contextlib.suppress(FileNotFoundError):
                 (run.root / name).unlink()
     run.files[:] = [f for f in run.files if f not in run.scratch]
@@ -358,6 +361,18 @@ def release_out_dirs() -> None:
 atexit.register(release_out_dirs)
 
 
+def _abandon(run: _Run, err: BaseException, command: str, out) -> None:
+    """The run failed before its switch: none of its staged files replace the previous run's. A
+    Ctrl-C while they were being written says so (the caller re-raises anything else)."""
+    writing = bool(run.staged)
+    _discard(run)
+    if writing and type(err) is KeyboardInterrupt:
+        from jdsmc.errors import Interrupted
+
+        raise Interrupted(f"interrupted while writing the {command} run's files in {out}: none of them replaced the previous"
+                          " run's, the directory is as it was") from None
+
+
 @contextlib.contextmanager
 def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None = None) -> Iterator[Path]:
     """Record the files a ``command`` writes into ``out``; on success write ``out/manifest.json``
@@ -372,42 +387,30 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     try:
         yield Path(out)
     except BaseException as err:
-        writing = bool(run.staged)
-        _discard(run)  # none of this run's files replace the previous run's
-        if writing and type(err) is KeyboardInterrupt:
-            from jdsmc.errors import Interrupted
-
-            raise Interrupted(f"interrupted while writing the {command} run's files in {out}: none of them replaced the previous"
-                              " run's, the directory is as it was") from None
+        _abandon(run, err, command, out)
         raise
     finally:
         _RECORDERS.remove(run)
-    _commit(run)
-    files = run.files
     try:
         old = read_manifest(root) or {"runs": {}, "meta": {}}
     except ConfigError as err:
+        _commit(run)
         print(f"note: {err}; this run's manifest was not written", file=sys.stderr)
         return
-    written = sorted(set(files))
+    written = sorted(set(run.files) - run.scratch)
     inputs = {Path(a).resolve().name for a in argv if Path(a).is_file() and Path(a).resolve().parent == root}
-    removed = []
     # a complete run replaces the same command's previous run, and the partial.json its interrupted run left
     mine = (command, f"{command} (interrupted)")
-    for run, name in [(r, f) for r in mine for f in old["runs"].get(r, [])]:
-        stale = root / name
-        if name not in written and name not in inputs and stale.is_file() and _ours(root, old["meta"].get(run, {}), name):
-            stale.unlink()
-            removed.append(name)
+    removed = sorted({name for r in mine for name in old["runs"].get(r, [])
+                      if name not in written and name not in inputs and (root / name).is_file() and _ours(root, old["meta"].get(r, {}), name)})
     runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c not in mine}
     runs = {c: fs for c, fs in runs.items() if fs}
-    if removed:
-        print(f"note: removed {len(removed)} file(s) of the previous {command} run in {out} ({', '.join(removed)}); see {MANIFEST}",
-              file=sys.stderr)
     finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    write_json(
-        root / MANIFEST,
-        {
+    # a rename keeps a file's size and time: the stamps of the staged files are those of the final ones
+    stamps = {f: _stamp(Path(run.staged[f]) if f in run.staged else root / f) for f in written}
+    _RECORDERS.append(run)
+    try:  # the manifest is the run's last staged file: the switch replaces files and manifest together
+        write_json(root / MANIFEST, {
             "written_by": "jdsmc",
             "command": command,
             "argv": argv,
@@ -415,9 +418,17 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
             "files": sorted(set(written) | {f for fs in runs.values() for f in fs}),
             "removed_from_previous_run": removed,
             "runs": {**{c: {**old["meta"].get(c, {}), "files": fs} for c, fs in runs.items()},
-                     command: {"argv": argv, "finished": finished, "files": written, "stamps": {f: _stamp(root / f) for f in written}}},
-        },
-    )
+                     command: {"argv": argv, "finished": finished, "files": written, "stamps": stamps}},
+        })
+    except BaseException as err:
+        _abandon(run, err, command, out)
+        raise
+    finally:
+        _RECORDERS.remove(run)
+    _commit(run, removed)
+    if removed:
+        print(f"note: removed {len(removed)} file(s) of the previous {command} run in {out} ({', '.join(removed)}); see {MANIFEST}",
+              file=sys.stderr)
 
 
 def to_jsonable(obj):

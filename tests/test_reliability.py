@@ -459,3 +459,54 @@ def test_files_in_out_are_never_lost_whatever_the_directory_holds(names, first, 
     for n in mine:  # finished: none of the user's files was touched
         assert after.get(n) == before[n], n
     assert {"metrics.json", "trajectory_step.csv", "manifest.json"} <= set(after)
+
+
+@settings(max_examples=examples(12), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(at=st.integers(1, 14), hook=st.sampled_from(["mkstemp", "fsync"]), failure=st.sampled_from(["ctrl-c", "full-disk"]))
+def test_a_failure_anywhere_in_the_write_phase_leaves_one_whole_run(at, hook, failure, tmp_path_factory, capsys, monkeypatch):
+    """Fuzz of the commit protocol: a rerun into a finished run's --out (one command fewer, so two
+    of the old run's files are stale) fails at a random point of its write phase: before a file
+    is written or after (the at-th temporary created or synced, the manifest included). The
+    directory then holds the old run, every byte of it, or (past the last write) the new run
+    whole: its files as its manifest stamped them and none of the old run's stale files."""
+    import errno
+    import os
+    import tempfile
+
+    from jdsmc.io import read_manifest
+
+    out = tmp_path_factory.mktemp("out")
+    two, one = out.parent / f"{out.name}-2.toml", out.parent / f"{out.name}-1.toml"
+    two.write_text(scenario_toml(name="w", horizon=0.2, commands=("step", "sine")))
+    one.write_text(scenario_toml(name="w", horizon=0.2, commands=("step",)))
+    assert main(["simulate", "--scenario", str(two), "--out", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".jdsmc.lock"}
+    assert {"trajectory_sine.csv", "response_sine.png"} <= set(before)
+    calls = {"n": 0}
+    real = {"mkstemp": tempfile.mkstemp, "fsync": os.fsync}[hook]
+
+    def trip(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == at:
+            if failure == "ctrl-c":
+                raise KeyboardInterrupt
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(*a, **k)
+
+    monkeypatch.setattr(tempfile if hook == "mkstemp" else os, hook, trip)
+    capsys.readouterr()
+    rc = main(["simulate", "--scenario", str(one), "--out", str(out)])
+    monkeypatch.undo()
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file() and p.name != ".jdsmc.lock"}
+    if calls["n"] < at:  # past the last write: the new run, whole
+        assert rc == 0, err
+        runs = read_manifest(out)
+        m = runs["meta"]["simulate"]
+        assert set(after) == {*m["files"], "manifest.json"} and "trajectory_sine.csv" not in after
+        assert all(m["stamps"][f] == [(out / f).stat().st_size, (out / f).stat().st_mtime_ns] for f in m["files"])
+    else:
+        assert rc == (130 if failure == "ctrl-c" else 2), err
+        assert after == before, sorted(set(after) ^ set(before))  # the old run, every byte; no temporary
+        assert main(["simulate", "--scenario", str(one), "--out", str(out)]) == 0  # and a rerun is not refused
