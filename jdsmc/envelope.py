@@ -20,10 +20,18 @@ import numpy as np
 from jdsmc.atmosphere import operating_point
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
-from jdsmc.montecarlo import check_key, experiment, rollout_seed_metrics, seed_indices, seed_keys
+from jdsmc.montecarlo import (
+    check_count,
+    check_key,
+    experiment,
+    law_and_params,
+    rollout_seed_metrics,
+    seed_indices,
+    seed_keys,
+)
 from jdsmc.plant import discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
-from jdsmc.schedule import GainSchedule, checked, schedule_params
+from jdsmc.schedule import GainSchedule, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
 __all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
@@ -117,8 +125,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     Returns per point (arrays of shape (P,)): ``Q`` (Pa), ``V`` (m/s), the means over seeds and
     commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and ``n_diverged`` (runs).
     """
-    law = scn.law if law is None else law
-    params = scn.params if params is None else params
+    law, params = law_and_params(scn, law, params, "envelope_monte_carlo", schedules=True)
     if "Q" not in scn.plant.SCHEDULING:
         raise ConfigError(f"envelope of {scn.name}: its [plant] (kind {type(scn.plant).kind!r}) is not scheduled in the dynamic pressure;"
                           " an operating point needs Q and V (the pitch plant, kind = \"pitch\")")
@@ -127,8 +134,7 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     op = operating_point(h_km, mach)
     check_envelope_size(scn, h_km.size, seeds)
-    law, params = checked(law, params, scn.model())
-    idx = seed_indices(np.arange(seeds), "envelope seeds")
+    idx = seed_indices(np.arange(check_count(seeds, "seeds", "envelope_monte_carlo")), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
     if key is None:

@@ -35,8 +35,10 @@ from jdsmc.montecarlo import (
     ACTUATOR,
     PLANT,
     Experiment,
+    check_count,
     check_key,
     experiment,
+    law_and_params,
     rollout_seed,
     rollout_seed_metrics,
     seed_indices,
@@ -44,7 +46,6 @@ from jdsmc.montecarlo import (
 )
 from jdsmc.plant import discretize
 from jdsmc.scenario import Scenario
-from jdsmc.schedule import checked
 from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
 from jdsmc.truth import true_plant
@@ -135,10 +136,8 @@ def glide_loop(exp: Experiment, law: Law, params, key, path_arrays, q_noise: flo
     return LoopParams(coef=coef, plant=jax.vmap(truth)(V, rho), actuator=act, T=jnp.asarray(T, V.dtype), div_limit=exp.div_limit)
 
 
-def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float):
-    law = scn.law if law is None else law
-    params = scn.params if params is None else params
-    law, params = checked(law, params, scn.model())
+def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float, what: str = "glide_monte_carlo"):
+    law, params = law_and_params(scn, law, params, what, schedules=True)
     if not (np.isfinite(uncertainty_scale) and uncertainty_scale >= 0):
         raise ConfigError(f"uncertainty_scale = {uncertainty_scale}: must be finite and >= 0")
     path = glide_path(scn)
@@ -180,7 +179,7 @@ def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law |
         check_key(key, "glide_monte_carlo")
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
-    metrics, diverged = map_chunks(run, seed_indices(np.arange(seeds), "glide seeds"), chunk, mesh=None)
+    metrics, diverged = map_chunks(run, seed_indices(np.arange(check_count(seeds, "seeds", "glide_monte_carlo")), "glide seeds"), chunk, mesh=None)
     return {"metrics": {m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, "diverged": np.asarray(diverged, bool),
             "path": path, "uncertainty_scale": uncertainty_scale}
 
@@ -194,7 +193,7 @@ def _glide_traj(exp, law, params, arrays, key, q_noise, scheduled, bound):
 def glide_trajectories(scn: Scenario, params=None, seed: int = 0, *, law: Law | None = None, nominal: bool = True):
     """One seed's full trajectories along the glide (signals (C, N)); ``nominal`` keeps the
     nominal true plant (no plant sample), as a response plot shows."""
-    law, params, path, exp, arrays = _setup(scn, law, params, 1.0)
+    law, params, path, exp, arrays = _setup(scn, law, params, 1.0, "glide_trajectories")
     if nominal:
         exp = exp.replace(uncertain=False)
     key = jax.random.fold_in(scn.key(), seed_indices([seed], "seed")[0])

@@ -32,6 +32,7 @@ from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, tra
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
+from jdsmc.schedule import GainSchedule
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
 
@@ -249,7 +250,7 @@ def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None 
         ``[(label, trajectory, metrics)]`` per command: a :class:`Trajectory` of (N,) signals and
         docs/model.md §7's metrics.
     """
-    law, params = _law_and_params(scenario, law, params, "run_seed")
+    law, params = law_and_params(scenario, law, params, "run_seed")
     check_trajectories(scenario, 1)
     exp = experiment(scenario)
     if nominal:
@@ -330,8 +331,17 @@ def check_key(key, what: str, scn=_NO_SCENARIO) -> None:
         raise ConfigError(f"{what}: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), {form}")
 
 
-def _law_and_params(scenario: Scenario, law: Law | None, params, what: str = "monte_carlo"):
-    """The scenario's law and parameters, or the given ones, checked as the arguments of ``what``."""
+def check_count(v, name: str, what: str) -> int:
+    """``v`` as an ``int >= 1`` (a budget, a seed count), else one :class:`ConfigError` naming it."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        shown = type(v).__name__ if not isinstance(v, (int, float, str)) else repr(v)[:60]
+        raise ConfigError(f"{what}: {name} = {shown}: must be an integer >= 1")
+    return int(v)
+
+
+def law_and_params(scenario: Scenario, law: Law | None, params, what: str = "monte_carlo", *, schedules: bool = False):
+    """The scenario's law and parameters, or the given ones, checked as the arguments of ``what``
+    and in :meth:`Law.runtime` form; with ``schedules``, a :class:`GainSchedule` is taken as it is."""
     if not isinstance(scenario, Scenario):
         hint = f": load it first, jdsmc.load_scenario({scenario!r})" if isinstance(scenario, (str, Path)) else ""
         raise ConfigError(f"{what}: scenario is a {type(scenario).__name__}, not a jdsmc.Scenario{hint}")
@@ -339,6 +349,8 @@ def _law_and_params(scenario: Scenario, law: Law | None, params, what: str = "mo
     if not isinstance(law, Law):
         raise ConfigError(f"{what}: law = {law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")
     params = scenario.params if params is None else params
+    if schedules and isinstance(params, GainSchedule):
+        return law, params
     if not isinstance(params, law.params_type):
         raise ConfigError(f"{what}: params is a {type(params).__name__}, not law {law.name}'s parameters"
                           f" ({law.params_type.__name__}); build them with law.params(...), names {', '.join(law.param_names)}")
@@ -366,7 +378,7 @@ def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,
         The batch is padded to whole SIMD lanes, so a seed's trajectory is bit-identical whatever other
         seeds are asked for with it.
     """
-    law, params = _law_and_params(scenario, law, params, "seed_trajectories")
+    law, params = law_and_params(scenario, law, params, "seed_trajectories")
     check_key(key, "seed_trajectories")
     idx = seed_indices(list(seeds) if not isinstance(seeds, np.ndarray) else seeds)
     check_trajectories(scenario, idx.size)
@@ -430,7 +442,7 @@ def monte_carlo(
         ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary.
     """
     check_key(key, "monte_carlo", scenario)
-    law, params = _law_and_params(scenario, law, params, "monte_carlo")
+    law, params = law_and_params(scenario, law, params, "monte_carlo")
     n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
     chunk = scenario.montecarlo.chunk if chunk is None else chunk
     check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)

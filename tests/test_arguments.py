@@ -6,6 +6,9 @@ import json
 import jax
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from profiles import examples
 
 import jdsmc
 import tuning
@@ -67,3 +70,78 @@ def test_a_value_the_working_precision_makes_infeasible_is_refused_by_every_comm
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+# Fuzz of the API's argument orders and types: every public entry point that takes a key, a
+# scenario, parameters or candidates, called with its arguments swapped or one replaced by a
+# value of the wrong kind, raises one ConfigError before anything runs (never another exception),
+# whose message starts with the function's name. (Run over every case, not sampled, it found the
+# baselines and the envelope and glide Monte Carlo unchecked: AttributeErrors and JAX TypeErrors.)
+_TINY = None
+
+
+def _tiny():
+    global _TINY
+    if _TINY is None:
+        from scenarios import tuning_toml
+
+        from jdsmc.scenario import parse_scenario
+
+        _TINY = parse_scenario(__import__("tomllib").loads(tuning_toml(horizon=0.1, steps=2, train_seeds=2, heldout_seeds=2,
+                                                                            restarts=1, restart_pool=0, validation_seeds=2)), name="tiny")
+    return _TINY
+
+
+def _entry_points():
+    from jdsmc.envelope import envelope_monte_carlo
+    from jdsmc.glide import glide_monte_carlo
+
+    s = _tiny()
+    K, P = s.key(), s.params
+    C = {"paper": P}
+    return {
+        "tune": (tuning.tune, [K, s]),
+        "heldout_report": (tuning.heldout_report, [K, s, C]),
+        "worst_case": (tuning.worst_case, [K, s, P]),
+        "compare": (tuning.compare, [K, s]),
+        "pareto": (tuning.pareto, [K, s]),
+        "readiness": (tuning.readiness, [K, s, C]),
+        "margins": (tuning.margins, [s, P]),
+        "cma_es": (tuning.cma_es, [K, s, 4]),
+        "random_search": (tuning.random_search, [K, s, 4]),
+        "monte_carlo": (jdsmc.monte_carlo, [K, s, P]),
+        "seed_trajectories": (jdsmc.seed_trajectories, [K, s, P]),
+        "run_seed": (jdsmc.run_seed, [s, P]),
+        "envelope_monte_carlo": (envelope_monte_carlo, [s, P]),
+        "glide_monte_carlo": (glide_monte_carlo, [s, P]),
+    }
+
+
+def _wrong_values():
+    s = _tiny()
+    return {"int": 7, "str": "robust", "float": 1.5, "list": [1.0, 2.0], "dict": {"c1": 1.0}, "array": np.zeros(3),
+            "keys": jax.random.split(s.key(), 3), "pid": jdsmc.laws.get("pid").params(), "scenario": s, "key": s.key()}
+
+
+@settings(max_examples=examples(60), deadline=None)
+@given(name=st.sampled_from(sorted(["tune", "heldout_report", "worst_case", "compare", "pareto", "readiness", "margins", "cma_es",
+                                     "random_search", "monte_carlo", "seed_trajectories", "run_seed", "envelope_monte_carlo",
+                                     "glide_monte_carlo"])),
+       how=st.sampled_from(["swap", "replace"]), i=st.integers(0, 2), j=st.integers(0, 2),
+       wrong=st.sampled_from(["int", "str", "float", "list", "dict", "array", "keys", "pid", "scenario", "key"]))
+def test_api_argument_orders_and_types_are_one_config_error(name, how, i, j, wrong):
+    f, good = _entry_points()[name]
+    args = list(good)
+    i, j = i % len(args), j % len(args)
+    if how == "swap":
+        assume(i != j and type(args[i]) is not type(args[j]))
+        args[i], args[j] = args[j], args[i]
+    else:
+        value = _wrong_values()[wrong]
+        # a value of the kind that belongs there is not wrong (an int budget, a key where the key goes)
+        assume(not (isinstance(good[i], int) and wrong == "int") and not (wrong == "key" and i == 0 and name not in ("margins", "run_seed",
+                                                                                                                      "envelope_monte_carlo", "glide_monte_carlo")))
+        assume(not (wrong == "scenario" and good[i] is _tiny()))
+        args[i] = value
+    with pytest.raises(jdsmc.ConfigError, match=rf"^{name}: "):  # the message names the call
+        f(*args)

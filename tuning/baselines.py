@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError
+from jdsmc.montecarlo import check_count, check_key
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import batched_objective
@@ -45,8 +46,10 @@ def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int 
     Returns:
         A :class:`BaselineResult`.
     """
+    check_key(key, "random_search", scn)
+    budget = check_count(budget, "budget", "random_search")
     law = scn.law
-    n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
+    n_train = scn.tuning.train_seeds if train_seeds is None else check_count(train_seeds, "train_seeds", "random_search")
     f = batched_objective(key, scn, np.arange(n_train))
     lo, hi = search_box(scn)
     rng = np.random.default_rng(seed)
@@ -80,12 +83,14 @@ def cma_es(key, scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.
     Raises:
         ConfigError: the ``cma`` package is not installed (``pip install -e ".[cma]"``).
     """
+    check_key(key, "cma_es", scn)
+    budget = check_count(budget, "budget", "cma_es")
     try:
         import cma
     except ImportError:
         raise ConfigError("CMA-ES needs the optional package 'cma': pip install 'jdsmc[cma]'") from None
     law = scn.law
-    n_train = scn.tuning.train_seeds if train_seeds is None else train_seeds
+    n_train = scn.tuning.train_seeds if train_seeds is None else check_count(train_seeds, "train_seeds", "cma_es")
     f = batched_objective(key, scn, np.arange(n_train))
     upper = tuning_bounds(law, scn.tuning.g_max)
     z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, upper), dtype=float)
