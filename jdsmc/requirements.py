@@ -16,6 +16,7 @@ Scenarios without the table get :func:`default_requirements`: no divergence, the
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -138,6 +139,10 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
         elif bound is None:
             unit = REQUIREMENT_METRICS[metric].unit
             raise ConfigError(f"{where} ({name!r}): bound is missing: give the limit of {metric}" + (f" in {unit}" if unit else ""))
+        elif isinstance(bound, (int, float)) and not isinstance(bound, bool) and math.isfinite(bound):  # other values: fill's message
+            if REQUIREMENT_METRICS[metric].sense == "max" and bound < 0:
+                raise ConfigError(f"{where}.bound = {bound!r}: {metric} is never negative, so every run would violate it;"
+                                  " give the largest acceptable value (>= 0)")
         cmds = t.get("commands")
         if metric in PLANT_METRICS:
             if cmds is not None:

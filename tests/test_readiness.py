@@ -201,6 +201,7 @@ def test_chance_term_gradient_against_finite_differences(tmp_path):
     (_req("a", "peak_u", 1.0) + _req("a", "peak_u", 2.0), "is used twice"),
     (_req("a", "disk_alpha", 0.5, ["step"]), "remove commands"),
     (_req("a", "divergence", 3.0), "bound 0"),
+    (_req("a", "overshoot", -1.0), "overshoot is never negative, so every run would violate it"),
     ('\n[[requirements]]\nmetric = "peak_u"\nbound = 1.0\n', "name is missing"),
     (_req("a", "peak_u", 1.0) + "boundd = 2.0\n", "did you mean 'bound'"),
 ])

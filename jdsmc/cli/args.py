@@ -33,8 +33,8 @@ __all__ = [
 
 
 class Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, status 2
-        raise ConfigError(f"{self.prog}: {message}")
+    def error(self, message):  # one line, status 2 (the main parser's prog is the "jdsmc: error:" already printed)
+        raise ConfigError(message if self.prog == "jdsmc" else f"{self.prog}: {message}")
 
 
 def int_at_least(lo: int, name: str, hi: int | None = None):
