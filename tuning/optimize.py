@@ -37,20 +37,21 @@ from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.io import atomic_path, remove_at_commit, sigint_deferred, to_jsonable
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import check_key, experiment, seed_keys
+from jdsmc.montecarlo import check_key, experiment
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
-from tuning.objective import batch_cost, evaluate_cost, objective, tuning_law
+from tuning.losses import Context, Loss, check_loss, scenario_loss
+from tuning.objective import evaluate_cost, tuning_law
+from tuning.objective import objective as objective_weights
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 from tuning.terms import check_terms, term_signature, with_terms
-from tuning.worst import ascend, point_cost, point_cost_terms, population, uncertainty_set
+from tuning.worst import uncertainty_set
 
 __all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "progress_path", "resumable", "check_tune", "checkpoint_meta", "default_optimizer"]
 
 CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
-WORST_LR = 0.2  # minimax: the ascent's step size in the normalised box, as tuning.worst_case
 
 
 class TuneInterrupted(Interrupted):
@@ -102,44 +103,19 @@ class TuningStep(NamedTuple):
         return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
 
 
-#: theta = omega T of the margin goal's soft maximum (log-spaced to Nyquist): coarse enough for the
-#: tuning step, fine enough that its soft disk margin is within 1 % of the dense one on robust's gains.
-MARGIN_GRID = 256
-
-
-def margin_penalty(scn: Scenario):
-    """``penalty(params, model)`` of the scenario's margin goals, or ``None`` without goals: the
-    squared shortfall ``max(0, 1 - alpha / alpha_goal)^2`` of the soft disk margin of the
-    design-model loop (the scenario's law, smooth at its ``width``) against the disk margin that
-    guarantees the goals (:func:`jdsmc.margins.alpha_for`)."""
-    from jdsmc.margins import alpha_for, design_loop, soft_disk_margin
-
-    t = scn.tuning
-    goal = alpha_for(t.margin_gain_db, t.margin_phase_deg)
-    if goal <= 0:
-        return None
-    law = scn.law
-    width = scn.law.width
-
-    def penalty(params, model):
-        theta = jnp.geomspace(1e-3, jnp.pi, MARGIN_GRID, dtype=jnp.asarray(model.G).dtype)
-        a = soft_disk_margin(design_loop(law, params, model, jnp.asarray(width, theta.dtype)), theta)
-        return jnp.maximum(0.0, 1.0 - a / goal) ** 2
-
-    return penalty
-
-
 def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None,
-              optimizer: optax.GradientTransformation | None = None) -> TuningStep:
-    """Build the tuning step for ``scn`` on the training seeds, jitted once. ``obj`` (default the
-    scenario's objective) may carry one set of weights per row (leaves with a leading axis, as
-    :func:`tuning.pareto.pareto` uses): then row ``i`` descends on objective ``i``. ``loss(z, law,
-    exp, obj, key, seeds) -> (cost, terms)`` replaces the scenario's cost of the law's parameters
-    at ``z`` (the envelope tuner's schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``.
-    ``optimizer`` replaces the default (:func:`default_optimizer`)."""
+              optimizer: optax.GradientTransformation | None = None, objective: Loss | None = None) -> TuningStep:
+    """Build the tuning step for ``scn`` on the training seeds, jitted once. ``objective`` (a
+    :class:`tuning.losses.Loss`; default :func:`tuning.losses.scenario_loss`) is what it minimises
+    of the law's parameters. ``obj`` (default the scenario's rollout cost weights) may carry one
+    set of weights per row (leaves with a leading axis, as :func:`tuning.pareto.pareto` uses):
+    then row ``i`` descends on objective ``i``. ``loss(z, law, exp, obj, key, seeds) -> (cost,
+    terms)`` replaces the objective of the law's parameters at ``z`` (the envelope tuner's
+    schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``. ``optimizer`` replaces the
+    default (:func:`default_optimizer`)."""
     spec = scn.tuning
     exp = experiment(scn)
-    obj = objective(scn, len(train_seeds)) if obj is None else obj
+    obj = objective_weights(scn, len(train_seeds)) if obj is None else obj
     law = tuning_law(scn)
     upper = tuning_bounds(law, spec.g_max)
     T = scn.T
@@ -149,33 +125,17 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
     if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
         seeds = shard_seeds(seeds, mesh)
 
-    worst = spec.aggregate == "worst"
-    if worst and obj.terms:
+    objective = scenario_loss(scn) if objective is None else check_loss(objective)
+    minimax = objective.minimax
+    if minimax is not None and obj.terms:
         raise ConfigError(f"tuning.aggregate = 'worst' (minimax) scores the built-in cost only; its terms {', '.join(t.name for t in obj.terms)}"
                           " (w_chance, tuning.with_terms) need 'mean' or 'cvar'")
-    uset = uncertainty_set(scn) if worst else None
-
-    def worst_keys(key, seeds):
-        return seed_keys(key, seeds[: spec.worst_seeds])
-
     custom = loss
-    margin_goal = margin_penalty(scn)
 
     def loss(z, law, exp, obj, key, seeds, V):
         if custom is not None:
             return custom(z, law, exp, obj, key, seeds)
-        params = law.from_unconstrained(z, T, upper)
-        if V is None:
-            cost, (_, terms, _) = batch_cost(exp, obj, law, params, key, seeds)
-            if margin_goal is not None:
-                pen = margin_goal(params, exp.model)
-                cost, terms = cost + spec.margin_weight * pen, {**terms, "margin": pen}
-            return cost, terms
-        # minimax: the largest cost over the worst points (the gradient is that point's)
-        keys = worst_keys(key, seeds)
-        costs, terms = jax.vmap(lambda v: point_cost_terms(exp.replace(uncertain=False), obj, law, params, uset, v, keys))(V)
-        i = jnp.argmax(costs)
-        return costs[i], jax.tree.map(lambda t: t[i], terms)
+        return objective(law.from_unconstrained(z, T, upper), Context(law, exp, obj, key, seeds, V))
 
     def value_and_grad(z, *args):
         if spec.grad_mode == "fwd":
@@ -200,6 +160,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
 
     # the restarts share the law, the experiment and the training bank (common random numbers)
     per_row = jnp.ndim(obj.w_chat) == 1
+    worst = minimax is not None
     if custom is not None and worst:
         raise ConfigError("tuning.aggregate = 'worst' (minimax over the uncertainty set) is not built for envelope tuning; use 'mean' or 'cvar'")
     if per_row and worst:
@@ -207,14 +168,10 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
     update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
     if not worst:
         return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper, describe=describe)
-    V0, moving = population(uset, spec.worst_points, spec.seed)
+    V0, moving = minimax.start()
 
     def refresh_one(z, V, law, exp, obj, key, seeds):
-        params = law.from_unconstrained(z, T, upper)
-        keys = worst_keys(key, seeds)
-        cost = lambda v: point_cost(exp.replace(uncertain=False), obj, law, params, uset, v, keys)  # noqa: E731
-        paths, _ = ascend(cost, V[:moving], spec.worst_ascent_steps, WORST_LR)
-        return jnp.concatenate([paths[-1], V[moving:]])
+        return minimax.refresh(law.from_unconstrained(z, T, upper), V, moving, Context(law, exp, obj, key, seeds))
 
     refresh_rows = jax.jit(jax.vmap(refresh_one, in_axes=(0, 0, None, None, None, None, None)))
 
@@ -479,6 +436,7 @@ def tune(
     stop_after: int | None = None,
     optimizer: optax.GradientTransformation | None = None,
     terms=None,
+    objective: Loss | None = None,
 ) -> TuneResult:
     """Tune the parameters of ``scn``'s law on its training seeds (docs/model.md §9): ``[tuning]
     restarts`` starting points at once (the scenario's parameters and the best of a random pool),
@@ -500,6 +458,9 @@ def tune(
             (default :func:`default_optimizer`).
         terms: more cost terms (:class:`tuning.CostTerm` values) besides the scenario's:
             ``tune(key, with_terms(scn, *terms))``; pass that scenario to the reports too.
+        objective: what each step minimises, a :class:`tuning.losses.Loss` (parts chained like
+            ``optax.chain``; default :func:`tuning.losses.scenario_loss`, what ``[tuning]``
+            declares). The restarts are still chosen on the validation bank by the scenario's cost.
 
     Returns:
         A :class:`TuneResult`: ``params``, ``history`` (one record per step), ``restarts``, ``steps``,
@@ -519,7 +480,9 @@ def tune(
     check_tune(scn, steps, n_train, init)
     M = spec.restarts
     train = np.arange(n_train)
-    ts = make_step(scn, train, key, steps, optimizer=optimizer)
+    if objective is not None:
+        objective = check_loss(objective)
+    ts = make_step(scn, train, key, steps, optimizer=optimizer, objective=objective)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
     Z0, screened = restart_starts(key, scn, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
@@ -527,6 +490,8 @@ def tune(
     meta = checkpoint_meta(key, scn, steps, n_train, init)
     if optimizer is not None:  # its state has another shape: a checkpoint of one cannot resume the other
         meta["optimizer"] = "custom"
+    if objective is not None:  # another objective descends elsewhere: its checkpoint is not this run's
+        meta["objective"] = objective.signature()
     Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)
     runs = n_train * len(scn.commands)
     if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):
