@@ -27,7 +27,7 @@ from jdsmc.actuator import Actuator, SensorNoise, actuator_at, sample_actuator
 from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant_at, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.laws import Law
+from jdsmc.laws import Law, split_candidate
 from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
@@ -345,6 +345,7 @@ def law_and_params(scenario: Scenario, law: Law | None, params, what: str = "mon
     if not isinstance(scenario, Scenario):
         hint = f": load it first, jdsmc.load_scenario({scenario!r})" if isinstance(scenario, (str, Path)) else ""
         raise ConfigError(f"{what}: scenario is a {type(scenario).__name__}, not a jdsmc.Scenario{hint}")
+    law, params = split_candidate(law, params, what)
     law = scenario.law if law is None else law
     if not isinstance(law, Law):
         raise ConfigError(f"{what}: law = {law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")

@@ -145,3 +145,26 @@ def test_api_argument_orders_and_types_are_one_config_error(name, how, i, j, wro
         args[i] = value
     with pytest.raises(jdsmc.ConfigError, match=rf"^{name}: "):  # the message names the call
         f(*args)
+
+
+def test_a_candidate_is_one_value_every_judge_takes(scn):
+    """A Candidate(law, params) is taken by the held-out report, margins, worst case and the
+    Monte Carlo in place of parameters plus law=, and unpacks as the (law, params) pair."""
+    pid = jdsmc.laws.get("pid")
+    cand = jdsmc.laws.Candidate(pid, pid.params())
+    law, params = cand
+    assert law is pid and params == pid.params()
+    assert cand.to_json() == {"law": "pid", "controller": pid.options(), "params": pid.as_dict(pid.params())}
+    s = _tiny()
+    m_cand, m_pair = tuning.margins(s, cand), tuning.margins(s, pid.params(), law=pid)
+    assert m_cand.to_json() == m_pair.to_json()
+    a = jdsmc.monte_carlo(s.key(), s, cand, 2)
+    b = jdsmc.monte_carlo(s.key(), s, pid.params(), 2, law=pid)
+    np.testing.assert_array_equal(a.per_seed["iae"], b.per_seed["iae"])
+    rep = tuning.heldout_report(s.key(), s, {"pid": cand, "paper": tuning.reference_candidates(s)["paper"]}, cells=("heldout/sign",))
+    assert rep.candidates["pid"]["law"] == "pid" and rep.candidates["paper"]["law"] == "improved"
+    assert all(isinstance(c, jdsmc.laws.Candidate) for c in tuning.reference_candidates(s).values())
+    with pytest.raises(jdsmc.ConfigError, match="Candidate: params is a Gains, not law pid's PidParams"):
+        jdsmc.laws.Candidate(pid, s.params)
+    with pytest.raises(jdsmc.ConfigError, match="worst_case: params is a Candidate of law pid and law= is given too"):
+        tuning.worst_case(s.key(), s, cand, law=jdsmc.laws.get("improved"))

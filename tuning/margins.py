@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 
 from jdsmc.errors import ConfigError
-from jdsmc.laws import Law
+from jdsmc.laws import Law, split_candidate
 from jdsmc.margins import Margins, linearize, stability_margins
 from jdsmc.scenario import Scenario
 from tuning.margin import time_domain_margins
@@ -64,6 +64,7 @@ def margins(
     """
     if not isinstance(scn, Scenario):
         raise ConfigError(f"margins: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), margins(scn, params)")
+    law, params = split_candidate(law, params, "margins")
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     law.check_type(params, "margins")

@@ -18,7 +18,7 @@ import numpy as np
 from jdsmc import laws
 from jdsmc.disturbance import sample_disturbance
 from jdsmc.errors import ConfigError
-from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Law
+from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
 from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, check_key, monte_carlo, seed_keys
@@ -30,17 +30,18 @@ from tuning.objective import aggregate_np, evaluate_cost
 __all__ = ["HeldoutReport", "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
 
 
-def reference_candidates(scn: Scenario | None = None) -> dict[str, tuple[Law, object]]:
+def reference_candidates(scn: Scenario | None = None) -> dict[str, Candidate]:
     """The paper's rows: its improved gains (Fig. 7) and its traditional law (Fig. 6).
 
     Args:
         scn: where given, its controller options (e.g. the actuator-aware observer) are applied.
 
     Returns:
-        ``{"paper": (law, params), "traditional": (law, params)}``.
+        ``{"paper": Candidate(law, params), "traditional": Candidate(law, params)}``.
     """
     opts = {} if scn is None else scn.law.options()
-    return {"paper": (laws.IMPROVED.replace(**opts), PAPER_IMPROVED), "traditional": (laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
+    return {"paper": Candidate(laws.IMPROVED.replace(**opts), PAPER_IMPROVED),
+            "traditional": Candidate(laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
 
 
 def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
@@ -67,11 +68,10 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
     return {"m": m, "lhs_CeF_m_over_g": lhs, "rhs_eps_T": rhs, "holds": bool(lhs < rhs)}
 
 
-def candidate(scn: Scenario, cand) -> tuple[Law, object]:
-    """A candidate is the scenario law's parameters, or a ``(law, params)`` pair: the pair."""
-    if isinstance(cand, tuple):
-        return cand
-    return scn.law, cand
+def candidate(scn: Scenario, cand, what: str = "candidate") -> Candidate:
+    """``cand`` as a :class:`jdsmc.laws.Candidate`: one as it is, a ``(law, params)`` pair, or the
+    scenario law's parameters (another law's are one :class:`ConfigError` naming ``what``)."""
+    return Candidate.of(scn.law, cand, what)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +119,7 @@ def heldout_report(
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     for name, cand in candidates.items():
-        law, params = candidate(scn, cand)
-        law.check_type(params, f"heldout_report: candidate {name!r}")
+        law, params = candidate(scn, cand, f"heldout_report: candidate {name!r}")
         entry = {"law": law.name, "gains": law.as_dict(params)}
         if "g" in law.param_names and "eps" in law.param_names:
             entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])

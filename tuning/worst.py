@@ -33,7 +33,7 @@ import optax
 from jdsmc.actuator import SensorNoise
 from jdsmc.disturbance import LINEAR_AXES, plant_axes
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.laws import Law
+from jdsmc.laws import Law, split_candidate
 from jdsmc.metrics import METRICS, cvar
 from jdsmc.montecarlo import check_key, experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
 from jdsmc.results import Result, optional
@@ -243,6 +243,7 @@ def worst_case(
         Interrupted: on Ctrl-C, with the evaluations so far and the worst among them.
     """
     check_key(key, "worst_case", scn)
+    law, params = split_candidate(law, params, "worst_case")
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     law.check_type(params, "worst_case")

@@ -19,11 +19,13 @@ from jdsmc.laws.base import (
     OBSERVER_INPUTS,
     OPTIONS,
     SWITCHING,
+    Candidate,
     Law,
     LawInput,
     Param,
     Signals,
     make_params_type,
+    split_candidate,
     switch,
 )
 from jdsmc.laws.pid import PID, PidParams
@@ -41,11 +43,13 @@ from jdsmc.laws.smc import (
 )
 
 __all__ = [
+    "Candidate",
     "Law",
     "LawInput",
     "Param",
     "Signals",
     "make_params_type",
+    "split_candidate",
     "switch",
     "get",
     "names",

@@ -400,3 +400,46 @@ def make_params_type(cls):
 
     cls.__post_init__ = post_init
     return jax.tree_util.register_dataclass(cls)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Candidate:
+    """A law and its parameters: what the reports, compare, margins, worst case and the files
+    judge. It unpacks as the pair, ``law, params = cand``, so a ``(law, params)`` tuple and a
+    Candidate are interchangeable wherever a candidate is taken."""
+
+    law: Law
+    params: Any
+
+    def __post_init__(self):
+        if not isinstance(self.law, Law):
+            raise ConfigError(f"Candidate: law = {self.law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")
+        self.law.check_type(self.params, "Candidate")
+
+    def __iter__(self):
+        return iter((self.law, self.params))
+
+    @classmethod
+    def of(cls, law: Law, cand, what: str = "candidate") -> Candidate:
+        """``cand`` as a Candidate: one as it is, a ``(law, params)`` pair, or parameters of ``law``
+        (the scenario's); anything else is one :class:`ConfigError` naming ``what``."""
+        if isinstance(cand, Candidate):
+            return cand
+        if isinstance(cand, tuple) and len(cand) == 2 and isinstance(cand[0], Law):
+            law, cand = cand
+        law.check_type(cand, what)
+        return cls(law, cand)
+
+    def to_json(self) -> dict:
+        """``{"law", "controller", "params"}``, as gains.json writes a candidate."""
+        return {"law": self.law.name, "controller": self.law.options(), "params": self.law.as_dict(self.params)}
+
+
+def split_candidate(law: Law | None, params, what: str) -> tuple[Law | None, Any]:
+    """``(law, params)`` of a call that takes ``params=`` and ``law=``: a :class:`Candidate` given
+    as ``params`` brings its law (``law=`` too is one :class:`ConfigError`, unless it is the same)."""
+    if not isinstance(params, Candidate):
+        return law, params
+    if law is not None and law is not params.law:
+        raise ConfigError(f"{what}: params is a Candidate of law {params.law.name} and law= is given too: give the law once")
+    return params.law, params.params
