@@ -117,6 +117,7 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
     not committed), after the commit, or inside the checkpoint write. Resuming always gives the
     uninterrupted run's gains exactly (no step applied twice or lost)."""
     import tuning.optimize as opt
+    from jdsmc.io import atomic_path
     from tuning import TuneInterrupted
 
     full = full_run
@@ -132,18 +133,18 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
         monkeypatch.setattr(opt.jax, "device_get", lambda x: (trip(), real(x))[1])
     elif where == "in-checkpoint-write":
         at = 1 if at == 4 else 2  # the 1st or 2nd of the checkpoints at steps 4, 8, 12
-        real_save = opt._save
+        real_save = opt.save
 
         def save(path, *a):
             if calls["n"] + 1 == at:  # die inside the atomic write: after the temp file exists
                 calls["n"] += 1
-                with opt.atomic_path(path) as tmp:
+                with atomic_path(path) as tmp:
                     open(tmp, "wb").write(b"half a checkpoint")
                     raise KeyboardInterrupt
             calls["n"] += 1
             return real_save(path, *a)
 
-        monkeypatch.setattr(opt, "_save", save)
+        monkeypatch.setattr(opt, "save", save)
     progress = (lambda k, n, rec: trip()) if where == "in-progress" else None
     with pytest.raises(TuneInterrupted):
         tune(scn.key(scn.tuning.seed), scn, steps=12, out=tmp_path, progress=progress)
@@ -347,14 +348,14 @@ def test_a_checkpoint_is_compared_in_one_normal_form_and_names_each_difference(t
     with an empty list of differences; now both sides are compared as the checkpoint stores them."""
     import optax
 
-    import tuning.optimize as opt
+    import tuning.checkpoint as ck
     from jdsmc import ConfigError
 
     z = np.zeros(3)
     opt_state = optax.adam(1e-2).init(jnp.asarray(z))
     meta = {"grid": (2, 3), "steps": 12, "point": {"h_km": (20.0, 30.0)}}
     path = tmp_path / "checkpoint_fixed.npz"
-    opt._save(path, z, opt_state, 0, [], None, meta)
-    opt._load(path, z, opt_state, dict(meta))  # the same settings, tuples and all: accepted
+    ck.save(path, z, opt_state, 0, [], None, meta)
+    ck.load(path, z, opt_state, dict(meta))  # the same settings, tuples and all: accepted
     with pytest.raises(ConfigError, match=r"other settings \(point.h_km: \[20.0, 30.0\] in the checkpoint, \[20.0, 31.0\] now\)"):
-        opt._load(path, z, opt_state, {**meta, "point": {"h_km": (20.0, 31.0)}})
+        ck.load(path, z, opt_state, {**meta, "point": {"h_km": (20.0, 31.0)}})

@@ -40,9 +40,10 @@ from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
+from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
-from tuning.optimize import NoBoundedRunError, check_tune, checkpoint_meta, descend, make_step, resumable
+from tuning.optimize import NoBoundedRunError, check_tune, descend, make_step
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 

@@ -9,19 +9,15 @@ with a smooth switching function whose width shrinks geometrically from ``width_
 skips the step instead of poisoning the gains. Everything that changes between steps (``z``, the
 optimiser state, the width) is a traced argument, so the step compiles once.
 
-Checkpoints (written atomically) hold ``z``, the optimiser state, the step and the history;
+Checkpoints (:mod:`tuning.checkpoint`) hold ``z``, the optimiser state, the step and the history;
 resuming from one continues to the same result as an uninterrupted run, because the next step
-depends on nothing else. A running tune keeps its progress in ``checkpoint.partial.npz`` (written
-at once, so it survives an interruption); a finished one writes ``checkpoint.npz`` with its other
-files, and the progress file goes when they are switched to. So a second tune interrupted in the
-``--out`` of a finished one leaves that run's ``checkpoint.npz`` beside its ``gains.json``.
+depends on nothing else. A second tune interrupted in the ``--out`` of a finished one leaves that
+run's ``checkpoint.npz`` beside its ``gains.json`` (its own progress is ``checkpoint.partial.npz``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,23 +30,23 @@ import optax
 
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.io import atomic_path, remove_at_commit, sigint_deferred, to_jsonable
+from jdsmc.io import remove_at_commit
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import check_key, experiment
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
+from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
 from tuning.losses import Context, Loss, check_loss, scenario_loss
 from tuning.objective import evaluate_cost, tuning_law
 from tuning.objective import objective as objective_weights
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
-from tuning.terms import check_terms, term_signature, with_terms
+from tuning.terms import check_terms, with_terms
 from tuning.worst import uncertainty_set
 
 __all__ = ["TuneResult", "NoBoundedRunError", "tune", "descend", "anneal_width", "make_step", "tuning_law", "TuningStep", "TuneInterrupted", "CHECKPOINT", "progress_path", "resumable", "check_tune", "checkpoint_meta", "default_optimizer"]
 
-CHECKPOINT = "checkpoint.npz"
 ANNEAL_FRACTION = 0.7
 
 
@@ -243,102 +239,6 @@ def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[
     return records, chosen
 
 
-def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> dict:
-    """What a checkpoint must match to be resumed: the key, the scenario, law, budget, start and
-    ``[tuning]`` (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
-    t = {f.name: getattr(scn.tuning, f.name) for f in dataclasses.fields(scn.tuning) if f.name not in ("checkpoint_every", "terms")}
-    t["terms"] = [term_signature(x) for x in scn.tuning.terms]
-    return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,
-            "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
-
-
-def progress_path(ckpt: Path) -> Path:
-    """Where a running tune keeps its progress: ``checkpoint.partial.npz`` beside ``checkpoint.npz``."""
-    return ckpt.with_name(f"{ckpt.stem}.partial{ckpt.suffix}")
-
-
-def resumable(ckpt: Path | None) -> Path | None:
-    """The checkpoint ``--resume`` continues from: an interrupted run's progress, else a finished
-    run's checkpoint (resumed with nothing left to do), else ``None``."""
-    if ckpt is None:
-        return None
-    return next((p for p in (progress_path(ckpt), ckpt) if p.is_file()), None)
-
-
-def _save(path: Path, z, opt_state, step: int, history, V, meta: dict, *, immediate: bool = True) -> None:
-    with sigint_deferred():
-        _write_checkpoint(path, z, opt_state, step, history, V, meta, immediate)
-
-
-def _write_checkpoint(path: Path, z, opt_state, step: int, history, V, meta: dict, immediate: bool = True) -> None:
-    leaves = jax.tree_util.tree_leaves(opt_state)
-    buf = io.BytesIO()
-    arrays = {f"opt_{i}": np.asarray(v) for i, v in enumerate(leaves)}
-    if V is not None:  # minimax: the worst points
-        arrays["population"] = np.asarray(V)
-    np.savez(buf, z=np.asarray(z), step=np.asarray(step), meta=np.asarray(json.dumps({**meta, "history": list(history)})), **arrays)
-    with atomic_path(path, immediate=immediate) as tmp, open(tmp, "wb") as f:  # progress survives the run's interruption
-        f.write(buf.getvalue())
-
-
-def _differences(saved, meta, prefix="") -> list[str]:
-    """``name: saved -> now`` for each setting that differs (nested dicts flattened)."""
-    out = []
-    for k in sorted(set(saved) | set(meta)):
-        a, b = saved.get(k), meta.get(k)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{k}.")
-        elif a != b:
-            out.append(f"{prefix}{k}: {a!r} in the checkpoint, {b!r} now")
-    return out
-
-
-def _load(path: Path, z_template, opt_state_template, meta: dict, V_template=None):
-    """Read a checkpoint (never with pickling); any damage is one clear error, not a traceback."""
-    unreadable = f"checkpoint {path} is unreadable or damaged"
-    fix = "; delete it (or use another --out) to start afresh"
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-        saved = json.loads(str(data["meta"]))
-        history = saved.pop("history")
-        z, step = np.asarray(data["z"], dtype=float), int(data["step"])
-    except Exception as err:  # zip, npy, json and missing-key errors all mean the same to the user
-        raise ConfigError(f"{unreadable} ({type(err).__name__}: {err}){fix}") from None
-    # one normal form for both sides: the checkpoint's JSON (a tuple now is a list there); comparing
-    # the raw settings instead refused every resume whose settings hold a tuple, naming no difference
-    diff = _differences(saved, json.loads(json.dumps(to_jsonable(meta))))
-    if diff:
-        raise ConfigError(
-            f"checkpoint {path} was made with other settings ({'; '.join(diff)});"
-            " rerun with the same settings, or delete it / use another --out to start afresh"
-        )
-    treedef = jax.tree_util.tree_structure(opt_state_template)
-    templ = jax.tree_util.tree_leaves(opt_state_template)
-    try:
-        leaves = []
-        for i, t in enumerate(templ):
-            a = np.asarray(data[f"opt_{i}"])
-            if a.shape != np.shape(t):
-                raise ValueError(f"opt_{i} has shape {a.shape}, expected {np.shape(t)}")
-            leaves.append(jnp.asarray(a, dtype=jnp.asarray(t).dtype))
-        if z.shape != np.shape(z_template):
-            raise ValueError(f"z has shape {z.shape}, expected {np.shape(z_template)}")
-        if not (isinstance(history, list) and len(history) == step):
-            raise ValueError(f"history has {len(history) if isinstance(history, list) else '?'} entries for step {step}")
-        if not np.all(np.isfinite(z)):
-            raise ValueError("z is not finite")
-        V = None
-        if V_template is not None:
-            V = np.asarray(data["population"], dtype=float)
-            if V.shape != np.shape(V_template):
-                raise ValueError(f"population has shape {V.shape}, expected {np.shape(V_template)}")
-            V = jnp.asarray(V, dtype=V_template.dtype)
-    except (KeyError, ValueError, TypeError) as err:
-        raise ConfigError(f"{unreadable} ({err}){fix}") from None
-    return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history), V
-
-
 class NoBoundedRunError(ConfigError):
     """Every training run diverged at the tuned point: there is nothing to call tuned."""
 
@@ -362,7 +262,7 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
         src = resumable(ckpt)
         if src is None:
             raise ConfigError(f"--resume: no checkpoint at {ckpt}; run without --resume first")
-        state = _load(src, state[0], state[1], meta, state[4])
+        state = load(src, state[0], state[1], meta, state[4])
     partial = None if ckpt is None else progress_path(ckpt)
     k0 = state[2]
     t_start = time.perf_counter()
@@ -384,16 +284,16 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             if progress is not None:
                 progress(k + 1, steps, rec)
             if ckpt is not None and ((k + 1) % spec.checkpoint_every == 0 or k + 1 == end):
-                _save(partial, *state, meta)
+                save(partial, *state, meta)
     except KeyboardInterrupt:
         if ckpt is not None:
-            _save(partial, *state, meta)
+            save(partial, *state, meta)
             raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {partial}") from None
         raise
     if ckpt is not None and state[2] >= steps:
         # done: the checkpoint is one of the run's files (switched to with them; resumed with nothing
         # left to do, rewritten as it is, so the manifest keeps it); the progress file goes with the switch
-        _save(ckpt, *state, meta, immediate=False)
+        save(ckpt, *state, meta, immediate=False)
         remove_at_commit(partial)
     Z, _, k, history, _ = state
     return Z, k, history, compile_s, t_start
