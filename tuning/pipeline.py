@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from jdsmc.errors import ConfigError
+from jdsmc.gains import gains_header
 from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es, random_search
 from tuning.optimize import TuneResult, tune
@@ -50,11 +51,7 @@ class TuneRun:
             return law_c.as_dict(params)
 
         return {
-            "scenario": scn.name,
-            "plant": type(scn.plant).kind,
-            "law": law.name,
-            "tuned": law.as_dict(res.params),
-            "controller": law.options(),  # what the parameters were tuned with
+            **gains_header(scn, law, res.params),
             "paper": as_dict(self.candidates["paper"]),
             "traditional": as_dict(self.candidates["traditional"]),
             "baselines": {k: as_dict(v) for k, v in self.candidates.items() if k in ("random_search", "cma_es")},

@@ -15,6 +15,7 @@ __all__ = ["run_tune"]
 def run_tune(args, scn) -> int:
     import tuning.envelope as te
     from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
+    from jdsmc.gains import gains_header
     from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.plots import envelope_maps, save
     from jdsmc.schedule import schedule_json
@@ -49,8 +50,7 @@ def run_tune(args, scn) -> int:
         cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
         write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
         write_json(out / "gains.json", {
-            "scenario": scn.name, "law": law.name, "tuned": law.as_dict(res.fixed),
-            "controller": law.options(), "schedule": schedule_json(law, res.schedule, scn.T),
+            **gains_header(scn, law, res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
             "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
                                                            "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
                                                            "smoothness": env.smoothness},
