@@ -21,7 +21,7 @@ DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 #: The public API: every name in these modules' ``__all__``.
 API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.requirements", "jdsmc.probability", "jdsmc.export", "jdsmc.golden", "jdsmc.interop",
-       "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "tuning"]
+       "jdsmc.truth", "jdsmc.margins", "jdsmc.results", "jdsmc.errors", "jdsmc.gains", "tuning", "tuning.losses"]
 #: The generated page (this script's own folder: written on every build, not kept in git).
 REFERENCE = DOCS / "_api" / "reference.md"
 

@@ -33,9 +33,7 @@ A user's own law has no C form: :func:`export_c` refuses it by name (its step is
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 from pathlib import Path
 
 import jax
@@ -43,6 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError
+from jdsmc.io import write_text
 
 __all__ = ["export_c", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
 
@@ -214,84 +213,6 @@ def _constants(law, c32: dict, c64: dict, limiter: dict, fixed: bool) -> str:
     return "\n".join(rows)
 
 
-def _forward_c(law, T: float, upper: dict) -> list[str]:
-    """C (double) of :meth:`jdsmc.laws.Law.from_unconstrained`: each parameter from ``z[j]`` (or its pin)."""
-    from jdsmc.laws.base import FLOOR
-
-    L = lambda v: _lit(v, True)  # noqa: E731
-    pinned, out, j = dict(law.fixed), [], 0
-    for p in law.specs:
-        if p.name in pinned:
-            out.append(f"    double {p.name} = {L(pinned[p.name])};  /* pinned by the law */")
-            continue
-        up = upper.get(p.name, p.upper)
-        if up is None:
-            lo = p.lower + FLOOR if p.lower_open else p.lower
-            out.append(f"    double {p.name} = {L(lo)} + jd_softplus(z[{j}]);  /* lower + softplus(z) */")
-        else:
-            sq = f"({L(FLOOR)} + {L(1.0 - 2.0 * FLOOR)} * jd_sigmoid(z[{j}]))"
-            out.append(f"    double {p.name} = {L(p.lower)} + {L(up - p.lower)} * {sq}{' / JD_ST' if p.per_T else ''};"
-                       f"  /* lower + (upper - lower) squash(z){' / T' if p.per_T else ''} */")
-        j += 1
-    return out
-
-
-def _prepare_c(law) -> list[str]:
-    """C (double, then rounded to jdsmc_real) of the law's ``prepare`` on the design model ``JD_SG``, ``JD_SF``."""
-    if law.name == "pid":
-        return ["    double sb = JD_SF1 < 0 ? -1.0 : 1.0;  /* the elevator's sign */",
-                "    c->sb_Kp = (jdsmc_real)(sb * Kp); c->sb_Ki = (jdsmc_real)(sb * Ki); c->sb_Kd = (jdsmc_real)(sb * Kd);"]
-    reach = {"improved": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"), "traditional": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"),
-             "power_rate": ("1.0 - q * JD_ST", "k * JD_ST", "p"), "super_twisting": ("k1 * JD_ST", "k2 * JD_ST", "JD_ST")}[law.name]
-    return [
-        "    double CeF = c1 * JD_SF0 + JD_SF1;                                  /* Ce F, Ce = [c1, 1] */",
-        "    c->Ce0 = (jdsmc_real)c1; c->Ce1 = (jdsmc_real)1; c->CeF = (jdsmc_real)CeF;",
-        "    c->CeG0 = (jdsmc_real)(c1 * JD_SG00 + JD_SG10); c->CeG1 = (jdsmc_real)(c1 * JD_SG01 + JD_SG11);  /* Ce G */",
-        "    c->inv_CeF = (jdsmc_real)(1.0 / CeF); c->c2T = (jdsmc_real)(c2 * JD_ST); c->g_over_CeF = (jdsmc_real)(g / CeF);",
-        f"    c->reach0 = (jdsmc_real)({reach[0]}); c->reach1 = (jdsmc_real)({reach[1]}); c->reach2 = (jdsmc_real)({reach[2]});"
-        "  /* the reaching law's constants */",
-    ]
-
-
-def _schedule_c(law, sched, T, model) -> str:
-    """The knots, the design model and ``jd_schedule(c, q_pa)``: interpolate ``z`` in ln Q (clamped at
-    the end knots), the bijection, ``prepare`` (jdsmc.schedule.schedule_params, Law.prepare). In
-    double in both builds, rounded to ``jdsmc_real`` at the end (docs/export.md: why)."""
-    K, n = np.shape(sched.z)
-    G, F = model
-    L = lambda v: _lit(v, True)  # noqa: E731
-    rows = [f"#define JD_KNOTS {K}", f"#define JD_NFREE {n}", f"#define JD_ST ({L(T)})  /* T, s */",
-            "static const double JD_LQ[JD_KNOTS] = {" + ", ".join(L(v) for v in np.asarray(sched.log_q, float)) + "};  /* ln Q of the knots, ln(Pa) */",
-            "static const double JD_Z[JD_KNOTS][JD_NFREE] = {" + ", ".join(
-                "{" + ", ".join(L(v) for v in row) + "}" for row in np.asarray(sched.z, float)) + "};  /* the law's unconstrained parameters at the knots */"]
-    rows += [f"#define JD_SG{i}{j} ({L(G[i][j])})" for i in range(2) for j in range(2)]
-    rows += [f"#define JD_SF{i} ({L(F[i])})" for i in range(2)]
-    interp = ["    for (j = 0; j < JD_NFREE; j++) z[j] = JD_Z[0][j];  /* one knot: fixed gains */",
-              "    (void)x; (void)i; (void)w; (void)JD_LQ;"] if K == 1 else [
-        "    x = x < JD_LQ[0] ? JD_LQ[0] : (x > JD_LQ[JD_KNOTS - 1] ? JD_LQ[JD_KNOTS - 1] : x);  /* constant beyond the end knots */",
-        "    while (i < JD_KNOTS - 2 && JD_LQ[i + 1] <= x) i++;                 /* the knot interval of x */",
-        "    w = (x - JD_LQ[i]) / (JD_LQ[i + 1] - JD_LQ[i]);",
-        "    for (j = 0; j < JD_NFREE; j++) z[j] = (1.0 - w) * JD_Z[i][j] + w * JD_Z[i + 1][j];",
-    ]
-    body = "\n".join(_forward_c(law, T, dict(sched.upper)))
-    helpers = [h for name, h in (
-        ("jd_softplus", "static double jd_softplus(double v) { double m = v > 0 ? v : 0.0; return m + log1p(exp(-fabs(v))); }"),
-        ("jd_sigmoid", "static double jd_sigmoid(double v) { return 1.0 / (1.0 + exp(-v)); }"),
-    ) if name in body]  # only what the bijection uses (-Werror=unused-function)
-    return "\n".join(rows) + "\n\n" + "\n".join(helpers) + f"""
-
-/* The coefficients at dynamic pressure q_pa (Pa): the schedule read at ln Q, the law's bijection,
- * then prepare on the design model (jdsmc.schedule.schedule_params, Law.prepare), in double. */
-static void jd_schedule(jd_coef *c, jdsmc_real q_pa) {{
-    double x = log((double)q_pa), w = 0, z[JD_NFREE];
-    int i = 0, j;
-{chr(10).join(interp)}
-{body}
-{chr(10).join(_prepare_c(law))}
-}}
-"""
-
-
 def header(law, params, schedule=None) -> str:
     sched = schedule is not None
     what = (f"Gain schedule: {schedule.knots} knots in ln Q; parameters at the knots in gains.json"
@@ -386,7 +307,9 @@ static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)
     return jd_step(st, &JD_COEF, alpha, omega, r, rd);
 }"""
     else:
-        sched_c = _schedule_c(law, schedule, T, mats["float64"])
+        from jdsmc.export_schedule import schedule_c  # it reads this module's literals
+
+        sched_c = schedule_c(law, schedule, T, mats["float64"])
         public = """jdsmc_real jdsmc_step_scheduled(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd,
                                 jdsmc_real q_pa) {
     jd_coef c;
@@ -451,74 +374,6 @@ static jdsmc_real jd_step(jdsmc_state *st, const jd_coef *c, jdsmc_real alpha, j
 """
 
 
-HARNESS_C = r"""/* golden_check.c: replay golden.csv through the exported controller; print the largest |u - u_golden|.
- * cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
- * reads golden_float32.csv (the JAX float32 run); with -DJDSMC_DOUBLE, golden.csv (the float64 run).
- * A scheduled controller's file has a last column q_pa, its scheduling variable.
- * Exit 1 if a line cannot be read. */
-#include <stdio.h>
-#include <math.h>
-#include "jdsmc_controller.h"
-
-int main(int argc, char **argv) {
-#ifdef JDSMC_DOUBLE
-    const char *path = argc > 1 ? argv[1] : "golden.csv";
-#else
-    const char *path = argc > 1 ? argv[1] : "golden_float32.csv";
-#endif
-    FILE *f = fopen(path, "r");
-    char line[512];
-    jdsmc_state s;
-    double worst = 0.0;
-    long n = 0;
-    if (!f) { fprintf(stderr, "cannot open %s\n", path); return 1; }
-    if (!fgets(line, sizeof line, f)) { fclose(f); return 1; }  /* the header */
-    jdsmc_init(&s);
-    while (fgets(line, sizeof line, f)) {
-        long k; double alpha, omega, r, rd, u, q = 0.0, uc;
-        int want = 6 + JDSMC_SCHEDULED;
-        if (sscanf(line, "%ld,%lf,%lf,%lf,%lf,%lf,%lf", &k, &alpha, &omega, &r, &rd, &u, &q) != want) {
-            fprintf(stderr, "%s: cannot read line %ld\n", path, n + 2); fclose(f); return 1;
-        }
-#if JDSMC_SCHEDULED
-        uc = (double)jdsmc_step_scheduled(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd, (jdsmc_real)q);
-#else
-        (void)q;
-        uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
-#endif
-        double d = fabs(uc - u);
-        if (d > worst) worst = d;
-        n++;
-    }
-    fclose(f);
-    printf("%ld steps, max |u - u_golden| = %.3e deg\n", n, worst);
-    return 0;
-}
-"""
-
-
-def _write(path: Path, text: str) -> None:
-    """One file, written beside and then moved into place (:func:`jdsmc.io.atomic_path`: inside a
-    command's ``--out`` it is recorded in the manifest)."""
-    from jdsmc.io import atomic_path
-
-    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
-        f.write(text)
-
-
-def write_golden(path, cols: dict) -> None:
-    """``k, alpha, omega, r, rd, u`` (and ``q_pa`` for a schedule) of a golden run, every number as
-    its shortest exact decimal."""
-    names = ["alpha", "omega", "r", "rd", "u", *(["q_pa"] if "q_pa" in cols else [])]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["k", *names])
-    arrays = [np.asarray(cols[c]) for c in names]
-    for k in range(arrays[0].shape[0]):
-        w.writerow([k, *(repr(a[k].item()) for a in arrays)])
-    _write(Path(path), buf.getvalue())
-
-
 def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None) -> CExport:
     """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv``, ``golden_float32.csv``
     and ``golden_check.c`` into ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and
@@ -539,7 +394,7 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     Raises:
         ConfigError: a user's own law (no C form), infeasible parameters.
     """
-    from jdsmc.golden import golden_runs
+    from jdsmc.golden import HARNESS_C, golden_runs, write_golden
 
     if law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {law.name!r} has no C form (its step is arbitrary JAX); the built-in laws export:"
@@ -549,9 +404,9 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    _write(out / HEADER, header(law, params, schedule))
-    _write(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule))
-    _write(out / HARNESS, HARNESS_C)
+    write_text(out / HEADER, header(law, params, schedule))
+    write_text(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule))
+    write_text(out / HARNESS, HARNESS_C)
     write_golden(out / GOLDEN, runs["float64"])
     write_golden(out / GOLDEN32, runs["float32"])
     sched = None if schedule is None else {

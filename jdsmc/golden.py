@@ -25,7 +25,9 @@ so that the run crosses every knot and both clamped ends.
 from __future__ import annotations
 
 import contextlib
+import csv
 import dataclasses
+import io
 import os
 import pickle
 import platform
@@ -39,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["golden_runs", "golden_q", "COLUMNS"]
+__all__ = ["golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden"]
 
 #: The columns of golden.csv (DESIGN.md); a scheduled export appends ``q_pa``.
 COLUMNS = ("alpha", "omega", "r", "rd", "u")
@@ -154,6 +156,67 @@ def golden_runs(scn, law, params, *, command: int = 0, schedule=None) -> tuple[d
             why = f"the child process failed ({type(err).__name__})"
     with jax.disable_jit():
         return both(), f"op by op (jax.disable_jit), {why}"
+
+
+HARNESS_C = r"""/* golden_check.c: replay golden.csv through the exported controller; print the largest |u - u_golden|.
+ * cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
+ * reads golden_float32.csv (the JAX float32 run); with -DJDSMC_DOUBLE, golden.csv (the float64 run).
+ * A scheduled controller's file has a last column q_pa, its scheduling variable.
+ * Exit 1 if a line cannot be read. */
+#include <stdio.h>
+#include <math.h>
+#include "jdsmc_controller.h"
+
+int main(int argc, char **argv) {
+#ifdef JDSMC_DOUBLE
+    const char *path = argc > 1 ? argv[1] : "golden.csv";
+#else
+    const char *path = argc > 1 ? argv[1] : "golden_float32.csv";
+#endif
+    FILE *f = fopen(path, "r");
+    char line[512];
+    jdsmc_state s;
+    double worst = 0.0;
+    long n = 0;
+    if (!f) { fprintf(stderr, "cannot open %s\n", path); return 1; }
+    if (!fgets(line, sizeof line, f)) { fclose(f); return 1; }  /* the header */
+    jdsmc_init(&s);
+    while (fgets(line, sizeof line, f)) {
+        long k; double alpha, omega, r, rd, u, q = 0.0, uc;
+        int want = 6 + JDSMC_SCHEDULED;
+        if (sscanf(line, "%ld,%lf,%lf,%lf,%lf,%lf,%lf", &k, &alpha, &omega, &r, &rd, &u, &q) != want) {
+            fprintf(stderr, "%s: cannot read line %ld\n", path, n + 2); fclose(f); return 1;
+        }
+#if JDSMC_SCHEDULED
+        uc = (double)jdsmc_step_scheduled(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd, (jdsmc_real)q);
+#else
+        (void)q;
+        uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
+#endif
+        double d = fabs(uc - u);
+        if (d > worst) worst = d;
+        n++;
+    }
+    fclose(f);
+    printf("%ld steps, max |u - u_golden| = %.3e deg\n", n, worst);
+    return 0;
+}
+"""
+
+
+def write_golden(path, cols: dict) -> None:
+    """``k, alpha, omega, r, rd, u`` (and ``q_pa`` for a schedule) of a golden run, every number as
+    its shortest exact decimal."""
+    names = ["alpha", "omega", "r", "rd", "u", *(["q_pa"] if "q_pa" in cols else [])]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["k", *names])
+    arrays = [np.asarray(cols[c]) for c in names]
+    for k in range(arrays[0].shape[0]):
+        w.writerow([k, *(repr(a[k].item()) for a in arrays)])
+    from jdsmc.io import write_text
+
+    write_text(Path(path), buf.getvalue())
 
 
 def _main(argv: list[str]) -> None:

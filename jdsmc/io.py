@@ -49,7 +49,7 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 
-__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
+__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
            "check_ownership", "MANIFEST", "LOCK"]
 
 MANIFEST = "manifest.json"
@@ -451,6 +451,12 @@ def write_json(path, obj) -> None:
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
         json.dump(to_jsonable(obj), f, indent=2)
         f.write("\n")
+
+
+def write_text(path, text: str) -> None:
+    """``text`` as a UTF-8 file, newlines as given."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
 
 
 def write_csv(path, columns: Mapping[str, Sequence]) -> None:

@@ -1,0 +1,90 @@
+"""The C form of a gain schedule (docs/export.md): the knots, the fixed design model and
+``jd_schedule(c, q_pa)``, which interpolates the law's unconstrained parameters in ln Q, applies the
+law's bijection and its ``prepare``, in double in both builds (:func:`jdsmc.schedule.schedule_params`
+and :meth:`jdsmc.laws.Law.prepare` in C). :mod:`jdsmc.export` includes it in the source."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jdsmc.export import _lit
+
+__all__ = ["schedule_c"]
+
+
+def _forward_c(law, T: float, upper: dict) -> list[str]:
+    """C (double) of :meth:`jdsmc.laws.Law.from_unconstrained`: each parameter from ``z[j]`` (or its pin)."""
+    from jdsmc.laws.base import FLOOR
+
+    L = lambda v: _lit(v, True)  # noqa: E731
+    pinned, out, j = dict(law.fixed), [], 0
+    for p in law.specs:
+        if p.name in pinned:
+            out.append(f"    double {p.name} = {L(pinned[p.name])};  /* pinned by the law */")
+            continue
+        up = upper.get(p.name, p.upper)
+        if up is None:
+            lo = p.lower + FLOOR if p.lower_open else p.lower
+            out.append(f"    double {p.name} = {L(lo)} + jd_softplus(z[{j}]);  /* lower + softplus(z) */")
+        else:
+            sq = f"({L(FLOOR)} + {L(1.0 - 2.0 * FLOOR)} * jd_sigmoid(z[{j}]))"
+            out.append(f"    double {p.name} = {L(p.lower)} + {L(up - p.lower)} * {sq}{' / JD_ST' if p.per_T else ''};"
+                       f"  /* lower + (upper - lower) squash(z){' / T' if p.per_T else ''} */")
+        j += 1
+    return out
+
+
+def _prepare_c(law) -> list[str]:
+    """C (double, then rounded to jdsmc_real) of the law's ``prepare`` on the design model ``JD_SG``, ``JD_SF``."""
+    if law.name == "pid":
+        return ["    double sb = JD_SF1 < 0 ? -1.0 : 1.0;  /* the elevator's sign */",
+                "    c->sb_Kp = (jdsmc_real)(sb * Kp); c->sb_Ki = (jdsmc_real)(sb * Ki); c->sb_Kd = (jdsmc_real)(sb * Kd);"]
+    reach = {"improved": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"), "traditional": ("1.0 - q * JD_ST", "eps * JD_ST", "0.0"),
+             "power_rate": ("1.0 - q * JD_ST", "k * JD_ST", "p"), "super_twisting": ("k1 * JD_ST", "k2 * JD_ST", "JD_ST")}[law.name]
+    return [
+        "    double CeF = c1 * JD_SF0 + JD_SF1;                                  /* Ce F, Ce = [c1, 1] */",
+        "    c->Ce0 = (jdsmc_real)c1; c->Ce1 = (jdsmc_real)1; c->CeF = (jdsmc_real)CeF;",
+        "    c->CeG0 = (jdsmc_real)(c1 * JD_SG00 + JD_SG10); c->CeG1 = (jdsmc_real)(c1 * JD_SG01 + JD_SG11);  /* Ce G */",
+        "    c->inv_CeF = (jdsmc_real)(1.0 / CeF); c->c2T = (jdsmc_real)(c2 * JD_ST); c->g_over_CeF = (jdsmc_real)(g / CeF);",
+        f"    c->reach0 = (jdsmc_real)({reach[0]}); c->reach1 = (jdsmc_real)({reach[1]}); c->reach2 = (jdsmc_real)({reach[2]});"
+        "  /* the reaching law's constants */",
+    ]
+
+
+def schedule_c(law, sched, T, model) -> str:
+    """The knots, the design model and ``jd_schedule(c, q_pa)``: interpolate ``z`` in ln Q (clamped at
+    the end knots), the bijection, ``prepare`` (jdsmc.schedule.schedule_params, Law.prepare). In
+    double in both builds, rounded to ``jdsmc_real`` at the end (docs/export.md: why)."""
+    K, n = np.shape(sched.z)
+    G, F = model
+    L = lambda v: _lit(v, True)  # noqa: E731
+    rows = [f"#define JD_KNOTS {K}", f"#define JD_NFREE {n}", f"#define JD_ST ({L(T)})  /* T, s */",
+            "static const double JD_LQ[JD_KNOTS] = {" + ", ".join(L(v) for v in np.asarray(sched.log_q, float)) + "};  /* ln Q of the knots, ln(Pa) */",
+            "static const double JD_Z[JD_KNOTS][JD_NFREE] = {" + ", ".join(
+                "{" + ", ".join(L(v) for v in row) + "}" for row in np.asarray(sched.z, float)) + "};  /* the law's unconstrained parameters at the knots */"]
+    rows += [f"#define JD_SG{i}{j} ({L(G[i][j])})" for i in range(2) for j in range(2)]
+    rows += [f"#define JD_SF{i} ({L(F[i])})" for i in range(2)]
+    interp = ["    for (j = 0; j < JD_NFREE; j++) z[j] = JD_Z[0][j];  /* one knot: fixed gains */",
+              "    (void)x; (void)i; (void)w; (void)JD_LQ;"] if K == 1 else [
+        "    x = x < JD_LQ[0] ? JD_LQ[0] : (x > JD_LQ[JD_KNOTS - 1] ? JD_LQ[JD_KNOTS - 1] : x);  /* constant beyond the end knots */",
+        "    while (i < JD_KNOTS - 2 && JD_LQ[i + 1] <= x) i++;                 /* the knot interval of x */",
+        "    w = (x - JD_LQ[i]) / (JD_LQ[i + 1] - JD_LQ[i]);",
+        "    for (j = 0; j < JD_NFREE; j++) z[j] = (1.0 - w) * JD_Z[i][j] + w * JD_Z[i + 1][j];",
+    ]
+    body = "\n".join(_forward_c(law, T, dict(sched.upper)))
+    helpers = [h for name, h in (
+        ("jd_softplus", "static double jd_softplus(double v) { double m = v > 0 ? v : 0.0; return m + log1p(exp(-fabs(v))); }"),
+        ("jd_sigmoid", "static double jd_sigmoid(double v) { return 1.0 / (1.0 + exp(-v)); }"),
+    ) if name in body]  # only what the bijection uses (-Werror=unused-function)
+    return "\n".join(rows) + "\n\n" + "\n".join(helpers) + f"""
+
+/* The coefficients at dynamic pressure q_pa (Pa): the schedule read at ln Q, the law's bijection,
+ * then prepare on the design model (jdsmc.schedule.schedule_params, Law.prepare), in double. */
+static void jd_schedule(jd_coef *c, jdsmc_real q_pa) {{
+    double x = log((double)q_pa), w = 0, z[JD_NFREE];
+    int i = 0, j;
+{chr(10).join(interp)}
+{body}
+{chr(10).join(_prepare_c(law))}
+}}
+"""
