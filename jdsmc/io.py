@@ -48,11 +48,11 @@ from pathlib import Path
 import numpy as np
 
 from jdsmc.errors import ConfigError
+from jdsmc.manifest import LOCK, MANIFEST, check_ownership, read_manifest, stamp, unchanged
 
 __all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
            "check_ownership", "MANIFEST", "LOCK"]
 
-MANIFEST = "manifest.json"
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 #: The open output directories (innermost last): each records the files written into it.
 _RECORDERS: list = []  # of _Run
@@ -182,88 +182,9 @@ def _output_error(path: Path, err: OSError) -> OutputError:
     return OutputError(f"writing {path}: {err.strerror or err}; choose another --out or fix its permissions")
 
 
-#: The lock a running command holds on its ``--out`` (:func:`claim_out_dir`).
-LOCK = ".jdsmc.lock"
 _LOCKS: dict[str, int] = {}
 _PATH_LOCKS: dict[str, int] = {}  # the locks keyed by an --out's path (claim_out_dir)
 _PENDING: set[str] = set()  # claimed --out directories that do not exist yet
-#: The keys of the manifests jdsmc wrote before they carried ``written_by``.
-_LEGACY_KEYS = {"command", "argv", "finished", "files", "removed_from_previous_run"}
-
-
-def read_manifest(root: Path) -> dict | None:
-    """``root``'s manifest as ``{"runs": {command: [files]}, ...}`` if jdsmc wrote it, ``None`` if
-    there is none; a :class:`ConfigError` if there is one jdsmc did not write (left alone)."""
-    path = root / MANIFEST
-    if not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        data = None
-    ours = isinstance(data, dict) and (data.get("written_by") == "jdsmc" or set(data) == _LEGACY_KEYS)
-    if not ours:
-        raise ConfigError(f"--out {root}: holds a {MANIFEST} that jdsmc did not write; jdsmc leaves it and the files it"
-                          " lists alone: choose another --out (or move that file)")
-    runs = data.get("runs") if isinstance(data.get("runs"), dict) else {str(data.get("command")): {"files": data.get("files", [])}}
-    return {"runs": {str(c): _names(r.get("files", []) if isinstance(r, dict) else []) for c, r in runs.items()},
-            "meta": {str(c): r for c, r in runs.items() if isinstance(r, dict)}}
-
-
-def _stamp(path: Path) -> list[int]:
-    """What identifies a file jdsmc wrote: ``[bytes, mtime_ns]`` right after the run."""
-    st = path.stat()
-    return [st.st_size, st.st_mtime_ns]
-
-
-def _ours(root: Path, meta: dict, name: str) -> bool:
-    """``name`` is still the file a previous run recorded: its stamp in the manifest matches. A
-    manifest that lists a file without its stamp (forged, or from before stamps) proves nothing,
-    and a file changed since (edited, replaced by the user's own) is no longer jdsmc's."""
-    stamp = meta.get("stamps", {}).get(name) if isinstance(meta.get("stamps"), dict) else None
-    try:
-        return stamp is not None and list(stamp) == _stamp(root / name)
-    except (OSError, TypeError):
-        return False
-
-
-def _names(files) -> list[str]:
-    """The plain file names of a manifest list (no paths, nothing odd)."""
-    return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..", MANIFEST, LOCK)] if isinstance(files, list) else []
-
-
-def check_ownership(out: str | os.PathLike, patterns: Sequence[str], command: str | None = None) -> None:
-    """Before any work: refuse an ``--out`` holding a file the command would write (a name matching
-    one of ``patterns``) that jdsmc did not write, i.e. that no run of its manifest lists with the
-    size and time it left (the user's own ``metrics.json``, a hand-edited ``gains.json``), or that
-    another command's run in it owns (``margins`` then ``envelope`` would both write
-    ``margins.png``). One :class:`ConfigError` naming the file; nothing is overwritten.
-
-    Raises:
-        ConfigError: naming the file and the fix.
-    """
-    import fnmatch
-
-    root = Path(out)
-    if not root.is_dir() or not patterns:
-        return
-    manifest = read_manifest(root) or {"runs": {}, "meta": {}}
-    for p in sorted(root.iterdir()):
-        if not p.is_file() or not any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns):
-            continue
-        runs = [r for r, files in manifest["runs"].items() if p.name in files]
-        meta = [manifest["meta"].get(r, {}) for r in runs]
-        ours = any(_ours(root, m, p.name) or "stamps" not in m for m in meta)  # a manifest from before stamps: as it says
-        if not ours:
-            why = "changed since jdsmc wrote it" if runs else "not written by jdsmc (no manifest.json lists it)"
-            raise ConfigError(f"--out {root}: {p} is {why}, and this command writes a file of that name; jdsmc does not"
-                              " overwrite it: move it away or choose another --out")
-        others = sorted({r for r in runs if r.split(" (")[0] != command})
-        if command is not None and others:
-            raise ConfigError(f"--out {root}: {p.name} belongs to the {others[0]} run in this directory, and {command} writes a file of"
-                              " that name; give each command its own --out")
-
-
 def claim_out_dir(out: str | os.PathLike) -> None:
     """Make ``out`` this process's for the run, before any work: refuse a directory whose
     ``manifest.json`` jdsmc did not write, and lock it, so a second jdsmc run into the same
@@ -402,12 +323,12 @@ def output_dir(out: str | os.PathLike, command: str, argv: Sequence[str] | None 
     # a complete run replaces the same command's previous run, and the partial.json its interrupted run left
     mine = (command, f"{command} (interrupted)")
     removed = sorted({name for r in mine for name in old["runs"].get(r, [])
-                      if name not in written and name not in inputs and (root / name).is_file() and _ours(root, old["meta"].get(r, {}), name)})
+                      if name not in written and name not in inputs and (root / name).is_file() and unchanged(root, old["meta"].get(r, {}), name)})
     runs = {c: [f for f in fs if f not in written and (root / f).is_file()] for c, fs in old["runs"].items() if c not in mine}
     runs = {c: fs for c, fs in runs.items() if fs}
     finished = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     # a rename keeps a file's size and time: the stamps of the staged files are those of the final ones
-    stamps = {f: _stamp(Path(run.staged[f]) if f in run.staged else root / f) for f in written}
+    stamps = {f: stamp(Path(run.staged[f]) if f in run.staged else root / f) for f in written}
     _RECORDERS.append(run)
     try:  # the manifest is the run's last staged file: the switch replaces files and manifest together
         write_json(root / MANIFEST, {
