@@ -17,18 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jdsmc.arguments import check_count, check_key, law_and_params
 from jdsmc.atmosphere import operating_point
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
-from jdsmc.montecarlo import (
-    check_count,
-    check_key,
-    experiment,
-    law_and_params,
-    rollout_seed_metrics,
-    seed_indices,
-    seed_keys,
-)
+from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import discretize
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params

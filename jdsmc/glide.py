@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import LAG_MIN, sample_actuator
+from jdsmc.arguments import check_count, check_key, law_and_params
 from jdsmc.atmosphere import operating_point
 from jdsmc.disturbance import plant_at, plant_point
 from jdsmc.envelope import MAP_METRICS, point_params
@@ -35,10 +36,7 @@ from jdsmc.montecarlo import (
     ACTUATOR,
     PLANT,
     Experiment,
-    check_count,
-    check_key,
     experiment,
-    law_and_params,
     rollout_seed,
     rollout_seed_metrics,
     seed_indices,

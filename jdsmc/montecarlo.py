@@ -15,24 +15,22 @@ from __future__ import annotations
 import dataclasses
 import functools
 import operator
-import os
 from collections.abc import Callable
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.actuator import Actuator, SensorNoise, actuator_at, sample_actuator
+from jdsmc.arguments import check_key, law_and_params
 from jdsmc.budget import require_memory, trajectory_bytes
 from jdsmc.disturbance import Disturbance, Uncertainty, disturbance_block, plant_at, sample_disturbance, sample_plant
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.laws import Law, split_candidate
+from jdsmc.laws import Law
 from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, trajectory_metrics
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
 
@@ -299,64 +297,6 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
         3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
         "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined",
     )
-
-
-_NO_SCENARIO = object()
-
-
-def check_key(key, what: str, scn=_NO_SCENARIO) -> None:
-    """The argument check of every public entry point that samples, before anything runs: ``key``
-    must be one PRNG key (``jax.random.key(seed)``, or ``scenario.key()``) and, where given, ``scn``
-    a :class:`~jdsmc.Scenario`. Arguments in the wrong order, a batch of keys or another type are
-    one :class:`ConfigError` that says the call's form.
-
-    Raises:
-        ConfigError: naming the argument and the fix.
-    """
-    form = f"{what}(key, scn, ...)"
-    if isinstance(key, Scenario):
-        raise ConfigError(f"{what}: the first argument is a Scenario: the PRNG key comes first, {form} with key = scn.key()")
-    typed = hasattr(key, "dtype") and jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
-    raw = hasattr(key, "dtype") and key.dtype == jnp.uint32 and key.shape[-1:] == (2,)
-    if not (typed or raw):
-        shown = type(key).__name__ if not isinstance(key, (int, float, str)) else repr(key)[:60]
-        raise ConfigError(f"{what}: key = {shown}: must be a PRNG key, e.g. jax.random.key(0) or scenario.key()")
-    if (typed and key.shape != ()) or (raw and key.shape != (2,)):
-        shape = key.shape if typed else key.shape[:-1]
-        raise ConfigError(f"{what}: key is a batch of keys {tuple(shape)}: give one key; each seed's key derives from it"
-                          " (fold_in), so results do not depend on the batch")
-    if isinstance(scn, (str, os.PathLike)):
-        raise ConfigError(f"{what}: scn = {str(scn)!r} is a name: load it first, jdsmc.load_scenario({str(scn)!r}), then {form}")
-    if scn is not _NO_SCENARIO and not isinstance(scn, Scenario):
-        raise ConfigError(f"{what}: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), {form}")
-
-
-def check_count(v, name: str, what: str) -> int:
-    """``v`` as an ``int >= 1`` (a budget, a seed count), else one :class:`ConfigError` naming it."""
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        shown = type(v).__name__ if not isinstance(v, (int, float, str)) else repr(v)[:60]
-        raise ConfigError(f"{what}: {name} = {shown}: must be an integer >= 1")
-    return int(v)
-
-
-def law_and_params(scenario: Scenario, law: Law | None, params, what: str = "monte_carlo", *, schedules: bool = False):
-    """The scenario's law and parameters, or the given ones, checked as the arguments of ``what``
-    and in :meth:`Law.runtime` form; with ``schedules``, a :class:`GainSchedule` is taken as it is."""
-    if not isinstance(scenario, Scenario):
-        hint = f": load it first, jdsmc.load_scenario({scenario!r})" if isinstance(scenario, (str, Path)) else ""
-        raise ConfigError(f"{what}: scenario is a {type(scenario).__name__}, not a jdsmc.Scenario{hint}")
-    law, params = split_candidate(law, params, what)
-    law = scenario.law if law is None else law
-    if not isinstance(law, Law):
-        raise ConfigError(f"{what}: law = {law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")
-    params = scenario.params if params is None else params
-    if schedules and isinstance(params, GainSchedule):
-        return law, params
-    if not isinstance(params, law.params_type):
-        raise ConfigError(f"{what}: params is a {type(params).__name__}, not law {law.name}'s parameters"
-                          f" ({law.params_type.__name__}); build them with law.params(...), names {', '.join(law.param_names)}")
-    law.check(params, scenario.model())
-    return law.runtime(params)
 
 
 @jax.jit

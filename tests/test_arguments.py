@@ -6,9 +6,6 @@ import json
 import jax
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
-from hypothesis import strategies as st
-from profiles import examples
 
 import jdsmc
 import tuning
@@ -123,28 +120,44 @@ def _wrong_values():
             "keys": jax.random.split(s.key(), 3), "pid": jdsmc.laws.get("pid").params(), "scenario": s, "key": s.key()}
 
 
-@settings(max_examples=examples(60), deadline=None)
-@given(name=st.sampled_from(sorted(["tune", "heldout_report", "worst_case", "compare", "pareto", "readiness", "margins", "cma_es",
-                                     "random_search", "monte_carlo", "seed_trajectories", "run_seed", "envelope_monte_carlo",
-                                     "glide_monte_carlo"])),
-       how=st.sampled_from(["swap", "replace"]), i=st.integers(0, 2), j=st.integers(0, 2),
-       wrong=st.sampled_from(["int", "str", "float", "list", "dict", "array", "keys", "pid", "scenario", "key"]))
-def test_api_argument_orders_and_types_are_one_config_error(name, how, i, j, wrong):
-    f, good = _entry_points()[name]
-    args = list(good)
-    i, j = i % len(args), j % len(args)
-    if how == "swap":
-        assume(i != j and type(args[i]) is not type(args[j]))
-        args[i], args[j] = args[j], args[i]
-    else:
-        value = _wrong_values()[wrong]
-        # a value of the kind that belongs there is not wrong (an int budget, a key where the key goes)
-        assume(not (isinstance(good[i], int) and wrong == "int") and not (wrong == "key" and i == 0 and name not in ("margins", "run_seed",
-                                                                                                                      "envelope_monte_carlo", "glide_monte_carlo")))
-        assume(not (wrong == "scenario" and good[i] is _tiny()))
-        args[i] = value
-    with pytest.raises(jdsmc.ConfigError, match=rf"^{name}: "):  # the message names the call
-        f(*args)
+def _cases():
+    """Every entry point x (each pair of arguments of different kinds swapped, or each argument
+    replaced by each wrong value), less the replacements that are not wrong."""
+    import itertools
+
+    wrongs = _wrong_values()
+    for name, (f, good) in _entry_points().items():
+        for i, j in itertools.permutations(range(len(good)), 2):
+            if type(good[i]) is not type(good[j]):
+                args = list(good)
+                args[i], args[j] = args[j], args[i]
+                yield name, f, f"swap {i} {j}", args
+        for i, w in itertools.product(range(len(good)), wrongs):
+            if (isinstance(good[i], int) and w == "int") or (w == "scenario" and good[i] is _tiny()):
+                continue  # a budget given as an int, the scenario where it goes: not wrong
+            if w == "key" and i == 0 and name not in ("margins", "run_seed", "envelope_monte_carlo", "glide_monte_carlo"):
+                continue  # the key where the key goes
+            args = list(good)
+            args[i] = wrongs[w]
+            yield name, f, f"argument {i} = {w}", args
+
+
+def test_api_argument_orders_and_types_are_one_config_error():
+    """All of them, not a sample: each is one ConfigError whose message starts with the call's name
+    (a sampled version missed readiness naming a bad candidate 'candidate:' instead of 'readiness:')."""
+    wrong = []
+    n = 0
+    for name, f, how, args in _cases():
+        n += 1
+        try:
+            f(*args)
+            wrong.append(f"{name} {how}: accepted")
+        except jdsmc.ConfigError as err:
+            if not str(err).startswith(f"{name}: "):
+                wrong.append(f"{name} {how}: {str(err)[:100]}")
+        except Exception as err:  # noqa: BLE001 - what the test is looking for
+            wrong.append(f"{name} {how}: {type(err).__name__}: {str(err)[:100]}")
+    assert n > 150 and not wrong, "\n".join(wrong)
 
 
 def test_a_candidate_is_one_value_every_judge_takes(scn):

@@ -14,8 +14,8 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
+from jdsmc.arguments import check_count, check_key
 from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import check_count, check_key
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import batched_objective

@@ -19,9 +19,9 @@ import jax
 import numpy as np
 
 from jdsmc import laws as law_registry
+from jdsmc.arguments import check_key
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law
-from jdsmc.montecarlo import check_key
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es

@@ -20,9 +20,9 @@ import dataclasses
 import numpy as np
 
 from jdsmc.actuator import LAG_MIN
+from jdsmc.arguments import check_key
 from jdsmc.laws import Law
 from jdsmc.metrics import cvar
-from jdsmc.montecarlo import check_key
 from jdsmc.scenario import Scenario
 from tuning.objective import evaluate
 

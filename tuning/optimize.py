@@ -28,12 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jdsmc.arguments import check_key
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.io import remove_at_commit
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import check_key, experiment
+from jdsmc.montecarlo import experiment
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save

@@ -25,8 +25,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jdsmc.arguments import check_key
 from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.montecarlo import check_key, monte_carlo
+from jdsmc.montecarlo import monte_carlo
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.objective import objective

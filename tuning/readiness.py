@@ -19,10 +19,11 @@ import jax
 import numpy as np
 
 from jdsmc.actuator import actuator_at, actuator_point
+from jdsmc.arguments import check_key
 from jdsmc.disturbance import plant_at, plant_axes, plant_point
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.margins import sampled_margins
-from jdsmc.montecarlo import ACTUATOR, PLANT, check_key, monte_carlo, seed_indices, seed_keys
+from jdsmc.montecarlo import ACTUATOR, PLANT, monte_carlo, seed_indices, seed_keys
 from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_bound
 from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
 from jdsmc.results import Result
@@ -272,8 +273,7 @@ def readiness(
     labels = scn.command_labels
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
-        law, params = candidate(scn, cand)
-        law.check_type(params, f"readiness: candidate {name!r}")
+        law, params = candidate(scn, cand, f"readiness: candidate {name!r}")
         try:
             mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
         except Interrupted as err:

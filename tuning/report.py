@@ -16,12 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc import laws
+from jdsmc.arguments import check_key
 from jdsmc.disturbance import sample_disturbance
 from jdsmc.errors import ConfigError
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
 from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
 from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import DISTURBANCE, check_key, monte_carlo, seed_keys
+from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning import margin

@@ -31,11 +31,12 @@ import numpy as np
 import optax
 
 from jdsmc.actuator import SensorNoise
+from jdsmc.arguments import check_key
 from jdsmc.disturbance import LINEAR_AXES, plant_axes
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.laws import Law, split_candidate
 from jdsmc.metrics import METRICS, cvar
-from jdsmc.montecarlo import check_key, experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
+from jdsmc.montecarlo import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
