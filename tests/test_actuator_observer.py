@@ -91,7 +91,7 @@ def test_lag_range_is_sampled_per_seed_inside_its_bounds():
 def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
     """``evaluate`` replaced by a constructed plant whose seeds diverge beyond 37 ms of lag and
     whose cost doubles beyond 61 ms: the bisection must bracket each threshold within ``tol``."""
-    import tuning.margin as margin
+    import tuning.simulated_margins as margin
 
     def fake(threshold_div, threshold_cost):
         def evaluate(scn, params, key, seeds, law=None):
@@ -118,8 +118,8 @@ def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
 
 
 def test_lag_margin_of_a_real_loop_is_where_it_says():
-    from tuning.margin import lag_margin, with_lag
     from tuning.objective import evaluate
+    from tuning.simulated_margins import lag_margin, with_lag
 
     scn = _scn(horizon=1.0, **{"disturbance.slow": {"bias": 0.5}, "actuator": {"limit": 20.0, "rate_limit": 150.0}})
     seeds = np.arange(16)

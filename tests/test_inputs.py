@@ -398,12 +398,12 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
 def test_ctrl_c_in_the_time_domain_margins_keeps_the_linear_margins(small, tmp_path, capsys, monkeypatch):
     """issue 35: margins on Ctrl-C said 'interrupted after 0 of 4 seeds' and kept nothing although
     its linear margins were done."""
-    import tuning.margin
+    import tuning.simulated_margins
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(tuning.margin, "time_domain_margins", interrupted)
+    monkeypatch.setattr(tuning.simulated_margins, "time_domain_margins", interrupted)
     out = tmp_path / "m"
     assert main(["margins", "--scenario", small, "--seeds", "2", "--out", str(out)]) == 130
     err = capsys.readouterr().err

@@ -11,7 +11,6 @@
 
 from tuning.baselines import BaselineResult, cma_es, random_search
 from tuning.compare import Comparison, compare, comparison_markdown, law_scenario
-from tuning.margin import lag_margin, time_domain_margins
 from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
@@ -19,6 +18,7 @@ from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
 from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
+from tuning.simulated_margins import lag_margin, time_domain_margins
 from tuning.terms import CostTerm, Rollouts, with_terms
 from tuning.worst import WorstCase, worst_case
 

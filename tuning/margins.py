@@ -1,6 +1,6 @@
 """Stability margins of a candidate on a scenario (docs/model.md §14): the linear margins of its loop
 (:mod:`jdsmc.margins`) and, optionally, the deployed law's time-domain margins by simulation
-(:func:`tuning.margin.time_domain_margins`)."""
+(:func:`tuning.simulated_margins.time_domain_margins`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import Law, split_candidate
 from jdsmc.margins import Margins, linearize, stability_margins
 from jdsmc.scenario import Scenario
-from tuning.margin import time_domain_margins
+from tuning.simulated_margins import time_domain_margins
 
 __all__ = ["margins", "loop_of", "envelope_margins", "PLANTS"]
 

@@ -25,7 +25,7 @@ from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
-from tuning import margin
+from tuning import simulated_margins
 from tuning.objective import aggregate_np, evaluate_cost
 
 __all__ = ["HeldoutReport", "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
@@ -144,7 +144,7 @@ def heldout_report(
                                                   "iae": {lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands}}
                 entry[f"{bank}/{sw_name}"] = cell
         if lag_margin:
-            entry["lag_margin"] = margin.lag_margin(key, scn, law, params, banks["heldout"])
+            entry["lag_margin"] = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"])
         entry["margins"] = candidate_margins(scn, law, params)
         report["candidates"][name] = entry
     return HeldoutReport(**report)

@@ -77,7 +77,7 @@ def run(args) -> int:
         import numpy as np
 
         from jdsmc.errors import Interrupted
-        from tuning.margin import time_domain_margins
+        from tuning.simulated_margins import time_domain_margins
 
         t = scn.tuning
         with saving_partial(out, "margins", getattr(args, "argv", None)):

@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
     p.add_argument("--restarts", type=positive_int("restarts", 1024), help="initial parameter sets tuned at once (default: [tuning] restarts, 8)")
     p.add_argument("--init", help="initial parameters: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
-    p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/margin.py)")
+    p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/simulated_margins.py)")
     p.add_argument("--no-maps", action="store_true", help="envelope scenarios: skip the maps of the paper's gains and the schedule")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.partial.npz (an interrupted run), else OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
