@@ -19,7 +19,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from jdsmc import laws, plants
+from jdsmc import plants
 from jdsmc.actuator import Actuator, SensorNoise
 from jdsmc.disturbance import Disturbance, Uncertainty, plant_axes
 from jdsmc.errors import ConfigError, suggest
@@ -27,9 +27,10 @@ from jdsmc.laws import Law
 from jdsmc.plant import DiscretePlant, discretize
 from jdsmc.plants import Plant
 from jdsmc.reference import CommandSpec, Reference, check_command, make_command
-from jdsmc.requirements import Requirement, default_requirements, parse_requirements, requirement_keys
+from jdsmc.requirements import Requirement, default_requirements, parse_requirements
 from jdsmc.rng import MAX_COUNTER_SAMPLES, root_key
-from jdsmc.schema import Key, check_value, fill, markdown, table, validate
+from jdsmc.scenario_schema import param_keys, schema, schema_markdown, top_keys
+from jdsmc.schema import check_value, fill, validate
 from jdsmc.specs import (  # the tables: jdsmc.specs
     EnvelopeSpec,
     GlideSpec,
@@ -55,62 +56,6 @@ __all__ = [
     "schema",
     "schema_markdown",
 ]
-
-
-def _param_keys(law: Law) -> dict[str, Key]:
-    """``[params]`` (or ``[gains]``): the law's parameters, with their ranges (from its PARAMS)."""
-    return {
-        p.name: Key("float", p.allowed() + (f" ({p.unit})" if p.unit else ""), lambda v, p=p: p.check(v) is None)
-        for p in law.specs
-    }
-
-
-def _gain_keys() -> dict[str, Key]:
-    return _param_keys(laws.IMPROVED)
-
-
-def _plain(v: str, n: int) -> bool:
-    """Printable and short: a shared file's control characters cannot reach the terminal raw."""
-    return len(v) <= n and v.isprintable()
-
-
-def _top_keys() -> dict:
-    return {
-        "name": Key("str", "printable text, at most 200 characters (it names runs and files' headers)", lambda v: _plain(v, 200)),
-        "description": Key("str", "printable text, at most 2000 characters (a terminal shows it)", lambda v: _plain(v, 2000), ""),
-        "T": Key("float", "> 0 s", lambda v: v > 0, 0.005),
-        "horizon": Key("float", "> 0 s (a whole number of samples T)", lambda v: v > 0, 10.0),
-        "x0": Key("floats", "a list [alpha0 deg, omega0 deg/s]", lambda v: len(v) == 2, [-3.0, 0.0]),
-        "steady_start": Key("float", ">= 0 s, and < horizon", lambda v: v >= 0, 5.0),
-        "div_limit": Key("float", "> 0 deg, and above the initial angle alpha0", lambda v: v > 0, 90.0),
-        "u_limit": Key("float", "> 0 deg (elevator limit for metrics and the tuning penalty)", lambda v: v > 0, 20.0),
-    }
-
-
-def schema(kinds: tuple[str, ...] | None = None) -> dict:
-    """Every scenario key, assembled from the declarations above and the dataclasses they fill;
-    ``[plant]`` and ``[uncertainty]`` from the registered plant kinds (``kinds``: only these, e.g.
-    the built-in ones for the generated docs, which must not depend on what a process registered)."""
-    law_keys = table(LawSpec)
-    controller = law_keys.pop("controller")
-    return {
-        **_top_keys(),
-        **law_keys,
-        "plant": _plant_keys(kinds),
-        "command": [table(CommandSpec)],
-        "disturbance": table(Disturbance),
-        "uncertainty": _uncertainty_keys(kinds),
-        "actuator": table(Actuator),
-        "sensor": table(SensorNoise),
-        "controller": controller,
-        "gains": _gain_keys(),
-        "sweep": table(SweepSpec),
-        "montecarlo": table(MonteCarloSpec),
-        "tuning": table(TuningSpec),
-        "envelope": table(EnvelopeSpec),
-        "glide": table(GlideSpec),
-        "requirements": requirement_keys(),
-    }
 
 
 # --- the scenario object ---------------------------------------------------------------------
@@ -199,38 +144,6 @@ def _unique_labels(commands: list[CommandSpec]) -> tuple[CommandSpec, ...]:
     return tuple(out)
 
 
-def _plant_keys(kinds=None) -> dict:
-    """``[plant]``: ``kind`` (a registered plant kind) and the keys every kind declares
-    (:meth:`jdsmc.plants.Plant.keys`); :func:`_plant` checks that the keys given belong to the kind."""
-    kinds = plants.names() if kinds is None else kinds
-    out = {"kind": Key("str", "", None, "pitch", tuple(kinds))}
-    owners: dict[str, list[str]] = {}
-    for name in kinds:
-        for k, v in plants.get(name).keys().items():
-            owners.setdefault(k, []).append(name)
-            out[k] = v if k not in out else _shared_key(out[k], v, owners[k])
-    return out
-
-
-def _shared_key(a: Key, b: Key, kinds: list[str]) -> Key:
-    """One schema row for a key two plant kinds declare (``h_ft``): either's values pass here, and
-    the kind's own table check (its ``from_table``) holds it to its own range."""
-    if (a.kind, a.allowed, a.default, a.choices) == (b.kind, b.allowed, b.default, b.choices):
-        return a
-    first = a.allowed if a.allowed.startswith(f"{kinds[0]}: ") else f"{kinds[0]}: {a.allowed}"
-    ok = None if a.ok is None or b.ok is None else (lambda v, f=a.ok, g=b.ok: f(v) or g(v))
-    return Key(a.kind, f"{first}; {kinds[-1]}: {b.allowed}", ok, a.default if a.default == b.default else None,
-               tuple(dict.fromkeys(a.choices + b.choices)))
-
-
-def _uncertainty_keys(kinds=None) -> dict:
-    """``[uncertainty]``: the actuator's ranges and every registered plant's factors."""
-    out = {k: v for k, v in table(Uncertainty).items()}
-    for name, f in plants.all_factors(kinds).items():
-        out.setdefault(name, f.key())
-    return out
-
-
 def _plant(p: dict):
     """The plant of a ``[plant]`` table: its kind's class (:func:`jdsmc.plants.get`) from its keys."""
     cls = plants.get(p.get("kind", "pitch"))
@@ -282,7 +195,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
         raise ConfigError("give the law's parameters once: [params] or [gains] (its alias), not both")
     table_name = "params" if "params" in data else "gains"
     d = validate({k: v for k, v in data.items() if k not in ("gains", "params")}, schema())
-    top = {k: d.get(k, v.default) for k, v in _top_keys().items()}
+    top = {k: d.get(k, v.default) for k, v in top_keys().items()}
     if top["steady_start"] >= top["horizon"]:
         raise ConfigError(f"steady_start = {top['steady_start']} s: must be < horizon = {top['horizon']} s")
     n = top["horizon"] / top["T"]
@@ -312,7 +225,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
     raw = data.get(table_name, {})
     if not isinstance(raw, dict):
         raise ConfigError(f"{table_name} must be a table [{table_name}]")
-    g = validate(raw, _param_keys(law), table_name)
+    g = validate(raw, param_keys(law), table_name)
     missing = [k for k in law.free_names if k not in g]
     if missing:
         raise ConfigError(
@@ -335,7 +248,7 @@ def parse_scenario(data: dict, *, name: str = "scenario") -> Scenario:
             raise ConfigError(f"[sweep] needs both gain (one of {', '.join(law.free_names)}) and values (a list)")
         if s["gain"] not in law.free_names:
             raise ConfigError(f"sweep.gain = {s['gain']!r}: must be one of {', '.join(law.free_names)}{suggest(s['gain'], law.free_names)}")
-        gk = _param_keys(law)[s["gain"]]
+        gk = param_keys(law)[s["gain"]]
         for v in s["values"]:
             check_value(f"sweep.values ({s['gain']})", gk, v)
             try:
@@ -420,24 +333,6 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
             _check_altitude(f"glide.{name}[0] (h)", getattr(glide, name)[0])
         glide = dataclasses.replace(glide, start=tuple(map(float, glide.start)), end=tuple(map(float, glide.end)))
     return env, glide
-
-
-def schema_markdown() -> str:
-    """docs/scenarios.md, generated from :func:`schema` (a test keeps the file in step)."""
-    return markdown(
-        schema(plants.builtin_names()),
-        [
-            "# Scenario files",
-            "",
-            "A scenario is a TOML file (or a built-in name: " + ", ".join(f"`{n}`" for n in builtin_scenarios()) + ").",
-            "Every key below is optional unless said; an unknown key, a wrong type or an infeasible value is one",
-            "error naming the key. `[gains]` (or `[params]`) must give every free parameter of the law: the table",
-            "below lists the SMC laws' five; with `law = \"pid\"` it is `Kp, Ki, Kd`, and each law's names come from",
-            "its parameter type (docs/laws.md). `[[command]]` may repeat",
-            "(default: one sine). A `[disturbance.*]` table switches its component on. Generated from",
-            "`jdsmc.scenario.schema()`, which reads the declarations of the dataclasses each table fills.",
-        ],
-    )
 
 
 _PACKAGE_DIR = "scenarios"
