@@ -65,9 +65,17 @@ def freeze(v):
 
 
 def thaw(v):
-    """Plain, fresh ``dict`` and ``list`` copies of a frozen value (the JSON)."""
+    """Plain, fresh ``dict`` and ``list`` copies of a frozen value (the JSON); a law's parameters
+    (a dataclass) as the table of its fields, arrays as (nested) lists."""
     if isinstance(v, Result):
         return v.to_json()
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: thaw(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if hasattr(v, "__array__") and not isinstance(v, (str, bytes)):
+        import numpy as np
+
+        a = np.asarray(v)
+        return a.item() if a.ndim == 0 else a.tolist()
     if isinstance(v, Mapping):
         return {k: thaw(x) for k, x in v.items()}
     if isinstance(v, list):

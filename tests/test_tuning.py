@@ -359,3 +359,24 @@ def test_a_checkpoint_is_compared_in_one_normal_form_and_names_each_difference(t
     ck.load(path, z, opt_state, dict(meta))  # the same settings, tuples and all: accepted
     with pytest.raises(ConfigError, match=r"other settings \(point.h_km: \[20.0, 30.0\] in the checkpoint, \[20.0, 31.0\] now\)"):
         ck.load(path, z, opt_state, {**meta, "point": {"h_km": (20.0, 31.0)}})
+
+
+def test_a_tune_result_is_frozen_like_every_typed_result(full_run):
+    """TuneResult, BaselineResult and EnvelopeTuneResult were mutable dataclasses; now they are
+    frozen typed results, all the way down, whose to_json() is plain JSON."""
+    import json
+
+    from tuning.baselines import BaselineResult
+
+    res = full_run
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.params = None
+    with pytest.raises(TypeError, match="read-only"):
+        res.history[0]["cost"] = -1.0
+    with pytest.raises(ValueError):
+        res.z[0] = 0.0
+    data = res.to_json()
+    assert set(data["params"]) == {"c1", "c2", "q", "eps", "g"} and json.loads(json.dumps(data, default=float))["steps"] == 12
+    b = BaselineResult(res.params, 1.0, 4, [2.0, 1.0])
+    with pytest.raises(TypeError, match="read-only"):
+        b.history.append(0.5)

@@ -16,6 +16,7 @@ import numpy as np
 
 from jdsmc.arguments import check_count, check_key
 from jdsmc.errors import ConfigError
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import batched_objective
@@ -24,8 +25,11 @@ from tuning.params import search_box, tuning_bounds
 __all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box"]  # the last two re-exported
 
 
-@dataclasses.dataclass
-class BaselineResult:
+@dataclasses.dataclass(frozen=True)
+class BaselineResult(Result):
+    """The best parameters a baseline found, their training cost, the evaluations spent and the
+    best-so-far cost after each batch (frozen, :class:`jdsmc.results.Result`)."""
+
     params: object
     cost: float  # best training cost
     evaluations: int

@@ -130,11 +130,11 @@ def envelope_costs(key, scn: Scenario, params, pts: Points, seeds, *, law: Law |
     return map_chunks(run, seed_indices(seeds), chunk, mesh=None, unit="seeds at every point")
 
 
-@dataclasses.dataclass
-class EnvelopeTuneResult:
+@dataclasses.dataclass(frozen=True)
+class EnvelopeTuneResult(Result):
     """The fixed gains (continued), the schedule, each phase's history (phase 1 ``fixed``, then
     ``continued`` and ``schedule``), the restarts of phase 1, and the cost (wall time, objective
-    evaluations)."""
+    evaluations). Frozen (:class:`jdsmc.results.Result`)."""
 
     fixed: object
     schedule: GainSchedule

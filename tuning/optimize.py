@@ -35,6 +35,7 @@ from jdsmc.io import remove_at_commit
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
@@ -179,10 +180,11 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
                       refresh=refresh, population=V0)
 
 
-@dataclasses.dataclass
-class TuneResult:
+@dataclasses.dataclass(frozen=True)
+class TuneResult(Result):
     """The tuned parameters of the scenario's law, the per-step history (of the restart with the
-    lowest training cost at each step) and, with restarts, one record per restart."""
+    lowest training cost at each step) and, with restarts, one record per restart. Frozen, like
+    every typed result (:class:`jdsmc.results.Result`)."""
 
     params: object
     z: np.ndarray
