@@ -17,7 +17,7 @@ from scenarios import scenario_toml
 import jdsmc
 import tuning
 from jdsmc.cli import main
-from jdsmc.cli.args import resume_command
+from jdsmc.cli.outputs import resume_command
 from jdsmc.errors import ConfigError
 
 

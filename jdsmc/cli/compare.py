@@ -5,15 +5,8 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from jdsmc.cli.args import (
-    add_distributed,
-    add_dry_run,
-    check_out_dir,
-    dry_run,
-    positive_int,
-    progress_bar,
-    saving_partial,
-)
+from jdsmc.cli.args import add_distributed, add_dry_run, dry_run, positive_int, progress_bar
+from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]

@@ -4,16 +4,9 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cli.args import (
-    add_distributed,
-    add_run_options,
-    check_out_dir,
-    dry_run,
-    int_at_least,
-    positive_int,
-    scenario_from_args,
-    schedule_from_args,
-)
+from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, positive_int
+from jdsmc.cli.outputs import check_out_dir
+from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.errors import ConfigError
 
 __all__ = ["add_parser", "run"]

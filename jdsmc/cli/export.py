@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, scenario_from_args
+from jdsmc.cli.args import add_run_options, dry_run
+from jdsmc.cli.outputs import check_out_dir
+from jdsmc.cli.overrides import scenario_from_args
 
 __all__ = ["add_parser", "run"]
 

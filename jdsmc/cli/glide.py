@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, positive_int, scenario_from_args
+from jdsmc.cli.args import add_run_options, dry_run, positive_int
+from jdsmc.cli.outputs import check_out_dir
+from jdsmc.cli.overrides import scenario_from_args
 
 __all__ = ["add_parser", "run"]
 
@@ -22,7 +24,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from jdsmc.cli.args import params_from_file
+    from jdsmc.cli.overrides import params_from_file
     from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.io import output_dir, write_json
     from jdsmc.plots import glide_figure, save

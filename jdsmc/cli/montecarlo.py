@@ -5,16 +5,9 @@ from __future__ import annotations
 import time
 
 from jdsmc.budget import CSV_BYTES_PER_VALUE, PNG_BYTES
-from jdsmc.cli.args import (
-    add_distributed,
-    add_run_options,
-    check_out_dir,
-    dry_run,
-    positive_int,
-    progress_bar,
-    saving_partial,
-    scenario_from_args,
-)
+from jdsmc.cli.args import add_distributed, add_run_options, dry_run, positive_int, progress_bar
+from jdsmc.cli.outputs import check_out_dir, saving_partial
+from jdsmc.cli.overrides import scenario_from_args
 from jdsmc.cli.simulate import params_text
 
 __all__ = ["add_parser", "run"]

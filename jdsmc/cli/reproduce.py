@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.cli.args import add_dry_run, check_out_dir, positive_int
+from jdsmc.cli.args import add_dry_run, positive_int
+from jdsmc.cli.outputs import check_out_dir
 from jdsmc.reproduce import FIGURES, claims, claims_markdown, claims_summary_markdown, figure_runs
 
 __all__ = ["add_parser", "run"]

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from jdsmc.budget import CSV_BYTES_PER_VALUE, PNG_BYTES
-from jdsmc.cli.args import add_run_options, check_out_dir, dry_run, int_at_least, scenario_from_args
+from jdsmc.cli.args import add_run_options, dry_run, int_at_least
+from jdsmc.cli.outputs import check_out_dir
+from jdsmc.cli.overrides import scenario_from_args
 
 __all__ = ["add_parser", "run", "params_text"]
 

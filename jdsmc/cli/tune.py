@@ -4,16 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from jdsmc.cli.args import (
-    add_distributed,
-    add_run_options,
-    check_out_dir,
-    dry_run,
-    positive_int,
-    progress_bar,
-    resume_command,
-    scenario_from_args,
-)
+from jdsmc.cli.args import add_distributed, add_run_options, dry_run, positive_int, progress_bar
+from jdsmc.cli.outputs import check_out_dir, resume_command
+from jdsmc.cli.overrides import scenario_from_args
 from jdsmc.errors import ConfigError
 from jdsmc.scenario import check_banks
 
@@ -120,7 +113,7 @@ def run(args) -> int:
         t = dataclasses.replace(t, restarts=args.restarts)
     check_banks(t)
     scn = scn.replace(tuning=t)
-    from jdsmc.cli.args import parse_params
+    from jdsmc.cli.overrides import parse_params
 
     init = parse_params(args.init, scn.law, scn.params, flag="--init")
     from tuning.optimize import check_tune

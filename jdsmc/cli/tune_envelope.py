@@ -7,7 +7,8 @@ import time
 
 import numpy as np
 
-from jdsmc.cli.args import progress_bar, resume_command
+from jdsmc.cli.args import progress_bar
+from jdsmc.cli.outputs import resume_command
 
 __all__ = ["run_tune"]
 

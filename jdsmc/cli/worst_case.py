@@ -5,15 +5,9 @@ from __future__ import annotations
 import dataclasses
 import time
 
-from jdsmc.cli.args import (
-    add_run_options,
-    check_out_dir,
-    dry_run,
-    int_at_least,
-    positive_int,
-    saving_partial,
-    scenario_from_args,
-)
+from jdsmc.cli.args import add_run_options, dry_run, int_at_least, positive_int
+from jdsmc.cli.outputs import check_out_dir, saving_partial
+from jdsmc.cli.overrides import scenario_from_args
 
 __all__ = ["add_parser", "run"]
 
