@@ -15,7 +15,7 @@ from tuning.margins import margins
 from tuning.optimize import NoBoundedRunError, TuneInterrupted, TuneResult, tune
 from tuning.params import from_unconstrained, to_unconstrained
 from tuning.pareto import ParetoFront, pareto
-from tuning.pipeline import TuneRun, tune_and_judge
+from tuning.pipeline import EnvelopeTuneRun, TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
 from tuning.report import HeldoutReport, heldout_report, reference_candidates, robustness_condition
 from tuning.simulated_margins import lag_margin, time_domain_margins
@@ -35,6 +35,7 @@ __all__ = [
     "TuneInterrupted",
     "TuneResult",
     "TuneRun",
+    "EnvelopeTuneRun",
     "cma_es",
     "compare",
     "comparison_markdown",

@@ -17,7 +17,7 @@ from tuning.optimize import TuneResult, tune
 from tuning.report import candidate, heldout_report, reference_candidates
 from tuning.worst import worst_case
 
-__all__ = ["TuneRun", "tune_and_judge"]
+__all__ = ["EnvelopeTuneRun", "tune_envelope_and_judge", "TuneRun", "tune_and_judge"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,8 +89,12 @@ def tune_and_judge(
         lag_margin: the lag margin of each candidate in the held-out report.
 
     Returns:
-        A :class:`TuneRun`.
+        A :class:`TuneRun`; for a scenario with an ``[envelope]`` table, the
+        :class:`EnvelopeTuneRun` of :func:`tune_envelope_and_judge` (fixed gains and a schedule,
+        judged on held-out points; ``baselines`` and ``lag_margin`` do not apply there).
     """
+    if scn.envelope is not None:
+        return tune_envelope_and_judge(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     t0 = time.perf_counter()
     res = tune(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     tune_s = time.perf_counter() - t0
@@ -111,3 +115,75 @@ def tune_and_judge(
             judged[name] = {**judged[name], "worst_case": {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}}
         report = report.replace(candidates=judged)
     return TuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0, tuple(notes))
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvelopeTuneRun:
+    """What :func:`tune_envelope_and_judge` produced: the envelope tune (fixed gains and a
+    schedule), the candidates judged, the envelope report and the time it took.
+
+    Attributes:
+        scenario: the scenario tuned (with an ``[envelope]`` table).
+        result: :func:`tuning.envelope.tune_envelope`'s :class:`~tuning.envelope.EnvelopeTuneResult`.
+        candidates: ``{"paper", "fixed", "schedule"}``.
+        report: :func:`tuning.envelope.envelope_report`'s result.
+        tune_s: seconds spent tuning; ``wall_s``: the whole pipeline.
+    """
+
+    scenario: Scenario
+    result: object
+    candidates: dict
+    report: object
+    tune_s: float
+    wall_s: float
+
+    def history(self) -> list[dict]:
+        """One row per step of every phase (``phase``: fixed, fixed_continued, schedule)."""
+        res = self.result
+        return [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),
+                                                      ("schedule", res.schedule_history)) for h in hs]
+
+    def gains_json(self) -> dict:
+        """The ``gains.json`` of an envelope tune (keys of docs/design.md): ``tuned`` holds the fixed
+        gains, ``schedule`` the schedule (:func:`jdsmc.schedule.schedule_json`)."""
+        from jdsmc.schedule import schedule_json
+
+        scn, res, law = self.scenario, self.result, self.scenario.law
+        env = scn.envelope
+        return {
+            **gains_header(scn, law, res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
+            "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
+                                                           "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
+                                                           "smoothness": env.smoothness},
+            "restarts": res.restarts, "evaluations": res.evaluations, "tune_wall_s": self.tune_s, "compile_s": res.compile_s,
+            "wall_s": self.wall_s, "report": self.report,
+        }
+
+
+def tune_envelope_and_judge(key, scn: Scenario, *, steps: int | None = None, out: str | Path | None = None, resume: bool = False,
+                            progress: Callable | None = None) -> EnvelopeTuneRun:
+    """Tune fixed gains and a schedule over ``scn``'s envelope (:func:`tuning.envelope.tune_envelope`,
+    checkpointing each phase into ``out``), then judge them and the paper's gains on the held-out
+    points (:func:`tuning.envelope.envelope_report`): what ``jdsmc tune`` runs for a scenario with
+    an ``[envelope]`` table (:func:`tune_and_judge` otherwise).
+
+    ``progress(step, steps, record)`` after each step of each phase, ``record["phase"]`` naming it.
+
+    Raises:
+        TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging (the phases are done
+            and checkpointed, so a resume goes straight to the judging).
+    """
+    import tuning.envelope as te
+    from tuning.optimize import TuneInterrupted
+
+    t0 = time.perf_counter()
+    each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
+    res = te.tune_envelope(key, scn, steps=steps, out=out, resume=resume, progress=each)
+    tune_s = time.perf_counter() - t0
+    cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
+    try:
+        report = te.envelope_report(key, scn, cands)
+    except KeyboardInterrupt as err:
+        raise TuneInterrupted(f"interrupted while judging on the held-out points ({err or 'Ctrl-C'}); the tune's phases are"
+                              " done and checkpointed") from None
+    return EnvelopeTuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0)

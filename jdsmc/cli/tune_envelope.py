@@ -3,8 +3,6 @@ judged on held-out points x held-out seeds; writes gains.json (with the schedule
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from jdsmc.cli.args import progress_bar
@@ -16,48 +14,32 @@ __all__ = ["run_tune"]
 def run_tune(args, scn) -> int:
     import tuning.envelope as te
     from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
-    from jdsmc.gains import gains_header
     from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.plots import envelope_maps, save
     from jdsmc.schedule import schedule_json
     from tuning.optimize import TuneInterrupted
+    from tuning.pipeline import tune_and_judge
     from tuning.plots import cost_figure
 
     env, t = scn.envelope, scn.tuning
     out = args.out_path
     with output_dir(out, "tune", getattr(args, "argv", None)):
-        t0 = time.perf_counter()
         bars = {}
 
-        def progress(phase, k, n, rec):
-            bar = bars.setdefault(phase, progress_bar(f"tune {phase}"))
+        def progress(k, n, rec):
+            bar = bars.setdefault(rec["phase"], progress_bar(f"tune {rec['phase']}"))
             bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
 
         try:
-            res = te.tune_envelope(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+            run = tune_and_judge(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
         except TuneInterrupted as err:
             raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
-        tune_s = time.perf_counter() - t0
-        cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
-        try:
-            report = te.envelope_report(scn.key(t.seed), scn, cands)
-        except KeyboardInterrupt as err:  # the three phases are done and checkpointed: resuming goes straight here
-            raise TuneInterrupted(f"interrupted while judging on the held-out points ({err or 'Ctrl-C'}); the tune's phases are"
-                                  f" done and checkpointed: continue with: {resume_command(args)}") from None
-        wall = time.perf_counter() - t0
+        res, cands, report, tune_s, wall = run.result, run.candidates, run.report, run.tune_s, run.wall_s
         law = scn.law
-        hist = [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),
-                                                      ("schedule", res.schedule_history)) for h in hs]
+        hist = run.history()
         cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
         write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
-        write_json(out / "gains.json", {
-            **gains_header(scn, law, res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
-            "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
-                                                           "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
-                                                           "smoothness": env.smoothness},
-            "restarts": res.restarts, "evaluations": res.evaluations, "tune_wall_s": tune_s, "compile_s": res.compile_s, "wall_s": wall,
-            "report": report,
-        })
+        write_json(out / "gains.json", run.gains_json())
         save(cost_figure(res.fixed_history), out / "cost.png")
         if not args.no_maps:  # on a 6 x 6 grid, 16 seeds: the paper's gains against the schedule
             from jdsmc.envelope import envelope_grid
