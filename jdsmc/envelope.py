@@ -23,11 +23,12 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import discretize
+from jdsmc.results import Result
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
-__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "MAP_METRICS"]
+__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -109,14 +110,36 @@ def check_envelope_size(scn: Scenario, points: int, seeds: int) -> None:
                    "use fewer points (--grid) or seeds (--seeds)")
 
 
+@dataclasses.dataclass(frozen=True)
+class EnvelopeMap(Result):
+    """:func:`envelope_monte_carlo`'s result, per point (arrays of shape (P,)): where (``h_km``,
+    ``mach``, ``Q`` Pa, ``V`` m/s), the divergences (``n_diverged`` of ``runs`` = seeds x commands),
+    and the means over bounded runs of :data:`MAP_METRICS` (NaN where none); ``scheduled`` (the
+    design model read at each point's Q) and ``seeds``. Frozen; reads as its dictionary."""
+
+    h_km: np.ndarray
+    mach: np.ndarray
+    Q: np.ndarray
+    V: np.ndarray
+    n_diverged: np.ndarray
+    runs: int
+    scheduled: bool
+    seeds: int
+    iae: np.ndarray
+    tv_u_per_s: np.ndarray
+    max_u: np.ndarray
+    frac_saturated: np.ndarray
+
+
 def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
-                         scheduled: bool = True, key=None) -> dict:
+                         scheduled: bool = True, key=None) -> EnvelopeMap:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
     ``(h_km[i], mach[i])`` over ``seeds`` seeds; seed ``i`` draws from ``fold_in(key, i)``
     (``key``: a PRNG key, default ``scn.key()``, the ``[montecarlo] seed``'s).
 
-    Returns per point (arrays of shape (P,)): ``Q`` (Pa), ``V`` (m/s), the means over seeds and
-    commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and ``n_diverged`` (runs).
+    Returns an :class:`EnvelopeMap`: per point (arrays of shape (P,)) ``Q`` (Pa), ``V`` (m/s), the
+    means over seeds and commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and
+    ``n_diverged`` (runs).
     """
     law, params = law_and_params(scn, law, params, "envelope_monte_carlo", schedules=True)
     if "Q" not in scn.plant.SCHEDULING:
@@ -140,10 +163,10 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh(), unit="seeds at every point")
     metrics = {k: np.swapaxes(v, 0, 1) for k, v in metrics.items()}
     div = np.swapaxes(np.asarray(diverged, bool), 0, 1)  # (P, S, C)
-    out = {"h_km": h_km, "mach": mach, "Q": op.Q, "V": op.V, "n_diverged": div.sum(axis=(1, 2)), "runs": div[0].size,
-           "scheduled": scheduled, "seeds": seeds}
+    means = {}
     for m in MAP_METRICS:
         v = np.where(div, np.nan, np.asarray(metrics[m], float))
         with np.errstate(invalid="ignore"):
-            out[m] = np.array([np.nanmean(p) if np.any(np.isfinite(p)) else np.nan for p in v])
-    return out
+            means[m] = np.array([np.nanmean(p) if np.any(np.isfinite(p)) else np.nan for p in v])
+    return EnvelopeMap(h_km=h_km, mach=mach, Q=np.asarray(op.Q), V=np.asarray(op.V), n_diverged=div.sum(axis=(1, 2)), runs=int(div[0].size),
+                       scheduled=bool(scheduled), seeds=int(seeds), **means)

@@ -43,12 +43,13 @@ from jdsmc.montecarlo import (
     seed_keys,
 )
 from jdsmc.plant import discretize
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
 from jdsmc.truth import true_plant
 
-__all__ = ["GlidePath", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "glide_trajectories", "Q_NOISE"]
+__all__ = ["GlidePath", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE"]
 
 Q_NOISE = 4  # the seed's sub-stream of the measured-Q noise (montecarlo.py uses 0-3)
 
@@ -161,8 +162,20 @@ def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled, bound
     return jax.vmap(one)(seed_keys(key, seeds))
 
 
+@dataclasses.dataclass(frozen=True)
+class GlideRuns(Result):
+    """:func:`glide_monte_carlo`'s result: per seed and command (S, C), ``metrics`` (each of
+    :data:`jdsmc.envelope.MAP_METRICS` and ``rms_e_steady``) and ``diverged``; the ``path`` flown
+    and the ``uncertainty_scale``. Frozen; reads as its dictionary."""
+
+    metrics: dict
+    diverged: np.ndarray
+    path: object
+    uncertainty_scale: float
+
+
 def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None, uncertainty_scale: float = 1.0,
-                      chunk: int = 64, key=None) -> dict:
+                      chunk: int = 64, key=None) -> GlideRuns:
     """Metrics of ``params`` (or a schedule) over seeds ``0 .. seeds-1`` of the glide: per seed
     and command (S, C) each of :data:`jdsmc.envelope.MAP_METRICS` and ``diverged``; the plant
     uncertainty optionally widened by ``uncertainty_scale``. Seed ``i`` draws from
@@ -178,8 +191,8 @@ def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law |
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
     metrics, diverged = map_chunks(run, seed_indices(np.arange(check_count(seeds, "seeds", "glide_monte_carlo")), "glide seeds"), chunk, mesh=None)
-    return {"metrics": {m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, "diverged": np.asarray(diverged, bool),
-            "path": path, "uncertainty_scale": uncertainty_scale}
+    return GlideRuns(metrics={m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, diverged=np.asarray(diverged, bool),
+                     path=path, uncertainty_scale=float(uncertainty_scale))
 
 
 @functools.partial(jax.jit, static_argnames=("scheduled", "bound"))

@@ -61,3 +61,18 @@ def test_the_envelope_and_glide_monte_carlo_take_a_key():
     assert np.array_equal(base["iae"], same["iae"]) and not np.array_equal(base["iae"], other["iae"])
     with pytest.raises(ConfigError, match="envelope_monte_carlo: key"):
         envelope_monte_carlo(scn, None, h, m, 2, key=7)
+
+
+def test_the_envelope_map_is_a_typed_result_whose_fields_are_the_map_metrics():
+    """envelope_monte_carlo returned a dict; now an EnvelopeMap, frozen, that reads as that dict."""
+    import dataclasses
+
+    from jdsmc.envelope import MAP_METRICS, EnvelopeMap
+
+    assert set(MAP_METRICS) <= {f.name for f in dataclasses.fields(EnvelopeMap)}
+    scn = scenario(horizon=0.2)
+    res = envelope_monte_carlo(scn, None, [30.0, 40.0], [6.0, 8.0], seeds=2)
+    assert isinstance(res, EnvelopeMap) and res["Q"].shape == (2,) and res.runs == 2 * len(scn.commands)
+    with pytest.raises(ValueError):
+        res.iae[0] = 0.0
+    assert set(res.to_json()) >= {"h_km", "mach", "Q", "V", "n_diverged", *MAP_METRICS}
