@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import operator
+import weakref
 from collections.abc import Callable
 
 import jax
@@ -91,8 +92,28 @@ class Experiment:
         return dataclasses.replace(self, **changes)
 
 
+#: Each scenario value's arrays, per float dtype (the scenario is frozen: converted once, however
+#: many layers ask). Keyed by id, held weakly: an entry goes with its scenario.
+_EXPERIMENTS: dict[int, tuple[weakref.ref, dict]] = {}
+
+
 def experiment(scn: Scenario) -> Experiment:
-    """The arrays of ``scn`` (:class:`Experiment`)."""
+    """The arrays of ``scn`` (:class:`Experiment`), converted once per scenario value and float
+    precision (memoized; a conversion traced inside a transformation is not kept)."""
+    dtype, key = jnp.result_type(float), id(scn)
+    entry = _EXPERIMENTS.get(key)
+    if entry is None or entry[0]() is not scn:
+        entry = (weakref.ref(scn, lambda _: _EXPERIMENTS.pop(key, None)), {})
+        _EXPERIMENTS[key] = entry
+    exp = entry[1].get(dtype)
+    if exp is None:
+        exp = _experiment(scn)
+        if not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(exp)):
+            entry[1][dtype] = exp
+    return exp
+
+
+def _experiment(scn: Scenario) -> Experiment:
     ref = scn.references()
     f = lambda v: jnp.asarray(v, ref.r.dtype)  # noqa: E731
     return Experiment(

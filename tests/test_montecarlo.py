@@ -106,3 +106,25 @@ def test_in_scan_metrics_equal_trajectory_metrics(horizon):
     # the steady-window and band metrics are not trivially zero here
     for name in ("t_settle", "t_s_settle", "rms_obs_err", "max_s_steady", "tv_u_per_s_steady"):
         assert np.all(res.per_seed[name] > 0), name
+
+
+def test_a_scenario_is_converted_to_arrays_once_per_precision():
+    """experiment(scn) was rebuilt by every layer (28 times in one small tune_and_judge); now a
+    scenario value is converted once per float precision, and a conversion traced inside jit is
+    not kept (no tracer leaks out of the cache)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jdsmc.montecarlo import experiment
+    from jdsmc.scenario import load_scenario
+
+    scn = load_scenario("robust")
+    assert experiment(scn) is experiment(scn)
+    with jax.enable_x64(not jax.config.jax_enable_x64):
+        other = experiment(scn)
+        assert other.r.dtype == jnp.result_type(float)
+    assert other.r.dtype != experiment(scn).r.dtype
+    fresh = scn.replace(horizon=1.0)
+    inside = jax.jit(lambda: experiment(fresh).r.sum())()
+    assert float(inside) == float(experiment(fresh).r.sum())
+    assert not any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(experiment(fresh)))
