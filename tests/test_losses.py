@@ -74,6 +74,10 @@ def test_a_bad_objective_is_one_config_error(tmp_path):
         tune(key, scn, objective=chain(lambda c, t, p, ctx: (c, t)))
     with pytest.raises(jdsmc.ConfigError, match="is not a part"):
         chain(RolloutCost(), 3.0)
+    with pytest.raises(jdsmc.ConfigError, match=r"made a cost of shape \(2,\): the cost is one number"):
+        tune(key, scn, steps=1, objective=chain(RolloutCost(), lambda c, t, p, ctx: (jax.numpy.stack([c, c]), t)))
+    with pytest.raises(jdsmc.ConfigError, match="must return \\(cost, terms\\)"):
+        tune(key, scn, steps=1, objective=chain(RolloutCost(), lambda c, t, p, ctx: c))
     tune(key, scn, out=tmp_path, stop_after=2)
     with pytest.raises(jdsmc.ConfigError, match="other settings"):  # a checkpoint of another objective is not resumed
         tune(key, scn, out=tmp_path, resume=True, objective=chain(RolloutCost(), small_c1))

@@ -67,7 +67,14 @@ class Loss:
     def __call__(self, params, ctx: Context):
         cost, terms = None, {}
         for part in self.parts:
-            cost, terms = part(cost, terms, params, ctx)
+            out = part(cost, terms, params, ctx)
+            name = getattr(part, "__qualname__", type(part).__name__)
+            if not (isinstance(out, tuple) and len(out) == 2 and isinstance(out[1], dict)):
+                raise ConfigError(f"tuning objective: part {name} returned {type(out).__name__}: it must return (cost, terms), terms a dict")
+            cost, terms = out
+            if cost is not None and jnp.shape(cost) != ():
+                raise ConfigError(f"tuning objective: part {name} made a cost of shape {jnp.shape(cost)}: the cost is one number"
+                                  " (aggregate over seeds first, e.g. jnp.mean)")
         if cost is None:
             raise ConfigError("tuning objective: no part made a cost; start the chain with RolloutCost() or MinimaxCost(...)")
         return cost, terms

@@ -125,6 +125,8 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
 
     objective = scenario_loss(scn) if objective is None else check_loss(objective)
     minimax = objective.minimax
+    if minimax is not None and not 1 <= minimax.seeds <= len(train_seeds):
+        raise ConfigError(f"minimax: seeds = {minimax.seeds}: must be in [1, {len(train_seeds)}] (it uses the first training seeds)")
     if minimax is not None and obj.terms:
         raise ConfigError(f"tuning.aggregate = 'worst' (minimax) scores the built-in cost only; its terms {', '.join(t.name for t in obj.terms)}"
                           " (w_chance, tuning.with_terms) need 'mean' or 'cvar'")

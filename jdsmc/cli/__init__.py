@@ -114,7 +114,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt as err:
         msg = str(err)
-        print(f"jdsmc: {msg if msg.startswith('interrupted') else 'interrupted' + (': ' + msg if msg else '')}", file=sys.stderr)
+        if not msg:  # a bare Ctrl-C: no part of the run had finished (a finished part says what it kept)
+            msg = "interrupted before any part of the run had finished; nothing was kept or changed"
+        print(f"jdsmc: {msg if msg.startswith('interrupted') else 'interrupted: ' + msg}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `jdsmc reproduce | head`: the outputs are written, stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
