@@ -51,12 +51,7 @@ def read_gains(path, scn, *, law_given: bool = False):
     law = _file_options(path, data, law)
     if not isinstance(values, dict):
         raise ConfigError(f"--from {path}: 'tuned' must be a table of parameters of law {name}")
-    unknown, missing = law.table_names(values)
-    if unknown:
-        raise ConfigError(f"--from {path}: {', '.join(unknown)} are not parameters of law {name} ({', '.join(law.param_names)})")
-    if missing:
-        raise ConfigError(f"--from {path}: 'tuned' lacks {', '.join(missing)}; a gains.json gives every parameter of law {name}"
-                          f" ({', '.join(law.free_names)})")
+    law.check_table(values, f"--from {path}: 'tuned'")
     for k, pinned in law.fixed:
         v = values.get(k, pinned)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or float(v) != float(pinned):

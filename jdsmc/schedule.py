@@ -139,11 +139,7 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
     for i, row in enumerate(rows):
         if not isinstance(row, dict):
             raise ConfigError(f"{where}.knots[{i}]: must be a table of {law.name}'s parameters")
-        unknown, missing = law.table_names(row)
-        if unknown:
-            raise ConfigError(f"{where}.knots[{i}]: {', '.join(unknown)} are not parameters of law {law.name} ({', '.join(law.param_names)})")
-        if missing:
-            raise ConfigError(f"{where}.knots[{i}]: missing {', '.join(missing)}")
+        law.check_table(row, f"{where}.knots[{i}]", lacks=": missing")
         for spec in law.specs:  # a knot outside the feasible set would be clamped silently by the bijection
             if spec.name not in law.free_names:
                 continue

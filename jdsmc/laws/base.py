@@ -253,6 +253,16 @@ class Law:
         parameters it lacks."""
         return sorted(set(table) - set(self.param_names)), [k for k in self.free_names if k not in table]
 
+    def check_table(self, table, where: str, lacks: str = " lacks") -> None:
+        """One :class:`ConfigError` for a table of parameters read from a file (``where`` names it)
+        that holds a name that is not this law's parameter, or lacks a free one."""
+        unknown, missing = self.table_names(table)
+        if unknown:
+            raise ConfigError(f"{where}: {', '.join(unknown)} are not parameters of law {self.name} ({', '.join(self.param_names)})")
+        if missing:
+            raise ConfigError(f"{where}{lacks} {', '.join(missing)}; give every free parameter of law {self.name}"
+                              f" ({', '.join(self.free_names)})")
+
     def params(self, **values):
         """The law's parameter pytree from keyword values (defaults for the rest; fixed ones pinned).
 
