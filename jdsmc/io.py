@@ -93,6 +93,11 @@ def sigint_deferred():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+def _run_of(path: Path) -> _Run | None:
+    """The open output directory ``path`` is written into (innermost first), if any."""
+    return next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, *, immediate: bool = False) -> Iterator[str]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically. Inside
@@ -100,7 +105,7 @@ def atomic_path(path: str | os.PathLike, *, immediate: bool = False) -> Iterator
     files replace the previous run's, or none do); ``immediate`` replaces at once (a checkpoint,
     which must survive the run's interruption)."""
     path = Path(path)
-    run = next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+    run = _run_of(path)
     if _RECORDERS and run is None:
         # inside a command's output directory every file it writes lands directly in it (no label,
         # name or path from a scenario may lead elsewhere or make subfolders)
@@ -140,7 +145,7 @@ def remove_at_commit(path: str | os.PathLike) -> None:
     run's files are switched to (a tune's progress checkpoint, which the finished checkpoint
     replaces), kept if the run is interrupted first; outside a command's :func:`output_dir`, at once."""
     path = Path(path)
-    run = next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+    run = _run_of(path)
     if run is None:
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
@@ -170,7 +175,6 @@ def _commit(run: _Run, stale: Sequence[str] = ()) -> None:
         for name in (*run.scratch, *stale):
             with contextlib.suppress(FileNotFoundError):
                 (run.root / name).unlink()
-    run.files[:] = [f for f in run.files if f not in run.scratch]
 
 
 def _output_error(path: Path, err: OSError) -> OutputError:

@@ -33,7 +33,7 @@ def test_the_scenarios_objective_is_the_chain_it_declares_bit_for_bit():
     key = scn.key(scn.tuning.seed)
     goal = margin_goal(scn)
     assert isinstance(goal, MarginGoal) and scenario_loss(scn).parts == (RolloutCost(), goal)
-    by_hand = tune(key, scn, objective=chain(RolloutCost(), MarginGoal(goal=goal.goal, weight=3.0, law=scn.law, width=scn.law.width)))
+    by_hand = tune(key, scn, objective=chain(RolloutCost(), MarginGoal(goal=goal.goal, weight=3.0, law=scn.law)))
     default = tune(key, scn)
     np.testing.assert_array_equal(by_hand.z, default.z)
     assert _history(by_hand) == _history(default)

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -166,20 +166,19 @@ class MinimaxCost:
 @dataclasses.dataclass(frozen=True)
 class MarginGoal:
     """``weight`` times the squared shortfall ``max(0, 1 - alpha / goal)^2`` of the soft disk
-    margin ``alpha`` of the design-model loop (``law``, smooth at ``width``) against ``goal``, the
+    margin ``alpha`` of the design-model loop (``law``, smooth at its width) against ``goal``, the
     disk margin that guarantees the scenario's margin goals (:func:`jdsmc.margins.alpha_for`);
     ``terms["margin"]`` is the shortfall."""
 
     goal: float
     weight: float
     law: Law = dataclasses.field(repr=False)
-    width: Any = None
 
     def penalty(self, params, model):
         from jdsmc.margins import design_loop, soft_disk_margin
 
         theta = jnp.geomspace(1e-3, jnp.pi, MARGIN_GRID, dtype=jnp.asarray(model.G).dtype)
-        a = soft_disk_margin(design_loop(self.law, params, model, jnp.asarray(self.width, theta.dtype)), theta)
+        a = soft_disk_margin(design_loop(self.law, params, model, jnp.asarray(self.law.width, theta.dtype)), theta)
         return jnp.maximum(0.0, 1.0 - a / self.goal) ** 2
 
     def __call__(self, cost, terms, params, ctx: Context):
@@ -195,7 +194,7 @@ def margin_goal(scn: Scenario) -> MarginGoal | None:
     goal = alpha_for(t.margin_gain_db, t.margin_phase_deg)
     if goal <= 0:
         return None
-    return MarginGoal(goal=goal, weight=t.margin_weight, law=scn.law, width=scn.law.width)
+    return MarginGoal(goal=goal, weight=t.margin_weight, law=scn.law)
 
 
 def scenario_loss(scn: Scenario) -> Loss:

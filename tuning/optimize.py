@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.arguments import check_key
+from jdsmc.arguments import check_count, check_key
 from jdsmc.budget import require_memory
 from jdsmc.errors import ConfigError, Interrupted
 from jdsmc.io import remove_at_commit
@@ -308,8 +308,7 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
     """Everything :func:`tune` checks before it compiles (the CLI's ``--dry-run`` calls it too)."""
     spec = scn.tuning
     for name, v in (("steps", steps), ("train_seeds", n_train)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ConfigError(f"{name} = {v!r}: must be an integer >= 1")
+        check_count(v, name, "tune")
     check_banks(dataclasses.replace(spec, train_seeds=n_train))
     if spec.aggregate == "worst":
         uncertainty_set(scn)  # minimax needs a non-empty uncertainty set
