@@ -78,7 +78,7 @@ def response_figure_of(res: dict, v: dict):
     for name in candidates:
         row = res["rows"][name]
         law = laws.get(row["law"]).replace(switching="sign")
-        runs = run_seed(scn.replace(law=law, params=law.params(**row["params"])), seed=0)
+        runs = run_seed(scn.key(), scn.replace(law=law, params=law.params(**row["params"])), seed=0)
         trajs.append(next(tr for label, tr, _ in runs if label == command))
     return response_figure(trajs, list(candidates), title=f"{scn.name}, {command} command, nominal vehicle, seed 0 (sign switching)", observer=False)
 

@@ -47,10 +47,10 @@ def main() -> None:
     h, M = envelope_grid(scn.envelope.h_km, scn.envelope.mach, (n, n))
     P, S = h.size, a.seeds
     seed_steps = P * S * len(scn.commands) * scn.N
-    t_env = _timed(lambda: envelope_monte_carlo(scn, scn.params, h, M, S))
+    t_env = _timed(lambda: envelope_monte_carlo(scn.key(), scn, scn.params, h, M, S))
     t_mc = _timed(lambda: monte_carlo(jax.random.key(0), scn, n_seeds=P * S, chunk=P * S))
     glide = load_scenario("glide")
-    t_gl = _timed(lambda: glide_monte_carlo(glide, glide.params, P * S, chunk=P * S))
+    t_gl = _timed(lambda: glide_monte_carlo(glide.key(), glide, glide.params, P * S, chunk=P * S))
     rate = lambda t: seed_steps / t / 1e6  # noqa: E731
     print(f"{P} points x {S} seeds x {len(scn.commands)} commands x N = {scn.N} ({seed_steps / 1e6:.1f} M seed-steps):")
     print(f"  envelope (one program over points x seeds): {t_env:.2f} s, {rate(t_env):.2f} M seed-steps/s")

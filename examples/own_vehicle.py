@@ -116,7 +116,7 @@ def scenario(small: bool) -> jdsmc.Scenario:
 def main(small: bool = False) -> dict:
     scn = scenario(small)
     key = scn.key(scn.tuning.seed)
-    runs = jdsmc.montecarlo.run_seed(scn)  # 1. simulate one seed
+    runs = jdsmc.montecarlo.run_seed(scn.key(), scn)  # 1. simulate one seed
     print("simulate:", {label: round(float(m["iae"]), 4) for label, _, m in runs})
     mc = jdsmc.monte_carlo(jax.random.key(0), scn, n_seeds=8 if small else 256)  # 2. Monte Carlo
     print("monte carlo: mean IAE", {c: round(mc.summary[c]["metrics"]["iae"]["mean"], 4) for c in mc.commands})

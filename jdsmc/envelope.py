@@ -131,16 +131,17 @@ class EnvelopeMap(Result):
     frac_saturated: np.ndarray
 
 
-def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *, law: Law | None = None,
-                         scheduled: bool = True, key=None) -> EnvelopeMap:
+def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *,
+                         law: Law | None = None, scheduled: bool = True) -> EnvelopeMap:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
     ``(h_km[i], mach[i])`` over ``seeds`` seeds; seed ``i`` draws from ``fold_in(key, i)``
-    (``key``: a PRNG key, default ``scn.key()``, the ``[montecarlo] seed``'s).
+    (``key``: a PRNG key; ``scn.key()`` is the ``[montecarlo] seed``'s).
 
     Returns an :class:`EnvelopeMap`: per point (arrays of shape (P,)) ``Q`` (Pa), ``V`` (m/s), the
     means over seeds and commands of :data:`MAP_METRICS` over bounded runs (NaN where none), and
     ``n_diverged`` (runs).
     """
+    check_key(key, "envelope_monte_carlo", scn)
     law, params = law_and_params(scn, law, params, "envelope_monte_carlo", schedules=True)
     if "Q" not in scn.plant.SCHEDULING:
         raise ConfigError(f"envelope of {scn.name}: its [plant] (kind {type(scn.plant).kind!r}) is not scheduled in the dynamic pressure;"
@@ -153,10 +154,6 @@ def envelope_monte_carlo(scn: Scenario, params=None, h_km=None, mach=None, seeds
     idx = seed_indices(np.arange(check_count(seeds, "seeds", "envelope_monte_carlo")), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
-    if key is None:
-        key = scn.key()
-    else:
-        check_key(key, "envelope_monte_carlo")
     pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
     # the seeds split over the devices (of every process in a multi-process run), one chunk
     run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731

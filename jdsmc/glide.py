@@ -174,20 +174,17 @@ class GlideRuns(Result):
     uncertainty_scale: float
 
 
-def glide_monte_carlo(scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None, uncertainty_scale: float = 1.0,
-                      chunk: int = 64, key=None) -> GlideRuns:
+def glide_monte_carlo(key: jax.Array, scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None,
+                      uncertainty_scale: float = 1.0, chunk: int = 64) -> GlideRuns:
     """Metrics of ``params`` (or a schedule) over seeds ``0 .. seeds-1`` of the glide: per seed
     and command (S, C) each of :data:`jdsmc.envelope.MAP_METRICS` and ``diverged``; the plant
     uncertainty optionally widened by ``uncertainty_scale``. Seed ``i`` draws from
-    ``fold_in(key, i)`` (``key``: a PRNG key, default ``scn.key()``)."""
+    ``fold_in(key, i)`` (``key``: a PRNG key; ``scn.key()`` is the ``[montecarlo] seed``'s)."""
+    check_key(key, "glide_monte_carlo", scn)
     law, params, path, exp, arrays = _setup(scn, law, params, uncertainty_scale)
     g = scn.glide
     q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
-    if key is None:
-        key = scn.key()
-    else:
-        check_key(key, "glide_monte_carlo")
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
     metrics, diverged = map_chunks(run, seed_indices(np.arange(check_count(seeds, "seeds", "glide_monte_carlo")), "glide seeds"), chunk, mesh=None)
@@ -201,13 +198,16 @@ def _glide_traj(exp, law, params, arrays, key, q_noise, scheduled, bound):
     return rollout_seed(exp, law, params, key, lp=lp)
 
 
-def glide_trajectories(scn: Scenario, params=None, seed: int = 0, *, law: Law | None = None, nominal: bool = True):
-    """One seed's full trajectories along the glide (signals (C, N)); ``nominal`` keeps the
-    nominal true plant (no plant sample), as a response plot shows."""
+def glide_trajectories(key: jax.Array, scn: Scenario, params=None, seed: int = 0, *, law: Law | None = None,
+                       nominal: bool = True):
+    """One seed's full trajectories along the glide (signals (C, N)), seed ``seed`` drawing from
+    ``fold_in(key, seed)``; ``nominal`` keeps the nominal true plant (no plant sample), as a
+    response plot shows. Returns ``(trajectory, path)``."""
+    check_key(key, "glide_trajectories", scn)
     law, params, path, exp, arrays = _setup(scn, law, params, 1.0, "glide_trajectories")
     if nominal:
         exp = exp.replace(uncertain=False)
-    key = jax.random.fold_in(scn.key(), seed_indices([seed], "seed")[0])
+    key = jax.random.fold_in(key, seed_indices([seed], "seed")[0])
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
     return jax.device_get(_glide_traj(exp, law, params, arrays, key, jnp.asarray(scn.glide.q_noise, exp.r.dtype), scheduled=scheduled,
                                       bound=zoh_bound(scn, path))), path

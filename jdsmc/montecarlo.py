@@ -17,6 +17,7 @@ import functools
 import operator
 import weakref
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -48,6 +49,7 @@ __all__ = [
     "rollout_seed_sums",
     "rollout_seed_metrics",
     "run_seed",
+    "CommandRun",
     "seed_trajectories",
     "per_command",
     "monte_carlo",
@@ -240,41 +242,50 @@ def rollout_seed_metrics(exp: Experiment, law: Law, params, key: jax.Array, lp: 
     return _fold_commands(exp, law, params, key, run, lp)
 
 
+class CommandRun(NamedTuple):
+    """One command of :func:`run_seed`: its label, its full :class:`Trajectory` of (N,) signals and
+    docs/model.md §7's metrics. Unpacks as ``label, trajectory, metrics``."""
+
+    label: str
+    trajectory: Trajectory
+    metrics: dict
+
+
 def per_command(traj: Trajectory, scenario: Scenario):
-    """Split one seed's trajectories (C, N) by command: ``[(label, trajectory (N,), metrics)]``
-    with the metrics as Python floats."""
+    """Split one seed's trajectories (C, N) by command: one :class:`CommandRun` per command, its
+    trajectory (N,) signals, its metrics Python floats."""
     out = []
     for c, label in enumerate(scenario.command_labels):
         tr = jax.tree_util.tree_map(operator.itemgetter(c), traj)
         m = trajectory_metrics(tr, scenario.T, steady_start=scenario.steady_start, u_limit=scenario.u_limit)
-        out.append((label, tr, {k: float(v) for k, v in jax.device_get(m).items()}))
-    return out
+        out.append(CommandRun(label, tr, {k: float(v) for k, v in jax.device_get(m).items()}))
+    return tuple(out)
 
 
 _rollout_seed_jit = jax.jit(rollout_seed)
 
 
-def run_seed(scenario: Scenario, params=None, seed: int = 0, *, law: Law | None = None, key=None, nominal: bool = True):
+def run_seed(key: jax.Array, scenario: Scenario, params=None, seed: int = 0, *, law: Law | None = None,
+             nominal: bool = True) -> tuple[CommandRun, ...]:
     """One seed of a scenario, every command, with its full trajectories.
 
     Args:
+        key: the root PRNG key (``scenario.key()`` for the ``[montecarlo] seed``'s).
         scenario: the :class:`Scenario`.
         params: the law's parameters (default the scenario's).
         seed: the seed index; its key is ``fold_in(key, seed)``.
         law: the law (default the scenario's).
-        key: the root key (default ``scenario.key()``, from ``[montecarlo] seed``).
         nominal: keep the nominal true plant (no plant sample), as a single response plot shows.
 
     Returns:
-        ``[(label, trajectory, metrics)]`` per command: a :class:`Trajectory` of (N,) signals and
-        docs/model.md §7's metrics.
+        one :class:`CommandRun` per command, in the scenario's order.
     """
+    check_key(key, "run_seed", scenario)
     law, params = law_and_params(scenario, law, params, "run_seed")
     check_trajectories(scenario, 1)
     exp = experiment(scenario)
     if nominal:
         exp = exp.replace(uncertain=False)
-    key = scenario.key() if key is None else key
     idx = seed_indices([seed], "seed")
     traj = jax.device_get(_rollout_seed_jit(exp, law, params, jax.random.fold_in(key, idx[0])))
     return per_command(traj, scenario)

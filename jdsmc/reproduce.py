@@ -23,7 +23,7 @@ FIGURES = tuple(range(1, 8))
 
 def _run(scn: Scenario, gains: Gains):
     """Seed 0 of the scenario (nominal plant), all commands: trajectories and metrics per command."""
-    return {label: (tr, m) for label, tr, m in run_seed(scn, gains, 0)}
+    return {label: (tr, m) for label, tr, m in run_seed(scn.key(), scn, gains, 0)}
 
 
 def figure_runs(fig: int) -> tuple[Scenario, list[tuple[str, Gains, dict]]]:

@@ -21,7 +21,7 @@ import dataclasses
 from collections.abc import Iterator, Mapping
 from typing import Any
 
-__all__ = ["Result", "optional", "FrozenDict", "FrozenList", "freeze", "thaw"]
+__all__ = ["Result", "optional", "flattened", "FrozenDict", "FrozenList", "freeze", "thaw"]
 
 
 def _refuse(self, *a, **k):
@@ -85,9 +85,17 @@ def thaw(v):
     return v
 
 
-def optional() -> Any:
-    """A field that only some runs fill: ``None`` by default, and then not in the JSON."""
-    return dataclasses.field(default=None, metadata={"optional": True})
+def optional(json: str | None = None) -> Any:
+    """A field that only some runs fill: ``None`` by default, and then not in the JSON. ``json``:
+    its key in the JSON where that is not a Python name (``"lag_range_x1.5"``)."""
+    return dataclasses.field(default=None, metadata={"optional": True, **({"json": json} if json else {})})
+
+
+def flattened(**field_kwargs) -> Any:
+    """A field whose value (a mapping, or another :class:`Result`) is spliced into its result's
+    JSON at its place: its keys are the result's keys (``report.candidates[name]["heldout/sign"]``
+    is the ``cells`` field's ``"heldout/sign"``), as the JSON always had them."""
+    return dataclasses.field(metadata={"flatten": True}, **field_kwargs)
 
 
 class Result(Mapping):
@@ -101,17 +109,36 @@ class Result(Mapping):
         """A copy with some fields changed (frozen again)."""
         return dataclasses.replace(self, **changes)
 
+    def _items(self) -> Iterator[tuple[str, Any]]:
+        """``(JSON key, value)`` in the JSON's order: a field under its ``json`` name, a flattened
+        field's own items in its place, an unset optional field not at all."""
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.metadata.get("optional") and v is None:
+                continue
+            if f.metadata.get("flatten"):  # a mapping, or a record with its own to_json (jdsmc.margins.Margins)
+                yield from (v.items() if isinstance(v, Mapping) else v.to_json().items())
+            else:
+                yield f.metadata.get("json", f.name), v
+
     def _keys(self) -> list[str]:
-        return [f.name for f in dataclasses.fields(self) if not (f.metadata.get("optional") and getattr(self, f.name) is None)]
+        return [k for k, _ in self._items()]
 
     def to_json(self) -> dict:
         """The result as the JSON-shaped dictionary written to its ``.json`` file (plain, fresh copies)."""
-        return {k: thaw(getattr(self, k)) for k in self._keys()}
+        return {k: thaw(v) for k, v in self._items()}
+
+    def __setitem__(self, key, value):
+        raise TypeError(f"a {type(self).__name__} is a read-only typed result: change a copy (result.to_json()) or use"
+                        " dataclasses.replace(result, field=...)")
+
+    __delitem__ = __setitem__
 
     def __getitem__(self, key: str):
-        if key not in self._keys():
-            raise KeyError(key)
-        return getattr(self, key)
+        for k, v in self._items():
+            if k == key:
+                return v
+        raise KeyError(key)
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._keys())

@@ -40,8 +40,8 @@ def test_aware_observer_is_the_papers_while_the_limiter_is_idle(actuator):
 
 def test_papers_observer_winds_up_under_a_rate_limit_and_the_aware_one_does_not():
     scn = _scn(**{"disturbance.slow": {"bias": 0.5}, "actuator": {"limit": 20.0, "rate_limit": 150.0, "lag_tau": 0.02}})
-    paper = {lab: m for lab, _, m in jdsmc.run_seed(scn)}
-    aware = {lab: m for lab, _, m in jdsmc.run_seed(scn, law=scn.law.replace(observer_input="applied"))}
+    paper = {lab: m for lab, _, m in jdsmc.run_seed(scn.key(), scn)}
+    aware = {lab: m for lab, _, m in jdsmc.run_seed(scn.key(), scn, law=scn.law.replace(observer_input="applied"))}
     for lab in ("sine", "step"):
         assert paper[lab]["max_u"] > 500, paper[lab]  # the commanded u runs away (windup)
         assert aware[lab]["max_u"] < 20, aware[lab]

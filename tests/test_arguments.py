@@ -47,7 +47,8 @@ def test_parameters_of_another_law_are_named_before_anything_runs(scn):
 
 def test_the_robustness_condition_is_json(scn):
     rc = tuning.robustness_condition(scn, scn.params, scn.key(), np.arange(2))
-    assert json.loads(json.dumps(rc)) == rc and all(type(v) in (float, bool) for v in rc.values())
+    assert json.loads(json.dumps(rc.to_json())) == dict(rc) and all(type(v) in (float, bool) for v in rc.values())
+    assert isinstance(rc.holds, bool) and rc.lhs_CeF_m_over_g == rc["lhs_CeF_m_over_g"]
 
 
 def test_a_margin_weight_without_a_margin_goal_is_refused(tmp_path):
@@ -108,9 +109,9 @@ def _entry_points():
         "random_search": (tuning.random_search, [K, s, 4]),
         "monte_carlo": (jdsmc.monte_carlo, [K, s, P]),
         "seed_trajectories": (jdsmc.seed_trajectories, [K, s, P]),
-        "run_seed": (jdsmc.run_seed, [s, P]),
-        "envelope_monte_carlo": (envelope_monte_carlo, [s, P]),
-        "glide_monte_carlo": (glide_monte_carlo, [s, P]),
+        "run_seed": (jdsmc.run_seed, [K, s, P]),
+        "envelope_monte_carlo": (envelope_monte_carlo, [K, s, P]),
+        "glide_monte_carlo": (glide_monte_carlo, [K, s, P]),
     }
 
 
@@ -135,7 +136,7 @@ def _cases():
         for i, w in itertools.product(range(len(good)), wrongs):
             if (isinstance(good[i], int) and w == "int") or (w == "scenario" and good[i] is _tiny()):
                 continue  # a budget given as an int, the scenario where it goes: not wrong
-            if w == "key" and i == 0 and name not in ("margins", "run_seed", "envelope_monte_carlo", "glide_monte_carlo"):
+            if w == "key" and i == 0 and name != "margins":
                 continue  # the key where the key goes
             args = list(good)
             args[i] = wrongs[w]

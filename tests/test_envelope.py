@@ -22,7 +22,7 @@ def scn():
 def test_one_program_over_points_equals_a_monte_carlo_at_each_point(scn):
     """Point i of the vmapped run is the ordinary Monte Carlo of the scenario flown at that point."""
     h, M = envelope_grid(n=(2, 1))
-    res = envelope_monte_carlo(scn, None, h, M, seeds=3)
+    res = envelope_monte_carlo(scn.key(), scn, None, h, M, seeds=3)
     for i in range(len(h)):
         at = scn.replace(plant=operating_plant(h[i], M[i], scn.plant))  # its model is the nominal plant there: scheduled
         mc = monte_carlo(jax.random.key(scn.seed), at, scn.params, 3)
@@ -35,7 +35,7 @@ def test_bad_envelopes_are_refused():
     with pytest.raises(ConfigError, match=r"envelope h_km = \[45, 30\]: give \[min, max\] with min <= max"):
         envelope_grid((45.0, 30.0))
     with pytest.raises(ConfigError, match="Mach M = 0"):
-        envelope_monte_carlo(scenario(horizon=0.4), None, [35.0], [0.0], seeds=1)
+        envelope_monte_carlo(jax.random.key(0), scenario(horizon=0.4), None, [35.0], [0.0], seeds=1)
 
 
 def test_cli_envelope_small(tmp_path, capsys):
@@ -48,19 +48,33 @@ def test_cli_envelope_small(tmp_path, capsys):
     assert "altitude h = 95 km" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
-def test_the_envelope_and_glide_monte_carlo_take_a_key():
-    """Their seeds draw from fold_in(key, i); the default is the scenario's key, and a key given
-    changes the draws (a bad key is one ConfigError)."""
+def test_everything_that_samples_takes_the_key_first():
+    """The envelope and glide Monte Carlo, the glide's trajectories and run_seed take the PRNG key
+    first (DESIGN.md: no default keys): seed i draws from fold_in(key, i), so the same key gives the
+    same draws and another key other draws; a Scenario first (the old order) or a bad key is one
+    ConfigError that says the form of the call."""
     import jdsmc
+    from jdsmc.glide import glide_monte_carlo, glide_trajectories
 
     scn = jdsmc.load_scenario("robust").replace(horizon=0.3, steady_start=0.1)
     h, m = np.array([30.0]), np.array([6.0])
-    base = envelope_monte_carlo(scn, None, h, m, 2)
-    same = envelope_monte_carlo(scn, None, h, m, 2, key=scn.key())
-    other = envelope_monte_carlo(scn, None, h, m, 2, key=jax.random.key(123))
+    base = envelope_monte_carlo(scn.key(), scn, None, h, m, 2)
+    same = envelope_monte_carlo(scn.key(), scn, None, h, m, 2)
+    other = envelope_monte_carlo(jax.random.key(123), scn, None, h, m, 2)
     assert np.array_equal(base["iae"], same["iae"]) and not np.array_equal(base["iae"], other["iae"])
-    with pytest.raises(ConfigError, match="envelope_monte_carlo: key"):
-        envelope_monte_carlo(scn, None, h, m, 2, key=7)
+    a, b = (jdsmc.run_seed(k, scn, seed=1, nominal=False) for k in (scn.key(), jax.random.key(123)))
+    assert a[0].label == scn.command_labels[0] and not np.array_equal(a[0].trajectory.alpha, b[0].trajectory.alpha)
+    glide = jdsmc.load_scenario("glide").replace(horizon=0.3, steady_start=0.1)
+    calls = {"envelope_monte_carlo": lambda *a: envelope_monte_carlo(*a, None, h, m, 2),
+             "glide_monte_carlo": lambda *a: glide_monte_carlo(*a, None, 2),
+             "glide_trajectories": lambda *a: glide_trajectories(*a),
+             "run_seed": lambda *a: jdsmc.run_seed(*a)}
+    for name, call in calls.items():
+        s = glide if name.startswith("glide") else scn
+        with pytest.raises(ConfigError, match=rf"^{name}: the first argument is a Scenario: the PRNG key comes first"):
+            call(s, s.key())
+        with pytest.raises(ConfigError, match=rf"^{name}: key = 7: must be a PRNG key"):
+            call(7, s)
 
 
 def test_the_envelope_map_is_a_typed_result_whose_fields_are_the_map_metrics():
@@ -71,7 +85,7 @@ def test_the_envelope_map_is_a_typed_result_whose_fields_are_the_map_metrics():
 
     assert set(MAP_METRICS) <= {f.name for f in dataclasses.fields(EnvelopeMap)}
     scn = scenario(horizon=0.2)
-    res = envelope_monte_carlo(scn, None, [30.0, 40.0], [6.0, 8.0], seeds=2)
+    res = envelope_monte_carlo(scn.key(), scn, None, [30.0, 40.0], [6.0, 8.0], seeds=2)
     assert isinstance(res, EnvelopeMap) and res["Q"].shape == (2,) and res.runs == 2 * len(scn.commands)
     with pytest.raises(ValueError):
         res.iae[0] = 0.0

@@ -89,7 +89,7 @@ def test_scheduled_glide_matches_an_independent_time_varying_numpy_loop():
     lq = log_q_knots(2.6e3, 53.6e3, 3)
     z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, {"g": 1.0}))
     sched = GainSchedule(log_q=jnp.asarray(lq), z=jnp.asarray(z0 + 0.3 * rng.standard_normal((3, z0.size))), upper=(("g", 1.0),))
-    traj, path = glide_trajectories(scn, sched, 0, law=law)
+    traj, path = glide_trajectories(scn.key(), scn, sched, 0, law=law)
     gains = [law.as_dict(schedule_params(law, sched, q, scn.T)) for q in path.Q]
     G, F, _ = zip(*(_zoh_scipy(v, r, scn.T) for v, r in zip(path.V, path.rho, strict=True)), strict=True)
     G, F = np.stack(G), np.stack(F)
@@ -111,15 +111,15 @@ def test_a_glide_that_stands_still_is_the_monte_carlo_at_that_point():
     scn = _glide(start=(35.0, 1950.0 / a35), end=(35.0, 1950.0 / a35), horizon=0.5, tables=tables)
     op = operating_point(35.0, 1950.0 / a35)
     scn = scn.replace(plant=dataclasses.replace(scn.plant, V=float(op.V), rho=float(op.rho)))
-    g = glide_monte_carlo(scn, seeds=4)
+    g = glide_monte_carlo(scn.key(), scn, seeds=4)
     mc = monte_carlo(jax.random.key(scn.seed), scn, n_seeds=4)
     for m in ("iae", "tv_u_per_s", "max_u"):
         np.testing.assert_allclose(g["metrics"][m], mc.per_seed[m], rtol=1e-9, err_msg=m)
 
 
 def test_measured_q_noise_changes_the_run_and_stays_bounded():
-    quiet = glide_monte_carlo(_glide(), PAPER_GAINS(), seeds=2)
-    noisy = glide_monte_carlo(_glide(q_noise=0.2), PAPER_GAINS(), seeds=2)
+    quiet = glide_monte_carlo(jax.random.key(0), _glide(), PAPER_GAINS(), seeds=2)
+    noisy = glide_monte_carlo(jax.random.key(0), _glide(q_noise=0.2), PAPER_GAINS(), seeds=2)
     assert not np.allclose(quiet["metrics"]["iae"], noisy["metrics"]["iae"])
     assert not noisy["diverged"].any()
 

@@ -112,10 +112,10 @@ def test_the_truth_matches_dop853_open_and_closed_loop(mach_dynamics):
 def test_float32_follows_float64():
     quiet = dict(horizon=1.0, steady_start=0.5, disturbance=jdsmc.Disturbance())  # the random draws differ by dtype
     scn = jdsmc.load_scenario("missile").replace(**quiet)
-    runs64 = jdsmc.montecarlo.run_seed(scn)
+    runs64 = jdsmc.montecarlo.run_seed(scn.key(), scn)
     with jax.enable_x64(False):
         scn32 = jdsmc.load_scenario("missile").replace(**quiet)
-        runs32 = jdsmc.montecarlo.run_seed(scn32)
+        runs32 = jdsmc.montecarlo.run_seed(scn32.key(), scn32)
     for (_, a, _), (_, b, _) in zip(runs64, runs32, strict=True):
         assert np.asarray(b.alpha).dtype == np.float32
         np.testing.assert_allclose(np.asarray(b.alpha), np.asarray(a.alpha), atol=2e-3)
@@ -169,7 +169,7 @@ def test_the_built_in_missile_scenarios_run_every_law(tmp_path):
     for law_name in ("improved", "super_twisting", "pid"):  # every law runs in the gap study (docs/missile.md); here, one of each kind
         law = jdsmc.laws.get(law_name)
         params = scn.params if law_name == "improved" else law.params()
-        runs = jdsmc.montecarlo.run_seed(scn.replace(law=law, params=params))
+        runs = jdsmc.montecarlo.run_seed(scn.key(), scn.replace(law=law, params=params))
         for _, tr, m in runs:
             assert np.isfinite(float(m["iae"])) and tr.columns["mach"][0] == pytest.approx(4.0)
     out = tmp_path / "sim"
@@ -191,8 +191,8 @@ def test_the_missile_says_when_a_run_leaves_its_fits():
     assert inside(9.9, 0.0, 0.0) and not inside(10.1, 0.0, 0.0) and inside(-29.9, 0.0, 0.0) and not inside(-30.1, 0.0, 0.0)
     assert inside(0.0, 0.0, 1.99) and not inside(0.0, 0.0, 2.01) and not inside(0.0, 0.0, -1.51)
     scn = jdsmc.load_scenario("missile").replace(horizon=0.05, steady_start=0.02, x0=(-30.0, 0.0))
-    for _, tr, m in jdsmc.run_seed(scn, seed=0, nominal=True):
+    for _, tr, m in jdsmc.run_seed(scn.key(), scn, seed=0, nominal=True):
         assert bool(np.asarray(tr.outside)[0]) and float(m["frac_outside"]) > 0
     scn = jdsmc.load_scenario("missile").replace(horizon=0.05, steady_start=0.02)
-    for _, tr, m in jdsmc.run_seed(scn, seed=0, nominal=True):
+    for _, tr, m in jdsmc.run_seed(scn.key(), scn, seed=0, nominal=True):
         assert not np.any(np.asarray(tr.outside)) and float(m["frac_outside"]) == 0.0

@@ -129,9 +129,9 @@ def test_a_schedule_reads_each_point_at_its_own_q(name):
     z = z0 + 0.3 * np.random.default_rng(1).standard_normal((3, z0.size))
     s = GainSchedule(log_q=jnp.asarray(log_q_knots(2.6e3, 53.6e3, 3)), z=jnp.asarray(z), upper=tuple(sorted(up.items())))
     h, M = np.array([31.0, 44.0]), np.array([7.5, 5.2])
-    got = envelope_monte_carlo(scn, s, h, M, 2, law=law)
+    got = envelope_monte_carlo(scn.key(), scn, s, h, M, 2, law=law)
     Q = operating_point(h, M).Q
     for i in range(2):
         fixed = law.params(**law.as_dict(schedule_params(law, s, Q[i], T)))
-        one = envelope_monte_carlo(scn, fixed, h[i:i + 1], M[i:i + 1], 2, law=law)
+        one = envelope_monte_carlo(scn.key(), scn, fixed, h[i:i + 1], M[i:i + 1], 2, law=law)
         np.testing.assert_allclose(got["iae"][i], one["iae"][0], rtol=1e-9)

@@ -339,6 +339,12 @@ def test_typed_results_read_as_their_json():
     j = rep.to_json()
     j["candidates"]["paper"]["heldout/sign"]["cost"] = -1.0
     assert rep.candidates["paper"]["heldout/sign"]["cost"] > 0 and type(rep.to_json()["candidates"]) is dict
+    # issue 31: the nested tables are typed records that still read as the JSON's tables
+    paper = rep.candidates["paper"]
+    assert isinstance(paper, tuning.CandidateReport) and isinstance(paper.cells["heldout/sign"], tuning.Cell)
+    assert paper.cells["heldout/sign"] is paper["heldout/sign"] and paper.margins.loop.stable == paper["margins"]["stable"]
+    assert paper.robustness_condition.holds == paper["robustness_condition"]["holds"]
+    assert list(paper) == ["law", "gains", "robustness_condition", "heldout/sign", "margins"]
     changed = rep.replace(candidates={**rep.candidates, "other": {"law": "pid"}})
     assert set(changed.candidates) == {"paper", "other"} and set(rep.candidates) == {"paper"}
 

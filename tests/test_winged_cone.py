@@ -346,9 +346,9 @@ def test_a_run_beyond_the_fits_is_flagged_per_seed_or_counted_as_diverged(tmp_pa
 
 def test_a_run_that_starts_beyond_the_fits_is_flagged_from_its_first_step():
     scn = jdsmc.load_scenario("winged-cone").replace(horizon=0.05, steady_start=0.02, x0=(-80.0, 500.0))
-    runs = jdsmc.run_seed(scn, seed=0, nominal=True)
+    runs = jdsmc.run_seed(scn.key(), scn, seed=0, nominal=True)
     for _, tr, m in runs:
         assert bool(np.asarray(tr.outside)[0]) and float(m["frac_outside"]) > 0
     lin = jdsmc.load_scenario("robust").replace(horizon=0.05, steady_start=0.02, x0=(-80.0, 500.0))
-    for _, tr, m in jdsmc.run_seed(lin, seed=0, nominal=True):
+    for _, tr, m in jdsmc.run_seed(lin.key(), lin, seed=0, nominal=True):
         assert tr.outside is None and float(m["frac_outside"]) == 0.0  # a linear plant holds everywhere

@@ -112,7 +112,7 @@ def tune_and_judge(
         for name in ("tuned", "paper"):
             law_c, params_c = candidate(scn, cands[name])
             w = worst_case(key, scn, params_c, law=law_c)
-            judged[name] = {**judged[name], "worst_case": {k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")}}
+            judged[name] = judged[name].replace(worst_case={k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")})
         report = report.replace(candidates=judged)
     return TuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0, tuple(notes))
 

@@ -20,15 +20,16 @@ from jdsmc.arguments import check_key
 from jdsmc.disturbance import sample_disturbance
 from jdsmc.errors import ConfigError
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
-from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, alpha_for
+from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, Margins, alpha_for
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
-from jdsmc.results import Result
+from jdsmc.results import Result, flattened, optional
 from jdsmc.scenario import Scenario
 from tuning import simulated_margins
 from tuning.objective import aggregate_np, evaluate_cost
 
-__all__ = ["HeldoutReport", "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
+__all__ = ["HeldoutReport", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
+           "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
 
 
 def reference_candidates(scn: Scenario | None = None) -> dict[str, Candidate]:
@@ -45,7 +46,18 @@ def reference_candidates(scn: Scenario | None = None) -> dict[str, Candidate]:
             "traditional": Candidate(laws.TRADITIONAL.replace(**opts), PAPER_TRADITIONAL)}
 
 
-def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
+@dataclasses.dataclass(frozen=True)
+class RobustnessCondition(Result):
+    """The paper's robustness condition (§4, (3)) on some seeds: ``lhs_CeF_m_over_g = |Ce F| m / g``
+    against ``rhs_eps_T = eps T``, with ``m`` the largest disturbance change per sample."""
+
+    m: float
+    lhs_CeF_m_over_g: float
+    rhs_eps_T: float
+    holds: bool
+
+
+def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> RobustnessCondition:
     """The paper's robustness condition (§4, (3)): ``|Ce F| m / g < eps T``, with ``m`` the largest
     disturbance change per sample measured on the seeds.
 
@@ -56,7 +68,7 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
         seeds: the seed indices.
 
     Returns:
-        ``{"m", "lhs_CeF_m_over_g", "rhs_eps_T", "holds"}``.
+        A :class:`RobustnessCondition` (its JSON: ``{"m", "lhs_CeF_m_over_g", "rhs_eps_T", "holds"}``).
     """
     keys = seed_keys(key, jnp.asarray(seeds, jnp.uint32))
     d = jax.vmap(lambda k: sample_disturbance(jax.random.fold_in(k, DISTURBANCE), scn.disturbance, scn.N, scn.T))(keys)
@@ -66,7 +78,7 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> dict:
     g = float(gains.g)
     lhs = cef * m / g if g > 0 else float("inf")
     rhs = float(gains.eps) * scn.T
-    return {"m": m, "lhs_CeF_m_over_g": lhs, "rhs_eps_T": rhs, "holds": bool(lhs < rhs)}
+    return RobustnessCondition(m=m, lhs_CeF_m_over_g=lhs, rhs_eps_T=rhs, holds=bool(lhs < rhs))
 
 
 def candidate(scn: Scenario, cand, what: str = "candidate") -> Candidate:
@@ -76,14 +88,73 @@ def candidate(scn: Scenario, cand, what: str = "candidate") -> Candidate:
 
 
 @dataclasses.dataclass(frozen=True)
+class WideLagCheck(Result):
+    """The held-out ``sign`` cell rerun with a declared actuator-lag range stretched 1.5x."""
+
+    lag_tau: list  # [lo, 1.5 hi] s
+    n_diverged: int
+    iae: dict  # {command: mean IAE}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell(Result):
+    """One candidate on one bank of seeds with one switching (``"heldout/sign"`` etc.): the tuning
+    cost (its aggregate, its mean, per seed) and, on the held-out bank, the diverged runs and the
+    docs/model.md §7 metrics' means per command."""
+
+    cost: float
+    cost_mean: float
+    per_seed_cost: list
+    n_diverged: int | None = optional()
+    metrics: dict | None = optional()  # {command: {metric: mean}}
+    lag_range_x1_5: WideLagCheck | None = optional(json="lag_range_x1.5")
+
+
+@dataclasses.dataclass(frozen=True)
+class MarginGoals(Result):
+    """The margin goals a candidate is held to: the scenario's (MIL-F-9490D's where it sets none)
+    and the disk margin that guarantees both."""
+
+    gain_db: float
+    phase_deg: float
+    disk_alpha: float
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateMargins(Result):
+    """A candidate's design-model margins (``loop``, :class:`jdsmc.margins.Margins`, whose JSON is
+    spliced in as ``margins.json`` has it) against its goals."""
+
+    loop: Margins = flattened()
+    goals: MarginGoals
+    meets_goals: bool
+    meets_disk_goal: bool
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CandidateReport(Result):
+    """One candidate of a :class:`HeldoutReport`. ``cells`` maps ``"train/smooth"``,
+    ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"`` (those evaluated) to a :class:`Cell`;
+    in the JSON (and read as a mapping) they are keys of the candidate itself, as before."""
+
+    law: str
+    gains: dict
+    robustness_condition: RobustnessCondition | None = optional()
+    cells: dict = flattened()
+    lag_margin: simulated_margins.LagMargin | None = optional()
+    margins: CandidateMargins
+    worst_case: dict | None = optional()  # a minimax tune's searched worst case (tuning.tune_and_judge)
+
+
+@dataclasses.dataclass(frozen=True)
 class HeldoutReport(Result):
     """:func:`heldout_report`'s result (``report.json`` / gains.json's ``report``).
 
     Attributes:
         banks: ``{"train": [first, last], "heldout": [first, last]}`` seed indices.
         switching: ``{"smooth": [kind, width], "sign": ["sign", width]}``.
-        candidates: per candidate: ``law``, ``gains``, cells ``"heldout/sign"`` etc. (cost,
-            cost_mean, per_seed_cost, n_diverged, metrics), ``margins``, ``lag_margin``.
+        candidates: ``{name: CandidateReport}``: ``law``, ``gains``, per cell (``"heldout/sign"``
+            etc.) a :class:`Cell`, ``margins``, ``lag_margin``.
     """
 
     banks: dict
@@ -112,6 +183,7 @@ def heldout_report(
         ``cost_mean``, ``per_seed_cost``, ``n_diverged`` and ``metrics``, and ``margins``.
     """
     check_key(key, "heldout_report", scn)
+    cells_wanted = cells
     if not isinstance(candidates, dict):
         raise ConfigError(f"heldout_report: candidates is a {type(candidates).__name__}: give a dict {{name: params or (law, params)}}")
     t = scn.tuning
@@ -121,36 +193,41 @@ def heldout_report(
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     for name, cand in candidates.items():
         law, params = candidate(scn, cand, f"heldout_report: candidate {name!r}")
-        entry = {"law": law.name, "gains": law.as_dict(params)}
-        if "g" in law.param_names and "eps" in law.param_names:
-            entry["robustness_condition"] = robustness_condition(scn, params, key, banks["heldout"])
+        rc = robustness_condition(scn, params, key, banks["heldout"]) if "g" in law.param_names and "eps" in law.param_names else None
+        cells = {}
         for bank, seeds in banks.items():
             for sw_name, (sw, width) in switchings.items():
-                if cells is not None and f"{bank}/{sw_name}" not in cells:
+                if cells_wanted is not None and f"{bank}/{sw_name}" not in cells_wanted:
                     continue
-                run_law = law.replace(switching=sw, width=width)
-                cost, per_seed = evaluate_cost(scn, params, key, seeds, law=run_law)
-                cell = {"cost": cost, "cost_mean": aggregate_np(per_seed, "mean", 0.0), "per_seed_cost": per_seed.tolist()}
-                if bank == "heldout":
-                    mc = monte_carlo(key, scn, params, len(seeds), law=run_law, start=int(seeds[0]))
-                    cell["n_diverged"] = mc.summary["all"]["n_diverged"]
-                    cell["metrics"] = {lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in METRICS} for lab in mc.commands}
-                    if sw_name == "sign" and scn.uncertainty.lag_tau is not None:
-                        # beyond the declared lag range: the same seeds with the range stretched 1.5x
-                        lo, hi = scn.uncertainty.lag_tau
-                        wide = scn.replace(uncertainty=dataclasses.replace(scn.uncertainty, lag_tau=(lo, 1.5 * hi)))
-                        mcw = monte_carlo(key, wide, params, len(seeds), law=run_law, start=int(seeds[0]))
-                        cell["lag_range_x1.5"] = {"lag_tau": [lo, 1.5 * hi], "n_diverged": mcw.summary["all"]["n_diverged"],
-                                                  "iae": {lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands}}
-                entry[f"{bank}/{sw_name}"] = cell
-        if lag_margin:
-            entry["lag_margin"] = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"])
-        entry["margins"] = candidate_margins(scn, law, params)
-        report["candidates"][name] = entry
+                cells[f"{bank}/{sw_name}"] = _cell(key, scn, law.replace(switching=sw, width=width), params, seeds,
+                                                   heldout=bank == "heldout", wide_lag=sw_name == "sign")
+        lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin else None
+        report["candidates"][name] = CandidateReport(law=law.name, gains=law.as_dict(params), robustness_condition=rc, cells=cells,
+                                                     lag_margin=lag, margins=candidate_margins(scn, law, params))
     return HeldoutReport(**report)
 
 
-def candidate_margins(scn: Scenario, law: Law, params) -> dict:
+def _cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldout: bool, wide_lag: bool) -> Cell:
+    """One :class:`Cell`: the tuning cost on ``seeds``; on the held-out bank also the metrics, and
+    (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x."""
+    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law)
+    if not heldout:
+        return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist())
+    mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
+    wide = None
+    if wide_lag and scn.uncertainty.lag_tau is not None:  # beyond the declared lag range
+        lo, hi = scn.uncertainty.lag_tau
+        stretched = scn.replace(uncertainty=dataclasses.replace(scn.uncertainty, lag_tau=(lo, 1.5 * hi)))
+        mcw = monte_carlo(key, stretched, params, len(seeds), law=law, start=int(seeds[0]))
+        wide = WideLagCheck(lag_tau=[lo, 1.5 * hi], n_diverged=mcw.summary["all"]["n_diverged"],
+                            iae={lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands})
+    return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist(),
+                n_diverged=mc.summary["all"]["n_diverged"],
+                metrics={lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in METRICS} for lab in mc.commands},
+                lag_range_x1_5=wide)
+
+
+def candidate_margins(scn: Scenario, law: Law, params) -> CandidateMargins:
     """The stability margins of a candidate's design-model loop (docs/model.md §14), as
     ``margins.json`` has them, and whether it meets the scenario's margin goals (``[tuning]
     margin_gain_db``, ``margin_phase_deg``; MIL-F-9490D's 6 dB / 45 deg where none is set)."""
@@ -161,5 +238,5 @@ def candidate_margins(scn: Scenario, law: Law, params) -> dict:
     goals = {"gain_db": t.margin_gain_db or MIL_GAIN_DB, "phase_deg": t.margin_phase_deg or MIL_PHASE_DEG}
     disk_goal = alpha_for(goals["gain_db"], goals["phase_deg"])
     # the classical margins against the goals, and the (sufficient, stricter) disk margin the tuner's penalty acts on
-    return {**m.to_json(), "goals": {**goals, "disk_alpha": disk_goal}, "meets_goals": m.meets(goals["gain_db"], goals["phase_deg"]),
-            "meets_disk_goal": bool(m.stable and m.disk_alpha >= disk_goal)}
+    return CandidateMargins(loop=m, goals=MarginGoals(**goals, disk_alpha=disk_goal), meets_goals=m.meets(goals["gain_db"], goals["phase_deg"]),
+                            meets_disk_goal=bool(m.stable and m.disk_alpha >= disk_goal))

@@ -23,10 +23,34 @@ from jdsmc.actuator import LAG_MIN
 from jdsmc.arguments import check_key
 from jdsmc.laws import Law
 from jdsmc.metrics import cvar
+from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning.objective import evaluate
 
-__all__ = ["lag_margin", "with_lag", "time_domain_margins"]
+__all__ = ["lag_margin", "LagMargin", "LagPoint", "with_lag", "time_domain_margins"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LagPoint(Result):
+    """One lag tried: ``tau_s``, the CVaR cost there and the fraction of seeds that diverged."""
+
+    tau_s: float
+    cvar: float
+    diverged_frac: float
+
+
+@dataclasses.dataclass(frozen=True)
+class LagMargin(Result):
+    """:func:`lag_margin`'s result: the margin [s], the bisection's final bracket (``[margin, None]``
+    when even ``tau_max`` is survived), the lag-free CVaR, what limited it (``"diverged"``,
+    ``"cost"`` or ``"tau_max"``), the Monte Carlo runs it took and the last acceptable lag's point."""
+
+    margin_s: float
+    bracket_s: list
+    lag_free_cvar: float
+    limited_by: str
+    evaluations: int
+    at_margin: LagPoint
 
 
 def with_lag(scn: Scenario, tau: float) -> Scenario:
@@ -48,7 +72,7 @@ def lag_margin(
     tol: float = 1e-3,
     max_diverged: float = 0.01,
     cost_ratio: float = 1.5,
-) -> dict:
+) -> LagMargin:
     """The lag margin: the largest first-order actuator lag [s] that ``(law, params)`` survives on
     ``scn`` (no seed diverges and the CVaR cost stays within ``cost_ratio`` of the lag-free one).
 
@@ -64,7 +88,8 @@ def lag_margin(
         cost_ratio: the cost allowed, relative to the lag-free cost.
 
     Returns:
-        ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by", "evaluations", "at_margin"}``.
+        A :class:`LagMargin` (its JSON: ``{"margin_s", "bracket_s", "lag_free_cvar", "limited_by",
+        "evaluations", "at_margin"}``).
     """
     check_key(key, "margins")
     law = law.replace(switching="sign")
@@ -72,26 +97,26 @@ def lag_margin(
 
     def measure(tau):
         per_seed, div = evaluate(with_lag(scn, tau), params, key, seeds, law=law)
-        return {"tau_s": tau, "cvar": cvar(per_seed, alpha), "diverged_frac": float(np.mean(div))}
+        return LagPoint(tau_s=tau, cvar=cvar(per_seed, alpha), diverged_frac=float(np.mean(div)))
 
     free = measure(0.0)
     evaluations = 1
 
     def verdict(m) -> str | None:
-        if m["diverged_frac"] > max_diverged:
+        if m.diverged_frac > max_diverged:
             return "diverged"
-        if not m["cvar"] <= cost_ratio * free["cvar"]:
+        if not m.cvar <= cost_ratio * free.cvar:
             return "cost"
         return None
 
     if verdict(free) is not None:  # already unacceptable without any lag
-        return {"margin_s": 0.0, "bracket_s": [0.0, 0.0], "lag_free_cvar": free["cvar"], "limited_by": verdict(free),
-                "evaluations": evaluations, "at_margin": free}
+        return LagMargin(margin_s=0.0, bracket_s=[0.0, 0.0], lag_free_cvar=free.cvar, limited_by=verdict(free),
+                         evaluations=evaluations, at_margin=free)
     top = measure(tau_max)
     evaluations += 1
     if verdict(top) is None:
-        return {"margin_s": tau_max, "bracket_s": [tau_max, None], "lag_free_cvar": free["cvar"], "limited_by": "tau_max",
-                "evaluations": evaluations, "at_margin": top}
+        return LagMargin(margin_s=tau_max, bracket_s=[tau_max, None], lag_free_cvar=free.cvar, limited_by="tau_max",
+                         evaluations=evaluations, at_margin=top)
     lo, hi, good, why = 0.0, tau_max, free, verdict(top)
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
@@ -102,8 +127,8 @@ def lag_margin(
             lo, good = mid, m
         else:
             hi, why = mid, v
-    return {"margin_s": lo, "bracket_s": [lo, hi], "lag_free_cvar": free["cvar"], "limited_by": why,
-            "evaluations": evaluations, "at_margin": good}
+    return LagMargin(margin_s=lo, bracket_s=[lo, hi], lag_free_cvar=free.cvar, limited_by=why,
+                     evaluations=evaluations, at_margin=good)
 
 
 # --- time-domain margins of the deployed law (docs/model.md §14) ------------------------------------

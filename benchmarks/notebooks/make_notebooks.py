@@ -104,14 +104,14 @@ NOTEBOOKS = {
         ("code", "n = 2 if SMALL else 6\nh, M = envelope_grid(scn.envelope.h_km, scn.envelope.mach, (n, n))\n"
                  "sign = scn.law.replace(switching='sign')\n"
                  "for name, p in (('paper', scn.params), ('schedule', res.schedule)):\n"
-                 "    display(envelope_maps(envelope_monte_carlo(scn, p, h, M, 2 if SMALL else 16, law=sign), (n, n), f'{name} over the envelope'))"),
+                 "    display(envelope_maps(envelope_monte_carlo(scn.key(), scn, p, h, M, 2 if SMALL else 16, law=sign), (n, n), f'{name} over the envelope'))"),
         ("code", "glide = load_scenario('glide')\nif SMALL:\n    glide = glide.replace(horizon=0.5, steady_start=0.25)\n"
                  "cands = {'paper': glide.params, 'fixed': res.fixed, 'schedule': res.schedule}\n"
                  "for name, p in cands.items():\n"
-                 "    r = glide_monte_carlo(glide, p, 4 if SMALL else 64, law=sign)\n"
+                 "    r = glide_monte_carlo(glide.key(), glide, p, 4 if SMALL else 64, law=sign)\n"
                  "    print(f\"{name:9s} IAE {r['metrics']['iae'].mean():.4f}  TV(u)/s {r['metrics']['tv_u_per_s'].mean():.2f}  diverged {int(r['diverged'].sum())}/{r['diverged'].size}\")\n"
-                 "runs = {name: glide_trajectories(glide, p, 0, law=sign)[0] for name, p in cands.items()}\n"
-                 "glide_figure(runs, glide_trajectories(glide, glide.params, 0)[1], 1, 'step')"),
+                 "runs = {name: glide_trajectories(glide.key(), glide, p, 0, law=sign)[0] for name, p in cands.items()}\n"
+                 "glide_figure(runs, glide_trajectories(glide.key(), glide, glide.params, 0)[1], 1, 'step')"),
     ],
     "nonlinear_vehicle.ipynb": [
         ("md", "# The nonlinear vehicle: the design-model gap\nThe winged-cone hypersonic vehicle (docs/model.md §13) as the truth, "
@@ -128,7 +128,7 @@ NOTEBOOKS = {
                  "res = design_gap(nl.key(nl.tuning.seed), nl, li, names, long_horizon=long, progress=print)\ndisplay(Markdown(gap_markdown(res)))"),
         ("code", "trajs = []\nshown = [n for n in ('paper', 'improved/linear', 'pid/linear') if n in res['rows']]\nfor name in shown:\n"
                  "    row = res['rows'][name]\n    law = laws.get(row['law']).replace(switching='sign')\n"
-                 "    runs = run_seed(nl.replace(law=law, params=law.params(**row['params'])), seed=0)\n"
+                 "    runs = run_seed(nl.key(), nl.replace(law=law, params=law.params(**row['params'])), seed=0)\n"
                  "    trajs.append(next(tr for label, tr, _ in runs if label == 'pullup'))\n"
                  "response_figure(trajs, list(shown), title='pull-up on the nominal vehicle: alpha, q, de, V, gamma, h', observer=False)"),
     ],

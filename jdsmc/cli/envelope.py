@@ -67,7 +67,7 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     params = scn.params if sched is None else sched
-    res = envelope_monte_carlo(scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model)
+    res = envelope_monte_carlo(scn.key(), scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model)
     what = _describe(scn, sched)
     from tuning.margins import envelope_margins  # the CLI may import both packages
 

@@ -47,7 +47,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     rows = {}
     for name, (law, p) in cands.items():
-        r = glide_monte_carlo(scn.replace(law=law), p, args.seeds, law=law.replace(switching="sign"))
+        r = glide_monte_carlo(scn.key(), scn.replace(law=law), p, args.seeds, law=law.replace(switching="sign"))
         m, div = r["metrics"], r["diverged"]
         ok = ~div
         rows[name] = {
@@ -63,7 +63,7 @@ def run(args) -> int:
                                         "uncertainty": dataclasses.asdict(scn.uncertainty), "q_noise": scn.glide.q_noise,
                                         "path": {"h_km": [path.h[0], path.h[-1]], "mach": [path.M[0], path.M[-1]],
                                                  "Q_Pa": [float(path.Q.min()), float(path.Q.max())]}, "rows": rows})
-        traj = {name: glide_trajectories(scn.replace(law=law), p, 0, law=law.replace(switching="sign"))[0] for name, (law, p) in cands.items()}
+        traj = {name: glide_trajectories(scn.key(), scn.replace(law=law), p, 0, law=law.replace(switching="sign"))[0] for name, (law, p) in cands.items()}
         for c, lab in enumerate(scn.command_labels):
             save(glide_figure(traj, path, c, lab), out / f"glide_{lab}.png")
     print(f"glide on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"

@@ -36,7 +36,7 @@ def run(args) -> int:
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     if args.dry_run:
         return dry_run(scn, out, f"simulate seed {args.seed}" + (" (its sampled plant)" if args.sampled else ""))
-    runs = run_seed(scn, seed=args.seed, nominal=not args.sampled)
+    runs = run_seed(scn.key(), scn, seed=args.seed, nominal=not args.sampled)
     if args.sampled:  # the metrics by the Monte Carlo's own in-scan path: bit for bit what montecarlo and readiness report
         from jdsmc.montecarlo import monte_carlo
 

@@ -47,7 +47,7 @@ def run_tune(args, scn) -> int:
             n = (6, 6)
             hs, ms = envelope_grid(env.h_km, env.mach, n)
             for name in ("paper", "schedule"):
-                res_map = envelope_monte_carlo(scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
+                res_map = envelope_monte_carlo(scn.key(), scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
                 save(envelope_maps(res_map, n, f"{law.name} {name} over {scn.name} (sign, 16 seeds)"), out / f"envelope_{name}.png")
     print(f"scenario {scn.name}: law {law.name}, {len(training_points(env)[0])} training points x {t.train_seeds} seeds, fixed gains"
           f" ({max(1, len(res.restarts))} restarts), then from them, with the same budget each, the fixed gains continued and a"
