@@ -17,7 +17,14 @@ from tuning.params import from_unconstrained, to_unconstrained
 from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import EnvelopeTuneRun, TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
-from tuning.report import CandidateReport, Cell, HeldoutReport, heldout_report, reference_candidates, robustness_condition
+from tuning.report import (
+    CandidateReport,
+    Cell,
+    HeldoutReport,
+    heldout_report,
+    reference_candidates,
+    robustness_condition,
+)
 from tuning.simulated_margins import lag_margin, time_domain_margins
 from tuning.terms import CostTerm, Rollouts, with_terms
 from tuning.worst import WorstCase, worst_case
