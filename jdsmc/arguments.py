@@ -49,11 +49,11 @@ def check_key(key, what: str, scn=_NO_SCENARIO) -> None:
         raise ConfigError(f"{what}: scn is a {type(scn).__name__}: must be a jdsmc.Scenario (jdsmc.load_scenario(name)), {form}")
 
 
-def check_count(v, name: str, what: str) -> int:
-    """``v`` as an ``int >= 1`` (a budget, a seed count), else one :class:`ConfigError` naming it."""
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+def check_count(v, name: str, what: str, *, minimum: int = 1) -> int:
+    """``v`` as an ``int >= minimum`` (a budget, a seed count), else one :class:`ConfigError` naming it."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
         shown = type(v).__name__ if not isinstance(v, (int, float, str)) else repr(v)[:60]
-        raise ConfigError(f"{what}: {name} = {shown}: must be an integer >= 1")
+        raise ConfigError(f"{what}: {name} = {shown}: must be an integer >= {minimum}")
     return int(v)
 
 

@@ -89,6 +89,10 @@ class TuningSpec:
     clip_norm: float = positive(1.0)
     # forward-mode sensitivities (5 gains: cheaper than reverse); "rev": reverse mode, block-checkpointed
     grad_mode: str = key("fwd", kind="str", choices=("fwd", "rev"))
+    # design model first (issue 32): the first floor(design_fraction x steps) steps descend with the design
+    # model as the truth (the plant's linear stand-in, a ZOH step instead of the vehicle's RK4), the rest on the truth
+    design_fraction: float = key(0.0, allowed="in [0, 1) (the share of the steps on the design model first; 0: every step on the truth)",
+                                 ok=lambda v: 0 <= v < 1)
     # restarts: tune this many initial parameter sets at once (the scenario's, then random ones),
     # keep the best on a validation bank disjoint from the training and held-out banks
     worst_points: int = _int(8, ">= 1 (minimax: ascended points of the uncertainty set, besides its vertices where it has <= 3 axes)")

@@ -349,6 +349,47 @@ def test_typed_results_read_as_their_json():
     assert set(changed.candidates) == {"paper", "other"} and set(rep.candidates) == {"paper"}
 
 
+def test_every_reports_nested_tables_are_typed_records_that_read_as_their_json():
+    """issue 31: the comparison's rows and verdict, the Pareto front's points and methods, the worst
+    case's searches and the envelope report's rows are typed records (attributes), each still
+    reading as its JSON table (the same numbers through both), frozen, and to_json() plain."""
+    import json
+
+    import tuning
+    from tuning.compare import ComparisonRow, Verdict
+    from tuning.envelope import EnvelopeRow, envelope_report
+    from tuning.pareto import MethodFront, ParetoPoint
+    from tuning.worst import Evaluations, WorstPoint
+
+    scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2, restarts=1, restart_pool=0)),
+                         name="typed")
+    key = scn.key(scn.tuning.seed)
+    cmp = tuning.compare(key, scn, laws=("pid",), steps=2, cma=False)
+    row = cmp.rows["pid"]
+    assert isinstance(row, ComparisonRow) and isinstance(cmp.verdict, Verdict)
+    assert row.heldout_cost == row["heldout_cost"] and cmp.verdict.per_law["pid"].candidate == cmp["verdict"]["per_law"]["pid"]["candidate"]
+    front = tuning.pareto(key, scn, weights=(0.1, 10.0), steps=2, cma=False)
+    g = front.methods["gradient"]
+    assert isinstance(g, MethodFront) and all(isinstance(r, ParetoPoint) for r in g.rows) and g.knee in g.front
+    assert front.references["paper"].dominated_by == front["references"]["paper"]["dominated_by"]
+    assert "w_chat" not in front.references["paper"] and g.rows[0].w_chat == 0.1
+    w = tuning.worst_case(key, scn, starts=1, steps=1, grid=2, mc_seeds=2)
+    assert isinstance(w.worst, WorstPoint) and isinstance(w.evaluations, Evaluations)
+    assert w.worst.cost_sign == w["worst"]["cost_sign"] and w.evaluations.grid == w["evaluations"]["grid"] == 4
+    env = parse_scenario(tomllib.loads(scenario_toml(name="env", horizon=0.2, commands=("step",), tables={
+        "tuning": {"heldout_seeds": 2}, "envelope": {"grid": [2, 1], "heldout_points": 2, "knots": 2}})), name="env")
+    rep = envelope_report(env.key(), env, {"paper": env.params})
+    r = rep.rows["paper/scheduled_model"]
+    assert isinstance(r, EnvelopeRow) and r.worst_point.mach == r["worst_point"]["mach"] and r.margins.points == 2
+    for res in (cmp, front, w, rep):
+        j = res.to_json()
+        assert type(j) is dict and json.loads(json.dumps(j)) == j
+    with pytest.raises(TypeError, match="read-only"):
+        row["heldout_cost"] = 0.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.cost = 0.0
+
+
 def test_a_checkpoint_is_compared_in_one_normal_form_and_names_each_difference(tmp_path):
     """issue 35: settings holding a tuple (the envelope tune's grid) were refused on every resume
     with an empty list of differences; now both sides are compared as the checkpoint stores them."""

@@ -352,3 +352,73 @@ def test_a_run_that_starts_beyond_the_fits_is_flagged_from_its_first_step():
     lin = jdsmc.load_scenario("robust").replace(horizon=0.05, steady_start=0.02, x0=(-80.0, 500.0))
     for _, tr, m in jdsmc.run_seed(lin.key(), lin, seed=0, nominal=True):
         assert tr.outside is None and float(m["frac_outside"]) == 0.0  # a linear plant holds everywhere
+
+
+def _tiny_vehicle_tune(**tuning_changes):
+    import dataclasses
+
+    scn = jdsmc.load_scenario("winged-cone")
+    t = dataclasses.replace(scn.tuning, steps=4, train_seeds=2, heldout_seeds=2, validation_seeds=2, restarts=1, restart_pool=0,
+                            **tuning_changes)
+    return scn.replace(horizon=0.2, steady_start=0.1, tuning=t)
+
+
+def test_design_fraction_descends_on_the_design_model_then_on_the_truth():
+    """[tuning] design_fraction = 0.5 of 4 steps: the first two steps are, bit for bit, a tune on the design
+    model (the vehicle's linear stand-in, the same banks and schedule); the last two descend on the
+    truth from there, so they differ from the design model's own steps 3 and 4."""
+    import dataclasses
+
+    from tuning.optimize import design_scenario, tune
+
+    scn = _tiny_vehicle_tune(design_fraction=0.5)
+    key = scn.key(scn.tuning.seed)
+    res = tune(key, scn)
+    mixed = res.history
+    assert [r["design_model"] for r in mixed] == [1.0, 1.0, 0.0, 0.0] and res.design_evaluations == 2 == res.evaluations - 2
+    design = tune(key, design_scenario(scn.replace(tuning=dataclasses.replace(scn.tuning, design_fraction=0.0)))).history
+    assert [r["cost"] for r in mixed[:2]] == [r["cost"] for r in design[:2]]
+    assert [r["c1"] for r in mixed[:2]] == [r["c1"] for r in design[:2]]
+    assert all(a["cost"] != b["cost"] for a, b in zip(mixed[2:], design[2:], strict=True))
+    truth = tune(key, scn.replace(tuning=dataclasses.replace(scn.tuning, design_fraction=0.0))).history
+    assert mixed[0]["cost"] != truth[0]["cost"]  # the truth's cost is another number: the switch is real
+
+
+def test_a_design_fraction_that_cannot_apply_is_refused():
+    import dataclasses
+
+    from tuning.optimize import tune
+
+    robust = jdsmc.load_scenario("robust")
+    with pytest.raises(ConfigError, match="tuning.design_fraction = 0.5: robust's truth is its design model already"):
+        tune(jax.random.key(0), robust.replace(tuning=dataclasses.replace(robust.tuning, design_fraction=0.5)))
+    with pytest.raises(ConfigError, match=r"tuning.design_fraction = 1.0: must be in \[0, 1\)"):
+        jdsmc.scenario.parse_scenario({"plant": {"kind": "winged-cone"}, "tuning": {"design_fraction": 1.0}}, name="x")
+
+
+def test_the_baselines_get_the_tuners_split_of_the_budget_between_design_model_and_truth():
+    """With design_budget d of b evaluations: random search scores every sample on the design model
+    and the best b - d on the truth, CMA-ES runs its first d on the design model; both return the
+    best on the truth (its cost is the truth's at the parameters returned). d >= b is refused."""
+    from tuning.baselines import batched_objective, cma_es, random_search
+
+    scn = _tiny_vehicle_tune()
+    key = scn.key(scn.tuning.seed)
+    law = scn.law
+    f = batched_objective(key, scn, np.arange(scn.tuning.train_seeds))
+
+    def truth_cost(params):
+        from tuning.params import tuning_bounds
+
+        z = law.to_unconstrained(params, scn.T, tuning_bounds(law, scn.tuning.g_max))
+        return float(f(z[None])[0])
+
+    rs = random_search(key, scn, 12, design_budget=8, batch=4)
+    assert rs.evaluations == 12 and len(rs.history) == 1 and rs.cost == pytest.approx(truth_cost(rs.params), rel=1e-12)
+    assert len(random_search(key, scn, 12, batch=4).history) == 3  # without the split: all 12 on the truth
+    cm = cma_es(key, scn, 24, design_budget=16)
+    assert cm.evaluations == 24 and cm.cost == pytest.approx(truth_cost(cm.params), rel=1e-12)
+    assert len(cm.history) == 3 and np.isinf(cm.history[:2]).all() and np.isfinite(cm.history[2])  # design-model costs are never the best
+    for f_, what in ((random_search, "random_search"), (cma_es, "cma_es")):
+        with pytest.raises(ConfigError, match=rf"{what}: design_budget = 12: must be < budget = 12"):
+            f_(key, scn, 12, design_budget=12)

@@ -34,6 +34,8 @@ def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> d
     ``[tuning]`` (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
     t = {f.name: getattr(scn.tuning, f.name) for f in dataclasses.fields(scn.tuning) if f.name not in ("checkpoint_every", "terms")}
     t["terms"] = [term_signature(x) for x in scn.tuning.terms]
+    if not t["design_fraction"]:  # a key added later: a run without it matches the checkpoints written before it
+        del t["design_fraction"]
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,
             "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 

@@ -28,7 +28,7 @@ from tuning.baselines import cma_es
 from tuning.optimize import NoBoundedRunError, tune
 from tuning.report import heldout_report
 
-__all__ = ["Comparison", "compare", "law_scenario", "require_one_point", "DEFAULT_LAWS", "comparison_markdown"]
+__all__ = ["Comparison", "ComparisonRow", "Verdict", "LawChoice", "PairedDifference", "compare", "law_scenario", "require_one_point", "DEFAULT_LAWS", "comparison_markdown"]
 
 DEFAULT_LAWS = ("improved", "traditional", "power_rate", "super_twisting", "pid")
 
@@ -56,6 +56,56 @@ def require_one_point(scn: Scenario, what: str) -> None:
     if scn.envelope is not None:
         raise ConfigError(f"{what} on {scn.name}: its [envelope] would be ignored ({what} works at one operating point);"
                           " remove [envelope], or tune over the envelope with jdsmc tune")
+
+
+@dataclasses.dataclass(frozen=True)
+class ComparisonRow(Result):
+    """One candidate of a :class:`Comparison` on the held-out seeds with ``sign``: its cost, the
+    IAE and TV(u)/s per command, the peaks over the commands, the divergences, the design loop's
+    margins (the held-out report's, less what ``comparison.json`` never had) and its tuning time."""
+
+    law: str
+    params: dict
+    heldout_cost: float
+    iae: dict  # {command: mean}
+    tv_u_per_s: dict  # {command: mean}
+    max_u: float
+    frac_saturated: float
+    n_diverged: int
+    margins: dict | None = optional()
+    tune_wall_s: float | None = optional()
+
+
+@dataclasses.dataclass(frozen=True)
+class LawChoice(Result):
+    """A law's better candidate (its gradient tune or its CMA-ES) and that one's held-out cost."""
+
+    candidate: str
+    heldout_cost: float
+
+
+@dataclasses.dataclass(frozen=True)
+class PairedDifference(Result):
+    """The runner-up's held-out cost minus the best's, seed by seed: the mean and two standard errors."""
+
+    runner_up: str
+    mean_diff: float
+    two_se: float | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict(Result):
+    """What the comparison computed: the ``best`` law (fewest divergences, then cost), its
+    candidate and cost, the ``ranking``, each law's better candidate, the paper's cost and the paired
+    difference to the runner-up (``None`` with one law)."""
+
+    best: str
+    best_candidate: str
+    best_cost: float
+    ranking: list
+    per_law: dict  # {law: LawChoice}
+    paper_cost: float
+    paired_vs_runner_up: PairedDifference | None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +182,7 @@ def compare(
     if not walls:
         raise ConfigError(f"compare: no law could be tuned on {scn.name}: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
     # each law by the better of its two tuners at the same budget (fewest divergences, then cost)
-    rank = lambda n: (rows[n]["n_diverged"], rows[n]["heldout_cost"])  # noqa: E731
+    rank = lambda n: (rows[n].n_diverged, rows[n].heldout_cost)  # noqa: E731
     per_law = {law: min((n for n in (law, f"{law}/cma_es") if n in rows), key=rank) for law in walls}
     ranking = sorted(per_law, key=lambda law: rank(per_law[law]))
     best = ranking[0]
@@ -141,7 +191,8 @@ def compare(
         a = np.asarray(report["candidates"][per_law[best]]["heldout/sign"]["per_seed_cost"])
         b = np.asarray(report["candidates"][per_law[ranking[1]]]["heldout/sign"]["per_seed_cost"])
         d = (b - a)[np.isfinite(a) & np.isfinite(b)]
-        paired = {"runner_up": ranking[1], "mean_diff": float(d.mean()), "two_se": float(2 * d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else None}
+        paired = PairedDifference(runner_up=ranking[1], mean_diff=float(d.mean()),
+                                  two_se=float(2 * d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else None)
     return Comparison(**{
         "scenario": scn.name,
         "steps": steps,
@@ -150,15 +201,15 @@ def compare(
         "heldout_seeds": scn.tuning.heldout_seeds,
         "banks": report["banks"],
         "rows": rows,
-        "verdict": {
-            "best": best,
-            "best_candidate": per_law[best],
-            "best_cost": rows[per_law[best]]["heldout_cost"],
-            "ranking": ranking,
-            "per_law": {law: {"candidate": c, "heldout_cost": rows[c]["heldout_cost"]} for law, c in per_law.items()},
-            "paper_cost": rows["paper"]["heldout_cost"],
-            "paired_vs_runner_up": paired,
-        },
+        "verdict": Verdict(
+            best=best,
+            best_candidate=per_law[best],
+            best_cost=rows[per_law[best]].heldout_cost,
+            ranking=ranking,
+            per_law={law: LawChoice(candidate=c, heldout_cost=rows[c].heldout_cost) for law, c in per_law.items()},
+            paper_cost=rows["paper"].heldout_cost,
+            paired_vs_runner_up=paired,
+        ),
         "wall_s": walls,
         "not_tuned": failed,
     })
@@ -180,7 +231,7 @@ def _tune_each(key, scn, laws, steps, cma, candidates, walls, failed, say) -> No
         line = f"{s.law.name:15s} tuned in {res.steps} steps"
         if cma:
             try:
-                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(key, s, res.evaluations).params)
+                candidates[f"{s.law.name}/cma_es"] = (s.law, cma_es(key, s, res.evaluations, design_budget=res.design_evaluations).params)
                 line += " + CMA-ES"
             except ConfigError as err:  # the optional package is missing
                 line += f" (CMA-ES skipped: {err})"
@@ -188,25 +239,26 @@ def _tune_each(key, scn, laws, steps, cma, candidates, walls, failed, say) -> No
         say(f"{line}: {walls[s.law.name]:.1f} s")
 
 
-def _row(entry: dict, wall: float | None) -> dict:
+def _row(entry, wall: float | None) -> ComparisonRow:
+    """A candidate's :class:`ComparisonRow` from its held-out report entry (a ``CandidateReport``)."""
     cell = entry["heldout/sign"]
     m = cell["metrics"]
-    row = {
-        "law": entry["law"],
-        "params": entry["gains"],
-        "heldout_cost": cell["cost"],
-        "iae": {c: v["iae"] for c, v in m.items()},
-        "tv_u_per_s": {c: v["tv_u_per_s"] for c, v in m.items()},
-        "max_u": max(v["max_u"] for v in m.values()),
-        "frac_saturated": max(v["frac_saturated"] for v in m.values()),
-        "n_diverged": cell["n_diverged"],
-    }
+    margins = None
     if "margins" in entry:
-        m = entry["margins"]
-        row["margins"] = {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals", "goals")}
-    if wall is not None:
-        row["tune_wall_s"] = wall
-    return row
+        mg = entry["margins"]
+        margins = {k: mg[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals", "goals")}
+    return ComparisonRow(
+        law=entry["law"],
+        params=entry["gains"],
+        heldout_cost=cell["cost"],
+        iae={c: v["iae"] for c, v in m.items()},
+        tv_u_per_s={c: v["tv_u_per_s"] for c, v in m.items()},
+        max_u=max(v["max_u"] for v in m.values()),
+        frac_saturated=max(v["frac_saturated"] for v in m.values()),
+        n_diverged=cell["n_diverged"],
+        margins=margins,
+        tune_wall_s=wall,
+    )
 
 
 def _margin_cells(m: dict | None) -> str:

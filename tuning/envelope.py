@@ -47,7 +47,7 @@ from tuning.optimize import NoBoundedRunError, check_tune, descend, make_step
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 
-__all__ = ["EnvelopeReport", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
+__all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,11 +246,61 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     )
 
 
-def _margins_summary(m: dict) -> dict:
-    """The design loop's margins over the held-out points: the smallest, and how many meet MIL."""
-    return {"min_disk_alpha": float(m["disk_alpha"].min()), "min_gain_db": float(np.nanmin(np.where(m["stable"], m["gain_db_min"], np.nan)))
-            if m["stable"].any() else None, "n_unstable": int((~m["stable"]).sum()), "n_meet_mil": int(m["meets_mil"].sum()),
-            "points": int(m["stable"].size), "per_point_disk_alpha": m["disk_alpha"].tolist()}
+@dataclasses.dataclass(frozen=True)
+class EnvelopeMargins(Result):
+    """The design loop's margins over the held-out points: the smallest disk margin and gain margin
+    (over the stable points), the unstable points, the points that meet MIL-F-9490D, and each
+    point's disk margin."""
+
+    min_disk_alpha: float
+    min_gain_db: float | None
+    n_unstable: int
+    n_meet_mil: int
+    points: int
+    per_point_disk_alpha: list
+
+
+def _margins_summary(m: dict) -> EnvelopeMargins:
+    return EnvelopeMargins(min_disk_alpha=float(m["disk_alpha"].min()),
+                           min_gain_db=float(np.nanmin(np.where(m["stable"], m["gain_db_min"], np.nan))) if m["stable"].any() else None,
+                           n_unstable=int((~m["stable"]).sum()), n_meet_mil=int(m["meets_mil"].sum()), points=int(m["stable"].size),
+                           per_point_disk_alpha=m["disk_alpha"].tolist())
+
+
+@dataclasses.dataclass(frozen=True)
+class WorstOperatingPoint(Result):
+    """The held-out point with the highest mean cost over the seeds."""
+
+    h_km: float
+    mach: float
+    Q_Pa: float
+    cost_mean: float
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvelopeRow(Result):
+    """One candidate (``gains``: its name) under one design model (``model``: scheduled or fixed)
+    over the held-out points x seeds with ``sign``: the scenario's aggregate, the mean, the worst
+    point, the divergences out of ``runs``, each point's mean and the design loop's margins."""
+
+    gains: str
+    model: str
+    cost: float
+    cost_mean: float
+    worst_point: WorstOperatingPoint
+    n_diverged: int
+    runs: int
+    per_point_mean: list
+    margins: EnvelopeMargins
+
+
+@dataclasses.dataclass(frozen=True)
+class HeldoutPoints(Result):
+    """The held-out operating points: altitude, Mach and dynamic pressure, one entry per point."""
+
+    h_km: list
+    mach: list
+    Q_Pa: list
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,11 +309,11 @@ class EnvelopeReport(Result):
     ``points`` (h, M, Q), ``seeds``, the ``aggregate`` (and ``cvar_alpha``), per candidate and model
     a row (cost, mean, worst point, divergences, per-point means, margins), and the schedules' JSON."""
 
-    points: dict
+    points: HeldoutPoints
     seeds: int
     aggregate: str
     cvar_alpha: float
-    rows: dict
+    rows: dict  # {"name/scheduled_model" | "name/fixed_model": EnvelopeRow}
     schedule_json: dict
 
 
@@ -282,15 +332,15 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
         for scheduled in (True, False):
             per, div = envelope_costs(key, scn, params, pts, bank, law=sign, scheduled=scheduled)
             point_mean = per.mean(axis=0)
-            rows[f"{name}/{'scheduled' if scheduled else 'fixed'}_model"] = {
-                "gains": name, "model": "scheduled" if scheduled else "fixed",
-                "cost": aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha), "cost_mean": float(per.mean()),
-                "worst_point": {"h_km": float(pts.h[np.argmax(point_mean)]), "mach": float(pts.M[np.argmax(point_mean)]),
-                                "Q_Pa": float(pts.Q[np.argmax(point_mean)]), "cost_mean": float(point_mean.max())},
-                "n_diverged": int(div.sum()), "runs": int(div.size * len(scn.commands)), "per_point_mean": point_mean.tolist(),
-                "margins": _margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled)),
-            }
-    return EnvelopeReport(points={"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist()}, seeds=n,
+            w = int(np.argmax(point_mean))
+            rows[f"{name}/{'scheduled' if scheduled else 'fixed'}_model"] = EnvelopeRow(
+                gains=name, model="scheduled" if scheduled else "fixed",
+                cost=aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha), cost_mean=float(per.mean()),
+                worst_point=WorstOperatingPoint(h_km=float(pts.h[w]), mach=float(pts.M[w]), Q_Pa=float(pts.Q[w]), cost_mean=float(point_mean.max())),
+                n_diverged=int(div.sum()), runs=int(div.size * len(scn.commands)), per_point_mean=point_mean.tolist(),
+                margins=_margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled)),
+            )
+    return EnvelopeReport(points=HeldoutPoints(h_km=pts.h.tolist(), mach=pts.M.tolist(), Q_Pa=pts.Q.tolist()), seeds=n,
                           aggregate=t.aggregate, cvar_alpha=t.cvar_alpha, rows=rows,
                           schedule_json={k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)})
 

@@ -35,7 +35,8 @@ from jdsmc.io import remove_at_commit
 from jdsmc.laws import Law
 from jdsmc.metrics import METRICS
 from jdsmc.montecarlo import experiment
-from jdsmc.results import Result
+from jdsmc.plants import TruePlant
+from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
@@ -88,9 +89,13 @@ class TuningStep(NamedTuple):
     refresh: Callable | None = None  # minimax: (Z, V, width) -> V, the worst points re-ascended
     population: np.ndarray | None = None  # minimax: the worst points to start from (P, dim)
     describe: Callable | None = None  # z -> {name: value} for the history (default: the law's parameters at z)
+    design_args: tuple | None = None  # ``args`` with the design model as the truth, for steps < design_steps
+    design_steps: int = 0
 
-    def step(self, z, opt_state, width, V=None):
-        return self.update(z, opt_state, self.law.replace(width=width), *self.args, V)
+    def step(self, z, opt_state, width, V=None, k: int | None = None):
+        """One update; step ``k`` (0-based) below ``design_steps`` descends on the design model."""
+        args = self.design_args if k is not None and k < self.design_steps else self.args
+        return self.update(z, opt_state, self.law.replace(width=width), *args, V)
 
     def params(self, z):
         """The law's parameters at one point ``z`` (n_free,)."""
@@ -99,6 +104,17 @@ class TuningStep(NamedTuple):
     def as_dict(self, z) -> dict:
         """What the history records of the point ``z``."""
         return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
+
+
+def design_scenario(scn: Scenario) -> Scenario:
+    """``scn`` with its design model as the truth (``[tuning] design_fraction``): the plant's linear
+    stand-in (:meth:`jdsmc.plants.Plant.linear`), its uncertainty, disturbances and banks as they are."""
+    return scn.replace(plant=scn.plant.linear())
+
+
+def design_steps(spec, steps: int) -> int:
+    """The steps descended on the design model first: ``floor(design_fraction x steps)``, < ``steps``."""
+    return int(spec.design_fraction * steps)
 
 
 def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None,
@@ -166,8 +182,12 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
     if per_row and worst:
         raise ConfigError("tuning.aggregate = 'worst' takes one objective; per-weight rows (jdsmc pareto) need 'mean' or 'cvar'")
     update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
+    design = {}
+    if design_steps(spec, steps):  # the same banks, draws and objective; only the truth is the design model (one more compile)
+        design = {"design_args": (experiment(design_scenario(scn)), obj, key, seeds), "design_steps": design_steps(spec, steps)}
     if not worst:
-        return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper, describe=describe)
+        return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper, describe=describe,
+                          **design)
     V0, moving = minimax.start()
 
     def refresh_one(z, V, law, exp, obj, key, seeds):
@@ -179,7 +199,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
         return refresh_rows(Z, V, law.replace(width=width), exp, obj, key, seeds)
 
     return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper,
-                      refresh=refresh, population=V0)
+                      refresh=refresh, population=V0, **design)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,12 +217,20 @@ class TuneResult(Result):
     restarts: list[dict] = dataclasses.field(default_factory=list)
     chosen: int = 0  # the restart whose parameters are ``params``
     screened: int = 0  # random candidates scored to pick the restarts' starting points
+    design_steps: int | None = optional()  # [tuning] design_fraction x steps: the first steps (and the scoring) on the design model
 
     @property
     def evaluations(self) -> int:
         """Objective evaluations spent on the training bank: steps x restarts, plus the scored
         candidates (the baselines' budget)."""
         return self.steps * max(1, len(self.restarts)) + self.screened
+
+    @property
+    def design_evaluations(self) -> int:
+        """Those of :attr:`evaluations` spent on the design model (the baselines get the same split)."""
+        if not self.design_steps:
+            return 0
+        return min(self.design_steps, self.steps) * max(1, len(self.restarts)) + self.screened
 
 
 def _record(step: int, width, info: dict, ts: TuningStep, Z) -> dict:
@@ -280,11 +308,13 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             t0 = time.perf_counter()
             if V is not None and k % spec.worst_every == 0:  # minimax: re-ascend the worst points for the current gains
                 V = ts.refresh(Z, V, jnp.asarray(width, Z.dtype))
-            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V)
+            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k)
             info = jax.device_get(info)
             if k == k0:
                 compile_s = time.perf_counter() - t0
             rec = _record(k + 1, width, info, ts, Z_new)
+            if ts.design_steps:  # which model this step descended on (its cost is that model's)
+                rec["design_model"] = float(k < ts.design_steps)
             state = (Z_new, opt_new, k + 1, (*history, rec), V)  # the commit
             if progress is not None:
                 progress(k + 1, steps, rec)
@@ -310,6 +340,9 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
     for name, v in (("steps", steps), ("train_seeds", n_train)):
         check_count(v, name, "tune")
     check_banks(dataclasses.replace(spec, train_seeds=n_train))
+    if spec.design_fraction and isinstance(scn.plant.truth_at(scn.T), TruePlant):
+        raise ConfigError(f"tuning.design_fraction = {spec.design_fraction:g}: {scn.name}'s truth is its design model already"
+                          f" ([plant] kind {type(scn.plant).kind!r}); set it to 0")
     if spec.aggregate == "worst":
         uncertainty_set(scn)  # minimax needs a non-empty uncertainty set
         if spec.worst_seeds > n_train:
@@ -388,7 +421,8 @@ def tune(
         objective = check_loss(objective)
     ts = make_step(scn, train, key, steps, optimizer=optimizer, objective=objective)
     z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
-    Z0, screened = restart_starts(key, scn, init, train)
+    # with steps on the design model the restarts' scoring is the design model's too: where to start is its question
+    Z0, screened = restart_starts(key, design_scenario(scn) if ts.design_steps else scn, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = checkpoint_meta(key, scn, steps, n_train, init)
@@ -417,4 +451,5 @@ def tune(
         restarts=restarts,
         chosen=chosen,
         screened=screened,
+        design_steps=ts.design_steps or None,
     )

@@ -31,12 +31,12 @@ from jdsmc.montecarlo import monte_carlo
 from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from tuning.objective import objective
-from tuning.optimize import check_tune, descend, make_step
+from tuning.optimize import check_tune, descend, design_scenario, design_steps, make_step
 from tuning.params import tuning_bounds
 from tuning.report import candidate_margins, reference_candidates
 from tuning.restarts import weight_starts
 
-__all__ = ["ParetoFront", "pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
+__all__ = ["ParetoFront", "ParetoPoint", "MethodFront", "ReferencePoint", "pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
 
 def default_weights(n: int = 12) -> tuple[float, ...]:
@@ -90,7 +90,7 @@ def pareto_rows(key, scn: Scenario, weights, *, steps: int | None = None):
     base = objective(scn)
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
     ts = make_step(scn, train, key, steps, obj=obj)
-    Z0 = weight_starts(key, scn, weights, train, t.restart_pool)
+    Z0 = weight_starts(key, design_scenario(scn) if ts.design_steps else scn, weights, train, t.restart_pool)
     Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
     params = [ts.params(Z[i]) for i in range(K)]
     return params, Z0, steps + -(-t.restart_pool // K), time.perf_counter() - t0
@@ -139,12 +139,13 @@ def _judge(key, scn: Scenario, law, params) -> dict:
     return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 
 
-def _judge_rows(key, scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say) -> None:
-    """Judge each weight's gradient result (and tune and judge CMA-ES from the same start) into ``rows``."""
+def _judge_rows(key, scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say, design_budget: int = 0) -> None:
+    """Judge each weight's gradient result (and tune and judge CMA-ES from the same start, with the
+    gradient rows' split of the budget between the design model and the truth) into ``rows``."""
     from tuning.baselines import cma_es
 
     for w, p in zip(weights, params, strict=True):
-        rows["gradient"].append({"w_chat": w, **_judge(key, scn, law, p)})
+        rows["gradient"].append(ParetoPoint(w_chat=w, **_judge(key, scn, law, p)))
     if cma:
         t0 = time.perf_counter()
         t = scn.tuning
@@ -152,8 +153,43 @@ def _judge_rows(key, scn: Scenario, law, weights, params, Z0, budget: int, cma: 
         for w, z0 in zip(weights, Z0, strict=True):
             start = law.from_unconstrained(jnp.asarray(z0, jnp.result_type(float)), scn.T, upper)
             s = scn.replace(tuning=dataclasses.replace(t, w_chat=w), params=law.params_type(**law.as_dict(start)))
-            rows["cma_es"].append({"w_chat": w, **_judge(key, scn, law, cma_es(key, s, budget).params)})
+            rows["cma_es"].append(ParetoPoint(w_chat=w, **_judge(key, scn, law, cma_es(key, s, budget, design_budget=design_budget).params)))
         say(f"CMA-ES: {len(weights)} weights x {budget} evaluations in {time.perf_counter() - t0:.1f} s")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ParetoPoint(Result):
+    """One judged point: a weight's tuned parameters (``w_chat``), or a reference's (with the
+    gradient front's points that dominate it), on the held-out seeds with ``sign``: the mean IAE
+    and TV(u)/s over the commands, the divergences, the parameters and the design loop's margins."""
+
+    w_chat: float | None = optional()
+    iae: float
+    tv_u_per_s: float
+    n_diverged: int
+    params: dict
+    margins: dict
+    dominated_by: list | None = optional()
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodFront(Result):
+    """One method's points (one per weight), the indices of its non-dominated ``front`` (sorted by
+    IAE), its ``hypervolume`` and, for the gradient's, the ``knee``."""
+
+    rows: list  # [ParetoPoint]
+    front: list
+    hypervolume: float
+    knee: int | None = optional()
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferencePoint(Result):
+    """The hypervolume's reference point and the rule that placed it."""
+
+    iae: float
+    tv_u_per_s: float
+    rule: str
 
 
 @dataclasses.dataclass(frozen=True)
@@ -207,7 +243,10 @@ def pareto(key, scn: Scenario, weights=None, *, steps: int | None = None, cma: b
     say(f"gradient: {len(weights)} weights tuned at once in {wall:.1f} s")
     rows = {"gradient": [], "cma_es": []}
     try:
-        _judge_rows(key, scn, law, weights, params, Z0, budget, cma, rows, say)
+        # steps (and the starts' scoring) on the design model: CMA-ES gets the same split
+        n = steps or scn.tuning.steps
+        design_budget = (design_steps(scn.tuning, n) + budget - n) if design_steps(scn.tuning, n) else 0
+        _judge_rows(key, scn, law, weights, params, Z0, budget, cma, rows, say, design_budget)
         refs = {name: _judge(key, scn, *cand) for name, cand in reference_candidates(scn).items()}
     except KeyboardInterrupt:  # the tuned parameters of every weight, and the rows judged so far
         raise Interrupted(f"interrupted after judging {len(rows['gradient'])} + {len(rows['cma_es'])} of {len(weights)} weights",
@@ -216,18 +255,19 @@ def pareto(key, scn: Scenario, weights=None, *, steps: int | None = None, cma: b
     pts = {k: np.array([[r["iae"], r["tv_u_per_s"]] for r in v]) for k, v in rows.items() if v}
     every = np.concatenate([*pts.values(), [[r["iae"], r["tv_u_per_s"]] for r in refs.values()]])
     ref = (1.1 * every[:, 0].max(), 1.1 * every[:, 1].max())
-    out = {"scenario": scn.name, "law": law.name, "weights": list(weights), "steps": steps or scn.tuning.steps,
-           "budget_per_weight": budget, "gradient_wall_s": wall, "reference_point": {"iae": ref[0], "tv_u_per_s": ref[1],
-           "rule": "1.1 x the largest IAE and TV(u)/s among all judged points"}, "references": refs, "methods": {}}
+    methods = {}
     for k, P in pts.items():
         front = non_dominated(P)
-        out["methods"][k] = {"rows": rows[k], "front": front.tolist(), "hypervolume": hypervolume(P, ref)}
-    g = out["methods"]["gradient"]
-    front_pts = pts["gradient"][g["front"]]
-    kn = g["front"][knee(front_pts)]
-    g["knee"] = kn
-    for r in refs.values():  # is the reference dominated by a point of the gradient front?
+        methods[k] = {"rows": rows[k], "front": front.tolist(), "hypervolume": hypervolume(P, ref)}
+    g = methods["gradient"]
+    g["knee"] = g["front"][knee(pts["gradient"][g["front"]])]
+    references = {}
+    for name, r in refs.items():  # is the reference dominated by a point of the gradient front?
         q = np.array([r["iae"], r["tv_u_per_s"]])
         dom = [int(i) for i in g["front"] if np.all(pts["gradient"][i] <= q) and np.any(pts["gradient"][i] < q)]
-        r["dominated_by"] = dom
+        references[name] = ParetoPoint(**r, dominated_by=dom)
+    out = {"scenario": scn.name, "law": law.name, "weights": list(weights), "steps": steps or scn.tuning.steps,
+           "budget_per_weight": budget, "gradient_wall_s": wall,
+           "reference_point": ReferencePoint(iae=ref[0], tv_u_per_s=ref[1], rule="1.1 x the largest IAE and TV(u)/s among all judged points"),
+           "references": references, "methods": {k: MethodFront(**v) for k, v in methods.items()}}
     return ParetoFront(**out)

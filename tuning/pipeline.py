@@ -101,9 +101,10 @@ def tune_and_judge(
     cands = {"tuned": res.params, **reference_candidates(scn)}
     notes = []
     if baselines:  # they get what the restarts (and their scoring) used
-        cands["random_search"] = random_search(key, scn, res.evaluations).params
+        split = {"design_budget": res.design_evaluations}  # the tuner's split of its budget (tuning.baselines)
+        cands["random_search"] = random_search(key, scn, res.evaluations, **split).params
         try:
-            cands["cma_es"] = cma_es(key, scn, res.evaluations).params
+            cands["cma_es"] = cma_es(key, scn, res.evaluations, **split).params
         except ConfigError as err:
             notes.append(f"{err}; CMA-ES skipped")
     report = heldout_report(key, scn, cands, lag_margin=lag_margin)

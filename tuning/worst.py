@@ -42,7 +42,8 @@ from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
 from tuning.objective import evaluate, objective, run_costs
 
-__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "WorstCase", "PLANT_AXES"]
+__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "WorstCase", "PLANT_AXES",
+           "Ascent", "AscentBest", "Evaluations", "FoundPoint", "MonteCarloCheck", "SampledCheck", "WorstPoint", "CostSlice"]
 
 #: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
 #: :func:`jdsmc.disturbance.plant_axes`).
@@ -177,6 +178,100 @@ def check_worst_size(scn: Scenario, starts: int, seeds: int) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
+class FoundPoint(Result):
+    """A point of the uncertainty set found by one search and its cost with ``sign`` (and, for the
+    grid, the points per axis)."""
+
+    cost: float
+    point: dict  # {axis: value}
+    per_axis: int | None = optional()
+
+
+@dataclasses.dataclass(frozen=True)
+class AscentBest(Result):
+    """The ascent's best end: its point and its cost with ``sign`` and smoothed."""
+
+    point: dict
+    cost_sign: float
+    cost_smooth: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Ascent(Result):
+    """The gradient ascent over the uncertainty set: its settings, every end's ``sign`` cost and the best end."""
+
+    starts: int
+    steps: int
+    lr: float
+    switching: str
+    end_costs_sign: list
+    best: AscentBest
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluations(Result):
+    """Cost evaluations per search: ascent gradients, ``sign`` evaluations of its ends, the
+    vertices and grid (where U has <= 3 axes) and the figure's slice."""
+
+    ascent_gradients: int
+    sign: int
+    vertices: int | None = optional()
+    grid: int | None = optional()
+    figure: int | None = optional()
+
+
+@dataclasses.dataclass(frozen=True)
+class MonteCarloCheck(Result):
+    """What the scenario's own Monte Carlo (its noise) says on ``seeds``: the maximum, CVaR and mean
+    cost with ``sign``, and the divergences."""
+
+    seeds: int
+    max: float
+    cvar: float
+    cvar_alpha: float
+    mean: float
+    n_diverged: int
+    noise: str
+
+
+@dataclasses.dataclass(frozen=True)
+class SampledCheck(Result):
+    """What uniform samples of U (``points``, the ascent's fixed random parts) say: the maximum,
+    CVaR and mean cost with ``sign``."""
+
+    points: int
+    max: float
+    cvar: float
+    mean: float
+    noise: str
+
+
+@dataclasses.dataclass(frozen=True)
+class WorstPoint(Result):
+    """The worst case: the highest ``sign`` cost among every point evaluated, its point (named and as
+    ``v`` in [-1, 1]^dim), its smoothed cost, the search that found it and the metrics there."""
+
+    point: dict
+    v: list
+    cost_sign: float
+    cost_smooth: float
+    found_by: str
+    metrics: dict  # {command: {metric: mean}, "n_diverged": int}
+
+
+@dataclasses.dataclass(frozen=True)
+class CostSlice(Result):
+    """The cost over the two most sensitive axes through the worst point (the figure)."""
+
+    axes: list
+    index: list
+    v: list
+    cost: list
+    sensitivity: dict  # {axis: range of the cost along it}
+    evaluations: int
+
+
+@dataclasses.dataclass(frozen=True)
 class WorstCase(Result):
     """:func:`worst_case`'s result; ``to_json()`` less ``paths``/``costs`` (and with
     ``ascent_paths``) is ``worst.json``. ``worst`` is the highest cost among every point evaluated
@@ -188,16 +283,16 @@ class WorstCase(Result):
     params: dict
     uncertainty_set: dict
     random_parts: str
-    ascent: dict
-    evaluations: dict
-    vertex_max: dict | None = optional()
-    grid_max: dict | None = optional()
+    ascent: Ascent
+    evaluations: Evaluations
+    vertex_max: FoundPoint | None = optional()
+    grid_max: FoundPoint | None = optional()
     ascent_reached_grid_max: bool | None = optional()
     ascent_minus_grid_max_rel: float | None = optional()
-    monte_carlo: dict | None = None
-    sampled: dict | None = None
-    worst: dict | None = None
-    slice: dict | None = None
+    monte_carlo: MonteCarloCheck | None = None
+    sampled: SampledCheck | None = None
+    worst: WorstPoint | None = None
+    slice: CostSlice | None = None
     sampling_misses_by_rel: float | None = None
     paths: list | None = None
     costs: list | None = None
@@ -337,6 +432,14 @@ def worst_case(
         partial["worst_so_far"] = {"point": uset.named(np.asarray(v, float)), "cost_sign": cost, "found_by": source}
         raise Interrupted(f"interrupted after the {', '.join(dict.fromkeys(f[0] for f in found))} evaluations", partial=partial) from None
     out["paths"], out["costs"] = paths.tolist(), costs.tolist()
+    asc = out["ascent"]
+    out["ascent"] = Ascent(**{**asc, "best": AscentBest(**asc["best"])})
+    out["evaluations"] = Evaluations(**out["evaluations"])
+    for name in ("vertex_max", "grid_max"):
+        if name in out:
+            out[name] = FoundPoint(**out[name])
+    out["monte_carlo"], out["sampled"] = MonteCarloCheck(**out["monte_carlo"]), SampledCheck(**out["sampled"])
+    out["worst"], out["slice"] = WorstPoint(**out["worst"]), CostSlice(**out["slice"])
     return WorstCase(**out)
 
 
