@@ -392,6 +392,9 @@ def test_a_design_fraction_that_cannot_apply_is_refused():
     robust = jdsmc.load_scenario("robust")
     with pytest.raises(ConfigError, match="tuning.design_fraction = 0.5: robust's truth is its design model already"):
         tune(jax.random.key(0), robust.replace(tuning=dataclasses.replace(robust.tuning, design_fraction=0.5)))
+    wc = _tiny_vehicle_tune(design_fraction=0.5)
+    with pytest.raises(ConfigError, match="tuning.design_fraction = 0.5 with aggregate = 'worst': minimax searches"):
+        tune(jax.random.key(0), wc.replace(tuning=dataclasses.replace(wc.tuning, aggregate="worst")))
     with pytest.raises(ConfigError, match=r"tuning.design_fraction = 1.0: must be in \[0, 1\)"):
         jdsmc.scenario.parse_scenario({"plant": {"kind": "winged-cone"}, "tuning": {"design_fraction": 1.0}}, name="x")
 
@@ -422,3 +425,24 @@ def test_the_baselines_get_the_tuners_split_of_the_budget_between_design_model_a
     for f_, what in ((random_search, "random_search"), (cma_es, "cma_es")):
         with pytest.raises(ConfigError, match=rf"{what}: design_budget = 12: must be < budget = 12"):
             f_(key, scn, 12, design_budget=12)
+
+
+def test_the_design_gap_tunes_on_the_truth_with_every_step_on_it(monkeypatch):
+    """design_gap's "tuned on the nonlinear truth" candidates descend on the truth at every step,
+    whatever the scenario's design_fraction (which the vehicle's own tune uses)."""
+    import tuning.gap as gap
+    from tuning.optimize import NoBoundedRunError
+
+    seen = {}
+
+    def fake_tune(key, s, steps=None):
+        seen[s.plant.truth] = s.tuning.design_fraction
+        raise NoBoundedRunError("not run")
+
+    monkeypatch.setattr(gap, "tune", fake_tune)
+    monkeypatch.setattr(gap, "heldout_report", lambda *a, **k: {"candidates": {}})
+    nl = jdsmc.load_scenario("winged-cone").replace(horizon=0.2, steady_start=0.1)
+    li = jdsmc.load_scenario("winged-cone-linear").replace(horizon=0.2, steady_start=0.1)
+    assert nl.tuning.design_fraction > 0
+    gap.design_gap(nl.key(), nl, li, ("pid",), long_horizon=0.4)
+    assert seen == {"linear": li.tuning.design_fraction, "nonlinear": 0.0}

@@ -12,6 +12,7 @@ The gap of a linear design is its nonlinear held-out cost minus that prediction.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -69,6 +70,8 @@ def design_gap(
         for source, scn in (("linear", linear), ("nonlinear", nonlinear)):
             t0 = time.perf_counter()
             s = law_scenario(scn, name)
+            if source == "nonlinear" and s.tuning.design_fraction:  # "tuned on the truth" means every step on it
+                s = s.replace(tuning=dataclasses.replace(s.tuning, design_fraction=0.0))
             try:
                 res = tune(key, s, steps=steps)
             except NoBoundedRunError as err:

@@ -340,6 +340,9 @@ def check_tune(scn: Scenario, steps: int, n_train: int, init) -> None:
     for name, v in (("steps", steps), ("train_seeds", n_train)):
         check_count(v, name, "tune")
     check_banks(dataclasses.replace(spec, train_seeds=n_train))
+    if spec.design_fraction and spec.aggregate == "worst":
+        raise ConfigError(f"tuning.design_fraction = {spec.design_fraction:g} with aggregate = 'worst': minimax searches its worst points"
+                          " on the truth, so its steps cannot descend on the design model; set design_fraction = 0")
     if spec.design_fraction and isinstance(scn.plant.truth_at(scn.T), TruePlant):
         raise ConfigError(f"tuning.design_fraction = {spec.design_fraction:g}: {scn.name}'s truth is its design model already"
                           f" ([plant] kind {type(scn.plant).kind!r}); set it to 0")
