@@ -75,8 +75,6 @@ def operating_plant(h_km: float, mach: float, plant: PitchPlant | None = None) -
     Returns:
         A :class:`PitchPlant`.
     """
-    op = operating_point(h_km, mach)
-    if op.h_km.ndim:
-        raise ConfigError(f"operating_plant: one point at a time (got shape {op.h_km.shape}); vmap over the plants instead")
-    base = PitchPlant() if plant is None else plant
-    return dataclasses.replace(base, V=float(op.V), rho=float(op.rho))
+    if np.ndim(h_km) or np.ndim(mach):
+        raise ConfigError(f"operating_plant: one point at a time (got shape {np.broadcast(h_km, mach).shape}); vmap over the plants instead")
+    return (PitchPlant() if plant is None else plant).flown_at(h_km, mach).plant

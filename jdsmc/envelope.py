@@ -1,9 +1,10 @@
 """Monte Carlo over the flight envelope (docs/model.md §11): points x seeds in one compiled program.
 
-At each operating point ``(h, M)`` (:mod:`jdsmc.atmosphere`) the true plant is the scenario's
-pitch plant flown there (perturbed per seed by ``[uncertainty]`` as usual), and the controller's
-model is either the nominal plant there (``scheduled=True``, the scheduled model) or the scenario's
-own model (a fixed design point). The parameters are the same everywhere, or a
+At each operating point ``(h, M)`` the true plant is the scenario's plant flown there
+(:meth:`jdsmc.plants.Plant.flown_at`: the pitch plant at the ICAO atmosphere's ``V`` and ``rho``,
+a vehicle at its own trim there), perturbed per seed by ``[uncertainty]`` as usual, and the
+controller's model is either the nominal plant's design model there (``scheduled=True``, the
+scheduled model) or the scenario's own model (a fixed design point). The parameters are the same everywhere, or a
 :class:`jdsmc.schedule.GainSchedule` read at each point's ``Q``. Seeds ``0 .. seeds-1`` of the scenario's key give every point the same disturbances and
 plant factors (common random numbers), so the maps differ only by the operating point.
 """
@@ -18,7 +19,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.arguments import check_count, check_key, law_and_params
-from jdsmc.atmosphere import operating_point
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
@@ -28,7 +28,7 @@ from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
-__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
+__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "FlightPoints", "flight_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -43,6 +43,23 @@ def envelope_grid(h_km=(30.0, 45.0), mach=(5.0, 8.0), n=(4, 4)) -> tuple[np.ndar
         raise ConfigError(f"envelope grid = {n}: give two integers >= 1 (points per axis)")
     H, M = np.meshgrid(np.linspace(*h_km, n[0]), np.linspace(*mach, n[1]), indexing="ij")
     return H.ravel(), M.ravel()
+
+
+def default_box(scn: Scenario) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The flight-condition box ``(h_km, mach)`` of ``scn``: its ``[envelope]`` table's, else its
+    plant's declared ``ENVELOPE`` (the pitch plant: docs/model.md §11's 30-45 km x Mach 5-8)."""
+    if scn.envelope is not None:
+        return tuple(scn.envelope.h_km), tuple(scn.envelope.mach)
+    box = type(scn.plant).ENVELOPE
+    if box is None:
+        scn.plant.flown_at(0.0, 0.0)  # the plant's own refusal, which names it
+    return box
+
+
+def default_grid(scn: Scenario, n=(4, 4)) -> tuple[np.ndarray, np.ndarray]:
+    """A grid of ``n`` points per axis over :func:`default_box`."""
+    h, m = default_box(scn)
+    return envelope_grid(h, m, n)
 
 
 def training_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -72,11 +89,38 @@ def heldout_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
     return h, m
 
 
-def point_plants(exp, V, rho, scheduled: bool):
-    """One operating point's experiment: ``exp``'s nominal (pitch) plant flown at ``V``, ``rho``
-    (traced), and the controller's model there (``scheduled``, the exact ZOH at the model's ``T``)
-    or ``exp``'s own."""
-    plant = dataclasses.replace(exp.plant, V=V, rho=rho)
+@dataclasses.dataclass(frozen=True)
+class FlightPoints:
+    """Operating points: ``h`` (km), ``M``, ``Q`` (Pa), ``V`` (m/s), each (P,), and ``plants``: the
+    nominal plant flown at each (:meth:`jdsmc.plants.Plant.flown_at`), stacked along a leading
+    axis P (what a compiled program vmaps over)."""
+
+    h: np.ndarray
+    M: np.ndarray
+    Q: np.ndarray
+    V: np.ndarray
+    plants: object
+
+    def arrays(self, dtype) -> tuple:
+        """``(plants, Q)`` in ``dtype``, for a compiled program."""
+        return jax.tree.map(lambda a: jnp.asarray(a, dtype), self.plants), jnp.asarray(self.Q, dtype)
+
+
+def flight_points(plant, h_km, mach) -> FlightPoints:
+    """``plant`` flown at every ``(h_km[i], mach[i])`` (:meth:`jdsmc.plants.Plant.flown_at`; a plant
+    that cannot be flown elsewhere, or a point outside its model, is one :class:`ConfigError`)."""
+    h, m = np.broadcast_arrays(np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
+    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(m))):
+        raise ConfigError(f"envelope points: h_km = {h.tolist()}, mach = {m.tolist()}: must be finite numbers")
+    conds = [plant.flown_at(float(a), float(b)) for a, b in zip(h, m, strict=True)]
+    stacked = jax.tree.map(lambda *leaves: np.stack([np.asarray(v, float) for v in leaves]), *[c.plant for c in conds])
+    return FlightPoints(h=h, M=m, Q=np.array([c.Q for c in conds], float), V=np.array([c.V for c in conds], float), plants=stacked)
+
+
+def point_plants(exp, plant, scheduled: bool):
+    """One operating point's experiment: the true plant ``plant`` (one point's slice of
+    :attr:`FlightPoints.plants`, traced) and the controller's model there (``scheduled``: its
+    design model's exact ZOH at the model's ``T``) or ``exp``'s own."""
     return exp.replace(plant=plant, model=discretize(plant, exp.model.T) if scheduled else exp.model)
 
 
@@ -91,8 +135,8 @@ def _points_metrics(exp, law: Law, params, pts, key, seeds, *, scheduled: bool):
     at every seed x point: one program."""
     keys = seed_keys(key, seeds)
 
-    def point(V, rho, Q):
-        e = point_plants(exp, V, rho, scheduled)
+    def point(plant, Q):
+        e = point_plants(exp, plant, scheduled)
         p = point_params(law, params, Q, exp.model.T)
         return jax.vmap(lambda k: rollout_seed_metrics(e, law, p, k))(keys)
 
@@ -143,18 +187,15 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
     """
     check_key(key, "envelope_monte_carlo", scn)
     law, params = law_and_params(scn, law, params, "envelope_monte_carlo", schedules=True)
-    if "Q" not in scn.plant.SCHEDULING:
-        raise ConfigError(f"envelope of {scn.name}: its [plant] (kind {type(scn.plant).kind!r}) is not scheduled in the dynamic pressure;"
-                          " an operating point needs Q and V (the pitch plant, kind = \"pitch\")")
-    h_km, mach = envelope_grid() if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
+    h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
-    op = operating_point(h_km, mach)
+    fp = flight_points(scn.plant, h_km, mach)
     check_envelope_size(scn, h_km.size, seeds)
     idx = seed_indices(np.arange(check_count(seeds, "seeds", "envelope_monte_carlo")), "envelope seeds")
     exp = experiment(scn)
     dtype = exp.r.dtype
-    pts = tuple(jnp.asarray(v, dtype) for v in (op.V, op.rho, op.Q))
+    pts = fp.arrays(dtype)
     # the seeds split over the devices (of every process in a multi-process run), one chunk
     run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731
     metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh(), unit="seeds at every point")
@@ -165,5 +206,5 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
         v = np.where(div, np.nan, np.asarray(metrics[m], float))
         with np.errstate(invalid="ignore"):
             means[m] = np.array([np.nanmean(p) if np.any(np.isfinite(p)) else np.nan for p in v])
-    return EnvelopeMap(h_km=h_km, mach=mach, Q=np.asarray(op.Q), V=np.asarray(op.V), n_diverged=div.sum(axis=(1, 2)), runs=int(div[0].size),
+    return EnvelopeMap(h_km=h_km, mach=mach, Q=fp.Q, V=fp.V, n_diverged=div.sum(axis=(1, 2)), runs=int(div[0].size),
                        scheduled=bool(scheduled), seeds=int(seeds), **means)

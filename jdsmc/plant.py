@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError, concrete
-from jdsmc.plants import Factor, Plant, TruePlant, register
+from jdsmc.plants import Factor, FlightCondition, Plant, TruePlant, register
 from jdsmc.schema import as_number, check_fields, key, number, positive, real_array
 from jdsmc.zoh import expm_small, zoh
 
@@ -63,6 +63,7 @@ class PitchPlant(_LinearTwoState):
 
     kind = "pitch"
     SCHEDULING = ("Q",)  # an operating point (h, M) of the envelope sets rho and V (jdsmc.atmosphere)
+    ENVELOPE = ((30.0, 45.0), (5.0, 8.0))  # docs/model.md §11's box, km and Mach
 
     cma: jax.Array = number(-0.20, " (1/rad)")
     cmw: jax.Array = number(-2.0)
@@ -75,6 +76,14 @@ class PitchPlant(_LinearTwoState):
 
     def __post_init__(self):
         check_fields(self)
+
+    def flown_at(self, h_km, mach):
+        """These coefficients at the ICAO atmosphere's ``V = M a(h)`` and ``rho(h)`` (:mod:`jdsmc.atmosphere`)."""
+        from jdsmc.atmosphere import operating_point  # which imports this module
+
+        op = operating_point(h_km, mach)
+        plant = dataclasses.replace(self, V=float(op.V), rho=float(op.rho))
+        return FlightCondition(plant=plant, Q=float(op.Q), V=float(op.V))
 
     @property
     def Q(self) -> jax.Array:

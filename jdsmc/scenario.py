@@ -319,13 +319,23 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
     whose ``Q`` range spaces the schedule's knots)."""
     if "envelope" not in d and "glide" not in d:
         return None, None
-    if "Q" not in plant.SCHEDULING:
-        raise ConfigError(f"[envelope] / [glide] need a plant scheduled in the dynamic pressure Q (the pitch plant, [plant] kind = \"pitch\");"
-                          f" kind {type(plant).kind!r} schedules over {', '.join(plant.SCHEDULING) or 'nothing'}: an operating point sets its Q and V")
+    if "glide" in d and "Q" not in plant.SCHEDULING:
+        raise ConfigError(f"[glide] needs a plant whose flight condition is prescribed by its air data (the pitch plant, [plant] kind = \"pitch\");"
+                          f" kind {type(plant).kind!r} flies its own path: its [envelope] maps and schedules work, a prescribed glide does not")
+    if type(plant).ENVELOPE is None:
+        raise ConfigError(f"[envelope] needs a plant that can be flown at other flight conditions; kind {type(plant).kind!r} declares no ENVELOPE"
+                          " (Plant.flown_at): use kind = \"pitch\" or \"missile\", or remove [envelope]")
     env = _fill(EnvelopeSpec, d.get("envelope", {}), "envelope")
     env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid))
     for i, h in enumerate(env.h_km):
         _check_altitude(f"envelope.h_km[{i}]", h)
+    if "envelope" in d:  # the box's corners inside the plant's model (its own error names the value)
+        from jdsmc.envelope import flight_points
+
+        try:
+            flight_points(plant, [env.h_km[0], env.h_km[1]], [env.mach[0], env.mach[1]])
+        except ConfigError as err:
+            raise ConfigError(f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)} leaves the {type(plant).kind} model: {err}") from None
     glide = None
     if "glide" in d:
         glide = _fill(GlideSpec, d["glide"], "glide")

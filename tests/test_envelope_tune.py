@@ -56,7 +56,7 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     t = scn.tuning
     kept = next(r for r in data["restarts"] if r.get("chosen"))["params"]  # phase 1's kept gains: where both continuations start
     z = np.asarray(scn.law.to_unconstrained(scn.law.params(**kept), scn.T, {"g": 1.0}))
-    pts = points(*training_points(scn.envelope))
+    pts = points(scn, *training_points(scn.envelope))
     loss = envelope_loss(scn, pts, log_q_knots(*q_range(scn), 2), True, scn.envelope.smoothness, {"g": 1.0})
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final))
     cost, _ = loss(jnp.asarray(np.tile(z, 2)), law, experiment(scn), objective(scn, 2 * len(pts.Q)), jax.random.key(t.seed),

@@ -162,7 +162,7 @@ def test_bad_missile_input_exits_2_with_one_line_and_writes_nothing(tmp_path, ca
 
 
 def test_the_built_in_missile_scenarios_run_every_law(tmp_path):
-    for name in ("missile", "missile-linear", "missile-flight"):
+    for name in ("missile", "missile-linear", "missile-flight", "missile-envelope"):
         scn = jdsmc.load_scenario(name)
         assert type(scn.plant).kind == "missile" and jdsmc.plants.get("missile") is type(scn.plant)
     scn = jdsmc.load_scenario("missile-flight").replace(horizon=0.5, steady_start=0.25)

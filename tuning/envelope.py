@@ -31,8 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.atmosphere import operating_point
-from jdsmc.envelope import heldout_points, point_params, point_plants, training_points
+from jdsmc.envelope import FlightPoints, flight_points, heldout_points, point_params, point_plants, training_points
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, seed_indices, seed_keys
@@ -50,30 +49,21 @@ from tuning.restarts import restart_starts
 __all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
 
-@dataclasses.dataclass(frozen=True)
-class Points:
-    """Operating points as the arrays a compiled program takes: ``h``, ``M``, ``V``, ``rho``, ``Q`` (P,)."""
-
-    h: np.ndarray
-    M: np.ndarray
-    V: np.ndarray
-    rho: np.ndarray
-    Q: np.ndarray
-
-    def arrays(self, dtype):
-        return tuple(jnp.asarray(v, dtype) for v in (self.V, self.rho, self.Q))
+#: The operating points of an envelope tune (:class:`jdsmc.envelope.FlightPoints`).
+Points = FlightPoints
 
 
-def points(h, M) -> Points:
-    op = operating_point(h, M)
-    return Points(h=op.h_km.ravel(), M=op.mach.ravel(), V=op.V.ravel(), rho=op.rho.ravel(), Q=op.Q.ravel())
+def points(scn: Scenario, h, M) -> FlightPoints:
+    """``scn``'s plant flown at the points ``(h[i], M[i])``."""
+    return flight_points(scn.plant, h, M)
 
 
 def q_range(scn: Scenario) -> tuple[float, float]:
-    """The dynamic pressure over the ``[envelope]`` box (its corners: Q grows with M, falls with h)."""
+    """The dynamic pressure over the ``[envelope]`` box: its extremes over the box's corners (Q
+    grows with M and falls with h, for every plant's air data)."""
     env = scn.envelope
-    op = operating_point([env.h_km[1], env.h_km[0]], [env.mach[0], env.mach[1]])
-    return float(op.Q[0]), float(op.Q[1])
+    corners = points(scn, [env.h_km[0], env.h_km[0], env.h_km[1], env.h_km[1]], [env.mach[0], env.mach[1], env.mach[0], env.mach[1]])
+    return float(corners.Q.min()), float(corners.Q.max())
 
 
 def _require_envelope(scn: Scenario) -> None:
@@ -91,8 +81,8 @@ def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool
         sched = GainSchedule(log_q=jnp.asarray(log_q, z.dtype), z=z.reshape(K, -1), upper=up)
         keys = seed_keys(key, seeds)
 
-        def point(V, rho, Q):
-            e = point_plants(exp, V, rho, scheduled)
+        def point(plant, Q):
+            e = point_plants(exp, plant, scheduled)
             per_seed, terms, _ = seed_costs(e, obj, law, point_params(law, sched, Q, T), keys)
             return per_seed, terms
 
@@ -107,8 +97,8 @@ def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool
 def _costs(exp, obj, law: Law, params, pts, seeds, key, *, scheduled: bool):
     keys = seed_keys(key, seeds)
 
-    def point(V, rho, Q):
-        e = point_plants(exp, V, rho, scheduled)
+    def point(plant, Q):
+        e = point_plants(exp, plant, scheduled)
         per_seed, _, div = seed_costs(e, obj, law, point_params(law, params, Q, exp.model.T), keys)
         return per_seed, div
 
@@ -174,7 +164,7 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     init = scn.params
     check_tune(scn, steps, n_train, init)
     log_q = log_q_knots(*q_range(scn), K)
-    pts = points(*training_points(env))
+    pts = points(scn, *training_points(env))
     train = np.arange(n_train)
     law = tuning_law(scn)
     upper = tuning_bounds(law, t.g_max)
@@ -324,7 +314,7 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
     _require_envelope(scn)
     t = scn.tuning
     n = t.heldout_seeds if seeds is None else seeds
-    pts = points(*heldout_points(scn.envelope))
+    pts = points(scn, *heldout_points(scn.envelope))
     bank = t.heldout_start + np.arange(n)
     sign = scn.law.replace(switching="sign")
     rows = {}

@@ -83,24 +83,22 @@ def margins(
 
 def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: Law | None = None, scheduled: bool = True) -> dict:
     """The design loop's margins at every operating point ``(h_km[i], mach[i])`` (docs/model.md §11,
-    §14): the scenario's pitch plant flown there, the controller's model there (``scheduled``) or
+    §14): the scenario's plant flown there (:meth:`jdsmc.plants.Plant.flown_at`), the controller's model there (``scheduled``) or
     the scenario's own (a fixed design point, so the loop is the model's controller on the point's
     plant), and the parameters ``params`` or a :class:`jdsmc.schedule.GainSchedule` read at the
     point's ``Q``. Returns arrays (P,): ``stable``, ``disk_alpha``, ``gain_db_min`` (the smaller
     of the two gain margins' sizes), ``phase_deg``, ``meets_mil``."""
-    from jdsmc.atmosphere import operating_plant, operating_point
-    from jdsmc.envelope import envelope_grid, point_params
+    from jdsmc.envelope import default_grid, point_params
     from jdsmc.plant import discretize
     from jdsmc.schedule import checked
 
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     law, params = checked(law, params, scn.model())
-    h_km, mach = envelope_grid() if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
-    op = operating_point(h_km, mach)
+    h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     out = {k: [] for k in ("stable", "disk_alpha", "gain_db_min", "phase_deg", "meets_mil")}
-    for h, M, Q in zip(h_km, mach, np.asarray(op.Q), strict=True):
-        plant = operating_plant(float(h), float(M), scn.plant)
+    for h, M in zip(h_km, mach, strict=True):
+        plant, Q, _ = scn.plant.flown_at(float(h), float(M))
         model = discretize(plant, scn.T) if scheduled else scn.model()
         p = point_params(law, params, float(Q), scn.T)
         m = stability_margins(linearize(law, p, model, plant, width=scn.law.width))

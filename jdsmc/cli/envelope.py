@@ -29,8 +29,8 @@ def _describe(scn, sched) -> str:
 def add_parser(sub) -> None:
     p = sub.add_parser("envelope", help="Monte Carlo over a grid of flight conditions (h, M)", description=__doc__)
     add_run_options(p, "robust", out_required=False)
-    p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else 30,45 of docs/model.md §11)")
-    p.add_argument("--mach", help="Mach range min,max (default: the scenario's [envelope], else 5,8)")
+    p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else its plant's box: 30,45 for the pitch plant)")
+    p.add_argument("--mach", help="Mach range min,max (default: the scenario's [envelope], else its plant's box: 5,8 for the pitch plant, 2,4 for the missile)")
     p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis (default %(default)s)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")
     p.add_argument("--fixed-model", action="store_true", help="keep the scenario's model everywhere (default: the nominal plant at each point)")
@@ -42,17 +42,15 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from jdsmc.atmosphere import operating_point
-    from jdsmc.envelope import envelope_grid
-    from jdsmc.scenario import EnvelopeSpec
+    from jdsmc.envelope import default_box, envelope_grid, flight_points
 
     scn = scenario_from_args(args)
     sched = schedule_from_args(args, scn)
-    box = scn.envelope or EnvelopeSpec()
-    h = box.h_km if args.h is None else _pair(args.h, "--h")
-    M = box.mach if args.mach is None else _pair(args.mach, "--mach")
+    box_h, box_m = default_box(scn)
+    h = box_h if args.h is None else _pair(args.h, "--h")
+    M = box_m if args.mach is None else _pair(args.mach, "--mach")
     hs, ms = envelope_grid(h, M, (args.grid, args.grid))
-    operating_point(np.array(h), np.array(M))  # the box's ends inside the atmosphere model (named in the error)
+    flight_points(scn.plant, [h[0], h[1]], [M[0], M[1]])  # the box's ends inside the plant's model (named in the error)
     from jdsmc.envelope import check_envelope_size
 
     check_envelope_size(scn, hs.size, args.seeds)

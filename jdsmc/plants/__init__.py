@@ -14,9 +14,18 @@ themselves in their own modules (:mod:`jdsmc.plant`, :mod:`jdsmc.plants.winged_c
 from __future__ import annotations
 
 from jdsmc.errors import ConfigError, suggest
-from jdsmc.plants.base import HALF_WIDTH, Factor, Plant, TruePlant, check_factors, linear_truth, rk4_held
+from jdsmc.plants.base import (
+    HALF_WIDTH,
+    Factor,
+    FlightCondition,
+    Plant,
+    TruePlant,
+    check_factors,
+    linear_truth,
+    rk4_held,
+)
 
-__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
+__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
 
 _REGISTRY: dict[str, type] = {}
 

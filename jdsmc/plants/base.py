@@ -13,9 +13,13 @@ the way a diffrax solver subclasses ``AbstractSolver``: the class declares, once
   its dataclass fields), read by :meth:`Plant.from_table`; the schema validates and documents them;
 * ``COLUMNS``: the extra per-step outputs of its truth (``(name, unit)``; ``truth.observe(z)``
   returns ``{name: value}``), which trajectories (``Trajectory.columns``), CSV files and plots carry;
-* ``SCHEDULING``: the variables a gain schedule over its operating points may use.
+* ``SCHEDULING``: the variables a gain schedule over its operating points may use;
+* ``ENVELOPE``: the default flight-condition box ``((h_min, h_max) km, (M_min, M_max))`` of
+  ``jdsmc envelope``, where the plant can be flown at other conditions (:meth:`Plant.flown_at`);
+  ``None`` where it cannot (the envelope refuses it).
 
-and provides, per value, its design model at its operating point (:meth:`Plant.linearization`:
+and provides, per value, the plant flown at another flight condition (:meth:`Plant.flown_at`:
+the envelope's operating points, from the vehicle's own trims), its design model at its operating point (:meth:`Plant.linearization`:
 continuous ``A, B`` in degrees, or :meth:`Plant.design` for a discrete pair), its truth
 (:meth:`Plant.truth_at`: the ``initial / advance / observe`` interface of :mod:`jdsmc.truth`), the
 perturbed plant of a sampled factor set, and a linear stand-in for the margins
@@ -40,7 +44,7 @@ from jdsmc.laws.smc import matvec
 from jdsmc.schema import Key, table
 from jdsmc.zoh import zoh
 
-__all__ = ["Plant", "Factor", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH"]
+__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH"]
 
 #: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
@@ -79,6 +83,16 @@ class Factor(NamedTuple):
     def key(self) -> Key:
         """The scenario key of this factor's half-width."""
         return Key("float", f"{HALF_WIDTH}: {self.doc}", lambda v: 0 <= v < 1, 0.0)
+
+
+class FlightCondition(NamedTuple):
+    """A plant flown at a flight condition (:meth:`Plant.flown_at`): the nominal plant there (trimmed
+    where it has a trim), its dynamic pressure ``Q`` (Pa: what a gain schedule reads) and its
+    airspeed ``V`` (m/s)."""
+
+    plant: Any
+    Q: float
+    V: float
 
 
 class TruePlant(NamedTuple):
@@ -161,6 +175,7 @@ class Plant:
     #: static ``outside_diverges`` (its ``[plant] outside`` choice, :data:`OUTSIDE`).
     VALIDITY: ClassVar[str] = ""
     SCHEDULING: ClassVar[tuple[str, ...]] = ()
+    ENVELOPE: ClassVar[tuple[tuple[float, float], tuple[float, float]] | None] = None
 
     # --- declarations read by the scenario schema ----------------------------------------------
 
@@ -205,6 +220,15 @@ class Plant:
         if not self.FACTORS:
             return self
         raise NotImplementedError(f"{type(self).__name__} declares FACTORS but no perturbed()")
+
+    def flown_at(self, h_km: float, mach: float) -> FlightCondition:
+        """This plant (its static choices and coefficients kept) flown at altitude ``h_km`` and Mach
+        ``mach``, nominal, with its dynamic pressure and airspeed there: an operating point of the
+        envelope (:mod:`jdsmc.envelope`). Concrete numbers in, a concrete plant out (called once
+        per point, outside any trace); a condition outside the model's range is a
+        :class:`ConfigError`. A plant with ``ENVELOPE = None`` does not provide it."""
+        raise ConfigError(f"plant kind {type(self).kind!r} cannot be flown at other flight conditions (it declares no ENVELOPE):"
+                          " the envelope needs a plant with flown_at(h_km, mach), e.g. kind = \"pitch\" or \"missile\"")
 
     def linear(self) -> Plant:
         """A plant whose truth is linear (a :class:`TruePlant`), for the frequency-domain margins:

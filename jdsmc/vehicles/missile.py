@@ -51,6 +51,11 @@ MACH_STABILITY = 21.0 / 8.0
 FIN_LIMIT_DEG, FIN_RATE_DPS = 30.0, 500.0
 #: The benchmark's altitude.
 H_FT = 20000.0
+#: The envelope of jdsmc envelope / tune over flight conditions by default: altitude (ft) and Mach.
+ENVELOPE_H_FT = (10000.0, 30000.0)
+ENVELOPE_MACH = (2.0, 4.0)
+#: Pascal per lbf/ft^2.
+PSF_TO_PA = 47.88025898
 _P_REF, _VS_REF = 973.3, 1036.4  # lbf/ft^2, ft/s at 20 000 ft
 _DEG, _RAD = 180.0 / math.pi, math.pi / 180.0
 

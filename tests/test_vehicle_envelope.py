@@ -1,0 +1,110 @@
+"""The envelope on a vehicle (issue 32): the missile flown at other flight conditions, each point
+trimmed with its own short-period design model, mapped and tuned with a gain schedule."""
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+import pytest
+
+import jdsmc
+from jdsmc import monte_carlo
+from jdsmc.cli import main
+from jdsmc.envelope import default_box, envelope_monte_carlo, flight_points
+from jdsmc.errors import ConfigError
+from jdsmc.plants.missile import missile
+from jdsmc.scenario import parse_scenario
+
+#: ICAO standard atmosphere tables: static pressure at 10 000 ft (3048 m) and 20 000 ft (6096 m)
+#: geopotential, Pa (the model takes geometric altitudes, 1.5 and 5.8 m lower in geopotential: 6e-4 apart in the ratio).
+P_10KFT, P_20KFT = 69681.7, 46563.3
+
+
+def _short(name):
+    return jdsmc.load_scenario(name).replace(horizon=0.3, steady_start=0.15)
+
+
+def test_a_missile_flown_elsewhere_is_trimmed_there_with_its_air_data():
+    """flown_at(h, M) is missile(alpha*, M, h) with Mach held; Q = 0.7 P M^2 and V = M v_s from the
+    benchmark's 973.3 lbf/ft^2 and 1036.4 ft/s at 20 000 ft, scaled by the standard atmosphere."""
+    plant = jdsmc.load_scenario("missile-flight").plant
+    assert plant.mach_dynamics
+    here = plant.flown_at(20000 * 0.3048e-3, 3.0)
+    ref = missile(0.0, 3.0, 20000.0)
+    assert not here.plant.mach_dynamics  # an operating point holds its Mach
+    for a, b in zip(jax.tree.leaves(here.plant), jax.tree.leaves(ref), strict=True):
+        assert float(a) == pytest.approx(float(b), rel=1e-12)
+    assert here.Q == pytest.approx(0.7 * 973.3 * 9.0 * 47.88025898, rel=1e-9)
+    assert here.V == pytest.approx(3.0 * 1036.4 * 0.3048, rel=1e-9)
+    low = plant.flown_at(10000 * 0.3048e-3, 2.0)
+    assert low.Q == pytest.approx(0.7 * 973.3 * (P_10KFT / P_20KFT) * 4.0 * 47.88025898, rel=1e-3)
+    assert float(low.plant.trim.mach) == 2.0 and float(low.plant.trim.h) == pytest.approx(10000.0)
+
+
+def test_the_envelope_on_the_missile_is_a_monte_carlo_at_each_trimmed_point():
+    """Point i of the vmapped run is the ordinary Monte Carlo of the missile trimmed at that point
+    (the scheduled model: its own short period there); at the design point the fixed model is the
+    same loop."""
+    scn = _short("missile")
+    h, M = np.array([3.048, 9.144]), np.array([2.2, 3.6])
+    res = envelope_monte_carlo(scn.key(), scn, None, h, M, seeds=2)
+    for i in range(2):
+        at = scn.replace(plant=missile(0.0, float(M[i]), h[i] / 0.3048e-3))
+        mc = monte_carlo(scn.key(), at, scn.params, 2)
+        iae = np.mean([mc.summary[c]["metrics"]["iae"]["mean"] for c in mc.commands])
+        assert res["iae"][i] == pytest.approx(iae, rel=1e-9)
+    design = ([20000 * 0.3048e-3], [3.0])
+    a = envelope_monte_carlo(scn.key(), scn, None, *design, seeds=2, scheduled=True)
+    b = envelope_monte_carlo(scn.key(), scn, None, *design, seeds=2, scheduled=False)
+    assert a["iae"][0] == pytest.approx(b["iae"][0], rel=1e-12)
+    assert list(res["mach"]) == [2.2, 3.6] and res["V"][1] / res["V"][0] == pytest.approx(3.6 / 2.2 * 994.8 / 1077.4, rel=1e-3)
+    # V = M a(h): the standard atmosphere's speed of sound, 1077.4 ft/s at 10 000 ft and 994.8 ft/s at 30 000 ft
+
+
+def test_the_envelope_refuses_what_cannot_be_flown_elsewhere():
+    wc = jdsmc.load_scenario("winged-cone")
+    with pytest.raises(ConfigError, match="plant kind 'winged-cone' cannot be flown at other flight conditions"):
+        envelope_monte_carlo(wc.key(), wc, None, [30.0], [6.0], seeds=1)
+    base = {"plant": {"kind": "missile"}, "gains": {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.95}}
+    with pytest.raises(ConfigError, match="kind 'winged-cone' declares no ENVELOPE"):
+        parse_scenario({**base, "plant": {"kind": "winged-cone"}, "envelope": {}}, name="x")
+    with pytest.raises(ConfigError, match=r"\[glide\] needs a plant whose flight condition is prescribed"):
+        parse_scenario({**base, "glide": {}}, name="x")
+    with pytest.raises(ConfigError, match=r"mach = \[2.0, 6.0\] leaves the missile model: missile: plant.mach = 6"):
+        parse_scenario({**base, "envelope": {"h_km": [3.0, 9.0], "mach": [2.0, 6.0]}}, name="x")
+    with pytest.raises(ConfigError, match="plant.h_ft = 98425"):
+        flight_points(missile(), [30.0], [3.0])
+    assert default_box(jdsmc.load_scenario("missile")) == ((3.048, 9.144), (2.0, 4.0))
+
+
+def test_cli_envelope_on_the_coasting_missile(tmp_path, capsys):
+    """jdsmc envelope --scenario missile-flight: the maps over the missile's own box (each point at
+    held Mach), their margins, and a box outside its fits refused with one line."""
+    out = tmp_path / "e"
+    assert main(["envelope", "--scenario", "missile-flight", "--grid", "2", "--seeds", "1", "--out", str(out)]) == 0
+    res = json.loads((out / "envelope.json").read_text())
+    assert res["mach"] == [2.0, 4.0, 2.0, 4.0] and len(res["margins"]["disk_alpha"]) == 4
+    assert all(np.isfinite(res["iae"])) and (out / "envelope.png").stat().st_size > 0
+    assert "margins (design loop at each point)" in capsys.readouterr().out
+    assert main(["envelope", "--scenario", "missile", "--mach", "2,6", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plant.mach = 6" in err[0] and not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_a_schedule_over_the_missiles_envelope_tunes_and_is_judged():
+    """The envelope tuner on missile-envelope (a few steps): fixed gains and a schedule whose knots
+    span the box's Q, judged on held-out points; every candidate is finite."""
+    from tuning.envelope import envelope_report, q_range, tune_envelope
+
+    scn = _short("missile-envelope")
+    scn = scn.replace(tuning=dataclasses.replace(scn.tuning, restarts=1, train_seeds=1, heldout_seeds=2),
+                      envelope=dataclasses.replace(scn.envelope, grid=(1, 2), heldout_points=2, knots=2))
+    res = tune_envelope(scn.key(0), scn, steps=2)
+    lo, hi = q_range(scn)
+    assert np.exp(np.asarray(res.schedule.log_q)) == pytest.approx([lo, hi], rel=1e-9)
+    assert lo == pytest.approx(flight_points(scn.plant, [9.144], [2.0]).Q[0], rel=1e-12)
+    rep = envelope_report(scn.key(0), scn, {"fixed": res.fixed, "schedule": res.schedule})
+    assert set(rep.rows) == {"fixed/scheduled_model", "fixed/fixed_model", "schedule/scheduled_model", "schedule/fixed_model"}
+    assert all(np.isfinite(r.cost) for r in rep.rows.values())
