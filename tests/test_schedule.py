@@ -100,9 +100,9 @@ def test_bad_envelope_tables_name_the_key(table, match):
         parse_scenario(tomllib.loads(scenario_toml(tables={"envelope": table})))
 
 
-def test_envelope_needs_the_pitch_plant():
+def test_envelope_needs_a_plant_that_can_be_flown_elsewhere():
     text = scenario_toml(tables={"plant": {"kind": "linear", "A": [[0.0, 1.0], [-1.0, -1.0]], "B": [0.0, 1.0]}, "envelope": {}})
-    with pytest.raises(ConfigError, match="pitch plant"):
+    with pytest.raises(ConfigError, match="kind 'linear' declares no ENVELOPE"):
         parse_scenario(tomllib.loads(text))
 
 
