@@ -52,7 +52,9 @@ def default_box(scn: Scenario) -> tuple[tuple[float, float], tuple[float, float]
         return tuple(scn.envelope.h_km), tuple(scn.envelope.mach)
     box = type(scn.plant).ENVELOPE
     if box is None:
-        scn.plant.flown_at(0.0, 0.0)  # the plant's own refusal, which names it
+        from jdsmc.plants.base import no_envelope
+
+        raise no_envelope(type(scn.plant))
     return box
 
 

@@ -323,8 +323,9 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
         raise ConfigError(f"[glide] needs a plant whose flight condition is prescribed by its air data (the pitch plant, [plant] kind = \"pitch\");"
                           f" kind {type(plant).kind!r} flies its own path: its [envelope] maps and schedules work, a prescribed glide does not")
     if type(plant).ENVELOPE is None:
-        raise ConfigError(f"[envelope] needs a plant that can be flown at other flight conditions; kind {type(plant).kind!r} declares no ENVELOPE"
-                          " (Plant.flown_at): use kind = \"pitch\" or \"missile\", or remove [envelope]")
+        from jdsmc.plants.base import no_envelope
+
+        raise no_envelope(type(plant))
     env = _fill(EnvelopeSpec, d.get("envelope", {}), "envelope")
     env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid))
     for i, h in enumerate(env.h_km):

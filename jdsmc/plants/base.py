@@ -44,7 +44,7 @@ from jdsmc.laws.smc import matvec
 from jdsmc.schema import Key, table
 from jdsmc.zoh import zoh
 
-__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH"]
+__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope"]
 
 #: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
@@ -83,6 +83,13 @@ class Factor(NamedTuple):
     def key(self) -> Key:
         """The scenario key of this factor's half-width."""
         return Key("float", f"{HALF_WIDTH}: {self.doc}", lambda v: 0 <= v < 1, 0.0)
+
+
+def no_envelope(plant_cls: type) -> ConfigError:
+    """The one refusal of the envelope for a plant kind that declares no ``ENVELOPE``."""
+    k = plant_cls.kind
+    return ConfigError(f"plant kind {k!r} cannot be flown at other flight conditions (kind {k!r} declares no ENVELOPE, no Plant.flown_at):"
+                       " the envelope needs a plant that does, e.g. kind = \"pitch\" or \"missile\" (or remove [envelope])")
 
 
 class FlightCondition(NamedTuple):
@@ -227,8 +234,7 @@ class Plant:
         envelope (:mod:`jdsmc.envelope`). Concrete numbers in, a concrete plant out (called once
         per point, outside any trace); a condition outside the model's range is a
         :class:`ConfigError`. A plant with ``ENVELOPE = None`` does not provide it."""
-        raise ConfigError(f"plant kind {type(self).kind!r} cannot be flown at other flight conditions (it declares no ENVELOPE):"
-                          " the envelope needs a plant with flown_at(h_km, mach), e.g. kind = \"pitch\" or \"missile\"")
+        raise no_envelope(type(self))
 
     def linear(self) -> Plant:
         """A plant whose truth is linear (a :class:`TruePlant`), for the frequency-domain margins:

@@ -62,7 +62,7 @@ class MissilePlant(Plant):
     )
     COLUMNS = (("mach", "-"),)
     SCHEDULING = ("mach", "alpha")
-    ENVELOPE = (tuple(h * 0.3048 / 1000 for h in ms.ENVELOPE_H_FT), ms.ENVELOPE_MACH)  # 10 000-30 000 ft, Mach 2-4
+    ENVELOPE = (tuple(h * ms.FT / 1000 for h in ms.ENVELOPE_H_FT), ms.ENVELOPE_MACH)  # 10 000-30 000 ft, Mach 2-4
     VALIDITY = f"|alpha| <= {ms.ALPHA_RANGE_DEG:g} deg and Mach in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the aerodynamic fits)"
 
     trim: ms.Trim
@@ -95,10 +95,10 @@ class MissilePlant(Plant):
         """Trimmed at ``(alpha*, mach, h)`` with this plant's alpha* and choices, Mach held: an
         operating point is a flight condition, the coast is a flight through them
         (``missile-flight``). ``Q = 0.7 P M^2``, ``V = M v_s``, both at ``h``."""
-        plant = missile(float(self.trim.alpha), mach, h_km * 1000 / 0.3048, mach_dynamics=False, truth=self.truth, substeps=self.substeps,
+        plant = missile(float(self.trim.alpha), mach, h_km * 1000 / ms.FT, mach_dynamics=False, truth=self.truth, substeps=self.substeps,
                         outside=self.outside)
         v = plant.vehicle
-        return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * 0.3048))
+        return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * ms.FT))
 
     def perturbed(self, factors):
         v = self.vehicle

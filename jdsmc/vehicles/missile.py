@@ -54,8 +54,9 @@ H_FT = 20000.0
 #: The envelope of jdsmc envelope / tune over flight conditions by default: altitude (ft) and Mach.
 ENVELOPE_H_FT = (10000.0, 30000.0)
 ENVELOPE_MACH = (2.0, 4.0)
-#: Pascal per lbf/ft^2.
+#: Pascal per lbf/ft^2, metres per foot.
 PSF_TO_PA = 47.88025898
+FT = 0.3048
 _P_REF, _VS_REF = 973.3, 1036.4  # lbf/ft^2, ft/s at 20 000 ft
 _DEG, _RAD = 180.0 / math.pi, math.pi / 180.0
 
@@ -118,7 +119,7 @@ def air_data(h_ft: float) -> tuple[float, float]:
     from ambiance import Atmosphere
 
     h = _check("plant.h_ft", h_ft, *H_RANGE_FT, " ft", "where the scaled standard atmosphere is used")
-    atm = Atmosphere(np.array([h, H_FT]) * 0.3048)
+    atm = Atmosphere(np.array([h, H_FT]) * FT)
     p, a = np.asarray(atm.pressure, float), np.asarray(atm.speed_of_sound, float)
     return _P_REF * p[0] / p[1], _VS_REF * a[0] / a[1]
 
