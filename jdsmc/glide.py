@@ -14,6 +14,12 @@ in it: the model and the law's coefficients once for all seeds when ``q_noise = 
 only on the shared path), the true plants per seed (their aero factors differ), vectorised over
 the N steps. Memory: about ``N x (the law's coefficients + the plant's ZOH)`` floats per seed in a
 batch (~30 x 8 bytes x N), which the chunked Monte Carlo bounds.
+
+A vehicle whose truth flies by itself (:meth:`jdsmc.plants.Plant.flight`: the missile coasting
+from Mach 4, ``missile-flight``) needs no ``[glide]`` line: its flight is the truth's own, and a
+schedule is read from a table at the truth's measured Mach inside the run (:mod:`jdsmc.tabulated`),
+with its scheduled model; fixed gains fly with the scenario's design model. The path reported is
+the nominal truth's, open loop (trimmed, the fin held at trim).
 """
 
 from __future__ import annotations
@@ -49,7 +55,7 @@ from jdsmc.sharding import map_chunks
 from jdsmc.simulate import LoopParams
 from jdsmc.truth import true_plant
 
-__all__ = ["GlidePath", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE"]
+__all__ = ["GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE"]
 
 Q_NOISE = 4  # the seed's sub-stream of the measured-Q noise (montecarlo.py uses 0-3)
 
@@ -66,10 +72,19 @@ class GlidePath:
     Q: np.ndarray
 
 
+def flies(scn: Scenario) -> bool:
+    """Whether ``scn`` is a vehicle's own flight (no ``[glide]``; its truth flies by itself)."""
+    return scn.glide is None and experiment(scn).flight is not None
+
+
 def glide_path(scn: Scenario) -> GlidePath:
-    """The ``[glide]`` line sampled at ``t_k = k T``, ``k = 0 .. N-1``."""
+    """The ``[glide]`` line sampled at ``t_k = k T``, ``k = 0 .. N-1``; for a vehicle's own flight
+    (:func:`flies`), the nominal truth's path, open loop, at every sample."""
+    if flies(scn):
+        return _flight_path(scn)
     if scn.glide is None:
-        raise ConfigError(f"scenario {scn.name} has no [glide] table; use --scenario glide, or add [glide] start/end to it")
+        raise ConfigError(f"scenario {scn.name} has no [glide] table and its truth does not fly by itself; use --scenario glide"
+                          " or missile-flight, or add [glide] start/end to it")
     g = scn.glide
     t = np.arange(scn.N) * scn.T
     f = t / scn.horizon
@@ -77,6 +92,30 @@ def glide_path(scn: Scenario) -> GlidePath:
     M = g.start[1] + (g.end[1] - g.start[1]) * f
     op = operating_point(h, M)
     return GlidePath(t=t, h=h, M=M, V=op.V, rho=op.rho, Q=op.Q)
+
+
+@functools.partial(jax.jit, static_argnames=("column", "n"))
+def _open_loop_column(truth, x0, column: str, n: int):
+    def step(z, _):
+        return truth.advance(z, jnp.zeros_like(x0[0]), jnp.zeros_like(x0[0])), truth.observe(z)[column]
+
+    return jax.lax.scan(step, truth.initial((x0[0], x0[1])), None, length=n)[1]
+
+
+def _flight_path(scn: Scenario) -> GlidePath:
+    """The nominal truth flown open loop from the scenario's ``x0``: its flight column at every
+    sample, and ``h``, ``M``, ``Q``, ``V`` there (interpolated between the flight's knots)."""
+    exp = experiment(scn)
+    fl = exp.flight
+    x = np.asarray(_open_loop_column(exp.plant.truth_at(scn.T), exp.x0, fl.column, scn.N), float)
+    knots = exp.plant.flight()
+    pts = np.asarray(fl.x, float)
+    at = lambda v: np.interp(x, pts, np.asarray(v, float))  # noqa: E731
+    from jdsmc.envelope import flight_points
+
+    cond = flight_points(exp.plant, knots.h_km, knots.mach)
+    Q, V = at(cond.Q), at(cond.V)
+    return GlidePath(t=np.arange(scn.N) * scn.T, h=at(knots.h_km), M=at(knots.mach), V=V, rho=2 * Q / V**2, Q=Q)
 
 
 def glide_control(exp: Experiment, law: Law, params, V, rho, Q, Qm, scheduled: bool):
@@ -175,21 +214,49 @@ class GlideRuns(Result):
 
 
 def glide_monte_carlo(key: jax.Array, scn: Scenario, params=None, seeds: int = 64, *, law: Law | None = None,
-                      uncertainty_scale: float = 1.0, chunk: int = 64) -> GlideRuns:
-    """Metrics of ``params`` (or a schedule) over seeds ``0 .. seeds-1`` of the glide: per seed
-    and command (S, C) each of :data:`jdsmc.envelope.MAP_METRICS` and ``diverged``; the plant
-    uncertainty optionally widened by ``uncertainty_scale``. Seed ``i`` draws from
-    ``fold_in(key, i)`` (``key``: a PRNG key; ``scn.key()`` is the ``[montecarlo] seed``'s)."""
+                      uncertainty_scale: float = 1.0, chunk: int = 64, start: int = 0) -> GlideRuns:
+    """Metrics of ``params`` (or a schedule) over seeds ``start .. start+seeds-1`` of the glide (or
+    of a vehicle's own flight, module docstring): per seed and command (S, C) each of
+    :data:`jdsmc.envelope.MAP_METRICS`, ``rms_e_steady`` (and ``max_rate`` on a flight) and
+    ``diverged``; the plant uncertainty optionally widened by ``uncertainty_scale``. Seed ``i``
+    draws from ``fold_in(key, i)`` (``key``: a PRNG key; ``scn.key()`` is the ``[montecarlo] seed``'s)."""
     check_key(key, "glide_monte_carlo", scn)
+    idx = seed_indices(start + np.arange(check_count(seeds, "seeds", "glide_monte_carlo")), "glide seeds")
+    if flies(scn):
+        return _flight_monte_carlo(key, scn, params, idx, law, uncertainty_scale, chunk)
     law, params, path, exp, arrays = _setup(scn, law, params, uncertainty_scale)
     g = scn.glide
     q_noise = None if g.q_noise == 0 else jnp.asarray(g.q_noise, exp.r.dtype)
     scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
     bound = zoh_bound(scn, path)
     run = lambda s: _glide_batch(exp, law, params, arrays, key, s, q_noise, scheduled=scheduled, bound=bound)  # noqa: E731
-    metrics, diverged = map_chunks(run, seed_indices(np.arange(check_count(seeds, "seeds", "glide_monte_carlo")), "glide seeds"), chunk, mesh=None)
+    metrics, diverged = map_chunks(run, idx, chunk, mesh=None)
     return GlideRuns(metrics={m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady")}, diverged=np.asarray(diverged, bool),
                      path=path, uncertainty_scale=float(uncertainty_scale))
+
+
+@jax.jit
+def _flight_batch(exp, law, params, key, seeds):
+    return jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k))(seed_keys(key, seeds))
+
+
+def _flight_setup(scn: Scenario, law, params, uncertainty_scale: float, what: str):
+    if uncertainty_scale != 1.0:
+        raise ConfigError(f"{what}: uncertainty_scale = {uncertainty_scale} is for the pitch plant's [glide]; on {scn.name}'s own flight"
+                          " widen its [uncertainty] instead")
+    law, params = law_and_params(scn, law, params, what, schedules=True)
+    return law, params, experiment(scn)
+
+
+def _flight_monte_carlo(key, scn: Scenario, params, idx, law, uncertainty_scale, chunk) -> GlideRuns:
+    law, params, exp = _flight_setup(scn, law, params, uncertainty_scale, "glide_monte_carlo")
+    run = lambda s: _flight_batch(exp, law, params, key, s)  # noqa: E731
+    metrics, diverged = map_chunks(run, idx, chunk, mesh=None)
+    return GlideRuns(metrics={m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady", "max_rate")},
+                     diverged=np.asarray(diverged, bool), path=glide_path(scn), uncertainty_scale=1.0)
+
+
+_flight_traj = jax.jit(rollout_seed)
 
 
 @functools.partial(jax.jit, static_argnames=("scheduled", "bound"))
@@ -204,6 +271,10 @@ def glide_trajectories(key: jax.Array, scn: Scenario, params=None, seed: int = 0
     ``fold_in(key, seed)``; ``nominal`` keeps the nominal true plant (no plant sample), as a
     response plot shows. Returns ``(trajectory, path)``."""
     check_key(key, "glide_trajectories", scn)
+    if flies(scn):
+        law, params, exp = _flight_setup(scn, law, params, 1.0, "glide_trajectories")
+        exp = exp.replace(uncertain=False) if nominal else exp
+        return jax.device_get(_flight_traj(exp, law, params, jax.random.fold_in(key, seed_indices([seed], "seed")[0]))), glide_path(scn)
     law, params, path, exp, arrays = _setup(scn, law, params, 1.0, "glide_trajectories")
     if nominal:
         exp = exp.replace(uncertain=False)

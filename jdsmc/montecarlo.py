@@ -33,8 +33,10 @@ from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, tra
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
+from jdsmc.schedule import GainSchedule
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
+from jdsmc.tabulated import Flight, flight_coef, flight_of
 
 __all__ = [
     "Experiment",
@@ -65,7 +67,7 @@ MAX_SEED = 2**32
 
 
 @functools.partial(jax.tree_util.register_dataclass, meta_fields=["uncertain"], data_fields=[
-    "model", "plant", "disturbance", "uncertainty", "actuator", "sensor", "r", "rd", "x0", "div_limit", "steady_start", "u_limit",
+    "model", "plant", "disturbance", "uncertainty", "actuator", "sensor", "r", "rd", "x0", "div_limit", "steady_start", "u_limit", "flight",
 ])
 @dataclasses.dataclass(frozen=True)
 class Experiment:
@@ -89,6 +91,7 @@ class Experiment:
     steady_start: jax.Array  # s: start of the steady window of the metrics
     u_limit: jax.Array  # deg: the elevator limit of the metrics and the tuning penalty
     uncertain: bool = False
+    flight: Flight | None = None  # the conditions the truth flies through by itself: where a schedule's table is read (jdsmc.tabulated)
 
     def replace(self, **changes) -> Experiment:
         return dataclasses.replace(self, **changes)
@@ -132,6 +135,7 @@ def _experiment(scn: Scenario) -> Experiment:
         steady_start=f(scn.steady_start),
         u_limit=f(scn.u_limit),
         uncertain=scn.has_uncertainty,
+        flight=flight_of(scn.plant, ref.r.dtype),
     )
 
 
@@ -156,13 +160,22 @@ def seed_indices(seeds, what: str = "seeds") -> np.ndarray:
 
 
 def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
-    """One seed's loop parameters: its true plant and actuator (sampled when ``exp.uncertain``)."""
+    """One seed's loop parameters: its true plant and actuator (sampled when ``exp.uncertain``).
+    ``params`` a :class:`GainSchedule` on a flight (``exp.flight``): the schedule and its scheduled
+    model as a table read at the truth's flight condition in the run (:mod:`jdsmc.tabulated`)."""
     truth, act = exp.plant, exp.actuator
     if exp.uncertain:
         truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty)
         if exp.uncertainty.actuator:
             act = sample_actuator(jax.random.fold_in(key, ACTUATOR), act, exp.uncertainty)
-    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit)
+    coef = None
+    if isinstance(params, GainSchedule):
+        if exp.flight is None:
+            raise ConfigError(f"a gain schedule runs along a flight, and this {type(exp.plant).__name__} has none (Plant.flight() is None:"
+                              " its truth stays at its operating point; the missile flies with mach_dynamics = true at alpha_trim_deg = 0),"
+                              " or over the envelope (jdsmc.envelope, jdsmc.glide); at one operating point, read it there (jdsmc.schedule.schedule_params)")
+        coef = flight_coef(exp.flight, law, params, exp.model.T)
+    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit, coef=coef)
 
 
 def point_loop(exp: Experiment, law: Law, params, u_plant: jax.Array, u_act: jax.Array) -> LoopParams:

@@ -29,6 +29,7 @@ from jdsmc.laws import IMPROVED, Law, LawInput
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.schema import check_number, real_array
+from jdsmc.tabulated import read
 from jdsmc.truth import TruePlant, true_plant
 
 __all__ = [
@@ -56,7 +57,7 @@ class LoopParams(NamedTuple):
     law and plant per step. The true plant's ``G`` being (N, n, n) instead of (n, n) says which,
     statically."""
 
-    coef: Any  # the law's prepared coefficients (Law.prepare)
+    coef: Any  # the law's prepared coefficients (Law.prepare), or a jdsmc.tabulated.CoefTable of them
     plant: Any  # the truth (jdsmc.truth): TruePlant (linear ZOH) or VehicleTruth
     actuator: Actuator
     T: jax.Array
@@ -98,7 +99,8 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
     measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
     limiter = params.actuator.limit is not None or params.actuator.rate_limit is not None
     ua_prev = carry.u_prev if limiter else None
-    ctrl, u, sig = law.step(params.coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
+    coef = read(params.coef, params.plant, carry.z)  # a table: read at the flight condition the truth measures
+    ctrl, u, sig = law.step(coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
     act = params.actuator
     u_app = actuate(act, u, carry.u_prev, params.T)
     u_in = u_app if act.effectiveness is None else act.effectiveness * u_app
@@ -181,6 +183,7 @@ def _scan_layout(law: Law, params: LoopParams, x0, R0):
     coef0 = params.coef if per_step is None else jax.tree.map(lambda a: a[0], params.coef)
     zero = jnp.zeros((), x0.dtype)
     z0 = plant.initial((x0[0], x0[1]))
+    coef0 = read(coef0, plant, z0)
     carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool),
                    delay=(zero,) * params.actuator.delay_samples)
     return params._replace(plant=plant), carry0, per_step
@@ -298,17 +301,18 @@ def rollout_accumulate(law: Law, params: LoopParams, x0, r, rd, draw: Draw, stat
 
 
 def loop_params(
-    law: Law, params, model: DiscretePlant, plant=None, *, actuator: Actuator | None = None, div_limit=DIV_LIMIT
+    law: Law, params, model: DiscretePlant, plant=None, *, actuator: Actuator | None = None, div_limit=DIV_LIMIT, coef=None
 ) -> LoopParams:
     """Everything the scan needs that does not change per step: the law's prepared coefficients
-    for ``params`` on ``model``, and the true plant: ``None`` (= the model), a
-    :class:`DiscretePlant`, or a continuous plant discretised at ``model.T``.
+    for ``params`` on ``model`` (or ``coef``, prepared already: a :class:`jdsmc.tabulated.CoefTable`),
+    and the true plant: ``None`` (= the model), a :class:`DiscretePlant`, or a continuous plant
+    discretised at ``model.T``.
     """
     actuator = actuator or Actuator()
     truth = true_plant(model if plant is None else plant, model.T, actuator.lag_tau)
     dtype = jnp.asarray(model.G).dtype
     return LoopParams(
-        coef=law.prepare(params, model),
+        coef=law.prepare(params, model) if coef is None else coef,
         plant=truth,
         actuator=actuator,
         T=jnp.asarray(model.T, dtype),

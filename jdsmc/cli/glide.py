@@ -25,7 +25,7 @@ def run(args) -> int:
     import numpy as np
 
     from jdsmc.cli.overrides import params_from_file
-    from jdsmc.glide import glide_monte_carlo, glide_path, glide_trajectories
+    from jdsmc.glide import flies, glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.io import output_dir, write_json
     from jdsmc.plots import glide_figure, save
     from jdsmc.schedule import GainSchedule, schedule_json
@@ -60,13 +60,14 @@ def run(args) -> int:
     wall = time.perf_counter() - t0
     with output_dir(out, "glide", getattr(args, "argv", None)):
         write_json(out / "glide.json", {"scenario": scn.name, "law": next(iter(cands.values()))[0].name, "seeds": args.seeds, "wall_s": wall,
-                                        "uncertainty": dataclasses.asdict(scn.uncertainty), "q_noise": scn.glide.q_noise,
+                                        "uncertainty": dataclasses.asdict(scn.uncertainty), "q_noise": scn.glide.q_noise if scn.glide else None,
                                         "path": {"h_km": [path.h[0], path.h[-1]], "mach": [path.M[0], path.M[-1]],
                                                  "Q_Pa": [float(path.Q.min()), float(path.Q.max())]}, "rows": rows})
         traj = {name: glide_trajectories(scn.key(), scn.replace(law=law), p, 0, law=law.replace(switching="sign"))[0] for name, (law, p) in cands.items()}
         for c, lab in enumerate(scn.command_labels):
             save(glide_figure(traj, path, c, lab), out / f"glide_{lab}.png")
-    print(f"glide on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"
+    what = "flight (the truth's own; a schedule read at its measured Mach)" if flies(scn) else "glide"
+    print(f"{what} on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"
           f"{path.Q.max() / 1e3:.1f} kPa over {scn.horizon:g} s; {args.seeds} seeds, sign switching, {wall:.1f} s")
     labels = scn.command_labels
     head = " ".join(f"{'IAE ' + lab:>10s}" for lab in labels) + " " + " ".join(f"{'TV/s ' + lab:>10s}" for lab in labels)

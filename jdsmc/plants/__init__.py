@@ -18,6 +18,7 @@ from jdsmc.plants.base import (
     HALF_WIDTH,
     Factor,
     FlightCondition,
+    FlightKnots,
     Plant,
     TruePlant,
     check_factors,
@@ -25,7 +26,7 @@ from jdsmc.plants.base import (
     rk4_held,
 )
 
-__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
 
 _REGISTRY: dict[str, type] = {}
 

@@ -19,7 +19,8 @@ the way a diffrax solver subclasses ``AbstractSolver``: the class declares, once
   ``None`` where it cannot (the envelope refuses it).
 
 and provides, per value, the plant flown at another flight condition (:meth:`Plant.flown_at`:
-the envelope's operating points, from the vehicle's own trims), its design model at its operating point (:meth:`Plant.linearization`:
+the envelope's operating points, from the vehicle's own trims), the conditions its truth flies
+through by itself (:meth:`Plant.flight`: where a scheduled controller's table is read in the run), its design model at its operating point (:meth:`Plant.linearization`:
 continuous ``A, B`` in degrees, or :meth:`Plant.design` for a discrete pair), its truth
 (:meth:`Plant.truth_at`: the ``initial / advance / observe`` interface of :mod:`jdsmc.truth`), the
 perturbed plant of a sampled factor set, and a linear stand-in for the margins
@@ -44,7 +45,7 @@ from jdsmc.laws.smc import matvec
 from jdsmc.schema import Key, table
 from jdsmc.zoh import zoh
 
-__all__ = ["Plant", "Factor", "FlightCondition", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope"]
 
 #: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
@@ -100,6 +101,18 @@ class FlightCondition(NamedTuple):
     plant: Any
     Q: float
     V: float
+
+
+class FlightKnots(NamedTuple):
+    """Where a truth that flies by itself goes (:meth:`Plant.flight`): the truth's ``column``
+    (one of ``COLUMNS``) that a scheduled controller reads at every step, its knots ``values`` (K,)
+    ascending, and the flight condition ``(h_km, mach)`` (each (K,)) of each knot, where the plant is
+    flown (:meth:`Plant.flown_at`) to build the controller's table (:mod:`jdsmc.tabulated`)."""
+
+    column: str
+    values: Any
+    h_km: Any
+    mach: Any
 
 
 class TruePlant(NamedTuple):
@@ -235,6 +248,14 @@ class Plant:
         per point, outside any trace); a condition outside the model's range is a
         :class:`ConfigError`. A plant with ``ENVELOPE = None`` does not provide it."""
         raise no_envelope(type(self))
+
+    def flight(self) -> FlightKnots | None:
+        """The flight conditions this plant's truth passes through by itself (the missile coasting:
+        Mach falls), as the knots of a scheduled controller's table; ``None`` (the default) for a
+        truth that stays at its operating point (a scheduled controller then reads its schedule once,
+        at that point). Concrete numbers; a choice that cannot be scheduled along the flight is a
+        :class:`ConfigError`."""
+        return None
 
     def linear(self) -> Plant:
         """A plant whose truth is linear (a :class:`TruePlant`), for the frequency-domain margins:

@@ -14,9 +14,10 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jdsmc.errors import ConfigError
-from jdsmc.plants import Factor, FlightCondition, Plant, register, rk4_held
+from jdsmc.plants import Factor, FlightCondition, FlightKnots, Plant, register, rk4_held
 from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
 from jdsmc.vehicles import missile as ms
@@ -28,6 +29,8 @@ __all__ = ["MissilePlant", "MissileTruth", "missile", "SUBSTEPS", "TRUTHS"]
 #: lambda T ~ 0.07).
 SUBSTEPS = 1
 TRUTHS = ("nonlinear", "linear")
+#: Mach between the knots of a coasting missile's scheduled controller (:meth:`MissilePlant.flight`).
+FLIGHT_KNOT_STEP = 0.1
 
 KEYS = {
     "alpha_trim_deg": Key("float", f"in [-{ms.ALPHA_RANGE_DEG:g}, {ms.ALPHA_RANGE_DEG:g}] deg (the design point's alpha*)",
@@ -99,6 +102,17 @@ class MissilePlant(Plant):
                         outside=self.outside)
         v = plant.vehicle
         return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * ms.FT))
+
+    def flight(self):
+        """Coasting (``mach_dynamics``) at ``alpha* = 0``: the table's knots every
+        :data:`FLIGHT_KNOT_STEP` Mach over the fits' range, at this plant's altitude. Only there is
+        the trim ``delta* = 0, q* = 0`` at every Mach, so that the loop's deviations are from one trim
+        at every knot; a coast at another alpha*, or Mach held, has no flight to schedule along."""
+        if not self.mach_dynamics or float(self.trim.alpha) != 0.0:
+            return None
+        lo, hi = ms.MACH_RANGE
+        mach = np.linspace(lo, hi, int(round((hi - lo) / FLIGHT_KNOT_STEP)) + 1)
+        return FlightKnots(column="mach", values=mach, h_km=np.full_like(mach, float(self.trim.h) * ms.FT / 1000), mach=mach)
 
     def perturbed(self, factors):
         v = self.vehicle
