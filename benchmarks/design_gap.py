@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import jax
-
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
