@@ -62,13 +62,27 @@ def test_the_envelope_on_the_missile_is_a_monte_carlo_at_each_trimmed_point():
     # V = M a(h): the standard atmosphere's speed of sound, 1077.4 ft/s at 10 000 ft and 994.8 ft/s at 30 000 ft
 
 
+def _own_vehicle():
+    """examples/own_vehicle.py: a user's plant kind ("cubic-airframe") that declares no ENVELOPE."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    if "own_vehicle" not in sys.modules:  # it registers its plant kind once per process
+        spec = importlib.util.spec_from_file_location("own_vehicle", Path(__file__).resolve().parents[1] / "examples" / "own_vehicle.py")
+        sys.modules["own_vehicle"] = mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    return sys.modules["own_vehicle"]
+
+
 def test_the_envelope_refuses_what_cannot_be_flown_elsewhere():
-    wc = jdsmc.load_scenario("winged-cone")
-    with pytest.raises(ConfigError, match="plant kind 'winged-cone' cannot be flown at other flight conditions"):
-        envelope_monte_carlo(wc.key(), wc, None, [30.0], [6.0], seeds=1)
+    _own_vehicle()
     base = {"plant": {"kind": "missile"}, "gains": {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.95}}
-    with pytest.raises(ConfigError, match="kind 'winged-cone' declares no ENVELOPE"):
-        parse_scenario({**base, "plant": {"kind": "winged-cone"}, "envelope": {}}, name="x")
+    own = parse_scenario({**base, "plant": {"kind": "cubic-airframe"}}, name="own")
+    with pytest.raises(ConfigError, match="plant kind 'cubic-airframe' cannot be flown at other flight conditions"):
+        envelope_monte_carlo(own.key(), own, None, [30.0], [6.0], seeds=1)
+    with pytest.raises(ConfigError, match="kind 'cubic-airframe' declares no ENVELOPE"):
+        parse_scenario({**base, "plant": {"kind": "cubic-airframe"}, "envelope": {}}, name="x")
     with pytest.raises(ConfigError, match=r"\[glide\] needs a plant whose flight condition is prescribed"):
         parse_scenario({**base, "glide": {}}, name="x")
     with pytest.raises(ConfigError, match=r"mach = \[2.0, 6.0\] leaves the missile model: missile: plant.mach = 6"):
@@ -108,3 +122,28 @@ def test_a_schedule_over_the_missiles_envelope_tunes_and_is_judged():
     rep = envelope_report(scn.key(0), scn, {"fixed": res.fixed, "schedule": res.schedule})
     assert set(rep.rows) == {"fixed/scheduled_model", "fixed/fixed_model", "schedule/scheduled_model", "schedule/fixed_model"}
     assert all(np.isfinite(r.cost) for r in rep.rows.values())
+
+
+def test_the_winged_cone_is_flown_over_v_and_h_from_its_own_trims():
+    """The winged-cone's envelope (100 000-120 000 ft x Mach 12-16): each point its level trim at
+    V = M a(h) (the ICAO speed of sound), Q = 0.5 rho V^2 with the model's own atmosphere; a point of
+    the vmapped run equals the ordinary Monte Carlo of the vehicle trimmed there."""
+    from jdsmc.plants.winged_cone import winged_cone
+    from jdsmc.vehicles import winged_cone as wcv
+
+    scn = _short("winged-cone")
+    assert default_box(scn) == ((30.48, 36.576), (12.0, 16.0))
+    here = scn.plant.flown_at(110000 * 0.3048e-3, 15.0)
+    # the ICAO speed of sound at 110 000 ft (33 528 m geometric, 33 352 m geopotential: T = 228.65 + 2.8 (33.352 - 32) K)
+    a = np.sqrt(1.4 * 287.05287 * (228.65 + 2.8 * (33528 * 6356766 / (6356766 + 33528) / 1000 - 32)))
+    assert here.V == pytest.approx(15.0 * a, rel=1e-5)
+    rho = 0.00238 * np.exp(-110000 / 24000)
+    assert here.Q == pytest.approx(0.5 * rho * (here.V / 0.3048) ** 2 * 47.88025898, rel=1e-9)
+    h, M = np.array([30.48, 36.576]), np.array([12.5, 15.5])
+    res = envelope_monte_carlo(scn.key(), scn, None, h, M, seeds=2)
+    for i in range(2):
+        hf = h[i] * 1000 / 0.3048
+        mc = monte_carlo(scn.key(), scn.replace(plant=winged_cone(M[i] * wcv.speed_of_sound_fps(hf), hf)), scn.params, 2)
+        assert res["iae"][i] == pytest.approx(np.mean([mc.summary[c]["metrics"]["iae"]["mean"] for c in mc.commands]), rel=1e-9)
+    with pytest.raises(ConfigError, match="no trim|outside the curve fits"):
+        scn.plant.flown_at(39.6, 10.0)  # 130 000 ft at Mach 10: no level trim inside the fits

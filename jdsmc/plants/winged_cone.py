@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from jdsmc.errors import ConfigError
-from jdsmc.plants import Factor, Plant, register, rk4_held
+from jdsmc.plants import Factor, FlightCondition, Plant, register, rk4_held
 from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
 from jdsmc.vehicles import winged_cone as wc
@@ -73,6 +73,7 @@ class WingedCone(Plant):
     FACTORS = tuple(Factor(f, _FACTOR_DOCS[f]) for f in wc.FACTORS)
     COLUMNS = (("V", "ft/s"), ("gamma", "deg"), ("h", "ft"))
     SCHEDULING = ("V", "h")
+    ENVELOPE = (tuple(h * wc.FT / 1000 for h in wc.ENVELOPE_H_FT), wc.ENVELOPE_MACH)  # 100 000-120 000 ft, Mach 12-16
     VALIDITY = f"|alpha| <= {ALPHA_VALID_DEG:g} deg (the aerodynamic curve fits)"
 
     trim: wc.Trim
@@ -104,6 +105,14 @@ class WingedCone(Plant):
         if self.truth == "linear":
             return super().truth_at(T, lag_tau, norm_bound=norm_bound)
         return vehicle_truth(self, T, lag_tau)
+
+    def flown_at(self, h_km, mach):
+        """Level trim at ``h`` and ``V = M a(h)`` (the ICAO speed of sound) with this plant's choices:
+        its flight condition over ``(V, h)``. ``Q = 0.5 rho(h) V^2`` with the model's own atmosphere."""
+        h_ft = float(h_km) * 1000 / wc.FT
+        V = float(mach) * wc.speed_of_sound_fps(h_ft)
+        plant = winged_cone(V, h_ft, truth=self.truth, substeps=self.substeps, outside=self.outside)
+        return FlightCondition(plant=plant, Q=float(wc.dynamic_pressure_psf(V, h_ft) * wc.PSF_TO_PA), V=V * wc.FT)
 
     def perturbed(self, factors):
         veh = self.vehicle

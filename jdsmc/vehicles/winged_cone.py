@@ -46,6 +46,12 @@ FACTORS = ("cma", "cmw", "cmd", "cl", "cd", "rho", "iyy")
 #: small angles of attack; dC_M/dalpha changes sign near 0.17 rad).
 ALPHA_TRIM_MAX = math.radians(10.0)
 H_RANGE_FT = (0.0, 300_000.0)
+#: The envelope of jdsmc envelope / tune over flight conditions by default: 100 000-120 000 ft and
+#: Mach 12-16 (Mach from the ICAO speed of sound; the benchmark's 15 060 ft/s at 110 000 ft is Mach 15.02).
+ENVELOPE_H_FT = (100_000.0, 120_000.0)
+ENVELOPE_MACH = (12.0, 16.0)
+#: Metres per foot, Pascal per lbf/ft^2.
+FT, PSF_TO_PA = 0.3048, 47.88025898
 
 
 @jax.tree_util.register_dataclass
@@ -140,6 +146,20 @@ def _check_condition(V_fps, h_ft) -> tuple[float, float]:
             f" and the fits make sense (default {H_FT:g} ft)"
         )
     return float(V_fps), float(h_ft)
+
+
+def speed_of_sound_fps(h_ft: float) -> float:
+    """The ICAO standard atmosphere's speed of sound at ``h_ft``, ft/s: what turns a Mach number into
+    this model's airspeed (its own atmosphere is an exponential density without temperature)."""
+    from ambiance import Atmosphere
+
+    _check_condition(1.0, h_ft)
+    return float(np.asarray(Atmosphere(h_ft * FT).speed_of_sound, float).ravel()[0]) / FT
+
+
+def dynamic_pressure_psf(V_fps, h_ft, vehicle: Vehicle = NOMINAL):
+    """``0.5 rho(h) V^2`` in lbf/ft^2 with the model's own exponential atmosphere."""
+    return 0.5 * vehicle.rho0 * np.exp(-h_ft / vehicle.h_scale) * V_fps**2
 
 
 def _residual(p, V, h, vehicle):
