@@ -108,14 +108,9 @@ def _flight_path(scn: Scenario) -> GlidePath:
     exp = experiment(scn)
     fl = exp.flight
     x = np.asarray(_open_loop_column(exp.plant.truth_at(scn.T), exp.x0, fl.column, scn.N), float)
-    knots = exp.plant.flight()
-    pts = np.asarray(fl.x, float)
-    at = lambda v: np.interp(x, pts, np.asarray(v, float))  # noqa: E731
-    from jdsmc.envelope import flight_points
-
-    cond = flight_points(exp.plant, knots.h_km, knots.mach)
-    Q, V = at(cond.Q), at(cond.V)
-    return GlidePath(t=np.arange(scn.N) * scn.T, h=at(knots.h_km), M=at(knots.mach), V=V, rho=2 * Q / V**2, Q=Q)
+    at = lambda v: np.interp(x, np.asarray(fl.x, float), np.asarray(v, float))  # noqa: E731
+    Q, V = at(fl.Q), at(fl.V)
+    return GlidePath(t=np.arange(scn.N) * scn.T, h=at(fl.h_km), M=at(fl.mach), V=V, rho=2 * Q / V**2, Q=Q)
 
 
 def glide_control(exp: Experiment, law: Law, params, V, rho, Q, Qm, scheduled: bool):

@@ -58,16 +58,20 @@ def read(coef, truth, z):
     return coef.at(truth.observe(z)[coef.column]) if isinstance(coef, CoefTable) else coef
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "plants", "Q"], meta_fields=["column"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "plants", "Q", "V", "h_km", "mach"], meta_fields=["column"])
 @dataclasses.dataclass(frozen=True)
 class Flight:
     """The flight a truth flies by itself, as a table's knots (:meth:`jdsmc.plants.Plant.flight`):
     ``x`` (K,) the knots of the truth's ``column``, ``plants`` the nominal plant flown at each knot
-    (stacked along K) and ``Q`` (K,) its dynamic pressure, Pa."""
+    (stacked along K), and at each knot its dynamic pressure ``Q`` (Pa), airspeed ``V`` (m/s),
+    altitude ``h_km`` and Mach ``mach`` (each (K,))."""
 
     x: jax.Array
     plants: Any
     Q: jax.Array
+    V: jax.Array
+    h_km: jax.Array
+    mach: jax.Array
     column: str
 
 
@@ -81,7 +85,8 @@ def flight_of(plant, dtype) -> Flight | None:
         return None
     pts = flight_points(plant, knots.h_km, knots.mach)
     plants, Q = pts.arrays(dtype)
-    return Flight(x=jnp.asarray(knots.values, dtype), plants=plants, Q=Q, column=knots.column)
+    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return Flight(x=f(knots.values), plants=plants, Q=Q, V=f(pts.V), h_km=f(pts.h), mach=f(pts.M), column=knots.column)
 
 
 def flight_coef(flight: Flight, law, sched, T) -> CoefTable:

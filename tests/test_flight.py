@@ -169,3 +169,31 @@ def test_the_design_gap_judges_a_schedule_along_the_flight():
         flight_margins(fl, nl.law, nl.law.params(**row["params"]), (3.0,))["disk_alpha"][0], rel=1e-4)
     md = gap_markdown(res)
     assert "improved/schedule | schedule |" in md and "Peak commanded fin" in md and "min disk margin" in md
+
+
+def test_jdsmc_glide_flies_a_tuned_schedule_along_the_coast(tmp_path, capsys):
+    """jdsmc glide --scenario <a coast> --from gains.json: the paper's gains, the file's fixed gains
+    and its schedule, each a row of glide.json, with a figure per command."""
+    import json
+    from importlib import resources
+
+    from jdsmc.cli import main
+    from jdsmc.gains import gains_header
+    from jdsmc.schedule import schedule_json
+
+    text = resources.files("jdsmc.scenarios").joinpath("missile-flight.toml").read_text()
+    toml = tmp_path / "coast.toml"
+    toml.write_text(text.replace("horizon = 30.0", "horizon = 1.0").replace("steady_start = 20.0", "steady_start = 0.5"))
+    scn = jdsmc.load_scenario(toml)
+    sched = _schedule(scn)
+    fixed = scn.law.params(c1=6.0, c2=1.0, q=6.0, eps=1.0, g=0.07)
+    (tmp_path / "gains.json").write_text(json.dumps({**gains_header(scn, scn.law, fixed), "schedule": schedule_json(scn.law, sched, scn.T)}))
+    out = tmp_path / "coast"
+    assert main(["glide", "--scenario", str(toml), "--from", str(tmp_path / "gains.json"), "--seeds", "2", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "flight (the truth's own; a schedule read at its measured Mach)" in printed and "M 4 -> 3.9" in printed
+    res = json.loads((out / "glide.json").read_text())
+    assert set(res["rows"]) == {"paper", "fixed", "schedule"} and res["q_noise"] is None
+    assert res["rows"]["schedule"]["schedule"]["variable"] == "log_Q" and res["path"]["mach"][0] == 4.0
+    assert res["rows"]["fixed"]["params"]["c1"] == 6.0
+    assert sorted(p.name for p in out.glob("glide_*.png")) == [f"glide_{c}.png" for c in sorted(scn.command_labels)]

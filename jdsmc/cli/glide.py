@@ -1,4 +1,4 @@
-"""``jdsmc glide``: the paper's gains, fixed tuned gains and a gain schedule along a glide through the envelope."""
+"""``jdsmc glide``: the paper's gains, fixed tuned gains and a gain schedule along a glide through the envelope, or along a vehicle's own flight (``missile-flight``: the schedule read at the coasting missile's measured Mach)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("glide", help="fly a glide through the envelope (time-varying plant, model and gains)", description=__doc__)
+    p = sub.add_parser("glide", help="fly a glide through the envelope, or a vehicle's own flight (time-varying plant, model and gains)", description=__doc__)
     add_run_options(p, "glide", out_required=False)
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=64, help="Monte Carlo seeds (default %(default)s)")
     p.add_argument("--out", default="runs/glide", help="output directory (default %(default)s)")
