@@ -137,6 +137,9 @@ def design_gap(
             say(f"{cand:28s} tuned in {walls[cand]:.1f} s")
     t0 = time.perf_counter()
     long = long_scenario if long_scenario is not None else nonlinear.replace(horizon=float(long_horizon), steady_start=nonlinear.steady_start)
+    # the long scenario is judged on the nonlinear scenario's held-out bank, whatever its own [tuning] sizes
+    long = long.replace(tuning=dataclasses.replace(long.tuning, heldout_start=nonlinear.tuning.heldout_start,
+                                                   heldout_seeds=nonlinear.tuning.heldout_seeds))
     schedules = dict(schedules or {})
     if schedules and long_scenario is None:
         raise ConfigError("design_gap: schedules are judged along a flight: give long_scenario (e.g. missile-flight)")
