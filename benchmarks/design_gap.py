@@ -98,15 +98,15 @@ def response_figure_of(res: dict, v: dict):
         law = laws.get(row["law"]).replace(switching="sign")
         if "schedule" in row:
             sched = (law, schedule_from_json(row["schedule"], law, scn.T))
-            tr, _ = glide_trajectories(scn.key(), scn, sched[1], 0, law=law, nominal=False)
+            tr, _ = glide_trajectories(scn.key(), scn, sched[1], 0, law=law)  # the nominal vehicle, as run_seed flies the others
             c = scn.command_labels.index(command)
             trajs.append(jax.tree.map(lambda a, c=c: a[c] if np.ndim(a) else a, tr))
             continue
         runs = run_seed(scn.key(), scn.replace(law=law, params=law.params(**row["params"])), seed=0)
         trajs.append(next(tr for label, tr, _ in runs if label == command))
-    title = f"{scn.name}, {command} command, seed 0 (sign switching)"
+    title = f"{scn.name}, {command} command, nominal vehicle, seed 0 (sign switching)"
     if sched is None:
-        return response_figure(trajs, list(candidates), title=title.replace("seed 0", "nominal vehicle, seed 0"), observer=False)
+        return response_figure(trajs, list(candidates), title=title, observer=False)
     return flight_figure(scn, trajs, candidates, sched, title)
 
 
