@@ -126,7 +126,9 @@ def envelope_maps(result: dict, n: tuple[int, int], title: str = ""):
     for ax, (key, label) in zip(axes, panels, strict=True):
         v = np.asarray(result[key], dtype=float).reshape(n)
         log = key in ("tv_u_per_s", "max_u") and np.nanmin(v) > 0 and np.nanmax(v) / max(np.nanmin(v), 1e-300) > 20
-        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis", norm=LogNorm() if log else None)
+        # counts and fractions start at 0 (a map where none diverged reads 0 .. 1, not -0.1 .. 0.1)
+        floor = {"vmin": 0.0, "vmax": max(float(np.nanmax(v)), 1.0 if key == "n_diverged" else 1e-3)} if key in ("n_diverged", "frac_saturated") else {}
+        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis", norm=LogNorm() if log else None, **floor)
         fig.colorbar(pc, ax=ax, label=label)
         ax.set_xlabel("Mach")
         ax.set_ylabel("altitude, km")

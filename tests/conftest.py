@@ -32,6 +32,12 @@ from jdsmc.cache import enable_compilation_cache  # noqa: E402
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again
 enable_compilation_cache()
+# ... but only programs that took >= 1 s to compile (JAX's own default; jdsmc's CLI caches every
+# program): twice in the 2-core CI runs of 2026-12-20 an xdist worker died of a segfault inside
+# XLA's CPU executable serialization / compile on the cache-writing path
+# (jax._src.compiler._compile_and_write_cache), each time in a different test that passes alone.
+# Writing fewer, larger entries lowers that exposure; it does not explain the crash.
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 from hypothesis import settings  # noqa: E402
 
