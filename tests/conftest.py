@@ -12,12 +12,18 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # after the run (every run compiles from scratch, as a newcomer's would); locally one kept between
 # runs under ~/.cache/jdsmc/xla-tests (JDSMC_TEST_XLA_CACHE moves it), so rerunning the fast lane
 # skips the compiles.
+# One cache per xdist worker (PYTEST_XDIST_WORKER): JAX writes an entry in place, so a worker could
+# read another's half-written entry (seen: "Error -5 while decompressing data: incomplete or
+# truncated stream"), and three CI runs on 2026-12-20 lost a worker to a segfault inside XLA's
+# (de)serialization on the cache path; a worker's own directory is only ever touched by it and by
+# the subprocesses it waits for.
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
-    _XLA_CACHE = tempfile.mkdtemp(prefix="jdsmc-tests-xla-")
+    _XLA_CACHE = tempfile.mkdtemp(prefix=f"jdsmc-tests-xla-{_WORKER}-")
     atexit.register(shutil.rmtree, _XLA_CACHE, True)
 else:
-    _XLA_CACHE = os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests")
+    _XLA_CACHE = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), _WORKER)
     os.makedirs(_XLA_CACHE, exist_ok=True)
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 
@@ -32,12 +38,6 @@ from jdsmc.cache import enable_compilation_cache  # noqa: E402
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again
 enable_compilation_cache()
-# ... but only programs that took >= 1 s to compile (JAX's own default; jdsmc's CLI caches every
-# program): twice in the 2-core CI runs of 2026-12-20 an xdist worker died of a segfault inside
-# XLA's CPU executable serialization / compile on the cache-writing path
-# (jax._src.compiler._compile_and_write_cache), each time in a different test that passes alone.
-# Writing fewer, larger entries lowers that exposure; it does not explain the crash.
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 from hypothesis import settings  # noqa: E402
 

@@ -118,6 +118,7 @@ def test_gradient_through_the_table_matches_finite_differences():
         exp = experiment(scn).replace(uncertain=False)
         r, rd = exp.r[1], exp.rd[1]
 
+        @jax.jit  # one compile for the gradient's primal and one for the six differences
         def iae(z):
             lp = seed_loop(exp, law, dataclasses.replace(sched, z=z), jax.random.PRNGKey(0))
             return jnp.sum(jnp.abs(rollout(law, lp, exp.x0, r, rd, jnp.zeros_like(r), None).e)) * scn.T
