@@ -42,6 +42,7 @@ from jdsmc.montecarlo import (
     ACTUATOR,
     PLANT,
     Experiment,
+    batch_metrics,
     experiment,
     rollout_seed,
     rollout_seed_metrics,
@@ -51,7 +52,7 @@ from jdsmc.montecarlo import (
 from jdsmc.plant import discretize
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks
+from jdsmc.sharding import map_chunks, seed_mesh
 from jdsmc.simulate import LoopParams
 from jdsmc.truth import true_plant
 
@@ -230,11 +231,6 @@ def glide_monte_carlo(key: jax.Array, scn: Scenario, params=None, seeds: int = 6
                      path=path, uncertainty_scale=float(uncertainty_scale))
 
 
-@jax.jit
-def _flight_batch(exp, law, params, key, seeds):
-    return jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k))(seed_keys(key, seeds))
-
-
 def _flight_setup(scn: Scenario, law, params, uncertainty_scale: float, what: str):
     if uncertainty_scale != 1.0:
         raise ConfigError(f"{what}: uncertainty_scale = {uncertainty_scale} is for the pitch plant's [glide]; on {scn.name}'s own flight"
@@ -245,8 +241,8 @@ def _flight_setup(scn: Scenario, law, params, uncertainty_scale: float, what: st
 
 def _flight_monte_carlo(key, scn: Scenario, params, idx, law, uncertainty_scale, chunk) -> GlideRuns:
     law, params, exp = _flight_setup(scn, law, params, uncertainty_scale, "glide_monte_carlo")
-    run = lambda s: _flight_batch(exp, law, params, key, s)  # noqa: E731
-    metrics, diverged = map_chunks(run, idx, chunk, mesh=None)
+    run = lambda s: batch_metrics(exp, law, params, key, s)  # noqa: E731
+    metrics, diverged = map_chunks(run, idx, chunk, mesh=seed_mesh())
     return GlideRuns(metrics={m: np.asarray(metrics[m]) for m in (*MAP_METRICS, "rms_e_steady", "max_rate")},
                      diverged=np.asarray(diverged, bool), path=glide_path(scn), uncertainty_scale=1.0)
 

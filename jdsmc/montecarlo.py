@@ -387,7 +387,10 @@ class MonteCarloResult:
 
 
 @jax.jit
-def _batch(exp: Experiment, law: Law, params, key, seeds):
+def batch_metrics(exp: Experiment, law: Law, params, key, seeds):
+    """The in-scan metrics and divergence flags of the seed indices ``seeds`` (B,), split over the
+    local devices: what :func:`monte_carlo` (and a vehicle's flight, :mod:`jdsmc.glide`) runs per chunk."""
+
     def run(seeds, exp, law, params, key):
         return jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k))(seed_keys(key, seeds))
 
@@ -436,7 +439,7 @@ def monte_carlo(
     exp = experiment(scenario)
     try:
         per_seed, diverged = map_chunks(
-            lambda s: _batch(exp, law, params, key, s), idx, chunk, mesh=seed_mesh(), progress=progress
+            lambda s: batch_metrics(exp, law, params, key, s), idx, chunk, mesh=seed_mesh(), progress=progress
         )
     except Interrupted as err:  # the finished chunks, summarised as a result of their own
         done, out = err.partial

@@ -23,19 +23,19 @@ import dataclasses
 import time
 from collections.abc import Callable
 
-import jax
 import numpy as np
 
 from jdsmc.errors import ConfigError
 from jdsmc.glide import glide_monte_carlo
 from jdsmc.metrics import summarize
-from jdsmc.montecarlo import experiment, seed_indices, seed_keys
+from jdsmc.montecarlo import experiment, seed_indices
 from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule, schedule_json, schedule_params
 from jdsmc.sharding import map_chunks
+from jdsmc.vehicles.missile import FT
 from tuning.compare import DEFAULT_LAWS, law_scenario
 from tuning.margins import envelope_margins
-from tuning.objective import aggregate_np, objective, seed_costs
+from tuning.objective import aggregate_np, batch_cost, objective
 from tuning.optimize import NoBoundedRunError, tune
 from tuning.report import heldout_report
 
@@ -53,12 +53,6 @@ def _judged(cell: dict) -> dict:
     }
 
 
-@jax.jit
-def _flight_costs(exp, obj, law, sched, key, seeds):
-    per_seed, _, diverged = seed_costs(exp, obj, law, sched, seed_keys(key, seeds))
-    return per_seed, diverged
-
-
 def flight_cell(key, scn: Scenario, law, sched: GainSchedule) -> dict:
     """A schedule judged on the held-out seeds of ``scn``'s own flight, in :func:`_judged`'s form:
     the scenario's cost rule over the per-seed costs, the divergences, and each of :data:`SHOWN`
@@ -67,7 +61,7 @@ def flight_cell(key, scn: Scenario, law, sched: GainSchedule) -> dict:
     law = law.replace(switching="sign", width=t.width_final)
     seeds = t.heldout_start + np.arange(t.heldout_seeds)
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
-    per_seed, _ = map_chunks(lambda s: _flight_costs(exp, obj, law, sched, key, s), seed_indices(seeds), 64, mesh=None)
+    per_seed = map_chunks(lambda s: batch_cost(exp, obj, law, sched, key, s)[1][0], seed_indices(seeds), 64, mesh=None)
     runs = glide_monte_carlo(key, scn, sched, len(seeds), law=law, start=int(seeds[0]))
     summ = {lab: summarize({m: runs.metrics[m][:, c] for m in SHOWN}, runs.diverged[:, c]) for c, lab in enumerate(scn.command_labels)}
     return {"cost": aggregate_np(np.asarray(per_seed), t.aggregate, t.cvar_alpha), "n_diverged": int(runs.diverged.sum()),
@@ -78,8 +72,9 @@ def flight_margins(scn: Scenario, law, params, mach) -> dict:
     """The design loop's margins of ``params`` (a schedule: on its scheduled model; fixed gains: on
     the scenario's one design model) on the plant flown at each Mach of ``mach`` at the scenario's
     altitude (:func:`tuning.margins.envelope_margins`)."""
-    h = float(np.asarray(scn.plant.trim.h)) * 0.3048e-3
-    m = envelope_margins(scn, params, np.full(len(mach), h), np.asarray(mach, float), law=law, scheduled=isinstance(params, GainSchedule))
+    fl = experiment(scn).flight  # its knots' altitudes: where the plant is flown along the flight
+    h = np.interp(np.asarray(mach, float), np.asarray(fl.mach, float), np.asarray(fl.h_km, float))
+    m = envelope_margins(scn, params, h, np.asarray(mach, float), law=law, scheduled=isinstance(params, GainSchedule))
     return {"mach": [float(v) for v in mach], "stable": [bool(v) for v in m["stable"]], "disk_alpha": [float(v) for v in m["disk_alpha"]],
             "meets_mil": [bool(v) for v in m["meets_mil"]]}
 
@@ -146,7 +141,7 @@ def design_gap(
     at_design = {}
     if schedules:
         p = nonlinear.plant
-        Q0 = p.flown_at(float(np.asarray(p.trim.h)) * 0.3048e-3, float(np.asarray(p.trim.mach))).Q
+        Q0 = p.flown_at(float(np.asarray(p.trim.h)) * FT / 1000, float(np.asarray(p.trim.mach))).Q  # the missile's design point
         for name, (law, sched) in schedules.items():  # read at the design point: its scheduled model is the design model
             at_design[f"{name}/schedule"] = (law, law.runtime(schedule_params(law, sched, Q0, nonlinear.T))[1])
     judged = heldout_report(key, nonlinear, {**candidates, **at_design}, cells=("heldout/sign",))["candidates"]
