@@ -1,9 +1,6 @@
 """Test configuration: float64 for reference comparisons, strict promotion to catch silent casts."""
 
-import atexit
 import os
-import shutil
-import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # One XLA compilation cache for the test session: the CLI calls in this process and the `jdsmc`
@@ -17,10 +14,12 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # truncated stream"), and three CI runs on 2026-12-20 lost a worker to a segfault inside XLA's
 # (de)serialization on the cache path; a worker's own directory is only ever touched by it and by
 # the subprocesses it waits for.
+# That did not end it: a fourth run lost a worker the same way (serializing an executable) with
+# per-worker directories. So in CI the persistent cache is off (JDSMC_XLA_CACHE empty: the CLI, the
+# subprocesses and this process compile in memory only), as a user gets with JDSMC_XLA_CACHE=.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
-    _XLA_CACHE = tempfile.mkdtemp(prefix=f"jdsmc-tests-xla-{_WORKER}-")
-    atexit.register(shutil.rmtree, _XLA_CACHE, True)
+    _XLA_CACHE = ""
 else:
     _XLA_CACHE = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), _WORKER)
