@@ -38,9 +38,11 @@ def _check_xla_flags() -> None:
     second) and its complaint becomes one ConfigError."""
     import subprocess
 
+    from jdsmc.xla_guard import FLAGS
+
     flags = os.environ.get("XLA_FLAGS", "")
-    if all(t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit() for t in flags.split()):
-        return  # unset, or only the device count the benchmarks and multi-device runs set
+    if all((t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit()) or t in FLAGS for t in flags.split()):
+        return  # unset, or only the device count the benchmarks and multi-device runs set and jdsmc's own work-around
     probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True, text=True, timeout=300)
     if probe.returncode != 0:
         lines = [ln for ln in probe.stderr.strip().splitlines() if ln.strip()]

@@ -1,0 +1,56 @@
+"""jdsmc switches off XLA:CPU's ynn fusion where the installed jaxlib has it on (jdsmc/xla_guard.py).
+
+Each check runs in a fresh interpreter: XLA reads XLA_FLAGS once, when JAX starts its backend.
+"""
+
+import os
+import subprocess
+import sys
+
+# jax-ml/jax#39103: jit of a vmapped matrix-vector product followed by a reduction, 16 385 rows in
+# float64; the last row's value is exactly (n - 1)^2 (jaxlib 0.10.2 returns 267 911 424)
+REPRO = """
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+n = 16_385
+i = jnp.arange(n, dtype=jnp.float64)
+x = jnp.stack((i, jnp.zeros_like(i), jnp.zeros_like(i)), axis=1)
+m = jnp.eye(3, dtype=jnp.float64)
+f = jax.jit(lambda x: jax.vmap(lambda row: jnp.sum((m @ row) ** 2))(x))
+print(float(f(x)[-1]) == float((n - 1) ** 2))
+"""
+
+
+def _run(code, **env):
+    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**base, **env}, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stdout.strip().splitlines(), proc.stderr
+
+
+def test_a_large_vmapped_batch_is_computed_right_once_jdsmc_is_imported():
+    out, _ = _run("import jdsmc, os; print(os.environ.get('XLA_FLAGS', ''))" + REPRO)
+    assert out[-1] == "True", out
+
+
+def test_the_work_around_keeps_the_users_own_flags_and_adds_to_them():
+    out, _ = _run("import jdsmc, os; print(os.environ['XLA_FLAGS'])", XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    from jdsmc.xla_guard import FLAGS, _FIRST, _version
+
+    expect = "--xla_force_host_platform_device_count=2" + ("".join(" " + f for f in FLAGS) if _version("jaxlib") >= _FIRST else "")
+    assert out == [expect]
+    # a user's own value of the flag wins
+    mine = "--xla_cpu_experimental_ynn_fusion_type=all"
+    out, _ = _run("import jdsmc, os; print(os.environ['XLA_FLAGS'])", XLA_FLAGS=mine)
+    assert out == [mine]
+
+
+def test_jax_started_before_jdsmc_is_a_warning_with_the_fix():
+    from jdsmc.xla_guard import _FIRST, _version
+
+    out, err = _run("import jax.numpy as jnp; jnp.ones(2)\nimport jdsmc, os; print(repr(os.environ.get('XLA_FLAGS', '')))")
+    if _version("jaxlib") >= _FIRST:
+        assert "XLA_FLAGS='--xla_cpu_experimental_ynn_fusion_type='" in err and out == ["''"], (out, err)
+    else:
+        assert "ynn" not in err
