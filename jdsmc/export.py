@@ -392,13 +392,16 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
         A :class:`CExport`.
 
     Raises:
-        ConfigError: a user's own law (no C form), infeasible parameters.
+        ConfigError: a user's own law (no C form), a design model scheduled on alpha, infeasible parameters.
     """
     from jdsmc.golden import HARNESS_C, golden_runs, write_golden
 
     if law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {law.name!r} has no C form (its step is arbitrary JAX); the built-in laws export:"
                           f" {', '.join(EXPORTABLE)}")
+    if scn.plant.model_schedule() is not None:
+        raise ConfigError(f"export: plant.design_model = {scn.plant.design_model!r}: a design model scheduled on alpha has no C form yet"
+                          " (the controller would carry its table of trims and models); export a design made with design_model = \"fixed\"")
     law.check(params, scn.model())
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule)

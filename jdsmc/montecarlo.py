@@ -36,7 +36,7 @@ from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
-from jdsmc.tabulated import Flight, flight_coef, flight_of
+from jdsmc.tabulated import Flight, ModelTable, flight_coef, flight_of, model_coef, model_table_of
 
 __all__ = [
     "Experiment",
@@ -68,6 +68,7 @@ MAX_SEED = 2**32
 
 @functools.partial(jax.tree_util.register_dataclass, meta_fields=["uncertain"], data_fields=[
     "model", "plant", "disturbance", "uncertainty", "actuator", "sensor", "r", "rd", "x0", "div_limit", "steady_start", "u_limit", "flight",
+    "models",
 ])
 @dataclasses.dataclass(frozen=True)
 class Experiment:
@@ -92,6 +93,7 @@ class Experiment:
     u_limit: jax.Array  # deg: the elevator limit of the metrics and the tuning penalty
     uncertain: bool = False
     flight: Flight | None = None  # the conditions the truth flies through by itself: where a schedule's table is read (jdsmc.tabulated)
+    models: ModelTable | None = None  # the controller's design model scheduled on what it measures (Plant.model_schedule), or None: `model`
 
     def replace(self, **changes) -> Experiment:
         return dataclasses.replace(self, **changes)
@@ -136,6 +138,7 @@ def _experiment(scn: Scenario) -> Experiment:
         u_limit=f(scn.u_limit),
         uncertain=scn.has_uncertainty,
         flight=flight_of(scn.plant, ref.r.dtype),
+        models=model_table_of(scn.plant, scn.T, ref.r.dtype),
     )
 
 
@@ -168,14 +171,24 @@ def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
         truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty)
         if exp.uncertainty.actuator:
             act = sample_actuator(jax.random.fold_in(key, ACTUATOR), act, exp.uncertainty)
-    coef = None
+    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit, coef=loop_coef(exp, law, params))
+
+
+def loop_coef(exp: Experiment, law: Law, params):
+    """The law's coefficients as a table where the controller reads them in the run
+    (:mod:`jdsmc.tabulated`): a :class:`GainSchedule` along the truth's flight, fixed gains on a
+    design model scheduled on what the controller measures (``exp.models``); ``None`` otherwise
+    (the law prepared on ``exp.model``)."""
     if isinstance(params, GainSchedule):
+        if exp.models is not None:
+            raise ConfigError("a gain schedule with a design model scheduled on alpha ([plant] design_model) is not supported:"
+                              " tune fixed gains on it, or set design_model = \"fixed\"")
         if exp.flight is None:
             raise ConfigError(f"a gain schedule runs along a flight, and this {type(exp.plant).__name__} has none (Plant.flight() is None:"
                               " its truth stays at its operating point; the missile flies with mach_dynamics = true at alpha_trim_deg = 0),"
                               " or over the envelope (jdsmc.envelope, jdsmc.glide); at one operating point, read it there (jdsmc.schedule.schedule_params)")
-        coef = flight_coef(exp.flight, law, params, exp.model.T)
-    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit, coef=coef)
+        return flight_coef(exp.flight, law, params, exp.model.T)
+    return None if exp.models is None else model_coef(exp.models, law, params)
 
 
 def point_loop(exp: Experiment, law: Law, params, u_plant: jax.Array, u_act: jax.Array) -> LoopParams:
@@ -184,7 +197,7 @@ def point_loop(exp: Experiment, law: Law, params, u_plant: jax.Array, u_act: jax
     samples; see :func:`jdsmc.disturbance.plant_at`, :func:`jdsmc.actuator.actuator_at`)."""
     truth = plant_at(exp.plant, exp.uncertainty, u_plant)
     act = actuator_at(exp.actuator, exp.uncertainty, u_act) if exp.uncertainty.actuator else exp.actuator
-    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit)
+    return loop_params(law, params, exp.model, truth, actuator=act, div_limit=exp.div_limit, coef=loop_coef(exp, law, params))
 
 
 def seed_inputs(exp: Experiment, key: jax.Array):

@@ -29,7 +29,7 @@ from jdsmc.laws import IMPROVED, Law, LawInput
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.schema import check_number, real_array
-from jdsmc.tabulated import read
+from jdsmc.tabulated import from_knot, read, to_knot
 from jdsmc.truth import TruePlant, true_plant
 
 __all__ = [
@@ -99,8 +99,11 @@ def closed_loop_step(law: Law, params: LoopParams, carry: Carry, inputs: StepInp
     measured = x if inputs.noise is None else (x[0] + inputs.noise[0], x[1] + inputs.noise[1])
     limiter = params.actuator.limit is not None or params.actuator.rate_limit is not None
     ua_prev = carry.u_prev if limiter else None
-    coef = read(params.coef, params.plant, carry.z)  # a table: read at the flight condition the truth measures
-    ctrl, u, sig = law.step(coef, carry.ctrl, LawInput(measured, inputs.R, carry.R_prev, ua_prev))
+    # a table (jdsmc.tabulated): read at the flight condition the truth measures, or at the
+    # measured or commanded alpha, the law then running in deviations from the trim read there
+    coef, trim = read(params.coef, params.plant, carry.z, measured, inputs.R)
+    ctrl, u, sig = law.step(coef, carry.ctrl, LawInput(*to_knot(trim, measured, inputs.R, carry.R_prev, ua_prev)))
+    u = from_knot(trim, u)
     act = params.actuator
     u_app = actuate(act, u, carry.u_prev, params.T)
     u_in = u_app if act.effectiveness is None else act.effectiveness * u_app
@@ -183,8 +186,9 @@ def _scan_layout(law: Law, params: LoopParams, x0, R0):
     coef0 = params.coef if per_step is None else jax.tree.map(lambda a: a[0], params.coef)
     zero = jnp.zeros((), x0.dtype)
     z0 = plant.initial((x0[0], x0[1]))
-    coef0 = read(coef0, plant, z0)
-    carry0 = Carry(z=z0, ctrl=law.init(coef0, R0), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool),
+    coef0, trim0 = read(coef0, plant, z0, z0[:2], R0)
+    R0_law = to_knot(trim0, z0[:2], R0, R0, None)[1]
+    carry0 = Carry(z=z0, ctrl=law.init(coef0, R0_law), R_prev=tuple(R0), u_prev=zero, diverged=jnp.zeros((), bool),
                    delay=(zero,) * params.actuator.delay_samples)
     return params._replace(plant=plant), carry0, per_step
 

@@ -31,31 +31,78 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-__all__ = ["CoefTable", "Flight", "flight_of", "flight_coef", "read"]
+__all__ = ["CoefTable", "Flight", "ModelTable", "MEASURED_ALPHA", "COMMANDED_ALPHA", "flight_of", "flight_coef", "model_table_of", "model_coef",
+           "read", "to_knot", "from_knot"]
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "coef"], meta_fields=["column"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "coef", "trim"], meta_fields=["column"])
 @dataclasses.dataclass(frozen=True)
 class CoefTable:
-    """``coef``: a law's coefficients with a leading axis K, at the ascending knots ``x`` (K,) of the
-    truth's column ``column``."""
+    """``coef``: a law's coefficients with a leading axis K, at the ascending knots ``x`` (K,) of
+    ``column``: one of the truth's columns (read at the truth's value), or :data:`MEASURED_ALPHA`
+    (the controller's measured alpha) or :data:`COMMANDED_ALPHA` (the command ``r``). ``trim``
+    (K, 3) or ``None``: where each knot's model was linearised, as its trim's offsets (alpha deg,
+    q deg/s, fin deg) from the loop's own trim; the law then runs in deviations from the trim read
+    at the knot (:func:`to_knot`, :func:`from_knot`)."""
 
     x: jax.Array
     coef: Any
     column: str
+    trim: Any = None
 
     def at(self, v):
         """The coefficients at ``v`` (a scalar): piecewise linear in ``v``, clamped at the end knots."""
-        x = jnp.clip(v, self.x[0], self.x[-1])
-        i = jnp.clip(jnp.searchsorted(self.x, x, side="right") - 1, 0, self.x.shape[0] - 2)
-        w = (x - self.x[i]) / (self.x[i + 1] - self.x[i])
-        return jax.tree.map(lambda c: c[i] + w * (c[i + 1] - c[i]), self.coef)
+        return _interp(self.x, self.coef, v)
+
+    def trim_at(self, v):
+        """The trim offsets (3,) at ``v``, interpolated as :meth:`at`; ``None`` without trims."""
+        return None if self.trim is None else _interp(self.x, self.trim, v)
 
 
-def read(coef, truth, z):
-    """The law's coefficients at the truth's state ``z``: ``coef`` itself, or a :class:`CoefTable`
-    read at the truth's value of its column (``truth.observe(z)``)."""
-    return coef.at(truth.observe(z)[coef.column]) if isinstance(coef, CoefTable) else coef
+#: The column of a table read at the controller's measured alpha (deviation from the loop's trim).
+MEASURED_ALPHA = "alpha"
+#: The column of a table read at the commanded alpha ``r``.
+COMMANDED_ALPHA = "alpha_command"
+
+
+def _interp(knots, values, v):
+    x = jnp.clip(v, knots[0], knots[-1])
+    i = jnp.clip(jnp.searchsorted(knots, x, side="right") - 1, 0, knots.shape[0] - 2)
+    w = (x - knots[i]) / (knots[i + 1] - knots[i])
+    return jax.tree.map(lambda c: c[i] + w * (c[i + 1] - c[i]), values)
+
+
+def _value(coef: CoefTable, truth, z, measured, R):
+    if coef.column == MEASURED_ALPHA:
+        return measured[0]
+    if coef.column == COMMANDED_ALPHA:
+        return R[0]
+    return truth.observe(z)[coef.column]
+
+
+def read(coef, truth, z, measured=None, R=None):
+    """The law's coefficients and the trim offsets they were prepared at, at the truth's state
+    ``z`` (with the controller's ``measured`` (alpha, omega) and command ``R`` = (r, rd)): ``(coef,
+    None)`` for coefficients, a :class:`CoefTable` read at its column's value."""
+    if not isinstance(coef, CoefTable):
+        return coef, None
+    v = _value(coef, truth, z, measured, R)
+    return coef.at(v), coef.trim_at(v)
+
+
+def to_knot(trim, measured, R, R_prev, ua_prev):
+    """The law's inputs in deviations from the trim ``trim`` (3,) read at this step (``None``:
+    unchanged): alpha, q, the commands and the previous fin, each less its trim offset."""
+    if trim is None:
+        return measured, R, R_prev, ua_prev
+    da, dq, du = trim[0], trim[1], trim[2]
+    return ((measured[0] - da, measured[1] - dq), (R[0] - da, R[1]), (R_prev[0] - da, R_prev[1]),
+            None if ua_prev is None else ua_prev - du)
+
+
+def from_knot(trim, u):
+    """The law's fin command back in the loop's deviations (plus the knot's fin offset)."""
+    return u if trim is None else u + trim[2]
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "plants", "Q", "V", "h_km", "mach"], meta_fields=["column"])
@@ -99,3 +146,37 @@ def flight_coef(flight: Flight, law, sched, T) -> CoefTable:
         return law.prepare(schedule_params(law, sched, Q, T), discretize(plant, T))
 
     return CoefTable(x=flight.x, coef=jax.vmap(one)(flight.plants, flight.Q), column=flight.column)
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "models", "trim"], meta_fields=["column"])
+@dataclasses.dataclass(frozen=True)
+class ModelTable:
+    """A design model scheduled on a variable the controller measures (:meth:`jdsmc.plants.Plant.model_schedule`):
+    at the knots ``x`` (K,) of ``column``, the discrete design models ``models`` (a
+    :class:`jdsmc.plant.DiscretePlant` stacked along K) and their trims' offsets ``trim`` (K, 3)."""
+
+    x: jax.Array
+    models: Any
+    trim: jax.Array
+    column: str
+
+
+def model_table_of(plant, T, dtype) -> ModelTable | None:
+    """``plant``'s scheduled design model (:meth:`jdsmc.plants.Plant.model_schedule`) discretised
+    at ``T``, in ``dtype``; ``None`` for a controller that keeps one design model. Concrete: call
+    outside a trace."""
+    from jdsmc.plant import discretize
+
+    knots = plant.model_schedule()
+    if knots is None:
+        return None
+    models = [discretize(p, T) for p in knots.plants]
+    f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return ModelTable(x=f(knots.values), models=jax.tree.map(lambda *a: f(jnp.stack(a)), *models), trim=f(knots.trims),
+                      column=knots.column)
+
+
+def model_coef(table: ModelTable, law, params) -> CoefTable:
+    """The table of fixed gains ``params`` on a scheduled design model: the law prepared on each
+    knot's model (traceable in ``params``)."""
+    return CoefTable(x=table.x, coef=jax.vmap(lambda m: law.prepare(params, m))(table.models), column=table.column, trim=table.trim)

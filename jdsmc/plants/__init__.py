@@ -19,6 +19,7 @@ from jdsmc.plants.base import (
     Factor,
     FlightCondition,
     FlightKnots,
+    ModelKnots,
     Plant,
     TruePlant,
     check_factors,
@@ -26,7 +27,7 @@ from jdsmc.plants.base import (
     rk4_held,
 )
 
-__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "ModelKnots", "TruePlant", "linear_truth", "rk4_held", "check_factors", "HALF_WIDTH", "register", "get", "names", "builtin_names", "all_factors"]
 
 _REGISTRY: dict[str, type] = {}
 

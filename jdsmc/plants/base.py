@@ -115,6 +115,20 @@ class FlightKnots(NamedTuple):
     mach: Any
 
 
+class ModelKnots(NamedTuple):
+    """A design model the controller reads at every step (:meth:`Plant.model_schedule`): the
+    variable ``column`` it is read at (:data:`jdsmc.tabulated.MEASURED_ALPHA`,
+    :data:`jdsmc.tabulated.COMMANDED_ALPHA`, or one of ``COLUMNS``), its knots ``values`` (K,)
+    ascending in the loop's deviations, at each knot the nominal plant whose design model
+    (:meth:`Plant.design`) the controller uses there, and that plant's trim as offsets ``trims``
+    (K, 3) from the loop's own trim (alpha deg, q deg/s, fin deg)."""
+
+    column: str
+    values: Any
+    plants: tuple
+    trims: Any
+
+
 class TruePlant(NamedTuple):
     """The linear truth: ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)``, ``x = z[:2]``.
 
@@ -255,6 +269,13 @@ class Plant:
         truth that stays at its operating point (a scheduled controller then reads its schedule once,
         at that point). Concrete numbers; a choice that cannot be scheduled along the flight is a
         :class:`ConfigError`."""
+        return None
+
+    def model_schedule(self) -> ModelKnots | None:
+        """The design model scheduled on a variable the controller measures, as the knots of its
+        table (:mod:`jdsmc.tabulated`; the missile's ``[plant] design_model = "alpha"``); ``None``
+        (the default): the controller keeps the one design model of :meth:`design`. Concrete
+        numbers, outside any trace."""
         return None
 
     def linear(self) -> Plant:

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.errors import ConfigError
-from jdsmc.plants import Factor, FlightCondition, FlightKnots, Plant, register, rk4_held
+from jdsmc.plants import Factor, FlightCondition, FlightKnots, ModelKnots, Plant, register, rk4_held
 from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
 from jdsmc.vehicles import missile as ms
@@ -29,6 +29,12 @@ __all__ = ["MissilePlant", "MissileTruth", "missile", "SUBSTEPS", "TRUTHS"]
 #: lambda T ~ 0.07).
 SUBSTEPS = 1
 TRUTHS = ("nonlinear", "linear")
+#: The controller's design model: ``fixed`` (the short period at the design point), or scheduled on
+#: the measured alpha (``alpha``) or the commanded alpha (``alpha_command``): the short period at
+#: trims every :data:`MODEL_KNOT_STEP_DEG` of alpha* (:meth:`MissilePlant.model_schedule`).
+DESIGN_MODELS = ("fixed", "alpha", "alpha_command")
+#: alpha* between the knots of a design model scheduled on alpha, deg.
+MODEL_KNOT_STEP_DEG = 2.5
 #: Mach between the knots of a coasting missile's scheduled controller (:meth:`MissilePlant.flight`).
 FLIGHT_KNOT_STEP = 0.1
 
@@ -45,6 +51,8 @@ KEYS = {
     "outside": outside_key(),
     "truth": Key("str", "", None, "nonlinear", TRUTHS),
     "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
+    "design_model": Key("str", "the controller's model: the short period at the design point, or read at the measured or commanded alpha",
+                        None, "fixed", DESIGN_MODELS),
 }
 
 
@@ -75,6 +83,7 @@ class MissilePlant(Plant):
     truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
     outside: str = dataclasses.field(default="flag", metadata={"static": True})
+    design_model: str = dataclasses.field(default="fixed", metadata={"static": True})
 
     @classmethod
     def keys(cls):
@@ -97,9 +106,13 @@ class MissilePlant(Plant):
     def flown_at(self, h_km, mach):
         """Trimmed at ``(alpha*, mach, h)`` with this plant's alpha* and choices, Mach held: an
         operating point is a flight condition, the coast is a flight through them
-        (``missile-flight``). ``Q = 0.7 P M^2``, ``V = M v_s``, both at ``h``."""
+        (``missile-flight``). ``Q = 0.7 P M^2``, ``V = M v_s``, both at ``h``. Refused with a
+        design model scheduled on alpha (an envelope point keeps the one model of its trim)."""
+        if self.design_model != "fixed":
+            raise ConfigError(f"plant.design_model = {self.design_model!r}: the envelope's operating points and schedules keep the one"
+                              " design model of each point's trim; set design_model = \"fixed\" for envelope maps, schedules and glides")
         plant = missile(float(self.trim.alpha), mach, h_km * 1000 / ms.FT, mach_dynamics=False, truth=self.truth, substeps=self.substeps,
-                        outside=self.outside)
+                        outside=self.outside, design_model=self.design_model)
         v = plant.vehicle
         return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * ms.FT))
 
@@ -107,12 +120,37 @@ class MissilePlant(Plant):
         """Coasting (``mach_dynamics``) at ``alpha* = 0``: the table's knots every
         :data:`FLIGHT_KNOT_STEP` Mach over the fits' range, at this plant's altitude. Only there is
         the trim ``delta* = 0, q* = 0`` at every Mach, so that the loop's deviations are from one trim
-        at every knot; a coast at another alpha*, or Mach held, has no flight to schedule along."""
-        if not self.mach_dynamics or float(self.trim.alpha) != 0.0:
+        at every knot; a coast at another alpha*, or Mach held, has no flight to schedule along (nor
+        a controller whose design model is scheduled on alpha)."""
+        if not self.mach_dynamics or float(self.trim.alpha) != 0.0 or self.design_model != "fixed":
             return None
         lo, hi = ms.MACH_RANGE
         mach = np.linspace(lo, hi, int(round((hi - lo) / FLIGHT_KNOT_STEP)) + 1)
         return FlightKnots(column="mach", values=mach, h_km=np.full_like(mach, float(self.trim.h) * ms.FT / 1000), mach=mach)
+
+    def model_schedule(self):
+        """With ``design_model = "alpha"`` (or ``"alpha_command"``): the short period at the nominal
+        missile's trims every :data:`MODEL_KNOT_STEP_DEG` of alpha* over the fits' +-20 deg, at the
+        design point's Mach and altitude (Mach held: a coast reads it at the design Mach), each with
+        its trim's offsets from the design point's (its fin and pitch rate: the law runs in
+        deviations from the trim it reads). Knots whose trim needs more fin than the limit are left
+        out (the table is clamped at its end knots)."""
+        if self.design_model == "fixed":
+            return None
+        tr = self.trim
+        a0, M, h = float(tr.alpha), float(tr.mach), float(tr.h)
+        lo, hi = -ms.ALPHA_RANGE_DEG, ms.ALPHA_RANGE_DEG
+        plants, values, trims = [], [], []
+        for a in np.linspace(lo, hi, int(round((hi - lo) / MODEL_KNOT_STEP_DEG)) + 1):
+            try:
+                p = missile(float(a), M, h, truth="nonlinear")
+            except ConfigError:  # beyond the fin limit: this alpha* cannot be trimmed
+                continue
+            plants.append(p)
+            values.append(a - a0)
+            trims.append([a - a0, float(p.trim.q) - float(tr.q), float(p.trim.delta) - float(tr.delta)])
+        return ModelKnots(column="alpha" if self.design_model == "alpha" else "alpha_command", values=np.asarray(values),
+                          plants=tuple(plants), trims=np.asarray(trims))
 
     def perturbed(self, factors):
         v = self.vehicle
@@ -123,7 +161,8 @@ class MissilePlant(Plant):
 
 
 def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_FT, *, mach0: float | None = None,
-            mach_dynamics: bool = False, truth: str = "nonlinear", substeps: int = SUBSTEPS, outside: str = "flag") -> MissilePlant:
+            mach_dynamics: bool = False, truth: str = "nonlinear", substeps: int = SUBSTEPS, outside: str = "flag",
+            design_model: str = "fixed") -> MissilePlant:
     """The nominal missile trimmed at ``(alpha_trim_deg, mach, h_ft)`` (:func:`jdsmc.vehicles.missile.trim`).
 
     Args:
@@ -135,6 +174,7 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
         truth: ``nonlinear`` (RK4) or ``linear`` (the design model's ZOH).
         substeps: RK4 steps per sample.
         outside: what a run beyond the fits' range is (:data:`jdsmc.plants.base.OUTSIDE`).
+        design_model: the controller's model (:data:`DESIGN_MODELS`).
 
     Returns:
         A :class:`MissilePlant`.
@@ -147,6 +187,8 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
         raise ConfigError(f"plant.substeps = {substeps!r}: must be an integer in [1, 64] (RK4 steps per sample)")
     check_outside(outside)
+    if design_model not in DESIGN_MODELS:
+        raise ConfigError(f"plant.design_model = {design_model!r}: must be one of {', '.join(DESIGN_MODELS)}")
     if not isinstance(mach_dynamics, bool):
         raise ConfigError(f"plant.mach_dynamics = {mach_dynamics!r}: must be true or false")
     tr = ms.trim(alpha_trim_deg, mach, h_ft)
@@ -154,7 +196,7 @@ def missile(alpha_trim_deg: float = 0.0, mach: float = 3.0, h_ft: float = ms.H_F
     dtype = jnp.result_type(float)
     f = lambda a: jax.tree.map(lambda v: jnp.asarray(v, dtype), a)  # noqa: E731
     return MissilePlant(trim=f(tr), vehicle=f(ms.at_altitude(h_ft)), mach0=jnp.asarray(m0, dtype), mach_dynamics=mach_dynamics,
-                        truth=truth, substeps=substeps, outside=outside)
+                        truth=truth, substeps=substeps, outside=outside, design_model=design_model)
 
 
 @jax.tree_util.register_dataclass
