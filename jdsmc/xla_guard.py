@@ -11,7 +11,7 @@ two bugs shipped with it (still in 0.11.0):
 * segfaults or hangs inside the fused kernels (jax-ml/jax#39257), which is how our CI workers died.
 
 Both go away with the fusion off (``--xla_cpu_experimental_ynn_fusion_type=``, empty), at no cost
-we could measure for this package's programs (benchmarks/README.md). XLA reads ``XLA_FLAGS`` when
+we could measure for this package's programs (1.02x, benchmarks/README.md). XLA reads ``XLA_FLAGS`` when
 JAX first creates its CPU backend, so the flag is added to the environment before any array
 exists; a user's own setting of that flag wins. Where JAX was already running before ``import
 jdsmc`` the flag cannot take effect and a warning says how to set it by hand.
