@@ -66,3 +66,42 @@ def pytest_collection_modifyitems(session, config, items):
             if defs and defs[-1].scope in ("module", "session") and defs[-1].baseid:
                 item.add_marker(pytest.mark.xdist_group(item.path.stem))
                 break
+
+
+#: At most this many tests that lost their worker to a native crash are rerun (more is not a rare crash).
+CRASH_RERUNS = 3
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """A test whose xdist worker died in native code (a segfault inside XLA's compiler: seen about
+    once in two clean 2-core runs with jaxlib 0.10.2, in a different test each time, each passing
+    alone; docs/reliability.md) is rerun once, alone, in a fresh process. Only such crashes: an
+    assertion failure or an error anywhere fails the run as usual, and so does a crashed test that
+    fails again, or more than :data:`CRASH_RERUNS` crashes. The rerun and its outcome are printed."""
+    import subprocess
+    import sys
+
+    if hasattr(config, "workerinput") or exitstatus != 1:  # a worker, or nothing failed
+        return
+    failed = terminalreporter.stats.get("failed", [])
+    crashed = [r for r in failed if "crashed while running" in str(getattr(r, "longrepr", ""))]
+    if not crashed or len(crashed) != len(failed) or terminalreporter.stats.get("error") or len(crashed) > CRASH_RERUNS:
+        return
+    ids = [r.nodeid for r in crashed]
+    tw = terminalreporter
+    tw.write_sep("=", "native crashes: rerun alone in a fresh process")
+    for nid in ids:
+        tw.write_line(f"{nid}: its worker crashed in native code (above); rerunning it alone")
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-n", "0", "-p", "no:cacheprovider", *ids],
+                          cwd=str(config.rootpath), capture_output=True, text=True, timeout=1800)
+    outcome = [ln for ln in proc.stdout.splitlines() if " passed" in ln or " failed" in ln or " error" in ln]
+    tw.write_line(f"rerun: {outcome[-1] if outcome else f'exit status {proc.returncode}'}")
+    if proc.returncode == 0:
+        for r in crashed:  # counted as passed-on-rerun, not as failed, in the final line
+            failed.remove(r)
+            terminalreporter.stats.setdefault("passed on rerun after a native crash", []).append(r)
+        terminalreporter._session.exitstatus = 0
+        tw.write_line("every crashed test passed when rerun: the run passes (the crash is XLA's, not a test's; docs/reliability.md)")
+    else:
+        tw.write_line(proc.stdout[-4000:])
+        tw.write_line("a crashed test failed again when rerun: the run fails")
