@@ -17,6 +17,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # That did not end it: a fourth run lost a worker the same way (serializing an executable) with
 # per-worker directories. So in CI the persistent cache is off (JDSMC_XLA_CACHE empty: the CLI, the
 # subprocesses and this process compile in memory only), as a user gets with JDSMC_XLA_CACHE=.
+# Later runs lost a worker inside the compile itself with the cache off (and with XLA's ynn fusion
+# off, jdsmc/xla_guard.py): such a test is rerun once alone (pytest_terminal_summary, below).
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
     _XLA_CACHE = ""
