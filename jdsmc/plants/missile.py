@@ -20,6 +20,7 @@ from jdsmc.errors import ConfigError
 from jdsmc.plants import Factor, FlightCondition, FlightKnots, ModelKnots, Plant, register, rk4_held
 from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
+from jdsmc.tabulated import COMMANDED_ALPHA, MEASURED_ALPHA
 from jdsmc.vehicles import missile as ms
 
 __all__ = ["MissilePlant", "MissileTruth", "missile", "SUBSTEPS", "TRUTHS"]
@@ -32,7 +33,7 @@ TRUTHS = ("nonlinear", "linear")
 #: The controller's design model: ``fixed`` (the short period at the design point), or scheduled on
 #: the measured alpha (``alpha``) or the commanded alpha (``alpha_command``): the short period at
 #: trims every :data:`MODEL_KNOT_STEP_DEG` of alpha* (:meth:`MissilePlant.model_schedule`).
-DESIGN_MODELS = ("fixed", "alpha", "alpha_command")
+DESIGN_MODELS = ("fixed", MEASURED_ALPHA, COMMANDED_ALPHA)  # a scheduled one is named by the column its table reads
 #: alpha* between the knots of a design model scheduled on alpha, deg.
 MODEL_KNOT_STEP_DEG = 2.5
 #: Mach between the knots of a coasting missile's scheduled controller (:meth:`MissilePlant.flight`).
@@ -149,8 +150,7 @@ class MissilePlant(Plant):
             plants.append(p)
             values.append(a - a0)
             trims.append([a - a0, float(p.trim.q) - float(tr.q), float(p.trim.delta) - float(tr.delta)])
-        return ModelKnots(column="alpha" if self.design_model == "alpha" else "alpha_command", values=np.asarray(values),
-                          plants=tuple(plants), trims=np.asarray(trims))
+        return ModelKnots(column=self.design_model, values=np.asarray(values), plants=tuple(plants), trims=np.asarray(trims))
 
     def perturbed(self, factors):
         v = self.vehicle
