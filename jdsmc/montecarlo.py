@@ -33,10 +33,10 @@ from jdsmc.metrics import METRICS, rollout_sums, running_metrics, summarize, tra
 from jdsmc.plant import DiscretePlant
 from jdsmc.plants import Plant
 from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule
+from jdsmc.schedule import LOG_Q, GainSchedule
 from jdsmc.sharding import map_chunks, per_device, seed_mesh
 from jdsmc.simulate import Draw, LoopParams, Trajectory, loop_params, rollout, rollout_accumulate
-from jdsmc.tabulated import Flight, ModelTable, flight_coef, flight_of, model_coef, model_table_of
+from jdsmc.tabulated import Flight, ModelTable, alpha_coef, flight_coef, flight_of, model_coef, model_table_of
 
 __all__ = [
     "Experiment",
@@ -165,7 +165,8 @@ def seed_indices(seeds, what: str = "seeds") -> np.ndarray:
 def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
     """One seed's loop parameters: its true plant and actuator (sampled when ``exp.uncertain``).
     ``params`` a :class:`GainSchedule` on a flight (``exp.flight``): the schedule and its scheduled
-    model as a table read at the truth's flight condition in the run (:mod:`jdsmc.tabulated`)."""
+    model as a table read at the truth's flight condition in the run (:mod:`jdsmc.tabulated`); in
+    alpha, on a design model scheduled on alpha (``exp.models``): read with it at every step."""
     truth, act = exp.plant, exp.actuator
     if exp.uncertain:
         truth = sample_plant(jax.random.fold_in(key, PLANT), exp.plant, exp.uncertainty)
@@ -176,13 +177,18 @@ def seed_loop(exp: Experiment, law: Law, params, key: jax.Array) -> LoopParams:
 
 def loop_coef(exp: Experiment, law: Law, params):
     """The law's coefficients as a table where the controller reads them in the run
-    (:mod:`jdsmc.tabulated`): a :class:`GainSchedule` along the truth's flight, fixed gains on a
-    design model scheduled on what the controller measures (``exp.models``); ``None`` otherwise
+    (:mod:`jdsmc.tabulated`): a :class:`GainSchedule` in ``Q`` along the truth's flight, fixed
+    gains or a schedule over the same variable on a design model scheduled on what the controller
+    measures (``exp.models``), a schedule in alpha on the one design model; ``None`` otherwise
     (the law prepared on ``exp.model``)."""
     if isinstance(params, GainSchedule):
         if exp.models is not None:
-            raise ConfigError("a gain schedule with a design model scheduled on alpha ([plant] design_model) is not supported:"
-                              " tune fixed gains on it, or set design_model = \"fixed\"")
+            if params.variable != exp.models.column:
+                raise ConfigError(f"a gain schedule in {params.variable!r} on a design model scheduled on {exp.models.column!r}"
+                                  f" ([plant] design_model): give a schedule in {exp.models.column!r} (tuning.alpha_schedule), or fixed gains")
+            return model_coef(exp.models, law, params, exp.model.T)
+        if params.variable != LOG_Q:  # on the one design model, read at the alpha it is scheduled on
+            return alpha_coef(exp.model, law, params, exp.model.T)
         if exp.flight is None:
             raise ConfigError(f"a gain schedule runs along a flight, and this {type(exp.plant).__name__} has none (Plant.flight() is None:"
                               " its truth stays at its operating point; the missile flies with mach_dynamics = true at alpha_trim_deg = 0),"
@@ -444,7 +450,7 @@ def monte_carlo(
         ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary.
     """
     check_key(key, "monte_carlo", scenario)
-    law, params = law_and_params(scenario, law, params, "monte_carlo")
+    law, params = law_and_params(scenario, law, params, "monte_carlo", schedules=True)  # a schedule: loop_coef says where it runs
     n_seeds = scenario.montecarlo.seeds if n_seeds is None else n_seeds
     chunk = scenario.montecarlo.chunk if chunk is None else chunk
     check_monte_carlo(scenario, n_seeds, start=start, chunk=chunk)

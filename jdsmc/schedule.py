@@ -1,4 +1,5 @@
-r"""Gain schedules (docs/model.md §11): a law's parameters as a function of the dynamic pressure ``Q``.
+r"""Gain schedules (docs/model.md §11): a law's parameters as a function of the dynamic pressure ``Q``
+(or, on a design model scheduled on alpha, of alpha: ``variable``, below).
 
 A schedule holds, at ``K`` knots equally spaced in ``log Q`` across the envelope, the law's free
 parameters in its unconstrained space ``z`` (:meth:`jdsmc.laws.Law.from_unconstrained`, with the
@@ -20,6 +21,16 @@ The file form (``gains.json``'s ``schedule`` entry, :func:`schedule_json` / :fun
      "Q_knots_Pa": [2610.5, ...], "knots": [{"c1": ..., "c2": ..., ...}, ...]}
 
 the parameters at each knot in their own units; the interpolation is rebuilt from them.
+
+**Schedules in alpha.** A controller whose design model is itself scheduled on alpha (the
+missile's ``[plant] design_model = "alpha"`` or ``"alpha_command"``, :mod:`jdsmc.tabulated`) can carry
+its gains over the same variable: ``variable = "alpha"`` (the measured alpha) or ``"alpha_command"``
+(the command ``r``), knots in degrees of alpha from the design point's trim alpha* (the absolute
+alpha at alpha* = 0), interpolated in ``z`` piecewise linearly in alpha, clamped at the end knots.
+The run reads it where it reads the design model: the law is prepared at each of the model's knots
+with the schedule's parameters there, and that table is read at every step (so the schedule is
+resolved at the model's 2.5 deg spacing). File form: ``"variable": "alpha"``, ``"alpha_knots_deg"``
+in place of ``"Q_knots_Pa"``. Tuned by :func:`tuning.alpha_schedule.tune_alpha_schedule`.
 """
 
 from __future__ import annotations
@@ -34,21 +45,36 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
+from jdsmc.tabulated import COMMANDED_ALPHA, MEASURED_ALPHA
 
-__all__ = ["GainSchedule", "log_q_knots", "fixed_schedule", "schedule_params", "smoothness", "schedule_json", "schedule_from_json",
-           "checked"]
+__all__ = ["GainSchedule", "LOG_Q", "VARIABLES", "log_q_knots", "alpha_knots", "fixed_schedule", "schedule_params", "schedule_at",
+           "smoothness", "schedule_json", "schedule_from_json", "checked"]
+
+#: A schedule in the dynamic pressure: knots in ln Q (ln Pa).
+LOG_Q = "log_Q"
+#: What a schedule can be read at: ``Q`` (ln Q), the measured alpha, the commanded alpha (deg).
+VARIABLES = (LOG_Q, MEASURED_ALPHA, COMMANDED_ALPHA)
+#: Each variable's knots in the file form, and their unit.
+_KNOTS_KEY = {LOG_Q: "Q_knots_Pa", MEASURED_ALPHA: "alpha_knots_deg", COMMANDED_ALPHA: "alpha_knots_deg"}
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["log_q", "z"], meta_fields=["upper"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["log_q", "z"], meta_fields=["upper", "variable"])
 @dataclasses.dataclass(frozen=True)
 class GainSchedule:
-    """``z`` (K, n_free): the law's unconstrained parameters at the knots ``log_q`` (K,), ln(Pa);
+    """``z`` (K, n_free): the law's unconstrained parameters at the knots ``log_q`` (K,) of
+    ``variable``: ln(Pa) for :data:`LOG_Q` (the default), alpha in deg from the design point's
+    trim for ``"alpha"`` / ``"alpha_command"`` (module docstring; the field keeps its name);
     ``upper``: the bijection's upper bounds that replace the law's own, as ``((name, value), ...)``
     (the tuner's ``g < g_max``)."""
 
     log_q: jax.Array
     z: jax.Array
     upper: tuple = ()
+    variable: str = LOG_Q
+
+    def __post_init__(self):
+        if self.variable not in VARIABLES:
+            raise ConfigError(f"schedule variable = {self.variable!r}: one of {', '.join(VARIABLES)}")
 
     @property
     def knots(self) -> int:
@@ -66,11 +92,22 @@ def log_q_knots(q_min: float, q_max: float, knots: int) -> np.ndarray:
     return np.array([0.5 * (lo + hi)]) if knots == 1 else np.linspace(lo, hi, knots)
 
 
-def fixed_schedule(law: Law, params, log_q, T, upper: dict | None = None) -> GainSchedule:
-    """The schedule that gives ``params`` at every ``Q``: the same ``z`` at each knot."""
+def alpha_knots(lo: float, hi: float, knots: int) -> np.ndarray:
+    """``knots`` alpha knots (deg) equally spaced over ``[lo, hi]`` (one knot: the midpoint)."""
+    if isinstance(knots, bool) or not isinstance(knots, int) or knots < 1:
+        raise ConfigError(f"schedule knots = {knots!r}: give an integer >= 1 (1 = fixed gains)")
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+        raise ConfigError(f"schedule alpha range [{lo:g}, {hi:g}] deg: give finite min <= max")
+    return np.array([0.5 * (lo + hi)]) if knots == 1 else np.linspace(lo, hi, knots)
+
+
+def fixed_schedule(law: Law, params, log_q, T, upper: dict | None = None, variable: str = LOG_Q) -> GainSchedule:
+    """The schedule that gives ``params`` everywhere: the same ``z`` at each knot (``log_q``: the
+    knots of ``variable``)."""
     z = law.to_unconstrained(params, T, upper)
     log_q = jnp.asarray(log_q, z.dtype)
-    return GainSchedule(log_q=log_q, z=jnp.broadcast_to(z, (log_q.shape[0], z.shape[0])), upper=tuple(sorted((upper or {}).items())))
+    return GainSchedule(log_q=log_q, z=jnp.broadcast_to(z, (log_q.shape[0], z.shape[0])), upper=tuple(sorted((upper or {}).items())),
+                        variable=variable)
 
 
 def _interp(log_q: jax.Array, knots: jax.Array, z: jax.Array) -> jax.Array:
@@ -83,9 +120,17 @@ def _interp(log_q: jax.Array, knots: jax.Array, z: jax.Array) -> jax.Array:
     return (1 - w) * z[i] + w * z[i + 1]
 
 
+def schedule_at(law: Law, sched: GainSchedule, x, T):
+    """The law's parameters at ``x`` (a scalar in the schedule's own variable: ln Q, or alpha in deg)."""
+    return law.from_unconstrained(_interp(x, sched.log_q, sched.z), T, dict(sched.upper))
+
+
 def schedule_params(law: Law, sched: GainSchedule, Q, T):
     """The law's parameters at dynamic pressure ``Q`` (Pa, a scalar; vmap for many)."""
-    return law.from_unconstrained(_interp(jnp.log(Q), sched.log_q, sched.z), T, dict(sched.upper))
+    if sched.variable != LOG_Q:
+        raise ConfigError(f"a gain schedule in {sched.variable!r} is read where the design model is scheduled on it"
+                          " ([plant] design_model); over the envelope, along a flight or in an export give a schedule in the dynamic pressure")
+    return schedule_at(law, sched, jnp.log(Q), T)
 
 
 def smoothness(sched: GainSchedule) -> jax.Array:
@@ -101,13 +146,16 @@ def schedule_json(law: Law, sched: GainSchedule, T: float) -> dict:
     """The documented file form of ``sched`` (module docstring)."""
     z = np.asarray(sched.z, float)
     upper = dict(sched.upper)
+    x = np.asarray(sched.log_q, float)
+    q = sched.variable == LOG_Q
     return {
         "law": law.name,
-        "variable": "log_Q",
-        "interpolation": "piecewise linear in ln Q of the law's unconstrained parameters (jdsmc.schedule), clamped at the end knots",
+        "variable": sched.variable,
+        "interpolation": ("piecewise linear in ln Q" if q else f"piecewise linear in {sched.variable} (deg from the design point's alpha*)")
+        + " of the law's unconstrained parameters (jdsmc.schedule), clamped at the end knots",
         "upper": upper,
         "T": float(T),
-        "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(sched.log_q, float))],
+        _KNOTS_KEY[sched.variable]: [float(v) for v in (np.exp(x) if q else x)],
         "knots": [law.as_dict(law.from_unconstrained(jnp.asarray(row), T, upper)) for row in z],
     }
 
@@ -117,21 +165,28 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
     :class:`ConfigError` naming the field."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: must be a table with law, Q_knots_Pa and knots (jdsmc.schedule)")
-    missing = [k for k in ("law", "Q_knots_Pa", "knots") if k not in data]
+    variable = data.get("variable", LOG_Q)
+    if variable not in VARIABLES:
+        raise ConfigError(f"{where}.variable = {variable!r}: one of {', '.join(map(repr, VARIABLES))} (the dynamic pressure, the measured"
+                          " or the commanded alpha)")
+    kkey = _KNOTS_KEY[variable]
+    missing = [k for k in ("law", kkey, "knots") if k not in data]
     if missing:
         raise ConfigError(f"{where}: missing {', '.join(missing)} (the form of jdsmc.schedule)")
     if data["law"] != law.name:
         raise ConfigError(f"{where}: a schedule of law {data['law']!r}, not of {law.name!r}; tune {law.name} over the envelope, or run with --law {data['law']}")
     if "T" in data and not math.isclose(float(data["T"]), float(T), rel_tol=1e-9):
         raise ConfigError(f"{where}: made for T = {data['T']} s, the scenario has T = {T} s (the bijection of q depends on T); retune")
-    if data.get("variable", "log_Q") != "log_Q":
-        raise ConfigError(f"{where}.variable = {data['variable']!r}: schedules are in 'log_Q' (the dynamic pressure) only")
-    qk, rows = data["Q_knots_Pa"], data["knots"]
+    qk, rows = data[kkey], data["knots"]
     if not isinstance(qk, list) or not isinstance(rows, list) or len(qk) != len(rows) or not qk:
-        raise ConfigError(f"{where}: Q_knots_Pa and knots must be lists of the same length >= 1")
+        raise ConfigError(f"{where}: {kkey} and knots must be lists of the same length >= 1")
+    if any(isinstance(v, bool) or not isinstance(v, int | float) for v in qk):
+        raise ConfigError(f"{where}.{kkey} = {qk}: must be numbers")
     q = np.asarray(qk, float)
-    if not (np.all(np.isfinite(q)) and np.all(q > 0) and np.all(np.diff(q) > 0)):
+    if variable == LOG_Q and not (np.all(np.isfinite(q)) and np.all(q > 0) and np.all(np.diff(q) > 0)):
         raise ConfigError(f"{where}.Q_knots_Pa = {qk}: must be finite, > 0 Pa and increasing")
+    if variable != LOG_Q and not (np.all(np.isfinite(q)) and np.all(np.diff(q) > 0)):
+        raise ConfigError(f"{where}.alpha_knots_deg = {qk}: must be finite and increasing")
     upper = data.get("upper", {})
     if not isinstance(upper, dict) or any(k not in law.param_names or not isinstance(v, int | float) for k, v in upper.items()):
         raise ConfigError(f"{where}.upper = {upper!r}: must be a table of upper bounds of {law.name}'s parameters (e.g. {{\"g\": 1.0}})")
@@ -150,7 +205,8 @@ def schedule_from_json(data, law: Law, T: float, *, where: str = "schedule") -> 
             if why:
                 raise ConfigError(f"{where}.knots[{i}].{spec.name} = {v!r}: {why}")
         z.append(np.asarray(law.to_unconstrained(law.params(**{k: row[k] for k in law.free_names}), T, upper)))
-    return GainSchedule(log_q=jnp.asarray(np.log(q)), z=jnp.asarray(np.stack(z)), upper=tuple(sorted((k, float(v)) for k, v in upper.items())))
+    return GainSchedule(log_q=jnp.asarray(np.log(q) if variable == LOG_Q else q), z=jnp.asarray(np.stack(z)),
+                        upper=tuple(sorted((k, float(v)) for k, v in upper.items())), variable=variable)
 
 
 def checked(law: Law, params, model) -> tuple[Law, object]:

@@ -115,6 +115,12 @@ class TuningSpec:
     chance_width: float = positive(0.1, " (the sigmoid's width, relative to each bound: max(|bound|, 1) x this)")
     # a user's own cost terms (tuning.CostTerm values, set from Python: tuning.with_terms); not a TOML key
     terms: tuple = dataclasses.field(default=(), compare=False)
+    # gains scheduled on alpha (tuning/alpha_schedule.py): after the fixed tune, the fixed gains continued and a schedule of
+    # this many knots over schedule_alpha_deg, read at the measured alpha (or where a scheduled design model is read)
+    schedule_knots: int = _int(1, ">= 1 (the gains scheduled on alpha at this many knots after the fixed tune; 1: fixed gains only)")
+    schedule_alpha_deg: tuple = key((-20.0, 20.0), kind="floats", allowed="[min, max] deg from the design point's alpha*, min < max"
+                                    " (the alpha schedule's end knots)", ok=lambda v: len(v) == 2 and v[0] < v[1])
+    schedule_smoothness: float = nonneg(0.01, " (weight of the alpha schedule's mean squared knot-to-knot change of z)")
     validation_seeds: int = _int(64)
     validation_start: int = _int(
         500_000, "in [0, 2^32), its bank disjoint from the training and held-out ones (default: between them)", lambda v: 0 <= v < 2**32

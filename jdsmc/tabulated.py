@@ -31,7 +31,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-__all__ = ["CoefTable", "Flight", "ModelTable", "MEASURED_ALPHA", "COMMANDED_ALPHA", "flight_of", "flight_coef", "model_table_of", "model_coef",
+__all__ = ["CoefTable", "Flight", "ModelTable", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_TABLE_SUBDIVISIONS", "flight_of", "flight_coef", "model_table_of",
+           "model_coef", "alpha_coef",
            "read", "to_knot", "from_knot"]
 
 
@@ -176,7 +177,36 @@ def model_table_of(plant, T, dtype) -> ModelTable | None:
                       column=knots.column)
 
 
-def model_coef(table: ModelTable, law, params) -> CoefTable:
-    """The table of fixed gains ``params`` on a scheduled design model: the law prepared on each
-    knot's model (traceable in ``params``)."""
-    return CoefTable(x=table.x, coef=jax.vmap(lambda m: law.prepare(params, m))(table.models), column=table.column, trim=table.trim)
+#: A schedule in alpha on one design model is read from a table of the law prepared at its knots
+#: and this many equal steps between each two (5 knots over +-20 deg: every 2.5 deg, the spacing of
+#: the missile's scheduled design model).
+ALPHA_TABLE_SUBDIVISIONS = 4
+
+
+def alpha_coef(model, law, sched, T) -> CoefTable:
+    """The table of a gain schedule in alpha on one design model ``model``: the law prepared on it
+    with the schedule read at its knots and :data:`ALPHA_TABLE_SUBDIVISIONS` steps between each
+    two, read at the schedule's variable at every step (traceable in ``sched``, knots included)."""
+    from jdsmc.schedule import schedule_at
+
+    xk = sched.log_q
+    if xk.shape[0] == 1:
+        x = xk
+    else:
+        m = ALPHA_TABLE_SUBDIVISIONS
+        w = jnp.arange(m, dtype=xk.dtype) / m
+        x = jnp.concatenate([(xk[:-1, None] + (xk[1:] - xk[:-1])[:, None] * w[None, :]).reshape(-1), xk[-1:]])
+    return CoefTable(x=x, coef=jax.vmap(lambda v: law.prepare(schedule_at(law, sched, v, T), model))(x), column=sched.variable)
+
+
+def model_coef(table: ModelTable, law, params, T=None) -> CoefTable:
+    """The table of a law's parameters on a scheduled design model: at each knot the law prepared
+    on that knot's model, with fixed gains ``params``, or with a :class:`jdsmc.schedule.GainSchedule`
+    over the table's own variable read at the knot (``T``: its sampling time; traceable in
+    ``params``)."""
+    from jdsmc.schedule import GainSchedule, schedule_at
+
+    if not isinstance(params, GainSchedule):
+        return CoefTable(x=table.x, coef=jax.vmap(lambda m: law.prepare(params, m))(table.models), column=table.column, trim=table.trim)
+    coef = jax.vmap(lambda m, x: law.prepare(schedule_at(law, params, x, T), m))(table.models, table.x)
+    return CoefTable(x=table.x, coef=coef, column=table.column, trim=table.trim)

@@ -36,6 +36,8 @@ def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> d
     t["terms"] = [term_signature(x) for x in scn.tuning.terms]
     if not t["design_fraction"]:  # a key added later: a run without it matches the checkpoints written before it
         del t["design_fraction"]
+    for k in ("schedule_knots", "schedule_alpha_deg", "schedule_smoothness"):  # the alpha schedule's phases record their own
+        del t[k]
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,
             "key": np.asarray(jax.random.key_data(key)).reshape(-1).tolist()}
 

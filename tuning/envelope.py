@@ -139,7 +139,9 @@ class EnvelopeTuneResult(Result):
     training: Points
 
 
-def _describe(law: Law, T, log_q, upper):
+def describe_knots(law: Law, T, log_q, upper):
+    """Names for a schedule's flattened ``z`` in the tuner's history: the gains themselves at one
+    knot, ``<name>_k<i>`` at each of several."""
     K = len(log_q)
 
     def describe(z):
@@ -174,7 +176,7 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
 
     def phase(name, lq, smooth_w, Z0, restarts, spec):
         loss = envelope_loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
-        ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=_describe(scn.law, scn.T, lq, upper))
+        ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=describe_knots(scn.law, scn.T, lq, upper))
         meta = {**checkpoint_meta(key, scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))

@@ -17,7 +17,7 @@ from tuning.optimize import TuneResult, tune
 from tuning.report import candidate, heldout_report, reference_candidates
 from tuning.worst import worst_case
 
-__all__ = ["EnvelopeTuneRun", "tune_envelope_and_judge", "TuneRun", "tune_and_judge"]
+__all__ = ["EnvelopeTuneRun", "tune_envelope_and_judge", "AlphaTuneRun", "tune_alpha_and_judge", "TuneRun", "tune_and_judge"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,10 +91,13 @@ def tune_and_judge(
     Returns:
         A :class:`TuneRun`; for a scenario with an ``[envelope]`` table, the
         :class:`EnvelopeTuneRun` of :func:`tune_envelope_and_judge` (fixed gains and a schedule,
-        judged on held-out points; ``baselines`` and ``lag_margin`` do not apply there).
+        judged on held-out points; ``baselines`` and ``lag_margin`` do not apply there); with
+        ``[tuning] schedule_knots > 1``, the :class:`AlphaTuneRun` of :func:`tune_alpha_and_judge`.
     """
     if scn.envelope is not None:
         return tune_envelope_and_judge(key, scn, steps=steps, out=out, resume=resume, progress=progress)
+    if scn.tuning.schedule_knots > 1:
+        return tune_alpha_and_judge(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     t0 = time.perf_counter()
     res = tune(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     tune_s = time.perf_counter() - t0
@@ -188,3 +191,63 @@ def tune_envelope_and_judge(key, scn: Scenario, *, steps: int | None = None, out
         raise TuneInterrupted(f"interrupted while judging on the held-out points ({err or 'Ctrl-C'}); the tune's phases are"
                               " done and checkpointed") from None
     return EnvelopeTuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0)
+
+
+@dataclasses.dataclass(frozen=True)
+class AlphaTuneRun:
+    """A tune of gains scheduled on alpha (:func:`tuning.alpha_schedule.tune_alpha_schedule`) and
+    its judging (:func:`tuning.alpha_schedule.alpha_schedule_report`): ``candidates`` ``paper``,
+    ``fixed`` (the fixed gains continued) and ``schedule``."""
+
+    scenario: Scenario
+    result: object
+    candidates: dict
+    report: object
+    tune_s: float
+    wall_s: float
+
+    def history(self) -> list[dict]:
+        """One row per step of every phase (``phase``: fixed, fixed_continued, schedule)."""
+        res = self.result
+        return [{"phase": name, **h} for name, hs in (("fixed", res.tuned.history), ("fixed_continued", res.continued_history),
+                                                      ("schedule", res.schedule_history)) for h in hs]
+
+    def gains_json(self) -> dict:
+        """``gains.json``: ``tuned`` holds the fixed gains (continued), ``schedule`` the schedule in
+        alpha (:func:`jdsmc.schedule.schedule_json`), ``alpha_schedule`` how it was made."""
+        from jdsmc.schedule import schedule_json
+
+        scn, res, law = self.scenario, self.result, self.scenario.law
+        return {
+            **gains_header(scn, law, res.fixed), "schedule": schedule_json(law, res.schedule, scn.T), "paper": law.as_dict(scn.params),
+            "alpha_schedule": {"variable": res.schedule.variable, "knots": res.schedule.knots, "smoothness": scn.tuning.schedule_smoothness,
+                               "phase1_gains": law.as_dict(res.tuned.params)},
+            "restarts": res.tuned.restarts, "evaluations": res.evaluations, "tune_wall_s": self.tune_s, "compile_s": res.tuned.compile_s,
+            "wall_s": self.wall_s, "report": self.report,
+        }
+
+
+def tune_alpha_and_judge(key, scn: Scenario, *, steps: int | None = None, out: str | Path | None = None, resume: bool = False,
+                         progress: Callable | None = None) -> AlphaTuneRun:
+    """Tune fixed gains, the fixed gains continued and a schedule in the design model's alpha
+    (``[tuning] schedule_knots`` knots; checkpointing each phase into ``out``), then judge them and
+    the paper's gains on the held-out seeds with ``sign``: what ``jdsmc tune`` runs for such a
+    scenario. ``progress(step, steps, record)`` after each step, ``record["phase"]`` naming it.
+
+    Raises:
+        TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging.
+    """
+    import tuning.alpha_schedule as ta
+    from tuning.optimize import TuneInterrupted
+
+    t0 = time.perf_counter()
+    each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
+    res = ta.tune_alpha_schedule(key, scn, steps=steps, out=out, resume=resume, progress=each)
+    tune_s = time.perf_counter() - t0
+    cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
+    try:
+        report = ta.alpha_schedule_report(key, scn, cands)
+    except KeyboardInterrupt as err:
+        raise TuneInterrupted(f"interrupted while judging on the held-out seeds ({err or 'Ctrl-C'}); the tune's phases are"
+                              " done and checkpointed") from None
+    return AlphaTuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0)

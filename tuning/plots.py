@@ -10,7 +10,7 @@ from jdsmc.plots import response_figure
 from jdsmc.scenario import Scenario
 from tuning.report import candidate
 
-__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure"]
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure", "alpha_schedule_figure"]
 
 
 def cost_figure(history: list[dict]):
@@ -182,4 +182,30 @@ def readiness_figure(rep):
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
+    return fig
+
+
+def alpha_schedule_figure(scn: Scenario, sched, fixed):
+    """A schedule in alpha (:mod:`tuning.alpha_schedule`): each free parameter along alpha (its
+    interpolation in the unconstrained parameters), the schedule's own knots marked, and the fixed
+    gains as a dashed line."""
+    from jdsmc.schedule import schedule_at
+
+    law = scn.law
+    a0 = float(getattr(getattr(scn.plant, "trim", None), "alpha", 0.0))
+    xk = np.asarray(sched.log_q, float)
+    x = np.linspace(xk[0], xk[-1], 161)
+    read = [law.as_dict(schedule_at(law, sched, v, scn.T)) for v in x]
+    at_knots = [law.as_dict(schedule_at(law, sched, v, scn.T)) for v in np.asarray(sched.log_q)]
+    names = law.free_names
+    fig, axes = plt.subplots(1, len(names), figsize=(2.6 * len(names), 2.8), constrained_layout=True, squeeze=False)
+    for ax, n in zip(axes[0], names, strict=True):
+        ax.plot(x + a0, [r[n] for r in read], "-", color="C0", label="schedule")
+        ax.plot(np.asarray(sched.log_q) + a0, [r[n] for r in at_knots], "o", color="C0", ms=4)
+        ax.axhline(float(getattr(fixed, n)), color="C1", ls="--", lw=1, label="fixed")
+        ax.set_xlabel(f"{sched.variable} [deg]")
+        ax.set_title(n, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"{scn.name}: {law.name}'s gains scheduled on {sched.variable} ({sched.knots} knots)", fontsize=9)
     return fig

@@ -28,7 +28,7 @@ from jdsmc.scenario import Scenario
 from tuning import simulated_margins
 from tuning.objective import aggregate_np, evaluate_cost
 
-__all__ = ["HeldoutReport", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
+__all__ = ["HeldoutReport", "judge_cell", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
            "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
 
 
@@ -199,7 +199,7 @@ def heldout_report(
             for sw_name, (sw, width) in switchings.items():
                 if cells_wanted is not None and f"{bank}/{sw_name}" not in cells_wanted:
                     continue
-                cells[f"{bank}/{sw_name}"] = _cell(key, scn, law.replace(switching=sw, width=width), params, seeds,
+                cells[f"{bank}/{sw_name}"] = judge_cell(key, scn, law.replace(switching=sw, width=width), params, seeds,
                                                    heldout=bank == "heldout", wide_lag=sw_name == "sign")
         lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin else None
         report["candidates"][name] = CandidateReport(law=law.name, gains=law.as_dict(params), robustness_condition=rc, cells=cells,
@@ -207,7 +207,7 @@ def heldout_report(
     return HeldoutReport(**report)
 
 
-def _cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldout: bool, wide_lag: bool) -> Cell:
+def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldout: bool, wide_lag: bool) -> Cell:
     """One :class:`Cell`: the tuning cost on ``seeds``; on the held-out bank also the metrics, and
     (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x."""
     cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law)

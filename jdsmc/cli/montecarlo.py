@@ -22,14 +22,27 @@ def add_parser(sub) -> None:
     m.set_defaults(run=run)
 
 
+def _alpha_schedule(args, scn):
+    """``--from``'s gain schedule when it is in alpha (flown whole, read at every step), else
+    ``None`` (a schedule in Q is read at the scenario's Q as every command reads it)."""
+    from jdsmc.cli.overrides import schedule_from_args
+    from jdsmc.schedule import LOG_Q
+
+    sched = schedule_from_args(args, scn)
+    return None if sched is None or sched.variable == LOG_Q else sched
+
+
 def run(args) -> int:
     import numpy as np
 
     from jdsmc.io import output_dir, write_csv, write_json
     from jdsmc.montecarlo import check_monte_carlo, monte_carlo
     from jdsmc.plots import histogram_figure, save
+    from jdsmc.schedule import schedule_json
 
     scn = scenario_from_args(args)
+    sched = _alpha_schedule(args, scn)
+    flown = params_text(scn) if sched is None else f"gain schedule in {sched.variable} ({sched.knots} knots, from {args.from_file})"
     n = args.seeds or scn.montecarlo.seeds
     chunk = args.chunk or scn.montecarlo.chunk
     check_monte_carlo(scn, n, chunk=chunk)
@@ -38,7 +51,7 @@ def run(args) -> int:
         return dry_run(scn, out, f"montecarlo over seeds 0 .. {n - 1} in chunks of {chunk}")
     t0 = time.perf_counter()
     with saving_partial(out, "montecarlo", args.argv):
-        res = monte_carlo(scn.key(), scn, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
+        res = monte_carlo(scn.key(), scn, sched, n_seeds=n, chunk=chunk, progress=progress_bar("montecarlo"))
     wall = time.perf_counter() - t0
     with output_dir(out, "montecarlo", args.argv):
         seeds = np.repeat(res.seeds, len(res.commands))
@@ -49,14 +62,15 @@ def run(args) -> int:
         write_csv(out / "per_seed.csv", cols)
         write_json(
             out / "summary.json",
-            {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seeds": n, "wall_s": wall, "summary": res.summary},
+            {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seeds": n, "wall_s": wall, "summary": res.summary,
+             **({} if sched is None else {"schedule": schedule_json(scn.law, sched, scn.T)})},
         )
         names = ["iae", "rms_e_steady", "tv_u_per_s", "max_u"]
         save(
-            histogram_figure(res.per_seed, names, labels=res.commands, diverged=res.diverged, title=f"{scn.name}: {n} seeds, {params_text(scn)}"),
+            histogram_figure(res.per_seed, names, labels=res.commands, diverged=res.diverged, title=f"{scn.name}: {n} seeds, {flown}"),
             out / "histogram.png",
         )
-    print(f"scenario {scn.name}: {n} seeds x {len(res.commands)} commands in {wall:.1f} s; law {scn.law.name} {params_text(scn)}")
+    print(f"scenario {scn.name}: {n} seeds x {len(res.commands)} commands in {wall:.1f} s; law {scn.law.name} {flown}")
     for lab in res.commands:
         s = res.summary[lab]
         line = f"  {lab:5s} diverged {s['n_diverged']}/{s['n']}" + (f"  outside {s['n_outside']}/{s['n']}" if s.get("n_outside") else "")

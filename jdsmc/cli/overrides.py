@@ -101,13 +101,24 @@ def scenario_from_args(args):
             raise ConfigError("--from and --params both give the parameters; give one")
         law, params, sched = params_from_file(args.from_file, dataclasses.replace(scn, law=law), law_given=bool(getattr(args, "law", None)))
         if sched is not None:
-            from jdsmc.schedule import schedule_params
-
-            params = law.params(**law.as_dict(schedule_params(law, sched, scn.plant.Q, scn.T)))  # read at the scenario's own Q
+            params = _read_at_design_point(args, scn, law, sched)
     else:
         params = parse_params(getattr(args, "params", None), law, base)
     law.check(params, scn.model())
     return dataclasses.replace(scn, law=law, params=params)
+
+
+def _read_at_design_point(args, scn, law, sched):
+    """A schedule of ``--from`` read where the scenario flies: a schedule in ``Q`` at its own ``Q``;
+    one in alpha at the design point's alpha* (said, and where the whole schedule flies)."""
+    from jdsmc.schedule import LOG_Q, schedule_at, schedule_params
+
+    if sched.variable == LOG_Q:
+        return law.params(**law.as_dict(schedule_params(law, sched, scn.plant.Q, scn.T)))  # read at the scenario's own Q
+    if getattr(args, "command", None) != "montecarlo":
+        print(f"note: --from {args.from_file}: its gain schedule in {sched.variable} is read at the design point's alpha* here; jdsmc montecarlo"
+              " flies the whole schedule")
+    return law.params(**law.as_dict(schedule_at(law, sched, 0.0, scn.T)))
 
 
 def params_from_file(path, scn, *, law_given: bool = False):

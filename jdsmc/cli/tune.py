@@ -23,6 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--init", help="initial parameters: c1=..,c2=.. (subset, over the scenario's), paper or traditional")
     p.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     p.add_argument("--no-margin", action="store_true", help="skip the lag margin of each candidate (tuning/simulated_margins.py)")
+    p.add_argument("--schedule-knots", type=positive_int("schedule-knots", 65),
+                   help="after the fixed tune, also the gains scheduled on the measured alpha (or where a scheduled design model is"
+                        " read) at this many knots (default: [tuning] schedule_knots, 1 = fixed gains only)")
     p.add_argument("--no-maps", action="store_true", help="envelope scenarios: skip the maps of the paper's gains and the schedule")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.partial.npz (an interrupted run), else OUT/checkpoint.npz")
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
@@ -111,6 +114,8 @@ def run(args) -> int:
         t = dataclasses.replace(t, train_seeds=args.seeds)
     if args.restarts:
         t = dataclasses.replace(t, restarts=args.restarts)
+    if args.schedule_knots:
+        t = dataclasses.replace(t, schedule_knots=args.schedule_knots)
     check_banks(t)
     scn = scn.replace(tuning=t)
     from jdsmc.cli.overrides import parse_params
@@ -121,6 +126,10 @@ def run(args) -> int:
     check_tune(scn, args.steps or t.steps, t.train_seeds, init)
     scn = scn.replace(params=init)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6 + 500 * (args.steps or t.steps), what="tune")
+    if t.schedule_knots > 1:
+        from tuning.alpha_schedule import check_alpha_schedule
+
+        check_alpha_schedule(scn)
     if scn.envelope is not None:  # tune over the flight envelope: fixed gains and a gain schedule
         from jdsmc.envelope import heldout_points, training_points
 
@@ -133,6 +142,18 @@ def run(args) -> int:
             return dry_run(scn, out, f"envelope tune: {args.steps or t.steps} steps x ({t.restarts} fixed restarts + 1 schedule) on {P} points x"
                                      f" {t.train_seeds} training seeds, held out {H} points x {t.heldout_seeds} seeds")
         from jdsmc.cli.tune_envelope import run_tune
+
+        args.out_path = out
+        return run_tune(args, scn)
+    if t.schedule_knots > 1:  # gains scheduled on alpha
+        from tuning.alpha_schedule import schedule_variable
+
+        variable = schedule_variable(scn)
+        if args.dry_run:
+            return dry_run(scn, out, f"alpha-schedule tune: {args.steps or t.steps} steps x ({t.restarts} fixed restarts, then the fixed gains"
+                                     f" continued and a {t.schedule_knots}-knot schedule in {variable}) on {t.train_seeds} training seeds,"
+                                     f" {t.heldout_seeds} held out")
+        from jdsmc.cli.tune_alpha import run_tune
 
         args.out_path = out
         return run_tune(args, scn)
