@@ -10,13 +10,15 @@ then from its gains, with the same budget each, the fixed gains continued and a 
 The paper's gains, the continued fixed gains and the schedule are judged with ``sign`` on the
 missile's 256 held-out seeds, Mach held (3 s), and along the coast from Mach 4 (``missile-flight``
 with the same controller: its tables stay at Mach 3), with the margins of the loop frozen at each
-knot's trim. Writes ``alpha_schedule.json`` and ``alpha_schedule.md`` into ``--out``.
+knot's trim. Writes ``alpha_schedule.json``, ``alpha_schedule.md`` and each schedule's figure
+(``alpha_schedule_<model>.png``) into ``--out``; ``--figures-only`` redraws the figures from the JSON.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
 from pathlib import Path
 
@@ -55,20 +57,40 @@ def markdown(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+SCENARIOS = (("missile", "fixed"), ("missile-alpha", "alpha"))
+
+
+def figures(res: dict, out: Path) -> None:
+    """Each schedule's gains along alpha against its fixed gains (tuning.plots.alpha_schedule_figure)."""
+    from jdsmc.plots import save
+    from jdsmc.schedule import schedule_from_json
+    from tuning.plots import alpha_schedule_figure
+
+    for name, model in SCENARIOS:
+        scn = load_scenario(name)
+        rows = res["rows"]
+        sched = schedule_from_json(rows[f"{model}/schedule"]["gains"], scn.law, scn.T)
+        save(alpha_schedule_figure(scn, sched, scn.law.params(**rows[f"{model}/fixed"]["gains"])), out / f"alpha_schedule_{model}.png")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--knots", type=int, default=5)
     ap.add_argument("--steps", type=int)
     ap.add_argument("--out", default="docs/missile")
+    ap.add_argument("--figures-only", action="store_true")
     a = ap.parse_args()
     t0 = time.perf_counter()
     out = Path(a.out)
+    if a.figures_only:
+        figures(json.loads((out / "alpha_schedule.json").read_text()), out)
+        return
     fixed = load_scenario("missile")
     coast = load_scenario("missile-flight")
     coast = coast.replace(tuning=dataclasses.replace(coast.tuning, heldout_start=fixed.tuning.heldout_start,
                                                      heldout_seeds=fixed.tuning.heldout_seeds))
     rows = {}
-    for name, model in (("missile", "fixed"), ("missile-alpha", "alpha")):
+    for name, model in SCENARIOS:
         scn = load_scenario(name)
         scn = scn.replace(tuning=dataclasses.replace(scn.tuning, schedule_knots=a.knots))
         key = scn.key(scn.tuning.seed)
@@ -83,6 +105,7 @@ def main() -> None:
     write_json(out / "alpha_schedule.json", res)
     md = markdown(res)
     (out / "alpha_schedule.md").write_text(md)
+    figures(res, out)
     print(md)
 
 

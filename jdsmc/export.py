@@ -402,6 +402,9 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     if scn.plant.model_schedule() is not None:
         raise ConfigError(f"export: plant.design_model = {scn.plant.design_model!r}: a design model scheduled on alpha has no C form yet"
                           " (the controller would carry its table of trims and models); export a design made with design_model = \"fixed\"")
+    if schedule is not None and schedule.variable != "log_Q":
+        raise ConfigError(f"export: a gain schedule in {schedule.variable!r} has no C form yet (the exported scheduled step reads the dynamic"
+                          " pressure); export its fixed gains (--fixed), or a schedule in Q from an envelope tune")
     law.check(params, scn.model())
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule)

@@ -201,3 +201,12 @@ def test_cli_tunes_a_schedule_in_alpha_and_montecarlo_flies_it(tmp_path, capsys)
     sign = jdsmc.load_scenario(path)
     want = jdsmc.monte_carlo(sign.key(), sign, sched, 3)
     assert s["summary"]["step5"]["metrics"]["iae"]["mean"] == pytest.approx(want.summary["step5"]["metrics"]["iae"]["mean"], rel=1e-12)
+
+
+def test_a_schedule_in_alpha_is_not_exported_to_c(tmp_path):
+    from jdsmc.export import export_c
+
+    scn = jdsmc.load_scenario("missile")
+    with pytest.raises(ConfigError, match="export: a gain schedule in 'alpha' has no C form yet"):
+        export_c(scn, scn.law, scn.params, tmp_path / "c", schedule=_sched(scn, np.tile(_z(scn), (5, 1))))
+    assert not (tmp_path / "c").exists()

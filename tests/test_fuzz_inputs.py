@@ -73,7 +73,8 @@ def test_commands_and_labels_are_sampled_or_refused_and_write_inside_out(kind, l
 schedules = st.fixed_dictionaries(
     {"law": st.sampled_from(["improved", "pid", 3]), "Q_knots_Pa": st.one_of(st.lists(numbers, max_size=3), junk),
      "knots": st.one_of(st.lists(st.dictionaries(st.sampled_from(["c1", "c2", "q", "eps", "g", "Kp"]), numbers, max_size=5), max_size=3), junk)},
-    optional={"variable": st.sampled_from(["log_Q", "h_km", 5]), "T": numbers, "upper": junk},
+    optional={"variable": st.sampled_from(["log_Q", "h_km", 5, "alpha", "alpha_command"]), "alpha_knots_deg": st.one_of(st.lists(numbers, max_size=3), junk),
+              "T": numbers, "upper": junk},
 )
 # the paper's table with some of its entries dropped, changed or added: about half of them valid
 edited_paper = st.builds(lambda drop, change, add: {k: change.get(k, v) for k, v in PAPER.items() if k not in drop} | add,

@@ -389,7 +389,11 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
                 gc.collect()
             finally:
                 gc.callbacks.remove(cb)
-            time.sleep(2.0)  # the interrupt arrives within 0.05 s
+            # the interrupt arrives 0.05 s later, from a timer thread: wait for it in short sleeps (a
+            # loaded machine can start that thread late; one long sleep would end before it fired)
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
     finally:
         sys.unraisablehook = old
     assert "Traceback" not in capsys.readouterr().err

@@ -203,6 +203,11 @@ def alpha_schedule_figure(scn: Scenario, sched, fixed):
         ax.plot(x + a0, [r[n] for r in read], "-", color="C0", label="schedule")
         ax.plot(np.asarray(sched.log_q) + a0, [r[n] for r in at_knots], "o", color="C0", ms=4)
         ax.axhline(float(getattr(fixed, n)), color="C1", ls="--", lw=1, label="fixed")
+        vals = [r[n] for r in read] + [float(getattr(fixed, n))]
+        lo, hi = min(vals), max(vals)
+        if hi - lo <= 1e-3 * max(abs(hi), 1e-12):  # flat (a gain at its bound): a +-5 % window, no offset label
+            ax.set_ylim(lo - 0.05 * abs(lo) - 1e-12, hi + 0.05 * abs(hi) + 1e-12)
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.set_xlabel(f"{sched.variable} [deg]")
         ax.set_title(n, fontsize=9)
         ax.grid(alpha=0.3)

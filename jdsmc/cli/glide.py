@@ -66,7 +66,9 @@ def run(args) -> int:
         traj = {name: glide_trajectories(scn.key(), scn.replace(law=law), p, 0, law=law.replace(switching="sign"))[0] for name, (law, p) in cands.items()}
         for c, lab in enumerate(scn.command_labels):
             save(glide_figure(traj, path, c, lab), out / f"glide_{lab}.png")
-    what = "flight (the truth's own; a schedule read at its measured Mach)" if flies(scn) else "glide"
+    where = {"log_Q": "its measured Mach", "alpha": "its measured alpha", "alpha_command": "the commanded alpha"}
+    read_at = next((where[p.variable] for _, p in cands.values() if isinstance(p, GainSchedule)), where["log_Q"])
+    what = f"flight (the truth's own; a schedule read at {read_at})" if flies(scn) else "glide"
     print(f"{what} on {scn.name}: h {path.h[0]:g} -> {path.h[-1]:g} km, M {path.M[0]:g} -> {path.M[-1]:g}, Q {path.Q.min() / 1e3:.2f}-"
           f"{path.Q.max() / 1e3:.1f} kPa over {scn.horizon:g} s; {args.seeds} seeds, sign switching, {wall:.1f} s")
     labels = scn.command_labels
