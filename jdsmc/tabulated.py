@@ -31,12 +31,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-__all__ = ["CoefTable", "Flight", "ModelTable", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_TABLE_SUBDIVISIONS", "flight_of", "flight_coef", "model_table_of",
+__all__ = ["CoefTable", "Flight", "ModelTable", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "ALPHA_TABLE_SUBDIVISIONS", "flight_of", "flight_coef", "model_table_of",
            "model_coef", "alpha_coef",
            "read", "to_knot", "from_knot"]
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "coef", "trim"], meta_fields=["column"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "coef", "trim", "x2"], meta_fields=["column", "column2"])
 @dataclasses.dataclass(frozen=True)
 class CoefTable:
     """``coef``: a law's coefficients with a leading axis K, at the ascending knots ``x`` (K,) of
@@ -44,41 +44,60 @@ class CoefTable:
     (the controller's measured alpha) or :data:`COMMANDED_ALPHA` (the command ``r``). ``trim``
     (K, 3) or ``None``: where each knot's model was linearised, as its trim's offsets (alpha deg,
     q deg/s, fin deg) from the loop's own trim; the law then runs in deviations from the trim read
-    at the knot (:func:`to_knot`, :func:`from_knot`)."""
+    at the knot (:func:`to_knot`, :func:`from_knot`). A table over two variables also has the
+    knots ``x2`` (K2,) of ``column2``: ``coef`` and ``trim`` then have leading axes (K, K2), read
+    bilinearly."""
 
     x: jax.Array
     coef: Any
     column: str
     trim: Any = None
+    x2: Any = None
+    column2: str | None = None
 
-    def at(self, v):
-        """The coefficients at ``v`` (a scalar): piecewise linear in ``v``, clamped at the end knots."""
-        return _interp(self.x, self.coef, v)
+    def at(self, v, v2=None):
+        """The coefficients at ``v`` (and ``v2``): piecewise (bi)linear, clamped at the end knots."""
+        return _interp(self.x, self.coef, v) if self.x2 is None else _interp2(self.x, self.x2, self.coef, v, v2)
 
-    def trim_at(self, v):
-        """The trim offsets (3,) at ``v``, interpolated as :meth:`at`; ``None`` without trims."""
-        return None if self.trim is None else _interp(self.x, self.trim, v)
+    def trim_at(self, v, v2=None):
+        """The trim offsets (3,) at ``v`` (and ``v2``), interpolated as :meth:`at`; ``None`` without trims."""
+        if self.trim is None:
+            return None
+        return _interp(self.x, self.trim, v) if self.x2 is None else _interp2(self.x, self.x2, self.trim, v, v2)
 
 
 #: The column of a table read at the controller's measured alpha (deviation from the loop's trim).
 MEASURED_ALPHA = "alpha"
 #: The column of a table read at the commanded alpha ``r``.
 COMMANDED_ALPHA = "alpha_command"
+#: A design model over the measured alpha and the truth's Mach (the missile's ``design_model``).
+ALPHA_MACH = "alpha_mach"
 
 
 def _interp(knots, values, v):
-    x = jnp.clip(v, knots[0], knots[-1])
-    i = jnp.clip(jnp.searchsorted(knots, x, side="right") - 1, 0, knots.shape[0] - 2)
-    w = (x - knots[i]) / (knots[i + 1] - knots[i])
+    i, w = _cell(knots, v)
     return jax.tree.map(lambda c: c[i] + w * (c[i + 1] - c[i]), values)
 
 
-def _value(coef: CoefTable, truth, z, measured, R):
-    if coef.column == MEASURED_ALPHA:
+def _cell(knots, v):
+    """The interval ``i`` of ``knots`` that holds ``v`` (clamped) and the weight of its upper end."""
+    x = jnp.clip(v, knots[0], knots[-1])
+    i = jnp.clip(jnp.searchsorted(knots, x, side="right") - 1, 0, knots.shape[0] - 2)
+    return i, (x - knots[i]) / (knots[i + 1] - knots[i])
+
+
+def _interp2(k1, k2, values, v1, v2):
+    i, a = _cell(k1, v1)
+    j, b = _cell(k2, v2)
+    return jax.tree.map(lambda c: (1 - a) * ((1 - b) * c[i, j] + b * c[i, j + 1]) + a * ((1 - b) * c[i + 1, j] + b * c[i + 1, j + 1]), values)
+
+
+def _value(column: str, truth, z, measured, R):
+    if column == MEASURED_ALPHA:
         return measured[0]
-    if coef.column == COMMANDED_ALPHA:
+    if column == COMMANDED_ALPHA:
         return R[0]
-    return truth.observe(z)[coef.column]
+    return truth.observe(z)[column]
 
 
 def read(coef, truth, z, measured=None, R=None):
@@ -87,8 +106,9 @@ def read(coef, truth, z, measured=None, R=None):
     None)`` for coefficients, a :class:`CoefTable` read at its column's value."""
     if not isinstance(coef, CoefTable):
         return coef, None
-    v = _value(coef, truth, z, measured, R)
-    return coef.at(v), coef.trim_at(v)
+    v = _value(coef.column, truth, z, measured, R)
+    v2 = None if coef.column2 is None else _value(coef.column2, truth, z, measured, R)
+    return coef.at(v, v2), coef.trim_at(v, v2)
 
 
 def to_knot(trim, measured, R, R_prev, ua_prev):
@@ -149,17 +169,21 @@ def flight_coef(flight: Flight, law, sched, T) -> CoefTable:
     return CoefTable(x=flight.x, coef=jax.vmap(one)(flight.plants, flight.Q), column=flight.column)
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "models", "trim"], meta_fields=["column"])
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["x", "models", "trim", "x2"], meta_fields=["column", "column2"])
 @dataclasses.dataclass(frozen=True)
 class ModelTable:
     """A design model scheduled on a variable the controller measures (:meth:`jdsmc.plants.Plant.model_schedule`):
     at the knots ``x`` (K,) of ``column``, the discrete design models ``models`` (a
-    :class:`jdsmc.plant.DiscretePlant` stacked along K) and their trims' offsets ``trim`` (K, 3)."""
+    :class:`jdsmc.plant.DiscretePlant` stacked along K) and their trims' offsets ``trim`` (K, 3);
+    over two variables also the knots ``x2`` (K2,) of ``column2``, the models and trims stacked
+    along (K, K2)."""
 
     x: jax.Array
     models: Any
     trim: jax.Array
     column: str
+    x2: Any = None
+    column2: str | None = None
 
 
 def model_table_of(plant, T, dtype) -> ModelTable | None:
@@ -171,10 +195,16 @@ def model_table_of(plant, T, dtype) -> ModelTable | None:
     knots = plant.model_schedule()
     if knots is None:
         return None
-    models = [discretize(p, T) for p in knots.plants]
     f = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    return ModelTable(x=f(knots.values), models=jax.tree.map(lambda *a: f(jnp.stack(a)), *models), trim=f(knots.trims),
-                      column=knots.column)
+    if knots.column2 is None:
+        models = [discretize(p, T) for p in knots.plants]
+        return ModelTable(x=f(knots.values), models=jax.tree.map(lambda *a: f(jnp.stack(a)), *models), trim=f(knots.trims),
+                          column=knots.column)
+    K, K2 = len(knots.values), len(knots.values2)  # a grid of K x K2 plants, row-major: one batched discretisation
+    stacked = jax.tree.map(lambda *a: jnp.stack(a), *knots.plants)
+    models = jax.vmap(lambda p: discretize(p, T))(stacked)
+    return ModelTable(x=f(knots.values), models=jax.tree.map(lambda a: f(a.reshape(K, K2, *a.shape[1:])), models),
+                      trim=f(jnp.asarray(knots.trims).reshape(K, K2, 3)), column=knots.column, x2=f(knots.values2), column2=knots.column2)
 
 
 #: A schedule in alpha on one design model is read from a table of the law prepared at its knots
@@ -206,7 +236,12 @@ def model_coef(table: ModelTable, law, params, T=None) -> CoefTable:
     ``params``)."""
     from jdsmc.schedule import GainSchedule, schedule_at
 
-    if not isinstance(params, GainSchedule):
-        return CoefTable(x=table.x, coef=jax.vmap(lambda m: law.prepare(params, m))(table.models), column=table.column, trim=table.trim)
-    coef = jax.vmap(lambda m, x: law.prepare(schedule_at(law, params, x, T), m))(table.models, table.x)
-    return CoefTable(x=table.x, coef=coef, column=table.column, trim=table.trim)
+    if isinstance(params, GainSchedule):
+        one = lambda m, x: law.prepare(schedule_at(law, params, x, T), m)  # noqa: E731
+    else:
+        one = lambda m, x: law.prepare(params, m)  # noqa: E731
+    if table.x2 is None:
+        coef = jax.vmap(one)(table.models, table.x)
+    else:  # the schedule read at the first variable's knot, along every knot of the second
+        coef = jax.vmap(lambda row, x: jax.vmap(lambda m: one(m, x))(row))(table.models, table.x)
+    return CoefTable(x=table.x, coef=coef, column=table.column, trim=table.trim, x2=table.x2, column2=table.column2)

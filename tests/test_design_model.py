@@ -138,3 +138,45 @@ def test_what_a_scheduled_model_refuses(tmp_path, capsys):
     assert main(["simulate", "--scenario", str(path), "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "design_model" in err[0] and "alpha_command" in err[0], err
+
+
+def test_the_alpha_mach_table_is_the_trim_grid_and_is_read_bilinearly_at_alpha_and_the_truths_mach():
+    """design_model = "alpha_mach": every (alpha*, M) knot is the short period of the trim there (a
+    cell beyond the fin limit holds the trim nearest in alpha at its Mach); the table is read
+    bilinearly at the measured alpha and the truth's Mach, clamped at the ends; at Mach 3 held it
+    flies as the alpha table (1e-9 in float64)."""
+    from jdsmc.plants.missile import MODEL_MACH_STEP
+
+    with jax.enable_x64(True):
+        plant = missile(design_model="alpha_mach")
+        knots = plant.model_schedule()
+        K, K2 = len(knots.values), len(knots.values2)
+        assert (knots.column, knots.column2) == ("alpha", "mach") and K == 17 and np.all(np.diff(knots.values2) == MODEL_MACH_STEP)
+        for i, j in ((8, 6), (0, 14), (16, 0), (15, 0)):  # (0 deg, M 3), (-20 deg, M 5), (20 deg, M 1.5) and (17.5 deg, M 1.5): beyond the fin
+            p, (da, _, dd) = knots.plants[i * K2 + j], knots.trims[i * K2 + j]
+            a, M = float(knots.values[i]), float(knots.values2[j])
+            try:
+                want = ms.trim(a, M, ms.H_FT)
+            except ConfigError:  # the trim nearest in alpha at this Mach
+                want = ms.trim(15.0 * np.sign(a), M, ms.H_FT)
+                assert abs(a) > 15.0 and M < 2.6
+            assert float(p.trim.alpha) == pytest.approx(float(want.alpha)) and float(p.trim.mach) == M and da == float(want.alpha)
+            assert dd == pytest.approx(float(want.delta), abs=1e-9)
+            A, B = ms.short_period(want)
+            np.testing.assert_allclose(p.linearization()[0], A, rtol=1e-12)
+        table = CoefTable(x=jnp.array([0.0, 10.0]), coef=jnp.array([[0.0, 1.0], [2.0, 5.0]]), column="alpha", x2=jnp.array([2.0, 4.0]),
+                          column2="mach", trim=jnp.zeros((2, 2, 3)))
+
+        class Truth:
+            def observe(self, z):
+                return {"mach": z[2]}
+
+        for (alpha, mach), want in (((2.5, 3.0), 0.75 * 0.5 + 0.25 * 3.5), ((-1.0, 1.0), 0.0), ((30.0, 9.0), 5.0), ((10.0, 3.5), 4.25)):
+            coef, _ = read(table, Truth(), (0.0, 0.0, mach), (alpha, 0.0), (0.0, 0.0))
+            assert float(coef) == pytest.approx(want)
+        a = jdsmc.load_scenario("missile-alpha").replace(horizon=1.0)
+        b = a.replace(plant=a.plant.replace(design_model="alpha_mach"))
+        from tuning.objective import evaluate_cost
+
+        seeds = np.arange(3)
+        np.testing.assert_allclose(evaluate_cost(b, b.params, b.key(), seeds)[1], evaluate_cost(a, a.params, a.key(), seeds)[1], rtol=1e-9)

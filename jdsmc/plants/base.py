@@ -121,12 +121,16 @@ class ModelKnots(NamedTuple):
     :data:`jdsmc.tabulated.COMMANDED_ALPHA`, or one of ``COLUMNS``), its knots ``values`` (K,)
     ascending in the loop's deviations, at each knot the nominal plant whose design model
     (:meth:`Plant.design`) the controller uses there, and that plant's trim as offsets ``trims``
-    (K, 3) from the loop's own trim (alpha deg, q deg/s, fin deg)."""
+    (K, 3) from the loop's own trim (alpha deg, q deg/s, fin deg). Over two variables: also
+    ``column2`` and its knots ``values2`` (K2,); ``plants`` and ``trims`` then hold the K x K2 grid
+    row-major (the second variable fastest)."""
 
     column: str
     values: Any
     plants: tuple
     trims: Any
+    column2: str | None = None
+    values2: Any = None
 
 
 class TruePlant(NamedTuple):

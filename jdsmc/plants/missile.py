@@ -20,7 +20,7 @@ from jdsmc.errors import ConfigError
 from jdsmc.plants import Factor, FlightCondition, FlightKnots, ModelKnots, Plant, register, rk4_held
 from jdsmc.plants.base import check_outside, outside_key
 from jdsmc.schema import Key
-from jdsmc.tabulated import COMMANDED_ALPHA, MEASURED_ALPHA
+from jdsmc.tabulated import ALPHA_MACH, COMMANDED_ALPHA, MEASURED_ALPHA
 from jdsmc.vehicles import missile as ms
 
 __all__ = ["MissilePlant", "MissileTruth", "missile", "SUBSTEPS", "TRUTHS"]
@@ -32,10 +32,13 @@ SUBSTEPS = 1
 TRUTHS = ("nonlinear", "linear")
 #: The controller's design model: ``fixed`` (the short period at the design point), or scheduled on
 #: the measured alpha (``alpha``) or the commanded alpha (``alpha_command``): the short period at
-#: trims every :data:`MODEL_KNOT_STEP_DEG` of alpha* (:meth:`MissilePlant.model_schedule`).
-DESIGN_MODELS = ("fixed", MEASURED_ALPHA, COMMANDED_ALPHA)  # a scheduled one is named by the column its table reads
+#: trims every :data:`MODEL_KNOT_STEP_DEG` of alpha* (:meth:`MissilePlant.model_schedule`); or on the
+#: measured alpha and the truth's Mach (``alpha_mach``), also every :data:`MODEL_MACH_STEP` Mach.
+DESIGN_MODELS = ("fixed", MEASURED_ALPHA, COMMANDED_ALPHA, ALPHA_MACH)  # named by the column(s) its table reads
 #: alpha* between the knots of a design model scheduled on alpha, deg.
 MODEL_KNOT_STEP_DEG = 2.5
+#: Mach between the knots of a design model scheduled on alpha and Mach (``alpha_mach``).
+MODEL_MACH_STEP = 0.25
 #: Mach between the knots of a coasting missile's scheduled controller (:meth:`MissilePlant.flight`).
 FLIGHT_KNOT_STEP = 0.1
 
@@ -52,8 +55,8 @@ KEYS = {
     "outside": outside_key(),
     "truth": Key("str", "", None, "nonlinear", TRUTHS),
     "substeps": Key("int", "in [1, 64] (RK4 steps per sample of the nonlinear truth)", lambda v: 1 <= v <= 64, SUBSTEPS),
-    "design_model": Key("str", "the controller's model: the short period at the design point, or read at the measured or commanded alpha",
-                        None, "fixed", DESIGN_MODELS),
+    "design_model": Key("str", "the controller's model: the short period at the design point, or read at the measured or commanded alpha,"
+                        " or at the measured alpha and Mach", None, "fixed", DESIGN_MODELS),
 }
 
 
@@ -141,16 +144,33 @@ class MissilePlant(Plant):
         tr = self.trim
         a0, M, h = float(tr.alpha), float(tr.mach), float(tr.h)
         lo, hi = -ms.ALPHA_RANGE_DEG, ms.ALPHA_RANGE_DEG
-        plants, values, trims = [], [], []
-        for a in np.linspace(lo, hi, int(round((hi - lo) / MODEL_KNOT_STEP_DEG)) + 1):
+        alphas = np.linspace(lo, hi, int(round((hi - lo) / MODEL_KNOT_STEP_DEG)) + 1)
+
+        def trimmed(a, m):
             try:
-                p = missile(float(a), M, h, truth="nonlinear")
+                return missile(float(a), float(m), h, truth="nonlinear")
             except ConfigError:  # beyond the fin limit: this alpha* cannot be trimmed
-                continue
-            plants.append(p)
-            values.append(a - a0)
-            trims.append([a - a0, float(p.trim.q) - float(tr.q), float(p.trim.delta) - float(tr.delta)])
-        return ModelKnots(column=self.design_model, values=np.asarray(values), plants=tuple(plants), trims=np.asarray(trims))
+                return None
+
+        def offsets(p, a):
+            return [a - a0, float(p.trim.q) - float(tr.q), float(p.trim.delta) - float(tr.delta)]
+
+        if self.design_model != ALPHA_MACH:
+            kept = [(a, p) for a in alphas if (p := trimmed(a, M)) is not None]
+            return ModelKnots(column=self.design_model, values=np.asarray([a - a0 for a, _ in kept]), plants=tuple(p for _, p in kept),
+                              trims=np.asarray([offsets(p, a) for a, p in kept]))
+        m_lo, m_hi = ms.MACH_RANGE
+        machs = np.linspace(m_lo, m_hi, int(round((m_hi - m_lo) / MODEL_MACH_STEP)) + 1)
+        grid = [[trimmed(a, m) for m in machs] for a in alphas]
+        plants, trims = [], []
+        for a in alphas:
+            for j in range(len(machs)):
+                # beyond the fin limit (low Mach, large alpha): the trim nearest in alpha at that Mach
+                k = min((k for k in range(len(alphas)) if grid[k][j] is not None), key=lambda k: abs(alphas[k] - a))
+                plants.append(grid[k][j])
+                trims.append(offsets(grid[k][j], alphas[k]))
+        return ModelKnots(column=MEASURED_ALPHA, values=alphas - a0, plants=tuple(plants), trims=np.asarray(trims), column2="mach",
+                          values2=machs)
 
     def perturbed(self, factors):
         v = self.vehicle
