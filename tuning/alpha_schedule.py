@@ -89,6 +89,11 @@ class AlphaScheduleResult(Result):
     wall_s: float
     evaluations: int
 
+    @property
+    def fixed_history(self) -> list[dict]:
+        """Phase 1's history (as :class:`tuning.envelope.EnvelopeTuneResult` names it)."""
+        return self.tuned.history
+
 
 def check_alpha_schedule(scn: Scenario) -> str:
     """Everything :func:`tune_alpha_schedule` checks before it compiles; the schedule's variable."""

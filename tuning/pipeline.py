@@ -178,39 +178,35 @@ def tune_envelope_and_judge(key, scn: Scenario, *, steps: int | None = None, out
             and checkpointed, so a resume goes straight to the judging).
     """
     import tuning.envelope as te
+
+    return EnvelopeTuneRun(scn, *_phases_and_judge(key, scn, te.tune_envelope, te.envelope_report, "the held-out points", steps=steps, out=out,
+                                                   resume=resume, progress=progress))
+
+
+def _phases_and_judge(key, scn: Scenario, tuner, judge, where: str, *, steps, out, resume, progress):
+    """A phased tune (``tuner``: fixed gains, then the fixed gains continued and a schedule) and
+    its judging of the paper's gains, the fixed gains and the schedule (``judge``):
+    ``(result, candidates, report, tune_s, wall_s)``."""
     from tuning.optimize import TuneInterrupted
 
     t0 = time.perf_counter()
     each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
-    res = te.tune_envelope(key, scn, steps=steps, out=out, resume=resume, progress=each)
+    res = tuner(key, scn, steps=steps, out=out, resume=resume, progress=each)
     tune_s = time.perf_counter() - t0
     cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
     try:
-        report = te.envelope_report(key, scn, cands)
+        report = judge(key, scn, cands)
     except KeyboardInterrupt as err:
-        raise TuneInterrupted(f"interrupted while judging on the held-out points ({err or 'Ctrl-C'}); the tune's phases are"
-                              " done and checkpointed") from None
-    return EnvelopeTuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0)
+        raise TuneInterrupted(f"interrupted while judging on {where} ({err or 'Ctrl-C'}); the tune's phases are done and checkpointed") from None
+    return res, cands, report, tune_s, time.perf_counter() - t0
 
 
 @dataclasses.dataclass(frozen=True)
-class AlphaTuneRun:
+class AlphaTuneRun(EnvelopeTuneRun):
     """A tune of gains scheduled on alpha (:func:`tuning.alpha_schedule.tune_alpha_schedule`) and
-    its judging (:func:`tuning.alpha_schedule.alpha_schedule_report`): ``candidates`` ``paper``,
-    ``fixed`` (the fixed gains continued) and ``schedule``."""
-
-    scenario: Scenario
-    result: object
-    candidates: dict
-    report: object
-    tune_s: float
-    wall_s: float
-
-    def history(self) -> list[dict]:
-        """One row per step of every phase (``phase``: fixed, fixed_continued, schedule)."""
-        res = self.result
-        return [{"phase": name, **h} for name, hs in (("fixed", res.tuned.history), ("fixed_continued", res.continued_history),
-                                                      ("schedule", res.schedule_history)) for h in hs]
+    its judging (:func:`tuning.alpha_schedule.alpha_schedule_report`), with the fields and history
+    of :class:`EnvelopeTuneRun`: ``candidates`` ``paper``, ``fixed`` (the fixed gains continued) and
+    ``schedule``."""
 
     def gains_json(self) -> dict:
         """``gains.json``: ``tuned`` holds the fixed gains (continued), ``schedule`` the schedule in
@@ -238,16 +234,6 @@ def tune_alpha_and_judge(key, scn: Scenario, *, steps: int | None = None, out: s
         TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging.
     """
     import tuning.alpha_schedule as ta
-    from tuning.optimize import TuneInterrupted
 
-    t0 = time.perf_counter()
-    each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
-    res = ta.tune_alpha_schedule(key, scn, steps=steps, out=out, resume=resume, progress=each)
-    tune_s = time.perf_counter() - t0
-    cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
-    try:
-        report = ta.alpha_schedule_report(key, scn, cands)
-    except KeyboardInterrupt as err:
-        raise TuneInterrupted(f"interrupted while judging on the held-out seeds ({err or 'Ctrl-C'}); the tune's phases are"
-                              " done and checkpointed") from None
-    return AlphaTuneRun(scn, res, cands, report, tune_s, time.perf_counter() - t0)
+    return AlphaTuneRun(scn, *_phases_and_judge(key, scn, ta.tune_alpha_schedule, ta.alpha_schedule_report, "the held-out seeds", steps=steps,
+                                                out=out, resume=resume, progress=progress))

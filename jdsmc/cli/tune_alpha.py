@@ -4,39 +4,22 @@ gains.json (with the schedule), history.csv and the schedule's figure."""
 
 from __future__ import annotations
 
-from jdsmc.cli.args import progress_bar
-from jdsmc.cli.outputs import resume_command
-
 __all__ = ["run_tune"]
 
 
 def run_tune(args, scn) -> int:
-    from jdsmc.io import output_dir, write_csv, write_json
+    from jdsmc.cli.tune_envelope import phased_run
+    from jdsmc.io import output_dir
     from jdsmc.plots import save
     from jdsmc.schedule import schedule_json
     from tuning.alpha_schedule import alpha_table
-    from tuning.optimize import TuneInterrupted
-    from tuning.pipeline import tune_and_judge
     from tuning.plots import alpha_schedule_figure
 
     t = scn.tuning
     out = args.out_path
     with output_dir(out, "tune", getattr(args, "argv", None)):
-        bars = {}
-
-        def progress(k, n, rec):
-            bar = bars.setdefault(rec["phase"], progress_bar(f"tune {rec['phase']}"))
-            bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
-
-        try:
-            run = tune_and_judge(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
-        except TuneInterrupted as err:
-            raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
+        run = phased_run(args, scn, out)
         res, report = run.result, run.report
-        hist = run.history()
-        cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
-        write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
-        write_json(out / "gains.json", run.gains_json())
         save(alpha_schedule_figure(scn, res.schedule, res.fixed), out / "schedule.png")
     law = scn.law
     sched = res.schedule

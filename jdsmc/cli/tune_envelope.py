@@ -8,38 +8,48 @@ import numpy as np
 from jdsmc.cli.args import progress_bar
 from jdsmc.cli.outputs import resume_command
 
-__all__ = ["run_tune"]
+__all__ = ["run_tune", "phased_run"]
+
+
+def phased_run(args, scn, out):
+    """A phased tune (fixed gains, then the fixed gains continued and a schedule) and its judging,
+    with a progress bar per phase, into ``out``: history.csv (one row per step of every phase) and
+    gains.json written; the pipeline's run returned (:func:`tuning.pipeline.tune_and_judge`)."""
+    from jdsmc.io import write_csv, write_json
+    from tuning.optimize import TuneInterrupted
+    from tuning.pipeline import tune_and_judge
+
+    bars = {}
+
+    def progress(k, n, rec):
+        bar = bars.setdefault(rec["phase"], progress_bar(f"tune {rec['phase']}"))
+        bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
+
+    try:
+        run = tune_and_judge(scn.key(scn.tuning.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
+    except TuneInterrupted as err:
+        raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
+    hist = run.history()
+    cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
+    write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
+    write_json(out / "gains.json", run.gains_json())
+    return run
 
 
 def run_tune(args, scn) -> int:
     import tuning.envelope as te
     from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
-    from jdsmc.io import output_dir, write_csv, write_json
+    from jdsmc.io import output_dir
     from jdsmc.plots import envelope_maps, save
     from jdsmc.schedule import schedule_json
-    from tuning.optimize import TuneInterrupted
-    from tuning.pipeline import tune_and_judge
     from tuning.plots import cost_figure
 
     env, t = scn.envelope, scn.tuning
     out = args.out_path
     with output_dir(out, "tune", getattr(args, "argv", None)):
-        bars = {}
-
-        def progress(k, n, rec):
-            bar = bars.setdefault(rec["phase"], progress_bar(f"tune {rec['phase']}"))
-            bar(k, n, f"cost {rec['cost']:.4f} |grad| {rec['grad_norm']:.3g}")
-
-        try:
-            run = tune_and_judge(scn.key(t.seed), scn, steps=args.steps, out=out, resume=args.resume, progress=progress)
-        except TuneInterrupted as err:
-            raise TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
+        run = phased_run(args, scn, out)
         res, cands, report, tune_s, wall = run.result, run.candidates, run.report, run.tune_s, run.wall_s
         law = scn.law
-        hist = run.history()
-        cols = sorted({k for h in hist for k in h}, key=lambda k: (k != "phase", k != "step", k))
-        write_csv(out / "history.csv", {k: [h.get(k, float("nan")) for h in hist] for k in cols})
-        write_json(out / "gains.json", run.gains_json())
         save(cost_figure(res.fixed_history), out / "cost.png")
         if not args.no_maps:  # on a 6 x 6 grid, 16 seeds: the paper's gains against the schedule
             from jdsmc.envelope import envelope_grid
