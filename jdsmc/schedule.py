@@ -1,5 +1,5 @@
 r"""Gain schedules (docs/model.md §11): a law's parameters as a function of the dynamic pressure ``Q``
-(or, on a design model scheduled on alpha, of alpha: ``variable``, below).
+(or of alpha: ``variable``, below).
 
 A schedule holds, at ``K`` knots equally spaced in ``log Q`` across the envelope, the law's free
 parameters in its unconstrained space ``z`` (:meth:`jdsmc.laws.Law.from_unconstrained`, with the
@@ -22,15 +22,15 @@ The file form (``gains.json``'s ``schedule`` entry, :func:`schedule_json` / :fun
 
 the parameters at each knot in their own units; the interpolation is rebuilt from them.
 
-**Schedules in alpha.** A controller whose design model is itself scheduled on alpha (the
-missile's ``[plant] design_model = "alpha"`` or ``"alpha_command"``, :mod:`jdsmc.tabulated`) can carry
-its gains over the same variable: ``variable = "alpha"`` (the measured alpha) or ``"alpha_command"``
-(the command ``r``), knots in degrees of alpha from the design point's trim alpha* (the absolute
-alpha at alpha* = 0), interpolated in ``z`` piecewise linearly in alpha, clamped at the end knots.
-The run reads it where it reads the design model: the law is prepared at each of the model's knots
-with the schedule's parameters there, and that table is read at every step (so the schedule is
-resolved at the model's 2.5 deg spacing). File form: ``"variable": "alpha"``, ``"alpha_knots_deg"``
-in place of ``"Q_knots_Pa"``. Tuned by :func:`tuning.alpha_schedule.tune_alpha_schedule`.
+**Schedules in alpha.** ``variable = "alpha"`` (the measured alpha) or ``"alpha_command"`` (the
+command ``r``): knots in degrees of alpha from the design point's trim alpha* (the absolute alpha at
+alpha* = 0), interpolated in ``z`` piecewise linearly in alpha, clamped at the end knots, read at
+every step from a table of the law's prepared coefficients (:mod:`jdsmc.tabulated`): on the one
+design model at the knots and every quarter interval between them (:func:`jdsmc.tabulated.alpha_coef`),
+or, where the design model is itself scheduled on alpha (the missile's ``[plant] design_model``), at
+the model's knots with the model there (:func:`jdsmc.tabulated.model_coef`; the schedule must be in
+the model's variable). File form: ``"variable": "alpha"``, ``"alpha_knots_deg"`` in place of
+``"Q_knots_Pa"``. Tuned by :func:`tuning.alpha_schedule.tune_alpha_schedule`.
 """
 
 from __future__ import annotations
