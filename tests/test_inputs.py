@@ -372,6 +372,7 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
     """A SIGINT that lands in JAX's garbage-collection callback is "ignored" by Python with a traceback;
     the CLI's hook delivers it to the main thread instead (where the command saves and exits 130)."""
     import gc
+    import signal
     import time
 
     from jdsmc.cli import _interrupt_in_a_callback
@@ -382,6 +383,10 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
 
     old = sys.unraisablehook
     sys.unraisablehook = _interrupt_in_a_callback
+    # the hook raises through Python's SIGINT handler (_thread.interrupt_main does nothing where SIGINT
+    # is ignored): a process starts with the default one, which an earlier test in this worker may have
+    # replaced (two clean-clone runs waited in vain here); the test starts from what the CLI has
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)
     gc.callbacks.append(cb)
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -389,13 +394,13 @@ def test_a_ctrl_c_inside_a_gc_callback_reaches_the_command_silently(capsys):
                 gc.collect()
             finally:
                 gc.callbacks.remove(cb)
-            # the interrupt arrives 0.05 s later, from a timer thread: wait for it in short sleeps (a
-            # loaded machine can start that thread late; one long sleep would end before it fired)
+            # the interrupt arrives 0.05 s later, from a timer thread: wait for it in short sleeps
             deadline = time.monotonic() + 60.0
             while time.monotonic() < deadline:
                 time.sleep(0.01)
     finally:
         sys.unraisablehook = old
+        signal.signal(signal.SIGINT, handler)
     assert "Traceback" not in capsys.readouterr().err
 
 
