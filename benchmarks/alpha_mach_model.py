@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import jax
+from alpha_model import with_model  # benchmarks/ is the script's directory
 
 from jdsmc import load_scenario
 from jdsmc.io import write_json
@@ -28,10 +29,6 @@ from tuning.compare import law_scenario
 from tuning.gap import _judged
 from tuning.optimize import tune
 from tuning.report import heldout_report
-
-
-def with_model(scn, design_model: str):
-    return scn.replace(plant=scn.plant.replace(design_model=design_model))
 
 
 def main() -> None:

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import jax
+from alpha_model import with_model  # benchmarks/ is the script's directory
 
 from jdsmc import load_scenario
 from jdsmc.io import write_json
@@ -96,7 +97,7 @@ def main() -> None:
         key = scn.key(scn.tuning.seed)
         run = tune_alpha_and_judge(key, scn, steps=a.steps)
         print(f"{name}: tuned in {run.tune_s:.1f} s", flush=True)
-        on_coast = coast.replace(plant=coast.plant.replace(design_model=model))
+        on_coast = with_model(coast, model)
         judged = alpha_schedule_report(key, on_coast, run.candidates)
         for cand in run.candidates:
             rows[f"{model}/{cand}"] = _row(run.report.rows[cand], judged.rows[cand], run.tune_s if cand == "schedule" else None)

@@ -186,6 +186,15 @@ class ModelTable:
     column2: str | None = None
 
 
+@functools.partial(jax.jit, static_argnums=1)
+def _discretize_all(plants, T):
+    """The ZOH of each of a stack of plants at ``T``: one compiled program per shape (an experiment
+    over the alpha x Mach grid is built several times in a tune)."""
+    from jdsmc.plant import discretize
+
+    return jax.vmap(lambda p: discretize(p, T))(plants)
+
+
 def model_table_of(plant, T, dtype) -> ModelTable | None:
     """``plant``'s scheduled design model (:meth:`jdsmc.plants.Plant.model_schedule`) discretised
     at ``T``, in ``dtype``; ``None`` for a controller that keeps one design model. Concrete: call
@@ -202,7 +211,7 @@ def model_table_of(plant, T, dtype) -> ModelTable | None:
                           column=knots.column)
     K, K2 = len(knots.values), len(knots.values2)  # a grid of K x K2 plants, row-major: one batched discretisation
     stacked = jax.tree.map(lambda *a: jnp.stack(a), *knots.plants)
-    models = jax.vmap(lambda p: discretize(p, T))(stacked)
+    models = _discretize_all(stacked, float(T))
     return ModelTable(x=f(knots.values), models=jax.tree.map(lambda a: f(a.reshape(K, K2, *a.shape[1:])), models),
                       trim=f(jnp.asarray(knots.trims).reshape(K, K2, 3)), column=knots.column, x2=f(knots.values2), column2=knots.column2)
 
