@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Cold default tunes of the vehicle scenarios, each after the default robust tune in the same shell,
 # with the ratio to it (issue 32's target: under 3 minutes and within 2x robust).
-#   bash benchmarks/vehicle_tunes.sh [scenario ...]     (default: missile missile-envelope winged-cone)
+#   bash benchmarks/vehicle_tunes.sh [scenario ...]     (default: missile missile-envelope missile-envelope-alpha winged-cone)
 set -uo pipefail
 J=${JDSMC:-$(command -v jdsmc || echo .venv/bin/jdsmc)}
 OUT=$(mktemp -d)
 export JDSMC_XLA_CACHE="$OUT/xla-cache"   # cold: an empty compilation cache
 scenarios=("$@")
-[ ${#scenarios[@]} -eq 0 ] && scenarios=(missile missile-envelope winged-cone)
+[ ${#scenarios[@]} -eq 0 ] && scenarios=(missile missile-envelope missile-envelope-alpha winged-cone)
 timed() {  # seconds of one default tune
   local t0 t1
   t0=$(date +%s.%N)

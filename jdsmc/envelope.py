@@ -1,6 +1,7 @@
 """Monte Carlo over the flight envelope (docs/model.md §11): points x seeds in one compiled program.
 
-At each operating point ``(h, M)`` the true plant is the scenario's plant flown there
+At each operating point ``(h, M)``, or ``(h, M, alpha*)`` for a plant trimmed at a chosen angle of
+attack (``Plant.ALPHA_AXIS``: the missile; ``[envelope] alpha_deg``), the true plant is the scenario's plant flown there
 (:meth:`jdsmc.plants.Plant.flown_at`: the pitch plant at the ICAO atmosphere's ``V`` and ``rho``,
 a vehicle at its own trim there), perturbed per seed by ``[uncertainty]`` as usual, and the
 controller's model is either the nominal plant's design model there (``scheduled=True``, the
@@ -23,26 +24,30 @@ from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.plant import discretize
-from jdsmc.results import Result
+from jdsmc.results import Result, optional
 from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
-__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "FlightPoints", "flight_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
+__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "FlightPoints", "flown_at", "flight_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
 
 
-def envelope_grid(h_km=(30.0, 45.0), mach=(5.0, 8.0), n=(4, 4)) -> tuple[np.ndarray, np.ndarray]:
-    """A grid over the box ``h_km x mach`` with ``n = (n_h, n_M)`` points per axis: ``(h (P,), M (P,))``."""
-    for name, (lo, hi) in (("h_km", h_km), ("mach", mach)):
+def envelope_grid(h_km=(30.0, 45.0), mach=(5.0, 8.0), n=(4, 4), alpha_deg=None) -> tuple[np.ndarray, ...]:
+    """A grid over the box ``h_km x mach`` with ``n = (n_h, n_M)`` points per axis: ``(h (P,), M (P,))``;
+    with ``alpha_deg = (min, max)`` also over alpha* (``n = (n_h, n_M, n_alpha)``, alpha* fastest):
+    ``(h, M, alpha*)``."""
+    axes = [("h_km", h_km), ("mach", mach)] + ([] if alpha_deg is None else [("alpha_deg", alpha_deg)])
+    for name, (lo, hi) in axes:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
             raise ConfigError(f"envelope {name} = [{lo:g}, {hi:g}]: give [min, max] with min <= max")
-    if any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in n):
-        raise ConfigError(f"envelope grid = {n}: give two integers >= 1 (points per axis)")
-    H, M = np.meshgrid(np.linspace(*h_km, n[0]), np.linspace(*mach, n[1]), indexing="ij")
-    return H.ravel(), M.ravel()
+    if len(n) != len(axes) or any(isinstance(k, bool) or not isinstance(k, int) or k < 1 for k in n):
+        what = "three integers >= 1 (points in h, M and alpha*)" if alpha_deg is not None else "two integers >= 1 (points per axis)"
+        raise ConfigError(f"envelope grid = {list(n)}: give {what}")
+    grids = np.meshgrid(*(np.linspace(lo, hi, k) for (_, (lo, hi)), k in zip(axes, n, strict=True)), indexing="ij")
+    return tuple(g.ravel() for g in grids)
 
 
 def default_box(scn: Scenario) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -64,59 +69,93 @@ def default_grid(scn: Scenario, n=(4, 4)) -> tuple[np.ndarray, np.ndarray]:
     return envelope_grid(h, m, n)
 
 
-def training_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
-    """The ``[envelope]`` training grid: ``(h (P,), M (P,))``."""
-    return envelope_grid(env.h_km, env.mach, env.grid)
+def _alpha_box(env: EnvelopeSpec):
+    return tuple(env.alpha_deg) if env.alpha_deg else None
 
 
-def heldout_points(env: EnvelopeSpec) -> tuple[np.ndarray, np.ndarray]:
+def training_points(env: EnvelopeSpec) -> tuple[np.ndarray, ...]:
+    """The ``[envelope]`` training grid: ``(h (P,), M (P,))``, and ``alpha* (P,)`` with ``alpha_deg``."""
+    return envelope_grid(env.h_km, env.mach, env.grid, _alpha_box(env))
+
+
+def heldout_points(env: EnvelopeSpec) -> tuple[np.ndarray, ...]:
     """``env.heldout_points`` points drawn uniformly inside the box (seeded by ``points_seed``),
-    redrawn where one lands on a training-grid point (within 1e-9 of its range in both axes)."""
-    gh, gm = training_points(env)
-    span = np.array([np.ptp(env.h_km), np.ptp(env.mach)])
+    redrawn where one lands on a training-grid point (within 1e-9 of its range in every axis):
+    ``(h, M)``, and ``alpha*`` with ``alpha_deg``."""
+    box = [env.h_km, env.mach] + ([env.alpha_deg] if env.alpha_deg else [])
+    grid = np.stack(training_points(env), 1)
+    span = np.array([np.ptp(b) for b in box])
     rng = np.random.default_rng(env.points_seed)
     out = []
     for _ in range(1000 * env.heldout_points):
         if len(out) == env.heldout_points:
             break
-        p = np.array([rng.uniform(*env.h_km), rng.uniform(*env.mach)])
-        if not np.any(np.all(np.abs(np.stack([gh, gm], 1) - p) <= 1e-9 * np.maximum(span, 1.0), axis=1)):
+        p = np.array([rng.uniform(*b) for b in box])
+        if not np.any(np.all(np.abs(grid - p) <= 1e-9 * np.maximum(span, 1.0), axis=1)):
             out.append(p)
     if len(out) < env.heldout_points:
+        alpha = f", alpha_deg = {list(env.alpha_deg)}" if env.alpha_deg else ""
         raise ConfigError(
-            f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)} is a single grid point, so no held-out point lies off"
+            f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)}{alpha} is a single grid point, so no held-out point lies off"
             " the grid; give a box with min < max"
         )
-    h, m = np.stack(out).T
-    return h, m
+    return tuple(np.stack(out).T)
 
 
 @dataclasses.dataclass(frozen=True)
 class FlightPoints:
-    """Operating points: ``h`` (km), ``M``, ``Q`` (Pa), ``V`` (m/s), each (P,), and ``plants``: the
-    nominal plant flown at each (:meth:`jdsmc.plants.Plant.flown_at`), stacked along a leading
-    axis P (what a compiled program vmaps over)."""
+    """Operating points: ``h`` (km), ``M``, ``Q`` (Pa), ``V`` (m/s), each (P,), ``alpha`` (P,) the
+    trim alpha* (deg) where the points were given one (else ``None``: each at the plant's own), and
+    ``plants``: the nominal plant flown at each (:meth:`jdsmc.plants.Plant.flown_at`), stacked along
+    a leading axis P (what a compiled program vmaps over)."""
 
     h: np.ndarray
     M: np.ndarray
     Q: np.ndarray
     V: np.ndarray
     plants: object
+    alpha: np.ndarray | None = None
 
     def arrays(self, dtype) -> tuple:
         """``(plants, Q)`` in ``dtype``, for a compiled program."""
         return jax.tree.map(lambda a: jnp.asarray(a, dtype), self.plants), jnp.asarray(self.Q, dtype)
 
 
-def flight_points(plant, h_km, mach) -> FlightPoints:
-    """``plant`` flown at every ``(h_km[i], mach[i])`` (:meth:`jdsmc.plants.Plant.flown_at`; a plant
-    that cannot be flown elsewhere, or a point outside its model, is one :class:`ConfigError`)."""
-    h, m = np.broadcast_arrays(np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
-    if not (np.all(np.isfinite(h)) and np.all(np.isfinite(m))):
-        raise ConfigError(f"envelope points: h_km = {h.tolist()}, mach = {m.tolist()}: must be finite numbers")
-    conds = [plant.flown_at(float(a), float(b)) for a, b in zip(h, m, strict=True)]
+def _require_alpha_axis(plant) -> None:
+    if type(plant).ALPHA_AXIS is None:
+        from jdsmc.plants.base import no_alpha_axis
+
+        raise no_alpha_axis(type(plant))
+
+
+def flown_at(plant, h_km: float, mach: float, alpha_deg: float | None = None):
+    """``plant.flown_at(h_km, mach)``, or trimmed at ``alpha_deg`` where given (a plant without
+    ``ALPHA_AXIS`` refuses that in one line): one operating point's
+    :class:`jdsmc.plants.FlightCondition`."""
+    if alpha_deg is None:
+        return plant.flown_at(h_km, mach)
+    _require_alpha_axis(plant)
+    return plant.flown_at(h_km, mach, alpha_deg=alpha_deg)
+
+
+def flight_points(plant, h_km, mach, alpha_deg=None) -> FlightPoints:
+    """``plant`` flown at every ``(h_km[i], mach[i])``, trimmed at ``alpha_deg[i]`` where given
+    (:meth:`jdsmc.plants.Plant.flown_at`; a plant that cannot be flown elsewhere, or trimmed at a
+    chosen alpha*, or a point outside its model, is one :class:`ConfigError`)."""
+    cols = [np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel()]
+    if alpha_deg is not None:
+        _require_alpha_axis(plant)
+        cols.append(np.asarray(alpha_deg, float).ravel())
+    cols = np.broadcast_arrays(*cols)
+    if not all(np.all(np.isfinite(c)) for c in cols):
+        raise ConfigError("envelope points: " + ", ".join(f"{n} = {c.tolist()}" for n, c in zip(("h_km", "mach", "alpha_deg")[:len(cols)], cols, strict=True))
+                          + ": must be finite numbers")
+    h, m = cols[0], cols[1]
+    alpha = cols[2] if alpha_deg is not None else None
+    conds = [flown_at(plant, float(a), float(b), None if alpha is None else float(alpha[i])) for i, (a, b) in enumerate(zip(h, m, strict=True))]
     stacked = jax.tree.map(lambda *leaves: np.stack([np.asarray(v, float) for v in leaves]), *[c.plant for c in conds])
-    return FlightPoints(h=h, M=m, Q=np.array([c.Q for c in conds], float), V=np.array([c.V for c in conds], float), plants=stacked)
+    return FlightPoints(h=h, M=m, Q=np.array([c.Q for c in conds], float), V=np.array([c.V for c in conds], float), plants=stacked,
+                        alpha=alpha)
 
 
 def point_plants(exp, plant, scheduled: bool):
@@ -161,7 +200,8 @@ class EnvelopeMap(Result):
     """:func:`envelope_monte_carlo`'s result, per point (arrays of shape (P,)): where (``h_km``,
     ``mach``, ``Q`` Pa, ``V`` m/s), the divergences (``n_diverged`` of ``runs`` = seeds x commands),
     and the means over bounded runs of :data:`MAP_METRICS` (NaN where none); ``scheduled`` (the
-    design model read at each point's Q) and ``seeds``. Frozen; reads as its dictionary."""
+    design model read at each point's Q) and ``seeds``; ``alpha_deg`` (P,) each point's trim alpha*
+    where the points were given one (absent from its JSON otherwise). Frozen; reads as its dictionary."""
 
     h_km: np.ndarray
     mach: np.ndarray
@@ -175,12 +215,13 @@ class EnvelopeMap(Result):
     tv_u_per_s: np.ndarray
     max_u: np.ndarray
     frac_saturated: np.ndarray
+    alpha_deg: np.ndarray | None = optional()
 
 
 def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, mach=None, seeds: int = 64, *,
-                         law: Law | None = None, scheduled: bool = True) -> EnvelopeMap:
+                         law: Law | None = None, scheduled: bool = True, alpha_deg=None) -> EnvelopeMap:
     """Metrics of ``params`` (a law's parameters, or a :class:`GainSchedule`) at every point
-    ``(h_km[i], mach[i])`` over ``seeds`` seeds; seed ``i`` draws from ``fold_in(key, i)``
+    ``(h_km[i], mach[i])``, trimmed at ``alpha_deg[i]`` where given, over ``seeds`` seeds; seed ``i`` draws from ``fold_in(key, i)``
     (``key``: a PRNG key; ``scn.key()`` is the ``[montecarlo] seed``'s).
 
     Returns an :class:`EnvelopeMap`: per point (arrays of shape (P,)) ``Q`` (Pa), ``V`` (m/s), the
@@ -192,7 +233,9 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
     h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
-    fp = flight_points(scn.plant, h_km, mach)
+    if alpha_deg is not None and np.size(alpha_deg) != h_km.size:
+        raise ConfigError(f"envelope: h_km has {h_km.size} points, alpha_deg {np.size(alpha_deg)}; give one alpha* per point")
+    fp = flight_points(scn.plant, h_km, mach, alpha_deg)
     check_envelope_size(scn, h_km.size, seeds)
     idx = seed_indices(np.arange(check_count(seeds, "seeds", "envelope_monte_carlo")), "envelope seeds")
     exp = experiment(scn)
@@ -209,4 +252,4 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
         with np.errstate(invalid="ignore"):
             means[m] = np.array([np.nanmean(p) if np.any(np.isfinite(p)) else np.nan for p in v])
     return EnvelopeMap(h_km=h_km, mach=mach, Q=fp.Q, V=fp.V, n_diverged=div.sum(axis=(1, 2)), runs=int(div[0].size),
-                       scheduled=bool(scheduled), seeds=int(seeds), **means)
+                       scheduled=bool(scheduled), seeds=int(seeds), alpha_deg=fp.alpha, **means)

@@ -115,49 +115,71 @@ def save(fig, path, *, svg: bool = False) -> None:
     plt.close(fig)
 
 
-def envelope_maps(result: dict, n: tuple[int, int], title: str = ""):
+def _alpha_rows(alpha, n: tuple) -> list:
+    """The rows of a map over ``n = (n_h, n_M)`` points, or one row per alpha* of ``n = (n_h, n_M,
+    n_alpha)`` (alpha* fastest, as :func:`jdsmc.envelope.envelope_grid` orders them): ``[(label,
+    take)]``, ``take(values)`` the (n_h, n_M) slice of that row."""
+    if len(n) == 2:
+        return [("", lambda v: np.asarray(v).reshape(n))]
+    a = np.asarray(alpha, float).reshape(n)[0, 0]
+    return [(f"alpha* {a[k]:g} deg: ", lambda v, k=k: np.asarray(v).reshape(n)[:, :, k]) for k in range(n[2])]
+
+
+def envelope_maps(result: dict, n: tuple, title: str = ""):
     """Maps over ``(M, h)`` of :func:`jdsmc.envelope.envelope_monte_carlo`'s result on an
-    ``n = (n_h, n_M)`` grid: IAE, TV(u)/s, max |u|, saturated fraction, diverged runs."""
+    ``n = (n_h, n_M)`` grid (one row of maps per alpha* of ``n = (n_h, n_M, n_alpha)``, each
+    metric on one colour scale over all rows): IAE, TV(u)/s, max |u|, saturated fraction, diverged runs."""
     panels = [("iae", "IAE (mean)"), ("tv_u_per_s", "TV(u)/s, deg/s"), ("max_u", "max |u|, deg"),
               ("frac_saturated", "saturated fraction"), ("n_diverged", f"diverged runs (of {result['runs']})")]
-    H = np.asarray(result["h_km"]).reshape(n)
-    M = np.asarray(result["mach"]).reshape(n)
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.4), constrained_layout=True)
-    for ax, (key, label) in zip(axes, panels, strict=True):
-        v = np.asarray(result[key], dtype=float).reshape(n)
-        log = key in ("tv_u_per_s", "max_u") and np.nanmin(v) > 0 and np.nanmax(v) / max(np.nanmin(v), 1e-300) > 20
+    rows = _alpha_rows(result.get("alpha_deg"), n)
+    fig, axes = plt.subplots(len(rows), len(panels), figsize=(4.0 * len(panels), 3.4 * len(rows)), constrained_layout=True, squeeze=False)
+    for j, (key, label) in enumerate(panels):
+        v_all = np.asarray(result[key], dtype=float)
+        log = key in ("tv_u_per_s", "max_u") and np.nanmin(v_all) > 0 and np.nanmax(v_all) / max(np.nanmin(v_all), 1e-300) > 20
         # counts and fractions start at 0 (a map where none diverged reads 0 .. 1, not -0.1 .. 0.1)
-        floor = {"vmin": 0.0, "vmax": max(float(np.nanmax(v)), 1.0 if key == "n_diverged" else 1e-3)} if key in ("n_diverged", "frac_saturated") else {}
-        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis", norm=LogNorm() if log else None, **floor)
-        fig.colorbar(pc, ax=ax, label=label)
-        ax.set_xlabel("Mach")
-        ax.set_ylabel("altitude, km")
-        ax.set_title(label, fontsize=9)
+        if key in ("n_diverged", "frac_saturated"):
+            scale = {"vmin": 0.0, "vmax": max(float(np.nanmax(v_all)), 1.0 if key == "n_diverged" else 1e-3)}
+        else:
+            scale = {"vmin": float(np.nanmin(v_all)), "vmax": float(np.nanmax(v_all))} if np.any(np.isfinite(v_all)) else {}
+        for i, (where, take) in enumerate(rows):
+            ax = axes[i, j]
+            norm = LogNorm(**scale) if log else None
+            pc = ax.pcolormesh(take(result["mach"]), take(result["h_km"]), take(v_all), shading="nearest", cmap="viridis", norm=norm,
+                               **({} if log else scale))
+            fig.colorbar(pc, ax=ax, label=label)
+            ax.set_xlabel("Mach")
+            ax.set_ylabel("altitude, km")
+            ax.set_title(where + label, fontsize=9)
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
 
 
-def envelope_margin_maps(margins: dict, h_km, mach, n: tuple[int, int], title: str = ""):
+def envelope_margin_maps(margins: dict, h_km, mach, n: tuple, title: str = "", alpha_deg=None):
     """Maps over ``(M, h)`` of the design loop's margins at each point
-    (:func:`tuning.margins.envelope_margins`): disk margin, the smaller gain margin, phase margin;
-    the points that meet 6 dB / 45 deg are ringed."""
+    (:func:`tuning.margins.envelope_margins`; one row per alpha* of ``n = (n_h, n_M, n_alpha)``):
+    disk margin, the smaller gain margin, phase margin; the points that meet 6 dB / 45 deg are
+    ringed."""
     panels = [("disk_alpha", "disk margin alpha"), ("gain_db_min", "gain margin, dB (smaller side)"), ("phase_deg", "phase margin, deg")]
-    H, M = np.asarray(h_km).reshape(n), np.asarray(mach).reshape(n)
-    ok = np.asarray(margins["meets_mil"], bool).reshape(n)
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), constrained_layout=True)
-    for ax, (key, label) in zip(axes, panels, strict=True):
-        v = np.asarray(margins[key], dtype=float).reshape(n)
-        v = np.where(np.isfinite(v), v, np.nan)
-        pc = ax.pcolormesh(M, H, v, shading="nearest", cmap="viridis")
-        fig.colorbar(pc, ax=ax, label=label)
-        ax.scatter(M[ok], H[ok], s=40, facecolors="none", edgecolors="w", linewidths=1.2, label="meets 6 dB / 45 deg")
-        bad = ~np.asarray(margins["stable"], bool).reshape(n)
-        ax.scatter(M[bad], H[bad], s=30, marker="x", color="r", label="unstable")
-        ax.set_xlabel("Mach")
-        ax.set_ylabel("altitude, km")
-        ax.set_title(label, fontsize=9)
-    axes[0].legend(loc="lower left", fontsize=7)
+    rows = _alpha_rows(alpha_deg, n)
+    fig, axes = plt.subplots(len(rows), len(panels), figsize=(4.2 * len(panels), 3.4 * len(rows)), constrained_layout=True, squeeze=False)
+    for i, (where, take) in enumerate(rows):
+        H, M = take(h_km), take(mach)
+        ok = take(np.asarray(margins["meets_mil"], bool))
+        bad = ~take(np.asarray(margins["stable"], bool))
+        for j, (key, label) in enumerate(panels):
+            ax = axes[i, j]
+            v_all = np.asarray(margins[key], dtype=float)
+            v_all = np.where(np.isfinite(v_all), v_all, np.nan)
+            scale = {"vmin": float(np.nanmin(v_all)), "vmax": float(np.nanmax(v_all))} if np.any(np.isfinite(v_all)) else {}
+            pc = ax.pcolormesh(M, H, take(v_all), shading="nearest", cmap="viridis", **scale)
+            fig.colorbar(pc, ax=ax, label=label)
+            ax.scatter(M[ok], H[ok], s=40, facecolors="none", edgecolors="w", linewidths=1.2, label="meets 6 dB / 45 deg")
+            ax.scatter(M[bad], H[bad], s=30, marker="x", color="r", label="unstable")
+            ax.set_xlabel("Mach")
+            ax.set_ylabel("altitude, km")
+            ax.set_title(where + label, fontsize=9)
+    axes[0, 0].legend(loc="lower left", fontsize=7)
     if title:
         fig.suptitle(textwrap.fill(title, 130), fontsize=10)
     return fig

@@ -327,16 +327,29 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
 
         raise no_envelope(type(plant))
     env = _fill(EnvelopeSpec, d.get("envelope", {}), "envelope")
-    env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid))
+    alpha = None if env.alpha_deg is None else tuple(map(float, env.alpha_deg))
+    env = dataclasses.replace(env, h_km=tuple(map(float, env.h_km)), mach=tuple(map(float, env.mach)), grid=tuple(int(n) for n in env.grid),
+                              alpha_deg=alpha)
     for i, h in enumerate(env.h_km):
         _check_altitude(f"envelope.h_km[{i}]", h)
+    if alpha is not None and type(plant).ALPHA_AXIS is None:
+        from jdsmc.plants.base import no_alpha_axis
+
+        raise no_alpha_axis(type(plant))
+    if (alpha is None) != (len(env.grid) == 2):
+        raise ConfigError(f"envelope.grid = {list(env.grid)}: give " + ("[points in h, points in M] (no alpha_deg is given)" if alpha is None
+                          else f"three counts, [points in h, points in M, points in alpha*], with alpha_deg = {list(alpha)}"))
     if "envelope" in d:  # the box's corners inside the plant's model (its own error names the value)
         from jdsmc.envelope import flight_points
 
+        corners = [(h, m, a) for h in env.h_km for m in env.mach for a in (alpha or (None,))]
+        h, m, a = zip(*corners, strict=True)
         try:
-            flight_points(plant, [env.h_km[0], env.h_km[1]], [env.mach[0], env.mach[1]])
+            flight_points(plant, h, m, None if alpha is None else a)
         except ConfigError as err:
-            raise ConfigError(f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)} leaves the {type(plant).kind} model: {err}") from None
+            box = "" if alpha is None else f", alpha_deg = {list(alpha)}"
+            raise ConfigError(f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)}{box} leaves the {type(plant).kind} model:"
+                              f" {err}") from None
     glide = None
     if "glide" in d:
         glide = _fill(GlideSpec, d["glide"], "glide")

@@ -174,8 +174,11 @@ class EnvelopeSpec:
 
     h_km: tuple = key((30.0, 45.0), kind="floats", allowed="[min, max] km with min <= max, inside the standard atmosphere (-5 to 81 km)", ok=_pair)
     mach: tuple = key((5.0, 8.0), kind="floats", allowed="[min, max] with 0 < min <= max", ok=lambda v: _pair(v) and v[0] > 0)
-    grid: tuple = key((4.0, 4.0), kind="floats", allowed="[points in h, points in M], integers >= 1 (the training grid)",
-                      ok=lambda v: len(v) == 2 and all(float(n).is_integer() and n >= 1 for n in v))
+    grid: tuple = key((4.0, 4.0), kind="floats", allowed="[points in h, points in M], and points in alpha* with alpha_deg: integers >= 1 (the training grid)",
+                      ok=lambda v: len(v) in (2, 3) and all(float(n).is_integer() and n >= 1 for n in v))
+    alpha_deg: tuple | None = key(None, kind="floats", ok=_pair,
+                                  allowed="[min, max] deg with min <= max: the operating points' trim alpha*, a third axis (a plant with one:"
+                                          " the missile); omitted: every point at the plant's own alpha*")
     heldout_points: int = _int(16, ">= 1 (drawn uniformly inside the box, never on the grid)")
     points_seed: int = _int(1, ">= 0 (the draw of the held-out points)", lambda v: v >= 0)
     scheduled_model: bool = key(True, kind="bool", allowed="true (the controller's model is the nominal plant at each point) or false (the scenario's design point)")

@@ -15,7 +15,7 @@ def parse(extra: str = "", base: str = BASE):
 
 def test_builtins_load():
     names = builtin_scenarios()
-    missiles = ["missile", "missile-alpha", "missile-envelope", "missile-flight", "missile-linear"]
+    missiles = ["missile", "missile-alpha", "missile-envelope", "missile-envelope-alpha", "missile-flight", "missile-linear"]
     assert names == ["envelope", "glide", *missiles] + [f"paper-fig{i}" for i in range(1, 8)] + ["robust", "robust-actuator", "winged-cone",
                                                                                                  "winged-cone-linear"]
     for n in names:

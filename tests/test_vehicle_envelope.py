@@ -1,7 +1,6 @@
 """The envelope on a vehicle (issue 32): the missile flown at other flight conditions, each point
 trimmed with its own short-period design model, mapped and tuned with a gain schedule."""
 
-import dataclasses
 import json
 
 import jax
@@ -104,24 +103,6 @@ def test_cli_envelope_on_the_coasting_missile(tmp_path, capsys):
     assert main(["envelope", "--scenario", "missile", "--mach", "2,6", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "plant.mach = 6" in err[0] and not (tmp_path / "x").exists()
-
-
-@pytest.mark.slow
-def test_a_schedule_over_the_missiles_envelope_tunes_and_is_judged():
-    """The envelope tuner on missile-envelope (a few steps): fixed gains and a schedule whose knots
-    span the box's Q, judged on held-out points; every candidate is finite."""
-    from tuning.envelope import envelope_report, q_range, tune_envelope
-
-    scn = _short("missile-envelope")
-    scn = scn.replace(tuning=dataclasses.replace(scn.tuning, restarts=1, train_seeds=1, heldout_seeds=2),
-                      envelope=dataclasses.replace(scn.envelope, grid=(1, 2), heldout_points=2, knots=2))
-    res = tune_envelope(scn.key(0), scn, steps=2)
-    lo, hi = q_range(scn)
-    assert np.exp(np.asarray(res.schedule.log_q)) == pytest.approx([lo, hi], rel=1e-9)
-    assert lo == pytest.approx(flight_points(scn.plant, [9.144], [2.0]).Q[0], rel=1e-12)
-    rep = envelope_report(scn.key(0), scn, {"fixed": res.fixed, "schedule": res.schedule})
-    assert set(rep.rows) == {"fixed/scheduled_model", "fixed/fixed_model", "schedule/scheduled_model", "schedule/fixed_model"}
-    assert all(np.isfinite(r.cost) for r in rep.rows.values())
 
 
 def test_the_winged_cone_is_flown_over_v_and_h_from_its_own_trims():

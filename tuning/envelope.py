@@ -35,7 +35,7 @@ from jdsmc.envelope import FlightPoints, flight_points, heldout_points, point_pa
 from jdsmc.errors import ConfigError
 from jdsmc.laws import Law
 from jdsmc.montecarlo import experiment, seed_indices, seed_keys
-from jdsmc.results import Result
+from jdsmc.results import Result, optional
 from jdsmc.scenario import Scenario
 from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
 from jdsmc.sharding import map_chunks
@@ -53,16 +53,17 @@ __all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPo
 Points = FlightPoints
 
 
-def points(scn: Scenario, h, M) -> FlightPoints:
-    """``scn``'s plant flown at the points ``(h[i], M[i])``."""
-    return flight_points(scn.plant, h, M)
+def points(scn: Scenario, h, M, alpha=None) -> FlightPoints:
+    """``scn``'s plant flown at the points ``(h[i], M[i])``, trimmed at ``alpha[i]`` where given."""
+    return flight_points(scn.plant, h, M, alpha)
 
 
 def q_range(scn: Scenario) -> tuple[float, float]:
     """The dynamic pressure over the ``[envelope]`` box: its extremes over the box's corners (Q
     grows with M and falls with h, for every plant's air data)."""
     env = scn.envelope
-    corners = points(scn, [env.h_km[0], env.h_km[0], env.h_km[1], env.h_km[1]], [env.mach[0], env.mach[1], env.mach[0], env.mach[1]])
+    alpha = None if env.alpha_deg is None else [env.alpha_deg[0]] * 4  # Q does not depend on alpha*
+    corners = points(scn, [env.h_km[0], env.h_km[0], env.h_km[1], env.h_km[1]], [env.mach[0], env.mach[1], env.mach[0], env.mach[1]], alpha)
     return float(corners.Q.min()), float(corners.Q.max())
 
 
@@ -261,12 +262,14 @@ def _margins_summary(m: dict) -> EnvelopeMargins:
 
 @dataclasses.dataclass(frozen=True)
 class WorstOperatingPoint(Result):
-    """The held-out point with the highest mean cost over the seeds."""
+    """The held-out point with the highest mean cost over the seeds (``alpha_deg``: its trim
+    alpha* in an envelope over alpha*, else ``None``)."""
 
     h_km: float
     mach: float
     Q_Pa: float
     cost_mean: float
+    alpha_deg: float | None = optional()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,11 +291,13 @@ class EnvelopeRow(Result):
 
 @dataclasses.dataclass(frozen=True)
 class HeldoutPoints(Result):
-    """The held-out operating points: altitude, Mach and dynamic pressure, one entry per point."""
+    """The held-out operating points: altitude, Mach and dynamic pressure, one entry per point, and
+    the trim alpha* in an envelope over alpha* (else ``None``)."""
 
     h_km: list
     mach: list
     Q_Pa: list
+    alpha_deg: list | None = optional()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -328,11 +333,13 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
             rows[f"{name}/{'scheduled' if scheduled else 'fixed'}_model"] = EnvelopeRow(
                 gains=name, model="scheduled" if scheduled else "fixed",
                 cost=aggregate_np(per.reshape(-1), t.aggregate, t.cvar_alpha), cost_mean=float(per.mean()),
-                worst_point=WorstOperatingPoint(h_km=float(pts.h[w]), mach=float(pts.M[w]), Q_Pa=float(pts.Q[w]), cost_mean=float(point_mean.max())),
+                worst_point=WorstOperatingPoint(h_km=float(pts.h[w]), mach=float(pts.M[w]), Q_Pa=float(pts.Q[w]), cost_mean=float(point_mean.max()),
+                                                alpha_deg=None if pts.alpha is None else float(pts.alpha[w])),
                 n_diverged=int(div.sum()), runs=int(div.size * len(scn.commands)), per_point_mean=point_mean.tolist(),
-                margins=_margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled)),
+                margins=_margins_summary(envelope_margins(scn, params, pts.h, pts.M, scheduled=scheduled, alpha_deg=pts.alpha)),
             )
-    return EnvelopeReport(points=HeldoutPoints(h_km=pts.h.tolist(), mach=pts.M.tolist(), Q_Pa=pts.Q.tolist()), seeds=n,
+    return EnvelopeReport(points=HeldoutPoints(h_km=pts.h.tolist(), mach=pts.M.tolist(), Q_Pa=pts.Q.tolist(),
+                                               alpha_deg=None if pts.alpha is None else pts.alpha.tolist()), seeds=n,
                           aggregate=t.aggregate, cvar_alpha=t.cvar_alpha, rows=rows,
                           schedule_json={k: schedule_json(scn.law, v, scn.T) for k, v in candidates.items() if isinstance(v, GainSchedule)})
 
@@ -340,12 +347,15 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
 def envelope_table(report: dict) -> str:
     """The held-out table: one row per candidate and model."""
     agg = report["aggregate"] + (f" {report['cvar_alpha']:g}" if report["aggregate"] == "cvar" else "")
-    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {'worst point (h km, M)':>22s} {'its mean':>8s} | {'div':>5s}"
+    alpha = report["points"].get("alpha_deg") is not None
+    worst = "worst point (h km, M, alpha*)" if alpha else "worst point (h km, M)"
+    ww = len(worst)
+    rows = [f"{'gains':10s} {'model':9s} | {agg:>9s} {'mean':>7s} | {worst:>{ww}s} {'its mean':>8s} | {'div':>5s}"
             f" | {'min disk':>8s} {'MIL met':>8s}"]
     for r in report["rows"].values():
         w = r["worst_point"]
-        where = f"{w['h_km']:.1f}, {w['mach']:.2f}"
+        where = f"{w['h_km']:.1f}, {w['mach']:.2f}" + (f", {w['alpha_deg']:.1f}" if alpha else "")
         rows.append(f"{r['gains']:10s} {r['model']:9s} | {r['cost']:9.4f} {r['cost_mean']:7.4f} |"
-                    f" {where:>22s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}"
+                    f" {where:>{ww}s} {w['cost_mean']:8.4f} | {r['n_diverged']:5d}"
                     + (f" | {r['margins']['min_disk_alpha']:8.3f} {r['margins']['n_meet_mil']:>3d}/{r['margins']['points']:<4d}" if "margins" in r else ""))
     return "\n".join(rows)

@@ -81,14 +81,15 @@ def margins(
     return m
 
 
-def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: Law | None = None, scheduled: bool = True) -> dict:
-    """The design loop's margins at every operating point ``(h_km[i], mach[i])`` (docs/model.md §11,
-    §14): the scenario's plant flown there (:meth:`jdsmc.plants.Plant.flown_at`), the controller's model there (``scheduled``) or
+def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: Law | None = None, scheduled: bool = True,
+                     alpha_deg=None) -> dict:
+    """The design loop's margins at every operating point ``(h_km[i], mach[i])``, trimmed at
+    ``alpha_deg[i]`` where given (docs/model.md §11, §14): the scenario's plant flown there (:meth:`jdsmc.plants.Plant.flown_at`), the controller's model there (``scheduled``) or
     the scenario's own (a fixed design point, so the loop is the model's controller on the point's
     plant), and the parameters ``params`` or a :class:`jdsmc.schedule.GainSchedule` read at the
     point's ``Q``. Returns arrays (P,): ``stable``, ``disk_alpha``, ``gain_db_min`` (the smaller
     of the two gain margins' sizes), ``phase_deg``, ``meets_mil``."""
-    from jdsmc.envelope import default_grid, point_params
+    from jdsmc.envelope import default_grid, flown_at, point_params
     from jdsmc.plant import discretize
     from jdsmc.schedule import checked
 
@@ -97,8 +98,9 @@ def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: L
     law, params = checked(law, params, scn.model())
     h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     out = {k: [] for k in ("stable", "disk_alpha", "gain_db_min", "phase_deg", "meets_mil")}
-    for h, M in zip(h_km, mach, strict=True):
-        plant, Q, _ = scn.plant.flown_at(float(h), float(M))
+    alphas = [None] * h_km.size if alpha_deg is None else np.broadcast_to(np.asarray(alpha_deg, float).ravel(), h_km.shape)
+    for h, M, a in zip(h_km, mach, alphas, strict=True):
+        plant, Q, _ = flown_at(scn.plant, float(h), float(M), a)
         model = discretize(plant, scn.T) if scheduled else scn.model()
         p = point_params(law, params, float(Q), scn.T)
         m = stability_margins(linearize(law, p, model, plant, width=scn.law.width))

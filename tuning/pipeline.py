@@ -158,7 +158,8 @@ class EnvelopeTuneRun:
             **gains_header(scn, law, res.fixed), "schedule": schedule_json(law, res.schedule, scn.T),
             "paper": law.as_dict(scn.params), "envelope": {"h_km": list(env.h_km), "mach": list(env.mach), "grid": list(env.grid),
                                                            "scheduled_model": env.scheduled_model, "knots": res.schedule.knots,
-                                                           "smoothness": env.smoothness},
+                                                           "smoothness": env.smoothness,
+                                                           **({} if env.alpha_deg is None else {"alpha_deg": list(env.alpha_deg)})},
             "restarts": res.restarts, "evaluations": res.evaluations, "tune_wall_s": self.tune_s, "compile_s": res.compile_s,
             "wall_s": self.wall_s, "report": self.report,
         }

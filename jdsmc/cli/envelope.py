@@ -1,4 +1,5 @@
-"""``jdsmc envelope``: Monte Carlo of given parameters over a grid of operating points (h, M)."""
+"""``jdsmc envelope``: Monte Carlo of given parameters over a grid of operating points (h, M), or
+(h, M, alpha*) for a plant trimmed at a chosen angle of attack (the missile: ``--alpha``)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,10 @@ def add_parser(sub) -> None:
     add_run_options(p, "robust", out_required=False)
     p.add_argument("--h", help="altitude range min,max in km (default: the scenario's [envelope], else its plant's box: 30,45 for the pitch plant)")
     p.add_argument("--mach", help="Mach range min,max (default: the scenario's [envelope], else its plant's box: 5,8 for the pitch plant, 2,4 for the missile)")
-    p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis (default %(default)s)")
+    p.add_argument("--alpha", help="trim alpha* range min,max in deg, e.g. --alpha=-5,5 (a value starting with '-' needs the '='): a third"
+                   " axis, for a plant with one (the missile; default: the scenario's [envelope] alpha_deg, else every point at the plant's own alpha*)")
+    p.add_argument("--grid", type=int_at_least(1, "grid", 65), default=6, help="points per axis in h and M (default %(default)s)")
+    p.add_argument("--alpha-grid", type=int_at_least(1, "alpha-grid", 17), default=3, help="points in alpha* with --alpha (default %(default)s)")
     p.add_argument("--seeds", type=positive_int("seeds", 2**16), default=32, help="seeds per point (default %(default)s)")
     p.add_argument("--fixed-model", action="store_true", help="keep the scenario's model everywhere (default: the nominal plant at each point)")
     p.add_argument("--out", default="runs/envelope", help="output directory (default %(default)s)")
@@ -49,15 +53,24 @@ def run(args) -> int:
     box_h, box_m = default_box(scn)
     h = box_h if args.h is None else _pair(args.h, "--h")
     M = box_m if args.mach is None else _pair(args.mach, "--mach")
-    hs, ms = envelope_grid(h, M, (args.grid, args.grid))
-    flight_points(scn.plant, [h[0], h[1]], [M[0], M[1]])  # the box's ends inside the plant's model (named in the error)
+    alpha = (scn.envelope.alpha_deg if scn.envelope is not None else None) if args.alpha is None else _pair(args.alpha, "--alpha")
+    n = (args.grid, args.grid) if alpha is None else (args.grid, args.grid, args.alpha_grid)
+    hs, ms, *alphas = envelope_grid(h, M, n, alpha)
+    alphas = alphas[0] if alphas else None
+    # the box's corners inside the plant's model (named in the error)
+    if alpha is None:
+        flight_points(scn.plant, [h[0], h[1]], [M[0], M[1]])
+    else:
+        flight_points(scn.plant, *zip(*[(a, b, c) for a in h for b in M for c in alpha], strict=True))
     from jdsmc.envelope import check_envelope_size
 
     check_envelope_size(scn, hs.size, args.seeds)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="envelope")
     model = "fixed (the scenario's)" if args.fixed_model else "scheduled (the nominal plant at each point)"
     if args.dry_run:
-        return dry_run(scn, out, f"envelope h {h[0]:g}-{h[1]:g} km x M {M[0]:g}-{M[1]:g}, {args.grid}x{args.grid} points x {args.seeds} seeds, model {model}")
+        over = "" if alpha is None else f" x alpha* {alpha[0]:g}-{alpha[1]:g} deg"
+        return dry_run(scn, out, f"envelope h {h[0]:g}-{h[1]:g} km x M {M[0]:g}-{M[1]:g}{over}, {'x'.join(map(str, n))} points x {args.seeds}"
+                       f" seeds, model {model}")
 
     from jdsmc.envelope import envelope_monte_carlo
     from jdsmc.io import output_dir, write_json
@@ -65,13 +78,12 @@ def run(args) -> int:
 
     t0 = time.perf_counter()
     params = scn.params if sched is None else sched
-    res = envelope_monte_carlo(scn.key(), scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model)
+    res = envelope_monte_carlo(scn.key(), scn, params, hs, ms, args.seeds, scheduled=not args.fixed_model, alpha_deg=alphas)
     what = _describe(scn, sched)
     from tuning.margins import envelope_margins  # the CLI may import both packages
 
-    margins = envelope_margins(scn, params, hs, ms, scheduled=not args.fixed_model)
+    margins = envelope_margins(scn, params, hs, ms, scheduled=not args.fixed_model, alpha_deg=alphas)
     wall = time.perf_counter() - t0
-    n = (args.grid, args.grid)
     with output_dir(out, "envelope", getattr(args, "argv", None)):
         from jdsmc.schedule import schedule_json
 
@@ -81,12 +93,13 @@ def run(args) -> int:
                                            "margins": {k: v.tolist() for k, v in margins.items()}})
         save(envelope_maps(res, n, f"{scn.law.name} {what} on {scn.name}, model {model}"), out / "envelope.png")
         save(envelope_margin_maps(margins, hs, ms, n, f"design-loop margins of {scn.law.name} {what}, model {model}"
-                                  f" (linearised at rest, switching smooth at width {scn.law.width:g})"), out / "margins.png")
+                                  f" (linearised at rest, switching smooth at width {scn.law.width:g})", alpha_deg=alphas), out / "margins.png")
     worst = int(np.nanargmax(np.where(np.isnan(res["iae"]), -np.inf, res["iae"])))
     sat = res["frac_saturated"]
     print(f"envelope of {scn.law.name} {what} on {scn.name}: "
           f"{hs.size} points (Q {res['Q'].min() / 1e3:.2f}-{res['Q'].max() / 1e3:.1f} kPa) x {args.seeds} seeds in {wall:.1f} s, model {model}")
-    print(f"  IAE {np.nanmin(res['iae']):.3f}-{np.nanmax(res['iae']):.3f} (worst at h {hs[worst]:g} km, M {ms[worst]:g});"
+    at = f"h {hs[worst]:g} km, M {ms[worst]:g}" + ("" if alphas is None else f", alpha* {alphas[worst]:g} deg")
+    print(f"  IAE {np.nanmin(res['iae']):.3f}-{np.nanmax(res['iae']):.3f} (worst at {at});"
           f" TV(u)/s {np.nanmin(res['tv_u_per_s']):.3g}-{np.nanmax(res['tv_u_per_s']):.3g}; saturated > 50 % at {int(np.sum(sat > 0.5))} points;"
           f" diverged runs {int(res['n_diverged'].sum())} of {res['runs'] * hs.size}")
     alpha = margins["disk_alpha"]

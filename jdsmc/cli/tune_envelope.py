@@ -54,10 +54,11 @@ def run_tune(args, scn) -> int:
         if not args.no_maps:  # on a 6 x 6 grid, 16 seeds: the paper's gains against the schedule
             from jdsmc.envelope import envelope_grid
 
-            n = (6, 6)
-            hs, ms = envelope_grid(env.h_km, env.mach, n)
+            n = (6, 6) if env.alpha_deg is None else (6, 6, env.grid[2])  # alpha*: the training grid's count
+            hs, ms, *alphas = envelope_grid(env.h_km, env.mach, n, env.alpha_deg)
             for name in ("paper", "schedule"):
-                res_map = envelope_monte_carlo(scn.key(), scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model)
+                res_map = envelope_monte_carlo(scn.key(), scn, cands[name], hs, ms, 16, law=law.replace(switching="sign"), scheduled=env.scheduled_model,
+                                               alpha_deg=alphas[0] if alphas else None)
                 save(envelope_maps(res_map, n, f"{law.name} {name} over {scn.name} (sign, 16 seeds)"), out / f"envelope_{name}.png")
     print(f"scenario {scn.name}: law {law.name}, {len(training_points(env)[0])} training points x {t.train_seeds} seeds, fixed gains"
           f" ({max(1, len(res.restarts))} restarts), then from them, with the same budget each, the fixed gains continued and a"

@@ -16,7 +16,11 @@ the way a diffrax solver subclasses ``AbstractSolver``: the class declares, once
 * ``SCHEDULING``: the variables a gain schedule over its operating points may use;
 * ``ENVELOPE``: the default flight-condition box ``((h_min, h_max) km, (M_min, M_max))`` of
   ``jdsmc envelope``, where the plant can be flown at other conditions (:meth:`Plant.flown_at`);
-  ``None`` where it cannot (the envelope refuses it).
+  ``None`` where it cannot (the envelope refuses it);
+* ``ALPHA_AXIS``: the range ``(min, max)`` deg of trim angles of attack alpha* at which
+  :meth:`Plant.flown_at` can trim it (``flown_at(h_km, mach, alpha_deg=...)``): a third axis of
+  the envelope's operating points (the missile); ``None`` (the default) where the operating point
+  has no alpha* to choose (the pitch plant; the winged-cone, whose level trim fixes its alpha).
 
 and provides, per value, the plant flown at another flight condition (:meth:`Plant.flown_at`:
 the envelope's operating points, from the vehicle's own trims), the conditions its truth flies
@@ -45,7 +49,7 @@ from jdsmc.laws.smc import matvec
 from jdsmc.schema import Key, table
 from jdsmc.zoh import zoh
 
-__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis"]
 
 #: What a factor's half-width allows (the ``[uncertainty]`` key of every factor).
 HALF_WIDTH = "in [0, 1) (relative half-width p: factor U(1 - p, 1 + p) per seed)"
@@ -91,6 +95,13 @@ def no_envelope(plant_cls: type) -> ConfigError:
     k = plant_cls.kind
     return ConfigError(f"plant kind {k!r} cannot be flown at other flight conditions (kind {k!r} declares no ENVELOPE, no Plant.flown_at):"
                        " the envelope needs a plant that does, e.g. kind = \"pitch\" or \"missile\" (or remove [envelope])")
+
+
+def no_alpha_axis(plant_cls: type) -> ConfigError:
+    """The one refusal of operating points at a chosen alpha* for a plant kind without ``ALPHA_AXIS``."""
+    k = plant_cls.kind
+    return ConfigError(f"plant kind {k!r} has no trim angle of attack to choose at an operating point (it declares no ALPHA_AXIS):"
+                       " remove envelope.alpha_deg (and the grid's third count), or use a plant that has one (kind = \"missile\")")
 
 
 class FlightCondition(NamedTuple):
@@ -214,6 +225,7 @@ class Plant:
     VALIDITY: ClassVar[str] = ""
     SCHEDULING: ClassVar[tuple[str, ...]] = ()
     ENVELOPE: ClassVar[tuple[tuple[float, float], tuple[float, float]] | None] = None
+    ALPHA_AXIS: ClassVar[tuple[float, float] | None] = None
 
     # --- declarations read by the scenario schema ----------------------------------------------
 
@@ -264,7 +276,9 @@ class Plant:
         ``mach``, nominal, with its dynamic pressure and airspeed there: an operating point of the
         envelope (:mod:`jdsmc.envelope`). Concrete numbers in, a concrete plant out (called once
         per point, outside any trace); a condition outside the model's range is a
-        :class:`ConfigError`. A plant with ``ENVELOPE = None`` does not provide it."""
+        :class:`ConfigError`. A plant with ``ENVELOPE = None`` does not provide it. A plant that
+        declares ``ALPHA_AXIS`` takes a third argument, ``alpha_deg`` (the point's alpha*; ``None``:
+        its own), and is trimmed there; the others are only ever called with two."""
         raise no_envelope(type(self))
 
     def flight(self) -> FlightKnots | None:

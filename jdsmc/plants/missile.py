@@ -78,6 +78,7 @@ class MissilePlant(Plant):
     COLUMNS = (("mach", "-"),)
     SCHEDULING = ("mach", "alpha")
     ENVELOPE = (tuple(h * ms.FT / 1000 for h in ms.ENVELOPE_H_FT), ms.ENVELOPE_MACH)  # 10 000-30 000 ft, Mach 2-4
+    ALPHA_AXIS = (-ms.ALPHA_RANGE_DEG, ms.ALPHA_RANGE_DEG)  # the fits' range; a trim beyond the fin limit is refused where asked for
     VALIDITY = f"|alpha| <= {ms.ALPHA_RANGE_DEG:g} deg and Mach in [{ms.MACH_RANGE[0]:g}, {ms.MACH_RANGE[1]:g}] (the aerodynamic fits)"
 
     trim: ms.Trim
@@ -107,15 +108,18 @@ class MissilePlant(Plant):
         inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
         return MissileTruth(plant=self, T=jnp.asarray(T, dtype), inv_tau=inv_tau)
 
-    def flown_at(self, h_km, mach):
-        """Trimmed at ``(alpha*, mach, h)`` with this plant's alpha* and choices, Mach held: an
-        operating point is a flight condition, the coast is a flight through them
-        (``missile-flight``). ``Q = 0.7 P M^2``, ``V = M v_s``, both at ``h``. Refused with a
-        design model scheduled on alpha (an envelope point keeps the one model of its trim)."""
+    def flown_at(self, h_km, mach, alpha_deg=None):
+        """Trimmed at ``(alpha*, mach, h)`` with this plant's choices, Mach held: an operating point
+        is a flight condition, the coast is a flight through them (``missile-flight``). ``alpha*`` is
+        ``alpha_deg`` (an envelope over alpha*), else this plant's. ``Q = 0.7 P M^2``, ``V = M v_s``,
+        both at ``h``. The point's loop runs in deviations from its own trim (its fin and pitch rate
+        there, fed forward as an autopilot's trim table does). Refused with a design model scheduled
+        on alpha (an envelope point keeps the one model of its trim)."""
         if self.design_model != "fixed":
             raise ConfigError(f"plant.design_model = {self.design_model!r}: the envelope's operating points and schedules keep the one"
                               " design model of each point's trim; set design_model = \"fixed\" for envelope maps, schedules and glides")
-        plant = missile(float(self.trim.alpha), mach, h_km * 1000 / ms.FT, mach_dynamics=False, truth=self.truth, substeps=self.substeps,
+        alpha = float(self.trim.alpha) if alpha_deg is None else float(alpha_deg)
+        plant = missile(alpha, mach, h_km * 1000 / ms.FT, mach_dynamics=False, truth=self.truth, substeps=self.substeps,
                         outside=self.outside, design_model=self.design_model)
         v = plant.vehicle
         return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * ms.FT))
