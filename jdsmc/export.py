@@ -42,8 +42,10 @@ import numpy as np
 
 from jdsmc.errors import ConfigError
 from jdsmc.io import write_text
+from jdsmc.schedule import LOG_Q
+from jdsmc.tabulated import MEASURED_ALPHA
 
-__all__ = ["export_c", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
+__all__ = ["export_c", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
 
 #: The built-in laws with a C form.
 EXPORTABLE = ("improved", "traditional", "power_rate", "super_twisting", "pid")
@@ -85,17 +87,20 @@ def _coefficients(law, params, model, dtype) -> dict[str, float]:
     from jdsmc.plant import DiscretePlant
 
     m = DiscretePlant(G=jnp.asarray(model.G, dtype), F=jnp.asarray(model.F, dtype), T=jnp.asarray(model.T, dtype))
-    coef = run_law.prepare(p, m)
-    out = {}
-    if law.name == "pid":
-        out.update(sb_Kp=coef.sb_Kp, sb_Ki=coef.sb_Ki, sb_Kd=coef.sb_Kd, T=coef.T)
-    else:
-        out.update(Ce0=coef.Ce[0], Ce1=coef.Ce[1], CeG0=coef.CeG[0], CeG1=coef.CeG[1], inv_CeF=coef.inv_CeF, c2T=coef.c2T,
-                   g_over_CeF=coef.g_over_CeF, CeF=coef.CeF)
-        out.update({f"reach{i}": v for i, v in enumerate(coef.reach)})
+    out = flat_coef(law, run_law.prepare(p, m))
     out["width"] = jnp.asarray(law.width, dtype)
     out["T"] = jnp.asarray(model.T, dtype)
     return {k: float(np.asarray(v)) for k, v in out.items()}
+
+
+def flat_coef(law, coef) -> dict:
+    """The law's prepared coefficients ``coef`` (``Law.prepare``; any leading axes, as a table has)
+    as the named fields of the C struct ``jd_coef`` (and the PID's ``T``)."""
+    if law.name == "pid":
+        return {"sb_Kp": coef.sb_Kp, "sb_Ki": coef.sb_Ki, "sb_Kd": coef.sb_Kd, "T": coef.T}
+    out = {"Ce0": coef.Ce[..., 0], "Ce1": coef.Ce[..., 1], "CeG0": coef.CeG[..., 0], "CeG1": coef.CeG[..., 1], "inv_CeF": coef.inv_CeF,
+           "c2T": coef.c2T, "g_over_CeF": coef.g_over_CeF, "CeF": coef.CeF}
+    return out | {f"reach{i}": v for i, v in enumerate(coef.reach)}  # a tuple of the reaching law's constants
 
 
 def _switch(kind: str) -> str:
@@ -214,9 +219,15 @@ def _constants(law, c32: dict, c64: dict, limiter: dict, fixed: bool) -> str:
 
 
 def header(law, params, schedule=None) -> str:
-    sched = schedule is not None
-    what = (f"Gain schedule: {schedule.knots} knots in ln Q; parameters at the knots in gains.json"
-            if sched else "Parameters: " + ", ".join(f"{k} = {v:.9g}" for k, v in law.as_dict(params).items()))
+    sched = schedule is not None and schedule.variable == LOG_Q
+    if sched:
+        what = f"Gain schedule: {schedule.knots} knots in ln Q; parameters at the knots in gains.json"
+    elif schedule is not None:
+        at = "the measured alpha" if schedule.variable == MEASURED_ALPHA else "the commanded alpha r"
+        what = (f"Gain schedule: {schedule.knots} knots in alpha, read at {at} at every step from a table of the law's\n"
+                f" * coefficients (jdsmc.tabulated.alpha_coef); parameters at the knots in gains.json")
+    else:
+        what = "Parameters: " + ", ".join(f"{k} = {v:.9g}" for k, v in law.as_dict(params).items())
     step = ("""/* One sample: measured alpha (deg) and omega (deg/s), command r (deg) and its rate rd (deg/s), and the
  * measured dynamic pressure q_pa (Pa), the schedule's variable. Returns the law's output u (deg); send
  * jdsmc_applied(s) to the actuator (u after the limiter). */
@@ -276,10 +287,11 @@ def _models(plant, T) -> dict:
     return out
 
 
-def source(law, params, plant, T, limiter: dict, schedule=None) -> str:
+def source(law, params, plant, T, limiter: dict, schedule=None, table=None) -> str:
     """The C source of ``law`` at ``params`` (or on ``schedule``) on ``plant``'s design model at ``T``
     (module docstring): the model and the coefficients computed once in float64 and once in
-    float32, as JAX does in each precision."""
+    float32, as JAX does in each precision. A schedule in alpha comes with its ``table``
+    (:func:`alpha_tables`'s first value): ``jdsmc_step`` reads it at every step."""
     models = _models(plant, T)
     c = {}
     for key, dt in (("float64", jnp.float64), ("float32", jnp.float32)):
@@ -306,6 +318,16 @@ static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)
         public = """jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {
     return jd_step(st, &JD_COEF, alpha, omega, r, rd);
 }"""
+    elif schedule.variable != LOG_Q:
+        from jdsmc.export_schedule import alpha_table_c
+
+        sched_c = alpha_table_c(law, table)
+        at = "alpha" if schedule.variable == MEASURED_ALPHA else "r"
+        public = f"""jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
+    jd_coef c;
+    jd_table(&c, {at});  /* the schedule's table at {'the measured alpha' if at == 'alpha' else 'the commanded alpha'} */
+    return jd_step(st, &c, alpha, omega, r, rd);
+}}"""
     else:
         from jdsmc.export_schedule import schedule_c  # it reads this module's literals
 
@@ -374,6 +396,26 @@ static jdsmc_real jd_step(jdsmc_state *st, const jd_coef *c, jdsmc_real alpha, j
 """
 
 
+def alpha_tables(law, schedule, plant, T) -> tuple[dict, dict]:
+    """A schedule in alpha's table (:func:`jdsmc.tabulated.alpha_coef` on the design model) as JAX
+    computes it in float64 and in float32: ``(for_c, for_golden)``, ``for_c[precision] = (knots,
+    {field: values})`` (what the C embeds), ``for_golden[precision]`` the
+    :class:`~jdsmc.tabulated.CoefTable` the golden runs fly: the very same numbers."""
+    from jdsmc.schedule import GainSchedule
+    from jdsmc.tabulated import alpha_coef
+
+    models = _models(plant, T)
+    flat, tables = {}, {}
+    for key, dt in (("float64", jnp.float64), ("float32", jnp.float32)):
+        with jax.enable_x64(key == "float64" or jax.config.jax_enable_x64):
+            sched = GainSchedule(log_q=jnp.asarray(schedule.log_q, dt), z=jnp.asarray(schedule.z, dt), upper=schedule.upper,
+                                 variable=schedule.variable)
+            ct = alpha_coef(jax.tree.map(lambda v, dt=dt: jnp.asarray(v, dt), models[key]), law, sched, jnp.asarray(T, dt))
+            tables[key] = jax.tree.map(np.asarray, ct)
+            flat[key] = (np.asarray(ct.x), {k: np.asarray(v) for k, v in flat_coef(law, ct.coef).items()})
+    return flat, tables
+
+
 def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None) -> CExport:
     """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv``, ``golden_float32.csv``
     and ``golden_check.c`` into ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and
@@ -402,21 +444,24 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     if scn.plant.model_schedule() is not None:
         raise ConfigError(f"export: plant.design_model = {scn.plant.design_model!r}: a design model scheduled on alpha has no C form yet"
                           " (the controller would carry its table of trims and models); export a design made with design_model = \"fixed\"")
-    if schedule is not None and schedule.variable != "log_Q":
-        raise ConfigError(f"export: a gain schedule in {schedule.variable!r} has no C form yet (the exported scheduled step reads the dynamic"
-                          " pressure); export its fixed gains (--fixed), or a schedule in Q from an envelope tune")
     law.check(params, scn.model())
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
-    runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule)
+    table, tables = (None, None) if schedule is None or schedule.variable == LOG_Q else alpha_tables(law, schedule, scn.plant, scn.T)
+    runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule, table=tables)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / HEADER, header(law, params, schedule))
-    write_text(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule))
+    write_text(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule, table))
     write_text(out / HARNESS, HARNESS_C)
     write_golden(out / GOLDEN, runs["float64"])
     write_golden(out / GOLDEN32, runs["float32"])
-    sched = None if schedule is None else {
-        "variable": "q_pa", "knots": schedule.knots, "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(schedule.log_q, float))],
-        "design_model": "fixed: the scenario's design model at every Q (a scheduled design model is not exported)"}
+    if schedule is None:
+        sched = None
+    elif schedule.variable == LOG_Q:
+        sched = {"variable": "q_pa", "knots": schedule.knots, "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(schedule.log_q, float))],
+                 "design_model": "fixed: the scenario's design model at every Q (a scheduled design model is not exported)"}
+    else:
+        sched = {"variable": schedule.variable, "knots": schedule.knots, "alpha_knots_deg": [float(v) for v in np.asarray(schedule.log_q, float)],
+                 "table_entries": len(table["float64"][0]), "design_model": "fixed: the scenario's design model at every alpha"}
     return CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
                    golden_steps=int(runs["float64"]["u"].shape[0]), limiter=limiter, golden_rounding=how, schedule=sched)

@@ -1,7 +1,11 @@
-"""The C form of a gain schedule (docs/export.md): the knots, the fixed design model and
+"""The C form of a gain schedule (docs/export.md). In ``Q``: the knots, the fixed design model and
 ``jd_schedule(c, q_pa)``, which interpolates the law's unconstrained parameters in ln Q, applies the
 law's bijection and its ``prepare``, in double in both builds (:func:`jdsmc.schedule.schedule_params`
-and :meth:`jdsmc.laws.Law.prepare` in C). :mod:`jdsmc.export` includes it in the source."""
+and :meth:`jdsmc.laws.Law.prepare` in C). In alpha: the table the simulator reads
+(:func:`jdsmc.tabulated.alpha_coef`: the law prepared at the table's knots, computed by JAX in each
+precision) and ``jd_table(c, v)``, its piecewise-linear read at the measured (or commanded) alpha
+in ``jdsmc_real``, operation for operation as :meth:`jdsmc.tabulated.CoefTable.at`.
+:mod:`jdsmc.export` includes it in the source."""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ import numpy as np
 
 from jdsmc.export import _lit
 
-__all__ = ["schedule_c"]
+__all__ = ["schedule_c", "alpha_table_c"]
 
 
 def _forward_c(law, T: float, upper: dict) -> list[str]:
@@ -88,3 +92,38 @@ static void jd_schedule(jd_coef *c, jdsmc_real q_pa) {{
 {chr(10).join(_prepare_c(law))}
 }}
 """
+
+
+def alpha_table_c(law, tables: dict) -> str:
+    """The table of a schedule in alpha (``tables``: ``{"float64" | "float32": (x (K,), {field:
+    (K,)})}``, the knots and the flattened coefficients as JAX computes them in each precision) and
+    ``jd_table(c, v)``: clamped to the end knots, the knot interval of ``v``, then ``c[i] + w (c[i+1]
+    - c[i])`` per field (jdsmc.tabulated.CoefTable.at, in the same order)."""
+    from jdsmc.export import _coef_fields
+
+    fields = _coef_fields(law)
+    K = len(tables["float64"][0])
+    rows = [f"#define JD_TAB_K {K}  /* the table's entries: the schedule's knots and the steps between them */", "#ifdef JDSMC_DOUBLE"]
+    for name, double in (("float64", True), ("float32", False)):
+        if name == "float32":
+            rows.append("#else")
+        x, c = tables[name]
+        L = lambda v, d=double: _lit(v, d)  # noqa: E731
+        rows.append("static const jdsmc_real JD_TX[JD_TAB_K] = {" + ", ".join(L(v) for v in np.asarray(x, float)) + "};  /* alpha, deg */")
+        entries = ("{" + ", ".join(L(np.asarray(c[f], float)[k]) if f in c else L(0.0) for f in fields) + "}" for k in range(K))
+        rows.append("static const jd_coef JD_TAB[JD_TAB_K] = {\n    " + ",\n    ".join(entries) + "};")
+    rows.append("#endif")
+    if K == 1:
+        body = ["    (void)v; (void)JD_TX;", "    *c = JD_TAB[0];  /* one knot: fixed gains */"]
+    else:
+        body = ["    jdsmc_real x = v < JD_TX[0] ? JD_TX[0] : (v > JD_TX[JD_TAB_K - 1] ? JD_TX[JD_TAB_K - 1] : v);  /* constant beyond the ends */",
+                "    int i = 0;",
+                "    while (i < JD_TAB_K - 2 && JD_TX[i + 1] <= x) i++;                   /* the entry interval of x */",
+                "    jdsmc_real w = (x - JD_TX[i]) / (JD_TX[i + 1] - JD_TX[i]);",
+                "    const jd_coef *a = &JD_TAB[i], *b = &JD_TAB[i + 1];"]
+        body += [f"    c->{f} = a->{f} + w * (b->{f} - a->{f});" for f in fields]
+    return "\n".join(rows) + """
+
+/* The coefficients at v (deg): the table read piecewise linearly (jdsmc.tabulated.CoefTable.at). */
+static void jd_table(jd_coef *c, jdsmc_real v) {
+""" + "\n".join(body) + "\n}\n"

@@ -19,7 +19,9 @@ recomputes the law's coefficients at every step from the scheduling variable ``Q
 schedule (:func:`jdsmc.schedule.schedule_params`, the law's ``prepare``), on the fixed design model,
 in float64 in both runs (as the exported C does: ``log``, ``exp`` and ``log1p`` in float32 are 1-2
 ulps apart between XLA and a C library, which the observer carries to about 1e-4 deg), while ``Q`` sweeps the schedule geometrically from 0.8 times its first knot to 1.25 times its last,
-so that the run crosses every knot and both clamped ends.
+so that the run crosses every knot and both clamped ends. A gain schedule in alpha instead flies the
+table of the law's coefficients that the simulator reads at the measured (or commanded) alpha
+(:func:`jdsmc.tabulated.alpha_coef`), the same numbers that the C embeds, in each run's precision.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ def golden_q(log_q_knots, N: int) -> np.ndarray:
     return np.exp(np.linspace(lq[0] + np.log(0.8), lq[-1] + np.log(1.25), N))
 
 
-def _request(scn, law, params, command: int, schedule) -> dict:
+def _request(scn, law, params, command: int, schedule, table=None) -> dict:
     """Everything a golden run needs, as plain picklable values (a law's functions are not: it
     travels as its built-in name and its options)."""
     ref = scn.references()
@@ -66,8 +68,9 @@ def _request(scn, law, params, command: int, schedule) -> dict:
         "r": np.asarray(ref.r[command], float), "rd": np.asarray(ref.rd[command], float),
         "law": {"name": law.name, "switching": law.switching, "width": float(law.width), **law.options()},
         "params": {k: float(v) for k, v in law.as_dict(params).items()},
-        "schedule": None if schedule is None else {"log_q": np.asarray(schedule.log_q, float), "z": np.asarray(schedule.z, float),
-                                                   "upper": tuple(schedule.upper)},
+        "schedule": None if schedule is None or table is not None else {"log_q": np.asarray(schedule.log_q, float),
+                                                                        "z": np.asarray(schedule.z, float), "upper": tuple(schedule.upper)},
+        "table": table,  # a schedule in alpha: its table per precision (read at every step, as the exported C does)
     }
 
 
@@ -107,7 +110,9 @@ def _run(req: dict, dtype) -> dict[str, np.ndarray]:
         params = law.params(**{k: v for k, v in req["params"].items() if k in law.free_names})
         run_law, p = law.runtime(params)
         p = cast(p)  # after runtime: it rebuilds the parameters in the default precision
-        lp = loop_params(run_law, p, model, plant, actuator=cast(req["actuator"]))
+        table = None if req.get("table") is None else req["table"]["float64" if dtype == np.float64 else "float32"]
+        lp = loop_params(run_law, p, model, plant, actuator=cast(req["actuator"]),
+                         coef=None if table is None else jax.tree.map(jnp.asarray, table))
         r, rd = jnp.asarray(req["r"], dtype), jnp.asarray(req["rd"], dtype)
         out = {}
         if per_step is not None:  # per-step coefficients from Q(k); the truth's matrices per step (a varying loop)
@@ -136,15 +141,17 @@ def _in_child(req: dict) -> dict[str, dict[str, np.ndarray]]:
         return pickle.loads(dst.read_bytes())
 
 
-def golden_runs(scn, law, params, *, command: int = 0, schedule=None) -> tuple[dict[str, dict[str, np.ndarray]], str]:
+def golden_runs(scn, law, params, *, command: int = 0, schedule=None, table=None) -> tuple[dict[str, dict[str, np.ndarray]], str]:
     """The golden run of ``law`` at ``params`` (or on ``schedule``) on ``scn``, in float64 and
-    float32, rounded as C99 rounds (module docstring).
+    float32, rounded as C99 rounds (module docstring). A schedule in alpha comes with its
+    ``table`` (``{precision: CoefTable}``, :func:`jdsmc.export.alpha_tables`): the run reads it at
+    every step, as the simulator and the exported C do.
 
     Returns:
         ``({"float64": columns, "float32": columns}, how)``: the columns ``alpha, omega, r, rd, u``
         (``q_pa`` with a schedule; ``u_applied`` and ``s`` besides) and which way they were computed.
     """
-    req = _request(scn, law, params, command, schedule)
+    req = _request(scn, law, params, command, schedule, table)
     both = lambda: {name: _run(req, dt) for name, dt in DTYPES.items()}  # noqa: E731
     if _contraction_free():
         return both(), "compiled without FMA (this process: XLA_FLAGS " + NO_FMA + ")"

@@ -75,6 +75,8 @@ ALPHA_MACH = "alpha_mach"
 
 
 def _interp(knots, values, v):
+    if knots.shape[0] == 1:  # one knot (a one-knot schedule's table): its values everywhere
+        return jax.tree.map(lambda c: c[0], values)
     i, w = _cell(knots, v)
     return jax.tree.map(lambda c: c[i] + w * (c[i + 1] - c[i]), values)
 

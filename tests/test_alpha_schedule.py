@@ -47,6 +47,9 @@ def test_a_flat_schedule_in_alpha_is_the_fixed_gains():
     # interpolating equal knots, (1 - w) z + w z, is z only to an ulp
     np.testing.assert_allclose(per_sched, per_fixed, rtol=1e-12)
     np.testing.assert_allclose(sched, fixed, rtol=1e-12)
+    # one knot: its gains everywhere (the table's one entry; it had read 0/0 between equal knots: NaN)
+    one = fixed_schedule(scn.law, scn.params, alpha_knots(-20, 20, 1), scn.T, UP, variable="alpha")
+    np.testing.assert_allclose(evaluate_cost(scn, one, scn.key(), seeds)[1], per_fixed, rtol=1e-12)
 
 
 def test_each_knot_of_the_table_is_the_law_prepared_there_with_the_schedules_gains():
@@ -203,10 +206,36 @@ def test_cli_tunes_a_schedule_in_alpha_and_montecarlo_flies_it(tmp_path, capsys)
     assert s["summary"]["step5"]["metrics"]["iae"]["mean"] == pytest.approx(want.summary["step5"]["metrics"]["iae"]["mean"], rel=1e-12)
 
 
-def test_a_schedule_in_alpha_is_not_exported_to_c(tmp_path):
+def test_a_schedule_in_alpha_exports_to_c_and_replays_its_golden_run_bit_for_bit(tmp_path, capsys):
+    """`jdsmc export --from` a schedule in alpha on the missile: jdsmc_step reads the table of the
+    law's coefficients at the measured alpha, as the simulator does; the C replays the golden run
+    (the nonlinear missile's 15 deg step for 1 s, through the table's entries) to the last bit in float and
+    in double."""
+    import shutil
+    import subprocess
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler on this machine")  # every machine here has gcc
+    scn = jdsmc.load_scenario("missile").replace(horizon=1.0, steady_start=0.5)
+    z = np.stack([_z(scn, c1=c) for c in (4.0, 5.0, 6.0, 7.0, 8.0)])
     from jdsmc.export import export_c
 
-    scn = jdsmc.load_scenario("missile")
-    with pytest.raises(ConfigError, match="export: a gain schedule in 'alpha' has no C form yet"):
-        export_c(scn, scn.law, scn.params, tmp_path / "c", schedule=_sched(scn, np.tile(_z(scn), (5, 1))))
-    assert not (tmp_path / "c").exists()
+    info = export_c(scn, scn.law, scn.params, tmp_path / "c", golden_command=2, schedule=_sched(scn, z))
+    assert info.schedule["variable"] == "alpha" and info.schedule["table_entries"] == 17
+    g = np.loadtxt(tmp_path / "c" / "golden.csv", delimiter=",", skiprows=1)
+    assert g[:, 1].min() < 1.0 and g[:, 1].max() > 10.5  # from 0 to 11.9 deg in the 1 s (prefiltered): 4 entries crossed
+    for double in (True, False):
+        flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off", *(["-DJDSMC_DOUBLE"] if double else [])]
+        subprocess.run([cc, *flags, "golden_check.c", "jdsmc_controller.c", "-lm", "-o", "check"], cwd=tmp_path / "c", check=True)
+        res = subprocess.run(["./check"], cwd=tmp_path / "c", capture_output=True, text=True, check=True).stdout
+        assert "max |u - u_golden| = 0.000e+00" in res, res
+    # and from a gains file, as a user runs it
+    gains = tmp_path / "gains.json"
+    from jdsmc.schedule import schedule_json
+
+    gains.write_text(json.dumps({"scenario": "missile", "law": "improved", "tuned": scn.law.as_dict(scn.params),
+                                 "schedule": schedule_json(scn.law, _sched(scn, z), scn.T)}))
+    assert main(["export", "--from", str(gains), "--out", str(tmp_path / "cli")]) == 0
+    assert "5-knot gain schedule in alpha (jdsmc_step reads its table of 17 entries" in capsys.readouterr().out
+    assert json.loads((tmp_path / "cli" / "export.json").read_text())["schedule"]["alpha_knots_deg"] == [-20.0, -10.0, 0.0, 10.0, 20.0]

@@ -42,29 +42,36 @@ CASES = [
     ("improved", {"schedule": 3}, {}),
     ("super_twisting", {"schedule": 2}, {"limit": 2.0}),
     ("pid", {"schedule": 1}, {}),
+    ("improved", {"alpha_schedule": ("alpha", 3, 4.0)}, {}),
+    ("super_twisting", {"alpha_schedule": ("alpha_command", 3, 1.0)}, {"limit": 2.0}),
+    ("pid", {"alpha_schedule": ("alpha", 4, 4.0)}, {"limit": 1.5}),
 ]
-IDS = [f"{c[0]}-{i}" + ("-schedule" if "schedule" in c[1] else "") for i, c in enumerate(CASES)]
+IDS = [f"{c[0]}-{i}" + ("-schedule" if "schedule" in c[1] else "-alpha" if "alpha_schedule" in c[1] else "") for i, c in enumerate(CASES)]
 
 
 def _case(i):
     """``(scenario, law, params, schedule or None)`` of CASES[i]: a schedule of K knots over 0.5..2 x
-    the plant's Q, its unconstrained parameters spread +-0.3 about the law's defaults."""
+    the plant's Q, or over alpha (measured or commanded) over +-a deg (the runs' alpha goes from -3
+    to +0.8 deg, the command from -0.5 to 0.5: through several of the table's entries), its
+    unconstrained parameters spread +-0.3 about the law's defaults."""
     import jax.numpy as jnp
 
-    from jdsmc.schedule import GainSchedule, fixed_schedule, log_q_knots
+    from jdsmc.schedule import GainSchedule, alpha_knots, fixed_schedule, log_q_knots
 
     name, options, actuator = CASES[i]
     options = dict(options)
     knots = options.pop("schedule", None)
+    variable, alpha_k, a = options.pop("alpha_schedule", (None, None, None))
     scn = _scenario(**actuator)
     law = jdsmc.laws.get(name).replace(**options)
     params = scn.params if name == "improved" else law.params()
-    if knots is None:
+    if knots is None and variable is None:
         return scn, law, params, None
     Q = float(scn.plant.Q)
-    s0 = fixed_schedule(law, params, log_q_knots(0.5 * Q, 2.0 * Q, knots), scn.T, None if name == "pid" else {"g": 1.0})
-    z = np.asarray(s0.z) + np.linspace(-0.3, 0.3, knots)[:, None]
-    return scn, law, params, GainSchedule(log_q=s0.log_q, z=jnp.asarray(z), upper=s0.upper)
+    at = log_q_knots(0.5 * Q, 2.0 * Q, knots) if variable is None else alpha_knots(-a, a, alpha_k)
+    s0 = fixed_schedule(law, params, at, scn.T, None if name == "pid" else {"g": 1.0}, variable=variable or "log_Q")
+    z = np.asarray(s0.z) + np.linspace(-0.3, 0.3, len(at))[:, None]
+    return scn, law, params, GainSchedule(log_q=s0.log_q, z=jnp.asarray(z), upper=s0.upper, variable=s0.variable)
 
 
 CHILD = r"""
@@ -184,6 +191,22 @@ def test_the_c_controller_replays_its_golden_vectors_and_flies_the_closed_loop(e
     if actuator and not scheduled:
         g = np.loadtxt(out / GOLDEN, delimiter=",", skiprows=1)
         assert np.max(np.abs(g[:, 5])) > actuator["limit"]  # the limiter acted, and the C one matched the loop
+    if "alpha_schedule" in options:  # the table is read at every step: the run crosses its entries, and it is not the fixed gains
+        g = np.loadtxt(out / GOLDEN, delimiter=",", skiprows=1)
+        sched = info["export"]["schedule"]
+        assert sched["variable"] == options["alpha_schedule"][0] and sched["table_entries"] == 4 * (options["alpha_schedule"][1] - 1) + 1
+        read = g[:, 1] if sched["variable"] == "alpha" else g[:, 3]
+        entries = np.linspace(-options["alpha_schedule"][2], options["alpha_schedule"][2], sched["table_entries"])
+        assert np.sum((entries > read.min()) & (entries < read.max())) >= 2
+        assert "jd_table(&c" in (out / "jdsmc_controller.c").read_text()
+        scn, law, params, _ = _case(i)
+        ref = scn.references()
+        with jax.enable_x64(True):
+            from jdsmc.plant import discretize
+
+            fixed = jdsmc.simulate(discretize(scn.plant, scn.T), params, r=ref.r[0], rd=ref.rd[0], x0=list(scn.x0), law=law,
+                                   plant=scn.plant, actuator=scn.actuator)
+        assert np.max(np.abs(np.asarray(fixed.u) - g[:, 5])) > 1e-3  # the same law at fixed gains flies otherwise
     if scheduled:
         g = np.loadtxt(out / GOLDEN, delimiter=",", skiprows=1)
         knots = np.asarray(info["export"]["schedule"]["Q_knots_Pa"])

@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
     add_run_options(p, "robust", out_required=False)
     p.add_argument("--out", default="runs/export", help="output directory (default %(default)s)")
     p.add_argument("--fixed", action="store_true",
-                   help="from an envelope tune's gains.json: export its fixed gains ('tuned') instead of its gain schedule")
+                   help="from a scheduled tune's gains.json: export its fixed gains ('tuned') instead of its gain schedule")
     p.set_defaults(run=run)
 
 
@@ -46,7 +46,13 @@ def run(args) -> int:
         info = export_c(scn, scn.law, scn.params, out, schedule=schedule)
         write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"note": note} if note else {})})
     params = ", ".join(f"{k}={v:.6g}" for k, v in info.params.items())
-    what = f"a {schedule.knots}-knot gain schedule in Q (jdsmc_step_scheduled)" if schedule is not None else f"({params})"
+    if schedule is None:
+        what = f"({params})"
+    elif schedule.variable == "log_Q":
+        what = f"a {schedule.knots}-knot gain schedule in Q (jdsmc_step_scheduled)"
+    else:
+        what = (f"a {schedule.knots}-knot gain schedule in {schedule.variable} (jdsmc_step reads its table of"
+                f" {info.schedule['table_entries']} entries at every step)")
     print(f"exported {info.law} {what}; switching {info.switching}, on {scn.name}'s design model"
           + (f", limiter {info.limiter}" if info.limiter else ""))
     if note:
@@ -58,7 +64,7 @@ def run(args) -> int:
 
 
 def _schedule(args, scn):
-    """The gain schedule of ``--from``'s gains.json (an envelope tune's), unless ``--fixed``; and a
+    """The gain schedule of ``--from``'s gains.json (an envelope tune's, or a schedule in alpha), unless ``--fixed``; and a
     note when the schedule was tuned with a scheduled design model, which the C does not carry."""
     import json
     from pathlib import Path

@@ -212,7 +212,9 @@ def short_period(tr: Trim, vehicle: Missile | None = None) -> tuple[jax.Array, j
     ``vehicle``: the airframe with its air data (traceable; :func:`at_altitude`); ``None``: the
     nominal one at the trim's altitude."""
     v = at_altitude(float(np.asarray(tr.h)), NOMINAL) if vehicle is None else vehicle
-    dtype = jnp.result_type(float)
+    # the precision of the trim and airframe (a float32 plant under jax.enable_x64, as the C export
+    # builds its float32 model, stays float32); Python numbers take the default float
+    dtype = jnp.result_type(*(c for c in jax.tree.leaves((tr, v)) if hasattr(c, "dtype")), float)
     x0 = jnp.asarray([tr.alpha, tr.q], dtype)
     M, d0 = jnp.asarray(tr.mach, dtype), jnp.asarray(tr.delta, dtype)
     f = lambda y, d: derivatives(jnp.stack([y[0], y[1], M]), d, None, v)[:2]  # noqa: E731
