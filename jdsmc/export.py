@@ -25,6 +25,10 @@ the law's bijection and prepares the coefficients on the design model, as
 :func:`jdsmc.schedule.schedule_params` and ``Law.prepare`` do. The design model is the scenario's,
 fixed: a scheduled design model needs the exact ZOH of the plant at each operating point, which
 depends on the airspeed as well as on ``Q``, and is not exported (``CExport.design_model``).
+A gain schedule in alpha (``jdsmc tune --schedule-knots``) keeps ``jdsmc_step``: the simulator's
+table of the law's prepared coefficients (:func:`jdsmc.tabulated.alpha_coef`, computed by JAX in
+each precision, :func:`alpha_tables`) is written as constants and read at the measured (or
+commanded) alpha at every step, as :meth:`jdsmc.tabulated.CoefTable.at` reads it.
 
 The golden vectors (:mod:`jdsmc.golden`) are rounded as C99 rounds, so that the C replays them to
 the last bit where the law has no transcendental function.
