@@ -94,8 +94,8 @@ def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
     import tuning.simulated_margins as margin
 
     def fake(threshold_div, threshold_cost):
-        def evaluate(scn, params, key, seeds, law=None):
-            tau = float(scn.actuator.lag_tau)
+        def evaluate(scn, params, key, seeds, law=None, exp=None):
+            tau = float((scn if exp is None else exp).actuator.lag_tau)
             n = len(seeds)
             div = np.zeros(n, bool)
             if tau > threshold_div:
@@ -132,6 +132,9 @@ def test_lag_margin_of_a_real_loop_is_where_it_says():
 
     assert div.mean() > 0.01 or cvar(per, 0.9) > 1.5 * m["lag_free_cvar"]  # the bracket's upper end fails
     assert m["at_margin"]["diverged_frac"] <= 0.01 and m["at_margin"]["cvar"] <= 1.5 * m["lag_free_cvar"]
+    # the bisection builds the experiment once and changes only its lag: the very numbers of the scenario with that lag
+    per, div = evaluate(with_lag(scn, m["margin_s"]), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
+    assert cvar(per, 0.9) == m["at_margin"]["cvar"] and div.mean() == m["at_margin"]["diverged_frac"]
 
 
 def test_scenario_and_cli_options():

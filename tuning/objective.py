@@ -186,11 +186,14 @@ def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
     return aggregate(per_seed, obj), (per_seed, terms, diverged)
 
 
-def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
+def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256, exp: Experiment | None = None):
     """Per-seed costs of ``params`` on any number of seeds, and per-seed divergence flags (chunked
-    and padded to whole lanes, so a seed's cost does not depend on the chunk size)."""
+    and padded to whole lanes, so a seed's cost does not depend on the chunk size). ``exp``: the
+    scenario's arrays where the caller holds them already, changed in their numbers only (a loop
+    over one traced value builds them once: :func:`tuning.simulated_margins.lag_margin`)."""
     law, params = (scn.law if law is None else law).runtime(params)
-    exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
+    exp = experiment(scn) if exp is None else exp
+    obj = objective(scn).replace(aggregate="mean", tail=None)
 
     def run(s):
         _, (per_seed, _, diverged) = batch_cost(exp, obj, law, params, key, s)

@@ -23,6 +23,7 @@ from jdsmc.actuator import LAG_MIN
 from jdsmc.arguments import check_key
 from jdsmc.laws import Law
 from jdsmc.metrics import cvar
+from jdsmc.montecarlo import experiment
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from tuning.objective import evaluate
@@ -94,9 +95,15 @@ def lag_margin(
     check_key(key, "margins")
     law = law.replace(switching="sign")
     alpha = scn.tuning.cvar_alpha
+    # every lag is the same experiment but for the one traced number: its arrays are built once
+    # (for a vehicle that is the trims and linearisations of its design model, seconds of eager
+    # work) and only the lag changes, to the very value with_lag(scn, tau) would give
+    lagged = with_lag(scn, LAG_MIN)
+    base = experiment(lagged)
 
     def measure(tau):
-        per_seed, div = evaluate(with_lag(scn, tau), params, key, seeds, law=law)
+        exp = base.replace(actuator=with_lag(scn, tau).actuator)
+        per_seed, div = evaluate(lagged, params, key, seeds, law=law, exp=exp)
         return LagPoint(tau_s=tau, cvar=cvar(per_seed, alpha), diverged_frac=float(np.mean(div)))
 
     free = measure(0.0)
