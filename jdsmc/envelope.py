@@ -29,7 +29,7 @@ from jdsmc.scenario import EnvelopeSpec, Scenario
 from jdsmc.schedule import GainSchedule, schedule_params
 from jdsmc.sharding import map_chunks, seed_mesh
 
-__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "FlightPoints", "flown_at", "flight_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
+__all__ = ["check_box", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "FlightPoints", "flown_at", "flight_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -156,6 +156,19 @@ def flight_points(plant, h_km, mach, alpha_deg=None) -> FlightPoints:
     stacked = jax.tree.map(lambda *leaves: np.stack([np.asarray(v, float) for v in leaves]), *[c.plant for c in conds])
     return FlightPoints(h=h, M=m, Q=np.array([c.Q for c in conds], float), V=np.array([c.V for c in conds], float), plants=stacked,
                         alpha=alpha)
+
+
+def check_box(plant, h_km, mach, alpha_deg=None, *, what: str = "envelope") -> None:
+    """Every corner of the box ``h_km x mach (x alpha_deg)`` (pairs ``[lo, hi]``) inside ``plant``'s
+    model, or one :class:`ConfigError` naming the box, ``what`` it is, and the plant's own reason
+    (a point outside its model, a trim needing more fin than the limit, a plant that cannot be flown there)."""
+    corners = [(h, m, a) for h in h_km for m in mach for a in (alpha_deg if alpha_deg is not None else (None,))]
+    h, m, a = zip(*corners, strict=True)
+    try:
+        flight_points(plant, h, m, None if alpha_deg is None else a)
+    except ConfigError as err:
+        box = "" if alpha_deg is None else f", alpha_deg = {list(alpha_deg)}"
+        raise ConfigError(f"{what}: the box h_km = {list(h_km)}, mach = {list(mach)}{box} leaves the {type(plant).kind or type(plant).__name__} model: {err}") from None
 
 
 def point_plants(exp, plant, scheduled: bool):

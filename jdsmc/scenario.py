@@ -340,16 +340,9 @@ def _envelope(d: dict, plant) -> tuple[EnvelopeSpec | None, GlideSpec | None]:
         raise ConfigError(f"envelope.grid = {list(env.grid)}: give " + ("[points in h, points in M] (no alpha_deg is given)" if alpha is None
                           else f"three counts, [points in h, points in M, points in alpha*], with alpha_deg = {list(alpha)}"))
     if "envelope" in d:  # the box's corners inside the plant's model (its own error names the value)
-        from jdsmc.envelope import flight_points
+        from jdsmc.envelope import check_box
 
-        corners = [(h, m, a) for h in env.h_km for m in env.mach for a in (alpha or (None,))]
-        h, m, a = zip(*corners, strict=True)
-        try:
-            flight_points(plant, h, m, None if alpha is None else a)
-        except ConfigError as err:
-            box = "" if alpha is None else f", alpha_deg = {list(alpha)}"
-            raise ConfigError(f"envelope: the box h_km = {list(env.h_km)}, mach = {list(env.mach)}{box} leaves the {type(plant).kind} model:"
-                              f" {err}") from None
+        check_box(plant, env.h_km, env.mach, alpha)
     glide = None
     if "glide" in d:
         glide = _fill(GlideSpec, d["glide"], "glide")

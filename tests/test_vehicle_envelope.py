@@ -105,6 +105,21 @@ def test_cli_envelope_on_the_coasting_missile(tmp_path, capsys):
     assert len(err) == 1 and "plant.mach = 6" in err[0] and not (tmp_path / "x").exists()
 
 
+def test_every_corner_of_the_box_is_checked_before_anything_runs(tmp_path, capsys):
+    """The winged-cone's level trim at 36 km needs more alpha* at Mach 8 than its fits hold, while
+    both ends of the box's diagonal trim: only the box's other corner is outside. The CLI and the
+    scenario both refuse it in one line naming the box and the corner's reason, nothing written."""
+    from jdsmc.envelope import check_box
+
+    plant = jdsmc.load_scenario("winged-cone").plant
+    flight_points(plant, [30.0, 36.0], [8.0, 16.0])  # the diagonal alone trims
+    with pytest.raises(ConfigError, match=r"envelope: the box h_km = \[30.0, 36.0\], mach = \[8.0, 16.0\] leaves the winged-cone model: .*h = 118110 ft"):
+        check_box(plant, (30.0, 36.0), (8.0, 16.0))
+    assert main(["envelope", "--scenario", "winged-cone", "--h", "30,36", "--mach", "8,16", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the box h_km = [30.0, 36.0]" in err[0] and "118110 ft" in err[0] and not (tmp_path / "x").exists()
+
+
 def test_the_winged_cone_is_flown_over_v_and_h_from_its_own_trims():
     """The winged-cone's envelope (100 000-120 000 ft x Mach 12-16): each point its level trim at
     V = M a(h) (the ICAO speed of sound), Q = 0.5 rho V^2 with the model's own atmosphere; a point of

@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from jdsmc.envelope import default_box, envelope_grid, flight_points
+    from jdsmc.envelope import check_box, check_envelope_size, default_box, envelope_grid
 
     scn = scenario_from_args(args)
     sched = schedule_from_args(args, scn)
@@ -57,13 +57,7 @@ def run(args) -> int:
     n = (args.grid, args.grid) if alpha is None else (args.grid, args.grid, args.alpha_grid)
     hs, ms, *alphas = envelope_grid(h, M, n, alpha)
     alphas = alphas[0] if alphas else None
-    # the box's corners inside the plant's model (named in the error)
-    if alpha is None:
-        flight_points(scn.plant, [h[0], h[1]], [M[0], M[1]])
-    else:
-        flight_points(scn.plant, *zip(*[(a, b, c) for a in h for b in M for c in alpha], strict=True))
-    from jdsmc.envelope import check_envelope_size
-
+    check_box(scn.plant, h, M, alpha)  # every corner of the box inside the plant's model
     check_envelope_size(scn, hs.size, args.seeds)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="envelope")
     model = "fixed (the scenario's)" if args.fixed_model else "scheduled (the nominal plant at each point)"
