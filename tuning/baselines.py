@@ -28,7 +28,12 @@ from tuning.objective import batched_objective
 from tuning.optimize import design_scenario
 from tuning.params import search_box, tuning_bounds
 
-__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box"]  # the last two re-exported
+__all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box", "BATCH"]  # batched_objective, search_box re-exported
+
+#: Candidates per compiled call of both baselines (random search's batch, CMA-ES's population):
+#: one size, so the second baseline's objective is the first's program (on a vehicle a compile
+#: costs seconds; a candidate's cost does not depend on the batch it runs in).
+BATCH = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,7 +54,7 @@ def _split(budget: int, design_budget: int, what: str) -> int:
     return design_budget
 
 
-def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int = 16, train_seeds: int | None = None,
+def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int = BATCH, train_seeds: int | None = None,
                   design_budget: int = 0) -> BaselineResult:
     """The best of ``budget`` log-uniform samples of the search box, the scenario's parameters first
     (with ``design_budget``: every sample scored on the design model, the best ``budget -
@@ -127,7 +132,7 @@ def cma_es(key, scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.
     fd = batched_objective(key, design_scenario(scn), np.arange(n_train)) if design_budget else None
     upper = tuning_bounds(law, scn.tuning.g_max)
     z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, upper), dtype=float)
-    es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget, "popsize": 8})
+    es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget, "popsize": BATCH})
     used, hist, best, best_z = 0, [], np.inf, z0
     pop = es.popsize
     while used + pop <= budget and not es.stop():

@@ -46,6 +46,7 @@ __all__ = [
     "batch_cost",
     "evaluate",
     "evaluate_cost",
+    "judging_chunk",
     "DIVERGED_COST",
     "tuning_law",
     "batched_objective",
@@ -200,6 +201,14 @@ def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None =
         return per_seed, diverged
 
     return map_chunks(run, seed_indices(seeds), chunk, mesh=seed_mesh())
+
+
+def judging_chunk(scn: Scenario) -> int:
+    """The chunk every bank the tuner and its reports judge on runs in (the restarts' validation,
+    the held-out report's cells): the training bank's size, so that banks of any size share one
+    compiled program per law (a vehicle's costs about 4 s a compile; a seed's cost does not depend
+    on the chunk, :func:`evaluate`)."""
+    return scn.tuning.train_seeds
 
 
 def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):

@@ -41,7 +41,7 @@ from jdsmc.scenario import Scenario, check_banks
 from jdsmc.sharding import round_up, seed_mesh, shard_seeds
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
 from tuning.losses import Context, Loss, check_loss, scenario_loss
-from tuning.objective import evaluate_cost, tuning_law
+from tuning.objective import evaluate_cost, judging_chunk, tuning_law
 from tuning.objective import objective as objective_weights
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
@@ -262,7 +262,7 @@ def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[
     law = scn.law
     records = []
     for i, (p0, p) in enumerate(zip(inits, finals, strict=True)):
-        cost, _ = evaluate_cost(scn, p, key, bank, law=sign)
+        cost, _ = evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn))
         records.append({
             "restart": i, "init": law.as_dict(p0), "params": law.as_dict(p),
             "train_cost": last.get(f"cost_r{i}", float("nan")), "validation_cost": cost if np.isfinite(cost) else float("inf"),

@@ -26,7 +26,7 @@ from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
 from jdsmc.results import Result, flattened, optional
 from jdsmc.scenario import Scenario
 from tuning import simulated_margins
-from tuning.objective import aggregate_np, evaluate_cost
+from tuning.objective import aggregate_np, evaluate_cost, judging_chunk
 
 __all__ = ["HeldoutReport", "judge_cell", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
            "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
@@ -210,7 +210,7 @@ def heldout_report(
 def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldout: bool, wide_lag: bool) -> Cell:
     """One :class:`Cell`: the tuning cost on ``seeds``; on the held-out bank also the metrics, and
     (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x."""
-    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law)
+    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law, chunk=judging_chunk(scn))
     if not heldout:
         return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist())
     mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
