@@ -384,30 +384,6 @@ def test_design_fraction_descends_on_the_design_model_then_on_the_truth():
     assert mixed[0]["cost"] != truth[0]["cost"]  # the truth's cost is another number: the switch is real
 
 
-def test_the_truth_step_compiled_ahead_is_the_same_program(monkeypatch):
-    """With design_fraction the truth's step compiles in a thread while the design-model steps run
-    (tuning.optimize.compile_ahead): the tune is bit for bit the one that compiles it when it gets
-    there, and the executable really is the one the truth's steps run."""
-    import tuning.optimize as opt
-
-    scn = _tiny_vehicle_tune(design_fraction=0.5)
-    key = scn.key(scn.tuning.seed)
-    used = []
-    real = opt.compile_ahead
-
-    def spy(*a):
-        wait = real(*a)
-        return lambda: used.append(wait()) or used[-1]
-
-    monkeypatch.setattr(opt, "compile_ahead", spy)
-    ahead = opt.tune(key, scn)
-    assert len(used) == 1 and used[0] is not None
-    monkeypatch.setattr(opt, "compile_ahead", lambda *a: (lambda: None))
-    plain = opt.tune(key, scn)
-    assert [r["cost"] for r in ahead.history] == [r["cost"] for r in plain.history]
-    assert np.array_equal(ahead.z, plain.z)
-
-
 def test_a_design_fraction_that_cannot_apply_is_refused():
     import dataclasses
 

@@ -92,14 +92,10 @@ class TuningStep(NamedTuple):
     design_args: tuple | None = None  # ``args`` with the design model as the truth, for steps < design_steps
     design_steps: int = 0
 
-    def step(self, z, opt_state, width, V=None, k: int | None = None, compiled=None):
-        """One update; step ``k`` (0-based) below ``design_steps`` descends on the design model.
-        ``compiled``: the truth's update compiled ahead (:func:`compile_ahead`), run instead of
-        ``update`` on the truth's steps (the same program)."""
-        on_design = k is not None and k < self.design_steps
-        args = self.design_args if on_design else self.args
-        run = compiled if compiled is not None and not on_design else self.update
-        return run(z, opt_state, self.law.replace(width=width), *args, V)
+    def step(self, z, opt_state, width, V=None, k: int | None = None):
+        """One update; step ``k`` (0-based) below ``design_steps`` descends on the design model."""
+        args = self.design_args if k is not None and k < self.design_steps else self.args
+        return self.update(z, opt_state, self.law.replace(width=width), *args, V)
 
     def params(self, z):
         """The law's parameters at one point ``z`` (n_free,)."""
@@ -108,30 +104,6 @@ class TuningStep(NamedTuple):
     def as_dict(self, z) -> dict:
         """What the history records of the point ``z``."""
         return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
-
-
-def compile_ahead(ts: TuningStep, Z, opt_state, width, V):
-    """The truth's update compiled in a thread while the design-model steps run (``[tuning]
-    design_fraction``: two programs, and two cores for them). Returns ``wait() -> executable or
-    None``; on any failure ``None``, and the steps compile it as usual."""
-    import threading
-
-    box: dict = {}
-
-    def work():
-        try:
-            box["exe"] = ts.update.lower(Z, opt_state, ts.law.replace(width=width), *ts.args, V).compile()
-        except Exception:  # noqa: BLE001 - only a speed-up: the jitted update compiles it instead
-            box["exe"] = None
-
-    thread = threading.Thread(target=work, name="jdsmc-compile-ahead", daemon=True)
-    thread.start()
-
-    def wait():
-        thread.join()
-        return box.get("exe")
-
-    return wait
 
 
 def design_scenario(scn: Scenario) -> Scenario:
@@ -329,9 +301,6 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
     t_start = time.perf_counter()
     compile_s = 0.0
     end = steps if stop_after is None else min(steps, k0 + stop_after)
-    # design-model steps first: the truth's step compiles meanwhile (its arguments' shapes are the start's)
-    ahead = compile_ahead(ts, *state[:2], jnp.asarray(spec.width_final, Z0.dtype), V0) if k0 < ts.design_steps < end else None
-    compiled = None
     try:
         while state[2] < end:
             Z, opt_state, k, history, V = state
@@ -339,15 +308,7 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             t0 = time.perf_counter()
             if V is not None and k % spec.worst_every == 0:  # minimax: re-ascend the worst points for the current gains
                 V = ts.refresh(Z, V, jnp.asarray(width, Z.dtype))
-            if ahead is not None and k >= ts.design_steps:
-                compiled, ahead = ahead(), None
-            try:
-                Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k, compiled=compiled)
-            except TypeError:  # the state's types differ from the start's after all: compile it as usual
-                if compiled is None:
-                    raise
-                compiled = None
-                Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k)
+            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k)
             info = jax.device_get(info)
             if k == k0:
                 compile_s = time.perf_counter() - t0
@@ -364,9 +325,6 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             save(partial, *state, meta)
             raise TuneInterrupted(f"interrupted at step {state[2]}/{steps}; checkpoint saved to {partial}") from None
         raise
-    finally:
-        if ahead is not None:  # a loop left before the truth's steps: the compile ends first (a thread inside XLA at exit aborts the process)
-            ahead()
     if ckpt is not None and state[2] >= steps:
         # done: the checkpoint is one of the run's files (switched to with them; resumed with nothing
         # left to do, rewritten as it is, so the manifest keeps it); the progress file goes with the switch
