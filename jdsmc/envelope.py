@@ -158,9 +158,9 @@ def flight_points(plant, h_km, mach, alpha_deg=None) -> FlightPoints:
                         alpha=alpha)
 
 
-def check_box(plant, h_km, mach, alpha_deg=None, *, what: str = "envelope") -> None:
-    """Every corner of the box ``h_km x mach (x alpha_deg)`` (pairs ``[lo, hi]``) inside ``plant``'s
-    model, or one :class:`ConfigError` naming the box, ``what`` it is, and the plant's own reason
+def check_box(plant, h_km, mach, alpha_deg=None) -> None:
+    """Every corner of the envelope box ``h_km x mach (x alpha_deg)`` (pairs ``[lo, hi]``) inside
+    ``plant``'s model, or one :class:`ConfigError` naming the box and the plant's own reason
     (a point outside its model, a trim needing more fin than the limit, a plant that cannot be flown there)."""
     corners = [(h, m, a) for h in h_km for m in mach for a in (alpha_deg if alpha_deg is not None else (None,))]
     h, m, a = zip(*corners, strict=True)
@@ -168,7 +168,7 @@ def check_box(plant, h_km, mach, alpha_deg=None, *, what: str = "envelope") -> N
         flight_points(plant, h, m, None if alpha_deg is None else a)
     except ConfigError as err:
         box = "" if alpha_deg is None else f", alpha_deg = {list(alpha_deg)}"
-        raise ConfigError(f"{what}: the box h_km = {list(h_km)}, mach = {list(mach)}{box} leaves the {type(plant).kind or type(plant).__name__} model: {err}") from None
+        raise ConfigError(f"envelope: the box h_km = {list(h_km)}, mach = {list(mach)}{box} leaves the {type(plant).kind or type(plant).__name__} model: {err}") from None
 
 
 def point_plants(exp, plant, scheduled: bool):
