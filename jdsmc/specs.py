@@ -93,6 +93,10 @@ class TuningSpec:
     # model as the truth (the plant's linear stand-in, a ZOH step instead of the vehicle's RK4), the rest on the truth
     design_fraction: float = key(0.0, allowed="in [0, 1) (the share of the steps on the design model first; 0: every step on the truth)",
                                  ok=lambda v: 0 <= v < 1)
+    # with design_fraction: only the best this many restarts on the validation bank (judged on the truth at
+    # the switch, sign switching) go on to the steps on the truth; the others stop where the design model took them
+    refine_restarts: int = _int(0, ">= 0 (with design_fraction: the restarts that go on to the truth, the best on the validation"
+                                " bank at the switch; 0 or >= restarts: all)", lambda v: v >= 0)
     # restarts: tune this many initial parameter sets at once (the scenario's, then random ones),
     # keep the best on a validation bank disjoint from the training and held-out banks
     worst_points: int = _int(8, ">= 1 (minimax: ascended points of the uncertainty set, besides its vertices where it has <= 3 axes)")

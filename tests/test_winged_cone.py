@@ -358,8 +358,8 @@ def _tiny_vehicle_tune(**tuning_changes):
     import dataclasses
 
     scn = jdsmc.load_scenario("winged-cone")
-    t = dataclasses.replace(scn.tuning, steps=4, train_seeds=2, heldout_seeds=2, validation_seeds=2, restarts=1, restart_pool=0,
-                            **tuning_changes)
+    t = dataclasses.replace(scn.tuning, **{"steps": 4, "train_seeds": 2, "heldout_seeds": 2, "validation_seeds": 2, "restarts": 1,
+                                           "restart_pool": 0, **tuning_changes})
     return scn.replace(horizon=0.2, steady_start=0.1, tuning=t)
 
 
@@ -382,6 +382,46 @@ def test_design_fraction_descends_on_the_design_model_then_on_the_truth():
     assert all(a["cost"] != b["cost"] for a, b in zip(mixed[2:], design[2:], strict=True))
     truth = tune(key, scn.replace(tuning=dataclasses.replace(scn.tuning, design_fraction=0.0))).history
     assert mixed[0]["cost"] != truth[0]["cost"]  # the truth's cost is another number: the switch is real
+
+
+def test_refine_restarts_lets_only_the_best_at_the_switch_descend_on_the_truth(tmp_path):
+    """[tuning] refine_restarts = 1 of 3 restarts, 2 of 4 steps on the design model: at the switch every
+    restart is scored on the validation bank on the truth (recorded in the switch's history row), only
+    the best descends on; it ends where it ends when all three descend, the others stay where the
+    design model took them (their validation score reused, their truth columns NaN), the budget counts
+    one restart on the truth, and a tune resumed past the switch refines the same restart."""
+    import dataclasses
+
+    from jdsmc.io import to_jsonable
+    from tuning.optimize import tune, validation_costs
+
+    scn = _tiny_vehicle_tune(design_fraction=0.5, restarts=3, refine_restarts=0)  # the scenario refines 1
+    key = scn.key(scn.tuning.seed)
+    every = tune(key, scn)
+    refined_scn = scn.replace(tuning=dataclasses.replace(scn.tuning, refine_restarts=1))
+    res = tune(key, refined_scn)
+    switch = res.history[1]
+    v = [switch[f"validation_r{i}"] for i in range(3)]
+    (best,) = res.refined
+    assert best == int(np.argmin(v)) and res.chosen == best
+    assert res.evaluations == 2 * 3 + 2 * 1 and every.evaluations == 4 * 3 and res.design_evaluations == every.design_evaluations
+    np.testing.assert_allclose([res.restarts[best]["params"][n] for n in scn.law.free_names],
+                               [every.restarts[best]["params"][n] for n in scn.law.free_names], rtol=1e-5)
+    for i in range(3):
+        rec = res.restarts[i]
+        assert rec["refined"] == (i == best)
+        if i != best:  # stopped at the switch: its score there is its validation cost, and it is that point's
+            assert rec["validation_cost"] == v[i] and np.isnan(rec["train_cost"])
+            assert all(np.isnan(h[f"cost_r{i}"]) for h in res.history[2:])
+            p = scn.law.params(**rec["params"])
+            assert validation_costs(scn, key, [p])[0] == pytest.approx(v[i], rel=1e-9)
+    part = tune(key, refined_scn, out=tmp_path, stop_after=3)
+    assert part.steps == 3 and "validation_r0" in part.history[1]
+    rest = tune(key, refined_scn, out=tmp_path, resume=True)
+    np.testing.assert_array_equal(rest.z, res.z)
+    assert to_jsonable(rest.restarts) == to_jsonable(res.restarts) and rest.refined == res.refined  # (NaN != NaN: compared as JSON)
+    # without steps on the design model there is no switch: every restart descends on the truth
+    assert tune(key, scn.replace(tuning=dataclasses.replace(scn.tuning, design_fraction=0.0, refine_restarts=1, steps=1))).refined is None
 
 
 def test_a_design_fraction_that_cannot_apply_is_refused():

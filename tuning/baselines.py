@@ -24,17 +24,11 @@ from jdsmc.errors import ConfigError
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
-from tuning.objective import batched_objective
+from tuning.objective import BATCH, batched_objective
 from tuning.optimize import design_scenario
 from tuning.params import search_box, tuning_bounds
 
 __all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box", "BATCH"]  # batched_objective, search_box re-exported
-
-#: Candidates per compiled call of both baselines (random search's batch, CMA-ES's population):
-#: one size, so the second baseline's objective is the first's program (on a vehicle a compile
-#: costs seconds; a candidate's cost does not depend on the batch it runs in).
-BATCH = 8
-
 
 @dataclasses.dataclass(frozen=True)
 class BaselineResult(Result):

@@ -34,8 +34,9 @@ def checkpoint_meta(key, scn: Scenario, steps: int, train_seeds: int, init) -> d
     ``[tuning]`` (less ``checkpoint_every``); the envelope tuner adds its phase and knots."""
     t = {f.name: getattr(scn.tuning, f.name) for f in dataclasses.fields(scn.tuning) if f.name not in ("checkpoint_every", "terms")}
     t["terms"] = [term_signature(x) for x in scn.tuning.terms]
-    if not t["design_fraction"]:  # a key added later: a run without it matches the checkpoints written before it
-        del t["design_fraction"]
+    for k in ("design_fraction", "refine_restarts"):  # keys added later: a run without them matches the checkpoints written before them
+        if not t[k]:
+            del t[k]
     for k in ("schedule_knots", "schedule_alpha_deg", "schedule_smoothness"):  # the alpha schedule's phases record their own
         del t[k]
     return {"scenario": scn.name, "law": scn.law.name, "steps": steps, "train_seeds": train_seeds, "init": scn.law.as_dict(init), "tuning": t,

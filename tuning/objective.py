@@ -47,6 +47,7 @@ __all__ = [
     "evaluate",
     "evaluate_cost",
     "judging_chunk",
+    "BATCH",
     "DIVERGED_COST",
     "tuning_law",
     "batched_objective",
@@ -201,6 +202,13 @@ def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None =
         return per_seed, diverged
 
     return map_chunks(run, seed_indices(seeds), chunk, mesh=seed_mesh())
+
+
+#: Candidates per compiled call of :func:`batched_objective` wherever a batch of candidates is scored
+#: (the restarts' random pool, random search's batch, CMA-ES's population): one size, so that they
+#: share one program per model (on a vehicle a compile costs seconds; a candidate's cost does not
+#: depend on the batch it runs in).
+BATCH = 8
 
 
 def judging_chunk(scn: Scenario) -> int:

@@ -218,12 +218,17 @@ class TuneResult(Result):
     chosen: int = 0  # the restart whose parameters are ``params``
     screened: int = 0  # random candidates scored to pick the restarts' starting points
     design_steps: int | None = optional()  # [tuning] design_fraction x steps: the first steps (and the scoring) on the design model
+    refined: tuple[int, ...] | None = optional()  # [tuning] refine_restarts: the restarts that went on to the steps on the truth
 
     @property
     def evaluations(self) -> int:
-        """Objective evaluations spent on the training bank: steps x restarts, plus the scored
-        candidates (the baselines' budget)."""
-        return self.steps * max(1, len(self.restarts)) + self.screened
+        """Objective evaluations spent on the training bank: steps x restarts (after the design
+        steps, x the refined restarts), plus the scored candidates (the baselines' budget)."""
+        M = max(1, len(self.restarts))
+        if not self.refined:
+            return self.steps * M + self.screened
+        first = min(self.design_steps, self.steps)
+        return first * M + (self.steps - first) * len(self.refined) + self.screened
 
     @property
     def design_evaluations(self) -> int:
@@ -246,26 +251,55 @@ def _record(step: int, width, info: dict, ts: TuningStep, Z) -> dict:
     return rec
 
 
+def _rows_of(tree, rows):
+    """The rows ``rows`` of every leaf (each with the restarts as its leading axis)."""
+    return jax.tree.map(lambda a: a[rows], tree)
+
+
+def _with_rows(tree, rows, sub):
+    """``tree`` with its rows ``rows`` replaced by ``sub``'s."""
+    return jax.tree.map(lambda a, b: a.at[rows].set(b), tree, sub)
+
+
+def _spread(v, rows, n: int) -> np.ndarray:
+    """Per-row values of the rows ``rows`` as ``n`` rows, NaN in the others."""
+    out = np.full((n, *np.shape(v)[1:]), np.nan)
+    out[rows] = v
+    return out
+
+
 def _per_restart(rec: dict, name: str, restarts: int) -> list[float]:
     return [rec[name]] if restarts == 1 else [rec[f"{name}_r{i}"] for i in range(restarts)]
 
 
-def _choose(scn: Scenario, key, finals: list, inits: list, last: dict) -> tuple[list[dict], int]:
-    """With restarts, score each final point with ``sign`` switching on the validation bank (the
-    scenario's aggregate) and keep the lowest; one record per restart."""
-    M = len(finals)
-    if M == 1:
-        return [], 0
+def validation_costs(scn: Scenario, key, points: list) -> list[float]:
+    """Each point's cost with ``sign`` switching on the validation bank (the scenario's aggregate;
+    ``inf`` where it is not finite): what the restarts are chosen by."""
     t = scn.tuning
     bank = t.validation_start + np.arange(t.validation_seeds)
     sign = scn.law.replace(switching="sign")
+    costs = [evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn))[0] for p in points]
+    return [c if np.isfinite(c) else float("inf") for c in costs]
+
+
+def _choose(scn: Scenario, key, finals: list, inits: list, last: dict, known: dict | None = None) -> tuple[list[dict], int]:
+    """With restarts, score each final point with ``sign`` switching on the validation bank (the
+    scenario's aggregate) and keep the lowest; one record per restart. ``known``: ``{restart:
+    validation cost}`` of restarts already scored where they stopped (those not refined on the
+    truth: their records say ``refined: False``)."""
+    M = len(finals)
+    if M == 1:
+        return [], 0
+    known = {} if known is None else known
     law = scn.law
+    todo = [i for i in range(M) if i not in known]
+    scored = {**known, **dict(zip(todo, validation_costs(scn, key, [finals[i] for i in todo]), strict=True))}
     records = []
     for i, (p0, p) in enumerate(zip(inits, finals, strict=True)):
-        cost, _ = evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn))
         records.append({
             "restart": i, "init": law.as_dict(p0), "params": law.as_dict(p),
-            "train_cost": last.get(f"cost_r{i}", float("nan")), "validation_cost": cost if np.isfinite(cost) else float("inf"),
+            "train_cost": last.get(f"cost_r{i}", float("nan")), "validation_cost": scored[i],
+            **({"refined": i not in known} if known else {}),
         })
     chosen = int(np.argmin([r["validation_cost"] for r in records]))
     records[chosen]["chosen"] = True
@@ -282,11 +316,16 @@ TUNE_BYTES_PER_SEED = 4096
 
 
 def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, meta: dict | None = None, resume: bool = False,
-            progress=None, stop_after: int | None = None):
+            progress=None, stop_after: int | None = None, refine: Callable | None = None):
     """The optimiser loop over the rows of ``Z0`` (restarts, or weights): the width annealed,
     checkpointed every ``spec.checkpoint_every`` steps and on Ctrl-C to ``ckpt``'s
     :func:`progress_path`, and to ``ckpt`` itself with the run's files once all ``steps`` are done
-    (module docstring). Returns ``(Z, steps done, history, compile_s, t_start)``."""
+    (module docstring). Returns ``(Z, steps done, history, compile_s, t_start)``.
+
+    ``refine(Z, history) -> (rows, history)``, called once at the first step on the truth (after
+    ``ts.design_steps``; also when resumed past it), names the rows that descend from there on; the
+    others keep their point and optimiser state, and their columns of the history are NaN. It may
+    add to the history's last design-model record what it chose by (so that a resume chooses the same)."""
     # The committed state is one tuple, replaced by a single assignment after each step: an
     # interrupt (or a failed checkpoint write) can never pair a new z with an old step number.
     V0 = None if ts.population is None else jnp.broadcast_to(jnp.asarray(ts.population, Z0.dtype), (Z0.shape[0], *ts.population.shape))
@@ -301,15 +340,25 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
     t_start = time.perf_counter()
     compile_s = 0.0
     end = steps if stop_after is None else min(steps, k0 + stop_after)
+    rows = None  # the rows descending (None: all)
     try:
         while state[2] < end:
             Z, opt_state, k, history, V = state
+            if refine is not None and rows is None and k >= ts.design_steps:
+                rows, history = refine(Z, history)
+                rows = np.asarray(rows)
+                state = (Z, opt_state, k, history, V)
             width = anneal_width(k, steps, spec.width_start, spec.width_final)
             t0 = time.perf_counter()
             if V is not None and k % spec.worst_every == 0:  # minimax: re-ascend the worst points for the current gains
                 V = ts.refresh(Z, V, jnp.asarray(width, Z.dtype))
-            Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k)
-            info = jax.device_get(info)
+            if rows is None:
+                Z_new, opt_new, info = ts.step(Z, opt_state, jnp.asarray(width, Z.dtype), V, k)
+                info = jax.device_get(info)
+            else:  # only the refined rows step; the others keep their point and optimiser state
+                Z_r, opt_r, info = ts.step(Z[rows], _rows_of(opt_state, rows), jnp.asarray(width, Z.dtype), V, k)
+                Z_new, opt_new = Z.at[rows].set(Z_r), _with_rows(opt_state, rows, opt_r)
+                info = {n: _spread(v, rows, Z.shape[0]) for n, v in jax.device_get(info).items()}
             if k == k0:
                 compile_s = time.perf_counter() - t0
             rec = _record(k + 1, width, info, ts, Z_new)
@@ -433,17 +482,25 @@ def tune(
         meta["optimizer"] = "custom"
     if objective is not None:  # another objective descends elsewhere: its checkpoint is not this run's
         meta["objective"] = objective.signature()
-    Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after)
+    refine = _refine(scn, key, ts, M) if ts.design_steps and 0 < spec.refine_restarts < M else None
+    Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after,
+                                                refine=refine)
     runs = n_train * len(scn.commands)
-    if history and all(d >= runs for d in _per_restart(history[-1], "diverged", M)):
+    refined = _refined_rows(history, ts.design_steps, M, spec.refine_restarts) if refine is not None and k > ts.design_steps else None
+    rows = range(M) if refined is None else refined
+    if history and all(_per_restart(history[-1], "diverged", M)[i] >= runs for i in rows):
         raise NoBoundedRunError(
             f"tuning {scn.name}: every training run diverged ({runs} of {runs}) at the final gains"
-            + (f" of all {M} restarts" if M > 1 else "") + ", so no seed stayed"
+            + (f" of all {M} restarts" if M > 1 and refined is None else f" of the {len(rows)} refined on the truth" if M > 1 else "")
+            + ", so no seed stayed"
             " bounded and nothing is reported as tuned; start from gains that keep the loop bounded (--init), or"
             " check x0, div_limit and the plant"
         )
     finals = [ts.params(Z[i]) for i in range(M)]
-    restarts, chosen = _choose(scn, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {})
+    # the restarts not refined were scored on the validation bank at the switch, where they stopped
+    switch = {} if refined is None else history[ts.design_steps - 1]
+    known = {i: switch[f"validation_r{i}"] for i in range(M) if refined is not None and i not in refined}
+    restarts, chosen = _choose(scn, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {}, known)
     return TuneResult(
         params=ts.law.params_type(**ts.law.as_dict(finals[chosen])),
         z=np.asarray(Z[chosen]),
@@ -455,4 +512,28 @@ def tune(
         chosen=chosen,
         screened=screened,
         design_steps=ts.design_steps or None,
+        refined=None if refined is None else tuple(int(i) for i in refined),
     )
+
+
+def _refined_rows(history, design_steps: int, M: int, R: int) -> np.ndarray:
+    """The ``R`` restarts with the lowest validation cost at the switch (recorded in the last
+    design-model step's history row), in restart order."""
+    switch = history[design_steps - 1]
+    return np.sort(np.argsort([switch[f"validation_r{i}"] for i in range(M)], kind="stable")[:R])
+
+
+def _refine(scn: Scenario, key, ts: TuningStep, M: int) -> Callable:
+    """``[tuning] refine_restarts``: at the switch from the design model to the truth, score every
+    restart on the validation bank on the truth (sign switching, as the final choice is made) and
+    let only the best ``refine_restarts`` descend on; the scores go into the switch's history row,
+    so that a resumed tune refines the same restarts."""
+    at = ts.design_steps - 1
+
+    def refine(Z, history):
+        if "validation_r0" not in history[at]:
+            v = validation_costs(scn, key, [ts.params(z) for z in Z])
+            history = (*history[:at], {**history[at], **{f"validation_r{i}": c for i, c in enumerate(v)}}, *history[at + 1:])
+        return _refined_rows(history, ts.design_steps, M, scn.tuning.refine_restarts), history
+
+    return refine

@@ -28,6 +28,7 @@ from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_
 from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
 from jdsmc.results import Result
 from jdsmc.scenario import Scenario
+from tuning.objective import judging_chunk
 from tuning.report import candidate
 
 __all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "readiness_markdown", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
@@ -292,7 +293,8 @@ def readiness(
 def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
     """The one pass/fail line per candidate that ``jdsmc tune`` and ``jdsmc compare`` print: the
     default claim (:data:`DEFAULT_ALLOWED` at :data:`DEFAULT_CONFIDENCE`) on its seed count from the
-    held-out bank, each candidate's law deployed with the scenario's switching.
+    held-out bank, each candidate's law deployed with the scenario's switching, its seeds in chunks of
+    :func:`tuning.objective.judging_chunk` (the held-out report's metrics program, compiled once).
 
     Args:
         key: the root key (the CLI passes ``scn.key()``, the key ``jdsmc readiness`` uses).
@@ -306,7 +308,7 @@ def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
     for name, cand in candidates.items():
         law, params = candidate(scn, cand)
         deployed[name] = (law.replace(switching=scn.law.switching, width=scn.law.width), params)
-    rep = readiness(key, scn, deployed)
+    rep = readiness(key, scn, deployed, chunk=judging_chunk(scn))
     return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]
 
 

@@ -209,16 +209,18 @@ def heldout_report(
 
 def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldout: bool, wide_lag: bool) -> Cell:
     """One :class:`Cell`: the tuning cost on ``seeds``; on the held-out bank also the metrics, and
-    (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x."""
-    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law, chunk=judging_chunk(scn))
+    (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x. Both
+    simulations in chunks of :func:`judging_chunk` (the readiness line's metrics share the program)."""
+    chunk = judging_chunk(scn)
+    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law, chunk=chunk)
     if not heldout:
         return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist())
-    mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
+    mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]), chunk=chunk)
     wide = None
     if wide_lag and scn.uncertainty.lag_tau is not None:  # beyond the declared lag range
         lo, hi = scn.uncertainty.lag_tau
         stretched = scn.replace(uncertainty=dataclasses.replace(scn.uncertainty, lag_tau=(lo, 1.5 * hi)))
-        mcw = monte_carlo(key, stretched, params, len(seeds), law=law, start=int(seeds[0]))
+        mcw = monte_carlo(key, stretched, params, len(seeds), law=law, start=int(seeds[0]), chunk=chunk)
         wide = WideLagCheck(lag_tau=[lo, 1.5 * hi], n_diverged=mcw.summary["all"]["n_diverged"],
                             iae={lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands})
     return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist(),

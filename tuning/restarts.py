@@ -10,7 +10,7 @@ import numpy as np
 
 from jdsmc.scenario import Scenario
 from jdsmc.sharding import map_chunks
-from tuning.objective import aggregate, batched_objective, batched_terms, objective, weighted_cost
+from tuning.objective import BATCH, aggregate, batched_objective, batched_terms, objective, weighted_cost
 from tuning.params import restart_points
 
 __all__ = ["restart_starts", "weight_starts"]
@@ -27,7 +27,7 @@ def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple
         return restart_points(scn, init, M, t.seed), 0
     Z = restart_points(scn, init, pool + 1, t.seed)
     f = batched_objective(key, scn, train) if f is None else f
-    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
+    costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), BATCH, mesh=None, lanes=1, unit="restart candidates")
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
     return np.concatenate([Z[:1], Z[1:][best]]), pool
 

@@ -93,8 +93,13 @@ def _restarts_line(res, t) -> str:
     v = np.array([r["validation_cost"] for r in res.restarts])
     tr = np.array([r["train_cost"] for r in res.restarts])
     q = lambda a: f"min {np.min(a):.4f} median {np.median(a):.4f} max {np.max(a):.4f}"  # noqa: E731
+    refined = ""
+    if res.refined:  # the others' last training cost is the design model's; the line gives the truth's
+        tr = tr[list(res.refined)]
+        refined = (f", {len(res.refined)} of them ({', '.join(map(str, res.refined))}: the best on the validation bank at the switch)"
+                   f" refined on the truth")
     return (f"restarts: {len(v)} tuned at once (the scenario's parameters and the best {len(v) - 1} of {res.screened} random"
-            f" candidates); final training cost {q(tr)}; validation ({t.validation_seeds} seeds, sign) {q(v)};"
+            f" candidates){refined}; final training cost {q(tr)}; validation ({t.validation_seeds} seeds, sign) {q(v)};"
             f" kept restart {res.chosen}")
 
 

@@ -219,7 +219,13 @@ def short_period(tr: Trim, vehicle: Vehicle = NOMINAL) -> tuple[jax.Array, jax.A
     """The design model at the trim ``tr``: ``A = d(alphadot, qdot)/d(alpha, q)`` (2, 2) and
     ``B = d(alphadot, qdot)/d delta_e`` (2,), with ``V``, ``gamma``, ``h`` and the throttle held,
     by ``jax.jacfwd`` of :func:`derivatives`. Both are the same in degrees as in radians (each maps
-    an angle to an angle rate), so they are the loop's ``(A, B)`` in deg units."""
+    an angle to an angle rate), so they are the loop's ``(A, B)`` in deg units. One compiled
+    program (op by op, the Jacobians took about 1.5 s a call: the scenario builds several)."""
+    return _short_period(tr, vehicle)
+
+
+@jax.jit
+def _short_period(tr: Trim, vehicle: Vehicle) -> tuple[jax.Array, jax.Array]:
     X0 = tr.X
 
     def f(y, de):
