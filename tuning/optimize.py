@@ -346,7 +346,6 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
             Z, opt_state, k, history, V = state
             if refine is not None and rows is None and k >= ts.design_steps:
                 rows, history = refine(Z, history)
-                rows = np.asarray(rows)
                 state = (Z, opt_state, k, history, V)
             width = anneal_width(k, steps, spec.width_start, spec.width_final)
             t0 = time.perf_counter()
@@ -498,8 +497,8 @@ def tune(
         )
     finals = [ts.params(Z[i]) for i in range(M)]
     # the restarts not refined were scored on the validation bank at the switch, where they stopped
-    switch = {} if refined is None else history[ts.design_steps - 1]
-    known = {i: switch[f"validation_r{i}"] for i in range(M) if refined is not None and i not in refined}
+    switch = None if refined is None else history[ts.design_steps - 1]
+    known = {} if refined is None else {i: switch[f"validation_r{i}"] for i in range(M) if i not in refined}
     restarts, chosen = _choose(scn, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {}, known)
     return TuneResult(
         params=ts.law.params_type(**ts.law.as_dict(finals[chosen])),

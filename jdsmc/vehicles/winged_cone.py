@@ -220,7 +220,7 @@ def short_period(tr: Trim, vehicle: Vehicle = NOMINAL) -> tuple[jax.Array, jax.A
     ``B = d(alphadot, qdot)/d delta_e`` (2,), with ``V``, ``gamma``, ``h`` and the throttle held,
     by ``jax.jacfwd`` of :func:`derivatives`. Both are the same in degrees as in radians (each maps
     an angle to an angle rate), so they are the loop's ``(A, B)`` in deg units. One compiled
-    program (op by op, the Jacobians took about 1.5 s a call: the scenario builds several)."""
+    program (op by op, the three calls of a scenario's parse took 5.0 s; a tune makes about 50)."""
     return _short_period(tr, vehicle)
 
 
