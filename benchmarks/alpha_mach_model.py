@@ -24,7 +24,7 @@ import jax
 from alpha_model import with_model  # benchmarks/ is the script's directory
 
 from jdsmc import load_scenario
-from jdsmc.io import write_json
+from jdsmc.output import write_json
 from tuning.compare import law_scenario
 from tuning.gap import _judged
 from tuning.optimize import tune

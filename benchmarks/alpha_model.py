@@ -25,7 +25,7 @@ from pathlib import Path
 import jax
 
 from jdsmc import load_scenario
-from jdsmc.io import write_json
+from jdsmc.output import write_json
 from tuning.compare import law_scenario
 from tuning.gap import SHOWN, _judged
 from tuning.optimize import tune

@@ -26,7 +26,7 @@ import jax
 from alpha_model import with_model  # benchmarks/ is the script's directory
 
 from jdsmc import load_scenario
-from jdsmc.io import write_json
+from jdsmc.output import write_json
 from tuning.alpha_schedule import alpha_schedule_report
 from tuning.pipeline import tune_alpha_and_judge
 
@@ -63,8 +63,8 @@ SCENARIOS = (("missile", "fixed"), ("missile-alpha", "alpha"))
 
 def figures(res: dict, out: Path) -> None:
     """Each schedule's gains along alpha against its fixed gains (tuning.plots.alpha_schedule_figure)."""
-    from jdsmc.plots import save
-    from jdsmc.schedule import schedule_from_json
+    from jdsmc.output.plots import save
+    from jdsmc.sim import schedule_from_json
     from tuning.plots import alpha_schedule_figure
 
     for name, model in SCENARIOS:

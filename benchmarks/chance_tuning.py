@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from jdsmc import load_scenario, monte_carlo
-from jdsmc.io import write_json
+from jdsmc.output import write_json
 from tuning import reference_candidates, tune
 from tuning.readiness import readiness
 

@@ -28,11 +28,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from jdsmc import laws, load_scenario
-from jdsmc.glide import glide_trajectories
-from jdsmc.io import write_json
-from jdsmc.montecarlo import run_seed
-from jdsmc.plots import response_figure, save
-from jdsmc.schedule import schedule_from_json, schedule_params
+from jdsmc.analysis import glide_trajectories, run_seed
+from jdsmc.output import write_json
+from jdsmc.output.plots import response_figure, save
+from jdsmc.sim import schedule_from_json, schedule_params
 from tuning.compare import DEFAULT_LAWS
 from tuning.envelope import tune_envelope
 from tuning.gap import design_gap, gap_markdown

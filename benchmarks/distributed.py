@@ -5,7 +5,7 @@
 Each configuration runs ``jdsmc.monte_carlo`` on the scenario three times in one process (or one
 pair of processes) and prints the first call (compile included) and the best of the other two:
 one process with one device, one process with two host devices, and two processes with one device
-each joined by ``jdsmc.distributed.initialize`` over localhost (gloo collectives).
+each joined by ``jdsmc.common.initialize`` over localhost (gloo collectives).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ SNIPPET = """
 import json, sys, time
 import jax
 if sys.argv[1] != "-":
-    from jdsmc.distributed import initialize
+    from jdsmc.common import initialize
     initialize(sys.argv[1], 2, int(sys.argv[2]))
 from jdsmc import load_scenario, monte_carlo
 scn = load_scenario(sys.argv[3]); n = int(sys.argv[4])

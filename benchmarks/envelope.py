@@ -5,11 +5,11 @@
 Measured in this process, each compiled once and timed on a second call, all with the ``envelope``
 scenario's law, disturbances and uncertainty (N = 2000, 2 commands):
 
-- ``jdsmc.envelope.envelope_monte_carlo`` over ``points`` operating points x ``seeds`` seeds (one
+- ``jdsmc.analysis.envelope_monte_carlo`` over ``points`` operating points x ``seeds`` seeds (one
   compiled program; the scheduled model discretised per point inside it);
 - ``jdsmc.monte_carlo`` at the scenario's own point over ``points x seeds`` seeds: the same number
   of seed-steps, the baseline (target: the envelope within 20 % of it);
-- ``jdsmc.glide.glide_monte_carlo`` over ``points x seeds`` seeds: the time-varying loop, whose
+- ``jdsmc.analysis.glide_monte_carlo`` over ``points x seeds`` seeds: the time-varying loop, whose
   true plant is discretised at every step per seed before the scan.
 """
 
@@ -24,8 +24,7 @@ import jax
 import numpy as np
 
 from jdsmc import load_scenario, monte_carlo
-from jdsmc.envelope import envelope_grid, envelope_monte_carlo
-from jdsmc.glide import glide_monte_carlo
+from jdsmc.analysis import envelope_grid, envelope_monte_carlo, glide_monte_carlo
 
 
 def _timed(fn):

@@ -29,9 +29,9 @@ import jax
 import numpy as np
 
 from jdsmc import load_scenario
-from jdsmc.envelope import heldout_points
-from jdsmc.io import write_json
-from jdsmc.schedule import GainSchedule, schedule_json
+from jdsmc.analysis import heldout_points
+from jdsmc.output import write_json
+from jdsmc.sim import GainSchedule, schedule_json
 from tuning.envelope import envelope_costs, points, tune_envelope
 from tuning.objective import aggregate_np
 

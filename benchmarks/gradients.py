@@ -29,9 +29,9 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdsmc.montecarlo import experiment  # noqa: E402
-from jdsmc.scenario import load_scenario  # noqa: E402
-from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.analysis import experiment  # noqa: E402
+from jdsmc.common import seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.config import load_scenario  # noqa: E402
 from tuning.objective import batch_cost  # noqa: E402
 from tuning.objective import objective as tuning_objective  # noqa: E402
 from tuning.optimize import make_step  # noqa: E402

@@ -37,7 +37,7 @@ def _timed(fn):
 def run(small: bool = False) -> dict:
     import tuning
     from jdsmc import load_scenario, monte_carlo
-    from jdsmc.sharding import seed_mesh, shard_seeds
+    from jdsmc.common import seed_mesh, shard_seeds
     from tuning.objective import batch_cost, objective
     from tuning.params import from_unconstrained, to_unconstrained
 
@@ -54,7 +54,7 @@ def run(small: bool = False) -> dict:
         t = _timed(lambda B=B, chunk=chunk: monte_carlo(key, scn, n_seeds=B, chunk=chunk).diverged)
         out["rows"].append({"what": "monte_carlo", "seeds": B, "s": t, "Mseed_steps_per_s": B * scn.N * len(scn.commands) / t / 1e6})
     law = scn.law.replace(switching="tanh", width=0.05)
-    from jdsmc.montecarlo import experiment
+    from jdsmc.analysis import experiment
 
     exp = experiment(scn)
     for B in sizes["gradient"]:

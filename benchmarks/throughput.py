@@ -19,7 +19,7 @@ import platform
 import time
 
 # Layout choice: on a CPU, XLA runs one device's loop on one thread, so the seed axis is split over
-# one host device per core (jdsmc.sharding). This must be set before JAX initialises its backend;
+# one host device per core (jdsmc.common). This must be set before JAX initialises its backend;
 # it does not affect GPUs. Set JDSMC_BENCH_DEVICES=1 to measure a single device.
 _n = os.environ.get("JDSMC_BENCH_DEVICES", str(os.cpu_count() or 1))
 os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}").strip()
@@ -29,19 +29,23 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from baselines import Problem, numba, numba_run, numba_seed_inner_run, numpy_loop, numpy_vectorised  # noqa: E402
 
-from jdsmc import (
-    PAPER_IMPROVED,  # noqa: E402
-    laws,  # noqa: E402
-)
+from jdsmc import PAPER_IMPROVED, laws
+from jdsmc.analysis import experiment, monte_carlo, seed_keys
+from jdsmc.analysis._montecarlo import PLANT  # noqa: E402
 from jdsmc.cli.args import Parser, int_at_least, positive_int  # noqa: E402
-from jdsmc.disturbance import Disturbance, disturbance_block, sample_plant  # noqa: E402
+from jdsmc.common import per_device, seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.config import load_scenario  # noqa: E402
 from jdsmc.laws import IMPROVED  # noqa: E402
-from jdsmc.metrics import rollout_sums  # noqa: E402
-from jdsmc.montecarlo import PLANT, experiment, monte_carlo, seed_keys  # noqa: E402
-from jdsmc.plant import DiscretePlant, discretize  # noqa: E402
-from jdsmc.scenario import load_scenario  # noqa: E402
-from jdsmc.sharding import per_device, seed_mesh, shard_seeds  # noqa: E402
-from jdsmc.simulate import array_draw, loop_params, rollout  # noqa: E402
+from jdsmc.plants import DiscretePlant, discretize  # noqa: E402
+from jdsmc.sim import (  # noqa: E402  # noqa: E402
+    Disturbance,
+    array_draw,
+    disturbance_block,
+    loop_params,
+    rollout,
+    rollout_sums,  # noqa: E402
+    sample_plant,
+)
 
 # --- the shared problem -------------------------------------------------------------------------
 
@@ -73,9 +77,9 @@ def problem(batch: int, horizon: int):
 def jax_fns(p: Problem, scn):
     """Jitted JAX runs, each ``fn(G, F, noise_or_seeds) -> (B, 2)`` [IAE, TV(u)]:
 
-    * ``trajectory``: :func:`jdsmc.simulate.rollout` (every per-step signal kept, as
+    * ``trajectory``: :func:`jdsmc.sim.rollout` (every per-step signal kept, as
       ``monte_carlo`` does for its metrics), then the sums, on pre-drawn noise;
-    * ``sums``: :func:`jdsmc.simulate.rollout_sums` (running sums in the carry: the tuner's path)
+    * ``sums``: :func:`jdsmc.sim.rollout_sums` (running sums in the carry: the tuner's path)
       on the same pre-drawn noise (``array_draw``);
     * ``fresh(impl)``: ``rollout_sums`` drawing the noise inside the scan, a block at a time, from
       each seed's key (``disturbance_block``: what ``monte_carlo``'s running sums and the tuner do);
@@ -147,7 +151,7 @@ def jax_fns(p: Problem, scn):
         if name != law.name:
             other = laws.get(name)
             fns[f"law_{name}_fresh_threefry2x32"] = fresh("threefry2x32", other, other.params())
-    # one program per device on its share of the seeds, as jdsmc.montecarlo and the tuner run
+    # one program per device on its share of the seeds, as jdsmc.analysis and the tuner run
     mesh = seed_mesh()
     return {name: _per_device_jit(fn, mesh) for name, fn in fns.items()}
 
@@ -231,7 +235,7 @@ def run(batch: int = 16384, horizon: int = 2000, repeats: int = 5, loop_seeds: i
         "compile_s": first - t,
         "note": "monte_carlo(): both commands (seed-steps count each), all metrics in the scan, threefry",
     }
-    # the same with [montecarlo] generator = "counter" (jdsmc.rng: threefry in counter mode)
+    # the same with [montecarlo] generator = "counter" (jdsmc.common: threefry in counter mode)
     ctr = scn.replace(montecarlo=dataclasses.replace(scn.montecarlo, generator="counter"))
     t, first = _time(lambda: monte_carlo(ctr.key(), ctr, n_seeds=batch, chunk=batch).per_seed["iae"], repeats)
     rows["jdsmc_monte_carlo_fresh_counter"] = {

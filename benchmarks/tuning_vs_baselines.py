@@ -21,7 +21,7 @@ import numpy as np
 
 import tuning
 from jdsmc import PAPER_IMPROVED
-from jdsmc.scenario import load_scenario
+from jdsmc.config import load_scenario
 from tuning.objective import evaluate_cost
 
 

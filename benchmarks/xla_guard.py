@@ -1,4 +1,4 @@
-"""What switching off XLA:CPU's ynn fusion costs (jdsmc/xla_guard.py): the Monte Carlo with the
+"""What switching off XLA:CPU's ynn fusion costs (jdsmc/_xla_guard.py): the Monte Carlo with the
 fusion off (jdsmc's default on jaxlib >= 0.10.2) and on, each in its own process
 (XLA reads its flags once), alternated, median of ``--repeats``.
 

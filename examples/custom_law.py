@@ -67,7 +67,7 @@ def main(small: bool = False) -> dict:
         scn = scn.replace(horizon=0.5, steady_start=0.25, tuning=dataclasses.replace(scn.tuning, steps=3, train_seeds=2, heldout_seeds=4, restarts=2, restart_pool=4, validation_seeds=2))
     mine = tuning.law_scenario(scn, SAT_PD)  # the scenario, with this law and its default parameters
     # 1. simulate one seed
-    runs = jdsmc.montecarlo.run_seed(mine.key(), mine)
+    runs = jdsmc.analysis.run_seed(mine.key(), mine)
     print("simulate:", {label: round(float(m["iae"]), 4) for label, _, m in runs})
     # 2. Monte Carlo
     mc = jdsmc.monte_carlo(jax.random.key(0), mine, n_seeds=8 if small else 256)

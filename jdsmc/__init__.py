@@ -12,22 +12,40 @@ mode controller with disturbance observer of a lift-type aircraft's pitch channe
 
 from importlib import metadata as _metadata
 
-from jdsmc import xla_guard as _xla_guard
+from jdsmc import _xla_guard
 
 _xla_guard.apply()  # before any array exists: XLA reads XLA_FLAGS when JAX starts its backend
 
-from jdsmc import laws  # noqa: E402
-from jdsmc.actuator import Actuator, SensorNoise  # noqa: E402
-from jdsmc.atmosphere import OperatingPoint, operating_plant, operating_point  # noqa: E402
-from jdsmc.disturbance import Disturbance, Uncertainty, sample_disturbance, sample_plant  # noqa: E402
-from jdsmc.errors import ConfigError  # noqa: E402
-from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains, Law, switch  # noqa: E402
-from jdsmc.laws.smc import check_feasible  # noqa: E402
-from jdsmc.montecarlo import MonteCarloResult, monte_carlo, run_seed, seed_trajectories  # noqa: E402
-from jdsmc.plant import DiscretePlant, LinearPlant, PitchPlant, discretize, perturb  # noqa: E402
-from jdsmc.reference import Reference, from_arrays, prefilter, sine, step_command  # noqa: E402
-from jdsmc.scenario import Scenario, load_scenario  # noqa: E402
-from jdsmc.simulate import Trajectory, simulate  # noqa: E402
+from jdsmc import laws, plants  # noqa: E402
+from jdsmc.analysis import MonteCarloResult, monte_carlo, run_seed, seed_trajectories  # noqa: E402
+from jdsmc.common import ConfigError  # noqa: E402
+from jdsmc.config import Scenario, load_scenario  # noqa: E402
+from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains, Law, check_feasible, switch  # noqa: E402
+from jdsmc.plants import (  # noqa: E402
+    DiscretePlant,
+    LinearPlant,
+    OperatingPoint,
+    PitchPlant,
+    discretize,
+    operating_plant,
+    operating_point,
+    perturb,
+)
+from jdsmc.sim import (  # noqa: E402
+    Actuator,
+    Disturbance,
+    Reference,
+    SensorNoise,
+    Trajectory,
+    Uncertainty,
+    from_arrays,
+    prefilter,
+    sample_disturbance,
+    sample_plant,
+    simulate,
+    sine,
+    step_command,
+)
 
 try:
     __version__ = _metadata.version("jdsmc")
@@ -58,6 +76,7 @@ __all__ = [
     "discretize",
     "from_arrays",
     "laws",
+    "plants",
     "load_scenario",
     "monte_carlo",
     "perturb",

@@ -18,7 +18,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # per-worker directories. So in CI the persistent cache is off (JDSMC_XLA_CACHE empty: the CLI, the
 # subprocesses and this process compile in memory only), as a user gets with JDSMC_XLA_CACHE=.
 # Later runs lost a worker inside the compile itself with the cache off (and with XLA's ynn fusion
-# off, jdsmc/xla_guard.py): such a test is rerun once alone (pytest_terminal_summary, below).
+# off, jdsmc/_xla_guard.py): such a test is rerun once alone (pytest_terminal_summary, below).
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
     _XLA_CACHE = ""
@@ -34,7 +34,7 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-from jdsmc.cache import enable_compilation_cache  # noqa: E402
+from jdsmc.common import enable_compilation_cache  # noqa: E402
 
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import tomllib
 
-from jdsmc.scenario import Scenario, parse_scenario
+from jdsmc.config import Scenario, parse_scenario
 
 PAPER = dict(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
 
@@ -58,7 +58,7 @@ def cost_fn(scn: Scenario, *, switching="tanh", width=0.05, how="mean", tail=Non
     import jax
     import jax.numpy as jnp
 
-    from jdsmc.montecarlo import experiment
+    from jdsmc.analysis import experiment
     from tuning.objective import batch_cost, objective
     from tuning.params import from_unconstrained
 

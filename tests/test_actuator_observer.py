@@ -12,7 +12,7 @@ from scenarios import scenario_toml
 
 import jdsmc
 from jdsmc import Actuator, laws
-from jdsmc.scenario import parse_scenario
+from jdsmc.config import parse_scenario
 
 T = 0.005
 DP = jdsmc.discretize(jdsmc.PitchPlant(), T)
@@ -74,8 +74,9 @@ def test_gradients_through_the_aware_observer_and_an_active_limiter_match_finite
 
 
 def test_lag_range_is_sampled_per_seed_inside_its_bounds():
-    from jdsmc.actuator import sample_actuator
-    from jdsmc.montecarlo import ACTUATOR, seed_keys
+    from jdsmc.analysis import seed_keys
+    from jdsmc.analysis._montecarlo import ACTUATOR
+    from jdsmc.sim import sample_actuator
 
     scn = _scn(horizon=0.2, uncertainty={"lag_tau": [0.0, 0.03]}, actuator={"rate_limit": 150.0})
     assert scn.has_uncertainty and scn.uncertainty.lag_tau == (0.0, 0.03)
@@ -128,7 +129,7 @@ def test_lag_margin_of_a_real_loop_is_where_it_says():
     m = lag_margin(scn.key(scn.tuning.seed), scn, law, gains, seeds, tau_max=0.2, tol=2e-3)
     assert 0 < m["margin_s"] < 0.2 and m["bracket_s"][1] - m["margin_s"] <= 2e-3, m
     per, div = evaluate(with_lag(scn, m["bracket_s"][1]), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
-    from jdsmc.metrics import cvar
+    from jdsmc.sim import cvar
 
     assert div.mean() > 0.01 or cvar(per, 0.9) > 1.5 * m["lag_free_cvar"]  # the bracket's upper end fails
     assert m["at_margin"]["diverged_frac"] <= 0.01 and m["at_margin"]["cvar"] <= 1.5 * m["lag_free_cvar"]

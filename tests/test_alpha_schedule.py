@@ -1,4 +1,4 @@
-"""Gains scheduled on alpha on the missile's design model scheduled on alpha (jdsmc.schedule's
+"""Gains scheduled on alpha on the missile's design model scheduled on alpha (jdsmc.sim's
 ``variable``, tuning.alpha_schedule): a flat schedule is the fixed gains, each knot of
 the run's table is the law prepared there with the schedule's gains, a knot the flight never
 reaches changes nothing, gradients, the file form, refusals, and the CLI from tune to montecarlo."""
@@ -12,12 +12,21 @@ import numpy as np
 import pytest
 
 import jdsmc
+from jdsmc.analysis import experiment
+from jdsmc.analysis._montecarlo import loop_coef
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import experiment, loop_coef
-from jdsmc.reference import step_command
-from jdsmc.schedule import GainSchedule, alpha_knots, fixed_schedule, schedule_from_json, schedule_json, schedule_params
-from jdsmc.simulate import loop_params, rollout
+from jdsmc.common import ConfigError
+from jdsmc.sim import (
+    GainSchedule,
+    alpha_knots,
+    fixed_schedule,
+    loop_params,
+    rollout,
+    schedule_from_json,
+    schedule_json,
+    schedule_params,
+    step_command,
+)
 from tuning.objective import evaluate_cost
 
 UP = {"g": 1.0}
@@ -64,7 +73,7 @@ def test_each_knot_of_the_table_is_the_law_prepared_there_with_the_schedules_gai
         xk = np.asarray(sched.log_q)
         for i, (x, plant) in enumerate(zip(knots.values, knots.plants, strict=True)):
             z = np.array([np.interp(x, xk, Z[:, j]) for j in range(Z.shape[1])])  # numpy's interpolation in z
-            want = scn.law.prepare(scn.law.from_unconstrained(jnp.asarray(z), scn.T, UP), jdsmc.plant.discretize(plant, scn.T))
+            want = scn.law.prepare(scn.law.from_unconstrained(jnp.asarray(z), scn.T, UP), jdsmc.plants.discretize(plant, scn.T))
             got = jax.tree.map(lambda c: c[i], table.coef)  # noqa: B023
             for a, b in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
@@ -219,7 +228,7 @@ def test_a_schedule_in_alpha_exports_to_c_and_replays_its_golden_run_bit_for_bit
         pytest.skip("no C compiler on this machine")  # every machine here has gcc
     scn = jdsmc.load_scenario("missile").replace(horizon=1.0, steady_start=0.5)
     z = np.stack([_z(scn, c1=c) for c in (4.0, 5.0, 6.0, 7.0, 8.0)])
-    from jdsmc.export import export_c
+    from jdsmc.output import export_c
 
     info = export_c(scn, scn.law, scn.params, tmp_path / "c", golden_command=2, schedule=_sched(scn, z))
     assert info.schedule["variable"] == "alpha" and info.schedule["table_entries"] == 17
@@ -232,7 +241,7 @@ def test_a_schedule_in_alpha_exports_to_c_and_replays_its_golden_run_bit_for_bit
         assert "max |u - u_golden| = 0.000e+00" in res, res
     # and from a gains file, as a user runs it
     gains = tmp_path / "gains.json"
-    from jdsmc.schedule import schedule_json
+    from jdsmc.sim import schedule_json
 
     gains.write_text(json.dumps({"scenario": "missile", "law": "improved", "tuned": scn.law.as_dict(scn.params),
                                  "schedule": schedule_json(scn.law, _sched(scn, z), scn.T)}))

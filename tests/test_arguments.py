@@ -83,7 +83,7 @@ def _tiny():
     if _TINY is None:
         from scenarios import tuning_toml
 
-        from jdsmc.scenario import parse_scenario
+        from jdsmc.config import parse_scenario
 
         _TINY = parse_scenario(__import__("tomllib").loads(tuning_toml(horizon=0.1, steps=2, train_seeds=2, heldout_seeds=2,
                                                                             restarts=1, restart_pool=0, validation_seeds=2)), name="tiny")
@@ -91,8 +91,7 @@ def _tiny():
 
 
 def _entry_points():
-    from jdsmc.envelope import envelope_monte_carlo
-    from jdsmc.glide import glide_monte_carlo
+    from jdsmc.analysis import envelope_monte_carlo, glide_monte_carlo
 
     s = _tiny()
     K, P = s.key(), s.params

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from jdsmc import PitchPlant
-from jdsmc.atmosphere import operating_plant, operating_point
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
+from jdsmc.plants import operating_plant, operating_point
 
 
 def test_the_papers_point():

@@ -1,5 +1,5 @@
 """The missile's design model scheduled on the measured or commanded alpha ([plant] design_model,
-jdsmc.tabulated): the knots against the trim's closed form, the law running in deviations from
+jdsmc.sim): the knots against the trim's closed form, the law running in deviations from
 the trim it reads against a loop trimmed there, the column each reads, gradients, refusals."""
 
 import dataclasses
@@ -10,16 +10,13 @@ import numpy as np
 import pytest
 
 import jdsmc
+import jdsmc.plants.missile._aero as ms
+from jdsmc.analysis import experiment, seed_loop
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import experiment, seed_loop
-from jdsmc.plant import discretize
-from jdsmc.plants.missile import MODEL_KNOT_STEP_DEG, missile
-from jdsmc.reference import step_command
-from jdsmc.schedule import fixed_schedule
-from jdsmc.simulate import loop_params, rollout
-from jdsmc.tabulated import CoefTable, read
-from jdsmc.vehicles import missile as ms
+from jdsmc.common import ConfigError
+from jdsmc.plants import discretize
+from jdsmc.plants.missile._plant import MODEL_KNOT_STEP_DEG, missile
+from jdsmc.sim import CoefTable, fixed_schedule, loop_params, read, rollout, step_command
 
 LAWS = {"improved": jdsmc.PAPER_IMPROVED, "traditional": jdsmc.PAPER_TRADITIONAL, "super_twisting": None, "pid": None, "power_rate": None}
 
@@ -145,7 +142,7 @@ def test_the_alpha_mach_table_is_the_trim_grid_and_is_read_bilinearly_at_alpha_a
     cell beyond the fin limit holds the trim nearest in alpha at its Mach); the table is read
     bilinearly at the measured alpha and the truth's Mach, clamped at the ends; at Mach 3 held it
     flies as the alpha table (1e-9 in float64)."""
-    from jdsmc.plants.missile import MODEL_MACH_STEP
+    from jdsmc.plants.missile._plant import MODEL_MACH_STEP
 
     with jax.enable_x64(True):
         plant = missile(design_model="alpha_mach")

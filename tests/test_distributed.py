@@ -74,11 +74,11 @@ def test_two_processes_give_the_one_process_monte_carlo_bit_for_bit(tiny, tmp_pa
 #: ``python -c TUNE scenario.toml [coordinator process_id]`` prints process 0's tuned gains.
 TUNE = """
 import json, sys
-from jdsmc import distributed
+import jdsmc.common._distributed as distributed
 if len(sys.argv) > 2:
     distributed.initialize(sys.argv[2], 2, int(sys.argv[3]))
 import tuning
-from jdsmc.scenario import load_scenario
+from jdsmc.config import load_scenario
 scn = load_scenario(sys.argv[1])
 res = tuning.tune(scn.key(scn.tuning.seed), scn)
 if distributed.is_main():
@@ -114,7 +114,7 @@ def test_a_killed_process_ends_the_run_in_bounded_time_with_nothing_written(tiny
     waited = time.time() - t_kill
     p1.wait(timeout=30)
     assert p0.returncode != 0
-    assert waited < 90, waited  # the coordinator's heartbeat timeout (jdsmc.distributed.HEARTBEAT_S = 20 s), not a hang
+    assert waited < 90, waited  # the coordinator's heartbeat timeout (jdsmc.common.HEARTBEAT_S = 20 s), not a hang
     assert "another task died" in err or "unhealthy" in err or "jdsmc: error" in err, err[-2000:]
     assert not out.exists()
 

@@ -77,10 +77,9 @@ def test_no_issue_numbers_or_process_words_in_user_facing_text():
 
 def test_the_readme_stays_one_screen_of_essentials():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert len(text.splitlines()) <= 200 and len(text) < 16_000
-    for command in re.findall(r"^\| `jdsmc ([a-z-]+)` \|", text, flags=re.M):  # the command table is complete
-        assert command in _commands()
-    assert set(re.findall(r"^\| `jdsmc ([a-z-]+)` \|", text, flags=re.M)) == set(_commands())
+    assert len(text.splitlines()) <= 90 and len(text) < 8_000
+    table = (ROOT / "docs" / "commands.md").read_text(encoding="utf-8")  # the command table is complete
+    assert set(re.findall(r"^\| `jdsmc ([a-z-]+)` \|", table, flags=re.M)) == set(_commands())
 
 
 def _commands() -> list[str]:
@@ -125,7 +124,7 @@ def test_paths_the_readme_cites_exist():
 def test_the_readme_python_example_runs(tmp_path, monkeypatch):
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     code = re.search(r"```python\n(.*?)```", text, flags=re.S).group(1)
-    assert len(code.strip().splitlines()) <= 22
+    assert len(code.strip().splitlines()) <= 12
     f = tmp_path / "example.py"
     f.write_text(code)
     monkeypatch.chdir(tmp_path)

@@ -8,10 +8,10 @@ import pytest
 from scenarios import scenario
 
 from jdsmc import monte_carlo
-from jdsmc.atmosphere import operating_plant
+from jdsmc.analysis import envelope_grid, envelope_monte_carlo
 from jdsmc.cli import main
-from jdsmc.envelope import envelope_grid, envelope_monte_carlo
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
+from jdsmc.plants import operating_plant
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_everything_that_samples_takes_the_key_first():
     same draws and another key other draws; a Scenario first (the old order) or a bad key is one
     ConfigError that says the form of the call."""
     import jdsmc
-    from jdsmc.glide import glide_monte_carlo, glide_trajectories
+    from jdsmc.analysis import glide_monte_carlo, glide_trajectories
 
     scn = jdsmc.load_scenario("robust").replace(horizon=0.3, steady_start=0.1)
     h, m = np.array([30.0]), np.array([6.0])
@@ -81,7 +81,7 @@ def test_the_envelope_map_is_a_typed_result_whose_fields_are_the_map_metrics():
     """envelope_monte_carlo returned a dict; now an EnvelopeMap, frozen, that reads as that dict."""
     import dataclasses
 
-    from jdsmc.envelope import MAP_METRICS, EnvelopeMap
+    from jdsmc.analysis import MAP_METRICS, EnvelopeMap
 
     assert set(MAP_METRICS) <= {f.name for f in dataclasses.fields(EnvelopeMap)}
     scn = scenario(horizon=0.2)

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 import jdsmc
+from jdsmc.analysis import envelope_grid, envelope_monte_carlo, heldout_points, training_points
 from jdsmc.cli import main
-from jdsmc.envelope import envelope_grid, envelope_monte_carlo, flight_points, heldout_points, training_points
-from jdsmc.errors import ConfigError
-from jdsmc.plants.missile import missile
-from jdsmc.scenario import parse_scenario
+from jdsmc.common import ConfigError
+from jdsmc.config import parse_scenario
+from jdsmc.plants import flight_points
+from jdsmc.plants.missile._plant import missile
 
 FT_KM = 0.3048e-3
 GAINS = {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.95}

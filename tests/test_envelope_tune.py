@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jdsmc.cli import main
-from jdsmc.scenario import parse_scenario
+from jdsmc.config import parse_scenario
 from tests.scenarios import scenario_toml
 
 pytestmark = pytest.mark.slow  # subprocesses / several processes / whole notebooks or examples: not in the fast lane
@@ -41,9 +41,8 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     knot, at the final width (zero roughness): the schedule can only start where fixed gains end."""
     import csv
 
-    from jdsmc.envelope import training_points
-    from jdsmc.montecarlo import experiment
-    from jdsmc.schedule import log_q_knots
+    from jdsmc.analysis import experiment, training_points
+    from jdsmc.sim import log_q_knots
     from tuning.envelope import envelope_loss, points, q_range
     from tuning.objective import objective, tuning_law
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jdsmc
-from jdsmc.export import EXPORTABLE, GOLDEN, GOLDEN32, export_c
+from jdsmc.output import EXPORTABLE, GOLDEN, GOLDEN32, export_c
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")  # every machine here has gcc
@@ -56,7 +56,7 @@ def _case(i):
     unconstrained parameters spread +-0.3 about the law's defaults."""
     import jax.numpy as jnp
 
-    from jdsmc.schedule import GainSchedule, alpha_knots, fixed_schedule, log_q_knots
+    from jdsmc.sim import GainSchedule, alpha_knots, fixed_schedule, log_q_knots
 
     name, options, actuator = CASES[i]
     options = dict(options)
@@ -78,8 +78,8 @@ CHILD = r"""
 import sys, json, numpy as np, jax, jax.numpy as jnp
 sys.path.insert(0, sys.argv[1])
 import test_export as t
-from jdsmc.export import export_c
-from jdsmc.truth import true_plant
+from jdsmc.output import export_c
+from jdsmc.plants import true_plant
 from pathlib import Path
 for i in range(len(t.CASES)):
     scn, law, params, sched = t._case(i)
@@ -96,7 +96,7 @@ for i in range(len(t.CASES)):
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """Every case exported once, in one process started as jdsmc.golden starts its child (XLA
+    """Every case exported once, in one process started as jdsmc.output starts its child (XLA
     without FMA: the golden runs are computed in it, not in a grandchild), with the truth's
     matrices as that process computes them."""
     import json
@@ -104,7 +104,7 @@ def exported(tmp_path_factory):
     import sys
     from pathlib import Path
 
-    from jdsmc.golden import NO_FMA
+    from jdsmc.output._golden import NO_FMA
 
     root = tmp_path_factory.mktemp("export")
     env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} {NO_FMA}".strip(), JAX_PLATFORMS="cpu")
@@ -140,7 +140,7 @@ def _lib(path, double: bool, scheduled: bool):
 
 def _closed_loop(lib, step, truth: dict, x0, r, rd, q, dt):
     """The C law in the loop with the truth ``z(k+1) = G z(k) + Fu u(k) + Fd d(k)`` (d = 0), in
-    ``dt`` scalar arithmetic in the order of jdsmc.plants.base.TruePlant.advance."""
+    ``dt`` scalar arithmetic in the order of jdsmc.plants.TruePlant.advance."""
     G = [[dt(v) for v in row] for row in truth["G"]]
     Fu, Fd = [dt(v) for v in truth["Fu"]], [dt(v) for v in truth["Fd"]]
     state = ctypes.create_string_buffer(256)
@@ -182,7 +182,7 @@ def test_the_c_controller_replays_its_golden_vectors_and_flies_the_closed_loop(e
         scn, law, params, sched = _case(i)
         ref = scn.references()
         with jax.enable_x64(True):
-            from jdsmc.plant import discretize
+            from jdsmc.plants import discretize
 
             tr = jdsmc.simulate(discretize(scn.plant, scn.T), params, r=ref.r[0], rd=ref.rd[0], x0=list(scn.x0), law=law,
                                 plant=scn.plant, actuator=scn.actuator)
@@ -202,7 +202,7 @@ def test_the_c_controller_replays_its_golden_vectors_and_flies_the_closed_loop(e
         scn, law, params, _ = _case(i)
         ref = scn.references()
         with jax.enable_x64(True):
-            from jdsmc.plant import discretize
+            from jdsmc.plants import discretize
 
             fixed = jdsmc.simulate(discretize(scn.plant, scn.T), params, r=ref.r[0], rd=ref.rd[0], x0=list(scn.x0), law=law,
                                    plant=scn.plant, actuator=scn.actuator)
@@ -219,7 +219,7 @@ def test_the_golden_runs_are_the_same_computed_op_by_op_or_compiled_without_fma(
     FMA-contracted run differs (which is why the golden runs are not that one)."""
     import jax.numpy as jnp
 
-    from jdsmc import golden
+    import jdsmc.output._golden as golden
 
     scn = _scenario().replace(horizon=0.5, steady_start=0.2)
     law, params = jdsmc.laws.IMPROVED, scn.params
@@ -264,7 +264,7 @@ def test_jdsmc_export_of_an_envelope_tunes_gains_file_exports_its_schedule_and_w
     import json
 
     from jdsmc.cli import main
-    from jdsmc.schedule import fixed_schedule, log_q_knots, schedule_json
+    from jdsmc.sim import fixed_schedule, log_q_knots, schedule_json
 
     scn = jdsmc.load_scenario("envelope")
     law = scn.law

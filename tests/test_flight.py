@@ -1,6 +1,6 @@
 """A schedule flown along a vehicle's own flight (issue 32): the coasting missile, its controller's
 gains and design model read from a table at the truth's measured Mach inside the run
-(jdsmc.tabulated), against the coefficients prepared exactly at that Mach at every step."""
+(jdsmc.sim), against the coefficients prepared exactly at that Mach at every step."""
 
 import dataclasses
 
@@ -11,14 +11,20 @@ import pytest
 
 import jdsmc
 from jdsmc import monte_carlo
-from jdsmc.errors import ConfigError
-from jdsmc.glide import flies, glide_monte_carlo, glide_path, glide_trajectories
-from jdsmc.montecarlo import experiment, seed_loop
-from jdsmc.plant import discretize
-from jdsmc.schedule import GainSchedule, schedule_params
-from jdsmc.simulate import Carry, LoopParams, StepInputs, closed_loop_step, rollout
-from jdsmc.tabulated import flight_coef
-from jdsmc.vehicles.missile import FT, PSF_TO_PA
+from jdsmc.analysis import experiment, flies, glide_monte_carlo, glide_path, glide_trajectories, seed_loop
+from jdsmc.common import ConfigError
+from jdsmc.plants import discretize
+from jdsmc.plants.missile._aero import FT, PSF_TO_PA
+from jdsmc.sim import (
+    Carry,
+    GainSchedule,
+    LoopParams,
+    StepInputs,
+    closed_loop_step,
+    flight_coef,
+    rollout,
+    schedule_params,
+)
 
 
 def _schedule(scn) -> GainSchedule:
@@ -179,8 +185,8 @@ def test_jdsmc_glide_flies_a_tuned_schedule_along_the_coast(tmp_path, capsys):
     from importlib import resources
 
     from jdsmc.cli import main
-    from jdsmc.gains import gains_header
-    from jdsmc.schedule import schedule_json
+    from jdsmc.config import gains_header
+    from jdsmc.sim import schedule_json
 
     text = resources.files("jdsmc.scenarios").joinpath("missile-flight.toml").read_text()
     toml = tmp_path / "coast.toml"

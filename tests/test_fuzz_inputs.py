@@ -18,7 +18,7 @@ from scenarios import PAPER, scenario_toml
 
 import jdsmc
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
 
 
 def fuzz(n: int):
@@ -67,7 +67,7 @@ def test_commands_and_labels_are_sampled_or_refused_and_write_inside_out(kind, l
             assert (1.0 if freq is None else freq) * T <= 0.25
         if kind == "step":
             assert (0.0 if t_step is None else t_step) < 2.0
-        assert label is None or label == "" or jdsmc.reference.LABEL.fullmatch(label)
+        assert label is None or label == "" or jdsmc.sim.LABEL.fullmatch(label)
 
 
 schedules = st.fixed_dictionaries(
@@ -133,7 +133,7 @@ def test_files_jdsmc_did_not_write_are_never_deleted(manifest, tmp_path, capsys)
 def tiny_scn():
     import tomllib
 
-    from jdsmc.scenario import parse_scenario
+    from jdsmc.config import parse_scenario
 
     return parse_scenario(tomllib.loads(scenario_toml(horizon=0.05, commands=("step",))), name="tiny")
 

@@ -11,12 +11,19 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from jdsmc.errors import ConfigError
-from jdsmc.glide import glide_loop, glide_monte_carlo, glide_path, glide_trajectories, zoh_bound
-from jdsmc.montecarlo import experiment, monte_carlo
-from jdsmc.plant import PitchPlant
-from jdsmc.scenario import parse_scenario
-from jdsmc.schedule import GainSchedule, log_q_knots, schedule_params
+from jdsmc.analysis import (
+    experiment,
+    glide_loop,
+    glide_monte_carlo,
+    glide_path,
+    glide_trajectories,
+    monte_carlo,
+    zoh_bound,
+)
+from jdsmc.common import ConfigError
+from jdsmc.config import parse_scenario
+from jdsmc.plants import PitchPlant
+from jdsmc.sim import GainSchedule, log_q_knots, schedule_params
 from tests.reference_loop import simulate_numpy
 from tests.scenarios import PAPER, scenario_toml
 
@@ -53,8 +60,8 @@ def _zoh_scipy(V, rho, T, factors=(1.0, 1.0, 1.0), tau=None):
                          ids=["nominal", "uncertain", "lag"])
 def test_per_step_discretisation_is_exact_against_scipy_expm(tables):
     """Every step's true plant (the seed's aero factors, the lag) against scipy's expm: 1e-9."""
-    from jdsmc.disturbance import plant_point
-    from jdsmc.montecarlo import PLANT
+    from jdsmc.analysis._montecarlo import PLANT
+    from jdsmc.sim import plant_point
 
     scn = _glide(horizon=1.0, tables=tables)
     path = glide_path(scn)
@@ -104,7 +111,7 @@ def test_scheduled_glide_matches_an_independent_time_varying_numpy_loop():
 def test_a_glide_that_stands_still_is_the_monte_carlo_at_that_point():
     """start = end = the scenario's own operating point: the same seeds (plant samples,
     disturbances) give the same metrics as monte_carlo, to rounding."""
-    from jdsmc.atmosphere import operating_point
+    from jdsmc.plants import operating_point
 
     a35 = float(operating_point(35.0, 1.0).a)
     tables = {"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2, "cmw": 0.5}, "actuator": {"limit": 20.0}}

@@ -18,7 +18,7 @@ import jdsmc
 import tuning
 from jdsmc.cli import main
 from jdsmc.cli.outputs import resume_command
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
 
 
 def _one_line_error(argv, capsys, match):
@@ -55,7 +55,7 @@ def test_a_label_cannot_leave_out_or_make_folders(tmp_path, capsys, label):
 
 
 def test_writes_outside_the_output_directory_are_refused(tmp_path):
-    from jdsmc.io import OutputError, output_dir, write_json
+    from jdsmc.output import OutputError, output_dir, write_json
 
     with pytest.raises(OutputError, match="outside the output directory"), output_dir(tmp_path / "o", "x"):
         write_json(tmp_path / "o" / ".." / "escaped.json", {})
@@ -78,7 +78,7 @@ def test_an_out_in_use_by_another_run_is_refused(tmp_path, small, capsys):
     out = tmp_path / "busy"
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import os, sys, time
-        from jdsmc.io import claim_out_dir
+        from jdsmc.output import claim_out_dir
         os.makedirs({str(out)!r}, exist_ok=True)  # an existing --out is locked at once (a new one at its first file)
         claim_out_dir({str(out)!r}); print("held", flush=True); time.sleep(60)
     """)], stdout=subprocess.PIPE, text=True)
@@ -145,7 +145,7 @@ def test_a_gains_file_runs_with_the_options_it_was_tuned_with(tmp_path, small, c
     ({"variable": "h_km"}, "variable = 'h_km'"),
 ])
 def test_schedule_knots_are_not_clamped_silently(change, match):
-    from jdsmc.schedule import schedule_from_json
+    from jdsmc.sim import schedule_from_json
 
     data = {"law": "improved", "variable": "log_Q", "T": 0.005, "upper": {"g": 1.0}, "Q_knots_Pa": [1e4],
             "knots": [{"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.5}]} | change
@@ -244,10 +244,10 @@ def _interrupt_at(n):
 
 
 def test_interrupted_monte_carlo_carries_the_finished_chunks(small):
-    from jdsmc.sharding import LANES
+    from jdsmc.common import LANES
 
     scn = jdsmc.load_scenario(small)
-    with pytest.raises(jdsmc.errors.Interrupted) as err:
+    with pytest.raises(jdsmc.common.Interrupted) as err:
         jdsmc.monte_carlo(scn.key(), scn, n_seeds=3 * LANES, chunk=LANES, progress=_interrupt_at(2))
     p = err.value.partial
     assert p["seeds_done"] == 2 * LANES and p["seeds_asked"] == 3 * LANES
@@ -257,7 +257,7 @@ def test_interrupted_monte_carlo_carries_the_finished_chunks(small):
 
 def test_interrupted_compare_carries_the_laws_tuned(small):
     scn = jdsmc.load_scenario(small)
-    with pytest.raises(jdsmc.errors.Interrupted) as err:
+    with pytest.raises(jdsmc.common.Interrupted) as err:
         tuning.compare(scn.key(scn.tuning.seed), scn, ["traditional", "pid"], steps=2, cma=False, progress=_interrupt_at(1))
     assert set(err.value.partial["tuned"]) == {"traditional"}
     assert "1 of 2 laws" in str(err.value)
@@ -271,7 +271,7 @@ def test_ctrl_c_in_montecarlo_exits_130_keeps_the_previous_run_and_saves_partial
 
     monkeypatch.setattr(jdsmc.cli.montecarlo, "progress_bar", lambda label: _interrupt_at(2))
     capsys.readouterr()
-    from jdsmc.sharding import LANES
+    from jdsmc.common import LANES
 
     assert main(["montecarlo", "--scenario", small, "--seeds", str(3 * LANES), "--chunk", str(LANES), "--out", str(out)]) == 130
     err = capsys.readouterr().err
@@ -454,7 +454,7 @@ def test_a_run_interrupted_in_its_write_phase_leaves_the_previous_runs_files_all
     the previous run's all together or not at all."""
     import errno
 
-    import jdsmc.plots
+    import jdsmc.output.plots
 
     out = tmp_path / "mc"
     assert main(["montecarlo", "--scenario", small, "--seeds", "4", "--out", str(out)]) == 0
@@ -466,7 +466,7 @@ def test_a_run_interrupted_in_its_write_phase_leaves_the_previous_runs_files_all
             raise KeyboardInterrupt
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(jdsmc.plots, "save", fail)
+    monkeypatch.setattr(jdsmc.output.plots, "save", fail)
     capsys.readouterr()
     rc = main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)])
     err = capsys.readouterr().err

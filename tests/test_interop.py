@@ -5,7 +5,7 @@ import pytest
 
 import jdsmc
 import tuning
-from jdsmc.interop import to_statespace
+from jdsmc.output import to_statespace
 from tuning.margins import loop_of
 
 control = pytest.importorskip("control")  # in the test extra: installed in CI

@@ -60,7 +60,7 @@ def test_user_law_simulates_as_its_equation():
 
 
 def test_user_law_monte_carlo_and_tuning_without_internals():
-    scn = jdsmc.scenario.parse_scenario(tomllib.loads(scenario_toml(
+    scn = jdsmc.config.parse_scenario(tomllib.loads(scenario_toml(
         horizon=0.4, tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3},
                              "tuning": {"steps": 4, "train_seeds": 4, "heldout_seeds": 4, "restarts": 2, "restart_pool": 4, "validation_seeds": 2}})), name="sf")
     scn = scn.replace(law=STATE_FEEDBACK, params=STATE_FEEDBACK.params())
@@ -116,7 +116,7 @@ def test_law_is_a_pytree_with_static_settings():
 def test_per_seed_costs_do_not_depend_on_chunk_size():
     from tuning.objective import evaluate_cost
 
-    scn = jdsmc.scenario.parse_scenario(tomllib.loads(scenario_toml(
+    scn = jdsmc.config.parse_scenario(tomllib.loads(scenario_toml(
         horizon=0.3, tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}})), name="c")
     key = jax.random.key(0)
     seeds = np.arange(5, 42)
@@ -132,14 +132,14 @@ def test_per_seed_costs_do_not_depend_on_chunk_size():
 def test_two_commands_of_one_kind_get_distinct_labels():
     text = scenario_toml(horizon=0.2, commands=("sine", "sine", "step")).replace(
         '[[command]]\nkind = "sine"\n', '[[command]]\nkind = "sine"\namplitude = 1.0\n', 1)
-    scn = jdsmc.scenario.parse_scenario(tomllib.loads(text), name="two")
+    scn = jdsmc.config.parse_scenario(tomllib.loads(text), name="two")
     assert scn.command_labels == ("sine", "sine2", "step")
     mc = jdsmc.monte_carlo(jax.random.key(0), scn, n_seeds=2)
     assert set(mc.summary) == {"sine", "sine2", "step", "all"}
     assert mc.summary["sine"]["metrics"]["iae"]["mean"] != mc.summary["sine2"]["metrics"]["iae"]["mean"]
     dup = text.replace('amplitude = 1.0\n', 'amplitude = 1.0\nlabel = "step"\n')
     with pytest.raises(ConfigError, match="label 'step' is used twice"):
-        jdsmc.scenario.parse_scenario(tomllib.loads(dup), name="dup")
+        jdsmc.config.parse_scenario(tomllib.loads(dup), name="dup")
 
 
 def test_top_level_api():

@@ -9,7 +9,7 @@ import pytest
 from scenarios import tuning_toml
 
 import jdsmc
-from jdsmc.scenario import parse_scenario
+from jdsmc.config import parse_scenario
 from tuning import tune
 from tuning.losses import MarginGoal, RolloutCost, chain, margin_goal, scenario_loss
 

@@ -13,10 +13,10 @@ import pytest
 
 import jdsmc
 import tuning
+from jdsmc.analysis import alpha_for, design_loop, linearize, soft_disk_margin, stability_margins
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
 from jdsmc.laws import Law, Param, Signals, make_params_type
-from jdsmc.margins import alpha_for, design_loop, linearize, soft_disk_margin, stability_margins
 
 T = 0.005
 

@@ -2,7 +2,7 @@ import numpy as np
 
 import jdsmc
 from jdsmc import Gains, PitchPlant, discretize
-from jdsmc.metrics import cvar, summarize, trajectory_metrics
+from jdsmc.sim import cvar, summarize, trajectory_metrics
 
 T = 0.005
 

@@ -10,9 +10,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import jdsmc
+import jdsmc.plants.missile._aero as ms
 from jdsmc.cli import main
-from jdsmc.plants.missile import missile
-from jdsmc.vehicles import missile as ms
+from jdsmc.plants.missile._plant import missile
 
 V = ms.NOMINAL
 
@@ -112,10 +112,10 @@ def test_the_truth_matches_dop853_open_and_closed_loop(mach_dynamics):
 def test_float32_follows_float64():
     quiet = dict(horizon=1.0, steady_start=0.5, disturbance=jdsmc.Disturbance())  # the random draws differ by dtype
     scn = jdsmc.load_scenario("missile").replace(**quiet)
-    runs64 = jdsmc.montecarlo.run_seed(scn.key(), scn)
+    runs64 = jdsmc.analysis.run_seed(scn.key(), scn)
     with jax.enable_x64(False):
         scn32 = jdsmc.load_scenario("missile").replace(**quiet)
-        runs32 = jdsmc.montecarlo.run_seed(scn32.key(), scn32)
+        runs32 = jdsmc.analysis.run_seed(scn32.key(), scn32)
     for (_, a, _), (_, b, _) in zip(runs64, runs32, strict=True):
         assert np.asarray(b.alpha).dtype == np.float32
         np.testing.assert_allclose(np.asarray(b.alpha), np.asarray(a.alpha), atol=2e-3)
@@ -169,7 +169,7 @@ def test_the_built_in_missile_scenarios_run_every_law(tmp_path):
     for law_name in ("improved", "super_twisting", "pid"):  # every law runs in the gap study (docs/missile.md); here, one of each kind
         law = jdsmc.laws.get(law_name)
         params = scn.params if law_name == "improved" else law.params()
-        runs = jdsmc.montecarlo.run_seed(scn.key(), scn.replace(law=law, params=params))
+        runs = jdsmc.analysis.run_seed(scn.key(), scn.replace(law=law, params=params))
         for _, tr, m in runs:
             assert np.isfinite(float(m["iae"])) and tr.columns["mach"][0] == pytest.approx(4.0)
     out = tmp_path / "sim"
@@ -184,7 +184,7 @@ def test_the_missile_says_when_a_run_leaves_its_fits():
     import numpy as np
 
     import jdsmc
-    from jdsmc.plants.missile import missile
+    from jdsmc.plants.missile._plant import missile
 
     truth = missile(alpha_trim_deg=10.0, mach=3.0).truth_at(0.005)
     inside = lambda a, q, m: bool(truth.inside((a, q, m)))  # noqa: E731  (deviations from trim and from mach0)

@@ -5,7 +5,7 @@ import pytest
 from scenarios import scenario
 
 from jdsmc import ConfigError, Gains
-from jdsmc.montecarlo import experiment, monte_carlo, rollout_seed, seed_keys, seed_trajectories
+from jdsmc.analysis import experiment, monte_carlo, rollout_seed, seed_keys, seed_trajectories
 
 SMALL_TABLES = {
     "disturbance.white": {"sigma": 0.1},
@@ -92,7 +92,7 @@ def test_bad_arguments(scn):
 def test_in_scan_metrics_equal_trajectory_metrics(horizon):
     """monte_carlo computes docs/model.md §7 metrics inside the scan; they equal trajectory_metrics of the
     stored trajectories of the same seeds (float64: to rounding of the sequential sums)."""
-    from jdsmc.metrics import batch_metrics
+    from jdsmc.sim import batch_metrics
 
     s = scenario("m", horizon=horizon, steady_start=horizon / 2, tables=SMALL_TABLES)
     key = jax.random.key(11)
@@ -115,8 +115,8 @@ def test_a_scenario_is_converted_to_arrays_once_per_precision():
     import jax
     import jax.numpy as jnp
 
-    from jdsmc.montecarlo import experiment
-    from jdsmc.scenario import load_scenario
+    from jdsmc.analysis import experiment
+    from jdsmc.config import load_scenario
 
     scn = load_scenario("robust")
     assert experiment(scn) is experiment(scn)

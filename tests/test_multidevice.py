@@ -1,7 +1,7 @@
 """1 vs 4 forced CPU devices agree (the seed axis is sharded with jax.sharding).
 
 Trajectories are bit-identical because every device's share of the batch is padded to whole SIMD
-lanes (jdsmc.sharding.LANES); metric sums and the tuner agree to rounding (reduction order).
+lanes (jdsmc.common.LANES); metric sums and the tuner agree to rounding (reduction order).
 """
 
 import json
@@ -25,8 +25,8 @@ SCRIPT = textwrap.dedent(
     import jax.numpy as jnp
     import numpy as np
     import tomllib
-    from jdsmc.montecarlo import monte_carlo, seed_trajectories
-    from jdsmc.scenario import parse_scenario
+    from jdsmc.analysis import monte_carlo, seed_trajectories
+    from jdsmc.config import parse_scenario
     import tuning
     scn = parse_scenario(tomllib.loads(sys.argv[1]), name="md")
     res = monte_carlo(jax.random.key(3), scn, n_seeds=12, chunk=8)
@@ -35,7 +35,7 @@ SCRIPT = textwrap.dedent(
     import dataclasses
     t_rev = tuning.tune(scn.key(scn.tuning.seed), scn.replace(tuning=dataclasses.replace(scn.tuning, grad_mode="rev")), steps=3)
     # the reverse-mode gradient over a sharded seed bank, as the tuner compiles it
-    from jdsmc.sharding import seed_mesh, shard_seeds
+    from jdsmc.common import seed_mesh, shard_seeds
     from scenarios import cost_fn
     from tuning.params import to_unconstrained
     loss = cost_fn(scn)
@@ -101,7 +101,7 @@ def test_one_and_four_devices_agree_bitwise():
     np.testing.assert_allclose(np.asarray(four["z"]), np.asarray(one["z"]), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(four["z_rev"]), np.asarray(one["z_rev"]), rtol=1e-12)
     np.testing.assert_allclose(np.asarray(four["z_rev"]), np.asarray(one["z"]), rtol=1e-9)  # rev = fwd
-    # The objective runs one program per device (jdsmc.sharding.per_device): left to the
+    # The objective runs one program per device (jdsmc.common.per_device): left to the
     # partitioner, the reverse pass summed the gains' cotangents over the sharded seed axis at
     # every step, one all-reduce per step inside the backward loop (1.8 s instead of 23 ms per
     # gradient on 2 CPU devices).

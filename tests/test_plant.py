@@ -92,7 +92,7 @@ def test_expm_small_matches_scipy(n, scale):
     """The solve-free matrix exponential behind the ZOH, small and large norms (squarings)."""
     from scipy.linalg import expm
 
-    from jdsmc.zoh import expm_small
+    from jdsmc.common import expm_small
 
     rng = np.random.default_rng(n * 100 + int(scale * 10))
     M = scale * rng.standard_normal((n, n))
@@ -109,7 +109,7 @@ def test_expm_small_matches_scipy(n, scale):
 
 
 def test_zoh_refuses_a_norm_beyond_the_squaring_budget():
-    from jdsmc.zoh import EXPM_NORM_MAX
+    from jdsmc.common import EXPM_NORM_MAX
 
     A = np.array([[0.0, 1.0], [-EXPM_NORM_MAX, 0.0]])
     with pytest.raises(ConfigError, match=r"ZOH: \|\|\[A B\]\|\|_1 T = .* use a smaller T"):

@@ -16,9 +16,8 @@ from scenarios import scenario_toml, tuning_toml
 
 import jdsmc
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.probability import clopper_pearson, seeds_needed, upper_bound
-from jdsmc.scenario import parse_scenario
+from jdsmc.common import ConfigError, Interrupted, clopper_pearson, seeds_needed, upper_bound
+from jdsmc.config import parse_scenario
 from tuning.readiness import _drivers, readiness
 
 
@@ -66,8 +65,7 @@ def test_sample_size_rule():
 def test_step_metrics_on_a_constructed_trajectory():
     """Known overshoot (20 %), settling time (2 % band of the net change), steady error, peaks; the
     in-scan accumulator (monte_carlo's path) gives the same values."""
-    from jdsmc.metrics import running_metrics, trajectory_metrics
-    from jdsmc.simulate import StepInputs, StepOutput, Trajectory
+    from jdsmc.sim import StepInputs, StepOutput, Trajectory, running_metrics, trajectory_metrics
 
     N, T = 600, 0.01
     k = np.arange(N)
@@ -153,7 +151,7 @@ def test_drivers_rank_the_factor_that_decides():
 
 
 def test_interrupted_readiness_keeps_the_finished_candidates(tmp_path):
-    from jdsmc.sharding import LANES
+    from jdsmc.common import LANES
 
     scn = jdsmc.load_scenario(_tiny(tmp_path))
     calls = [0]
@@ -173,7 +171,7 @@ def test_chance_term_gradient_against_finite_differences(tmp_path):
     """The smoothed probability of violation, differentiated through the scan (float64)."""
     import dataclasses
 
-    from jdsmc.montecarlo import experiment
+    from jdsmc.analysis import experiment
     from tuning.objective import batch_cost, objective
     from tuning.params import from_unconstrained, to_unconstrained
 
@@ -224,10 +222,10 @@ def test_chance_without_a_smooth_requirement_and_step_metric_on_a_flat_command_a
 
 
 def test_sampled_margins_equal_the_per_plant_analysis():
-    """The batched margins of many sampled plants (one controller) against jdsmc.margins'
+    """The batched margins of many sampled plants (one controller) against jdsmc.analysis'
     one-loop analysis: the disk margin to 1e-9, the interpolated classical margins to 0.01 dB / 0.05 deg."""
-    from jdsmc.disturbance import sample_plant
-    from jdsmc.margins import linearize, sampled_margins, stability_margins
+    from jdsmc.analysis import linearize, sampled_margins, stability_margins
+    from jdsmc.sim import sample_plant
 
     scn = jdsmc.load_scenario("robust")
     plants = jax.vmap(lambda k: sample_plant(k, scn.plant, scn.uncertainty))(jax.random.split(jax.random.key(3), 4))

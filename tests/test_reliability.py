@@ -173,7 +173,7 @@ def test_cli_on_random_scenarios_gives_results_or_one_clear_error(doc, tmp_path,
        g=st.floats(0, 1.999), cma=st.floats(-5, 5), cmd=st.sampled_from([-0.15, -0.01, 0.15]))
 def test_library_never_returns_nan_metrics_silently(c1, c2, qT, eps, g, cma, cmd):
     import jdsmc
-    from jdsmc.metrics import trajectory_metrics
+    from jdsmc.sim import trajectory_metrics
 
     dp = jdsmc.discretize(jdsmc.PitchPlant(), 0.005)
     true = jdsmc.PitchPlant(cma=cma, cmd=cmd)
@@ -211,8 +211,8 @@ def test_heldout_and_training_banks_never_coincide(train, start, held):
     import tomllib
 
     from jdsmc import ConfigError
-    from jdsmc.montecarlo import seed_indices
-    from jdsmc.scenario import parse_scenario
+    from jdsmc.analysis import seed_indices
+    from jdsmc.config import parse_scenario
 
     text = scenario_toml(horizon=0.2, tables={"tuning": {"train_seeds": train, "heldout_start": start, "heldout_seeds": held}})
     try:
@@ -281,13 +281,13 @@ def test_out_without_room_for_the_files_is_refused_before_the_work(tmp_path, mon
 def test_a_disk_that_fills_mid_run_gives_one_line_and_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
     import errno
 
-    import jdsmc.io
+    import jdsmc.output._io
 
     out = tmp_path / "o"
     assert main(["simulate", "--scenario", "paper-fig1", "--out", str(out)]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     calls = {"n": 0}
-    real_fsync = jdsmc.io.os.fsync
+    real_fsync = jdsmc.output._io.os.fsync
 
     def fsync(fd):
         calls["n"] += 1
@@ -295,7 +295,7 @@ def test_a_disk_that_fills_mid_run_gives_one_line_and_leaves_no_partial_file(tmp
             raise OSError(errno.ENOSPC, "No space left on device")
         real_fsync(fd)
 
-    monkeypatch.setattr(jdsmc.io.os, "fsync", fsync)
+    monkeypatch.setattr(jdsmc.output._io.os, "fsync", fsync)
     capsys.readouterr()
     assert main(["simulate", "--scenario", "paper-fig1", "--gains", "c1=6", "--out", str(out)]) == 2
     assert re.search(r"writing .*: No space left on device .* the partial file was removed", _err(capsys))
@@ -405,7 +405,7 @@ def test_a_new_out_is_locked_before_any_work_and_nothing_is_left_if_nothing_was_
     """issue 35: the lock on an --out that did not exist was taken at the first file, so a second
     run into the same new directory compiled and ran before it was refused."""
     new = tmp_path / "a" / "new"
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from jdsmc.io import claim_out_dir; claim_out_dir(sys.argv[1]);"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from jdsmc.output._io import claim_out_dir; claim_out_dir(sys.argv[1]);"
                                " print('held', flush=True); time.sleep(60)", str(new)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
@@ -420,7 +420,7 @@ def test_a_new_out_is_locked_before_any_work_and_nothing_is_left_if_nothing_was_
         holder.wait()
     assert main(["simulate", "--scenario", "robust", "--out", str(new), "--dry-run"]) == 0
     assert not (tmp_path / "a").exists()
-    from jdsmc.io import claim_out_dir, release_out_dirs
+    from jdsmc.output import claim_out_dir, release_out_dirs
 
     claim_out_dir(new)  # the killed holder's lock is gone with it
     release_out_dirs()
@@ -473,7 +473,7 @@ def test_a_failure_anywhere_in_the_write_phase_leaves_one_whole_run(at, hook, fa
     import os
     import tempfile
 
-    from jdsmc.io import read_manifest
+    from jdsmc.output import read_manifest
 
     out = tmp_path_factory.mktemp("out")
     two, one = out.parent / f"{out.name}-2.toml", out.parent / f"{out.name}-1.toml"

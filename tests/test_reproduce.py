@@ -2,8 +2,9 @@ import json
 
 import pytest
 
+from jdsmc.analysis import claims_markdown, surface_roots
+from jdsmc.analysis._reproduce import trend_holds
 from jdsmc.cli import main
-from jdsmc.reproduce import claims_markdown, surface_roots, trend_holds
 
 
 @pytest.mark.slow

@@ -8,8 +8,8 @@ import pytest
 from scenarios import tuning_toml
 
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
-from jdsmc.scenario import parse_scenario
+from jdsmc.common import ConfigError
+from jdsmc.config import parse_scenario
 from tuning import tune
 from tuning.params import restart_points, search_box
 

@@ -1,4 +1,4 @@
-"""The ``counter`` generator (jdsmc.rng): Gaussian quality, seed-i determinism, threefry's plant samples."""
+"""The ``counter`` generator (jdsmc.common): Gaussian quality, seed-i determinism, threefry's plant samples."""
 
 from __future__ import annotations
 
@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jdsmc.disturbance import normal_block
-from jdsmc.errors import ConfigError
-from jdsmc.montecarlo import experiment, monte_carlo, seed_keys, seed_loop
-from jdsmc.rng import is_counter, root_key
-from jdsmc.scenario import parse_scenario
+from jdsmc.analysis import experiment, monte_carlo, seed_keys, seed_loop
+from jdsmc.common import ConfigError, is_counter, root_key
+from jdsmc.config import parse_scenario
+from jdsmc.sim import normal_block
 from tests.scenarios import scenario_toml
 
 
@@ -89,7 +88,7 @@ def test_the_cipher_is_threefry_2x32_20():
     """Random123's known answers, and bit-equality with JAX's own ``threefry_2x32``."""
     from jax.extend.random import threefry_2x32
 
-    from jdsmc.rng import threefry2x32_20
+    from jdsmc.common import threefry2x32_20
 
     u = jnp.uint32
     assert [int(v) for v in threefry2x32_20(u(0), u(0), u(0), u(0))] == [0x6B200159, 0x99BA4EFE]

@@ -4,7 +4,7 @@ import pytest
 from scenarios import scenario_toml
 
 from jdsmc import ConfigError
-from jdsmc.scenario import builtin_scenarios, load_scenario, parse_scenario
+from jdsmc.config import builtin_scenarios, load_scenario, parse_scenario
 
 BASE = scenario_toml(horizon=1.0, commands=("sine",))
 
@@ -99,7 +99,7 @@ def test_unknown_and_bad_files(tmp_path):
 def test_docs_scenarios_md_is_up_to_date():
     from pathlib import Path
 
-    from jdsmc.scenario import schema_markdown
+    from jdsmc.config import schema_markdown
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
-    assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.scenario import schema_markdown; ...'"
+    assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.config._scenario import schema_markdown; ...'"

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from jdsmc import laws
-from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
-from jdsmc.errors import ConfigError
+from jdsmc.analysis import envelope_monte_carlo, heldout_points, training_points
+from jdsmc.common import ConfigError
+from jdsmc.config import EnvelopeSpec, load_scenario, parse_scenario
 from jdsmc.laws import Gains
-from jdsmc.scenario import EnvelopeSpec, load_scenario, parse_scenario
-from jdsmc.schedule import (
+from jdsmc.sim import (
     GainSchedule,
     fixed_schedule,
     log_q_knots,
@@ -119,7 +119,7 @@ def test_builtin_envelope_and_glide_scenarios_load_with_spec_defaults():
 def test_a_schedule_reads_each_point_at_its_own_q(name):
     """Over the envelope, a schedule equals fixed gains at each point set to the schedule's value
     there, for any law of the interface (the SMC law and PID)."""
-    from jdsmc.atmosphere import operating_point
+    from jdsmc.plants import operating_point
 
     scn = parse_scenario(tomllib.loads(scenario_toml(horizon=0.3, commands=("step",), tables={"envelope": {}})))
     law = laws.get(name)

@@ -7,8 +7,7 @@ import pytest
 
 import jdsmc
 from jdsmc import ConfigError, Disturbance, PitchPlant, Uncertainty, sample_disturbance, sample_plant
-from jdsmc.actuator import SensorNoise
-from jdsmc.disturbance import BLOCK, disturbance_block
+from jdsmc.sim import BLOCK, SensorNoise, disturbance_block
 
 T = 0.005
 

@@ -105,7 +105,7 @@ def test_actuator_saturation_and_rate_limit():
 def test_actuator_lag_zoh_matches_scipy():
     from scipy.signal import cont2discrete
 
-    from jdsmc.truth import true_plant
+    from jdsmc.plants import true_plant
 
     p = PitchPlant()
     tp = true_plant(p, T, lag_tau=0.02)

@@ -11,10 +11,10 @@ from profiles import examples
 from scenarios import cost_fn, scenario_toml, tuning_toml
 
 from jdsmc import Gains
+from jdsmc.analysis import experiment
 from jdsmc.cli import main
-from jdsmc.metrics import tail_count
-from jdsmc.montecarlo import experiment
-from jdsmc.scenario import parse_scenario
+from jdsmc.config import parse_scenario
+from jdsmc.sim import tail_count
 from tuning import from_unconstrained, to_unconstrained, tune
 from tuning.optimize import make_step
 
@@ -117,7 +117,7 @@ def test_interrupt_anywhere_then_resume_equals_uninterrupted(scn, full_run, tmp_
     not committed), after the commit, or inside the checkpoint write. Resuming always gives the
     uninterrupted run's gains exactly (no step applied twice or lost)."""
     import tuning.optimize as opt
-    from jdsmc.io import atomic_path
+    from jdsmc.output import atomic_path
     from tuning import TuneInterrupted
 
     full = full_run
@@ -161,7 +161,7 @@ def test_an_interrupted_second_tune_leaves_the_finished_runs_checkpoint_with_its
     stay together and as the manifest stamped them, and --resume continues B from its progress."""
     import json
 
-    from jdsmc.io import output_dir, read_manifest, write_json
+    from jdsmc.output import output_dir, read_manifest, write_json
     from tuning import TuneInterrupted
 
     key = scn.key(scn.tuning.seed)
@@ -252,9 +252,8 @@ LONG = scenario_toml(
 def test_running_sums_equal_trajectory_metrics(scn, which):
     """The objective's path (noise drawn block by block inside the scan, running sums) equals the
     trajectory path (noise drawn whole, every signal kept), horizon shorter and longer than a block."""
-    from jdsmc.disturbance import BLOCK
-    from jdsmc.metrics import batch_metrics
-    from jdsmc.montecarlo import rollout_seed, rollout_seed_sums
+    from jdsmc.analysis import rollout_seed, rollout_seed_sums
+    from jdsmc.sim import BLOCK, batch_metrics
 
     scn = scn if which == "tiny" else parse_scenario(tomllib.loads(LONG), name="long")
     assert (scn.N < BLOCK) == (which == "tiny") and scn.N % BLOCK
@@ -271,9 +270,8 @@ def test_running_sums_equal_trajectory_metrics(scn, which):
         np.testing.assert_array_equal(acc.steps, scn.N)
         np.testing.assert_array_equal(acc.diverged, tr.diverged)
     # the same sums from arrays drawn beforehand (simulate.array_draw): the same numbers
-    from jdsmc.metrics import rollout_sums
-    from jdsmc.montecarlo import seed_inputs, seed_loop
-    from jdsmc.simulate import array_draw
+    from jdsmc.analysis import seed_inputs, seed_loop
+    from jdsmc.sim import array_draw, rollout_sums
 
     lp = seed_loop(exp, scn.law, scn.params, key)
     d, noise = seed_inputs(exp, key)
@@ -319,7 +317,7 @@ def test_typed_results_read_as_their_json():
     import json
 
     import tuning
-    from jdsmc.io import to_jsonable
+    from jdsmc.output import to_jsonable
 
     scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2)), name="typed")
     rep = tuning.heldout_report(scn.key(scn.tuning.seed), scn, {"paper": scn.params}, cells=("heldout/sign",), lag_margin=False)

@@ -9,11 +9,13 @@ import pytest
 
 import jdsmc
 from jdsmc import monte_carlo
+from jdsmc.analysis import envelope_monte_carlo
+from jdsmc.analysis._envelope import default_box
 from jdsmc.cli import main
-from jdsmc.envelope import default_box, envelope_monte_carlo, flight_points
-from jdsmc.errors import ConfigError
-from jdsmc.plants.missile import missile
-from jdsmc.scenario import parse_scenario
+from jdsmc.common import ConfigError
+from jdsmc.config import parse_scenario
+from jdsmc.plants import flight_points
+from jdsmc.plants.missile._plant import missile
 
 #: ICAO standard atmosphere tables: static pressure at 10 000 ft (3048 m) and 20 000 ft (6096 m)
 #: geopotential, Pa (the model takes geometric altitudes, 1.5 and 5.8 m lower in geopotential: 6e-4 apart in the ratio).
@@ -109,7 +111,7 @@ def test_every_corner_of_the_box_is_checked_before_anything_runs(tmp_path, capsy
     """The winged-cone's level trim at 36 km needs more alpha* at Mach 8 than its fits hold, while
     both ends of the box's diagonal trim: only the box's other corner is outside. The CLI and the
     scenario both refuse it in one line naming the box and the corner's reason, nothing written."""
-    from jdsmc.envelope import check_box
+    from jdsmc.plants import check_box
 
     plant = jdsmc.load_scenario("winged-cone").plant
     flight_points(plant, [30.0, 36.0], [8.0, 16.0])  # the diagonal alone trims
@@ -124,8 +126,8 @@ def test_the_winged_cone_is_flown_over_v_and_h_from_its_own_trims():
     """The winged-cone's envelope (100 000-120 000 ft x Mach 12-16): each point its level trim at
     V = M a(h) (the ICAO speed of sound), Q = 0.5 rho V^2 with the model's own atmosphere; a point of
     the vmapped run equals the ordinary Monte Carlo of the vehicle trimmed there."""
-    from jdsmc.plants.winged_cone import winged_cone
-    from jdsmc.vehicles import winged_cone as wcv
+    import jdsmc.plants.winged_cone._aero as wcv
+    from jdsmc.plants.winged_cone._plant import winged_cone
 
     scn = _short("winged-cone")
     assert default_box(scn) == ((30.48, 36.576), (12.0, 16.0))

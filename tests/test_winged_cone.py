@@ -15,11 +15,12 @@ from profiles import examples
 from scipy.integrate import solve_ivp
 
 import jdsmc
+import jdsmc.plants.winged_cone._aero as wc
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
-from jdsmc.simulate import loop_params, rollout
-from jdsmc.truth import TruePlant, VehicleTruth, WingedCone, true_plant, winged_cone
-from jdsmc.vehicles import winged_cone as wc
+from jdsmc.common import ConfigError
+from jdsmc.plants import TruePlant, true_plant
+from jdsmc.plants.winged_cone._plant import VehicleTruth, WingedCone, winged_cone
+from jdsmc.sim import loop_params, rollout
 
 T = 0.005
 
@@ -160,7 +161,7 @@ def test_small_amplitude_loop_matches_its_linearisation_to_second_order():
     A5 = jax.jacfwd(rhs, 0)(jnp.stack(z0), zero)
     B5 = jax.jacfwd(rhs, 1)(jnp.stack(z0), zero)
     np.testing.assert_allclose(np.asarray(rhs(jnp.stack(z0), zero)), 0.0, atol=1e-14)  # the trim is an equilibrium
-    G, F = jdsmc.zoh.zoh(A5, B5[:, None], T)
+    G, F = jdsmc.common.zoh(A5, B5[:, None], T)
     linear = TruePlant(G=G, Fu=F[:, 0], Fd=F[:, 0])
     diffs = []
     for a in (0.02, 0.01, 0.005):
@@ -197,7 +198,7 @@ def test_float32_monte_carlo_agrees_with_float64():
     """The same seeds in float32 and float64. The random draws differ between the two dtypes (a
     float32 normal is not a rounded float64 one), so the random parts are set to what both draw
     alike: the slow disturbance, and a true vehicle at a fixed point of the uncertainty set."""
-    from jdsmc.montecarlo import experiment, point_loop, rollout_seed
+    from jdsmc.analysis import experiment, point_loop, rollout_seed
 
     def run():
         scn = jdsmc.load_scenario("winged-cone").replace(horizon=4.0)
@@ -246,7 +247,7 @@ def test_actuator_lag_on_the_vehicle_is_exact_and_short_lags_vanish():
 
 def test_uncertainty_samples_vehicle_factors():
     scn = jdsmc.load_scenario("winged-cone")
-    from jdsmc.disturbance import plant_axes, sample_plant
+    from jdsmc.sim import plant_axes, sample_plant
 
     assert plant_axes(scn.plant) == wc.FACTORS
     p = sample_plant(jax.random.key(3), scn.plant, scn.uncertainty)
@@ -392,7 +393,7 @@ def test_refine_restarts_lets_only_the_best_at_the_switch_descend_on_the_truth(t
     one restart on the truth, and a tune resumed past the switch refines the same restart."""
     import dataclasses
 
-    from jdsmc.io import to_jsonable
+    from jdsmc.output import to_jsonable
     from tuning.optimize import tune, validation_costs
 
     scn = _tiny_vehicle_tune(design_fraction=0.5, restarts=3, refine_restarts=0)  # the scenario refines 1
@@ -436,7 +437,7 @@ def test_a_design_fraction_that_cannot_apply_is_refused():
     with pytest.raises(ConfigError, match="tuning.design_fraction = 0.5 with aggregate = 'worst': minimax searches"):
         tune(jax.random.key(0), wc.replace(tuning=dataclasses.replace(wc.tuning, aggregate="worst")))
     with pytest.raises(ConfigError, match=r"tuning.design_fraction = 1.0: must be in \[0, 1\)"):
-        jdsmc.scenario.parse_scenario({"plant": {"kind": "winged-cone"}, "tuning": {"design_fraction": 1.0}}, name="x")
+        jdsmc.config.parse_scenario({"plant": {"kind": "winged-cone"}, "tuning": {"design_fraction": 1.0}}, name="x")
 
 
 def test_the_baselines_get_the_tuners_split_of_the_budget_between_design_model_and_truth():

@@ -9,7 +9,7 @@ import pytest
 from scenarios import scenario
 
 from jdsmc.cli import main
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
 from tuning.worst import ascend, uncertainty_set, worst_case
 
 

@@ -1,4 +1,4 @@
-"""jdsmc switches off XLA:CPU's ynn fusion where the installed jaxlib has it on (jdsmc/xla_guard.py).
+"""jdsmc switches off XLA:CPU's ynn fusion where the installed jaxlib has it on (jdsmc/_xla_guard.py).
 
 Each check runs in a fresh interpreter: XLA reads XLA_FLAGS once, when JAX starts its backend.
 """
@@ -36,7 +36,8 @@ def test_a_large_vmapped_batch_is_computed_right_once_jdsmc_is_imported():
 
 def test_the_work_around_keeps_the_users_own_flags_and_adds_to_them():
     out, _ = _run("import jdsmc, os; print(os.environ['XLA_FLAGS'])", XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    from jdsmc.xla_guard import _FIRST, FLAGS, _version
+    from jdsmc._xla_guard import _FIRST, _version
+    from jdsmc.common import FLAGS
 
     expect = "--xla_force_host_platform_device_count=2" + ("".join(" " + f for f in FLAGS) if _version("jaxlib") >= _FIRST else "")
     assert out == [expect]
@@ -47,7 +48,7 @@ def test_the_work_around_keeps_the_users_own_flags_and_adds_to_them():
 
 
 def test_jax_started_before_jdsmc_is_a_warning_with_the_fix():
-    from jdsmc.xla_guard import _FIRST, _version
+    from jdsmc._xla_guard import _FIRST, _version
 
     out, err = _run("import jax.numpy as jnp; jnp.ones(2)\nimport jdsmc, os; print(repr(os.environ.get('XLA_FLAGS', '')))")
     if _version("jaxlib") >= _FIRST:

@@ -1,11 +1,11 @@
 """Gains scheduled on alpha (docs/missile.md): on the one design model, or where it is scheduled on alpha.
 
-A :class:`jdsmc.schedule.GainSchedule` in alpha, ``[tuning] schedule_knots`` knots equally spaced
+A :class:`jdsmc.sim.GainSchedule` in alpha, ``[tuning] schedule_knots`` knots equally spaced
 over ``[tuning] schedule_alpha_deg``, read at every step at the measured alpha: on the scenario's
-one design model (:func:`jdsmc.tabulated.alpha_coef`: the classic gain schedule, the same model
+one design model (:func:`jdsmc.sim.alpha_coef`: the classic gain schedule, the same model
 at every alpha), or, where the controller reads its design model at the measured (or commanded)
 alpha (``[plant] design_model``), with that model at the same variable
-(:func:`jdsmc.tabulated.model_coef`). It is tuned as the envelope tuner tunes a schedule in ``Q``
+(:func:`jdsmc.sim.model_coef`). It is tuned as the envelope tuner tunes a schedule in ``Q``
 (:mod:`tuning.envelope`), on the scenario's own seeds:
 
 1. **fixed gains**: the scenario's own tune (:func:`tuning.optimize.tune`: restarts, annealed
@@ -13,7 +13,7 @@ alpha (``[plant] design_model``), with that model at the same variable
 2. from the kept gains, at the final switching width, with the same budget each: **the fixed gains
    continued**, and **the schedule** started from the kept gains at every knot, on the same
    objective plus ``[tuning] schedule_smoothness`` x its roughness
-   (:func:`jdsmc.schedule.smoothness`). The reported fixed gains are the continued ones, so what
+   (:func:`jdsmc.sim.smoothness`). The reported fixed gains are the continued ones, so what
    the schedule buys over them is not just more steps of descent.
 
 Both phase-2 objectives are the scenario's rollout cost of the schedule's (or the fixed gains')
@@ -29,13 +29,14 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.errors import ConfigError
-from jdsmc.results import Result
-from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule, alpha_knots, schedule_at, schedule_json, smoothness
-from jdsmc.tabulated import MEASURED_ALPHA
+from jdsmc.analysis import linearize, stability_margins
+from jdsmc.common import ConfigError, Result
+from jdsmc.config import Scenario
+from jdsmc.plants import MEASURED_ALPHA, discretize
+from jdsmc.sim import GainSchedule, alpha_knots, checked, schedule_at, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.envelope import describe_knots
+from tuning.losses import margin_goal
 from tuning.objective import batch_cost
 from tuning.optimize import TuneResult, descend, make_step, tune
 from tuning.params import tuning_bounds
@@ -97,7 +98,6 @@ class AlphaScheduleResult(Result):
 
 def check_alpha_schedule(scn: Scenario) -> str:
     """Everything :func:`tune_alpha_schedule` checks before it compiles; the schedule's variable."""
-    from tuning.losses import margin_goal
 
     variable = schedule_variable(scn)
     t = scn.tuning
@@ -179,7 +179,7 @@ class KnotMargins(Result):
 
 @dataclasses.dataclass(frozen=True)
 class AlphaRow(Result):
-    """One candidate: its law, gains (a schedule: its file form, :func:`jdsmc.schedule.schedule_json`),
+    """One candidate: its law, gains (a schedule: its file form, :func:`jdsmc.sim.schedule_json`),
     the held-out ``sign`` cell and the margins at the schedule's knots."""
 
     law: str
@@ -211,9 +211,6 @@ def _trims(scn: Scenario):
 def _knot_margins(scn: Scenario, law, params, x) -> KnotMargins:
     """The frozen loops at the alpha knots ``x``: the plant's short period trimmed there, the
     controller's model there (a scheduled design model) or its one model, the gains read there."""
-    from jdsmc.margins import linearize, stability_margins
-    from jdsmc.plant import discretize
-    from jdsmc.schedule import checked
 
     trims = _trims(scn)
     scheduled = scn.plant.model_schedule() is not None

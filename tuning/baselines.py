@@ -19,11 +19,8 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.arguments import check_count, check_key
-from jdsmc.errors import ConfigError
-from jdsmc.results import Result
-from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks
+from jdsmc.common import ConfigError, Result, map_chunks
+from jdsmc.config import Scenario, check_count, check_key
 from tuning.objective import BATCH, batched_objective
 from tuning.optimize import design_scenario
 from tuning.params import search_box, tuning_bounds
@@ -33,7 +30,7 @@ __all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "se
 @dataclasses.dataclass(frozen=True)
 class BaselineResult(Result):
     """The best parameters a baseline found, their training cost, the evaluations spent and the
-    best-so-far cost after each batch (frozen, :class:`jdsmc.results.Result`)."""
+    best-so-far cost after each batch (frozen, :class:`jdsmc.common.Result`)."""
 
     params: object
     cost: float  # best training cost

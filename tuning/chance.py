@@ -27,8 +27,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from jdsmc.errors import ConfigError
-from jdsmc.scenario import Scenario
+from jdsmc.common import ConfigError
+from jdsmc.config import Scenario
 from tuning.terms import CostTerm, Rollouts
 
 __all__ = ["Chance", "ChanceTerm", "chance_of", "seed_chance"]

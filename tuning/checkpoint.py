@@ -3,7 +3,7 @@ must match to be resumed, in one ``.npz`` (never pickled), written atomically.
 
 A running tune keeps its progress in ``checkpoint.partial.npz`` (written at once, so it survives
 an interruption, :func:`progress_path`); a finished one writes ``checkpoint.npz`` with its other
-files, and the progress file goes when they are switched to (:func:`jdsmc.io.remove_at_commit`).
+files, and the progress file goes when they are switched to (:func:`jdsmc.output.remove_at_commit`).
 ``--resume`` continues the progress, else the finished checkpoint (:func:`resumable`). Settings are
 compared in one normal form, the checkpoint's JSON, and each difference is named.
 """
@@ -19,9 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.errors import ConfigError
-from jdsmc.io import atomic_path, sigint_deferred, to_jsonable
-from jdsmc.scenario import Scenario
+from jdsmc.common import ConfigError
+from jdsmc.config import Scenario
+from jdsmc.output import atomic_path, to_jsonable
+from jdsmc.output._io import sigint_deferred
 from tuning.terms import term_signature
 
 __all__ = ["CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]

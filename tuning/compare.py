@@ -19,11 +19,9 @@ import jax
 import numpy as np
 
 from jdsmc import laws as law_registry
-from jdsmc.arguments import check_key
-from jdsmc.errors import ConfigError, Interrupted
+from jdsmc.common import ConfigError, Interrupted, Result, optional
+from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law
-from jdsmc.results import Result, optional
-from jdsmc.scenario import Scenario
 from tuning.baselines import cma_es
 from tuning.optimize import NoBoundedRunError, tune
 from tuning.report import heldout_report

@@ -11,7 +11,7 @@ false``). Two phases share the optimiser loop of :mod:`tuning.optimize` (checkpo
    best with ``sign`` on the validation seeds at the training points;
 2. from the kept fixed gains, at the final switching width (phase 1 annealed it), with the same
    budget each: **the fixed gains continued** (``K = 1``), and **the schedule**: ``K`` knots
-   (:mod:`jdsmc.schedule`) started from the kept gains at every knot, tuned on the same objective
+   (:mod:`jdsmc.sim`) started from the kept gains at every knot, tuned on the same objective
    plus ``smoothness`` x the schedule's roughness. The reported fixed gains are the continued ones,
    so the schedule's advantage is not just more steps of descent.
 
@@ -31,14 +31,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.envelope import FlightPoints, flight_points, heldout_points, point_params, point_plants, training_points
-from jdsmc.errors import ConfigError
+from jdsmc.analysis import (
+    experiment,
+    heldout_points,
+    point_params,
+    point_plants,
+    seed_indices,
+    seed_keys,
+    training_points,
+)
+from jdsmc.common import ConfigError, Result, map_chunks, optional
+from jdsmc.config import Scenario
 from jdsmc.laws import Law
-from jdsmc.montecarlo import experiment, seed_indices, seed_keys
-from jdsmc.results import Result, optional
-from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule, log_q_knots, schedule_json, smoothness
-from jdsmc.sharding import map_chunks
+from jdsmc.plants import FlightPoints, flight_points
+from jdsmc.sim import GainSchedule, log_q_knots, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
@@ -49,7 +55,7 @@ from tuning.restarts import restart_starts
 __all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
 
-#: The operating points of an envelope tune (:class:`jdsmc.envelope.FlightPoints`).
+#: The operating points of an envelope tune (:class:`jdsmc.plants.FlightPoints`).
 Points = FlightPoints
 
 
@@ -125,7 +131,7 @@ def envelope_costs(key, scn: Scenario, params, pts: Points, seeds, *, law: Law |
 class EnvelopeTuneResult(Result):
     """The fixed gains (continued), the schedule, each phase's history (phase 1 ``fixed``, then
     ``continued`` and ``schedule``), the restarts of phase 1, and the cost (wall time, objective
-    evaluations). Frozen (:class:`jdsmc.results.Result`)."""
+    evaluations). Frozen (:class:`jdsmc.common.Result`)."""
 
     fixed: object
     schedule: GainSchedule

@@ -12,7 +12,7 @@ The gap of a linear design is its nonlinear held-out cost minus that prediction.
 Gain schedules (``schedules``: tuned elsewhere, e.g. over the missile's envelope) join as candidates
 ``<law>/schedule``: on the held-Mach scenario read at its design point's ``Q`` (where the scheduled
 model is the design model), on the long scenario (the missile's coast) read from the table at the
-truth's measured Mach with the scheduled model (:mod:`jdsmc.tabulated`). With ``margin_mach``, every
+truth's measured Mach with the scheduled model (:mod:`jdsmc.sim`). With ``margin_mach``, every
 candidate's design-loop margins at those Mach numbers along the coast (the plant flown there; a
 fixed design keeps its one model, a schedule its scheduled one).
 """
@@ -25,14 +25,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from jdsmc.errors import ConfigError
-from jdsmc.glide import glide_monte_carlo
-from jdsmc.metrics import summarize
-from jdsmc.montecarlo import experiment, seed_indices
-from jdsmc.scenario import Scenario
-from jdsmc.schedule import GainSchedule, schedule_json, schedule_params
-from jdsmc.sharding import map_chunks
-from jdsmc.vehicles.missile import FT
+from jdsmc.analysis import experiment, glide_monte_carlo, seed_indices
+from jdsmc.common import ConfigError, map_chunks
+from jdsmc.config import Scenario
+from jdsmc.plants.missile._aero import FT
+from jdsmc.sim import GainSchedule, schedule_json, schedule_params, summarize
 from tuning.compare import DEFAULT_LAWS, law_scenario
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate_np, batch_cost, objective

@@ -32,10 +32,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jdsmc.errors import ConfigError
+from jdsmc.analysis import Experiment, alpha_for, design_loop, seed_keys, soft_disk_margin
+from jdsmc.common import ConfigError
+from jdsmc.config import Scenario
 from jdsmc.laws import Law
-from jdsmc.montecarlo import Experiment, seed_keys
-from jdsmc.scenario import Scenario
 from tuning.objective import Objective, batch_cost
 from tuning.worst import UncertaintySet, ascend, point_cost, point_cost_terms, population, uncertainty_set
 
@@ -167,7 +167,7 @@ class MinimaxCost:
 class MarginGoal:
     """``weight`` times the squared shortfall ``max(0, 1 - alpha / goal)^2`` of the soft disk
     margin ``alpha`` of the design-model loop (``law``, smooth at its width) against ``goal``, the
-    disk margin that guarantees the scenario's margin goals (:func:`jdsmc.margins.alpha_for`);
+    disk margin that guarantees the scenario's margin goals (:func:`jdsmc.analysis.alpha_for`);
     ``terms["margin"]`` is the shortfall."""
 
     goal: float
@@ -175,8 +175,6 @@ class MarginGoal:
     law: Law = dataclasses.field(repr=False)
 
     def penalty(self, params, model):
-        from jdsmc.margins import design_loop, soft_disk_margin
-
         theta = jnp.geomspace(1e-3, jnp.pi, MARGIN_GRID, dtype=jnp.asarray(model.G).dtype)
         a = soft_disk_margin(design_loop(self.law, params, model, jnp.asarray(self.law.width, theta.dtype)), theta)
         return jnp.maximum(0.0, 1.0 - a / self.goal) ** 2
@@ -188,7 +186,6 @@ class MarginGoal:
 
 def margin_goal(scn: Scenario) -> MarginGoal | None:
     """The scenario's margin goal as a part, or ``None`` without one."""
-    from jdsmc.margins import alpha_for
 
     t = scn.tuning
     goal = alpha_for(t.margin_gain_db, t.margin_phase_deg)

@@ -1,5 +1,5 @@
 """Stability margins of a candidate on a scenario (docs/model.md §14): the linear margins of its loop
-(:mod:`jdsmc.margins`) and, optionally, the deployed law's time-domain margins by simulation
+(:mod:`jdsmc.analysis`) and, optionally, the deployed law's time-domain margins by simulation
 (:func:`tuning.simulated_margins.time_domain_margins`)."""
 
 from __future__ import annotations
@@ -8,10 +8,13 @@ import dataclasses
 
 import numpy as np
 
-from jdsmc.errors import ConfigError
+from jdsmc.analysis import Margins, linearize, point_params, stability_margins
+from jdsmc.analysis._envelope import default_grid
+from jdsmc.common import ConfigError
+from jdsmc.config import Scenario
 from jdsmc.laws import Law, split_candidate
-from jdsmc.margins import Margins, linearize, stability_margins
-from jdsmc.scenario import Scenario
+from jdsmc.plants import discretize, flown_at
+from jdsmc.sim import checked
 from tuning.simulated_margins import time_domain_margins
 
 __all__ = ["margins", "loop_of", "envelope_margins", "PLANTS"]
@@ -22,7 +25,7 @@ PLANTS = ("design", "truth")
 
 
 def loop_of(scn: Scenario, law: Law, params, *, width=None, plant: str = "design"):
-    """The :class:`jdsmc.margins.LinearLoop` of ``(law, params)`` on ``scn``."""
+    """The :class:`jdsmc.analysis.LinearLoop` of ``(law, params)`` on ``scn``."""
     if plant not in PLANTS:
         raise ConfigError(f"margins: plant = {plant!r}: must be one of {', '.join(PLANTS)}")
     width = scn.law.width if width is None else width
@@ -58,7 +61,7 @@ def margins(
         seeds: held-out seeds for ``time_domain``.
 
     Returns:
-        A :class:`~jdsmc.margins.Margins`: ``stable``, ``gain_db_upper``/``gain_db_lower`` [dB],
+        A :class:`~jdsmc.analysis.Margins`: ``stable``, ``gain_db_upper``/``gain_db_lower`` [dB],
         ``phase_deg``, ``delay_ms``, ``disk_alpha``, the crossing frequencies [rad/s]; ``to_json()`` is
         ``margins.json``.
     """
@@ -86,12 +89,9 @@ def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: L
     """The design loop's margins at every operating point ``(h_km[i], mach[i])``, trimmed at
     ``alpha_deg[i]`` where given (docs/model.md §11, §14): the scenario's plant flown there (:meth:`jdsmc.plants.Plant.flown_at`), the controller's model there (``scheduled``) or
     the scenario's own (a fixed design point, so the loop is the model's controller on the point's
-    plant), and the parameters ``params`` or a :class:`jdsmc.schedule.GainSchedule` read at the
+    plant), and the parameters ``params`` or a :class:`jdsmc.sim.GainSchedule` read at the
     point's ``Q``. Returns arrays (P,): ``stable``, ``disk_alpha``, ``gain_db_min`` (the smaller
     of the two gain margins' sizes), ``phase_deg``, ``meets_mil``."""
-    from jdsmc.envelope import default_grid, flown_at, point_params
-    from jdsmc.plant import discretize
-    from jdsmc.schedule import checked
 
     law = scn.law if law is None else law
     params = scn.params if params is None else params

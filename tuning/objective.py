@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jdsmc.analysis import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
+from jdsmc.common import map_chunks, per_device, seed_mesh
+from jdsmc.config import Scenario
 from jdsmc.laws import Law
-from jdsmc.metrics import tail_count
-from jdsmc.montecarlo import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
-from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks, per_device, seed_mesh
+from jdsmc.sim import tail_count
 from tuning.chance import ChanceTerm, chance_of
 from tuning.params import tuning_bounds
 from tuning.terms import CostTerm, Rollouts
@@ -107,7 +107,7 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
 
 def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array, *, metrics: bool = False):
     """The running sums of every seed and command (each (B, C)), split over the local devices;
-    with ``metrics``, ``(sums, in-scan metrics)`` (:func:`jdsmc.montecarlo.rollout_seed_sums`)."""
+    with ``metrics``, ``(sums, in-scan metrics)`` (:func:`jdsmc.analysis.rollout_seed_sums`)."""
 
     # remat: a reverse-mode gradient stores one carry per block, not every step's residuals (it
     # is also faster here: less memory traffic); the primal and forward mode are unaffected.
@@ -228,7 +228,7 @@ def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | N
 
 def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
     """:func:`aggregate_rule` for concrete per-seed costs (NumPy), the CVaR tail from ``alpha``
-    (the mean and the maximum in the costs' own dtype, the CVaR in float64, as :func:`jdsmc.metrics.cvar`)."""
+    (the mean and the maximum in the costs' own dtype, the CVaR in float64, as :func:`jdsmc.sim.cvar`)."""
     x = np.asarray(per_seed).reshape(-1)
     return float(aggregate_rule(x.astype(float) if how == "cvar" else x, how, tail_count(x.size, alpha), np))
 

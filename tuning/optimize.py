@@ -28,17 +28,13 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.arguments import check_count, check_key
-from jdsmc.budget import require_memory
-from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.io import remove_at_commit
+from jdsmc.analysis import experiment
+from jdsmc.common import ConfigError, Interrupted, Result, optional, require_memory, round_up, seed_mesh, shard_seeds
+from jdsmc.config import Scenario, check_banks, check_count, check_key
 from jdsmc.laws import Law
-from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import experiment
+from jdsmc.output import remove_at_commit
 from jdsmc.plants import TruePlant
-from jdsmc.results import Result, optional
-from jdsmc.scenario import Scenario, check_banks
-from jdsmc.sharding import round_up, seed_mesh, shard_seeds
+from jdsmc.sim import METRICS
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
 from tuning.losses import Context, Loss, check_loss, scenario_loss
 from tuning.objective import evaluate_cost, judging_chunk, tuning_law
@@ -206,7 +202,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
 class TuneResult(Result):
     """The tuned parameters of the scenario's law, the per-step history (of the restart with the
     lowest training cost at each step) and, with restarts, one record per restart. Frozen, like
-    every typed result (:class:`jdsmc.results.Result`)."""
+    every typed result (:class:`jdsmc.common.Result`)."""
 
     params: object
     z: np.ndarray

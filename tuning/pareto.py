@@ -25,11 +25,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.arguments import check_key
-from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.montecarlo import monte_carlo
-from jdsmc.results import Result, optional
-from jdsmc.scenario import Scenario
+from jdsmc.analysis import monte_carlo
+from jdsmc.common import ConfigError, Interrupted, Result, optional
+from jdsmc.config import Scenario, check_key
+from tuning.baselines import cma_es
+from tuning.compare import require_one_point
 from tuning.objective import objective
 from tuning.optimize import check_tune, descend, design_scenario, design_steps, make_step
 from tuning.params import tuning_bounds
@@ -142,7 +142,6 @@ def _judge(key, scn: Scenario, law, params) -> dict:
 def _judge_rows(key, scn: Scenario, law, weights, params, Z0, budget: int, cma: bool, rows: dict, say, design_budget: int = 0) -> None:
     """Judge each weight's gradient result (and tune and judge CMA-ES from the same start, with the
     gradient rows' split of the budget between the design model and the truth) into ``rows``."""
-    from tuning.baselines import cma_es
 
     for w, p in zip(weights, params, strict=True):
         rows["gradient"].append(ParetoPoint(w_chat=w, **_judge(key, scn, law, p)))
@@ -231,7 +230,6 @@ def pareto(key, scn: Scenario, weights=None, *, steps: int | None = None, cma: b
     Raises:
         Interrupted: on Ctrl-C, with the tuned parameters and the rows judged so far.
     """
-    from tuning.compare import require_one_point
 
     check_key(key, "pareto", scn)
     require_one_point(scn, "pareto")

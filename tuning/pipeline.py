@@ -9,11 +9,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from jdsmc.errors import ConfigError
-from jdsmc.gains import gains_header
-from jdsmc.scenario import Scenario
+import tuning.alpha_schedule as ta
+import tuning.envelope as te
+from jdsmc.common import ConfigError
+from jdsmc.config import Scenario, gains_header
+from jdsmc.sim import schedule_json
 from tuning.baselines import cma_es, random_search
-from tuning.optimize import TuneResult, tune
+from tuning.optimize import TuneInterrupted, TuneResult, tune
 from tuning.report import candidate, heldout_report, reference_candidates
 from tuning.worst import worst_case
 
@@ -149,8 +151,7 @@ class EnvelopeTuneRun:
 
     def gains_json(self) -> dict:
         """The ``gains.json`` of an envelope tune (keys of docs/design.md): ``tuned`` holds the fixed
-        gains, ``schedule`` the schedule (:func:`jdsmc.schedule.schedule_json`)."""
-        from jdsmc.schedule import schedule_json
+        gains, ``schedule`` the schedule (:func:`jdsmc.sim.schedule_json`)."""
 
         scn, res, law = self.scenario, self.result, self.scenario.law
         env = scn.envelope
@@ -178,7 +179,6 @@ def tune_envelope_and_judge(key, scn: Scenario, *, steps: int | None = None, out
         TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging (the phases are done
             and checkpointed, so a resume goes straight to the judging).
     """
-    import tuning.envelope as te
 
     return EnvelopeTuneRun(scn, *_phases_and_judge(key, scn, te.tune_envelope, te.envelope_report, "the held-out points", steps=steps, out=out,
                                                    resume=resume, progress=progress))
@@ -188,7 +188,6 @@ def _phases_and_judge(key, scn: Scenario, tuner, judge, where: str, *, steps, ou
     """A phased tune (``tuner``: fixed gains, then the fixed gains continued and a schedule) and
     its judging of the paper's gains, the fixed gains and the schedule (``judge``):
     ``(result, candidates, report, tune_s, wall_s)``."""
-    from tuning.optimize import TuneInterrupted
 
     t0 = time.perf_counter()
     each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
@@ -211,8 +210,7 @@ class AlphaTuneRun(EnvelopeTuneRun):
 
     def gains_json(self) -> dict:
         """``gains.json``: ``tuned`` holds the fixed gains (continued), ``schedule`` the schedule in
-        alpha (:func:`jdsmc.schedule.schedule_json`), ``alpha_schedule`` how it was made."""
-        from jdsmc.schedule import schedule_json
+        alpha (:func:`jdsmc.sim.schedule_json`), ``alpha_schedule`` how it was made."""
 
         scn, res, law = self.scenario, self.result, self.scenario.law
         return {
@@ -234,7 +232,6 @@ def tune_alpha_and_judge(key, scn: Scenario, *, steps: int | None = None, out: s
     Raises:
         TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging.
     """
-    import tuning.alpha_schedule as ta
 
     return AlphaTuneRun(scn, *_phases_and_judge(key, scn, ta.tune_alpha_schedule, ta.alpha_schedule_report, "the held-out seeds", steps=steps,
                                                 out=out, resume=resume, progress=progress))

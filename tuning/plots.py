@@ -5,9 +5,10 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from jdsmc.montecarlo import run_seed
-from jdsmc.plots import response_figure
-from jdsmc.scenario import Scenario
+from jdsmc.analysis import run_seed
+from jdsmc.config import Scenario
+from jdsmc.output.plots import response_figure
+from jdsmc.sim import schedule_at
 from tuning.report import candidate
 
 __all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure", "alpha_schedule_figure"]
@@ -189,7 +190,6 @@ def alpha_schedule_figure(scn: Scenario, sched, fixed):
     """A schedule in alpha (:mod:`tuning.alpha_schedule`): each free parameter along alpha (its
     interpolation in the unconstrained parameters), the schedule's own knots marked, and the fixed
     gains as a dashed line."""
-    from jdsmc.schedule import schedule_at
 
     law = scn.law
     a0 = float(getattr(getattr(scn.plant, "trim", None), "alpha", 0.0))

@@ -18,16 +18,11 @@ import time
 import jax
 import numpy as np
 
-from jdsmc.actuator import actuator_at, actuator_point
-from jdsmc.arguments import check_key
-from jdsmc.disturbance import plant_at, plant_axes, plant_point
-from jdsmc.errors import ConfigError, Interrupted
-from jdsmc.margins import sampled_margins
-from jdsmc.montecarlo import ACTUATOR, PLANT, monte_carlo, seed_indices, seed_keys
-from jdsmc.probability import check_level, clopper_pearson, seeds_needed, upper_bound
-from jdsmc.requirements import PLANT_METRICS, Requirement, disk_metrics, exceedance, values
-from jdsmc.results import Result
-from jdsmc.scenario import Scenario
+from jdsmc.analysis import monte_carlo, sampled_margins, seed_indices, seed_keys
+from jdsmc.analysis._montecarlo import ACTUATOR, PLANT
+from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, seeds_needed, upper_bound
+from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
+from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_point
 from tuning.objective import judging_chunk
 from tuning.report import candidate
 
@@ -137,7 +132,7 @@ class Readiness(Result):
 
 
 def _draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Each seed's points of the uncertainty set, as :func:`jdsmc.montecarlo.seed_loop` draws them:
+    """Each seed's points of the uncertainty set, as :func:`jdsmc.analysis.seed_loop` draws them:
     the plant's ``u`` (B, n) in ``[-1, 1]`` and the actuator's (B, 2) in ``[0, 1]`` (``None`` where the
     scenario samples none)."""
     if not scn.has_uncertainty:
@@ -236,7 +231,7 @@ def readiness(
         scn: the scenario; its ``requirements`` (``[[requirements]]`` or the defaults).
         candidates: ``{name: params}`` (the scenario's law) or ``{name: (law, params)}``; default the
             scenario's own, ``{"scenario": (scn.law, scn.params)}``.
-        n_seeds: seeds (default :func:`jdsmc.probability.seeds_needed` of ``allowed`` and
+        n_seeds: seeds (default :func:`jdsmc.common.seeds_needed` of ``allowed`` and
             ``confidence``: the fewest that can make the claim, 299 for 1 % at 95 %).
         start: the first seed (default ``[tuning] heldout_start``: the held-out bank).
         confidence: of the intervals and the one-sided bound, in (0, 1).
@@ -263,7 +258,7 @@ def readiness(
         raise ConfigError("readiness: candidates must be a non-empty dict {name: params or (law, params)}")
     reqs = scn.requirements if requirements is None else tuple(requirements)
     if not reqs or not all(isinstance(r, Requirement) for r in reqs):
-        raise ConfigError("readiness: give one or more jdsmc.requirements.Requirement (a scenario's [[requirements]])")
+        raise ConfigError("readiness: give one or more jdsmc.config.Requirement (a scenario's [[requirements]])")
     need = seeds_needed(allowed, confidence)
     n = need if n_seeds is None else n_seeds
     start = scn.tuning.heldout_start if start is None else start

@@ -16,16 +16,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc import laws
-from jdsmc.arguments import check_key
-from jdsmc.disturbance import sample_disturbance
-from jdsmc.errors import ConfigError
+from jdsmc.analysis import MIL_GAIN_DB, MIL_PHASE_DEG, Margins, alpha_for, monte_carlo, seed_keys
+from jdsmc.analysis._montecarlo import DISTURBANCE
+from jdsmc.common import ConfigError, Result, flattened, optional
+from jdsmc.config import Scenario, check_key
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
-from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG, Margins, alpha_for
-from jdsmc.metrics import METRICS
-from jdsmc.montecarlo import DISTURBANCE, monte_carlo, seed_keys
-from jdsmc.results import Result, flattened, optional
-from jdsmc.scenario import Scenario
+from jdsmc.sim import METRICS, sample_disturbance
 from tuning import simulated_margins
+from tuning.margins import margins
 from tuning.objective import aggregate_np, evaluate_cost, judging_chunk
 
 __all__ = ["HeldoutReport", "judge_cell", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
@@ -122,7 +120,7 @@ class MarginGoals(Result):
 
 @dataclasses.dataclass(frozen=True)
 class CandidateMargins(Result):
-    """A candidate's design-model margins (``loop``, :class:`jdsmc.margins.Margins`, whose JSON is
+    """A candidate's design-model margins (``loop``, :class:`jdsmc.analysis.Margins`, whose JSON is
     spliced in as ``margins.json`` has it) against its goals."""
 
     loop: Margins = flattened()
@@ -233,7 +231,6 @@ def candidate_margins(scn: Scenario, law: Law, params) -> CandidateMargins:
     """The stability margins of a candidate's design-model loop (docs/model.md §14), as
     ``margins.json`` has them, and whether it meets the scenario's margin goals (``[tuning]
     margin_gain_db``, ``margin_phase_deg``; MIL-F-9490D's 6 dB / 45 deg where none is set)."""
-    from tuning.margins import margins
 
     t = scn.tuning
     m = margins(scn, params, law=law)

@@ -8,8 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks
+from jdsmc.common import map_chunks
+from jdsmc.config import Scenario
 from tuning.objective import BATCH, aggregate, batched_objective, batched_terms, objective, weighted_cost
 from tuning.params import restart_points
 

@@ -19,13 +19,11 @@ import dataclasses
 
 import numpy as np
 
-from jdsmc.actuator import LAG_MIN
-from jdsmc.arguments import check_key
+from jdsmc.analysis import experiment, monte_carlo
+from jdsmc.common import Result
+from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law
-from jdsmc.metrics import cvar
-from jdsmc.montecarlo import experiment
-from jdsmc.results import Result
-from jdsmc.scenario import Scenario
+from jdsmc.sim import LAG_MIN, cvar
 from tuning.objective import evaluate
 
 __all__ = ["lag_margin", "LagMargin", "LagPoint", "with_lag", "time_domain_margins"]
@@ -56,7 +54,7 @@ class LagMargin(Result):
 
 def with_lag(scn: Scenario, tau: float) -> Scenario:
     """``scn`` with a fixed true-actuator lag ``tau`` [s] instead of any declared lag range. ``tau``
-    below :data:`jdsmc.actuator.LAG_MIN` is simulated as that (no lag, to float64 precision), so
+    below :data:`jdsmc.sim.LAG_MIN` is simulated as that (no lag, to float64 precision), so
     every ``tau`` shares one compiled program."""
     unc = dataclasses.replace(scn.uncertainty, lag_tau=None)
     return scn.replace(uncertainty=unc, actuator=dataclasses.replace(scn.actuator, lag_tau=max(float(tau), LAG_MIN)))
@@ -150,7 +148,6 @@ def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key)
     """Mean IAE over the seeds and commands, whether any seed diverged, and why the loop does not
     track (``None`` when it does): a loop whose error never settles or whose input explodes is a
     failure, not a baseline to measure margins against."""
-    from jdsmc.montecarlo import monte_carlo
 
     mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
     all_ = mc.summary["all"]

@@ -32,15 +32,15 @@ from typing import Any, ClassVar, NamedTuple
 import jax
 import numpy as np
 
-from jdsmc.errors import ConfigError
+from jdsmc.common import ConfigError
 
 __all__ = ["CostTerm", "Rollouts", "with_terms", "check_terms", "term_signature"]
 
 
 class Rollouts(NamedTuple):
-    """What a term sees of one batch: ``sums`` (:class:`jdsmc.metrics.RunningSums`, each (B, C):
-    seeds, commands), ``metrics`` (``{name: (B, C)}`` of :data:`jdsmc.metrics.METRICS` when any term
-    ``needs_metrics``, else ``None``), and ``exp`` (the :class:`jdsmc.montecarlo.Experiment`)."""
+    """What a term sees of one batch: ``sums`` (:class:`jdsmc.sim.RunningSums`, each (B, C):
+    seeds, commands), ``metrics`` (``{name: (B, C)}`` of :data:`jdsmc.sim.METRICS` when any term
+    ``needs_metrics``, else ``None``), and ``exp`` (the :class:`jdsmc.analysis.Experiment`)."""
 
     sums: Any
     metrics: dict | None

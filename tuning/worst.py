@@ -30,23 +30,18 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.actuator import SensorNoise
-from jdsmc.arguments import check_key
-from jdsmc.disturbance import LINEAR_AXES, plant_axes
-from jdsmc.errors import ConfigError, Interrupted
+from jdsmc.analysis import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
+from jdsmc.common import ConfigError, Interrupted, Result, lanes_bytes, map_chunks, optional, require_memory
+from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law, split_candidate
-from jdsmc.metrics import METRICS, cvar
-from jdsmc.montecarlo import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
-from jdsmc.results import Result, optional
-from jdsmc.scenario import Scenario
-from jdsmc.sharding import map_chunks
+from jdsmc.sim import LINEAR_AXES, METRICS, SensorNoise, cvar, plant_axes
 from tuning.objective import evaluate, objective, run_costs
 
 __all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "WorstCase", "PLANT_AXES",
            "Ascent", "AscentBest", "Evaluations", "FoundPoint", "MonteCarloCheck", "SampledCheck", "WorstPoint", "CostSlice"]
 
 #: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
-#: :func:`jdsmc.disturbance.plant_axes`).
+#: :func:`jdsmc.sim.plant_axes`).
 PLANT_AXES = LINEAR_AXES
 
 
@@ -168,7 +163,6 @@ def _lhs(n: int, dim: int, seed: int) -> np.ndarray:
 def check_worst_size(scn: Scenario, starts: int, seeds: int) -> None:
     """Refuse an ascent whose starts x seeds x commands lanes (each with one tangent per axis of U)
     would not fit in memory."""
-    from jdsmc.budget import lanes_bytes, require_memory
 
     dim = uncertainty_set(scn).dim
     C = len(scn.commands)

@@ -11,7 +11,7 @@ sys.path.insert(0, os.path.join(os.getcwd(), "benchmarks"))
 import gradients as gb  # noqa: E402
 import jax  # noqa: E402
 
-from jdsmc.scenario import load_scenario  # noqa: E402
+from jdsmc.config import load_scenario  # noqa: E402
 
 
 def main() -> None:

@@ -9,8 +9,8 @@ os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jdsmc.montecarlo import monte_carlo  # noqa: E402
-from jdsmc.scenario import load_scenario  # noqa: E402
+from jdsmc.analysis import monte_carlo  # noqa: E402
+from jdsmc.config import load_scenario  # noqa: E402
 
 
 def main() -> None:

@@ -18,8 +18,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import throughput as tp  # noqa: E402
 
-from jdsmc.montecarlo import monte_carlo  # noqa: E402
-from jdsmc.sharding import seed_mesh, shard_seeds  # noqa: E402
+from jdsmc.analysis import monte_carlo  # noqa: E402
+from jdsmc.common import seed_mesh, shard_seeds  # noqa: E402
 
 B, N = 16384, 2000
 

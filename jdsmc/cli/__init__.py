@@ -11,9 +11,13 @@ import os
 import sys
 from pathlib import Path
 
-from jdsmc.cache import enable_compilation_cache
+from jdsmc._xla_guard import FLAGS
 from jdsmc.cli.args import Parser
-from jdsmc.errors import ConfigError
+from jdsmc.common._cache import enable_compilation_cache
+from jdsmc.common._distributed import initialize, is_main
+from jdsmc.common._errors import ConfigError
+from jdsmc.common._plugins import load_plugin
+from jdsmc.output._io import release_out_dirs
 
 __all__ = ["main", "console", "build_parser"]
 
@@ -26,10 +30,33 @@ def build_parser() -> argparse.ArgumentParser:
     import importlib
 
     p = Parser(prog="jdsmc", description=__doc__.splitlines()[0])
+    p.add_argument("--plugin", action="append", default=[], metavar="PATH_OR_MODULE",
+                   help="import a .py file or a module first: a user's plant kinds and laws (repeatable; anywhere on the line;"
+                        " also JDSMC_PLUGINS, a scenario's plugins = [...] and the jdsmc.plants / jdsmc.laws entry points)")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     for name in COMMANDS:
         importlib.import_module(f"jdsmc.cli.{name}").add_parser(sub)
     return p
+
+
+def _take_plugins(argv: list[str]) -> list[str]:
+    """``argv`` without its ``--plugin X`` / ``--plugin=X`` options, each plugin loaded (before the
+    parser is built: a plugin's laws are ``--law`` choices, its kinds scenario keys)."""
+    rest, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--plugin":
+            if i + 1 >= len(argv):
+                raise ConfigError("--plugin needs a value: a .py file or a module name")
+            load_plugin(argv[i + 1])
+            i += 2
+            continue
+        if a.startswith("--plugin="):
+            load_plugin(a.partition("=")[2])
+        else:
+            rest.append(a)
+        i += 1
+    return rest
 
 
 def _check_xla_flags() -> None:
@@ -37,8 +64,6 @@ def _check_xla_flags() -> None:
     exit 1, mid-run). Where the variable is set, a child process starts JAX first (about a
     second) and its complaint becomes one ConfigError."""
     import subprocess
-
-    from jdsmc.xla_guard import FLAGS
 
     flags = os.environ.get("XLA_FLAGS", "")
     if all((t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit()) or t in FLAGS for t in flags.split()):
@@ -62,8 +87,6 @@ def _run_distributed(args) -> int:
     import io
     import shutil
     import tempfile
-
-    from jdsmc.distributed import initialize, is_main
 
     if not args.distributed:
         raise ConfigError("--coordinator / --num-processes / --process-id need --distributed")
@@ -105,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             from jdsmc.cli import bench
 
             return bench.run(argparse.Namespace(rest=argv[1:]))
-        args = build_parser().parse_args(argv)
+        args = build_parser().parse_args(_take_plugins(argv))
         args.argv = list(argv)
         _check_xla_flags()
         if getattr(args, "distributed", False) or getattr(args, "coordinator", None) or getattr(args, "num_processes", None) is not None:
@@ -135,7 +158,6 @@ def main(argv: list[str] | None = None) -> int:
               " device this machine has, e.g. cpu)", file=sys.stderr)
         return 2
     finally:
-        from jdsmc.io import release_out_dirs
 
         release_out_dirs()
         sys.unraisablehook = previous_hook

@@ -2,7 +2,7 @@
 typed arguments, the progress bar, and the options that pick a scenario and a law (what they
 change in the scenario: :mod:`jdsmc.cli.overrides`; where the files go: :mod:`jdsmc.cli.outputs`).
 
-Each subcommand module (``jdsmc.cli``, ``tuning.cli``, ``jdsmc.reproduce``) exposes
+Each subcommand module (``jdsmc.cli``, ``tuning.cli``, ``jdsmc.analysis``) exposes
 ``add_parser(subparsers)``, which registers its options and ``run(args) -> int``; :mod:`jdsmc.cli`
 only dispatches.
 """
@@ -13,7 +13,7 @@ import argparse
 import sys
 import time
 
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["Parser", "int_at_least", "positive_int", "progress_bar", "add_run_options", "add_distributed", "add_dry_run", "dry_run"]
 
@@ -85,7 +85,7 @@ def add_run_options(sp, default_scenario: str, *, out_required: bool = True, fro
 
 
 def add_distributed(sp) -> None:
-    """``--distributed`` and its explicit coordinates (:mod:`jdsmc.distributed`)."""
+    """``--distributed`` and its explicit coordinates (:mod:`jdsmc.common`)."""
     sp.add_argument("--distributed", action="store_true",
                     help="one run over several processes / hosts (jax.distributed; SLURM and Open MPI are detected); only process 0 writes --out")
     sp.add_argument("--coordinator", help="with --distributed: HOST:PORT of process 0 (else detected)")

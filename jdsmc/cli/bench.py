@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run"]
 

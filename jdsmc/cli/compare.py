@@ -7,7 +7,7 @@ import time
 
 from jdsmc.cli.args import add_distributed, add_dry_run, dry_run, positive_int, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run"]
 
@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from jdsmc import laws as registry
-    from jdsmc.scenario import load_scenario
+    from jdsmc.config._scenario import load_scenario
     from tuning.compare import DEFAULT_LAWS, law_scenario, require_one_point
     from tuning.optimize import check_tune
 
@@ -46,8 +46,8 @@ def run(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, f"compare {', '.join(names)}: {steps} steps each" + ("" if args.no_cma else " + CMA-ES"))
 
-    from jdsmc.io import atomic_path, output_dir, write_json
-    from jdsmc.plots import save
+    from jdsmc.output._io import atomic_path, output_dir, write_json
+    from jdsmc.output.plots import save
     from tuning.compare import compare, comparison_markdown
     from tuning.plots import comparison_figure
 

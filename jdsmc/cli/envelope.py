@@ -8,7 +8,7 @@ import time
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, positive_int
 from jdsmc.cli.outputs import check_out_dir
 from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run"]
 
@@ -46,7 +46,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from jdsmc.envelope import check_box, check_envelope_size, default_box, envelope_grid
+    from jdsmc.analysis._envelope import check_envelope_size, default_box, envelope_grid
+    from jdsmc.plants._flight import check_box
 
     scn = scenario_from_args(args)
     sched = schedule_from_args(args, scn)
@@ -66,9 +67,9 @@ def run(args) -> int:
         return dry_run(scn, out, f"envelope h {h[0]:g}-{h[1]:g} km x M {M[0]:g}-{M[1]:g}{over}, {'x'.join(map(str, n))} points x {args.seeds}"
                        f" seeds, model {model}")
 
-    from jdsmc.envelope import envelope_monte_carlo
-    from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import envelope_maps, envelope_margin_maps, save
+    from jdsmc.analysis._envelope import envelope_monte_carlo
+    from jdsmc.output._io import output_dir, write_json
+    from jdsmc.output.plots import envelope_maps, envelope_margin_maps, save
 
     t0 = time.perf_counter()
     params = scn.params if sched is None else sched
@@ -79,7 +80,7 @@ def run(args) -> int:
     margins = envelope_margins(scn, params, hs, ms, scheduled=not args.fixed_model, alpha_deg=alphas)
     wall = time.perf_counter() - t0
     with output_dir(out, "envelope", getattr(args, "argv", None)):
-        from jdsmc.schedule import schedule_json
+        from jdsmc.sim._schedule import schedule_json
 
         given = {"params": scn.law.as_dict(scn.params)} if sched is None else {"schedule": schedule_json(scn.law, sched, scn.T)}
         write_json(out / "envelope.json", {"scenario": scn.name, "law": scn.law.name, **given, "model": model,

@@ -22,7 +22,7 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from jdsmc.errors import ConfigError
+    from jdsmc.common._errors import ConfigError
 
     if getattr(args, "from_file", None) and "--scenario" not in getattr(args, "argv", []):
         try:  # the scenario the file was tuned on: its design model and limiter are the controller's
@@ -32,14 +32,14 @@ def run(args) -> int:
         if isinstance(name, str):
             args.scenario = name
     scn = scenario_from_args(args)
-    from jdsmc.export import EXPORTABLE, export_c
+    from jdsmc.output._export import EXPORTABLE, export_c
 
     if scn.law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {scn.law.name!r} has no C form; the built-in laws export: {', '.join(EXPORTABLE)}")
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=scn.N * 2 * 6 * 25 + 2e4, what="export")
     if args.dry_run:
         return dry_run(scn, out, f"export {scn.law.name} as C99")
-    from jdsmc.io import output_dir, write_json
+    from jdsmc.output._io import output_dir, write_json
 
     schedule, note = _schedule(args, scn)
     with output_dir(out, "export", getattr(args, "argv", None)):
@@ -69,7 +69,7 @@ def _schedule(args, scn):
     import json
     from pathlib import Path
 
-    from jdsmc.schedule import schedule_from_json
+    from jdsmc.sim._schedule import schedule_from_json
 
     path = getattr(args, "from_file", None)
     if not path or args.fixed:

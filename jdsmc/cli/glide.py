@@ -24,11 +24,11 @@ def run(args) -> int:
 
     import numpy as np
 
+    from jdsmc.analysis._glide import flies, glide_monte_carlo, glide_path, glide_trajectories
     from jdsmc.cli.overrides import params_from_file
-    from jdsmc.glide import flies, glide_monte_carlo, glide_path, glide_trajectories
-    from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import glide_figure, save
-    from jdsmc.schedule import GainSchedule, schedule_json
+    from jdsmc.output._io import output_dir, write_json
+    from jdsmc.output.plots import glide_figure, save
+    from jdsmc.sim._schedule import GainSchedule, schedule_json
 
     scn = scenario_from_args(_without_from(args))
     path = glide_path(scn)

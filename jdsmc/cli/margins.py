@@ -27,8 +27,8 @@ def _db(v) -> str:
 
 
 def summary(m, name: str) -> str:
-    """The one-screen summary of :class:`jdsmc.margins.Margins`."""
-    from jdsmc.margins import MIL_GAIN_DB, MIL_PHASE_DEG
+    """The one-screen summary of :class:`jdsmc.analysis.Margins`."""
+    from jdsmc.analysis._margins import MIL_GAIN_DB, MIL_PHASE_DEG
 
     lines = [name]
     if not m.stable:
@@ -67,8 +67,8 @@ def run(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, plan)
 
-    from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import margins_figure, save
+    from jdsmc.output._io import output_dir, write_json
+    from jdsmc.output.plots import margins_figure, save
     from tuning.margins import loop_of, margins
 
     t0 = time.perf_counter()
@@ -78,7 +78,7 @@ def run(args) -> int:
 
         import numpy as np
 
-        from jdsmc.errors import Interrupted
+        from jdsmc.common._errors import Interrupted
         from tuning.simulated_margins import time_domain_margins
 
         t = scn.tuning

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import time
 
-from jdsmc.budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, positive_int, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args
 from jdsmc.cli.simulate import params_text
+from jdsmc.common._budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 
 __all__ = ["add_parser", "run"]
 
@@ -26,7 +26,7 @@ def _alpha_schedule(args, scn):
     """``--from``'s gain schedule when it is in alpha (flown whole, read at every step), else
     ``None`` (a schedule in Q is read at the scenario's Q as every command reads it)."""
     from jdsmc.cli.overrides import schedule_from_args
-    from jdsmc.schedule import LOG_Q
+    from jdsmc.sim._schedule import LOG_Q
 
     sched = schedule_from_args(args, scn)
     return None if sched is None or sched.variable == LOG_Q else sched
@@ -35,10 +35,10 @@ def _alpha_schedule(args, scn):
 def run(args) -> int:
     import numpy as np
 
-    from jdsmc.io import output_dir, write_csv, write_json
-    from jdsmc.montecarlo import check_monte_carlo, monte_carlo
-    from jdsmc.plots import histogram_figure, save
-    from jdsmc.schedule import schedule_json
+    from jdsmc.analysis._montecarlo import check_monte_carlo, monte_carlo
+    from jdsmc.output._io import output_dir, write_csv, write_json
+    from jdsmc.output.plots import histogram_figure, save
+    from jdsmc.sim._schedule import schedule_json
 
     scn = scenario_from_args(args)
     sched = _alpha_schedule(args, scn)
@@ -78,7 +78,7 @@ def run(args) -> int:
             st = s["metrics"][k]
             line += f"  {k} {st['mean']:.4g} ± {st['std']:.2g}" if st["mean"] is not None else f"  {k} n/a"
         print(line)
-    from jdsmc.plants.base import outside_note
+    from jdsmc.plants._protocol import outside_note
 
     if note := outside_note(scn.plant, [f"{res.summary[lab]['n_outside']} of {n} seeds of {lab}" for lab in res.commands
                                         if res.summary[lab].get("n_outside")]):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import contextlib
 from pathlib import Path
 
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["OUTPUTS", "PARTIAL", "check_out_dir", "saving_partial", "resume_command"]
 
@@ -26,12 +26,12 @@ PARTIAL = "partial.json"
 
 @contextlib.contextmanager
 def saving_partial(out: str | Path, command: str, argv=None):
-    """Ctrl-C inside: what the command had finished (:class:`jdsmc.errors.Interrupted`'s
+    """Ctrl-C inside: what the command had finished (:class:`jdsmc.common.Interrupted`'s
     ``partial``) is written to ``out/partial.json`` and the interrupt goes on with a message saying
     so (the CLI exits 130). The file is recorded under the run ``"<command> (interrupted)"`` of the
     manifest, so the previous complete run's files stay, and the next complete run removes it."""
-    from jdsmc.errors import Interrupted
-    from jdsmc.io import output_dir, write_json
+    from jdsmc.common._errors import Interrupted
+    from jdsmc.output._io import output_dir, write_json
 
     try:
         yield
@@ -43,7 +43,7 @@ def saving_partial(out: str | Path, command: str, argv=None):
         raise Interrupted(f"{err}; what it finished is in {Path(out) / PARTIAL}") from None
 
 
-#: The files each command writes into ``--out`` (patterns; :func:`jdsmc.io.check_ownership` refuses
+#: The files each command writes into ``--out`` (patterns; :func:`jdsmc.output.check_ownership` refuses
 #: a file of these names that jdsmc did not write). Checkpoints are not listed: an interrupted
 #: tune's checkpoint is jdsmc's though no manifest lists it, and ``--resume`` reads it.
 OUTPUTS = {
@@ -68,10 +68,10 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
     writable, one holding a ``manifest.json`` jdsmc did not write, one another running jdsmc holds,
     or a file system with less free space than the ``writes`` bytes the command's files will take.
     With ``claim`` (not for ``--dry-run``, which writes nothing) the directory is created and locked
-    for this run (:func:`jdsmc.io.claim_out_dir`)."""
+    for this run (:func:`jdsmc.output.claim_out_dir`)."""
     import os
 
-    from jdsmc.budget import require_disk
+    from jdsmc.common._budget import require_disk
 
     if not str(out).strip():
         raise ConfigError("--out is empty: give a directory path (jdsmc never writes into the working directory by default)")
@@ -88,11 +88,11 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: {probe} is not writable; choose another directory")
     require_disk(out, writes, what)
-    from jdsmc.io import claim_out_dir, read_manifest
+    from jdsmc.output._io import claim_out_dir, read_manifest
 
     if out.is_dir():
         read_manifest(out)  # a manifest jdsmc did not write: refused up front, before the work
-        from jdsmc.io import check_ownership
+        from jdsmc.output._io import check_ownership
 
         check_ownership(out, OUTPUTS.get(what, ()), what if what in OUTPUTS else None)  # the user's file, or another command's, under one of its names
     if claim:

@@ -1,10 +1,10 @@
 """What the command line changes in a scenario: ``--law``, ``--switching``, ``--width``,
 ``--observer-input``, ``--params``/``--gains`` (checked in the working precision) and ``--from``
-(a gains.json, :mod:`jdsmc.gains`)."""
+(a gains.json, :mod:`jdsmc.config`)."""
 
 from __future__ import annotations
 
-from jdsmc.errors import ConfigError, suggest
+from jdsmc.common._errors import ConfigError, suggest
 
 __all__ = ["parse_params", "scenario_from_args", "schedule_from_args", "params_from_file"]
 
@@ -72,7 +72,7 @@ def scenario_from_args(args):
     import math
 
     from jdsmc import laws
-    from jdsmc.scenario import load_scenario
+    from jdsmc.config._scenario import load_scenario
 
     scn = load_scenario(args.scenario)
     law = scn.law
@@ -111,7 +111,7 @@ def scenario_from_args(args):
 def _read_at_design_point(args, scn, law, sched):
     """A schedule of ``--from`` read where the scenario flies: a schedule in ``Q`` at its own ``Q``;
     one in alpha at the design point's alpha* (said, and where the whole schedule flies)."""
-    from jdsmc.schedule import LOG_Q, schedule_at, schedule_params
+    from jdsmc.sim._schedule import LOG_Q, schedule_at, schedule_params
 
     if sched.variable == LOG_Q:
         return law.params(**law.as_dict(schedule_params(law, sched, scn.plant.Q, scn.T)))  # read at the scenario's own Q
@@ -122,8 +122,8 @@ def _read_at_design_point(args, scn, law, sched):
 
 
 def params_from_file(path, scn, *, law_given: bool = False):
-    """``--from``: :func:`jdsmc.gains.read_gains` (the law, parameters and schedule of a gains.json)."""
-    from jdsmc.gains import read_gains
+    """``--from``: :func:`jdsmc.config.read_gains` (the law, parameters and schedule of a gains.json)."""
+    from jdsmc.config._gains import read_gains
 
     return read_gains(path, scn, law_given=law_given)
 

@@ -8,7 +8,7 @@ import time
 from jdsmc.cli.args import add_run_options, dry_run, positive_int
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run"]
 
@@ -49,8 +49,8 @@ def run(args) -> int:
         return dry_run(scn, out, f"pareto over {len(weights)} weights ({weights[0]:g} .. {weights[-1]:g}), {steps} steps each"
                        + ("" if args.no_cma else " + CMA-ES per weight"))
 
-    from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import save
+    from jdsmc.output._io import output_dir, write_json
+    from jdsmc.output.plots import save
     from tuning.pareto import pareto
     from tuning.plots import pareto_figure, responses_figure
     from tuning.report import reference_candidates

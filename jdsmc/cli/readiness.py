@@ -8,7 +8,7 @@ import shlex
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args
-from jdsmc.errors import ConfigError
+from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run", "candidates_of"]
 
@@ -46,7 +46,7 @@ def add_parser(sub) -> None:
 
 
 def _plan(allowed: float, confidence: float) -> str:
-    from jdsmc.probability import seeds_needed, upper_bound
+    from jdsmc.common._probability import seeds_needed, upper_bound
 
     lines = [f"a claim P(violation) < {allowed:g} at {100 * confidence:g} % confidence (exact one-sided Clopper-Pearson bound) needs:"]
     n = seeds_needed(allowed, confidence)
@@ -85,7 +85,7 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
 
 
 def run(args) -> int:
-    from jdsmc.probability import seeds_needed
+    from jdsmc.common._probability import seeds_needed
 
     if args.plan:
         print(_plan(args.allowed, args.confidence))
@@ -96,7 +96,7 @@ def run(args) -> int:
     if start + n > 2**32:
         raise ConfigError(f"--start {start} with {n} seeds runs past seed 2^32 - 1; lower --start or --seeds")
     cands, replay = candidates_of(args, scn)
-    from jdsmc.montecarlo import check_monte_carlo
+    from jdsmc.analysis._montecarlo import check_monte_carlo
 
     check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk)
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
@@ -105,8 +105,8 @@ def run(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, plan)
 
-    from jdsmc.io import atomic_path, output_dir, write_json
-    from jdsmc.plots import save
+    from jdsmc.output._io import atomic_path, output_dir, write_json
+    from jdsmc.output.plots import save
     from tuning.plots import readiness_figure
     from tuning.readiness import readiness, readiness_markdown
 

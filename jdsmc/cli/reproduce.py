@@ -1,12 +1,12 @@
-"""``jdsmc reproduce``: the paper's figures 1-7 and the claims table (:mod:`jdsmc.reproduce`), written into ``--out``."""
+"""``jdsmc reproduce``: the paper's figures 1-7 and the claims table (:mod:`jdsmc.analysis`), written into ``--out``."""
 
 from __future__ import annotations
 
 import time
 
+from jdsmc.analysis._reproduce import FIGURES, claims, claims_markdown, claims_summary_markdown, figure_runs
 from jdsmc.cli.args import add_dry_run, positive_int
 from jdsmc.cli.outputs import check_out_dir
-from jdsmc.reproduce import FIGURES, claims, claims_markdown, claims_summary_markdown, figure_runs
 
 __all__ = ["add_parser", "run"]
 
@@ -21,8 +21,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from jdsmc.io import atomic_path, output_dir, write_json
-    from jdsmc.plots import response_figure, save
+    from jdsmc.output._io import atomic_path, output_dir, write_json
+    from jdsmc.output.plots import response_figure, save
 
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=20e6, what="reproduce")
     if args.dry_run:

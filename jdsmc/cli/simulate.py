@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from jdsmc.budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 from jdsmc.cli.args import add_run_options, dry_run, int_at_least
 from jdsmc.cli.outputs import check_out_dir
 from jdsmc.cli.overrides import scenario_from_args
+from jdsmc.common._budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 
 __all__ = ["add_parser", "run", "params_text"]
 
@@ -27,9 +27,9 @@ def params_text(scn) -> str:
 def run(args) -> int:
     import numpy as np
 
-    from jdsmc.io import output_dir, write_csv, write_json
-    from jdsmc.montecarlo import check_trajectories, run_seed
-    from jdsmc.plots import response_figure, save
+    from jdsmc.analysis._montecarlo import check_trajectories, run_seed
+    from jdsmc.output._io import output_dir, write_csv, write_json
+    from jdsmc.output.plots import response_figure, save
 
     scn = scenario_from_args(args)
     check_trajectories(scn, 1)
@@ -38,7 +38,7 @@ def run(args) -> int:
         return dry_run(scn, out, f"simulate seed {args.seed}" + (" (its sampled plant)" if args.sampled else ""))
     runs = run_seed(scn.key(), scn, seed=args.seed, nominal=not args.sampled)
     if args.sampled:  # the metrics by the Monte Carlo's own in-scan path: bit for bit what montecarlo and readiness report
-        from jdsmc.montecarlo import monte_carlo
+        from jdsmc.analysis._montecarlo import monte_carlo
 
         mc = monte_carlo(scn.key(), scn, n_seeds=1, start=args.seed)
         runs = [(label, tr, {k: float(v[0, c]) for k, v in mc.per_seed.items()}) for c, (label, tr, _) in enumerate(runs)]
@@ -61,7 +61,7 @@ def run(args) -> int:
             )
         write_json(out / "metrics.json", {"scenario": scn.name, "law": scn.law.name, "gains": scn.law.as_dict(scn.params), "seed": args.seed,
                                           "sampled": args.sampled, "metrics": metrics})
-        from jdsmc.plants.base import outside_note
+        from jdsmc.plants._protocol import outside_note
 
         if note := outside_note(scn.plant, [lab for lab, m in metrics.items() if float(m.get("frac_outside", 0)) > 0]):
             print(note)

@@ -7,8 +7,8 @@ import numpy as np
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, positive_int, progress_bar
 from jdsmc.cli.outputs import check_out_dir, resume_command
 from jdsmc.cli.overrides import scenario_from_args
-from jdsmc.errors import ConfigError
-from jdsmc.scenario import check_banks
+from jdsmc.common._errors import ConfigError
+from jdsmc.config._scenario import check_banks
 
 __all__ = ["add_parser", "run"]
 
@@ -136,7 +136,7 @@ def run(args) -> int:
 
         check_alpha_schedule(scn)
     if scn.envelope is not None:  # tune over the flight envelope: fixed gains and a gain schedule
-        from jdsmc.envelope import heldout_points, training_points
+        from jdsmc.analysis._envelope import heldout_points, training_points
 
         if t.aggregate == "worst":
             raise ConfigError("tuning.aggregate = 'worst' (minimax) is not built for envelope tuning; use 'mean' or 'cvar'")
@@ -166,8 +166,8 @@ def run(args) -> int:
         return dry_run(scn, out, f"tune: {args.steps or t.steps} steps on {t.train_seeds} training seeds, {t.heldout_seeds} held out")
 
     import tuning
-    from jdsmc.io import output_dir, write_csv, write_json
-    from jdsmc.plots import save
+    from jdsmc.output._io import output_dir, write_csv, write_json
+    from jdsmc.output.plots import save
     from tuning.pipeline import tune_and_judge
     from tuning.plots import cost_figure, heldout_histogram, responses_figure
 
@@ -221,7 +221,7 @@ def run(args) -> int:
             print(line)
         print(f"wrote {out}/: gains.json, history.csv, {tuning.optimize.CHECKPOINT}, cost.png, responses.png, heldout_hist.png")
     except KeyboardInterrupt:
-        from jdsmc.errors import Interrupted
+        from jdsmc.common._errors import Interrupted
 
         raise Interrupted(f"interrupted after the run finished: every file is written in {out}/ (gains.json, ...); only the rest"
                           " of this summary was not printed") from None

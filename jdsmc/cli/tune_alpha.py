@@ -9,9 +9,9 @@ __all__ = ["run_tune"]
 
 def run_tune(args, scn) -> int:
     from jdsmc.cli.tune_envelope import phased_run
-    from jdsmc.io import output_dir
-    from jdsmc.plots import save
-    from jdsmc.schedule import schedule_json
+    from jdsmc.output._io import output_dir
+    from jdsmc.output.plots import save
+    from jdsmc.sim._schedule import schedule_json
     from tuning.alpha_schedule import alpha_table
     from tuning.plots import alpha_schedule_figure
 

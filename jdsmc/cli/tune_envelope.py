@@ -15,7 +15,7 @@ def phased_run(args, scn, out):
     """A phased tune (fixed gains, then the fixed gains continued and a schedule) and its judging,
     with a progress bar per phase, into ``out``: history.csv (one row per step of every phase) and
     gains.json written; the pipeline's run returned (:func:`tuning.pipeline.tune_and_judge`)."""
-    from jdsmc.io import write_csv, write_json
+    from jdsmc.output._io import write_csv, write_json
     from tuning.optimize import TuneInterrupted
     from tuning.pipeline import tune_and_judge
 
@@ -38,10 +38,10 @@ def phased_run(args, scn, out):
 
 def run_tune(args, scn) -> int:
     import tuning.envelope as te
-    from jdsmc.envelope import envelope_monte_carlo, heldout_points, training_points
-    from jdsmc.io import output_dir
-    from jdsmc.plots import envelope_maps, save
-    from jdsmc.schedule import schedule_json
+    from jdsmc.analysis._envelope import envelope_monte_carlo, heldout_points, training_points
+    from jdsmc.output._io import output_dir
+    from jdsmc.output.plots import envelope_maps, save
+    from jdsmc.sim._schedule import schedule_json
     from tuning.plots import cost_figure
 
     env, t = scn.envelope, scn.tuning
@@ -52,7 +52,7 @@ def run_tune(args, scn) -> int:
         law = scn.law
         save(cost_figure(res.fixed_history), out / "cost.png")
         if not args.no_maps:  # on a 6 x 6 grid, 16 seeds: the paper's gains against the schedule
-            from jdsmc.envelope import envelope_grid
+            from jdsmc.analysis._envelope import envelope_grid
 
             n = (6, 6) if env.alpha_deg is None else (6, 6, env.grid[2])  # alpha*: the training grid's count
             hs, ms, *alphas = envelope_grid(env.h_km, env.mach, n, env.alpha_deg)

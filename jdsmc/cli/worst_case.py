@@ -39,8 +39,8 @@ def run(args) -> int:
     if args.dry_run:
         return dry_run(scn.replace(law=law, params=params), out, plan)
 
-    from jdsmc.io import output_dir, write_json
-    from jdsmc.plots import save
+    from jdsmc.output._io import output_dir, write_json
+    from jdsmc.output.plots import save
     from tuning.plots import worst_figure
     from tuning.worst import worst_case
 

@@ -12,8 +12,9 @@ reports) takes any law.
 
 from __future__ import annotations
 
-from jdsmc.errors import ConfigError, suggest
-from jdsmc.laws.base import (
+from jdsmc.common._errors import ConfigError
+from jdsmc.common._registry import Registry
+from jdsmc.laws._base import (
     FLOOR,
     INTEGRAL_MODES,
     OBSERVER_INPUTS,
@@ -28,8 +29,8 @@ from jdsmc.laws.base import (
     split_candidate,
     switch,
 )
-from jdsmc.laws.pid import PID, PidParams
-from jdsmc.laws.smc import (
+from jdsmc.laws._pid import PID, PidParams
+from jdsmc.laws._smc import (
     IMPROVED,
     PAPER_IMPROVED,
     PAPER_TRADITIONAL,
@@ -39,6 +40,7 @@ from jdsmc.laws.smc import (
     Gains,
     PowerRateParams,
     SuperTwistingParams,
+    check_feasible,
     smc_law,
 )
 
@@ -51,6 +53,7 @@ __all__ = [
     "make_params_type",
     "split_candidate",
     "switch",
+    "LAWS",
     "get",
     "names",
     "register",
@@ -72,30 +75,51 @@ __all__ = [
     "smc_law",
     "PAPER_IMPROVED",
     "PAPER_TRADITIONAL",
+    "check_feasible",
 ]
 
-_REGISTRY: dict[str, Law] = {}
+def _check(law) -> None:
+    if not isinstance(law, Law):
+        raise ConfigError(f"register: {law!r} is not a jdsmc.laws.Law")
+
+
+#: Every law by name (the same registry type as the plant kinds').
+LAWS: Registry[Law] = Registry("law", "jdsmc.laws", lambda law: law.name, _check)
 
 
 def register(law: Law, *, replace: bool = False) -> Law:
-    """Make ``law`` available to :func:`get`, scenarios (``law = "name"``) and the CLI (``--law``)."""
-    if law.name in _REGISTRY and not replace:
-        raise ConfigError(f"a law named {law.name!r} is already registered; pass replace=True to override it")
-    _REGISTRY[law.name] = law
-    return law
+    """Make ``law`` available to :func:`get`, scenarios (``law = "name"``) and the CLI (``--law``).
+
+    Args:
+        law: the law.
+        replace: allow it to take the place of another law of the same name.
+
+    Returns:
+        ``law``.
+    """
+    return LAWS.register(law, replace=replace)
 
 
 def get(name: str) -> Law:
-    """The registered law called ``name`` (with its default settings: ``sign`` switching)."""
-    if not isinstance(name, str):
-        raise ConfigError(f"law name {name!r}: must be a string, one of {', '.join(_REGISTRY)}")
-    if name not in _REGISTRY:
-        raise ConfigError(f"unknown law {name!r}{suggest(name, _REGISTRY)}; laws are {', '.join(_REGISTRY)}")
-    return _REGISTRY[name]
+    """The registered law called ``name``, with its default settings (``sign`` switching); plugins are
+    loaded on a miss.
+
+    Args:
+        name: the law's name.
+
+    Returns:
+        The :class:`Law`.
+    """
+    return LAWS.get(name)
 
 
 def names() -> tuple[str, ...]:
-    return tuple(_REGISTRY)
+    """Every registered law's name, plugins included.
+
+    Returns:
+        The names.
+    """
+    return LAWS.names()
 
 
 def carry_over(old: Law, new: Law) -> Law:
@@ -103,7 +127,7 @@ def carry_over(old: Law, new: Law) -> Law:
     switching and width carry over, and of its options (:data:`OPTIONS`) those it set differently
     from its registered law's defaults; otherwise ``new`` keeps its own (PID integrates
     conditionally unless told otherwise)."""
-    default = _REGISTRY.get(old.name, old)
+    default = LAWS.registered().get(old.name, old)
     options = {k: v for k, v in old.options().items() if v != getattr(default, k)}
     return new.replace(switching=old.switching, width=old.width, **options)
 

@@ -1,0 +1,455 @@
+r"""The control-law interface (docs/model.md §10): what every law is, and what the simulator gives it.
+
+A :class:`Law` is one small value. Its static part (name, parameter type, switching kind, observer
+options, the functions) decides the compiled graph and lives in the pytree's treedef; its traced
+part (the smoothing ``width``) is a leaf, so annealing it never recompiles. Passing a law to a
+jitted function therefore needs no ``static_argnames``: the law *is* the static key plus one number.
+
+A law is three pure functions, all scan-shaped::
+
+    coef          = prepare(law, params, model)        # once per run, outside the scan
+    state         = init(law, coef, R0)                # before step 0
+    state, u, sig = step(law, coef, state, LawInput)   # one sample
+
+``LawInput`` carries the measured state ``x = (alpha, omega)``, the command ``R(k) = (r, rd)``, the
+previous command ``R(k-1)`` (``R(-1) := R(0)``) and ``u_applied(k-1)``, the deflection command the
+flight software's own rate/position limiter let through at the previous step (a controller knows
+its limiter's output; it does not know the lag state of the actuator behind it), or ``None`` when
+there is no limiter (what was commanded was applied). ``sig`` is a
+:class:`Signals` (the sliding variable, the disturbance estimate and the integral state; a law
+without one of them returns zeros), which the simulator stores or folds into metrics.
+
+Parameters are a registered dataclass pytree whose class carries :data:`PARAMS`-style metadata: a
+tuple of :class:`Param` (name, feasible interval, default, unit). The tuner's bijections
+(:meth:`Law.from_unconstrained`) are derived from those intervals, so a user's law is tunable
+without any tuning code of its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jdsmc.common._errors import ConfigError, concrete, suggest
+from jdsmc.common._schema import as_number
+
+__all__ = [
+    "Law",
+    "Param",
+    "LawInput",
+    "Signals",
+    "SWITCHING",
+    "OBSERVER_INPUTS",
+    "INTEGRAL_MODES",
+    "OPTIONS",
+    "switch",
+    "FLOOR",
+]
+
+#: Switching functions of docs/model.md §6; ``sign`` is the deployed law, the others are smooth (``width``).
+SWITCHING = ("sign", "sat", "tanh", "frac")
+#: What the SMC observer subtracts from its innovation: ``commanded`` (the paper) or the
+#: limiter's ``applied`` output.
+OBSERVER_INPUTS = ("commanded", "applied")
+#: ``always`` integrate the error (the paper); ``conditional``: not while the limiter is active.
+INTEGRAL_MODES = ("always", "conditional")
+#: A law's static controller options and their allowed values (gains.json's ``controller`` table,
+#: a scenario's ``[controller]``): the one list every reader and writer of them uses.
+OPTIONS = {"observer_input": OBSERVER_INPUTS, "integral": INTEGRAL_MODES}
+#: Margin that keeps a bijected parameter strictly inside an open bound, even in float32.
+FLOOR = 1e-4
+
+
+def switch(s: jax.Array, kind: str, width) -> jax.Array:
+    """The switching function ``sw(s)``.
+
+    Args:
+        s: the sliding variable (any shape).
+        kind: ``sign`` (the deployed law), ``sat`` (``sat(s / width)``), ``tanh`` (``tanh(s / width)``)
+            or ``frac`` (``s / (|s| + width)``); static: it changes the graph.
+        width: the boundary-layer width (units of ``s``); a traced value.
+
+    Returns:
+        ``sw(s)``, the shape of ``s``.
+    """
+    if kind == "sign":
+        return jnp.sign(s)
+    if kind == "sat":
+        return jnp.clip(s / width, -1.0, 1.0)
+    if kind == "tanh":
+        return jnp.tanh(s / width)
+    if kind == "frac":
+        return s / (jnp.abs(s) + width)
+    raise ConfigError(f"switching = {kind!r}: must be one of {', '.join(SWITCHING)}{suggest(kind, SWITCHING)}")
+
+
+class LawInput(NamedTuple):
+    """What the simulator hands a law at step ``k`` (tuples of scalars: see :func:`jdsmc.common.dot`)."""
+
+    x: tuple  # measured (alpha, omega)
+    R: tuple  # (r(k), rd(k))
+    R_prev: tuple  # (r(k-1), rd(k-1)); R(-1) = R(0)
+    u_applied_prev: jax.Array | None  # what the limiter let through at k-1 (0 before step 0); None: no limiter
+
+
+class Signals(NamedTuple):
+    """Per-step internal signals a law reports (zeros where a law has no such thing)."""
+
+    s: jax.Array  # sliding variable (or the tracking error for a law without a surface)
+    dhat: jax.Array  # disturbance estimate
+    theta: jax.Array  # integral state
+
+
+@dataclasses.dataclass(frozen=True)
+class Param:
+    """One parameter of a law: its feasible interval, default, unit and meaning.
+
+    The interval is ``lower <(=) value <(=) upper``; ``per_T`` makes the upper bound apply to
+    ``value * T`` (e.g. ``qT < 1``). ``upper = None`` is unbounded. The tuner maps an unconstrained
+    real onto it: ``lower (+ FLOOR) + softplus(z)`` when unbounded, otherwise
+    ``(lower + (upper - lower) squash(z)) [/ T]`` with ``squash`` a sigmoid kept ``FLOOR`` inside.
+    """
+
+    name: str
+    default: float
+    lower: float = 0.0
+    upper: float | None = None
+    lower_open: bool = False
+    upper_open: bool = True
+    per_T: bool = False
+    unit: str = ""
+    doc: str = ""
+
+    def allowed(self) -> str:
+        """The interval in words (``> 0``, ``in [0, 2)``, ``> 0, with qT < 1``), for messages and docs."""
+        if self.upper is None:
+            return f"{'>' if self.lower_open else '>='} {self.lower:g}"
+        if self.per_T:
+            return f"{'>' if self.lower_open else '>='} {self.lower:g}, with {self.name}T {'<' if self.upper_open else '<='} {self.upper:g}"
+        return f"in {'(' if self.lower_open else '['}{self.lower:g}, {self.upper:g}{')' if self.upper_open else ']'}"
+
+    def check(self, v: float, T: float | None = None) -> str | None:
+        """``None`` if ``v`` is feasible, else why not."""
+        if not math.isfinite(v):
+            return "must be finite"
+        if abs(v) > 1e30:  # beyond float32 (3.4e38) once it meets the plant's numbers: inf inside the scan
+            return f"must be at most 1e30 in size (float32 runs), {self.allowed()}"
+        if v < self.lower or (self.lower_open and v == self.lower):
+            return f"must be {self.allowed()}"
+        if self.upper is not None and (not self.per_T or T is not None):
+            y = v * T if self.per_T else v
+            if y > self.upper or (self.upper_open and y == self.upper):
+                extra = f" (T = {T:g}: {self.name}T = {y:g})" if self.per_T else ""
+                fix = f"; use {self.name} < {self.upper / T:g}" if self.per_T else ""
+                return f"must be {self.allowed()}{extra}{fix}"
+        return None
+
+    # --- the tuner's bijection (see the class docstring) -----------------------------------------
+
+    def forward(self, z, T, upper=None):
+        upper = self.upper if upper is None else upper
+        if upper is None:
+            lo = self.lower + FLOOR if self.lower_open else self.lower
+            return lo + jax.nn.softplus(z)
+        y = self.lower + (upper - self.lower) * _squash(z)
+        return y / T if self.per_T else y
+
+    def inverse(self, v, T, upper=None):
+        upper = self.upper if upper is None else upper
+        v = jnp.asarray(v, dtype=jnp.result_type(float))
+        if upper is None:
+            lo = self.lower + FLOOR if self.lower_open else self.lower
+            return _softplus_inv(jnp.maximum(v - lo, FLOOR))
+        y = v * T if self.per_T else v
+        return _unsquash((y - self.lower) / (upper - self.lower))
+
+
+def _softplus_inv(y):
+    return y + jnp.log(-jnp.expm1(-y))  # log(expm1(y)), accurate for small and large y
+
+
+def _squash(z):
+    # a sigmoid mapped into [FLOOR, 1 - FLOOR]: saturation (|z| large, or float32) stays feasible
+    return FLOOR + (1.0 - 2.0 * FLOOR) * jax.nn.sigmoid(z)
+
+
+def _unsquash(y):
+    p = (jnp.clip(y, FLOOR * (1 + 1e-6), 1 - FLOOR * (1 + 1e-6)) - FLOOR) / (1.0 - 2.0 * FLOOR)
+    return jnp.log(p) - jnp.log1p(-p)
+
+
+def _context(law: Law, params, model):
+    """Default ``prepare``: hand the step the parameters and the model as they are."""
+    return (params, model)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Law:
+    """A control law (see the module docstring). Build variants with :meth:`replace`.
+
+    ``name``, ``params_type``, ``init_fn``, ``step_fn``, ``prepare_fn``, ``fixed``, ``switching``,
+    ``observer_input``, ``integral``, ``doc`` and ``switches`` (whether the step uses a switching
+    function at all) are static; ``width`` (switching width, units of
+    ``s``) is traced. ``fixed`` names parameters the law pins (the traditional law fixes
+    ``c2 = 0, g = 0``); they are not tuned and may not be given other values.
+    """
+
+    name: str
+    params_type: type
+    init_fn: Callable
+    step_fn: Callable
+    prepare_fn: Callable = _context
+    fixed: tuple[tuple[str, float], ...] = ()
+    check_fn: Callable | None = None  # (law, params, model) -> None, raises ConfigError
+    switching: str = "sign"
+    observer_input: str = "commanded"
+    integral: str = "always"
+    doc: str = ""
+    switches: bool = True  # the step uses sw(s) (switching and width matter); False for a law without one (PID)
+    width: Any = 0.05
+
+    def __post_init__(self):
+        if self.switching not in SWITCHING:
+            raise ConfigError(f"switching = {self.switching!r}: must be one of {', '.join(SWITCHING)}{suggest(self.switching, SWITCHING)}")
+        if self.observer_input not in OBSERVER_INPUTS:
+            raise ConfigError(
+                f"observer_input = {self.observer_input!r}: must be one of {', '.join(OBSERVER_INPUTS)}"
+                f"{suggest(self.observer_input, OBSERVER_INPUTS)}"
+            )
+        if self.integral not in INTEGRAL_MODES:
+            raise ConfigError(f"integral = {self.integral!r}: must be one of {', '.join(INTEGRAL_MODES)}{suggest(self.integral, INTEGRAL_MODES)}")
+        object.__setattr__(self, "width", as_number("width", self.width, "the switching width, > 0"))
+        vals = concrete(self.width)
+        if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
+            raise ConfigError(f"width = {vals[0]}: the switching width must be > 0 (and finite)")
+        if not hasattr(self.params_type, "PARAMS"):
+            raise ConfigError(f"law {self.name!r}: params_type {self.params_type.__name__} needs a PARAMS tuple of jdsmc.laws.Param")
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    @property
+    def specs(self) -> tuple[Param, ...]:
+        return tuple(self.params_type.PARAMS)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.specs)
+
+    @property
+    def free_names(self) -> tuple[str, ...]:
+        """The parameters the tuner moves (all but :attr:`fixed`)."""
+        pinned = dict(self.fixed)
+        return tuple(n for n in self.param_names if n not in pinned)
+
+    def table_names(self, table) -> tuple[list[str], list[str]]:
+        """For a table of this law's parameters read from a file (a gains.json, a schedule's knot):
+        ``(unknown, missing)``, the names that are not its parameters (sorted) and the free
+        parameters it lacks."""
+        return sorted(set(table) - set(self.param_names)), [k for k in self.free_names if k not in table]
+
+    def check_table(self, table, where: str, lacks: str = " lacks") -> None:
+        """One :class:`ConfigError` for a table of parameters read from a file (``where`` names it)
+        that holds a name that is not this law's parameter, or lacks a free one."""
+        unknown, missing = self.table_names(table)
+        if unknown:
+            raise ConfigError(f"{where}: {', '.join(unknown)} are not parameters of law {self.name} ({', '.join(self.param_names)})")
+        if missing:
+            raise ConfigError(f"{where}{lacks} {', '.join(missing)}; give every free parameter of law {self.name}"
+                              f" ({', '.join(self.free_names)})")
+
+    def params(self, **values):
+        """The law's parameter pytree from keyword values (defaults for the rest; fixed ones pinned).
+
+        Unknown names get a "did you mean"; a value for a pinned parameter other than its pin is
+        refused (use the law that frees it)."""
+        names, pinned = self.param_names, dict(self.fixed)
+        for k, v in values.items():
+            if k not in names:
+                raise ConfigError(f"law {self.name}: unknown parameter {k!r}{suggest(k, names)}; its parameters are {', '.join(names)}")
+            if k in pinned and concrete(v) is not None and float(np.asarray(v)) != pinned[k]:
+                raise ConfigError(f"law {self.name}: {k} is fixed at {pinned[k]:g}; use law 'improved' to set it")
+        full = {p.name: p.default for p in self.specs}
+        full.update(pinned)
+        full.update({k: v for k, v in values.items() if k not in pinned})
+        return self.params_type(**full)
+
+    def as_dict(self, params) -> dict[str, float]:
+        return {n: float(getattr(params, n)) for n in self.param_names}
+
+    def check_type(self, params, what: str) -> None:
+        """Raise :class:`ConfigError` unless ``params`` are this law's parameter type (another law's
+        parameters, a dict or a tuple are named, with the fix)."""
+        if not isinstance(params, self.params_type):
+            raise ConfigError(
+                f"{what}: params is a {type(params).__name__}, not law {self.name}'s {self.params_type.__name__}; give"
+                f" jdsmc.laws.get({self.name!r}).params(...), or pass law= the law these parameters belong to"
+            )
+
+    def check(self, params, model=None) -> None:
+        """Raise :class:`ConfigError` unless ``params`` are feasible (concrete values only)."""
+        for p in self.specs:
+            vals = concrete(getattr(params, p.name))
+            if vals is not None and vals[0].ndim:
+                raise ConfigError(
+                    f"{self.name} parameter {p.name} has shape {vals[0].shape}: one run takes scalar parameters;"
+                    " for a batch, jax.vmap over the call (the parameters are a pytree)"
+                )
+        if self.check_fn is not None and model is not None:
+            self.check_fn(self, params, model)  # the law's own messages first (e.g. qT, CeF)
+        T = None if model is None else float(np.asarray(model.T))
+        for p in self.specs:
+            vals = concrete(getattr(params, p.name))
+            if vals is None:
+                return
+            for v in np.atleast_1d(vals[0]).reshape(-1):
+                why = p.check(float(v), T)
+                if why:
+                    raise ConfigError(f"{self.name} parameter {p.name} = {float(v):g}: {why}")
+
+    # --- the tuner's bijection ------------------------------------------------------------------
+
+    def from_unconstrained(self, z: jax.Array, T, upper: dict[str, float] | None = None):
+        """``z`` (n_free,) -> parameters strictly inside the feasible set. ``upper`` overrides
+        upper bounds for tuning (e.g. ``{"g": 1.0}``: the paper's proof range)."""
+        upper = upper or {}
+        pinned = dict(self.fixed)
+        vals, i = {}, 0
+        for p in self.specs:
+            if p.name in pinned:
+                vals[p.name] = jnp.asarray(pinned[p.name], z.dtype)
+            else:
+                vals[p.name] = p.forward(z[i], T, upper.get(p.name))
+                i += 1
+        return self.params_type(**vals)
+
+    def to_unconstrained(self, params, T, upper: dict[str, float] | None = None) -> jax.Array:
+        """Inverse of :meth:`from_unconstrained` (values outside its range are clipped into it)."""
+        upper = upper or {}
+        return jnp.stack([p.inverse(getattr(params, p.name), T, upper.get(p.name)) for p in self.specs if p.name in self.free_names])
+
+    # --- the three pure functions -----------------------------------------------------------------
+
+    def prepare(self, params, model):
+        return self.prepare_fn(self, params, model)
+
+    def init(self, coef, R0):
+        return self.init_fn(self, coef, R0)
+
+    def step(self, coef, state, inp: LawInput):
+        return self.step_fn(self, coef, state, inp)
+
+    def switch(self, s):
+        """This law's switching function of ``s`` (its kind and width)."""
+        return switch(s, self.switching, self.width)
+
+    def replace(self, **changes) -> Law:
+        return dataclasses.replace(self, **changes)
+
+    def options(self) -> dict[str, str]:
+        """The law's controller options (:data:`OPTIONS`) as ``{name: value}``."""
+        return {k: getattr(self, k) for k in OPTIONS}
+
+    def runtime(self, params) -> tuple[Law, Any]:
+        """``(law, params)`` as a simulation runs them, so that equal computations share one
+        compiled program: ``name``, ``fixed`` and ``doc`` blanked (they never change a step;
+        ``fixed`` only shapes the tuner's bijection: ``traditional`` runs as ``improved`` with
+        ``c2 = g = 0``), and the width and every parameter an array of the default float dtype (a
+        Python float is weakly typed, a tuned value is not: the same program would compile twice)."""
+        f = lambda v: jnp.asarray(v, jnp.result_type(float))  # noqa: E731
+        return dataclasses.replace(self, name="", fixed=(), doc="", width=f(self.width)), jax.tree.map(f, params)
+
+    def __repr__(self) -> str:
+        opts = f"switching={self.switching!r}"
+        if self.switching != "sign":
+            opts += f", width={self.width}"
+        if self.observer_input != "commanded":
+            opts += f", observer_input={self.observer_input!r}"
+        if self.integral != "always":
+            opts += f", integral={self.integral!r}"
+        return f"Law({self.name!r}, {opts})"
+
+
+_STATIC = [f.name for f in dataclasses.fields(Law) if f.name != "width"]
+jax.tree_util.register_dataclass(Law, data_fields=["width"], meta_fields=_STATIC)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def make_params_type(cls):
+    """Class decorator for a law's parameter type: a frozen dataclass pytree whose fields are the
+    names of ``cls.PARAMS``. Python ints become floats; range checks need the model (``qT < 1``),
+    so they live in :meth:`Law.check`, run at every public boundary."""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    if names != [p.name for p in cls.PARAMS]:
+        raise TypeError(f"{cls.__name__}: fields {names} must match PARAMS {[p.name for p in cls.PARAMS]}")
+    original = getattr(cls, "__post_init__", None)
+
+    def post_init(self):
+        typed = {n: getattr(self, n) for n in names}
+        for n in names:
+            object.__setattr__(self, n, as_number(f"{cls.__name__}.{n}", getattr(self, n)))
+        if original is None:
+            return
+        try:
+            original(self)
+        except ConfigError as err:  # a value the working precision changed (1e-50 -> 0 in float32): say what was typed
+            changed = [f"{n} = {typed[n]!r} as typed is {float(np.asarray(getattr(self, n)))!r} in {np.asarray(getattr(self, n)).dtype}"
+                       for n in names if _number(typed[n]) and float(typed[n]) != float(np.asarray(getattr(self, n)))]
+            if not changed:
+                raise
+            raise ConfigError(f"{err} ({'; '.join(changed)})") from None
+
+    cls.__post_init__ = post_init
+    return jax.tree_util.register_dataclass(cls)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Candidate:
+    """A law and its parameters: what the reports, compare, margins, worst case and the files
+    judge. It unpacks as the pair, ``law, params = cand``, so a ``(law, params)`` tuple and a
+    Candidate are interchangeable wherever a candidate is taken."""
+
+    law: Law
+    params: Any
+
+    def __post_init__(self):
+        if not isinstance(self.law, Law):
+            raise ConfigError(f"Candidate: law = {self.law!r}: must be a jdsmc.laws.Law, e.g. jdsmc.laws.get('pid')")
+        self.law.check_type(self.params, "Candidate")
+
+    def __iter__(self):
+        return iter((self.law, self.params))
+
+    @classmethod
+    def of(cls, law: Law, cand, what: str = "candidate") -> Candidate:
+        """``cand`` as a Candidate: one as it is, a ``(law, params)`` pair, or parameters of ``law``
+        (the scenario's); anything else is one :class:`ConfigError` naming ``what``."""
+        if isinstance(cand, Candidate):
+            return cand
+        if isinstance(cand, tuple) and len(cand) == 2 and isinstance(cand[0], Law):
+            law, cand = cand
+        law.check_type(cand, what)
+        return cls(law, cand)
+
+    def to_json(self) -> dict:
+        """``{"law", "controller", "params"}``, as gains.json writes a candidate."""
+        return {"law": self.law.name, "controller": self.law.options(), "params": self.law.as_dict(self.params)}
+
+
+def split_candidate(law: Law | None, params, what: str) -> tuple[Law | None, Any]:
+    """``(law, params)`` of a call that takes ``params=`` and ``law=``: a :class:`Candidate` given
+    as ``params`` brings its law (``law=`` too is one :class:`ConfigError`, unless it is the same)."""
+    if not isinstance(params, Candidate):
+        return law, params
+    if law is not None and law is not params.law:
+        raise ConfigError(f"{what}: params is a Candidate of law {params.law.name} and law= is given too: give the law once")
+    return params.law, params.params

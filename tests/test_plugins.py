@@ -1,0 +1,159 @@
+"""A user's vehicle and law reach every command the way Python plugins do: an entry point of an
+installed package, a scenario's ``plugins = [...]``, ``--plugin`` or ``JDSMC_PLUGINS``; the processes
+jdsmc starts (the export's golden run) load the same."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+import jdsmc
+from jdsmc import ConfigError
+from jdsmc.common import Registry, load_plugin
+
+VEHICLE = '''
+import jax.numpy as jnp
+import jdsmc
+
+def f(x, u, p):
+    return jnp.stack([x[1], p.M_a * x[0] + p.M_q * x[1] + p.M_d * u])
+
+Plane = jdsmc.plants.from_equations("{kind}", f, {{"M_a": -5.0, "M_q": -0.6, "M_d": -4.0}}, factors={{"power": "M_d"}}, alpha_trim=3.0, name="Plane")
+'''
+
+SCENARIO = '''
+name = "{kind}-step"
+{plugins}
+horizon = 0.5
+steady_start = 0.25
+[plant]
+kind = "{kind}"
+[[command]]
+kind = "step"
+amplitude = 1.0
+[uncertainty]
+power = 0.2
+[actuator]
+limit = 20.0
+[gains]
+c1 = 5.0
+c2 = 1.0
+q = 2.0
+eps = 1.0
+g = 0.95
+[montecarlo]
+seeds = 4
+[tuning]
+steps = 2
+train_seeds = 2
+heldout_seeds = 4
+restarts = 2
+restart_pool = 4
+validation_seeds = 2
+[[requirements]]
+name = "no divergence"
+metric = "divergence"
+why = "a test"
+'''
+
+
+def _write(d: Path, kind: str, plugins: str = "") -> Path:
+    (d / "plane.py").write_text(VEHICLE.format(kind=kind))
+    path = d / "plane.toml"
+    path.write_text(SCENARIO.format(kind=kind, plugins=plugins))
+    return path
+
+
+def test_a_registry_loads_entry_points_on_a_miss_and_says_how_to_plug_in(tmp_path, monkeypatch):
+    pkg = tmp_path / "ep_laws_pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("VALUE = 'from an entry point'\n")
+    dist = tmp_path / "ep_laws_pkg-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: ep-laws-pkg\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[jdsmc.test-things]\nthing = ep_laws_pkg:VALUE\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry("thing", "jdsmc.test-things", lambda v: v.split()[0], lambda v: None if isinstance(v, str) else (_ for _ in ()).throw(ConfigError("no")))
+    reg.register("builtin thing")
+    assert reg.get("from") == "from an entry point"  # a miss loaded the entry point, which registered it
+    assert reg.names() == ("builtin", "from")
+    with pytest.raises(ConfigError, match=r"unknown thing 'nope'.*entry point in group 'jdsmc.test-things'.*--plugin"):
+        reg.get("nope")
+
+
+def test_a_plugin_file_registers_its_kind_and_names_itself_for_child_processes(tmp_path, monkeypatch):
+    monkeypatch.setenv("JDSMC_PLUGINS", "")
+    (tmp_path / "plugin_kind_a.py").write_text(VEHICLE.format(kind="plugin-kind-a"))
+    mod = load_plugin(tmp_path / "plugin_kind_a.py")
+    assert jdsmc.plants.get("plugin-kind-a") is mod.Plane and mod.__name__ == "plugin_kind_a"
+    assert load_plugin(str(tmp_path / "plugin_kind_a.py")) is mod  # once per process
+    assert str((tmp_path / "plugin_kind_a.py").resolve()) in os.environ["JDSMC_PLUGINS"].split(os.pathsep)
+    with pytest.raises(ConfigError, match="no such file"):
+        load_plugin(tmp_path / "missing.py")
+    (tmp_path / "broken_plugin.py").write_text("raise RuntimeError('boom')\n")
+    with pytest.raises(ConfigError, match="failed to import: RuntimeError: boom"):
+        load_plugin(tmp_path / "broken_plugin.py")
+    with pytest.raises(ConfigError, match="no module of that name"):
+        load_plugin("no_such_module_of_ours")
+
+
+def test_a_scenario_loads_its_plugins_relative_to_its_file(tmp_path, monkeypatch):
+    monkeypatch.setenv("JDSMC_PLUGINS", "")
+    sub = tmp_path / "plane_b"
+    sub.mkdir()
+    (sub / "plane.py").write_text(VEHICLE.format(kind="plugin-kind-b"))
+    (sub / "plane.toml").write_text(SCENARIO.format(kind="plugin-kind-b", plugins='plugins = ["plane.py"]'))
+    monkeypatch.chdir(tmp_path)  # not the scenario's folder
+    scn = jdsmc.load_scenario(sub / "plane.toml")
+    assert type(scn.plant).kind == "plugin-kind-b"
+    with pytest.raises(ConfigError, match="plugins = 'plane.py': must be a list of strings"):
+        jdsmc.config.parse_scenario({"name": "x", "plugins": "plane.py"})
+
+
+@pytest.mark.slow
+def test_every_command_runs_a_vehicle_from_a_file_outside_the_package(tmp_path):
+    """simulate, tune, margins, readiness and export, each its own process: the scenario names its plugin;
+    export's golden run (another process) unpickles the plane through JDSMC_PLUGINS."""
+    scn = _write(tmp_path, "file-plane", plugins='plugins = ["plane.py"]')
+    env = {k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"}
+    for args in (["simulate", "--scenario", str(scn), "--out", "sim"],
+                 ["tune", "--scenario", str(scn), "--out", "tune", "--no-baselines"],
+                 ["margins", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "margins"],
+                 ["readiness", "--scenario", str(scn), "--from", "tune/gains.json", "--seeds", "8", "--out", "ready"],
+                 ["export", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "c"]):
+        proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", *args], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, (args, proc.stdout[-2000:], proc.stderr[-3000:])
+    gains = json.loads((tmp_path / "tune" / "gains.json").read_text())
+    assert gains["scenario"] == "file-plane-step"
+    assert (tmp_path / "c" / "jdsmc_controller.c").exists() and (tmp_path / "c" / "golden.csv").exists()
+
+
+@pytest.mark.slow
+def test_the_cli_option_and_an_installed_entry_point_find_the_vehicle(tmp_path):
+    plain = _write(tmp_path, "option-plane")  # no plugins key: the option names the file
+    env = {k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"}
+    proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--plugin", "plane.py", "--scenario", str(plain), "--out", "o"], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--scenario", str(plain), "--out", "o2"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2 and "unknown plant kind 'option-plane'" in proc.stderr and "--plugin" in proc.stderr
+    site = tmp_path / "site"  # an installed package: its dist-info declares the entry point
+    (site / "ep_plane").mkdir(parents=True)
+    (site / "ep_plane" / "__init__.py").write_text(VEHICLE.format(kind="ep-plane"))
+    dist = site / "ep_plane-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: ep-plane\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(textwrap.dedent("""\
+        [jdsmc.plants]
+        ep-plane = ep_plane
+        """))
+    ep_scn = tmp_path / "ep.toml"
+    ep_scn.write_text(SCENARIO.format(kind="ep-plane", plugins=""))
+    proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--scenario", str(ep_scn), "--out", "o3"], cwd=tmp_path,
+                          env={**env, "PYTHONPATH": os.pathsep.join([str(site), env.get("PYTHONPATH", "")])}, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
