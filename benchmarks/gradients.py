@@ -34,8 +34,8 @@ from jdsmc.common import seed_mesh, shard_seeds  # noqa: E402
 from jdsmc.config import load_scenario  # noqa: E402
 from tuning.objective import batch_cost  # noqa: E402
 from tuning.objective import objective as tuning_objective  # noqa: E402
-from tuning.optimize import make_step  # noqa: E402
 from tuning.params import from_unconstrained, to_unconstrained  # noqa: E402
+from tuning.step import make_step  # noqa: E402
 
 
 def _median_time(fn, repeats=3):

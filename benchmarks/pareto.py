@@ -22,8 +22,8 @@ import numpy as np
 import tuning
 from jdsmc import load_scenario
 from tuning.objective import objective
-from tuning.optimize import make_step
 from tuning.pareto import default_weights, pareto_rows
+from tuning.step import make_step
 
 
 def _timed(fn):

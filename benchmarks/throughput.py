@@ -31,7 +31,7 @@ from baselines import Problem, numba, numba_run, numba_seed_inner_run, numpy_loo
 
 from jdsmc import PAPER_IMPROVED, laws
 from jdsmc.analysis import experiment, monte_carlo, seed_keys
-from jdsmc.analysis._montecarlo import PLANT  # noqa: E402
+from jdsmc.analysis._experiment import PLANT  # noqa: E402
 from jdsmc.cli.args import Parser, int_at_least, positive_int  # noqa: E402
 from jdsmc.common import per_device, seed_mesh, shard_seeds  # noqa: E402
 from jdsmc.config import load_scenario  # noqa: E402

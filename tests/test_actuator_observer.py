@@ -75,7 +75,7 @@ def test_gradients_through_the_aware_observer_and_an_active_limiter_match_finite
 
 def test_lag_range_is_sampled_per_seed_inside_its_bounds():
     from jdsmc.analysis import seed_keys
-    from jdsmc.analysis._montecarlo import ACTUATOR
+    from jdsmc.analysis._experiment import ACTUATOR
     from jdsmc.sim import sample_actuator
 
     scn = _scn(horizon=0.2, uncertainty={"lag_tau": [0.0, 0.03]}, actuator={"rate_limit": 150.0})

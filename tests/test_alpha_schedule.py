@@ -13,7 +13,7 @@ import pytest
 
 import jdsmc
 from jdsmc.analysis import experiment
-from jdsmc.analysis._montecarlo import loop_coef
+from jdsmc.analysis._experiment import loop_coef
 from jdsmc.cli import main
 from jdsmc.common import ConfigError
 from jdsmc.sim import (

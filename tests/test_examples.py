@@ -34,7 +34,7 @@ def _own_vehicle():
     return mod
 
 
-def test_own_vehicle_example_runs_every_command_through_the_plant_protocol(capsys):
+def test_own_vehicle_example_runs_every_command_from_its_equations(capsys):
     import numpy as np
 
     import jdsmc
@@ -56,12 +56,13 @@ def test_own_vehicle_example_runs_every_command_through_the_plant_protocol(capsy
     p = mod.CubicAirframe(alpha_trim=8.0)
     A, B = p.linearization()
     x, h = np.array([8.0, 0.0]), 1e-3
-    f = lambda x, d: np.asarray(mod.derivatives((x[0], x[1]), d, p))  # noqa: E731
-    d0 = float(p.delta_trim)
+    f = lambda x, d: np.asarray(mod.derivatives(np.asarray(x), d, p))  # noqa: E731
+    d0 = float(p.u_trim)
     A_fd = np.stack([(f(x + h * e, d0) - f(x - h * e, d0)) / (2 * h) for e in np.eye(2)], axis=1)
     np.testing.assert_allclose(np.asarray(A), A_fd, rtol=1e-3, atol=1e-4)
     np.testing.assert_allclose(np.asarray(B), (f(x, d0 + h) - f(x, d0 - h)) / (2 * h), rtol=1e-3, atol=1e-4)
-    assert abs(f(x, d0)[1]) < 1e-4  # the trim is an equilibrium
+    assert abs(f(x, d0)[1]) < 1e-9  # the trim is an equilibrium
+    assert len((Path(__file__).resolve().parents[1] / "examples" / "own_vehicle.py").read_text().splitlines()) <= 40
 
 
 def test_own_cost_term_from_outside_runs_in_tune_reports_and_pareto(capsys):

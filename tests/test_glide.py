@@ -60,7 +60,7 @@ def _zoh_scipy(V, rho, T, factors=(1.0, 1.0, 1.0), tau=None):
                          ids=["nominal", "uncertain", "lag"])
 def test_per_step_discretisation_is_exact_against_scipy_expm(tables):
     """Every step's true plant (the seed's aero factors, the lag) against scipy's expm: 1e-9."""
-    from jdsmc.analysis._montecarlo import PLANT
+    from jdsmc.analysis._experiment import PLANT
     from jdsmc.sim import plant_point
 
     scn = _glide(horizon=1.0, tables=tables)

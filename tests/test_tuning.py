@@ -16,7 +16,7 @@ from jdsmc.cli import main
 from jdsmc.config import parse_scenario
 from jdsmc.sim import tail_count
 from tuning import from_unconstrained, to_unconstrained, tune
-from tuning.optimize import make_step
+from tuning.step import make_step
 
 SMALL = tuning_toml(
     steps=12, train_seeds=4, heldout_seeds=8, checkpoint_every=4,
@@ -357,7 +357,7 @@ def test_every_reports_nested_tables_are_typed_records_that_read_as_their_json()
     from tuning.compare import ComparisonRow, Verdict
     from tuning.envelope import EnvelopeRow, envelope_report
     from tuning.pareto import MethodFront, ParetoPoint
-    from tuning.worst import Evaluations, WorstPoint
+    from tuning.worst_records import Evaluations, WorstPoint
 
     scn = parse_scenario(tomllib.loads(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2, restarts=1, restart_pool=0)),
                          name="typed")

@@ -370,7 +370,8 @@ def test_design_fraction_descends_on_the_design_model_then_on_the_truth():
     truth from there, so they differ from the design model's own steps 3 and 4."""
     import dataclasses
 
-    from tuning.optimize import design_scenario, tune
+    from tuning.optimize import tune
+    from tuning.step import design_scenario
 
     scn = _tiny_vehicle_tune(design_fraction=0.5)
     key = scn.key(scn.tuning.seed)
@@ -394,7 +395,8 @@ def test_refine_restarts_lets_only_the_best_at_the_switch_descend_on_the_truth(t
     import dataclasses
 
     from jdsmc.output import to_jsonable
-    from tuning.optimize import tune, validation_costs
+    from tuning.optimize import tune
+    from tuning.restarts import validation_costs
 
     scn = _tiny_vehicle_tune(design_fraction=0.5, restarts=3, refine_restarts=0)  # the scenario refines 1
     key = scn.key(scn.tuning.seed)

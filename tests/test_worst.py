@@ -108,7 +108,7 @@ def test_minimax_loss_is_the_largest_cost_over_the_worst_points(minimax_scn):
     """One step's loss equals the maximum of worst.point_cost over the population at the start."""
     import jax
 
-    from tuning.optimize import make_step
+    from tuning.step import make_step
     from tuning.worst import point_cost
 
     ts = make_step(minimax_scn, np.arange(3), jax.random.key(0), 6)

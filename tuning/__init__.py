@@ -27,7 +27,8 @@ from tuning.report import (
 )
 from tuning.simulated_margins import lag_margin, time_domain_margins
 from tuning.terms import CostTerm, Rollouts, with_terms
-from tuning.worst import WorstCase, worst_case
+from tuning.worst import worst_case
+from tuning.worst_records import WorstCase
 
 __all__ = [
     "BaselineResult",

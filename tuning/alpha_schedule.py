@@ -38,9 +38,10 @@ from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.envelope import describe_knots
 from tuning.losses import margin_goal
 from tuning.objective import batch_cost
-from tuning.optimize import TuneResult, descend, make_step, tune
+from tuning.optimize import TuneResult, descend, tune
 from tuning.params import tuning_bounds
 from tuning.report import Cell, judge_cell
+from tuning.step import make_step
 
 __all__ = ["check_alpha_schedule", "AlphaScheduleResult", "AlphaReport", "AlphaRow", "KnotMargins", "tune_alpha_schedule", "alpha_schedule_report", "alpha_table",
            "schedule_variable", "schedule_loss", "knots_of"]
@@ -61,7 +62,7 @@ def knots_of(scn: Scenario, K: int) -> np.ndarray:
 
 
 def schedule_loss(variable: str, knots: np.ndarray, smooth_w: float, upper: dict):
-    """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` for :func:`tuning.optimize.make_step`:
+    """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` for :func:`tuning.step.make_step`:
     the rollout cost of the schedule whose flattened knots are ``z`` (K n_free,), plus
     ``smooth_w`` x its roughness (``terms["roughness"]``)."""
     K = len(knots)

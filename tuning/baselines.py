@@ -22,8 +22,8 @@ import numpy as np
 from jdsmc.common import ConfigError, Result, map_chunks
 from jdsmc.config import Scenario, check_count, check_key
 from tuning.objective import BATCH, batched_objective
-from tuning.optimize import design_scenario
 from tuning.params import search_box, tuning_bounds
+from tuning.step import design_scenario
 
 __all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box", "BATCH"]  # batched_objective, search_box re-exported
 

@@ -48,9 +48,10 @@ from jdsmc.sim import GainSchedule, log_q_knots, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.margins import envelope_margins
 from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
-from tuning.optimize import NoBoundedRunError, check_tune, descend, make_step
+from tuning.optimize import NoBoundedRunError, check_tune, descend
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
+from tuning.step import make_step
 
 __all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
 
@@ -80,7 +81,7 @@ def _require_envelope(scn: Scenario) -> None:
 
 def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
     """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` over the points x seeds, for
-    :func:`tuning.optimize.make_step`; ``z`` is the schedule's knots flattened (K n_free,)."""
+    :func:`tuning.step.make_step`; ``z`` is the schedule's knots flattened (K n_free,)."""
     K, T = len(log_q), scn.T
     up = tuple(sorted(upper.items()))
 

@@ -1,7 +1,7 @@
 """The tracking / chattering trade-off (docs/model.md §12): one tuning run per ``w_chat``, all at once.
 
 Each weight of a log grid of ``w_chat`` (default 12 values from 0.01 to 100) gets its own row of
-the vmapped tuning step (:func:`tuning.optimize.make_step` with per-row objectives), started from
+the vmapped tuning step (:func:`tuning.step.make_step` with per-row objectives), started from
 the best of the scenario's parameters and ``restart_pool`` random candidates under that weight
 (the candidates are simulated once; their cost under every weight is recombined from their cost
 terms, :func:`tuning.objective.batched_terms`). CMA-ES gets the same budget per weight (its steps
@@ -31,10 +31,11 @@ from jdsmc.config import Scenario, check_key
 from tuning.baselines import cma_es
 from tuning.compare import require_one_point
 from tuning.objective import objective
-from tuning.optimize import check_tune, descend, design_scenario, design_steps, make_step
+from tuning.optimize import check_tune, descend
 from tuning.params import tuning_bounds
 from tuning.report import candidate_margins, reference_candidates
 from tuning.restarts import weight_starts
+from tuning.step import design_scenario, design_steps, make_step
 
 __all__ = ["ParetoFront", "ParetoPoint", "MethodFront", "ReferencePoint", "pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 

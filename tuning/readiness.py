@@ -19,7 +19,7 @@ import jax
 import numpy as np
 
 from jdsmc.analysis import monte_carlo, sampled_margins, seed_indices, seed_keys
-from jdsmc.analysis._montecarlo import ACTUATOR, PLANT
+from jdsmc.analysis._experiment import ACTUATOR, PLANT
 from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, seeds_needed, upper_bound
 from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
 from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_point

@@ -17,7 +17,7 @@ import numpy as np
 
 from jdsmc import laws
 from jdsmc.analysis import MIL_GAIN_DB, MIL_PHASE_DEG, Margins, alpha_for, monte_carlo, seed_keys
-from jdsmc.analysis._montecarlo import DISTURBANCE
+from jdsmc.analysis._experiment import DISTURBANCE
 from jdsmc.common import ConfigError, Result, flattened, optional
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law

@@ -31,14 +31,24 @@ import numpy as np
 import optax
 
 from jdsmc.analysis import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
-from jdsmc.common import ConfigError, Interrupted, Result, lanes_bytes, map_chunks, optional, require_memory
+from jdsmc.common import ConfigError, Interrupted, lanes_bytes, map_chunks, require_memory
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law, split_candidate
 from jdsmc.sim import LINEAR_AXES, METRICS, SensorNoise, cvar, plant_axes
 from tuning.objective import evaluate, objective, run_costs
+from tuning.worst_records import (
+    Ascent,
+    AscentBest,
+    CostSlice,
+    Evaluations,
+    FoundPoint,
+    MonteCarloCheck,
+    SampledCheck,
+    WorstCase,
+    WorstPoint,
+)
 
-__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "WorstCase", "PLANT_AXES",
-           "Ascent", "AscentBest", "Evaluations", "FoundPoint", "MonteCarloCheck", "SampledCheck", "WorstPoint", "CostSlice"]
+__all__ = ["UncertaintySet", "uncertainty_set", "check_worst_size", "point_cost", "point_cost_terms", "population", "ascend", "worst_case", "PLANT_AXES"]
 
 #: The plant factors of a linear plant's uncertainty set (the winged-cone vehicle has seven:
 #: :func:`jdsmc.sim.plant_axes`).
@@ -169,128 +179,6 @@ def check_worst_size(scn: Scenario, starts: int, seeds: int) -> None:
     require_memory(f"the worst-case ascent over {starts} starts x {max(seeds, 1)} seed(s) x {C} command(s) at once",
                    lanes_bytes(starts * max(seeds, 1) * C, jnp.dtype(jnp.result_type(float)).itemsize, tangents=dim),
                    "use fewer --starts or --seeds")
-
-
-@dataclasses.dataclass(frozen=True)
-class FoundPoint(Result):
-    """A point of the uncertainty set found by one search and its cost with ``sign`` (and, for the
-    grid, the points per axis)."""
-
-    cost: float
-    point: dict  # {axis: value}
-    per_axis: int | None = optional()
-
-
-@dataclasses.dataclass(frozen=True)
-class AscentBest(Result):
-    """The ascent's best end: its point and its cost with ``sign`` and smoothed."""
-
-    point: dict
-    cost_sign: float
-    cost_smooth: float
-
-
-@dataclasses.dataclass(frozen=True)
-class Ascent(Result):
-    """The gradient ascent over the uncertainty set: its settings, every end's ``sign`` cost and the best end."""
-
-    starts: int
-    steps: int
-    lr: float
-    switching: str
-    end_costs_sign: list
-    best: AscentBest
-
-
-@dataclasses.dataclass(frozen=True)
-class Evaluations(Result):
-    """Cost evaluations per search: ascent gradients, ``sign`` evaluations of its ends, the
-    vertices and grid (where U has <= 3 axes) and the figure's slice."""
-
-    ascent_gradients: int
-    sign: int
-    vertices: int | None = optional()
-    grid: int | None = optional()
-    figure: int | None = optional()
-
-
-@dataclasses.dataclass(frozen=True)
-class MonteCarloCheck(Result):
-    """What the scenario's own Monte Carlo (its noise) says on ``seeds``: the maximum, CVaR and mean
-    cost with ``sign``, and the divergences."""
-
-    seeds: int
-    max: float
-    cvar: float
-    cvar_alpha: float
-    mean: float
-    n_diverged: int
-    noise: str
-
-
-@dataclasses.dataclass(frozen=True)
-class SampledCheck(Result):
-    """What uniform samples of U (``points``, the ascent's fixed random parts) say: the maximum,
-    CVaR and mean cost with ``sign``."""
-
-    points: int
-    max: float
-    cvar: float
-    mean: float
-    noise: str
-
-
-@dataclasses.dataclass(frozen=True)
-class WorstPoint(Result):
-    """The worst case: the highest ``sign`` cost among every point evaluated, its point (named and as
-    ``v`` in [-1, 1]^dim), its smoothed cost, the search that found it and the metrics there."""
-
-    point: dict
-    v: list
-    cost_sign: float
-    cost_smooth: float
-    found_by: str
-    metrics: dict  # {command: {metric: mean}, "n_diverged": int}
-
-
-@dataclasses.dataclass(frozen=True)
-class CostSlice(Result):
-    """The cost over the two most sensitive axes through the worst point (the figure)."""
-
-    axes: list
-    index: list
-    v: list
-    cost: list
-    sensitivity: dict  # {axis: range of the cost along it}
-    evaluations: int
-
-
-@dataclasses.dataclass(frozen=True)
-class WorstCase(Result):
-    """:func:`worst_case`'s result; ``to_json()`` less ``paths``/``costs`` (and with
-    ``ascent_paths``) is ``worst.json``. ``worst`` is the highest cost among every point evaluated
-    with ``sign`` (``found_by``: ascent, vertex, grid or sampled); ``vertex_max``, ``grid_max`` and
-    the ascent's comparison with it exist where the set has at most 3 axes."""
-
-    scenario: str
-    law: str
-    params: dict
-    uncertainty_set: dict
-    random_parts: str
-    ascent: Ascent
-    evaluations: Evaluations
-    vertex_max: FoundPoint | None = optional()
-    grid_max: FoundPoint | None = optional()
-    ascent_reached_grid_max: bool | None = optional()
-    ascent_minus_grid_max_rel: float | None = optional()
-    monte_carlo: MonteCarloCheck | None = None
-    sampled: SampledCheck | None = None
-    worst: WorstPoint | None = None
-    slice: CostSlice | None = None
-    sampling_misses_by_rel: float | None = None
-    paths: list | None = None
-    costs: list | None = None
-    wall_s: float | None = optional()
 
 
 def worst_case(

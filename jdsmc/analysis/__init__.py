@@ -14,6 +14,20 @@ from jdsmc.analysis._envelope import (
     point_plants,
     training_points,
 )
+from jdsmc.analysis._experiment import (
+    MAX_SEED,
+    Experiment,
+    experiment,
+    point_loop,
+    rollout_seed,
+    rollout_seed_metrics,
+    rollout_seed_sums,
+    seed_draw,
+    seed_indices,
+    seed_inputs,
+    seed_keys,
+    seed_loop,
+)
 from jdsmc.analysis._glide import (
     Q_NOISE,
     GlidePath,
@@ -41,25 +55,13 @@ from jdsmc.analysis._margins import (
     stability_margins,
 )
 from jdsmc.analysis._montecarlo import (
-    MAX_SEED,
     CommandRun,
-    Experiment,
     MonteCarloResult,
     check_monte_carlo,
     check_trajectories,
-    experiment,
     monte_carlo,
     per_command,
-    point_loop,
-    rollout_seed,
-    rollout_seed_metrics,
-    rollout_seed_sums,
     run_seed,
-    seed_draw,
-    seed_indices,
-    seed_inputs,
-    seed_keys,
-    seed_loop,
     seed_trajectories,
 )
 from jdsmc.analysis._reproduce import (
@@ -71,4 +73,4 @@ from jdsmc.analysis._reproduce import (
     surface_roots,
 )
 
-__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "MAX_SEED", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]
+__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "MAX_SEED", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.analysis._montecarlo import experiment, rollout_seed_metrics, seed_indices, seed_keys
+from jdsmc.analysis._experiment import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.common._budget import lanes_bytes, require_memory
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._results import Result, optional

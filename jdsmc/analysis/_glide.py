@@ -32,17 +32,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.analysis._envelope import MAP_METRICS, point_params
-from jdsmc.analysis._montecarlo import (
+from jdsmc.analysis._experiment import (
     ACTUATOR,
     PLANT,
     Experiment,
-    batch_metrics,
     experiment,
     rollout_seed,
     rollout_seed_metrics,
     seed_indices,
     seed_keys,
 )
+from jdsmc.analysis._montecarlo import batch_metrics
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._results import Result
 from jdsmc.common._sharding import map_chunks, seed_mesh
@@ -54,7 +54,7 @@ from jdsmc.plants._linear import discretize
 from jdsmc.plants._truth import true_plant
 from jdsmc.sim._actuator import LAG_MIN, sample_actuator
 from jdsmc.sim._disturbance import plant_at, plant_point
-from jdsmc.sim._simulate import LoopParams
+from jdsmc.sim._loop import LoopParams
 
 __all__ = ["GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE"]
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from jdsmc import laws
 from jdsmc.analysis._montecarlo import monte_carlo, run_seed
-from jdsmc.config._scenario import Scenario, load_scenario
+from jdsmc.config._load import load_scenario
+from jdsmc.config._scenario import Scenario
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Gains
 
 __all__ = ["figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]

@@ -26,7 +26,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from jdsmc import laws as registry
-    from jdsmc.config._scenario import load_scenario
+    from jdsmc.config._load import load_scenario
     from tuning.compare import DEFAULT_LAWS, law_scenario, require_one_point
     from tuning.optimize import check_tune
 

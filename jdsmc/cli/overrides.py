@@ -72,7 +72,7 @@ def scenario_from_args(args):
     import math
 
     from jdsmc import laws
-    from jdsmc.config._scenario import load_scenario
+    from jdsmc.config._load import load_scenario
 
     scn = load_scenario(args.scenario)
     law = scn.law

@@ -15,7 +15,6 @@ from __future__ import annotations
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._registry import Registry
 from jdsmc.laws._base import (
-    FLOOR,
     INTEGRAL_MODES,
     OBSERVER_INPUTS,
     OPTIONS,
@@ -23,12 +22,11 @@ from jdsmc.laws._base import (
     Candidate,
     Law,
     LawInput,
-    Param,
     Signals,
-    make_params_type,
     split_candidate,
     switch,
 )
+from jdsmc.laws._params import FLOOR, Param, make_params_type
 from jdsmc.laws._pid import PID, PidParams
 from jdsmc.laws._smc import (
     IMPROVED,

@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jdsmc.laws._base import Law, LawInput, Param, Signals, make_params_type
+from jdsmc.laws._base import Law, LawInput, Signals
+from jdsmc.laws._params import Param, make_params_type
 
 if TYPE_CHECKING:  # annotations only: the laws do not depend on the plant module
     from jdsmc.plants._linear import DiscretePlant

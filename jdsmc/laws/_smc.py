@@ -35,7 +35,8 @@ import numpy as np
 
 from jdsmc.common._errors import ConfigError, concrete, suggest
 from jdsmc.common._zoh import dot
-from jdsmc.laws._base import Law, LawInput, Param, Signals, make_params_type
+from jdsmc.laws._base import Law, LawInput, Signals
+from jdsmc.laws._params import Param, make_params_type
 
 if TYPE_CHECKING:  # annotations only: the laws do not depend on the plant module
     from jdsmc.plants._linear import DiscretePlant

@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.common._errors import ConfigError
+from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
 from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c
 from jdsmc.output._golden import HARNESS_C, golden_runs, write_golden
 from jdsmc.output._io import write_text
@@ -100,88 +101,6 @@ def flat_coef(law, coef) -> dict:
     out = {"Ce0": coef.Ce[..., 0], "Ce1": coef.Ce[..., 1], "CeG0": coef.CeG[..., 0], "CeG1": coef.CeG[..., 1], "inv_CeF": coef.inv_CeF,
            "c2T": coef.c2T, "g_over_CeF": coef.g_over_CeF, "CeF": coef.CeF}
     return out | {f"reach{i}": v for i, v in enumerate(coef.reach)}  # a tuple of the reaching law's constants
-
-
-def _switch(kind: str) -> str:
-    """The C of ``sw(s)`` (jdsmc.laws.switch)."""
-    return {
-        "sign": "return (jdsmc_real)((s > 0) - (s < 0));",
-        "sat": "jdsmc_real y = s / JD_width; return y > 1 ? (jdsmc_real)1 : (y < -1 ? (jdsmc_real)-1 : y);",
-        "tanh": "return JD_TANH(s / JD_width);",
-        "frac": "return s / (JD_FABS(s) + JD_width);",
-    }[kind]
-
-
-def _power(switching: str) -> str:
-    """The C of ``|s|^p sign(s)`` (sign switching) or its smooth form ``s (s^2 + w^2)^((p-1)/2)`` (jdsmc.laws._smc.power)."""
-    if switching == "sign":
-        return "jdsmc_real a = JD_FABS(s); return a > 0 ? jd_sw_sign(s) * JD_POW(a, p) : (jdsmc_real)0;"
-    return "return s * JD_POW(s * s + JD_width * JD_width, (p - (jdsmc_real)1) / (jdsmc_real)2);"
-
-
-def _smc_step(law) -> str:
-    """The SMC step of jdsmc.laws._smc._smc_step, line for line."""
-    name = law.name
-    if name in ("improved", "traditional"):
-        target = ("    linear = c->reach0 * s;                                  /* (1 - qT) s */\n"
-                  "    switching = c->reach1 * jd_sw(s);                       /* eps T sw(s) */\n")
-    elif name == "power_rate":
-        target = ("    linear = c->reach0 * s;                                  /* (1 - qT) s */\n"
-                  "    switching = c->reach1 * jd_power(s, c->reach2);          /* k T |s|^p sign(s) */\n")
-    else:
-        target = ("    linear = s + c->reach2 * st->v;                          /* s + T v */\n"
-                  "    switching = c->reach0 * jd_power(s, (jdsmc_real)0.5);    /* k1 T |s|^(1/2) sign(s) */\n"
-                  "    v_next = st->v - c->reach1 * jd_sw(s);                   /* v - k2 T sw(s) */\n")
-    cond = law.integral == "conditional"
-    aware = law.observer_input == "applied"
-    lines = [
-        "    jdsmc_real R1_0 = (jdsmc_real)2 * r - st->r_prev;              /* R1(k) = 2 R(k) - R(k-1) (eq. 4) */",
-        "    jdsmc_real R1_1 = (jdsmc_real)2 * rd - st->rd_prev;",
-        "    jdsmc_real e = r - alpha;                                      /* e(k) = r(k) - alpha(k) */",
-        "    jdsmc_real e_prev = st->e_prev;",
-    ]
-    if cond:
-        lines.append("    if (JD_LIMITER) e_prev = e_prev * (jdsmc_real)(st->u_applied == st->u_prev);  /* hold theta while the limiter acted */")
-    lines += [
-        "    jdsmc_real theta = st->theta + c->c2T * e_prev;                /* theta(k) = theta(k-1) + c2 T e(k-1) */",
-        "    jdsmc_real s = c->Ce0 * (r - alpha) + c->Ce1 * (rd - omega);   /* s(k) = Ce (R - x) + theta */",
-        "    s = s + theta;",
-        "    jdsmc_real s_pred = st->s_pred;",
-    ]
-    if aware:
-        lines.append("    if (JD_LIMITER) s_pred = s_pred - c->CeF * (st->u_applied - st->u_prev);  /* what the limiter took is not disturbance */")
-    lines += [
-        "    jdsmc_real dhat = st->dhat + st->armed * c->g_over_CeF * (s_pred - s);  /* dhat(k) (eq. 9) */",
-        "    jdsmc_real linear, switching, v_next = st->v;",
-        target.rstrip("\n"),
-        "    /* u(k) = -dhat + (Ce R1 - Ce G x - (1-qT) s + eps T sw(s) + theta + c2 T e) / CeF (eq. 10) */",
-        "    jdsmc_real acc = (c->Ce0 * R1_0 + c->Ce1 * R1_1) - (c->CeG0 * alpha + c->CeG1 * omega);",
-        "    acc = acc - linear;",
-        "    acc = acc + switching;",
-        "    acc = acc + theta;",
-        "    acc = acc + c->c2T * e;",
-        "    jdsmc_real u = -dhat + acc * c->inv_CeF;",
-        "    st->theta = theta; st->e_prev = e; st->dhat = dhat; st->s_pred = linear - switching;",
-        "    st->armed = (jdsmc_real)1; st->v = v_next; st->u_prev = u;",
-    ]
-    return "\n".join(lines)
-
-
-def _pid_step(law) -> str:
-    """The PID step of jdsmc.laws._pid._step."""
-    lines = [
-        "    jdsmc_real e = r - alpha;                                      /* e(k) = r(k) - alpha(k) */",
-        "    jdsmc_real inc = JD_T * st->e_prev;                            /* I(k) = I(k-1) + T e(k-1) */",
-    ]
-    if law.integral == "conditional":
-        lines.append("    if (JD_LIMITER) inc = inc * (jdsmc_real)(st->u_applied == st->u_prev);  /* conditional integration */")
-    lines += [
-        "    jdsmc_real integral = st->I + inc;",
-        "    jdsmc_real u = c->sb_Kp * e + c->sb_Ki * integral;             /* u = sb (Kp e + Ki I + Kd (rd - omega)) */",
-        "    u = u + c->sb_Kd * (rd - omega);",
-        "    st->I = integral; st->e_prev = e; st->u_prev = u;",
-    ]
-    return "\n".join(lines)
 
 
 #: The fields of the coefficient struct ``jd_coef`` (what ``Law.prepare`` hoists out of the step).
@@ -289,19 +208,19 @@ def source(law, params, plant, T, limiter: dict, schedule=None, table=None) -> s
             c[key] = _coefficients(law, params, models[key], dt)
     G, F = np.asarray(models["float64"].G, float), np.asarray(models["float64"].F, float)
     mats = {k: (np.asarray(m.G, float).tolist(), np.asarray(m.F, float).tolist()) for k, m in models.items()}
-    step = _pid_step(law) if law.name == "pid" else _smc_step(law)
+    step = pid_step_c(law) if law.name == "pid" else smc_step_c(law)
     smc = law.name != "pid"
     helpers = ""
     if smc:
         if law.name != "power_rate":  # power_rate's reaching law has no sw(s) of its own
             helpers = f"""/* sw(s): the law's switching function ({law.switching}, width JD_width) */
-static jdsmc_real jd_sw(jdsmc_real s) {{ {_switch(law.switching)} }}
+static jdsmc_real jd_sw(jdsmc_real s) {{ {switch_c(law.switching)} }}
 """
         if law.name in ("power_rate", "super_twisting"):
             if law.switching == "sign":
                 helpers += "static jdsmc_real jd_sw_sign(jdsmc_real s) { return (jdsmc_real)((s > 0) - (s < 0)); }\n"
             helpers += f"""/* |s|^p sign(s) (sign switching) or its smooth form s (s^2 + w^2)^((p-1)/2) */
-static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {_power(law.switching)} }}
+static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {power_c(law.switching)} }}
 """
     if schedule is None:
         sched_c = ""

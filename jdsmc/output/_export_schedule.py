@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from jdsmc.common._errors import ConfigError
-from jdsmc.laws._base import FLOOR
+from jdsmc.laws._params import FLOOR
 
 __all__ = ["schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF"]
 

@@ -47,8 +47,8 @@ from jdsmc import laws
 from jdsmc.common._plugins import load_env_plugins
 from jdsmc.output._io import write_text
 from jdsmc.plants._linear import discretize
+from jdsmc.sim._loop import loop_params, rollout
 from jdsmc.sim._schedule import GainSchedule, schedule_params
-from jdsmc.sim._simulate import loop_params, rollout
 
 __all__ = ["golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden"]
 

@@ -15,7 +15,7 @@ from matplotlib.colors import LogNorm  # noqa: E402
 
 from jdsmc.analysis._margins import frequency_grid
 from jdsmc.output._io import atomic_path  # noqa: E402
-from jdsmc.sim._simulate import Trajectory  # noqa: E402
+from jdsmc.sim._loop import Trajectory  # noqa: E402
 
 __all__ = ["response_figure", "histogram_figure", "envelope_maps", "envelope_margin_maps", "margins_figure", "save"]
 
