@@ -10,6 +10,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The wings from the bottom up: a module imports its own wing and the ones below it.
 LAYERS = ("jdsmc.common", "jdsmc.plants", "jdsmc.laws", "jdsmc.sim", "jdsmc.config", "jdsmc.analysis", "jdsmc.output", "tuning", "jdsmc.cli")
+#: Packages that are another name of a wing's modules (the contract's ``jdsmc.vehicles.missile``).
+ALIASES = {"jdsmc.vehicles": "jdsmc.plants"}
 #: Imports that run back up a layer, each with its reason (at most three).
 UPWARD: dict[tuple[str, str], str] = {}
 #: Where a project import may sit inside a function: the CLI's command modules, which load the library a
@@ -58,6 +60,9 @@ def _imports(mods: dict[str, Path]):
 
 
 def _layer(m: str) -> int:
+    for alias, wing in ALIASES.items():
+        if m == alias or m.startswith(alias + "."):
+            m = wing
     best = -1
     for i, w in enumerate(LAYERS):
         if m == w or m.startswith(w + "."):

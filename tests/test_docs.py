@@ -142,6 +142,8 @@ def test_every_public_function_documents_its_arguments_and_result():
     for mod in (jdsmc, tuning):
         for name in mod.__all__:
             f = getattr(mod, name)
+            if inspect.isclass(f) and (f.__doc__ or "").startswith(f.__name__ + "("):  # a dataclass's generated signature, no docstring
+                missing.append(f"{mod.__name__}.{name}")
             if not inspect.isfunction(f):
                 continue
             doc = f.__doc__ or ""

@@ -1,5 +1,6 @@
 """``jdsmc bench``: throughput against NumPy / Numba baselines (``benchmarks/throughput.py`` of a
-checkout); ``--suite gpu``: throughput, gradient and tune at GPU-sized batches (``benchmarks/suite.py``)."""
+checkout); ``--suite gpu``: throughput, gradient and tune at GPU-sized batches (``benchmarks/suite.py``);
+``--suite compile``: the main job's cold compile budget (``benchmarks/compile_budget.py``)."""
 
 from __future__ import annotations
 
@@ -32,11 +33,17 @@ def run(args) -> int:
             raise ConfigError(f"bench --json {target}: must be a file path in a writable directory (it is a directory or not writable)")
     if rest[:1] == ["--suite"] or any(r.startswith("--suite=") for r in rest[:1]):
         name = rest[1] if rest[:1] == ["--suite"] and len(rest) > 1 else rest[0].partition("=")[2]
-        if name != "gpu":
-            raise ConfigError(f"jdsmc bench --suite {name!r}: the suite is 'gpu' (throughput, gradient and tune at GPU-sized batches)")
+        if name not in ("gpu", "compile"):
+            raise ConfigError(f"jdsmc bench --suite {name!r}: the suite is 'gpu' (throughput, gradient and tune at GPU-sized batches)"
+                              " or 'compile' (the main job's cold compile budget)")
+        rest = rest[2:] if rest[:1] == ["--suite"] else rest[1:]
+        if name == "compile":
+            import compile_budget
+
+            return compile_budget.main(rest)
         import suite
 
-        return suite.main(rest[2:] if rest[:1] == ["--suite"] else rest[1:])
+        return suite.main(rest)
     import throughput
 
     return throughput.main(rest)

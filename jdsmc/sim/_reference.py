@@ -26,6 +26,8 @@ COMMANDS = ("sine", "step")
 
 
 class Reference(NamedTuple):
+    """A command: ``r`` (N,) deg and its rate ``rd`` (N,) deg/s at the sample times ``k T``."""
+
     r: jax.Array  # (N,) deg
     rd: jax.Array  # (N,) deg/s
 

@@ -1,0 +1,97 @@
+"""The compile budget of the main job: a cold ``jdsmc tune`` (an empty persistent cache, as a new user's
+first run), its wall time, the XLA compile time summed from JAX's own events, the programs compiled and
+the largest ones.
+
+    python benchmarks/compile_budget.py [--scenario robust] [--json out.json] [-- more jdsmc tune options]
+    jdsmc bench --suite compile [...]
+
+Targets (docs/performance.md): compile at most 25 % of the cold wall time, at most 8 programs over
+0.5 s. The numbers come from ``jax.monitoring``'s duration events: ``backend_compile`` (XLA's compile
+of one program, named by its jit), ``jaxpr_trace`` and ``jaxpr_to_mlir_module`` (tracing and
+lowering). The run happens in this process, after the cache is pointed at a fresh empty folder and
+before JAX compiles anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+#: What counts as compiling: XLA's own compile, and the tracing and lowering before it.
+EVENTS = {"/jax/core/compile/backend_compile_duration": "compile",
+          "/jax/core/compile/jaxpr_trace_duration": "trace",
+          "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower"}
+TARGET_SHARE, TARGET_BIG, BIG_S = 0.25, 8, 0.5
+
+
+def measure(argv: list[str]) -> dict:
+    """Run ``jdsmc tune`` with ``argv`` cold and return the budget (what :func:`main` prints)."""
+    cache = tempfile.mkdtemp(prefix="jdsmc-cold-cache-")
+    os.environ["JDSMC_XLA_CACHE"] = cache  # read when the CLI enables the persistent cache: empty, so every program compiles
+    import jax
+
+    spans: dict[str, list[tuple[str, float]]] = collections.defaultdict(list)
+
+    def listen(event, duration, **kw):
+        if event in EVENTS:
+            spans[EVENTS[event]].append((str(kw.get("fun_name", "?")), float(duration)))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    from jdsmc.cli import main as cli
+
+    out = tempfile.mkdtemp(prefix="jdsmc-cold-tune-")
+    t0 = time.perf_counter()
+    rc = cli(["tune", "--out", out, *argv])
+    wall = time.perf_counter() - t0
+    comp = sorted(spans["compile"], key=lambda p: -p[1])
+    total = sum(s for _, s in comp)
+    by_name = collections.Counter()
+    for n, s in comp:
+        by_name[n] += s
+    return {
+        "argv": argv, "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
+        "trace_s": sum(s for _, s in spans["trace"]), "lower_s": sum(s for _, s in spans["lower"]),
+        "programs": len(comp), "programs_over_0_5_s": sum(s > BIG_S for _, s in comp),
+        "largest": [{"name": n, "s": s} for n, s in comp[:10]],
+        "by_name": [{"name": n, "s": s, "count": sum(1 for m, _ in comp if m == n)} for n, s in by_name.most_common(10)],
+        "targets": {"compile_share_max": TARGET_SHARE, "programs_over_0_5_s_max": TARGET_BIG},
+    }
+
+
+def report(b: dict) -> str:
+    ok = lambda c: "met" if c else "NOT met"  # noqa: E731
+    lines = [f"cold `jdsmc tune {' '.join(b['argv'])}`: {b['wall_s']:.1f} s wall (exit {b['rc']})",
+             f"  XLA compile {b['compile_s']:.1f} s = {100 * b['compile_share']:.0f} % of the wall"
+             f" (target <= {100 * TARGET_SHARE:.0f} %: {ok(b['compile_share'] <= TARGET_SHARE)});"
+             f" tracing {b['trace_s']:.1f} s, lowering {b['lower_s']:.1f} s",
+             f"  {b['programs']} programs compiled, {b['programs_over_0_5_s']} over {BIG_S} s"
+             f" (target <= {TARGET_BIG}: {ok(b['programs_over_0_5_s'] <= TARGET_BIG)})",
+             "  the ten largest compiles:"]
+    lines += [f"    {p['s']:6.2f} s  {p['name']}" for p in b["largest"]]
+    lines.append("  by program name (summed over its compiles):")
+    lines += [f"    {p['s']:6.2f} s  {p['count']:3d}x  {p['name']}" for p in b["by_name"]]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="robust")
+    ap.add_argument("--json", help="also write the numbers here")
+    args = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
+    b = measure(["--scenario", args.scenario, *extra])
+    print(report(b))
+    if args.json:
+        Path(args.json).write_text(json.dumps(b, indent=1) + "\n")
+    return 0 if b["rc"] == 0 else b["rc"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
