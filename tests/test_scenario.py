@@ -102,4 +102,4 @@ def test_docs_scenarios_md_is_up_to_date():
     from jdsmc.config import schema_markdown
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
-    assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.config._scenario import schema_markdown; ...'"
+    assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.config import schema_markdown; ...'"

@@ -36,8 +36,7 @@ def test_a_large_vmapped_batch_is_computed_right_once_jdsmc_is_imported():
 
 def test_the_work_around_keeps_the_users_own_flags_and_adds_to_them():
     out, _ = _run("import jdsmc, os; print(os.environ['XLA_FLAGS'])", XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    from jdsmc._xla_guard import _FIRST, _version
-    from jdsmc.common import FLAGS
+    from jdsmc._xla_guard import _FIRST, FLAGS, _version
 
     expect = "--xla_force_host_platform_device_count=2" + ("".join(" " + f for f in FLAGS) if _version("jaxlib") >= _FIRST else "")
     assert out == [expect]

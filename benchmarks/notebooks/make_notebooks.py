@@ -25,7 +25,7 @@ NOTEBOOKS = {
         ("md", "# Paper reproduction\nFigures 1-7 of the paper (docs/model.md §8) and the claims table, computed from metrics. "
                "`jdsmc reproduce --out DIR` writes the same as files."),
         ("code", SIZE + "import matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
-                 "from jdsmc.analysis._reproduce import figure_runs, claims, claims_summary_markdown\nfrom jdsmc.output.plots import response_figure"),
+                 "from jdsmc.analysis import figure_runs, claims, claims_summary_markdown\nfrom jdsmc.output.plots import response_figure"),
         ("code", "runs_by_fig = {fig: figure_runs(fig) for fig in range(1, 8)}\n"
                  "scn, runs = runs_by_fig[4]\n"
                  "fig = response_figure([r[2]['sine'][0] for r in runs], [r[0] for r in runs], title='Fig. 4: observer gain g, slow disturbance')\nfig"),
@@ -51,7 +51,7 @@ NOTEBOOKS = {
         ("md", "# Gain tuning\nTune c1, c2, q, eps, g on the `robust` scenario with optax, then compare with the paper's gains "
                "on held-out seeds with the deployed `sign` switching."),
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nimport tuning\n"
-                 "from jdsmc.config._scenario import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
+                 "from jdsmc import load_scenario\nfrom tuning.plots import cost_figure, responses_figure"),
         ("code", "scn = load_scenario('robust')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=2.0, steady_start=1.0, tuning=dataclasses.replace(scn.tuning, steps=10, train_seeds=4, heldout_seeds=8, restarts=2, restart_pool=4, validation_seeds=2))\n"
                  "result = tuning.tune(scn.key(scn.tuning.seed), scn)\nprint(result.params.as_dict(), f'{result.wall_s:.1f} s')\ncost_figure(result.history)"),
@@ -92,8 +92,8 @@ NOTEBOOKS = {
                "judged on held-out points x held-out seeds with `sign`, then a glide from (45 km, M 8) to (30 km, M 5) at 1.33x the "
                "plant uncertainty. `jdsmc tune --scenario envelope` and `jdsmc glide --from gains.json` write the same as files."),
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\n"
-                 "from jdsmc import load_scenario\nfrom jdsmc.analysis._envelope import envelope_grid, envelope_monte_carlo\n"
-                 "from jdsmc.analysis._glide import glide_monte_carlo, glide_trajectories\nfrom jdsmc.output.plots import envelope_maps, glide_figure\n"
+                 "from jdsmc import load_scenario\nfrom jdsmc.analysis import envelope_grid, envelope_monte_carlo\n"
+                 "from jdsmc.analysis import glide_monte_carlo, glide_trajectories\nfrom jdsmc.output.plots import envelope_maps, glide_figure\n"
                  "from tuning.envelope import tune_envelope, envelope_report, envelope_table"),
         ("code", "scn = load_scenario('envelope')\nif SMALL:\n"
                  "    scn = scn.replace(horizon=0.5, steady_start=0.25,\n"
@@ -119,7 +119,7 @@ NOTEBOOKS = {
                "on the vehicle (`winged-cone`), and all are judged on the same held-out vehicles with `sign`, over the scenario's "
                "horizon and a longer one. `python benchmarks/design_gap.py` runs the same at full size (docs/nonlinear.md)."),
         ("code", SIZE + "import dataclasses\nimport matplotlib\nmatplotlib.use('Agg')\nfrom IPython.display import Markdown, display\n"
-                 "from jdsmc import laws, load_scenario\nfrom jdsmc.analysis._montecarlo import run_seed\nfrom jdsmc.output.plots import response_figure\n"
+                 "from jdsmc import laws, load_scenario\nfrom jdsmc import run_seed\nfrom jdsmc.output.plots import response_figure\n"
                  "from tuning.gap import design_gap, gap_markdown"),
         ("code", "nl, li = load_scenario('winged-cone'), load_scenario('winged-cone-linear')\nnames = ('improved', 'traditional', 'power_rate', 'super_twisting', 'pid')\n"
                  "long = 30.0\nif SMALL:\n"

@@ -38,7 +38,7 @@ def schema_markdown() -> str:
             "below lists the SMC laws' five; with `law = \"pid\"` it is `Kp, Ki, Kd`, and each law's names come from",
             "its parameter type (docs/laws.md). `[[command]]` may repeat",
             "(default: one sine). A `[disturbance.*]` table switches its component on. Generated from",
-            "`jdsmc.config._scenario.schema()`, which reads the declarations of the dataclasses each table fills.",
+            "`jdsmc.config.schema()`, which reads the declarations of the dataclasses each table fills.",
         ],
     )
 

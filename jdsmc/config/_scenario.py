@@ -189,12 +189,12 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
         plugins = check_value("plugins", top_keys()["plugins"], data["plugins"])
         load_plugins(plugins, base)
     kind = data.get("plant", {}).get("kind") if isinstance(data.get("plant"), dict) else None
-    for where, name, registry in (("plant.kind", kind, plants), ("law", data.get("law"), laws)):
-        if isinstance(name, str) and name not in registry.names():
+    for where, given, registry in (("plant.kind", kind, plants), ("law", data.get("law"), laws)):
+        if isinstance(given, str) and given not in registry.names():
             try:
-                registry.get(name)  # the registry's message: did you mean, and how a plugin provides one
+                registry.get(given)  # the registry's message: did you mean, and how a plugin provides one
             except ConfigError as err:
-                raise ConfigError(f"{where} = {name!r}: {err}") from None
+                raise ConfigError(f"{where} = {given!r}: {err}") from None
     if "gains" in data and "params" in data:
         raise ConfigError("give the law's parameters once: [params] or [gains] (its alias), not both")
     table_name = "params" if "params" in data else "gains"

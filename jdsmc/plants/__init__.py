@@ -44,8 +44,11 @@ from jdsmc.plants._protocol import (
 from jdsmc.plants._registry import PLANTS, all_factors, builtin_names, get, names, register
 from jdsmc.plants._truth import true_plant
 
-# the vehicles register after pitch and linear: the registry lists the kinds in that order
+# the vehicles register after pitch and linear, the winged-cone first: the registry lists the kinds in that order
 # isort: split
-from jdsmc.plants import missile, winged_cone
+from jdsmc.plants import winged_cone
 
-__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key", "PLANTS", "register", "get", "names", "builtin_names", "all_factors", "PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb", "LINEAR_FACTORS", "operating_plant", "from_equations", "EquationPlant", "EquationTruth", "BoundedEquationTruth", "NEWTON_STEPS", "OperatingPoint", "operating_point", "H_RANGE_KM", "true_plant", "FlightPoints", "flown_at", "flight_points", "check_box", "missile", "winged_cone"]
+# isort: split
+from jdsmc.plants import missile
+
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key", "PLANTS", "register", "get", "names", "builtin_names", "all_factors", "PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb", "LINEAR_FACTORS", "operating_plant", "from_equations", "EquationPlant", "EquationTruth", "BoundedEquationTruth", "NEWTON_STEPS", "OperatingPoint", "operating_point", "H_RANGE_KM", "true_plant", "FlightPoints", "flown_at", "flight_points", "check_box", "winged_cone", "missile"]
