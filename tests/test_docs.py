@@ -150,3 +150,58 @@ def test_every_public_function_documents_its_arguments_and_result():
             if inspect.signature(f).parameters and "Args:" not in doc or not ("Returns:" in doc or "Raises:" in doc):
                 missing.append(f"{mod.__name__}.{name}")
     assert not missing, missing
+
+
+#: What a line of code in the docs starts with (an indented block of these must render as code).
+_CODE_START = ("jdsmc ", "python", ".venv/", "pip ", "bash ", "import ", "from ", "cd ", "JDSMC_", "HYPOTHESIS_", "git ", "time ")
+
+
+def _markdown_problems(text: str) -> list[str]:
+    """A table row whose cell count differs from its header's (a ``|`` inside a cell must be ``\\|``), and
+    an indented code block that CommonMark reads as a list item's paragraph (it needs the item's content
+    indent plus four spaces, or a fence)."""
+    problems, lines = [], text.split("\n")
+    fenced, item_indent, header_cells, prev_blank = False, None, None, True
+    for n, line in enumerate(lines, 1):
+        stripped = line.strip()
+        if stripped.startswith(("```", "~~~")):
+            fenced = not fenced
+            if item_indent is not None and len(line) - len(line.lstrip(" ")) < item_indent:
+                item_indent = None  # a fence at the margin ends the list
+            continue
+        if fenced:
+            continue
+        if stripped.startswith("|"):
+            cells = len(re.split(r"(?<!\\)\|", stripped.strip("|")))
+            if header_cells is None:
+                header_cells = cells
+            elif cells != header_cells:
+                problems.append(f"line {n}: a table row of {cells} cells under a header of {header_cells} (escape | inside a cell as \\|)")
+        else:
+            header_cells = None
+        indent = len(line) - len(line.lstrip(" "))
+        item = re.match(r"^(\s*)([-*+]|\d+[.)])\s+", line)
+        if item:
+            item_indent = len(item.group(0))
+        elif stripped and item_indent is not None and indent < item_indent and not prev_blank:
+            pass  # a lazy continuation line of the item
+        elif stripped and item_indent is not None and indent < item_indent:
+            item_indent = None  # the list ended
+        if (stripped and prev_blank and item_indent is not None and not item and item_indent <= indent < item_indent + 4
+                and stripped.startswith(_CODE_START)):
+            problems.append(f"line {n}: an indented block after a list item is read as its paragraph, not code: fence it")
+        prev_blank = not stripped
+    return problems
+
+
+def test_the_markdown_renders_as_written_tables_and_code_blocks():
+    pages = [ROOT / "README.md", ROOT / "benchmarks" / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    found = {p.relative_to(ROOT).as_posix(): _markdown_problems(p.read_text(encoding="utf-8")) for p in pages}
+    assert {k: v for k, v in found.items() if v} == {}
+
+
+def test_the_markdown_check_sees_a_split_table_row_and_a_list_swallowed_code_block():
+    bad = "| a | b |\n| --- | --- |\n| `|x|` | y |\n\n- an item\n  more\n\n    jdsmc tune --out x\n"
+    assert len(_markdown_problems(bad)) == 2
+    good = "| a | b |\n| --- | --- |\n| `\\|x\\|` | y |\n\n- an item\n\n```\njdsmc tune --out x\n```\n\n    jdsmc tune\n"
+    assert _markdown_problems(good) == []

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, positive_int, progress_bar
@@ -31,6 +33,36 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/tune", help="output directory (default %(default)s)")
     add_distributed(p)
     p.set_defaults(run=run)
+
+
+#: A side of the headline whose held-out runs sit at the elevator limit this share of the time or more is
+#: saturated: its cost is the limit's penalty, not its tracking, and a ratio to it says nothing.
+SATURATED = 0.1
+
+
+def ratio_line(report) -> str:
+    """The headline: the tuned / paper held-out cost with sign switching, or, where a side diverged, sits
+    at the elevator limit (:data:`SATURATED`) or has no finite cost, why there is no ratio and the two
+    IAEs instead."""
+    why, iae = {}, {}
+    for name in ("tuned", "paper"):
+        cell = report["candidates"][name]["heldout/sign"]
+        reasons = []
+        if cell["n_diverged"]:
+            reasons.append(f"diverged in {cell['n_diverged']} held-out runs")
+        sat = max((m.get("frac_saturated", 0.0) for m in cell["metrics"].values()), default=0.0)
+        if sat >= SATURATED:
+            reasons.append(f"sit at the elevator limit {100 * sat:.0f} % of the time (cost {cell['cost']:.4g}, mostly the limit's penalty)")
+        if not math.isfinite(cell["cost"]):
+            reasons.append("have no finite cost")
+        why[name] = reasons
+        iae[name] = sum(m["iae"] for m in cell["metrics"].values()) / max(len(cell["metrics"]), 1)
+    if not any(why.values()):
+        tuned, paper = (report["candidates"][n]["heldout/sign"]["cost"] for n in ("tuned", "paper"))
+        return f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}"
+    said = "; ".join(f"the {n} gains {' and '.join(r)}" for n, r in why.items() if r)
+    return (f"held-out cost with sign switching: no ratio: {said}; mean IAE over the commands: tuned {iae['tuned']:.4g},"
+            f" paper {iae['paper']:.4g}")
 
 
 def _table(report: dict, order: list[str]) -> str:
@@ -203,8 +235,7 @@ def run(args) -> int:
             print(_restarts_line(res, t))
         print(_table(report, list(cands)))
         print(_margins_note(report, scn))
-        paper, tuned = report["candidates"]["paper"]["heldout/sign"]["cost"], report["candidates"]["tuned"]["heldout/sign"]["cost"]
-        print(f"held-out cost with sign switching: tuned / paper = {tuned / paper:.3g}")
+        print(ratio_line(report))
         for name in ("tuned", "paper"):
             w = report["candidates"][name].get("worst_case")
             if w is not None:
