@@ -13,6 +13,7 @@ import tuning.alpha_schedule as ta
 import tuning.envelope as te
 from jdsmc.common import ConfigError
 from jdsmc.config import Scenario, gains_header
+from jdsmc.plants import has_lag_model
 from jdsmc.sim import schedule_json
 from tuning.baselines import cma_es, random_search
 from tuning.optimize import TuneInterrupted, TuneResult, tune
@@ -112,6 +113,8 @@ def tune_and_judge(
             cands["cma_es"] = cma_es(key, scn, res.evaluations, **split).params
         except ConfigError as err:
             notes.append(f"{err}; CMA-ES skipped")
+    if lag_margin and not has_lag_model(scn.plant, scn.T):
+        notes.append(f"plant kind {type(scn.plant).kind!r} has no actuator lag model (its truth refuses lag_tau): the report has no lag margin")
     report = heldout_report(key, scn, cands, lag_margin=lag_margin)
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
         judged = dict(report.candidates)

@@ -21,6 +21,7 @@ from jdsmc.analysis._experiment import DISTURBANCE
 from jdsmc.common import ConfigError, Result, flattened, optional
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
+from jdsmc.plants import has_lag_model
 from jdsmc.sim import METRICS, sample_disturbance
 from tuning import simulated_margins
 from tuning.margins import margins
@@ -172,7 +173,8 @@ def heldout_report(
         scn: the scenario (its banks: ``[tuning] train_seeds``, ``heldout_start``, ``heldout_seeds``).
         candidates: ``{name: params}`` (the scenario's law) or ``{name: (law, params)}``.
         heldout_seeds: the held-out bank's size (default ``[tuning] heldout_seeds``).
-        lag_margin: also each candidate's lag margin on the held-out seeds (:func:`lag_margin`).
+        lag_margin: also each candidate's lag margin on the held-out seeds (:func:`lag_margin`); none
+            for a plant whose truth takes no actuator lag (:func:`jdsmc.plants.has_lag_model`).
         cells: evaluate only some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``,
             ``"heldout/sign"``.
 
@@ -189,6 +191,7 @@ def heldout_report(
     banks = {"train": np.arange(t.train_seeds), "heldout": t.heldout_start + np.arange(n_held)}
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
+    lagged = has_lag_model(scn.plant, scn.T)  # a plant whose truth takes no actuator lag has no lag margin
     for name, cand in candidates.items():
         law, params = candidate(scn, cand, f"heldout_report: candidate {name!r}")
         rc = robustness_condition(scn, params, key, banks["heldout"]) if "g" in law.param_names and "eps" in law.param_names else None
@@ -199,7 +202,7 @@ def heldout_report(
                     continue
                 cells[f"{bank}/{sw_name}"] = judge_cell(key, scn, law.replace(switching=sw, width=width), params, seeds,
                                                    heldout=bank == "heldout", wide_lag=sw_name == "sign")
-        lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin else None
+        lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin and lagged else None
         report["candidates"][name] = CandidateReport(law=law.name, gains=law.as_dict(params), robustness_condition=rc, cells=cells,
                                                      lag_margin=lag, margins=candidate_margins(scn, law, params))
     return HeldoutReport(**report)

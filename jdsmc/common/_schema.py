@@ -271,6 +271,7 @@ def markdown(schema: dict, header: list[str]) -> str:
                 if v.choices and not allowed:
                     allowed = "one of " + ", ".join(f"`{c}`" for c in v.choices)
                 default = "" if v.default is None else f"`{v.default}`"
+                allowed = allowed.replace("|", "\\|")  # a | inside a cell would split it (GitHub and MyST tables)
                 lines.append(f"| `{name}` | {v.kind} | {allowed} | {default} |")
 
     walk(schema, "")

@@ -34,6 +34,7 @@ from jdsmc.plants._protocol import (
     TruePlant,
     check_factors,
     check_outside,
+    has_lag_model,
     linear_truth,
     no_alpha_axis,
     no_envelope,
@@ -51,4 +52,4 @@ from jdsmc.plants import winged_cone
 # isort: split
 from jdsmc.plants import missile
 
-__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key", "PLANTS", "register", "get", "names", "builtin_names", "all_factors", "PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb", "LINEAR_FACTORS", "operating_plant", "from_equations", "EquationPlant", "EquationTruth", "BoundedEquationTruth", "NEWTON_STEPS", "OperatingPoint", "operating_point", "H_RANGE_KM", "true_plant", "FlightPoints", "flown_at", "flight_points", "check_box", "winged_cone", "missile"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key", "has_lag_model", "PLANTS", "register", "get", "names", "builtin_names", "all_factors", "PitchPlant", "LinearPlant", "DiscretePlant", "discretize", "zoh", "expm_small", "perturb", "LINEAR_FACTORS", "operating_plant", "from_equations", "EquationPlant", "EquationTruth", "BoundedEquationTruth", "NEWTON_STEPS", "OperatingPoint", "operating_point", "H_RANGE_KM", "true_plant", "FlightPoints", "flown_at", "flight_points", "check_box", "winged_cone", "missile"]

@@ -48,7 +48,7 @@ from jdsmc.common._errors import ConfigError, suggest
 from jdsmc.common._schema import Key, table
 from jdsmc.common._zoh import matvec, zoh
 
-__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key"]
+__all__ = ["Plant", "Factor", "FlightCondition", "FlightKnots", "TruePlant", "linear_truth", "rk4_held", "HALF_WIDTH", "no_envelope", "no_alpha_axis", "ModelKnots", "check_factors", "MEASURED_ALPHA", "COMMANDED_ALPHA", "ALPHA_MACH", "OUTSIDE", "check_outside", "outside_note", "outside_key", "has_lag_model"]
 
 #: The column of a table read at the controller's measured alpha (deviation from the loop's trim).
 MEASURED_ALPHA = "alpha"
@@ -310,6 +310,24 @@ class Plant:
 
     def replace(self, **changes) -> Plant:
         return dataclasses.replace(self, **changes)
+
+
+def has_lag_model(plant, T) -> bool:
+    """Whether ``plant``'s truth takes a first-order actuator lag (:meth:`Plant.truth_at` with
+    ``lag_tau``): a plant whose truth refuses one gets no lag margin and no ``[actuator] lag_tau``.
+
+    Args:
+        plant: the plant.
+        T: the sampling time [s].
+
+    Returns:
+        ``True`` unless its ``truth_at(T, lag_tau)`` raises :class:`ConfigError`.
+    """
+    try:
+        plant.truth_at(T, 0.02)
+    except ConfigError:
+        return False
+    return True
 
 
 def check_factors(plant_cls: type, table_: Mapping[str, Any], where: str = "uncertainty") -> None:
