@@ -19,18 +19,13 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    import json
-    from pathlib import Path
 
     from jdsmc.common._errors import ConfigError
 
-    if getattr(args, "from_file", None) and "--scenario" not in getattr(args, "argv", []):
-        try:  # the scenario the file was tuned on: its design model and limiter are the controller's
-            name = json.loads(Path(args.from_file).read_text(encoding="utf-8")).get("scenario")
-        except (OSError, ValueError, AttributeError):
-            name = None  # scenario_from_args reports a bad file with one line
-        if isinstance(name, str):
-            args.scenario = name
+    notes = []
+    given = any(a.startswith("--sc") for a in getattr(args, "argv", []))  # --scenario X, --scenario=X, an abbreviation
+    if getattr(args, "from_file", None) and not given:
+        args.scenario, notes = _tuned_on(args.from_file)
     scn = scenario_from_args(args)
     from jdsmc.output._export import EXPORTABLE, export_c
 
@@ -55,12 +50,40 @@ def run(args) -> int:
                 f" {info.schedule['table_entries']} entries at every step)")
     print(f"exported {info.law} {what}; switching {info.switching}, on {scn.name}'s design model"
           + (f", limiter {info.limiter}" if info.limiter else ""))
-    if note:
-        print(f"note: {note}")
+    for n in [*notes, *([note] if note else [])]:
+        print(f"note: {n}")
     print(f"golden runs: {info.golden_rounding}")
     print(f"wrote {out}/: {', '.join(info.files)}, export.json")
     print(f"check it: cd {out} && cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
     return 0
+
+
+def _tuned_on(path) -> tuple[str, list[str]]:
+    """The scenario a gains.json was tuned on (its design model and limiter are the controller's): its
+    file where it names one (``scenario_file``), else its built-in name; and the notes to print."""
+    import hashlib
+    import json
+    from pathlib import Path
+
+    from jdsmc.common._errors import ConfigError
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "robust", []  # scenario_from_args reports a bad file with one line
+    if not isinstance(data, dict):
+        return "robust", []
+    name, file, digest = data.get("scenario"), data.get("scenario_file"), data.get("scenario_sha256")
+    if not isinstance(file, str):
+        return (name if isinstance(name, str) else "robust"), []
+    f = Path(file)
+    if not f.is_file():
+        raise ConfigError(f"export --from {path}: its gains were tuned on the scenario file {file}, which is not there any more;"
+                          " pass --scenario FILE (the scenario to export on)")
+    now = hashlib.sha256(f.read_bytes()).hexdigest()
+    notes = [] if now == digest else [f"the scenario file {file} changed since these gains were tuned on it (sha256 {str(digest)[:12]}... then,"
+                                      f" {now[:12]}... now): the controller is exported on the file as it is now"]
+    return file, notes
 
 
 def _schedule(args, scn):

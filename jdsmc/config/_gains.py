@@ -22,8 +22,11 @@ __all__ = ["gains_header", "read_gains"]
 
 
 def gains_header(scn, law: Law, params) -> dict:
-    """The keys every gains.json starts with: ``scenario``, ``plant``, ``law``, ``tuned``, ``controller``."""
-    return {"scenario": scn.name, "plant": type(scn.plant).kind, "law": law.name, "tuned": law.as_dict(params),
+    """The keys every gains.json starts with: ``scenario``, ``plant``, ``law``, ``tuned``, ``controller``;
+    for a scenario loaded from a file also ``scenario_file`` (its absolute path) and ``scenario_sha256``
+    (its content's hash), which find it again."""
+    found = {"scenario_file": scn.file, "scenario_sha256": scn.file_sha256} if getattr(scn, "file", None) else {}
+    return {"scenario": scn.name, **found, "plant": type(scn.plant).kind, "law": law.name, "tuned": law.as_dict(params),
             "controller": law.options()}  # what the parameters were tuned with
 
 

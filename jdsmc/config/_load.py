@@ -3,6 +3,8 @@ parsed with its plugins, and the generated scenario reference (docs/scenarios.md
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -64,7 +66,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if not path.is_file():
             why = " (it is a directory)" if path.is_dir() else (" (it is not a regular file: a device, a pipe or a socket)" if path.exists() else "")
             raise ConfigError(f"scenario file {str(path)!r} " + ("not found" if not path.exists() or path.is_dir() else "cannot be read") + why)
-        label, default_name = str(path), path.stem
+        label, default_name, source = str(path), path.stem, path
         try:
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as err:
@@ -80,11 +82,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             )
         text = resources.files("jdsmc").joinpath(_PACKAGE_DIR, f"{name_or_path}.toml").read_text(encoding="utf-8")
         label = default_name = str(name_or_path)
+        source = None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"scenario {label}: not valid TOML: {err}") from None
     try:
-        return parse_scenario(data, name=default_name, base=path.parent if label == str(path) else None)
+        scn = parse_scenario(data, name=default_name, base=None if source is None else source.parent)
     except ConfigError as err:
         raise ConfigError(f"scenario {label}: {err}") from None
+    if source is not None:  # what finds it again (gains.json records both: jdsmc export --from, --scenario left out)
+        scn = dataclasses.replace(scn, file=str(source.resolve()), file_sha256=hashlib.sha256(source.read_bytes()).hexdigest())
+    return scn

@@ -68,6 +68,8 @@ class Scenario:
     # [[requirements]] (jdsmc.config), or its defaults where the scenario declares none
     requirements: tuple[Requirement, ...] = ()
     requirements_declared: bool = False
+    file: str | None = None  # the TOML file it was loaded from (absolute), or None: a built-in or a table
+    file_sha256: str | None = None  # that file's content hash when it was loaded
 
     @property
     def N(self) -> int:
