@@ -20,7 +20,7 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 #: The public API: every name in these modules' ``__all__``.
-API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.sim", "jdsmc.config", "jdsmc.analysis", "jdsmc.output", "jdsmc.common", "tuning", "tuning.losses"]
+API = ["jdsmc", "jdsmc.laws", "jdsmc.plants", "jdsmc.config", "jdsmc.analysis", "jdsmc.output", "jdsmc.common", "tuning", "tuning.losses"]
 #: The generated page (this script's own folder: written on every build, not kept in git).
 REFERENCE = DOCS / "_api" / "reference.md"
 

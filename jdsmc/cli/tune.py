@@ -35,9 +35,9 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-#: A side of the headline whose held-out runs sit at the elevator limit this share of the time or more is
+#: A side of the headline whose held-out runs sit at the elevator limit this share of the time or more (wound up) is
 #: saturated: its cost is the limit's penalty, not its tracking, and a ratio to it says nothing.
-SATURATED = 0.1
+SATURATED = 0.5
 
 
 def ratio_line(report) -> str:
