@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.analysis import Experiment, experiment, rollout_seed_sums, seed_indices, seed_keys
+from jdsmc.analysis import Experiment, batch_runs, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.common import map_chunks, per_device, seed_mesh
 from jdsmc.config import Scenario
 from jdsmc.laws import Law
@@ -124,6 +124,13 @@ def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Arra
     need = any(t.needs_metrics for t in obj.terms)
     out = seed_sums(exp, law, params, keys, metrics=need)  # each (B, C)
     acc, mets = out if need else (out, None)
+    return costs_of_sums(acc, mets, exp, obj)
+
+
+def costs_of_sums(acc, mets, exp: Experiment, obj: Objective):
+    """:func:`seed_costs` from the runs' running sums ``acc`` (each (B, C)) and in-scan metrics
+    ``mets`` (``None`` when no term needs them): the cost per seed (B,), the mean terms, and whether
+    any command of a seed diverged (B,)."""
     run, terms = run_costs(acc, exp, obj)
     per_seed = jnp.mean(run, axis=-1)
     batch = Rollouts(acc, mets, exp)
@@ -131,6 +138,12 @@ def seed_costs(exp: Experiment, obj: Objective, law: Law, params, keys: jax.Arra
         v = term(batch)
         per_seed, terms = per_seed + v, {**terms, term.name: jnp.mean(v)}
     return per_seed, terms, jnp.any(acc.diverged, axis=-1)
+
+
+@jax.jit
+def _judged(acc, mets, exp: Experiment, obj: Objective):
+    per_seed, _, diverged = costs_of_sums(acc, mets, exp, obj)
+    return per_seed, diverged
 
 
 def run_terms(acc, exp: Experiment, obj: Objective) -> dict:
@@ -197,9 +210,9 @@ def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None =
     exp = experiment(scn) if exp is None else exp
     obj = objective(scn).replace(aggregate="mean", tail=None)
 
-    def run(s):
-        _, (per_seed, _, diverged) = batch_cost(exp, obj, law, params, key, s)
-        return per_seed, diverged
+    def run(s):  # the Monte Carlo's program (its metrics and sums), then the cost from the sums
+        mets, _, acc = batch_runs(exp, law, params, key, s)
+        return _judged(acc, mets, exp, obj)
 
     return map_chunks(run, seed_indices(seeds), chunk, mesh=seed_mesh())
 

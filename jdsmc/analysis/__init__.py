@@ -57,6 +57,7 @@ from jdsmc.analysis._margins import (
 from jdsmc.analysis._montecarlo import (
     CommandRun,
     MonteCarloResult,
+    batch_runs,
     check_monte_carlo,
     check_trajectories,
     monte_carlo,
@@ -73,4 +74,4 @@ from jdsmc.analysis._reproduce import (
     surface_roots,
 )
 
-__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "MAX_SEED", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]
+__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "MAX_SEED", "batch_runs", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]

@@ -25,7 +25,7 @@ from jdsmc.analysis._experiment import (
     Experiment,
     experiment,
     rollout_seed,
-    rollout_seed_metrics,
+    rollout_seed_sums,
     seed_indices,
     seed_keys,
 )
@@ -39,7 +39,7 @@ from jdsmc.sim._loop import Trajectory
 from jdsmc.sim._metrics import METRICS, trajectory_metrics
 from jdsmc.sim._summary import summarize
 
-__all__ = ["run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult"]
+__all__ = ["batch_runs", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult"]
 
 
 class CommandRun(NamedTuple):
@@ -174,14 +174,24 @@ class MonteCarloResult:
 
 
 @jax.jit
-def batch_metrics(exp: Experiment, law: Law, params, key, seeds):
-    """The in-scan metrics and divergence flags of the seed indices ``seeds`` (B,), split over the
-    local devices: what :func:`monte_carlo` (and a vehicle's flight, :mod:`jdsmc.analysis`) runs per chunk."""
+def batch_runs(exp: Experiment, law: Law, params, key, seeds):
+    """The in-scan metrics ``{name: (B, C)}``, the divergence flags (B, C) and the running sums the
+    tuning cost reads (:class:`jdsmc.sim.RunningSums`, each (B, C)) of the seed indices ``seeds``
+    (B,), from one scan split over the local devices: what :func:`monte_carlo` (and a vehicle's
+    flight, :mod:`jdsmc.analysis`) runs per chunk, and what a held-out cell's cost is computed from
+    (:func:`tuning.objective.evaluate`), so that one compiled program serves both."""
 
     def run(seeds, exp, law, params, key):
-        return jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k))(seed_keys(key, seeds))
+        sums, mets = jax.vmap(lambda k: rollout_seed_sums(exp, law, params, k, metrics=True))(seed_keys(key, seeds))
+        return mets, sums.diverged, sums
 
     return per_device(run, seed_mesh())(seeds, exp, law, params, key)
+
+
+def batch_metrics(exp: Experiment, law: Law, params, key, seeds):
+    """The metrics and divergence flags of :func:`batch_runs` (the same compiled program)."""
+    mets, diverged, _ = batch_runs(exp, law, params, key, seeds)
+    return mets, diverged
 
 
 def monte_carlo(
