@@ -15,13 +15,21 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # (de)serialization on the cache path; a worker's own directory is only ever touched by it and by
 # the subprocesses it waits for.
 # That did not end it: a fourth run lost a worker the same way (serializing an executable) with
-# per-worker directories. So in CI the persistent cache is off (JDSMC_XLA_CACHE empty: the CLI, the
-# subprocesses and this process compile in memory only), as a user gets with JDSMC_XLA_CACHE=.
-# Later runs lost a worker inside the compile itself with the cache off (and with XLA's ynn fusion
-# off, jdsmc/_xla_guard.py): such a test is rerun once alone (pytest_terminal_summary, below).
+# per-worker directories, and the cache was switched off in CI. Later runs lost a worker inside the
+# compile itself with the cache off (and with XLA's ynn fusion off, jdsmc/_xla_guard.py): the
+# crash is not the cache's, and such a test is rerun once alone (pytest_terminal_summary, below).
+# So in CI the cache is on again (2026-12-24: a subset of the fast lane took 287 s with it and 388 s
+# without), one fresh directory per worker, removed when the worker ends: every program still
+# compiles from scratch once per run, as on a newcomer's machine, and only a repeat (the same small
+# scenario's programs in another test, a resumed or rerun `jdsmc` subprocess) is loaded.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
-    _XLA_CACHE = ""
+    import atexit
+    import shutil
+    import tempfile
+
+    _XLA_CACHE = tempfile.mkdtemp(prefix=f"jdsmc-xla-tests-{_WORKER}-")
+    atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
 else:
     _XLA_CACHE = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), _WORKER)

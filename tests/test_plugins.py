@@ -116,17 +116,24 @@ def test_a_scenario_loads_its_plugins_relative_to_its_file(tmp_path, monkeypatch
 
 @pytest.mark.slow
 def test_every_command_runs_a_vehicle_from_a_file_outside_the_package(tmp_path):
-    """simulate, tune, margins, readiness and export, each its own process: the scenario names its plugin;
-    export's golden run (another process) unpickles the plane through JDSMC_PLUGINS."""
+    """simulate in a process of its own (a fresh interpreter finds the plugin from the scenario alone); tune,
+    margins, readiness and export through the CLI's entry point one after the other in one more process (they
+    share its compiled programs, as a user's session would not, but each parses the scenario and loads the
+    plugin itself); export's golden run (another process) unpickles the plane through JDSMC_PLUGINS."""
     scn = _write(tmp_path, "file-plane", plugins='plugins = ["plane.py"]')
     env = {k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"}
-    for args in (["simulate", "--scenario", str(scn), "--out", "sim"],
-                 ["tune", "--scenario", str(scn), "--out", "tune", "--no-baselines"],
-                 ["margins", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "margins"],
-                 ["readiness", "--scenario", str(scn), "--from", "tune/gains.json", "--seeds", "8", "--out", "ready"],
-                 ["export", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "c"]):
-        proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", *args], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
-        assert proc.returncode == 0, (args, proc.stdout[-2000:], proc.stderr[-3000:])
+    runs = [["simulate", "--scenario", str(scn), "--out", "sim"]], [
+        ["tune", "--scenario", str(scn), "--out", "tune", "--no-baselines"],
+        ["margins", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "margins"],
+        ["readiness", "--scenario", str(scn), "--from", "tune/gains.json", "--seeds", "8", "--out", "ready"],
+        ["export", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "c"]]
+    for commands in runs:
+        script = ("import sys; from jdsmc.cli import main\n"
+                  f"for args in {commands!r}:\n"
+                  "    rc = main(args)\n"
+                  "    if rc: sys.exit(f'{args[0]}: exit {rc}')\n")
+        proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, (commands, proc.stdout[-2000:], proc.stderr[-3000:])
     gains = json.loads((tmp_path / "tune" / "gains.json").read_text())
     assert gains["scenario"] == "file-plane-step"
     assert (tmp_path / "c" / "jdsmc_controller.c").exists() and (tmp_path / "c" / "golden.csv").exists()
