@@ -123,3 +123,19 @@ def test_bad_equations_are_one_clear_error():
         jdsmc.plants.from_equations("bad-5", lambda x, u, p: jnp.stack([x[1], p.M_0 + 0 * u]), dict(M_0=1.0), alpha_trim=None, register=False)
     with pytest.raises(ConfigError, match="the default must be a finite number"):
         jdsmc.plants.from_equations("bad-6", cubic, {**CUBIC, "M_q": float("nan")}, register=False)
+
+
+def test_simulate_asks_which_plant_to_fly_for_a_nonlinear_vehicles_design_model():
+    """issue 50 item 4: simulate(discretize(vehicle, T), ...) used to fly the linearisation without a word (0.13 deg
+    of alpha, 3.1 deg of u apart on a nonlinear vehicle); now the truth or the model is a choice that is made."""
+    p = _cubic()()
+    T, N = 0.01, 60
+    dp = jdsmc.discretize(p, T)
+    r, rd = np.full(N, 1.0), np.zeros(N)
+    with pytest.raises(ConfigError, match=r"linearised design model of a .*plant=<the .*> to fly its nonlinear truth, or plant=dp"):
+        jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=r, rd=rd)
+    truth = jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=r, rd=rd, plant=p)
+    model = jdsmc.simulate(dp, jdsmc.PAPER_IMPROVED, r=r, rd=rd, plant=dp)
+    assert np.all(np.isfinite(truth.alpha)) and not np.allclose(truth.alpha, model.alpha)  # two different flights, each asked for
+    lin = jdsmc.discretize(jdsmc.PitchPlant(), T)  # a linear plant's model is its truth: nothing to ask
+    jdsmc.simulate(lin, jdsmc.PAPER_IMPROVED, r=r, rd=rd)

@@ -129,3 +129,18 @@ def test_minimax_needs_an_uncertainty_set():
 
     with pytest.raises(ConfigError, match="uncertainty set is empty"):
         tune(jax.random.key(0), scenario(horizon=0.4, tables={"tuning": MINIMAX}))
+
+
+def test_the_grid_line_names_the_search_that_found_the_worst_point_when_the_ascent_stopped_short():
+    """issue 50 item 6: 'worst point (vertex) 18.1194 ... ascent did NOT reach the grid max (-98.82 %)' read as a
+    contradiction; the line now says how far the ascent alone got and whose point the worst one is."""
+    from jdsmc.cli.worst_case import grid_line
+
+    res = {"grid_max": {"cost": 18.1194, "per_axis": 5}, "vertex_max": {"cost": 18.1194}, "evaluations": {"grid": 25},
+           "worst": {"found_by": "vertex", "cost_sign": 18.1194}, "ascent": {"best": {"cost_sign": 0.2138}},
+           "ascent_reached_grid_max": False, "ascent_minus_grid_max_rel": 0.2138 / 18.1194 - 1}
+    line = grid_line(res, 2)
+    assert "did NOT" not in line and "stopped at 0.2138 (-98.82 % from the grid max)" in line and "the vertex search's" in line
+    reached = {**res, "worst": {"found_by": "ascent"}, "ascent": {"best": {"cost_sign": 18.2}}, "ascent_reached_grid_max": True,
+               "ascent_minus_grid_max_rel": 18.2 / 18.1194 - 1}
+    assert "the gradient ascent reached the grid max (18.2000, +0.44 %)" in grid_line(reached, 2)

@@ -56,11 +56,25 @@ def run(args) -> int:
     print(f"  worst point ({w.get('found_by', 'ascent')}) {', '.join(f'{k} {v:.4g}' for k, v in w['point'].items())}: cost {w['cost_sign']:.4f} (sign), {w['cost_smooth']:.4f} (smooth);"
           f" {ev['ascent_gradients']} ascent gradients + {ev['sign']} sign evaluations")
     if "grid_max" in res:
-        g = res["grid_max"]
-        print(f"  {g['per_axis']}^{uset.dim} grid max {g['cost']:.4f} ({ev['grid']} evaluations), vertex max {res['vertex_max']['cost']:.4f}:"
-              f" ascent {'reached' if res['ascent_reached_grid_max'] else 'did NOT reach'} the grid max ({100 * res['ascent_minus_grid_max_rel']:+.2f} %)")
+        print(grid_line(res, uset.dim))
     mc, sm = res["monte_carlo"], res["sampled"]
     print(f"  Monte Carlo ({mc['seeds']} seeds, its own noise): max {mc['max']:.4f}, CVaR {mc['cvar']:.4f}; {sm['points']} uniform samples of U"
           f" (same fixed random parts): max {sm['max']:.4f}, so sampling misses the worst case by {100 * res['sampling_misses_by_rel']:.2f} %")
     print(f"wrote {out}/: worst.json, worst.png ({res['wall_s']:.1f} s)")
     return 0
+
+
+def grid_line(res, dim: int) -> str:
+    """The grid and vertex line of the worst-case summary: which search found the worst point, and how
+    far the gradient ascent alone got (so a worst point found by the vertices or the grid does not read
+    as contradicted by an ascent that stopped short)."""
+    g, w = res["grid_max"], res["worst"]
+    found_by = w.get("found_by", "ascent")
+    best = res["ascent"]["best"]["cost_sign"]
+    rel = 100 * res["ascent_minus_grid_max_rel"]
+    head = f"  {g['per_axis']}^{dim} grid max {g['cost']:.4f} ({res['evaluations']['grid']} evaluations), vertex max {res['vertex_max']['cost']:.4f}: "
+    if res["ascent_reached_grid_max"]:
+        return head + f"the gradient ascent reached the grid max ({best:.4f}, {rel:+.2f} %)"
+    return head + (f"the gradient ascent alone stopped at {best:.4f} ({rel:+.2f} % from the grid max), so the worst point"
+                   f" above is the {found_by} search's")
+

@@ -202,7 +202,8 @@ def discretize(plant: Plant, T) -> DiscretePlant:
 
     Returns:
         A :class:`DiscretePlant` with ``G`` (2, 2), ``F`` (2,) and ``T``; differentiable in the plant's
-        coefficients and in ``T``.
+        coefficients and in ``T``. For a nonlinear vehicle (one that overrides ``linear()``) it is the
+        linearisation's model, and :func:`jdsmc.simulate` then asks for the truth to fly (``plant=``).
     """
     T = as_number("discretize: T", T, "the sampling time, a finite scalar > 0 s")
     vals = concrete(T)
@@ -213,7 +214,10 @@ def discretize(plant: Plant, T) -> DiscretePlant:
     if not isinstance(plant, Plant):
         raise ConfigError(f"discretize: a {type(plant).__name__} is not a plant; give a jdsmc.plants.Plant (PitchPlant, LinearPlant, ...)")
     G, F = plant.design(T)
-    return DiscretePlant(G=G, F=F, T=T)
+    dp = DiscretePlant(G=G, F=F, T=T)
+    if type(plant).linear is not Plant.linear:  # a nonlinear vehicle: its truth is not this model (jdsmc.simulate asks for it)
+        object.__setattr__(dp, "_linearized_from", type(plant).__name__)
+    return dp
 
 
 def perturb(plant: PitchPlant | LinearPlant, a21=1.0, a22=1.0, b2=1.0) -> LinearPlant:

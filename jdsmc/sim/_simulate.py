@@ -62,7 +62,9 @@ def simulate(
         rd: its rate [deg/s], shape (N,).
         d: the disturbance [deg], shape (N,) (default 0).
         x0: the initial state ``[alpha0 (deg), omega0 (deg/s)]``.
-        plant: the true plant (default the model): continuous, discrete or the winged-cone vehicle.
+        plant: the true plant (default the model): continuous, discrete or a vehicle. Required when
+            ``dp`` is a nonlinear vehicle's design model (:func:`discretize` of it): ``plant=`` the
+            vehicle flies its truth, ``plant=dp`` the linear model.
         law: the control law (default the paper's improved law, :data:`jdsmc.laws.IMPROVED`).
         switching: ``sign``, ``sat``, ``tanh`` or ``frac`` (overrides the law's).
         width: the boundary-layer width, in units of ``s`` (overrides the law's).
@@ -97,6 +99,10 @@ def simulate(
     if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
         raise ConfigError(f"div_limit = {vals[0]}: must be finite and > 0 deg (|alpha| beyond it counts as divergence)")
     law.check(params, dp)
+    source = getattr(dp, "_linearized_from", None)
+    if plant is None and source is not None:
+        raise ConfigError(f"simulate: dp is the linearised design model of a {source} (a nonlinear vehicle) and no plant= is given:"
+                          f" pass plant=<the {source}> to fly its nonlinear truth, or plant=dp to fly the linear model on purpose")
     lp = loop_params(law, params, dp, plant, actuator=actuator, div_limit=div_limit)
     r = jnp.asarray(r, dtype)
     rd = jnp.asarray(rd, dtype)
