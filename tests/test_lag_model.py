@@ -48,3 +48,14 @@ def test_a_plant_without_a_lag_model_gets_a_report_without_the_lag_margin_and_a_
     run = tuning.tune_and_judge(key, scn, baselines=False)
     assert any("has no actuator lag model" in n and "no lag margin" in n for n in run.notes)
     assert run.report.candidates["tuned"].lag_margin is None
+
+
+def test_a_lag_on_a_plant_without_a_lag_model_is_refused_when_the_scenario_is_read():
+    """issue 50 item 7: [actuator] lag_tau (or an uncertain one) on such a plant was accepted at load and refused at run time."""
+    import pytest
+
+    base = {"name": "no-lag", "horizon": 0.5, "steady_start": 0.25, "plant": {"kind": "test-no-lag"}, "gains": dict(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)}
+    for extra, named in (({"actuator": {"lag_tau": 0.02}}, "actuator.lag_tau"), ({"uncertainty": {"lag_tau": [0.0, 0.03]}}, "uncertainty.lag_tau")):
+        with pytest.raises(ConfigError, match=rf"{named}: plant kind 'test-no-lag' has no actuator lag model .*remove {named}"):
+            jdsmc.config.parse_scenario({**base, **extra})
+    jdsmc.config.parse_scenario({**base, "plant": {"kind": "pitch"}, "actuator": {"lag_tau": 0.02}})  # a plant with one: accepted

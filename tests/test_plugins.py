@@ -164,3 +164,23 @@ def test_the_cli_option_and_an_installed_entry_point_find_the_vehicle(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--scenario", str(ep_scn), "--out", "o3"], cwd=tmp_path,
                           env={**env, "PYTHONPATH": os.pathsep.join([str(site), env.get("PYTHONPATH", "")])}, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def test_a_plant_class_that_is_not_a_pytree_is_refused_at_registration_with_the_fix():
+    """issue 50 item 7: a plant class without jax.tree_util.register_dataclass used to fail deep inside a compiled
+    program ('Error interpreting argument to <function batch_metrics> ... path exp.plant')."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    @dataclasses.dataclass(frozen=True)
+    class Bare(jdsmc.plants.Plant):
+        kind = "test-bare-plant"
+        M_a: float = -5.0
+
+        def linearization(self):
+            return jnp.array([[0.0, 1.0], [self.M_a, -0.5]]), jnp.array([0.0, -4.0])
+
+    with pytest.raises(ConfigError, match=r"Bare is not a JAX pytree.*@jax.tree_util.register_dataclass.*from_equations"):
+        jdsmc.plants.register(Bare)
+    assert "test-bare-plant" not in jdsmc.plants.PLANTS

@@ -29,7 +29,7 @@ from jdsmc.laws import Law
 from jdsmc.plants._atmosphere import H_RANGE_KM
 from jdsmc.plants._flight import check_box
 from jdsmc.plants._linear import DiscretePlant, discretize
-from jdsmc.plants._protocol import Plant, no_alpha_axis, no_envelope
+from jdsmc.plants._protocol import Plant, has_lag_model, no_alpha_axis, no_envelope
 from jdsmc.sim._actuator import Actuator, SensorNoise
 from jdsmc.sim._disturbance import Disturbance, Uncertainty, plant_axes
 from jdsmc.sim._reference import CommandSpec, Reference, check_command, make_command
@@ -277,6 +277,7 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
     if tuning.width_final > tuning.width_start:
         raise ConfigError(f"tuning.width_final = {tuning.width_final}: must be <= tuning.width_start = {tuning.width_start}")
     actuator = fill(Actuator, d.get("actuator", {}))
+    _check_lag(plant, float(top["T"]), actuator, uncertainty)
     labels = tuple(c.label for c in commands)
     if "requirements" in d:
         x0 = float(top["x0"][0])
@@ -310,6 +311,15 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
         requirements=requirements,
         requirements_declared="requirements" in d,
     )
+
+
+def _check_lag(plant, T: float, actuator: Actuator, uncertainty: Uncertainty) -> None:
+    """An actuator lag (``[actuator] lag_tau`` or ``[uncertainty] lag_tau``) needs a plant whose truth
+    takes one: refused here, when the file is read, not after a run's work (issue 50)."""
+    asked = [k for k, v in (("actuator.lag_tau", actuator.lag_tau), ("uncertainty.lag_tau", uncertainty.lag_tau)) if v is not None]
+    if asked and not has_lag_model(plant, T):
+        raise ConfigError(f"{' and '.join(asked)}: plant kind {type(plant).kind!r} has no actuator lag model (its truth_at refuses"
+                          f" lag_tau); remove {' and '.join(asked)}, or give the plant's truth_at a lag (docs/add-a-vehicle.md)")
 
 
 def _check_altitude(where: str, h: float) -> None:

@@ -14,6 +14,8 @@ registers every built-in kind).
 
 from __future__ import annotations
 
+import jax
+
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._registry import Registry
 from jdsmc.plants._protocol import Factor, Plant
@@ -28,6 +30,21 @@ def _check(cls) -> None:
         raise ConfigError(f"register: {cls.__name__} needs a class attribute kind = 'name' (its [plant] kind)")
     if "kind" in cls.keys():
         raise ConfigError(f"register: {cls.__name__} declares a [plant] key 'kind', which names the plant itself")
+    if not _is_pytree(cls):
+        raise ConfigError(f"register: {cls.__name__} is not a JAX pytree, so no compiled program can take it: decorate the class with"
+                          " @jax.tree_util.register_dataclass above @dataclasses.dataclass(frozen=True) (its numbers as fields, its"
+                          " static choices with field(metadata=dict(static=True))), or build it with jdsmc.plants.from_equations")
+
+
+def _is_pytree(cls) -> bool:
+    """Whether JAX flattens instances of ``cls`` into their fields (a registered pytree node) rather
+    than taking one as a leaf: probed on an instance whose ``__init__`` never ran (flattening a
+    registered dataclass reads its fields, which may then be missing: that too says registered)."""
+    probe = object.__new__(cls)
+    try:
+        return not jax.tree_util.treedef_is_leaf(jax.tree.structure(probe))
+    except Exception:  # noqa: BLE001 - the flattening read a field the probe lacks: it is a node
+        return True
 
 
 #: Every plant kind by name.
