@@ -184,3 +184,35 @@ def test_a_plant_class_that_is_not_a_pytree_is_refused_at_registration_with_the_
     with pytest.raises(ConfigError, match=r"Bare is not a JAX pytree.*@jax.tree_util.register_dataclass.*from_equations"):
         jdsmc.plants.register(Bare)
     assert "test-bare-plant" not in jdsmc.plants.PLANTS
+
+
+@pytest.mark.parametrize("declared, message", [((), r"returns mach not declared"), ((("mach", "-"), ("q_bar", "psf")), r"declares q_bar but does not return")])
+def test_the_truths_columns_must_be_the_declared_ones(declared, message):
+    """issue 50 item 7: columns observe() returns but COLUMNS does not declare (or the reverse) went unchecked."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    from jdsmc.plants import TruePlant
+
+    class Observed(TruePlant):  # the linear truth with one extra output
+        def observe(self, z):
+            return {"mach": 6.0 + 0.0 * z[0]}
+
+    @jax.tree_util.register_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Columned(jdsmc.plants.Plant):
+        COLUMNS = declared
+
+        def linearization(self):
+            return jnp.array([[0.0, 1.0], [-5.0, -0.5]]), jnp.array([0.0, -4.0])
+
+        def truth_at(self, T, lag_tau=None, *, norm_bound=None):
+            t = super().truth_at(T, lag_tau, norm_bound=norm_bound)
+            return Observed(*t)
+
+    with pytest.raises(ConfigError, match=message):
+        jdsmc.plants.true_plant(Columned(), 0.01)
+    ok = type("Declared", (Columned,), {"COLUMNS": (("mach", "-"),)})
+    jdsmc.plants.true_plant(ok(), 0.01)  # exactly the declared ones: accepted

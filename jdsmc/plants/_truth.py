@@ -24,6 +24,8 @@ Each plant builds its own truth (:meth:`jdsmc.plants.Plant.truth_at`); two kinds
 
 from __future__ import annotations
 
+import jax
+
 from jdsmc.common._errors import ConfigError
 from jdsmc.plants._protocol import Plant
 
@@ -38,4 +40,20 @@ def true_plant(plant, T, lag_tau=None, *, norm_bound: float | None = None):
     if not isinstance(plant, Plant):
         raise ConfigError(f"true plant of type {type(plant).__name__}: give a plant of jdsmc.plants (PitchPlant, LinearPlant,"
                           " DiscretePlant, a registered vehicle or a subclass of jdsmc.plants.Plant)")
-    return plant.truth_at(T, lag_tau, norm_bound=norm_bound)
+    truth = plant.truth_at(T, lag_tau, norm_bound=norm_bound)
+    _check_columns(plant, truth)
+    return truth
+
+
+def _check_columns(plant: Plant, truth) -> None:
+    """The names ``truth.observe`` returns must be the plant's declared ``COLUMNS``, no more and no
+    fewer (a schedule, a plot and the CSV read a column by its declared name and unit): checked on
+    the shapes only (``jax.eval_shape``, nothing runs), once per truth a loop is built with."""
+    declared = [name for name, _ in type(plant).COLUMNS]
+    shapes = jax.eval_shape(lambda: truth.observe(truth.initial((0.0, 0.0))))
+    returned = list(shapes or {})
+    if sorted(returned) != sorted(declared):
+        extra, missing = sorted(set(returned) - set(declared)), sorted(set(declared) - set(returned))
+        what = "; ".join(([f"returns {', '.join(extra)} not declared"] if extra else []) + ([f"declares {', '.join(missing)} but does not return"] if missing else []))
+        raise ConfigError(f"{type(plant).__name__}: its truth's observe() {what} in COLUMNS ({declared or '()'}): declare every column"
+                          " observe returns as COLUMNS = ((name, unit), ...) on the plant class, and return exactly those")
