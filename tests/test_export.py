@@ -240,6 +240,11 @@ def test_every_built_in_law_exports_and_a_users_own_law_says_it_cannot(tmp_path)
     mine = jdsmc.laws.IMPROVED.replace(name="mine")
     with pytest.raises(jdsmc.ConfigError, match="law 'mine' has no C form"):
         export_c(_scenario(), mine, jdsmc.PAPER_IMPROVED, tmp_path)
+    scn = _scenario()  # issue 50: a golden command that is not one of the scenario's was exported as command 1, silently
+    for bad in (len(scn.commands), -1, 0.0, True):
+        with pytest.raises(jdsmc.ConfigError, match=rf"golden_command = {bad!r}: must be an integer in 0 \.\. {len(scn.commands) - 1}"):
+            export_c(scn, jdsmc.laws.IMPROVED, jdsmc.PAPER_IMPROVED, tmp_path, golden_command=bad)
+    assert not any(tmp_path.iterdir())  # refused before anything was written
 
 
 def test_jdsmc_export_from_a_gains_file_writes_the_files_and_exits_2_on_a_users_law(tmp_path, capsys):

@@ -60,6 +60,11 @@ def test_sample_size_rule():
     assert seeds_needed(0.05, 0.95) == 59 and seeds_needed(0.001, 0.99) == 4603
     with pytest.raises(ConfigError, match="strictly between 0 and 1"):
         seeds_needed(1.0, 0.95)
+    # a confidence so low that the rule rounds to no seed at all (issue 50: 1e-300 divided by zero): one seed,
+    # and the claim it makes holds (its exact bound is below the allowed probability)
+    for c in (1e-300, 1e-15, 1e-3):
+        n = seeds_needed(0.01, c)
+        assert n >= 1 and upper_bound(0, n, c) < 0.01
 
 
 def test_step_metrics_on_a_constructed_trajectory():
@@ -202,6 +207,7 @@ def test_chance_term_gradient_against_finite_differences(tmp_path):
     (_req("a", "overshoot", -1.0), "overshoot is never negative, so every run would violate it"),
     ('\n[[requirements]]\nmetric = "peak_u"\nbound = 1.0\n', "name is missing"),
     (_req("a", "peak_u", 1.0) + "boundd = 2.0\n", "did you mean 'bound'"),
+    (_req("a", "settling_time", 0.4, ["step"]), "at or beyond the horizon (0.4 s)"),
 ])
 def test_bad_requirements_are_one_line(tmp_path, capsys, reqs, match):
     p = _tiny(tmp_path, reqs)
@@ -254,3 +260,18 @@ def test_a_scenario_without_uncertainty_judges_its_plant_on_every_seed(tmp_path)
     scn = jdsmc.load_scenario(str(p))
     gm, disk = readiness(scn.key(), scn, n_seeds=6).candidates[0].verdicts
     assert (gm.n, gm.violations, disk.n, disk.violations) == (6, 0, 6, 6)
+
+
+def test_requirements_that_cannot_judge_anything_are_refused_when_the_scenario_is_read():
+    """issue 50: requirements = [] passed the checks and failed at the end; a line break in why broke readiness.md's
+    table; an overshoot bound on a sine that ends 0.008 deg from its start reported 12 710 %."""
+    base = {"name": "r", "horizon": 2.0, "steady_start": 1.0, "x0": [0.0, 0.0], "gains": dict(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95), "command": [{"kind": "sine"}, {"kind": "step", "amplitude": 1.0}]}
+    with pytest.raises(ConfigError, match=r"requirements = \[\]: a readiness report with nothing to judge"):
+        parse_scenario({**base, "requirements": []})
+    with pytest.raises(ConfigError, match=r"requirements\[0\].why: one line of text"):
+        parse_scenario({**base, "requirements": [{"name": "fin", "metric": "peak_u", "bound": 8.0, "why": "MIL\nspec"}]})
+    with pytest.raises(ConfigError, match=r"overshoot on command 'sine', whose net change -0.00785 deg is under 10 % of its excursion 0.5 deg"):
+        parse_scenario({**base, "requirements": [{"name": "o", "metric": "overshoot", "bound": 10.0}]})
+    ok = parse_scenario({**base, "requirements": [{"name": "o", "metric": "overshoot", "bound": 10.0, "commands": ["step"]},
+                                                  {"name": "t", "metric": "settling_time", "bound": 1.9, "commands": ["step"]}]})
+    assert [r.name for r in ok.requirements] == ["o", "t"]

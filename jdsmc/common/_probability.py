@@ -86,6 +86,6 @@ def seeds_needed(allowed: float = 0.01, confidence: float = 0.95) -> int:
     """The fewest seeds whose zero violations show ``p < allowed`` at ``confidence``:
     ``ceil(ln(1 - confidence) / ln(1 - allowed))`` (the "rule of three" in exact form)."""
     p, c = check_level("allowed", allowed), check_level("confidence", confidence)
-    n = math.ceil(math.log1p(-c) / math.log1p(-p) - 1e-12)
+    n = max(1, math.ceil(math.log1p(-c) / math.log1p(-p) - 1e-12))  # at least one seed (a confidence near 0 rounds to none)
     # the bound is strict (p_up < allowed): one more seed where n lands on equality
     return n if 1.0 - (1.0 - c) ** (1.0 / n) < p else n + 1

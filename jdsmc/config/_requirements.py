@@ -107,7 +107,14 @@ def _check_name(where: str, name) -> str:
     return name.strip()
 
 
-def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: dict[str, float]) -> tuple[Requirement, ...]:
+#: A step-response metric needs a command whose net change is at least this share of its largest
+#: excursion from the start (a sine that happens to end 0.004 deg from where it began has no step
+#: response: its overshoot "relative to the net change" read 12 710 %).
+MIN_NET_SHARE = 0.1
+
+
+def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: dict[str, float], *,
+                       excursion: dict[str, float] | None = None, horizon: float | None = None) -> tuple[Requirement, ...]:
     """The validated ``[[requirements]]`` tables (each already checked key by key by the schema).
 
     Args:
@@ -115,11 +122,18 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
         labels: the scenario's command labels.
         net_change: ``{label: r_final - alpha(0)}`` of each command (a step-response requirement
             needs a command that moves).
+        excursion: ``{label: max |r - alpha(0)|}`` of each command (the net change must be at least
+            :data:`MIN_NET_SHARE` of it); ``None``: not checked.
+        horizon: the run's length [s] (a settling-time bound must be below it: an unsettled run's
+            settling time is the horizon); ``None``: not checked.
 
     Raises:
         ConfigError: naming the table and key (a missing name, metric or bound, a name used twice,
             an unknown command, a step-response metric on a command with no net change).
     """
+    if not tables:
+        raise ConfigError("requirements = []: a readiness report with nothing to judge; give at least one [[requirements]] table,"
+                          " or remove the key for the defaults (docs/readiness.md)")
     out, seen = [], set()
     for i, t in enumerate(tables):
         where = f"requirements[{i}]"
@@ -160,6 +174,16 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
                 if net_change[c] == 0.0:
                     raise ConfigError(f"{where} ({name!r}): {metric} on command {c!r}, which ends where the run starts (no net change):"
                                       " it has no step response; name the step commands in commands = [...]")
+                if excursion is not None and abs(net_change[c]) < MIN_NET_SHARE * excursion[c]:
+                    raise ConfigError(f"{where} ({name!r}): {metric} on command {c!r}, whose net change {net_change[c]:.3g} deg is under"
+                                      f" {100 * MIN_NET_SHARE:g} % of its excursion {excursion[c]:.3g} deg: it has no step response"
+                                      " (the metric is relative to the net change); name the step commands in commands = [...]")
+        if metric == "settling_time" and horizon is not None and isinstance(bound, (int, float)) and bound >= horizon:
+            raise ConfigError(f"{where}.bound = {bound!r} s: at or beyond the horizon ({horizon:g} s), where a run that never settles"
+                              " is counted, so no run could violate it; give a bound below the horizon")
+        why = t.get("why", "")
+        if isinstance(why, str) and ("\n" in why or "\r" in why):
+            raise ConfigError(f"{where}.why: one line of text (it is a cell of readiness.md's table); replace the line breaks with spaces")
         out.append(fill(Requirement, {**t, "name": name, "bound": float(bound), "commands": cmds, "why": t.get("why", "")}))
     return tuple(out)
 

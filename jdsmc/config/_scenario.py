@@ -16,6 +16,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jdsmc import laws, plants
 from jdsmc.common._errors import ConfigError, suggest
@@ -281,8 +282,10 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
     labels = tuple(c.label for c in commands)
     if "requirements" in d:
         x0 = float(top["x0"][0])
-        net = {c.label: float(make_command(c, int(round(n)), float(top["T"])).r[-1]) - x0 for c in commands}
-        requirements = parse_requirements(d["requirements"], labels, net)
+        runs = {c.label: np.asarray(make_command(c, int(round(n)), float(top["T"])).r, float) - x0 for c in commands}
+        net = {lab: float(r[-1]) for lab, r in runs.items()}
+        requirements = parse_requirements(d["requirements"], labels, net, excursion={lab: float(np.max(np.abs(r))) for lab, r in runs.items()},
+                                          horizon=float(top["horizon"]))
     else:
         lim = None if actuator.limit is None else float(actuator.limit)
         requirements = default_requirements(labels, float(top["u_limit"]), lim)

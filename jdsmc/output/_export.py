@@ -346,6 +346,10 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     if scn.plant.model_schedule() is not None:
         raise ConfigError(f"export: plant.design_model = {scn.plant.design_model!r}: a design model scheduled on alpha has no C form yet"
                           " (the controller would carry its table of trims and models); export a design made with design_model = \"fixed\"")
+    n_cmd = len(scn.commands)
+    if isinstance(golden_command, bool) or not isinstance(golden_command, (int, np.integer)) or not 0 <= golden_command < n_cmd:
+        raise ConfigError(f"export: golden_command = {golden_command!r}: must be an integer in 0 .. {n_cmd - 1}, the index of one of"
+                          f" the scenario's {n_cmd} command(s) ({', '.join(scn.command_labels)})")
     law.check(params, scn.model())
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
     table, tables = (None, None) if schedule is None or schedule.variable == LOG_Q else alpha_tables(law, schedule, scn.plant, scn.T)
