@@ -275,3 +275,13 @@ def test_requirements_that_cannot_judge_anything_are_refused_when_the_scenario_i
     ok = parse_scenario({**base, "requirements": [{"name": "o", "metric": "overshoot", "bound": 10.0, "commands": ["step"]},
                                                   {"name": "t", "metric": "settling_time", "bound": 1.9, "commands": ["step"]}]})
     assert [r.name for r in ok.requirements] == ["o", "t"]
+
+
+def test_a_probability_is_never_printed_as_certainty_unless_it_is_one():
+    """issue 50: 0.999999999999 printed as '100 %'."""
+    from jdsmc.common import percent
+
+    assert percent(0.00997) == "0.997 %" and percent(0.95, 6) == "95 %" and percent(1.0) == "100 %" and percent(0.0) == "0 %"
+    assert percent(0.999999999999) == "99.9999999999 %" and percent(0.9996) == "99.96 %" and percent(0.99999) == "99.999 %"
+    for p in (0.9995, 1 - 1e-9, 1 - 1e-15):
+        assert float(percent(p).split()[0]) < 100.0

@@ -20,7 +20,7 @@ import numpy as np
 
 from jdsmc.analysis import monte_carlo, sampled_margins, seed_indices, seed_keys
 from jdsmc.analysis._experiment import ACTUATOR, PLANT
-from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, seeds_needed, upper_bound
+from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, percent, seeds_needed, upper_bound
 from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
 from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_point
 from tuning.objective import judging_chunk
@@ -89,7 +89,7 @@ class CandidateVerdicts:
         """The one pass/fail line ``tune`` and ``compare`` print."""
         n = self.verdicts[0].n if self.verdicts else 0
         head = f"readiness of {self.name}: {len(self.verdicts) - len(self.failing())}/{len(self.verdicts)} requirements pass"
-        tail = f" ({n} seeds, P(violation) < {allowed:g} at {100 * confidence:g} % confidence)"
+        tail = f" ({n} seeds, P(violation) < {allowed:g} at {percent(confidence, 6)} confidence)"
         return head + tail + ("" if self.passes else f"; fails: {', '.join(self.failing())}")
 
 
@@ -308,14 +308,14 @@ def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
 
 
 def _pct(p: float) -> str:
-    return f"{100 * p:.3g} %"
+    return percent(p)
 
 
 def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> str:
     """``readiness.md``: the page of a design review. ``replay``: per candidate, the ``jdsmc
     simulate`` arguments that select it (its scenario, law and parameters), to which the worst seed's
     ``--seed N --sampled`` is added."""
-    conf = f"{100 * rep.confidence:g} %"
+    conf = percent(rep.confidence, 6)
     lines = [
         f"# Flight readiness: {rep.scenario}",
         "",

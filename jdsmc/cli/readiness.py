@@ -46,9 +46,9 @@ def add_parser(sub) -> None:
 
 
 def _plan(allowed: float, confidence: float) -> str:
-    from jdsmc.common._probability import seeds_needed, upper_bound
+    from jdsmc.common._probability import percent, seeds_needed, upper_bound
 
-    lines = [f"a claim P(violation) < {allowed:g} at {100 * confidence:g} % confidence (exact one-sided Clopper-Pearson bound) needs:"]
+    lines = [f"a claim P(violation) < {allowed:g} at {percent(confidence, 6)} confidence (exact one-sided Clopper-Pearson bound) needs:"]
     n = seeds_needed(allowed, confidence)
     lines.append(f"  {n} seeds with no violation")
     for k in (1, 2):
@@ -85,7 +85,7 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
 
 
 def run(args) -> int:
-    from jdsmc.common._probability import seeds_needed
+    from jdsmc.common._probability import percent, seeds_needed
 
     if args.plan:
         print(_plan(args.allowed, args.confidence))
@@ -101,7 +101,7 @@ def run(args) -> int:
     check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk)
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
     plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
-            f" P(violation) < {args.allowed:g} at {100 * args.confidence:g} %")
+            f" P(violation) < {args.allowed:g} at {percent(args.confidence, 6)}")
     if args.dry_run:
         return dry_run(scn, out, plan)
 

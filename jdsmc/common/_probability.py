@@ -29,7 +29,7 @@ import numpy as np
 
 from jdsmc.common._errors import ConfigError
 
-__all__ = ["beta_quantile", "clopper_pearson", "upper_bound", "seeds_needed", "check_level"]
+__all__ = ["percent", "beta_quantile", "clopper_pearson", "upper_bound", "seeds_needed", "check_level"]
 
 
 def check_level(name: str, v) -> float:
@@ -89,3 +89,24 @@ def seeds_needed(allowed: float = 0.01, confidence: float = 0.95) -> int:
     n = max(1, math.ceil(math.log1p(-c) / math.log1p(-p) - 1e-12))  # at least one seed (a confidence near 0 rounds to none)
     # the bound is strict (p_up < allowed): one more seed where n lands on equality
     return n if 1.0 - (1.0 - c) ** (1.0 / n) < p else n + 1
+
+
+def percent(p: float, digits: int = 3) -> str:
+    """``p`` as a percentage with ``digits`` significant digits, never rounded to ``100 %`` or
+    ``0 %`` unless it is exactly 1 or 0 (a bound of 0.999999999999 is not certainty): such a value
+    gets the digits that show how far from it it is (``%g`` never rounds a positive value to 0).
+
+    Args:
+        p: a probability.
+        digits: significant digits (at least).
+
+    Returns:
+        The text, e.g. ``"0.997 %"``, ``"99.9999999999 %"``.
+    """
+    x = 100.0 * float(p)
+    text = f"{x:.{digits}g}"
+    while 0.0 < p < 1.0 and float(text) >= 100.0 and digits < 17:  # one more digit until it is not 100
+        digits += 1
+        text = f"{x:.{digits}g}"
+    return f"{text} %"
+
