@@ -216,3 +216,24 @@ def test_the_truths_columns_must_be_the_declared_ones(declared, message):
         jdsmc.plants.true_plant(Columned(), 0.01)
     ok = type("Declared", (Columned,), {"COLUMNS": (("mach", "-"),)})
     jdsmc.plants.true_plant(ok(), 0.01)  # exactly the declared ones: accepted
+
+
+def test_a_users_plant_cannot_take_a_built_in_kind_by_accident():
+    """issue 50: registering a user plant of kind 'missile' succeeded and broke every later load (the built-in was
+    registered lazily); the built-ins are registered when jdsmc.plants is imported, so the clash is refused at once."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    @jax.tree_util.register_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Impostor(jdsmc.plants.Plant):
+        kind = "missile"
+
+        def linearization(self):
+            return jnp.eye(2), jnp.ones(2)
+
+    with pytest.raises(ConfigError, match="a plant kind 'missile' is already registered; pass replace=True"):
+        jdsmc.plants.register(Impostor)
+    assert jdsmc.plants.get("missile").__name__ == "MissilePlant" and jdsmc.load_scenario("missile").plant.kind == "missile"

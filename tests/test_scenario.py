@@ -103,3 +103,15 @@ def test_docs_scenarios_md_is_up_to_date():
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
     assert doc.read_text() == schema_markdown(), "regenerate: python -c 'from jdsmc.config import schema_markdown; ...'"
+
+
+def test_a_files_schedule_knots_has_the_flags_limit():
+    """issue 50: --schedule-knots refused > 64, the file's key had no bound (16 TB out of memory after the first phase)."""
+    import pytest
+
+    from jdsmc import ConfigError
+    from jdsmc.config import parse_scenario
+
+    with pytest.raises(ConfigError, match=r"tuning.schedule_knots = 65: must be in \[1, 64\]"):
+        parse_scenario({"name": "x", "tuning": {"schedule_knots": 65}})
+    assert parse_scenario({"name": "x", "tuning": {"schedule_knots": 64}}).tuning.schedule_knots == 64

@@ -121,7 +121,9 @@ class TuningSpec:
     terms: tuple = dataclasses.field(default=(), compare=False)
     # gains scheduled on alpha (tuning/alpha_schedule.py): after the fixed tune, the fixed gains continued and a schedule of
     # this many knots over schedule_alpha_deg, read at the measured alpha (or where a scheduled design model is read)
-    schedule_knots: int = _int(1, ">= 1 (the gains scheduled on alpha at this many knots after the fixed tune; 1: fixed gains only)")
+    schedule_knots: int = _int(1, "in [1, 64] (the gains scheduled on alpha at this many knots after the fixed tune; 1: fixed gains only;"
+                                  " the limit of --schedule-knots: each knot is a copy of the law's parameters in every program)",
+                               lambda v: 1 <= v <= 64)
     schedule_alpha_deg: tuple = key((-20.0, 20.0), kind="floats", allowed="[min, max] deg from the design point's alpha*, min < max"
                                     " (the alpha schedule's end knots)", ok=lambda v: len(v) == 2 and v[0] < v[1])
     schedule_smoothness: float = nonneg(0.01, " (weight of the alpha schedule's mean squared knot-to-knot change of z)")

@@ -42,7 +42,8 @@ def _is_pytree(cls) -> bool:
     registered dataclass reads its fields, which may then be missing: that too says registered)."""
     probe = object.__new__(cls)
     try:
-        return not jax.tree_util.treedef_is_leaf(jax.tree.structure(probe))
+        leaves = jax.tree.leaves(probe)
+        return not (len(leaves) == 1 and leaves[0] is probe)  # a leaf of its own: JAX does not know the class
     except Exception:  # noqa: BLE001 - the flattening read a field the probe lacks: it is a node
         return True
 
