@@ -112,6 +112,7 @@ def test_a_files_schedule_knots_has_the_flags_limit():
     from jdsmc import ConfigError
     from jdsmc.config import parse_scenario
 
+    G = dict(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
     with pytest.raises(ConfigError, match=r"tuning.schedule_knots = 65: must be in \[1, 64\]"):
-        parse_scenario({"name": "x", "tuning": {"schedule_knots": 65}})
-    assert parse_scenario({"name": "x", "tuning": {"schedule_knots": 64}}).tuning.schedule_knots == 64
+        parse_scenario({"name": "x", "gains": G, "tuning": {"schedule_knots": 65}})
+    assert parse_scenario({"name": "x", "gains": G, "tuning": {"schedule_knots": 64}}).tuning.schedule_knots == 64
