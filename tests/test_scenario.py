@@ -116,3 +116,16 @@ def test_a_files_schedule_knots_has_the_flags_limit():
     with pytest.raises(ConfigError, match=r"tuning.schedule_knots = 65: must be in \[1, 64\]"):
         parse_scenario({"name": "x", "gains": G, "tuning": {"schedule_knots": 65}})
     assert parse_scenario({"name": "x", "gains": G, "tuning": {"schedule_knots": 64}}).tuning.schedule_knots == 64
+
+
+def test_refine_restarts_without_a_design_phase_is_refused():
+    """issue 50: refine_restarts without design_fraction was accepted and did nothing."""
+    import pytest
+
+    from jdsmc import ConfigError
+    from jdsmc.config import parse_scenario
+
+    G = dict(c1=5.0, c2=1.0, q=2.0, eps=1.0, g=0.95)
+    with pytest.raises(ConfigError, match=r"tuning.refine_restarts = 2: .*with design_fraction = 0 every step is on the truth"):
+        parse_scenario({"name": "x", "gains": G, "tuning": {"refine_restarts": 2, "restarts": 4}})
+    assert parse_scenario({"name": "x", "gains": G, "tuning": {"refine_restarts": 2, "restarts": 4, "design_fraction": 0.5}}).tuning.refine_restarts == 2

@@ -272,6 +272,10 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
     if "margin_weight" in d.get("tuning", {}) and tuning.margin_gain_db is None and tuning.margin_phase_deg is None:
         raise ConfigError(f"tuning.margin_weight = {tuning.margin_weight:g}: there is no margin goal to weigh; set tuning.margin_gain_db"
                           " and/or tuning.margin_phase_deg, or remove margin_weight")
+    if tuning.refine_restarts > 0 and tuning.design_fraction == 0:
+        raise ConfigError(f"tuning.refine_restarts = {tuning.refine_restarts}: it chooses which restarts go on from the design model to the"
+                          " truth, and with design_fraction = 0 every step is on the truth (nothing to choose); set tuning.design_fraction"
+                          " in (0, 1), or remove refine_restarts")
     check_banks(tuning)
     envelope, glide = _envelope(d, plant)
     uncertainty = _uncertainty(d.get("uncertainty", {}), plant)
