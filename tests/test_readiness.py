@@ -285,3 +285,14 @@ def test_a_probability_is_never_printed_as_certainty_unless_it_is_one():
     assert percent(0.999999999999) == "99.9999999999 %" and percent(0.9996) == "99.96 %" and percent(0.99999) == "99.999 %"
     for p in (0.9995, 1 - 1e-9, 1 - 1e-15):
         assert float(percent(p).split()[0]) < 100.0
+
+
+@pytest.mark.parametrize(("n_seeds", "match"), [("3", r"seeds = '3': must be an integer >= 1"), (0, r"seeds = 0: must be an integer >= 1"),
+                                                (2**40, r"seeds .* (2\^32|uint32)")])
+def test_readiness_refuses_a_bad_seed_count_before_any_work(tmp_path, n_seeds, match):
+    """issue 50: readiness(n_seeds='3') was a raw JAX error, n_seeds=2**40 an 8 TiB MemoryError."""
+    scn = jdsmc.load_scenario(_tiny(tmp_path))
+    from tuning.readiness import readiness
+
+    with pytest.raises(ConfigError, match=match):
+        readiness(scn.key(), scn, n_seeds=n_seeds)

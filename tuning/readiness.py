@@ -18,7 +18,7 @@ import time
 import jax
 import numpy as np
 
-from jdsmc.analysis import monte_carlo, sampled_margins, seed_indices, seed_keys
+from jdsmc.analysis import check_monte_carlo, monte_carlo, sampled_margins, seed_indices, seed_keys
 from jdsmc.analysis._experiment import ACTUATOR, PLANT
 from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, percent, seeds_needed, upper_bound
 from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
@@ -262,6 +262,9 @@ def readiness(
     need = seeds_needed(allowed, confidence)
     n = need if n_seeds is None else n_seeds
     start = scn.tuning.heldout_start if start is None else start
+    check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk if chunk is None else chunk,
+                      fewer=f"ask for fewer seeds (a claim P(violation) < {allowed:g} at {percent(confidence, 6)} needs {need}), or free memory:"
+                            " a readiness report judges its seeds in one run")
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     keys = seed_keys(key, jax.numpy.asarray(seeds))
     up, ua = _draws(scn, keys)

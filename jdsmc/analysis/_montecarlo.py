@@ -111,9 +111,11 @@ def check_trajectories(scenario: Scenario, n_seeds: int) -> None:
     )
 
 
-def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk: int = 1) -> None:
+def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk: int = 1,
+                      fewer: str = "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined") -> None:
     """Everything :func:`monte_carlo` checks before it allocates: the counts, the seed range
-    (uint32), and the memory of the per-seed results. The CLI's ``--dry-run`` calls it too."""
+    (uint32), and the memory of the per-seed results. The CLI's ``--dry-run`` calls it too.
+    ``fewer``: the advice when the per-seed results do not fit (the caller's own way to ask for less)."""
     for name, v in (("seeds", n_seeds), ("chunk", chunk), ("start", start)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (0 if name == "start" else 1):
             raise ConfigError(f"{name} = {v!r}: must be an integer >= {0 if name == 'start' else 1}")
@@ -127,7 +129,7 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
         f"monte_carlo over {n_seeds} seeds x {C} command(s)",
         # per-seed metrics and flags (device output, host copy, summary work), the indices, the inputs
         3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
-        "run fewer seeds per call: disjoint ranges (start=, n_seeds=) are independent and can be combined",
+        fewer,
     )
 
 
