@@ -296,3 +296,22 @@ def test_readiness_refuses_a_bad_seed_count_before_any_work(tmp_path, n_seeds, m
 
     with pytest.raises(ConfigError, match=match):
         readiness(scn.key(), scn, n_seeds=n_seeds)
+
+
+def test_every_candidates_replay_command_flies_the_law_it_was_judged_with(tmp_path, capsys):
+    """issue 50: the paper candidate's replay dropped --switching / --width, so it flew another law than the one
+    judged (38.0 vs 101.6 deg/s); each printed replay now gives the judged worst value bit for bit."""
+    import shlex
+
+    scn_path = _tiny(tmp_path)
+    out = tmp_path / "rd"
+    assert main(["readiness", "--scenario", scn_path, "--seeds", "8", "--switching", "tanh", "--width", "0.05", "--out", str(out)]) == 0
+    capsys.readouterr()
+    d = json.loads((out / "readiness.json").read_text())
+    assert set(d["replay"]) == {"scenario", "paper"}
+    for cand in ("scenario", "paper"):
+        cmd = d["replay"][cand]["chattering"].replace("runs/", f"{tmp_path}/")
+        assert "--switching tanh --width 0.05" in cmd, cmd
+        assert main(shlex.split(cmd)[1:]) == 0
+        m = json.loads((tmp_path / f"replay-{d['rows'][cand]['chattering']['worst_seed']}" / "metrics.json").read_text())["metrics"]
+        assert max(v["tv_u_per_s"] for v in m.values()) == d["rows"][cand]["chattering"]["worst_value"], cand

@@ -69,8 +69,7 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
     from tuning.report import reference_candidates
 
     base = ["--scenario", args.scenario]
-    own = [*base, *(["--law", args.law] if args.law else []), *(["--switching", args.switching] if args.switching else []),
-           *(["--width", repr(args.width)] if args.width is not None else []),
+    own = [*base, *(["--law", args.law] if args.law else []), *_switching(scn.law),
            *(["--observer-input", args.observer_input] if args.observer_input else [])]
     name = "tuned" if args.from_file else ("given" if args.params else "scenario")
     own += ["--from", args.from_file] if args.from_file else ["--params", ",".join(f"{k}={v!r}" for k, v in scn.law.as_dict(scn.params).items())]
@@ -80,8 +79,16 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
         law = law.replace(switching=scn.law.switching, width=scn.law.width)
         if not (law.name == scn.law.name and law.as_dict(params) == scn.law.as_dict(scn.params)):
             cands["paper"] = (law, params)
-            replay["paper"] = shlex.join([*base, "--law", "improved", "--params", "paper"])
+            replay["paper"] = shlex.join([*base, "--law", "improved", *_switching(law), "--params", "paper"])
     return cands, replay
+
+
+def _switching(law) -> list[str]:
+    """The switching and width a candidate was judged with, as ``jdsmc simulate`` options: its replay
+    flies that law, not the scenario's default (issue 50: a replay without them flew another law)."""
+    if not law.switches:
+        return []
+    return ["--switching", law.switching, *(["--width", repr(float(law.width))] if law.switching != "sign" else [])]
 
 
 def run(args) -> int:
