@@ -214,6 +214,22 @@ def test_the_c_controller_replays_its_golden_vectors_and_flies_the_closed_loop(e
         assert "jdsmc_step_scheduled" in (out / "jdsmc_controller.h").read_text()
 
 
+def test_the_harness_fails_on_a_controller_output_that_is_not_finite_and_on_an_empty_file(exported):
+    """issue 50: golden_check.c reported 'max |u - u_golden| = 0.000e+00', exit 0, when the controller returned NaN
+    from step 9 on (NaN > worst is false), and passed a header-only file with 0 steps."""
+    out, _ = exported[0]
+    harness = _build(out, True)
+    lines = (out / GOLDEN).read_text().splitlines()
+    bad = [lines[0], *lines[1:10], *(",".join([ln.split(",")[0], "nan", *ln.split(",")[2:]]) for ln in lines[10:20])]
+    (out / "nan.csv").write_text("\n".join(bad) + "\n")
+    r = subprocess.run([str(harness), "nan.csv"], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 1 and "NOT finite from step k = 9" in r.stdout, (r.returncode, r.stdout)
+    (out / "empty.csv").write_text(lines[0] + "\n")
+    r = subprocess.run([str(harness), "empty.csv"], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 1 and "no steps after the header" in r.stderr, (r.returncode, r.stderr)
+    assert subprocess.run([str(harness)], cwd=out, capture_output=True, text=True).returncode == 0  # its own golden file passes
+
+
 def test_the_golden_runs_are_the_same_computed_op_by_op_or_compiled_without_fma():
     """Two independent ways to round every operation once agree bit for bit; XLA's own compiled,
     FMA-contracted run differs (which is why the golden runs are not that one)."""

@@ -171,7 +171,8 @@ HARNESS_C = r"""/* golden_check.c: replay golden.csv through the exported contro
  * cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check
  * reads golden_float32.csv (the JAX float32 run); with -DJDSMC_DOUBLE, golden.csv (the float64 run).
  * A scheduled controller's file has a last column q_pa, its scheduling variable.
- * Exit 1 if a line cannot be read. */
+ * Exit 1 if a line cannot be read, if the file has no step, or if a controller output (or a golden u)
+ * is not finite: NaN compares false, so it would otherwise never raise the maximum. */
 #include <stdio.h>
 #include <math.h>
 #include "jdsmc_controller.h"
@@ -186,7 +187,7 @@ int main(int argc, char **argv) {
     char line[512];
     jdsmc_state s;
     double worst = 0.0;
-    long n = 0;
+    long n = 0, first_bad = -1;
     if (!f) { fprintf(stderr, "cannot open %s\n", path); return 1; }
     if (!fgets(line, sizeof line, f)) { fclose(f); return 1; }  /* the header */
     jdsmc_init(&s);
@@ -203,10 +204,20 @@ int main(int argc, char **argv) {
         uc = (double)jdsmc_step(&s, (jdsmc_real)alpha, (jdsmc_real)omega, (jdsmc_real)r, (jdsmc_real)rd);
 #endif
         double d = fabs(uc - u);
-        if (d > worst) worst = d;
+        if (!isfinite(d)) {
+            if (first_bad < 0) first_bad = k;
+        } else if (d > worst) {
+            worst = d;
+        }
         n++;
     }
     fclose(f);
+    if (n == 0) { fprintf(stderr, "%s: no steps after the header\n", path); return 1; }
+    if (first_bad >= 0) {
+        printf("%ld steps, NOT finite from step k = %ld (controller output or golden u); max |u - u_golden| over the finite"
+               " steps = %.3e deg\n", n, first_bad, worst);
+        return 1;
+    }
     printf("%ld steps, max |u - u_golden| = %.3e deg\n", n, worst);
     return 0;
 }
