@@ -94,3 +94,28 @@ def test_a_part_sees_the_traced_context():
 
     tune(scn.key(0), scn, steps=1, objective=chain(RolloutCost(), spy))
     assert seen["seeds"] == (4,) and isinstance(seen["width"], jax.core.Tracer)
+
+
+def test_a_resume_with_a_changed_part_of_the_same_name_is_refused(tmp_path):
+    """issue 50: the checkpoint recorded a user part by its __qualname__ only, so a changed body resumed."""
+    from tuning.losses import code_hash
+
+    def penalty_a(cost, terms, params, ctx):
+        return cost + 0.01 * params.c1, terms
+
+    def penalty_b(cost, terms, params, ctx):
+        return cost + 0.02 * params.c1, terms
+
+    penalty_b.__qualname__ = penalty_a.__qualname__  # the same name, another body
+    assert code_hash(penalty_a) != code_hash(penalty_b) and code_hash(penalty_a) == code_hash(penalty_a)
+    scale = 0.01
+    closure_a = lambda c, t, p, ctx: (c + scale * p.c1, t)  # noqa: E731
+    h = code_hash(closure_a)
+    scale = 0.02  # what the closure holds is part of it
+    assert code_hash(closure_a) != h
+    scn = _scn()
+    key = scn.key(0)
+    tune(key, scn, out=tmp_path, stop_after=2, objective=chain(RolloutCost(), penalty_a))
+    with pytest.raises(jdsmc.ConfigError, match="other settings"):
+        tune(key, scn, out=tmp_path, resume=True, objective=chain(RolloutCost(), penalty_b))
+    tune(key, scn, out=tmp_path, resume=True, objective=chain(RolloutCost(), penalty_a))  # the same part resumes

@@ -26,6 +26,8 @@ is seen by the tuner only.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import types
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -85,8 +87,42 @@ class Loss:
         return next((p for p in self.parts if isinstance(p, MinimaxCost)), None)
 
     def signature(self) -> list[str]:
-        """What a checkpoint records: each part's ``repr`` (a resume with another objective is refused)."""
-        return [repr(p) if dataclasses.is_dataclass(p) else getattr(p, "__qualname__", type(p).__name__) for p in self.parts]
+        """What a checkpoint records: each part's ``repr`` (a resume with another objective is refused);
+        a part from outside this package also by a hash of its code and what its closure holds, so a
+        changed body under the same name is another objective (issue 50: only ``__qualname__`` was kept)."""
+        out = []
+        for p in self.parts:
+            text = repr(p) if dataclasses.is_dataclass(p) else getattr(p, "__qualname__", type(p).__name__)
+            own = (getattr(p, "__module__", None) or type(p).__module__ or "").split(".")[0] in ("tuning", "jdsmc")
+            out.append(text if own else f"{text} #{code_hash(p)}")
+        return out
+
+
+def code_hash(part) -> str:
+    """A short hash of a user part's code: a function's bytecode, constants, names and closure values, or
+    a class's methods' (what decides what it computes; its source text is not needed, so a part
+    defined in a notebook or ``-c`` has one too)."""
+    h = hashlib.sha256()
+
+    def add_code(code):
+        h.update(code.co_code)
+        h.update(repr(code.co_names).encode())
+        for c in code.co_consts:
+            if isinstance(c, types.CodeType):
+                add_code(c)
+            else:
+                h.update(repr(c).encode())
+
+    fns = [part] if isinstance(part, types.FunctionType) else [v for _, v in sorted(vars(type(part)).items()) if isinstance(v, types.FunctionType)]
+    for fn in fns:
+        add_code(fn.__code__)
+        for cell in fn.__closure__ or ():
+            try:
+                v = cell.cell_contents
+            except ValueError:  # an empty cell
+                continue
+            h.update((v.__qualname__ if callable(v) and hasattr(v, "__qualname__") else repr(v)).encode())
+    return h.hexdigest()[:12]
 
 
 def check_loss(objective) -> Loss:
