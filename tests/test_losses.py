@@ -119,3 +119,12 @@ def test_a_resume_with_a_changed_part_of_the_same_name_is_refused(tmp_path):
     with pytest.raises(jdsmc.ConfigError, match="other settings"):
         tune(key, scn, out=tmp_path, resume=True, objective=chain(RolloutCost(), penalty_b))
     tune(key, scn, out=tmp_path, resume=True, objective=chain(RolloutCost(), penalty_a))  # the same part resumes
+
+
+def test_an_objective_that_returns_nan_stops_the_tune_with_one_line_instead_of_nan_gains(tmp_path):
+    """issue 50: an objective returning NaN yielded 'tuned' gains with every history cost NaN and no word."""
+    scn = _scn()
+    key = scn.key(0)
+    broken = chain(RolloutCost(), lambda c, t, p, ctx: (c + jax.numpy.log(p.c1 - p.c1), t))  # log 0 = -inf, then NaN on its gradient
+    with pytest.raises(jdsmc.ConfigError, match=r"the cost is not finite \(NaN or inf\) at step 1 for every restart: the objective \("):
+        tune(key, scn, steps=3, objective=broken, out=tmp_path)

@@ -167,6 +167,13 @@ def descend(ts: TuningStep, Z0, steps: int, spec, *, ckpt: Path | None = None, m
                 info = {n: _spread(v, rows, Z.shape[0]) for n, v in jax.device_get(info).items()}
             if k == k0:
                 compile_s = time.perf_counter() - t0
+            if not np.any(np.isfinite(info["cost"])):  # a diverged run costs DIVERGED_COST: only an objective makes NaN
+                if ckpt is not None:
+                    save(partial, *state, meta)
+                parts = f" ({', '.join(meta['objective'])})" if (meta or {}).get("objective") else ""
+                raise ConfigError(f"tune: the cost is not finite (NaN or inf) at step {k + 1} for every restart: the objective{parts} or a"
+                                  " cost term returned it (a log of 0, a division by zero, a NaN parameter); the gains cannot descend on"
+                                  " it. Fix the objective; the steps before it are kept" + (f" ({partial})" if ckpt is not None else ""))
             rec = _record(k + 1, width, info, ts, Z_new)
             if ts.design_steps:  # which model this step descended on (its cost is that model's)
                 rec["design_model"] = float(k < ts.design_steps)
