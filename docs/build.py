@@ -47,6 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(DOCS / "_build"), help="output directory (default docs/_build); serve it")
     a = ap.parse_args(argv)
     out = Path(a.out)
+    refused = check_out(out)
+    if refused:
+        print(f"docs: --out {a.out}: {refused}", file=sys.stderr)
+        return 2
     try:
         REFERENCE.parent.mkdir(exist_ok=True)
         REFERENCE.write_text(reference_page(), encoding="utf-8")
@@ -55,14 +59,36 @@ def main(argv: list[str] | None = None) -> int:
         print(f"docs: cannot write {err.filename}: {err.strerror}; choose another --out", file=sys.stderr)
         return 1
     proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "-c", str(DOCS), str(ROOT), str(out)],
-                          cwd=ROOT)
+                          cwd=ROOT, stderr=subprocess.PIPE, text=True)
     if proc.returncode:
+        oserror = re.search(r"^(?:\w+\.)*(?:OSError|PermissionError|FileNotFoundError|\w*Error): \[Errno \d+\] (.+)$", proc.stderr, re.M)
+        if "Exception occurred" in proc.stderr and oserror:  # Sphinx's crash report on a write that failed: one line
+            saved = re.search(r"saved in (\S+)", proc.stderr)
+            print(f"docs: cannot write the site to {out}: {oserror.group(1)}; choose another --out"
+                  + (f" (Sphinx's report: {saved.group(1).rstrip('.')})" if saved else ""), file=sys.stderr)
+        else:
+            sys.stderr.write(proc.stderr)
         return proc.returncode
     broken = broken_links(out)
     if broken:
         print("docs: links in the built site that lead nowhere:\n  " + "\n  ".join(broken), file=sys.stderr)
         return 1
     return 0
+
+
+def check_out(out: Path) -> str | None:
+    """Why ``out`` cannot take the site (``None``: it can): the repository or a folder above it, or a
+    folder of the sources (``docs``, ``jdsmc``, ...) that holds files other than an earlier build's;
+    an existing file."""
+    o = out.resolve()
+    if o == ROOT or ROOT.is_relative_to(o):
+        return "the repository itself (or a folder above it): the site would be written into the sources; choose an empty folder"
+    if o.is_relative_to(ROOT) and o.is_dir() and any(o.iterdir()) and not (o / ".buildinfo").exists():
+        return (f"a folder of the sources ({o.relative_to(ROOT)}) that holds files of its own, not an earlier build of the site;"
+                " choose an empty or new folder (default docs/_build)")
+    if o.exists() and not o.is_dir():
+        return "an existing file, not a folder"
+    return None
 
 
 def broken_links(site: Path) -> list[str]:

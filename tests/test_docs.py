@@ -205,3 +205,14 @@ def test_the_markdown_check_sees_a_split_table_row_and_a_list_swallowed_code_blo
     assert len(_markdown_problems(bad)) == 2
     good = "| a | b |\n| --- | --- |\n| `\\|x\\|` | y |\n\n- an item\n\n```\njdsmc tune --out x\n```\n\n    jdsmc tune\n"
     assert _markdown_problems(good) == []
+
+
+def test_the_docs_build_refuses_to_write_the_site_into_the_sources(tmp_path):
+    """issue 50: `docs/build.py --out docs` wrote the site into the sources, `--out .` too."""
+    build = ROOT / "docs" / "build.py"
+    for out, why in ((".", "the repository itself"), ("docs", "a folder of the sources (docs) that holds files of its own"),
+                     ("jdsmc", "a folder of the sources (jdsmc)"), ("README.md", "an existing file")):
+        r = subprocess.run([sys.executable, str(build), "--out", out], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and why in r.stderr and len(r.stderr.strip().splitlines()) == 1, (out, r.stderr)
+    docs_build = runpy.run_path(str(build))  # its functions, without running main
+    assert docs_build["check_out"](tmp_path / "new") is None and docs_build["check_out"](tmp_path) is None
