@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -425,6 +426,25 @@ def test_a_new_out_is_locked_before_any_work_and_nothing_is_left_if_nothing_was_
     claim_out_dir(new)  # the killed holder's lock is gone with it
     release_out_dirs()
     assert not (tmp_path / "a").exists()
+
+
+def test_a_new_out_that_a_failed_run_left_empty_is_removed_with_its_lock(tmp_path):
+    """issue 50: a failed tune could leave a new directory holding only .jdsmc.lock."""
+    from jdsmc.output import atomic_path, claim_out_dir, release_out_dirs
+
+    new = tmp_path / "fresh"
+    claim_out_dir(new)
+    with pytest.raises(RuntimeError), atomic_path(new / "gains.json") as tmp:  # the first file locks the new directory, then the run fails
+        Path(tmp).write_text("{}")
+        raise RuntimeError("the run failed")
+    assert sorted(p.name for p in new.iterdir()) == [".jdsmc.lock"]
+    release_out_dirs()
+    assert not new.exists()
+    kept = tmp_path / "kept"  # a directory that already existed stays, whatever the run did
+    kept.mkdir()
+    claim_out_dir(kept)
+    release_out_dirs()
+    assert kept.is_dir() and not any(kept.iterdir())
 
 
 _OUT_NAMES = ["metrics.json", "trajectory_step.csv", "response_step.png", "manifest.json", "notes.txt", "gains.json", ".hidden", "data.csv"]

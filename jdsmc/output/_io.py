@@ -189,6 +189,7 @@ def _output_error(path: Path, err: OSError) -> OutputError:
 _LOCKS: dict[str, int] = {}
 _PATH_LOCKS: dict[str, int] = {}  # the locks keyed by an --out's path (claim_out_dir)
 _PENDING: set[str] = set()  # claimed --out directories that do not exist yet
+_CREATED: set[str] = set()  # claimed --out directories this process made (removed again if it leaves them empty)
 def claim_out_dir(out: str | os.PathLike) -> None:
     """Make ``out`` this process's for the run, before any work: refuse a directory whose
     ``manifest.json`` jdsmc did not write, and lock it, so a second jdsmc run into the same
@@ -242,6 +243,8 @@ def _path_lock(root: Path) -> None:
 
 def _lock(root: Path) -> None:
     key = str(root.resolve())
+    if key in _PENDING:
+        _CREATED.add(key)
     _PENDING.discard(key)
     if key in _LOCKS:
         return
@@ -276,6 +279,10 @@ def release_out_dirs() -> None:
         with contextlib.suppress(OSError):
             os.close(fd)
         del _LOCKS[key]
+        if key in _CREATED:  # a new --out that a failed run left empty goes again (issue 50: it held only the lock)
+            _CREATED.discard(key)
+            with contextlib.suppress(OSError):
+                os.rmdir(key)  # only if empty
     for key, fd in list(_PATH_LOCKS.items()):  # the file stays (unlinking a locked file would let two runs lock two files)
         with contextlib.suppress(OSError):
             os.close(fd)
