@@ -20,7 +20,16 @@ import numpy as np
 
 from jdsmc.analysis import check_monte_carlo, monte_carlo, sampled_margins, seed_indices, seed_keys
 from jdsmc.analysis._experiment import ACTUATOR, PLANT
-from jdsmc.common import ConfigError, Interrupted, Result, check_level, clopper_pearson, percent, seeds_needed, upper_bound
+from jdsmc.common import (
+    ConfigError,
+    Interrupted,
+    Result,
+    check_level,
+    clopper_pearson,
+    percent,
+    seeds_needed,
+    upper_bound,
+)
 from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
 from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_point
 from tuning.objective import judging_chunk
