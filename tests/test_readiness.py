@@ -315,3 +315,15 @@ def test_every_candidates_replay_command_flies_the_law_it_was_judged_with(tmp_pa
         assert main(shlex.split(cmd)[1:]) == 0
         m = json.loads((tmp_path / f"replay-{d['rows'][cand]['chattering']['worst_seed']}" / "metrics.json").read_text())["metrics"]
         assert max(v["tv_u_per_s"] for v in m.values()) == d["rows"][cand]["chattering"]["worst_value"], cand
+
+
+def test_no_driver_from_a_factor_that_does_not_vary_or_from_empty_bins():
+    """issue 50: readiness named a driving factor from empty quartile bins or from a factor that does not vary."""
+    rng = np.random.default_rng(1)
+    violated = rng.uniform(size=400) < 0.3  # violations unrelated to any factor
+    const = {"lag": np.full(400, 0.02)}
+    assert _drivers(violated, const, 4) == ()  # a constant is no factor
+    few = {"cmd": np.repeat([0.9, 1.1], 200)}  # two values: the equal-count bins cannot all be filled
+    d = _drivers(np.r_[np.zeros(200, bool), np.ones(200, bool)], few, 4)[0]
+    assert sum(np.isnan(d.rates)) >= 1 and d.spread == 1.0  # the empty bins have no rate; the filled ones decide
+    assert all(r is None or 0.0 <= r <= 1.0 for r in d.to_json()["rates"]) and None in d.to_json()["rates"]

@@ -13,6 +13,7 @@ disturbance, noise, sampled plant and actuator are independent of every other se
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import jax
@@ -46,7 +47,8 @@ MARGIN_CHUNK = 2048
 class Driver:
     """One uncertain factor's share in a requirement's violations: the violation rate in each of
     ``bins`` equal-count bins of the factor's sampled values (``edges``: the bins' limits), and
-    ``spread``, the largest rate less the smallest (the ranking's key)."""
+    ``spread``, the largest rate less the smallest (the ranking's key). A bin no sample fell in has
+    no rate (NaN; ``null`` in the JSON) and takes no part in the spread."""
 
     factor: str
     spread: float
@@ -54,7 +56,8 @@ class Driver:
     edges: tuple[float, ...]
 
     def to_json(self) -> dict:
-        return {"factor": self.factor, "spread": self.spread, "rates": list(self.rates), "edges": list(self.edges)}
+        return {"factor": self.factor, "spread": self.spread, "rates": [None if math.isnan(r) else r for r in self.rates],
+                "edges": list(self.edges)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,13 +197,19 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
 
 def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
     """The factors ranked by the spread of the violation rate over equal-count bins of each (every
-    rate 0, spread 0, where nothing is violated: the figure still has the bins)."""
+    rate 0, spread 0, where nothing is violated: the figure still has the bins). A factor that does
+    not vary over the seeds is no driver and is left out; a bin without samples (ties, or fewer seeds
+    than bins) has no rate, so it can neither make nor hide a spread (issue 50)."""
     out = []
     for name, v in factors.items():
+        if np.ptp(v) == 0:
+            continue
         edges = np.quantile(v, np.linspace(0.0, 1.0, bins + 1))
         which = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, bins - 1)
-        rates = [float(violated[which == b].mean()) if np.any(which == b) else 0.0 for b in range(bins)]
-        out.append(Driver(name, max(rates) - min(rates), tuple(rates), tuple(float(e) for e in edges)))
+        rates = np.array([float(violated[which == b].mean()) if np.any(which == b) else np.nan for b in range(bins)])
+        seen = rates[np.isfinite(rates)]
+        spread = float(seen.max() - seen.min()) if seen.size >= 2 else 0.0
+        out.append(Driver(name, spread, tuple(float(r) for r in rates), tuple(float(e) for e in edges)))
     return tuple(sorted(out, key=lambda d: -d.spread))
 
 
@@ -353,7 +362,7 @@ def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> 
                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r, v in zip(rep.requirements, c.verdicts, strict=True):
             top = v.drivers[0] if v.drivers and v.drivers[0].spread > 0 else None
-            drive = ("-" if not v.violations else "no factor (as often in every quartile)") if top is None else f"{top.factor} (rate {_pct(min(top.rates))} .. {_pct(max(top.rates))} over its quartiles)"
+            drive = ("-" if not v.violations else "no factor (as often in every quartile)") if top is None else f"{top.factor} (rate {_pct(np.nanmin(top.rates))} .. {_pct(np.nanmax(top.rates))} over its {'quartiles' if len(top.rates) == 4 else f'{len(top.rates)} bins'})"
             worst = "diverged" if v.worst_value is None else f"{v.worst_value:.4g} {r.spec.unit}".strip()
             lines.append(f"| {r.name} | {v.violations} / {v.n} | {_pct(v.p_hat)} | [{_pct(v.ci[0])}, {_pct(v.ci[1])}] | {_pct(v.upper)} |"
                          f" {'pass' if v.passes else '**FAIL**'} | {v.worst_seed} | {worst} | {drive} |")
