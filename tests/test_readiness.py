@@ -170,6 +170,26 @@ def test_interrupted_readiness_keeps_the_finished_candidates(tmp_path):
     with pytest.raises(Interrupted) as err:
         readiness(scn.key(), scn, cands, n_seeds=LANES, chunk=LANES, progress=progress)
     assert set(err.value.partial["finished"]) == {"a"} and err.value.partial["interrupted_in"] == "b"
+    assert "()" not in str(err.value)
+    # Ctrl-C after a candidate's Monte Carlo (in its plants' margins) keeps the finished ones too (issue 50: nothing was kept)
+    import sys
+
+    tr = sys.modules["tuning.readiness"]  # the module (tuning.readiness is also the function's name)
+    real, seen = tr._plant_margins, [0]
+
+    def margins_then_ctrl_c(*a, **k):
+        seen[0] += 1
+        if seen[0] >= 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    try:
+        tr._plant_margins = margins_then_ctrl_c
+        with pytest.raises(Interrupted, match=r"in candidate 'b' \(Ctrl-C\); 1 candidate\(s\) finished") as err:
+            readiness(scn.key(), scn, cands, n_seeds=LANES, chunk=LANES)
+    finally:
+        tr._plant_margins = real
+    assert set(err.value.partial["finished"]) == {"a"}
 
 
 def test_chance_term_gradient_against_finite_differences(tmp_path):

@@ -200,7 +200,7 @@ def _phases_and_judge(key, scn: Scenario, tuner, judge, where: str, *, steps, ou
     try:
         report = judge(key, scn, cands)
     except KeyboardInterrupt as err:
-        raise TuneInterrupted(f"interrupted while judging on {where} ({err or 'Ctrl-C'}); the tune's phases are done and checkpointed") from None
+        raise TuneInterrupted(f"interrupted while judging on {where} ({str(err) or 'Ctrl-C'}); the tune's phases are done and checkpointed") from None
     return res, cands, report, tune_s, time.perf_counter() - t0
 
 

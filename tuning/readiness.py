@@ -291,17 +291,17 @@ def readiness(
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
         law, params = candidate(scn, cand, f"readiness: candidate {name!r}")
-        try:
+        try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
-        except Interrupted as err:
+            plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
+            verdicts = []
+            for r in reqs:
+                ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
+                verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
+        except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
-            raise Interrupted(f"readiness interrupted in candidate {name!r} ({err}); {len(rows)} candidate(s) finished",
+            raise Interrupted(f"readiness interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'}); {len(rows)} candidate(s) finished",
                               partial={"finished": done, "interrupted_in": name}) from None
-        plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
-        verdicts = []
-        for r in reqs:
-            ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
-            verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
         rows.append(CandidateVerdicts(name, law.name, tuple((k, float(v)) for k, v in law.as_dict(params).items()), tuple(verdicts)))
     return Readiness(scn.name, confidence, allowed, n, int(start), need, reqs, tuple(rows), tuple(factors), time.perf_counter() - t0)
 

@@ -217,7 +217,7 @@ def run(args) -> int:
         except tuning.TuneInterrupted as err:
             raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
         except KeyboardInterrupt as err:  # after the steps, while judging: the final checkpoint is saved
-            raise tuning.TuneInterrupted(f"interrupted while judging the tuned gains ({err or 'Ctrl-C'}); the tune's steps are"
+            raise tuning.TuneInterrupted(f"interrupted while judging the tuned gains ({str(err) or 'Ctrl-C'}); the tune's steps are"
                                          f" done and checkpointed: continue with: {resume_command(args)}") from None
         for note in run_.notes:
             print(f"note: {note}")
