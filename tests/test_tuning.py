@@ -425,3 +425,20 @@ def test_a_tune_result_is_frozen_like_every_typed_result(full_run):
     b = BaselineResult(res.params, 1.0, 4, [2.0, 1.0])
     with pytest.raises(TypeError, match="read-only"):
         b.history.append(0.5)
+
+
+def test_ctrl_c_before_the_first_step_does_not_offer_a_resume_that_finds_nothing(tmp_path, monkeypatch, capsys):
+    """issue 50: Ctrl-C during the restarts' screening printed a --resume that then failed with 'no checkpoint'."""
+    import sys
+
+    opt = sys.modules["tuning.optimize"]
+
+    def screening(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(opt, "restart_starts", screening)
+    p = tmp_path / "s.toml"
+    p.write_text(tuning_toml(horizon=0.2, steps=2, train_seeds=2, heldout_seeds=2))
+    rc = main(["tune", "--scenario", str(p), "--out", str(tmp_path / "run"), "--no-baselines"])
+    err = capsys.readouterr().err
+    assert rc == 130 and "before the first tuning step" in err and "nothing to resume" in err and "--resume" not in err, (rc, err)

@@ -216,7 +216,12 @@ def run(args) -> int:
                                   baselines=not args.no_baselines, lag_margin=not args.no_margin)
         except tuning.TuneInterrupted as err:
             raise tuning.TuneInterrupted(f"{err}; continue with: {resume_command(args)}") from None
-        except KeyboardInterrupt as err:  # after the steps, while judging: the final checkpoint is saved
+        except KeyboardInterrupt as err:  # before the first step (the restarts' screening) or after the last, while judging
+            from tuning.checkpoint import CHECKPOINT, resumable
+
+            if resumable(out / CHECKPOINT) is None:  # nothing was checkpointed: a --resume would find nothing (issue 50)
+                raise tuning.TuneInterrupted(f"interrupted before the first tuning step ({str(err) or 'Ctrl-C'}), while the restarts'"
+                                             " starting points were screened: nothing to resume; run the same command again") from None
             raise tuning.TuneInterrupted(f"interrupted while judging the tuned gains ({str(err) or 'Ctrl-C'}); the tune's steps are"
                                          f" done and checkpointed: continue with: {resume_command(args)}") from None
         for note in run_.notes:
