@@ -96,3 +96,52 @@ def test_scenario_values_a_user_would_not_mean(tmp_path, prefix, match, capsys):
     import re
 
     assert re.search(match, capsys.readouterr().err), match
+
+
+def test_every_file_a_commands_module_writes_into_out_is_declared():
+    """issue 50: tune --schedule-knots wrote schedule.png, which the command's list of outputs lacked, so the
+    ownership check let it overwrite a user's file of that name. Every `out / "name"` (or f-string) of a command's
+    module must match the command's declared OUTPUTS or CHECKPOINTS (read by ast)."""
+    import ast
+    import fnmatch
+    from pathlib import Path
+
+    from jdsmc.cli.outputs import CHECKPOINTS, OUTPUTS
+
+    cli = Path(__file__).resolve().parents[1] / "jdsmc" / "cli"
+    module_command = {"tune_alpha": "tune", "tune_envelope": "tune", "worst_case": "worst-case"}
+    seen = 0
+    for path in sorted(cli.glob("*.py")):
+        command = module_command.get(path.stem, path.stem)
+        if command not in OUTPUTS:
+            continue
+        declared = (*OUTPUTS[command], *CHECKPOINTS.get(command, ()))
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and isinstance(node.left, ast.Name) and node.left.id == "out"):
+                continue
+            right = node.right
+            if isinstance(right, ast.Constant) and isinstance(right.value, str):
+                name = right.value
+            elif isinstance(right, ast.JoinedStr):
+                name = "".join(v.value if isinstance(v, ast.Constant) else "*" for v in right.values)
+            else:
+                continue
+            seen += 1
+            assert any(fnmatch.fnmatchcase(name, pat) or fnmatch.fnmatchcase(pat, name) for pat in declared), \
+                f"{path.name}:{node.lineno}: {command} writes {name!r}, not in OUTPUTS[{command!r}]"
+    assert seen > 20  # the check reads the modules' writes at all
+
+
+def test_a_users_file_under_a_checkpoints_name_is_not_replaced(tmp_path, capsys):
+    """issue 50: a user's checkpoint.npz (or checkpoint.partial.npz) in --out was replaced or deleted by a tune."""
+    import numpy as np
+
+    out = tmp_path / "run"
+    out.mkdir()
+    np.savez(out / "checkpoint.npz", mine=np.arange(3))
+    p = tmp_path / "s.toml"
+    p.write_text(scenario_toml())
+    assert main(["tune", "--scenario", str(p), "--out", str(out), "--steps", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "checkpoint.npz is not a jdsmc checkpoint" in err[0], err
+    assert sorted(np.load(out / "checkpoint.npz")) == ["mine"]

@@ -261,6 +261,10 @@ def test_every_built_in_law_exports_and_a_users_own_law_says_it_cannot(tmp_path)
         with pytest.raises(jdsmc.ConfigError, match=rf"golden_command = {bad!r}: must be an integer in 0 \.\. {len(scn.commands) - 1}"):
             export_c(scn, jdsmc.laws.IMPROVED, jdsmc.PAPER_IMPROVED, tmp_path, golden_command=bad)
     assert not any(tmp_path.iterdir())  # refused before anything was written
+    (tmp_path / GOLDEN).write_text("mine\n")  # issue 50: export_c replaced a user's golden.csv
+    with pytest.raises(jdsmc.ConfigError, match=rf"export_c: {tmp_path / GOLDEN} exists; pass overwrite=True"):
+        export_c(scn, jdsmc.laws.IMPROVED, jdsmc.PAPER_IMPROVED, tmp_path)
+    assert (tmp_path / GOLDEN).read_text() == "mine\n" and sorted(p.name for p in tmp_path.iterdir()) == [GOLDEN]
 
 
 def test_jdsmc_export_from_a_gains_file_writes_the_files_and_exits_2_on_a_users_law(tmp_path, capsys):

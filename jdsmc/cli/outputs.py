@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jdsmc.common._errors import ConfigError
 
-__all__ = ["OUTPUTS", "PARTIAL", "check_out_dir", "saving_partial", "resume_command"]
+__all__ = ["OUTPUTS", "CHECKPOINTS", "check_checkpoints", "PARTIAL", "check_out_dir", "saving_partial", "resume_command"]
 
 
 def resume_command(args) -> str:
@@ -44,12 +44,14 @@ def saving_partial(out: str | Path, command: str, argv=None):
 
 
 #: The files each command writes into ``--out`` (patterns; :func:`jdsmc.output.check_ownership` refuses
-#: a file of these names that jdsmc did not write). Checkpoints are not listed: an interrupted
-#: tune's checkpoint is jdsmc's though no manifest lists it, and ``--resume`` reads it.
+#: a file of these names that jdsmc did not write; tests/test_cli.py checks that every name a command's
+#: module writes is here). Checkpoints are in :data:`CHECKPOINTS` instead: an interrupted tune's
+#: checkpoint is jdsmc's though no manifest lists it, and ``--resume`` reads it.
 OUTPUTS = {
     "simulate": ("trajectory_*.csv", "response_*.png", "metrics.json"),
     "montecarlo": ("per_seed.csv", "summary.json", "histogram*.png", "partial.json"),
-    "tune": ("gains.json", "history*.csv", "cost.png", "responses.png", "heldout_hist.png", "envelope*.png", "envelope*.json", "partial.json"),
+    "tune": ("gains.json", "history*.csv", "cost.png", "responses.png", "heldout_hist.png", "envelope*.png", "envelope*.json", "schedule.png",
+             "partial.json"),
     "worst-case": ("worst.json", "worst.png", "partial.json"),
     "pareto": ("pareto.json", "pareto.png", "knee_responses.png", "partial.json"),
     "compare": ("comparison.json", "comparison.md", "comparison.png", "partial.json"),
@@ -60,6 +62,37 @@ OUTPUTS = {
     "export": ("jdsmc_controller.h", "jdsmc_controller.c", "golden*.csv", "golden_check.c", "export.json"),
     "reproduce": ("fig*.png", "claims.json", "claims.md", "claims_summary.md"),
 }
+
+
+#: The checkpoints each command writes (patterns): jdsmc's own are known by their content, since no
+#: manifest lists an interrupted run's (:func:`check_checkpoints`).
+CHECKPOINTS = {"tune": ("checkpoint*.npz",)}
+
+
+def check_checkpoints(out: Path, patterns) -> None:
+    """Refuse an ``--out`` holding a file under a checkpoint's name that is not a jdsmc checkpoint
+    (an ``.npz`` with its ``z``, ``step`` and ``meta`` entries, the meta a JSON table with the run's
+    history): the tune would replace or delete it (issue 50: a user's ``checkpoint.npz`` was lost)."""
+    import fnmatch
+    import json
+    import zipfile
+
+    for p in sorted(out.iterdir()):
+        if not p.is_file() or not any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns):
+            continue
+        try:
+            with zipfile.ZipFile(p) as z:
+                ours = {"z.npy", "step.npy", "meta.npy"} <= set(z.namelist())
+                if ours:
+                    import numpy as np
+
+                    with z.open("meta.npy") as f:
+                        ours = "history" in json.loads(str(np.load(f, allow_pickle=False)))
+        except (OSError, ValueError, zipfile.BadZipFile, KeyError):
+            ours = False
+        if not ours:
+            raise ConfigError(f"--out {out}: {p} is not a jdsmc checkpoint, and this command writes (and later removes) a file of that"
+                              " name; jdsmc does not overwrite it: move it away or choose another --out")
 
 
 def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this command", claim: bool = True) -> Path:
@@ -95,6 +128,7 @@ def check_out_dir(out: str | Path, *, writes: float = 0.0, what: str = "this com
         from jdsmc.output._io import check_ownership
 
         check_ownership(out, OUTPUTS.get(what, ()), what if what in OUTPUTS else None)  # the user's file, or another command's, under one of its names
+        check_checkpoints(out, CHECKPOINTS.get(what, ()))
     if claim:
         claim_out_dir(out)
     return out

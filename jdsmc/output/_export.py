@@ -48,7 +48,7 @@ from jdsmc.common._errors import ConfigError
 from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
 from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c
 from jdsmc.output._golden import HARNESS_C, golden_runs, write_golden
-from jdsmc.output._io import write_text
+from jdsmc.output._io import write_text, writing_into
 from jdsmc.plants._linear import DiscretePlant, discretize
 from jdsmc.plants._protocol import MEASURED_ALPHA
 from jdsmc.sim._schedule import LOG_Q, GainSchedule
@@ -319,7 +319,7 @@ def alpha_tables(law, schedule, plant, T) -> tuple[dict, dict]:
     return flat, tables
 
 
-def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None) -> CExport:
+def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None, overwrite: bool = False) -> CExport:
     """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv``, ``golden_float32.csv``
     and ``golden_check.c`` into ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and
     limiter.
@@ -332,12 +332,15 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
         golden_command: which of the scenario's commands the golden run flies.
         schedule: a :class:`~jdsmc.sim.GainSchedule` of ``law`` to export instead of ``params``
             (``jdsmc_step_scheduled``; module docstring).
+        overwrite: replace files of these names already in ``out_dir``; without it they are refused
+            (``jdsmc export`` decides by its manifest instead: it replaces its own earlier export).
 
     Returns:
         A :class:`CExport`.
 
     Raises:
-        ConfigError: a user's own law (no C form), a design model scheduled on alpha, infeasible parameters.
+        ConfigError: a user's own law (no C form), a design model scheduled on alpha, infeasible
+            parameters, a file of the export's names in ``out_dir`` (without ``overwrite``).
     """
 
     if law.name not in EXPORTABLE:
@@ -351,6 +354,10 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
         raise ConfigError(f"export: golden_command = {golden_command!r}: must be an integer in 0 .. {n_cmd - 1}, the index of one of"
                           f" the scenario's {n_cmd} command(s) ({', '.join(scn.command_labels)})")
     law.check(params, scn.model())
+    there = [n for n in (HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS) if (Path(out_dir) / n).exists()]
+    if there and not overwrite and not writing_into(Path(out_dir)):  # issue 50: a user's golden.csv was replaced
+        raise ConfigError(f"export_c: {Path(out_dir) / there[0]} exists{f' (and {len(there) - 1} more of its files)' if len(there) > 1 else ''};"
+                          " pass overwrite=True to replace them, or choose another out_dir")
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
     table, tables = (None, None) if schedule is None or schedule.variable == LOG_Q else alpha_tables(law, schedule, scn.plant, scn.T)
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule, table=tables)

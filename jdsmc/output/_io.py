@@ -50,7 +50,7 @@ import numpy as np
 from jdsmc.common._errors import ConfigError, Interrupted
 from jdsmc.output._manifest import LOCK, MANIFEST, check_ownership, read_manifest, stamp, unchanged
 
-__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
+__all__ = ["writing_into", "atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
            "check_ownership", "MANIFEST", "LOCK"]
 
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -96,6 +96,13 @@ def sigint_deferred():
 def _run_of(path: Path) -> _Run | None:
     """The open output directory ``path`` is written into (innermost first), if any."""
     return next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
+
+
+def writing_into(root: Path) -> bool:
+    """Whether a command's :func:`output_dir` run is open on ``root`` (its ownership check has decided
+    what it may replace there)."""
+    r = root.resolve()
+    return any(run.root == r for run in _RECORDERS)
 
 
 @contextlib.contextmanager
