@@ -216,11 +216,12 @@ def test_the_c_controller_replays_its_golden_vectors_and_flies_the_closed_loop(e
 
 def test_the_harness_fails_on_a_controller_output_that_is_not_finite_and_on_an_empty_file(exported):
     """issue 50: golden_check.c reported 'max |u - u_golden| = 0.000e+00', exit 0, when the controller returned NaN
-    from step 9 on (NaN > worst is false), and passed a header-only file with 0 steps."""
+    from step 9 on (NaN > worst is false), and passed a header-only file with 0 steps. A NaN difference now fails."""
     out, _ = exported[0]
     harness = _build(out, True)
     lines = (out / GOLDEN).read_text().splitlines()
-    bad = [lines[0], *lines[1:10], *(",".join([ln.split(",")[0], "nan", *ln.split(",")[2:]]) for ln in lines[10:20])]
+    # a golden u that is not finite (the controller holds a bad input sample itself: the next test)
+    bad = [lines[0], *lines[1:10], *(",".join([*ln.split(",")[:5], "nan", *ln.split(",")[6:]]) for ln in lines[10:20])]
     (out / "nan.csv").write_text("\n".join(bad) + "\n")
     r = subprocess.run([str(harness), "nan.csv"], cwd=out, capture_output=True, text=True)
     assert r.returncode == 1 and "NOT finite from step k = 9" in r.stdout, (r.returncode, r.stdout)
@@ -228,6 +229,38 @@ def test_the_harness_fails_on_a_controller_output_that_is_not_finite_and_on_an_e
     r = subprocess.run([str(harness), "empty.csv"], cwd=out, capture_output=True, text=True)
     assert r.returncode == 1 and "no steps after the header" in r.stderr, (r.returncode, r.stderr)
     assert subprocess.run([str(harness)], cwd=out, capture_output=True, text=True).returncode == 0  # its own golden file passes
+
+
+@pytest.mark.parametrize("i", [5, 9, 11], ids=[IDS[5], IDS[9], IDS[11]])  # a limiter, a Q schedule, an alpha table
+def test_a_bad_sample_is_held_and_the_next_good_one_continues_as_if_it_never_came(exported, i):
+    """issue 50: NaN or infinite inputs went through the limiter (jdsmc_applied() NaN past the limit) and left dhat
+    and theta NaN until jdsmc_init. Now such a sample is held: the state is untouched, the last output returned,
+    the actuator keeps its command, the sample counted; the run after it equals the run without it, bit for bit."""
+    out, _ = exported[i]
+    scheduled = "schedule" in CASES[i][1]
+    g = np.loadtxt(out / GOLDEN, delimiter=",", skiprows=1)
+    lib, step = _lib(_build(out, True, shared=True), True, scheduled)
+    lib.jdsmc_held.restype = ctypes.c_ulong
+    lib.jdsmc_held.argtypes = [ctypes.c_void_p]
+
+    def fly(bad_at=None, bad=None):
+        state = ctypes.create_string_buffer(256)
+        lib.jdsmc_init(state)
+        u, applied = [], []
+        for k in range(len(g)):
+            if k == bad_at:
+                before = lib.jdsmc_applied(state)
+                held = step(state, *bad, *([float("nan")] if scheduled else []))
+                assert held == (u[-1] if u else 0.0) and lib.jdsmc_applied(state) == before and lib.jdsmc_held(state) == 1
+            u.append(step(state, *g[k, 1:5], *([g[k, 6]] if scheduled else [])))
+            applied.append(lib.jdsmc_applied(state))
+        return np.array(u), np.array(applied), lib.jdsmc_held(state)
+
+    clean, clean_applied, none = fly()
+    assert none == 0
+    for bad in ([float("nan"), 0.0, 0.0, 0.0], [0.0, float("inf"), 0.0, 0.0], [0.0, 0.0, float("-inf"), float("nan")]):
+        u, applied, n_held = fly(40, bad)
+        assert n_held == 1 and np.array_equal(u, clean) and np.array_equal(applied, clean_applied) and np.all(np.isfinite(applied))
 
 
 def test_the_golden_runs_are_the_same_computed_op_by_op_or_compiled_without_fma():

@@ -173,12 +173,19 @@ typedef struct jdsmc_state {{
     jdsmc_real I;          /* PID integrator I(k-1) */
     jdsmc_real u_prev;     /* u(k-1) as the law commanded it, deg */
     jdsmc_real u_applied;  /* the limiter's output at k-1, deg: what the actuator is sent */
+    unsigned long held;    /* samples not flown: an input not finite, or an output that would not be */
 }} jdsmc_state;
 
 void jdsmc_init(jdsmc_state *s);
 {step}
 /* The limiter's output of the last step (equal to the last u when no limiter is exported). */
 jdsmc_real jdsmc_applied(const jdsmc_state *s);
+
+/* A bad sample (an input NaN or infinite, or one that would make the output so) is not flown: the
+ * state stays as it was, the step returns the last output and the actuator keeps the last command
+ * (a sample-and-hold, as a flight computer's input monitor does), and it is counted here. The next
+ * good sample continues as if the bad one had never come. Reset by jdsmc_init. */
+unsigned long jdsmc_held(const jdsmc_state *s);
 
 #endif
 """
@@ -232,6 +239,7 @@ static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {power_c(law.switching
         at = "alpha" if schedule.variable == MEASURED_ALPHA else "r"
         public = f"""jdsmc_real jdsmc_step(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
     jd_coef c;
+    if (!isfinite({at})) {{ st->held++; return st->u_prev; }}  /* a bad sample never indexes the table */
     jd_table(&c, {at});  /* the schedule's table at {'the measured alpha' if at == 'alpha' else 'the commanded alpha'} */
     return jd_step(st, &c, alpha, omega, r, rd);
 }}"""
@@ -240,6 +248,7 @@ static jdsmc_real jd_power(jdsmc_real s, jdsmc_real p) {{ {power_c(law.switching
         public = """jdsmc_real jdsmc_step_scheduled(jdsmc_state *st, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd,
                                 jdsmc_real q_pa) {
     jd_coef c;
+    if (!isfinite(q_pa)) { st->held++; return st->u_prev; }  /* a bad sample never indexes the schedule */
     jd_schedule(&c, q_pa);
     return jd_step(st, &c, alpha, omega, r, rd);
 }"""
@@ -274,14 +283,20 @@ void jdsmc_init(jdsmc_state *st) {{
     st->started = 0;
     st->r_prev = st->rd_prev = st->theta = st->e_prev = st->dhat = st->s_pred = st->armed = 0;
     st->v = st->I = st->u_prev = st->u_applied = 0;
+    st->held = 0;
 }}
 
 jdsmc_real jdsmc_applied(const jdsmc_state *st) {{ return st->u_applied; }}
 
-/* One sample of the law with coefficients c, then the limiter. */
+unsigned long jdsmc_held(const jdsmc_state *st) {{ return st->held; }}
+
+/* One sample of the law with coefficients c, then the limiter; a bad sample is held (jdsmc_held). */
 static jdsmc_real jd_step(jdsmc_state *st, const jd_coef *c, jdsmc_real alpha, jdsmc_real omega, jdsmc_real r, jdsmc_real rd) {{
+    if (!(isfinite(alpha) && isfinite(omega) && isfinite(r) && isfinite(rd))) {{ st->held++; return st->u_prev; }}
+    const jdsmc_state before = *st;
     if (!st->started) {{ st->r_prev = r; st->rd_prev = rd; st->started = 1; }}  /* R(-1) := R(0) */
 {step}
+    if (!isfinite(u)) {{ *st = before; st->held++; return st->u_prev; }}  /* finite but out of range: not flown either */
     /* the flight software's limiter (jdsmc.sim.actuate): rate limit, then saturation */
     jdsmc_real ua = u;
 #if JD_HAS_RATE_LIMIT
