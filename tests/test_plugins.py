@@ -237,3 +237,24 @@ def test_a_users_plant_cannot_take_a_built_in_kind_by_accident():
     with pytest.raises(ConfigError, match="a plant kind 'missile' is already registered; pass replace=True"):
         jdsmc.plants.register(Impostor)
     assert jdsmc.plants.get("missile").__name__ == "MissilePlant" and jdsmc.load_scenario("missile").plant.kind == "missile"
+
+
+def test_the_golden_run_of_a_plant_defined_in_main_says_why_it_is_op_by_op():
+    """issue 50 item 3: with the plant defined in the script that runs export, the golden child could not import it
+    and the export fell back to op by op without saying why (a failed child looked like any other)."""
+    import dataclasses
+
+    import jax
+    import numpy as np
+
+    from jdsmc.output._golden import _unimportable
+
+    @jax.tree_util.register_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class ScriptPlant(jdsmc.PitchPlant):
+        pass
+
+    ScriptPlant.__module__ = "__main__"
+    why = _unimportable({"plant": ScriptPlant(), "x0": np.zeros(2)})
+    assert why is not None and "ScriptPlant is defined in __main__" in why and "plugin" in why
+    assert _unimportable({"plant": jdsmc.PitchPlant()}) is None

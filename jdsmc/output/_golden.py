@@ -143,6 +143,17 @@ def _in_child(req: dict) -> dict[str, dict[str, np.ndarray]]:
         return pickle.loads(dst.read_bytes())
 
 
+def _unimportable(req: dict) -> str | None:
+    """Why a child process could not rebuild ``req``'s plant (its class defined in ``__main__``, the
+    script or notebook that runs the export, which the child does not import), or ``None``."""
+    cls = type(req["plant"])
+    if cls.__module__ == "__main__" or "<locals>" in cls.__qualname__:
+        return (f"the plant class {cls.__qualname__} is defined in {'__main__ (the running script or notebook)' if cls.__module__ == '__main__' else 'a function'},"
+                " which the child process cannot import; define it in a module or a plugin file (JDSMC_PLUGINS) for the faster"
+                " compiled golden run")
+    return None
+
+
 def golden_runs(scn, law, params, *, command: int = 0, schedule=None, table=None) -> tuple[dict[str, dict[str, np.ndarray]], str]:
     """The golden run of ``law`` at ``params`` (or on ``schedule``) on ``scn``, in float64 and
     float32, rounded as C99 rounds (module docstring). A schedule in alpha comes with its
@@ -158,7 +169,10 @@ def golden_runs(scn, law, params, *, command: int = 0, schedule=None, table=None
     if _contraction_free():
         return both(), "compiled without FMA (this process: XLA_FLAGS " + NO_FMA + ")"
     why = f"this CPU is {platform.machine()}, not x86-64"
-    if platform.machine().lower() in ("x86_64", "amd64"):
+    unimportable = _unimportable(req)
+    if unimportable:  # the child could not unpickle it: say so, do not let a failed child pass for a reason
+        why = unimportable
+    elif platform.machine().lower() in ("x86_64", "amd64"):
         try:
             return _in_child(req), f"compiled without FMA (a child process with XLA_FLAGS {NO_FMA})"
         except (subprocess.SubprocessError, OSError, pickle.PickleError, EOFError) as err:
