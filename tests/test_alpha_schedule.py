@@ -213,6 +213,10 @@ def test_cli_tunes_a_schedule_in_alpha_and_montecarlo_flies_it(tmp_path, capsys)
     sign = jdsmc.load_scenario(path)
     want = jdsmc.monte_carlo(sign.key(), sign, sched, 3)
     assert s["summary"]["step5"]["metrics"]["iae"]["mean"] == pytest.approx(want.summary["step5"]["metrics"]["iae"]["mean"], rel=1e-12)
+    # issue 50: glide passed its dry run and then refused the schedule with a line saying export cannot take it (it can)
+    rc = main(["glide", "--scenario", "missile-flight", "--from", str(out / "gains.json"), "--dry-run", "--out", str(tmp_path / "gl")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "its gain schedule is in alpha" in err[0] and "export" in err[0] and "cannot" not in err[0], err
 
 
 def test_a_schedule_in_alpha_exports_to_c_and_replays_its_golden_run_bit_for_bit(tmp_path, capsys):

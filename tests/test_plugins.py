@@ -186,9 +186,10 @@ def test_a_plant_class_that_is_not_a_pytree_is_refused_at_registration_with_the_
     assert "test-bare-plant" not in jdsmc.plants.PLANTS
 
 
-@pytest.mark.parametrize("declared, message", [((), r"returns mach not declared"), ((("mach", "-"), ("q_bar", "psf")), r"declares q_bar but does not return")])
+@pytest.mark.parametrize("declared, message", [((), r"returns mach, not declared in COLUMNS"), ((("q_bar", "psf"),), r"returns mach, not declared")])
 def test_the_truths_columns_must_be_the_declared_ones(declared, message):
-    """issue 50 item 7: columns observe() returns but COLUMNS does not declare (or the reverse) went unchecked."""
+    """issue 50 item 7: columns observe() returns but COLUMNS does not declare went unchecked (fewer are fine: a
+    vehicle's linear stand-in returns none of its columns)."""
     import dataclasses
 
     import jax
@@ -214,8 +215,9 @@ def test_the_truths_columns_must_be_the_declared_ones(declared, message):
 
     with pytest.raises(ConfigError, match=message):
         jdsmc.plants.true_plant(Columned(), 0.01)
-    ok = type("Declared", (Columned,), {"COLUMNS": (("mach", "-"),)})
-    jdsmc.plants.true_plant(ok(), 0.01)  # exactly the declared ones: accepted
+    ok = type("Declared", (Columned,), {"COLUMNS": (("mach", "-"), ("q_bar", "psf"))})
+    jdsmc.plants.true_plant(ok(), 0.01)  # the declared ones (or fewer): accepted
+    jdsmc.plants.true_plant(jdsmc.load_scenario("missile-linear").plant, 0.005)  # the missile's linear truth: no mach, accepted
 
 
 def test_a_users_plant_cannot_take_a_built_in_kind_by_accident():

@@ -227,7 +227,6 @@ def test_chance_term_gradient_against_finite_differences(tmp_path):
     (_req("a", "overshoot", -1.0), "overshoot is never negative, so every run would violate it"),
     ('\n[[requirements]]\nmetric = "peak_u"\nbound = 1.0\n', "name is missing"),
     (_req("a", "peak_u", 1.0) + "boundd = 2.0\n", "did you mean 'bound'"),
-    (_req("a", "settling_time", 0.4, ["step"]), "at or beyond the horizon (0.4 s)"),
 ])
 def test_bad_requirements_are_one_line(tmp_path, capsys, reqs, match):
     p = _tiny(tmp_path, reqs)
@@ -347,3 +346,18 @@ def test_no_driver_from_a_factor_that_does_not_vary_or_from_empty_bins():
     d = _drivers(np.r_[np.zeros(200, bool), np.ones(200, bool)], few, 4)[0]
     assert sum(np.isnan(d.rates)) >= 1 and d.spread == 1.0  # the empty bins have no rate; the filled ones decide
     assert all(r is None or 0.0 <= r <= 1.0 for r in d.to_json()["rates"]) and None in d.to_json()["rates"]
+
+
+def test_a_run_that_never_settles_violates_a_settling_time_bound_at_or_past_the_horizon():
+    """issue 50: an unsettled run's settling time is the horizon, so a bound at or beyond it passed runs that never settle."""
+    from jdsmc.config import Requirement, exceedance
+
+    horizon = 2.0
+    per_seed = {"t_settle_final": np.array([[0.5], [1.9], [2.0]])}  # settled, settled late, never settled
+    div = np.zeros((3, 1), bool)
+    for bound in (1.0, 2.0, 5.0):
+        req = Requirement(name="t", metric="settling_time", bound=bound, commands=("step",))
+        ex = exceedance(req, per_seed, div, None, ("step",), horizon=horizon)
+        assert ex[2] > 0 and np.isfinite(ex[2])  # never settled: a violation, with a finite worst value
+        assert (ex[0] > 0) == (0.5 > bound) and (ex[1] > 0) == (1.9 > bound)
+    assert exceedance(Requirement(name="t", metric="settling_time", bound=5.0, commands=("step",)), per_seed, div, None, ("step",))[2] <= 0

@@ -296,7 +296,7 @@ def readiness(
             plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
             verdicts = []
             for r in reqs:
-                ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels)
+                ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels, horizon=scn.horizon)
                 verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}

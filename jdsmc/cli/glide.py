@@ -40,6 +40,13 @@ def run(args) -> int:
         law, fixed, sched = params_from_file(args.from_file, scn, law_given=bool(args.law))
         cands["fixed"] = (law, fixed)
         if sched is not None:
+            from jdsmc.common._errors import ConfigError
+            from jdsmc.sim._schedule import LOG_Q
+
+            if sched.variable != LOG_Q:  # refused before the dry run says all is well (issue 50)
+                raise ConfigError(f"--from {args.from_file}: its gain schedule is in {sched.variable}, and jdsmc glide reads a schedule in"
+                                  " the dynamic pressure Q along the glide; fly an alpha schedule with jdsmc simulate, montecarlo,"
+                                  " readiness or export, or give a gains.json tuned over an [envelope]")
             cands["schedule"] = (law, sched)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=2e6, what="glide")
     if args.dry_run:

@@ -114,7 +114,7 @@ MIN_NET_SHARE = 0.1
 
 
 def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: dict[str, float], *,
-                       excursion: dict[str, float] | None = None, horizon: float | None = None) -> tuple[Requirement, ...]:
+                       excursion: dict[str, float] | None = None) -> tuple[Requirement, ...]:
     """The validated ``[[requirements]]`` tables (each already checked key by key by the schema).
 
     Args:
@@ -124,8 +124,6 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
             needs a command that moves).
         excursion: ``{label: max |r - alpha(0)|}`` of each command (the net change must be at least
             :data:`MIN_NET_SHARE` of it); ``None``: not checked.
-        horizon: the run's length [s] (a settling-time bound must be below it: an unsettled run's
-            settling time is the horizon); ``None``: not checked.
 
     Raises:
         ConfigError: naming the table and key (a missing name, metric or bound, a name used twice,
@@ -178,9 +176,6 @@ def parse_requirements(tables: list[dict], labels: tuple[str, ...], net_change: 
                     raise ConfigError(f"{where} ({name!r}): {metric} on command {c!r}, whose net change {net_change[c]:.3g} deg is under"
                                       f" {100 * MIN_NET_SHARE:g} % of its excursion {excursion[c]:.3g} deg: it has no step response"
                                       " (the metric is relative to the net change); name the step commands in commands = [...]")
-        if metric == "settling_time" and horizon is not None and isinstance(bound, (int, float)) and bound >= horizon:
-            raise ConfigError(f"{where}.bound = {bound!r} s: at or beyond the horizon ({horizon:g} s), where a run that never settles"
-                              " is counted, so no run could violate it; give a bound below the horizon")
         why = t.get("why", "")
         if isinstance(why, str) and ("\n" in why or "\r" in why):
             raise ConfigError(f"{where}.why: one line of text (it is a cell of readiness.md's table); replace the line breaks with spaces")
@@ -219,15 +214,21 @@ def values(req: Requirement, per_seed: dict, diverged: np.ndarray, plant: dict |
     return v[:, cols]
 
 
-def exceedance(req: Requirement, per_seed: dict, diverged: np.ndarray, plant: dict | None, labels: tuple[str, ...]) -> np.ndarray:
+def exceedance(req: Requirement, per_seed: dict, diverged: np.ndarray, plant: dict | None, labels: tuple[str, ...], *,
+               horizon: float | None = None) -> np.ndarray:
     """How far each seed is past the bound, relative to it: ``(value - bound) / scale`` for an upper
     limit, ``(bound - value) / scale`` for a lower one, the worst of the requirement's commands
-    (``scale = max(|bound|, 1)``); ``+inf`` where a run diverged or the value is NaN. A seed
-    violates the requirement where this is ``> 0`` (shape (n,))."""
+    (``scale = max(|bound|, 1)``); ``+inf`` where a run diverged or the value is NaN. For a settling
+    time with the run's ``horizon`` [s] given, a run that has not settled by its end (its settling
+    time is then the horizon, which a bound at or past it would pass: issue 50) violates whatever
+    the bound (its exceedance at least the smallest positive number). A seed violates the
+    requirement where this is ``> 0`` (shape (n,))."""
     v = values(req, per_seed, diverged, plant, labels)
     scale = max(abs(req.bound), 1.0)
     ex = (v - req.bound) / scale if req.spec.sense == "max" else (req.bound - v) / scale
     ex = np.where(np.isnan(ex), np.inf, ex)
+    if req.metric == "settling_time" and horizon is not None:
+        ex = np.where(v >= horizon * (1 - 1e-9), np.maximum(ex, np.finfo(float).tiny), ex)  # out of the band at the last sample
     if req.metric not in PLANT_METRICS:
         cols = [labels.index(c) for c in (req.commands or labels)]
         ex = np.where(np.asarray(diverged, bool)[:, cols], np.inf, ex)

@@ -288,8 +288,7 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
         x0 = float(top["x0"][0])
         runs = {c.label: np.asarray(make_command(c, int(round(n)), float(top["T"])).r, float) - x0 for c in commands}
         net = {lab: float(r[-1]) for lab, r in runs.items()}
-        requirements = parse_requirements(d["requirements"], labels, net, excursion={lab: float(np.max(np.abs(r))) for lab, r in runs.items()},
-                                          horizon=float(top["horizon"]))
+        requirements = parse_requirements(d["requirements"], labels, net, excursion={lab: float(np.max(np.abs(r))) for lab, r in runs.items()})
     else:
         lim = None if actuator.limit is None else float(actuator.limit)
         requirements = default_requirements(labels, float(top["u_limit"]), lim)

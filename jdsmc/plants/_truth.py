@@ -46,14 +46,13 @@ def true_plant(plant, T, lag_tau=None, *, norm_bound: float | None = None):
 
 
 def _check_columns(plant: Plant, truth) -> None:
-    """The names ``truth.observe`` returns must be the plant's declared ``COLUMNS``, no more and no
-    fewer (a schedule, a plot and the CSV read a column by its declared name and unit): checked on
-    the shapes only (``jax.eval_shape``, nothing runs), once per truth a loop is built with."""
+    """Every name ``truth.observe`` returns must be one of the plant's declared ``COLUMNS`` (a schedule,
+    a plot and the CSV read a column by its declared name and unit): checked on the shapes only
+    (``jax.eval_shape``, nothing runs), once per truth a loop is built with. A truth may return fewer
+    (the missile's linear stand-in, ``[plant] truth = "linear"``, returns none of them)."""
     declared = [name for name, _ in type(plant).COLUMNS]
     shapes = jax.eval_shape(lambda: truth.observe(truth.initial((0.0, 0.0))))
-    returned = list(shapes or {})
-    if sorted(returned) != sorted(declared):
-        extra, missing = sorted(set(returned) - set(declared)), sorted(set(declared) - set(returned))
-        what = "; ".join(([f"returns {', '.join(extra)} not declared"] if extra else []) + ([f"declares {', '.join(missing)} but does not return"] if missing else []))
-        raise ConfigError(f"{type(plant).__name__}: its truth's observe() {what} in COLUMNS ({declared or '()'}): declare every column"
-                          " observe returns as COLUMNS = ((name, unit), ...) on the plant class, and return exactly those")
+    extra = sorted(set(shapes or {}) - set(declared))
+    if extra:
+        raise ConfigError(f"{type(plant).__name__}: its truth's observe() returns {', '.join(extra)}, not declared in COLUMNS"
+                          f" ({declared or '()'}): declare every column observe returns as COLUMNS = ((name, unit), ...) on the plant class")

@@ -128,8 +128,9 @@ def schedule_at(law: Law, sched: GainSchedule, x, T):
 def schedule_params(law: Law, sched: GainSchedule, Q, T):
     """The law's parameters at dynamic pressure ``Q`` (Pa, a scalar; vmap for many)."""
     if sched.variable != LOG_Q:
-        raise ConfigError(f"a gain schedule in {sched.variable!r} is read where the design model is scheduled on it"
-                          " ([plant] design_model); over the envelope, along a flight or in an export give a schedule in the dynamic pressure")
+        raise ConfigError(f"a gain schedule in {sched.variable!r} is read at alpha, not at the dynamic pressure: the envelope and a"
+                          " glide read a schedule in Q (tune one with an [envelope]); a schedule in alpha flies with jdsmc simulate,"
+                          " montecarlo, readiness and export")
     return schedule_at(law, sched, jnp.log(Q), T)
 
 
