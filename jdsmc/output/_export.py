@@ -48,7 +48,7 @@ from jdsmc.common._errors import ConfigError
 from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
 from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c
 from jdsmc.output._golden import HARNESS_C, golden_runs, write_golden
-from jdsmc.output._io import write_text, writing_into
+from jdsmc.output._io import _run_of, write_text
 from jdsmc.plants._linear import DiscretePlant, discretize
 from jdsmc.plants._protocol import MEASURED_ALPHA
 from jdsmc.sim._schedule import LOG_Q, GainSchedule
@@ -370,7 +370,7 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
                           f" the scenario's {n_cmd} command(s) ({', '.join(scn.command_labels)})")
     law.check(params, scn.model())
     there = [n for n in (HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS) if (Path(out_dir) / n).exists()]
-    if there and not overwrite and not writing_into(Path(out_dir)):  # issue 50: a user's golden.csv was replaced
+    if there and not overwrite and _run_of(Path(out_dir) / HEADER) is None:  # not in a jdsmc export run (issue 50: a user's golden.csv was replaced)
         raise ConfigError(f"export_c: {Path(out_dir) / there[0]} exists{f' (and {len(there) - 1} more of its files)' if len(there) > 1 else ''};"
                           " pass overwrite=True to replace them, or choose another out_dir")
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}

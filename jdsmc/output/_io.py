@@ -50,12 +50,11 @@ import numpy as np
 from jdsmc.common._errors import ConfigError, Interrupted
 from jdsmc.output._manifest import LOCK, MANIFEST, check_ownership, read_manifest, stamp, unchanged
 
-__all__ = ["writing_into", "atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
+__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest",
            "check_ownership", "MANIFEST", "LOCK"]
 
 _SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
-#: The open output directories (innermost last): each records the files written into it.
-_RECORDERS: list = []  # of _Run
+_RECORDERS: list = []  # the open output directories (_Run, innermost last): each records the files written into it
 
 
 class OutputError(ConfigError):
@@ -96,13 +95,6 @@ def sigint_deferred():
 def _run_of(path: Path) -> _Run | None:
     """The open output directory ``path`` is written into (innermost first), if any."""
     return next((r for r in reversed(_RECORDERS) if path.resolve().parent == r.root), None)
-
-
-def writing_into(root: Path) -> bool:
-    """Whether a command's :func:`output_dir` run is open on ``root`` (its ownership check has decided
-    what it may replace there)."""
-    r = root.resolve()
-    return any(run.root == r for run in _RECORDERS)
 
 
 @contextlib.contextmanager
@@ -197,15 +189,15 @@ _LOCKS: dict[str, int] = {}
 _PATH_LOCKS: dict[str, int] = {}  # the locks keyed by an --out's path (claim_out_dir)
 _PENDING: set[str] = set()  # claimed --out directories that do not exist yet
 _CREATED: set[str] = set()  # claimed --out directories this process made (removed again if it leaves them empty)
+
+
 def claim_out_dir(out: str | os.PathLike) -> None:
-    """Make ``out`` this process's for the run, before any work: refuse a directory whose
-    ``manifest.json`` jdsmc did not write, and lock it, so a second jdsmc run into the same
-    ``--out`` is refused with one line instead of replacing the first. Two locks, both released by
-    the kernel when the process ends, however it ends: one keyed by the directory's resolved path,
-    kept outside it (a file in the temporary directory), which holds for an ``--out`` that does not
-    exist yet, since a run that fails must not leave an empty directory behind; and
-    ``out/.jdsmc.lock`` (with the holder's pid), taken at once for an existing directory and at the
-    first file written into a new one (:func:`atomic_path`)."""
+    """Make ``out`` this process's for the run, before any work: refuse a directory whose ``manifest.json``
+    jdsmc did not write, and lock it, so a second jdsmc run into the same ``--out`` is refused with one
+    line. Two locks, both released by the kernel when the process ends, however it ends: one keyed by the
+    resolved path, kept in the temporary directory (it holds for an ``--out`` not made yet: a failed run
+    leaves no directory), and ``out/.jdsmc.lock`` (the holder's pid), taken at once for an existing
+    directory, at the first file written into a new one (:func:`atomic_path`)."""
     root = Path(out)
     _path_lock(root)
     if root.is_dir():
@@ -287,7 +279,6 @@ def release_out_dirs() -> None:
             os.close(fd)
         del _LOCKS[key]
         if key in _CREATED:  # a new --out that a failed run left empty goes again (issue 50: it held only the lock)
-            _CREATED.discard(key)
             with contextlib.suppress(OSError):
                 os.rmdir(key)  # only if empty
     for key, fd in list(_PATH_LOCKS.items()):  # the file stays (unlinking a locked file would let two runs lock two files)
@@ -295,6 +286,7 @@ def release_out_dirs() -> None:
             os.close(fd)
         del _PATH_LOCKS[key]
     _PENDING.clear()
+    _CREATED.clear()
 
 
 atexit.register(release_out_dirs)
