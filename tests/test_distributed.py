@@ -35,10 +35,17 @@ def _jdsmc(*args) -> list[str]:
 
 
 def _two(args: list, tmp, port: int | None = None) -> list[subprocess.Popen]:
-    """Both processes of a 2-process run of ``jdsmc args``, started at once."""
+    """Both processes of a 2-process run of ``jdsmc args``, started at once, each with an XLA cache of
+    its own (tests/conftest.py: two processes compiling the same program must not write one entry)."""
     port = port or _port()
-    return [subprocess.Popen(_jdsmc(*args, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2, "--process-id", i),
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(1)) for i in (0, 1)]
+    procs = []
+    for i in (0, 1):
+        env = _env(1)
+        if env.get("JDSMC_XLA_CACHE"):
+            env["JDSMC_XLA_CACHE"] = f"{env['JDSMC_XLA_CACHE']}-process{i}"
+        procs.append(subprocess.Popen(_jdsmc(*args, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2, "--process-id", i),
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env))
+    return procs
 
 
 def _finish(procs, timeout=300):
@@ -105,8 +112,11 @@ def test_two_processes_tune_to_the_one_process_gains(tiny):
 
 def test_a_killed_process_ends_the_run_in_bounded_time_with_nothing_written(tiny, tmp_path):
     out = tmp_path / "killed"
+    t0 = time.perf_counter()  # this machine's start-up now (a loaded one starts slower): the kill must come after it
+    subprocess.run([sys.executable, "-c", "import jdsmc.cli, tuning"], check=True, env=_env(1), timeout=300)
+    started = time.perf_counter() - t0
     p0, p1 = _two(["montecarlo", "--scenario", tiny, "--seeds", 400_000, "--chunk", 64, "--out", out], tmp_path)
-    time.sleep(10)  # past start-up and compilation: both are in the chunk loop (it takes minutes)
+    time.sleep(10 + 2 * started)  # past start-up, joining and compilation: both are in the chunk loop (it takes minutes)
     assert p0.poll() is None and p1.poll() is None
     p1.send_signal(signal.SIGKILL)
     t_kill = time.time()

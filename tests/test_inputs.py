@@ -292,7 +292,12 @@ def test_sigint_exits_130_not_a_crash(small, tmp_path):
     import time
 
     env = {**os.environ, "JDSMC_XLA_CACHE": ""}
-    for delay in (4.0, 7.0):
+    # after the imports (a Ctrl-C while Python imports JAX is Python's own KeyboardInterrupt, before jdsmc
+    # runs): measured here, so that a loaded machine's slower start does not move the signal into them
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import jdsmc.cli, tuning"], check=True, env=env, timeout=300)
+    started = time.perf_counter() - t0
+    for delay in (started + 2.0, started + 5.0):
         proc = subprocess.Popen([sys.executable, "-m", "jdsmc.cli", "worst-case", "--scenario", "robust", "--out", str(tmp_path / f"w{delay}")],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         time.sleep(delay)
