@@ -89,7 +89,7 @@ class Loss:
     def signature(self) -> list[str]:
         """What a checkpoint records: each part's ``repr`` (a resume with another objective is refused);
         a part from outside this package also by a hash of its code and what its closure holds, so a
-        changed body under the same name is another objective (issue 50: only ``__qualname__`` was kept)."""
+        changed body under the same name is another objective."""
         out = []
         for p in self.parts:
             text = repr(p) if dataclasses.is_dataclass(p) else getattr(p, "__qualname__", type(p).__name__)

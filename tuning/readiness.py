@@ -199,7 +199,7 @@ def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) ->
     """The factors ranked by the spread of the violation rate over equal-count bins of each (every
     rate 0, spread 0, where nothing is violated: the figure still has the bins). A factor that does
     not vary over the seeds is no driver and is left out; a bin without samples (ties, or fewer seeds
-    than bins) has no rate, so it can neither make nor hide a spread (issue 50)."""
+    than bins) has no rate, so it can neither make nor hide a spread."""
     out = []
     for name, v in factors.items():
         if np.ptp(v) == 0:

@@ -72,7 +72,7 @@ CHECKPOINTS = {"tune": ("checkpoint*.npz",)}
 def check_checkpoints(out: Path, patterns) -> None:
     """Refuse an ``--out`` holding a file under a checkpoint's name that is not a jdsmc checkpoint
     (an ``.npz`` with its ``z``, ``step`` and ``meta`` entries, the meta a JSON table with the run's
-    history): the tune would replace or delete it (issue 50: a user's ``checkpoint.npz`` was lost)."""
+    history): the tune would replace or delete it."""
     import fnmatch
     import json
     import zipfile

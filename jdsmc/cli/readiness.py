@@ -85,7 +85,7 @@ def candidates_of(args, scn) -> tuple[dict, dict]:
 
 def _switching(law) -> list[str]:
     """The switching and width a candidate was judged with, as ``jdsmc simulate`` options: its replay
-    flies that law, not the scenario's default (issue 50: a replay without them flew another law)."""
+    flies that law, not the scenario's default."""
     if not law.switches:
         return []
     return ["--switching", law.switching, *(["--width", repr(float(law.width))] if law.switching != "sign" else [])]

@@ -220,7 +220,7 @@ def exceedance(req: Requirement, per_seed: dict, diverged: np.ndarray, plant: di
     limit, ``(bound - value) / scale`` for a lower one, the worst of the requirement's commands
     (``scale = max(|bound|, 1)``); ``+inf`` where a run diverged or the value is NaN. For a settling
     time with the run's ``horizon`` [s] given, a run that has not settled by its end (its settling
-    time is then the horizon, which a bound at or past it would pass: issue 50) violates whatever
+    time is then the horizon, which a bound at or past it would otherwise pass) violates whatever
     the bound (its exceedance at least the smallest positive number). A seed violates the
     requirement where this is ``> 0`` (shape (n,))."""
     v = values(req, per_seed, diverged, plant, labels)

@@ -321,7 +321,7 @@ def parse_scenario(data: dict, *, name: str = "scenario", base: str | Path | Non
 
 def _check_lag(plant, T: float, actuator: Actuator, uncertainty: Uncertainty) -> None:
     """An actuator lag (``[actuator] lag_tau`` or ``[uncertainty] lag_tau``) needs a plant whose truth
-    takes one: refused here, when the file is read, not after a run's work (issue 50)."""
+    takes one: refused here, when the file is read, not after a run's work."""
     asked = [k for k, v in (("actuator.lag_tau", actuator.lag_tau), ("uncertainty.lag_tau", uncertainty.lag_tau)) if v is not None]
     if asked and not has_lag_model(plant, T):
         raise ConfigError(f"{' and '.join(asked)}: plant kind {type(plant).kind!r} has no actuator lag model (its truth_at refuses"
