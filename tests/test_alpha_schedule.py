@@ -174,7 +174,8 @@ def test_a_schedule_runs_only_where_its_variable_is_read():
     alpha = _scn(0.2)
     with pytest.raises(ConfigError, match="a gain schedule in 'alpha_command' on a design model scheduled on 'alpha'"):
         evaluate_cost(alpha, _sched(alpha, np.tile(_z(alpha), (5, 1)), variable="alpha_command"), alpha.key(), np.arange(2))
-    with pytest.raises(ConfigError, match="a gain schedule in 'alpha' is read where the design model is scheduled on it"):
+    with pytest.raises(ConfigError, match=r"a gain schedule in 'alpha' is read at alpha, not at the dynamic pressure: .* flies with jdsmc simulate,"
+                                          r" montecarlo, readiness and export"):
         schedule_params(alpha.law, _sched(alpha, np.tile(_z(alpha), (5, 1))), 5e4, alpha.T)
     q_sched = fixed_schedule(alpha.law, alpha.params, np.log([1e4, 1e5]), alpha.T, UP)
     with pytest.raises(ConfigError, match="a gain schedule in 'log_Q' on a design model scheduled on 'alpha'"):
