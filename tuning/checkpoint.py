@@ -25,7 +25,7 @@ from jdsmc.output import atomic_path, to_jsonable
 from jdsmc.output._io import sigint_deferred
 from tuning.terms import term_signature
 
-__all__ = ["CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]
+__all__ = ["is_checkpoint", "CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -55,6 +55,21 @@ def resumable(ckpt: Path | None) -> Path | None:
     if ckpt is None:
         return None
     return next((p for p in (progress_path(ckpt), ckpt) if p.is_file()), None)
+
+
+def is_checkpoint(path: Path) -> bool:
+    """Whether ``path`` is a checkpoint as :func:`save` writes it (an ``.npz`` with its ``z``, ``step``
+    and ``meta`` entries, the meta a JSON table with the run's history), read without pickling."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if not {"z.npy", "step.npy", "meta.npy"} <= set(zf.namelist()):
+                return False
+            with zf.open("meta.npy") as f:
+                return "history" in json.loads(str(np.load(f, allow_pickle=False)))
+    except (OSError, ValueError, zipfile.BadZipFile, KeyError):
+        return False
 
 
 def save(path: Path, z, opt_state, step: int, history, V, meta: dict, *, immediate: bool = True) -> None:

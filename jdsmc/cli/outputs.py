@@ -71,26 +71,13 @@ CHECKPOINTS = {"tune": ("checkpoint*.npz",)}
 
 def check_checkpoints(out: Path, patterns) -> None:
     """Refuse an ``--out`` holding a file under a checkpoint's name that is not a jdsmc checkpoint
-    (an ``.npz`` with its ``z``, ``step`` and ``meta`` entries, the meta a JSON table with the run's
-    history): the tune would replace or delete it."""
+    (:func:`tuning.checkpoint.is_checkpoint`): the tune would replace or delete it."""
     import fnmatch
-    import json
-    import zipfile
+
+    from tuning.checkpoint import is_checkpoint
 
     for p in sorted(out.iterdir()):
-        if not p.is_file() or not any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns):
-            continue
-        try:
-            with zipfile.ZipFile(p) as z:
-                ours = {"z.npy", "step.npy", "meta.npy"} <= set(z.namelist())
-                if ours:
-                    import numpy as np
-
-                    with z.open("meta.npy") as f:
-                        ours = "history" in json.loads(str(np.load(f, allow_pickle=False)))
-        except (OSError, ValueError, zipfile.BadZipFile, KeyError):
-            ours = False
-        if not ours:
+        if p.is_file() and any(fnmatch.fnmatchcase(p.name, pat) for pat in patterns) and not is_checkpoint(p):
             raise ConfigError(f"--out {out}: {p} is not a jdsmc checkpoint, and this command writes (and later removes) a file of that"
                               " name; jdsmc does not overwrite it: move it away or choose another --out")
 
