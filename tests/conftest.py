@@ -37,6 +37,7 @@ else:
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
@@ -115,3 +116,23 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     else:
         tw.write_line(proc.stdout[-4000:])
         tw.write_line("a crashed test failed again when rerun: the run fails")
+
+
+@pytest.fixture
+def traces():
+    """The names of the functions JAX traces while the test runs (``jax.monitoring``'s trace event).
+
+    "No recompilation" is checked by counting traces, not by a jitted function's ``_cache_size()``:
+    that counts jit's C++ dispatch cache, which a call can bypass (it read 0 after two calls in a CI
+    worker that had run other tests), while a cache miss always traces again."""
+    from jax._src import monitoring
+
+    names: list[str] = []
+
+    def listen(event, duration, **kw):
+        if event == "/jax/core/compile/jaxpr_trace_duration":
+            names.append(str(kw.get("fun_name", "?")))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    yield names
+    monitoring.unregister_event_duration_listener(listen)

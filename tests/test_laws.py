@@ -104,11 +104,19 @@ def test_law_is_a_pytree_with_static_settings():
     leaves, treedef = jax.tree_util.tree_flatten(law)
     assert [float(v) for v in leaves] == [0.2]
     assert jax.tree_util.tree_unflatten(treedef, leaves).switching == "tanh"
-    # the width is traced: one compilation for any width
-    f = jax.jit(lambda law, s: law.switch(s))
-    f(law, jnp.ones(3))
-    f(law.replace(width=0.05), jnp.ones(3))
-    assert f._cache_size() == 1
+    # the width is traced: one trace (so one compilation) for any width. Counted by the trace
+    # itself, not by jit's C++ dispatch cache, whose size depends on what ran before in the process.
+    traces = []
+
+    def switch(law, s):
+        traces.append(law.width)
+        return law.switch(s)
+
+    f = jax.jit(switch)
+    a = f(law, jnp.ones(3))
+    b = f(law.replace(width=0.05), jnp.ones(3))
+    assert len(traces) == 1 and isinstance(traces[0], jax.core.Tracer)
+    assert not np.allclose(a, b)
     with pytest.raises(ConfigError, match="width = inf"):
         law.replace(width=float("inf"))
 

@@ -81,18 +81,20 @@ def test_short_run_decreases_training_cost(scn):
     assert all(h["finite"] for h in res.history)
 
 
-def test_no_recompilation_after_first_step(scn):
+def test_no_recompilation_after_first_step(scn, traces):
     ts = make_step(scn, np.arange(4), jax.random.key(0), 10)
     z = to_unconstrained(scn.params, scn.T, 1.0)[None]  # one restart
     s = ts.init(z)
     z, s, _ = ts.step(z, s, jnp.asarray(0.5))
-    n = ts.update._cache_size()
+    name = ts.update.__name__
+    assert name in traces, "the first step traces the update"
+    traces.clear()
     for width in (0.3, 0.1, 0.01):
         z, s, _ = ts.step(z, s, jnp.asarray(width))
     # other gains, seeds and objective weights are traced too
     exp, obj, key, seeds = ts.args
     ts.update(z, s, ts.law.replace(width=jnp.asarray(0.5)), exp, obj.replace(w_chat=obj.w_chat * 3), jax.random.key(9), seeds + 7, None)
-    assert ts.update._cache_size() == n == 1
+    assert name not in traces  # (the eager `* 3` and `+ 7` above trace their own small ops)
 
 
 def test_resume_equals_uninterrupted(scn, tmp_path):
