@@ -1,4 +1,5 @@
-"""``jdsmc export``: the tuned law as C99 (jdsmc_controller.h, .c), golden vectors and a check harness (docs/export.md)."""
+"""``jdsmc export``: the tuned law as C99 (jdsmc_controller.h, .c), golden vectors and a check harness, and with
+``--fmu`` the same controller as FMI 2.0 co-simulation FMUs (float and double) (docs/export.md)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/export", help="output directory (default %(default)s)")
     p.add_argument("--fixed", action="store_true",
                    help="from a scheduled tune's gains.json: export its fixed gains ('tuned') instead of its gain schedule")
+    p.add_argument("--fmu", action="store_true",
+                   help="also write jdsmc_controller.fmu (float) and jdsmc_controller_double.fmu: FMI 2.0 co-simulation, compiled"
+                        " here with the system C compiler (needs fmpy's FMI headers: pip install 'jdsmc[fmu]')")
     p.set_defaults(run=run)
 
 
@@ -28,18 +32,23 @@ def run(args) -> int:
         args.scenario, notes = _tuned_on(args.from_file)
     scn = scenario_from_args(args)
     from jdsmc.output._export import EXPORTABLE, export_c
+    from jdsmc.output._fmu import export_fmu, fmi_headers
 
     if scn.law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {scn.law.name!r} has no C form; the built-in laws export: {', '.join(EXPORTABLE)}")
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=scn.N * 2 * 6 * 25 + 2e4, what="export")
+    if getattr(args, "fmu", False):
+        fmi_headers()  # fmpy missing: one line before anything is computed
     if args.dry_run:
-        return dry_run(scn, out, f"export {scn.law.name} as C99")
+        return dry_run(scn, out, f"export {scn.law.name} as C99" + (" and as FMUs" if getattr(args, "fmu", False) else ""))
     from jdsmc.output._io import output_dir, write_json
 
     schedule, note = _schedule(args, scn)
     with output_dir(out, "export", getattr(args, "argv", None)):
-        info = export_c(scn, scn.law, scn.params, out, schedule=schedule)
-        write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"note": note} if note else {})})
+        fmu = export_fmu(scn, scn.law, scn.params, out, schedule=schedule) if getattr(args, "fmu", False) else None
+        info = fmu.c if fmu is not None else export_c(scn, scn.law, scn.params, out, schedule=schedule)
+        write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"fmu": fmu.to_json()} if fmu else {}),
+                                         **({"note": note} if note else {})})
     params = ", ".join(f"{k}={v:.6g}" for k, v in info.params.items())
     if schedule is None:
         what = f"({params})"
@@ -53,8 +62,11 @@ def run(args) -> int:
     for n in [*notes, *([note] if note else [])]:
         print(f"note: {n}")
     print(f"golden runs: {info.golden_rounding}")
-    print(f"wrote {out}/: {', '.join(info.files)}, export.json")
+    print(f"wrote {out}/: {', '.join([*info.files, *(fmu.fmus if fmu else ())])}, export.json")
     print(f"check it: cd {out} && cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
+    if fmu:
+        print(f"FMUs: FMI {fmu.fmi_version} co-simulation, {fmu.platform}, built by {fmu.compiler}; step h = n * T = n * {scn.T:g} s;"
+              f" try it: python -m fmpy info {out}/{fmu.fmus[0]}")
     return 0
 
 

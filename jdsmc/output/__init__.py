@@ -1,4 +1,4 @@
-"""Outputs: atomic files and the output directory's manifest, the C export and its golden vectors,
+"""Outputs: atomic files and the output directory's manifest, the C export and its golden vectors, its FMU,
 python-control interop. The figures are :mod:`jdsmc.output.plots` (imported on demand: matplotlib)."""
 
 from __future__ import annotations
@@ -13,9 +13,11 @@ from jdsmc.output._export import (
     CExport,
     alpha_tables,
     export_c,
+    export_c_texts,
     flat_coef,
 )
 from jdsmc.output._export_schedule import PID_COEF, SMC_COEF, alpha_table_c, c_literal, coef_fields, schedule_c
+from jdsmc.output._fmu import FMU_DOUBLE, FMU_FLOAT, FmuExport, export_fmu, fmi_headers
 from jdsmc.output._golden import COLUMNS, HARNESS_C, golden_q, golden_runs, write_golden
 from jdsmc.output._interop import LoopStateSpace, to_statespace
 from jdsmc.output._io import (
@@ -36,4 +38,4 @@ from jdsmc.output._io import (
 )
 from jdsmc.output._manifest import stamp, unchanged
 
-__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "check_ownership", "MANIFEST", "LOCK", "stamp", "unchanged", "switch_c", "power_c", "smc_step_c", "pid_step_c", "schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF", "export_c", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32", "golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden", "LoopStateSpace", "to_statespace"]
+__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "check_ownership", "MANIFEST", "LOCK", "stamp", "unchanged", "switch_c", "power_c", "smc_step_c", "pid_step_c", "schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF", "export_c", "export_c_texts", "export_fmu", "FmuExport", "FMU_FLOAT", "FMU_DOUBLE", "fmi_headers", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32", "golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden", "LoopStateSpace", "to_statespace"]

@@ -54,7 +54,7 @@ from jdsmc.plants._protocol import MEASURED_ALPHA
 from jdsmc.sim._schedule import LOG_Q, GainSchedule
 from jdsmc.sim._tabulated import alpha_coef
 
-__all__ = ["export_c", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
+__all__ = ["export_c", "export_c_texts", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32"]
 
 #: The built-in laws with a C form.
 EXPORTABLE = ("improved", "traditional", "power_rate", "super_twisting", "pid")
@@ -103,7 +103,6 @@ def flat_coef(law, coef) -> dict:
     return out | {f"reach{i}": v for i, v in enumerate(coef.reach)}  # a tuple of the reaching law's constants
 
 
-#: The fields of the coefficient struct ``jd_coef`` (what ``Law.prepare`` hoists out of the step).
 def _both(name: str, v64: float, v32: float) -> str:
     return f"#ifdef JDSMC_DOUBLE\n#define JD_{name} ({c_literal(v64, True)})\n#else\n#define JD_{name} ({c_literal(v32, False)})\n#endif"
 
@@ -192,15 +191,10 @@ unsigned long jdsmc_held(const jdsmc_state *s);
 
 
 def _models(plant, T) -> dict:
-    """The design model ``(G, F)`` as JAX discretises it in float64 and in float32."""
-
-    out = {}
+    """The design model ``(G, F)`` as JAX discretises it in float64 and in float32 (as a float32 run has it)."""
     with jax.enable_x64(True):
-        m = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plant), jnp.asarray(T, jnp.float64))
-        out["float64"] = m
-        m32 = discretize(jax.tree.map(lambda v: jnp.asarray(v, jnp.float32), plant), jnp.asarray(T, jnp.float32))  # as a float32 run has it
-        out["float32"] = m32
-    return out
+        return {k: discretize(jax.tree.map(lambda v, dt=dt: jnp.asarray(v, dt), plant), jnp.asarray(T, dt))
+                for k, dt in (("float64", jnp.float64), ("float32", jnp.float32))}
 
 
 def source(law, params, plant, T, limiter: dict, schedule=None, table=None) -> str:
@@ -321,7 +315,6 @@ def alpha_tables(law, schedule, plant, T) -> tuple[dict, dict]:
     computes it in float64 and in float32: ``(for_c, for_golden)``, ``for_c[precision] = (knots,
     {field: values})`` (what the C embeds), ``for_golden[precision]`` the
     :class:`~jdsmc.sim.CoefTable` the golden runs fly: the very same numbers."""
-
     models = _models(plant, T)
     flat, tables = {}, {}
     for key, dt in (("float64", jnp.float64), ("float32", jnp.float32)):
@@ -358,6 +351,13 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
             parameters, a file of the export's names in ``out_dir`` (without ``overwrite``).
     """
 
+    return export_c_texts(scn, law, params, out_dir, golden_command=golden_command, schedule=schedule, overwrite=overwrite)[0]
+
+
+def export_c_texts(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None,
+                   overwrite: bool = False) -> tuple[CExport, dict[str, str]]:
+    """:func:`export_c`, and the header's and the source's text by file name (what an FMU wraps:
+    inside a command's output directory the files are staged until the run completes)."""
     if law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {law.name!r} has no C form (its step is arbitrary JAX); the built-in laws export:"
                           f" {', '.join(EXPORTABLE)}")
@@ -378,8 +378,9 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule, table=tables)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / HEADER, header(law, params, schedule))
-    write_text(out / SOURCE, source(law, params, scn.plant, scn.T, limiter, schedule, table))
+    texts = {HEADER: header(law, params, schedule), SOURCE: source(law, params, scn.plant, scn.T, limiter, schedule, table)}
+    for name, text in texts.items():
+        write_text(out / name, text)
     write_text(out / HARNESS, HARNESS_C)
     write_golden(out / GOLDEN, runs["float64"])
     write_golden(out / GOLDEN32, runs["float32"])
@@ -391,5 +392,6 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
     else:
         sched = {"variable": schedule.variable, "knots": schedule.knots, "alpha_knots_deg": [float(v) for v in np.asarray(schedule.log_q, float)],
                  "table_entries": len(table["float64"][0]), "design_model": "fixed: the scenario's design model at every alpha"}
-    return CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
+    info = CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
                    golden_steps=int(runs["float64"]["u"].shape[0]), limiter=limiter, golden_rounding=how, schedule=sched)
+    return info, texts
