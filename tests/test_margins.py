@@ -245,3 +245,44 @@ def test_a_law_without_switching_gets_no_switching_width_line(tmp_path, capsys):
     assert "the law has no switching function" in out and "switching smooth at width" not in out
     m = json.loads((tmp_path / "m" / "margins.json").read_text())
     assert m["width"] is None and m["boundary_layer"] is False
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 7])
+def test_solve_small_solves_as_lapack_does_with_pivoting(n):
+    """The batched margins' solve (no LAPACK call) against NumPy's LAPACK solve, real and complex,
+    including matrices that need a row exchange (a zero or tiny leading entry)."""
+    from jdsmc.analysis._linear_loop import solve_small
+
+    rng = np.random.default_rng(n)
+    with jax.enable_x64(True):
+        for trial in range(30):
+            M = rng.normal(size=(n, n)) + (1j * rng.normal(size=(n, n)) if trial % 2 else 0)
+            if trial % 3 == 0 and n > 1:
+                M[0, 0] = 0.0 if trial % 2 else 1e-14  # only pivoting solves this accurately
+            b = rng.normal(size=n) + 1j * rng.normal(size=n)
+            M = M.astype(complex)
+            x = np.asarray(solve_small(jnp.asarray(M), jnp.asarray(b)))
+            ref = np.linalg.solve(M, b)
+            assert np.max(np.abs(x - ref)) <= 1e-13 * np.linalg.cond(M) * np.max(np.abs(ref))
+
+
+def test_the_batched_margins_program_holds_no_lapack_call():
+    """A batched LAPACK solve over a few million frequency points sometimes never returned on XLA:CPU
+    (every thread idle, seen at 29 956 plants x 1 000 frequencies); the batched program solves by
+    solve_small instead. Lowered, it has no LAPACK custom call, while the per-loop response still does."""
+    from jdsmc.analysis import frequency_grid
+    from jdsmc.analysis._linear_loop import loop_response
+    from jdsmc.analysis._margins import _sampled, minimal_controller64
+    from jdsmc.sim import sample_plant
+
+    scn = jdsmc.load_scenario("robust")
+    with jax.enable_x64(True):
+        plants = jax.vmap(lambda k: sample_plant(k, scn.plant, scn.uncertainty))(jax.random.split(jax.random.key(3), 2))
+        plants = jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plants)
+        _, ctrl = minimal_controller64(scn.law, scn.params, scn.model(), None)
+        ctrl = tuple(jnp.asarray(a, jnp.float64) for a in ctrl)
+        hlo = _sampled.lower(ctrl, plants, None, jnp.asarray(scn.T), frequency_grid(16, jnp.float64)).as_text()
+        A, B, C = jnp.eye(3) * 0.5, jnp.ones(3), jnp.ones(3)
+        one = loop_response.lower(A, B, C, jnp.linspace(0.1, 1.0, 4)).as_text()
+    assert "lapack" in one.lower()  # the check can see a LAPACK call where there is one
+    assert "lapack" not in hlo.lower()

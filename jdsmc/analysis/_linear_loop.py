@@ -22,6 +22,7 @@ observability matrices in float64): their eigenvalue 1 is not an instability of 
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -70,14 +71,41 @@ class LinearLoop(NamedTuple):
         return loop_response(*self.open_loop(), jnp.asarray(theta, self.G.dtype))
 
 
-@jax.jit
-def loop_response(A, B, C, theta):
+def solve_small(M: jax.Array, b: jax.Array) -> jax.Array:
+    """``M^-1 b`` for a small square ``M`` (n static), as LAPACK's ``getrf``/``getrs`` compute it
+    (partial pivoting on ``|re| + |im|``, multipliers by the pivot's reciprocal, column-oriented
+    substitution), written out in array operations: no LAPACK call in the program. A batched
+    LAPACK solve over a few million frequency points sometimes never returned on XLA:CPU (every
+    thread idle; docs/readiness.md); this one has nothing to wait for."""
+    n = M.shape[0]
+    a = jnp.concatenate([M, b[:, None]], axis=1)
+    rows = jnp.arange(n)
+    size = (lambda v: jnp.abs(v.real) + jnp.abs(v.imag)) if jnp.iscomplexobj(a) else jnp.abs  # noqa: E731
+    for k in range(n):
+        p = jnp.argmax(jnp.where(rows >= k, size(a[:, k]), -1.0))  # the first largest entry at or below row k
+        a = a[jnp.where(rows == k, p, jnp.where(rows == p, k, rows))]
+        f = jnp.where(rows > k, a[:, k] * (1.0 / a[k, k]), 0.0)
+        a = a - f[:, None] * a[k][None, :]
+    x = a[:, n]
+    for k in reversed(range(n)):
+        xk = x[k] / a[k, k]
+        x = jnp.where(rows < k, x - xk * a[:, k], x).at[k].set(xk)
+    return x
+
+
+@functools.partial(jax.jit, static_argnames="lapack")
+def loop_response(A, B, C, theta, *, lapack: bool = True):
+    """``L(exp(j theta)) = -C (zI - A)^-1 B`` of the open loop ``(A, B, C)``, the shape of ``theta``.
+    ``lapack=False`` solves by :func:`solve_small` (the batched margins over many plants): the same
+    algorithm, rounded in another order (1e-6 relative apart where ``zI - A`` is nearly singular,
+    about 1e-11 rad from z = 1 with the super-twisting's double integrator; the conditioning's limit)."""
     n = A.shape[0]
     ctype = jnp.complex128 if A.dtype == jnp.float64 else jnp.complex64
+    solve = jnp.linalg.solve if lapack else solve_small
 
     def one(th):
         z = jnp.exp(1j * th.astype(ctype))
-        x = jnp.linalg.solve(z * jnp.eye(n, dtype=ctype) - A.astype(ctype), B.astype(ctype))
+        x = solve(z * jnp.eye(n, dtype=ctype) - A.astype(ctype), B.astype(ctype))
         return -(C.astype(ctype) @ x)
 
     return jax.vmap(one)(jnp.ravel(theta)).reshape(jnp.shape(theta))

@@ -140,11 +140,11 @@ def _crossings(loop: LinearLoop, Lg, theta, kind: str):
     return np.asarray(_refine(*loop.open_loop(), jnp.asarray(lo), jnp.asarray(hi), kind=kind))[: idx.size]
 
 
-@jax.jit
-def _disk_peak(A, B, C, lo, hi, iters: int = 60):
+@functools.partial(jax.jit, static_argnames=("iters", "lapack"))
+def _disk_peak(A, B, C, lo, hi, iters: int = 60, lapack: bool = True):
     """The maximum of ``|S - 1/2|`` on ``[lo, hi]`` by golden-section search: ``(theta, value)``."""
     g = (math.sqrt(5) - 1) / 2
-    f = lambda th: jnp.abs(1.0 / (1.0 + loop_response(A, B, C, th[None])[0]) - 0.5)  # noqa: E731
+    f = lambda th: jnp.abs(1.0 / (1.0 + loop_response(A, B, C, th[None], lapack=lapack)[0]) - 0.5)  # noqa: E731
 
     def body(_, ab):
         a, b = ab
@@ -285,11 +285,11 @@ def _sampled(ctrl, plants, lag, T, theta):
         truth = true_plant(plant.linear(), T, lag_tau)
         loop = LinearLoop(*ctrl, G=truth.G, F=truth.Fu, T=T)
         A, B, C = loop.open_loop()
-        L = loop_response(A, B, C, theta)
+        L = loop_response(A, B, C, theta, lapack=False)  # a batched LAPACK solve here sometimes never returned (solve_small)
         dist = jnp.abs(1.0 / (1.0 + L) - 0.5)
         i = jnp.argmax(dist)
         lo, hi = theta[jnp.maximum(i - 1, 0)], theta[jnp.minimum(i + 1, theta.shape[0] - 1)]
-        peak = jnp.maximum(_disk_peak(A, B, C, lo, hi)[1], dist[i])
+        peak = jnp.maximum(_disk_peak(A, B, C, lo, hi, lapack=False)[1], dist[i])
         k0, k1 = jnp.arange(theta.shape[0] - 1), jnp.arange(1, theta.shape[0])
         # gain margins: L real and negative (a phase crossover), k = -1 / L; and z = -1, where L is real
         im, re = jnp.imag(L), jnp.real(L)
