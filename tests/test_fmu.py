@@ -25,14 +25,19 @@ from jdsmc.output import FMU_DOUBLE, FMU_FLOAT, GOLDEN, GOLDEN32, export_fmu
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
 #: docs/export.md: u to 1e-12 deg in double and 1e-5 deg in float, as the C export
+TUNED = {"c1": 6.0, "c2": 1.5, "q": 2.5, "eps": 0.8, "g": 0.9}
 TOLS = {FMU_DOUBLE: (1e-12, np.float64, GOLDEN), FMU_FLOAT: (1e-5, np.float32, GOLDEN32)}
 
 
 @pytest.fixture(scope="module")
 def fixed(tmp_path_factory):
-    """``jdsmc export --fmu`` of the robust scenario's improved law (limiter 20 deg), through the CLI."""
-    out = tmp_path_factory.mktemp("fmu") / "export"
-    assert cli(["export", "--fmu", "--scenario", "robust", "--out", str(out)]) == 0
+    """``jdsmc export --fmu --from gains.json``: an improved law tuned on the robust scenario (limiter
+    20 deg), through the CLI."""
+    root = tmp_path_factory.mktemp("fmu")
+    gains = root / "gains.json"
+    gains.write_text(json.dumps({"scenario": "robust", "law": "improved", "tuned": TUNED}))
+    out = root / "export"
+    assert cli(["export", "--fmu", "--from", str(gains), "--out", str(out)]) == 0
     return out
 
 
@@ -107,7 +112,7 @@ def test_fmpy_validates_the_fmu_and_simulates_it_to_the_golden_vectors(fixed, na
     assert [n for n, x in v.items() if x.causality == "input"] == ["alpha", "omega", "r", "rd"]
     assert (v["alpha"].unit, v["omega"].unit, v["u"].unit, v["T"].unit) == ("deg", "deg/s", "deg", "s")
     gains = json.loads((fixed / "export.json").read_text())["params"]
-    assert {n: float(v[n].start) for n in gains} == gains and all(v[n].causality == "parameter" for n in gains)
+    assert gains == TUNED and {n: float(v[n].start) for n in gains} == gains and all(v[n].causality == "parameter" for n in gains)
     tol, _, g = _golden(fixed, name)
     N = len(g)
     table = np.array(list(zip(np.arange(N) * T, *g[:, 1:5].T, strict=True)), dtype=[("time", float)] + [(n, float) for n in ("alpha", "omega", "r", "rd")])
@@ -170,7 +175,7 @@ def test_a_step_that_is_not_whole_samples_is_refused_with_a_logged_reason(fixed)
     with pytest.raises(FMICallException):
         a.s.setReal([a.vr["c1"]], [7.0])
     assert "compiled in" in a.log[-1][1] and "jdsmc export --fmu" in a.log[-1][1]
-    a.s.setReal([a.vr["c1"]], [5.0])  # its own value: accepted (importers set every start value)
+    a.s.setReal([a.vr["c1"]], [TUNED["c1"]])  # its own value: accepted (importers set every start value)
     a.free()
 
 
