@@ -293,6 +293,8 @@ def test_every_built_in_law_exports_and_a_users_own_law_says_it_cannot(tmp_path)
     for bad in (len(scn.commands), -1, 0.0, True):
         with pytest.raises(jdsmc.ConfigError, match=rf"golden_command = {bad!r}: must be an integer in 0 \.\. {len(scn.commands) - 1}"):
             export_c(scn, jdsmc.laws.IMPROVED, jdsmc.PAPER_IMPROVED, tmp_path, golden_command=bad)
+    with pytest.raises(jdsmc.ConfigError, match="export_c: params is a PidParams, not law improved's"):  # was an AttributeError
+        export_c(scn, jdsmc.laws.IMPROVED, jdsmc.laws.get("pid").params(), tmp_path)
     assert not any(tmp_path.iterdir())  # refused before anything was written
     (tmp_path / GOLDEN).write_text("mine\n")  # issue 50: export_c replaced a user's golden.csv
     with pytest.raises(jdsmc.ConfigError, match=rf"export_c: {tmp_path / GOLDEN} exists; pass overwrite=True"):

@@ -368,6 +368,7 @@ def export_c_texts(scn, law, params, out_dir, *, golden_command: int = 0, schedu
     if isinstance(golden_command, bool) or not isinstance(golden_command, (int, np.integer)) or not 0 <= golden_command < n_cmd:
         raise ConfigError(f"export: golden_command = {golden_command!r}: must be an integer in 0 .. {n_cmd - 1}, the index of one of"
                           f" the scenario's {n_cmd} command(s) ({', '.join(scn.command_labels)})")
+    law.check_type(params, "export_c")
     law.check(params, scn.model())
     there = [n for n in (HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS) if (Path(out_dir) / n).exists()]
     if there and not overwrite and _run_of(Path(out_dir) / HEADER) is None:  # not in a jdsmc export run (issue 50: a user's golden.csv was replaced)
