@@ -125,6 +125,18 @@ def test_bad_equations_are_one_clear_error():
         jdsmc.plants.from_equations("bad-6", cubic, {**CUBIC, "M_q": float("nan")}, register=False)
 
 
+    def branching(x, u, p):  # a Python if on the state: fine at the defaults, impossible inside the scan
+        return jnp.stack([x[1], (p.M_a if x[0] > 5.0 else -p.M_a) * x[0] + p.M_d * u])
+
+    def in_numpy(x, u, p):
+        return np.array([x[1], p.M_a * np.sin(x[0]) + p.M_d * u])
+
+    for bad, f in (("bad-7", branching), ("bad-8", in_numpy)):
+        with pytest.raises(ConfigError, match=r"cannot run on JAX's traced arrays \(Tracer.*jnp.where\(...\) or jax.lax.cond") as err:
+            jdsmc.plants.from_equations(bad, f, dict(M_a=-5.0, M_d=-4.0), register=False)
+        assert "\n" not in str(err.value)
+
+
 def test_simulate_asks_which_plant_to_fly_for_a_nonlinear_vehicles_design_model():
     """issue 50 item 4: simulate(discretize(vehicle, T), ...) used to fly the linearisation without a word (0.13 deg
     of alpha, 3.1 deg of u apart on a nonlinear vehicle); now the truth or the model is a choice that is made."""

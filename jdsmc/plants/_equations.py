@@ -276,10 +276,37 @@ def from_equations(kind: str, f: Callable, params: Mapping[str, float | tuple[fl
     except ConfigError:
         raise
     except Exception as err:
-        raise ConfigError(f"from_equations({kind!r}): f(x, u, p) failed at the defaults: {type(err).__name__}: {err}"
+        if isinstance(err, _TRACER_ERRORS):
+            raise _traced_error(kind, err) from None
+        raise ConfigError(f"from_equations({kind!r}): f(x, u, p) failed at the defaults: {type(err).__name__}: {_first(err)}"
                           " (x is an array (2,) [alpha deg, q deg/s], u the fin deg, p the plant)") from err
     if out is None or not np.all(np.isfinite(out[0])):
         raise ConfigError(f"from_equations({kind!r}): f at the defaults' trim is {out and out[0].tolist()}: must be finite")
+    try:  # as the scan traces it: a Python `if` on x or u, or a NumPy function, fails here and not at run time
+        spec = jax.ShapeDtypeStruct((2,), jnp.float32), jax.ShapeDtypeStruct((), jnp.float32)
+        traced = jax.eval_shape(lambda x, u: nominal.rhs(x, u), *spec)
+    except Exception as err:  # noqa: BLE001 - the user's f: any error is theirs, named with the fix
+        raise _traced_error(kind, err) from None
+    if jnp.shape(jax.tree.leaves(traced)[0]) != (2,):
+        raise ConfigError(f"from_equations({kind!r}): f(x, u, p) returns shape {jnp.shape(jax.tree.leaves(traced)[0])} on traced"
+                          " inputs; it must return [alpha_dot deg/s, q_dot deg/s^2], an array (2,) or a pair")
     if register:
         _register(cls)
     return cls
+
+
+#: What JAX raises when a function does with a traced array what only a concrete one allows.
+_TRACER_ERRORS = (jax.errors.TracerBoolConversionError, jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
+                  jax.errors.TracerIntegerConversionError)
+
+
+def _first(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:200] if text else ""
+
+
+def _traced_error(kind: str, err: BaseException) -> ConfigError:
+    """One line for an ``f`` that cannot be traced, with the fix."""
+    return ConfigError(f"from_equations({kind!r}): f(x, u, p) cannot run on JAX's traced arrays ({type(err).__name__}: {_first(err)});"
+                       " write it with jax.numpy (jnp.sin, jnp.stack, ...), and a branch on x or u as jnp.where(...) or"
+                       " jax.lax.cond, not a Python if: f runs inside jdsmc's scan")
