@@ -444,3 +444,32 @@ def test_ctrl_c_before_the_first_step_does_not_offer_a_resume_that_finds_nothing
     rc = main(["tune", "--scenario", str(p), "--out", str(tmp_path / "run"), "--no-baselines"])
     err = capsys.readouterr().err
     assert rc == 130 and "before the first tuning step" in err and "nothing to resume" in err and "--resume" not in err, (rc, err)
+
+
+def test_a_users_cost_term_of_the_wrong_shape_or_with_a_python_if_is_one_line(scn):
+    """A cost term returning (B, C) instead of (B,), or branching with a Python if on a traced value,
+    was a raw JAX error from inside the tuner's program; now one ConfigError naming the term and the fix."""
+    import functools
+
+    import tuning
+    from jdsmc import ConfigError
+    from tuning.objective import seed_costs
+
+    def term(name, fn):
+        cls = dataclasses.make_dataclass(name.title(), [("weight", float, 1.0)], bases=(tuning.CostTerm,), frozen=True,
+                                         namespace={"name": name, "needs_metrics": True, "__call__": fn})
+        return functools.partial(jax.tree_util.register_dataclass, data_fields=["weight"], meta_fields=[])(cls)()
+
+    per_command = term("per_command", lambda self, b: self.weight * b.metrics["max_u"])  # (B, C): the reduction forgotten
+    branching = term("branching", lambda self, b: b.metrics["max_u"][:, 0] if jnp.mean(b.metrics["max_u"]) > 3 else 0.0 * b.metrics["max_u"][:, 0])
+    fine = term("fine", lambda self, b: self.weight * jnp.max(b.metrics["max_u"], axis=-1))
+    exp = experiment(scn)
+    keys = jax.random.split(jax.random.key(0), 3)
+    for t, match in ((per_command, r"cost term 'per_command' returned shape \(3, \d+\): it must return one value per seed, shape \(3,\)"),
+                     (branching, r"cost term 'branching': cannot run on JAX's traced arrays \(TracerBoolConversionError.*jnp.where")):
+        obj = tuning.objective.objective(tuning.with_terms(scn, t))
+        with pytest.raises(ConfigError, match=match):
+            jax.jit(lambda k, obj=obj: seed_costs(exp, obj, scn.law, scn.params, k))(keys)
+    obj = tuning.objective.objective(tuning.with_terms(scn, fine))
+    per_seed, terms, _ = seed_costs(exp, obj, scn.law, scn.params, keys)
+    assert per_seed.shape == (3,) and float(terms["fine"]) > 0

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.analysis import Experiment, batch_runs, experiment, rollout_seed_sums, seed_indices, seed_keys
-from jdsmc.common import map_chunks, per_device, seed_mesh
+from jdsmc.common import TRACER_ERRORS, ConfigError, first_line, map_chunks, per_device, seed_mesh
 from jdsmc.config import Scenario
 from jdsmc.laws import Law
 from jdsmc.sim import tail_count
@@ -135,9 +135,24 @@ def costs_of_sums(acc, mets, exp: Experiment, obj: Objective):
     per_seed = jnp.mean(run, axis=-1)
     batch = Rollouts(acc, mets, exp)
     for term in obj.terms:
-        v = term(batch)
+        v = _term_value(term, batch, per_seed.shape)
         per_seed, terms = per_seed + v, {**terms, term.name: jnp.mean(v)}
     return per_seed, terms, jnp.any(acc.diverged, axis=-1)
+
+
+def _term_value(term: CostTerm, batch: Rollouts, shape: tuple) -> jax.Array:
+    """A user's cost term on ``batch``, its value per seed (``shape``) or one for all; anything else,
+    or a term that cannot be traced, is one :class:`ConfigError` naming the term and the fix."""
+    try:
+        v = term(batch)
+    except TRACER_ERRORS as err:
+        raise ConfigError(f"cost term {term.name!r}: cannot run on JAX's traced arrays ({type(err).__name__}: {first_line(err)}); write"
+                          " it with jax.numpy, and a branch on a value as jnp.where(...) or jax.lax.cond, not a Python if: it is"
+                          " differentiated inside the tuner's program") from None
+    if jnp.shape(v) not in (shape, ()):
+        raise ConfigError(f"cost term {term.name!r} returned shape {jnp.shape(v)}: it must return one value per seed, shape {shape}"
+                          " (reduce over the commands with jnp.max(..., axis=-1) or jnp.mean(..., axis=-1))")
+    return v
 
 
 @jax.jit

@@ -14,7 +14,7 @@ from collections.abc import Iterable
 import jax
 import numpy as np
 
-__all__ = ["ConfigError", "Interrupted", "concrete", "suggest"]
+__all__ = ["ConfigError", "Interrupted", "concrete", "suggest", "TRACER_ERRORS", "first_line"]
 
 
 class ConfigError(ValueError):
@@ -52,3 +52,17 @@ def suggest(name: str, choices: Iterable[str]) -> str:
     """`` (did you mean 'x'?)`` for the closest known name, or an empty string."""
     close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+#: What JAX raises when a user's function does with a traced array what only a concrete one allows
+#: (a Python ``if`` on it, a NumPy function, ``int()``): caught where the user's function is traced
+#: and re-raised as one :class:`ConfigError` naming the fix.
+TRACER_ERRORS = (jax.errors.TracerBoolConversionError, jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
+                 jax.errors.TracerIntegerConversionError)
+
+
+def first_line(err: BaseException, limit: int = 200) -> str:
+    """The first line of ``err``'s message (at most ``limit`` characters), for a one-line error."""
+    text = str(err).strip()
+    return text.splitlines()[0][:limit] if text else ""
+

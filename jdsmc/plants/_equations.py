@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.common._errors import ConfigError, concrete
+from jdsmc.common._errors import TRACER_ERRORS, ConfigError, concrete, first_line
 from jdsmc.common._schema import Key, check_fields, key
 from jdsmc.plants._linear import LinearPlant
 from jdsmc.plants._protocol import Factor, Plant, check_outside, outside_key, rk4_held
@@ -276,9 +276,9 @@ def from_equations(kind: str, f: Callable, params: Mapping[str, float | tuple[fl
     except ConfigError:
         raise
     except Exception as err:
-        if isinstance(err, _TRACER_ERRORS):
+        if isinstance(err, TRACER_ERRORS):
             raise _traced_error(kind, err) from None
-        raise ConfigError(f"from_equations({kind!r}): f(x, u, p) failed at the defaults: {type(err).__name__}: {_first(err)}"
+        raise ConfigError(f"from_equations({kind!r}): f(x, u, p) failed at the defaults: {type(err).__name__}: {first_line(err)}"
                           " (x is an array (2,) [alpha deg, q deg/s], u the fin deg, p the plant)") from err
     if out is None or not np.all(np.isfinite(out[0])):
         raise ConfigError(f"from_equations({kind!r}): f at the defaults' trim is {out and out[0].tolist()}: must be finite")
@@ -295,18 +295,8 @@ def from_equations(kind: str, f: Callable, params: Mapping[str, float | tuple[fl
     return cls
 
 
-#: What JAX raises when a function does with a traced array what only a concrete one allows.
-_TRACER_ERRORS = (jax.errors.TracerBoolConversionError, jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
-                  jax.errors.TracerIntegerConversionError)
-
-
-def _first(err: BaseException) -> str:
-    text = str(err).strip()
-    return text.splitlines()[0][:200] if text else ""
-
-
 def _traced_error(kind: str, err: BaseException) -> ConfigError:
     """One line for an ``f`` that cannot be traced, with the fix."""
-    return ConfigError(f"from_equations({kind!r}): f(x, u, p) cannot run on JAX's traced arrays ({type(err).__name__}: {_first(err)});"
+    return ConfigError(f"from_equations({kind!r}): f(x, u, p) cannot run on JAX's traced arrays ({type(err).__name__}: {first_line(err)});"
                        " write it with jax.numpy (jnp.sin, jnp.stack, ...), and a branch on x or u as jnp.where(...) or"
                        " jax.lax.cond, not a Python if: f runs inside jdsmc's scan")
