@@ -347,3 +347,55 @@ def test_jdsmc_export_of_an_envelope_tunes_gains_file_exports_its_schedule_and_w
     assert main(["export", "--from", str(gains), "--out", str(tmp_path / "F"), "--fixed"]) == 0
     assert "jdsmc_step(" in (tmp_path / "F" / "jdsmc_controller.h").read_text()
     assert "#define JDSMC_SCHEDULED 0" in (tmp_path / "F" / "jdsmc_controller.h").read_text()
+
+
+TWO = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "pitch_a_controller.h"
+#include "pitch_b_controller.h"
+/* both controllers in one program, each fed its own golden inputs: prints each one's max |u - golden u| */
+static double run(const char *file, int which) {
+    FILE *f = fopen(file, "r"); char line[512]; double worst = 0;
+    pitch_a_state a; pitch_b_state b; pitch_a_init(&a); pitch_b_init(&b);
+    if (!f || !fgets(line, sizeof line, f)) return 1e9;
+    while (fgets(line, sizeof line, f)) {
+        double k, al, om, r, rd, u, got;
+        if (sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf", &k, &al, &om, &r, &rd, &u) != 6) return 1e9;
+        got = which ? (double)pitch_b_step(&b, al, om, r, rd) : (double)pitch_a_step(&a, al, om, r, rd);
+        if (fabs(got - u) > worst) worst = fabs(got - u);
+    }
+    fclose(f);
+    return worst;
+}
+int main(int argc, char **argv) { (void)argc; printf("%.3g %.3g\n", run(argv[1], 0), run(argv[2], 1)); return 0; }
+"""
+
+
+def test_two_controllers_exported_with_prefixes_link_into_one_program(tmp_path):
+    """export_c(prefix=...): the public names and the files under a prefix, so that two exported
+    controllers (here the improved law and PID) compile and link into one program, each matching
+    its own golden run; a bad prefix is one line."""
+    scn = _scenario()
+    a = export_c(scn, jdsmc.laws.IMPROVED, scn.params, tmp_path / "a", prefix="pitch_a")
+    b = export_c(scn, jdsmc.laws.get("pid"), jdsmc.laws.get("pid").params(), tmp_path / "b", prefix="pitch_b")
+    assert b.law == "pid" and b.files[1] == "pitch_b_controller.c"
+    assert a.files[:2] == ("pitch_a_controller.h", "pitch_a_controller.c") and a.to_json()["prefix"] == "pitch_a"
+    for d, name in ((tmp_path / "a", "pitch_a"), (tmp_path / "b", "pitch_b")):
+        text = (d / f"{name}_controller.h").read_text() + (d / f"{name}_controller.c").read_text() + (d / "golden_check.c").read_text()
+        assert "jdsmc_" not in text and f"{name.upper()}_CONTROLLER_H" in text
+        r = subprocess.run([CC, *FLAGS, "-DJDSMC_DOUBLE", "golden_check.c", f"{name}_controller.c", "-lm", "-o", "check"], cwd=d,
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        out = subprocess.run(["./check"], cwd=d, capture_output=True, text=True, check=True).stdout
+        assert float(out.split("=")[-1].split()[0]) <= TOL64, out
+    (tmp_path / "two.c").write_text(TWO)
+    r = subprocess.run([CC, *FLAGS, "-DJDSMC_DOUBLE", "-Ia", "-Ib", "two.c", "a/pitch_a_controller.c", "b/pitch_b_controller.c", "-lm", "-o", "two"],
+                       cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr  # no duplicate symbol, no include-guard clash
+    out = subprocess.run(["./two", "a/golden.csv", "b/golden.csv"], cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+    assert max(float(v) for v in out.split()) <= TOL64, out  # measured: 0 and 0
+    for bad in ("Pitch", "jd", "jd_x", "a-b", "x_", ""):
+        with pytest.raises(jdsmc.ConfigError, match=f"prefix = {bad!r}: must be a lower-case C identifier"):
+            export_c(scn, jdsmc.laws.IMPROVED, scn.params, tmp_path / "c", prefix=bad)

@@ -16,6 +16,9 @@ def add_parser(sub) -> None:
     p.add_argument("--out", default="runs/export", help="output directory (default %(default)s)")
     p.add_argument("--fixed", action="store_true",
                    help="from a scheduled tune's gains.json: export its fixed gains ('tuned') instead of its gain schedule")
+    p.add_argument("--prefix", default="jdsmc",
+                   help="the C names' prefix and the files' (PREFIX_controller.h, PREFIX_step, ...): two controllers in one program"
+                        " (default %(default)s)")
     p.add_argument("--fmu", action="store_true",
                    help="also write jdsmc_controller.fmu (float) and jdsmc_controller_double.fmu: FMI 2.0 co-simulation, compiled"
                         " here with the system C compiler (needs fmpy's FMI headers: pip install 'jdsmc[fmu]')")
@@ -31,12 +34,14 @@ def run(args) -> int:
     if getattr(args, "from_file", None) and not given:
         args.scenario, notes = _tuned_on(args.from_file)
     scn = scenario_from_args(args)
+    from jdsmc.output._c_names import check_prefix
     from jdsmc.output._export import EXPORTABLE, export_c
     from jdsmc.output._fmu import export_fmu, fmi_headers
 
     if scn.law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {scn.law.name!r} has no C form; the built-in laws export: {', '.join(EXPORTABLE)}")
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=scn.N * 2 * 6 * 25 + 2e4, what="export")
+    check_prefix(getattr(args, "prefix", "jdsmc"))  # a bad --prefix: one line before anything is computed
     if getattr(args, "fmu", False):
         fmi_headers()  # fmpy missing: one line before anything is computed
     if args.dry_run:
@@ -45,8 +50,9 @@ def run(args) -> int:
 
     schedule, note = _schedule(args, scn)
     with output_dir(out, "export", getattr(args, "argv", None)):
-        fmu = export_fmu(scn, scn.law, scn.params, out, schedule=schedule) if getattr(args, "fmu", False) else None
-        info = fmu.c if fmu is not None else export_c(scn, scn.law, scn.params, out, schedule=schedule)
+        prefix = getattr(args, "prefix", "jdsmc")
+        fmu = export_fmu(scn, scn.law, scn.params, out, schedule=schedule, prefix=prefix) if getattr(args, "fmu", False) else None
+        info = fmu.c if fmu is not None else export_c(scn, scn.law, scn.params, out, schedule=schedule, prefix=prefix)
         write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"fmu": fmu.to_json()} if fmu else {}),
                                          **({"note": note} if note else {})})
     params = ", ".join(f"{k}={v:.6g}" for k, v in info.params.items())
@@ -63,7 +69,7 @@ def run(args) -> int:
         print(f"note: {n}")
     print(f"golden runs: {info.golden_rounding}")
     print(f"wrote {out}/: {', '.join([*info.files, *(fmu.fmus if fmu else ())])}, export.json")
-    print(f"check it: cd {out} && cc -std=c99 -O2 -ffp-contract=off golden_check.c jdsmc_controller.c -lm -o golden_check && ./golden_check")
+    print(f"check it: cd {out} && cc -std=c99 -O2 -ffp-contract=off golden_check.c {info.files[1]} -lm -o golden_check && ./golden_check")
     if fmu:
         print(f"FMUs: FMI {fmu.fmi_version} co-simulation, {fmu.platform}, built by {fmu.compiler}; step h = n * T = n * {scn.T:g} s;"
               f" try it: python -m fmpy info {out}/{fmu.fmus[0]}")

@@ -59,7 +59,7 @@ OUTPUTS = {
     "readiness": ("readiness.json", "readiness.md", "readiness.png", "partial.json"),
     "envelope": ("envelope.json", "envelope*.png", "margins.png", "partial.json"),
     "glide": ("glide.json", "glide_*.png", "partial.json"),
-    "export": ("jdsmc_controller.h", "jdsmc_controller.c", "golden*.csv", "golden_check.c", "jdsmc_controller*.fmu", "export.json"),
+    "export": ("*_controller.h", "*_controller.c", "golden*.csv", "golden_check.c", "*_controller*.fmu", "export.json"),  # * : --prefix
     "reproduce": ("fig*.png", "claims.json", "claims.md", "claims_summary.md"),
 }
 

@@ -3,6 +3,7 @@ python-control interop. The figures are :mod:`jdsmc.output.plots` (imported on d
 
 from __future__ import annotations
 
+from jdsmc.output._c_names import PREFIX, c_files, check_prefix, prefixed
 from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
 from jdsmc.output._export import (
     EXPORTABLE,
@@ -38,4 +39,4 @@ from jdsmc.output._io import (
 )
 from jdsmc.output._manifest import stamp, unchanged
 
-__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "check_ownership", "MANIFEST", "LOCK", "stamp", "unchanged", "switch_c", "power_c", "smc_step_c", "pid_step_c", "schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF", "export_c", "export_c_texts", "export_fmu", "FmuExport", "FMU_FLOAT", "FMU_DOUBLE", "fmi_headers", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32", "golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden", "LoopStateSpace", "to_statespace"]
+__all__ = ["atomic_path", "remove_at_commit", "write_json", "write_csv", "to_jsonable", "write_text", "output_dir", "claim_out_dir", "release_out_dirs", "OutputError", "read_manifest", "check_ownership", "MANIFEST", "LOCK", "stamp", "unchanged", "PREFIX", "c_files", "check_prefix", "prefixed", "switch_c", "power_c", "smc_step_c", "pid_step_c", "schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF", "export_c", "export_c_texts", "export_fmu", "FmuExport", "FMU_FLOAT", "FMU_DOUBLE", "fmi_headers", "alpha_tables", "flat_coef", "CExport", "EXPORTABLE", "HEADER", "SOURCE", "GOLDEN", "GOLDEN32", "golden_runs", "golden_q", "COLUMNS", "HARNESS_C", "write_golden", "LoopStateSpace", "to_statespace"]

@@ -45,8 +45,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.common._errors import ConfigError
+from jdsmc.output._c_names import PREFIX, c_files, check_prefix, prefixed
 from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
-from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c
+from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c, schedule_info
 from jdsmc.output._golden import HARNESS_C, golden_runs, write_golden
 from jdsmc.output._io import _run_of, write_text
 from jdsmc.plants._linear import DiscretePlant, discretize
@@ -75,6 +76,7 @@ class CExport:
     limiter: dict
     golden_rounding: str = ""  # how the golden runs were rounded (jdsmc.output)
     schedule: dict | None = None  # a scheduled export: its variable, knots and design model
+    prefix: str = PREFIX  # the public C names' prefix (jdsmc.output._c_names)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self) | {"files": list(self.files)}
@@ -327,7 +329,7 @@ def alpha_tables(law, schedule, plant, T) -> tuple[dict, dict]:
     return flat, tables
 
 
-def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None, overwrite: bool = False) -> CExport:
+def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None, overwrite: bool = False, prefix: str = PREFIX) -> CExport:
     """Write ``jdsmc_controller.h``, ``jdsmc_controller.c``, ``golden.csv``, ``golden_float32.csv``
     and ``golden_check.c`` into ``out_dir`` for ``law`` at ``params`` on ``scn``'s design model and
     limiter.
@@ -342,6 +344,8 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
             (``jdsmc_step_scheduled``; module docstring).
         overwrite: replace files of these names already in ``out_dir``; without it they are refused
             (``jdsmc export`` decides by its manifest instead: it replaces its own earlier export).
+        prefix: the public C names' prefix and the files' (``p_controller.h``, ``p_step``, ...;
+            :mod:`jdsmc.output._c_names`): two controllers in one program.
 
     Returns:
         A :class:`CExport`.
@@ -351,11 +355,12 @@ def export_c(scn, law, params, out_dir, *, golden_command: int = 0, schedule=Non
             parameters, a file of the export's names in ``out_dir`` (without ``overwrite``).
     """
 
-    return export_c_texts(scn, law, params, out_dir, golden_command=golden_command, schedule=schedule, overwrite=overwrite)[0]
+    return export_c_texts(scn, law, params, out_dir, golden_command=golden_command, schedule=schedule, overwrite=overwrite,
+                          prefix=prefix)[0]
 
 
 def export_c_texts(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None,
-                   overwrite: bool = False) -> tuple[CExport, dict[str, str]]:
+                   overwrite: bool = False, prefix: str = PREFIX) -> tuple[CExport, dict[str, str]]:
     """:func:`export_c`, and the header's and the source's text by file name (what an FMU wraps:
     inside a command's output directory the files are staged until the run completes)."""
     if law.name not in EXPORTABLE:
@@ -368,10 +373,12 @@ def export_c_texts(scn, law, params, out_dir, *, golden_command: int = 0, schedu
     if isinstance(golden_command, bool) or not isinstance(golden_command, (int, np.integer)) or not 0 <= golden_command < n_cmd:
         raise ConfigError(f"export: golden_command = {golden_command!r}: must be an integer in 0 .. {n_cmd - 1}, the index of one of"
                           f" the scenario's {n_cmd} command(s) ({', '.join(scn.command_labels)})")
+    hname, sname = c_files(check_prefix(prefix))
     law.check_type(params, "export_c")
     law.check(params, scn.model())
-    there = [n for n in (HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS) if (Path(out_dir) / n).exists()]
-    if there and not overwrite and _run_of(Path(out_dir) / HEADER) is None:  # not in a jdsmc export run (issue 50: a user's golden.csv was replaced)
+    files = (hname, sname, GOLDEN, GOLDEN32, HARNESS)
+    there = [n for n in files if (Path(out_dir) / n).exists()]
+    if there and not overwrite and _run_of(Path(out_dir) / hname) is None:  # not in a jdsmc export run (issue 50: a user's golden.csv was replaced)
         raise ConfigError(f"export_c: {Path(out_dir) / there[0]} exists{f' (and {len(there) - 1} more of its files)' if len(there) > 1 else ''};"
                           " pass overwrite=True to replace them, or choose another out_dir")
     limiter = {k: float(np.asarray(v)) for k in ("limit", "rate_limit") if (v := getattr(scn.actuator, k)) is not None}
@@ -379,20 +386,14 @@ def export_c_texts(scn, law, params, out_dir, *, golden_command: int = 0, schedu
     runs, how = golden_runs(scn, law, params, command=golden_command, schedule=schedule, table=tables)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    texts = {HEADER: header(law, params, schedule), SOURCE: source(law, params, scn.plant, scn.T, limiter, schedule, table)}
+    texts = {hname: prefixed(header(law, params, schedule), prefix),
+             sname: prefixed(source(law, params, scn.plant, scn.T, limiter, schedule, table), prefix)}
     for name, text in texts.items():
         write_text(out / name, text)
-    write_text(out / HARNESS, HARNESS_C)
+    write_text(out / HARNESS, prefixed(HARNESS_C, prefix))
     write_golden(out / GOLDEN, runs["float64"])
     write_golden(out / GOLDEN32, runs["float32"])
-    if schedule is None:
-        sched = None
-    elif schedule.variable == LOG_Q:
-        sched = {"variable": "q_pa", "knots": schedule.knots, "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(schedule.log_q, float))],
-                 "design_model": "fixed: the scenario's design model at every Q (a scheduled design model is not exported)"}
-    else:
-        sched = {"variable": schedule.variable, "knots": schedule.knots, "alpha_knots_deg": [float(v) for v in np.asarray(schedule.log_q, float)],
-                 "table_entries": len(table["float64"][0]), "design_model": "fixed: the scenario's design model at every alpha"}
-    info = CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=(HEADER, SOURCE, GOLDEN, GOLDEN32, HARNESS),
-                   golden_steps=int(runs["float64"]["u"].shape[0]), limiter=limiter, golden_rounding=how, schedule=sched)
+    sched = None if schedule is None else schedule_info(schedule, None if table is None else len(table["float64"][0]))
+    info = CExport(law=law.name, params=law.as_dict(params), switching=law.switching, files=files,
+                   golden_steps=int(runs["float64"]["u"].shape[0]), limiter=limiter, golden_rounding=how, schedule=sched, prefix=prefix)
     return info, texts

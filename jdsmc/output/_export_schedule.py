@@ -14,7 +14,7 @@ import numpy as np
 from jdsmc.common._errors import ConfigError
 from jdsmc.laws._params import FLOOR
 
-__all__ = ["schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF"]
+__all__ = ["schedule_info", "schedule_c", "alpha_table_c", "c_literal", "coef_fields", "SMC_COEF", "PID_COEF"]
 
 
 SMC_COEF = ("Ce0", "Ce1", "CeG0", "CeG1", "inv_CeF", "c2T", "g_over_CeF", "CeF", "reach0", "reach1", "reach2")
@@ -141,3 +141,13 @@ def alpha_table_c(law, tables: dict) -> str:
 /* The coefficients at v (deg): the table read piecewise linearly (jdsmc.sim.CoefTable.at). */
 static void jd_table(jd_coef *c, jdsmc_real v) {
 """ + "\n".join(body) + "\n}\n"
+
+
+def schedule_info(schedule, table_entries: int | None) -> dict:
+    """What ``export.json`` says of an exported schedule: its variable, its knots and its design model
+    (a schedule in alpha: its table's ``table_entries`` too)."""
+    if table_entries is None:  # a schedule in ln Q
+        return {"variable": "q_pa", "knots": schedule.knots, "Q_knots_Pa": [float(v) for v in np.exp(np.asarray(schedule.log_q, float))],
+                "design_model": "fixed: the scenario's design model at every Q (a scheduled design model is not exported)"}
+    return {"variable": schedule.variable, "knots": schedule.knots, "alpha_knots_deg": [float(v) for v in np.asarray(schedule.log_q, float)],
+            "table_entries": table_entries, "design_model": "fixed: the scenario's design model at every alpha"}

@@ -33,7 +33,8 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from jdsmc.common._errors import ConfigError
-from jdsmc.output._export import SOURCE, CExport, export_c_texts
+from jdsmc.output._c_names import PREFIX, c_files, prefixed
+from jdsmc.output._export import CExport, export_c_texts
 from jdsmc.output._io import atomic_path
 from jdsmc.sim._schedule import LOG_Q, schedule_json
 
@@ -156,7 +157,7 @@ def model_description(law, params, schedule, T, model_id: str, guid: str, stop_t
 """
 
 
-def unity_source(law, params, schedule, T, guid: str, double: bool) -> str:
+def unity_source(law, params, schedule, T, guid: str, double: bool, prefix: str = PREFIX) -> str:
     """``jdsmc_fmu.c``: the FMU's one compilation unit (the controller and the FMI interface)."""
     _, gains = _variables(law, params, schedule, T)
     values = ", ".join(repr(v) for _, v in gains) or "0"
@@ -170,18 +171,18 @@ def unity_source(law, params, schedule, T, guid: str, double: bool) -> str:
 #define JD_FMU_NPAR {len(gains)}
 static const double JD_FMU_PAR[] = {{{values}}};
 static const char *const JD_FMU_PAR_NAME[] = {{{names}}};
-#include "{SOURCE}"
+#include "{c_files(prefix)[1]}"
 #include "{SLAVE}"
 """
 
 
 def export_fmu(scn, law, params, out_dir, *, golden_command: int = 0, schedule=None, overwrite: bool = False,
-               cc: str | None = None) -> FmuExport:
+               cc: str | None = None, prefix: str = PREFIX) -> FmuExport:
     """Write the C export (:func:`~jdsmc.output.export_c`) and its two FMUs, ``jdsmc_controller.fmu``
     (float) and ``jdsmc_controller_double.fmu``, into ``out_dir`` (module docstring).
 
     Args:
-        scn, law, params, golden_command, schedule, overwrite: as for :func:`~jdsmc.output.export_c`.
+        scn, law, params, golden_command, schedule, overwrite, prefix: as for :func:`~jdsmc.output.export_c`.
         out_dir: where to write (created).
         cc: the C compiler (default: ``$CC``, else ``cc``, else ``gcc``).
 
@@ -199,9 +200,10 @@ def export_fmu(scn, law, params, out_dir, *, golden_command: int = 0, schedule=N
     compiler = cc or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not compiler or not shutil.which(compiler):
         raise ConfigError(f"export --fmu: no C compiler ({compiler or 'cc, gcc'} not found); install one or set CC")
-    info, texts = export_c_texts(scn, law, params, out_dir, golden_command=golden_command, schedule=schedule, overwrite=overwrite)
+    info, texts = export_c_texts(scn, law, params, out_dir, golden_command=golden_command, schedule=schedule, overwrite=overwrite,
+                                 prefix=prefix)
     out = Path(out_dir)
-    sources = {**texts, SLAVE: (Path(__file__).parent / SLAVE).read_text(encoding="utf-8")}
+    sources = {**texts, SLAVE: prefixed((Path(__file__).parent / SLAVE).read_text(encoding="utf-8"), prefix)}
     digest = hashlib.sha256("".join(sources.values()).encode()).hexdigest()
     guids, files = {}, []
     stop = float(scn.horizon)
@@ -213,7 +215,7 @@ def export_fmu(scn, law, params, out_dir, *, golden_command: int = 0, schedule=N
         with tempfile.TemporaryDirectory(prefix="jdsmc-fmu-") as tmp:
             src = Path(tmp) / "sources"
             src.mkdir()
-            for name, text in {**sources, UNITY: unity_source(law, params, schedule, scn.T, guid, double)}.items():
+            for name, text in {**sources, UNITY: unity_source(law, params, schedule, scn.T, guid, double, prefix)}.items():
                 (src / name).write_text(text, encoding="utf-8")
             binary = Path(tmp) / "binaries" / where[0] / (model_id + where[1])
             binary.parent.mkdir(parents=True)
