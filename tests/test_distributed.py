@@ -134,3 +134,20 @@ def test_resume_is_refused_with_distributed(tiny, tmp_path, capsys):
 
     code = main(["tune", "--scenario", str(tiny), "--out", str(tmp_path / "o"), "--resume", "--distributed"])
     assert code == 2 and "--resume with --distributed is not supported" in capsys.readouterr().err
+
+
+def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(tiny, tmp_path):
+    """--distributed readiness: the Monte Carlo sharded over the processes and the sampled plants'
+    margins shared chunk by chunk (2 100 seeds: two chunks of tuning.readiness.MARGIN_CHUNK, one per
+    process), gathered bit for bit: the same verdicts, counts, worst seeds and drivers as one process
+    (with the same two devices, as the Monte Carlo test)."""
+    args = ["readiness", "--scenario", tiny, "--seeds", 2100, "--no-paper"]
+    one = tmp_path / "one"
+    subprocess.run(_jdsmc(*args, "--out", one), check=True, capture_output=True, env=_env(2), timeout=600)
+    two = tmp_path / "two"
+    _finish(_two([*args, "--out", two], tmp_path), timeout=600)
+    a, b = (json.loads((d / "readiness.json").read_text()) for d in (one, two))
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b and a["n_seeds"] == 2100
+    judged = [req for verdicts in a["rows"].values() for req in verdicts]
+    assert any("margin" in req for req in judged), judged  # the sampled plants' margins were judged

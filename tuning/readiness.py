@@ -27,7 +27,9 @@ from jdsmc.common import (
     Result,
     check_level,
     clopper_pearson,
+    gather_owned,
     percent,
+    process_count,
     seeds_needed,
     upper_bound,
 )
@@ -41,6 +43,7 @@ __all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "
 DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
 #: Seeds per batch of the sampled plants' margins (bounded memory whatever the seed count).
 MARGIN_CHUNK = 2048
+_MARGIN_KEYS = ("stable", "disk_alpha", "gain_db_upper", "gain_db_lower", "phase_deg")  # what sampled_margins returns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,8 +179,14 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
     (one plant for all where the scenario samples none)."""
     unc = scn.uncertainty
     B = n if up is not None or ua is not None else 1
-    parts = []
-    for lo in range(0, B, MARGIN_CHUNK):
+    # a multi-process run (--distributed) shares the chunks round robin and gathers them: the same
+    # chunks, the same program, the same numbers as one process
+    chunks = list(range(0, B, MARGIN_CHUNK))
+    owner = np.repeat(np.arange(len(chunks)) % process_count(), MARGIN_CHUNK)[:B]
+    parts = {}
+    for i, lo in enumerate(chunks):
+        if i % process_count() != jax.process_index():
+            continue
         hi = min(lo + MARGIN_CHUNK, B)
         if up is not None:
             plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
@@ -186,8 +195,12 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
         lag = scn.actuator.lag_tau
         if ua is not None and unc.lag_tau is not None:  # each seed's lag, as seed_loop draws it
             lag = np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, unc, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
-        parts.append(sampled_margins(law, params, scn.model(), plants, lag, width=law.width))
-    m = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        parts[lo] = sampled_margins(law, params, scn.model(), plants, lag, width=law.width)
+    local = np.zeros((len(_MARGIN_KEYS), B))
+    for lo, part in parts.items():
+        local[:, lo:lo + MARGIN_CHUNK] = np.stack([np.asarray(part[k], np.float64) for k in _MARGIN_KEYS])
+    m = dict(zip(_MARGIN_KEYS, gather_owned(local, owner), strict=True))
+    m["stable"] = m["stable"] > 0.5
     if B != n:  # one plant for every seed
         m = {k: np.broadcast_to(v[:1], (n,)) for k, v in m.items()}
     gm = np.minimum(m["gain_db_upper"], -m["gain_db_lower"])  # the smaller of the two sizes

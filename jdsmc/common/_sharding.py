@@ -20,7 +20,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jdsmc.common._errors import Interrupted
 
-__all__ = ["seed_mesh", "shard_seeds", "to_host", "per_device", "round_up", "map_chunks", "LANES"]
+__all__ = ["gather_owned", "seed_mesh", "shard_seeds", "to_host", "per_device", "round_up", "map_chunks", "LANES"]
 
 AXIS = "seed"
 #: Batches are padded to a multiple of this many seeds per device, so that every seed runs in a
@@ -69,6 +69,23 @@ def to_host(tree):
         return np.asarray(jax.device_get(a))
 
     return jax.tree_util.tree_map(one, tree)
+
+
+def gather_owned(local: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """Across the processes of a multi-process run: ``local`` (..., n) holds this process's columns,
+    those with ``owner == jax.process_index()`` (the rest anything); returns every column from its
+    owner, bit for bit, on every process (float64 and bool kept: gathered with x64 on). One process:
+    ``local`` itself."""
+    if jax.process_count() == 1:
+        return local
+    from jax.experimental import multihost_utils
+
+    with jax.enable_x64(True):
+        every = np.asarray(multihost_utils.process_allgather(np.asarray(local)))  # (P, ..., n)
+    out = np.array(local, copy=True)
+    for p in range(every.shape[0]):
+        out[..., owner == p] = every[p][..., owner == p]
+    return out
 
 
 def per_device(fn, mesh: Mesh | None):
