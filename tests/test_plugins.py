@@ -260,3 +260,33 @@ def test_the_golden_run_of_a_plant_defined_in_main_says_why_it_is_op_by_op():
     why = _unimportable({"plant": ScriptPlant(), "x0": np.zeros(2)})
     assert why is not None and "ScriptPlant is defined in __main__" in why and "plugin" in why
     assert _unimportable({"plant": jdsmc.PitchPlant()}) is None
+
+
+def test_a_static_plant_key_is_a_scenario_key_and_a_static_pytree_field(tmp_path):
+    """key(..., static=True): a graph-changing [plant] key (here a substep count) that a scenario sets
+    like any key, that is not a traced leaf, and whose values compile their own programs."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    from jdsmc.common import key
+
+    @jax.tree_util.register_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Stepped:
+        gain: float = key(2.0, allowed="a number")
+        steps: int = key(2, kind="int", allowed="in [1, 8]", ok=lambda v: 1 <= v <= 8, static=True)
+
+        def run(self, x):
+            for _ in range(self.steps):  # Python control flow on a static field: fine under jit
+                x = self.gain * x
+            return x
+
+    p = Stepped()
+    assert jax.tree.leaves(p) == [2.0]  # steps is not a leaf
+    f = jax.jit(lambda p, x: p.run(x))
+    assert float(f(p, jnp.asarray(1.0))) == 4.0 and float(f(dataclasses.replace(p, steps=3), jnp.asarray(1.0))) == 8.0
+    fields = {fl.name: fl for fl in dataclasses.fields(Stepped)}
+    assert fields["steps"].metadata["static"] is True and fields["steps"].metadata["key"].kind == "int"
+    assert "static" not in fields["gain"].metadata

@@ -61,13 +61,17 @@ def key(
     choices: tuple = (),
     toml_default: Any = MISSING,
     toml: str | None = None,
+    static: bool = False,
 ):
     """A dataclass field carrying its scenario :class:`Key`. ``toml_default`` is the value a
     scenario gets when the key is omitted, if it differs from the field's own default (e.g. a
-    disturbance component is off by default, but its table's sigma defaults to 0.5)."""
+    disturbance component is off by default, but its table's sigma defaults to 0.5). ``static``:
+    a key that changes the program rather than a number in it (an integer count of substeps, a
+    string option): a static field of the pytree (``jax.tree_util.register_dataclass`` reads
+    ``metadata["static"]``), so each value compiles its own program and none is traced."""
     scenario_default = default if toml_default is MISSING else toml_default
     k = Key(kind, allowed, ok, None if scenario_default is MISSING else scenario_default, choices, toml)
-    return dataclasses.field(default=default, metadata={"key": k})
+    return dataclasses.field(default=default, metadata={"key": k, **({"static": True} if static else {})})
 
 
 def positive(default=MISSING, unit: str = "", **kw):
