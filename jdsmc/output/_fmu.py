@@ -29,6 +29,7 @@ import shutil
 import subprocess
 import tempfile
 import zipfile
+from importlib import metadata
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -126,12 +127,10 @@ def model_description(law, params, schedule, T, model_id: str, guid: str, stop_t
     outs = [index["u"], index["u_applied"], index["held"]]
     structure = "\n".join(f'      <Unknown index="{i}" dependencies="{inputs}"/>' for i in outs)
     initial = "\n".join(f'      <Unknown index="{i}" dependencies=""/>' for i in outs)
-    from jdsmc import __version__
-
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="{model_id}" guid="{guid}"
   description={quoteattr(f"the tuned {law.name} law of jdsmc ({'double' if double else 'float'} build), switching {law.switching}")}
-  generationTool="jdsmc {__version__}" variableNamingConvention="flat" numberOfEventIndicators="0">
+  generationTool="jdsmc {_jdsmc_version()}" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="{model_id}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true"
     canNotUseMemoryManagementFunctions="true">
     <SourceFiles><File name="{UNITY}"/></SourceFiles>
@@ -244,6 +243,13 @@ def _zip(xml: str, src: Path, binary: Path, root: Path) -> bytes:
             add(f"sources/{p.name}", p.read_bytes())
         add(binary.relative_to(root).as_posix(), binary.read_bytes())
     return buf.getvalue()
+
+
+def _jdsmc_version() -> str:
+    try:
+        return metadata.version("jdsmc")
+    except metadata.PackageNotFoundError:  # a checkout on the path, not installed
+        return "0+unknown"
 
 
 def _version(compiler: str) -> str:
