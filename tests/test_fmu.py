@@ -171,7 +171,12 @@ def test_a_step_that_is_not_whole_samples_is_refused_with_a_logged_reason(fixed)
         a.s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0075)
     assert a.log and a.log[-1][0] == 3 and "whole number of the controller's samples" in a.log[-1][1] and "h / T = 1.5" in a.log[-1][1]
     assert a.s.getReal([a.vr["u"]]) == [0.0]  # nothing ran
-    a.s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.015)  # 3 samples: accepted
+    a.s.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.015)  # 3 samples: accepted, and 3 controller steps run
+    b = _Slave(fixed / f"{FMU_DOUBLE}.fmu", "b")
+    for k in range(3):
+        u3 = b.step(k, 0.005, -3.0, 0.0, 0.0, 0.0)[0]  # the same held inputs, one sample at a time
+    assert a.s.getReal([a.vr["u"]]) == [u3] and u3 != 0.0
+    b.free()
     with pytest.raises(FMICallException):
         a.s.setReal([a.vr["c1"]], [7.0])
     assert "compiled in" in a.log[-1][1] and "jdsmc export --fmu" in a.log[-1][1]
