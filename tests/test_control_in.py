@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scenarios import scenario_toml
 
 import jdsmc
 from jdsmc import ConfigError
@@ -109,28 +110,9 @@ plant = jdsmc.plants.from_control(sys, kind="pc-plane", alpha_trim=3.0, factors=
 PcPlane = type(plant)
 '''
 
-SCENARIO = '''
-name = "pc-plane-step"
-plugins = ["pc_plane.py"]
-horizon = 0.5
-steady_start = 0.25
-[plant]
-kind = "pc-plane"
-M_q = -0.7
-[[command]]
-kind = "step"
-amplitude = 1.0
-[uncertainty]
-power = 0.2
-[gains]
-c1 = 5.0
-c2 = 1.0
-q = 2.0
-eps = 1.0
-g = 0.95
-[montecarlo]
-seeds = 4
-'''
+SCENARIO = 'plugins = ["pc_plane.py"]\n' + scenario_toml(
+    name="pc-plane-step", horizon=0.5, steady_start=0.25, commands=("step",),
+    tables={"plant": {"kind": "pc-plane", "M_q": -0.7}, "uncertainty": {"power": 0.2}, "montecarlo": {"seeds": 4}})
 
 
 def test_the_cli_runs_a_python_control_system_as_a_scenarios_plant(tmp_path):

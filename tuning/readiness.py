@@ -183,7 +183,7 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
     # chunks, the same program, the same numbers as one process
     chunks = list(range(0, B, MARGIN_CHUNK))
     owner = np.repeat(np.arange(len(chunks)) % process_count(), MARGIN_CHUNK)[:B]
-    parts = {}
+    local = np.zeros((len(_MARGIN_KEYS), B))  # this process's chunks; the others' are gathered below
     for i, lo in enumerate(chunks):
         if i % process_count() != jax.process_index():
             continue
@@ -195,10 +195,8 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
         lag = scn.actuator.lag_tau
         if ua is not None and unc.lag_tau is not None:  # each seed's lag, as seed_loop draws it
             lag = np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, unc, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
-        parts[lo] = sampled_margins(law, params, scn.model(), plants, lag, width=law.width)
-    local = np.zeros((len(_MARGIN_KEYS), B))
-    for lo, part in parts.items():
-        local[:, lo:lo + MARGIN_CHUNK] = np.stack([np.asarray(part[k], np.float64) for k in _MARGIN_KEYS])
+        part = sampled_margins(law, params, scn.model(), plants, lag, width=law.width)
+        local[:, lo:hi] = np.stack([np.asarray(part[k], np.float64) for k in _MARGIN_KEYS])
     m = dict(zip(_MARGIN_KEYS, gather_owned(local, owner), strict=True))
     m["stable"] = m["stable"] > 0.5
     if B != n:  # one plant for every seed

@@ -41,7 +41,7 @@ def run(args) -> int:
     if scn.law.name not in EXPORTABLE:
         raise ConfigError(f"export: law {scn.law.name!r} has no C form; the built-in laws export: {', '.join(EXPORTABLE)}")
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=scn.N * 2 * 6 * 25 + 2e4, what="export")
-    check_prefix(getattr(args, "prefix", "jdsmc"))  # a bad --prefix: one line before anything is computed
+    prefix = check_prefix(getattr(args, "prefix", "jdsmc"))  # a bad --prefix: one line before anything is computed
     if getattr(args, "fmu", False):
         fmi_headers()  # fmpy missing: one line before anything is computed
     if args.dry_run:
@@ -50,7 +50,6 @@ def run(args) -> int:
 
     schedule, note = _schedule(args, scn)
     with output_dir(out, "export", getattr(args, "argv", None)):
-        prefix = getattr(args, "prefix", "jdsmc")
         fmu = export_fmu(scn, scn.law, scn.params, out, schedule=schedule, prefix=prefix) if getattr(args, "fmu", False) else None
         info = fmu.c if fmu is not None else export_c(scn, scn.law, scn.params, out, schedule=schedule, prefix=prefix)
         write_json(out / "export.json", {"scenario": scn.name, **info.to_json(), **({"fmu": fmu.to_json()} if fmu else {}),

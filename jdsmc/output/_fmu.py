@@ -46,8 +46,8 @@ FMU_FLOAT, FMU_DOUBLE = "jdsmc_controller", "jdsmc_controller_double"
 SLAVE = "fmi2_slave.c"
 UNITY = "jdsmc_fmu.c"
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-shared", "-fPIC")
-_PLATFORMS = {("Linux", "x86_64"): ("linux64", ".so"), ("Linux", "aarch64"): ("linux64", ".so"), ("Darwin", "x86_64"): ("darwin64", ".dylib"),
-              ("Darwin", "arm64"): ("darwin64", ".dylib")}
+#: FMI 2.0's binary folders: linux64 is x86-64 only (an aarch64 build has no standard folder there)
+_PLATFORMS = {("Linux", "x86_64"): ("linux64", ".so"), ("Darwin", "x86_64"): ("darwin64", ".dylib"), ("Darwin", "arm64"): ("darwin64", ".dylib")}
 _UNITS = """  <UnitDefinitions>
     <Unit name="deg"><BaseUnit rad="1" factor="0.017453292519943295"/></Unit>
     <Unit name="deg/s"><BaseUnit s="-1" rad="1" factor="0.017453292519943295"/></Unit>
@@ -193,8 +193,8 @@ def export_fmu(scn, law, params, out_dir, *, golden_command: int = 0, schedule=N
             compiler; a platform with no FMI binary folder; a compile error (its first lines)."""
     where = _PLATFORMS.get((platform.system(), platform.machine()))
     if where is None:
-        raise ConfigError(f"export --fmu: no FMI 2.0 binary folder for {platform.system()} {platform.machine()} here (built: Linux and"
-                          " macOS); export the C (without --fmu) and compile jdsmc_controller.c into your importer")
+        raise ConfigError(f"export --fmu: no FMI 2.0 binary folder for {platform.system()} {platform.machine()} here (built: Linux"
+                          " x86-64 and macOS); export the C (without --fmu) and compile jdsmc_controller.c into your importer")
     headers = fmi_headers()
     compiler = cc or os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not compiler or not shutil.which(compiler):

@@ -23,13 +23,14 @@ the units are the user's to give).
 
 from __future__ import annotations
 
+import types
 from collections.abc import Mapping
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.common._errors import ConfigError
+from jdsmc.common._errors import ConfigError, first_line
 from jdsmc.plants._equations import from_equations
 from jdsmc.plants._linear import DiscretePlant, LinearPlant
 
@@ -115,11 +116,11 @@ def from_control(sys, *, kind: str | None = None, alpha_trim: float | None = 0.0
         return update(0.0, x, jnp.reshape(u, (1,)), {k: getattr(p, k) for k in names})
 
     try:  # traced as the scan will trace it
-        jax.eval_shape(lambda x, u: update(0.0, x, jnp.reshape(u, (1,)), {k: jnp.asarray(float(v)) for k, v in params.items()}),
-                       jax.ShapeDtypeStruct((2,), jnp.float32), jax.ShapeDtypeStruct((), jnp.float32))
+        defaults = types.SimpleNamespace(**{k: jnp.asarray(float(v)) for k, v in params.items()})
+        jax.eval_shape(lambda x, u: f(x, u, defaults), jax.ShapeDtypeStruct((2,), jnp.float32), jax.ShapeDtypeStruct((), jnp.float32))
     except Exception as err:  # noqa: BLE001 - a user's function: any error is theirs, reported with the fix
         raise ConfigError(f"from_control({kind!r}): updfcn(t, x, u, params) cannot run on JAX arrays ({type(err).__name__}: "
-                          f"{str(err).splitlines()[0] if str(err) else ''}); write it with jax.numpy (import jax.numpy as jnp;"
+                          f"{first_line(err)}); write it with jax.numpy (import jax.numpy as jnp;"
                           " jnp.sin, jnp.stack, ...) so that it runs inside jdsmc's scan") from None
     cls = from_equations(kind, f, {k: float(v) for k, v in params.items()}, factors=factors, alpha_trim=alpha_trim,
                          alpha_range=alpha_range, validity=validity, name=name,
