@@ -11,7 +11,7 @@ from jdsmc.output.plots import response_figure
 from jdsmc.sim import schedule_at
 from tuning.report import candidate
 
-__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure", "alpha_schedule_figure"]
+__all__ = ["cost_figure", "responses_figure", "heldout_histogram", "worst_figure", "pareto_figure", "readiness_figure", "readiness_envelope_figure", "alpha_schedule_figure"]
 
 
 def cost_figure(history: list[dict]):
@@ -213,4 +213,36 @@ def alpha_schedule_figure(scn: Scenario, sched, fixed):
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{scn.name}: {law.name}'s gains scheduled on {sched.variable} ({sched.knots} knots)", fontsize=9)
+    return fig
+
+
+def readiness_envelope_figure(rep, name: str):
+    """Readiness over the envelope of candidate ``name``: one panel per requirement, each operating
+    point at its (Mach, h) coloured by the one-sided upper bound of its probability of violation (the
+    log scale from the allowed probability's tenth to 1; squares: the training grid, circles: the
+    held-out points; the worst point ringed; with an alpha* axis the points of one (h, M) overlap and
+    the worst is drawn on top)."""
+    reqs = rep.requirements
+    cols = min(len(reqs), 4)
+    rows = -(-len(reqs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.9 * rows), constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[len(reqs):]:
+        ax.set_visible(False)
+    norm = plt.matplotlib.colors.LogNorm(vmin=rep.allowed / 10, vmax=1.0)
+    for ax, r in zip(axes.ravel(), reqs, strict=False):
+        pts = [(p, next(v for v in p.report.candidate(name).verdicts if v.requirement == r.name)) for p in rep.points]
+        for p, v in sorted(pts, key=lambda pv: pv[1].upper):  # the worst on top
+            ax.scatter(p.mach, p.h_km, c=[max(v.upper, rep.allowed / 10)], cmap="RdYlGn_r", norm=norm, s=70,
+                       marker="s" if p.kind == "grid" else "o", edgecolors="k" if not v.passes else "none", linewidths=0.6)
+        worst, wv = rep.worst_point(name, r.name)
+        ax.scatter(worst.mach, worst.h_km, s=220, facecolors="none", edgecolors="k", linewidths=1.2)
+        fails = sum(not v.passes for _, v in pts)
+        ax.set_title(f"{r.name}: {r.text()}\nfails at {fails}/{len(pts)} points; worst {wv.violations}/{wv.n}", fontsize=7)
+        ax.set_xlabel("Mach", fontsize=7)
+        ax.set_ylabel("h (km)", fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.grid(alpha=0.3)
+    sm = plt.cm.ScalarMappable(norm=norm, cmap="RdYlGn_r")
+    fig.colorbar(sm, ax=axes.ravel().tolist(), shrink=0.8, label=f"{100 * rep.point_confidence:.4g} % upper bound of P(violation)")
+    fig.suptitle(f"{rep.scenario}, {name}: readiness at each point (allowed {rep.allowed:g}, Bonferroni over {len(rep.points)} points)", fontsize=8)
     return fig

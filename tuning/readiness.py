@@ -38,7 +38,7 @@ from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_p
 from tuning.objective import judging_chunk
 from tuning.report import candidate
 
-__all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "readiness_markdown", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
+__all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
 
 DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
 #: Seeds per batch of the sampled plants' margins (bounded memory whatever the seed count).
@@ -146,7 +146,7 @@ class Readiness(Result):
         }
 
 
-def _draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
+def factor_draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Each seed's points of the uncertainty set, as :func:`jdsmc.analysis.seed_loop` draws them:
     the plant's ``u`` (B, n) in ``[-1, 1]`` and the actuator's (B, 2) in ``[0, 1]`` (``None`` where the
     scenario samples none)."""
@@ -158,7 +158,7 @@ def _draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarra
     return up, ua
 
 
-def _factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
+def factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
     """Each seed's value of every factor that varies: the plant's ``1 + p u``, the actuator's lag and rate limit."""
     unc, out = scn.uncertainty, {}
     if up is not None:
@@ -179,8 +179,31 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
     (one plant for all where the scenario samples none)."""
     unc = scn.uncertainty
     B = n if up is not None or ua is not None else 1
-    # a multi-process run (--distributed) shares the chunks round robin and gathers them: the same
-    # chunks, the same program, the same numbers as one process
+
+    def part(lo, hi):
+        if up is not None:
+            plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
+        else:
+            plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
+        return sampled_margins(law, params, scn.model(), plants, seed_lags(scn, ua, lo, hi), width=law.width)
+
+    return chunked_margins(B, n, part)
+
+
+def seed_lags(scn: Scenario, ua, lo: int, hi: int):
+    """The actuator lag of seeds ``lo .. hi - 1`` as :func:`jdsmc.analysis.seed_loop` draws it (the
+    scenario's where it samples none)."""
+    if ua is not None and scn.uncertainty.lag_tau is not None:
+        return np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, scn.uncertainty, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
+    return scn.actuator.lag_tau
+
+
+def chunked_margins(B: int, n: int, part) -> dict[str, np.ndarray]:
+    """The margins of ``B`` plants (``n``, or 1 for every seed), ``part(lo, hi)`` giving those of
+    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays) in chunks of
+    :data:`MARGIN_CHUNK`: bounded memory whatever the seed count; a multi-process run
+    (``--distributed``) shares the chunks round robin and gathers them (the same chunks, the same
+    program, the same numbers as one process). Returns the requirement metrics' margins (n,)."""
     chunks = list(range(0, B, MARGIN_CHUNK))
     owner = np.repeat(np.arange(len(chunks)) % process_count(), MARGIN_CHUNK)[:B]
     local = np.zeros((len(_MARGIN_KEYS), B))  # this process's chunks; the others' are gathered below
@@ -188,15 +211,8 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
         if i % process_count() != jax.process_index():
             continue
         hi = min(lo + MARGIN_CHUNK, B)
-        if up is not None:
-            plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
-        else:
-            plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
-        lag = scn.actuator.lag_tau
-        if ua is not None and unc.lag_tau is not None:  # each seed's lag, as seed_loop draws it
-            lag = np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, unc, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
-        part = sampled_margins(law, params, scn.model(), plants, lag, width=law.width)
-        local[:, lo:hi] = np.stack([np.asarray(part[k], np.float64) for k in _MARGIN_KEYS])
+        got = part(lo, hi)
+        local[:, lo:hi] = np.stack([np.asarray(got[k], np.float64) for k in _MARGIN_KEYS])
     m = dict(zip(_MARGIN_KEYS, gather_owned(local, owner), strict=True))
     m["stable"] = m["stable"] > 0.5
     if B != n:  # one plant for every seed
@@ -224,7 +240,7 @@ def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) ->
     return tuple(sorted(out, key=lambda d: -d.spread))
 
 
-def _verdict(req: Requirement, ex: np.ndarray, vals: np.ndarray, seeds: np.ndarray, factors: dict, confidence: float, allowed: float,
+def verdict(req: Requirement, ex: np.ndarray, vals: np.ndarray, seeds: np.ndarray, factors: dict, confidence: float, allowed: float,
              bins: int) -> Verdict:
     violated = ex > 0
     k, n = int(violated.sum()), int(violated.size)
@@ -235,6 +251,14 @@ def _verdict(req: Requirement, ex: np.ndarray, vals: np.ndarray, seeds: np.ndarr
     # None: the run diverged there (or its value could not be computed)
     worst = None if not np.isfinite(ex[i]) else float(np.max(row) if req.spec.sense == "max" else np.min(row))
     return Verdict(req.name, k, n, k / n, (float(lo), float(hi)), up, bool(up < allowed), int(seeds[i]), worst, _drivers(violated, factors, bins))
+
+
+def judge(reqs, scn: Scenario, per_seed: dict, diverged: np.ndarray, plant: dict | None, seeds: np.ndarray, factors: dict,
+          confidence: float, allowed: float, bins: int) -> tuple[Verdict, ...]:
+    """Each requirement's :class:`Verdict` on the seeds' in-scan metrics, divergences and margins."""
+    labels = scn.command_labels
+    return tuple(verdict(r, exceedance(r, per_seed, diverged, plant, labels, horizon=scn.horizon), values(r, per_seed, diverged, plant, labels),
+                         seeds, factors, confidence, allowed, bins) for r in reqs)
 
 
 def readiness(
@@ -296,19 +320,15 @@ def readiness(
                             " a readiness report judges its seeds in one run")
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     keys = seed_keys(key, jax.numpy.asarray(seeds))
-    up, ua = _draws(scn, keys)
-    factors = _factor_values(scn, up, ua)
-    labels = scn.command_labels
+    up, ua = factor_draws(scn, keys)
+    factors = factor_values(scn, up, ua)
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
         law, params = candidate(scn, cand, f"readiness: candidate {name!r}")
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
             plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
-            verdicts = []
-            for r in reqs:
-                ex = exceedance(r, mc.per_seed, mc.diverged, plant, labels, horizon=scn.horizon)
-                verdicts.append(_verdict(r, ex, values(r, mc.per_seed, mc.diverged, plant, labels), seeds, factors, confidence, allowed, bins))
+            verdicts = judge(reqs, scn, mc.per_seed, mc.diverged, plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
             raise Interrupted(f"readiness interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'}); {len(rows)} candidate(s) finished",
@@ -337,52 +357,3 @@ def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
         deployed[name] = (law.replace(switching=scn.law.switching, width=scn.law.width), params)
     rep = readiness(key, scn, deployed, chunk=judging_chunk(scn))
     return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]
-
-
-def _pct(p: float) -> str:
-    return percent(p)
-
-
-def readiness_markdown(rep: Readiness, replay: dict[str, str] | None = None) -> str:
-    """``readiness.md``: the page of a design review. ``replay``: per candidate, the ``jdsmc
-    simulate`` arguments that select it (its scenario, law and parameters), to which the worst seed's
-    ``--seed N --sampled`` is added."""
-    conf = percent(rep.confidence, 6)
-    lines = [
-        f"# Flight readiness: {rep.scenario}",
-        "",
-        f"{rep.n_seeds} Monte Carlo seeds ({rep.start} .. {rep.start + rep.n_seeds - 1}), each one trial: its own disturbance, noise,"
-        f" sampled plant and actuator. A requirement **passes** when the exact one-sided Clopper-Pearson upper bound of its probability"
-        f" of violation at {conf} confidence is below the allowed {_pct(rep.allowed)}. With no violation, that takes"
-        f" {rep.seeds_needed} seeds." + ("" if rep.n_seeds >= rep.seeds_needed else
-                                          f" **{rep.n_seeds} seeds cannot show it even with no violation**: every requirement fails."),
-        "",
-        "## Requirements",
-        "",
-        "| requirement | bound | commands | where the bound comes from |",
-        "| --- | --- | --- | --- |",
-    ]
-    for r in rep.requirements:
-        bound = r.text()
-        cmds = "per sampled plant" if r.metric in PLANT_METRICS else ", ".join(r.commands or ("all",))
-        lines.append(f"| {r.name} | {bound} | {cmds} | {r.why.replace('|', chr(92) + '|')} |")
-    for c in rep.candidates:
-        params = ", ".join(f"{k}={v:.6g}" for k, v in c.params)
-        lines += ["", f"## {c.name}: {'PASSES' if c.passes else 'FAILS'}", "", f"law {c.law} ({params})", "",
-                  f"| requirement | violations | p_hat | {conf} interval | {conf} upper bound | verdict | worst seed | worst value | driven by |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-        for r, v in zip(rep.requirements, c.verdicts, strict=True):
-            top = v.drivers[0] if v.drivers and v.drivers[0].spread > 0 else None
-            drive = ("-" if not v.violations else "no factor (as often in every quartile)") if top is None else f"{top.factor} (rate {_pct(np.nanmin(top.rates))} .. {_pct(np.nanmax(top.rates))} over its {'quartiles' if len(top.rates) == 4 else f'{len(top.rates)} bins'})"
-            worst = "diverged" if v.worst_value is None else f"{v.worst_value:.4g} {r.spec.unit}".strip()
-            lines.append(f"| {r.name} | {v.violations} / {v.n} | {_pct(v.p_hat)} | [{_pct(v.ci[0])}, {_pct(v.ci[1])}] | {_pct(v.upper)} |"
-                         f" {'pass' if v.passes else '**FAIL**'} | {v.worst_seed} | {worst} | {drive} |")
-        if replay and c.name in replay:
-            fails = [v for v in c.verdicts if v.violations]
-            if fails:
-                lines += ["", "Replay the worst seed of a violated requirement:", ""]
-                lines += [f"    jdsmc simulate {replay[c.name]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}   # {v.requirement}"
-                          for v in fails]
-    lines += ["", "The drivers: the violation rate in each quartile of every uncertain factor's sampled values; the factor whose rate",
-              "spreads most is named (a ranking of association, not a proof of cause). readiness.png plots it."]
-    return "\n".join(lines) + "\n"

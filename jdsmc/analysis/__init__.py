@@ -4,14 +4,19 @@ frequency-domain margins and the paper's reproduction."""
 from __future__ import annotations
 
 from jdsmc.analysis._envelope import (
+    FLIGHT_POINT,
     MAP_METRICS,
     EnvelopeMap,
+    at_q,
     check_envelope_size,
+    dispersed_metrics,
+    dispersed_points,
     envelope_grid,
     envelope_monte_carlo,
     heldout_points,
     point_params,
     point_plants,
+    scenario_at,
     training_points,
 )
 from jdsmc.analysis._experiment import (
@@ -50,6 +55,7 @@ from jdsmc.analysis._margins import (
     design_loop,
     frequency_grid,
     linearize,
+    paired_margins,
     sampled_margins,
     soft_disk_margin,
     stability_margins,
@@ -74,4 +80,4 @@ from jdsmc.analysis._reproduce import (
     surface_roots,
 )
 
-__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "MAX_SEED", "batch_runs", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]
+__all__ = ["Experiment", "experiment", "seed_keys", "seed_indices", "seed_loop", "point_loop", "seed_inputs", "seed_draw", "rollout_seed", "rollout_seed_sums", "rollout_seed_metrics", "MAX_SEED", "batch_runs", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult", "scenario_at", "at_q", "dispersed_points", "dispersed_metrics", "FLIGHT_POINT", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS", "GlidePath", "flies", "glide_path", "zoh_bound", "glide_control", "glide_loop", "glide_monte_carlo", "GlideRuns", "glide_trajectories", "Q_NOISE", "LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "paired_margins", "soft_disk_margin", "design_loop", "alpha_for", "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG", "controller", "minimal_controller64", "loop_response", "figure_runs", "claims", "claims_markdown", "claims_summary_markdown", "surface_roots", "FIGURES"]

@@ -27,12 +27,12 @@ from jdsmc.common._sharding import map_chunks, seed_mesh
 from jdsmc.config._arguments import check_count, check_key, law_and_params
 from jdsmc.config._scenario import EnvelopeSpec, Scenario
 from jdsmc.laws import Law
-from jdsmc.plants._flight import flight_points
+from jdsmc.plants._flight import flight_points, flown_at
 from jdsmc.plants._linear import discretize
 from jdsmc.plants._protocol import no_envelope
 from jdsmc.sim._schedule import GainSchedule, schedule_params
 
-__all__ = ["check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
+__all__ = ["scenario_at", "at_q", "dispersed_points", "dispersed_metrics", "FLIGHT_POINT", "check_envelope_size", "envelope_grid", "training_points", "heldout_points", "point_plants", "point_params", "envelope_monte_carlo", "EnvelopeMap", "MAP_METRICS"]
 
 #: What the maps show, per point: means over seeds and commands (bounded runs), and divergences.
 MAP_METRICS = ("iae", "tv_u_per_s", "max_u", "frac_saturated")
@@ -114,6 +114,70 @@ def point_plants(exp, plant, scheduled: bool):
 def point_params(law: Law, params, Q, T):
     """The parameters at dynamic pressure ``Q``: ``params`` itself, or a schedule read at ``Q``."""
     return schedule_params(law, params, Q, T) if isinstance(params, GainSchedule) else params
+
+
+def scenario_at(scn: Scenario, h_km: float, mach: float, alpha_deg: float | None = None, *, scheduled: bool | None = None) -> tuple[Scenario, float]:
+    """``scn`` flown at one operating point: its true plant the nominal plant flown at ``(h_km,
+    mach)``, trimmed at ``alpha_deg`` where given (:meth:`jdsmc.plants.Plant.flown_at`), the
+    controller's model the design model there (``scheduled``; default ``[envelope]
+    scheduled_model``, else true) or the scenario's own, and a :class:`GainSchedule` in its
+    ``params`` read at the point's ``Q`` (fixed gains there), as :func:`envelope_monte_carlo` flies
+    each point. Every command runs on it: readiness per operating point and its replay
+    (``jdsmc simulate --at``).
+
+    Returns:
+        ``(scenario, Q)``: the scenario at the point and the point's dynamic pressure (Pa).
+    """
+    if scheduled is None:
+        scheduled = True if scn.envelope is None else scn.envelope.scheduled_model
+    cond = flown_at(scn.plant, float(h_km), float(mach), None if alpha_deg is None else float(alpha_deg))
+    design = None if scheduled else (scn.plant if scn.design_plant is None else scn.design_plant)
+    where = f"h {float(h_km):g} km, M {float(mach):g}" + ("" if alpha_deg is None else f", alpha* {float(alpha_deg):g} deg")
+    params = at_q(scn.law, scn.params, cond.Q, scn.T)
+    return scn.replace(plant=cond.plant, design_plant=design, params=params, description=f"{scn.description} (flown at {where})"), float(cond.Q)
+
+
+def at_q(law: Law, params, Q: float, T: float):
+    """``params``, or a :class:`GainSchedule` read at dynamic pressure ``Q`` (Pa) in the working
+    precision (as a compiled program reads it): the fixed parameters at one operating point."""
+    if not isinstance(params, GainSchedule):
+        return params
+    dtype = jnp.result_type(float)
+    return jax.tree.map(np.asarray, _read_at(law, params, jnp.asarray(Q, dtype), jnp.asarray(T, dtype)))
+
+
+@jax.jit
+def _read_at(law, params, Q, T):
+    return schedule_params(law, params, Q, T)
+
+
+#: The sub-stream of a seed's key its flight condition is drawn from (0-3: the Monte Carlo's; 4: the glide's Q noise).
+FLIGHT_POINT = 5
+
+
+def dispersed_points(env: EnvelopeSpec, key: jax.Array, seeds) -> tuple[np.ndarray, ...]:
+    """Each seed's flight condition drawn uniformly over the ``[envelope]`` box: seed ``i`` from
+    ``fold_in(fold_in(key, i), FLIGHT_POINT)``, so it does not depend on which other seeds are drawn
+    (``(h_km, M)``, and ``alpha*`` with ``alpha_deg``; each (S,), float64)."""
+    box = [env.h_km, env.mach] + ([env.alpha_deg] if env.alpha_deg else [])
+    u = np.asarray(jax.vmap(lambda k: jax.random.uniform(jax.random.fold_in(k, FLIGHT_POINT), (len(box),), jnp.float32))(
+        seed_keys(key, jnp.asarray(seed_indices(seeds, "envelope seeds")))), np.float64)
+    return tuple(lo + (hi - lo) * u[:, i] for i, (lo, hi) in enumerate(box))
+
+
+@functools.partial(jax.jit, static_argnames=("scheduled",))
+def dispersed_metrics(exp, law: Law, params, plants, Q, key, seeds, pos, *, scheduled: bool):
+    """The in-scan metrics (each (B, C)) and divergence flags (B, C) of the seeds at positions ``pos``
+    (B,) of ``seeds`` (S,), seed ``seeds[j]`` flying its own operating point ``plants[j]`` (leaves
+    (S, ...)) at ``Q[j]``: the controller's model there (``scheduled``) or ``exp``'s, and ``params``
+    read there where a schedule (readiness over the envelope as a distribution: one program for every
+    seed's flight condition)."""
+
+    def one(plant, q, k):
+        return rollout_seed_metrics(point_plants(exp, plant, scheduled), law, point_params(law, params, q, exp.model.T), k)
+
+    take = lambda a: a[pos]  # noqa: E731
+    return jax.vmap(one)(jax.tree.map(take, plants), take(Q), seed_keys(key, take(seeds)))
 
 
 @functools.partial(jax.jit, static_argnames=("scheduled",))

@@ -36,7 +36,7 @@ from jdsmc.plants._linear import DiscretePlant
 from jdsmc.plants._protocol import TruePlant
 from jdsmc.plants._truth import true_plant
 
-__all__ = ["LinearLoop", "controller", "linearize", "design_loop", "minimal_controller64", "loop_response"]
+__all__ = ["LinearLoop", "controller", "linearize", "design_loop", "minimal_controller64", "minimal_part", "loop_response"]
 
 
 class LinearLoop(NamedTuple):
@@ -147,7 +147,7 @@ def controller(law: Law, params, model: DiscretePlant, *, width=None):
     return Ak, Bk, Ck, Dk
 
 
-def _minimal(Ak, Bk, Ck, tol=1e-10):
+def minimal_part(Ak, Bk, Ck, tol=1e-10):
     """The controllable and observable part of ``(Ak, Bk, Ck)`` (orthonormal projections)."""
     Ak, Bk, Ck = (np.asarray(a, dtype=np.float64) for a in (Ak, Bk, Ck))
     m = Ak.shape[0]
@@ -175,7 +175,7 @@ def minimal_controller64(law: Law, params, model: DiscretePlant, width):
     model64 = DiscretePlant(f64(model.G), f64(model.F), f64(model.T))
     law = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
     Ak, Bk, Ck, Dk = controller(law, f64(params), model64)
-    Ak, Bk, Ck = _minimal(Ak, Bk, Ck)
+    Ak, Bk, Ck = minimal_part(Ak, Bk, Ck)
     return model64, (Ak, Bk, Ck, Dk)
 
 

@@ -23,12 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.analysis._linear_loop import LinearLoop, design_loop, linearize, loop_response, minimal_controller64
+from jdsmc.analysis._linear_loop import LinearLoop, controller, design_loop, linearize, loop_response, minimal_controller64, minimal_part
 from jdsmc.laws import Law
 from jdsmc.plants._linear import DiscretePlant
 from jdsmc.plants._truth import true_plant
 
-__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "soft_disk_margin", "design_loop", "alpha_for",
+__all__ = ["LinearLoop", "Margins", "linearize", "stability_margins", "sampled_margins", "paired_margins", "soft_disk_margin", "design_loop", "alpha_for",
            "frequency_grid", "MIL_GAIN_DB", "MIL_PHASE_DEG"]
 
 #: MIL-F-9490D §3.1.3.6 (SAE AS94900): at least 6 dB of gain margin and 45 deg of phase margin.
@@ -262,12 +262,58 @@ def sampled_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None
         lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
         ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
         out = {k: np.asarray(v) for k, v in _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64)).items()}
-        # stability on the host (NumPy's batched eigvals): the batched program holds no LAPACK call
-        stable = np.max(np.abs(np.linalg.eigvals(out.pop("closed"))), axis=-1) < 1.0 - 1e-12
-        out["disk_alpha"] = np.where(stable, 1.0 / out.pop("peak"), 0.0)
-        for k in ("gain_db_upper", "gain_db_lower", "phase_deg"):
-            out[k] = np.where(stable, out[k], np.nan)
-        return {"stable": stable, **out}
+        return _on_host(out)
+
+
+def _on_host(out: dict) -> dict:
+    """Stability on the host (NumPy's batched eigvals: the batched program holds no LAPACK call), and
+    the margins of an unstable loop set to what it has (none)."""
+    stable = np.max(np.abs(np.linalg.eigvals(out.pop("closed"))), axis=-1) < 1.0 - 1e-12
+    out["disk_alpha"] = np.where(stable, 1.0 / out.pop("peak"), 0.0)
+    for k in ("gain_db_upper", "gain_db_lower", "phase_deg"):
+        out[k] = np.where(stable, out[k], np.nan)
+    return {"stable": stable, **out}
+
+
+def paired_margins(law: Law, params, G, F, T: float, plants, lag_tau=None, *, width=None, grid: int = SAMPLED_GRID) -> dict:
+    """:func:`sampled_margins` with a controller of its own per plant: plant ``i`` closed through the
+    controller of ``(law, params_i)`` designed on ``models_i`` (a controller scheduled over the flight
+    conditions the plants were drawn at: readiness over the envelope as a distribution).
+
+    Args:
+        law: the law; its switching smooth at ``width`` (default the law's).
+        params: the law's parameters, every leaf with a leading batch axis (B).
+        G, F, T: the design models, ``G`` (B, 2, 2) and ``F`` (B, 2), and their sample time (s).
+        plants, lag_tau, grid: as :func:`sampled_margins`.
+
+    Returns:
+        :func:`sampled_margins`'s arrays (B,). Each controller is reduced to its minimal part as
+        :func:`linearize` does; plants whose controllers reduce to the same order share one program.
+    """
+    with jax.enable_x64(True):
+        f64 = lambda a: jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), a)  # noqa: E731
+        law64 = law.replace(width=jnp.asarray(law.width if width is None else width, jnp.float64))
+        T = jnp.asarray(T, jnp.float64)
+        full = jax.vmap(lambda p, g, f: controller(law64, p, DiscretePlant(g, f, T)))(f64(params), f64(G), f64(F))
+        Ak, Bk, Ck, Dk = (np.asarray(a) for a in full)
+        reduced = [minimal_part(Ak[i], Bk[i], Ck[i]) for i in range(Ak.shape[0])]
+        order = np.array([r[0].shape[0] for r in reduced])
+        B = order.size
+        lag = None if lag_tau is None else np.broadcast_to(np.asarray(lag_tau, np.float64), (B,))
+        theta, plants64, parts = frequency_grid(grid, jnp.float64), f64(plants), {}
+        for m in np.unique(order):  # one program per controller order (almost always one)
+            idx = np.flatnonzero(order == m)
+            ctrl = (*(jnp.asarray(np.stack([reduced[i][j] for i in idx])) for j in range(3)), jnp.asarray(Dk[idx]))
+            sub = jax.tree.map(lambda v, idx=idx: v[idx], plants64)
+            part = _sampled(ctrl, sub, None if lag is None else jnp.asarray(lag[idx]), T, theta, paired=True)
+            parts[int(m)] = (idx, {k: np.asarray(v) for k, v in part.items() if k != "closed"}, np.asarray(part["closed"]))
+        out: dict = {}
+        for idx, vals, closed in parts.values():
+            # the closed loops differ in size between orders: stability is decided per group
+            done = _on_host({**vals, "closed": closed})
+            for k, v in done.items():
+                out.setdefault(k, np.zeros(B, v.dtype))[idx] = v
+        return out
 
 
 def _between(f, i, j):
@@ -275,13 +321,14 @@ def _between(f, i, j):
     return f[i] / jnp.where(f[i] == f[j], 1.0, f[i] - f[j])
 
 
-@jax.jit
-def _sampled(ctrl, plants, lag, T, theta):
+@functools.partial(jax.jit, static_argnames=("paired",))
+def _sampled(ctrl, plants, lag, T, theta, paired: bool = False):
     """Per plant: the peak of ``|S - 1/2|`` (grid, then refined), the classical margins from the
-    grid's crossings, and the closed loop's matrix."""
+    grid's crossings, and the closed loop's matrix; ``paired``: ``ctrl`` has a leading batch axis,
+    one controller per plant."""
     inf = jnp.asarray(jnp.inf, theta.dtype)
 
-    def one(plant, lag_tau):
+    def one(ctrl, plant, lag_tau):
         truth = true_plant(plant.linear(), T, lag_tau)
         loop = LinearLoop(*ctrl, G=truth.G, F=truth.Fu, T=T)
         A, B, C = loop.open_loop()
@@ -311,7 +358,7 @@ def _sampled(ctrl, plants, lag, T, theta):
         return {"peak": peak, "gain_db_upper": 20.0 * jnp.log10(up), "gain_db_lower": jnp.where(down > 0, 20.0 * jnp.log10(down), -inf),
                 "phase_deg": pm_min, "closed": loop.closed_loop(1.0)}
 
-    return jax.vmap(one, in_axes=(0, None if lag is None else 0))(plants, lag)
+    return jax.vmap(one, in_axes=(0 if paired else None, 0, None if lag is None else 0))(ctrl, plants, lag)
 
 
 def alpha_for(gain_db: float | None = None, phase_deg: float | None = None) -> float:

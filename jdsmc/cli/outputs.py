@@ -56,7 +56,7 @@ OUTPUTS = {
     "pareto": ("pareto.json", "pareto.png", "knee_responses.png", "partial.json"),
     "compare": ("comparison.json", "comparison.md", "comparison.png", "partial.json"),
     "margins": ("margins.json", "margins.png"),
-    "readiness": ("readiness.json", "readiness.md", "readiness.png", "partial.json"),
+    "readiness": ("readiness.json", "readiness.md", "readiness.png", "readiness_envelope_*.png", "partial.json"),
     "envelope": ("envelope.json", "envelope*.png", "margins.png", "partial.json"),
     "glide": ("glide.json", "glide_*.png", "partial.json"),
     "export": ("*_controller.h", "*_controller.c", "golden*.csv", "golden_check.c", "*_controller*.fmu", "export.json"),  # * : --prefix

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import shlex
 
+import numpy as np
+
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args
@@ -40,6 +42,13 @@ def add_parser(sub) -> None:
     p.add_argument("--allowed", type=_level("allowed"), default=0.01, help="allowed probability of violating a requirement (default %(default)s)")
     p.add_argument("--plan", action="store_true", help="print the seeds a claim needs (with 0, 1, 2 violations) and exit")
     p.add_argument("--no-paper", action="store_true", help="do not add the paper's gains as a reference candidate")
+    p.add_argument("--envelope", choices=("both", "points", "dispersed", "off"),
+                   help="with an [envelope]: the claims over it, at every point (Bonferroni over the points), over the envelope as a distribution"
+                        " (each seed at its own flight condition), both (the default there), or off (the design point only)")
+    p.add_argument("--point-seeds", type=int_at_least(1, "point-seeds", 2**31),
+                   help="seeds per operating point (default: the fewest that can make the per-point claim at its adjusted confidence)")
+    p.add_argument("--dispersed-seeds", type=int_at_least(1, "dispersed-seeds", 2**31),
+                   help="seeds over the envelope as a distribution (default: the fewest that can make the claim)")
     p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
     add_distributed(p)
     p.set_defaults(run=run)
@@ -91,13 +100,42 @@ def _switching(law) -> list[str]:
     return ["--switching", law.switching, *(["--width", repr(float(law.width))] if law.switching != "sign" else [])]
 
 
+def _claims(args, scn) -> tuple[str, ...]:
+    """The claims over the envelope the options ask for (none without an [envelope])."""
+    if scn.envelope is None:
+        if args.envelope not in (None, "off"):
+            raise ConfigError(f"--envelope {args.envelope}: scenario {scn.name!r} has no [envelope] table (its operating points); add one"
+                              " (docs/readiness.md) or drop --envelope")
+        if args.point_seeds or args.dispersed_seeds:
+            raise ConfigError(f"--point-seeds / --dispersed-seeds: scenario {scn.name!r} has no [envelope]; give --seeds for its design point")
+        return ()
+    return {None: ("points", "dispersed"), "both": ("points", "dispersed"), "points": ("points",), "dispersed": ("dispersed",), "off": ()}[args.envelope]
+
+
+def _envelope_plan(scn, allowed: float, confidence: float) -> str:
+    from jdsmc.common._probability import percent, seeds_needed
+    from tuning.readiness_envelope import point_confidence
+
+    env = scn.envelope
+    K = int(np.prod(env.grid)) + env.heldout_points
+    c = point_confidence(confidence, K)
+    return (f"over the envelope of {scn.name} ({K} points: the {'x'.join(map(str, env.grid))} grid and {env.heldout_points} held out):\n"
+            f"  at every point, {percent(confidence, 6)} jointly (Bonferroni: {percent(c, 6)} per point): {seeds_needed(allowed, c)} seeds per point"
+            f" with no violation ({K * seeds_needed(allowed, c)} runs of each command)\n"
+            f"  as a distribution (each seed at its own flight condition): {seeds_needed(allowed, confidence)} seeds with no violation")
+
+
 def run(args) -> int:
     from jdsmc.common._probability import percent, seeds_needed
 
     if args.plan:
         print(_plan(args.allowed, args.confidence))
+        scn = scenario_from_args(args)
+        if _claims(args, scn):
+            print(_envelope_plan(scn, args.allowed, args.confidence))
         return 0
     scn = scenario_from_args(args)
+    claims = _claims(args, scn)
     n = args.seeds or seeds_needed(args.allowed, args.confidence)
     start = scn.tuning.heldout_start if args.start is None else args.start
     if start + n > 2**32:
@@ -109,31 +147,100 @@ def run(args) -> int:
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
     plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
             f" P(violation) < {args.allowed:g} at {percent(args.confidence, 6)}")
+    if claims:
+        plan += "; over the envelope: " + " and ".join({"points": "at every point", "dispersed": "as a distribution"}[c] for c in claims)
     if args.dry_run:
         return dry_run(scn, out, plan)
 
+    from jdsmc.common._errors import Interrupted
     from jdsmc.output._io import atomic_path, output_dir, write_json
     from jdsmc.output.plots import save
-    from tuning.plots import readiness_figure
-    from tuning.readiness import readiness, readiness_markdown
+    from tuning.plots import readiness_envelope_figure, readiness_figure
+    from tuning.readiness import readiness
+    from tuning.readiness_envelope import envelope_readiness
+    from tuning.readiness_page import envelope_markdown, readiness_markdown
 
     bar = progress_bar("readiness")
+    env = None
     with saving_partial(out, "readiness", getattr(args, "argv", None)):
         rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed,
                         progress=lambda d, t: bar(d, t, ""))
-    text = readiness_markdown(rep, replay)
+        if claims:
+            try:  # an interrupt over the envelope keeps the design point's report and the finished points
+                env = envelope_readiness(scn.key(), scn, cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds, start=start,
+                                         confidence=args.confidence, allowed=args.allowed, claims=claims, progress=lambda d, t: bar(d, t, "envelope"))
+            except Interrupted as err:
+                raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
+    text = readiness_markdown(rep, replay) + ("" if env is None else envelope_markdown(env, replay))
     data = rep.to_json()
     data["replay"] = {c: {v.requirement: f"jdsmc simulate {replay[c]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
                           for v in rep.candidate(c).verdicts} for c in replay}
+    if env is not None:
+        data["envelope"] = env.to_json()
+        data["envelope"]["replay"] = _envelope_replay(env, replay)
+    maps = [] if env is None or not env.points else [f"readiness_envelope_{c}.png" for c in env.candidates]
     with output_dir(out, "readiness", getattr(args, "argv", None)):
         write_json(out / "readiness.json", data)
         with atomic_path(out / "readiness.md") as tmp, open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
         save(readiness_figure(rep), out / "readiness.png")
+        for c, name in zip(env.candidates if maps else (), maps, strict=True):
+            save(readiness_envelope_figure(env, c), out / name)
     for c in rep.candidates:
         print(c.line(rep.confidence, rep.allowed))
     if n < rep.seeds_needed:
         print(f"  {n} seeds cannot make the claim even with no violation: it needs {rep.seeds_needed} (jdsmc readiness --plan)")
-    print(f"readiness on {scn.name}: {len(rep.candidates)} candidate(s) x {len(rep.requirements)} requirements on {n} seeds in {rep.wall_s:.1f} s;"
-          f" wrote {out}/: readiness.json, readiness.md, readiness.png")
+    if env is not None:
+        for line in _envelope_lines(env):
+            print(line)
+    print(f"readiness on {scn.name}: {len(rep.candidates)} candidate(s) x {len(rep.requirements)} requirements on {n} seeds"
+          + ("" if env is None else f" (and over the envelope: {env.wall_s:.1f} s)") + f" in {rep.wall_s + (env.wall_s if env else 0):.1f} s;"
+          f" wrote {out}/: readiness.json, readiness.md, readiness.png" + "".join(f", {m}" for m in maps))
     return 0
+
+
+def _envelope_replay(env, replay: dict) -> dict:
+    """Per candidate and requirement, the ``jdsmc simulate`` line of its worst seed at its worst point
+    (``points``) and, over the envelope as a distribution, at that seed's own flight condition."""
+    out = {}
+    for c in env.candidates:
+        if c not in replay:
+            continue
+        row = {}
+        if env.points:
+            row["points"] = {}
+            for r in env.requirements:
+                p, v = env.worst_point(c, r.name)
+                row["points"][r.name] = f"jdsmc simulate {replay[c]} --at {p.at()} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
+        if env.dispersed is not None:
+            d = env.dispersed
+            verdicts = next(x for x in d.candidates if x.name == c).verdicts
+            row["dispersed"] = {v.requirement: f"jdsmc simulate {replay[c]} --at {d.worst_at[c][v.requirement]} --seed {v.worst_seed} --sampled"
+                                f" --out runs/replay-{v.worst_seed}" for v in verdicts}
+        out[c] = row
+    return out
+
+
+def _envelope_lines(env) -> list[str]:
+    """The printed claims over the envelope, one line per candidate and claim."""
+    from jdsmc.common._probability import percent
+
+    lines = []
+    for c in env.candidates:
+        if env.points:
+            K = len(env.points)
+            failing = [p for p in env.points if not p.report.candidate(c).passes]
+            reqs = [r.name for r in env.requirements if any(not next(v for v in p.report.candidate(c).verdicts if v.requirement == r.name).passes
+                                                               for p in env.points)]
+            head = f"every point of {K} passes" if not failing else f"fails at {len(failing)} of {K} points ({', '.join(reqs)})"
+            lines.append(f"  over the envelope, {c}: {head} ({env.point_seeds} seeds per point, P(violation) < {env.allowed:g} at each point jointly"
+                         f" at {percent(env.confidence, 6)}: {percent(env.point_confidence, 6)} per point, {env.adjustment})")
+            if env.point_seeds < env.point_seeds_needed:
+                lines.append(f"    {env.point_seeds} seeds per point cannot make it even with no violation: it needs {env.point_seeds_needed}")
+        if env.dispersed is not None:
+            d = env.dispersed
+            cv = next(x for x in d.candidates if x.name == c)
+            fails = cv.failing()
+            lines.append(f"  the envelope as a distribution, {c}: {len(cv.verdicts) - len(fails)}/{len(cv.verdicts)} requirements pass ({d.n} seeds,"
+                         f" {d.distribution})" + (f"; fails: {', '.join(fails)}" if fails else ""))
+    return lines

@@ -7,7 +7,7 @@ from jdsmc.cli.outputs import check_out_dir
 from jdsmc.cli.overrides import scenario_from_args
 from jdsmc.common._budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 
-__all__ = ["add_parser", "run", "params_text"]
+__all__ = ["add_parser", "run", "params_text", "at_point"]
 
 
 def add_parser(sub) -> None:
@@ -16,7 +16,24 @@ def add_parser(sub) -> None:
     s.add_argument("--seed", type=int_at_least(0, "seed", 2**32), default=0, help="Monte Carlo seed index for the random draws (default 0)")
     s.add_argument("--sampled", action="store_true",
                    help="fly the seed's sampled plant and actuator (as montecarlo and readiness do), not the nominal ones; metrics.json then holds the Monte Carlo's in-scan metrics, bit for bit what readiness reports")
+    s.add_argument("--at", metavar="H_KM,MACH[,ALPHA_DEG]",
+                   help="fly the scenario at this operating point of its envelope (the true plant there, the controller's model there or the"
+                        " design point's as [envelope] scheduled_model says, a schedule read there): what readiness over the envelope judged")
     s.set_defaults(run=run)
+
+
+def at_point(text: str, scn):
+    """``--at H_KM,MACH[,ALPHA_DEG]``: the scenario flown there (:func:`jdsmc.analysis.scenario_at`)."""
+    from jdsmc.analysis import scenario_at
+    from jdsmc.common._errors import ConfigError
+
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in (2, 3):
+        raise ConfigError(f"--at {text}: give H_KM,MACH or H_KM,MACH,ALPHA_DEG (numbers, e.g. --at 6.1,3.0)")
+    return scenario_at(scn, *vals)[0]
 
 
 def params_text(scn) -> str:
@@ -32,6 +49,8 @@ def run(args) -> int:
     from jdsmc.output.plots import response_figure, save
 
     scn = scenario_from_args(args)
+    if args.at is not None:
+        scn = at_point(args.at, scn)
     check_trajectories(scn, 1)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     if args.dry_run:

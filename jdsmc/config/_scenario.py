@@ -71,6 +71,9 @@ class Scenario:
     requirements_declared: bool = False
     file: str | None = None  # the TOML file it was loaded from (absolute), or None: a built-in or a table
     file_sha256: str | None = None  # that file's content hash when it was loaded
+    # the plant whose design model the controller keeps, where it is not ``plant`` itself: a scenario
+    # flown at an operating point with the design point's model (jdsmc.analysis.scenario_at)
+    design_plant: Plant | None = None
 
     @property
     def N(self) -> int:
@@ -86,8 +89,9 @@ class Scenario:
         return root_key(self.seed if seed is None else seed, self.montecarlo.generator)
 
     def model(self) -> DiscretePlant:
-        """The controller's model ``(G, F)``: exact ZOH of the nominal plant."""
-        return discretize(self.plant, self.T)
+        """The controller's model ``(G, F)``: exact ZOH of the nominal plant (of ``design_plant``
+        where one is set)."""
+        return discretize(self.plant if self.design_plant is None else self.design_plant, self.T)
 
     def references(self) -> Reference:
         """All commands stacked: ``r`` and ``rd`` of shape (n_commands, N)."""

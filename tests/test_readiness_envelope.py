@@ -1,0 +1,202 @@
+"""Readiness over the envelope (docs/readiness.md): each point's verdicts counted again from a plain
+Monte Carlo of the scenario flown there and bounded by scipy, the Bonferroni level, each seed's own
+flight condition (drawn in the box, independent of the batch) flown as that point's scenario, the
+paired margins against one plant at a time, and the CLI's report, maps and exact replays."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import jax
+import numpy as np
+import pytest
+import scipy.stats as st
+from scenarios import scenario_toml
+
+from jdsmc.analysis import (
+    dispersed_metrics,
+    dispersed_points,
+    experiment,
+    monte_carlo,
+    paired_margins,
+    sampled_margins,
+    scenario_at,
+)
+from jdsmc.cli import main
+from jdsmc.common import ConfigError, Interrupted, seeds_needed
+from jdsmc.config import exceedance, parse_scenario
+from jdsmc.plants import discretize, flight_points
+from tuning.readiness_envelope import envelope_readiness, point_confidence
+
+ENVELOPE = {"h_km": [30.0, 45.0], "mach": [5.0, 8.0], "grid": [2, 1], "heldout_points": 1}
+N = 24
+
+
+def _toml(envelope=ENVELOPE) -> str:
+    tables = {"disturbance.slow": {"bias": 0.5}, "disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2},
+              "actuator": {"limit": 20.0}}
+    if envelope is not None:
+        tables["envelope"] = envelope
+    text = scenario_toml(name="tiny-envelope", horizon=0.5, tables=tables, gains={"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.9})
+    return text.replace("= False\n", "= false\n")
+
+
+def _scn(envelope=ENVELOPE):
+    return parse_scenario(tomllib.loads(_toml(envelope)), name="tiny-envelope")
+
+
+@pytest.fixture(scope="module")
+def judged():
+    scn = _scn()
+    return scn, envelope_readiness(scn.key(), scn, point_seeds=N, dispersed_seeds=N)
+
+
+def test_each_point_is_the_scenario_flown_there_counted_again_and_bounded_by_scipy(judged):
+    scn, rep = judged
+    assert [p.kind for p in rep.points] == ["grid", "grid", "heldout"] and rep.adjustment == "bonferroni"
+    c = rep.point_confidence
+    assert c == pytest.approx(1 - 0.05 / 3) and rep.point_seeds_needed == seeds_needed(0.01, c)
+    for p in rep.points:
+        at, Q = scenario_at(scn, p.h_km, p.mach)
+        cond = scn.plant.flown_at(p.h_km, p.mach)
+        assert Q == p.Q == pytest.approx(cond.Q)
+        np.testing.assert_array_equal(np.asarray(at.model().G), np.asarray(discretize(cond.plant, scn.T).G))  # the scheduled model
+        mc = monte_carlo(scn.key(), at, None, N, start=scn.tuning.heldout_start)
+        for r, v in zip(rep.requirements, p.report.candidate("scenario").verdicts, strict=True):
+            if r.metric in ("disk_alpha", "disk_gain_db", "disk_phase_deg", "gain_margin", "phase_margin"):
+                continue
+            k = int(np.sum(exceedance(r, mc.per_seed, mc.diverged, None, scn.command_labels, horizon=scn.horizon) > 0))
+            assert v.violations == k and v.n == N, (p.at(), r.name)
+            hi = 1.0 if k == N else st.beta.ppf(c, k + 1, N - k)
+            assert v.upper == pytest.approx(hi, rel=1e-6) and v.passes == (v.upper < 0.01)
+        # a point with too few seeds for its claim can never pass
+        assert not p.report.candidate("scenario").passes
+
+
+def test_the_fixed_design_point_keeps_the_scenarios_model():
+    scn = _scn({**ENVELOPE, "scheduled_model": False})
+    at, _ = scenario_at(scn, 40.0, 7.0)
+    np.testing.assert_array_equal(np.asarray(at.model().G), np.asarray(scn.model().G))
+    assert not np.array_equal(np.asarray(discretize(at.plant, scn.T).G), np.asarray(scn.model().G))  # the truth moved, the model did not
+
+
+def test_bonferroni_makes_the_joint_claim():
+    """Passing at every one of K points at 1 - (1 - c) / K: a point whose true probability is the
+    allowed one passes with probability at most (1 - c) / K, so some false claim among K at most 1 - c."""
+    for K in (1, 3, 14, 100):
+        cp = point_confidence(0.95, K)
+        n = seeds_needed(0.01, cp)
+        assert n == math.ceil(math.log(1 - cp) / math.log(1 - 0.01))
+        assert (1 - 0.01) ** n <= (1 - 0.95) / K * (1 + 1e-12)  # the chance that a point at p = allowed shows no violation
+    with pytest.raises(ConfigError, match="confidence"):
+        point_confidence(1.0, 3)
+
+
+def test_each_seed_draws_its_own_flight_condition_in_the_box_whatever_the_batch():
+    scn = _scn()
+    h, m = dispersed_points(scn.envelope, scn.key(), np.arange(2000))
+    assert h.min() >= 30.0 and h.max() <= 45.0 and m.min() >= 5.0 and m.max() <= 8.0
+    assert st.kstest((h - 30.0) / 15.0, "uniform").pvalue > 1e-3 and st.kstest((m - 5.0) / 3.0, "uniform").pvalue > 1e-3
+    assert abs(np.corrcoef(h, m)[0, 1]) < 0.1
+    h2, m2 = dispersed_points(scn.envelope, scn.key(), np.arange(1500, 1510))
+    np.testing.assert_array_equal(h2, h[1500:1510])
+    np.testing.assert_array_equal(m2, m[1500:1510])
+    from jdsmc.config import load_scenario
+
+    alpha = load_scenario("missile-envelope-alpha").envelope
+    pts = dispersed_points(alpha, scn.key(), np.arange(50))
+    assert len(pts) == 3 and alpha.alpha_deg[0] <= pts[2].min() and pts[2].max() <= alpha.alpha_deg[1]
+
+
+def test_a_dispersed_seed_flies_its_point_as_that_points_scenario():
+    scn = _scn()
+    seeds = np.arange(100, 108, dtype=np.uint32)
+    where = dispersed_points(scn.envelope, scn.key(), seeds)
+    fp = flight_points(scn.plant, *where)
+    exp = experiment(scn)
+    plants, Q = fp.arrays(exp.r.dtype)
+    mets, div = dispersed_metrics(exp, scn.law, scn.params, plants, Q, scn.key(), jax.numpy.asarray(seeds), jax.numpy.arange(8), scheduled=True)
+    for j in (0, 5):
+        at, _ = scenario_at(scn, where[0][j], where[1][j])
+        mc = monte_carlo(scn.key(), at, None, 1, start=int(seeds[j]))
+        for k in ("iae", "max_u", "tv_u_per_s"):
+            np.testing.assert_allclose(np.asarray(mets[k])[j], mc.per_seed[k][0], rtol=2e-5, err_msg=k)
+        assert not np.any(np.asarray(div)[j])
+
+
+def test_paired_margins_equal_one_plant_at_a_time():
+    scn = _scn()
+    fp = flight_points(scn.plant, [31.0, 38.0, 44.0], [5.5, 6.5, 7.9])
+    plants = jax.tree.map(np.asarray, fp.plants)
+    G = np.stack([np.asarray(discretize(jax.tree.map(lambda a, i=i: a[i], plants), scn.T).G) for i in range(3)])
+    F = np.stack([np.asarray(discretize(jax.tree.map(lambda a, i=i: a[i], plants), scn.T).F) for i in range(3)])
+    c1 = (3.0, 5.0, 8.0)  # a controller of its own per plant: its model and its gains
+    params = scn.params.replace(c1=np.array(c1), **{k: np.full(3, v) for k, v in scn.law.as_dict(scn.params).items() if k != "c1"})
+    got = paired_margins(scn.law, params, G, F, scn.T, plants, 0.02)
+    for i in range(3):
+        one = jax.tree.map(lambda a, i=i: a[i : i + 1], plants)
+        model = discretize(jax.tree.map(lambda a, i=i: a[i], plants), scn.T)
+        ref = sampled_margins(scn.law, scn.params.replace(c1=c1[i]), model, one, 0.02)
+        for k in ("stable", "disk_alpha", "gain_db_upper", "gain_db_lower", "phase_deg"):
+            np.testing.assert_allclose(got[k][i], ref[k][0], rtol=1e-9, err_msg=k)
+    assert np.ptp(got["disk_alpha"]) > 0  # three controllers, three different loops
+
+
+def test_cli_reports_maps_and_replays_the_worst_point_bit_for_bit(tmp_path, capsys):
+    path = tmp_path / "tiny-envelope.toml"
+    path.write_text(_toml())
+    out = tmp_path / "rd"
+    assert main(["readiness", "--scenario", str(path), "--seeds", "12", "--point-seeds", "12", "--dispersed-seeds", "12", "--no-paper",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "over the envelope, scenario:" in printed and "the envelope as a distribution, scenario:" in printed
+    assert "12 seeds per point cannot make it even with no violation: it needs" in printed
+    d = json.loads((out / "readiness.json").read_text())
+    assert {"rows", "n_seeds"} <= set(d)  # the design point's report, as before
+    e = d["envelope"]
+    assert {"points", "dispersed", "point_confidence", "adjustment", "every_point", "replay"} <= set(e)
+    assert len(e["points"]) == 3 and e["dispersed"]["n_seeds"] == 12 and e["every_point"] == {"scenario": False}
+    assert (out / "readiness_envelope_scenario.png").stat().st_size > 20_000
+    assert "# Over the envelope" in (out / "readiness.md").read_text()
+    # the worst seed at the worst point of the elevator reserve, replayed by simulate --at
+    line = e["replay"]["scenario"]["points"]["elevator reserve"].split()
+    at = line[line.index("--at") + 1]
+    seed = line[line.index("--seed") + 1]
+    p = next(p for p in e["points"] if p["at"] == at)
+    rp = tmp_path / "replay"
+    assert main(["simulate", "--scenario", str(path), "--at", at, "--seed", seed, "--sampled", "--out", str(rp)]) == 0
+    m = json.loads((rp / "metrics.json").read_text())["metrics"]
+    assert max(c["max_u"] for c in m.values()) == p["rows"]["scenario"]["elevator reserve"]["worst_value"]
+
+
+def test_bad_envelope_options_are_one_line(tmp_path, capsys):
+    flat = tmp_path / "flat.toml"
+    flat.write_text(_toml(None))
+    assert main(["readiness", "--scenario", str(flat), "--envelope", "points", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "has no [envelope] table" in err and len(err.strip().splitlines()) == 1
+    assert main(["simulate", "--scenario", str(flat), "--at", "30", "--out", str(tmp_path / "y")]) == 2
+    assert "give H_KM,MACH" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="no \\[envelope\\]"):
+        envelope_readiness(_scn(None).key(), _scn(None))
+
+
+def test_an_interrupt_keeps_the_finished_points(monkeypatch):
+    import tuning.readiness_envelope as tre
+
+    calls = [0]
+    real = tre.readiness
+
+    def second_interrupts(*a, **k):
+        calls[0] += 1
+        if calls[0] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(tre, "readiness", second_interrupts)
+    scn = _scn()
+    with pytest.raises(Interrupted, match="after 1 of 3 point") as err:
+        envelope_readiness(scn.key(), scn, point_seeds=8, claims=("points",))
+    assert len(err.value.partial["points"]) == 1 and err.value.partial["points"][0]["kind"] == "grid"
