@@ -200,3 +200,49 @@ def test_an_interrupt_keeps_the_finished_points(monkeypatch):
     with pytest.raises(Interrupted, match="after 1 of 3 point") as err:
         envelope_readiness(scn.key(), scn, point_seeds=8, claims=("points",))
     assert len(err.value.partial["points"]) == 1 and err.value.partial["points"][0]["kind"] == "grid"
+
+
+def test_a_flat_schedule_is_judged_as_its_fixed_gains(judged):
+    """A GainSchedule is read at each point's (each seed's) Q, in the runs and in the margins: one
+    whose knots all hold the fixed gains gets their verdicts."""
+    from jdsmc.sim import fixed_schedule, log_q_knots
+    from tuning.envelope import q_range
+
+    scn, rep = judged
+    sched = fixed_schedule(scn.law, scn.params, log_q_knots(*q_range(scn), 3), scn.T)
+    got = envelope_readiness(scn.key(), scn, {"scenario": sched}, point_seeds=N, dispersed_seeds=N)
+    pairs = [(a.report.candidate("scenario").verdicts, b.report.candidate("scenario").verdicts) for a, b in zip(rep.points, got.points, strict=True)]
+    pairs.append((rep.dispersed.candidates[0].verdicts, got.dispersed.candidates[0].verdicts))
+    for want, have in pairs:
+        for v, w in zip(want, have, strict=True):
+            assert (v.violations, v.worst_seed) == (w.violations, w.worst_seed), v.requirement
+            assert w.worst_value == pytest.approx(v.worst_value, rel=1e-4, abs=1e-6), v.requirement
+    assert got.dispersed.candidates[0].params == ()  # a schedule has no one set of gains
+
+
+def test_the_chance_term_over_the_envelope_is_the_points_mean_and_descends():
+    """``[tuning] w_chance`` in an envelope tune: the smoothed violation rate averaged over the
+    operating points (each point's as a plain tune of the scenario flown there computes it), with a
+    finite, non-zero gradient in the schedule's knots."""
+    import jax.numpy as jnp
+
+    from jdsmc.sim import fixed_schedule, log_q_knots
+    from tuning.envelope import envelope_loss, points, q_range
+    from tuning.objective import objective, seed_costs
+    from tuning.params import tuning_bounds
+
+    text = _toml().replace("[envelope]", "[tuning]\nw_chance = 1.0\nchance_width = 1.0\n\n[envelope]")
+    scn = parse_scenario(tomllib.loads(text), name="tiny-envelope")
+    h, m = np.array([31.0, 44.0]), np.array([5.5, 7.5])
+    upper = tuning_bounds(scn.law, scn.tuning.g_max)
+    log_q = log_q_knots(*q_range(scn), 2)
+    z = jnp.asarray(fixed_schedule(scn.law, scn.params, log_q, scn.T, upper).z).reshape(-1)
+    obj, seeds = objective(scn, 2 * 4), jnp.arange(4, dtype=jnp.uint32)
+    loss = envelope_loss(scn, points(scn, h, m), log_q, True, 0.0, upper)
+    _, terms = loss(z, scn.law, experiment(scn), obj, scn.key(), seeds)
+    keys = jax.vmap(jax.random.fold_in, (None, 0))(scn.key(), seeds)
+    per_point = [float(seed_costs(experiment(at), obj, scn.law, at.params, keys)[1]["chance"]) for at in (scenario_at(scn, a, b)[0] for a, b in zip(h, m, strict=True))]
+    assert 0.01 < np.mean(per_point) < 0.99  # a term that is neither 0 nor 1 here
+    np.testing.assert_allclose(float(terms["chance"]), np.mean(per_point), rtol=1e-4)
+    g = jax.grad(lambda z: loss(z, scn.law, experiment(scn), obj, scn.key(), seeds)[1]["chance"])(z)
+    assert np.all(np.isfinite(g)) and np.any(np.abs(g) > 1e-6)

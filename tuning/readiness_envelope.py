@@ -155,6 +155,15 @@ class EnvelopeReadiness(Result):
         }
 
 
+def _candidate(scn: Scenario, cand, name: str) -> tuple:
+    """``(law, params)``: a candidate as :func:`tuning.readiness` takes it, or a gain schedule (alone:
+    the scenario's law) that each point reads at its Q."""
+    law, params = cand if isinstance(cand, tuple) and len(cand) == 2 else (scn.law, cand)
+    if isinstance(params, GainSchedule):
+        return law, params
+    return tuple(candidate(scn, cand, f"readiness: candidate {name!r}"))
+
+
 def _grid(scn: Scenario) -> list[tuple[str, float, float, float | None]]:
     env = scn.envelope
     out = []
@@ -265,7 +274,7 @@ def envelope_readiness(
     candidates = {"scenario": (scn.law, scn.params)} if candidates is None else candidates
     if not isinstance(candidates, dict) or not candidates:
         raise ConfigError("readiness: candidates must be a non-empty dict {name: params or (law, params)}")
-    cands = {name: tuple(candidate(scn, c, f"readiness: candidate {name!r}")) for name, c in candidates.items()}
+    cands = {name: _candidate(scn, c, name) for name, c in candidates.items()}
     reqs = scn.requirements if requirements is None else tuple(requirements)
     start = scn.tuning.heldout_start if start is None else start
     chunk = scn.montecarlo.chunk if chunk is None else chunk

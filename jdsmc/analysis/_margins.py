@@ -23,7 +23,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jdsmc.analysis._linear_loop import LinearLoop, controller, design_loop, linearize, loop_response, minimal_controller64, minimal_part
+from jdsmc.analysis._linear_loop import (
+    LinearLoop,
+    controller,
+    design_loop,
+    linearize,
+    loop_response,
+    minimal_controller64,
+    minimal_part,
+)
 from jdsmc.laws import Law
 from jdsmc.plants._linear import DiscretePlant
 from jdsmc.plants._truth import true_plant

@@ -143,6 +143,12 @@ def run(args) -> int:
     cands, replay = candidates_of(args, scn)
     from jdsmc.analysis._montecarlo import check_monte_carlo
 
+    from jdsmc.cli.overrides import schedule_from_args
+
+    sched = schedule_from_args(args, scn) if claims else None
+    # over the envelope a gain schedule of --from is read at each point's Q (at the design point, at its own)
+    env_cands = cands if sched is None else {**cands, "tuned": (scn.law, sched)}
+
     check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk)
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
     plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
@@ -167,7 +173,7 @@ def run(args) -> int:
                         progress=lambda d, t: bar(d, t, ""))
         if claims:
             try:  # an interrupt over the envelope keeps the design point's report and the finished points
-                env = envelope_readiness(scn.key(), scn, cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds, start=start,
+                env = envelope_readiness(scn.key(), scn, env_cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds, start=start,
                                          confidence=args.confidence, allowed=args.allowed, claims=claims, progress=lambda d, t: bar(d, t, "envelope"))
             except Interrupted as err:
                 raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from jdsmc.cli.args import add_run_options, dry_run, int_at_least
 from jdsmc.cli.outputs import check_out_dir
-from jdsmc.cli.overrides import scenario_from_args
+from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.common._budget import CSV_BYTES_PER_VALUE, PNG_BYTES
 
 __all__ = ["add_parser", "run", "params_text", "at_point"]
@@ -49,8 +49,9 @@ def run(args) -> int:
     from jdsmc.output.plots import response_figure, save
 
     scn = scenario_from_args(args)
-    if args.at is not None:
-        scn = at_point(args.at, scn)
+    if args.at is not None:  # a gain schedule of --from is read at that point
+        sched = schedule_from_args(args, scn)
+        scn = at_point(args.at, scn if sched is None else scn.replace(params=sched))
     check_trajectories(scn, 1)
     out = check_out_dir(args.out, claim=not getattr(args, "dry_run", False), writes=len(scn.commands) * (scn.N * 12 * CSV_BYTES_PER_VALUE + PNG_BYTES), what="simulate")
     if args.dry_run:
