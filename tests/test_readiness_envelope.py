@@ -246,3 +246,26 @@ def test_the_chance_term_over_the_envelope_is_the_points_mean_and_descends():
     np.testing.assert_allclose(float(terms["chance"]), np.mean(per_point), rtol=1e-4)
     g = jax.grad(lambda z: loss(z, scn.law, experiment(scn), obj, scn.key(), seeds)[1]["chance"])(z)
     assert np.all(np.isfinite(g)) and np.any(np.abs(g) > 1e-6)
+
+
+@pytest.mark.parametrize("name", ["missile-envelope", "winged-cone"])
+def test_a_schedule_from_file_on_a_vehicle_is_read_at_its_design_points_q(name, tmp_path):
+    """``--from`` a gains.json holding a schedule in Q, on a vehicle (was an AttributeError: the
+    vehicles had no ``Q``): read at the design point's Q, the Q its own flight condition has."""
+    from jdsmc.cli.overrides import scenario_from_args
+    from jdsmc.config import gains_header, load_scenario
+    from jdsmc.sim import fixed_schedule, schedule_json
+
+    scn = load_scenario(name)
+    h, m = scn.plant.ENVELOPE
+    cond = scn.plant.flown_at(0.5 * sum(h), 0.5 * sum(m))
+    assert cond.plant.Q == pytest.approx(cond.Q, rel=1e-6)
+    sched = fixed_schedule(scn.law, scn.params.replace(c1=4.0), np.log([5e4, 5e5]), scn.T)
+    f = tmp_path / "gains.json"
+    f.write_text(json.dumps({**gains_header(scn, scn.law, scn.params), "schedule": schedule_json(scn.law, sched, scn.T)}))
+
+    class Args:
+        scenario, law, params, from_file, switching, width, observer_input = name, None, None, str(f), None, None, None
+
+    got = scenario_from_args(Args())
+    assert float(got.params.c1) == pytest.approx(4.0, rel=1e-5)

@@ -119,6 +119,12 @@ class MissilePlant(Plant):
         inv_tau = None if lag_tau is None else 1.0 / jnp.asarray(lag_tau, dtype)
         return MissileTruth(plant=self, T=jnp.asarray(T, dtype), inv_tau=inv_tau)
 
+    @property
+    def Q(self) -> float:
+        """The dynamic pressure at the trim's Mach and altitude [Pa] (:meth:`flown_at`'s ``Q``):
+        where a gain schedule in Q is read at the design point."""
+        return float(0.7 * self.vehicle.P * float(np.asarray(self.trim.mach)) ** 2 * ms.PSF_TO_PA)  # as flown_at computes it
+
     def flown_at(self, h_km, mach, alpha_deg=None):
         """Trimmed at ``(alpha*, mach, h)`` with this plant's choices, Mach held: an operating point
         is a flight condition, the coast is a flight through them (``missile-flight``). ``alpha*`` is

@@ -14,6 +14,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._schema import Key
@@ -81,6 +82,12 @@ class WingedCone(Plant):
     truth: str = dataclasses.field(default="nonlinear", metadata={"static": True})
     substeps: int = dataclasses.field(default=SUBSTEPS, metadata={"static": True})
     outside: str = dataclasses.field(default="flag", metadata={"static": True})
+
+    @property
+    def Q(self) -> float:
+        """The dynamic pressure of the trim's flight condition [Pa] (:meth:`flown_at`'s ``Q``): where
+        a gain schedule in Q is read at the design point."""
+        return float(wc.dynamic_pressure_psf(float(np.asarray(self.trim.V)), float(np.asarray(self.trim.h))) * wc.PSF_TO_PA)
 
     @property
     def A(self) -> jax.Array:
