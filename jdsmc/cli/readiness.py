@@ -9,7 +9,7 @@ import numpy as np
 
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
-from jdsmc.cli.overrides import scenario_from_args
+from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.common._errors import ConfigError
 
 __all__ = ["add_parser", "run", "candidates_of"]
@@ -142,8 +142,6 @@ def run(args) -> int:
         raise ConfigError(f"--start {start} with {n} seeds runs past seed 2^32 - 1; lower --start or --seeds")
     cands, replay = candidates_of(args, scn)
     from jdsmc.analysis._montecarlo import check_monte_carlo
-
-    from jdsmc.cli.overrides import schedule_from_args
 
     sched = schedule_from_args(args, scn) if claims else None
     # over the envelope a gain schedule of --from is read at each point's Q (at the design point, at its own)
