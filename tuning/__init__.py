@@ -17,6 +17,7 @@ from tuning.params import from_unconstrained, to_unconstrained
 from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import EnvelopeTuneRun, TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
+from tuning.readiness_envelope import EnvelopeReadiness, envelope_readiness
 from tuning.report import (
     CandidateReport,
     Cell,
@@ -40,6 +41,7 @@ __all__ = [
     "Cell",
     "ParetoFront",
     "Readiness",
+    "EnvelopeReadiness",
     "WorstCase",
     "NoBoundedRunError",
     "TuneInterrupted",
@@ -58,6 +60,7 @@ __all__ = [
     "time_domain_margins",
     "random_search",
     "readiness",
+    "envelope_readiness",
     "reference_candidates",
     "robustness_condition",
     "to_unconstrained",

@@ -25,7 +25,7 @@ from jdsmc.output import atomic_path, to_jsonable
 from jdsmc.output._io import sigint_deferred
 from tuning.terms import term_signature
 
-__all__ = ["is_checkpoint", "CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]
+__all__ = ["is_checkpoint", "READINESS_MARK", "CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -57,11 +57,22 @@ def resumable(ckpt: Path | None) -> Path | None:
     return next((p for p in (progress_path(ckpt), ckpt) if p.is_file()), None)
 
 
+#: The key that marks a readiness run's checkpoint (``jdsmc readiness``'s finished units, JSON).
+READINESS_MARK = "jdsmc_readiness_checkpoint"
+
+
 def is_checkpoint(path: Path) -> bool:
     """Whether ``path`` is a checkpoint as :func:`save` writes it (an ``.npz`` with its ``z``, ``step``
-    and ``meta`` entries, the meta a JSON table with the run's history), read without pickling."""
+    and ``meta`` entries, the meta a JSON table with the run's history), read without pickling, or a
+    readiness run's (a JSON table marked :data:`READINESS_MARK`)."""
     import zipfile
 
+    if Path(path).suffix == ".json":
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            return False
+        return isinstance(data, dict) and READINESS_MARK in data
     try:
         with zipfile.ZipFile(path) as zf:
             if not {"z.npy", "step.npy", "meta.npy"} <= set(zf.namelist()):

@@ -62,6 +62,10 @@ class Driver:
         return {"factor": self.factor, "spread": self.spread, "rates": [None if math.isnan(r) else r for r in self.rates],
                 "edges": list(self.edges)}
 
+    @classmethod
+    def from_json(cls, d: dict) -> Driver:
+        return cls(d["factor"], d["spread"], tuple(math.nan if r is None else r for r in d["rates"]), tuple(d["edges"]))
+
 
 @dataclasses.dataclass(frozen=True)
 class Verdict:
@@ -82,6 +86,12 @@ class Verdict:
         return {"violations": self.violations, "n": self.n, "p_hat": self.p_hat, "ci": list(self.ci), "upper": self.upper, "passes": self.passes,
                 "worst_seed": self.worst_seed, "worst_value": self.worst_value, "drivers": [d.to_json() for d in self.drivers]}
 
+    @classmethod
+    def from_json(cls, requirement: str, d: dict) -> Verdict:
+        """The verdict of :meth:`to_json` (a checkpoint's, resumed)."""
+        return cls(requirement, d["violations"], d["n"], d["p_hat"], tuple(d["ci"]), d["upper"], d["passes"], d["worst_seed"], d["worst_value"],
+                   tuple(Driver.from_json(x) for x in d["drivers"]))
+
 
 @dataclasses.dataclass(frozen=True)
 class CandidateVerdicts:
@@ -96,6 +106,14 @@ class CandidateVerdicts:
     def passes(self) -> bool:
         """Every requirement passes."""
         return all(v.passes for v in self.verdicts)
+
+    def to_json(self) -> dict:
+        return {"law": self.law, "params": dict(self.params), "rows": {v.requirement: v.to_json() for v in self.verdicts}}
+
+    @classmethod
+    def from_json(cls, name: str, d: dict) -> CandidateVerdicts:
+        """The verdicts of :meth:`to_json`, in their requirements' order."""
+        return cls(name, d["law"], tuple(d["params"].items()), tuple(Verdict.from_json(r, v) for r, v in d["rows"].items()))
 
     def failing(self) -> tuple[str, ...]:
         return tuple(v.requirement for v in self.verdicts if not v.passes)
@@ -122,6 +140,13 @@ class Readiness(Result):
     candidates: tuple[CandidateVerdicts, ...]
     factors: tuple[str, ...]
     wall_s: float
+
+    @classmethod
+    def from_json(cls, d: dict, requirements: tuple[Requirement, ...]) -> Readiness:
+        """The report of :meth:`to_json` (``requirements``: the scenario's, which it names)."""
+        cands = tuple(CandidateVerdicts.from_json(c, {**d["candidates"][c], "rows": d["rows"][c]}) for c in d["rows"])
+        return cls(d["scenario"], d["confidence"], d["allowed"], d["n_seeds"], d["start"], d["seeds_needed"], tuple(requirements), cands,
+                   tuple(d["factors"]), d["wall_s"])
 
     def candidate(self, name: str) -> CandidateVerdicts:
         for c in self.candidates:
@@ -274,6 +299,8 @@ def readiness(
     chunk: int | None = None,
     bins: int = 4,
     progress=None,
+    done: dict | None = None,
+    on_candidate=None,
 ) -> Readiness:
     """Each candidate judged against each requirement on ``n_seeds`` Monte Carlo seeds.
 
@@ -293,6 +320,9 @@ def readiness(
         chunk: seeds per compiled batch (default ``[montecarlo] chunk``).
         bins: equal-count bins of each factor in the drivers' ranking.
         progress: ``progress(done, total)`` after each chunk of each candidate.
+        done: ``{name: CandidateVerdicts}`` already judged with these settings (a resumed run's):
+            kept, not run again.
+        on_candidate: ``on_candidate(verdicts)`` after each candidate is judged (a checkpoint).
 
     Returns:
         A :class:`Readiness`; ``to_json()`` is ``readiness.json``.
@@ -325,6 +355,9 @@ def readiness(
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
         law, params = candidate(scn, cand, f"readiness: candidate {name!r}")
+        if done and name in done:
+            rows.append(done[name])
+            continue
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
             plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
@@ -334,6 +367,8 @@ def readiness(
             raise Interrupted(f"readiness interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'}); {len(rows)} candidate(s) finished",
                               partial={"finished": done, "interrupted_in": name}) from None
         rows.append(CandidateVerdicts(name, law.name, tuple((k, float(v)) for k, v in law.as_dict(params).items()), tuple(verdicts)))
+        if on_candidate is not None:
+            on_candidate(rows[-1])
     return Readiness(scn.name, confidence, allowed, n, int(start), need, reqs, tuple(rows), tuple(factors), time.perf_counter() - t0)
 
 

@@ -89,6 +89,14 @@ class PointReadiness:
         """The point as ``jdsmc simulate --at``'s value (exact: each number's repr)."""
         return ",".join(repr(float(v)) for v in (self.h_km, self.mach) + (() if self.alpha_deg is None else (self.alpha_deg,)))
 
+    def checkpoint(self) -> dict:
+        """What a resumed run needs of this point (:meth:`from_checkpoint`)."""
+        return {"h_km": self.h_km, "mach": self.mach, "alpha_deg": self.alpha_deg, "Q": self.Q, "kind": self.kind, "report": self.report.to_json()}
+
+    @classmethod
+    def from_checkpoint(cls, d: dict, requirements) -> PointReadiness:
+        return cls(d["h_km"], d["mach"], d["alpha_deg"], d["Q"], d["kind"], Readiness.from_json(d["report"], requirements))
+
     def to_json(self) -> dict:
         rep = self.report
         return {"h_km": self.h_km, "mach": self.mach, "alpha_deg": self.alpha_deg, "Q": self.Q, "kind": self.kind, "at": self.at(),
@@ -174,18 +182,24 @@ def _grid(scn: Scenario) -> list[tuple[str, float, float, float | None]]:
 
 
 def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confidence: float, allowed: float, chunk: int, bins: int,
-               scheduled: bool, progress) -> DispersedReadiness:
+               scheduled: bool, progress, done: dict, on_unit) -> DispersedReadiness:
     env = scn.envelope
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
-    where = dispersed_points(env, key, seeds)
-    fp = flight_points(scn.plant, *where)
-    exp = experiment(scn)
-    plants, Q = fp.arrays(exp.r.dtype)
-    up, ua = factor_draws(scn, seed_keys(key, jnp.asarray(seeds)))
-    factors = {"h_km": where[0], "mach": where[1], **({"alpha_deg": where[2]} if len(where) > 2 else {}), **factor_values(scn, up, ua)}
-    at = [",".join(repr(float(c[i])) for c in where) for i in range(n)]
-    rows, worst_at = [], {}
+    rows, worst_at, todo = [], {}, [name for name in cands if f"dispersed/{name}" not in done]
+    if todo:
+        where = dispersed_points(env, key, seeds)
+        fp = flight_points(scn.plant, *where)
+        exp = experiment(scn)
+        plants, Q = fp.arrays(exp.r.dtype)
+        up, ua = factor_draws(scn, seed_keys(key, jnp.asarray(seeds)))
+        factors = {"h_km": where[0], "mach": where[1], **({"alpha_deg": where[2]} if len(where) > 2 else {}), **factor_values(scn, up, ua)}
+        at = [",".join(repr(float(c[i])) for c in where) for i in range(n)]
     for name, (law, params) in cands.items():
+        if name not in todo:
+            unit = done[f"dispersed/{name}"]
+            rows.append(CandidateVerdicts.from_json(name, unit["verdicts"]))
+            worst_at[name] = unit["worst_at"]
+            continue
         per_seed, diverged = map_chunks(lambda pos, law=law, params=params: dispersed_metrics(
             exp, law, params, plants, Q, key, jnp.asarray(seeds), pos, scheduled=scheduled), np.arange(n), chunk, mesh=seed_mesh(), progress=progress)
         margins = None
@@ -194,6 +208,7 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
         verdicts = judge(reqs, scn, per_seed, diverged, margins, seeds, factors, confidence, allowed, bins)
         rows.append(CandidateVerdicts(name, law.name, _params_row(law, params), verdicts))
         worst_at[name] = {v.requirement: at[v.worst_seed - start] for v in verdicts}
+        on_unit(f"dispersed/{name}", {"verdicts": rows[-1].to_json(), "worst_at": worst_at[name]})
     axes = [("h_km", env.h_km), ("mach", env.mach)] + ([("alpha_deg", env.alpha_deg)] if env.alpha_deg else [])
     box = ", ".join(f"{a} in [{lo:g}, {hi:g}]" for a, (lo, hi) in axes)
     return DispersedReadiness(n, int(start), seeds_needed(allowed, confidence), f"uniform over {box}", tuple(rows), worst_at)
@@ -239,6 +254,8 @@ def envelope_readiness(
     chunk: int | None = None,
     bins: int = 4,
     progress=None,
+    done: dict | None = None,
+    on_unit=None,
 ) -> EnvelopeReadiness:
     """Each candidate judged against each requirement over the scenario's ``[envelope]`` (module
     docstring: the two claims).
@@ -256,6 +273,10 @@ def envelope_readiness(
         confidence, allowed: the claims' confidence and allowed probability of violation.
         claims: which of :data:`CLAIMS` to make.
         requirements, chunk, bins, progress: as :func:`tuning.readiness`.
+        done: the units a resumed run finished with these settings, ``{"point/<i>": ..., "dispersed/<name>": ...}``
+            as ``on_unit`` was given them: kept, not run again.
+        on_unit: ``on_unit(key, value)`` after each point and each candidate's dispersed claim (a checkpoint;
+            ``value`` is JSON).
 
     Returns:
         An :class:`EnvelopeReadiness`.
@@ -286,17 +307,22 @@ def envelope_readiness(
     n_d = seeds_needed(allowed, confidence) if dispersed_seeds is None else dispersed_seeds
     if "dispersed" in claims:
         check_monte_carlo(scn, n_d, start=start, chunk=chunk)
+    done, on_unit = done or {}, on_unit or (lambda key, value: None)
     points: list[PointReadiness] = []
     try:
-        for kind, h, m, a in grid:
+        for i, (kind, h, m, a) in enumerate(grid):
+            if f"point/{i}" in done:
+                points.append(PointReadiness.from_checkpoint(done[f"point/{i}"], reqs))
+                continue
             at, Q = scenario_at(scn, h, m, a)
             cp = {name: (law, at_q(law, params, Q, scn.T)) for name, (law, params) in cands.items()}
             rep = readiness(key, at, cp, n_seeds=n_p, start=start, confidence=conf_p, allowed=allowed, requirements=reqs, chunk=chunk, bins=bins,
                             progress=progress)
             points.append(PointReadiness(h, m, a, Q, kind, rep))
+            on_unit(f"point/{i}", points[-1].checkpoint())
         dispersed = None
         if "dispersed" in claims:
-            dispersed = _dispersed(key, scn, cands, reqs, n_d, start, confidence, allowed, chunk, bins, scheduled, progress)
+            dispersed = _dispersed(key, scn, cands, reqs, n_d, start, confidence, allowed, chunk, bins, scheduled, progress, done, on_unit)
     except (Interrupted, KeyboardInterrupt) as err:
         raise Interrupted(f"readiness over the envelope interrupted after {len(points)} of {len(grid)} point(s) ({str(err) or 'Ctrl-C'})",
                           partial={"points": [p.to_json() for p in points]}) from None

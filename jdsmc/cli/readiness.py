@@ -3,6 +3,7 @@ with exact confidence bounds, per candidate (docs/readiness.md)."""
 
 from __future__ import annotations
 
+import json
 import shlex
 
 import numpy as np
@@ -12,7 +13,11 @@ from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.common._errors import ConfigError
 
-__all__ = ["add_parser", "run", "candidates_of"]
+__all__ = ["add_parser", "run", "candidates_of", "CHECKPOINT"]
+
+#: What an interrupted run keeps in ``--out``: each finished unit (a candidate at the design point, a
+#: point of the envelope, a candidate's dispersed claim) and the settings it was judged with.
+CHECKPOINT = "readiness_checkpoint.json"
 
 
 def _level(name: str):
@@ -50,6 +55,8 @@ def add_parser(sub) -> None:
     p.add_argument("--dispersed-seeds", type=int_at_least(1, "dispersed-seeds", 2**31),
                    help="seeds over the envelope as a distribution (default: the fewest that can make the claim)")
     p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
+    p.add_argument("--resume", action="store_true",
+                   help=f"continue an interrupted run from OUT/{CHECKPOINT}: the candidates, points and dispersed claims it finished are kept")
     add_distributed(p)
     p.set_defaults(run=run)
 
@@ -156,25 +163,43 @@ def run(args) -> int:
     if args.dry_run:
         return dry_run(scn, out, plan)
 
+    from jdsmc.cli.outputs import resume_command
     from jdsmc.common._errors import Interrupted
     from jdsmc.output._io import atomic_path, output_dir, write_json
     from jdsmc.output.plots import save
+    from tuning.checkpoint import READINESS_MARK
     from tuning.plots import readiness_envelope_figure, readiness_figure
-    from tuning.readiness import readiness
+    from tuning.readiness import CandidateVerdicts, readiness
     from tuning.readiness_envelope import envelope_readiness
     from tuning.readiness_page import envelope_markdown, readiness_markdown
 
     bar = progress_bar("readiness")
     env = None
-    with saving_partial(out, "readiness", getattr(args, "argv", None)):
-        rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed,
-                        progress=lambda d, t: bar(d, t, ""))
-        if claims:
-            try:  # an interrupt over the envelope keeps the design point's report and the finished points
-                env = envelope_readiness(scn.key(), scn, env_cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds, start=start,
-                                         confidence=args.confidence, allowed=args.allowed, claims=claims, progress=lambda d, t: bar(d, t, "envelope"))
-            except Interrupted as err:
-                raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
+    ckpt = out / CHECKPOINT
+    settings = _settings(scn, env_cands, n, start, args, claims)
+    units = _resumed(ckpt, settings) if args.resume else {}
+
+    def keep(key, value):  # each finished unit, at once (it must survive the interrupt)
+        units[key] = value
+        with atomic_path(ckpt, immediate=True) as tmp, open(tmp, "w", encoding="utf-8") as f:
+            json.dump({READINESS_MARK: 1, "settings": settings, "units": units}, f)
+
+    design = {k.split("/", 1)[1]: CandidateVerdicts.from_json(k.split("/", 1)[1], v) for k, v in units.items() if k.startswith("design/")}
+    try:
+        with saving_partial(out, "readiness", getattr(args, "argv", None)):
+            rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed,
+                            progress=lambda d, t: bar(d, t, ""), done=design, on_candidate=lambda cv: keep(f"design/{cv.name}", cv.to_json()))
+            if claims:
+                try:  # an interrupt over the envelope keeps the design point's report and the finished points
+                    env = envelope_readiness(scn.key(), scn, env_cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds,
+                                             start=start, confidence=args.confidence, allowed=args.allowed, claims=claims,
+                                             progress=lambda d, t: bar(d, t, "envelope"), done=units, on_unit=keep)
+                except Interrupted as err:
+                    raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
+    except Interrupted as err:
+        if ckpt.exists():
+            raise Interrupted(f"{err}; continue with: {resume_command(args)}") from None
+        raise
     text = readiness_markdown(rep, replay) + ("" if env is None else envelope_markdown(env, replay))
     data = rep.to_json()
     data["replay"] = {c: {v.requirement: f"jdsmc simulate {replay[c]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
@@ -190,6 +215,7 @@ def run(args) -> int:
         save(readiness_figure(rep), out / "readiness.png")
         for c, name in zip(env.candidates if maps else (), maps, strict=True):
             save(readiness_envelope_figure(env, c), out / name)
+    ckpt.unlink(missing_ok=True)  # the run is whole: nothing left to resume
     for c in rep.candidates:
         print(c.line(rep.confidence, rep.allowed))
     if n < rep.seeds_needed:
@@ -201,6 +227,41 @@ def run(args) -> int:
           + ("" if env is None else f" (and over the envelope: {env.wall_s:.1f} s)") + f" in {rep.wall_s + (env.wall_s if env else 0):.1f} s;"
           f" wrote {out}/: readiness.json, readiness.md, readiness.png" + "".join(f", {m}" for m in maps))
     return 0
+
+
+def _settings(scn, cands: dict, n: int, start: int, args, claims) -> dict:
+    """What a checkpoint's units were judged with: a resume with anything else is refused."""
+    from jdsmc.sim import GainSchedule, schedule_json
+
+    def cand(law, params):
+        values = schedule_json(law, params, scn.T) if isinstance(params, GainSchedule) else law.as_dict(params)
+        return {"law": law.name, "options": law.options(), "switching": law.switching, "width": float(law.width), "params": values}
+
+    return json.loads(json.dumps({
+        "scenario": scn.name, "scenario_sha256": scn.file_sha256, "candidates": {k: cand(*c) for k, c in cands.items()}, "n_seeds": n,
+        "start": start, "confidence": args.confidence, "allowed": args.allowed, "claims": list(claims), "point_seeds": args.point_seeds,
+        "dispersed_seeds": args.dispersed_seeds, "requirements": [r.to_json() for r in scn.requirements]}, default=float))
+
+
+def _resumed(path, settings: dict) -> dict:
+    """The finished units of ``path``, refused (one line) where there is none or its settings differ."""
+    from tuning.checkpoint import READINESS_MARK
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"--resume: no {path}: nothing of a readiness run was interrupted there (a whole run removes it); run without"
+                          " --resume") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ConfigError(f"--resume: {path} cannot be read ({type(err).__name__}); remove it and run without --resume") from None
+    if not isinstance(data, dict) or READINESS_MARK not in data:
+        raise ConfigError(f"--resume: {path} is not a jdsmc readiness checkpoint; remove it and run without --resume")
+    old = data.get("settings", {})
+    changed = [k for k in settings if old.get(k) != settings[k]]
+    if changed:
+        raise ConfigError(f"--resume: {path} was judged with other settings ({', '.join(changed)}); give the same options, or run without"
+                          " --resume to start again")
+    return dict(data.get("units", {}))
 
 
 def _envelope_replay(env, replay: dict) -> dict:
