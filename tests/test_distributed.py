@@ -140,11 +140,11 @@ def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(ti
     """--distributed readiness: the Monte Carlo sharded over the processes and the sampled plants'
     margins shared chunk by chunk (2 100 seeds: two chunks of tuning.readiness.MARGIN_CHUNK, one per
     process), gathered bit for bit: the same verdicts, counts, worst seeds and drivers as one process
-    (with the same two devices, as the Monte Carlo test), at the design point and over the envelope
-    (each point, and the dispersed seeds' runs and paired margins)."""
-    env = tmp_path / "tiny-envelope.toml"  # and over an envelope: its points, and 2 100 seeds each at its own flight condition
+    (with the same two devices, as the Monte Carlo test), at the design point and over the envelope as
+    a distribution (the dispersed seeds' runs and their paired margins)."""
+    env = tmp_path / "tiny-envelope.toml"  # and over an envelope: 2 100 seeds each at its own flight condition (a point is a readiness run)
     env.write_text(tiny.read_text() + '\n[envelope]\nh_km = [30.0, 45.0]\nmach = [5.0, 8.0]\ngrid = [2, 1]\nheldout_points = 1\n')
-    args = ["readiness", "--scenario", env, "--seeds", 2100, "--no-paper", "--point-seeds", 8, "--dispersed-seeds", 2100]
+    args = ["readiness", "--scenario", env, "--seeds", 2100, "--no-paper", "--envelope", "dispersed", "--dispersed-seeds", 2100]
     one = tmp_path / "one"
     subprocess.run(_jdsmc(*args, "--out", one), check=True, capture_output=True, env=_env(2), timeout=600)
     two = tmp_path / "two"
@@ -153,6 +153,6 @@ def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(ti
     for d in (a, b):
         d.pop("wall_s"), d["envelope"].pop("wall_s")
     assert a == b and a["n_seeds"] == 2100
-    assert len(a["envelope"]["points"]) == 3 and a["envelope"]["dispersed"]["n_seeds"] == 2100
+    assert a["envelope"]["points"] == [] and a["envelope"]["dispersed"]["n_seeds"] == 2100
     judged = [req for verdicts in a["rows"].values() for req in verdicts]
     assert any("margin" in req for req in judged), judged  # the sampled plants' margins were judged

@@ -111,7 +111,7 @@ def test_a_requirement_that_cannot_be_met_fails(tmp_path):
     assert (loose.violations, loose.passes) == (0, False) and loose.upper == pytest.approx(1 - 0.05 ** (1 / 8), rel=1e-12)
     assert (impossible.violations, impossible.upper, impossible.passes) == (8, 1.0, False)
     assert rep.seeds_needed == 299 and not rep.candidates[0].passes
-    from tuning.readiness import readiness_markdown
+    from tuning.readiness_page import readiness_markdown
 
     assert "cannot show it even with no violation" in readiness_markdown(rep)
 

@@ -269,3 +269,45 @@ def test_a_schedule_from_file_on_a_vehicle_is_read_at_its_design_points_q(name, 
 
     got = scenario_from_args(Args())
     assert float(got.params.c1) == pytest.approx(4.0, rel=1e-5)
+
+
+def test_ctrl_c_keeps_the_finished_units_and_resume_gives_the_whole_run(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in the second point: the design point and the first point are in the checkpoint; the
+    printed ``--resume`` judges only what is left (counted), and its readiness.json is the
+    uninterrupted run's; a resume with other settings, or with nothing to resume, is one line."""
+    import tuning.readiness_envelope as tre
+
+    path = tmp_path / "tiny-envelope.toml"
+    path.write_text(_toml())
+    args = ["readiness", "--scenario", str(path), "--seeds", "8", "--point-seeds", "8", "--dispersed-seeds", "8", "--no-paper"]
+    whole = tmp_path / "whole"
+    assert main([*args, "--out", str(whole)]) == 0
+    assert not (whole / "readiness_checkpoint.json").exists()
+    real, calls = tre.readiness, []
+
+    def counted(*a, **k):
+        calls.append(1)
+        if len(calls) == 2 and not getattr(counted, "resuming", False):
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(tre, "readiness", counted)
+    out = tmp_path / "cut"
+    assert main([*args, "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert "continue with: jdsmc readiness" in err and "--resume" in err
+    units = json.loads((out / "readiness_checkpoint.json").read_text())["units"]
+    assert set(units) == {"design/scenario", "point/0"}
+    assert main([*args, "--out", str(out), "--resume", "--point-seeds", "9"]) == 2
+    assert "other settings (point_seeds)" in capsys.readouterr().err
+    calls.clear()
+    counted.resuming = True
+    assert main([*args, "--out", str(out), "--resume"]) == 0
+    assert len(calls) == 2  # points 1 and 2: point 0 and the design point were kept
+    a, b = (json.loads((d / "readiness.json").read_text()) for d in (whole, out))
+    for d in (a, b):
+        d.pop("wall_s"), d["envelope"].pop("wall_s")
+    assert a == b
+    assert not (out / "readiness_checkpoint.json").exists()
+    assert main([*args, "--out", str(out), "--resume"]) == 2
+    assert "nothing of a readiness run was interrupted there" in capsys.readouterr().err
