@@ -311,3 +311,51 @@ def test_ctrl_c_keeps_the_finished_units_and_resume_gives_the_whole_run(tmp_path
     assert not (out / "readiness_checkpoint.json").exists()
     assert main([*args, "--out", str(out), "--resume"]) == 2
     assert "nothing of a readiness run was interrupted there" in capsys.readouterr().err
+
+
+def test_the_missiles_points_built_at_once_are_its_points_one_at_a_time():
+    """``flown_at_many`` (thousands of dispersed trims in a second) against :meth:`flown_at` point by
+    point: every leaf, Q and V equal, with and without an alpha* axis; a point outside the fits is
+    flown_at's own refusal."""
+    from jdsmc.config import load_scenario
+    from jdsmc.plants import flown_at
+
+    for name in ("missile-envelope", "missile-envelope-alpha"):
+        scn = load_scenario(name)
+        where = dispersed_points(scn.envelope, scn.key(), np.arange(24))
+        fp = flight_points(scn.plant, *where, at_once=True)
+        conds = [flown_at(scn.plant, *(float(c[i]) for c in where)) for i in range(24)]
+        ref = jax.tree.map(lambda *leaves: np.stack([np.asarray(v, float) for v in leaves]), *[c.plant for c in conds])
+        assert jax.tree.structure(fp.plants) == jax.tree.structure(ref)
+        # float32 (the default): the same numbers; float64: batched float64 operations may round the
+        # trim's last bit otherwise (measured: 1 ulp)
+        exact = jax.numpy.result_type(float) == jax.numpy.float32
+        same = np.testing.assert_array_equal if exact else (lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14))
+        for a, b in zip(jax.tree.leaves(fp.plants), jax.tree.leaves(ref), strict=True):
+            same(a, b)
+        same(fp.Q, [c.Q for c in conds])
+        same(fp.V, [c.V for c in conds])
+    with pytest.raises(ConfigError, match="plant.mach = 6: outside"):
+        flight_points(scn.plant, [5.0, 5.0], [3.0, 6.0], at_once=True)
+    # and in float32, the precision every run uses: bit for bit
+    import os
+    import subprocess
+    import sys
+
+    code = """
+import jax, numpy as np
+from jdsmc.config import load_scenario
+from jdsmc.plants import flight_points, flown_at
+from jdsmc.analysis import dispersed_points
+scn = load_scenario("missile-envelope")
+where = dispersed_points(scn.envelope, scn.key(), np.arange(24))
+fp = flight_points(scn.plant, *where, at_once=True)
+conds = [flown_at(scn.plant, *(float(c[i]) for c in where)) for i in range(24)]
+ref = jax.tree.map(lambda *l: np.stack([np.asarray(v, float) for v in l]), *[c.plant for c in conds])
+assert all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(fp.plants), jax.tree.leaves(ref), strict=True))
+assert np.array_equal(fp.Q, [c.Q for c in conds]) and np.array_equal(fp.V, [c.V for c in conds])
+print("same")
+"""
+    env = {**os.environ, "JAX_ENABLE_X64": "0"}
+    got = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert got.stdout.strip() == "same", got.stderr[-2000:]

@@ -188,7 +188,7 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
     rows, worst_at, todo = [], {}, [name for name in cands if f"dispersed/{name}" not in done]
     if todo:
         where = dispersed_points(env, key, seeds)
-        fp = flight_points(scn.plant, *where)
+        fp = flight_points(scn.plant, *where, at_once=True)
         exp = experiment(scn)
         plants, Q = fp.arrays(exp.r.dtype)
         up, ua = factor_draws(scn, seed_keys(key, jnp.asarray(seeds)))

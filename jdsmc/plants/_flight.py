@@ -49,10 +49,14 @@ def flown_at(plant, h_km: float, mach: float, alpha_deg: float | None = None):
     return plant.flown_at(h_km, mach, alpha_deg=alpha_deg)
 
 
-def flight_points(plant, h_km, mach, alpha_deg=None) -> FlightPoints:
+def flight_points(plant, h_km, mach, alpha_deg=None, *, at_once: bool = False) -> FlightPoints:
     """``plant`` flown at every ``(h_km[i], mach[i])``, trimmed at ``alpha_deg[i]`` where given
     (:meth:`jdsmc.plants.Plant.flown_at`; a plant that cannot be flown elsewhere, or trimmed at a
-    chosen alpha*, or a point outside its model, is one :class:`ConfigError`)."""
+    chosen alpha*, or a point outside its model, is one :class:`ConfigError`). A plant may build many
+    points at once (an optional ``flown_at_many(h_km, mach, alpha_deg)`` returning ``(stacked plants,
+    Q, V)``; the missile does), used with ``at_once``: thousands of dispersed points, each a trim, with
+    the same numbers in float32 (in float64 batched operations may round a trim's last bit otherwise).
+    The grids of the envelope and its tune build theirs one at a time."""
     cols = [np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel()]
     if alpha_deg is not None:
         _require_alpha_axis(plant)
@@ -63,6 +67,10 @@ def flight_points(plant, h_km, mach, alpha_deg=None) -> FlightPoints:
                           + ": must be finite numbers")
     h, m = cols[0], cols[1]
     alpha = cols[2] if alpha_deg is not None else None
+    many = getattr(plant, "flown_at_many", None)
+    if at_once and many is not None and h.size > 1:  # a plant that builds its points as arrays (the missile)
+        plants, Q, V = many(h, m, alpha)
+        return FlightPoints(h=h, M=m, Q=Q, V=V, plants=jax.tree.map(lambda v: np.asarray(v, float), plants), alpha=alpha)
     conds = [flown_at(plant, float(a), float(b), None if alpha is None else float(alpha[i])) for i, (a, b) in enumerate(zip(h, m, strict=True))]
     stacked = jax.tree.map(lambda *leaves: np.stack([np.asarray(v, float) for v in leaves]), *[c.plant for c in conds])
     return FlightPoints(h=h, M=m, Q=np.array([c.Q for c in conds], float), V=np.array([c.V for c in conds], float), plants=stacked,

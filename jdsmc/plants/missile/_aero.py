@@ -206,6 +206,33 @@ def trim(alpha_deg: float = 0.0, mach: float = 3.0, h_ft: float = H_FT, vehicle:
     return Trim(alpha=a, mach=M, h=float(h_ft), delta=delta, q=q)
 
 
+def trims(alpha_deg, mach, h_ft) -> tuple[dict, dict]:
+    """:func:`trim` and :func:`at_altitude` at many points at once (arrays (P,) of alpha*, Mach and
+    altitude in ft), the same operations element by element: ``(trim fields, air data)`` as float64
+    arrays, ``{"alpha", "mach", "h", "delta", "q"}`` and ``{"P", "v_s"}``. Every point must lie inside
+    the fits (the caller checks; :func:`trim` says which is outside and why)."""
+    from ambiance import Atmosphere
+
+    a, M, h = (np.asarray(x, float) for x in (alpha_deg, mach, h_ft))
+    v = NOMINAL
+    # air_data's two-point ratio, per point: its own pair [h, H_FT], so each ratio is the scalar one's
+    pairs = np.stack([h, np.full_like(h, H_FT)], axis=1).reshape(-1) * FT
+    atm = Atmosphere(pairs)
+    pr, sr = (np.asarray(x, float).reshape(-1, 2) for x in (atm.pressure, atm.speed_of_sound))
+    P, v_s = _P_REF * pr[:, 0] / pr[:, 1], _VS_REF * sr[:, 0] / sr[:, 1]
+    with jax.enable_x64(True):
+        def one(a, M, P, v_s):
+            v64 = jax.tree.map(lambda c: jnp.asarray(c, jnp.float64), v.replace(P=P, v_s=v_s))
+            Cm_alpha = _coefficients(a, 0.0, M, v64)[1]
+            delta = -Cm_alpha / (v64.cmd * v64.d_m)
+            Cn, _ = _coefficients(a, delta, M, v64)
+            return delta, -_DEG * v64.K_a * M * Cn * jnp.cos(a * _RAD)
+
+        delta, q = jax.vmap(one)(*(jnp.asarray(x, jnp.float64) for x in (a, M, P, v_s)))
+        delta, q = np.asarray(delta), np.asarray(q)
+    return {"alpha": a, "mach": M, "h": h, "delta": delta, "q": q}, {"P": P, "v_s": v_s}
+
+
 def short_period(tr: Trim, vehicle: Missile | None = None) -> tuple[jax.Array, jax.Array]:
     """The design model at the trim: ``A = d(alphadot, qdot)/d(alpha, q)`` (2, 2) and ``B =
     d(alphadot, qdot)/d delta`` (2,), Mach held, deg units, by ``jax.jacfwd`` of :func:`derivatives`.

@@ -141,6 +141,38 @@ class MissilePlant(Plant):
         v = plant.vehicle
         return FlightCondition(plant=plant, Q=float(0.7 * v.P * mach**2 * ms.PSF_TO_PA), V=float(mach * v.v_s * ms.FT))
 
+    def flown_at_many(self, h_km, mach, alpha_deg=None):
+        """:meth:`flown_at` at many points at once (arrays (P,)), the same numbers: ``(plants, Q,
+        V)``, the plants' leaves stacked along a leading axis P (float64), as
+        :func:`jdsmc.plants.flight_points` stacks them; thousands of points in a second, where a
+        point at a time takes some 25 ms (readiness over the envelope as a distribution). A point
+        outside the fits, or whose trim needs more fin than the limit, is :meth:`flown_at`'s own
+        :class:`ConfigError`."""
+        h_km, mach = np.asarray(h_km, float), np.asarray(mach, float)
+        alpha = np.full_like(h_km, float(self.trim.alpha)) if alpha_deg is None else np.asarray(alpha_deg, float)
+        h_ft = h_km * 1000 / ms.FT
+        inside = ((np.abs(alpha) <= ms.ALPHA_RANGE_DEG) & (mach >= ms.MACH_RANGE[0]) & (mach <= ms.MACH_RANGE[1])
+                  & (h_ft >= ms.H_RANGE_FT[0]) & (h_ft <= ms.H_RANGE_FT[1]))
+        if not np.all(inside) or self.design_model != "fixed":
+            i = int(np.argmin(inside)) if not np.all(inside) else 0
+            self.flown_at(h_km[i], mach[i], alpha_deg=None if alpha_deg is None else alpha[i])  # its own refusal
+        trim, air = ms.trims(alpha, mach, h_ft)
+        if np.any(np.abs(trim["delta"]) > ms.FIN_LIMIT_DEG):
+            i = int(np.argmax(np.abs(trim["delta"]) > ms.FIN_LIMIT_DEG))
+            self.flown_at(h_km[i], mach[i], alpha_deg=None if alpha_deg is None else alpha[i])
+        dtype = jnp.result_type(float)
+        f32 = lambda v: np.asarray(jnp.asarray(v, dtype), float)  # noqa: E731  (each leaf rounded as missile() rounds it)
+        n = h_km.size
+        vehicle = ms.NOMINAL.replace(**air)
+        plants = MissilePlant(trim=ms.Trim(**{k: f32(v) for k, v in trim.items()}),
+                              vehicle=jax.tree.map(lambda v: np.broadcast_to(f32(v), (n,)).copy(), vehicle), mach0=f32(mach),
+                              mach_dynamics=False, truth=self.truth, substeps=self.substeps, outside=self.outside, design_model=self.design_model)
+        # flown_at's Q and V: the working-precision air data times Python numbers, in its order
+        P, v_s = jnp.asarray(air["P"], dtype), jnp.asarray(air["v_s"], dtype)
+        Q = np.asarray(0.7 * P * jnp.asarray(mach**2, dtype) * ms.PSF_TO_PA, float)
+        V = np.asarray(jnp.asarray(mach, dtype) * v_s * ms.FT, float)
+        return plants, Q, V
+
     def flight(self):
         """Coasting (``mach_dynamics``) at ``alpha* = 0``: the table's knots every
         :data:`FLIGHT_KNOT_STEP` Mach over the fits' range, at this plant's altitude. Only there is
