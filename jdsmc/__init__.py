@@ -10,9 +10,13 @@ mode controller with disturbance observer of a lift-type aircraft's pitch channe
     law = jdsmc.laws.get("traditional")
 """
 
-from importlib import metadata as _metadata
+from jdsmc import _startup
 
-from jdsmc import _xla_guard
+_startup.hold()  # a Ctrl-C during the imports below is honoured once they are done (jdsmc/_startup.py)
+
+from importlib import metadata as _metadata  # noqa: E402
+
+from jdsmc import _xla_guard  # noqa: E402
 
 _xla_guard.apply()  # before any array exists: XLA reads XLA_FLAGS when JAX starts its backend
 
@@ -91,3 +95,5 @@ __all__ = [
     "switch",
     "__version__",
 ]
+
+_startup.release()  # the imports are done: a Ctrl-C held during them is raised now (the jdsmc command: in its main)

@@ -483,3 +483,35 @@ def test_a_run_interrupted_in_its_write_phase_leaves_the_previous_runs_files_all
     monkeypatch.undo()
     assert main(["montecarlo", "--scenario", small, "--seeds", "8", "--out", str(out)]) == 0
     assert (out / "per_seed.csv").read_bytes() != before["per_seed.csv"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/PID/maps to know JAX is being imported")
+def test_ctrl_c_while_jax_is_imported_is_one_line_and_exit_130(tmp_path):
+    """A Ctrl-C while ``jdsmc`` imports JAX (it used to be a traceback, an ImportError of jaxlib's
+    extension, or an interrupt lost in a garbage-collection callback with the command running on):
+    held until the imports are done, then exit 130 with one line. The signal is sent at the moment
+    jaxlib's extension is mapped into the process, and again later in the import."""
+    import os
+    import signal
+    import time
+
+    for wait_after in (0.0, 0.3):
+        proc = subprocess.Popen([sys.executable, "-m", "jdsmc.cli", "simulate", "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 60:
+            try:
+                maps = open(f"/proc/{proc.pid}/maps").read()
+            except OSError:
+                break
+            if "jaxlib" in maps:
+                break
+            time.sleep(0.005)
+        time.sleep(wait_after)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, err[-2000:]
+        assert err.strip().splitlines() == ["jdsmc: interrupted before any part of the run had finished; nothing was kept or changed"], err
+    import jdsmc._startup as startup
+
+    assert signal.getsignal(signal.SIGINT) is not None and not startup._held["pending"]  # this process (pytest) keeps its own handler

@@ -11,6 +11,7 @@ import os
 import sys
 from pathlib import Path
 
+from jdsmc import _startup
 from jdsmc._xla_guard import FLAGS
 from jdsmc.cli.args import Parser
 from jdsmc.common._cache import enable_compilation_cache
@@ -122,8 +123,10 @@ def _interrupt_in_a_callback(unraisable) -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     previous_hook, sys.unraisablehook = sys.unraisablehook, _interrupt_in_a_callback
-    enable_compilation_cache()
     try:
+        if _startup.take():  # a Ctrl-C while jdsmc was starting (jdsmc/_startup.py): nothing has run
+            raise KeyboardInterrupt
+        enable_compilation_cache()
         if argv[:1] == ["bench"]:  # its arguments go to the benchmark script as they are
             from jdsmc.cli import bench
 
