@@ -1,12 +1,13 @@
 """A rare-event readiness claim on one and on two processes: seeds per second and the same counts.
 
-    python benchmarks/readiness_rare.py [--allowed 0.0001] [--scenario robust]
+    python benchmarks/readiness_rare.py [--allowed 0.0001] [--scenario robust] [--envelope dispersed]
 
 Runs ``jdsmc readiness --scenario S --allowed A --no-paper`` (29 956 seeds for 1e-4 at 95 %) cold
 (an empty XLA cache each) in one process with two host devices, then as two processes with one
 device each (``--distributed`` over localhost), and prints each run's wall time, its seeds per
 second, its peak RSS, and whether the two ``readiness.json`` files agree (everything but
-``wall_s``). On a machine with two cores the two processes share them: the gain is what the
+``wall_s``). With ``--envelope`` (a scenario with an ``[envelope]``) the claims over the envelope run
+too, and their seeds count. On a machine with two cores the two processes share them: the gain is what the
 margins' chunks run side by side, less the second process's compiles.
 """
 
@@ -60,15 +61,19 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--allowed", default="0.0001")
     ap.add_argument("--scenario", default="robust")
+    ap.add_argument("--envelope", choices=("points", "dispersed", "both"), help="the claims over the scenario's [envelope] too")
     a = ap.parse_args()
-    args = ["--scenario", a.scenario, "--allowed", a.allowed, "--no-paper"]
+    args = ["--scenario", a.scenario, "--allowed", a.allowed, "--no-paper", *(["--envelope", a.envelope] if a.envelope else [])]
     root = Path(tempfile.mkdtemp(prefix="jdsmc-readiness-rare-"))
     t1, r1 = one(args, root)
     rss1 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024**2
     t2, r2 = two(args, root)
     rss2 = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024**2  # the largest child so far
-    n = r1["n_seeds"]
-    same = {k: v for k, v in r1.items() if k != "wall_s"} == {k: v for k, v in r2.items() if k != "wall_s"}
+    env = r1.get("envelope") or {}
+    n = r1["n_seeds"] + len(env.get("points") or ()) * (env.get("point_seeds") or 0) + ((env.get("dispersed") or {}).get("n_seeds") or 0)
+    for r in (r1, r2):
+        r.pop("wall_s"), (r.get("envelope") or {}).pop("wall_s", None)
+    same = r1 == r2
     print(f"jdsmc readiness {' '.join(args)}: {n} seeds, cold (compile included)")
     print(f"  1 process, 2 devices        {t1:7.1f} s  {n / t1:7.0f} seeds/s  peak RSS {rss1:.2f} GiB")
     print(f"  2 processes, 1 device each  {t2:7.1f} s  {n / t2:7.0f} seeds/s  peak RSS of any child {rss2:.2f} GiB  ({t1 / t2:.2f}x)")
