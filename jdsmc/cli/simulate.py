@@ -33,7 +33,10 @@ def at_point(text: str, scn):
         vals = []
     if len(vals) not in (2, 3):
         raise ConfigError(f"--at {text}: give H_KM,MACH or H_KM,MACH,ALPHA_DEG (numbers, e.g. --at 6.1,3.0)")
-    return scenario_at(scn, *vals)[0]
+    try:
+        return scenario_at(scn, *vals)[0]
+    except ConfigError as err:
+        raise ConfigError(f"--at {text}: {err}") from None
 
 
 def params_text(scn) -> str:
