@@ -131,4 +131,4 @@ def test_imports_inside_functions_only_defer_what_is_optional_or_heavy():
 
 
 def test_the_layers_name_every_module():
-    assert [m for m in _modules() if _layer(m) < 0 and m not in ("jdsmc", "jdsmc._xla_guard", "jdsmc.scenarios")] == []
+    assert [m for m in _modules() if _layer(m) < 0 and m not in ("jdsmc", "jdsmc._xla_guard", "jdsmc._startup", "jdsmc.scenarios")] == []
