@@ -230,7 +230,7 @@ def readiness_envelope_figure(rep, name: str):
         ax.set_visible(False)
     norm = plt.matplotlib.colors.LogNorm(vmin=rep.allowed / 10, vmax=1.0)
     for ax, r in zip(axes.ravel(), reqs, strict=False):
-        pts = [(p, next(v for v in p.report.candidate(name).verdicts if v.requirement == r.name)) for p in rep.points]
+        pts = [(p, p.verdict(name, r.name)) for p in rep.points]
         for p, v in sorted(pts, key=lambda pv: pv[1].upper):  # the worst on top
             ax.scatter(p.mach, p.h_km, c=[max(v.upper, rep.allowed / 10)], cmap="RdYlGn_r", norm=norm, s=70,
                        marker="s" if p.kind == "grid" else "o", edgecolors="k" if not v.passes else "none", linewidths=0.6)

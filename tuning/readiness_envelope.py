@@ -58,7 +58,7 @@ from tuning.readiness import (
 )
 from tuning.report import candidate
 
-__all__ = ["EnvelopeReadiness", "PointReadiness", "DispersedReadiness", "envelope_readiness", "point_confidence", "ADJUSTMENT", "CLAIMS"]
+__all__ = ["EnvelopeReadiness", "PointReadiness", "DispersedReadiness", "envelope_readiness", "point_confidence", "operating_points", "ADJUSTMENT", "CLAIMS"]
 
 #: How the per-point confidence is adjusted for the number of points (valid under any dependence).
 ADJUSTMENT = "bonferroni"
@@ -89,6 +89,10 @@ class PointReadiness:
         """The point as ``jdsmc simulate --at``'s value (exact: each number's repr)."""
         return ",".join(repr(float(v)) for v in (self.h_km, self.mach) + (() if self.alpha_deg is None else (self.alpha_deg,)))
 
+    def verdict(self, name: str, requirement: str) -> Verdict:
+        """Candidate ``name``'s verdict on ``requirement`` at this point."""
+        return next(v for v in self.report.candidate(name).verdicts if v.requirement == requirement)
+
     def checkpoint(self) -> dict:
         """What a resumed run needs of this point (:meth:`from_checkpoint`)."""
         return {"h_km": self.h_km, "mach": self.mach, "alpha_deg": self.alpha_deg, "Q": self.Q, "kind": self.kind, "report": self.report.to_json()}
@@ -116,6 +120,9 @@ class DispersedReadiness:
     distribution: str
     candidates: tuple[CandidateVerdicts, ...]
     worst_at: dict  # {candidate: {requirement: "h,M[,alpha]"}}
+
+    def candidate(self, name: str) -> CandidateVerdicts:
+        return next(c for c in self.candidates if c.name == name)
 
     def to_json(self) -> dict:
         return {"n_seeds": self.n, "start": self.start, "seeds_needed": self.seeds_needed, "distribution": self.distribution,
@@ -148,7 +155,7 @@ class EnvelopeReadiness(Result):
     def worst_point(self, name: str, requirement: str) -> tuple[PointReadiness, Verdict]:
         """The point where ``requirement``'s upper bound is highest for ``name`` (the most violations
         among equals, then the first)."""
-        rows = [(p, next(v for v in p.report.candidate(name).verdicts if v.requirement == requirement)) for p in self.points]
+        rows = [(p, p.verdict(name, requirement)) for p in self.points]
         return max(rows, key=lambda pv: (pv[1].upper, pv[1].violations))
 
     def to_json(self) -> dict:
@@ -172,7 +179,9 @@ def _candidate(scn: Scenario, cand, name: str) -> tuple:
     return tuple(candidate(scn, cand, f"readiness: candidate {name!r}"))
 
 
-def _grid(scn: Scenario) -> list[tuple[str, float, float, float | None]]:
+def operating_points(scn: Scenario) -> list[tuple[str, float, float, float | None]]:
+    """The points judged at every point: ``(kind, h_km, mach, alpha_deg or None)``, the ``[envelope]``
+    training grid (``"grid"``) then its held-out points (``"heldout"``)."""
     env = scn.envelope
     out = []
     for kind, pts in (("grid", training_points(env)), ("heldout", heldout_points(env))):
@@ -219,17 +228,10 @@ def _paired(scn: Scenario, law, params, fp, up, ua, lo: int, hi: int, scheduled:
     the controller designed there (the model there, a schedule read there)."""
     pts = jax.tree.map(lambda a: jnp.asarray(a[lo:hi]), fp.plants)
     plants = pts if up is None else jax.vmap(lambda p, u: plant_at(p, scn.uncertainty, u))(pts, jnp.asarray(up[lo:hi]))
-    T = scn.T
-    if scheduled:
-        G, F = jax.vmap(lambda p: (lambda d: (d.G, d.F))(discretize(p, T)))(pts)
-    else:
-        m = scn.model()
-        G, F = (jnp.broadcast_to(jnp.asarray(v), (hi - lo, *np.shape(v))) for v in (m.G, m.F))
-    Qs = jnp.asarray(fp.Q[lo:hi])
-    if isinstance(params, GainSchedule):
-        batched = jax.vmap(lambda q: point_params(law, params, q, T))(Qs)
-    else:
-        batched = jax.tree.map(lambda v: jnp.broadcast_to(jnp.asarray(v), (hi - lo, *np.shape(v))), params)
+    T, fixed = scn.T, scn.model()
+    # vmap broadcasts what does not vary: the design point's model, fixed gains
+    G, F = jax.vmap(lambda p: (lambda d: (d.G, d.F))(discretize(p, T) if scheduled else fixed))(pts)
+    batched = jax.vmap(lambda q: point_params(law, params, q, T))(jnp.asarray(fp.Q[lo:hi]))
     return paired_margins(law, batched, G, F, T, plants, seed_lags(scn, ua, lo, hi), width=law.width)
 
 
@@ -300,7 +302,7 @@ def envelope_readiness(
     start = scn.tuning.heldout_start if start is None else start
     chunk = scn.montecarlo.chunk if chunk is None else chunk
     scheduled = scn.envelope.scheduled_model
-    grid = _grid(scn) if "points" in claims else []
+    grid = operating_points(scn) if "points" in claims else []
     conf_p = point_confidence(confidence, max(len(grid), 1))
     need_p = seeds_needed(allowed, conf_p)
     n_p = need_p if point_seeds is None else point_seeds

@@ -95,7 +95,7 @@ def envelope_markdown(rep: EnvelopeReadiness, replay: dict[str, str] | None = No
                       "| --- | --- | --- | --- | --- | --- |"]
             for r in rep.requirements:
                 p, v = rep.worst_point(name, r.name)
-                n_fail = sum(not next(x for x in q.report.candidate(name).verdicts if x.requirement == r.name).passes for q in rep.points)
+                n_fail = sum(not q.verdict(name, r.name).passes for q in rep.points)
                 cmd = f"`jdsmc simulate {replay[name]} --at {p.at()} --seed {v.worst_seed} --sampled`" if name in replay and v.violations else "-"
                 lines.append(f"| {r.name} | {n_fail} / {K} | {_where(p.at())} ({p.kind}) | {v.violations} / {v.n} | {percent(v.upper)} | {cmd} |")
         lines += ["", "Every point's table (violations, intervals, drivers) is in readiness.json's `envelope.points`; readiness_envelope_*.png maps"

@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import shlex
 
-import numpy as np
-
 from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
@@ -121,10 +119,10 @@ def _claims(args, scn) -> tuple[str, ...]:
 
 def _envelope_plan(scn, allowed: float, confidence: float) -> str:
     from jdsmc.common._probability import percent, seeds_needed
-    from tuning.readiness_envelope import point_confidence
+    from tuning.readiness_envelope import operating_points, point_confidence
 
     env = scn.envelope
-    K = int(np.prod(env.grid)) + env.heldout_points
+    K = len(operating_points(scn))
     c = point_confidence(confidence, K)
     return (f"over the envelope of {scn.name} ({K} points: the {'x'.join(map(str, env.grid))} grid and {env.heldout_points} held out):\n"
             f"  at every point, {percent(confidence, 6)} jointly (Bonferroni: {percent(c, 6)} per point): {seeds_needed(allowed, c)} seeds per point"
@@ -279,7 +277,7 @@ def _envelope_replay(env, replay: dict) -> dict:
                 row["points"][r.name] = f"jdsmc simulate {replay[c]} --at {p.at()} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
         if env.dispersed is not None:
             d = env.dispersed
-            verdicts = next(x for x in d.candidates if x.name == c).verdicts
+            verdicts = d.candidate(c).verdicts
             row["dispersed"] = {v.requirement: f"jdsmc simulate {replay[c]} --at {d.worst_at[c][v.requirement]} --seed {v.worst_seed} --sampled"
                                 f" --out runs/replay-{v.worst_seed}" for v in verdicts}
         out[c] = row
@@ -295,8 +293,7 @@ def _envelope_lines(env) -> list[str]:
         if env.points:
             K = len(env.points)
             failing = [p for p in env.points if not p.report.candidate(c).passes]
-            reqs = [r.name for r in env.requirements if any(not next(v for v in p.report.candidate(c).verdicts if v.requirement == r.name).passes
-                                                               for p in env.points)]
+            reqs = [r.name for r in env.requirements if any(not p.verdict(c, r.name).passes for p in env.points)]
             head = f"every point of {K} passes" if not failing else f"fails at {len(failing)} of {K} points ({', '.join(reqs)})"
             lines.append(f"  over the envelope, {c}: {head} ({env.point_seeds} seeds per point, P(violation) < {env.allowed:g} at each point jointly"
                          f" at {percent(env.confidence, 6)}: {percent(env.point_confidence, 6)} per point, {env.adjustment})")
@@ -304,7 +301,7 @@ def _envelope_lines(env) -> list[str]:
                 lines.append(f"    {env.point_seeds} seeds per point cannot make it even with no violation: it needs {env.point_seeds_needed}")
         if env.dispersed is not None:
             d = env.dispersed
-            cv = next(x for x in d.candidates if x.name == c)
+            cv = d.candidate(c)
             fails = cv.failing()
             lines.append(f"  the envelope as a distribution, {c}: {len(cv.verdicts) - len(fails)}/{len(cv.verdicts)} requirements pass ({d.n} seeds,"
                          f" {d.distribution})" + (f"; fails: {', '.join(fails)}" if fails else ""))
