@@ -280,7 +280,7 @@ def test_the_batched_margins_program_holds_no_lapack_call():
         plants = jax.vmap(lambda k: sample_plant(k, scn.plant, scn.uncertainty))(jax.random.split(jax.random.key(3), 2))
         plants = jax.tree.map(lambda v: jnp.asarray(v, jnp.float64), plants)
         _, ctrl = minimal_controller64(scn.law, scn.params, scn.model(), None)
-        ctrl = tuple(jnp.asarray(a, jnp.float64) for a in ctrl)
+        ctrl = tuple(jnp.broadcast_to(jnp.asarray(a, jnp.float64), (2, *jnp.shape(a))) for a in ctrl)  # one per plant
         hlo = _sampled.lower(ctrl, plants, None, jnp.asarray(scn.T), frequency_grid(16, jnp.float64)).as_text()
         A, B, C = jnp.eye(3) * 0.5, jnp.ones(3), jnp.ones(3)
         one = loop_response.lower(A, B, C, jnp.linspace(0.1, 1.0, 4)).as_text()

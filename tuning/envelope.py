@@ -23,7 +23,6 @@ schedule) on the held-out points x held-out seeds with ``sign``, under the sched
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from pathlib import Path
 
@@ -101,8 +100,8 @@ def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool
     return loss
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled",))
-def _costs(exp, obj, law: Law, params, pts, seeds, key, *, scheduled: bool):
+@jax.jit
+def _costs(exp, obj, law: Law, params, pts, seeds, key, scheduled):  # scheduled traced: one program for both models
     keys = seed_keys(key, seeds)
 
     def point(plant, Q):
@@ -124,7 +123,7 @@ def envelope_costs(key, scn: Scenario, params, pts: Points, seeds, *, law: Law |
     scheduled = scn.envelope.scheduled_model if scheduled is None else scheduled
     exp, obj = experiment(scn), objective(scn).replace(aggregate="mean", tail=None)
     dtype = exp.r.dtype
-    run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, scheduled=scheduled)  # noqa: E731
+    run = lambda s: _costs(exp, obj, law, params, pts.arrays(dtype), s, key, jnp.asarray(bool(scheduled)))  # noqa: E731
     return map_chunks(run, seed_indices(seeds), chunk, mesh=None, unit="seeds at every point")
 
 

@@ -272,23 +272,33 @@ def _batched(key, scn: Scenario, train_seeds: np.ndarray, fn):
     t = scn.tuning
     exp, obj = experiment(scn), objective(scn, len(train_seeds))
     law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
-    upper = tuning_bounds(law, t.g_max)
+    upper = tuple(sorted(tuning_bounds(law, t.g_max).items()))
     keys = seed_keys(key, jnp.asarray(train_seeds, jnp.uint32))
+    return lambda Z: _batch(Z, exp, obj, law, keys, fn=fn, T=scn.T, upper=upper)
 
-    @jax.jit
-    def f(Z, exp, obj, law):
-        return jax.vmap(lambda z: fn(exp, obj, law, law.from_unconstrained(z, scn.T, upper), keys))(Z)
 
-    return lambda Z: f(Z, exp, obj, law)
+@functools.partial(jax.jit, static_argnames=("fn", "T", "upper"))
+def _batch(Z, exp, obj, law, keys, *, fn, T, upper):
+    """One program per ``fn`` and shape: the restarts' pool and both baselines share it (the seeds'
+    keys an argument, not a constant of the program)."""
+    return jax.vmap(lambda z: fn(exp, obj, law, law.from_unconstrained(z, T, dict(upper)), keys))(Z)
+
+
+def _objective_of(exp, obj, law, params, keys):
+    return aggregate(seed_costs(exp, obj, law, params, keys)[0], obj)
+
+
+def _terms_of(exp, obj, law, params, keys):
+    return run_terms(seed_sums(exp, law, params, keys), exp, obj)
 
 
 def batched_objective(key, scn: Scenario, train_seeds: np.ndarray):
     """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
     for a batch of unconstrained points ``Z`` (P, n_free)."""
-    return _batched(key, scn, train_seeds, lambda exp, obj, law, params, keys: aggregate(seed_costs(exp, obj, law, params, keys)[0], obj))
+    return _batched(key, scn, train_seeds, _objective_of)
 
 
 def batched_terms(key, scn: Scenario, train_seeds: np.ndarray):
     """``f(Z) -> terms``: :func:`run_terms` of every point, seed and command (each (P, B, C)),
     so that the cost under other weights is :func:`weighted_cost` without simulating again."""
-    return _batched(key, scn, train_seeds, lambda exp, obj, law, params, keys: run_terms(seed_sums(exp, law, params, keys), exp, obj))
+    return _batched(key, scn, train_seeds, _terms_of)

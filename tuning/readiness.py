@@ -223,21 +223,27 @@ def seed_lags(scn: Scenario, ua, lo: int, hi: int):
     return scn.actuator.lag_tau
 
 
+def margin_chunks(B: int) -> list[tuple[int, int]]:
+    """The ``(lo, hi)`` chunks of ``B`` plants: as few as :data:`MARGIN_CHUNK` allows, all of one size
+    (the last ends at ``B``, overlapping the one before by less than their count): one program serves all."""
+    k = -(-B // MARGIN_CHUNK)
+    size = -(-B // k)
+    return [(min(i * size, B - size), min(i * size, B - size) + size) for i in range(k)]
+
+
 def chunked_margins(B: int, n: int, part) -> dict[str, np.ndarray]:
     """The margins of ``B`` plants (``n``, or 1 for every seed), ``part(lo, hi)`` giving those of
-    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays) in chunks of
-    :data:`MARGIN_CHUNK`: bounded memory whatever the seed count; a multi-process run
-    (``--distributed``) shares the chunks round robin and gathers them (the same chunks, the same
-    program, the same numbers as one process). Returns the requirement metrics' margins (n,)."""
-    chunks = list(range(0, B, MARGIN_CHUNK))
-    owner = np.repeat(np.arange(len(chunks)) % process_count(), MARGIN_CHUNK)[:B]
+    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays), in :func:`margin_chunks`:
+    bounded memory whatever the seed count; a multi-process run (``--distributed``) shares the chunks
+    round robin and gathers them (a plant in two chunks is the later one's): the same numbers as one
+    process. Returns the requirement metrics' margins (n,)."""
+    chunks, owner = margin_chunks(B), np.zeros(B, int)
     local = np.zeros((len(_MARGIN_KEYS), B))  # this process's chunks; the others' are gathered below
-    for i, lo in enumerate(chunks):
-        if i % process_count() != jax.process_index():
-            continue
-        hi = min(lo + MARGIN_CHUNK, B)
-        got = part(lo, hi)
-        local[:, lo:hi] = np.stack([np.asarray(got[k], np.float64) for k in _MARGIN_KEYS])
+    for i, (lo, hi) in enumerate(chunks):
+        owner[lo:hi] = i % process_count()
+        if owner[lo] == jax.process_index():
+            got = part(lo, hi)
+            local[:, lo:hi] = np.stack([np.asarray(got[k], np.float64) for k in _MARGIN_KEYS])
     m = dict(zip(_MARGIN_KEYS, gather_owned(local, owner), strict=True))
     m["stable"] = m["stable"] > 0.5
     if B != n:  # one plant for every seed

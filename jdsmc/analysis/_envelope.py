@@ -104,11 +104,15 @@ def heldout_points(env: EnvelopeSpec) -> tuple[np.ndarray, ...]:
     return tuple(np.stack(out).T)
 
 
-def point_plants(exp, plant, scheduled: bool):
+def point_plants(exp, plant, scheduled):
     """One operating point's experiment: the true plant ``plant`` (one point's slice of
     :attr:`FlightPoints.plants`, traced) and the controller's model there (``scheduled``: its
-    design model's exact ZOH at the model's ``T``) or ``exp``'s own."""
-    return exp.replace(plant=plant, model=discretize(plant, exp.model.T) if scheduled else exp.model)
+    design model's exact ZOH at the model's ``T``) or ``exp``'s own. ``scheduled`` is a Python
+    bool or a traced one (both models built, one kept: one compiled program serves both)."""
+    if isinstance(scheduled, bool):
+        return exp.replace(plant=plant, model=discretize(plant, exp.model.T) if scheduled else exp.model)
+    there = discretize(plant, exp.model.T)
+    return exp.replace(plant=plant, model=jax.tree.map(lambda a, b: jnp.where(scheduled, a, b), there, exp.model))
 
 
 def point_params(law: Law, params, Q, T):
@@ -180,10 +184,10 @@ def dispersed_metrics(exp, law: Law, params, plants, Q, key, seeds, pos, *, sche
     return jax.vmap(one)(jax.tree.map(take, plants), take(Q), seed_keys(key, take(seeds)))
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled",))
-def _points_metrics(exp, law: Law, params, pts, key, seeds, *, scheduled: bool):
+@jax.jit
+def _points_metrics(exp, law: Law, params, pts, key, seeds, scheduled):
     """In-scan metrics (each (S, P, C): seeds lead, for :func:`map_chunks`) and divergence flags
-    at every seed x point: one program."""
+    at every seed x point: one program (``scheduled`` traced: the same for both models)."""
     keys = seed_keys(key, seeds)
 
     def point(plant, Q):
@@ -251,7 +255,7 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
     dtype = exp.r.dtype
     pts = fp.arrays(dtype)
     # the seeds split over the devices (of every process in a multi-process run), one chunk
-    run = lambda s: _points_metrics(exp, law, params, pts, key, s, scheduled=scheduled)  # noqa: E731
+    run = lambda s: _points_metrics(exp, law, params, pts, key, s, jnp.asarray(bool(scheduled)))  # noqa: E731
     metrics, diverged = map_chunks(run, idx, len(idx), mesh=seed_mesh(), unit="seeds at every point")
     metrics = {k: np.swapaxes(v, 0, 1) for k, v in metrics.items()}
     div = np.swapaxes(np.asarray(diverged, bool), 0, 1)  # (P, S, C)

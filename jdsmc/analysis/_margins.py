@@ -115,10 +115,14 @@ def frequency_grid(n: int = GRID, dtype=None) -> jax.Array:
 CROSSING = {"phase": lambda L: jnp.imag(L), "gain": lambda L: jnp.abs(L) - 1.0}
 
 
-@functools.partial(jax.jit, static_argnames=("kind",))
-def _refine(A, B, C, lo, hi, *, kind: str, iters: int = 60):
-    """Roots of ``CROSSING[kind](L(theta))`` bracketed by ``[lo, hi]`` (sign change), by bisection."""
-    f = lambda th: CROSSING[kind](loop_response(A, B, C, th))  # noqa: E731
+@functools.partial(jax.jit, static_argnames=("iters",))
+def _refine(A, B, C, lo, hi, phase, *, iters: int = 60):
+    """Roots of ``CROSSING["phase" if phase else "gain"](L(theta))`` bracketed by ``[lo, hi]`` (sign
+    change), by bisection; ``phase`` traced (both computed, one kept: one program for both kinds)."""
+
+    def f(th):
+        L = loop_response(A, B, C, th)
+        return jnp.where(phase, CROSSING["phase"](L), CROSSING["gain"](L))
 
     def body(_, c):
         lo, hi, flo = c
@@ -145,7 +149,7 @@ def _crossings(loop: LinearLoop, Lg, theta, kind: str):
     pad = MAX_CROSSINGS - idx.size
     lo = np.concatenate([np.asarray(theta)[idx], np.full(pad, float(theta[0]))])
     hi = np.concatenate([np.asarray(theta)[idx + 1], np.full(pad, float(theta[1]))])
-    return np.asarray(_refine(*loop.open_loop(), jnp.asarray(lo), jnp.asarray(hi), kind=kind))[: idx.size]
+    return np.asarray(_refine(*loop.open_loop(), jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(kind == "phase")))[: idx.size]
 
 
 @functools.partial(jax.jit, static_argnames=("iters", "lapack"))
@@ -268,7 +272,8 @@ def sampled_margins(law: Law, params, model: DiscretePlant, plants, lag_tau=None
         model64, (Ak, Bk, Ck, Dk) = minimal_controller64(law, params, model, width)
         B = jax.tree.leaves(plants)[0].shape[0]
         lag = None if lag_tau is None else jnp.broadcast_to(jnp.asarray(lag_tau, jnp.float64), (B,))
-        ctrl = tuple(jnp.asarray(a, jnp.float64) for a in (Ak, Bk, Ck, Dk))
+        # the controller repeated per plant: the program paired_margins runs (one compile serves both)
+        ctrl = tuple(jnp.broadcast_to(jnp.asarray(a, jnp.float64), (B, *jnp.shape(a))) for a in (Ak, Bk, Ck, Dk))
         out = {k: np.asarray(v) for k, v in _sampled(ctrl, f64(plants), lag, model64.T, frequency_grid(grid, jnp.float64)).items()}
         return _on_host(out)
 
@@ -313,7 +318,7 @@ def paired_margins(law: Law, params, G, F, T: float, plants, lag_tau=None, *, wi
             idx = np.flatnonzero(order == m)
             ctrl = (*(jnp.asarray(np.stack([reduced[i][j] for i in idx])) for j in range(3)), jnp.asarray(Dk[idx]))
             sub = jax.tree.map(lambda v, idx=idx: v[idx], plants64)
-            part = _sampled(ctrl, sub, None if lag is None else jnp.asarray(lag[idx]), T, theta, paired=True)
+            part = _sampled(ctrl, sub, None if lag is None else jnp.asarray(lag[idx]), T, theta)
             parts[int(m)] = (idx, {k: np.asarray(v) for k, v in part.items() if k != "closed"}, np.asarray(part["closed"]))
         out: dict = {}
         for idx, vals, closed in parts.values():
@@ -329,11 +334,11 @@ def _between(f, i, j):
     return f[i] / jnp.where(f[i] == f[j], 1.0, f[i] - f[j])
 
 
-@functools.partial(jax.jit, static_argnames=("paired",))
-def _sampled(ctrl, plants, lag, T, theta, paired: bool = False):
+@jax.jit
+def _sampled(ctrl, plants, lag, T, theta):
     """Per plant: the peak of ``|S - 1/2|`` (grid, then refined), the classical margins from the
-    grid's crossings, and the closed loop's matrix; ``paired``: ``ctrl`` has a leading batch axis,
-    one controller per plant."""
+    grid's crossings, and the closed loop's matrix; ``ctrl``, ``plants`` and ``lag`` (or ``None``)
+    have a leading batch axis, one controller per plant."""
     inf = jnp.asarray(jnp.inf, theta.dtype)
 
     def one(ctrl, plant, lag_tau):
@@ -366,7 +371,7 @@ def _sampled(ctrl, plants, lag, T, theta, paired: bool = False):
         return {"peak": peak, "gain_db_upper": 20.0 * jnp.log10(up), "gain_db_lower": jnp.where(down > 0, 20.0 * jnp.log10(down), -inf),
                 "phase_deg": pm_min, "closed": loop.closed_loop(1.0)}
 
-    return jax.vmap(one, in_axes=(0 if paired else None, 0, None if lag is None else 0))(ctrl, plants, lag)
+    return jax.vmap(one, in_axes=(0, 0, None if lag is None else 0))(ctrl, plants, lag)
 
 
 def alpha_for(gain_db: float | None = None, phase_deg: float | None = None) -> float:
