@@ -79,6 +79,25 @@ def pytest_collection_modifyitems(session, config, items):
                 break
 
 
+#: ``JDSMC_TEST_TIMES=path.json``: every test's setup + call + teardown seconds, written by the controller
+#: at the end of the run (``--durations`` shows only the slowest 25; the suite's budget needs all of them).
+_TIMES: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    if os.environ.get("JDSMC_TEST_TIMES"):
+        _TIMES[report.nodeid] = _TIMES.get(report.nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session, exitstatus):
+    path = os.environ.get("JDSMC_TEST_TIMES")
+    if path and not hasattr(session.config, "workerinput") and _TIMES:
+        import json
+
+        with open(path, "w") as f:
+            json.dump(dict(sorted(_TIMES.items(), key=lambda kv: -kv[1])), f, indent=0)
+
+
 #: At most this many tests that lost their worker to a native crash are rerun (more is not a rare crash).
 CRASH_RERUNS = 3
 
