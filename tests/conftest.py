@@ -36,6 +36,19 @@ else:
     os.makedirs(_XLA_CACHE, exist_ok=True)
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 
+# The tests' own process compiles for compile speed: its programs are small and run a few times, and
+# three quarters of a test file's time was XLA compiling them (tests/test_restarts.py, 2-core CPU:
+# 51.7 s wall, 37.3 s compile; with these two flags 29.7 s and 12.1 s). LLVM's -O0 and XLA:CPU's
+# loop emitters instead of its fusion emitters change no semantics, only the speed of the code and,
+# at most, the last bits of a float32 sum. Only this process: XLA reads XLA_FLAGS when the backend
+# starts (below), and the variable is then put back, so every `jdsmc` subprocess a test starts (the
+# CLI runs, the distributed workers, the export's golden run) compiles with XLA's defaults, as a
+# user's does. JDSMC_TEST_XLA=default runs the in-process tests with the defaults too.
+FAST_COMPILE = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0")
+_USERS_XLA_FLAGS = os.environ.get("XLA_FLAGS")
+if os.environ.get("JDSMC_TEST_XLA") != "default":
+    os.environ["XLA_FLAGS"] = " ".join([_USERS_XLA_FLAGS or "", *FAST_COMPILE]).strip()
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
@@ -48,6 +61,10 @@ from jdsmc.common import enable_compilation_cache  # noqa: E402
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again
 enable_compilation_cache()
+jax.devices()  # the backend starts here, reading XLA_FLAGS (with jdsmc's own work-around added at import)
+os.environ["XLA_FLAGS"] = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if f not in FAST_COMPILE)
+if not os.environ["XLA_FLAGS"] and _USERS_XLA_FLAGS is None:
+    del os.environ["XLA_FLAGS"]
 
 from hypothesis import settings  # noqa: E402
 

@@ -54,3 +54,13 @@ def test_jax_started_before_jdsmc_is_a_warning_with_the_fix():
         assert "XLA_FLAGS='--xla_cpu_experimental_ynn_fusion_type='" in err and out == ["''"], (out, err)
     else:
         assert "ynn" not in err
+
+
+def test_the_suites_fast_compile_flags_stay_in_its_own_process():
+    """tests/conftest.py compiles the in-process tests for compile speed and puts XLA_FLAGS back, so the
+    `jdsmc` subprocesses the tests start (with this process's environment) compile with XLA's defaults."""
+    from conftest import FAST_COMPILE
+
+    proc = subprocess.run([sys.executable, "-c", "import os; print(os.environ.get('XLA_FLAGS', ''))"],
+                          capture_output=True, text=True, timeout=60, check=True)
+    assert FAST_COMPILE and not any(f in proc.stdout for f in FAST_COMPILE), proc.stdout
