@@ -96,14 +96,41 @@ def pytest_collection_modifyitems(session, config, items):
                 break
 
 
-#: ``JDSMC_TEST_TIMES=path.json``: every test's setup + call + teardown seconds, written by the controller
-#: at the end of the run (``--durations`` shows only the slowest 25; the suite's budget needs all of them).
-_TIMES: dict[str, float] = {}
+#: ``JDSMC_TEST_TIMES=path.json``: every test's seconds (setup + call + teardown) and the seconds XLA spent
+#: compiling in the test's own process (``jax.monitoring``'s ``backend_compile`` events; a subprocess's
+#: compiles are in its seconds only), written by the controller at the end of the run, slowest first
+#: (``--durations`` shows only the slowest 25; the suite's budget needs all of them).
+_TIMES: dict[str, dict[str, float]] = {}
+_COMPILED = [0.0]
+_COMPILE_START = pytest.StashKey[float]()
+
+
+def _count_compile(event, duration, **kw):
+    if event == "/jax/core/compile/backend_compile_duration":
+        _COMPILED[0] += duration
+
+
+if os.environ.get("JDSMC_TEST_TIMES"):
+    jax.monitoring.register_event_duration_secs_listener(_count_compile)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    item.stash[_COMPILE_START] = _COMPILED[0]
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    if call.when == "teardown" and _COMPILE_START in item.stash:
+        outcome.get_result().user_properties.append(("compile_s", _COMPILED[0] - item.stash[_COMPILE_START]))
 
 
 def pytest_runtest_logreport(report):
     if os.environ.get("JDSMC_TEST_TIMES"):
-        _TIMES[report.nodeid] = _TIMES.get(report.nodeid, 0.0) + report.duration
+        t = _TIMES.setdefault(report.nodeid, {"s": 0.0, "compile_s": 0.0})
+        t["s"] += report.duration
+        t["compile_s"] += dict(report.user_properties).get("compile_s", 0.0)
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -111,8 +138,9 @@ def pytest_sessionfinish(session, exitstatus):
     if path and not hasattr(session.config, "workerinput") and _TIMES:
         import json
 
+        total = {k: round(sum(t[k] for t in _TIMES.values()), 1) for k in ("s", "compile_s")}
         with open(path, "w") as f:
-            json.dump(dict(sorted(_TIMES.items(), key=lambda kv: -kv[1])), f, indent=0)
+            json.dump({"total": total, "tests": dict(sorted(_TIMES.items(), key=lambda kv: -kv[1]["s"]))}, f, indent=0)
 
 
 #: At most this many tests that lost their worker to a native crash are rerun (more is not a rare crash).
