@@ -40,10 +40,12 @@ os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 # three quarters of a test file's time was XLA compiling them (tests/test_restarts.py, 2-core CPU:
 # 51.7 s wall, 37.3 s compile; with these two flags 29.7 s and 12.1 s). LLVM's -O0 and XLA:CPU's
 # loop emitters instead of its fusion emitters change no semantics, only the speed of the code and,
-# at most, the last bits of a float32 sum. Only this process: XLA reads XLA_FLAGS when the backend
+# at most, the last bits of a result (an FMA, an order of summation: tests that assert bits are marked
+# xla_defaults and run with the defaults, below). Only this process: XLA reads XLA_FLAGS when the backend
 # starts (below), and the variable is then put back, so every `jdsmc` subprocess a test starts (the
 # CLI runs, the distributed workers, the export's golden run) compiles with XLA's defaults, as a
-# user's does. JDSMC_TEST_XLA=default runs the in-process tests with the defaults too.
+# user's does (but the notebooks' kernels, smoke runs at their smallest settings: tests/test_notebooks.py).
+# JDSMC_TEST_XLA=default runs the in-process tests with the defaults too.
 FAST_COMPILE = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0")
 _USERS_XLA_FLAGS = os.environ.get("XLA_FLAGS")
 if os.environ.get("JDSMC_TEST_XLA") != "default":
@@ -94,6 +96,46 @@ def pytest_collection_modifyitems(session, config, items):
             if defs and defs[-1].scope in ("module", "session") and defs[-1].baseid:
                 item.add_marker(pytest.mark.xdist_group(item.path.stem))
                 break
+
+
+_XLA_DEFAULTS_RUNS: dict[str, dict[str, str]] = {}
+
+
+def _run_with_xla_defaults(item) -> dict[str, str]:
+    """Run every ``xla_defaults`` test of ``item``'s module, in one fresh pytest process with XLA's
+    default settings (``JDSMC_TEST_XLA=default``); returns each test's outcome line by node id."""
+    import subprocess
+    import sys
+
+    ids = [i.nodeid for i in item.session.items if i.path == item.path and i.get_closest_marker("xla_defaults")]
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTEST_XDIST_WORKER", "JDSMC_TEST_TIMES")}
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-n", "0", "-p", "no:cacheprovider", "-q", "-rA", *ids],
+                          cwd=str(item.config.rootpath), env={**env, "JDSMC_TEST_XLA": "default"}, capture_output=True,
+                          text=True, timeout=1800)
+    outcomes = {}
+    for line in proc.stdout.splitlines():
+        word, _, rest = line.partition(" ")
+        if word in ("PASSED", "FAILED", "ERROR") and rest.split(" - ")[0] in ids:
+            outcomes[rest.split(" - ")[0]] = word
+    outcomes["_log"] = f"exit status {proc.returncode}:\n{proc.stdout[-6000:]}{proc.stderr[-2000:]}"
+    return outcomes
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pyfunc_call(pyfuncitem):
+    """A test marked ``xla_defaults`` asserts bits that depend on how XLA compiles (a seed's trajectory
+    equal bit for bit in any batch, arrays stored by an earlier commit to 1e-12): it runs in a fresh
+    pytest process with XLA's default settings, as a user's code would, instead of in this process's
+    compile-fast one (one process for the marked tests of a module); its outcome there is this test's."""
+    if pyfuncitem.get_closest_marker("xla_defaults") is None or os.environ.get("JDSMC_TEST_XLA") == "default":
+        return None
+    key = str(pyfuncitem.path)
+    if pyfuncitem.nodeid not in _XLA_DEFAULTS_RUNS.get(key, {}):
+        _XLA_DEFAULTS_RUNS[key] = _run_with_xla_defaults(pyfuncitem)
+    run = _XLA_DEFAULTS_RUNS[key]
+    if run.get(pyfuncitem.nodeid) != "PASSED":
+        pytest.fail(f"{run.get(pyfuncitem.nodeid, 'not run')} with XLA's default settings in a fresh process ({run['_log']})", pytrace=False)
+    return True
 
 
 #: ``JDSMC_TEST_TIMES=path.json``: every test's seconds (setup + call + teardown) and the seconds XLA spent

@@ -15,6 +15,7 @@ import jdsmc
 from jdsmc import Actuator, Gains, PitchPlant, discretize
 from tuning.objective import evaluate_cost
 
+pytestmark = pytest.mark.xla_defaults  # stored bits of XLA's default compile, to 1e-12
 G = np.load(Path(__file__).parent / "data" / "golden_pre_law_interface.npz")
 T, N = 0.005, 2000
 DP = discretize(PitchPlant(), T)

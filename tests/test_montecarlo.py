@@ -21,6 +21,7 @@ def scn():
     return scenario("small", tables=SMALL_TABLES)
 
 
+@pytest.mark.xla_defaults
 def test_seed_trajectory_is_bitwise_independent_of_batch_size(scn):
     key = jax.random.key(7)
     ref = seed_trajectories(key, scn, seeds=[0])

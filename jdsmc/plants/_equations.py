@@ -191,6 +191,20 @@ def _class_name(kind: str) -> str:
     return "".join(w.capitalize() for w in re.split(r"[^0-9A-Za-z]+", kind) if w) or "Vehicle"
 
 
+#: The factories that make a class for their caller (``from_control`` calls :func:`from_equations`).
+_FACTORIES = ("jdsmc.plants._equations", "jdsmc.plants._control")
+
+
+def _caller() -> str:
+    """The module that asked for the class: the first frame outside :data:`_FACTORIES` (so that a
+    kind made by ``from_control`` in a user's script or test is that module's, not jdsmc's:
+    :func:`~jdsmc.plants.builtin_names` tells jdsmc's own kinds by their module)."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_globals.get("__name__") in _FACTORIES:
+        frame = frame.f_back
+    return __name__ if frame is None else frame.f_globals.get("__name__", __name__)
+
+
 def from_equations(kind: str, f: Callable, params: Mapping[str, float | tuple[float, str]], *,
                    factors: Mapping[str, str | tuple[str, ...]] | None = None, alpha_trim: float | None = 0.0,
                    alpha_range: tuple[float, float] = (-90.0, 90.0), validity: tuple[float, float] | None = None,
@@ -267,8 +281,7 @@ def from_equations(kind: str, f: Callable, params: Mapping[str, float | tuple[fl
         "__doc__": doc or f"The {kind} vehicle, from its equations (:func:`jdsmc.plants.from_equations`).",
     }
     cls = dataclasses.make_dataclass(name or _class_name(kind), fields, bases=(EquationPlant,), frozen=True, namespace=namespace)
-    caller = sys._getframe(1).f_globals.get("__name__", __name__)
-    cls.__module__ = caller  # pickles by reference from the module that made it
+    cls.__module__ = _caller()  # pickles by reference from the module that made it
     cls = jax.tree_util.register_dataclass(cls)
     try:
         nominal = cls()
