@@ -86,11 +86,15 @@ elif os.environ.get("HYPOTHESIS_PROFILE") in ("dev", "ci"):
 def pytest_collection_modifyitems(session, config, items):
     """Under pytest-xdist (``-n 2``, pyproject's addopts) with ``--dist loadgroup``: the tests of a
     module that uses a module- or session-scoped fixture run on one worker, so that fixture (a
-    small tune, a Monte Carlo) is computed once; every other test is handed out one at a time."""
+    small tune, a Monte Carlo) is computed once, and so do a module's ``xla_defaults`` tests (one
+    process runs them all); every other test is handed out one at a time."""
     import pytest
 
     fm = session._fixturemanager
     for item in items:
+        if item.get_closest_marker("xla_defaults"):  # the module's marked tests share one fresh process (below)
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+            continue
         for name in getattr(item, "fixturenames", ()):
             defs = fm.getfixturedefs(name, item)
             if defs and defs[-1].scope in ("module", "session") and defs[-1].baseid:

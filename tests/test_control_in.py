@@ -57,6 +57,8 @@ def test_a_nonlinear_io_system_flies_as_the_same_vehicle_written_natively():
     plant = from_control(sys, kind="pc-cubic", alpha_trim=8.0, factors={"effectiveness": "M_d"})
     native = from_equations("native-cubic", f_native, PARAMS, factors={"effectiveness": "M_d"}, alpha_trim=8.0)()
     assert type(plant).kind == "pc-cubic" and jdsmc.plants.get("pc-cubic") is type(plant)
+    # the kind is this module's, not jdsmc's: the generated docs (builtin_names) do not list it
+    assert type(plant).__module__ == __name__ and "pc-cubic" not in jdsmc.plants.builtin_names()
     assert plant.M_a3 == 0.004
     ref = jdsmc.sine(200, T)
     runs = []
