@@ -47,9 +47,16 @@ os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 # user's does (but the notebooks' kernels, smoke runs at their smallest settings: tests/test_notebooks.py).
 # JDSMC_TEST_XLA=default runs the in-process tests with the defaults too.
 FAST_COMPILE = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0")
+
+
+def compile_fast(flags: str) -> str:
+    """``flags`` (an ``XLA_FLAGS`` value) with :data:`FAST_COMPILE` added, unless ``JDSMC_TEST_XLA=default``."""
+    return flags if os.environ.get("JDSMC_TEST_XLA") == "default" else " ".join([flags, *FAST_COMPILE]).strip()
+
+
 _USERS_XLA_FLAGS = os.environ.get("XLA_FLAGS")
-if os.environ.get("JDSMC_TEST_XLA") != "default":
-    os.environ["XLA_FLAGS"] = " ".join([_USERS_XLA_FLAGS or "", *FAST_COMPILE]).strip()
+if compile_fast(_USERS_XLA_FLAGS or ""):
+    os.environ["XLA_FLAGS"] = compile_fast(_USERS_XLA_FLAGS or "")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -105,17 +112,21 @@ def pytest_collection_modifyitems(session, config, items):
 _XLA_DEFAULTS_RUNS: dict[str, dict[str, str]] = {}
 
 
-def _run_with_xla_defaults(item) -> dict[str, str]:
-    """Run every ``xla_defaults`` test of ``item``'s module, in one fresh pytest process with XLA's
-    default settings (``JDSMC_TEST_XLA=default``); returns each test's outcome line by node id."""
+def _fresh_pytest(config, args: list[str], **env: str):
+    """``pytest -n 0 args`` in a fresh process at the root, with ``env`` added (not an xdist worker, no timings file)."""
     import subprocess
     import sys
 
+    base = {k: v for k, v in os.environ.items() if k not in ("PYTEST_XDIST_WORKER", "JDSMC_TEST_TIMES")}
+    return subprocess.run([sys.executable, "-m", "pytest", "-n", "0", "-p", "no:cacheprovider", *args], cwd=str(config.rootpath),
+                          env={**base, **env}, capture_output=True, text=True, timeout=1800)
+
+
+def _run_with_xla_defaults(item) -> dict[str, str]:
+    """Run every ``xla_defaults`` test of ``item``'s module, in one fresh pytest process with XLA's
+    default settings (``JDSMC_TEST_XLA=default``); returns each test's outcome line by node id."""
     ids = [i.nodeid for i in item.session.items if i.path == item.path and i.get_closest_marker("xla_defaults")]
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTEST_XDIST_WORKER", "JDSMC_TEST_TIMES")}
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-n", "0", "-p", "no:cacheprovider", "-q", "-rA", *ids],
-                          cwd=str(item.config.rootpath), env={**env, "JDSMC_TEST_XLA": "default"}, capture_output=True,
-                          text=True, timeout=1800)
+    proc = _fresh_pytest(item.config, ["-q", "-rA", *ids], JDSMC_TEST_XLA="default")
     outcomes = {}
     for line in proc.stdout.splitlines():
         word, _, rest = line.partition(" ")
@@ -199,8 +210,6 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     alone; docs/reliability.md) is rerun once, alone, in a fresh process. Only such crashes: an
     assertion failure or an error anywhere fails the run as usual, and so does a crashed test that
     fails again, or more than :data:`CRASH_RERUNS` crashes. The rerun and its outcome are printed."""
-    import subprocess
-    import sys
 
     if hasattr(config, "workerinput") or exitstatus != 1:  # a worker, or nothing failed
         return
@@ -213,8 +222,7 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     tw.write_sep("=", "native crashes: rerun alone in a fresh process")
     for nid in ids:
         tw.write_line(f"{nid}: its worker crashed in native code (above); rerunning it alone")
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-n", "0", "-p", "no:cacheprovider", *ids],
-                          cwd=str(config.rootpath), capture_output=True, text=True, timeout=1800)
+    proc = _fresh_pytest(config, ids)
     outcome = [ln for ln in proc.stdout.splitlines() if " passed" in ln or " failed" in ln or " error" in ln]
     tw.write_line(f"rerun: {outcome[-1] if outcome else f'exit status {proc.returncode}'}")
     if proc.returncode == 0:

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import nbformat
 import pytest
-from conftest import FAST_COMPILE
+from conftest import compile_fast
 from nbclient import NotebookClient
 
 NB_DIR = Path(__file__).resolve().parents[1] / "benchmarks" / "notebooks"
@@ -31,8 +31,7 @@ def test_notebook_executes(path, monkeypatch):
 
     monkeypatch.setenv("JDSMC_NB_SMALL", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    if os.environ.get("JDSMC_TEST_XLA") != "default":  # compiled for compile speed, as the suite's own process (conftest.py)
-        monkeypatch.setenv("XLA_FLAGS", " ".join([os.environ.get("XLA_FLAGS", ""), *FAST_COMPILE]).strip())
+    monkeypatch.setenv("XLA_FLAGS", compile_fast(os.environ.get("XLA_FLAGS", "")))  # as the suite's own process (conftest.py)
     if jax.config.jax_compilation_cache_dir:  # the kernel shares the suite's compilation cache (tests/conftest.py)
         monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", jax.config.jax_compilation_cache_dir)
         monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
