@@ -25,11 +25,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
 if os.environ.get("CI"):
     import atexit
+    import glob
     import shutil
     import tempfile
 
     _XLA_CACHE = tempfile.mkdtemp(prefix=f"jdsmc-xla-tests-{_WORKER}-")
-    atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
+    # and its siblings: the fast-compiled folder (below), the distributed tests' per-process ones
+    atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True) for d in glob.glob(f"{_XLA_CACHE}*")])
 else:
     _XLA_CACHE = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), _WORKER)
@@ -68,8 +70,15 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 from jdsmc.common import enable_compilation_cache  # noqa: E402
 
 # the API-level tests share it too: a test that rebuilds the same program in a new closure (every
-# tune, worst_case and pareto call jits its own) loads it instead of compiling it again
+# tune, worst_case and pareto call jits its own) loads it instead of compiling it again. In a folder
+# of their own when they compile fast: JAX keys an entry by XLA_FLAGS as it reads it at compile time,
+# which is put back below, so a fast-compiled program in the subprocesses' folder would be loaded by a
+# `jdsmc` subprocess in place of its own default compile (tests/test_xla_guard.py).
+_FAST = compile_fast("") != ""
+if _FAST:
+    os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-fast"
 enable_compilation_cache()
+os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE  # what every subprocess a test starts reads
 jax.devices()  # the backend starts here, reading XLA_FLAGS (with jdsmc's own work-around added at import)
 os.environ["XLA_FLAGS"] = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if f not in FAST_COMPILE)
 if not os.environ["XLA_FLAGS"] and _USERS_XLA_FLAGS is None:

@@ -64,3 +64,39 @@ def test_the_suites_fast_compile_flags_stay_in_its_own_process():
     proc = subprocess.run([sys.executable, "-c", "import os; print(os.environ.get('XLA_FLAGS', ''))"],
                           capture_output=True, text=True, timeout=60, check=True)
     assert FAST_COMPILE and not any(f in proc.stdout for f in FAST_COMPILE), proc.stdout
+
+
+# one program, the same in this process and in a fresh one: the persistent cache's hits are counted
+_SHARED_PROGRAM = """
+import jax, jax.numpy as jnp, numpy as np
+jax.config.update("jax_enable_x64", True)
+f = jax.jit(lambda x: jnp.sin(x) * {c!r} + jnp.cumsum(x))
+f(np.linspace(0.0, 1.0, 7)).block_until_ready()  # a NumPy input: this is the only program
+"""
+_COUNT_HITS = """
+import jax
+hits = []
+jax.monitoring.register_event_listener(lambda event, **kw: hits.append(event) if event == "/jax/compilation_cache/cache_hits" else None)
+from jdsmc.common import enable_compilation_cache
+enable_compilation_cache()
+"""
+
+
+def test_a_program_compiled_fast_in_this_process_is_not_loaded_by_a_subprocess():
+    """The suite's process compiles with the fast flags; a `jdsmc` subprocess it starts, with this
+    process's environment and so its XLA cache, must compile its own program with the defaults, not
+    load the fast one (JAX keys the cache by XLA_FLAGS as read at compile time, put back after the
+    backend starts: tests/conftest.py keeps the in-process programs in a folder of their own)."""
+    import uuid
+
+    program = _SHARED_PROGRAM.format(c=1.0 + uuid.uuid4().int % 10**6 / 1e7)  # new to every cache
+    exec(program, {})
+    child = _COUNT_HITS + program + "print(len(hits))"
+    hits = [subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=300, check=True).stdout.split()[-1]
+            for _ in range(2)]
+    from conftest import compile_fast
+
+    # compiling fast, the first run compiles (nothing of this process's is loaded) and the second loads
+    # the first's entry, so the count does see a hit when there is one; with the defaults
+    # (JDSMC_TEST_XLA=default) this process's program is the subprocess's own and is shared
+    assert hits == (["0", "1"] if compile_fast("") else ["1", "1"]), hits
