@@ -138,13 +138,13 @@ def test_resume_is_refused_with_distributed(tiny, tmp_path, capsys):
 
 def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(tiny, tmp_path):
     """--distributed readiness: the Monte Carlo sharded over the processes and the sampled plants'
-    margins shared chunk by chunk (2 100 seeds: two chunks of tuning.readiness.margin_chunks, one per
-    process), gathered bit for bit: the same verdicts, counts, worst seeds and drivers as one process
+    margins shared chunk by chunk (130 seeds in --chunk 64: three chunks of tuning.readiness.margin_chunks,
+    shared round robin by the processes), gathered bit for bit: the same verdicts, counts, worst seeds and drivers as one process
     (with the same two devices, as the Monte Carlo test), at the design point and over the envelope as
     a distribution (the dispersed seeds' runs and their paired margins)."""
-    env = tmp_path / "tiny-envelope.toml"  # and over an envelope: 2 100 seeds each at its own flight condition (a point is a readiness run)
+    env = tmp_path / "tiny-envelope.toml"  # and over an envelope: 130 seeds each at its own flight condition (a point is a readiness run)
     env.write_text(tiny.read_text() + '\n[envelope]\nh_km = [30.0, 45.0]\nmach = [5.0, 8.0]\ngrid = [2, 1]\nheldout_points = 1\n')
-    args = ["readiness", "--scenario", env, "--seeds", 2100, "--no-paper", "--envelope", "dispersed", "--dispersed-seeds", 2100]
+    args = ["readiness", "--scenario", env, "--seeds", 130, "--chunk", 64, "--no-paper", "--envelope", "dispersed", "--dispersed-seeds", 130]
     one = tmp_path / "one"
     subprocess.run(_jdsmc(*args, "--out", one), check=True, capture_output=True, env=_env(2), timeout=600)
     two = tmp_path / "two"
@@ -152,7 +152,7 @@ def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(ti
     a, b = (json.loads((d / "readiness.json").read_text()) for d in (one, two))
     for d in (a, b):
         d.pop("wall_s"), d["envelope"].pop("wall_s")
-    assert a == b and a["n_seeds"] == 2100
-    assert a["envelope"]["points"] == [] and a["envelope"]["dispersed"]["n_seeds"] == 2100
+    assert a == b and a["n_seeds"] == 130
+    assert a["envelope"]["points"] == [] and a["envelope"]["dispersed"]["n_seeds"] == 130
     judged = [req for verdicts in a["rows"].values() for req in verdicts]
     assert any("margin" in req for req in judged), judged  # the sampled plants' margins were judged

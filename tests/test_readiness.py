@@ -361,3 +361,30 @@ def test_a_run_that_never_settles_violates_a_settling_time_bound_at_or_past_the_
         assert ex[2] > 0 and np.isfinite(ex[2])  # never settled: a violation, with a finite worst value
         assert (ex[0] > 0) == (0.5 > bound) and (ex[1] > 0) == (1.9 > bound)
     assert exceedance(Requirement(name="t", metric="settling_time", bound=5.0, commands=("step",)), per_seed, div, None, ("step",))[2] <= 0
+
+
+@pytest.mark.parametrize("B, chunk", [(1, 64), (130, 64), (2100, 1024), (2100, 10**6), (4096, 2048), (29_956, 1024)])
+def test_margin_chunks_cover_every_plant_in_equal_chunks_no_larger_than_asked(B, chunk):
+    from tuning.readiness import MARGIN_CHUNK, margin_chunks
+
+    chunks = margin_chunks(B, chunk)
+    sizes = {hi - lo for lo, hi in chunks}
+    assert len(sizes) == 1 and sizes.pop() <= min(chunk, MARGIN_CHUNK)  # one program serves every chunk
+    assert len(chunks) == -(-B // min(chunk, MARGIN_CHUNK))  # as few as the size allows
+    covered = np.zeros(B, bool)
+    for lo, hi in chunks:
+        covered[lo:hi] = True
+    assert chunks[0][0] == 0 and chunks[-1][1] == B and covered.all()
+
+
+def test_the_chunk_bounds_the_margins_batch_and_changes_no_verdict(tmp_path, capsys):
+    """``jdsmc readiness --chunk N``: the Monte Carlo and the sampled plants' margins in batches of N
+    seeds (memory), the same report as in one batch."""
+    scn_path = _tiny(tmp_path)
+    for name, extra in (("one", []), ("chunked", ["--chunk", "8"])):
+        assert main(["readiness", "--scenario", scn_path, "--seeds", "20", "--no-paper", "--out", str(tmp_path / name), *extra]) == 0
+    a, b = (json.loads((tmp_path / n / "readiness.json").read_text()) for n in ("one", "chunked"))
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b and a["rows"]["scenario"]["disk"]["n"] == 20  # the margins requirement judged every seed
+    assert main(["readiness", "--scenario", scn_path, "--chunk", "0", "--out", str(tmp_path / "bad")]) == 2
+    assert "--chunk" in capsys.readouterr().err

@@ -41,7 +41,7 @@ from tuning.report import candidate
 __all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
 
 DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
-#: Seeds per batch of the sampled plants' margins (bounded memory whatever the seed count).
+#: Seeds per batch of the sampled plants' margins at most (bounded memory whatever the seed count).
 MARGIN_CHUNK = 2048
 _MARGIN_KEYS = ("stable", "disk_alpha", "gain_db_upper", "gain_db_lower", "phase_deg")  # what sampled_margins returns
 
@@ -121,9 +121,8 @@ class CandidateVerdicts:
     def line(self, confidence: float, allowed: float) -> str:
         """The one pass/fail line ``tune`` and ``compare`` print."""
         n = self.verdicts[0].n if self.verdicts else 0
-        head = f"readiness of {self.name}: {len(self.verdicts) - len(self.failing())}/{len(self.verdicts)} requirements pass"
-        tail = f" ({n} seeds, P(violation) < {allowed:g} at {percent(confidence, 6)} confidence)"
-        return head + tail + ("" if self.passes else f"; fails: {', '.join(self.failing())}")
+        return (f"readiness of {self.name}: {len(self.verdicts) - len(self.failing())}/{len(self.verdicts)} requirements pass ({n} seeds,"
+                f" P(violation) < {allowed:g} at {percent(confidence, 6)} confidence)" + ("" if self.passes else f"; fails: {', '.join(self.failing())}"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,9 +198,9 @@ def factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
     return out
 
 
-def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.ndarray]:
+def _plant_margins(scn: Scenario, law, params, up, ua, n: int, chunk: int) -> dict[str, np.ndarray]:
     """The margins of the candidate's loop on each of the ``n`` seeds' sampled plant and actuator lag
-    (one plant for all where the scenario samples none)."""
+    (one plant for all where the scenario samples none), ``chunk`` plants at a time at most."""
     unc = scn.uncertainty
     B = n if up is not None or ua is not None else 1
 
@@ -212,7 +211,7 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int) -> dict[str, np.n
             plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
         return sampled_margins(law, params, scn.model(), plants, seed_lags(scn, ua, lo, hi), width=law.width)
 
-    return chunked_margins(B, n, part)
+    return chunked_margins(B, n, part, chunk)
 
 
 def seed_lags(scn: Scenario, ua, lo: int, hi: int):
@@ -223,21 +222,21 @@ def seed_lags(scn: Scenario, ua, lo: int, hi: int):
     return scn.actuator.lag_tau
 
 
-def margin_chunks(B: int) -> list[tuple[int, int]]:
-    """The ``(lo, hi)`` chunks of ``B`` plants: as few as :data:`MARGIN_CHUNK` allows, all of one size
-    (the last ends at ``B``, overlapping the one before by less than their count): one program serves all."""
-    k = -(-B // MARGIN_CHUNK)
+def margin_chunks(B: int, chunk: int = MARGIN_CHUNK) -> list[tuple[int, int]]:
+    """The ``(lo, hi)`` chunks of ``B`` plants: as few as ``chunk`` (at most :data:`MARGIN_CHUNK`) allows, all
+    of one size (the last ends at ``B``, overlapping the one before by less than their count): one program serves all."""
+    k = -(-B // min(chunk, MARGIN_CHUNK))
     size = -(-B // k)
     return [(min(i * size, B - size), min(i * size, B - size) + size) for i in range(k)]
 
 
-def chunked_margins(B: int, n: int, part) -> dict[str, np.ndarray]:
+def chunked_margins(B: int, n: int, part, chunk: int = MARGIN_CHUNK) -> dict[str, np.ndarray]:
     """The margins of ``B`` plants (``n``, or 1 for every seed), ``part(lo, hi)`` giving those of
-    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays), in :func:`margin_chunks`:
+    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays), in :func:`margin_chunks` of ``chunk``:
     bounded memory whatever the seed count; a multi-process run (``--distributed``) shares the chunks
     round robin and gathers them (a plant in two chunks is the later one's): the same numbers as one
     process. Returns the requirement metrics' margins (n,)."""
-    chunks, owner = margin_chunks(B), np.zeros(B, int)
+    chunks, owner = margin_chunks(B, chunk), np.zeros(B, int)
     local = np.zeros((len(_MARGIN_KEYS), B))  # this process's chunks; the others' are gathered below
     for i, (lo, hi) in enumerate(chunks):
         owner[lo:hi] = i % process_count()
@@ -303,6 +302,7 @@ def readiness(
     allowed: float = DEFAULT_ALLOWED,
     requirements: tuple[Requirement, ...] | None = None,
     chunk: int | None = None,
+    margin_chunk: int = MARGIN_CHUNK,
     bins: int = 4,
     progress=None,
     done: dict | None = None,
@@ -324,6 +324,7 @@ def readiness(
         allowed: the allowed probability of violation, in (0, 1).
         requirements: instead of the scenario's.
         chunk: seeds per compiled batch (default ``[montecarlo] chunk``).
+        margin_chunk: sampled plants per batch of their margins, at most (and by default) :data:`MARGIN_CHUNK`.
         bins: equal-count bins of each factor in the drivers' ranking.
         progress: ``progress(done, total)`` after each chunk of each candidate.
         done: ``{name: CandidateVerdicts}`` already judged with these settings (a resumed run's):
@@ -366,7 +367,7 @@ def readiness(
             continue
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
-            plant = _plant_margins(scn, law, params, up, ua, n) if any(r.metric in PLANT_METRICS for r in reqs) else None
+            plant = _plant_margins(scn, law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
             verdicts = judge(reqs, scn, mc.per_seed, mc.diverged, plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
@@ -392,9 +393,7 @@ def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
     Returns:
         One line per candidate (:meth:`CandidateVerdicts.line`).
     """
-    deployed = {}
-    for name, cand in candidates.items():
-        law, params = candidate(scn, cand)
-        deployed[name] = (law.replace(switching=scn.law.switching, width=scn.law.width), params)
+    deployed = {name: candidate(scn, cand) for name, cand in candidates.items()}
+    deployed = {name: (law.replace(switching=scn.law.switching, width=scn.law.width), params) for name, (law, params) in deployed.items()}
     rep = readiness(key, scn, deployed, chunk=judging_chunk(scn))
     return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]

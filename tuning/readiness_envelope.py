@@ -46,6 +46,7 @@ from jdsmc.sim import GainSchedule, plant_at
 from tuning.readiness import (
     DEFAULT_ALLOWED,
     DEFAULT_CONFIDENCE,
+    MARGIN_CHUNK,
     CandidateVerdicts,
     Readiness,
     Verdict,
@@ -190,8 +191,8 @@ def operating_points(scn: Scenario) -> list[tuple[str, float, float, float | Non
     return out
 
 
-def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confidence: float, allowed: float, chunk: int, bins: int,
-               scheduled: bool, progress, done: dict, on_unit) -> DispersedReadiness:
+def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confidence: float, allowed: float, chunk: int, margin_chunk: int,
+               bins: int, scheduled: bool, progress, done: dict, on_unit) -> DispersedReadiness:
     env = scn.envelope
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     rows, worst_at, todo = [], {}, [name for name in cands if f"dispersed/{name}" not in done]
@@ -213,7 +214,7 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
             exp, law, params, plants, Q, key, jnp.asarray(seeds), pos, scheduled=scheduled), np.arange(n), chunk, mesh=seed_mesh(), progress=progress)
         margins = None
         if any(r.metric in PLANT_METRICS for r in reqs):
-            margins = chunked_margins(n, n, lambda lo, hi, law=law, params=params: _paired(scn, law, params, fp, up, ua, lo, hi, scheduled))
+            margins = chunked_margins(n, n, lambda lo, hi, law=law, params=params: _paired(scn, law, params, fp, up, ua, lo, hi, scheduled), margin_chunk)
         verdicts = judge(reqs, scn, per_seed, diverged, margins, seeds, factors, confidence, allowed, bins)
         rows.append(CandidateVerdicts(name, law.name, _params_row(law, params), verdicts))
         worst_at[name] = {v.requirement: at[v.worst_seed - start] for v in verdicts}
@@ -254,6 +255,7 @@ def envelope_readiness(
     claims: tuple[str, ...] = CLAIMS,
     requirements: tuple[Requirement, ...] | None = None,
     chunk: int | None = None,
+    margin_chunk: int = MARGIN_CHUNK,
     bins: int = 4,
     progress=None,
     done: dict | None = None,
@@ -274,7 +276,7 @@ def envelope_readiness(
         start: the first seed (default ``[tuning] heldout_start``).
         confidence, allowed: the claims' confidence and allowed probability of violation.
         claims: which of :data:`CLAIMS` to make.
-        requirements, chunk, bins, progress: as :func:`tuning.readiness`.
+        requirements, chunk, margin_chunk, bins, progress: as :func:`tuning.readiness`.
         done: the units a resumed run finished with these settings, ``{"point/<i>": ..., "dispersed/<name>": ...}``
             as ``on_unit`` was given them: kept, not run again.
         on_unit: ``on_unit(key, value)`` after each point and each candidate's dispersed claim (a checkpoint;
@@ -318,13 +320,14 @@ def envelope_readiness(
                 continue
             at, Q = scenario_at(scn, h, m, a)
             cp = {name: (law, at_q(law, params, Q, scn.T)) for name, (law, params) in cands.items()}
-            rep = readiness(key, at, cp, n_seeds=n_p, start=start, confidence=conf_p, allowed=allowed, requirements=reqs, chunk=chunk, bins=bins,
-                            progress=progress)
+            rep = readiness(key, at, cp, n_seeds=n_p, start=start, confidence=conf_p, allowed=allowed, requirements=reqs, chunk=chunk,
+                            margin_chunk=margin_chunk, bins=bins, progress=progress)
             points.append(PointReadiness(h, m, a, Q, kind, rep))
             on_unit(f"point/{i}", points[-1].checkpoint())
         dispersed = None
         if "dispersed" in claims:
-            dispersed = _dispersed(key, scn, cands, reqs, n_d, start, confidence, allowed, chunk, bins, scheduled, progress, done, on_unit)
+            dispersed = _dispersed(key, scn, cands, reqs, n_d, start, confidence, allowed, chunk, margin_chunk, bins, scheduled, progress, done,
+                                   on_unit)
     except (Interrupted, KeyboardInterrupt) as err:
         raise Interrupted(f"readiness over the envelope interrupted after {len(points)} of {len(grid)} point(s) ({str(err) or 'Ctrl-C'})",
                           partial={"points": [p.to_json() for p in points]}) from None

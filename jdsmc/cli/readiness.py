@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import shlex
 
-from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, progress_bar
+from jdsmc.cli.args import add_distributed, add_run_options, dry_run, int_at_least, positive_int, progress_bar
 from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.common._errors import ConfigError
@@ -52,6 +52,9 @@ def add_parser(sub) -> None:
                    help="seeds per operating point (default: the fewest that can make the per-point claim at its adjusted confidence)")
     p.add_argument("--dispersed-seeds", type=int_at_least(1, "dispersed-seeds", 2**31),
                    help="seeds over the envelope as a distribution (default: the fewest that can make the claim)")
+    p.add_argument("--chunk", type=positive_int("chunk"),
+                   help="seeds per compiled batch, of the Monte Carlo and of the sampled plants' margins"
+                        " (memory bound; default [montecarlo] chunk, and 2048 plants)")
     p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
     p.add_argument("--resume", action="store_true",
                    help=f"continue an interrupted run from OUT/{CHECKPOINT}: the candidates, points and dispersed claims it finished are kept")
@@ -152,7 +155,9 @@ def run(args) -> int:
     # over the envelope a gain schedule of --from is read at each point's Q (at the design point, at its own)
     env_cands = cands if sched is None else {**cands, "tuned": (scn.law, sched)}
 
-    check_monte_carlo(scn, n, start=start, chunk=scn.montecarlo.chunk)
+    chunk = args.chunk or scn.montecarlo.chunk
+    margins = {"margin_chunk": args.chunk} if args.chunk else {}  # and the margins' (default tuning.readiness.MARGIN_CHUNK)
+    check_monte_carlo(scn, n, start=start, chunk=chunk)
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
     plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
             f" P(violation) < {args.allowed:g} at {percent(args.confidence, 6)}")
@@ -185,12 +190,12 @@ def run(args) -> int:
     design = {k.split("/", 1)[1]: CandidateVerdicts.from_json(k.split("/", 1)[1], v) for k, v in units.items() if k.startswith("design/")}
     try:
         with saving_partial(out, "readiness", getattr(args, "argv", None)):
-            rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed,
+            rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed, chunk=chunk, **margins,
                             progress=lambda d, t: bar(d, t, ""), done=design, on_candidate=lambda cv: keep(f"design/{cv.name}", cv.to_json()))
             if claims:
                 try:  # an interrupt over the envelope keeps the design point's report and the finished points
                     env = envelope_readiness(scn.key(), scn, env_cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds,
-                                             start=start, confidence=args.confidence, allowed=args.allowed, claims=claims,
+                                             start=start, confidence=args.confidence, allowed=args.allowed, claims=claims, chunk=chunk, **margins,
                                              progress=lambda d, t: bar(d, t, "envelope"), done=units, on_unit=keep)
                 except Interrupted as err:
                     raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
