@@ -69,14 +69,51 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 from jdsmc.common import enable_compilation_cache  # noqa: E402
 
-# the API-level tests share it too: a test that rebuilds the same program in a new closure (every
+
+def _whole_cache_writes() -> bool:
+    """Make JAX's file cache write an entry whole: to a temporary name, renamed into place (it writes
+    in place, so a process reading an entry another one is writing got a truncated one). Only this
+    process's cache (the `jdsmc` subprocesses write their workers' folders as a user's runs do);
+    False where JAX's cache is not the class patched here."""
+    try:
+        from jax._src import lru_cache
+
+        suffix, put = lru_cache._CACHE_SUFFIX, lru_cache.LRUCache.put
+    except (ImportError, AttributeError):
+        return False
+
+    def put_whole(self, key, value):
+        path = self.path / f"{key}{suffix}"
+        if getattr(self, "eviction_enabled", True) or not isinstance(path, os.PathLike):
+            return put(self, key, value)
+        if not path.exists():
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_bytes(value)
+            os.replace(tmp, path)
+
+    lru_cache.LRUCache.put = put_whole
+    return True
+
+
+# The API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again. In a folder
 # of their own when they compile fast: JAX keys an entry by XLA_FLAGS as it reads it at compile time,
 # which is put back below, so a fast-compiled program in the subprocesses' folder would be loaded by a
-# `jdsmc` subprocess in place of its own default compile (tests/test_xla_guard.py).
-_FAST = compile_fast("") != ""
-if _FAST:
-    os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-fast"
+# `jdsmc` subprocess in place of its own default compile (tests/test_xla_guard.py). One folder for
+# both workers (and the crash reruns), its entries written whole: JAX keys an entry by the cache
+# folder's path too (it passes the folder to XLA's GPU autotuning cache, on every platform), so a
+# folder per worker shared nothing (0 of 6 738 entries in a 2026-12-24 run), and a test that lands on
+# the other worker in the next local run missed every program it had compiled.
+if compile_fast(""):
+    if not _whole_cache_writes():
+        os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-fast"  # a folder per worker, as the subprocesses'
+    else:
+        if "JDSMC_TEST_FAST_CACHE" not in os.environ:  # the controller, or a run without xdist: the workers inherit it
+            os.environ["JDSMC_TEST_FAST_CACHE"] = (tempfile.mkdtemp(prefix="jdsmc-xla-tests-fast-") if os.environ.get("CI")
+                                                   else os.path.join(os.path.dirname(_XLA_CACHE), "fast"))
+            if os.environ.get("CI"):
+                atexit.register(shutil.rmtree, os.environ["JDSMC_TEST_FAST_CACHE"], ignore_errors=True)
+        os.environ["JDSMC_XLA_CACHE"] = os.environ["JDSMC_TEST_FAST_CACHE"]
 enable_compilation_cache()
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE  # what every subprocess a test starts reads
 jax.devices()  # the backend starts here, reading XLA_FLAGS (with jdsmc's own work-around added at import)
