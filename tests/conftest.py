@@ -3,9 +3,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-# One XLA compilation cache for the test session: the CLI calls in this process and the `jdsmc`
-# subprocesses the interrupt tests start share compiled programs (a killed-and-resumed tune compiles
-# what the uninterrupted one already did), as a user's reruns do. In CI a fresh one, thrown away
+# An XLA compilation cache for the test session: the `jdsmc` subprocesses the tests start share
+# compiled programs (a killed-and-resumed tune compiles what the uninterrupted one already did), as a
+# user's reruns do, and so do the tests' own processes (in a folder of their own: below). In CI a fresh one, thrown away
 # after the run (every run compiles from scratch, as a newcomer's would); locally one kept between
 # runs under ~/.cache/jdsmc/xla-tests (JDSMC_TEST_XLA_CACHE moves it), so rerunning the fast lane
 # skips the compiles.

@@ -3,6 +3,7 @@ link, the README's Python example runs, the names docs/design.md and the README 
 user-facing page carries internal process words."""
 
 import importlib
+import math
 import re
 import runpy
 import subprocess
@@ -121,14 +122,19 @@ def test_paths_the_readme_cites_exist():
 
 
 @pytest.mark.slow
-def test_the_readme_python_example_runs(tmp_path, monkeypatch):
+def test_the_readme_python_example_runs(tmp_path):
+    """As a user runs it: `python example.py` in a fresh interpreter (float32, XLA's defaults), not
+    in this process (float64, strict promotion, compiled fast: tests/conftest.py)."""
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     code = re.search(r"```python\n(.*?)```", text, flags=re.S).group(1)
     assert len(code.strip().splitlines()) <= 12
     f = tmp_path / "example.py"
     f.write_text(code)
-    monkeypatch.chdir(tmp_path)
-    runpy.run_path(str(f), run_name="__main__")
+    proc = subprocess.run([sys.executable, str(f)], cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    printed = proc.stdout.split()
+    # alpha at the end, the mean IAE, the tuned gains, the upper gain margin (dB; inf where there is no bound)
+    assert len(printed) >= 4 and all(math.isfinite(float(v)) for v in printed[:2]) and float(printed[-1]) > 0, proc.stdout
 
 
 def test_every_public_function_documents_its_arguments_and_result():
