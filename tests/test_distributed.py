@@ -138,7 +138,7 @@ def test_resume_is_refused_with_distributed(tiny, tmp_path, capsys):
 
 def test_two_processes_give_the_one_process_readiness_with_the_margins_shared(tiny, tmp_path):
     """--distributed readiness: the Monte Carlo sharded over the processes and the sampled plants'
-    margins shared chunk by chunk (130 seeds in --chunk 64: three chunks of tuning.readiness.margin_chunks,
+    margins shared chunk by chunk (130 seeds in --chunk 64: three chunks of tuning.readiness_margins.margin_chunks,
     shared round robin by the processes), gathered bit for bit: the same verdicts, counts, worst seeds and drivers as one process
     (with the same two devices, as the Monte Carlo test), at the design point and over the envelope as
     a distribution (the dispersed seeds' runs and their paired margins)."""

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.stats as st
+from interrupts import ctrl_c_once
 from scenarios import scenario_toml, tuning_toml
 
 import jdsmc
@@ -365,7 +366,7 @@ def test_a_run_that_never_settles_violates_a_settling_time_bound_at_or_past_the_
 
 @pytest.mark.parametrize("B, chunk", [(1, 64), (130, 64), (2100, 1024), (2100, 10**6), (4096, 2048), (29_956, 1024)])
 def test_margin_chunks_cover_every_plant_in_equal_chunks_no_larger_than_asked(B, chunk):
-    from tuning.readiness import MARGIN_CHUNK, margin_chunks
+    from tuning.readiness_margins import MARGIN_CHUNK, margin_chunks
 
     chunks = margin_chunks(B, chunk)
     sizes = {hi - lo for lo, hi in chunks}
@@ -388,3 +389,37 @@ def test_the_chunk_bounds_the_margins_batch_and_changes_no_verdict(tmp_path, cap
     assert a == b and a["rows"]["scenario"]["disk"]["n"] == 20  # the margins requirement judged every seed
     assert main(["readiness", "--scenario", scn_path, "--chunk", "0", "--out", str(tmp_path / "bad")]) == 2
     assert "--chunk" in capsys.readouterr().err
+
+
+def test_ctrl_c_in_a_candidates_monte_carlo_keeps_its_seeds_and_resume_runs_the_rest(tmp_path, monkeypatch, capsys):
+    """Ctrl-C after the first chunk of the design point's Monte Carlo (16 of 48 seeds in --chunk 16, one
+    SIMD lane batch): the checkpoint keeps those seeds' metrics, the printed --resume runs seeds 16 .. 47
+    only (counted), and its readiness.json is the uninterrupted run's; both checkpoint files go once the
+    run is whole."""
+    import sys
+
+    tr = sys.modules["tuning.readiness"]
+    scn_path = _tiny(tmp_path)
+    args = ["readiness", "--scenario", scn_path, "--seeds", "48", "--chunk", "16", "--no-paper"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*args, "--out", str(whole)]) == 0
+    real, calls, ctrl_c = tr.monte_carlo, [], ctrl_c_once()  # one Ctrl-C, in the first run's first chunk
+
+    def monte_carlo(key, scn, params, n, *, start, progress=None, **kw):
+        calls.append((start, n))
+
+        return real(key, scn, params, n, start=start, progress=ctrl_c(progress), **kw)
+
+    monkeypatch.setattr(tr, "monte_carlo", monte_carlo)
+    assert main([*args, "--out", str(cut)]) == 130
+    err = capsys.readouterr().err
+    assert "its first 16 of 48 seeds kept" in err and "continue with: jdsmc readiness" in err, err
+    assert (cut / "readiness_checkpoint_seeds.npz").exists() and (cut / "readiness_checkpoint.json").exists()
+    start = calls[0][0]
+    calls.clear()
+    assert main([*args, "--out", str(cut), "--resume"]) == 0
+    assert calls == [(start + 16, 32)]  # the kept seeds are not run again
+    a, b = (json.loads((d / "readiness.json").read_text()) for d in (whole, cut))
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b
+    assert not (cut / "readiness_checkpoint_seeds.npz").exists() and not (cut / "readiness_checkpoint.json").exists()

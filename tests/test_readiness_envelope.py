@@ -13,6 +13,7 @@ import jax
 import numpy as np
 import pytest
 import scipy.stats as st
+from interrupts import ctrl_c_once
 from scenarios import scenario_toml
 
 from jdsmc.analysis import (
@@ -269,6 +270,37 @@ def test_a_schedule_from_file_on_a_vehicle_is_read_at_its_design_points_q(name, 
 
     got = scenario_from_args(Args())
     assert float(got.params.c1) == pytest.approx(4.0, rel=1e-5)
+
+
+def test_ctrl_c_in_the_dispersed_claim_keeps_its_finished_seeds_and_resume_runs_the_rest(tmp_path, monkeypatch, capsys):
+    """Ctrl-C after the first chunk of the envelope-as-a-distribution claim (16 of 48 seeds in --chunk 16):
+    the resume runs its seeds 16 .. 47 only (counted) and writes the uninterrupted run's readiness.json."""
+    import tuning.readiness_envelope as tre
+
+    path = tmp_path / "tiny-envelope.toml"
+    path.write_text(_toml())
+    args = ["readiness", "--scenario", str(path), "--seeds", "8", "--envelope", "dispersed", "--dispersed-seeds", "48", "--chunk", "16", "--no-paper"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert main([*args, "--out", str(whole)]) == 0
+    real, calls, ctrl_c = tre.map_chunks, [], ctrl_c_once()  # one Ctrl-C, in the first run's first chunk
+
+    def map_chunks(fn, items, chunk, *, progress=None, **kw):
+        calls.append((int(items[0]), len(items)))
+
+        return real(fn, items, chunk, progress=ctrl_c(progress), **kw)
+
+    monkeypatch.setattr(tre, "map_chunks", map_chunks)
+    assert main([*args, "--out", str(cut)]) == 130
+    err = capsys.readouterr().err
+    assert "its first 16 of 48 seeds kept" in err and "continue with: jdsmc readiness" in err, err
+    calls.clear()
+    assert main([*args, "--out", str(cut), "--resume"]) == 0
+    assert calls == [(16, 32)]  # the kept seeds are not run again, nor the design point
+    a, b = (json.loads((d / "readiness.json").read_text()) for d in (whole, cut))
+    for d in (a, b):
+        d.pop("wall_s"), d["envelope"].pop("wall_s")
+    assert a == b and a["envelope"]["dispersed"]["n_seeds"] == 48
+    assert not (cut / "readiness_checkpoint_seeds.npz").exists()
 
 
 def test_ctrl_c_keeps_the_finished_units_and_resume_gives_the_whole_run(tmp_path, monkeypatch, capsys):

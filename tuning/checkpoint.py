@@ -64,7 +64,8 @@ READINESS_MARK = "jdsmc_readiness_checkpoint"
 def is_checkpoint(path: Path) -> bool:
     """Whether ``path`` is a checkpoint as :func:`save` writes it (an ``.npz`` with its ``z``, ``step``
     and ``meta`` entries, the meta a JSON table with the run's history), read without pickling, or a
-    readiness run's (a JSON table marked :data:`READINESS_MARK`)."""
+    readiness run's (a JSON table marked :data:`READINESS_MARK`, and the ``.npz`` of its interrupted
+    candidate's seeds, with a member of that name)."""
     import zipfile
 
     if Path(path).suffix == ".json":
@@ -75,6 +76,8 @@ def is_checkpoint(path: Path) -> bool:
         return isinstance(data, dict) and READINESS_MARK in data
     try:
         with zipfile.ZipFile(path) as zf:
+            if f"{READINESS_MARK}.npy" in zf.namelist():
+                return True
             if not {"z.npy", "step.npy", "meta.npy"} <= set(zf.namelist()):
                 return False
             with zf.open("meta.npy") as f:

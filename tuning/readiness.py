@@ -27,23 +27,19 @@ from jdsmc.common import (
     Result,
     check_level,
     clopper_pearson,
-    gather_owned,
     percent,
-    process_count,
     seeds_needed,
     upper_bound,
 )
-from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, disk_metrics, exceedance, values
-from jdsmc.sim import actuator_at, actuator_point, plant_at, plant_axes, plant_point
+from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, exceedance, values
+from jdsmc.sim import actuator_point, plant_at, plant_axes, plant_point
 from tuning.objective import judging_chunk
+from tuning.readiness_margins import MARGIN_CHUNK, chunked_margins, seed_lags
 from tuning.report import candidate
 
 __all__ = ["Readiness", "CandidateVerdicts", "Verdict", "Driver", "readiness", "pass_lines", "DEFAULT_CONFIDENCE", "DEFAULT_ALLOWED"]
 
 DEFAULT_CONFIDENCE, DEFAULT_ALLOWED = 0.95, 0.01
-#: Seeds per batch of the sampled plants' margins at most (bounded memory whatever the seed count).
-MARGIN_CHUNK = 2048
-_MARGIN_KEYS = ("stable", "disk_alpha", "gain_db_upper", "gain_db_lower", "phase_deg")  # what sampled_margins returns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,44 +210,6 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int, chunk: int) -> di
     return chunked_margins(B, n, part, chunk)
 
 
-def seed_lags(scn: Scenario, ua, lo: int, hi: int):
-    """The actuator lag of seeds ``lo .. hi - 1`` as :func:`jdsmc.analysis.seed_loop` draws it (the
-    scenario's where it samples none)."""
-    if ua is not None and scn.uncertainty.lag_tau is not None:
-        return np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, scn.uncertainty, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
-    return scn.actuator.lag_tau
-
-
-def margin_chunks(B: int, chunk: int = MARGIN_CHUNK) -> list[tuple[int, int]]:
-    """The ``(lo, hi)`` chunks of ``B`` plants: as few as ``chunk`` (at most :data:`MARGIN_CHUNK`) allows, all
-    of one size (the last ends at ``B``, overlapping the one before by less than their count): one program serves all."""
-    k = -(-B // min(chunk, MARGIN_CHUNK))
-    size = -(-B // k)
-    return [(min(i * size, B - size), min(i * size, B - size) + size) for i in range(k)]
-
-
-def chunked_margins(B: int, n: int, part, chunk: int = MARGIN_CHUNK) -> dict[str, np.ndarray]:
-    """The margins of ``B`` plants (``n``, or 1 for every seed), ``part(lo, hi)`` giving those of
-    plants ``lo .. hi - 1`` (:func:`jdsmc.analysis.sampled_margins`'s arrays), in :func:`margin_chunks` of ``chunk``:
-    bounded memory whatever the seed count; a multi-process run (``--distributed``) shares the chunks
-    round robin and gathers them (a plant in two chunks is the later one's): the same numbers as one
-    process. Returns the requirement metrics' margins (n,)."""
-    chunks, owner = margin_chunks(B, chunk), np.zeros(B, int)
-    local = np.zeros((len(_MARGIN_KEYS), B))  # this process's chunks; the others' are gathered below
-    for i, (lo, hi) in enumerate(chunks):
-        owner[lo:hi] = i % process_count()
-        if owner[lo] == jax.process_index():
-            got = part(lo, hi)
-            local[:, lo:hi] = np.stack([np.asarray(got[k], np.float64) for k in _MARGIN_KEYS])
-    m = dict(zip(_MARGIN_KEYS, gather_owned(local, owner), strict=True))
-    m["stable"] = m["stable"] > 0.5
-    if B != n:  # one plant for every seed
-        m = {k: np.broadcast_to(v[:1], (n,)) for k, v in m.items()}
-    gm = np.minimum(m["gain_db_upper"], -m["gain_db_lower"])  # the smaller of the two sizes
-    return {**disk_metrics(m["disk_alpha"]), "gain_margin_db": np.where(m["stable"], gm, 0.0),
-            "phase_margin_deg": np.where(m["stable"], m["phase_deg"], 0.0)}
-
-
 def _drivers(violated: np.ndarray, factors: dict[str, np.ndarray], bins: int) -> tuple[Driver, ...]:
     """The factors ranked by the spread of the violation rate over equal-count bins of each (every
     rate 0, spread 0, where nothing is violated: the figure still has the bins). A factor that does
@@ -307,6 +265,7 @@ def readiness(
     progress=None,
     done: dict | None = None,
     on_candidate=None,
+    seeds_done: dict | None = None,
 ) -> Readiness:
     """Each candidate judged against each requirement on ``n_seeds`` Monte Carlo seeds.
 
@@ -330,13 +289,15 @@ def readiness(
         done: ``{name: CandidateVerdicts}`` already judged with these settings (a resumed run's):
             kept, not run again.
         on_candidate: ``on_candidate(verdicts)`` after each candidate is judged (a checkpoint).
+        seeds_done: ``{name: (k, per_seed, diverged)}``: a candidate's first ``k`` seeds' in-scan metrics,
+            as an interrupted run's ``Interrupted.arrays`` gave them: only its other seeds are run.
 
     Returns:
         A :class:`Readiness`; ``to_json()`` is ``readiness.json``.
 
     Raises:
         ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished candidates'
-        verdicts in ``partial``.
+        verdicts in ``partial`` and, in ``arrays``, the seeds the interrupted one had finished (``seeds_done``).
     """
     t0 = time.perf_counter()
     check_key(key, "readiness", scn)
@@ -365,18 +326,46 @@ def readiness(
         if done and name in done:
             rows.append(done[name])
             continue
+        ran = (seeds_done or {}).get(name)  # (k, per_seed, diverged): its first k seeds, an interrupted run's
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
-            mc = monte_carlo(key, scn, params, n, law=law, start=start, chunk=chunk, progress=progress)
+            ran = _seed_metrics(key, scn, law, params, n, start, chunk, progress, ran)
             plant = _plant_margins(scn, law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
-            verdicts = judge(reqs, scn, mc.per_seed, mc.diverged, plant, seeds, factors, confidence, allowed, bins)
+            verdicts = judge(reqs, scn, ran[1], ran[2], plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
-            raise Interrupted(f"readiness interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'}); {len(rows)} candidate(s) finished",
-                              partial={"finished": done, "interrupted_in": name}) from None
+            ran = getattr(err, "arrays", None) or ran  # the seeds its Monte Carlo finished, or all of them
+            kept = f"; its first {ran[0]} of {n} seeds kept" if ran and ran[0] else ""
+            raise Interrupted(f"readiness interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'}); {len(rows)} candidate(s) finished{kept}",
+                              partial={"finished": done, "interrupted_in": name}, arrays={name: ran} if ran and ran[0] else None) from None
         rows.append(CandidateVerdicts(name, law.name, tuple((k, float(v)) for k, v in law.as_dict(params).items()), tuple(verdicts)))
         if on_candidate is not None:
             on_candidate(rows[-1])
     return Readiness(scn.name, confidence, allowed, n, int(start), need, reqs, tuple(rows), tuple(factors), time.perf_counter() - t0)
+
+
+def _seed_metrics(key, scn: Scenario, law, params, n: int, start: int, chunk, progress, ran):
+    """A candidate's in-scan metrics and divergences on seeds ``start .. start + n - 1`` as
+    ``(n, per_seed, diverged)``; of an interrupted run's ``ran = (k, per_seed, diverged)``, only seeds
+    ``start + k ..`` are run (a seed's result does not depend on its batch: the same arrays). On
+    Ctrl-C, :class:`jdsmc.common.Interrupted`'s ``arrays`` are the seeds finished so far, those kept included."""
+    k = ran[0] if ran else 0
+    if k >= n:
+        return ran
+    try:
+        mc = monte_carlo(key, scn, params, n - k, law=law, start=start + k, chunk=chunk,
+                         progress=None if progress is None else lambda d, t: progress(k + d, n))
+    except Interrupted as err:
+        raise Interrupted(str(err), arrays=ran if err.arrays is None else join_seeds(ran, err.arrays[1:], err.arrays[0])) from None
+    return join_seeds(ran, (mc.per_seed, mc.diverged), n - k)
+
+
+def join_seeds(ran, more, m: int):
+    """``ran = (k, per_seed, diverged)`` (or ``None``: no seed) followed by the first ``m`` seeds of
+    ``more = (per_seed, diverged)``: ``(k + m, per_seed, diverged)``."""
+    if not ran or not ran[0]:
+        return m, {s: v[:m] for s, v in more[0].items()}, more[1][:m]
+    k, per_seed, diverged = ran
+    return k + m, {s: np.concatenate([per_seed[s][:k], v[:m]]) for s, v in more[0].items()}, np.concatenate([diverged[:k], more[1][:m]])
 
 
 def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:

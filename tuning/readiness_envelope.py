@@ -46,17 +46,16 @@ from jdsmc.sim import GainSchedule, plant_at
 from tuning.readiness import (
     DEFAULT_ALLOWED,
     DEFAULT_CONFIDENCE,
-    MARGIN_CHUNK,
     CandidateVerdicts,
     Readiness,
     Verdict,
-    chunked_margins,
     factor_draws,
     factor_values,
+    join_seeds,
     judge,
     readiness,
-    seed_lags,
 )
+from tuning.readiness_margins import MARGIN_CHUNK, chunked_margins, seed_lags
 from tuning.report import candidate
 
 __all__ = ["EnvelopeReadiness", "PointReadiness", "DispersedReadiness", "envelope_readiness", "point_confidence", "operating_points", "ADJUSTMENT", "CLAIMS"]
@@ -192,7 +191,7 @@ def operating_points(scn: Scenario) -> list[tuple[str, float, float, float | Non
 
 
 def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confidence: float, allowed: float, chunk: int, margin_chunk: int,
-               bins: int, scheduled: bool, progress, done: dict, on_unit) -> DispersedReadiness:
+               bins: int, scheduled: bool, progress, done: dict, on_unit, seeds_done: dict) -> DispersedReadiness:
     env = scn.envelope
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     rows, worst_at, todo = [], {}, [name for name in cands if f"dispersed/{name}" not in done]
@@ -210,12 +209,22 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
             rows.append(CandidateVerdicts.from_json(name, unit["verdicts"]))
             worst_at[name] = unit["worst_at"]
             continue
-        per_seed, diverged = map_chunks(lambda pos, law=law, params=params: dispersed_metrics(
-            exp, law, params, plants, Q, key, jnp.asarray(seeds), pos, scheduled=scheduled), np.arange(n), chunk, mesh=seed_mesh(), progress=progress)
-        margins = None
-        if any(r.metric in PLANT_METRICS for r in reqs):
-            margins = chunked_margins(n, n, lambda lo, hi, law=law, params=params: _paired(scn, law, params, fp, up, ua, lo, hi, scheduled), margin_chunk)
-        verdicts = judge(reqs, scn, per_seed, diverged, margins, seeds, factors, confidence, allowed, bins)
+        ran, margins = seeds_done.get(f"dispersed/{name}"), None  # (k, per_seed, diverged): an interrupted run's first k seeds
+        k = ran[0] if ran else 0
+        try:
+            if k < n:
+                ran = join_seeds(ran, map_chunks(lambda pos, law=law, params=params: dispersed_metrics(
+                    exp, law, params, plants, Q, key, jnp.asarray(seeds), pos, scheduled=scheduled), np.arange(k, n), chunk, mesh=seed_mesh(),
+                    progress=None if progress is None else lambda d, t, k=k: progress(k + d, n)), n - k)
+            if any(r.metric in PLANT_METRICS for r in reqs):
+                margins = chunked_margins(n, n, lambda lo, hi, law=law, params=params: _paired(scn, law, params, fp, up, ua, lo, hi, scheduled),
+                                          margin_chunk)
+        except (Interrupted, KeyboardInterrupt) as err:  # the seeds finished so far go with it
+            part = getattr(err, "partial", None)
+            if isinstance(part, tuple) and part[1] is not None:  # map_chunks': (seeds done, their outputs)
+                ran = join_seeds(ran, part[1], part[0])
+            raise Interrupted(str(err) or "Ctrl-C", arrays={f"dispersed/{name}": ran} if ran and ran[0] else None) from None
+        verdicts = judge(reqs, scn, ran[1], ran[2], margins, seeds, factors, confidence, allowed, bins)
         rows.append(CandidateVerdicts(name, law.name, _params_row(law, params), verdicts))
         worst_at[name] = {v.requirement: at[v.worst_seed - start] for v in verdicts}
         on_unit(f"dispersed/{name}", {"verdicts": rows[-1].to_json(), "worst_at": worst_at[name]})
@@ -260,6 +269,7 @@ def envelope_readiness(
     progress=None,
     done: dict | None = None,
     on_unit=None,
+    seeds_done: dict | None = None,
 ) -> EnvelopeReadiness:
     """Each candidate judged against each requirement over the scenario's ``[envelope]`` (module
     docstring: the two claims).
@@ -281,13 +291,15 @@ def envelope_readiness(
             as ``on_unit`` was given them: kept, not run again.
         on_unit: ``on_unit(key, value)`` after each point and each candidate's dispersed claim (a checkpoint;
             ``value`` is JSON).
+        seeds_done: ``{"dispersed/<name>": (k, per_seed, diverged)}``: a dispersed claim's first ``k`` seeds, as an
+            interrupted run's ``Interrupted.arrays`` gave them: only its other seeds are run.
 
     Returns:
         An :class:`EnvelopeReadiness`.
 
     Raises:
         ConfigError: no ``[envelope]``, or bad arguments (named). Interrupted: on Ctrl-C, with the
-        finished points in ``partial``.
+        finished points in ``partial`` and the interrupted dispersed claim's finished seeds in ``arrays``.
     """
     t0 = time.perf_counter()
     if scn.envelope is None:
@@ -327,9 +339,12 @@ def envelope_readiness(
         dispersed = None
         if "dispersed" in claims:
             dispersed = _dispersed(key, scn, cands, reqs, n_d, start, confidence, allowed, chunk, margin_chunk, bins, scheduled, progress, done,
-                                   on_unit)
+                                   on_unit, seeds_done or {})
     except (Interrupted, KeyboardInterrupt) as err:
-        raise Interrupted(f"readiness over the envelope interrupted after {len(points)} of {len(grid)} point(s) ({str(err) or 'Ctrl-C'})",
-                          partial={"points": [p.to_json() for p in points]}) from None
+        # the seeds the interrupted dispersed claim had finished (a point is resumed whole: not its seeds)
+        arrays = {k: v for k, v in (getattr(err, "arrays", None) or {}).items() if k.startswith("dispersed/")} or None
+        kept = "".join(f"; its first {ran[0]} of {n_d} seeds kept" for ran in (arrays or {}).values())
+        raise Interrupted(f"readiness over the envelope interrupted after {len(points)} of {len(grid)} point(s) ({str(err) or 'Ctrl-C'}){kept}",
+                          partial={"points": [p.to_json() for p in points]}, arrays=arrays) from None
     return EnvelopeReadiness(scn.name, confidence, allowed, ADJUSTMENT, conf_p, n_p, need_p, bool(scheduled), tuple(cands), tuple(reqs),
                              tuple(points), dispersed, time.perf_counter() - t0)

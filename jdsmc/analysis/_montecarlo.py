@@ -227,7 +227,8 @@ def monte_carlo(
         ``diverged`` (n_seeds, n_commands) and ``summary`` per command and ``"all"``.
 
     Raises:
-        ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary.
+        ConfigError: bad arguments (named). Interrupted: on Ctrl-C, with the finished chunks' summary
+        (``partial``) and their ``(seeds done, per_seed, diverged)`` (``arrays``).
     """
     check_key(key, "monte_carlo", scenario)
     law, params = law_and_params(scenario, law, params, "monte_carlo", schedules=True)  # a schedule: loop_coef says where it runs
@@ -246,7 +247,7 @@ def monte_carlo(
         if out is not None:
             res = _result(scenario, start, done, *out)
             partial = {"seeds_done": done, "seeds_asked": n_seeds, "start": start, "summary": res.summary}
-        raise Interrupted(f"interrupted after {done} of {n_seeds} seeds", partial=partial) from None
+        raise Interrupted(f"interrupted after {done} of {n_seeds} seeds", partial=partial, arrays=None if out is None else (done, *out)) from None
     return _result(scenario, start, n_seeds, per_seed, diverged)
 
 

@@ -66,7 +66,7 @@ OUTPUTS = {
 
 #: The checkpoints each command writes (patterns): jdsmc's own are known by their content, since no
 #: manifest lists an interrupted run's (:func:`check_checkpoints`).
-CHECKPOINTS = {"tune": ("checkpoint*.npz",), "readiness": ("readiness_checkpoint.json",)}
+CHECKPOINTS = {"tune": ("checkpoint*.npz",), "readiness": ("readiness_checkpoint.json", "readiness_checkpoint_seeds.npz")}
 
 
 def check_checkpoints(out: Path, patterns) -> None:

@@ -11,11 +11,14 @@ from jdsmc.cli.outputs import check_out_dir, saving_partial
 from jdsmc.cli.overrides import scenario_from_args, schedule_from_args
 from jdsmc.common._errors import ConfigError
 
-__all__ = ["add_parser", "run", "candidates_of", "CHECKPOINT"]
+__all__ = ["add_parser", "run", "candidates_of", "CHECKPOINT", "SEEDS"]
 
 #: What an interrupted run keeps in ``--out``: each finished unit (a candidate at the design point, a
 #: point of the envelope, a candidate's dispersed claim) and the settings it was judged with.
 CHECKPOINT = "readiness_checkpoint.json"
+#: And the seeds the candidate an interrupt stopped had finished: their in-scan metrics (a resumed run
+#: runs its other seeds only; a seed's result does not depend on its batch).
+SEEDS = "readiness_checkpoint_seeds.npz"
 
 
 def _level(name: str):
@@ -57,7 +60,8 @@ def add_parser(sub) -> None:
                         " (memory bound; default [montecarlo] chunk, and 2048 plants)")
     p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
     p.add_argument("--resume", action="store_true",
-                   help=f"continue an interrupted run from OUT/{CHECKPOINT}: the candidates, points and dispersed claims it finished are kept")
+                   help=f"continue an interrupted run from OUT/{CHECKPOINT}: the candidates, points and dispersed claims it finished are kept,"
+                        " and the seeds the interrupted candidate at the design point had finished")
     add_distributed(p)
     p.set_defaults(run=run)
 
@@ -156,7 +160,7 @@ def run(args) -> int:
     env_cands = cands if sched is None else {**cands, "tuned": (scn.law, sched)}
 
     chunk = args.chunk or scn.montecarlo.chunk
-    margins = {"margin_chunk": args.chunk} if args.chunk else {}  # and the margins' (default tuning.readiness.MARGIN_CHUNK)
+    margins = {"margin_chunk": args.chunk} if args.chunk else {}  # and the margins' (default tuning.readiness_margins.MARGIN_CHUNK)
     check_monte_carlo(scn, n, start=start, chunk=chunk)
     out = check_out_dir(args.out, claim=not args.dry_run, writes=2e6, what="readiness")
     plan = (f"readiness of {', '.join(cands)} on {n} seeds from {start}, {len(scn.requirements)} requirements,"
@@ -181,23 +185,38 @@ def run(args) -> int:
     ckpt = out / CHECKPOINT
     settings = _settings(scn, env_cands, n, start, args, claims)
     units = _resumed(ckpt, settings) if args.resume else {}
+    seeds_done = _resumed_seeds(out / SEEDS) if args.resume else {}
+    if not args.resume:
+        (out / SEEDS).unlink(missing_ok=True)  # an older run's
 
-    def keep(key, value):  # each finished unit, at once (it must survive the interrupt)
-        units[key] = value
+    def keep(key=None, value=None):  # each finished unit, at once (it must survive the interrupt)
+        if key is not None:
+            units[key] = value
         with atomic_path(ckpt, immediate=True) as tmp, open(tmp, "w", encoding="utf-8") as f:
             json.dump({READINESS_MARK: 1, "settings": settings, "units": units}, f)
+
+    def keep_seeds(err):  # the seeds the interrupted candidate or dispersed claim had finished, with the settings they were run with
+        if err.arrays:
+            _keep_seeds(out / SEEDS, err.arrays)
+            keep()
 
     design = {k.split("/", 1)[1]: CandidateVerdicts.from_json(k.split("/", 1)[1], v) for k, v in units.items() if k.startswith("design/")}
     try:
         with saving_partial(out, "readiness", getattr(args, "argv", None)):
-            rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed, chunk=chunk, **margins,
-                            progress=lambda d, t: bar(d, t, ""), done=design, on_candidate=lambda cv: keep(f"design/{cv.name}", cv.to_json()))
+            try:
+                rep = readiness(scn.key(), scn, cands, n_seeds=n, start=start, confidence=args.confidence, allowed=args.allowed, chunk=chunk,
+                                **margins, progress=lambda d, t: bar(d, t, ""), done=design, seeds_done=seeds_done,
+                                on_candidate=lambda cv: keep(f"design/{cv.name}", cv.to_json()))
+            except Interrupted as err:
+                keep_seeds(err)
+                raise
             if claims:
                 try:  # an interrupt over the envelope keeps the design point's report and the finished points
                     env = envelope_readiness(scn.key(), scn, env_cands, point_seeds=args.point_seeds, dispersed_seeds=args.dispersed_seeds,
                                              start=start, confidence=args.confidence, allowed=args.allowed, claims=claims, chunk=chunk, **margins,
-                                             progress=lambda d, t: bar(d, t, "envelope"), done=units, on_unit=keep)
+                                             progress=lambda d, t: bar(d, t, "envelope"), done=units, on_unit=keep, seeds_done=seeds_done)
                 except Interrupted as err:
+                    keep_seeds(err)
                     raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
     except Interrupted as err:
         if ckpt.exists():
@@ -219,6 +238,7 @@ def run(args) -> int:
         for c, name in zip(env.candidates if maps else (), maps, strict=True):
             save(readiness_envelope_figure(env, c), out / name)
     ckpt.unlink(missing_ok=True)  # the run is whole: nothing left to resume
+    (out / SEEDS).unlink(missing_ok=True)
     for c in rep.candidates:
         print(c.line(rep.confidence, rep.allowed))
     if n < rep.seeds_needed:
@@ -265,6 +285,40 @@ def _resumed(path, settings: dict) -> dict:
         raise ConfigError(f"--resume: {path} was judged with other settings ({', '.join(changed)}); give the same options, or run without"
                           " --resume to start again")
     return dict(data.get("units", {}))
+
+
+def _keep_seeds(path, arrays: dict) -> None:
+    """``{candidate: (k, per_seed, diverged)}`` (:class:`jdsmc.common.Interrupted`'s ``arrays``) to
+    ``path``, whole or not at all."""
+    import numpy as np
+
+    from jdsmc.output._io import atomic_path
+    from tuning.checkpoint import READINESS_MARK
+
+    flat = {READINESS_MARK: np.asarray(1)}
+    for name, (k, per_seed, diverged) in arrays.items():
+        flat |= {f"{name}/k": np.asarray(k), f"{name}/diverged": np.asarray(diverged)[:k]}
+        flat |= {f"{name}/per_seed/{m}": np.asarray(v)[:k] for m, v in per_seed.items()}
+    with atomic_path(path, immediate=True) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **flat)
+
+
+def _resumed_seeds(path) -> dict:
+    """What :func:`_keep_seeds` kept in ``path`` (``{}`` where there is none), as ``readiness`` takes it."""
+    import zipfile
+
+    import numpy as np
+
+    if not path.exists():
+        return {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = [k[: -len("/k")] for k in z.files if k.endswith("/k")]
+            return {name: (int(z[f"{name}/k"]), {k.rsplit("/", 1)[1]: z[k] for k in z.files if k.startswith(f"{name}/per_seed/")},
+                           z[f"{name}/diverged"]) for name in names}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+        raise ConfigError(f"--resume: {path} cannot be read ({type(err).__name__}); remove it and resume again (its candidate's seeds are run"
+                          " again)") from None
 
 
 def _envelope_replay(env, replay: dict) -> dict:

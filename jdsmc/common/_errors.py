@@ -23,11 +23,14 @@ class ConfigError(ValueError):
 
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C in a long computation. ``partial`` is what it had finished (JSON-shaped: the
-    candidates tuned, the seeds run, ...) or ``None``; the CLI writes it to ``--out/partial.json``."""
+    candidates tuned, the seeds run, ...) or ``None``; the CLI writes it to ``--out/partial.json``.
+    ``arrays`` is what it had finished as arrays, for a caller that resumes from them (a Monte
+    Carlo's: ``(seeds done, per_seed, diverged)``), or ``None``; it is not written to ``partial.json``."""
 
-    def __init__(self, message: str = "", partial=None):
+    def __init__(self, message: str = "", partial=None, arrays=None):
         super().__init__(message)
         self.partial = partial
+        self.arrays = arrays
 
 
 def concrete(*values) -> list[np.ndarray] | None:
