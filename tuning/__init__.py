@@ -18,6 +18,7 @@ from tuning.pareto import ParetoFront, pareto
 from tuning.pipeline import EnvelopeTuneRun, TuneRun, tune_and_judge
 from tuning.readiness import Readiness, readiness
 from tuning.readiness_envelope import EnvelopeReadiness, envelope_readiness
+from tuning.readiness_flight import FlightReadiness, flight_readiness
 from tuning.report import (
     CandidateReport,
     Cell,
@@ -42,6 +43,7 @@ __all__ = [
     "ParetoFront",
     "Readiness",
     "EnvelopeReadiness",
+    "FlightReadiness",
     "WorstCase",
     "NoBoundedRunError",
     "TuneInterrupted",
@@ -61,6 +63,7 @@ __all__ = [
     "random_search",
     "readiness",
     "envelope_readiness",
+    "flight_readiness",
     "reference_candidates",
     "robustness_condition",
     "to_unconstrained",

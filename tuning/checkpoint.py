@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import jax
@@ -25,7 +26,7 @@ from jdsmc.output import atomic_path, to_jsonable
 from jdsmc.output._io import sigint_deferred
 from tuning.terms import term_signature
 
-__all__ = ["is_checkpoint", "READINESS_MARK", "CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load"]
+__all__ = ["is_checkpoint", "READINESS_MARK", "CHECKPOINT", "checkpoint_meta", "progress_path", "resumable", "save", "load", "save_seeds", "load_seeds"]
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -158,3 +159,28 @@ def load(path: Path, z_template, opt_state_template, meta: dict, V_template=None
     except (KeyError, ValueError, TypeError) as err:
         raise ConfigError(f"{unreadable} ({err}){fix}") from None
     return jnp.asarray(z, dtype=z_template.dtype), jax.tree_util.tree_unflatten(treedef, leaves), step, tuple(history), V
+
+
+def save_seeds(path, arrays: dict) -> None:
+    """``{candidate: (k, per_seed, diverged)}`` (:class:`jdsmc.common.Interrupted`'s ``arrays``) to
+    ``path``, whole or not at all."""
+    flat = {READINESS_MARK: np.asarray(1)}
+    for name, (k, per_seed, diverged) in arrays.items():
+        flat |= {f"{name}/k": np.asarray(k), f"{name}/diverged": np.asarray(diverged)[:k]}
+        flat |= {f"{name}/per_seed/{m}": np.asarray(v)[:k] for m, v in per_seed.items()}
+    with atomic_path(path, immediate=True) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **flat)
+
+
+def load_seeds(path) -> dict:
+    """What :func:`save_seeds` kept in ``path`` (``{}`` where there is none), as ``readiness`` takes it."""
+    if not path.exists():
+        return {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = [k[: -len("/k")] for k in z.files if k.endswith("/k")]
+            return {name: (int(z[f"{name}/k"]), {k.rsplit("/", 1)[1]: z[k] for k in z.files if k.startswith(f"{name}/per_seed/")},
+                           z[f"{name}/diverged"]) for name in names}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+        raise ConfigError(f"--resume: {path} cannot be read ({type(err).__name__}); remove it and resume again (its candidate's seeds are run"
+                          " again)") from None

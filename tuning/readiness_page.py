@@ -1,5 +1,6 @@
 """The pages of a design review: ``readiness.md`` of :func:`tuning.readiness` and its section over
-the envelope (:func:`tuning.readiness_envelope.envelope_readiness`)."""
+the envelope (:func:`tuning.readiness_envelope.envelope_readiness`) and along the flight
+(:func:`tuning.readiness_flight.flight_readiness`)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ from jdsmc.common import percent
 from jdsmc.config import PLANT_METRICS
 from tuning.readiness import Readiness
 from tuning.readiness_envelope import EnvelopeReadiness
+from tuning.readiness_flight import FlightReadiness
 
-__all__ = ["readiness_markdown", "envelope_markdown"]
+__all__ = ["readiness_markdown", "envelope_markdown", "flight_markdown"]
 
 
 def _pct(p: float) -> str:
@@ -115,4 +117,33 @@ def envelope_markdown(rep: EnvelopeReadiness, replay: dict[str, str] | None = No
                 drive = "-" if top is None else f"{top.factor} (rate {percent(np.nanmin(top.rates))} .. {percent(np.nanmax(top.rates))})"
                 lines.append(f"| {v.requirement} | {v.violations} / {v.n} | {percent(v.p_hat)} | [{percent(v.ci[0])}, {percent(v.ci[1])}] |"
                              f" {percent(v.upper)} | {'pass' if v.passes else '**FAIL**'} | {v.worst_seed}, {_where(d.worst_at[c.name][v.requirement])} | {drive} |")
+    return "\n".join(lines) + "\n"
+
+
+def flight_markdown(rep: FlightReadiness) -> str:
+    """``readiness.md``'s section along the flight: per candidate, each requirement over the whole
+    flight and in each time segment (violations and the upper bound; a requirement not judged in a
+    segment is ``-``)."""
+    conf = percent(rep.confidence, 6)
+    what = "the [glide] line" if rep.flight == "glide" else "the vehicle's own flight (its truth flies by itself)"
+    lines = ["", f"# Along the flight: {rep.scenario}", "",
+             f"{rep.n_seeds} seeds ({rep.start} .. {rep.start + rep.n_seeds - 1}), each flying {what} with its own disturbance, noise, sampled"
+             f" plant and actuator, judged over the whole flight and in {len(rep.segments)} equal time segments, each a trial per requirement"
+             f" (passes when the exact one-sided upper bound at {conf} is below {percent(rep.allowed)}). Per segment: the peak and rate of u,"
+             " its total variation per second, the steady rms error where the segment reaches the steady window, divergence (by the"
+             " segment's end); overshoot and settling are whole-flight properties"
+             + (f"; the margins of the sampled plants ({', '.join(rep.design_point_only)}) are judged at the design point only." if rep.design_point_only
+                else ".")]
+    heads = ["whole flight"] + [f"{s.t[0]:g}-{s.t[1]:g} s (M {s.mach[0]:.3g}-{s.mach[1]:.3g}, h {s.h_km[0]:.3g}-{s.h_km[1]:.3g} km)"
+                                for s in rep.segments]
+    for name in rep.candidates:
+        whole = rep.candidate(name)
+        segs = [{v.requirement: v for v in s.candidate(name).verdicts} for s in rep.segments]
+        ok = whole.passes and not rep.failing_segments(name)
+        lines += ["", f"## {name}: {'PASSES' if ok else 'FAILS'}", "", "| requirement | " + " | ".join(heads) + " |",
+                  "| --- |" + " --- |" * len(heads)]
+        cell = lambda v: "-" if v is None else f"{v.violations} / {v.n}, {percent(v.upper)}{'' if v.passes else ' **FAIL**'}"  # noqa: E731
+        for v in whole.verdicts:
+            lines.append(f"| {v.requirement} | {cell(v)} | " + " | ".join(cell(s.get(v.requirement)) for s in segs) + " |")
+    lines += ["", "Each cell: violations / seeds, the upper bound. The segments' verdicts and worst seeds are in readiness.json's `flight`."]
     return "\n".join(lines) + "\n"

@@ -55,13 +55,16 @@ def add_parser(sub) -> None:
                    help="seeds per operating point (default: the fewest that can make the per-point claim at its adjusted confidence)")
     p.add_argument("--dispersed-seeds", type=int_at_least(1, "dispersed-seeds", 2**31),
                    help="seeds over the envelope as a distribution (default: the fewest that can make the claim)")
+    p.add_argument("--segments", type=int_at_least(0, "segments", 2**31),
+                   help="where the plant moves during a run (a [glide], missile-flight): judge each of this many equal time segments of the"
+                        " flight too (default 3 there; 0: the whole flight only)")
     p.add_argument("--chunk", type=positive_int("chunk"),
                    help="seeds per compiled batch, of the Monte Carlo and of the sampled plants' margins"
                         " (memory bound; default [montecarlo] chunk, and 2048 plants)")
     p.add_argument("--out", default="runs/readiness", help="output directory (default %(default)s)")
     p.add_argument("--resume", action="store_true",
                    help=f"continue an interrupted run from OUT/{CHECKPOINT}: the candidates, points and dispersed claims it finished are kept,"
-                        " and the seeds the interrupted candidate at the design point had finished")
+                        " and the seeds the interrupted candidate at the design point had finished (the flight's segments run again whole)")
     add_distributed(p)
     p.set_defaults(run=run)
 
@@ -137,6 +140,16 @@ def _envelope_plan(scn, allowed: float, confidence: float) -> str:
             f"  as a distribution (each seed at its own flight condition): {seeds_needed(allowed, confidence)} seeds with no violation")
 
 
+def _segments(args, scn) -> int:
+    """The segments of the flight the options ask for (0: none), checked before anything runs."""
+    from jdsmc.analysis._segments import moves
+    from tuning.readiness_flight import DEFAULT_SEGMENTS, check_segments
+
+    if args.segments is None:
+        return DEFAULT_SEGMENTS if moves(scn) else 0
+    return check_segments(scn, args.segments) if args.segments else 0
+
+
 def run(args) -> int:
     from jdsmc.common._probability import percent, seeds_needed
 
@@ -147,7 +160,7 @@ def run(args) -> int:
             print(_envelope_plan(scn, args.allowed, args.confidence))
         return 0
     scn = scenario_from_args(args)
-    claims = _claims(args, scn)
+    claims, segments = _claims(args, scn), _segments(args, scn)
     n = args.seeds or seeds_needed(args.allowed, args.confidence)
     start = scn.tuning.heldout_start if args.start is None else args.start
     if start + n > 2**32:
@@ -155,8 +168,8 @@ def run(args) -> int:
     cands, replay = candidates_of(args, scn)
     from jdsmc.analysis._montecarlo import check_monte_carlo
 
-    sched = schedule_from_args(args, scn) if claims else None
-    # over the envelope a gain schedule of --from is read at each point's Q (at the design point, at its own)
+    sched = schedule_from_args(args, scn) if claims or segments else None
+    # over the envelope (along the flight) a gain schedule of --from is read at each point's (each step's) Q (at the design point, at its own)
     env_cands = cands if sched is None else {**cands, "tuned": (scn.law, sched)}
 
     chunk = args.chunk or scn.montecarlo.chunk
@@ -167,6 +180,8 @@ def run(args) -> int:
             f" P(violation) < {args.allowed:g} at {percent(args.confidence, 6)}")
     if claims:
         plan += "; over the envelope: " + " and ".join({"points": "at every point", "dispersed": "as a distribution"}[c] for c in claims)
+    if segments:
+        plan += f"; along the flight: the whole flight and {segments} segments"
     if args.dry_run:
         return dry_run(scn, out, plan)
 
@@ -174,18 +189,19 @@ def run(args) -> int:
     from jdsmc.common._errors import Interrupted
     from jdsmc.output._io import atomic_path, output_dir, write_json
     from jdsmc.output.plots import save
-    from tuning.checkpoint import READINESS_MARK
+    from tuning.checkpoint import READINESS_MARK, load_seeds, save_seeds
     from tuning.plots import readiness_envelope_figure, readiness_figure
     from tuning.readiness import CandidateVerdicts, readiness
     from tuning.readiness_envelope import envelope_readiness
-    from tuning.readiness_page import envelope_markdown, readiness_markdown
+    from tuning.readiness_flight import flight_readiness
+    from tuning.readiness_page import envelope_markdown, flight_markdown, readiness_markdown
 
     bar = progress_bar("readiness")
-    env = None
+    env = flight = None
     ckpt = out / CHECKPOINT
-    settings = _settings(scn, env_cands, n, start, args, claims)
+    settings = _settings(scn, env_cands, n, start, args, claims, segments)
     units = _resumed(ckpt, settings) if args.resume else {}
-    seeds_done = _resumed_seeds(out / SEEDS) if args.resume else {}
+    seeds_done = load_seeds(out / SEEDS) if args.resume else {}
     if not args.resume:
         (out / SEEDS).unlink(missing_ok=True)  # an older run's
 
@@ -197,7 +213,7 @@ def run(args) -> int:
 
     def keep_seeds(err):  # the seeds the interrupted candidate or dispersed claim had finished, with the settings they were run with
         if err.arrays:
-            _keep_seeds(out / SEEDS, err.arrays)
+            save_seeds(out / SEEDS, err.arrays)
             keep()
 
     design = {k.split("/", 1)[1]: CandidateVerdicts.from_json(k.split("/", 1)[1], v) for k, v in units.items() if k.startswith("design/")}
@@ -218,17 +234,25 @@ def run(args) -> int:
                 except Interrupted as err:
                     keep_seeds(err)
                     raise Interrupted(str(err), partial={"design_point": rep.to_json(), "envelope": err.partial}) from None
+            if segments:
+                try:  # each candidate along the flight is a unit of the checkpoint
+                    flight = flight_readiness(scn.key(), scn, env_cands, segments=segments, n_seeds=n, start=start, confidence=args.confidence,
+                                              allowed=args.allowed, chunk=chunk, progress=lambda d, t: bar(d, t, "flight"), done=units, on_unit=keep)
+                except Interrupted as err:
+                    raise Interrupted(str(err), partial={"design_point": rep.to_json(), "flight": err.partial}) from None
     except Interrupted as err:
         if ckpt.exists():
             raise Interrupted(f"{err}; continue with: {resume_command(args)}") from None
         raise
-    text = readiness_markdown(rep, replay) + ("" if env is None else envelope_markdown(env, replay))
+    text = readiness_markdown(rep, replay) + ("" if env is None else envelope_markdown(env, replay)) + ("" if flight is None else flight_markdown(flight))
     data = rep.to_json()
     data["replay"] = {c: {v.requirement: f"jdsmc simulate {replay[c]} --seed {v.worst_seed} --sampled --out runs/replay-{v.worst_seed}"
                           for v in rep.candidate(c).verdicts} for c in replay}
     if env is not None:
         data["envelope"] = env.to_json()
         data["envelope"]["replay"] = _envelope_replay(env, replay)
+    if flight is not None:
+        data["flight"] = flight.to_json()
     maps = [] if env is None or not env.points else [f"readiness_envelope_{c}.png" for c in env.candidates]
     with output_dir(out, "readiness", getattr(args, "argv", None)):
         write_json(out / "readiness.json", data)
@@ -243,16 +267,16 @@ def run(args) -> int:
         print(c.line(rep.confidence, rep.allowed))
     if n < rep.seeds_needed:
         print(f"  {n} seeds cannot make the claim even with no violation: it needs {rep.seeds_needed} (jdsmc readiness --plan)")
-    if env is not None:
-        for line in _envelope_lines(env):
-            print(line)
+    for line in (_envelope_lines(env) if env is not None else []) + (_flight_lines(flight) if flight is not None else []):
+        print(line)
+    extra = [f"{what}: {x.wall_s:.1f} s" for what, x in (("over the envelope", env), ("along the flight", flight)) if x is not None]
     print(f"readiness on {scn.name}: {len(rep.candidates)} candidate(s) x {len(rep.requirements)} requirements on {n} seeds"
-          + ("" if env is None else f" (and over the envelope: {env.wall_s:.1f} s)") + f" in {rep.wall_s + (env.wall_s if env else 0):.1f} s;"
+          + (f" (and {', '.join(extra)})" if extra else "") + f" in {rep.wall_s + sum(x.wall_s for x in (env, flight) if x is not None):.1f} s;"
           f" wrote {out}/: readiness.json, readiness.md, readiness.png" + "".join(f", {m}" for m in maps))
     return 0
 
 
-def _settings(scn, cands: dict, n: int, start: int, args, claims) -> dict:
+def _settings(scn, cands: dict, n: int, start: int, args, claims, segments: int) -> dict:
     """What a checkpoint's units were judged with: a resume with anything else is refused."""
     from jdsmc.sim import GainSchedule, schedule_json
 
@@ -263,7 +287,7 @@ def _settings(scn, cands: dict, n: int, start: int, args, claims) -> dict:
     return json.loads(json.dumps({
         "scenario": scn.name, "scenario_sha256": scn.file_sha256, "candidates": {k: cand(*c) for k, c in cands.items()}, "n_seeds": n,
         "start": start, "confidence": args.confidence, "allowed": args.allowed, "claims": list(claims), "point_seeds": args.point_seeds,
-        "dispersed_seeds": args.dispersed_seeds, "requirements": [r.to_json() for r in scn.requirements]}, default=float))
+        "dispersed_seeds": args.dispersed_seeds, "segments": segments, "requirements": [r.to_json() for r in scn.requirements]}, default=float))
 
 
 def _resumed(path, settings: dict) -> dict:
@@ -285,40 +309,6 @@ def _resumed(path, settings: dict) -> dict:
         raise ConfigError(f"--resume: {path} was judged with other settings ({', '.join(changed)}); give the same options, or run without"
                           " --resume to start again")
     return dict(data.get("units", {}))
-
-
-def _keep_seeds(path, arrays: dict) -> None:
-    """``{candidate: (k, per_seed, diverged)}`` (:class:`jdsmc.common.Interrupted`'s ``arrays``) to
-    ``path``, whole or not at all."""
-    import numpy as np
-
-    from jdsmc.output._io import atomic_path
-    from tuning.checkpoint import READINESS_MARK
-
-    flat = {READINESS_MARK: np.asarray(1)}
-    for name, (k, per_seed, diverged) in arrays.items():
-        flat |= {f"{name}/k": np.asarray(k), f"{name}/diverged": np.asarray(diverged)[:k]}
-        flat |= {f"{name}/per_seed/{m}": np.asarray(v)[:k] for m, v in per_seed.items()}
-    with atomic_path(path, immediate=True) as tmp, open(tmp, "wb") as f:
-        np.savez(f, **flat)
-
-
-def _resumed_seeds(path) -> dict:
-    """What :func:`_keep_seeds` kept in ``path`` (``{}`` where there is none), as ``readiness`` takes it."""
-    import zipfile
-
-    import numpy as np
-
-    if not path.exists():
-        return {}
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = [k[: -len("/k")] for k in z.files if k.endswith("/k")]
-            return {name: (int(z[f"{name}/k"]), {k.rsplit("/", 1)[1]: z[k] for k in z.files if k.startswith(f"{name}/per_seed/")},
-                           z[f"{name}/diverged"]) for name in names}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
-        raise ConfigError(f"--resume: {path} cannot be read ({type(err).__name__}); remove it and resume again (its candidate's seeds are run"
-                          " again)") from None
 
 
 def _envelope_replay(env, replay: dict) -> dict:
@@ -364,4 +354,16 @@ def _envelope_lines(env) -> list[str]:
             fails = cv.failing()
             lines.append(f"  the envelope as a distribution, {c}: {len(cv.verdicts) - len(fails)}/{len(cv.verdicts)} requirements pass ({d.n} seeds,"
                          f" {d.distribution})" + (f"; fails: {', '.join(fails)}" if fails else ""))
+    return lines
+
+
+def _flight_lines(flight) -> list[str]:
+    """The printed claims along the flight, one line per candidate."""
+    lines = []
+    for c in flight.candidates:
+        cv, bad = flight.candidate(c), flight.failing_segments(c)
+        segs = ", ".join(f"{s.t[0]:g}-{s.t[1]:g} s" for s in (flight.segments[j] for j in bad))
+        lines.append(f"  along the flight, {c}: {len(cv.verdicts) - len(cv.failing())}/{len(cv.verdicts)} requirements pass over the whole flight"
+                     + (f" (fails: {', '.join(cv.failing())})" if cv.failing() else "")
+                     + f"; {len(flight.segments) - len(bad)}/{len(flight.segments)} segments pass" + (f" (fail: {segs})" if bad else ""))
     return lines
