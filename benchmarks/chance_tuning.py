@@ -49,8 +49,8 @@ def main() -> None:
             "passes": c.passes,
             "violations": {v.requirement: v.violations for v in c.verdicts},
             "upper": {v.requirement: v.upper for v in c.verdicts},
-            "iae": {lab: mc.summary[lab]["metrics"]["iae"]["mean"] for lab in mc.commands},
-            "tv_u_per_s": {lab: mc.summary[lab]["metrics"]["tv_u_per_s"]["mean"] for lab in mc.commands},
+            "iae": {lab: mc.summary[lab].metrics["iae"].mean for lab in mc.commands},
+            "tv_u_per_s": {lab: mc.summary[lab].metrics["tv_u_per_s"].mean for lab in mc.commands},
             "tune_s": walls.get(c.name),
         }
     data = {"scenario": scn.name, "w_chance": a.w_chance, "chance_width": scn.tuning.chance_width, "n_seeds": a.seeds, "start": rep.start,

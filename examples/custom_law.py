@@ -71,7 +71,7 @@ def main(small: bool = False) -> dict:
     print("simulate:", {label: round(float(m["iae"]), 4) for label, _, m in runs})
     # 2. Monte Carlo
     mc = jdsmc.monte_carlo(jax.random.key(0), mine, n_seeds=8 if small else 256)
-    print("monte carlo: mean IAE", {c: round(mc.summary[c]["metrics"]["iae"]["mean"], 4) for c in mc.commands})
+    print("monte carlo: mean IAE", {c: round(mc.summary[c].metrics["iae"].mean, 4) for c in mc.commands})
     # 3. tune
     res = tuning.tune(mine.key(mine.tuning.seed), mine)
     print("tuned:", SAT_PD.as_dict(res.params))

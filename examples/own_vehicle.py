@@ -30,7 +30,7 @@ def main(small: bool = False) -> dict:
     out["worst"] = tuning.worst_case(key, scn, out["tuned"].params, starts=2, steps=2 if small else 30, grid=2 if small else 5, mc_seeds=n)
     out["compare"] = tuning.compare(key, scn, laws=("improved",) if small else ("improved", "pid"), cma=False)
     print("simulate:", {label: round(float(m["iae"]), 4) for label, _, m in out["runs"]}, "\nmonte carlo: mean IAE",
-          {c: round(out["mc"].summary[c]["metrics"]["iae"]["mean"], 4) for c in out["mc"].commands}, "\ntuned:", scn.law.as_dict(out["tuned"].params))
+          {c: round(out["mc"].summary[c].metrics["iae"].mean, 4) for c in out["mc"].commands}, "\ntuned:", scn.law.as_dict(out["tuned"].params))
     print(f"margins: GM {out['margins'].gain_db_upper} dB, PM {out['margins'].phase_deg} deg\nworst case: {out['worst'].to_json()['worst']['cost_sign']}\n"
           + tuning.comparison_markdown(out["compare"]))
     return out

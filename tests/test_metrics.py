@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 import jdsmc
 from jdsmc import Gains, PitchPlant, discretize
@@ -51,3 +52,19 @@ def test_cvar_and_summary_exclude_divergent():
     assert s["metrics"]["iae"]["max"] == 3.0
     s_all = summarize(per, np.array([True] * 4))
     assert s_all["metrics"]["iae"]["mean"] is None
+
+
+def test_a_summary_is_typed_and_reads_as_the_json_it_always_was():
+    """``summary.metrics["iae"].mean`` and ``summary["metrics"]["iae"]["mean"]`` are one value; the
+    JSON has the keys in the order montecarlo.json always had (``n_outside`` only where the truth
+    has a validity range, ``n_nonfinite`` only where a value was not finite); it is read-only."""
+    per = {"iae": np.array([1.0, np.nan, 2.0]), "frac_outside": np.array([0.0, 0.5, 0.0])}
+    s = summarize(per, np.array([False, False, False]))
+    assert s.n == 3 and s.n_outside == 1 and s.metrics["iae"].mean == s["metrics"]["iae"]["mean"] == 1.5
+    assert list(s.to_json()) == ["n", "n_diverged", "n_outside", "metrics"]
+    assert list(s.to_json()["metrics"]["iae"]) == ["mean", "std", "q05", "q50", "q95", "cvar90", "min", "max", "n_nonfinite"]
+    assert s.metrics["iae"].n_nonfinite == 1 and "n_nonfinite" not in s.metrics["frac_outside"]
+    plain = summarize({"iae": np.array([1.0, 2.0])}, np.array([False, False]))
+    assert "n_outside" not in plain and plain.get("n_outside") is None and plain.n_outside is None
+    with pytest.raises(TypeError, match="read-only"):
+        s.metrics["iae"] = None

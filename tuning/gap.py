@@ -62,7 +62,7 @@ def flight_cell(key, scn: Scenario, law, sched: GainSchedule) -> dict:
     runs = glide_monte_carlo(key, scn, sched, len(seeds), law=law, start=int(seeds[0]))
     summ = {lab: summarize({m: runs.metrics[m][:, c] for m in SHOWN}, runs.diverged[:, c]) for c, lab in enumerate(scn.command_labels)}
     return {"cost": aggregate_np(np.asarray(per_seed), t.aggregate, t.cvar_alpha), "n_diverged": int(runs.diverged.sum()),
-            **{m: {lab: v["metrics"][m]["mean"] for lab, v in summ.items()} for m in SHOWN}}
+            **{m: {lab: v.metrics[m].mean for lab, v in summ.items()} for m in SHOWN}}
 
 
 def flight_margins(scn: Scenario, law, params, mach) -> dict:

@@ -132,10 +132,10 @@ def knee(front: np.ndarray) -> int:
 def _judge(key, scn: Scenario, law, params) -> dict:
     t = scn.tuning
     mc = monte_carlo(key, scn, params, t.heldout_seeds, law=law.replace(switching="sign"), start=t.heldout_start)
-    m = {lab: mc.summary[lab]["metrics"] for lab in mc.commands}
-    iae = float(np.mean([m[lab]["iae"]["mean"] for lab in mc.commands]))
-    tv = float(np.mean([m[lab]["tv_u_per_s"]["mean"] for lab in mc.commands]))
-    row = {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"]["n_diverged"], "params": law.as_dict(params)}
+    m = {lab: mc.summary[lab].metrics for lab in mc.commands}
+    iae = float(np.mean([m[lab]["iae"].mean for lab in mc.commands]))
+    tv = float(np.mean([m[lab]["tv_u_per_s"].mean for lab in mc.commands]))
+    row = {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"].n_diverged, "params": law.as_dict(params)}
     m = candidate_margins(scn, law, params)  # margins along the front
     return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 

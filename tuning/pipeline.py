@@ -11,7 +11,7 @@ from pathlib import Path
 
 import tuning.alpha_schedule as ta
 import tuning.envelope as te
-from jdsmc.common import ConfigError
+from jdsmc.common import ConfigError, Result
 from jdsmc.config import Scenario, gains_header
 from jdsmc.plants import has_lag_model
 from jdsmc.sim import schedule_json
@@ -24,8 +24,8 @@ __all__ = ["EnvelopeTuneRun", "tune_envelope_and_judge", "AlphaTuneRun", "tune_a
 
 
 @dataclasses.dataclass(frozen=True)
-class TuneRun:
-    """One run of the pipeline.
+class TuneRun(Result):
+    """One run of the pipeline; it reads as its ``gains.json`` (:meth:`gains_json`, :meth:`to_json`).
 
     Attributes:
         scenario: the scenario tuned (its ``params`` the start).
@@ -44,6 +44,9 @@ class TuneRun:
     tune_s: float
     wall_s: float
     notes: tuple[str, ...] = ()
+
+    def _items(self):
+        return iter(self.gains_json().items())
 
     def gains_json(self) -> dict:
         """The ``gains.json`` of ``jdsmc tune`` (keys of docs/design.md)."""
@@ -127,7 +130,7 @@ def tune_and_judge(
 
 
 @dataclasses.dataclass(frozen=True)
-class EnvelopeTuneRun:
+class EnvelopeTuneRun(Result):
     """What :func:`tune_envelope_and_judge` produced: the envelope tune (fixed gains and a
     schedule), the candidates judged, the envelope report and the time it took.
 
@@ -151,6 +154,9 @@ class EnvelopeTuneRun:
         res = self.result
         return [{"phase": name, **h} for name, hs in (("fixed", res.fixed_history), ("fixed_continued", res.continued_history),
                                                       ("schedule", res.schedule_history)) for h in hs]
+
+    def _items(self):
+        return iter(self.gains_json().items())
 
     def gains_json(self) -> dict:
         """The ``gains.json`` of an envelope tune (keys of docs/design.md): ``tuned`` holds the fixed

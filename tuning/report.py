@@ -222,11 +222,11 @@ def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldo
         lo, hi = scn.uncertainty.lag_tau
         stretched = scn.replace(uncertainty=dataclasses.replace(scn.uncertainty, lag_tau=(lo, 1.5 * hi)))
         mcw = monte_carlo(key, stretched, params, len(seeds), law=law, start=int(seeds[0]), chunk=chunk)
-        wide = WideLagCheck(lag_tau=[lo, 1.5 * hi], n_diverged=mcw.summary["all"]["n_diverged"],
-                            iae={lab: mcw.summary[lab]["metrics"]["iae"]["mean"] for lab in mcw.commands})
+        wide = WideLagCheck(lag_tau=[lo, 1.5 * hi], n_diverged=mcw.summary["all"].n_diverged,
+                            iae={lab: mcw.summary[lab].metrics["iae"].mean for lab in mcw.commands})
     return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist(),
-                n_diverged=mc.summary["all"]["n_diverged"],
-                metrics={lab: {m: mc.summary[lab]["metrics"][m]["mean"] for m in METRICS} for lab in mc.commands},
+                n_diverged=mc.summary["all"].n_diverged,
+                metrics={lab: {m: mc.summary[lab].metrics[m].mean for m in METRICS} for lab in mc.commands},
                 lag_range_x1_5=wide)
 
 

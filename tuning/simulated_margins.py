@@ -151,19 +151,19 @@ def _iae_and_divergence(scn: Scenario, law: Law, params, seeds: np.ndarray, key)
 
     mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]))
     all_ = mc.summary["all"]
-    iae = all_["metrics"]["iae"]["mean"]
+    iae = all_.metrics["iae"].mean
     why = None
     for spec, lab in zip(scn.commands, mc.commands, strict=True):
-        m = mc.summary[lab]["metrics"]
+        m = mc.summary[lab].metrics
         amp = abs(spec.amplitude) if spec.amplitude else 1.0
-        e, u = m["rms_e_steady"]["mean"], m["max_u"]["max"]
+        e, u = m["rms_e_steady"].mean, m["max_u"].max
         if e is None or not np.isfinite(e) or e > TRACK_ERROR * amp:
             why = f"command {lab}: steady rms error {e if e is None else f'{e:.3g}'} deg, more than {TRACK_ERROR:g} x its amplitude {amp:g} deg"
             break
         if u is None or not np.isfinite(u) or u > TRACK_EFFORT * scn.u_limit:
             why = f"command {lab}: peak |u| {u if u is None else f'{u:.3g}'} deg, more than {TRACK_EFFORT:g} x u_limit {scn.u_limit:g} deg"
             break
-    return (float("inf") if iae is None else float(iae)), bool(all_["n_diverged"] > 0), why
+    return (float("inf") if iae is None else float(iae)), bool(all_.n_diverged > 0), why
 
 
 def time_domain_margins(

@@ -62,7 +62,7 @@ Q_NOISE = 4  # the seed's sub-stream of the measured-Q noise (montecarlo.py uses
 
 
 @dataclasses.dataclass(frozen=True)
-class GlidePath:
+class GlidePath(Result):
     """The operating point at every sample: ``t`` (s), ``h`` (km), ``M``, ``V`` (m/s), ``rho``, ``Q`` (Pa), each (N,)."""
 
     t: np.ndarray

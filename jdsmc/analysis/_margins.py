@@ -32,6 +32,7 @@ from jdsmc.analysis._linear_loop import (
     minimal_controller64,
     minimal_part,
 )
+from jdsmc.common._results import Result
 from jdsmc.laws import Law
 from jdsmc.plants._linear import DiscretePlant
 from jdsmc.plants._truth import true_plant
@@ -46,9 +47,10 @@ GRID, THETA_MIN = 4000, 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
-class Margins:
+class Margins(Result):
     """Stability margins of one loop (docs/model.md §14). ``None`` where a margin is infinite (no
-    crossing) or undefined (an unstable loop has none)."""
+    crossing) or undefined (an unstable loop has none). It reads as ``margins.json``
+    (:meth:`to_json`): ``m["gain_db"]["upper"]`` is ``m.gain_db_upper``."""
 
     stable: bool
     spectral_radius: float
@@ -83,12 +85,12 @@ class Margins:
                  ("delay_ms", self.delay_ms), ("disk.gain_db", self.disk_gain_db[0]))
         return [k for k, v in pairs if v is None]
 
-    def to_json(self) -> dict:
+    def _items(self):
         """The ``margins.json`` layout (``stable``, ``gain_db``, ``phase_deg``, ``delay_ms``, ``disk``,
         ``time_domain`` are the stable keys scripts read; the rest is extra). A ``null`` margin is
         infinite when it is listed in ``unbounded`` (a stable loop with no crossing), and undefined
         otherwise (``stable`` false: an unstable loop has no margins)."""
-        return {
+        return iter({
             "stable": self.stable,
             "spectral_radius": self.spectral_radius,
             "gain_db": {"upper": self.gain_db_upper, "lower": self.gain_db_lower},
@@ -102,7 +104,7 @@ class Margins:
             "width": self.width,
             "boundary_layer": self.boundary_layer,
             "time_domain": self.time_domain,
-        }
+        }.items())
 
 
 def frequency_grid(n: int = GRID, dtype=None) -> jax.Array:

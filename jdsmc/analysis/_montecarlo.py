@@ -31,13 +31,14 @@ from jdsmc.analysis._experiment import (
 )
 from jdsmc.common._budget import require_memory, trajectory_bytes
 from jdsmc.common._errors import ConfigError, Interrupted
+from jdsmc.common._results import Result
 from jdsmc.common._sharding import map_chunks, per_device, seed_mesh
 from jdsmc.config._arguments import check_key, law_and_params
 from jdsmc.config._scenario import Scenario
 from jdsmc.laws import Law
 from jdsmc.sim._loop import Trajectory
 from jdsmc.sim._metrics import METRICS, trajectory_metrics
-from jdsmc.sim._summary import summarize
+from jdsmc.sim._summary import Summary, summarize
 
 __all__ = ["batch_runs", "run_seed", "CommandRun", "seed_trajectories", "per_command", "monte_carlo", "check_monte_carlo", "check_trajectories", "MonteCarloResult"]
 
@@ -162,17 +163,18 @@ def seed_trajectories(key: jax.Array, scenario: Scenario, params=None, seeds=(0,
 
 
 @dataclasses.dataclass(frozen=True)
-class MonteCarloResult:
+class MonteCarloResult(Result):
     """Per-seed metrics ``{name: (n_seeds, n_commands)}``, divergence flags, and statistics.
 
-    ``summary`` maps each command label (and ``"all"``) to :func:`jdsmc.sim.summarize`.
+    ``summary`` maps each command label (and ``"all"``) to a :class:`jdsmc.sim.Summary`
+    (``mc.summary["all"].metrics["iae"].mean``). The arrays are read-only copies.
     """
 
     seeds: np.ndarray
     commands: tuple[str, ...]
     per_seed: dict[str, np.ndarray]
     diverged: np.ndarray
-    summary: dict
+    summary: dict[str, Summary]
 
 
 @jax.jit

@@ -151,9 +151,9 @@ def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
     rows = []
     for aspect, metric, desc in COMPARISONS:
         for lab in scn.command_labels:
-            vi = res["improved"].summary[lab]["metrics"][metric]["mean"]
-            vt = res["traditional"].summary[lab]["metrics"][metric]["mean"]
-            di, dt = (res[n].summary[lab]["n_diverged"] for n in ("improved", "traditional"))
+            vi = res["improved"].summary[lab].metrics[metric].mean
+            vt = res["traditional"].summary[lab].metrics[metric].mean
+            di, dt = (res[n].summary[lab].n_diverged for n in ("improved", "traditional"))
             # a law that diverges on more seeds does not beat the other, whatever its survivors' mean
             holds = bool(vi is not None and vt is not None and vi < vt and di <= dt)
             rows.append(
@@ -167,7 +167,7 @@ def _comparison_rows(condition: str, scn: Scenario, seeds: int) -> list[dict]:
                     "values": {"improved": vi, "traditional": vt},
                     "holds": holds,
                     "why_not": "" if holds else (_why_windup(di, seeds) if di > dt else _why_comparison(aspect, white_only)),
-                    "diverged": {n: r.summary[lab]["n_diverged"] for n, r in res.items()},
+                    "diverged": {n: r.summary[lab].n_diverged for n, r in res.items()},
                 }
             )
     return rows

@@ -89,8 +89,7 @@ def run(args) -> int:
                 done = f" ({err})" if str(err) else ""
                 raise Interrupted(f"interrupted during the time-domain margins{done}; the linear margins were done",
                                   partial={"linear": m.to_json()}) from None
-        m = dataclasses.replace(m, time_domain=td)
-        m.time_domain["seeds"] = args.seeds
+        m = dataclasses.replace(m, time_domain={**td, "seeds": args.seeds})
     loop = loop_of(scn, scn.law, scn.params, width=m.width, plant=args.plant)
     params = scn.law.as_dict(scn.params)
     name = f"{scn.law.name} ({', '.join(f'{k}={v:.4g}' for k, v in params.items())}) on {scn.name}, {args.plant} plant"

@@ -73,15 +73,15 @@ def run(args) -> int:
     print(f"scenario {scn.name}: {n} seeds x {len(res.commands)} commands in {wall:.1f} s; law {scn.law.name} {flown}")
     for lab in res.commands:
         s = res.summary[lab]
-        line = f"  {lab:5s} diverged {s['n_diverged']}/{s['n']}" + (f"  outside {s['n_outside']}/{s['n']}" if s.get("n_outside") else "")
+        line = f"  {lab:5s} diverged {s.n_diverged}/{s.n}" + (f"  outside {s.n_outside}/{s.n}" if s.n_outside else "")
         for k in names:
-            st = s["metrics"][k]
-            line += f"  {k} {st['mean']:.4g} ± {st['std']:.2g}" if st["mean"] is not None else f"  {k} n/a"
+            st = s.metrics[k]
+            line += f"  {k} {st.mean:.4g} ± {st.std:.2g}" if st.mean is not None else f"  {k} n/a"
         print(line)
     from jdsmc.plants._protocol import outside_note
 
-    if note := outside_note(scn.plant, [f"{res.summary[lab]['n_outside']} of {n} seeds of {lab}" for lab in res.commands
-                                        if res.summary[lab].get("n_outside")]):
+    if note := outside_note(scn.plant, [f"{res.summary[lab].n_outside} of {n} seeds of {lab}" for lab in res.commands
+                                        if res.summary[lab].n_outside]):
         print(note)
     print(f"wrote {out}/: per_seed.csv, summary.json, histogram.png")
     return 0

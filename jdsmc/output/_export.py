@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.common._errors import ConfigError
+from jdsmc.common._results import Result
 from jdsmc.output._c_names import PREFIX, c_files, check_prefix, prefixed
 from jdsmc.output._c_step import pid_step_c, power_c, smc_step_c, switch_c
 from jdsmc.output._export_schedule import alpha_table_c, c_literal, coef_fields, schedule_c, schedule_info
@@ -65,8 +66,8 @@ GOLDEN32 = "golden_float32.csv"
 
 
 @dataclasses.dataclass(frozen=True)
-class CExport:
-    """What :func:`export_c` wrote: the files and the numbers they embed."""
+class CExport(Result):
+    """What :func:`export_c` wrote: the files and the numbers they embed (``export.json``'s ``c``)."""
 
     law: str
     params: dict
@@ -78,8 +79,9 @@ class CExport:
     schedule: dict | None = None  # a scheduled export: its variable, knots and design model
     prefix: str = PREFIX  # the public C names' prefix (jdsmc.output._c_names)
 
-    def to_json(self) -> dict:
-        return dataclasses.asdict(self) | {"files": list(self.files)}
+    def _items(self):
+        for k, v in super()._items():  # the fields, in order; the files as a JSON list
+            yield k, list(v) if k == "files" else v
 
 
 def _coefficients(law, params, model, dtype) -> dict[str, float]:

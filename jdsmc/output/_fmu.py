@@ -34,6 +34,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from jdsmc.common._errors import ConfigError
+from jdsmc.common._results import Result
 from jdsmc.output._c_names import PREFIX, c_files, prefixed
 from jdsmc.output._export import CExport, export_c_texts
 from jdsmc.output._io import atomic_path
@@ -57,8 +58,9 @@ _UNITS = """  <UnitDefinitions>
 
 
 @dataclasses.dataclass(frozen=True)
-class FmuExport:
-    """What :func:`export_fmu` wrote: the C export it wraps and the FMUs."""
+class FmuExport(Result):
+    """What :func:`export_fmu` wrote: the C export it wraps and the FMUs (``export.json``'s ``fmu``
+    is :meth:`to_json`, without the C export, which has its own key)."""
 
     c: CExport
     fmus: tuple[str, ...]  # file names in the output directory: float, then double
@@ -67,9 +69,9 @@ class FmuExport:
     compiler: str
     guid: dict  # model identifier -> guid
 
-    def to_json(self) -> dict:
-        return {"fmus": list(self.fmus), "fmi_version": self.fmi_version, "platform": self.platform, "compiler": self.compiler,
-                "guid": dict(self.guid)}
+    def _items(self):
+        return iter({"fmus": list(self.fmus), "fmi_version": self.fmi_version, "platform": self.platform, "compiler": self.compiler,
+                     "guid": self.guid}.items())
 
 
 def fmi_headers() -> Path:

@@ -70,7 +70,7 @@ from jdsmc.sim._schedule import (
 )
 from jdsmc.sim._segments import SEGMENT_METRICS, SegmentSums, segment_metrics, segment_starts, steady_counts
 from jdsmc.sim._simulate import simulate
-from jdsmc.sim._summary import cvar, summarize, tail_count
+from jdsmc.sim._summary import MetricStats, Summary, cvar, summarize, tail_count
 from jdsmc.sim._tabulated import (
     ALPHA_TABLE_SUBDIVISIONS,
     CoefTable,
@@ -86,4 +86,4 @@ from jdsmc.sim._tabulated import (
     to_knot,
 )
 
-__all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "actuator_point", "LAG_MIN", "Disturbance", "Uncertainty", "BLOCK", "normal_block", "disturbance_block", "sample_disturbance", "sample_plant", "plant_point", "plant_at", "plant_axes", "LINEAR_AXES", "WHITE", "GAUSS_MARKOV", "Reference", "CommandSpec", "sine", "step_command", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL", "Trajectory", "LoopParams", "Carry", "StepInputs", "StepOutput", "Draw", "Update", "array_draw", "rollout_accumulate", "closed_loop_step", "rollout", "loop_params", "simulate", "trajectory_metrics", "batch_metrics", "running_metrics", "MetricSums", "RunningSums", "rollout_sums", "METRICS", "SEGMENT_METRICS", "SegmentSums", "segment_metrics", "segment_starts", "steady_counts", "summarize", "cvar", "tail_count", "CoefTable", "Flight", "ModelTable", "ALPHA_TABLE_SUBDIVISIONS", "flight_of", "flight_coef", "model_table_of", "model_coef", "alpha_coef", "read", "to_knot", "from_knot", "GainSchedule", "LOG_Q", "VARIABLES", "log_q_knots", "alpha_knots", "fixed_schedule", "schedule_params", "schedule_at", "smoothness", "schedule_json", "schedule_from_json", "checked"]
+__all__ = ["Actuator", "SensorNoise", "actuate", "sample_actuator", "actuator_at", "actuator_point", "LAG_MIN", "Disturbance", "Uncertainty", "BLOCK", "normal_block", "disturbance_block", "sample_disturbance", "sample_plant", "plant_point", "plant_at", "plant_axes", "LINEAR_AXES", "WHITE", "GAUSS_MARKOV", "Reference", "CommandSpec", "sine", "step_command", "prefilter", "from_arrays", "make_command", "check_command", "COMMANDS", "LABEL", "Trajectory", "LoopParams", "Carry", "StepInputs", "StepOutput", "Draw", "Update", "array_draw", "rollout_accumulate", "closed_loop_step", "rollout", "loop_params", "simulate", "trajectory_metrics", "batch_metrics", "running_metrics", "MetricSums", "RunningSums", "rollout_sums", "METRICS", "SEGMENT_METRICS", "SegmentSums", "segment_metrics", "segment_starts", "steady_counts", "summarize", "Summary", "MetricStats", "cvar", "tail_count", "CoefTable", "Flight", "ModelTable", "ALPHA_TABLE_SUBDIVISIONS", "flight_of", "flight_coef", "model_table_of", "model_coef", "alpha_coef", "read", "to_knot", "from_knot", "GainSchedule", "LOG_Q", "VARIABLES", "log_q_knots", "alpha_knots", "fixed_schedule", "schedule_params", "schedule_at", "smoothness", "schedule_json", "schedule_from_json", "checked"]
