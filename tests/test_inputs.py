@@ -19,6 +19,7 @@ import tuning
 from jdsmc.cli import main
 from jdsmc.cli.outputs import resume_command
 from jdsmc.common import ConfigError
+from jdsmc.config import load_scenario, read_gains
 
 
 def _one_line_error(argv, capsys, match):
@@ -123,9 +124,22 @@ def _gains_file(tmp_path, data) -> str:
     ({"law": ["pid"], "tuned": {}}, "must be a law's name"),
     ({"law": "improved", "tuned": {"c1": 5.0, "c2": 1.0, "q": 2.0, "eps": 1.0, "g": 0.5}, "controller": {"observer_input": "x"}},
      "controller.observer_input = 'x'"),
+    ({"law": "pid", "tuned": {"Kp": 1.0, "Ki": 0.0, "Kd": 0.0}, "controller": {"observer_input": "applied"}},
+     "controller.observer_input = 'applied', but law pid has no observer_input option; drop it"),
 ])
 def test_gains_files_follow_one_schema(tmp_path, small, capsys, data, match):
     _one_line_error(["simulate", "--scenario", small, "--from", _gains_file(tmp_path, data), "--out", str(tmp_path / "o")], capsys, match)
+
+
+def test_a_pid_gains_file_of_an_older_jdsmc_that_wrote_every_option_still_runs(tmp_path, small, capsys):
+    """Before a law declared its own options, gains.json wrote ``observer_input`` for PID too (its
+    default, ``commanded``): such a file runs as the same PID; today's file has ``integral`` only."""
+    g = {"Kp": 1.0, "Ki": 0.5, "Kd": 0.1}
+    old = _gains_file(tmp_path, {"law": "pid", "tuned": g, "controller": {"observer_input": "commanded", "integral": "always"}})
+    law, params, _ = read_gains(old, load_scenario(small))
+    assert law.name == "pid" and law.options() == {"integral": "always"} and law.as_dict(params) == g
+    assert main(["simulate", "--scenario", small, "--from", old, "--out", str(tmp_path / "a")]) == 0
+    capsys.readouterr()
 
 
 def test_a_gains_file_runs_with_the_options_it_was_tuned_with(tmp_path, small, capsys):

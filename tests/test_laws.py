@@ -159,14 +159,23 @@ def test_top_level_api():
 
 
 def test_law_options_are_one_list_and_carry_over_to_another_law():
-    """The controller options are declared once (jdsmc.laws.OPTIONS); a law switch carries the
-    switching, the width and only the options the old law set away from its defaults."""
+    """The controller options are declared once (jdsmc.laws.OPTIONS); a law has those it declares
+    (PID no observer_input, a user's law none); a law switch carries the switching, the width and
+    only the options the old law set away from its defaults that the new law has."""
     from jdsmc import laws
 
     assert set(laws.OPTIONS) == {"observer_input", "integral"}
     assert laws.IMPROVED.options() == {"observer_input": "commanded", "integral": "always"}
-    aware = laws.IMPROVED.replace(switching="tanh", width=0.2, observer_input="applied")
+    assert laws.PID.options() == {"integral": "conditional"} and laws.PID.observer_input is None
+    with pytest.raises(ConfigError, match="law pid has no observer_input option .its options: integral.; drop it"):
+        laws.PID.replace(observer_input="applied")
+    with pytest.raises(ConfigError, match="law state_feedback has no integral option .it has no controller options."):
+        STATE_FEEDBACK.replace(integral="always")
+    with pytest.raises(ConfigError, match="integral = 'sometimes': must be one of always, conditional"):
+        laws.IMPROVED.replace(integral="sometimes")
+    aware = laws.IMPROVED.replace(switching="tanh", width=0.2, observer_input="applied", integral="conditional")
+    assert (aware.observer_input, aware.integral) == ("applied", "conditional") and repr(aware).endswith("observer_input='applied', integral='conditional')")
     pid = laws.carry_over(aware, laws.get("pid"))
-    assert (pid.switching, float(pid.width), pid.observer_input, pid.integral) == ("tanh", 0.2, "applied", "conditional")
+    assert (pid.switching, float(pid.width), pid.options()) == ("tanh", 0.2, {"integral": "conditional"})
     back = laws.carry_over(laws.PID, laws.get("improved"))
     assert back.integral == "always"  # PID's own default is not an option it set

@@ -86,7 +86,7 @@ def scenario_from_args(args):
             raise ConfigError(f"--width {args.width}: must be finite and > 0")
         changes["width"] = args.width
     if getattr(args, "observer_input", None):
-        if "g" not in law.param_names:
+        if "observer_input" not in law.options():
             raise ConfigError(f"--observer-input {args.observer_input}: law {law.name} has no disturbance observer; drop the option"
                               " (it applies to the SMC laws)")
         changes["observer_input"] = args.observer_input

@@ -82,5 +82,8 @@ def _file_options(path, data: dict, law):
         if k in opts:
             if opts[k] not in allowed:
                 raise ConfigError(f"--from {path}: controller.{k} = {opts[k]!r}: must be one of {', '.join(allowed)}")
-            changes[k] = opts[k]
+            if k in law.options():
+                changes[k] = opts[k]
+            elif opts[k] != allowed[0]:  # files before 2026-12-25 wrote every option for every law, the default where it had none
+                raise ConfigError(f"--from {path}: controller.{k} = {opts[k]!r}, but law {law.name} has no {k} option; drop it")
     return law.replace(**changes) if changes else law

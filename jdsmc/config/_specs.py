@@ -38,8 +38,13 @@ class LawSpec:
     )
 
     def law(self) -> Law:
+        law = laws.get(self.name)
         options = {k: getattr(self, k) for k in laws.OPTIONS if getattr(self, k) is not None}
-        return laws.get(self.name).replace(switching=self.switching, width=self.width, **options)
+        for k, v in options.items():
+            if k not in law.options():
+                raise ConfigError(f"controller.{k} = {v!r}: law {law.name} has no {k} option"
+                                  f" ({'its options: ' + ', '.join(law.options()) if law.options() else 'it has none'}); drop it")
+        return law.replace(switching=self.switching, width=self.width, **options)
 
 
 @dataclasses.dataclass(frozen=True)

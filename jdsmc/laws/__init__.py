@@ -123,10 +123,18 @@ def names() -> tuple[str, ...]:
 def carry_over(old: Law, new: Law) -> Law:
     """``new`` as it replaces ``old`` in a scenario (``--law``, a comparison's row): ``old``'s
     switching and width carry over, and of its options (:data:`OPTIONS`) those it set differently
-    from its registered law's defaults; otherwise ``new`` keeps its own (PID integrates
-    conditionally unless told otherwise)."""
-    default = LAWS.registered().get(old.name, old)
-    options = {k: v for k, v in old.options().items() if v != getattr(default, k)}
+    from its registered law's defaults and that ``new`` has; otherwise ``new`` keeps its own (PID
+    integrates conditionally unless told otherwise, and has no observer to take ``observer_input``).
+
+    Args:
+        old: the law being replaced (its settings).
+        new: the law that replaces it.
+
+    Returns:
+        ``new`` with ``old``'s settings, as above.
+    """
+    default = LAWS.registered().get(old.name, old).options()
+    options = {k: v for k, v in old.options().items() if v != default.get(k) and k in new.options()}
     return new.replace(switching=old.switching, width=old.width, **options)
 
 

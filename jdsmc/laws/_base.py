@@ -48,8 +48,9 @@ SWITCHING = ("sign", "sat", "tanh", "frac")
 OBSERVER_INPUTS = ("commanded", "applied")
 #: ``always`` integrate the error (the paper); ``conditional``: not while the limiter is active.
 INTEGRAL_MODES = ("always", "conditional")
-#: A law's static controller options and their allowed values (gains.json's ``controller`` table,
-#: a scenario's ``[controller]``): the one list every reader and writer of them uses.
+#: The static controller options a law may declare, and their allowed values (gains.json's
+#: ``controller`` table, a scenario's ``[controller]``): the one list every reader and writer of them
+#: uses. A law has only those it declares (:attr:`Law.settings`): the SMC laws both, PID ``integral``.
 OPTIONS = {"observer_input": OBSERVER_INPUTS, "integral": INTEGRAL_MODES}
 
 
@@ -103,10 +104,12 @@ class Law:
     """A control law (see the module docstring). Build variants with :meth:`replace`.
 
     ``name``, ``params_type``, ``init_fn``, ``step_fn``, ``prepare_fn``, ``fixed``, ``switching``,
-    ``observer_input``, ``integral``, ``doc`` and ``switches`` (whether the step uses a switching
-    function at all) are static; ``width`` (switching width, units of
-    ``s``) is traced. ``fixed`` names parameters the law pins (the traditional law fixes
-    ``c2 = 0, g = 0``); they are not tuned and may not be given other values.
+    ``settings``, ``doc`` and ``switches`` (whether the step uses a switching function at all) are
+    static; ``width`` (switching width, units of ``s``) is traced. ``fixed`` names parameters the law
+    pins (the traditional law fixes ``c2 = 0, g = 0``); they are not tuned and may not be given other
+    values. ``settings`` are the controller options the law has (:data:`OPTIONS`' names) and their
+    values, ``(("integral", "conditional"),)`` for PID: :meth:`replace` sets one by name
+    (``IMPROVED.replace(observer_input="applied")``) and refuses one the law does not have.
     """
 
     name: str
@@ -117,8 +120,7 @@ class Law:
     fixed: tuple[tuple[str, float], ...] = ()
     check_fn: Callable | None = None  # (law, params, model) -> None, raises ConfigError
     switching: str = "sign"
-    observer_input: str = "commanded"
-    integral: str = "always"
+    settings: tuple[tuple[str, str], ...] = ()
     doc: str = ""
     switches: bool = True  # the step uses sw(s) (switching and width matter); False for a law without one (PID)
     width: Any = 0.05
@@ -126,13 +128,11 @@ class Law:
     def __post_init__(self):
         if self.switching not in SWITCHING:
             raise ConfigError(f"switching = {self.switching!r}: must be one of {', '.join(SWITCHING)}{suggest(self.switching, SWITCHING)}")
-        if self.observer_input not in OBSERVER_INPUTS:
-            raise ConfigError(
-                f"observer_input = {self.observer_input!r}: must be one of {', '.join(OBSERVER_INPUTS)}"
-                f"{suggest(self.observer_input, OBSERVER_INPUTS)}"
-            )
-        if self.integral not in INTEGRAL_MODES:
-            raise ConfigError(f"integral = {self.integral!r}: must be one of {', '.join(INTEGRAL_MODES)}{suggest(self.integral, INTEGRAL_MODES)}")
+        for k, v in self.settings:
+            if k not in OPTIONS:
+                raise ConfigError(f"law {self.name!r}: option {k!r} is not a controller option ({', '.join(OPTIONS)}){suggest(k, OPTIONS)}")
+            if v not in OPTIONS[k]:
+                raise ConfigError(f"{k} = {v!r}: must be one of {', '.join(OPTIONS[k])}{suggest(v, OPTIONS[k])}")
         object.__setattr__(self, "width", as_number("width", self.width, "the switching width, > 0"))
         vals = concrete(self.width)
         if vals is not None and not (np.all(np.isfinite(vals[0])) and np.all(vals[0] > 0)):
@@ -258,11 +258,33 @@ class Law:
         return switch(s, self.switching, self.width)
 
     def replace(self, **changes) -> Law:
+        """A copy with fields changed; a controller option (:data:`OPTIONS`) by its name.
+
+        Raises:
+            ConfigError: an option this law does not have (PID has no ``observer_input``).
+        """
+        opts = {k: changes.pop(k) for k in list(changes) if k in OPTIONS}
+        if opts:
+            has = dict(changes.get("settings", self.settings))
+            if lacks := [k for k in opts if k not in has]:
+                raise ConfigError(f"law {self.name} has no {' or '.join(lacks)} option"
+                                  f" ({'its options: ' + ', '.join(has) if has else 'it has no controller options'}); drop it")
+            changes["settings"] = tuple((k, opts.get(k, v)) for k, v in has.items())
         return dataclasses.replace(self, **changes)
 
     def options(self) -> dict[str, str]:
-        """The law's controller options (:data:`OPTIONS`) as ``{name: value}``."""
-        return {k: getattr(self, k) for k in OPTIONS}
+        """The law's controller options (those of :data:`OPTIONS` it has) as ``{name: value}``."""
+        return dict(self.settings)
+
+    @property
+    def observer_input(self) -> str | None:
+        """What the observer subtracts (:data:`OBSERVER_INPUTS`); ``None`` for a law without an observer."""
+        return self.options().get("observer_input")
+
+    @property
+    def integral(self) -> str | None:
+        """How the integral state integrates (:data:`INTEGRAL_MODES`); ``None`` for a law without one."""
+        return self.options().get("integral")
 
     def runtime(self, params) -> tuple[Law, Any]:
         """``(law, params)`` as a simulation runs them, so that equal computations share one
@@ -277,10 +299,7 @@ class Law:
         opts = f"switching={self.switching!r}"
         if self.switching != "sign":
             opts += f", width={self.width}"
-        if self.observer_input != "commanded":
-            opts += f", observer_input={self.observer_input!r}"
-        if self.integral != "always":
-            opts += f", integral={self.integral!r}"
+        opts += "".join(f", {k}={v!r}" for k, v in self.settings if v != OPTIONS[k][0])
         return f"Law({self.name!r}, {opts})"
 
 

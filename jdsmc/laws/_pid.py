@@ -87,7 +87,7 @@ PID = Law(
     init_fn=_init,
     step_fn=_step,
     prepare_fn=_prepare,
-    integral="conditional",
+    settings=(("integral", "conditional"),),  # no observer: no observer_input
     switches=False,
     doc="PID on the tracking error, derivative on the measured rate, conditional-integration anti-windup (docs/model.md §10).",
 )

@@ -35,7 +35,7 @@ import numpy as np
 
 from jdsmc.common._errors import ConfigError, concrete, suggest
 from jdsmc.common._zoh import dot
-from jdsmc.laws._base import Law, LawInput, Signals
+from jdsmc.laws._base import OPTIONS, Law, LawInput, Signals
 from jdsmc.laws._params import Param, make_params_type
 
 if TYPE_CHECKING:  # annotations only: the laws do not depend on the plant module
@@ -318,6 +318,7 @@ def smc_law(name: str, params_type: type, reaching: ReachingLaw, doc: str, *, st
         step_fn=_smc_step(reaching),
         prepare_fn=_smc_prepare(reaching),
         check_fn=_check,
+        settings=tuple((k, allowed[0]) for k, allowed in OPTIONS.items()),  # the paper's: commanded, always
         doc=doc,
     )
 
