@@ -53,7 +53,7 @@ def main(small: bool = False) -> dict:
         law, params = tuning.report.candidate(scn, cand)
         mc = jdsmc.monte_carlo(key, scn, params, scn.tuning.heldout_seeds, law=law, start=scn.tuning.heldout_start)
         peaks[name] = max(mc.summary[c].metrics["max_u"].max for c in mc.commands)
-        print(f"{name:10s} held-out cost with the term {report.candidates[name]['heldout/sign']['cost']:.4f}   peak |u| {peaks[name]:.2f} deg")
+        print(f"{name:10s} held-out cost with the term {report.candidates[name].heldout_sign.cost:.4f}   peak |u| {peaks[name]:.2f} deg")
     front = tuning.pareto(key, own, weights=(0.3, 3.0), steps=scn.tuning.steps, cma=False)
     print(f"pareto with the term: {len(front.methods['gradient']['rows'])} rows, hypervolume {front.methods['gradient']['hypervolume']:.4g}")
     print(f"the term in the tuner's history: {mine.history[-1][PeakElevator.name]:.4g} (mean over the training seeds)")

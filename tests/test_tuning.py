@@ -343,6 +343,8 @@ def test_typed_results_read_as_their_json():
     paper = rep.candidates["paper"]
     assert isinstance(paper, tuning.CandidateReport) and isinstance(paper.cells["heldout/sign"], tuning.Cell)
     assert paper.cells["heldout/sign"] is paper["heldout/sign"] and paper.margins.loop.stable == paper["margins"]["stable"]
+    assert paper.heldout_sign is paper.cells["heldout/sign"] and paper.heldout_sign.cost == paper["heldout/sign"]["cost"]
+    assert paper.train_sign is None and "heldout_sign" not in paper.to_json()  # a cell not evaluated; attributes are not JSON
     assert paper.robustness_condition.holds == paper["robustness_condition"]["holds"]
     assert list(paper) == ["law", "gains", "robustness_condition", "heldout/sign", "margins"]
     changed = rep.replace(candidates={**rep.candidates, "other": {"law": "pid"}})

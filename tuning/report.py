@@ -133,8 +133,9 @@ class CandidateMargins(Result):
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class CandidateReport(Result):
     """One candidate of a :class:`HeldoutReport`. ``cells`` maps ``"train/smooth"``,
-    ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"`` (those evaluated) to a :class:`Cell`;
-    in the JSON (and read as a mapping) they are keys of the candidate itself, as before."""
+    ``"train/sign"``, ``"heldout/smooth"``, ``"heldout/sign"`` (those evaluated) to a :class:`Cell`,
+    also read as attributes (``heldout_sign``, ``train_smooth``, ...); in the JSON (and read as a
+    mapping) they are keys of the candidate itself, as before."""
 
     law: str
     gains: dict
@@ -143,6 +144,12 @@ class CandidateReport(Result):
     lag_margin: simulated_margins.LagMargin | None = optional()
     margins: CandidateMargins
     worst_case: dict | None = optional()  # a minimax tune's searched worst case (tuning.tune_and_judge)
+
+    # The cells by attribute (``candidate.heldout_sign.cost``); ``None`` for a cell not evaluated.
+    train_smooth = property(lambda self: self.cells.get("train/smooth"), doc="The training bank, the tuner's smooth switching.")
+    train_sign = property(lambda self: self.cells.get("train/sign"), doc="The training bank, ``sign``.")
+    heldout_smooth = property(lambda self: self.cells.get("heldout/smooth"), doc="The held-out bank, the tuner's smooth switching.")
+    heldout_sign = property(lambda self: self.cells.get("heldout/sign"), doc="The held-out bank, ``sign``: the headline cell.")
 
 
 @dataclasses.dataclass(frozen=True)
