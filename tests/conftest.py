@@ -56,6 +56,21 @@ def compile_fast(flags: str) -> str:
     return flags if os.environ.get("JDSMC_TEST_XLA") == "default" else " ".join([flags, *FAST_COMPILE]).strip()
 
 
+def fast_compile_env(env: dict | None = None) -> dict:
+    """``env`` (default: this process's) for a `jdsmc` subprocess whose test asserts nothing that depends
+    on how XLA compiles (a resumed tune equals its uninterrupted run under the same flags, a killed run
+    ends, a plugin's commands run): it compiles fast, as this process does (the reliability tests' tiny
+    tune, cold: 50.3 s with XLA's defaults, 31.2 s so; 2-core CPU, 2026-12-25). JAX keys a cache entry by
+    these flags, so a subprocess with the defaults never loads such a program. The rest (bits compared
+    with a golden file, a C replay, one process against two, the README's example, the wheel) keep the
+    defaults, as a user's run has them."""
+    env = dict(os.environ if env is None else env)
+    flags = compile_fast(env.get("XLA_FLAGS", ""))
+    if flags:
+        env["XLA_FLAGS"] = flags
+    return env
+
+
 _USERS_XLA_FLAGS = os.environ.get("XLA_FLAGS")
 if compile_fast(_USERS_XLA_FLAGS or ""):
     os.environ["XLA_FLAGS"] = compile_fast(_USERS_XLA_FLAGS or "")

@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+from conftest import fast_compile_env
 
 from tests.scenarios import tuning_toml
 
@@ -24,23 +25,25 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def _env(devices: int = 1) -> dict:
+def _env(devices: int = 1, fast: bool = False) -> dict:
+    """The environment of a jdsmc process with ``devices`` CPU devices; ``fast``: compiled fast
+    (tests/conftest.py), for a test that compares no bits (the one-process-equals-two tests keep XLA's defaults)."""
     env = dict(os.environ)
     env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
-    return env
+    return fast_compile_env(env) if fast else env
 
 
 def _jdsmc(*args) -> list[str]:
     return [sys.executable, "-m", "jdsmc.cli", *map(str, args)]
 
 
-def _two(args: list, tmp, port: int | None = None) -> list[subprocess.Popen]:
+def _two(args: list, tmp, port: int | None = None, fast: bool = False) -> list[subprocess.Popen]:
     """Both processes of a 2-process run of ``jdsmc args``, started at once, each with an XLA cache of
     its own (tests/conftest.py: two processes compiling the same program must not write one entry)."""
     port = port or _port()
     procs = []
     for i in (0, 1):
-        env = _env(1)
+        env = _env(1, fast)
         if env.get("JDSMC_XLA_CACHE"):
             env["JDSMC_XLA_CACHE"] = f"{env['JDSMC_XLA_CACHE']}-process{i}"
         procs.append(subprocess.Popen(_jdsmc(*args, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2, "--process-id", i),
@@ -115,7 +118,7 @@ def test_a_killed_process_ends_the_run_in_bounded_time_with_nothing_written(tiny
     t0 = time.perf_counter()  # this machine's start-up now (a loaded one starts slower): the kill must come after it
     subprocess.run([sys.executable, "-c", "import jdsmc.cli, tuning"], check=True, env=_env(1), timeout=300)
     started = time.perf_counter() - t0
-    p0, p1 = _two(["montecarlo", "--scenario", tiny, "--seeds", 400_000, "--chunk", 64, "--out", out], tmp_path)
+    p0, p1 = _two(["montecarlo", "--scenario", tiny, "--seeds", 400_000, "--chunk", 64, "--out", out], tmp_path, fast=True)
     time.sleep(10 + 2 * started)  # past start-up, joining and compilation: both are in the chunk loop (it takes minutes)
     assert p0.poll() is None and p1.poll() is None
     p1.send_signal(signal.SIGKILL)

@@ -10,6 +10,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import fast_compile_env
 
 import jdsmc
 from jdsmc import ConfigError
@@ -121,7 +122,7 @@ def test_every_command_runs_a_vehicle_from_a_file_outside_the_package(tmp_path):
     share its compiled programs, as a user's session would not, but each parses the scenario and loads the
     plugin itself); export's golden run (another process) unpickles the plane through JDSMC_PLUGINS."""
     scn = _write(tmp_path, "file-plane", plugins='plugins = ["plane.py"]')
-    env = {k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"}
+    env = fast_compile_env({k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"})  # nothing here depends on XLA's bits
     runs = [["simulate", "--scenario", str(scn), "--out", "sim"]], [
         ["tune", "--scenario", str(scn), "--out", "tune", "--no-baselines"],
         ["margins", "--scenario", str(scn), "--from", "tune/gains.json", "--out", "margins"],
@@ -142,7 +143,7 @@ def test_every_command_runs_a_vehicle_from_a_file_outside_the_package(tmp_path):
 @pytest.mark.slow
 def test_the_cli_option_and_an_installed_entry_point_find_the_vehicle(tmp_path):
     plain = _write(tmp_path, "option-plane")  # no plugins key: the option names the file
-    env = {k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"}
+    env = fast_compile_env({k: v for k, v in os.environ.items() if k != "JDSMC_PLUGINS"})  # nothing here depends on XLA's bits
     proc = subprocess.run([sys.executable, "-m", "jdsmc.cli", "simulate", "--plugin", "plane.py", "--scenario", str(plain), "--out", "o"], cwd=tmp_path,
                           env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]

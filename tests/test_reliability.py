@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import fast_compile_env
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from profiles import examples
@@ -61,9 +62,10 @@ def tiny(tmp_path):
 @pytest.mark.slow
 def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     full = tmp_path / "full"
-    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600)  # float32, as the CLI runs (the tests run float64)
+    # float32, as the CLI runs (the tests run float64); all three runs compile fast (one set of flags)
+    subprocess.run(_tune_cmd(tiny, full), check=True, capture_output=True, timeout=600, env=fast_compile_env())
     killed = tmp_path / "killed"
-    proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(_tune_cmd(tiny, killed), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=fast_compile_env())
     step = _wait_for_checkpoint(proc, killed / "checkpoint.partial.npz")  # a running tune's progress
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
@@ -71,7 +73,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
     assert not (killed / "gains.json").exists()
     with np.load(killed / "checkpoint.partial.npz") as f:  # under its final name a file is whole (a kill mid-write leaves only a temporary)
         assert int(f["step"]) >= step
-    subprocess.run(_tune_cmd(tiny, killed, "--resume"), check=True, capture_output=True, timeout=600)
+    subprocess.run(_tune_cmd(tiny, killed, "--resume"), check=True, capture_output=True, timeout=600, env=fast_compile_env())
     assert not [p for p in killed.iterdir() if p.name.endswith(".tmp")]  # no half-written files left behind
     assert not (killed / "checkpoint.partial.npz").exists() and (killed / "checkpoint.npz").exists()
     a = json.loads((full / "gains.json").read_text())["tuned"]
@@ -82,7 +84,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result(tiny, tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     out = tmp_path / "int"
-    proc = subprocess.Popen(_tune_cmd(tiny, out, "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(_tune_cmd(tiny, out, "--seeds", "3"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=fast_compile_env())
     _wait_for_checkpoint(proc, out / "checkpoint.partial.npz", min_step=5)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
@@ -97,7 +99,7 @@ def test_ctrl_c_saves_a_checkpoint_and_says_how_to_resume(tiny, tmp_path):
     assert cmd.startswith("jdsmc tune") and "--seeds 3" in cmd and "--no-baselines" in cmd, cmd
     assert "--steps" not in cmd, cmd
     # run as printed (float32, as a user would: the interrupted run's programs come from the cache)
-    subprocess.run([sys.executable, "-m", "jdsmc.cli", *shlex.split(cmd)[1:]], check=True, capture_output=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "jdsmc.cli", *shlex.split(cmd)[1:]], check=True, capture_output=True, timeout=300, env=fast_compile_env())
     assert (out / "gains.json").exists() and (out / "checkpoint.npz").exists()
     assert not (out / "checkpoint.partial.npz").exists()  # the finished run's checkpoint replaced its progress
 
@@ -198,7 +200,7 @@ def test_tune_where_every_seed_diverges_says_so_and_writes_nothing_as_tuned(tmp_
     p = tmp_path / "div.toml"
     p.write_text("div_limit = 4.0\n" + text)
     out = tmp_path / "out"
-    proc = subprocess.run(_tune_cmd(p, out), capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(_tune_cmd(p, out), capture_output=True, text=True, timeout=300, env=fast_compile_env())
     assert proc.returncode == 2, proc.stderr
     assert "every training run diverged" in proc.stderr and "Traceback" not in proc.stderr
     assert not (out / "gains.json").exists()
