@@ -31,8 +31,9 @@ import numpy as np
 from jdsmc import load_scenario
 from jdsmc.analysis import heldout_points
 from jdsmc.output import write_json
+from jdsmc.plants import flight_points
 from jdsmc.sim import GainSchedule, schedule_json
-from tuning.envelope import envelope_costs, points, tune_envelope
+from tuning.envelope import envelope_costs, tune_envelope
 from tuning.objective import aggregate_np
 
 
@@ -40,7 +41,7 @@ def judge(scn, candidates: dict, seeds: int) -> dict:
     """Each candidate on ``scn``'s held-out points x ``seeds`` held-out seeds with ``sign`` on the
     scheduled model: the scenario's aggregate, the mean, divergences and each point's mean."""
     t = scn.tuning
-    pts = points(scn, *heldout_points(scn.envelope))
+    pts = flight_points(scn.plant, *heldout_points(scn.envelope))
     bank = t.heldout_start + np.arange(seeds)
     sign = scn.law.replace(switching="sign")
     out = {"points": {"h_km": pts.h.tolist(), "mach": pts.M.tolist(), "Q_Pa": pts.Q.tolist(),

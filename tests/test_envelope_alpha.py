@@ -142,7 +142,7 @@ def test_the_envelope_tuner_trains_and_judges_over_alpha():
                       envelope=dataclasses.replace(scn.envelope, grid=(1, 2, 2), heldout_points=2, knots=2))
     res = tune_envelope(scn.key(0), scn, steps=2)
     assert list(res.training.alpha) == [-5.0, 5.0, -5.0, 5.0]
-    lo, hi = q_range(scn)
+    lo, hi = q_range(scn.envelope, scn.plant)
     assert np.exp(np.asarray(res.schedule.log_q)) == pytest.approx([lo, hi], rel=1e-9)
     assert lo == pytest.approx(flight_points(scn.plant, [9.144], [2.0]).Q[0], rel=1e-12)
     rep = envelope_report(scn.key(0), scn, {"fixed": res.fixed, "schedule": res.schedule})

@@ -42,8 +42,9 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     import csv
 
     from jdsmc.analysis import experiment, training_points
+    from jdsmc.plants import flight_points
     from jdsmc.sim import log_q_knots
-    from tuning.envelope import envelope_loss, points, q_range
+    from tuning.envelope import envelope_loss, q_range
     from tuning.objective import objective, tuning_law
 
     scn = parse_scenario(tomllib.loads(_text()))
@@ -55,9 +56,9 @@ def test_schedule_phase_starts_from_the_kept_fixed_gains(tuned):
     t = scn.tuning
     kept = next(r for r in data["restarts"] if r.get("chosen"))["params"]  # phase 1's kept gains: where both continuations start
     z = np.asarray(scn.law.to_unconstrained(scn.law.params(**kept), scn.T, {"g": 1.0}))
-    pts = points(scn, *training_points(scn.envelope))
-    loss = envelope_loss(scn, pts, log_q_knots(*q_range(scn), 2), True, scn.envelope.smoothness, {"g": 1.0})
-    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final))
+    pts = flight_points(scn.plant, *training_points(scn.envelope))
+    loss = envelope_loss(scn.T, pts, log_q_knots(*q_range(scn.envelope, scn.plant), 2), True, scn.envelope.smoothness, {"g": 1.0})
+    law = tuning_law(scn.law, t).replace(width=jnp.asarray(t.width_final))
     cost, _ = loss(jnp.asarray(np.tile(z, 2)), law, experiment(scn), objective(scn, 2 * len(pts.Q)), jax.random.key(t.seed),
                    jnp.arange(2, dtype=jnp.uint32))
     np.testing.assert_allclose(float(rows[6]["cost"]), float(cost), rtol=1e-6)  # the CSV keeps ~7 digits

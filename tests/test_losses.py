@@ -31,7 +31,7 @@ def test_the_scenarios_objective_is_the_chain_it_declares_bit_for_bit():
     margin goal) tunes to the same bits as the default."""
     scn = _scn(**GOAL)
     key = scn.key(scn.tuning.seed)
-    goal = margin_goal(scn)
+    goal = margin_goal(scn.law, scn.tuning)
     assert isinstance(goal, MarginGoal) and scenario_loss(scn).parts == (RolloutCost(), goal)
     by_hand = tune(key, scn, objective=chain(RolloutCost(), MarginGoal(goal=goal.goal, weight=3.0, law=scn.law)))
     default = tune(key, scn)

@@ -206,11 +206,11 @@ def test_margin_goal_penalty_is_zero_when_met_and_positive_when_not():
     from tuning.losses import margin_goal
 
     scn = jdsmc.load_scenario("robust")
-    assert margin_goal(scn) is None
+    assert margin_goal(scn.law, scn.tuning) is None
     import dataclasses
 
     goal = scn.replace(tuning=dataclasses.replace(scn.tuning, margin_gain_db=6.0, margin_phase_deg=45.0))
-    pen = margin_goal(goal).penalty
+    pen = margin_goal(goal.law, goal.tuning).penalty
     model = scn.model()
     assert float(pen(jdsmc.PAPER_IMPROVED, model)) > 0  # alpha 0.65 < 0.83
     assert float(pen(jdsmc.PAPER_TRADITIONAL, model)) == 0.0  # alpha 1.57

@@ -210,7 +210,7 @@ def test_a_flat_schedule_is_judged_as_its_fixed_gains(judged):
     from tuning.envelope import q_range
 
     scn, rep = judged
-    sched = fixed_schedule(scn.law, scn.params, log_q_knots(*q_range(scn), 3), scn.T)
+    sched = fixed_schedule(scn.law, scn.params, log_q_knots(*q_range(scn.envelope, scn.plant), 3), scn.T)
     got = envelope_readiness(scn.key(), scn, {"scenario": sched}, point_seeds=N, dispersed_seeds=N)
     pairs = [(a.report.candidate("scenario").verdicts, b.report.candidate("scenario").verdicts) for a, b in zip(rep.points, got.points, strict=True)]
     pairs.append((rep.dispersed.candidates[0].verdicts, got.dispersed.candidates[0].verdicts))
@@ -227,8 +227,9 @@ def test_the_chance_term_over_the_envelope_is_the_points_mean_and_descends():
     finite, non-zero gradient in the schedule's knots."""
     import jax.numpy as jnp
 
+    from jdsmc.plants import flight_points
     from jdsmc.sim import fixed_schedule, log_q_knots
-    from tuning.envelope import envelope_loss, points, q_range
+    from tuning.envelope import envelope_loss, q_range
     from tuning.objective import objective, seed_costs
     from tuning.params import tuning_bounds
 
@@ -236,10 +237,10 @@ def test_the_chance_term_over_the_envelope_is_the_points_mean_and_descends():
     scn = parse_scenario(tomllib.loads(text), name="tiny-envelope")
     h, m = np.array([31.0, 44.0]), np.array([5.5, 7.5])
     upper = tuning_bounds(scn.law, scn.tuning.g_max)
-    log_q = log_q_knots(*q_range(scn), 2)
+    log_q = log_q_knots(*q_range(scn.envelope, scn.plant), 2)
     z = jnp.asarray(fixed_schedule(scn.law, scn.params, log_q, scn.T, upper).z).reshape(-1)
     obj, seeds = objective(scn, 2 * 4), jnp.arange(4, dtype=jnp.uint32)
-    loss = envelope_loss(scn, points(scn, h, m), log_q, True, 0.0, upper)
+    loss = envelope_loss(scn.T, flight_points(scn.plant, h, m), log_q, True, 0.0, upper)
     _, terms = loss(z, scn.law, experiment(scn), obj, scn.key(), seeds)
     keys = jax.vmap(jax.random.fold_in, (None, 0))(scn.key(), seeds)
     per_point = [float(seed_costs(experiment(at), obj, scn.law, at.params, keys)[1]["chance"]) for at in (scenario_at(scn, a, b)[0] for a, b in zip(h, m, strict=True))]

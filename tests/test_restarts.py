@@ -26,11 +26,11 @@ def _with(scn, **tuning):
 
 
 def test_restart_points_start_from_init_and_stratify_the_box(scn):
-    Z = restart_points(scn, scn.params, 9, seed=3)
+    Z = restart_points(scn.law, scn.T, scn.tuning.g_max, scn.params, 9, seed=3)
     law = scn.law
     assert Z.shape == (9, len(law.free_names))
     np.testing.assert_allclose(Z[0], np.asarray(law.to_unconstrained(scn.params, scn.T, {"g": 1.0})))
-    lo, hi = (np.log(b) for b in search_box(scn))
+    lo, hi = (np.log(b) for b in search_box(scn.law, scn.T, scn.tuning.g_max))
     rows = np.log([[float(v) for v in law.as_dict(law.from_unconstrained(z, scn.T, {"g": 1.0})).values()] for z in Z[1:]])
     strata = np.floor(8 * (rows - lo) / (hi - lo)).astype(int)
     for j in range(rows.shape[1]):  # a Latin hypercube: each parameter has one sample in each of 8 strata

@@ -90,7 +90,8 @@ def test_the_envelope_refuses_what_cannot_be_flown_elsewhere():
         parse_scenario({**base, "envelope": {"h_km": [3.0, 9.0], "mach": [2.0, 6.0]}}, name="x")
     with pytest.raises(ConfigError, match="plant.h_ft = 98425"):
         flight_points(missile(), [30.0], [3.0])
-    assert default_box(jdsmc.load_scenario("missile")) == ((3.048, 9.144), (2.0, 4.0))
+    ms = jdsmc.load_scenario("missile")
+    assert default_box(ms.envelope, ms.plant) == ((3.048, 9.144), (2.0, 4.0))
 
 
 def test_cli_envelope_on_the_coasting_missile(tmp_path, capsys):
@@ -130,7 +131,7 @@ def test_the_winged_cone_is_flown_over_v_and_h_from_its_own_trims():
     from jdsmc.plants.winged_cone._plant import winged_cone
 
     scn = _short("winged-cone")
-    assert default_box(scn) == ((30.48, 36.576), (12.0, 16.0))
+    assert default_box(scn.envelope, scn.plant) == ((30.48, 36.576), (12.0, 16.0))
     here = scn.plant.flown_at(110000 * 0.3048e-3, 15.0)
     # the ICAO speed of sound at 110 000 ft (33 528 m geometric, 33 352 m geopotential: T = 228.65 + 2.8 (33.352 - 32) K)
     a = np.sqrt(1.4 * 287.05287 * (228.65 + 2.8 * (33528 * 6356766 / (6356766 + 33528) / 1000 - 32)))

@@ -31,8 +31,8 @@ import numpy as np
 
 from jdsmc.analysis import linearize, stability_margins
 from jdsmc.common import ConfigError, Result
-from jdsmc.config import Scenario
-from jdsmc.plants import MEASURED_ALPHA, discretize
+from jdsmc.config import Scenario, TuningSpec
+from jdsmc.plants import MEASURED_ALPHA, Plant, discretize
 from jdsmc.sim import GainSchedule, alpha_knots, checked, schedule_at, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.envelope import describe_knots
@@ -47,17 +47,17 @@ __all__ = ["check_alpha_schedule", "AlphaScheduleResult", "AlphaReport", "AlphaR
            "schedule_variable", "schedule_loss", "knots_of"]
 
 
-def schedule_variable(scn: Scenario) -> str:
-    """The variable a gain schedule of ``scn`` is read at: where its design model is read when that
+def schedule_variable(plant: Plant) -> str:
+    """The variable a gain schedule on ``plant`` is read at: where its design model is read when that
     is scheduled (``alpha`` or ``alpha_command``), else the measured ``alpha``."""
-    knots = scn.plant.model_schedule()
+    knots = plant.model_schedule()
     return MEASURED_ALPHA if knots is None else knots.column
 
 
-def knots_of(scn: Scenario, K: int) -> np.ndarray:
+def knots_of(spec: TuningSpec, K: int) -> np.ndarray:
     """``K`` knots (deg of alpha from the design point's trim) equally spaced over ``[tuning]
-    schedule_alpha_deg``."""
-    lo, hi = scn.tuning.schedule_alpha_deg
+    schedule_alpha_deg`` (``spec``)."""
+    lo, hi = spec.schedule_alpha_deg
     return alpha_knots(float(lo), float(hi), K)
 
 
@@ -100,14 +100,14 @@ class AlphaScheduleResult(Result):
 def check_alpha_schedule(scn: Scenario) -> str:
     """Everything :func:`tune_alpha_schedule` checks before it compiles; the schedule's variable."""
 
-    variable = schedule_variable(scn)
+    variable = schedule_variable(scn.plant)
     t = scn.tuning
     if scn.envelope is not None:
         raise ConfigError(f"tuning.schedule_knots = {t.schedule_knots}: {scn.name} tunes over its [envelope]; over the envelope, schedule on Q"
                           " with [envelope] knots")
     if t.aggregate == "worst":
         raise ConfigError("tuning.aggregate = 'worst' (minimax) is not built for a schedule in alpha; use 'mean' or 'cvar'")
-    if margin_goal(scn) is not None:
+    if margin_goal(scn.law, t) is not None:
         raise ConfigError("tuning.margin_gain_db / margin_phase_deg: a margin goal is not built for a schedule in alpha (its loop"
                           " changes with alpha); drop the goal, or tune fixed gains (schedule_knots = 1)")
     return variable
@@ -126,7 +126,7 @@ def tune_alpha_schedule(key, scn: Scenario, *, knots: int | None = None, steps: 
     if isinstance(K, bool) or not isinstance(K, int) or K < 2:
         raise ConfigError(f"schedule knots = {K!r}: a schedule in alpha needs >= 2 knots (1 is the fixed tune: tuning.tune)")
     steps = t.steps if steps is None else steps
-    x = knots_of(scn, K)
+    x = knots_of(scn.tuning, K)
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
     report = (lambda name: None) if progress is None else (lambda name: lambda k, n, rec: progress(name, k, n, rec))
@@ -199,13 +199,13 @@ class AlphaReport(Result):
     rows: dict
 
 
-def _trims(scn: Scenario):
-    """The plant trimmed along alpha (:class:`jdsmc.plants.ModelKnots`): the scheduled design
+def _trims(plant: Plant):
+    """``plant`` trimmed along alpha (:class:`jdsmc.plants.ModelKnots`): the scheduled design
     model's knots, or for a fixed one the knots it would have (a plant with ``design_model``);
     ``None`` for a plant without trims in alpha."""
-    knots = scn.plant.model_schedule()
-    if knots is None and hasattr(scn.plant, "design_model"):
-        knots = scn.plant.replace(design_model=MEASURED_ALPHA).model_schedule()
+    knots = plant.model_schedule()
+    if knots is None and hasattr(plant, "design_model"):
+        knots = plant.replace(design_model=MEASURED_ALPHA).model_schedule()
     return knots
 
 
@@ -213,7 +213,7 @@ def _knot_margins(scn: Scenario, law, params, x) -> KnotMargins:
     """The frozen loops at the alpha knots ``x``: the plant's short period trimmed there, the
     controller's model there (a scheduled design model) or its one model, the gains read there."""
 
-    trims = _trims(scn)
+    trims = _trims(scn.plant)
     scheduled = scn.plant.model_schedule() is not None
     rows = {k: [] for k in ("alpha_deg", "stable", "disk_alpha", "gain_db", "phase_deg", "meets_mil")}
     for a in x:
@@ -241,14 +241,14 @@ def alpha_schedule_report(key, scn: Scenario, candidates: dict, *, knots=None) -
     variable) judged with ``sign`` on the held-out bank (:func:`tuning.report.judge_cell`: the
     tuning cost, divergences, every metric per command), and its design-loop margins at the alpha
     ``knots`` (default: the first schedule's knots, else 5 over the model's range)."""
-    variable = schedule_variable(scn)
+    variable = schedule_variable(scn.plant)
     t = scn.tuning
     seeds = t.heldout_start + np.arange(t.heldout_seeds)
     law = scn.law
     sign = law.replace(switching="sign", width=t.width_final)
     if knots is None:
         sched = next((c for c in candidates.values() if isinstance(c, GainSchedule)), None)
-        knots = knots_of(scn, 5) if sched is None else np.asarray(sched.log_q, float)
+        knots = knots_of(scn.tuning, 5) if sched is None else np.asarray(sched.log_q, float)
     rows = {}
     for name, p in candidates.items():
         gains = schedule_json(law, p, scn.T) if isinstance(p, GainSchedule) else law.as_dict(p)

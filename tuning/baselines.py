@@ -69,7 +69,7 @@ def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int 
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else check_count(train_seeds, "train_seeds", "random_search")
     f = batched_objective(key, scn, np.arange(n_train))
-    lo, hi = search_box(scn)
+    lo, hi = search_box(law, scn.T, scn.tuning.g_max)
     rng = np.random.default_rng(seed)
     n = budget if not design_budget else design_budget
     samples = np.exp(rng.uniform(np.log(lo), np.log(hi), size=(n, lo.size)))

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from jdsmc.common import ConfigError
-from jdsmc.config import Scenario
+from jdsmc.config import Requirement, TuningSpec
 from tuning.terms import CostTerm, Rollouts
 
 __all__ = ["Chance", "ChanceTerm", "chance_of", "seed_chance"]
@@ -49,23 +49,27 @@ class Chance:
     names: tuple[str, ...]
 
 
-def chance_of(scn: Scenario) -> Chance:
+def chance_of(requirements: tuple[Requirement, ...], labels: tuple[str, ...], spec: TuningSpec) -> Chance:
     """The scenario's requirements that can enter the chance term (module docstring).
+
+    Args:
+        requirements: the scenario's ``[[requirements]]``.
+        labels: its commands' labels (a requirement's ``commands`` name them).
+        spec: its ``[tuning]`` (``w_chance``, ``chance_width``).
 
     Raises:
         ConfigError: no requirement of the scenario can (``[tuning] w_chance`` would weigh nothing).
     """
-    labels = scn.command_labels
-    usable = [r for r in scn.requirements if r.spec.smooth and r.weight > 0]
+    usable = [r for r in requirements if r.spec.smooth and r.weight > 0]
     if not usable:
-        names = ", ".join(f"{r.name} ({r.metric})" for r in scn.requirements)
-        raise ConfigError(f"tuning.w_chance = {scn.tuning.w_chance:g}: none of the scenario's requirements ({names}) can enter the chance term;"
+        names = ", ".join(f"{r.name} ({r.metric})" for r in requirements)
+        raise ConfigError(f"tuning.w_chance = {spec.w_chance:g}: none of the scenario's requirements ({names}) can enter the chance term;"
                           " it takes overshoot, steady_rms_error, peak_u, peak_rate and tv_u_per_s with weight > 0 ([[requirements]])")
     f = lambda v: jnp.asarray(v, jnp.result_type(float))  # noqa: E731
     return Chance(
         bound=f([r.bound for r in usable]),
         weight=f([r.weight for r in usable]),
-        width=f([scn.tuning.chance_width * max(abs(r.bound), 1.0) for r in usable]),
+        width=f([spec.chance_width * max(abs(r.bound), 1.0) for r in usable]),
         metrics=tuple(r.spec.source for r in usable),
         senses=tuple(1 if r.spec.sense == "max" else -1 for r in usable),
         commands=tuple(tuple(labels.index(c) for c in (r.commands or labels)) for r in usable),

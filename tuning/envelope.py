@@ -40,9 +40,9 @@ from jdsmc.analysis import (
     training_points,
 )
 from jdsmc.common import ConfigError, Result, map_chunks, optional
-from jdsmc.config import Scenario
+from jdsmc.config import EnvelopeSpec, Scenario
 from jdsmc.laws import Law
-from jdsmc.plants import FlightPoints, flight_points
+from jdsmc.plants import FlightPoints, Plant, flight_points
 from jdsmc.sim import GainSchedule, log_q_knots, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.margins import envelope_margins
@@ -52,24 +52,18 @@ from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
 from tuning.step import make_step
 
-__all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points", "points"]
+__all__ = ["EnvelopeReport", "EnvelopeRow", "EnvelopeMargins", "WorstOperatingPoint", "HeldoutPoints", "envelope_table", "EnvelopeTuneResult", "tune_envelope", "envelope_costs", "envelope_report", "q_range", "Points"]
 
 
 #: The operating points of an envelope tune (:class:`jdsmc.plants.FlightPoints`).
 Points = FlightPoints
 
 
-def points(scn: Scenario, h, M, alpha=None) -> FlightPoints:
-    """``scn``'s plant flown at the points ``(h[i], M[i])``, trimmed at ``alpha[i]`` where given."""
-    return flight_points(scn.plant, h, M, alpha)
-
-
-def q_range(scn: Scenario) -> tuple[float, float]:
-    """The dynamic pressure over the ``[envelope]`` box: its extremes over the box's corners (Q
-    grows with M and falls with h, for every plant's air data)."""
-    env = scn.envelope
+def q_range(env: EnvelopeSpec, plant: Plant) -> tuple[float, float]:
+    """The dynamic pressure of ``plant`` over the ``[envelope]`` box ``env``: its extremes over the
+    box's corners (Q grows with M and falls with h, for every plant's air data)."""
     alpha = None if env.alpha_deg is None else [env.alpha_deg[0]] * 4  # Q does not depend on alpha*
-    corners = points(scn, [env.h_km[0], env.h_km[0], env.h_km[1], env.h_km[1]], [env.mach[0], env.mach[1], env.mach[0], env.mach[1]], alpha)
+    corners = flight_points(plant, [env.h_km[0], env.h_km[0], env.h_km[1], env.h_km[1]], [env.mach[0], env.mach[1], env.mach[0], env.mach[1]], alpha)
     return float(corners.Q.min()), float(corners.Q.max())
 
 
@@ -78,10 +72,10 @@ def _require_envelope(scn: Scenario) -> None:
         raise ConfigError(f"scenario {scn.name} has no [envelope] table; use --scenario envelope, or add [envelope] to it")
 
 
-def envelope_loss(scn: Scenario, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
+def envelope_loss(T: float, pts: Points, log_q: np.ndarray, scheduled: bool, smooth_w: float, upper: dict):
     """``loss(z, law, exp, obj, key, seeds) -> (cost, terms)`` over the points x seeds, for
     :func:`tuning.step.make_step`; ``z`` is the schedule's knots flattened (K n_free,)."""
-    K, T = len(log_q), scn.T
+    K = len(log_q)
     up = tuple(sorted(upper.items()))
 
     def loss(z, law, exp, obj, key, seeds):
@@ -172,17 +166,17 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     K = env.knots if knots is None else knots
     init = scn.params
     check_tune(scn, steps, n_train, init)
-    log_q = log_q_knots(*q_range(scn), K)
-    pts = points(scn, *training_points(env))
+    log_q = log_q_knots(*q_range(env, scn.plant), K)
+    pts = flight_points(scn.plant, *training_points(env))
     train = np.arange(n_train)
-    law = tuning_law(scn)
+    law = tuning_law(scn.law, scn.tuning)
     upper = tuning_bounds(law, t.g_max)
     obj = objective(scn, n_train * len(pts.Q))
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
 
     def phase(name, lq, smooth_w, Z0, restarts, spec):
-        loss = envelope_loss(scn, pts, lq, env.scheduled_model, smooth_w, upper)
+        loss = envelope_loss(scn.T, pts, lq, env.scheduled_model, smooth_w, upper)
         ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=describe_knots(scn.law, scn.T, lq, upper))
         meta = {**checkpoint_meta(key, scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
@@ -198,7 +192,7 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
         return np.asarray(Z), list(hist), compile_s
 
     # phase 1: fixed gains, with restarts
-    fixed_loss = envelope_loss(scn, pts, log_q[:1], env.scheduled_model, 0.0, upper)
+    fixed_loss = envelope_loss(scn.T, pts, log_q[:1], env.scheduled_model, 0.0, upper)
     final_law = law.replace(width=jnp.asarray(t.width_final, jnp.result_type(float)))
     exp = experiment(scn)
     seeds = jnp.asarray(train, jnp.uint32)
@@ -327,7 +321,7 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
     _require_envelope(scn)
     t = scn.tuning
     n = t.heldout_seeds if seeds is None else seeds
-    pts = points(scn, *heldout_points(scn.envelope))
+    pts = flight_points(scn.plant, *heldout_points(scn.envelope))
     bank = t.heldout_start + np.arange(n)
     sign = scn.law.replace(switching="sign")
     rows = {}

@@ -36,7 +36,7 @@ import jax.numpy as jnp
 
 from jdsmc.analysis import Experiment, alpha_for, design_loop, seed_keys, soft_disk_margin
 from jdsmc.common import ConfigError
-from jdsmc.config import Scenario
+from jdsmc.config import Scenario, TuningSpec
 from jdsmc.laws import Law
 from tuning.objective import Objective, batch_cost
 from tuning.worst import UncertaintySet, ascend, point_cost, point_cost_terms, population, uncertainty_set
@@ -220,14 +220,12 @@ class MarginGoal:
         return cost + self.weight * pen, {**terms, "margin": pen}
 
 
-def margin_goal(scn: Scenario) -> MarginGoal | None:
-    """The scenario's margin goal as a part, or ``None`` without one."""
-
-    t = scn.tuning
-    goal = alpha_for(t.margin_gain_db, t.margin_phase_deg)
+def margin_goal(law: Law, spec: TuningSpec) -> MarginGoal | None:
+    """The margin goal of ``[tuning]`` (``spec``) for ``law`` as a part, or ``None`` without one."""
+    goal = alpha_for(spec.margin_gain_db, spec.margin_phase_deg)
     if goal <= 0:
         return None
-    return MarginGoal(goal=goal, weight=t.margin_weight, law=scn.law)
+    return MarginGoal(goal=goal, weight=spec.margin_weight, law=law)
 
 
 def scenario_loss(scn: Scenario) -> Loss:
@@ -238,5 +236,5 @@ def scenario_loss(scn: Scenario) -> Loss:
         base = MinimaxCost(uncertainty_set(scn), seeds=t.worst_seeds, points=t.worst_points, ascent_steps=t.worst_ascent_steps, seed=t.seed)
     else:
         base = RolloutCost()
-    goal = margin_goal(scn)
+    goal = margin_goal(scn.law, t)
     return chain(base, *([goal] if goal is not None else []))

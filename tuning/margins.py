@@ -96,7 +96,7 @@ def envelope_margins(scn: Scenario, params=None, h_km=None, mach=None, *, law: L
     law = scn.law if law is None else law
     params = scn.params if params is None else params
     law, params = checked(law, params, scn.model())
-    h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
+    h_km, mach = default_grid(scn.envelope, scn.plant) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     out = {k: [] for k in ("stable", "disk_alpha", "gain_db_min", "phase_deg", "meets_mil")}
     alphas = [None] * h_km.size if alpha_deg is None else np.broadcast_to(np.asarray(alpha_deg, float).ravel(), h_km.shape)
     for h, M, a in zip(h_km, mach, alphas, strict=True):

@@ -28,7 +28,7 @@ import numpy as np
 
 from jdsmc.analysis import Experiment, batch_runs, experiment, rollout_seed_sums, seed_indices, seed_keys
 from jdsmc.common import TRACER_ERRORS, ConfigError, first_line, map_chunks, per_device, seed_mesh
-from jdsmc.config import Scenario
+from jdsmc.config import Scenario, TuningSpec
 from jdsmc.laws import Law
 from jdsmc.sim import tail_count
 from tuning.chance import ChanceTerm, chance_of
@@ -98,7 +98,7 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
         w_effort=f(t.w_effort),
         w_limit=f(t.w_limit),
         chat_ref=f(t.chat_ref),
-        terms=((ChanceTerm(f(t.w_chance), chance_of(scn)),) if t.w_chance > 0 else ()) + tuple(t.terms),
+        terms=((ChanceTerm(f(t.w_chance), chance_of(scn.requirements, scn.command_labels, t)),) if t.w_chance > 0 else ()) + tuple(t.terms),
         tracking=t.tracking,
         aggregate=t.aggregate,
         tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
@@ -239,12 +239,12 @@ def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None =
 BATCH = 8
 
 
-def judging_chunk(scn: Scenario) -> int:
+def judging_chunk(spec: TuningSpec) -> int:
     """The chunk every bank the tuner and its reports judge on runs in (the restarts' validation,
     the held-out report's cells): the training bank's size, so that banks of any size share one
     compiled program per law (a vehicle's costs about 4 s a compile; a seed's cost does not depend
-    on the chunk, :func:`evaluate`)."""
-    return scn.tuning.train_seeds
+    on the chunk, :func:`evaluate`). ``spec``: the scenario's ``[tuning]``."""
+    return spec.train_seeds
 
 
 def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
@@ -261,9 +261,9 @@ def aggregate_np(per_seed: np.ndarray, how: str, alpha: float) -> float:
     return float(aggregate_rule(x.astype(float) if how == "cvar" else x, how, tail_count(x.size, alpha), np))
 
 
-def tuning_law(scn: Scenario) -> Law:
-    """The scenario's law with the tuner's smooth switching (its width is set per step)."""
-    return scn.law.replace(switching=scn.tuning.switching, width=scn.tuning.width_start)
+def tuning_law(law: Law, spec: TuningSpec) -> Law:
+    """``law`` with the tuner's smooth switching (``spec``: ``[tuning]``; its width is set per step)."""
+    return law.replace(switching=spec.switching, width=spec.width_start)
 
 
 def _batched(key, scn: Scenario, train_seeds: np.ndarray, fn):
@@ -271,7 +271,7 @@ def _batched(key, scn: Scenario, train_seeds: np.ndarray, fn):
     the tuner's smooth switching at ``width_final``, on the training seeds."""
     t = scn.tuning
     exp, obj = experiment(scn), objective(scn, len(train_seeds))
-    law = tuning_law(scn).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
+    law = tuning_law(scn.law, t).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
     upper = tuple(sorted(tuning_bounds(law, t.g_max).items()))
     keys = seed_keys(key, jnp.asarray(train_seeds, jnp.uint32))
     return lambda Z: _batch(Z, exp, obj, law, keys, fn=fn, T=scn.T, upper=upper)

@@ -62,14 +62,15 @@ def to_unconstrained(params, T, g_max=1.0, *, law: Law = IMPROVED) -> jax.Array:
     return law.to_unconstrained(params, T, tuning_bounds(law, g_max))
 
 
-def search_box(scn) -> tuple[np.ndarray, np.ndarray]:
+def search_box(law, T: float, g_max: float) -> tuple[np.ndarray, np.ndarray]:
     """Random search's log-uniform box over the law's free parameters, in parameter units.
 
     The SMC gains (by name, in any law): ``c1`` 0.5-50, ``c2`` 0.01-20, ``q`` 0.2-0.5/T, ``eps``
     0.01-10, ``g`` 1-99 % of ``g_max``. Any other parameter: 1-99 % of its interval when bounded, else its default / 10 to
-    x 10 (0.01-10 for a zero default), shifted by its lower bound.
+    x 10 (0.01-10 for a zero default), shifted by its lower bound. ``T``: the sample time (``q``'s
+    range is per ``T``); ``g_max``: ``[tuning] g_max``.
     """
-    law, T, gm = scn.law, scn.T, scn.tuning.g_max
+    gm = g_max
     known = {"c1": (0.5, 50.0), "c2": (0.01, 100.0), "q": (0.02, 0.5 / T), "eps": (0.01, 10.0), "g": (0.01 * gm, 0.99 * gm)}
     lo, hi = [], []
     for p in law.specs:
@@ -88,14 +89,13 @@ def search_box(scn) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(lo), np.asarray(hi)
 
 
-def restart_points(scn, init, restarts: int, seed: int) -> np.ndarray:
+def restart_points(law, T: float, g_max: float, init, restarts: int, seed: int) -> np.ndarray:
     """``(restarts, n_free)`` starting points in ``z``: ``init`` first, then log-uniform samples of
     :func:`search_box` (a Latin hypercube: each parameter's log-range cut into ``restarts - 1``
     strata, one sample in each, the strata shuffled per parameter), so that even a few restarts
     cover every parameter's whole range."""
-    law, T = scn.law, scn.T
-    upper = tuning_bounds(law, scn.tuning.g_max)
-    lo, hi = (np.log(b) for b in search_box(scn))
+    upper = tuning_bounds(law, g_max)
+    lo, hi = (np.log(b) for b in search_box(law, T, g_max))
     rng = np.random.default_rng(seed)
     n = restarts - 1
     strata = (np.stack([rng.permutation(n) for _ in lo], axis=1) + rng.uniform(size=(n, lo.size))) / max(n, 1)

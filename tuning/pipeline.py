@@ -53,7 +53,7 @@ class TuneRun(Result):
         scn, res, law = self.scenario, self.result, self.scenario.law
 
         def as_dict(cand) -> dict:
-            law_c, params = candidate(scn, cand)
+            law_c, params = candidate(scn.law, cand)
             return law_c.as_dict(params)
 
         return {
@@ -122,7 +122,7 @@ def tune_and_judge(
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
         judged = dict(report.candidates)
         for name in ("tuned", "paper"):
-            law_c, params_c = candidate(scn, cands[name])
+            law_c, params_c = candidate(scn.law, cands[name])
             w = worst_case(key, scn, params_c, law=law_c)
             judged[name] = judged[name].replace(worst_case={k: w[k] for k in ("worst", "uncertainty_set", "random_parts", "evaluations")})
         report = report.replace(candidates=judged)

@@ -37,7 +37,7 @@ def responses_figure(scn: Scenario, candidates: dict):
     key = scn.key(scn.tuning.seed)
     trajs = []
     for cand in candidates.values():
-        law, params = candidate(scn, cand)
+        law, params = candidate(scn.law, cand)
         runs = run_seed(key, scn, params, scn.tuning.heldout_start, law=law.replace(switching="sign"))
         trajs.append(runs[0][1])
     return response_figure(trajs, list(candidates), title=f"{scn.name}: {scn.command_labels[0]} command, held-out seed, sign switching")

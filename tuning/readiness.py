@@ -32,7 +32,8 @@ from jdsmc.common import (
     upper_bound,
 )
 from jdsmc.config import PLANT_METRICS, Requirement, Scenario, check_key, exceedance, values
-from jdsmc.sim import actuator_point, plant_at, plant_axes, plant_point
+from jdsmc.plants import Plant
+from jdsmc.sim import Uncertainty, actuator_point, plant_at, plant_axes, plant_point
 from tuning.objective import judging_chunk
 from tuning.readiness_margins import MARGIN_CHUNK, chunked_margins, seed_lags
 from tuning.report import candidate
@@ -166,23 +167,24 @@ class Readiness(Result):
         }
 
 
-def factor_draws(scn: Scenario, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
+def factor_draws(plant: Plant, uncertainty: Uncertainty, keys: jax.Array) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Each seed's points of the uncertainty set, as :func:`jdsmc.analysis.seed_loop` draws them:
     the plant's ``u`` (B, n) in ``[-1, 1]`` and the actuator's (B, 2) in ``[0, 1]`` (``None`` where the
-    scenario samples none)."""
-    if not scn.has_uncertainty:
+    scenario samples none: ``uncertainty`` off)."""
+    n = len(plant_axes(plant))
+    if not (uncertainty.actuator or any(float(uncertainty.half_width(a)) > 0 for a in plant_axes(plant))):  # Scenario.has_uncertainty
         return None, None
-    n = len(plant_axes(scn.plant))
     up = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), n))(keys)) if n else None
-    ua = np.asarray(jax.vmap(lambda k: actuator_point(jax.random.fold_in(k, ACTUATOR)))(keys)) if scn.uncertainty.actuator else None
+    ua = np.asarray(jax.vmap(lambda k: actuator_point(jax.random.fold_in(k, ACTUATOR)))(keys)) if uncertainty.actuator else None
     return up, ua
 
 
-def factor_values(scn: Scenario, up, ua) -> dict[str, np.ndarray]:
-    """Each seed's value of every factor that varies: the plant's ``1 + p u``, the actuator's lag and rate limit."""
-    unc, out = scn.uncertainty, {}
+def factor_values(plant: Plant, uncertainty: Uncertainty, up, ua) -> dict[str, np.ndarray]:
+    """Each seed's value of every factor that varies (draws ``up``, ``ua`` of :func:`factor_draws`): the
+    plant's ``1 + p u``, the actuator's lag and rate limit."""
+    unc, out = uncertainty, {}
     if up is not None:
-        for i, a in enumerate(plant_axes(scn.plant)):
+        for i, a in enumerate(plant_axes(plant)):
             p = float(unc.half_width(a))
             if p > 0:
                 out[a] = 1.0 + p * up[:, i]
@@ -205,7 +207,7 @@ def _plant_margins(scn: Scenario, law, params, up, ua, n: int, chunk: int) -> di
             plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
         else:
             plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
-        return sampled_margins(law, params, scn.model(), plants, seed_lags(scn, ua, lo, hi), width=law.width)
+        return sampled_margins(law, params, scn.model(), plants, seed_lags(scn.actuator, scn.uncertainty, ua, lo, hi), width=law.width)
 
     return chunked_margins(B, n, part, chunk)
 
@@ -241,11 +243,11 @@ def verdict(req: Requirement, ex: np.ndarray, vals: np.ndarray, seeds: np.ndarra
     return Verdict(req.name, k, n, k / n, (float(lo), float(hi)), up, bool(up < allowed), int(seeds[i]), worst, _drivers(violated, factors, bins))
 
 
-def judge(reqs, scn: Scenario, per_seed: dict, diverged: np.ndarray, plant: dict | None, seeds: np.ndarray, factors: dict,
-          confidence: float, allowed: float, bins: int) -> tuple[Verdict, ...]:
-    """Each requirement's :class:`Verdict` on the seeds' in-scan metrics, divergences and margins."""
-    labels = scn.command_labels
-    return tuple(verdict(r, exceedance(r, per_seed, diverged, plant, labels, horizon=scn.horizon), values(r, per_seed, diverged, plant, labels),
+def judge(reqs, labels: tuple[str, ...], horizon: float, per_seed: dict, diverged: np.ndarray, plant: dict | None, seeds: np.ndarray,
+          factors: dict, confidence: float, allowed: float, bins: int) -> tuple[Verdict, ...]:
+    """Each requirement's :class:`Verdict` on the seeds' in-scan metrics, divergences and margins
+    (``labels``: the scenario's commands; ``horizon``: its run length, s)."""
+    return tuple(verdict(r, exceedance(r, per_seed, diverged, plant, labels, horizon=horizon), values(r, per_seed, diverged, plant, labels),
                          seeds, factors, confidence, allowed, bins) for r in reqs)
 
 
@@ -318,11 +320,11 @@ def readiness(
                             " a readiness report judges its seeds in one run")
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
     keys = seed_keys(key, jax.numpy.asarray(seeds))
-    up, ua = factor_draws(scn, keys)
-    factors = factor_values(scn, up, ua)
+    up, ua = factor_draws(scn.plant, scn.uncertainty, keys)
+    factors = factor_values(scn.plant, scn.uncertainty, up, ua)
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
-        law, params = candidate(scn, cand, f"readiness: candidate {name!r}")
+        law, params = candidate(scn.law, cand, f"readiness: candidate {name!r}")
         if done and name in done:
             rows.append(done[name])
             continue
@@ -330,7 +332,7 @@ def readiness(
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             ran = _seed_metrics(key, scn, law, params, n, start, chunk, progress, ran)
             plant = _plant_margins(scn, law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
-            verdicts = judge(reqs, scn, ran[1], ran[2], plant, seeds, factors, confidence, allowed, bins)
+            verdicts = judge(reqs, scn.command_labels, scn.horizon, ran[1], ran[2], plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
             ran = getattr(err, "arrays", None) or ran  # the seeds its Monte Carlo finished, or all of them
@@ -382,7 +384,7 @@ def pass_lines(key: jax.Array, scn: Scenario, candidates: dict) -> list[str]:
     Returns:
         One line per candidate (:meth:`CandidateVerdicts.line`).
     """
-    deployed = {name: candidate(scn, cand) for name, cand in candidates.items()}
+    deployed = {name: candidate(scn.law, cand) for name, cand in candidates.items()}
     deployed = {name: (law.replace(switching=scn.law.switching, width=scn.law.width), params) for name, (law, params) in deployed.items()}
-    rep = readiness(key, scn, deployed, chunk=judging_chunk(scn))
+    rep = readiness(key, scn, deployed, chunk=judging_chunk(scn.tuning))
     return [c.line(rep.confidence, rep.allowed) for c in rep.candidates]

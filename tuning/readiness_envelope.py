@@ -40,7 +40,8 @@ from jdsmc.analysis import (
     training_points,
 )
 from jdsmc.common import ConfigError, Interrupted, Result, check_level, map_chunks, seed_mesh, seeds_needed
-from jdsmc.config import PLANT_METRICS, Requirement, Scenario
+from jdsmc.config import PLANT_METRICS, EnvelopeSpec, Requirement, Scenario
+from jdsmc.laws import Law
 from jdsmc.plants import discretize, flight_points
 from jdsmc.sim import GainSchedule, plant_at
 from tuning.readiness import (
@@ -170,19 +171,18 @@ class EnvelopeReadiness(Result):
         }
 
 
-def _candidate(scn: Scenario, cand, name: str) -> tuple:
+def _candidate(law: Law, cand, name: str) -> tuple:
     """``(law, params)``: a candidate as :func:`tuning.readiness` takes it, or a gain schedule (alone:
-    the scenario's law) that each point reads at its Q."""
-    law, params = cand if isinstance(cand, tuple) and len(cand) == 2 else (scn.law, cand)
+    ``law``, the scenario's) that each point reads at its Q."""
+    law_c, params = cand if isinstance(cand, tuple) and len(cand) == 2 else (law, cand)
     if isinstance(params, GainSchedule):
-        return law, params
-    return tuple(candidate(scn, cand, f"readiness: candidate {name!r}"))
+        return law_c, params
+    return tuple(candidate(law, cand, f"readiness: candidate {name!r}"))
 
 
-def operating_points(scn: Scenario) -> list[tuple[str, float, float, float | None]]:
+def operating_points(env: EnvelopeSpec) -> list[tuple[str, float, float, float | None]]:
     """The points judged at every point: ``(kind, h_km, mach, alpha_deg or None)``, the ``[envelope]``
-    training grid (``"grid"``) then its held-out points (``"heldout"``)."""
-    env = scn.envelope
+    (``env``) training grid (``"grid"``) then its held-out points (``"heldout"``)."""
     out = []
     for kind, pts in (("grid", training_points(env)), ("heldout", heldout_points(env))):
         for i in range(pts[0].size):
@@ -200,8 +200,8 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
         fp = flight_points(scn.plant, *where, at_once=True)
         exp = experiment(scn)
         plants, Q = fp.arrays(exp.r.dtype)
-        up, ua = factor_draws(scn, seed_keys(key, jnp.asarray(seeds)))
-        factors = {"h_km": where[0], "mach": where[1], **({"alpha_deg": where[2]} if len(where) > 2 else {}), **factor_values(scn, up, ua)}
+        up, ua = factor_draws(scn.plant, scn.uncertainty, seed_keys(key, jnp.asarray(seeds)))
+        factors = {"h_km": where[0], "mach": where[1], **({"alpha_deg": where[2]} if len(where) > 2 else {}), **factor_values(scn.plant, scn.uncertainty, up, ua)}
         at = [",".join(repr(float(c[i])) for c in where) for i in range(n)]
     for name, (law, params) in cands.items():
         if name not in todo:
@@ -224,7 +224,7 @@ def _dispersed(key, scn: Scenario, cands: dict, reqs, n: int, start: int, confid
             if isinstance(part, tuple) and part[1] is not None:  # map_chunks': (seeds done, their outputs)
                 ran = join_seeds(ran, part[1], part[0])
             raise Interrupted(str(err) or "Ctrl-C", arrays={f"dispersed/{name}": ran} if ran and ran[0] else None) from None
-        verdicts = judge(reqs, scn, ran[1], ran[2], margins, seeds, factors, confidence, allowed, bins)
+        verdicts = judge(reqs, scn.command_labels, scn.horizon, ran[1], ran[2], margins, seeds, factors, confidence, allowed, bins)
         rows.append(CandidateVerdicts(name, law.name, _params_row(law, params), verdicts))
         worst_at[name] = {v.requirement: at[v.worst_seed - start] for v in verdicts}
         on_unit(f"dispersed/{name}", {"verdicts": rows[-1].to_json(), "worst_at": worst_at[name]})
@@ -242,7 +242,7 @@ def _paired(scn: Scenario, law, params, fp, up, ua, lo: int, hi: int, scheduled:
     # vmap broadcasts what does not vary: the design point's model, fixed gains
     G, F = jax.vmap(lambda p: (lambda d: (d.G, d.F))(discretize(p, T) if scheduled else fixed))(pts)
     batched = jax.vmap(lambda q: point_params(law, params, q, T))(jnp.asarray(fp.Q[lo:hi]))
-    return paired_margins(law, batched, G, F, T, plants, seed_lags(scn, ua, lo, hi), width=law.width)
+    return paired_margins(law, batched, G, F, T, plants, seed_lags(scn.actuator, scn.uncertainty, ua, lo, hi), width=law.width)
 
 
 def _params_row(law, params) -> tuple:
@@ -311,12 +311,12 @@ def envelope_readiness(
     candidates = {"scenario": (scn.law, scn.params)} if candidates is None else candidates
     if not isinstance(candidates, dict) or not candidates:
         raise ConfigError("readiness: candidates must be a non-empty dict {name: params or (law, params)}")
-    cands = {name: _candidate(scn, c, name) for name, c in candidates.items()}
+    cands = {name: _candidate(scn.law, c, name) for name, c in candidates.items()}
     reqs = scn.requirements if requirements is None else tuple(requirements)
     start = scn.tuning.heldout_start if start is None else start
     chunk = scn.montecarlo.chunk if chunk is None else chunk
     scheduled = scn.envelope.scheduled_model
-    grid = operating_points(scn) if "points" in claims else []
+    grid = operating_points(scn.envelope) if "points" in claims else []
     conf_p = point_confidence(confidence, max(len(grid), 1))
     need_p = seeds_needed(allowed, conf_p)
     n_p = need_p if point_seeds is None else point_seeds

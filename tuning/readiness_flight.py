@@ -148,7 +148,7 @@ def flight_readiness(
     start = scn.tuning.heldout_start if start is None else start
     chunk = scn.montecarlo.chunk if chunk is None else chunk
     seeds = seed_indices(start + np.arange(n, dtype=np.int64), f"seeds {start} .. {start + n - 1}")
-    factors = factor_values(scn, *factor_draws(scn, seed_keys(key, jax.numpy.asarray(seeds))))
+    factors = factor_values(scn.plant, scn.uncertainty, *factor_draws(scn.plant, scn.uncertainty, seed_keys(key, jax.numpy.asarray(seeds))))
     cuts = segment_starts(scn.N, segments)
     steady = np.asarray(steady_counts(scn.N, segments, scn.T, scn.steady_start))
     per_seg = [tuple(r for r in run_reqs if r.metric in PER_SEGMENT and (r.metric != "steady_rms_error" or steady[j] > 0)) for j in range(segments)]
@@ -163,10 +163,10 @@ def flight_readiness(
                 raise Interrupted(f"readiness along the flight interrupted in candidate {name!r} ({str(err) or 'Ctrl-C'});"
                                   f" {len(whole)} candidate(s) finished", partial={"finished": [c.name for c in whole]}) from None
             row = lambda vs, name=name, law=law, params=params: CandidateVerdicts(name, law.name, _params_row(law, params), vs)  # noqa: E731
-            verdicts = [row(judge(run_reqs, scn, runs.metrics, runs.diverged, None, seeds, factors, confidence, allowed, bins))]
+            verdicts = [row(judge(run_reqs, scn.command_labels, scn.horizon, runs.metrics, runs.diverged, None, seeds, factors, confidence, allowed, bins))]
             for j in range(segments):
                 per_seed = {k: v[:, :, j] for k, v in runs.segments.items() if k != "diverged"}
-                verdicts.append(row(judge(per_seg[j], scn, per_seed, runs.segments["diverged"][:, :, j], None, seeds, factors, confidence,
+                verdicts.append(row(judge(per_seg[j], scn.command_labels, scn.horizon, per_seed, runs.segments["diverged"][:, :, j], None, seeds, factors, confidence,
                                           allowed, bins)))
             unit = {"whole": verdicts[0].to_json(), "segments": [v.to_json() for v in verdicts[1:]]}
             on_unit(f"flight/{name}", unit)

@@ -7,8 +7,8 @@ import jax
 import numpy as np
 
 from jdsmc.common import gather_owned, process_count
-from jdsmc.config import Scenario, disk_metrics
-from jdsmc.sim import actuator_at
+from jdsmc.config import disk_metrics
+from jdsmc.sim import Actuator, Uncertainty, actuator_at
 
 __all__ = ["MARGIN_CHUNK", "margin_chunks", "chunked_margins", "seed_lags"]
 
@@ -17,12 +17,12 @@ MARGIN_CHUNK = 2048
 _MARGIN_KEYS = ("stable", "disk_alpha", "gain_db_upper", "gain_db_lower", "phase_deg")  # what sampled_margins returns
 
 
-def seed_lags(scn: Scenario, ua, lo: int, hi: int):
-    """The actuator lag of seeds ``lo .. hi - 1`` as :func:`jdsmc.analysis.seed_loop` draws it (the
-    scenario's where it samples none)."""
-    if ua is not None and scn.uncertainty.lag_tau is not None:
-        return np.asarray(jax.vmap(lambda u: actuator_at(scn.actuator, scn.uncertainty, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
-    return scn.actuator.lag_tau
+def seed_lags(actuator: Actuator, uncertainty: Uncertainty, ua, lo: int, hi: int):
+    """The actuator lag of seeds ``lo .. hi - 1`` as :func:`jdsmc.analysis.seed_loop` draws it from
+    the seeds' actuator draws ``ua`` (``actuator``'s where the scenario samples none)."""
+    if ua is not None and uncertainty.lag_tau is not None:
+        return np.asarray(jax.vmap(lambda u: actuator_at(actuator, uncertainty, u).lag_tau)(jax.numpy.asarray(ua[lo:hi])))
+    return actuator.lag_tau
 
 
 def margin_chunks(B: int, chunk: int = MARGIN_CHUNK) -> list[tuple[int, int]]:

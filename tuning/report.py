@@ -80,10 +80,10 @@ def robustness_condition(scn: Scenario, gains, key, seeds: np.ndarray) -> Robust
     return RobustnessCondition(m=m, lhs_CeF_m_over_g=lhs, rhs_eps_T=rhs, holds=bool(lhs < rhs))
 
 
-def candidate(scn: Scenario, cand, what: str = "candidate") -> Candidate:
-    """``cand`` as a :class:`jdsmc.laws.Candidate`: one as it is, a ``(law, params)`` pair, or the
-    scenario law's parameters (another law's are one :class:`ConfigError` naming ``what``)."""
-    return Candidate.of(scn.law, cand, what)
+def candidate(law: Law, cand, what: str = "candidate") -> Candidate:
+    """``cand`` as a :class:`jdsmc.laws.Candidate`: one as it is, a ``(law, params)`` pair, or
+    ``law``'s parameters (the scenario's law; another law's are one :class:`ConfigError` naming ``what``)."""
+    return Candidate.of(law, cand, what)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,7 +200,7 @@ def heldout_report(
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     lagged = has_lag_model(scn.plant, scn.T)  # a plant whose truth takes no actuator lag has no lag margin
     for name, cand in candidates.items():
-        law, params = candidate(scn, cand, f"heldout_report: candidate {name!r}")
+        law, params = candidate(scn.law, cand, f"heldout_report: candidate {name!r}")
         rc = robustness_condition(scn, params, key, banks["heldout"]) if "g" in law.param_names and "eps" in law.param_names else None
         cells = {}
         for bank, seeds in banks.items():
@@ -219,7 +219,7 @@ def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldo
     """One :class:`Cell`: the tuning cost on ``seeds``; on the held-out bank also the metrics, and
     (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x. Both
     simulations in chunks of :func:`judging_chunk` (the readiness line's metrics share the program)."""
-    chunk = judging_chunk(scn)
+    chunk = judging_chunk(scn.tuning)
     cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law, chunk=chunk)
     if not heldout:
         return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist())

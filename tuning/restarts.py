@@ -36,8 +36,8 @@ def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple
     t = scn.tuning
     M, pool = t.restarts, t.restart_pool
     if M == 1 or pool <= M - 1:
-        return restart_points(scn, init, M, t.seed), 0
-    Z = restart_points(scn, init, pool + 1, t.seed)
+        return restart_points(scn.law, scn.T, t.g_max, init, M, t.seed), 0
+    Z = restart_points(scn.law, scn.T, t.g_max, init, pool + 1, t.seed)
     f = batched_objective(key, scn, train) if f is None else f
     costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), BATCH, mesh=None, lanes=1, unit="restart candidates")
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
@@ -46,7 +46,7 @@ def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple
 
 def weight_starts(key, scn: Scenario, weights, train, pool: int) -> np.ndarray:
     """Per weight, the best of the scenario's parameters and ``pool`` random candidates."""
-    Z = restart_points(scn, scn.params, pool + 1, scn.tuning.seed)
+    Z = restart_points(scn.law, scn.T, scn.tuning.g_max, scn.params, pool + 1, scn.tuning.seed)
     if pool == 0:
         return np.repeat(Z[:1], len(weights), axis=0)
     terms = map_chunks(batched_terms(key, scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
@@ -70,7 +70,7 @@ def validation_costs(scn: Scenario, key, points: list) -> list[float]:
     t = scn.tuning
     bank = t.validation_start + np.arange(t.validation_seeds)
     sign = scn.law.replace(switching="sign")
-    costs = [evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn))[0] for p in points]
+    costs = [evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn.tuning))[0] for p in points]
     return [c if np.isfinite(c) else float("inf") for c in costs]
 
 

@@ -53,21 +53,21 @@ def envelope_grid(h_km=(30.0, 45.0), mach=(5.0, 8.0), n=(4, 4), alpha_deg=None) 
     return tuple(g.ravel() for g in grids)
 
 
-def default_box(scn: Scenario) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The flight-condition box ``(h_km, mach)`` of ``scn``: its ``[envelope]`` table's, else its
-    plant's declared ``ENVELOPE`` (the pitch plant: docs/model.md §11's 30-45 km x Mach 5-8)."""
-    if scn.envelope is not None:
-        return tuple(scn.envelope.h_km), tuple(scn.envelope.mach)
-    box = type(scn.plant).ENVELOPE
+def default_box(envelope: EnvelopeSpec | None, plant) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The flight-condition box ``(h_km, mach)`` of a scenario: its ``[envelope]`` table's
+    (``envelope``), else its ``plant``'s declared ``ENVELOPE`` (the pitch plant: docs/model.md §11's
+    30-45 km x Mach 5-8)."""
+    if envelope is not None:
+        return tuple(envelope.h_km), tuple(envelope.mach)
+    box = type(plant).ENVELOPE
     if box is None:
-
-        raise no_envelope(type(scn.plant))
+        raise no_envelope(type(plant))
     return box
 
 
-def default_grid(scn: Scenario, n=(4, 4)) -> tuple[np.ndarray, np.ndarray]:
+def default_grid(envelope: EnvelopeSpec | None, plant, n=(4, 4)) -> tuple[np.ndarray, np.ndarray]:
     """A grid of ``n`` points per axis over :func:`default_box`."""
-    h, m = default_box(scn)
+    h, m = default_box(envelope, plant)
     return envelope_grid(h, m, n)
 
 
@@ -243,7 +243,7 @@ def envelope_monte_carlo(key: jax.Array, scn: Scenario, params=None, h_km=None, 
     """
     check_key(key, "envelope_monte_carlo", scn)
     law, params = law_and_params(scn, law, params, "envelope_monte_carlo", schedules=True)
-    h_km, mach = default_grid(scn) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
+    h_km, mach = default_grid(scn.envelope, scn.plant) if h_km is None else (np.asarray(h_km, float).ravel(), np.asarray(mach, float).ravel())
     if h_km.shape != mach.shape:
         raise ConfigError(f"envelope: h_km has {h_km.size} points, mach {mach.size}; give one Mach per altitude")
     if alpha_deg is not None and np.size(alpha_deg) != h_km.size:

@@ -96,9 +96,9 @@ def _itemsize() -> int:
     return jnp.dtype(jnp.result_type(float)).itemsize
 
 
-def _inputs_bytes(scenario: Scenario) -> int:
+def _inputs_bytes(C: int, N: int) -> int:
     """The experiment's per-command inputs (r, rd, the slow disturbance, ...): a few (C, N) arrays."""
-    return 4 * len(scenario.commands) * scenario.N * _itemsize()
+    return 4 * C * N * _itemsize()
 
 
 def check_trajectories(scenario: Scenario, n_seeds: int) -> None:
@@ -106,7 +106,7 @@ def check_trajectories(scenario: Scenario, n_seeds: int) -> None:
     C, N = len(scenario.commands), scenario.N
     require_memory(
         f"storing {n_seeds} seed(s) x {C} command(s) x N = {N} samples of trajectories",
-        trajectory_bytes(N, n_seeds * C, _itemsize()) + _inputs_bytes(scenario),
+        trajectory_bytes(N, n_seeds * C, _itemsize()) + _inputs_bytes(C, N),
         "shorten the horizon or ask for fewer seeds; monte_carlo and the tuner compute their metrics inside"
         " the scan, with memory flat in N",
     )
@@ -123,13 +123,13 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
     seed_indices([start, start + n_seeds - 1], f"seeds {start} .. {start + n_seeds - 1}")
     C = len(scenario.commands)
     require_memory(  # the commands alone (r, rd, the slow disturbance): the horizon, not the seeds, is the fix
-        f"the {C} command(s) of N = {scenario.N} samples", _inputs_bytes(scenario),
+        f"the {C} command(s) of N = {scenario.N} samples", _inputs_bytes(C, scenario.N),
         f"shorten the horizon (now {scenario.horizon:g} s); the seeds are not the problem",
     )
     require_memory(
         f"monte_carlo over {n_seeds} seeds x {C} command(s)",
         # per-seed metrics and flags (device output, host copy, summary work), the indices, the inputs
-        3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(scenario),
+        3 * 8 * n_seeds * C * (len(METRICS) + 1) + 16 * n_seeds + _inputs_bytes(C, scenario.N),
         fewer,
     )
 
@@ -247,14 +247,13 @@ def monte_carlo(
         done, out = err.partial
         partial = None
         if out is not None:
-            res = _result(scenario, start, done, *out)
+            res = _result(scenario.command_labels, start, done, *out)
             partial = {"seeds_done": done, "seeds_asked": n_seeds, "start": start, "summary": res.summary}
         raise Interrupted(f"interrupted after {done} of {n_seeds} seeds", partial=partial, arrays=None if out is None else (done, *out)) from None
-    return _result(scenario, start, n_seeds, per_seed, diverged)
+    return _result(scenario.command_labels, start, n_seeds, per_seed, diverged)
 
 
-def _result(scenario: Scenario, start: int, n: int, per_seed: dict, diverged: np.ndarray) -> MonteCarloResult:
-    labels = scenario.command_labels
+def _result(labels: tuple[str, ...], start: int, n: int, per_seed: dict, diverged: np.ndarray) -> MonteCarloResult:
     summary = {lab: summarize({k: v[:, c] for k, v in per_seed.items()}, diverged[:, c]) for c, lab in enumerate(labels)}
     summary["all"] = summarize(per_seed, diverged)
     return MonteCarloResult(seeds=start + np.arange(n), commands=labels, per_seed=per_seed, diverged=diverged, summary=summary)

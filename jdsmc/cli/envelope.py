@@ -51,7 +51,7 @@ def run(args) -> int:
 
     scn = scenario_from_args(args)
     sched = schedule_from_args(args, scn)
-    box_h, box_m = default_box(scn)
+    box_h, box_m = default_box(scn.envelope, scn.plant)
     h = box_h if args.h is None else _pair(args.h, "--h")
     M = box_m if args.mach is None else _pair(args.mach, "--mach")
     alpha = (scn.envelope.alpha_deg if scn.envelope is not None else None) if args.alpha is None else _pair(args.alpha, "--alpha")

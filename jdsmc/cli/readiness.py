@@ -132,7 +132,7 @@ def _envelope_plan(scn, allowed: float, confidence: float) -> str:
     from tuning.readiness_envelope import operating_points, point_confidence
 
     env = scn.envelope
-    K = len(operating_points(scn))
+    K = len(operating_points(env))
     c = point_confidence(confidence, K)
     return (f"over the envelope of {scn.name} ({K} points: the {'x'.join(map(str, env.grid))} grid and {env.heldout_points} held out):\n"
             f"  at every point, {percent(confidence, 6)} jointly (Bonferroni: {percent(c, 6)} per point): {seeds_needed(allowed, c)} seeds per point"

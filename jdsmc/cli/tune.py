@@ -185,7 +185,7 @@ def run(args) -> int:
     if t.schedule_knots > 1:  # gains scheduled on alpha
         from tuning.alpha_schedule import schedule_variable
 
-        variable = schedule_variable(scn)
+        variable = schedule_variable(scn.plant)
         if args.dry_run:
             return dry_run(scn, out, f"alpha-schedule tune: {args.steps or t.steps} steps x ({t.restarts} fixed restarts, then the fixed gains"
                                      f" continued and a {t.schedule_knots}-knot schedule in {variable}) on {t.train_seeds} training seeds,"
