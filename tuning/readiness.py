@@ -171,9 +171,9 @@ def factor_draws(plant: Plant, uncertainty: Uncertainty, keys: jax.Array) -> tup
     """Each seed's points of the uncertainty set, as :func:`jdsmc.analysis.seed_loop` draws them:
     the plant's ``u`` (B, n) in ``[-1, 1]`` and the actuator's (B, 2) in ``[0, 1]`` (``None`` where the
     scenario samples none: ``uncertainty`` off)."""
-    n = len(plant_axes(plant))
-    if not (uncertainty.actuator or any(float(uncertainty.half_width(a)) > 0 for a in plant_axes(plant))):  # Scenario.has_uncertainty
+    if not uncertainty.samples(plant):
         return None, None
+    n = len(plant_axes(plant))
     up = np.asarray(jax.vmap(lambda k: plant_point(jax.random.fold_in(k, PLANT), n))(keys)) if n else None
     ua = np.asarray(jax.vmap(lambda k: actuator_point(jax.random.fold_in(k, ACTUATOR)))(keys)) if uncertainty.actuator else None
     return up, ua

@@ -104,8 +104,7 @@ class Scenario:
 
     @property
     def has_uncertainty(self) -> bool:
-        u = self.uncertainty
-        return u.actuator or any(float(u.half_width(k)) > 0 for k in plant_axes(self.plant))
+        return self.uncertainty.samples(self.plant)
 
     def replace(self, **changes) -> Scenario:
         if "gains" in changes:

@@ -205,6 +205,11 @@ class Uncertainty:
         """Whether the true actuator is sampled per seed."""
         return self.lag_tau is not None or self.rate_limit is not None
 
+    def samples(self, plant) -> bool:
+        """Whether a true plant (of ``plant``'s kind) or actuator is drawn per seed: the actuator's
+        ranges, or a half-width > 0 on one of ``plant``'s factors."""
+        return self.actuator or any(float(self.half_width(a)) > 0 for a in plant_axes(plant))
+
 
 #: The plant factors of the uncertainty set of a linear 2-state plant, in the order of a plant point.
 LINEAR_AXES = ("cma", "cmw", "cmd")
