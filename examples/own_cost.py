@@ -50,7 +50,7 @@ def main(small: bool = False) -> dict:
     report = tuning.heldout_report(key, own, cands, cells=("heldout/sign",))
     peaks = {}
     for name, cand in cands.items():
-        law, params = tuning.report.candidate(scn, cand)
+        law, params = jdsmc.laws.Candidate.of(scn.law, cand)  # a candidate as the report judged it
         mc = jdsmc.monte_carlo(key, scn, params, scn.tuning.heldout_seeds, law=law, start=scn.tuning.heldout_start)
         peaks[name] = max(mc.summary[c].metrics["max_u"].max for c in mc.commands)
         print(f"{name:10s} held-out cost with the term {report.candidates[name].heldout_sign.cost:.4f}   peak |u| {peaks[name]:.2f} deg")
