@@ -132,3 +132,27 @@ def test_imports_inside_functions_only_defer_what_is_optional_or_heavy():
 
 def test_the_layers_name_every_module():
     assert [m for m in _modules() if _layer(m) < 0 and m not in ("jdsmc", "jdsmc._xla_guard", "jdsmc._startup", "jdsmc.scenarios")] == []
+
+
+def _scenario_params(tree) -> list[tuple[str, int]]:
+    """``(function, line)`` of every function with a parameter that is a scenario (named ``scn`` or
+    ``scenario``, or annotated ``Scenario``)."""
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = node.args
+            for p in (*a.posonlyargs, *a.args, *a.kwonlyargs):
+                if p.arg in ("scn", "scenario") or (p.annotation is not None and "Scenario" in ast.unparse(p.annotation)):
+                    out.append((node.name, node.lineno))
+                    break
+    return out
+
+
+def test_the_wings_below_the_scenarios_never_take_one():
+    """docs/design.md ("Architecture"): the vehicles, the laws, the simulation core and what they stand
+    on take what they use (a plant, a law, an experiment's arrays), never a scenario."""
+    below = LAYERS[: LAYERS.index("jdsmc.config")]
+    found = [f"{m}.{fn} (line {ln})" for m, f in _modules().items() if _layer(m) >= 0 and LAYERS[_layer(m)] in below
+             for fn, ln in _scenario_params(ast.parse(f.read_text()))]
+    assert found == []
+    assert _scenario_params(ast.parse("def f(law, scn): pass\ndef g(x: 'Scenario'): pass\ndef h(plant): pass")) == [("f", 1), ("g", 2)]
