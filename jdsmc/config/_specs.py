@@ -42,8 +42,7 @@ class LawSpec:
         options = {k: getattr(self, k) for k in laws.OPTIONS if getattr(self, k) is not None}
         for k, v in options.items():
             if k not in law.options():
-                raise ConfigError(f"controller.{k} = {v!r}: law {law.name} has no {k} option"
-                                  f" ({'its options: ' + ', '.join(law.options()) if law.options() else 'it has none'}); drop it")
+                raise law.lacks_option([k], f"controller.{k} = {v!r}: ")
         return law.replace(switching=self.switching, width=self.width, **options)
 
 

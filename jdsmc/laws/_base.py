@@ -267,10 +267,16 @@ class Law:
         if opts:
             has = dict(changes.get("settings", self.settings))
             if lacks := [k for k in opts if k not in has]:
-                raise ConfigError(f"law {self.name} has no {' or '.join(lacks)} option"
-                                  f" ({'its options: ' + ', '.join(has) if has else 'it has no controller options'}); drop it")
+                raise self.lacks_option(lacks, has=has)
             changes["settings"] = tuple((k, opts.get(k, v)) for k, v in has.items())
         return dataclasses.replace(self, **changes)
+
+    def lacks_option(self, names, where: str = "", has=None) -> ConfigError:
+        """The one error for options (of :data:`OPTIONS`) this law does not have (its options:
+        ``has``, default :meth:`options`), after ``where`` (the key or flag that set them)."""
+        has = self.options() if has is None else has
+        return ConfigError(f"{where}law {self.name} has no {' or '.join(names)} option"
+                           f" ({'its options: ' + ', '.join(has) if has else 'it has no controller options'}); drop it")
 
     def options(self) -> dict[str, str]:
         """The law's controller options (those of :data:`OPTIONS` it has) as ``{name: value}``."""

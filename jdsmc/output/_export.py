@@ -79,9 +79,8 @@ class CExport(Result):
     schedule: dict | None = None  # a scheduled export: its variable, knots and design model
     prefix: str = PREFIX  # the public C names' prefix (jdsmc.output._c_names)
 
-    def _items(self):
-        for k, v in super()._items():  # the fields, in order; the files as a JSON list
-            yield k, list(v) if k == "files" else v
+    def _items(self):  # the fields, in order; the files as a JSON list
+        return ((k, list(v) if k == "files" else v) for k, v in super()._items())
 
 
 def _coefficients(law, params, model, dtype) -> dict[str, float]:
