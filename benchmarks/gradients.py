@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 from jdsmc.analysis import experiment  # noqa: E402
 from jdsmc.common import seed_mesh, shard_seeds  # noqa: E402
 from jdsmc.config import load_scenario  # noqa: E402
-from tuning.objective import batch_cost  # noqa: E402
+from tuning.objective import batch_cost, problem  # noqa: E402
 from tuning.objective import objective as tuning_objective  # noqa: E402
 from tuning.params import from_unconstrained, to_unconstrained  # noqa: E402
 from tuning.step import make_step  # noqa: E402
@@ -94,7 +94,7 @@ def main() -> None:
     comp = {}
     for mode in ("rev", "fwd"):
         scn = base.replace(tuning=dataclasses.replace(base.tuning, grad_mode=mode))
-        ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
+        ts = make_step(problem(scn), np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps)
         zz = to_unconstrained(scn.params, scn.T, 1.0)[None]  # one restart
         args = (zz, ts.init(zz), ts.law.replace(width=jnp.asarray(0.5, zz.dtype)), *ts.args, None)  # no minimax population
         t0 = time.perf_counter()

@@ -21,7 +21,7 @@ import numpy as np
 
 import tuning
 from jdsmc import load_scenario
-from tuning.objective import objective
+from tuning.objective import objective, problem
 from tuning.pareto import default_weights, pareto_rows
 from tuning.step import make_step
 
@@ -37,7 +37,7 @@ def step_memory_mb(scn, weights) -> float:
     K = len(weights)
     base = objective(scn)
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
-    ts = make_step(scn, np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps, obj=obj)
+    ts = make_step(problem(scn), np.arange(scn.tuning.train_seeds), jax.random.key(0), scn.tuning.steps, obj=obj)
     Z = jnp.zeros((K, len(scn.law.free_names)), jnp.result_type(float))
     law = ts.law.replace(width=jnp.asarray(0.5, Z.dtype))
     # the scenario's pytrees closed over (they validate on unflattening, which lowering's arg info would trip)

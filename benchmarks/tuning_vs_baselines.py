@@ -22,7 +22,7 @@ import numpy as np
 import tuning
 from jdsmc import PAPER_IMPROVED
 from jdsmc.config import load_scenario
-from tuning.objective import evaluate_cost
+from tuning.objective import evaluate_cost, problem
 
 
 def main() -> None:
@@ -50,7 +50,7 @@ def main() -> None:
         found["paper"] = PAPER_IMPROVED
         sign = scn.law.replace(switching="sign", width=t.width_final)
         for name, g in found.items():
-            c, _ = evaluate_cost(scn, g, key, held, law=sign)
+            c, _ = evaluate_cost(problem(scn), g, key, held, law=sign)
             rows[name].append(c)
         print(f"restart {r}: " + "  ".join(f"{k} {v[-1]:.4f}" for k, v in rows.items()), flush=True)
     print(f"\n{a.scenario}: held-out cost (sign switching), {a.restarts} restarts, budget {base.tuning.steps} evaluations"

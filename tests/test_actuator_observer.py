@@ -95,8 +95,8 @@ def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
     import tuning.simulated_margins as margin
 
     def fake(threshold_div, threshold_cost):
-        def evaluate(scn, params, key, seeds, law=None, exp=None):
-            tau = float((scn if exp is None else exp).actuator.lag_tau)
+        def evaluate(prob, params, key, seeds, law=None):
+            tau = float(prob.exp.actuator.lag_tau)
             n = len(seeds)
             div = np.zeros(n, bool)
             if tau > threshold_div:
@@ -119,7 +119,7 @@ def test_lag_margin_bisection_finds_a_constructed_threshold(monkeypatch):
 
 
 def test_lag_margin_of_a_real_loop_is_where_it_says():
-    from tuning.objective import evaluate
+    from tuning.objective import evaluate, problem
     from tuning.simulated_margins import lag_margin, with_lag
 
     scn = _scn(horizon=1.0, **{"disturbance.slow": {"bias": 0.5}, "actuator": {"limit": 20.0, "rate_limit": 150.0}})
@@ -128,13 +128,13 @@ def test_lag_margin_of_a_real_loop_is_where_it_says():
     gains = jdsmc.Gains(c1=6.5, c2=0.2, q=6.6, eps=0.05, g=0.03)
     m = lag_margin(scn.key(scn.tuning.seed), scn, law, gains, seeds, tau_max=0.2, tol=2e-3)
     assert 0 < m["margin_s"] < 0.2 and m["bracket_s"][1] - m["margin_s"] <= 2e-3, m
-    per, div = evaluate(with_lag(scn, m["bracket_s"][1]), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
+    per, div = evaluate(problem(with_lag(scn, m["bracket_s"][1])), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
     from jdsmc.sim import cvar
 
     assert div.mean() > 0.01 or cvar(per, 0.9) > 1.5 * m["lag_free_cvar"]  # the bracket's upper end fails
     assert m["at_margin"]["diverged_frac"] <= 0.01 and m["at_margin"]["cvar"] <= 1.5 * m["lag_free_cvar"]
     # the bisection builds the experiment once and changes only its lag: the very numbers of the scenario with that lag
-    per, div = evaluate(with_lag(scn, m["margin_s"]), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
+    per, div = evaluate(problem(with_lag(scn, m["margin_s"])), gains, jax.random.key(scn.tuning.seed), seeds, law=law.replace(switching="sign"))
     assert cvar(per, 0.9) == m["at_margin"]["cvar"] and div.mean() == m["at_margin"]["diverged_frac"]
 
 

@@ -27,7 +27,7 @@ from jdsmc.sim import (
     schedule_params,
     step_command,
 )
-from tuning.objective import evaluate_cost
+from tuning.objective import evaluate_cost, problem
 
 UP = {"g": 1.0}
 
@@ -50,15 +50,15 @@ def test_a_flat_schedule_in_alpha_is_the_fixed_gains():
     scn = _scn(0.5)
     seeds = np.arange(3)
     flat = fixed_schedule(scn.law, scn.params, alpha_knots(-20, 20, 5), scn.T, UP, variable="alpha")
-    fixed, per_fixed = evaluate_cost(scn, scn.params, scn.key(), seeds)
-    sched, per_sched = evaluate_cost(scn, flat, scn.key(), seeds)
+    fixed, per_fixed = evaluate_cost(problem(scn), scn.params, scn.key(), seeds)
+    sched, per_sched = evaluate_cost(problem(scn), flat, scn.key(), seeds)
     # equal to rounding: the schedule holds z (the gains through the bijection and back), and
     # interpolating equal knots, (1 - w) z + w z, is z only to an ulp
     np.testing.assert_allclose(per_sched, per_fixed, rtol=1e-12)
     np.testing.assert_allclose(sched, fixed, rtol=1e-12)
     # one knot: its gains everywhere (the table's one entry; it had read 0/0 between equal knots: NaN)
     one = fixed_schedule(scn.law, scn.params, alpha_knots(-20, 20, 1), scn.T, UP, variable="alpha")
-    np.testing.assert_allclose(evaluate_cost(scn, one, scn.key(), seeds)[1], per_fixed, rtol=1e-12)
+    np.testing.assert_allclose(evaluate_cost(problem(scn), one, scn.key(), seeds)[1], per_fixed, rtol=1e-12)
 
 
 def test_each_knot_of_the_table_is_the_law_prepared_there_with_the_schedules_gains():
@@ -167,19 +167,19 @@ def test_on_the_one_design_model_the_table_is_the_law_prepared_on_it_at_every_kn
                 np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
     flat = fixed_schedule(scn.law, scn.params, alpha_knots(-20, 20, 5), scn.T, UP, variable="alpha")
     seeds = np.arange(2)
-    np.testing.assert_allclose(evaluate_cost(scn, flat, scn.key(), seeds)[1], evaluate_cost(scn, scn.params, scn.key(), seeds)[1], rtol=1e-12)
+    np.testing.assert_allclose(evaluate_cost(problem(scn), flat, scn.key(), seeds)[1], evaluate_cost(problem(scn), scn.params, scn.key(), seeds)[1], rtol=1e-12)
 
 
 def test_a_schedule_runs_only_where_its_variable_is_read():
     alpha = _scn(0.2)
     with pytest.raises(ConfigError, match="a gain schedule in 'alpha_command' on a design model scheduled on 'alpha'"):
-        evaluate_cost(alpha, _sched(alpha, np.tile(_z(alpha), (5, 1)), variable="alpha_command"), alpha.key(), np.arange(2))
+        evaluate_cost(problem(alpha), _sched(alpha, np.tile(_z(alpha), (5, 1)), variable="alpha_command"), alpha.key(), np.arange(2))
     with pytest.raises(ConfigError, match=r"a gain schedule in 'alpha' is read at alpha, not at the dynamic pressure: .* flies with jdsmc simulate,"
                                           r" montecarlo, readiness and export"):
         schedule_params(alpha.law, _sched(alpha, np.tile(_z(alpha), (5, 1))), 5e4, alpha.T)
     q_sched = fixed_schedule(alpha.law, alpha.params, np.log([1e4, 1e5]), alpha.T, UP)
     with pytest.raises(ConfigError, match="a gain schedule in 'log_Q' on a design model scheduled on 'alpha'"):
-        evaluate_cost(alpha, q_sched, alpha.key(), np.arange(2))
+        evaluate_cost(problem(alpha), q_sched, alpha.key(), np.arange(2))
 
 
 def test_schedule_knots_over_an_envelope_is_one_line(tmp_path, capsys):

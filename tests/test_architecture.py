@@ -156,3 +156,14 @@ def test_the_wings_below_the_scenarios_never_take_one():
              for fn, ln in _scenario_params(ast.parse(f.read_text()))]
     assert found == []
     assert _scenario_params(ast.parse("def f(law, scn): pass\ndef g(x: 'Scenario'): pass\ndef h(plant): pass")) == [("f", 1), ("g", 2)]
+
+
+def test_the_tuners_descent_takes_its_problem_not_the_scenario():
+    """docs/design.md ("Architecture"): below :func:`tuning.tune`, the steps, the restarts and the
+    objective's evaluations take a :class:`tuning.objective.Problem` (the law, the arrays, the cost,
+    ``[tuning]``); only the conversions take the scenario."""
+    conversions = {"tuning.objective": {"objective", "problem", "design_scenario"}}
+    mods = _modules()
+    found = [f"{m}.{fn} (line {ln})" for m in ("tuning.objective", "tuning.restarts", "tuning.step")
+             for fn, ln in _scenario_params(ast.parse(mods[m].read_text())) if fn not in conversions.get(m, ())]
+    assert found == []

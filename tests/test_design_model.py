@@ -173,7 +173,7 @@ def test_the_alpha_mach_table_is_the_trim_grid_and_is_read_bilinearly_at_alpha_a
             assert float(coef) == pytest.approx(want)
         a = jdsmc.load_scenario("missile-alpha").replace(horizon=1.0)
         b = a.replace(plant=a.plant.replace(design_model="alpha_mach"))
-        from tuning.objective import evaluate_cost
+        from tuning.objective import evaluate_cost, problem
 
         seeds = np.arange(3)
-        np.testing.assert_allclose(evaluate_cost(b, b.params, b.key(), seeds)[1], evaluate_cost(a, a.params, a.key(), seeds)[1], rtol=1e-9)
+        np.testing.assert_allclose(evaluate_cost(problem(b), b.params, b.key(), seeds)[1], evaluate_cost(problem(a), a.params, a.key(), seeds)[1], rtol=1e-9)

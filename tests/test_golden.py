@@ -13,7 +13,7 @@ import pytest
 
 import jdsmc
 from jdsmc import Actuator, Gains, PitchPlant, discretize
-from tuning.objective import evaluate_cost
+from tuning.objective import evaluate_cost, problem
 
 pytestmark = pytest.mark.xla_defaults  # stored bits of XLA's default compile, to 1e-12
 G = np.load(Path(__file__).parent / "data" / "golden_pre_law_interface.npz")
@@ -61,5 +61,5 @@ def test_monte_carlo_metrics_and_costs(robust):
     for k in recorded:
         np.testing.assert_allclose(mc.per_seed[k], G[f"mc_{k}"], rtol=1e-12, atol=1e-12, err_msg=k)
     law = robust.law.replace(switching="tanh", width=0.01)
-    _, per_seed = evaluate_cost(robust, Gains(c1=6.5, c2=0.2, q=6.6, eps=0.05, g=0.03), jax.random.key(0), np.arange(20), law=law)
+    _, per_seed = evaluate_cost(problem(robust), Gains(c1=6.5, c2=0.2, q=6.6, eps=0.05, g=0.03), jax.random.key(0), np.arange(20), law=law)
     np.testing.assert_allclose(per_seed, G["cost_per_seed"], rtol=1e-12)

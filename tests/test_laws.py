@@ -122,15 +122,15 @@ def test_law_is_a_pytree_with_static_settings():
 
 
 def test_per_seed_costs_do_not_depend_on_chunk_size():
-    from tuning.objective import evaluate_cost
+    from tuning.objective import evaluate_cost, problem
 
     scn = jdsmc.config.parse_scenario(tomllib.loads(scenario_toml(
         horizon=0.3, tables={"disturbance.white": {"sigma": 0.1}, "uncertainty": {"cma": 0.3, "cmd": 0.2}})), name="c")
     key = jax.random.key(0)
     seeds = np.arange(5, 42)
-    _, ref = evaluate_cost(scn, scn.params, key, seeds, chunk=256)
+    _, ref = evaluate_cost(problem(scn), scn.params, key, seeds, chunk=256)
     for chunk in (1, 7, 16, 33):
-        _, per = evaluate_cost(scn, scn.params, key, seeds, chunk=chunk)
+        _, per = evaluate_cost(problem(scn), scn.params, key, seeds, chunk=chunk)
         np.testing.assert_array_equal(per, ref)
     mc = [jdsmc.monte_carlo(key, scn, n_seeds=20, start=3, chunk=c).per_seed["iae"] for c in (1, 5, 64)]
     np.testing.assert_array_equal(mc[0], mc[1])

@@ -16,6 +16,7 @@ from jdsmc.cli import main
 from jdsmc.config import parse_scenario
 from jdsmc.sim import tail_count
 from tuning import from_unconstrained, to_unconstrained, tune
+from tuning.objective import problem
 from tuning.step import make_step
 
 SMALL = tuning_toml(
@@ -82,7 +83,7 @@ def test_short_run_decreases_training_cost(scn):
 
 
 def test_no_recompilation_after_first_step(scn, traces):
-    ts = make_step(scn, np.arange(4), jax.random.key(0), 10)
+    ts = make_step(problem(scn), np.arange(4), jax.random.key(0), 10)
     z = to_unconstrained(scn.params, scn.T, 1.0)[None]  # one restart
     s = ts.init(z)
     z, s, _ = ts.step(z, s, jnp.asarray(0.5))

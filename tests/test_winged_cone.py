@@ -370,8 +370,8 @@ def test_design_fraction_descends_on_the_design_model_then_on_the_truth():
     truth from there, so they differ from the design model's own steps 3 and 4."""
     import dataclasses
 
+    from tuning.objective import design_scenario
     from tuning.optimize import tune
-    from tuning.step import design_scenario
 
     scn = _tiny_vehicle_tune(design_fraction=0.5)
     key = scn.key(scn.tuning.seed)
@@ -395,6 +395,7 @@ def test_refine_restarts_lets_only_the_best_at_the_switch_descend_on_the_truth(t
     import dataclasses
 
     from jdsmc.output import to_jsonable
+    from tuning.objective import problem
     from tuning.optimize import tune
     from tuning.restarts import validation_costs
 
@@ -417,7 +418,7 @@ def test_refine_restarts_lets_only_the_best_at_the_switch_descend_on_the_truth(t
             assert rec["validation_cost"] == v[i] and np.isnan(rec["train_cost"])
             assert all(np.isnan(h[f"cost_r{i}"]) for h in res.history[2:])
             p = scn.law.params(**rec["params"])
-            assert validation_costs(scn, key, [p])[0] == pytest.approx(v[i], rel=1e-9)
+            assert validation_costs(problem(scn), key, [p])[0] == pytest.approx(v[i], rel=1e-9)
     part = tune(key, refined_scn, out=tmp_path, stop_after=3)
     assert part.steps == 3 and "validation_r0" in part.history[1]
     rest = tune(key, refined_scn, out=tmp_path, resume=True)
@@ -447,11 +448,12 @@ def test_the_baselines_get_the_tuners_split_of_the_budget_between_design_model_a
     and the best b - d on the truth, CMA-ES runs its first d on the design model; both return the
     best on the truth (its cost is the truth's at the parameters returned). d >= b is refused."""
     from tuning.baselines import batched_objective, cma_es, random_search
+    from tuning.objective import problem
 
     scn = _tiny_vehicle_tune()
     key = scn.key(scn.tuning.seed)
     law = scn.law
-    f = batched_objective(key, scn, np.arange(scn.tuning.train_seeds))
+    f = batched_objective(key, problem(scn), np.arange(scn.tuning.train_seeds))
 
     def truth_cost(params):
         from tuning.params import tuning_bounds

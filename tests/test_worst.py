@@ -108,10 +108,12 @@ def test_minimax_loss_is_the_largest_cost_over_the_worst_points(minimax_scn):
     """One step's loss equals the maximum of worst.point_cost over the population at the start."""
     import jax
 
+    from tuning.losses import scenario_loss
+    from tuning.objective import problem
     from tuning.step import make_step
     from tuning.worst import point_cost
 
-    ts = make_step(minimax_scn, np.arange(3), jax.random.key(0), 6)
+    ts = make_step(problem(minimax_scn), np.arange(3), jax.random.key(0), 6, objective=scenario_loss(minimax_scn))
     z = jnp.asarray(minimax_scn.law.to_unconstrained(minimax_scn.params, minimax_scn.T, {"g": 1.0}))[None]
     V = jnp.asarray(ts.population)[None]
     width = jnp.asarray(0.05)

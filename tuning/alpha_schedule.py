@@ -36,8 +36,8 @@ from jdsmc.plants import MEASURED_ALPHA, Plant, discretize
 from jdsmc.sim import GainSchedule, alpha_knots, checked, schedule_at, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
 from tuning.envelope import describe_knots
-from tuning.losses import margin_goal
-from tuning.objective import batch_cost
+from tuning.losses import margin_goal, scenario_loss
+from tuning.objective import batch_cost, problem
 from tuning.optimize import TuneResult, descend, tune
 from tuning.params import tuning_bounds
 from tuning.report import Cell, judge_cell
@@ -132,20 +132,21 @@ def tune_alpha_schedule(key, scn: Scenario, *, knots: int | None = None, steps: 
     report = (lambda name: None) if progress is None else (lambda name: lambda k, n, rec: progress(name, k, n, rec))
     res = tune(key, scn, steps=steps, out=out, resume=resume, progress=report("fixed"))
 
-    final = scn.replace(tuning=dataclasses.replace(t, width_start=t.width_final, design_fraction=0.0))
+    final = problem(scn).replace(spec=dataclasses.replace(t, width_start=t.width_final, design_fraction=0.0))
+    declared = scenario_loss(scn)
     law = scn.law
     upper = tuning_bounds(law, t.g_max)
     train = np.arange(t.train_seeds)
 
     def phase(name, xk, Z0):
         loss = schedule_loss(variable, xk, t.schedule_smoothness if len(xk) > 1 else 0.0, upper)
-        ts = make_step(final, train, key, steps, loss=loss, describe=describe_knots(law, scn.T, xk, upper))
+        ts = make_step(final, train, key, steps, loss=loss, describe=describe_knots(law, scn.T, xk, upper), objective=declared)
         meta = {**checkpoint_meta(key, scn, steps, t.train_seeds, scn.params), "phase": name, "knots": [float(v) for v in xk], "variable": variable,
                 "smoothness": t.schedule_smoothness,
                 "from": [float(v) for v in np.asarray(Z0).reshape(-1)]}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         again = resume and resumable(ckpt) is not None  # a phase an interruption never reached starts afresh
-        Z, _, hist, _, _ = descend(ts, jnp.asarray(Z0), steps, final.tuning, ckpt=ckpt, meta=meta, resume=again, progress=report(name))
+        Z, _, hist, _, _ = descend(ts, jnp.asarray(Z0), steps, final.spec, ckpt=ckpt, meta=meta, resume=again, progress=report(name))
         return np.asarray(Z[0]), list(hist)
 
     z0 = np.asarray(res.z)

@@ -21,9 +21,8 @@ import numpy as np
 
 from jdsmc.common import ConfigError, Result, map_chunks
 from jdsmc.config import Scenario, check_count, check_key
-from tuning.objective import BATCH, batched_objective
+from tuning.objective import BATCH, batched_objective, problem
 from tuning.params import search_box, tuning_bounds
-from tuning.step import design_scenario
 
 __all__ = ["BaselineResult", "random_search", "cma_es", "batched_objective", "search_box", "BATCH"]  # batched_objective, search_box re-exported
 
@@ -68,7 +67,8 @@ def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int 
     design_budget = _split(budget, design_budget, "random_search")
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else check_count(train_seeds, "train_seeds", "random_search")
-    f = batched_objective(key, scn, np.arange(n_train))
+    prob = problem(scn, design=bool(design_budget))
+    f = batched_objective(key, prob, np.arange(n_train))
     lo, hi = search_box(law, scn.T, scn.tuning.g_max)
     rng = np.random.default_rng(seed)
     n = budget if not design_budget else design_budget
@@ -78,7 +78,7 @@ def random_search(key, scn: Scenario, budget: int, *, seed: int = 0, batch: int 
     full = lambda row: law.params(**dict(zip(law.free_names, row, strict=True)))  # noqa: E731
     Z = np.stack([np.asarray(law.to_unconstrained(full(row), scn.T, upper)) for row in samples])
     if design_budget:  # screened on the design model; the best budget - design_budget go on to the truth
-        fd = batched_objective(key, design_scenario(scn), np.arange(n_train))
+        fd = batched_objective(key, prob.on_design(), np.arange(n_train))
         screen = np.asarray(map_chunks(lambda zb: fd(zb), Z, batch, mesh=None, lanes=1, unit="candidate gains"))
         Z = Z[np.argsort(np.where(np.isfinite(screen), screen, np.inf), kind="stable")[: budget - design_budget]]
     costs = map_chunks(lambda zb: f(zb), Z, batch, mesh=None, lanes=1, unit="candidate gains")
@@ -119,8 +119,9 @@ def cma_es(key, scn: Scenario, budget: int, *, seed: int = 0, sigma0: float = 1.
         raise ConfigError("CMA-ES needs the optional package 'cma': pip install 'jdsmc[cma]'") from None
     law = scn.law
     n_train = scn.tuning.train_seeds if train_seeds is None else check_count(train_seeds, "train_seeds", "cma_es")
-    f = batched_objective(key, scn, np.arange(n_train))
-    fd = batched_objective(key, design_scenario(scn), np.arange(n_train)) if design_budget else None
+    prob = problem(scn, design=bool(design_budget))
+    f = batched_objective(key, prob, np.arange(n_train))
+    fd = batched_objective(key, prob.on_design(), np.arange(n_train)) if design_budget else None
     upper = tuning_bounds(law, scn.tuning.g_max)
     z0 = np.asarray(law.to_unconstrained(scn.params, scn.T, upper), dtype=float)
     es = cma.CMAEvolutionStrategy(z0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget, "popsize": BATCH})

@@ -45,8 +45,9 @@ from jdsmc.laws import Law
 from jdsmc.plants import FlightPoints, Plant, flight_points
 from jdsmc.sim import GainSchedule, log_q_knots, schedule_json, smoothness
 from tuning.checkpoint import checkpoint_meta, resumable
+from tuning.losses import scenario_loss
 from tuning.margins import envelope_margins
-from tuning.objective import aggregate, aggregate_np, objective, seed_costs, tuning_law
+from tuning.objective import aggregate, aggregate_np, objective, problem, seed_costs, tuning_law
 from tuning.optimize import NoBoundedRunError, check_tune, descend
 from tuning.params import tuning_bounds
 from tuning.restarts import restart_starts
@@ -171,13 +172,14 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     train = np.arange(n_train)
     law = tuning_law(scn.law, scn.tuning)
     upper = tuning_bounds(law, t.g_max)
-    obj = objective(scn, n_train * len(pts.Q))
+    prob, declared = problem(scn), scenario_loss(scn)
+    obj = prob.objective(n_train * len(pts.Q))
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
 
     def phase(name, lq, smooth_w, Z0, restarts, spec):
         loss = envelope_loss(scn.T, pts, lq, env.scheduled_model, smooth_w, upper)
-        ts = make_step(scn, train, key, steps, obj=obj, loss=loss, describe=describe_knots(scn.law, scn.T, lq, upper))
+        ts = make_step(prob, train, key, steps, obj=obj, loss=loss, describe=describe_knots(scn.law, scn.T, lq, upper), objective=declared)
         meta = {**checkpoint_meta(key, scn, steps, n_train, init), "phase": name, "knots": len(lq), "envelope": dataclasses.asdict(env)}
         ckpt = None if out is None else out / f"checkpoint_{name}.npz"
         report = None if progress is None else (lambda k, n, rec: progress(name, k, n, rec))
@@ -194,10 +196,9 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     # phase 1: fixed gains, with restarts
     fixed_loss = envelope_loss(scn.T, pts, log_q[:1], env.scheduled_model, 0.0, upper)
     final_law = law.replace(width=jnp.asarray(t.width_final, jnp.result_type(float)))
-    exp = experiment(scn)
     seeds = jnp.asarray(train, jnp.uint32)
-    pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, exp, obj, key, seeds)[0]))
-    Z0, screened = restart_starts(key, scn, init, train, f=lambda Z: pool_cost(Z))
+    pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, prob.exp, obj, key, seeds)[0]))
+    Z0, screened = restart_starts(key, prob, init, train, f=lambda Z: pool_cost(Z))
     M = Z0.shape[0]
     Zf, hist_f, compile_s = phase("fixed", log_q[:1], 0.0, Z0, M, t)
     finals = [scn.law.from_unconstrained(jnp.asarray(z), scn.T, upper) for z in Zf]

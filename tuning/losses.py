@@ -41,7 +41,7 @@ from jdsmc.laws import Law
 from tuning.objective import Objective, batch_cost
 from tuning.worst import UncertaintySet, ascend, point_cost, point_cost_terms, population, uncertainty_set
 
-__all__ = ["Context", "Loss", "chain", "check_loss", "RolloutCost", "MinimaxCost", "MarginGoal", "scenario_loss", "MARGIN_GRID", "WORST_LR"]
+__all__ = ["Context", "Loss", "chain", "check_loss", "RolloutCost", "MinimaxCost", "MarginGoal", "declared_loss", "scenario_loss", "MARGIN_GRID", "WORST_LR"]
 
 #: theta = omega T of the margin goal's soft maximum (log-spaced to Nyquist): coarse enough for the
 #: tuning step, fine enough that its soft disk margin is within 1 % of the dense one on robust's gains.
@@ -228,13 +228,20 @@ def margin_goal(law: Law, spec: TuningSpec) -> MarginGoal | None:
     return MarginGoal(goal=goal, weight=spec.margin_weight, law=law)
 
 
-def scenario_loss(scn: Scenario) -> Loss:
-    """What ``scn``'s ``[tuning]`` declares: the rollout cost (``aggregate = 'worst'``: minimax over
-    its uncertainty set), then its margin goal, if it has one."""
-    t = scn.tuning
-    if t.aggregate == "worst":
-        base = MinimaxCost(uncertainty_set(scn), seeds=t.worst_seeds, points=t.worst_points, ascent_steps=t.worst_ascent_steps, seed=t.seed)
+def declared_loss(law: Law, spec: TuningSpec, uset: UncertaintySet | None = None) -> Loss:
+    """What ``[tuning]`` (``spec``) declares for ``law``: the rollout cost (``aggregate = 'worst'``:
+    minimax over ``uset``), then its margin goal, if it has one."""
+    if spec.aggregate == "worst":
+        if uset is None:
+            raise ConfigError("tuning.aggregate = 'worst' (minimax) descends on the scenario's uncertainty set: build its loss with"
+                              " tuning.losses.scenario_loss(scn)")
+        base = MinimaxCost(uset, seeds=spec.worst_seeds, points=spec.worst_points, ascent_steps=spec.worst_ascent_steps, seed=spec.seed)
     else:
         base = RolloutCost()
-    goal = margin_goal(scn.law, t)
+    goal = margin_goal(law, spec)
     return chain(base, *([goal] if goal is not None else []))
+
+
+def scenario_loss(scn: Scenario) -> Loss:
+    """What ``scn``'s ``[tuning]`` declares (:func:`declared_loss`, minimax over its uncertainty set)."""
+    return declared_loss(scn.law, scn.tuning, uncertainty_set(scn) if scn.tuning.aggregate == "worst" else None)

@@ -38,6 +38,9 @@ from tuning.terms import CostTerm, Rollouts
 __all__ = [
     "Objective",
     "objective",
+    "Problem",
+    "problem",
+    "design_scenario",
     "seed_costs",
     "run_costs",
     "aggregate",
@@ -103,6 +106,45 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
         aggregate=t.aggregate,
         tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """What the tuner descends on and its judges score by, converted once from a scenario
+    (:func:`problem`): below the public functions the tuner passes this, not the scenario."""
+
+    law: Law  # the scenario's law (its switching and controller options)
+    exp: Experiment  # the scenario's arrays: the truth the runs fly
+    obj: Objective  # the [tuning] cost, its CVaR tail over the training bank
+    spec: TuningSpec  # [tuning]
+    T: float  # the sampling time [s]
+    design: Experiment | None = None  # the arrays with the design model as the truth, where asked for
+
+    def replace(self, **changes) -> Problem:
+        return dataclasses.replace(self, **changes)
+
+    def objective(self, n_seeds: int) -> Objective:
+        """:attr:`obj` aggregated over ``n_seeds`` seeds (its CVaR tail count)."""
+        return self.obj if self.obj.tail is None else self.obj.replace(tail=tail_count(n_seeds, self.spec.cvar_alpha))
+
+    def on_design(self) -> Problem:
+        """The same banks, draws and cost with the design model as the truth (``[tuning] design_fraction``)."""
+        if self.design is None:
+            raise ValueError("Problem.on_design: this problem was converted without its design model: problem(scn, design=True)")
+        return self.replace(exp=self.design, design=None)
+
+
+def design_scenario(scn: Scenario) -> Scenario:
+    """``scn`` with its design model as the truth (``[tuning] design_fraction``): the plant's linear
+    stand-in (:meth:`jdsmc.plants.Plant.linear`), its uncertainty, disturbances and banks as they are."""
+    return scn.replace(plant=scn.plant.linear())
+
+
+def problem(scn: Scenario, *, design: bool = False) -> Problem:
+    """``scn`` as the tuner's :class:`Problem` (its arrays memoized per scenario, :func:`experiment`);
+    with ``design``, also the arrays of :func:`design_scenario`."""
+    return Problem(law=scn.law, exp=experiment(scn), obj=objective(scn), spec=scn.tuning, T=scn.T,
+                   design=experiment(design_scenario(scn)) if design else None)
 
 
 def seed_sums(exp: Experiment, law: Law, params, keys: jax.Array, *, metrics: bool = False):
@@ -216,14 +258,13 @@ def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
     return aggregate(per_seed, obj), (per_seed, terms, diverged)
 
 
-def evaluate(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256, exp: Experiment | None = None):
-    """Per-seed costs of ``params`` on any number of seeds, and per-seed divergence flags (chunked
-    and padded to whole lanes, so a seed's cost does not depend on the chunk size). ``exp``: the
-    scenario's arrays where the caller holds them already, changed in their numbers only (a loop
-    over one traced value builds them once: :func:`tuning.simulated_margins.lag_margin`)."""
-    law, params = (scn.law if law is None else law).runtime(params)
-    exp = experiment(scn) if exp is None else exp
-    obj = objective(scn).replace(aggregate="mean", tail=None)
+def evaluate(prob: Problem, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
+    """Per-seed costs of ``params`` (of ``law``, default the problem's) on any number of seeds,
+    and per-seed divergence flags (chunked and padded to whole lanes, so a seed's cost does not
+    depend on the chunk size)."""
+    law, params = (prob.law if law is None else law).runtime(params)
+    exp = prob.exp
+    obj = prob.obj.replace(aggregate="mean", tail=None)
 
     def run(s):  # the Monte Carlo's program (its metrics and sums), then the cost from the sums
         mets, _, acc = batch_runs(exp, law, params, key, s)
@@ -247,10 +288,10 @@ def judging_chunk(spec: TuningSpec) -> int:
     return spec.train_seeds
 
 
-def evaluate_cost(scn: Scenario, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
-    """The aggregated cost (the scenario's rule) and the per-seed costs of :func:`evaluate`."""
-    per_seed, _ = evaluate(scn, params, key, seeds, law=law, chunk=chunk)
-    t = scn.tuning
+def evaluate_cost(prob: Problem, params, key, seeds: np.ndarray, *, law: Law | None = None, chunk: int = 256):
+    """The aggregated cost (``[tuning]``'s rule) and the per-seed costs of :func:`evaluate`."""
+    per_seed, _ = evaluate(prob, params, key, seeds, law=law, chunk=chunk)
+    t = prob.spec
     return aggregate_np(per_seed, t.aggregate, t.cvar_alpha), per_seed
 
 
@@ -266,15 +307,15 @@ def tuning_law(law: Law, spec: TuningSpec) -> Law:
     return law.replace(switching=spec.switching, width=spec.width_start)
 
 
-def _batched(key, scn: Scenario, train_seeds: np.ndarray, fn):
+def _batched(key, prob: Problem, train_seeds: np.ndarray, fn):
     """``f(Z)``: ``fn(exp, obj, law, params, keys)`` for each row of ``Z`` (P, n_free), the law with
     the tuner's smooth switching at ``width_final``, on the training seeds."""
-    t = scn.tuning
-    exp, obj = experiment(scn), objective(scn, len(train_seeds))
-    law = tuning_law(scn.law, t).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
+    t = prob.spec
+    exp, obj = prob.exp, prob.objective(len(train_seeds))
+    law = tuning_law(prob.law, t).replace(width=jnp.asarray(t.width_final, exp.r.dtype))
     upper = tuple(sorted(tuning_bounds(law, t.g_max).items()))
     keys = seed_keys(key, jnp.asarray(train_seeds, jnp.uint32))
-    return lambda Z: _batch(Z, exp, obj, law, keys, fn=fn, T=scn.T, upper=upper)
+    return lambda Z: _batch(Z, exp, obj, law, keys, fn=fn, T=prob.T, upper=upper)
 
 
 @functools.partial(jax.jit, static_argnames=("fn", "T", "upper"))
@@ -292,13 +333,13 @@ def _terms_of(exp, obj, law, params, keys):
     return run_terms(seed_sums(exp, law, params, keys), exp, obj)
 
 
-def batched_objective(key, scn: Scenario, train_seeds: np.ndarray):
+def batched_objective(key, prob: Problem, train_seeds: np.ndarray):
     """``f(Z) -> costs``: the tuner's training objective (smooth switching at ``width_final``)
     for a batch of unconstrained points ``Z`` (P, n_free)."""
-    return _batched(key, scn, train_seeds, _objective_of)
+    return _batched(key, prob, train_seeds, _objective_of)
 
 
-def batched_terms(key, scn: Scenario, train_seeds: np.ndarray):
+def batched_terms(key, prob: Problem, train_seeds: np.ndarray):
     """``f(Z) -> terms``: :func:`run_terms` of every point, seed and command (each (P, B, C)),
     so that the cost under other weights is :func:`weighted_cost` without simulating again."""
-    return _batched(key, scn, train_seeds, _terms_of)
+    return _batched(key, prob, train_seeds, _terms_of)

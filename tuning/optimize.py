@@ -33,10 +33,10 @@ from jdsmc.output import remove_at_commit
 from jdsmc.plants import TruePlant
 from jdsmc.sim import METRICS
 from tuning.checkpoint import CHECKPOINT, checkpoint_meta, load, progress_path, resumable, save
-from tuning.losses import Loss, check_loss
-from tuning.objective import tuning_law
+from tuning.losses import Loss, check_loss, scenario_loss
+from tuning.objective import problem, tuning_law
 from tuning.restarts import choose, per_restart, refine, refined_rows, restart_starts
-from tuning.step import TuningStep, anneal_width, design_scenario, make_step
+from tuning.step import TuningStep, anneal_width, design_steps, make_step
 from tuning.terms import check_terms, with_terms
 from tuning.worst import uncertainty_set
 
@@ -282,20 +282,21 @@ def tune(
     check_tune(scn, steps, n_train, init)
     M = spec.restarts
     train = np.arange(n_train)
-    if objective is not None:
-        objective = check_loss(objective)
-    ts = make_step(scn, train, key, steps, optimizer=optimizer, objective=objective)
-    z_init = ts.law.to_unconstrained(init, scn.T, ts.upper)
+    loss = scenario_loss(scn) if objective is None else check_loss(objective)
+    # below here the tuner takes what it uses: the law, the scenario's arrays, its cost, [tuning]
+    prob = problem(scn, design=design_steps(spec, steps) > 0)
+    ts = make_step(prob, train, key, steps, optimizer=optimizer, objective=loss)
+    z_init = ts.law.to_unconstrained(init, prob.T, ts.upper)
     # with steps on the design model the restarts' scoring is the design model's too: where to start is its question
-    Z0, screened = restart_starts(key, design_scenario(scn) if ts.design_steps else scn, init, train)
+    Z0, screened = restart_starts(key, prob.on_design() if ts.design_steps else prob, init, train)
     Z0 = jnp.asarray(Z0, z_init.dtype).at[0].set(z_init)
     ckpt = Path(out) / CHECKPOINT if out is not None else None
     meta = checkpoint_meta(key, scn, steps, n_train, init)
     if optimizer is not None:  # its state has another shape: a checkpoint of one cannot resume the other
         meta["optimizer"] = "custom"
     if objective is not None:  # another objective descends elsewhere: its checkpoint is not this run's
-        meta["objective"] = objective.signature()
-    refiner = refine(scn, key, ts, M) if ts.design_steps and 0 < spec.refine_restarts < M else None
+        meta["objective"] = loss.signature()
+    refiner = refine(prob, key, ts, M) if ts.design_steps and 0 < spec.refine_restarts < M else None
     Z, k, history, compile_s, t_start = descend(ts, Z0, steps, spec, ckpt=ckpt, meta=meta, resume=resume, progress=progress, stop_after=stop_after,
                                                 refine=refiner)
     runs = n_train * len(scn.commands)
@@ -313,7 +314,7 @@ def tune(
     # the restarts not refined were scored on the validation bank at the switch, where they stopped
     switch = None if refined is None else history[ts.design_steps - 1]
     known = {} if refined is None else {i: switch[f"validation_r{i}"] for i in range(M) if i not in refined}
-    restarts, chosen = choose(scn, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {}, known)
+    restarts, chosen = choose(prob, key, finals, [ts.params(z) for z in Z0], history[-1] if history else {}, known)
     return TuneResult(
         params=ts.law.params_type(**ts.law.as_dict(finals[chosen])),
         z=np.asarray(Z[chosen]),

@@ -30,12 +30,12 @@ from jdsmc.common import ConfigError, Interrupted, Result, optional
 from jdsmc.config import Scenario, check_key
 from tuning.baselines import cma_es
 from tuning.compare import require_one_point
-from tuning.objective import objective
+from tuning.objective import problem
 from tuning.optimize import check_tune, descend
 from tuning.params import tuning_bounds
 from tuning.report import candidate_margins, reference_candidates
 from tuning.restarts import weight_starts
-from tuning.step import design_scenario, design_steps, make_step
+from tuning.step import design_steps, make_step
 
 __all__ = ["ParetoFront", "ParetoPoint", "MethodFront", "ReferencePoint", "pareto", "default_weights", "check_weights", "check_pareto", "non_dominated", "hypervolume", "knee", "pareto_rows"]
 
@@ -88,10 +88,11 @@ def pareto_rows(key, scn: Scenario, weights, *, steps: int | None = None):
     K = len(weights)
     train = np.arange(t.train_seeds)
     t0 = time.perf_counter()
-    base = objective(scn)
+    prob = problem(scn, design=design_steps(t, steps) > 0)
+    base = prob.obj
     obj = jax.tree.map(lambda a: jnp.broadcast_to(a, (K, *jnp.shape(a))), base).replace(w_chat=jnp.asarray(weights, base.w_chat.dtype))
-    ts = make_step(scn, train, key, steps, obj=obj)
-    Z0 = weight_starts(key, design_scenario(scn) if ts.design_steps else scn, weights, train, t.restart_pool)
+    ts = make_step(prob, train, key, steps, obj=obj)
+    Z0 = weight_starts(key, prob.on_design() if ts.design_steps else prob, scn.params, weights, train, t.restart_pool)
     Z, _, _, _, _ = descend(ts, jnp.asarray(Z0, jnp.result_type(float)), steps, t)
     params = [ts.params(Z[i]) for i in range(K)]
     return params, Z0, steps + -(-t.restart_pool // K), time.perf_counter() - t0

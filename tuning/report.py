@@ -25,7 +25,7 @@ from jdsmc.plants import has_lag_model
 from jdsmc.sim import METRICS, sample_disturbance
 from tuning import simulated_margins
 from tuning.margins import margins
-from tuning.objective import aggregate_np, evaluate_cost, judging_chunk
+from tuning.objective import aggregate_np, evaluate_cost, judging_chunk, problem
 
 __all__ = ["HeldoutReport", "judge_cell", "CandidateReport", "Cell", "WideLagCheck", "RobustnessCondition", "CandidateMargins", "MarginGoals",
            "heldout_report", "robustness_condition", "reference_candidates", "candidate"]
@@ -220,7 +220,7 @@ def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldo
     (for ``sign`` with a declared lag range) the same seeds with the range stretched 1.5x. Both
     simulations in chunks of :func:`judging_chunk` (the readiness line's metrics share the program)."""
     chunk = judging_chunk(scn.tuning)
-    cost, per_seed = evaluate_cost(scn, params, key, seeds, law=law, chunk=chunk)
+    cost, per_seed = evaluate_cost(problem(scn), params, key, seeds, law=law, chunk=chunk)
     if not heldout:
         return Cell(cost=cost, cost_mean=aggregate_np(per_seed, "mean", 0.0), per_seed_cost=per_seed.tolist())
     mc = monte_carlo(key, scn, params, len(seeds), law=law, start=int(seeds[0]), chunk=chunk)

@@ -12,15 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.common import map_chunks
-from jdsmc.config import Scenario
 from tuning.objective import (
     BATCH,
+    Problem,
     aggregate,
     batched_objective,
     batched_terms,
     evaluate_cost,
     judging_chunk,
-    objective,
     weighted_cost,
 )
 from tuning.params import restart_points
@@ -28,29 +27,29 @@ from tuning.params import restart_points
 __all__ = ["restart_starts", "weight_starts"]
 
 
-def restart_starts(key, scn: Scenario, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
+def restart_starts(key, prob: Problem, init, train: np.ndarray, f=None) -> tuple[np.ndarray, int]:
     """The restarts' starting points ``(restarts, n_free)``: ``init``, then the best ``restarts - 1``
     of ``restart_pool`` random candidates on the training objective (``f(Z) -> costs``, default
     :func:`batched_objective`; or, with no pool, that many candidates as drawn), and the number of
     objective evaluations the scoring used."""
-    t = scn.tuning
+    t = prob.spec
     M, pool = t.restarts, t.restart_pool
     if M == 1 or pool <= M - 1:
-        return restart_points(scn.law, scn.T, t.g_max, init, M, t.seed), 0
-    Z = restart_points(scn.law, scn.T, t.g_max, init, pool + 1, t.seed)
-    f = batched_objective(key, scn, train) if f is None else f
+        return restart_points(prob.law, prob.T, t.g_max, init, M, t.seed), 0
+    Z = restart_points(prob.law, prob.T, t.g_max, init, pool + 1, t.seed)
+    f = batched_objective(key, prob, train) if f is None else f
     costs = map_chunks(f, jnp.asarray(Z[1:], jnp.result_type(float)), BATCH, mesh=None, lanes=1, unit="restart candidates")
     best = np.argsort(np.where(np.isfinite(costs), costs, np.inf), kind="stable")[: M - 1]
     return np.concatenate([Z[:1], Z[1:][best]]), pool
 
 
-def weight_starts(key, scn: Scenario, weights, train, pool: int) -> np.ndarray:
-    """Per weight, the best of the scenario's parameters and ``pool`` random candidates."""
-    Z = restart_points(scn.law, scn.T, scn.tuning.g_max, scn.params, pool + 1, scn.tuning.seed)
+def weight_starts(key, prob: Problem, init, weights, train, pool: int) -> np.ndarray:
+    """Per weight, the best of ``init`` and ``pool`` random candidates."""
+    Z = restart_points(prob.law, prob.T, prob.spec.g_max, init, pool + 1, prob.spec.seed)
     if pool == 0:
         return np.repeat(Z[:1], len(weights), axis=0)
-    terms = map_chunks(batched_terms(key, scn, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
-    base = objective(scn)
+    terms = map_chunks(batched_terms(key, prob, train), jnp.asarray(Z, jnp.result_type(float)), 16, mesh=None, lanes=1, unit="restart candidates")
+    base = prob.objective(len(train))
     best = []
     for w in weights:
         o = base.replace(w_chat=jnp.asarray(w, base.w_chat.dtype))
@@ -64,28 +63,28 @@ def per_restart(rec: dict, name: str, restarts: int) -> list[float]:
     return [rec[name]] if restarts == 1 else [rec[f"{name}_r{i}"] for i in range(restarts)]
 
 
-def validation_costs(scn: Scenario, key, points: list) -> list[float]:
-    """Each point's cost with ``sign`` switching on the validation bank (the scenario's aggregate;
+def validation_costs(prob: Problem, key, points: list) -> list[float]:
+    """Each point's cost with ``sign`` switching on the validation bank (``[tuning]``'s aggregate;
     ``inf`` where it is not finite): what the restarts are chosen by."""
-    t = scn.tuning
+    t = prob.spec
     bank = t.validation_start + np.arange(t.validation_seeds)
-    sign = scn.law.replace(switching="sign")
-    costs = [evaluate_cost(scn, p, key, bank, law=sign, chunk=judging_chunk(scn.tuning))[0] for p in points]
+    sign = prob.law.replace(switching="sign")
+    costs = [evaluate_cost(prob, p, key, bank, law=sign, chunk=judging_chunk(t))[0] for p in points]
     return [c if np.isfinite(c) else float("inf") for c in costs]
 
 
-def choose(scn: Scenario, key, finals: list, inits: list, last: dict, known: dict | None = None) -> tuple[list[dict], int]:
+def choose(prob: Problem, key, finals: list, inits: list, last: dict, known: dict | None = None) -> tuple[list[dict], int]:
     """With restarts, score each final point with ``sign`` switching on the validation bank (the
-    scenario's aggregate) and keep the lowest; one record per restart. ``known``: ``{restart:
+    ``[tuning]``'s aggregate) and keep the lowest; one record per restart. ``known``: ``{restart:
     validation cost}`` of restarts already scored where they stopped (those not refined on the
     truth: their records say ``refined: False``)."""
     M = len(finals)
     if M == 1:
         return [], 0
     known = {} if known is None else known
-    law = scn.law
+    law = prob.law
     todo = [i for i in range(M) if i not in known]
-    scored = {**known, **dict(zip(todo, validation_costs(scn, key, [finals[i] for i in todo]), strict=True))}
+    scored = {**known, **dict(zip(todo, validation_costs(prob, key, [finals[i] for i in todo]), strict=True))}
     records = []
     for i, (p0, p) in enumerate(zip(inits, finals, strict=True)):
         records.append({
@@ -105,7 +104,7 @@ def refined_rows(history, design_steps: int, M: int, R: int) -> np.ndarray:
     return np.sort(np.argsort([switch[f"validation_r{i}"] for i in range(M)], kind="stable")[:R])
 
 
-def refine(scn: Scenario, key, ts, M: int) -> Callable:
+def refine(prob: Problem, key, ts, M: int) -> Callable:
     """``[tuning] refine_restarts``: at the switch from the design model to the truth, score every
     restart on the validation bank on the truth (sign switching, as the final choice is made) and
     let only the best ``refine_restarts`` descend on; the scores go into the switch's history row,
@@ -114,8 +113,8 @@ def refine(scn: Scenario, key, ts, M: int) -> Callable:
 
     def refine(Z, history):
         if "validation_r0" not in history[at]:
-            v = validation_costs(scn, key, [ts.params(z) for z in Z])
+            v = validation_costs(prob, key, [ts.params(z) for z in Z])
             history = (*history[:at], {**history[at], **{f"validation_r{i}": c for i, c in enumerate(v)}}, *history[at + 1:])
-        return refined_rows(history, ts.design_steps, M, scn.tuning.refine_restarts), history
+        return refined_rows(history, ts.design_steps, M, prob.spec.refine_restarts), history
 
     return refine

@@ -19,12 +19,12 @@ import dataclasses
 
 import numpy as np
 
-from jdsmc.analysis import experiment, monte_carlo
+from jdsmc.analysis import monte_carlo
 from jdsmc.common import Result
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law
 from jdsmc.sim import LAG_MIN, cvar
-from tuning.objective import evaluate
+from tuning.objective import evaluate, problem
 
 __all__ = ["lag_margin", "LagMargin", "LagPoint", "with_lag", "time_domain_margins"]
 
@@ -96,12 +96,11 @@ def lag_margin(
     # every lag is the same experiment but for the one traced number: its arrays are built once
     # (for a vehicle that is the trims and linearisations of its design model, seconds of eager
     # work) and only the lag changes, to the very value with_lag(scn, tau) would give
-    lagged = with_lag(scn, LAG_MIN)
-    base = experiment(lagged)
+    base = problem(with_lag(scn, LAG_MIN))
 
     def measure(tau):
-        exp = base.replace(actuator=with_lag(scn, tau).actuator)
-        per_seed, div = evaluate(lagged, params, key, seeds, law=law, exp=exp)
+        at = base.replace(exp=base.exp.replace(actuator=with_lag(scn, tau).actuator))
+        per_seed, div = evaluate(at, params, key, seeds, law=law)
         return LagPoint(tau_s=tau, cvar=cvar(per_seed, alpha), diverged_frac=float(np.mean(div)))
 
     free = measure(0.0)

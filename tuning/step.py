@@ -12,13 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.analysis import experiment
 from jdsmc.common import ConfigError, round_up, seed_mesh, shard_seeds
-from jdsmc.config import Scenario
 from jdsmc.laws import Law
-from tuning.losses import Context, Loss, check_loss, scenario_loss
-from tuning.objective import objective as objective_weights
-from tuning.objective import tuning_law
+from tuning.losses import Context, Loss, check_loss, declared_loss
+from tuning.objective import Problem, tuning_law
 from tuning.params import tuning_bounds
 
 __all__ = ["anneal_width", "make_step", "TuningStep", "default_optimizer"]
@@ -76,40 +73,34 @@ class TuningStep(NamedTuple):
         return self.law.as_dict(self.params(z)) if self.describe is None else self.describe(z)
 
 
-def design_scenario(scn: Scenario) -> Scenario:
-    """``scn`` with its design model as the truth (``[tuning] design_fraction``): the plant's linear
-    stand-in (:meth:`jdsmc.plants.Plant.linear`), its uncertainty, disturbances and banks as they are."""
-    return scn.replace(plant=scn.plant.linear())
-
-
 def design_steps(spec, steps: int) -> int:
     """The steps descended on the design model first: ``floor(design_fraction x steps)``, < ``steps``."""
     return int(spec.design_fraction * steps)
 
 
-def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None,
+def make_step(prob: Problem, train_seeds: np.ndarray, key, steps: int, obj=None, loss=None, describe=None,
               optimizer: optax.GradientTransformation | None = None, objective: Loss | None = None) -> TuningStep:
-    """Build the tuning step for ``scn`` on the training seeds, jitted once. ``objective`` (a
-    :class:`tuning.losses.Loss`; default :func:`tuning.losses.scenario_loss`) is what it minimises
-    of the law's parameters. ``obj`` (default the scenario's rollout cost weights) may carry one
-    set of weights per row (leaves with a leading axis, as :func:`tuning.pareto.pareto` uses):
-    then row ``i`` descends on objective ``i``. ``loss(z, law, exp, obj, key, seeds) -> (cost,
+    """Build the tuning step for ``prob`` (:func:`tuning.objective.problem`; converted with its design
+    model where ``[tuning] design_fraction`` gives design steps) on the training seeds, jitted once.
+    ``objective`` (a :class:`tuning.losses.Loss`; default :func:`tuning.losses.declared_loss`; a
+    minimax tune passes :func:`tuning.losses.scenario_loss`, which holds its uncertainty set) is
+    what it minimises of the law's parameters. ``obj`` (default the problem's rollout cost weights)
+    may carry one set of weights per row (leaves with a leading axis, as :func:`tuning.pareto.pareto`
+    uses): then row ``i`` descends on objective ``i``. ``loss(z, law, exp, obj, key, seeds) -> (cost,
     terms)`` replaces the objective of the law's parameters at ``z`` (the envelope tuner's
     schedules, :mod:`tuning.envelope`); ``describe`` then names ``z``. ``optimizer`` replaces the
     default (:func:`default_optimizer`)."""
-    spec = scn.tuning
-    exp = experiment(scn)
-    obj = objective_weights(scn, len(train_seeds)) if obj is None else obj
-    law = tuning_law(scn.law, scn.tuning)
+    spec, exp, T = prob.spec, prob.exp, prob.T
+    obj = prob.objective(len(train_seeds)) if obj is None else obj
+    law = tuning_law(prob.law, spec)
     upper = tuning_bounds(law, spec.g_max)
-    T = scn.T
     opt = default_optimizer(spec, steps) if optimizer is None else optimizer
     mesh = seed_mesh()
     seeds = jnp.asarray(train_seeds, jnp.uint32)
     if round_up(len(train_seeds), mesh, lanes=1) == len(train_seeds):  # split the bank over devices when it divides evenly
         seeds = shard_seeds(seeds, mesh)
 
-    objective = scenario_loss(scn) if objective is None else check_loss(objective)
+    objective = declared_loss(prob.law, spec) if objective is None else check_loss(objective)
     minimax = objective.minimax
     if minimax is not None and not 1 <= minimax.seeds <= len(train_seeds):
         raise ConfigError(f"minimax: seeds = {minimax.seeds}: must be in [1, {len(train_seeds)}] (it uses the first training seeds)")
@@ -154,7 +145,7 @@ def make_step(scn: Scenario, train_seeds: np.ndarray, key, steps: int, obj=None,
     update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
     design = {}
     if design_steps(spec, steps):  # the same banks, draws and objective; only the truth is the design model (one more compile)
-        design = {"design_args": (experiment(design_scenario(scn)), obj, key, seeds), "design_steps": design_steps(spec, steps)}
+        design = {"design_args": (prob.on_design().exp, obj, key, seeds), "design_steps": design_steps(spec, steps)}
     if not worst:
         return TuningStep(init=jax.vmap(opt.init), update=update, args=(exp, obj, key, seeds), law=law, upper=upper, describe=describe,
                           **design)

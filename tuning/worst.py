@@ -35,7 +35,7 @@ from jdsmc.common import ConfigError, Interrupted, lanes_bytes, map_chunks, requ
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law, split_candidate
 from jdsmc.sim import LINEAR_AXES, METRICS, SensorNoise, cvar, plant_axes
-from tuning.objective import evaluate, objective, run_costs
+from tuning.objective import evaluate, objective, problem, run_costs
 from tuning.worst_records import (
     Ascent,
     AscentBest,
@@ -287,7 +287,7 @@ def worst_case(
             out["evaluations"].update(vertices=len(vertices), grid=len(G))
             found += [("vertex", vertices[int(np.argmax(cv))], float(cv.max())), ("grid", G[int(np.argmax(cg))], float(cg.max()))]
         # what sampling says: the scenario's Monte Carlo (its own noise) and uniform samples of U (same fixed parts)
-        per_seed, div = evaluate(scn, params, key, np.arange(mc_seeds), law=sign)
+        per_seed, div = evaluate(problem(scn), params, key, np.arange(mc_seeds), law=sign)
         out["monte_carlo"] = {"seeds": mc_seeds, "max": float(per_seed.max()), "cvar": cvar(per_seed, t.cvar_alpha), "cvar_alpha": t.cvar_alpha,
                               "mean": float(per_seed.mean()), "n_diverged": int(np.sum(div)), "noise": "the scenario's own"}
         samples = np.random.default_rng(seed + 1).uniform(-1, 1, size=(mc_seeds, uset.dim))
