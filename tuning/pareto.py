@@ -30,6 +30,7 @@ from jdsmc.common import ConfigError, Interrupted, Result, optional
 from jdsmc.config import Scenario, check_key
 from tuning.baselines import cma_es
 from tuning.compare import require_one_point
+from tuning.margins import margins
 from tuning.objective import problem
 from tuning.optimize import check_tune, descend
 from tuning.params import tuning_bounds
@@ -137,7 +138,7 @@ def _judge(key, scn: Scenario, law, params) -> dict:
     iae = float(np.mean([m[lab]["iae"].mean for lab in mc.commands]))
     tv = float(np.mean([m[lab]["tv_u_per_s"].mean for lab in mc.commands]))
     row = {"iae": iae, "tv_u_per_s": tv, "n_diverged": mc.summary["all"].n_diverged, "params": law.as_dict(params)}
-    m = candidate_margins(scn, law, params)  # margins along the front
+    m = candidate_margins(margins(scn, params, law=law), t)  # margins along the front
     return row | {"margins": {k: m[k] for k in ("stable", "gain_db", "phase_deg", "delay_ms", "disk", "meets_goals")}}
 
 

@@ -19,7 +19,15 @@ import time
 import jax
 import numpy as np
 
-from jdsmc.analysis import check_monte_carlo, monte_carlo, sampled_margins, seed_indices, seed_keys
+from jdsmc.analysis import (
+    Experiment,
+    check_monte_carlo,
+    experiment,
+    monte_carlo,
+    sampled_margins,
+    seed_indices,
+    seed_keys,
+)
 from jdsmc.analysis._experiment import ACTUATOR, PLANT
 from jdsmc.common import (
     ConfigError,
@@ -196,18 +204,19 @@ def factor_values(plant: Plant, uncertainty: Uncertainty, up, ua) -> dict[str, n
     return out
 
 
-def _plant_margins(scn: Scenario, law, params, up, ua, n: int, chunk: int) -> dict[str, np.ndarray]:
-    """The margins of the candidate's loop on each of the ``n`` seeds' sampled plant and actuator lag
-    (one plant for all where the scenario samples none), ``chunk`` plants at a time at most."""
-    unc = scn.uncertainty
+def _plant_margins(exp: Experiment, law, params, up, ua, n: int, chunk: int) -> dict[str, np.ndarray]:
+    """The margins of the candidate's loop (on ``exp``'s design model) on each of the ``n`` seeds'
+    sampled plant and actuator lag (one plant for all where ``exp`` samples none), ``chunk`` plants
+    at a time at most."""
+    unc = exp.uncertainty
     B = n if up is not None or ua is not None else 1
 
     def part(lo, hi):
         if up is not None:
-            plants = jax.vmap(lambda u: plant_at(scn.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
+            plants = jax.vmap(lambda u: plant_at(exp.plant, unc, u))(jax.numpy.asarray(up[lo:hi]))
         else:
-            plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), scn.plant)
-        return sampled_margins(law, params, scn.model(), plants, seed_lags(scn.actuator, scn.uncertainty, ua, lo, hi), width=law.width)
+            plants = jax.tree.map(lambda v, m=hi - lo: np.broadcast_to(np.asarray(v), (m, *np.shape(v))), exp.plant)
+        return sampled_margins(law, params, exp.model, plants, seed_lags(exp.actuator, unc, ua, lo, hi), width=law.width)
 
     return chunked_margins(B, n, part, chunk)
 
@@ -331,7 +340,7 @@ def readiness(
         ran = (seeds_done or {}).get(name)  # (k, per_seed, diverged): its first k seeds, an interrupted run's
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             ran = _seed_metrics(key, scn, law, params, n, start, chunk, progress, ran)
-            plant = _plant_margins(scn, law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
+            plant = _plant_margins(experiment(scn), law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
             verdicts = judge(reqs, scn.command_labels, scn.horizon, ran[1], ran[2], plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}

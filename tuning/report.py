@@ -19,7 +19,7 @@ from jdsmc import laws
 from jdsmc.analysis import MIL_GAIN_DB, MIL_PHASE_DEG, Margins, alpha_for, monte_carlo, seed_keys
 from jdsmc.analysis._experiment import DISTURBANCE
 from jdsmc.common import ConfigError, Result, flattened, optional
-from jdsmc.config import Scenario, check_key
+from jdsmc.config import Scenario, TuningSpec, check_key
 from jdsmc.laws import PAPER_IMPROVED, PAPER_TRADITIONAL, Candidate, Law
 from jdsmc.plants import has_lag_model
 from jdsmc.sim import METRICS, sample_disturbance
@@ -211,7 +211,7 @@ def heldout_report(
                                                    heldout=bank == "heldout", wide_lag=sw_name == "sign")
         lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin and lagged else None
         report["candidates"][name] = CandidateReport(law=law.name, gains=law.as_dict(params), robustness_condition=rc, cells=cells,
-                                                     lag_margin=lag, margins=candidate_margins(scn, law, params))
+                                                     lag_margin=lag, margins=candidate_margins(margins(scn, params, law=law), t))
     return HeldoutReport(**report)
 
 
@@ -237,13 +237,12 @@ def judge_cell(key, scn: Scenario, law: Law, params, seeds: np.ndarray, *, heldo
                 lag_range_x1_5=wide)
 
 
-def candidate_margins(scn: Scenario, law: Law, params) -> CandidateMargins:
-    """The stability margins of a candidate's design-model loop (docs/model.md §14), as
-    ``margins.json`` has them, and whether it meets the scenario's margin goals (``[tuning]
-    margin_gain_db``, ``margin_phase_deg``; MIL-F-9490D's 6 dB / 45 deg where none is set)."""
-
-    t = scn.tuning
-    m = margins(scn, params, law=law)
+def candidate_margins(m: Margins, spec: TuningSpec) -> CandidateMargins:
+    """A candidate's stability margins ``m`` (of its design-model loop, docs/model.md §14: what
+    :func:`tuning.margins` gives, as ``margins.json`` has them) against the margin goals of
+    ``spec``, the scenario's ``[tuning]`` (``margin_gain_db``, ``margin_phase_deg``; MIL-F-9490D's
+    6 dB / 45 deg where none is set)."""
+    t = spec
     goals = {"gain_db": t.margin_gain_db or MIL_GAIN_DB, "phase_deg": t.margin_phase_deg or MIL_PHASE_DEG}
     disk_goal = alpha_for(goals["gain_db"], goals["phase_deg"])
     # the classical margins against the goals, and the (sufficient, stricter) disk margin the tuner's penalty acts on
