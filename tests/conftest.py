@@ -168,6 +168,11 @@ def pytest_collection_modifyitems(session, config, items):
             if defs and defs[-1].scope in ("module", "session") and defs[-1].baseid:
                 item.add_marker(pytest.mark.xdist_group(item.path.stem))
                 break
+    # Longest first: xdist hands out the groups first (most tests first, --loadscope-reorder), then the
+    # single tests in this order; the `slow` ones (subprocesses, notebooks: 40 tests, 740 of the suite's
+    # 2 017 test-seconds on 2026-12-25) go first among them, so that the run ends on short tests and
+    # neither worker waits for the other's last long one. A stable sort: any other order is kept.
+    items.sort(key=lambda item: item.get_closest_marker("xdist_group") is None and item.get_closest_marker("slow") is None)
 
 
 _XLA_DEFAULTS_RUNS: dict[str, dict[str, str]] = {}
