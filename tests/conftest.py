@@ -9,33 +9,34 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # after the run (every run compiles from scratch, as a newcomer's would); locally one kept between
 # runs under ~/.cache/jdsmc/xla-tests (JDSMC_TEST_XLA_CACHE moves it), so rerunning the fast lane
 # skips the compiles.
-# One cache per xdist worker (PYTEST_XDIST_WORKER): JAX writes an entry in place, so a worker could
-# read another's half-written entry (seen: "Error -5 while decompressing data: incomplete or
-# truncated stream"), and three CI runs on 2026-12-20 lost a worker to a segfault inside XLA's
-# (de)serialization on the cache path; a worker's own directory is only ever touched by it and by
-# the subprocesses it waits for.
-# That did not end it: a fourth run lost a worker the same way (serializing an executable) with
-# per-worker directories, and the cache was switched off in CI. Later runs lost a worker inside the
-# compile itself with the cache off (and with XLA's ynn fusion off, jdsmc/_xla_guard.py): the
-# crash is not the cache's, and such a test is rerun once alone (pytest_terminal_summary, below).
-# So in CI the cache is on again (2026-12-24: a subset of the fast lane took 287 s with it and 388 s
-# without), one fresh directory per worker, removed when the worker ends: every program still
-# compiles from scratch once per run, as on a newcomer's machine, and only a repeat (the same small
-# scenario's programs in another test, a resumed or rerun `jdsmc` subprocess) is loaded.
+# History: JAX writes an entry in place, so a process could read another's half-written entry (seen:
+# "Error -5 while decompressing data: incomplete or truncated stream"), and the cache was one folder
+# per xdist worker until jdsmc wrote its entries whole itself (jdsmc.common.write_cache_entries_whole,
+# 2026-12-25: to a temporary name, renamed into place). Three CI runs on 2026-12-20 lost a worker to
+# a segfault inside XLA's (de)serialization on the cache path, and a fourth with per-worker folders;
+# later runs lost one inside the compile itself with the cache off (and with XLA's ynn fusion off,
+# jdsmc/_xla_guard.py): the crash is not the cache's, and such a test is rerun once alone
+# (pytest_terminal_summary, below). So in CI the cache is on (2026-12-24: a subset of the fast lane
+# took 287 s with it and 388 s without), one fresh folder for the run that both workers' subprocesses
+# share, removed at the end: every program still compiles from scratch once per run, as on a
+# newcomer's machine, and only a repeat (the same small scenario's programs in another test on either
+# worker, a resumed or rerun `jdsmc` subprocess) is loaded.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
-if os.environ.get("CI"):
-    import atexit
-    import glob
-    import shutil
-    import tempfile
+if "JDSMC_TEST_SUBPROCESS_CACHE" not in os.environ:  # the controller, or a run without xdist: the workers inherit it
+    if os.environ.get("CI"):
+        import atexit
+        import glob
+        import shutil
+        import tempfile
 
-    _XLA_CACHE = tempfile.mkdtemp(prefix=f"jdsmc-xla-tests-{_WORKER}-")
-    # and its siblings: the fast-compiled folder (below), the distributed tests' per-process ones
-    atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True) for d in glob.glob(f"{_XLA_CACHE}*")])
-else:
-    _XLA_CACHE = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), _WORKER)
-    os.makedirs(_XLA_CACHE, exist_ok=True)
+        os.environ["JDSMC_TEST_SUBPROCESS_CACHE"] = _cache = tempfile.mkdtemp(prefix="jdsmc-xla-tests-")
+        # and its siblings: the fast-compiled folder (below), the notebook kernels' ones
+        atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True) for d in glob.glob(f"{_cache}*")])
+    else:
+        os.environ["JDSMC_TEST_SUBPROCESS_CACHE"] = os.path.join(os.environ.get("JDSMC_TEST_XLA_CACHE") or os.path.join(
+            os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "jdsmc", "xla-tests"), "subprocesses")
+_XLA_CACHE = os.environ["JDSMC_TEST_SUBPROCESS_CACHE"]
+os.makedirs(_XLA_CACHE, exist_ok=True)
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE
 
 # The tests' own process compiles for compile speed: its programs are small and run a few times, and
@@ -82,33 +83,7 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-from jdsmc.common import enable_compilation_cache  # noqa: E402
-
-
-def _whole_cache_writes() -> bool:
-    """Make JAX's file cache write an entry whole: to a temporary name, renamed into place (it writes
-    in place, so a process reading an entry another one is writing got a truncated one). Only this
-    process's cache (the `jdsmc` subprocesses write their workers' folders as a user's runs do);
-    False where JAX's cache is not the class patched here."""
-    try:
-        from jax._src import lru_cache
-
-        suffix, put = lru_cache._CACHE_SUFFIX, lru_cache.LRUCache.put
-    except (ImportError, AttributeError):
-        return False
-
-    def put_whole(self, key, value):
-        path = self.path / f"{key}{suffix}"
-        if getattr(self, "eviction_enabled", True) or not isinstance(path, os.PathLike):
-            return put(self, key, value)
-        if not path.exists():
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            tmp.write_bytes(value)
-            os.replace(tmp, path)
-
-    lru_cache.LRUCache.put = put_whole
-    return True
-
+from jdsmc.common import enable_compilation_cache, write_cache_entries_whole  # noqa: E402
 
 # The API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again. In a folder
@@ -119,16 +94,10 @@ def _whole_cache_writes() -> bool:
 # folder's path too (it passes the folder to XLA's GPU autotuning cache, on every platform), so a
 # folder per worker shared nothing (0 of 6 738 entries in a 2026-12-24 run), and a test that lands on
 # the other worker in the next local run missed every program it had compiled.
+if not write_cache_entries_whole():  # another JAX: each process its own folder, as before
+    _XLA_CACHE = os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-{_WORKER}"
 if compile_fast(""):
-    if not _whole_cache_writes():
-        os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-fast"  # a folder per worker, as the subprocesses'
-    else:
-        if "JDSMC_TEST_FAST_CACHE" not in os.environ:  # the controller, or a run without xdist: the workers inherit it
-            os.environ["JDSMC_TEST_FAST_CACHE"] = (tempfile.mkdtemp(prefix="jdsmc-xla-tests-fast-") if os.environ.get("CI")
-                                                   else os.path.join(os.path.dirname(_XLA_CACHE), "fast"))
-            if os.environ.get("CI"):
-                atexit.register(shutil.rmtree, os.environ["JDSMC_TEST_FAST_CACHE"], ignore_errors=True)
-        os.environ["JDSMC_XLA_CACHE"] = os.environ["JDSMC_TEST_FAST_CACHE"]
+    os.environ["JDSMC_XLA_CACHE"] = f"{_XLA_CACHE}-fast"
 enable_compilation_cache()
 os.environ["JDSMC_XLA_CACHE"] = _XLA_CACHE  # what every subprocess a test starts reads
 jax.devices()  # the backend starts here, reading XLA_FLAGS (with jdsmc's own work-around added at import)

@@ -38,14 +38,12 @@ def _jdsmc(*args) -> list[str]:
 
 
 def _two(args: list, tmp, port: int | None = None, fast: bool = False) -> list[subprocess.Popen]:
-    """Both processes of a 2-process run of ``jdsmc args``, started at once, each with an XLA cache of
-    its own (tests/conftest.py: two processes compiling the same program must not write one entry)."""
+    """Both processes of a 2-process run of ``jdsmc args``, started at once, sharing one XLA cache folder:
+    they compile the same programs at once and write the same entries (whole: jdsmc.common.write_cache_entries_whole)."""
     port = port or _port()
     procs = []
     for i in (0, 1):
         env = _env(1, fast)
-        if env.get("JDSMC_XLA_CACHE"):
-            env["JDSMC_XLA_CACHE"] = f"{env['JDSMC_XLA_CACHE']}-process{i}"
         procs.append(subprocess.Popen(_jdsmc(*args, "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", 2, "--process-id", i),
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env))
     return procs

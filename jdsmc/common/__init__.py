@@ -15,7 +15,7 @@ from jdsmc.common._budget import (
     require_memory,
     trajectory_bytes,
 )
-from jdsmc.common._cache import enable_compilation_cache
+from jdsmc.common._cache import enable_compilation_cache, write_cache_entries_whole
 from jdsmc.common._distributed import HEARTBEAT_S, initialize, is_main, process_count
 from jdsmc.common._errors import TRACER_ERRORS, ConfigError, Interrupted, concrete, first_line, suggest
 from jdsmc.common._plugins import ENV, load_entry_points, load_env_plugins, load_plugin, load_plugins, loaded_plugins
@@ -59,4 +59,4 @@ from jdsmc.common._sharding import (
 )
 from jdsmc.common._zoh import EXPM_NORM_MAX, MAX_SQUARINGS, TAYLOR_DEGREE, dot, expm_bounded, expm_small, matvec, zoh
 
-__all__ = ["ConfigError", "Interrupted", "concrete", "suggest", "TRACER_ERRORS", "first_line", "Key", "key", "table", "validate", "check_value", "check_fields", "as_number", "check_number", "real_array", "markdown", "positive", "nonneg", "number", "MISSING", "GENERATORS", "COUNTER", "root_key", "is_counter", "gaussian_counter", "threefry2x32_20", "MAX_COUNTER_SAMPLES", "dot", "matvec", "zoh", "expm_small", "expm_bounded", "TAYLOR_DEGREE", "MAX_SQUARINGS", "EXPM_NORM_MAX", "PNG_BYTES", "available_memory", "require_memory", "require_disk", "trajectory_bytes", "lanes_bytes", "LANE_VALUES", "SIGNALS", "CSV_BYTES_PER_VALUE", "seed_mesh", "shard_seeds", "to_host", "gather_owned", "per_device", "round_up", "map_chunks", "LANES", "initialize", "is_main", "process_count", "HEARTBEAT_S", "enable_compilation_cache", "Result", "optional", "flattened", "FrozenDict", "FrozenList", "freeze", "thaw", "percent", "beta_quantile", "clopper_pearson", "upper_bound", "seeds_needed", "check_level", "ENV", "load_plugin", "load_plugins", "load_env_plugins", "load_entry_points", "loaded_plugins", "Registry"]
+__all__ = ["ConfigError", "Interrupted", "concrete", "suggest", "TRACER_ERRORS", "first_line", "Key", "key", "table", "validate", "check_value", "check_fields", "as_number", "check_number", "real_array", "markdown", "positive", "nonneg", "number", "MISSING", "GENERATORS", "COUNTER", "root_key", "is_counter", "gaussian_counter", "threefry2x32_20", "MAX_COUNTER_SAMPLES", "dot", "matvec", "zoh", "expm_small", "expm_bounded", "TAYLOR_DEGREE", "MAX_SQUARINGS", "EXPM_NORM_MAX", "PNG_BYTES", "available_memory", "require_memory", "require_disk", "trajectory_bytes", "lanes_bytes", "LANE_VALUES", "SIGNALS", "CSV_BYTES_PER_VALUE", "seed_mesh", "shard_seeds", "to_host", "gather_owned", "per_device", "round_up", "map_chunks", "LANES", "initialize", "is_main", "process_count", "HEARTBEAT_S", "enable_compilation_cache", "write_cache_entries_whole", "Result", "optional", "flattened", "FrozenDict", "FrozenList", "freeze", "thaw", "percent", "beta_quantile", "clopper_pearson", "upper_bound", "seeds_needed", "check_level", "ENV", "load_plugin", "load_plugins", "load_env_plugins", "load_entry_points", "loaded_plugins", "Registry"]
