@@ -78,7 +78,9 @@ CHILD = r"""
 import sys, json, numpy as np, jax, jax.numpy as jnp
 sys.path.insert(0, sys.argv[1])
 import test_export as t
+from jdsmc.common import enable_compilation_cache
 from jdsmc.output import export_c
+enable_compilation_cache()  # as `jdsmc export` and its golden child: a rerun loads the programs this one compiled
 from jdsmc.plants import true_plant
 from pathlib import Path
 for i in range(len(t.CASES)):

@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc import laws
+from jdsmc.common._cache import enable_compilation_cache
 from jdsmc.common._plugins import load_env_plugins
 from jdsmc.output._io import write_text
 from jdsmc.plants._linear import discretize
@@ -137,8 +138,8 @@ def _in_child(req: dict) -> dict[str, dict[str, np.ndarray]]:
     with tempfile.TemporaryDirectory(prefix="jdsmc-golden-") as d:
         src, dst = Path(d) / "request.pkl", Path(d) / "runs.pkl"
         src.write_bytes(pickle.dumps(req))
-        env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} {NO_FMA}".strip(), JAX_PLATFORMS="cpu",
-                   JAX_ENABLE_COMPILATION_CACHE="false")
+        # the persistent cache keys a program by XLA_FLAGS: the child loads only what a child without FMA compiled
+        env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} {NO_FMA}".strip(), JAX_PLATFORMS="cpu")
         subprocess.run([sys.executable, "-m", "jdsmc.output._golden", str(src), str(dst)], env=env, check=True, capture_output=True, timeout=1800)
         return pickle.loads(dst.read_bytes())
 
@@ -253,6 +254,7 @@ def write_golden(path, cols: dict) -> None:
 
 
 def _main(argv: list[str]) -> None:
+    enable_compilation_cache()  # as the CLI's: a second export of the same loop loads its golden programs
     load_env_plugins()  # the parent's plugins (JDSMC_PLUGINS): its plant and law classes unpickle by reference
     req = pickle.loads(Path(argv[0]).read_bytes())
     Path(argv[1]).write_bytes(pickle.dumps({name: _run(req, dt) for name, dt in DTYPES.items()}))
