@@ -88,6 +88,11 @@ class Objective:
         return dataclasses.replace(self, **changes)
 
 
+def cvar_tail(spec: TuningSpec, n_seeds: int) -> int | None:
+    """The seeds in the CVaR tail of ``n_seeds`` under ``[tuning]`` (``spec``); ``None`` unless it aggregates by CVaR."""
+    return tail_count(n_seeds, spec.cvar_alpha) if spec.aggregate == "cvar" else None
+
+
 def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
     """The scenario's ``[tuning]`` cost, aggregated over ``n_seeds`` seeds (default the training bank)."""
     t = scn.tuning
@@ -104,7 +109,7 @@ def objective(scn: Scenario, n_seeds: int | None = None) -> Objective:
         terms=((ChanceTerm(f(t.w_chance), chance_of(scn.requirements, scn.command_labels, t)),) if t.w_chance > 0 else ()) + tuple(t.terms),
         tracking=t.tracking,
         aggregate=t.aggregate,
-        tail=tail_count(n, t.cvar_alpha) if t.aggregate == "cvar" else None,
+        tail=cvar_tail(t, n),
     )
 
 
@@ -125,7 +130,7 @@ class Problem:
 
     def objective(self, n_seeds: int) -> Objective:
         """:attr:`obj` aggregated over ``n_seeds`` seeds (its CVaR tail count)."""
-        return self.obj if self.obj.tail is None else self.obj.replace(tail=tail_count(n_seeds, self.spec.cvar_alpha))
+        return self.obj.replace(tail=cvar_tail(self.spec, n_seeds))
 
     def on_design(self) -> Problem:
         """The same banks, draws and cost with the design model as the truth (``[tuning] design_fraction``)."""

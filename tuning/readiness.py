@@ -331,6 +331,7 @@ def readiness(
     keys = seed_keys(key, jax.numpy.asarray(seeds))
     up, ua = factor_draws(scn.plant, scn.uncertainty, keys)
     factors = factor_values(scn.plant, scn.uncertainty, up, ua)
+    exp = experiment(scn)  # the sampled plants' margins are taken on its design model
     rows: list[CandidateVerdicts] = []
     for name, cand in candidates.items():
         law, params = candidate(scn.law, cand, f"readiness: candidate {name!r}")
@@ -340,7 +341,7 @@ def readiness(
         ran = (seeds_done or {}).get(name)  # (k, per_seed, diverged): its first k seeds, an interrupted run's
         try:  # Ctrl-C anywhere in a candidate (its Monte Carlo, its plants' margins, its verdicts) keeps the finished ones
             ran = _seed_metrics(key, scn, law, params, n, start, chunk, progress, ran)
-            plant = _plant_margins(experiment(scn), law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
+            plant = _plant_margins(exp, law, params, up, ua, n, margin_chunk) if any(r.metric in PLANT_METRICS for r in reqs) else None
             verdicts = judge(reqs, scn.command_labels, scn.horizon, ran[1], ran[2], plant, seeds, factors, confidence, allowed, bins)
         except (Interrupted, KeyboardInterrupt) as err:
             done = {c.name: {v.requirement: v.to_json() for v in c.verdicts} for c in rows}
