@@ -39,7 +39,7 @@ from jdsmc.analysis import (
     seed_keys,
     training_points,
 )
-from jdsmc.common import ConfigError, Result, map_chunks, optional
+from jdsmc.common import ConfigError, Result, hot, map_chunks, optional
 from jdsmc.config import EnvelopeSpec, Scenario
 from jdsmc.laws import Law
 from jdsmc.plants import FlightPoints, Plant, flight_points
@@ -95,7 +95,7 @@ def envelope_loss(T: float, pts: Points, log_q: np.ndarray, scheduled: bool, smo
     return loss
 
 
-@jax.jit
+@hot
 def _costs(exp, obj, law: Law, params, pts, seeds, key, scheduled):  # scheduled traced: one program for both models
     keys = seed_keys(key, seeds)
 
@@ -197,7 +197,7 @@ def tune_envelope(key, scn: Scenario, *, steps: int | None = None, train_seeds: 
     fixed_loss = envelope_loss(scn.T, pts, log_q[:1], env.scheduled_model, 0.0, upper)
     final_law = law.replace(width=jnp.asarray(t.width_final, jnp.result_type(float)))
     seeds = jnp.asarray(train, jnp.uint32)
-    pool_cost = jax.jit(jax.vmap(lambda z: fixed_loss(z, final_law, prob.exp, obj, key, seeds)[0]))
+    pool_cost = hot(jax.vmap(lambda z: fixed_loss(z, final_law, prob.exp, obj, key, seeds)[0]))
     Z0, screened = restart_starts(key, prob, init, train, f=lambda Z: pool_cost(Z))
     M = Z0.shape[0]
     Zf, hist_f, compile_s = phase("fixed", log_q[:1], 0.0, Z0, M, t)

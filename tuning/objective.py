@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jdsmc.analysis import Experiment, batch_runs, experiment, rollout_seed_sums, seed_indices, seed_keys
-from jdsmc.common import TRACER_ERRORS, ConfigError, first_line, map_chunks, per_device, seed_mesh
+from jdsmc.common import TRACER_ERRORS, ConfigError, first_line, hot, map_chunks, per_device, seed_mesh
 from jdsmc.config import Scenario, TuningSpec
 from jdsmc.laws import Law
 from jdsmc.sim import tail_count
@@ -202,7 +202,7 @@ def _term_value(term: CostTerm, batch: Rollouts, shape: tuple) -> jax.Array:
     return v
 
 
-@jax.jit
+@hot
 def _judged(acc, mets, exp: Experiment, obj: Objective):
     per_seed, _, diverged = costs_of_sums(acc, mets, exp, obj)
     return per_seed, diverged
@@ -255,7 +255,7 @@ def aggregate(per_seed: jax.Array, obj: Objective) -> jax.Array:
     return aggregate_rule(per_seed, obj.aggregate, obj.tail)
 
 
-@jax.jit
+@hot
 def batch_cost(exp: Experiment, obj: Objective, law: Law, params, key, seeds):
     """Aggregated cost of ``params`` over the seed indices ``seeds`` (B,), and ``(per-seed costs,
     mean terms, per-seed divergence)``."""
@@ -323,7 +323,7 @@ def _batched(key, prob: Problem, train_seeds: np.ndarray, fn):
     return lambda Z: _batch(Z, exp, obj, law, keys, fn=fn, T=prob.T, upper=upper)
 
 
-@functools.partial(jax.jit, static_argnames=("fn", "T", "upper"))
+@hot(static_argnames=("fn", "T", "upper"))
 def _batch(Z, exp, obj, law, keys, *, fn, T, upper):
     """One program per ``fn`` and shape: the restarts' pool and both baselines share it (the seeds'
     keys an argument, not a constant of the program)."""

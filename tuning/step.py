@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jdsmc.common import ConfigError, round_up, seed_mesh, shard_seeds
+from jdsmc.common import ConfigError, hot, round_up, seed_mesh, shard_seeds
 from jdsmc.laws import Law
 from tuning.losses import Context, Loss, check_loss, declared_loss
 from tuning.objective import Problem, tuning_law
@@ -142,7 +142,7 @@ def make_step(prob: Problem, train_seeds: np.ndarray, key, steps: int, obj=None,
         raise ConfigError("tuning.aggregate = 'worst' (minimax over the uncertainty set) is not built for envelope tuning; use 'mean' or 'cvar'")
     if per_row and worst:
         raise ConfigError("tuning.aggregate = 'worst' takes one objective; per-weight rows (jdsmc pareto) need 'mean' or 'cvar'")
-    update = jax.jit(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
+    update = hot(jax.vmap(one, in_axes=(0, 0, None, None, 0 if per_row else None, None, None, 0 if worst else None)))
     design = {}
     if design_steps(spec, steps):  # the same banks, draws and objective; only the truth is the design model (one more compile)
         design = {"design_args": (prob.on_design().exp, obj, key, seeds), "design_steps": design_steps(spec, steps)}
@@ -154,7 +154,7 @@ def make_step(prob: Problem, train_seeds: np.ndarray, key, steps: int, obj=None,
     def refresh_one(z, V, law, exp, obj, key, seeds):
         return minimax.refresh(law.from_unconstrained(z, T, upper), V, moving, Context(law, exp, obj, key, seeds))
 
-    refresh_rows = jax.jit(jax.vmap(refresh_one, in_axes=(0, 0, None, None, None, None, None)))
+    refresh_rows = hot(jax.vmap(refresh_one, in_axes=(0, 0, None, None, None, None, None)))
 
     def refresh(Z, V, width):
         return refresh_rows(Z, V, law.replace(width=width), exp, obj, key, seeds)

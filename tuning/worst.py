@@ -31,7 +31,7 @@ import numpy as np
 import optax
 
 from jdsmc.analysis import experiment, point_loop, rollout_seed_metrics, rollout_seed_sums, seed_keys
-from jdsmc.common import ConfigError, Interrupted, lanes_bytes, map_chunks, require_memory
+from jdsmc.common import ConfigError, Interrupted, hot, lanes_bytes, map_chunks, require_memory
 from jdsmc.config import Scenario, check_key
 from jdsmc.laws import Law, split_candidate
 from jdsmc.sim import LINEAR_AXES, METRICS, SensorNoise, cvar, plant_axes
@@ -243,7 +243,7 @@ def worst_case(
     sign = law.replace(switching="sign")
 
     def batch(run_law):
-        f = jax.jit(jax.vmap(lambda v, p: point_cost(exp, obj, run_law, p, uset, v, keys), in_axes=(0, None)))
+        f = hot(jax.vmap(lambda v, p: point_cost(exp, obj, run_law, p, uset, v, keys), in_axes=(0, None)))
 
         def run(V):
             # fewer than 64 points padded to 8, 16 or 32: the ascent's ends, the vertices, the grid,
@@ -255,7 +255,7 @@ def worst_case(
 
     cost_sign = batch(sign)
     V0 = jnp.asarray(_lhs(starts, uset.dim, seed), dtype)
-    paths, costs = jax.jit(lambda V0, p: ascend(lambda v: point_cost(exp, obj, smooth, p, uset, v, keys), V0, steps, lr))(V0, params)
+    paths, costs = hot(lambda V0, p: ascend(lambda v: point_cost(exp, obj, smooth, p, uset, v, keys), V0, steps, lr))(V0, params)
     paths, costs = np.asarray(paths), np.asarray(costs)
     ends = paths[-1]
     end_sign = cost_sign(ends)
@@ -354,7 +354,7 @@ def _slice(cost_sign, v, uset: UncertaintySet, n: int, side: int = 15) -> dict:
 def _metrics(exp, law, params, uset, v, keys, labels) -> dict:
     u_plant, u_act = uset.split(jnp.asarray(v, exp.r.dtype))
     lp = point_loop(exp, law, params, u_plant, u_act)
-    m, div = jax.jit(jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k, lp=lp)))(keys)
+    m, div = hot(jax.vmap(lambda k: rollout_seed_metrics(exp, law, params, k, lp=lp)))(keys)
     m = jax.device_get(m)
     res = {lab: {k: float(np.mean(m[k][:, c])) for k in METRICS} for c, lab in enumerate(labels)}
     res["n_diverged"] = int(np.sum(np.asarray(div)))

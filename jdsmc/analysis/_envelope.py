@@ -13,7 +13,6 @@ plant factors (common random numbers), so the maps differ only by the operating 
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -21,6 +20,7 @@ import numpy as np
 
 from jdsmc.analysis._experiment import experiment, rollout_seed_metrics, seed_indices, seed_keys
 from jdsmc.common._budget import lanes_bytes, require_memory
+from jdsmc.common._compile import hot
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._results import Result, optional
 from jdsmc.common._sharding import map_chunks, seed_mesh
@@ -169,7 +169,7 @@ def dispersed_points(env: EnvelopeSpec, key: jax.Array, seeds) -> tuple[np.ndarr
     return tuple(lo + (hi - lo) * u[:, i] for i, (lo, hi) in enumerate(box))
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled",))
+@hot(static_argnames=("scheduled",))
 def dispersed_metrics(exp, law: Law, params, plants, Q, key, seeds, pos, *, scheduled: bool):
     """The in-scan metrics (each (B, C)) and divergence flags (B, C) of the seeds at positions ``pos``
     (B,) of ``seeds`` (S,), seed ``seeds[j]`` flying its own operating point ``plants[j]`` (leaves
@@ -184,7 +184,7 @@ def dispersed_metrics(exp, law: Law, params, plants, Q, key, seeds, pos, *, sche
     return jax.vmap(one)(jax.tree.map(take, plants), take(Q), seed_keys(key, take(seeds)))
 
 
-@jax.jit
+@hot
 def _points_metrics(exp, law: Law, params, pts, key, seeds, scheduled):
     """In-scan metrics (each (S, P, C): seeds lead, for :func:`map_chunks`) and divergence flags
     at every seed x point: one program (``scheduled`` traced: the same for both models)."""

@@ -43,6 +43,7 @@ from jdsmc.analysis._experiment import (
     seed_keys,
 )
 from jdsmc.analysis._montecarlo import batch_metrics
+from jdsmc.common._compile import hot
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._results import Result
 from jdsmc.common._sharding import map_chunks, seed_mesh
@@ -184,7 +185,7 @@ def _setup(scn: Scenario, law: Law | None, params, uncertainty_scale: float, wha
     return law, params, path, exp, arrays
 
 
-@functools.partial(jax.jit, static_argnames=("scheduled", "bound"))
+@hot(static_argnames=("scheduled", "bound"))
 def _glide_batch(exp, law, params, arrays, key, seeds, q_noise, scheduled, bound):
     shared = None
     if q_noise is None:  # the path alone sets the model and the gains: once for every seed

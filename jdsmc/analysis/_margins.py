@@ -32,6 +32,7 @@ from jdsmc.analysis._linear_loop import (
     minimal_controller64,
     minimal_part,
 )
+from jdsmc.common._compile import hot
 from jdsmc.common._results import Result
 from jdsmc.laws import Law
 from jdsmc.plants._linear import DiscretePlant
@@ -336,7 +337,7 @@ def _between(f, i, j):
     return f[i] / jnp.where(f[i] == f[j], 1.0, f[i] - f[j])
 
 
-@jax.jit
+@hot
 def _sampled(ctrl, plants, lag, T, theta):
     """Per plant: the peak of ``|S - 1/2|`` (grid, then refined), the classical margins from the
     grid's crossings, and the closed loop's matrix; ``ctrl``, ``plants`` and ``lag`` (or ``None``)

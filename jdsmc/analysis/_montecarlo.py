@@ -30,6 +30,7 @@ from jdsmc.analysis._experiment import (
     seed_keys,
 )
 from jdsmc.common._budget import require_memory, trajectory_bytes
+from jdsmc.common._compile import hot
 from jdsmc.common._errors import ConfigError, Interrupted
 from jdsmc.common._results import Result
 from jdsmc.common._sharding import map_chunks, per_device, seed_mesh
@@ -134,7 +135,7 @@ def check_monte_carlo(scenario: Scenario, n_seeds: int, *, start: int = 0, chunk
     )
 
 
-@jax.jit
+@hot
 def _trajectories(exp: Experiment, law: Law, params, key, seeds):
     return jax.vmap(lambda k: rollout_seed(exp, law, params, k))(seed_keys(key, seeds))
 
@@ -177,7 +178,7 @@ class MonteCarloResult(Result):
     summary: dict[str, Summary]
 
 
-@jax.jit
+@hot
 def batch_runs(exp: Experiment, law: Law, params, key, seeds):
     """The in-scan metrics ``{name: (B, C)}``, the divergence flags (B, C) and the running sums the
     tuning cost reads (:class:`jdsmc.sim.RunningSums`, each (B, C)) of the seed indices ``seeds``

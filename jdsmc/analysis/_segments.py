@@ -10,7 +10,6 @@ same runs, so the whole run's metrics are its (and, on a vehicle's own flight, t
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import jax
 import jax.numpy as jnp
@@ -27,6 +26,7 @@ from jdsmc.analysis._glide import (
     glide_path,
     zoh_bound,
 )
+from jdsmc.common._compile import hot
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._results import Result
 from jdsmc.common._sharding import map_chunks
@@ -61,7 +61,7 @@ def rollout_seed_segments(exp: Experiment, law: Law, params, key: jax.Array, seg
     return _fold_commands(exp, law, params, key, run, lp)
 
 
-@functools.partial(jax.jit, static_argnames=("segments", "glide", "scheduled", "bound"))
+@hot(static_argnames=("segments", "glide", "scheduled", "bound"))
 def _batch(exp, law, params, arrays, key, seeds, q_noise, segments, glide, scheduled, bound):
     shared = None
     if glide and q_noise is None:  # the path alone sets the model and the gains: once for every seed

@@ -15,6 +15,7 @@ from jdsmc import _startup
 from jdsmc._xla_guard import FLAGS
 from jdsmc.cli.args import Parser
 from jdsmc.common._cache import enable_compilation_cache
+from jdsmc.common._compile import FAST_FLAGS, compile_fast_by_default, restore_xla_flags
 from jdsmc.common._distributed import initialize, is_main
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._plugins import load_plugin
@@ -67,8 +68,8 @@ def _check_xla_flags() -> None:
     import subprocess
 
     flags = os.environ.get("XLA_FLAGS", "")
-    if all((t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit()) or t in FLAGS for t in flags.split()):
-        return  # unset, or only the device count the benchmarks and multi-device runs set and jdsmc's own work-around
+    if all((t.startswith("--xla_force_host_platform_device_count=") and t.partition("=")[2].isdigit()) or t in FLAGS + FAST_FLAGS for t in flags.split()):
+        return  # unset, or only the device count the benchmarks and multi-device runs set and jdsmc's own flags
     probe = subprocess.run([sys.executable, "-c", "import jax; jax.devices()"], capture_output=True, text=True, timeout=300)
     if probe.returncode != 0:
         lines = [ln for ln in probe.stderr.strip().splitlines() if ln.strip()]
@@ -94,6 +95,7 @@ def _run_distributed(args) -> int:
     if getattr(args, "resume", False):  # only process 0 keeps the checkpoint; the others could not read it
         raise ConfigError("--resume with --distributed is not supported: resume the run in one process (without --distributed)")
     initialize(args.coordinator, args.num_processes, args.process_id, timeout_s=args.join_timeout)
+    restore_xla_flags()
     if is_main():
         return args.run(args)
     scratch = tempfile.mkdtemp(prefix="jdsmc-worker-")
@@ -134,8 +136,10 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(_take_plugins(argv))
         args.argv = list(argv)
         _check_xla_flags()
+        compile_fast_by_default()  # run-once programs compiled fast (jdsmc/common/_compile.py); XLA_FLAGS put back once JAX starts
         if getattr(args, "distributed", False) or getattr(args, "coordinator", None) or getattr(args, "num_processes", None) is not None:
             return _run_distributed(args)
+        restore_xla_flags()
         return args.run(args)
     except ConfigError as err:
         print(f"jdsmc: error: {_one_line(str(err))}", file=sys.stderr)
