@@ -2,7 +2,7 @@
 first run), its wall time, the XLA compile time summed from JAX's own events, the programs compiled and
 the largest ones.
 
-    python benchmarks/compile_budget.py [--scenario robust] [--json out.json] [-- more jdsmc tune options]
+    python benchmarks/compile_budget.py [--scenario robust] [--fast] [--json out.json] [-- more jdsmc tune options]
     jdsmc bench --suite compile [...]
 
 Targets (docs/performance.md): compile at most 25 % of the cold wall time, at most 8 programs over
@@ -55,7 +55,7 @@ def measure(argv: list[str]) -> dict:
     for n, s in comp:
         by_name[n] += s
     return {
-        "argv": argv, "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
+        "argv": argv, "xla": os.environ.get("JDSMC_XLA") or "default", "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
         "trace_s": sum(s for _, s in spans["trace"]), "lower_s": sum(s for _, s in spans["lower"]),
         "programs": len(comp), "programs_over_0_5_s": sum(s > BIG_S for _, s in comp),
         "largest": [{"name": n, "s": s} for n, s in comp[:10]],
@@ -66,7 +66,8 @@ def measure(argv: list[str]) -> dict:
 
 def report(b: dict) -> str:
     ok = lambda c: "met" if c else "NOT met"  # noqa: E731
-    lines = [f"cold `jdsmc tune {' '.join(b['argv'])}`: {b['wall_s']:.1f} s wall (exit {b['rc']})",
+    mode = "" if b["xla"] == "default" else f"JDSMC_XLA={b['xla']} "
+    lines = [f"cold `{mode}jdsmc tune {' '.join(b['argv'])}`: {b['wall_s']:.1f} s wall (exit {b['rc']})",
              f"  XLA compile {b['compile_s']:.1f} s = {100 * b['compile_share']:.0f} % of the wall"
              f" (target <= {100 * TARGET_SHARE:.0f} %: {ok(b['compile_share'] <= TARGET_SHARE)});"
              f" tracing {b['trace_s']:.1f} s, lowering {b['lower_s']:.1f} s",
@@ -85,7 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="robust")
     ap.add_argument("--json", help="also write the numbers here")
+    ap.add_argument("--fast", action="store_true", help="run it as JDSMC_XLA=fast does: run-once programs compiled fast")
     args = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
+    if args.fast:
+        os.environ["JDSMC_XLA"] = "fast"
     b = measure(["--scenario", args.scenario, *extra])
     print(report(b))
     if args.json:

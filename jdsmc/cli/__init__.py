@@ -15,7 +15,7 @@ from jdsmc import _startup
 from jdsmc._xla_guard import FLAGS
 from jdsmc.cli.args import Parser
 from jdsmc.common._cache import enable_compilation_cache
-from jdsmc.common._compile import FAST_FLAGS, compile_fast_by_default, restore_xla_flags
+from jdsmc.common._compile import FAST_FLAGS, compile_fast_if_asked, restore_xla_flags
 from jdsmc.common._distributed import initialize, is_main
 from jdsmc.common._errors import ConfigError
 from jdsmc.common._plugins import load_plugin
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(_take_plugins(argv))
         args.argv = list(argv)
         _check_xla_flags()
-        compile_fast_by_default()  # run-once programs compiled fast (jdsmc/common/_compile.py); XLA_FLAGS put back once JAX starts
+        compile_fast_if_asked()  # JDSMC_XLA=fast: run-once programs compiled fast (jdsmc/common/_compile.py); XLA_FLAGS put back once JAX starts
         if getattr(args, "distributed", False) or getattr(args, "coordinator", None) or getattr(args, "num_processes", None) is not None:
             return _run_distributed(args)
         restore_xla_flags()

@@ -1,23 +1,25 @@
-"""How a ``jdsmc`` command has XLA compile: the programs that run many times for run speed, the rest
-for compile speed.
+"""How a ``jdsmc`` command has XLA compile: with XLA's defaults, or (``JDSMC_XLA=fast``) the
+programs that run many times for run speed and the rest for compile speed.
 
-A cold ``jdsmc tune`` compiled 334 programs, and XLA's compile was 59 % of its wall time
-(benchmarks/compile_budget.py, 2-core CPU, 2026-12-25), most of it in programs that then run once
-or a few times: the held-out cells' Monte Carlo chunks are run a few times each, the margins of a
-candidate once, an eager ``jnp`` operation (some 300 of them, ~50 ms each) once per shape. XLA:CPU's
-defaults (its fusion emitters, LLVM -O3) make fast code slowly: ``robust``'s held-out program
-(``batch_runs``, 32 seeds) compiles in 4.1 s and runs in 12 ms; without the fusion emitters and at
--O0 it compiles in 1.1 s and runs in 38 ms. So a command (:func:`compile_fast_by_default`, called by
-the CLI before JAX starts) sets :data:`FAST_FLAGS` for the whole process, and the programs whose run
-time grows with the work asked for (the tuning step, a batch of candidates, a Monte Carlo chunk, a
-chunk of sampled plants: declared with :func:`hot` in place of ``jax.jit``) are compiled with
-:data:`RUN_MANY`, which restores XLA's defaults for them: their results are the bits of a default
-compile (tests/test_compile.py compares the two). Only what runs once changes, in its last bits at
-most (an order of summation, a fused multiply-add).
+A cold ``jdsmc tune`` compiles some 330 programs, and XLA's compile is more than half of its wall
+time (benchmarks/compile_budget.py), most of it in programs that then run once or a few times: an
+eager ``jnp`` operation (some 300 of them) once per shape, the margins of a candidate once, the
+held-out cells' Monte Carlo chunks a few times each. XLA:CPU's defaults (its fusion emitters, LLVM
+-O3) make fast code slowly: ``robust``'s held-out program (``batch_runs``, 32 seeds) compiles in
+4.1 s and runs in 12 ms; without the fusion emitters and at -O0 it compiles in 1.1 s and runs in
+38 ms. With ``JDSMC_XLA=fast`` a command (:func:`compile_fast_if_asked`, called by the CLI before
+JAX starts) sets :data:`FAST_FLAGS` for the whole process, and the programs whose run time grows
+with the work asked for (the tuning step, a batch of candidates, a Monte Carlo chunk, a chunk of
+sampled plants: declared with :func:`hot` in place of ``jax.jit``) are compiled with
+:data:`RUN_MANY`, which restores XLA's defaults for them: a ``hot`` program's bits are those of a
+default compile (tests/test_compile.py compares the two), and it runs as fast.
 
-A library process (a notebook, a script, a benchmark) keeps XLA's defaults for every program: only
-the CLI changes the process's flags. ``JDSMC_XLA=default`` keeps them in a command too, and a
-process whose ``XLA_FLAGS`` name either flag already keeps the user's choice for every program.
+Not the default, because what runs once feeds the results: the scenario's arrays (the ZOH
+discretisation, the prefiltered commands) are eager operations, and compiled fast they differ in
+their last bits; the tuner then follows another path. Measured (2-core CPU, 2026-12-25): ``robust``'s
+printed table unchanged (compile 57 % -> 48 % of the wall), but the missile's tuned ``c1`` 11.233 ->
+11.450 and the winged-cone's ``cma_es`` row moved. A command's numbers are a library run's numbers
+unless the user asks otherwise.
 """
 
 from __future__ import annotations
@@ -27,7 +29,9 @@ import os
 
 import jax
 
-__all__ = ["FAST_FLAGS", "RUN_MANY", "hot", "compile_fast_by_default", "restore_xla_flags", "compiles_fast"]
+from jdsmc.common._errors import ConfigError
+
+__all__ = ["FAST_FLAGS", "RUN_MANY", "XLA_MODES", "hot", "compile_fast_if_asked", "restore_xla_flags", "compiles_fast"]
 
 #: XLA flags of a command's process: LLVM at -O0 and XLA:CPU's loop emitters instead of its fusion
 #: emitters (4x faster to compile, code 1.2-4x slower; no change of semantics).
@@ -35,6 +39,8 @@ FAST_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization
 #: Per-program options that restore XLA:CPU's defaults over :data:`FAST_FLAGS` (``jax.jit``'s
 #: ``compiler_options``, applied after the process's flags).
 RUN_MANY = {"xla_cpu_use_fusion_emitters": True, "xla_backend_optimization_level": 3}
+#: The values ``JDSMC_XLA`` takes (unset: ``default``).
+XLA_MODES = ("", "default", "fast")
 
 _state = {"restore": False, "flags": None, "restored": False}
 
@@ -99,13 +105,22 @@ def _backend_started() -> bool:
         return True
 
 
-def compile_fast_by_default() -> bool:
-    """In a command, before JAX starts: add :data:`FAST_FLAGS` to ``XLA_FLAGS`` and compile
-    :func:`hot` programs with :data:`RUN_MANY`; call :func:`restore_xla_flags` once the backend is up,
-    so that child processes (the export's golden run, a benchmark) inherit the user's flags.
-    Returns whether it did: not with ``JDSMC_XLA=default``, where ``XLA_FLAGS`` names either flag
-    already, or where JAX has started (the flags are read once)."""
-    if os.environ.get("JDSMC_XLA", "") == "default" or _state["restore"]:
+def compile_fast_if_asked() -> bool:
+    """In a command, before JAX starts: with ``JDSMC_XLA=fast``, add :data:`FAST_FLAGS` to
+    ``XLA_FLAGS`` and compile :func:`hot` programs with :data:`RUN_MANY`; call
+    :func:`restore_xla_flags` once the backend is up, so that child processes (the export's golden
+    run, a benchmark) inherit the user's flags. Returns whether it did: not without
+    ``JDSMC_XLA=fast``, where ``XLA_FLAGS`` names either flag already (the user's choice holds for
+    every program), or where JAX has started (the flags are read once).
+
+    Raises:
+        ConfigError: ``JDSMC_XLA`` is set to something other than ``default`` or ``fast``.
+    """
+    mode = os.environ.get("JDSMC_XLA", "")
+    if mode not in XLA_MODES:
+        raise ConfigError(f"JDSMC_XLA={mode!r}: must be 'default' (XLA's defaults for every program) or 'fast' "
+                          "(run-once programs compiled fast; the last bits of a result may move); or unset it")
+    if mode != "fast" or _state["restore"]:
         return _state["restore"]
     current = os.environ.get("XLA_FLAGS", "")
     if any(f.partition("=")[0] + "=" in current for f in FAST_FLAGS) or _backend_started():
