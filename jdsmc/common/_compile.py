@@ -46,7 +46,7 @@ _state = {"restore": False, "flags": None, "restored": False}
 
 
 def compiles_fast() -> bool:
-    """Whether this process compiles fast by default and :func:`hot` programs with :data:`RUN_MANY`."""
+    """Whether this process compiles fast (``JDSMC_XLA=fast`` in a command) and :func:`hot` programs with :data:`RUN_MANY`."""
     return _state["restore"]
 
 
