@@ -3,6 +3,9 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# A developer's JDSMC_XLA=fast would make the `jdsmc` subprocesses compile what runs once fast and
+# move the bits the golden and bit-for-bit tests compare: the suite runs commands as they run by default.
+os.environ.pop("JDSMC_XLA", None)
 # An XLA compilation cache for the test session: the `jdsmc` subprocesses the tests start share
 # compiled programs (a killed-and-resumed tune compiles what the uninterrupted one already did), as a
 # user's reruns do, and so do the tests' own processes (in a folder of their own: below). In CI a fresh one, thrown away
