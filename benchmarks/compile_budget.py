@@ -44,6 +44,7 @@ def measure(argv: list[str]) -> dict:
 
     jax.monitoring.register_event_duration_secs_listener(listen)
     from jdsmc.cli import main as cli
+    from jdsmc.common import compiles_fast
 
     out = tempfile.mkdtemp(prefix="jdsmc-cold-tune-")
     t0 = time.perf_counter()
@@ -55,7 +56,7 @@ def measure(argv: list[str]) -> dict:
     for n, s in comp:
         by_name[n] += s
     return {
-        "argv": argv, "xla": os.environ.get("JDSMC_XLA") or "default", "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
+        "argv": argv, "xla": "fast" if compiles_fast() else "default", "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
         "trace_s": sum(s for _, s in spans["trace"]), "lower_s": sum(s for _, s in spans["lower"]),
         "programs": len(comp), "programs_over_0_5_s": sum(s > BIG_S for _, s in comp),
         "largest": [{"name": n, "s": s} for n, s in comp[:10]],
