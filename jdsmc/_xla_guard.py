@@ -25,7 +25,7 @@ import sys
 import warnings
 from importlib import metadata
 
-__all__ = ["FLAGS", "apply"]
+__all__ = ["FLAGS", "apply", "backend_started", "unnamed"]
 
 #: The flags this module adds to ``XLA_FLAGS`` (on a jaxlib that needs them).
 FLAGS = ("--xla_cpu_experimental_ynn_fusion_type=",)
@@ -42,7 +42,7 @@ def _version(dist: str) -> tuple[int, ...]:
         return ()
 
 
-def _running() -> bool:
+def backend_started() -> bool:
     """Whether JAX has created its backends already (``XLA_FLAGS`` is read then, and only then)."""
     if "jax" not in sys.modules:
         return False
@@ -54,16 +54,22 @@ def _running() -> bool:
         return False
 
 
+def unnamed(flags, current: str) -> list[str]:
+    """Those of ``flags`` (``--name=value``) whose name the ``XLA_FLAGS`` value ``current`` does not
+    set: a user's own setting of a flag wins."""
+    return [f for f in flags if f.partition("=")[0] + "=" not in current]
+
+
 def apply() -> None:
     """Add :data:`FLAGS` to ``XLA_FLAGS`` where the installed jaxlib needs them and the user has
     not set them (idempotent)."""
     if _version("jaxlib") < _FIRST:
         return
     current = os.environ.get("XLA_FLAGS", "")
-    missing = [f for f in FLAGS if f.partition("=")[0] + "=" not in current]
+    missing = unnamed(FLAGS, current)
     if not missing:
         return
-    if _running():
+    if backend_started():
         warnings.warn(f"JAX started before jdsmc was imported, so jdsmc could not switch off XLA:CPU's ynn fusion, which"
                       f" miscomputes large vmapped batches on jaxlib {metadata.version('jaxlib')} (jax-ml/jax#39103); set"
                       f" XLA_FLAGS='{' '.join(missing)}' before starting Python, or import jdsmc before using JAX", stacklevel=3)

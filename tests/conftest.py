@@ -86,7 +86,10 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_dtype_promotion", "strict")
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
-from jdsmc.common import enable_compilation_cache, write_cache_entries_whole  # noqa: E402
+from jdsmc.common import FAST_FLAGS, enable_compilation_cache, write_cache_entries_whole  # noqa: E402
+
+# written out above because XLA_FLAGS is set before jdsmc is imported; they are a command's JDSMC_XLA=fast flags
+assert FAST_COMPILE == FAST_FLAGS, "tests/conftest.py's FAST_COMPILE must be jdsmc.common.FAST_FLAGS"
 
 # The API-level tests share it too: a test that rebuilds the same program in a new closure (every
 # tune, worst_case and pareto call jits its own) loads it instead of compiling it again. In a folder

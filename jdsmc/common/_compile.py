@@ -29,6 +29,7 @@ import os
 
 import jax
 
+from jdsmc._xla_guard import backend_started, unnamed
 from jdsmc.common._errors import ConfigError
 
 __all__ = ["FAST_FLAGS", "RUN_MANY", "XLA_MODES", "hot", "compile_fast_if_asked", "restore_xla_flags", "compiles_fast"]
@@ -96,15 +97,6 @@ def hot(fun=None, **jit_kwargs):
     return _Hot(fun, jit_kwargs)
 
 
-def _backend_started() -> bool:
-    from jax._src import xla_bridge
-
-    try:
-        return bool(xla_bridge.backends_are_initialized())
-    except AttributeError:  # a JAX without the private helper: assume started (change nothing)
-        return True
-
-
 def compile_fast_if_asked() -> bool:
     """In a command, before JAX starts: with ``JDSMC_XLA=fast``, add :data:`FAST_FLAGS` to
     ``XLA_FLAGS`` and compile :func:`hot` programs with :data:`RUN_MANY`; call
@@ -123,7 +115,7 @@ def compile_fast_if_asked() -> bool:
     if mode != "fast" or _state["restore"]:
         return _state["restore"]
     current = os.environ.get("XLA_FLAGS", "")
-    if any(f.partition("=")[0] + "=" in current for f in FAST_FLAGS) or _backend_started():
+    if unnamed(FAST_FLAGS, current) != list(FAST_FLAGS) or backend_started():
         return False
     _state["flags"] = os.environ.get("XLA_FLAGS")
     os.environ["XLA_FLAGS"] = " ".join([current, *FAST_FLAGS]).strip()
