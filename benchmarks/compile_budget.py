@@ -37,10 +37,14 @@ def measure(argv: list[str]) -> dict:
     import jax
 
     spans: dict[str, list[tuple[str, float]]] = collections.defaultdict(list)
+    intervals: list[tuple[float, float]] = []  # (start, end) of each XLA compile, on whichever thread
 
     def listen(event, duration, **kw):
         if event in EVENTS:
             spans[EVENTS[event]].append((str(kw.get("fun_name", "?")), float(duration)))
+            if EVENTS[event] == "compile":
+                end = time.perf_counter()
+                intervals.append((end - float(duration), end))
 
     jax.monitoring.register_event_duration_secs_listener(listen)
     from jdsmc.cli import main as cli
@@ -52,11 +56,13 @@ def measure(argv: list[str]) -> dict:
     wall = time.perf_counter() - t0
     comp = sorted(spans["compile"], key=lambda p: -p[1])
     total = sum(s for _, s in comp)
+    during = covered(intervals)
     by_name = collections.Counter()
     for n, s in comp:
         by_name[n] += s
     return {
         "argv": argv, "xla": "fast" if compiles_fast() else "default", "rc": rc, "wall_s": wall, "compile_s": total, "compile_share": total / wall if wall else float("nan"),
+        "compile_wall_s": during, "compile_wall_share": during / wall if wall else float("nan"),
         "trace_s": sum(s for _, s in spans["trace"]), "lower_s": sum(s for _, s in spans["lower"]),
         "programs": len(comp), "programs_over_0_5_s": sum(s > BIG_S for _, s in comp),
         "largest": [{"name": n, "s": s} for n, s in comp[:10]],
@@ -65,12 +71,25 @@ def measure(argv: list[str]) -> dict:
     }
 
 
+def covered(intervals: list[tuple[float, float]]) -> float:
+    """The seconds of wall time during which at least one of ``intervals`` runs (their union's
+    length): the summed compile where programs compile one after another, less where two threads
+    compile at once (``jdsmc tune`` judges the paper's gains beside the tuner)."""
+    total, end = 0.0, float("-inf")
+    for a, b in sorted(intervals):
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
+
+
 def report(b: dict) -> str:
     ok = lambda c: "met" if c else "NOT met"  # noqa: E731
     mode = "" if b["xla"] == "default" else f"JDSMC_XLA={b['xla']} "
     lines = [f"cold `{mode}jdsmc tune {' '.join(b['argv'])}`: {b['wall_s']:.1f} s wall (exit {b['rc']})",
-             f"  XLA compile {b['compile_s']:.1f} s = {100 * b['compile_share']:.0f} % of the wall"
-             f" (target <= {100 * TARGET_SHARE:.0f} %: {ok(b['compile_share'] <= TARGET_SHARE)});"
+             f"  XLA compiling during {b['compile_wall_s']:.1f} s = {100 * b['compile_wall_share']:.0f} % of the wall"
+             f" (target <= {100 * TARGET_SHARE:.0f} %: {ok(b['compile_wall_share'] <= TARGET_SHARE)});"
+             f" {b['compile_s']:.1f} s summed over the programs ({100 * b['compile_share']:.0f} %: two threads compile at once at times);"
              f" tracing {b['trace_s']:.1f} s, lowering {b['lower_s']:.1f} s",
              f"  {b['programs']} programs compiled, {b['programs_over_0_5_s']} over {BIG_S} s"
              f" (target <= {TARGET_BIG}: {ok(b['programs_over_0_5_s'] <= TARGET_BIG)})",

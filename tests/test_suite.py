@@ -2,6 +2,8 @@
 
 import json
 import os
+import sys
+from pathlib import Path
 
 from scenarios import tuning_toml
 
@@ -38,7 +40,22 @@ def test_compile_suite_reports_a_tiny_tunes_budget(tmp_path, capsys, monkeypatch
     sizes = [p["s"] for p in b["largest"]]
     assert sizes == sorted(sizes, reverse=True) and all(p["name"] for p in b["largest"])
     assert 0 < b["compile_s"] and b["compile_share"] == b["compile_s"] / b["wall_s"]
+    # the wall time spent compiling: the summed compile where nothing compiles at once, less where two threads do
+    assert 0 < b["compile_wall_s"] <= b["compile_s"] * (1 + 1e-9) and b["compile_wall_share"] == b["compile_wall_s"] / b["wall_s"]
     assert b["programs"] >= len(b["largest"]) and b["programs_over_0_5_s"] >= sum(s > 0.5 for s in sizes)
     if b["programs_over_0_5_s"] < len(sizes):  # all of them among the ten largest
         assert b["programs_over_0_5_s"] == sum(s > 0.5 for s in sizes)
-    assert "XLA compile" in capsys.readouterr().out
+    assert "XLA compiling during" in capsys.readouterr().out
+
+
+def test_the_compile_budget_counts_the_wall_time_of_overlapping_compiles_once():
+    """Two programs compiled at once on two threads are wall time once (the union of the intervals)."""
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    try:
+        from compile_budget import covered
+    finally:
+        sys.path.pop(0)
+    assert covered([]) == 0.0
+    assert covered([(0.0, 1.0), (2.0, 3.0)]) == 2.0  # one after another: the sum
+    assert covered([(0.0, 2.0), (1.0, 3.0), (2.5, 2.75)]) == 3.0  # overlapping and nested: the union
+    assert covered([(5.0, 6.0), (0.0, 4.0), (1.0, 2.0)]) == 5.0  # in any order

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import tuning.alpha_schedule as ta
 import tuning.envelope as te
-from jdsmc.common import ConfigError, Result
+from jdsmc.common import ConfigError, Result, beside
 from jdsmc.config import Scenario, gains_header
 from jdsmc.plants import has_lag_model
 from jdsmc.sim import schedule_json
@@ -105,20 +105,25 @@ def tune_and_judge(
     if scn.tuning.schedule_knots > 1:
         return tune_alpha_and_judge(key, scn, steps=steps, out=out, resume=resume, progress=progress)
     t0 = time.perf_counter()
-    res = tune(key, scn, steps=steps, out=out, resume=resume, progress=progress)
-    tune_s = time.perf_counter() - t0
-    cands = {"tuned": res.params, **reference_candidates(scn)}
-    notes = []
-    if baselines:  # they get what the restarts (and their scoring) used
-        split = {"design_budget": res.design_evaluations}  # the tuner's split of its budget (tuning.baselines)
-        cands["random_search"] = random_search(key, scn, res.evaluations, **split).params
-        try:
-            cands["cma_es"] = cma_es(key, scn, res.evaluations, **split).params
-        except ConfigError as err:
-            notes.append(f"{err}; CMA-ES skipped")
-    if lag_margin and not has_lag_model(scn.plant, scn.T):
-        notes.append(f"plant kind {type(scn.plant).kind!r} has no actuator lag model (its truth refuses lag_tau): the report has no lag margin")
-    report = heldout_report(key, scn, cands, lag_margin=lag_margin)
+    refs = reference_candidates(scn)
+    # the paper's rows do not depend on the tune: judged on a second core while it runs (the same bits)
+    with beside(lambda check: heldout_report(key, scn, refs, lag_margin=lag_margin, between=check)) as judging_refs:
+        res = tune(key, scn, steps=steps, out=out, resume=resume, progress=progress)
+        tune_s = time.perf_counter() - t0
+        cands = {"tuned": res.params, **refs}
+        notes = []
+        if baselines:  # they get what the restarts (and their scoring) used
+            split = {"design_budget": res.design_evaluations}  # the tuner's split of its budget (tuning.baselines)
+            cands["random_search"] = random_search(key, scn, res.evaluations, **split).params
+            try:
+                cands["cma_es"] = cma_es(key, scn, res.evaluations, **split).params
+            except ConfigError as err:
+                notes.append(f"{err}; CMA-ES skipped")
+        if lag_margin and not has_lag_model(scn.plant, scn.T):
+            notes.append(f"plant kind {type(scn.plant).kind!r} has no actuator lag model (its truth refuses lag_tau): the report has no lag margin")
+        own = heldout_report(key, scn, {k: v for k, v in cands.items() if k not in refs}, lag_margin=lag_margin)
+        judged = {**own.candidates, **judging_refs.result().candidates}
+    report = own.replace(candidates={name: judged[name] for name in cands})
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
         judged = dict(report.candidates)
         for name in ("tuned", "paper"):

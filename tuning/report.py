@@ -10,6 +10,7 @@ measured on the held-out disturbances.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -169,7 +170,8 @@ class HeldoutReport(Result):
 
 
 def heldout_report(
-    key: jax.Array, scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None
+    key: jax.Array, scn: Scenario, candidates: dict, *, heldout_seeds: int | None = None, lag_margin: bool = False, cells: tuple[str, ...] | None = None,
+    between: Callable[[], None] | None = None,
 ) -> HeldoutReport:
     """Each candidate judged on the training and the held-out seeds, with the tuner's smooth switching
     and with ``sign``, and its stability margins.
@@ -184,6 +186,8 @@ def heldout_report(
             for a plant whose truth takes no actuator lag (:func:`jdsmc.plants.has_lag_model`).
         cells: evaluate only some of ``"train/smooth"``, ``"train/sign"``, ``"heldout/smooth"``,
             ``"heldout/sign"``.
+        between: called before each unit of work (a cell, a lag margin, the margins); what it
+            raises stops the report (:func:`jdsmc.common.beside` stops a report run beside so).
 
     Returns:
         A :class:`HeldoutReport`: per candidate its ``law``, ``gains``, per cell ``cost``,
@@ -199,17 +203,22 @@ def heldout_report(
     switchings = {"smooth": (t.switching, t.width_final), "sign": ("sign", t.width_final)}
     report = {"banks": {k: [int(v[0]), int(v[-1])] for k, v in banks.items()}, "switching": {k: list(v) for k, v in switchings.items()}, "candidates": {}}
     lagged = has_lag_model(scn.plant, scn.T)  # a plant whose truth takes no actuator lag has no lag margin
+    between = between or (lambda: None)
     for name, cand in candidates.items():
         law, params = candidate(scn.law, cand, f"heldout_report: candidate {name!r}")
+        between()
         rc = robustness_condition(scn, params, key, banks["heldout"]) if "g" in law.param_names and "eps" in law.param_names else None
         cells = {}
         for bank, seeds in banks.items():
             for sw_name, (sw, width) in switchings.items():
                 if cells_wanted is not None and f"{bank}/{sw_name}" not in cells_wanted:
                     continue
+                between()
                 cells[f"{bank}/{sw_name}"] = judge_cell(key, scn, law.replace(switching=sw, width=width), params, seeds,
                                                    heldout=bank == "heldout", wide_lag=sw_name == "sign")
+        between()
         lag = simulated_margins.lag_margin(key, scn, law, params, banks["heldout"]) if lag_margin and lagged else None
+        between()
         report["candidates"][name] = CandidateReport(law=law.name, gains=law.as_dict(params), robustness_condition=rc, cells=cells,
                                                      lag_margin=lag, margins=candidate_margins(margins(scn, params, law=law), t))
     return HeldoutReport(**report)
