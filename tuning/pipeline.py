@@ -85,6 +85,9 @@ def tune_and_judge(
 ) -> TuneRun:
     """Tune ``scn`` (:func:`tuning.tune`, checkpointing into ``out``), then judge the result.
 
+    The paper's rows (:func:`tuning.reference_candidates`) do not depend on the tune: they are judged
+    on a second thread while it runs (:func:`jdsmc.common.beside`), with a sequential run's numbers.
+
     Args:
         key: the PRNG key of every draw (the CLI passes ``scn.key([tuning] seed)``).
         scn: the scenario; its ``params`` are the start, its ``[tuning]`` the problem.
@@ -122,8 +125,8 @@ def tune_and_judge(
         if lag_margin and not has_lag_model(scn.plant, scn.T):
             notes.append(f"plant kind {type(scn.plant).kind!r} has no actuator lag model (its truth refuses lag_tau): the report has no lag margin")
         own = heldout_report(key, scn, {k: v for k, v in cands.items() if k not in refs}, lag_margin=lag_margin)
-        judged = {**own.candidates, **judging_refs.result().candidates}
-    report = own.replace(candidates={name: judged[name] for name in cands})
+        rows = {**own.candidates, **judging_refs.result().candidates}
+    report = own.replace(candidates={name: rows[name] for name in cands})
     if scn.tuning.aggregate == "worst":  # minimax: judge by the searched worst case too, beside the held-out mean
         judged = dict(report.candidates)
         for name in ("tuned", "paper"):
