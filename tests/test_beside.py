@@ -7,7 +7,7 @@ import time
 import jax
 import numpy as np
 import pytest
-from scenarios import scenario_toml, tuning_toml
+from scenarios import tuning_toml
 
 import jdsmc
 import tuning
@@ -83,28 +83,4 @@ def test_the_pipelines_report_is_the_sequential_report_bit_for_bit(tmp_path, mon
     assert judged_on == {("paper", "traditional"): "jdsmc-beside", ("tuned",): threading.current_thread().name}
     assert list(run.report.candidates) == ["tuned", "paper", "traditional"]
     sequential = tuning.heldout_report(key, scn, run.candidates, lag_margin=True)
-    assert run.report.to_json() == sequential.to_json()
-
-
-def test_the_envelope_pipelines_report_is_the_sequential_report_bit_for_bit(tmp_path, monkeypatch):
-    """tune_envelope_and_judge judges the paper's rows beside the phases: its report equals
-    envelope_report of the three candidates on one thread, row for row, in the same order."""
-    tables = {"uncertainty": {"cma": 0.3}, "actuator": {"limit": 20.0}, "envelope": {"grid": [2, 1], "heldout_points": 2, "knots": 2},
-              "tuning": {"steps": 2, "train_seeds": 2, "heldout_seeds": 2, "restarts": 1, "restart_pool": 0, "validation_seeds": 2}}
-    path = tmp_path / "env.toml"
-    path.write_text(scenario_toml(name="tinyenv", horizon=0.3, commands=("step",), tables=tables))
-    scn = jdsmc.config.load_scenario(path)
-    key = scn.key(scn.tuning.seed)
-    judged_on, report = {}, tuning.envelope.envelope_report
-
-    def recorded(key, scn, candidates, **kw):
-        judged_on[tuple(candidates)] = threading.current_thread().name
-        return report(key, scn, candidates, **kw)
-
-    monkeypatch.setattr(tuning.envelope, "envelope_report", recorded)
-    run = tuning.pipeline.tune_envelope_and_judge(key, scn)
-    monkeypatch.undo()
-    assert judged_on == {("paper",): "jdsmc-beside", ("fixed", "schedule"): threading.current_thread().name}
-    sequential = tuning.envelope.envelope_report(key, scn, run.candidates)
-    assert list(run.report.rows) == list(sequential.rows) and list(run.report.rows)[:2] == ["paper/scheduled_model", "paper/fixed_model"]
     assert run.report.to_json() == sequential.to_json()

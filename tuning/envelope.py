@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import jax
@@ -316,11 +315,10 @@ class EnvelopeReport(Result):
     schedule_json: dict
 
 
-def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None = None, between: Callable[[], None] | None = None) -> EnvelopeReport:
+def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None = None) -> EnvelopeReport:
     """Every candidate (parameters or a schedule) on the held-out points x held-out seeds, with
     ``sign``, under the scheduled and the fixed model: the scenario's aggregate over all (point,
-    seed) pairs, the mean, the worst point's mean, divergences, and the per-point means.
-    ``between()`` is called before each candidate and model (what it raises stops the report)."""
+    seed) pairs, the mean, the worst point's mean, divergences, and the per-point means."""
     _require_envelope(scn)
     t = scn.tuning
     n = t.heldout_seeds if seeds is None else seeds
@@ -330,8 +328,6 @@ def envelope_report(key, scn: Scenario, candidates: dict, *, seeds: int | None =
     rows = {}
     for name, params in candidates.items():
         for scheduled in (True, False):
-            if between is not None:
-                between()
             per, div = envelope_costs(key, scn, params, pts, bank, law=sign, scheduled=scheduled)
             point_mean = per.mean(axis=0)
             w = int(np.argmax(point_mean))

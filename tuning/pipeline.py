@@ -4,7 +4,6 @@ searched worst case; :meth:`TuneRun.gains_json` is what ``jdsmc tune`` writes as
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import time
 from collections.abc import Callable
@@ -196,40 +195,26 @@ def tune_envelope_and_judge(key, scn: Scenario, *, steps: int | None = None, out
     Raises:
         TuneInterrupted: on Ctrl-C while tuning (checkpointed) or while judging (the phases are done
             and checkpointed, so a resume goes straight to the judging).
-
-    The paper's rows do not depend on the phases: they are judged on a second thread meanwhile
-    (:func:`jdsmc.common.beside`), with a sequential run's numbers.
     """
 
-    def merged(paper, own):
-        return own.replace(rows={**paper.rows, **own.rows})
-
     return EnvelopeTuneRun(scn, *_phases_and_judge(key, scn, te.tune_envelope, te.envelope_report, "the held-out points", steps=steps, out=out,
-                                                   resume=resume, progress=progress, merge=merged))
+                                                   resume=resume, progress=progress))
 
 
-def _phases_and_judge(key, scn: Scenario, tuner, judge, where: str, *, steps, out, resume, progress, merge=None):
+def _phases_and_judge(key, scn: Scenario, tuner, judge, where: str, *, steps, out, resume, progress):
     """A phased tune (``tuner``: fixed gains, then the fixed gains continued and a schedule) and
     its judging of the paper's gains, the fixed gains and the schedule (``judge``):
-    ``(result, candidates, report, tune_s, wall_s)``. With ``merge(paper_report, own_report)``, the
-    paper's rows, which do not depend on the phases, are judged beside them (``judge(...,
-    between=check)`` on a second thread: :func:`jdsmc.common.beside`) and merged into the rest's."""
+    ``(result, candidates, report, tune_s, wall_s)``."""
 
     t0 = time.perf_counter()
     each = None if progress is None else (lambda phase, k, n, rec: progress(k, n, {**rec, "phase": phase}))
-    paper = {"paper": scn.params}
-    ahead = contextlib.nullcontext() if merge is None else beside(lambda check: judge(key, scn, paper, between=check))
-    with ahead as paper_rows:
-        res = tuner(key, scn, steps=steps, out=out, resume=resume, progress=each)
-        tune_s = time.perf_counter() - t0
-        cands = {**paper, "fixed": res.fixed, "schedule": res.schedule}
-        try:
-            if merge is None:
-                report = judge(key, scn, cands)
-            else:
-                report = merge(paper_rows.result(), judge(key, scn, {k: v for k, v in cands.items() if k not in paper}))
-        except KeyboardInterrupt as err:
-            raise TuneInterrupted(f"interrupted while judging on {where} ({str(err) or 'Ctrl-C'}); the tune's phases are done and checkpointed") from None
+    res = tuner(key, scn, steps=steps, out=out, resume=resume, progress=each)
+    tune_s = time.perf_counter() - t0
+    cands = {"paper": scn.params, "fixed": res.fixed, "schedule": res.schedule}
+    try:
+        report = judge(key, scn, cands)
+    except KeyboardInterrupt as err:
+        raise TuneInterrupted(f"interrupted while judging on {where} ({str(err) or 'Ctrl-C'}); the tune's phases are done and checkpointed") from None
     return res, cands, report, tune_s, time.perf_counter() - t0
 
 
