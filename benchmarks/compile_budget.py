@@ -1,11 +1,12 @@
 """The compile budget of the main job: a cold ``jdsmc tune`` (an empty persistent cache, as a new user's
-first run), its wall time, the XLA compile time summed from JAX's own events, the programs compiled and
-the largest ones.
+first run), its wall time, the XLA compile time from JAX's own events (the wall time during which some
+program compiles, and the sum over the programs: the two differ where the paper's rows compile on
+their second thread while the tuner compiles), the programs compiled and the largest ones.
 
     python benchmarks/compile_budget.py [--scenario robust] [--fast] [--json out.json] [-- more jdsmc tune options]
     jdsmc bench --suite compile [...]
 
-Targets (docs/performance.md): compile at most 25 % of the cold wall time, at most 8 programs over
+Targets (docs/performance.md): compiling during at most 25 % of the cold wall time, at most 8 programs over
 0.5 s. The numbers come from ``jax.monitoring``'s duration events: ``backend_compile`` (XLA's compile
 of one program, named by its jit), ``jaxpr_trace`` and ``jaxpr_to_mlir_module`` (tracing and
 lowering). The run happens in this process, after the cache is pointed at a fresh empty folder and

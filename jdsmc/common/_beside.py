@@ -18,7 +18,7 @@ import threading
 from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
-import jax
+from jdsmc.common._distributed import process_count
 
 try:
     from jax._src.config import trace_context as _jax_trace_context
@@ -46,7 +46,7 @@ class Beside(Generic[T]):
         self._work, self._stop, self._out = work, threading.Event(), None
         self._thread = None
         context = _trace_context()
-        if context is not None and jax.process_count() == 1:
+        if context is not None and process_count() == 1:
             self._thread = threading.Thread(target=self._run, args=(context,), name="jdsmc-beside", daemon=False)
             self._thread.start()
 
